@@ -1,0 +1,1 @@
+"""orthopost.checks (see docs/architecture.md)."""

@@ -1,0 +1,1 @@
+"""orthopost.cli (see docs/architecture.md)."""

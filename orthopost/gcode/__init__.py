@@ -1,0 +1,1 @@
+"""orthopost.gcode (see docs/architecture.md)."""

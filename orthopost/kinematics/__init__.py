@@ -1,0 +1,1 @@
+"""orthopost.kinematics (see docs/architecture.md)."""

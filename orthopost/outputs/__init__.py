@@ -1,0 +1,1 @@
+"""orthopost.outputs (see docs/architecture.md)."""

@@ -1,0 +1,1 @@
+"""orthopost.timing (see docs/architecture.md)."""
