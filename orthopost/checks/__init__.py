@@ -1,1 +1,37 @@
-"""orthopost.checks (see docs/architecture.md)."""
+"""Checks: functions over the samples that yield diagnostics.
+
+Entry function :func:`run_checks`; one :class:`CheckResult` per check (the
+JUnit test case of a file).  Every check is registered in :data:`CHECKS`.
+"""
+
+from __future__ import annotations
+
+from .base import CheckContext, CheckResult
+from .conditioning import check_conditioning
+from .reach import check_reach
+from .actuators import check_actuators
+from .stress import check_stress
+
+__all__ = ["CheckResult", "CheckContext", "CHECKS", "run_checks"]
+
+#: check name -> (title, function(ctx) -> list of Diagnostic)
+CHECKS = {
+    "reach": ("Reachability: IK domain, actuator strokes, singularities", check_reach),
+    "conditioning": ("Conditioning: transmission factors, condition number, parallelogram angle",
+                     check_conditioning),
+    "actuator-velocity": ("Actuator velocity limits", lambda c: check_actuators(c, "velocity")),
+    "actuator-acceleration": ("Actuator acceleration limits",
+                              lambda c: check_actuators(c, "acceleration")),
+    "bar-stress": ("Parallelogram bar stress and buckling", check_stress),
+}
+
+
+def run_checks(toolpath, samples, joints, plan, machine, only=None) -> tuple[CheckResult, ...]:
+    """Run every check (or those named in ``only``) and return their results in order."""
+    ctx = CheckContext(toolpath, samples, joints, plan, machine)
+    out = []
+    for name, (title, fn) in CHECKS.items():
+        if only is not None and name not in only:
+            continue
+        out.append(CheckResult(name, title, tuple(fn(ctx))))
+    return tuple(out)

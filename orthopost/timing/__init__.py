@@ -1,1 +1,29 @@
-"""orthopost.timing (see docs/architecture.md)."""
+"""The time law: machine time along the samples (DESIGN.md §3, docs/time-law.md).
+
+Entry function :func:`plan`; output :class:`~orthopost.timing.plan.Plan`.
+Modes are registered in :data:`MODES` (name -> function of
+``(toolpath, samples, joints, machine)``).
+"""
+
+from __future__ import annotations
+
+from .constant_feed import constant_feed
+from .plan import Constraint, Plan
+
+__all__ = ["plan", "Plan", "Constraint", "MODES", "DEFAULT_MODE"]
+
+#: time-law name -> planner function
+MODES = {
+    "constant": constant_feed,
+}
+
+DEFAULT_MODE = "constant"
+
+
+def plan(toolpath, samples, joints, machine, mode: str = DEFAULT_MODE) -> Plan:
+    """Plan machine time along ``samples`` with the law named ``mode`` (see :data:`MODES`)."""
+    try:
+        law = MODES[mode]
+    except KeyError:
+        raise ValueError(f"unknown time law {mode!r}; known: {', '.join(MODES)}") from None
+    return law(toolpath, samples, joints, machine)

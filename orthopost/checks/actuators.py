@@ -1,0 +1,43 @@
+"""Actuator velocity and acceleration limits on the planned motion (AV codes).
+
+The check reads the plan's actuator rates, whatever law made them: with the
+constant-feed law, rapids are already capped by actuator velocity, so what it
+finds are feed moves whose programmed feed drives an actuator too fast.  With
+the constant-feed law there is no path acceleration (corners would be
+unbounded), so the acceleration check only runs on plans of a real time law.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .. import tolerances
+from .base import diagnose, per_axis
+
+__all__ = ["check_actuators"]
+
+_KIND = {
+    "velocity": ("AV001", "rho_dot", "velocity_max", "mm/s"),
+    "acceleration": ("AV002", "rho_ddot", "acceleration_max", "mm/s^2"),
+}
+
+
+def check_actuators(ctx, quantity: str) -> list:
+    plan, m = ctx.plan, ctx.machine
+    if quantity == "acceleration" and plan.mode == "constant":
+        return []
+    code, attr, lim_attr, unit = _KIND[quantity]
+    rate = np.abs(getattr(plan, attr))  # (n, 3)
+    limit = getattr(m, lim_attr)  # (3,)
+    util, axis = per_axis(rate / limit)
+    mask = ctx.joints.reachable & (util > 1.0 + tolerances.LIMIT_RTOL)
+
+    def describe(w):
+        i = axis[w]
+        seg = int(ctx.samples.segment[w])
+        feed = ctx.toolpath.feed[seg]
+        at = f" at F{feed:g}" if np.isfinite(feed) else ""
+        return (f"actuator {i + 1} {quantity} {rate[w, i]:.1f} {unit}{at} exceeds its limit "
+                f"{limit[i]:g} {unit} ({util[w] * 100:.0f} %)", rate[w, i], limit[i], unit)
+
+    return diagnose(ctx, code, mask, util, describe)

@@ -1,0 +1,71 @@
+"""What every check shares: its inputs, its result, and turning masks into diagnostics."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..diagnostics import Diagnostic, Severity, make
+from ._runs import MAX_RUNS, runs
+
+__all__ = ["CheckContext", "CheckResult", "per_axis", "diagnose"]
+
+
+@dataclass(frozen=True)
+class CheckContext:
+    """The stage outputs a check reads (toolpath, samples, joints, plan, machine)."""
+
+    toolpath: object
+    samples: object
+    joints: object
+    plan: object
+    machine: object
+
+
+@dataclass(frozen=True)
+class CheckResult:
+    """The outcome of one check over one program.
+
+    ``passed`` is False when any of its diagnostics is an error.
+    """
+
+    name: str
+    title: str
+    diagnostics: tuple[Diagnostic, ...]
+
+    @property
+    def passed(self) -> bool:
+        return not any(d.severity >= Severity.ERROR for d in self.diagnostics)
+
+
+def per_axis(badness3: np.ndarray):
+    """Reduce (n, 3) per-actuator badness to (n,) worst badness and its actuator (0..2).
+
+    NaN counts as "no violation" (unreachable samples are the reach check's business).
+    """
+    b = np.where(np.isnan(badness3), -np.inf, badness3)
+    axis = np.argmax(b, axis=1)
+    return b[np.arange(len(b)), axis], axis
+
+
+def diagnose(ctx: CheckContext, code: str, mask, badness, describe) -> list[Diagnostic]:
+    """One diagnostic per run of ``mask`` (see :func:`orthopost.checks._runs.runs`).
+
+    ``describe(worst_sample) -> (message, value, limit, unit)`` words the run
+    at its worst sample.
+    """
+    tp, smp = ctx.toolpath, ctx.samples
+    first, last, worst = runs(np.asarray(mask), smp.segment, np.asarray(badness, dtype=float))
+    out = []
+    for k, (f, l, w) in enumerate(zip(first, last, worst)):
+        if k == MAX_RUNS:
+            out[-1] = out[-1].with_(message=out[-1].message
+                                    + f" ({len(first) - MAX_RUNS} more such places not listed)")
+            break
+        seg = int(smp.segment[w])
+        message, value, limit, unit = describe(int(w))
+        out.append(make(code, message, file=tp.source.path, line=int(tp.line[seg]),
+                        column=int(tp.column[seg]), first_sample=int(f), worst_sample=int(w),
+                        last_sample=int(l), value=float(value), limit=float(limit), unit=unit))
+    return out
