@@ -1,0 +1,79 @@
+"""Running the pipeline for the CLI: options from flags, per-file summaries on stderr."""
+
+from __future__ import annotations
+
+import logging
+import traceback
+
+import click
+
+from ..diagnostics import Severity
+from ._options import EXIT_FAIL, EXIT_INPUT, EXIT_OK, print_diagnostics, quiet
+
+log = logging.getLogger("orthopost")
+
+
+def pipeline_options(f):
+    """--max-step, --feed-mode, --block-delete, --tool-table shared by check and post."""
+    from ..timing import MODES, DEFAULT_MODE
+    from .. import tolerances
+
+    f = click.option("--max-step", type=click.FloatRange(min=1e-4), default=tolerances.MAX_STEP,
+                     show_default=True, help="Largest sampling step along the path, mm.")(f)
+    f = click.option("--feed-mode", type=click.Choice(sorted(MODES)), default=DEFAULT_MODE,
+                     show_default=True, help="Time law used to plan the motion.")(f)
+    f = click.option("--tool-table", type=click.Path(dir_okay=False), default=None,
+                     help="LinuxCNC tool table (.tbl) for G43 H offsets.")(f)
+    f = click.option("--block-delete", is_flag=True, help="Skip lines starting with '/'.")(f)
+    return f
+
+
+def make_options(max_step, feed_mode, tool_table, block_delete):
+    from dataclasses import fields, replace
+
+    from ..gcode import GcodeOptions
+    from ..pipeline import Options
+
+    names = {f.name for f in fields(GcodeOptions)}
+    g = {k: v for k, v in (("tool_table", tool_table), ("block_delete", block_delete)) if k in names}
+    return Options(max_step=max_step, feed_mode=feed_mode, gcode=replace(GcodeOptions(), **g))
+
+
+def run_file(path, machine, options):
+    """Run the pipeline on one file; an internal error is reported, not raised."""
+    from ..pipeline import run
+
+    try:
+        return run(path, machine, options), None
+    except Exception as exc:  # a bug in orthopost: say so plainly, keep the batch going
+        if log.isEnabledFor(logging.DEBUG):
+            traceback.print_exc()
+        return None, f"{path}: internal error: {type(exc).__name__}: {exc} (run with -vv for the traceback; please report it)"
+
+
+def summarize(result) -> None:
+    """Human summary of one file on stderr."""
+    from ..outputs.report import verdict
+
+    print_diagnostics(result.diagnostics)
+    if quiet():
+        return
+    v = verdict(result.diagnostics)
+    nerr = sum(d.severity >= Severity.ERROR for d in result.diagnostics)
+    nwarn = sum(d.severity == Severity.WARNING for d in result.diagnostics)
+    word = {"pass": "PASS", "fail": "FAIL", "invalid": "INVALID"}[v]
+    click.echo(f"{result.source.path}: {word}  {nerr} error(s), {nwarn} warning(s); "
+               f"{len(result.toolpath)} segments, {len(result.samples)} samples, "
+               f"cycle time {result.plan.cycle_time:.2f} s ({result.plan.mode} feed law)", err=True)
+    for c in result.checks:
+        codes = {}
+        for d in c.diagnostics:
+            codes[d.code] = codes.get(d.code, 0) + 1
+        detail = ", ".join(f"{k} x{n}" for k, n in sorted(codes.items()))
+        click.echo(f"  {c.name:<22} {'pass' if c.passed else 'FAIL'}  {detail}", err=True)
+
+
+def exit_code(verdicts) -> int:
+    if "invalid" in verdicts:
+        return EXIT_INPUT
+    return EXIT_FAIL if "fail" in verdicts else EXIT_OK

@@ -1,0 +1,45 @@
+"""``orthopost check``: validate programs against the machine."""
+
+from __future__ import annotations
+
+import click
+
+from ._options import load_machine_or_exit, machine_option, verbosity_options
+from ._run import exit_code, make_options, pipeline_options, run_file, summarize
+
+
+@click.command("check")
+@click.argument("files", nargs=-1, required=True, type=click.Path(dir_okay=False, allow_dash=True))
+@machine_option
+@pipeline_options
+@click.option("--json", "json_path", type=click.Path(dir_okay=False), default=None,
+              help="Write the JSON report (docs/reports.md) to this file.")
+@verbosity_options
+def command(files, machine_file, max_step, feed_mode, tool_table, block_delete, json_path):
+    """Check NC programs: reachability, conditioning, actuator limits, bar stress.
+
+    A summary goes to stderr; exit 0 when every check passes, 1 when a check
+    fails, 2 on bad input or usage.  FILE may be '-' for standard input.
+
+    \b
+    Examples:
+      orthopost check samples/programs/pocket.ngc
+      orthopost check samples/programs/*.ngc --json report.json
+    """
+    from ..outputs.report import file_report, invalid_file_report, report_bytes, run_report
+    from ..outputs.atomic import atomic_write
+
+    machine = load_machine_or_exit(machine_file)
+    options = make_options(max_step, feed_mode, tool_table, block_delete)
+    reports = []
+    for path in files:
+        result, crash = run_file(path, machine, options)
+        if result is None:
+            click.echo(crash, err=True)
+            reports.append(invalid_file_report(path, []))
+            continue
+        summarize(result)
+        reports.append(file_report(result))
+    if json_path:
+        atomic_write(json_path, report_bytes(run_report(reports, machine)), inputs=files)
+    raise SystemExit(exit_code([r["verdict"] for r in reports]))

@@ -1,0 +1,66 @@
+"""``orthopost post``: write the joint-space program (and trace, report, samples)."""
+
+from __future__ import annotations
+
+import click
+
+from ._options import load_machine_or_exit, machine_option, verbosity_options
+from ._run import exit_code, make_options, pipeline_options, run_file, summarize
+
+
+@click.command("post")
+@click.argument("file", type=click.Path(dir_okay=False, allow_dash=True))
+@click.option("-o", "--output", "out_path", type=click.Path(dir_okay=False), required=True,
+              help="Joint-space program to write (RS-274/NGC, G93).")
+@click.option("--trace", "trace_path", type=click.Path(dir_okay=False), default=None,
+              help="Also write an MCAP trace for Foxglove.")
+@click.option("--trace-rate", type=click.FloatRange(min=1e-3), default=1000.0, show_default=True,
+              help="Trace sample rate, Hz of machine time.")
+@click.option("--trace-topics", default=None,
+              help="Comma-separated trace topics to write (default: all).")
+@click.option("--json", "json_path", type=click.Path(dir_okay=False), default=None,
+              help="Also write the JSON report.")
+@click.option("--samples", "samples_path", type=click.Path(dir_okay=False), default=None,
+              help="Also write the joint trajectory at the servo period (.csv or .npz).")
+@click.option("--chord-tolerance", type=click.FloatRange(min=1e-6), default=None,
+              help="Joint-space interpolation tolerance, mm (default: the machine file's).")
+@click.option("--comments/--no-comments", default=False, help="Carry source comments over.")
+@click.option("--force", is_flag=True,
+              help="Write the joint-space program even when a check fails (never on bad input).")
+@machine_option
+@pipeline_options
+@verbosity_options
+def command(file, out_path, trace_path, trace_rate, trace_topics, json_path, samples_path,
+            chord_tolerance, comments, force, machine_file, max_step, feed_mode, tool_table,
+            block_delete):
+    """Post-process FILE into a joint-space program for the three actuators.
+
+    The program is written only when every check passes (or with --force when
+    only checks failed); the trace and report are written in any case, for
+    review.  Outputs are written atomically and never over an input file.
+
+    \b
+    Examples:
+      orthopost post samples/programs/pocket.ngc -o pocket-joints.ngc
+      orthopost post part.ngc -o part-j.ngc --trace part.mcap --json part.json
+    """
+    from ..outputs import write_outputs
+    from ..outputs.report import file_report, verdict
+
+    machine = load_machine_or_exit(machine_file)
+    options = make_options(max_step, feed_mode, tool_table, block_delete)
+    result, crash = run_file(file, machine, options)
+    if result is None:
+        click.echo(crash, err=True)
+        raise SystemExit(2)
+    summarize(result)
+    v = verdict(result.diagnostics)
+    program = out_path if (v == "pass" or (v == "fail" and force)) else None
+    if program is None:
+        click.echo(f"{file}: joint-space program not written ({'bad input' if v == 'invalid' else 'a check failed; --force writes it anyway'})", err=True)
+    topics = tuple(t.strip() for t in trace_topics.split(",")) if trace_topics else None
+    code = write_outputs(result, program=program, trace=trace_path, report=json_path,
+                         samples=samples_path, trace_rate=trace_rate, trace_topics=topics,
+                         chord_tolerance=chord_tolerance, comments=comments,
+                         inputs=(file, machine.source))
+    raise SystemExit(code or exit_code([v]))
