@@ -27,6 +27,7 @@ __all__ = [
     "Frame",
     "Workspace",
     "Post",
+    "Body",
     "Machine",
     "SECTIONS",
 ]
@@ -168,6 +169,24 @@ class Post:
         "", "text", "lines written before the final M2", "assumed"))
 
 
+@dataclass(frozen=True)
+class Body:
+    """Collision geometry of the moving parts (orthopost.geometry.interference)."""
+
+    bar_radius: float = field(default=8.5, metadata=_p(
+        "mm", "positive", "radius of the capsule modelling one parallelogram bar",
+        "assumed: circumscribes the 12 x 12 mm bar section (8.49 mm)"))
+    carriage_size: tuple = field(default=(100.0, 140.0, 50.0), metadata=_p(
+        "mm", "vec3+", "carriage box edge lengths along e_i, u_i and e_i x u_i, centred on rho_i e_i",
+        "assumed: spans the parallelogram's spacing d plus the bars"))
+    tool_length: float = field(default=60.0, metadata=_p(
+        "mm", "positive", "tool and holder stick-out from the tool tip up along tool_direction",
+        "assumed"))
+    tool_radius: float = field(default=5.0, metadata=_p(
+        "mm", "positive", "radius of the tool (a ball-end capsule whose lowest point is the tip)",
+        "assumed"))
+
+
 #: TOML section name -> dataclass, in display order.
 SECTIONS: dict[str, type] = {
     "geometry": Geometry,
@@ -178,6 +197,7 @@ SECTIONS: dict[str, type] = {
     "frame": Frame,
     "workspace": Workspace,
     "post": Post,
+    "body": Body,
 }
 
 
@@ -198,6 +218,7 @@ class Machine:
     frame: Frame = field(default_factory=Frame)
     workspace: Workspace = field(default_factory=Workspace)
     post: Post = field(default_factory=Post)
+    body: Body = field(default_factory=Body)
     #: where it came from: "<embedded orthoglide>" or the file path
     source: str = "<embedded orthoglide>"
     #: SHA-256 of the machine file's bytes (of the embedded file for the default)
