@@ -1,0 +1,100 @@
+"""Densify: spacing, chord tolerance, traceability, derivatives (checked by finite differences)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from orthopost.densify import densify
+from orthopost.gcode.toolpath import SegmentKind, Source, toolpath_from_records
+
+SRC = Source("t.ngc", "0" * 64, 10)
+
+
+def tp(*records):
+    return toolpath_from_records(list(records), SRC)
+
+
+def line(a, b, ln, kind=SegmentKind.LINE, feed=1000.0):
+    return {"kind": kind, "start": a, "end": b, "line": ln, "feed": feed}
+
+
+def arc(start, end, center, normal, sweep, ln):
+    return {"kind": SegmentKind.ARC, "start": start, "end": end, "center": center,
+            "normal": normal, "sweep": sweep, "line": ln, "feed": 1000.0}
+
+
+def test_lines_spacing_and_traceability():
+    t = tp(line((0, 0, 0), (10, 0, 0), 3, SegmentKind.RAPID), line((10, 0, 0), (10, 1.2, 0), 4))
+    s = densify(t, max_step=0.5)
+    # 10 mm in 20 steps, 1.2 mm in 3 steps, plus the start point
+    assert len(s) == 1 + 20 + 3
+    np.testing.assert_allclose(s.p[0], (0, 0, 0))
+    np.testing.assert_allclose(s.p[-1], (10, 1.2, 0))
+    assert np.all(np.diff(s.s) <= 0.5 + 1e-12)
+    assert s.s[-1] == pytest.approx(11.2)
+    assert list(t.line[s.segment[[0, 20, 21, 23]]]) == [3, 3, 4, 4]
+    np.testing.assert_allclose(s.tangent[5], (1, 0, 0))
+    np.testing.assert_allclose(s.tangent[22], (0, 1, 0))
+    # no repeated points
+    assert np.all(np.linalg.norm(np.diff(s.p, axis=0), axis=1) > 0)
+
+
+def test_arc_points_on_circle_within_chord_tolerance():
+    r = 20.0
+    # G2-like quarter turn, clockwise about +z (negative sweep), centre at origin
+    t = tp(arc((r, 0, 0), (0, -r, 0), (0, 0, 0), (0, 0, 1), -math.pi / 2, 7))
+    s = densify(t, max_step=5.0, chord_tolerance=1e-3)
+    rad = np.linalg.norm(s.p[:, :2], axis=1)
+    np.testing.assert_allclose(rad, r, atol=1e-9)
+    # every chord's midpoint within 1 um of the circle
+    mid = 0.5 * (s.p[1:] + s.p[:-1])
+    assert np.max(r - np.linalg.norm(mid[:, :2], axis=1)) <= 1e-3 + 1e-12
+    np.testing.assert_allclose(s.p[-1], (0, -r, 0), atol=1e-12)
+    assert s.s[-1] == pytest.approx(r * math.pi / 2)
+    # clockwise: y decreases from the start
+    assert s.p[1, 1] < 0
+
+
+def test_helix_length_and_derivatives_by_finite_differences():
+    r, h, sweep = 10.0, 4.0, 2 * math.pi * 1.5
+    t = tp(arc((r, 0, 0), (r * math.cos(sweep), r * math.sin(sweep), h), (0, 0, 0), (0, 0, 1), sweep, 2))
+    s = densify(t, max_step=0.05, chord_tolerance=1e-4)
+    assert s.s[-1] == pytest.approx(math.hypot(r * sweep, h))
+    np.testing.assert_allclose(s.p[-1, 2], h)
+    # tangent = dp/ds and curvature = d2p/ds2, by central differences of the samples
+    ds = np.diff(s.s)
+    fd_t = (s.p[2:] - s.p[:-2]) / (ds[1:] + ds[:-1])[:, None]
+    np.testing.assert_allclose(s.tangent[1:-1], fd_t, atol=1e-4)
+    fd_c = (s.p[2:] - 2 * s.p[1:-1] + s.p[:-2]) / (ds[1:, None] ** 2)
+    np.testing.assert_allclose(s.curvature[1:-1], fd_c, atol=1e-4)
+    # a helix's curvature magnitude is r / (r^2 + c^2), c = h / sweep
+    c = h / sweep
+    np.testing.assert_allclose(np.linalg.norm(s.curvature, axis=1), r / (r * r + c * c), rtol=1e-9)
+
+
+def test_dwell_attaches_to_standing_point_and_zero_length_skipped():
+    t = tp(line((0, 0, 0), (1, 0, 0), 1),
+           {"kind": SegmentKind.DWELL, "start": (1, 0, 0), "end": (1, 0, 0), "line": 2, "dwell": 1.5},
+           line((1, 0, 0), (1, 0, 0), 3),
+           line((1, 0, 0), (2, 0, 0), 4))
+    s = densify(t, max_step=0.5)
+    assert len(s) == 5
+    assert list(s.seg_count) == [2, 0, 0, 2]
+    np.testing.assert_allclose(s.dwell, [0, 0, 1.5, 0, 0])
+    np.testing.assert_allclose(s.p[2], (1, 0, 0))
+
+
+def test_end_tangents_for_corner_model():
+    t = tp(line((0, 0, 0), (1, 0, 0), 1),
+           arc((1, 0, 0), (1, 2, 0), (1, 1, 0), (0, 0, 1), math.pi, 2))
+    s = densify(t)
+    np.testing.assert_allclose(s.tangent_out[0], (1, 0, 0))
+    # CCW half circle starting below the centre moves in +x first, ends moving in -x
+    np.testing.assert_allclose(s.tangent_in[1], (1, 0, 0), atol=1e-12)
+    np.testing.assert_allclose(s.tangent_out[1], (-1, 0, 0), atol=1e-12)
+
+
+def test_bad_step_is_misuse():
+    with pytest.raises(ValueError):
+        densify(tp(line((0, 0, 0), (1, 0, 0), 1)), max_step=0)
