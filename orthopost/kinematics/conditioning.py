@@ -1,0 +1,175 @@
+"""Velocity transmission factors and the condition number, in closed form.
+
+The transmission factors ``psi_k`` are the singular values of the Jacobian J
+(``p_dot = J rho_dot``), i.e. ``1 / sqrt(lambda_k)`` with ``lambda_k`` the
+eigenvalues of ``G = J⁻¹ J⁻ᵀ`` (the same as those of ``J⁻ᵀ J⁻¹``).  With
+``J⁻¹ = D N``, ``D = diag(1 / (n_i . e_i))``, G's entries are
+``G_ij = (n_i . n_j) / ((n_i . e_i)(n_j . e_j))``: six numbers per sample.
+
+Its eigenvalues come from the trigonometric (Smith 1961) solution of the
+characteristic cubic, evaluated component-wise on ``(c,)`` arrays (about
+20x faster than a batched ``np.linalg.svd``, see bench/bench_kinematics.py).
+numpy's SVD is the tests' oracle.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .orthoglide import _det_soa, _diag_soa, _dot, _matrices, _soa
+
+__all__ = ["sym3_eigvalsh", "transmission_factors"]
+
+_TWO_THIRDS_PI = 2.0 * np.pi / 3.0
+
+
+def sym3_eigvalsh(a00, a11, a22, a01, a02, a12, det=None):
+    """Eigenvalues of real symmetric 3×3 matrices, given component-wise.
+
+    Closed form, in two steps, each accurate to a few ulps of ``|A|``:
+
+    1. Trigonometric solution of the characteristic cubic: with
+       ``q = tr(A)/3``, ``p = sqrt(tr((A - qI)²)/6)`` and
+       ``r = det((A - qI)/p)/2``, the eigenvalues are
+       ``q + 2p cos(acos(r)/3 + 2πk/3)``.  Only the *isolated* eigenvalue is
+       kept from it (the largest if ``r >= 0``, else the smallest): the
+       other two may be nearly equal, and then ``acos`` near ±1 turns an
+       ``eps`` error of ``r`` into ``sqrt(eps)`` errors of both of them
+       (1e-8 relative on the Orthoglide's diagonal, where two transmission
+       factors are equal).  The isolated one only moves by ``O(eps)``.
+    2. Deflation: its eigenvector ``v`` is parallel to the cross products of
+       any two rows of ``A - lambda I`` (well conditioned: its gap to the
+       other two eigenvalues is at least ``sqrt(3) p``); the other two
+       eigenvalues are those of the 2×2 matrix of ``A - qI`` on an
+       orthonormal basis of ``v⊥``, ``m ± hypot(d, m01)``, which has no
+       cancellation even for equal eigenvalues.  Branch-free: the three cross
+       products are summed with aligned signs, the basis is Duff et al.'s
+       (2017), and the three values are sorted by min/max.
+
+    ``p = 0`` (a multiple of the identity, e.g. the isotropic point) gives
+    three times ``q`` exactly; where no eigenvector can be formed (``A`` equal
+    to ``qI`` up to rounding) the trigonometric values are kept, which are
+    within ``~p`` of ``q`` and so exact to rounding.
+
+    Parameters
+    ----------
+    a00, a11, a22, a01, a02, a12 : array_like, same shape
+        The six independent entries of each matrix.
+    det : array_like, optional
+        ``det(A)`` when known more accurately than from the entries (e.g. as a
+        square of a product).  The smallest eigenvalue is then
+        ``det / (lambda_mid * lambda_max)``, which keeps its *relative*
+        accuracy when it tends to 0 (near a singularity); without it the
+        smallest eigenvalue is only accurate to ``eps * |A|``.
+
+    Returns
+    -------
+    lam_min, lam_mid, lam_max : arrays of the input shape, ascending
+    """
+    entries = np.broadcast_arrays(*(np.asarray(a, dtype=np.float64)
+                                    for a in (a00, a11, a22, a01, a02, a12)))
+    shape = entries[0].shape
+    a00, a11, a22, a01, a02, a12 = (a.reshape(-1) for a in entries)
+    q = (a00 + a11 + a22) * (1.0 / 3.0)
+    b00, b11, b22 = a00 - q, a11 - q, a22 - q
+    off2 = a01 * a01 + a02 * a02 + a12 * a12
+    p = np.sqrt((b00 * b00 + b11 * b11 + b22 * b22 + 2.0 * off2) * (1.0 / 6.0))
+    det_b = (b00 * (b11 * b22 - a12 * a12) - a01 * (a01 * b22 - a12 * a02)
+             + a02 * (a01 * a12 - b11 * a02))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = np.clip(det_b / (2.0 * p * p * p), -1.0, 1.0)
+        r[p == 0] = 0.0
+        phi = np.arccos(r) * (1.0 / 3.0)
+        # the isolated eigenvalue (deviatoric, mu = lambda - q): the largest
+        # (k = 0) where r >= 0, else the smallest (k = 1)
+        mu = 2.0 * p * np.cos(phi + (r < 0) * _TWO_THIRDS_PI)
+
+        # its eigenvector: the three cross products of rows of (B - mu I) are
+        # parallel; add them with aligned signs (no cancellation, and any
+        # zero one drops out) instead of choosing one by a branch
+        c00, c11, c22 = b00 - mu, b11 - mu, b22 - mu
+        x = (a01 * a12 - a02 * c11, a02 * a01 - c00 * a12, c00 * c11 - a01 * a01)
+        y = (a01 * c22 - a02 * a12, a02 * a02 - c00 * c22, c00 * a12 - a01 * a02)
+        z = (c11 * c22 - a12 * a12, a12 * a02 - a01 * c22, a01 * a12 - c11 * a02)
+        sy = np.copysign(1.0, x[0] * y[0] + x[1] * y[1] + x[2] * y[2])
+        u = (x[0] + sy * y[0], x[1] + sy * y[1], x[2] + sy * y[2])
+        sz = np.copysign(1.0, u[0] * z[0] + u[1] * z[1] + u[2] * z[2])
+        u = (u[0] + sz * z[0], u[1] + sz * z[1], u[2] + sz * z[2])
+        nv = u[0] * u[0] + u[1] * u[1] + u[2] * u[2]
+        inv = 1.0 / np.sqrt(nv)
+        v0, v1, v2 = u[0] * inv, u[1] * inv, u[2] * inv
+
+        # branch-free orthonormal basis (e, f) of v-perp (Duff et al. 2017)
+        sg = np.copysign(1.0, v2)
+        h = -1.0 / (sg + v2)
+        k = v0 * v1 * h
+        e0, e1, e2 = 1.0 + sg * v0 * v0 * h, sg * k, -sg * v0
+        f0, f1, f2 = k, sg + v1 * v1 * h, -v1
+
+        # 2x2 projection of B on (e, f): its eigenvalues are the other two
+        be0 = b00 * e0 + a01 * e1 + a02 * e2
+        be1 = a01 * e0 + b11 * e1 + a12 * e2
+        be2 = a02 * e0 + a12 * e1 + b22 * e2
+        m_ee = e0 * be0 + e1 * be1 + e2 * be2
+        m_ef = f0 * be0 + f1 * be1 + f2 * be2
+        m_ff = (f0 * (b00 * f0 + a01 * f1 + a02 * f2) + f1 * (a01 * f0 + b11 * f1 + a12 * f2)
+                + f2 * (a02 * f0 + a12 * f1 + b22 * f2))
+        half = np.hypot(0.5 * (m_ee - m_ff), m_ef)
+        mean = 0.5 * (m_ee + m_ff)
+        mu_a, mu_b = mean - half, mean + half
+
+        # no eigenvector (every cross product 0: p = 0, A = qI, or B's entries
+        # underflow): keep the trigonometric values, within ~p of q there
+        flat = ~(nv > 0)
+        if flat.any():
+            two_p = 2.0 * p[flat]
+            mu[flat] = two_p * np.cos(phi[flat])
+            mu_a[flat] = two_p * np.cos(phi[flat] - _TWO_THIRDS_PI)
+            mu_b[flat] = two_p * np.cos(phi[flat] + _TWO_THIRDS_PI)
+        # sort the three (the isolated one may be largest or smallest)
+        mu_min, mu_mid = np.minimum(mu, mu_a), np.maximum(mu, mu_a)
+        mu_mid, mu_max = np.minimum(mu_mid, mu_b), np.maximum(mu_mid, mu_b)
+        mu_min, mu_mid = np.minimum(mu_min, mu_mid), np.maximum(mu_min, mu_mid)
+        lam_max, lam_mid = q + mu_max, q + mu_mid
+        if det is None:
+            lam_min = q + mu_min
+        else:
+            lam_min = np.broadcast_to(np.asarray(det, dtype=np.float64), shape).reshape(-1) / (lam_max * lam_mid)
+            lam_min, lam_mid = np.minimum(lam_min, lam_mid), np.maximum(lam_min, lam_mid)
+    return lam_min.reshape(shape), lam_mid.reshape(shape), lam_max.reshape(shape)
+
+
+def _transmission_soa(N: np.ndarray, ne: np.ndarray, det: np.ndarray):
+    """psi (3, c) ascending and kappa (c,) from a (3, 3, c) leg matrix."""
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        inv = 1.0 / ne
+        g = [[None] * 3 for _ in range(3)]
+        for i in range(3):
+            for j in range(i, 3):
+                g[i][j] = _dot(N[i], N[j]) * (inv[i] * inv[j])
+        det_g = (det * inv[0] * inv[1] * inv[2]) ** 2
+        lam_min, lam_mid, lam_max = sym3_eigvalsh(g[0][0], g[1][1], g[2][2], g[0][1], g[0][2],
+                                                  g[1][2], det=det_g)
+        psi = np.stack((1.0 / np.sqrt(lam_max), 1.0 / np.sqrt(lam_mid), 1.0 / np.sqrt(lam_min)))
+        kappa = np.sqrt(lam_max / lam_min)
+    return psi, kappa
+
+
+def transmission_factors(N):
+    """Velocity transmission factors and condition number.
+
+    Parameters
+    ----------
+    N : (n, 3, 3) float, leg unit vectors n_i as rows (see
+        :func:`orthopost.kinematics.leg_directions`)
+
+    Returns
+    -------
+    psi : (n, 3) float, singular values of J, ascending (1 at the isotropic
+        point; ``psi_max`` -> inf at a parallel singularity, ``psi_min`` -> 0 at
+        a serial one)
+    kappa : (n,) float, ``psi_max / psi_min`` (1 = isotropic, inf = singular)
+    """
+    Ns = _soa(_matrices(N))
+    psi, kappa = _transmission_soa(Ns, _diag_soa(Ns), _det_soa(Ns))
+    return np.ascontiguousarray(psi.T), kappa
