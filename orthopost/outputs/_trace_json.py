@@ -1,0 +1,192 @@
+"""Vectorized JSON: one fixed-width JSON object per row of a set of arrays.
+
+The trace writes hundreds of thousands of small JSON messages.  Calling
+``json.dumps`` once per message costs ~10 µs each; here a message *template*
+(literal text with typed holes) is rendered for all rows at once into an
+``(n, width)`` uint8 array, each row one complete JSON document:
+
+    {"t": 1.234500000e+000,"line":42        ,"ok":true }
+
+JSON allows whitespace around every value, so holes are padded with spaces to
+a fixed width; that is what makes the layout a plain 2-D array.
+
+Number formats (every one valid JSON, RFC 8259):
+
+* float: 10 significant digits in scientific form ``±d.ddddddddde±XXX``
+  (17 bytes; a space stands for the ``+`` sign of the mantissa, which JSON does
+  not allow).  Relative rounding error <= 5e-10.  NaN and ±inf become ``null``
+  (JSON has neither); magnitudes below 1e-300 are written as 0 (there are no
+  such quantities in a trace; it keeps the power-of-ten table exact).
+* int: decimal, right-aligned, padded with leading spaces to the hole width.
+* bool: ``true`` / ``false``.
+
+Digits come from lookup tables (five digits per gather), not from Python string
+formatting, so a float costs a few tens of nanoseconds.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["Hole", "Template", "FLOAT_WIDTH"]
+
+FLOAT_WIDTH = 17
+_SIG = 10  # significant digits of a float
+
+#: row k: the five ASCII digits of k (00000 .. 99999)
+_DIGITS5 = np.frombuffer(b"".join(b"%05d" % k for k in range(100_000)), dtype=np.uint8).reshape(-1, 5)
+#: exponents: 10**e for e in [-300, 308], exact to the nearest double
+_POW10 = np.array([float(f"1e{e}") for e in range(-300, 309)])
+_LOG10_2 = np.log10(2.0)
+_SPACE, _MINUS, _PLUS = ord(" "), ord("-"), ord("+")
+#: integer digit rows: 0..99999 zero-padded, then 0..99999 with leading blanks, then a blank row
+_SPACED = 100_000
+_BLANK_ROW = 200_000
+_INT_TABLE = np.concatenate([
+    _DIGITS5,
+    np.frombuffer(b"".join(b"%5d" % k for k in range(100_000)), dtype=np.uint8).reshape(-1, 5),
+    np.full((1, 5), ord(" "), dtype=np.uint8)])
+_INT_POW10 = np.array([10 ** k for k in range(1, 16)], dtype=np.int64)  # ndig = count of these <= a, + 1
+_NULL_F = np.frombuffer(b" " * (FLOAT_WIDTH - 4) + b"null", dtype=np.uint8)
+
+
+def _format_floats(v: np.ndarray) -> np.ndarray:
+    """(n,) float64 -> (n, 17) uint8 ASCII, see the module docstring."""
+    v = np.asarray(v, dtype=np.float64)
+    n = v.shape[0]
+    out = np.empty((n, FLOAT_WIDTH), dtype=np.uint8)
+    finite = np.isfinite(v)
+    a = np.abs(v)
+    a[~finite | (a < 1e-300)] = 0.0
+    zero = a == 0.0
+    # decimal exponent from the (exact) binary one, then corrected by one step
+    _, e2 = np.frexp(a)
+    e = ((e2 - 1) * _LOG10_2).astype(np.int64)
+    e -= e2 < 1  # floor, not truncation, for negative exponents
+    np.clip(e, -300, 308, out=e)
+    m = a / np.take(_POW10, e + 300)
+    e += m >= 10.0
+    e -= (m < 1.0) & ~zero
+    np.clip(e, -300, 308, out=e)
+    m = a / np.take(_POW10, e + 300)
+    q = np.rint(m * 1e9).astype(np.int64)
+    carry = q >= 10 ** _SIG  # 9.9999999996 rounds up to 10.000000000
+    if carry.any():
+        q[carry] //= 10
+        e[carry] += 1
+    e[zero] = 0
+    # mantissa digits: q has 10 digits = two groups of five
+    g_hi = q // 100_000
+    g_lo = q - g_hi * 100_000
+    d_hi = np.take(_DIGITS5, g_hi, axis=0)
+    out[:, 0] = np.where(np.signbit(v) & ~zero, _MINUS, _SPACE)
+    out[:, 1] = d_hi[:, 0]
+    out[:, 2] = ord(".")
+    out[:, 3:7] = d_hi[:, 1:]
+    out[:, 7:12] = np.take(_DIGITS5, g_lo, axis=0)
+    out[:, 12] = ord("e")
+    out[:, 13] = np.where(e < 0, _MINUS, _PLUS)
+    out[:, 14:17] = np.take(_DIGITS5, np.abs(e), axis=0)[:, 2:]
+    if not finite.all():
+        out[~finite] = _NULL_F
+    return out
+
+
+def _format_ints(v: np.ndarray, width: int) -> np.ndarray:
+    """(n,) integers -> (n, width) uint8 ASCII, right-aligned, space-padded (width <= 16)."""
+    if not 1 <= width <= 16:
+        raise ValueError("integer holes are 1 to 16 bytes wide")
+    v = np.asarray(v, dtype=np.int64)
+    n = v.shape[0]
+    neg = v < 0
+    a = np.abs(v)
+    if n and int(a.max()) >= 10 ** 15:
+        raise ValueError("integer too large for the trace's JSON formatter")
+    # three groups of five digits; a group above the leading digit is blank,
+    # the leading group has its leading zeros blanked, lower groups keep them
+    g2 = a // 10 ** 10
+    rest = a - g2 * 10 ** 10
+    g1 = rest // 10 ** 5
+    g0 = rest - g1 * 10 ** 5
+    z2 = g2 == 0
+    z21 = z2 & (g1 == 0)
+    idx2 = np.where(z2, _BLANK_ROW, g2 + _SPACED)
+    idx1 = np.where(z21, _BLANK_ROW, np.where(z2, g1 + _SPACED, g1))
+    idx0 = np.where(z21, g0 + _SPACED, g0)
+    buf = np.empty((n, 16), dtype=np.uint8)
+    buf[:, 0] = _SPACE
+    buf[:, 1:6] = np.take(_INT_TABLE, idx2, axis=0)
+    buf[:, 6:11] = np.take(_INT_TABLE, idx1, axis=0)
+    buf[:, 11:16] = np.take(_INT_TABLE, idx0, axis=0)
+    ndig = np.searchsorted(_INT_POW10, a, side="right") + 1
+    if n and int((ndig + neg).max()) > width:
+        raise ValueError(f"integer does not fit a {width}-byte hole")
+    if neg.any():
+        rows = np.nonzero(neg)[0]
+        buf[rows, 15 - ndig[rows]] = _MINUS
+    return buf[:, 16 - width:]
+
+
+def _format_bools(v: np.ndarray) -> np.ndarray:
+    v = np.asarray(v, dtype=bool)
+    table = np.frombuffer(b"falsetrue ", dtype=np.uint8).reshape(2, 5)
+    return table[v.astype(np.intp)]
+
+
+@dataclass(frozen=True)
+class Hole:
+    """A typed hole in a template: ``kind`` is ``"f"`` (float), ``"i"`` (int) or ``"b"`` (bool)."""
+
+    kind: str
+    width: int = 0
+
+    def render(self, values: np.ndarray) -> np.ndarray:
+        if self.kind == "f":
+            return _format_floats(values)
+        if self.kind == "i":
+            return _format_ints(values, self.width)
+        if self.kind == "b":
+            return _format_bools(values)
+        raise ValueError(f"unknown hole kind {self.kind!r}")
+
+    @property
+    def size(self) -> int:
+        return {"f": FLOAT_WIDTH, "b": 5}.get(self.kind, self.width)
+
+
+class Template:
+    """Literal text with holes; :meth:`render` fills every row at once.
+
+    Parameters
+    ----------
+    parts : sequence of ``str`` (literal JSON text) and :class:`Hole`
+    """
+
+    def __init__(self, parts):
+        self.parts = tuple(parts)
+        self.holes = tuple(p for p in self.parts if isinstance(p, Hole))
+        self.width = sum(len(p.encode()) if isinstance(p, str) else p.size for p in self.parts)
+
+    def render(self, columns) -> np.ndarray:
+        """``columns``: one (n,) array per hole, in order -> (n, width) uint8."""
+        columns = list(columns)
+        if len(columns) != len(self.holes):
+            raise ValueError(f"template has {len(self.holes)} holes, got {len(columns)} columns")
+        n = len(columns[0]) if columns else 0
+        out = np.empty((n, self.width), dtype=np.uint8)
+        pos = 0
+        it = iter(columns)
+        for p in self.parts:
+            if isinstance(p, str):
+                b = np.frombuffer(p.encode(), dtype=np.uint8)
+                out[:, pos:pos + len(b)] = b
+                pos += len(b)
+            else:
+                col = next(it)
+                if len(col) != n:
+                    raise ValueError(f"column of length {len(col)}, expected {n}")
+                out[:, pos:pos + p.size] = p.render(col)
+                pos += p.size
+        return out

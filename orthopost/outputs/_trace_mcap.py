@@ -1,0 +1,239 @@
+"""An MCAP writer for messages laid out in bulk by numpy.
+
+Why not ``mcap.writer.Writer.add_message``: it does Python work per message
+(a record object, a struct pack per field, index bookkeeping) and tops out
+near 250 k messages/s on this project's machines before any JSON is built;
+the trace needs >= 500 k/s.  Here a whole chunk's Message records arrive as
+one byte buffer with numpy arrays of channel ids, log times and record offsets
+(see :func:`message_headers`); everything else -- Header, Schema, Channel,
+Chunk, ChunkIndex, Attachment, Metadata, Statistics, summary, Footer -- is
+serialized by the ``mcap`` package's own record classes, and the file layout
+follows the MCAP specification:
+
+    magic, Header, Schema*, Channel*, (Chunk, MessageIndex*)*, Attachment*,
+    Metadata*, DataEnd  |  summary: Schema*, Channel*, Statistics, ChunkIndex*,
+    AttachmentIndex*, MetadataIndex*, SummaryOffset*  |  Footer, magic
+
+CRCs: every chunk's uncompressed CRC, the data-section CRC in DataEnd, the
+summary CRC in the Footer, and each attachment's CRC.  Two independent readers
+check the result in the tests (Python ``mcap`` with CRC validation and npm
+``@mcap/core``).
+"""
+
+from __future__ import annotations
+
+import struct
+import zlib
+from typing import BinaryIO
+
+import numpy as np
+import zstandard
+from mcap.data_stream import RecordBuilder
+from mcap.opcode import Opcode
+from mcap.records import (
+    Attachment,
+    AttachmentIndex,
+    Channel,
+    Chunk,
+    ChunkIndex,
+    DataEnd,
+    Footer,
+    Header,
+    Metadata,
+    MetadataIndex,
+    Schema,
+    Statistics,
+    SummaryOffset,
+)
+
+__all__ = ["BulkMcapWriter", "MESSAGE_HEADER", "message_headers"]
+
+MAGIC = b"\x89MCAP0\r\n"
+
+#: Message record header: opcode, record length, channel id, sequence, log time, publish time
+MESSAGE_HEADER = np.dtype([("op", "u1"), ("len", "<u8"), ("channel", "<u2"), ("sequence", "<u4"),
+                           ("log_time", "<u8"), ("publish_time", "<u8")])
+assert MESSAGE_HEADER.itemsize == 31
+_MESSAGE_FIXED = 2 + 4 + 8 + 8  # record content before the payload
+
+
+def message_headers(channel: int, log_time: np.ndarray, payload_len: int | np.ndarray) -> np.ndarray:
+    """(n, 31) uint8: Message record headers for ``n`` messages of one channel.
+
+    ``log_time`` (n,) int64 ns is also used as publish time.
+    """
+    n = len(log_time)
+    h = np.empty(n, dtype=MESSAGE_HEADER)
+    h["op"] = Opcode.MESSAGE
+    h["len"] = _MESSAGE_FIXED + np.asarray(payload_len, dtype=np.uint64)
+    h["channel"] = channel
+    h["sequence"] = 0
+    h["log_time"] = log_time
+    h["publish_time"] = log_time
+    return h.view(np.uint8).reshape(n, MESSAGE_HEADER.itemsize)
+
+
+class _CrcStream:
+    """Write-through wrapper that tracks the offset and the running CRC of what was written."""
+
+    def __init__(self, f: BinaryIO):
+        self.f = f
+        self.pos = 0
+        self.crc = 0
+
+    def write(self, data) -> None:
+        self.f.write(data)
+        self.pos += len(data)
+        self.crc = zlib.crc32(data, self.crc)
+
+
+class BulkMcapWriter:
+    """Writes one MCAP file; call in order: schemas/channels, chunks, attachments/metadata, finish.
+
+    Parameters
+    ----------
+    f : binary file open for writing
+    zstd_level : zstd compression level of the chunks
+    library : the Header's library string
+    """
+
+    def __init__(self, f: BinaryIO, *, zstd_level: int = 3, library: str = "orthopost",
+                 profile: str = ""):
+        self._out = _CrcStream(f)
+        self._rb = RecordBuilder()
+        self._zstd = zstandard.ZstdCompressor(level=zstd_level)
+        self._schemas: list[Schema] = []
+        self._channels: list[Channel] = []
+        self._chunk_indexes: list[ChunkIndex] = []
+        self._attachment_indexes: list[AttachmentIndex] = []
+        self._metadata_indexes: list[MetadataIndex] = []
+        self._counts: dict[int, int] = {}
+        self._n_messages = 0
+        self._t0: int | None = None
+        self._t1 = 0
+        self._out.write(MAGIC)
+        self._emit(Header(profile=profile, library=library))
+
+    # -- records ------------------------------------------------------------
+    def _emit(self, record) -> int:
+        """Serialize ``record`` to the file; returns its length."""
+        record.write(self._rb)
+        data = self._rb.end()
+        self._out.write(data)
+        return len(data)
+
+    def add_schema(self, name: str, encoding: str, data: bytes) -> int:
+        schema = Schema(id=len(self._schemas) + 1, name=name, encoding=encoding, data=data)
+        self._schemas.append(schema)
+        self._emit(schema)
+        return schema.id
+
+    def add_channel(self, topic: str, message_encoding: str, schema_id: int,
+                    metadata: dict[str, str] | None = None) -> int:
+        channel = Channel(id=len(self._channels) + 1, topic=topic, message_encoding=message_encoding,
+                          schema_id=schema_id, metadata=dict(metadata or {}))
+        self._channels.append(channel)
+        self._counts[channel.id] = 0
+        self._emit(channel)
+        return channel.id
+
+    def add_chunk(self, records, channel: np.ndarray, log_time: np.ndarray, offset: np.ndarray) -> None:
+        """Write one chunk.
+
+        Parameters
+        ----------
+        records : bytes-like, the chunk's uncompressed content: Message records only
+        channel : (k,) int, channel id of each message, in file order
+        log_time : (k,) int64 ns, log time of each message (non-decreasing)
+        offset : (k,) int64, offset of each Message record within ``records``
+        """
+        k = len(channel)
+        if k == 0:
+            return
+        records = memoryview(records).cast("B")
+        t0, t1 = int(log_time[0]), int(log_time[-1])
+        compressed = self._zstd.compress(records)
+        chunk = Chunk(compression="zstd", data=compressed, message_start_time=t0,
+                      message_end_time=t1, uncompressed_crc=zlib.crc32(records),
+                      uncompressed_size=len(records))
+        start = self._out.pos
+        length = self._emit(chunk)
+        # one MessageIndex record per channel present in the chunk
+        index_start = self._out.pos
+        offsets: dict[int, int] = {}
+        channel = np.asarray(channel)
+        for cid in np.unique(channel):
+            sel = channel == cid
+            m = int(sel.sum())
+            body = np.empty((m, 2), dtype="<u8")
+            body[:, 0] = log_time[sel]
+            body[:, 1] = offset[sel]
+            head = struct.pack("<BQHI", Opcode.MESSAGE_INDEX, 2 + 4 + 16 * m, int(cid), 16 * m)
+            offsets[int(cid)] = self._out.pos
+            self._out.write(head + body.tobytes())
+            self._counts[int(cid)] += m
+        self._chunk_indexes.append(ChunkIndex(
+            message_start_time=t0, message_end_time=t1, chunk_start_offset=start,
+            chunk_length=length, message_index_offsets=offsets,
+            message_index_length=self._out.pos - index_start, compression="zstd",
+            compressed_size=len(compressed), uncompressed_size=len(records)))
+        self._n_messages += k
+        self._t0 = t0 if self._t0 is None else min(self._t0, t0)
+        self._t1 = max(self._t1, t1)
+
+    def add_attachment(self, name: str, media_type: str, data: bytes, *, log_time: int = 0,
+                       create_time: int = 0) -> None:
+        offset = self._out.pos
+        length = self._emit(Attachment(create_time=create_time, log_time=log_time, name=name,
+                                       media_type=media_type, data=data))
+        self._attachment_indexes.append(AttachmentIndex(
+            offset=offset, length=length, log_time=log_time, create_time=create_time,
+            data_size=len(data), name=name, media_type=media_type))
+
+    def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        offset = self._out.pos
+        length = self._emit(Metadata(name=name, metadata=dict(data)))
+        self._metadata_indexes.append(MetadataIndex(offset=offset, length=length, name=name))
+
+    # -- the end ---------------------------------------------------------------
+    def finish(self) -> dict:
+        """Write DataEnd, the summary and the footer; return the statistics as a dict."""
+        self._emit(DataEnd(data_section_crc=self._out.crc))
+        summary_start = self._out.pos
+        rb = self._rb
+        groups: list[SummaryOffset] = []
+
+        def group(opcode, records):
+            if not records:
+                return
+            begin = rb.count
+            for r in records:
+                r.write(rb)
+            groups.append(SummaryOffset(group_opcode=opcode, group_start=summary_start + begin,
+                                        group_length=rb.count - begin))
+
+        stats = Statistics(
+            message_count=self._n_messages, schema_count=len(self._schemas),
+            channel_count=len(self._channels), attachment_count=len(self._attachment_indexes),
+            metadata_count=len(self._metadata_indexes), chunk_count=len(self._chunk_indexes),
+            message_start_time=self._t0 or 0, message_end_time=self._t1,
+            channel_message_counts=dict(self._counts))
+        group(Opcode.SCHEMA, self._schemas)
+        group(Opcode.CHANNEL, self._channels)
+        group(Opcode.STATISTICS, [stats])
+        group(Opcode.CHUNK_INDEX, self._chunk_indexes)
+        group(Opcode.ATTACHMENT_INDEX, self._attachment_indexes)
+        group(Opcode.METADATA_INDEX, self._metadata_indexes)
+        summary_offset_start = summary_start + rb.count
+        for g in groups:
+            g.write(rb)
+        summary = rb.end()
+        footer_head = struct.pack("<BQQQ", Opcode.FOOTER, 8 + 8 + 4, summary_start, summary_offset_start)
+        crc = zlib.crc32(footer_head, zlib.crc32(summary))
+        self._out.write(summary)
+        self._emit(Footer(summary_start=summary_start, summary_offset_start=summary_offset_start,
+                          summary_crc=crc))
+        self._out.write(MAGIC)
+        return {"message_count": self._n_messages, "chunk_count": len(self._chunk_indexes),
+                "channel_message_counts": dict(self._counts), "bytes": self._out.pos,
+                "message_start_time": self._t0 or 0, "message_end_time": self._t1}

@@ -1,0 +1,486 @@
+"""The MCAP trace: per-sample machine quantities for review in Foxglove.
+
+Entry point: :func:`write_trace`.  Topics, fields and units are documented in
+``docs/trace.md``; every channel's JSON Schema is a file under
+``orthopost/outputs/schemas/`` (the orthopost channels' field order is their
+schema's property order).
+
+Decimation
+----------
+Samples are densified in space (every 0.5 mm), so in time they are sparse at
+low feed and dense at rapid feed.  The trace keeps, for every interval
+``[k/rate, (k+1)/rate)`` of planned machine time, the **first sample** that
+falls into it -- actual samples, never interpolated values, each message
+stamped with its sample's own planned time -- plus the first and last sample
+and the worst sample of every diagnostic, so decimation never hides a
+violation.  ``/tf`` uses the same rule at ``transform_rate_hz`` over the
+samples already kept (a subset of them), skipping unreachable samples.
+
+Times are nanoseconds from program start (``round(t * 1e9)``), never
+decreasing in file order; sparse messages (scenes, logs, static transform)
+sit after every sample message of the same or earlier time.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+from dataclasses import dataclass
+from importlib import resources
+
+import numpy as np
+
+from .. import diagnostics as _diag
+from .._version import __version__
+from . import _trace_scene as scene
+from ._trace_json import Hole, Template
+from ._trace_mcap import BulkMcapWriter, message_headers
+from .atomic import atomic_open
+
+__all__ = ["TOPICS", "TraceSummary", "write_trace", "load_schema", "decimate"]
+
+#: topic -> (schema name, what it carries); the default set is all of them
+TOPICS: dict[str, tuple[str, str]] = {
+    "/path": ("orthopost.PathSample", "tool position, feed and speed per kept sample"),
+    "/joints": ("orthopost.JointSample", "actuator positions, velocities, accelerations, utilisation"),
+    "/conditioning": ("orthopost.Conditioning", "psi_1..3, kappa, alpha_1..3, det N"),
+    "/bars": ("orthopost.Bars", "bar forces, stresses, buckling margins"),
+    "/tf": ("foxglove.FrameTransforms", "platform, carriages and legs, for the 3D panel"),
+    "/diagnostics": ("foxglove.Log", "every diagnostic, at its time"),
+    "/scene/toolpath": ("foxglove.SceneUpdate", "the toolpath as a line strip coloured by kappa"),
+    "/scene/workspace": ("foxglove.SceneUpdate", "the prescribed workspace cube"),
+    "/scene/machine": ("foxglove.SceneUpdate", "rails, carriages, legs, platform"),
+}
+SAMPLE_TOPICS = ("/path", "/joints", "/conditioning", "/bars")
+
+#: largest number of points of the toolpath line strip (segment ends always kept)
+MAX_SCENE_POINTS = 200_000
+#: target uncompressed size of a chunk (bytes)
+CHUNK_BYTES = 1 << 20
+
+
+def load_schema(name: str) -> bytes:
+    """The JSON Schema file of a schema name (e.g. ``"foxglove.Log"``), as bytes."""
+    return resources.files(__package__).joinpath("schemas", f"{name}.json").read_bytes()
+
+
+@dataclass(frozen=True)
+class TraceSummary:
+    """What :func:`write_trace` wrote.
+
+    Attributes
+    ----------
+    path : str
+    message_count : int
+    topic_counts : dict topic -> messages
+    start_ns, end_ns : int, first and last log time
+    chunk_count : int
+    bytes : int, file size
+    attachments : tuple of attachment names
+    """
+
+    path: str
+    message_count: int
+    topic_counts: dict
+    start_ns: int
+    end_ns: int
+    chunk_count: int
+    bytes: int
+    attachments: tuple
+
+
+def decimate(t: np.ndarray, rate_hz: float, keep=()) -> np.ndarray:
+    """Indices of the samples kept at ``rate_hz`` (see the module docstring).
+
+    Parameters
+    ----------
+    t : (n,) float64, s, non-decreasing
+    rate_hz : float > 0
+    keep : indices that must be kept (e.g. diagnostics' worst samples)
+
+    Returns
+    -------
+    (k,) int64, sorted, unique
+    """
+    if not (rate_hz > 0 and math.isfinite(rate_hz)):
+        raise ValueError(f"trace rate must be a positive number of Hz, got {rate_hz!r}")
+    n = len(t)
+    if n == 0:
+        return np.zeros(0, dtype=np.int64)
+    b = np.floor(np.asarray(t, dtype=np.float64) * rate_hz)
+    first = np.ones(n, dtype=bool)
+    first[1:] = b[1:] != b[:-1]
+    first[-1] = True
+    keep = np.asarray([k for k in keep if k is not None and 0 <= k < n], dtype=np.int64)
+    first[keep] = True
+    return np.nonzero(first)[0].astype(np.int64)
+
+
+# -- the per-sample channels -----------------------------------------------------
+
+def _fields(schema_name: str) -> list[tuple[str, str]]:
+    """(name, hole kind) of each property of an orthopost channel schema, in order."""
+    props = json.loads(load_schema(schema_name))["properties"]
+    out = []
+    for name, spec in props.items():
+        t = spec["type"]
+        t = t[0] if isinstance(t, list) else t
+        out.append((name, {"number": "f", "integer": "i", "boolean": "b"}[t]))
+    return out
+
+
+def _template(fields) -> Template:
+    parts: list = []
+    for k, (name, kind) in enumerate(fields):
+        parts.append(("{" if k == 0 else ",") + json.dumps(name) + ":")
+        parts.append(Hole(kind, 11) if kind == "i" else Hole(kind))
+    parts.append("}")
+    return Template(parts)
+
+
+def _sample_columns(result, idx: np.ndarray) -> dict[str, np.ndarray]:
+    """Every orthopost channel field at the kept samples ``idx``, by field name."""
+    smp, jt, plan, tp, m = result.samples, result.joints, result.plan, result.toolpath, result.machine
+    seg = np.asarray(smp.segment)[idx].astype(np.int64)
+    cols = {
+        "t": np.asarray(plan.t, dtype=np.float64)[idx],
+        "sample": idx,
+        "segment": seg,
+        "line": np.asarray(tp.line, dtype=np.int64)[seg] if len(tp) else np.zeros(len(idx), np.int64),
+        "feed": np.asarray(tp.feed, dtype=np.float64)[seg] if len(tp) else np.full(len(idx), np.nan),
+        "speed": np.asarray(plan.speed, dtype=np.float64)[idx],
+        "reachable": np.asarray(jt.reachable)[idx],
+        "kappa": np.asarray(jt.kappa)[idx],
+        "det": np.asarray(jt.det)[idx],
+    }
+    p = np.asarray(smp.p)[idx]
+    for k, axis in enumerate("xyz"):
+        cols[axis] = p[:, k]
+    per_axis = {
+        "rho": np.asarray(jt.rho)[idx],
+        "rho_dot": np.asarray(plan.rho_dot)[idx],
+        "rho_ddot": np.asarray(plan.rho_ddot)[idx],
+        "psi": np.asarray(jt.psi)[idx],
+        "alpha": np.degrees(np.asarray(jt.alpha)[idx]),
+        "bar_force": np.asarray(jt.bar_force)[idx],
+        "stress": np.asarray(jt.stress)[idx],
+        "buckling_margin": np.asarray(jt.buckling_margin)[idx],
+    }
+    per_axis["v_util"] = np.abs(per_axis["rho_dot"]) / m.velocity_max
+    per_axis["a_util"] = np.abs(per_axis["rho_ddot"]) / m.acceleration_max
+    for name, a in per_axis.items():
+        for k in range(3):
+            cols[f"{name}_{k + 1}"] = a[:, k]
+    return cols
+
+
+@dataclass
+class _Bulk:
+    """Messages of one channel, one per kept step (a subset of the steps)."""
+
+    channel: int
+    template: Template
+    columns: list
+    step: np.ndarray  # (n,) int64, index into the step list, increasing
+
+    @property
+    def record_len(self) -> int:
+        return 31 + self.template.width
+
+
+@dataclass
+class _Sparse:
+    channel: int
+    log_time: int
+    data: bytes
+
+
+def _records_for_steps(bulks: list[_Bulk], step_ns: np.ndarray, a: int, b: int):
+    """Message records of every bulk channel for steps [a, b): (bytes, channel, log_time, length)."""
+    width = sum(bk.record_len for bk in bulks)
+    full = np.empty((b - a, width), dtype=np.uint8)
+    present = np.zeros((b - a, len(bulks)), dtype=bool)
+    col = 0
+    for j, bk in enumerate(bulks):
+        lo, hi = np.searchsorted(bk.step, [a, b])
+        rows = bk.step[lo:hi] - a
+        if hi > lo:
+            ns = step_ns[bk.step[lo:hi]]
+            payload = bk.template.render([c[lo:hi] for c in bk.columns])
+            rec = np.hstack([message_headers(bk.channel, ns, bk.template.width), payload])
+            full[rows, col:col + bk.record_len] = rec
+            present[rows, j] = True
+        col += bk.record_len
+    lens = np.array([bk.record_len for bk in bulks], dtype=np.int64)
+    if present.all():
+        data = full.reshape(-1)
+    else:
+        data = full[np.repeat(present, lens, axis=1)]
+    flat = present.reshape(-1)
+    channel = np.tile(np.array([bk.channel for bk in bulks], dtype=np.int64), b - a)[flat]
+    log_time = np.repeat(step_ns[a:b], len(bulks))[flat]
+    length = np.tile(lens, b - a)[flat]
+    return data, channel, log_time, length
+
+
+def _sparse_record(s: _Sparse):
+    head = message_headers(s.channel, np.array([s.log_time], dtype=np.int64), len(s.data))
+    return (np.concatenate([head.reshape(-1), np.frombuffer(s.data, dtype=np.uint8)]),
+            np.array([s.channel]), np.array([s.log_time], dtype=np.int64),
+            np.array([31 + len(s.data)], dtype=np.int64))
+
+
+def _write_messages(writer: BulkMcapWriter, bulks, step_ns, sparse: list[_Sparse]) -> None:
+    """Lay out every message in time order and hand them to ``writer`` chunk by chunk."""
+    n_steps = len(step_ns)
+    sparse = sorted(sparse, key=lambda s: s.log_time)
+    pos = np.searchsorted(step_ns, [s.log_time for s in sparse], side="right") if sparse else []
+    per_step = max(sum(bk.record_len for bk in bulks), 1)
+    steps_per_chunk = max(1, CHUNK_BYTES // per_step)
+    pieces, size = [], 0
+    k_sparse = 0
+
+    def flush():
+        nonlocal pieces, size
+        if not pieces:
+            return
+        data = np.concatenate([p[0] for p in pieces])
+        channel = np.concatenate([p[1] for p in pieces])
+        log_time = np.concatenate([p[2] for p in pieces])
+        length = np.concatenate([p[3] for p in pieces])
+        offset = np.cumsum(length) - length
+        writer.add_chunk(data, channel, log_time, offset)
+        pieces, size = [], 0
+
+    a = 0
+    while a < n_steps or k_sparse < len(sparse):
+        # sparse messages that go before step a
+        while k_sparse < len(sparse) and pos[k_sparse] <= a:
+            piece = _sparse_record(sparse[k_sparse])
+            pieces.append(piece)
+            size += len(piece[0])
+            k_sparse += 1
+            if size >= CHUNK_BYTES:
+                flush()
+        if a >= n_steps:
+            break
+        b = min(n_steps, a + steps_per_chunk)
+        if k_sparse < len(sparse):
+            b = min(b, max(int(pos[k_sparse]), a + 1))
+        if bulks:
+            piece = _records_for_steps(bulks, step_ns, a, b)
+            pieces.append(piece)
+            size += len(piece[0])
+        a = b
+        if size >= CHUNK_BYTES:
+            flush()
+    flush()
+
+
+# -- content -----------------------------------------------------------------
+
+def _nanoseconds(t: np.ndarray) -> np.ndarray:
+    t = np.asarray(t, dtype=np.float64)
+    if t.size and not np.isfinite(t).all():
+        raise ValueError("plan.t must be finite to write a trace")
+    ns = np.rint(np.maximum(t, 0.0) * 1e9).astype(np.int64)
+    return np.maximum.accumulate(ns) if ns.size else ns
+
+
+def _diagnostic_time(d, t: np.ndarray, sample_line: np.ndarray) -> float:
+    """Planned time of a diagnostic: its own, its worst or first sample's, or where its line runs."""
+    if d.time is not None and math.isfinite(d.time):
+        return float(d.time)
+    for k in (d.worst_sample, d.first_sample):
+        if k is not None and 0 <= k < len(t):
+            return float(t[k])
+    if d.line is not None and len(t):
+        hit = np.nonzero(sample_line >= d.line)[0]
+        if hit.size:
+            return float(t[hit[0]])
+        return float(t[-1])
+    return 0.0
+
+
+def _scene_points(result) -> np.ndarray:
+    """Indices of the samples drawn in the toolpath line strip (all, or a stride plus segment ends)."""
+    n = len(result.samples)
+    if n <= MAX_SCENE_POINTS:
+        return np.arange(n)
+    stride = int(math.ceil(n / MAX_SCENE_POINTS))
+    smp = result.samples
+    ends = np.asarray(smp.seg_first) + np.asarray(smp.seg_count) - 1
+    ends = ends[np.asarray(smp.seg_count) > 0]
+    return np.unique(np.concatenate([np.arange(0, n, stride), ends, [0, n - 1]]))
+
+
+def _read_bytes(path) -> bytes | None:
+    try:
+        with open(path, "rb") as f:
+            return f.read()
+    except (OSError, TypeError):
+        return None
+
+
+def _attachments(result, report_json):
+    out = []
+    src = result.source
+    text = src.text.encode("utf-8") if src.text is not None else _read_bytes(src.path)
+    if text is not None:
+        out.append((os.path.basename(src.path) or "program.ngc", "text/plain", text))
+    m = result.machine
+    data = _read_bytes(m.source)
+    if data is None and m.source.startswith("<embedded"):
+        from ..machine.load import DEFAULT_MACHINE_FILE, _default_bytes
+
+        data, name = _default_bytes(), DEFAULT_MACHINE_FILE
+    else:
+        name = os.path.basename(m.source)
+    if data is not None:
+        out.append((name or "machine.toml", "application/toml", data))
+    if report_json is not None:
+        out.append(("report.json", "application/json", bytes(report_json)))
+    return out
+
+
+def _metadata(result, rate_hz, transform_rate_hz, topics):
+    m, src = result.machine, result.source
+    try:
+        options = json.dumps(dataclasses.asdict(result.options), default=str, sort_keys=True)
+    except TypeError:  # not a dataclass (e.g. a test's namespace)
+        options = json.dumps(vars(result.options), default=str, sort_keys=True)
+    lim = m.limits
+    return {
+        "orthopost": {
+            "version": __version__,
+            "program": src.path,
+            "program_sha256": src.sha256,
+            "program_lines": str(src.n_lines),
+            "machine": m.source,
+            "machine_name": m.name,
+            "machine_sha256": m.sha256,
+            "options": options,
+            "rate_hz": repr(float(rate_hz)),
+            "transform_rate_hz": repr(float(transform_rate_hz)),
+            "topics": json.dumps(list(topics)),
+            "plan_mode": str(result.plan.mode),
+            "cycle_time_s": repr(float(result.plan.cycle_time)),
+            "passed": json.dumps(not _diag.has_errors(result.diagnostics)),
+            "display_frame": "K (kinematic frame: actuator axes, origin at the isotropic point), metres",
+        },
+        "limits": {
+            "psi_min": repr(lim.psi_min), "psi_max": repr(lim.psi_max),
+            "kappa_max": repr(lim.kappa_max), "alpha_max_deg": repr(math.degrees(lim.alpha_max)),
+            "velocity_max_mm_s": json.dumps(m.velocity_max.tolist()),
+            "acceleration_max_mm_s2": json.dumps(m.acceleration_max.tolist()),
+            "stroke_min_mm": json.dumps(list(m.joints.stroke_min)),
+            "stroke_max_mm": json.dumps(list(m.joints.stroke_max)),
+            "allowable_stress_mpa": repr(m.bars.allowable_stress),
+        },
+    }
+
+
+def write_trace(path, result, *, rate_hz: float = 1000.0, topics=None,
+                report_json: bytes | None = None, inputs=(),
+                transform_rate_hz: float = 100.0, zstd_level: int = 3) -> TraceSummary:
+    """Write the MCAP trace of one pipeline :class:`~orthopost.pipeline.Result`, atomically.
+
+    Parameters
+    ----------
+    path : output file (``.mcap``)
+    result : pipeline Result (source, machine, options, toolpath, samples, joints, plan, diagnostics)
+    rate_hz : float, samples kept per second of planned machine time (``--trace-rate``)
+    topics : iterable of topic names (``--trace-topics``), default all of :data:`TOPICS`
+    report_json : bytes of the JSON report, attached as ``report.json`` when given
+    inputs : the run's input paths; the trace is never written over one of them
+    transform_rate_hz : float, rate of ``/tf`` (at most ``rate_hz``), default 100 Hz
+    zstd_level : chunk compression level
+
+    Raises
+    ------
+    ValueError for a bad rate or an unknown topic (misuse); OSError (including
+    :class:`~orthopost.outputs.atomic.OutputRefused`) when the file cannot be written.
+    """
+    if topics is None:
+        topics = list(TOPICS)
+    else:
+        topics = [t for t in dict.fromkeys(topics)]
+        unknown = [t for t in topics if t not in TOPICS]
+        if unknown:
+            raise ValueError(f"unknown trace topic(s) {', '.join(unknown)}; known: {', '.join(TOPICS)}")
+    transform_rate_hz = min(float(transform_rate_hz), float(rate_hz))
+    t = np.asarray(result.plan.t, dtype=np.float64)
+    keep = [0, len(t) - 1]
+    for d in result.diagnostics:
+        keep += [d.worst_sample]
+    idx = decimate(t, rate_hz, keep)
+    ns_all = _nanoseconds(t)
+    step_ns = ns_all[idx]
+    cols = _sample_columns(result, idx)
+    sample_line = (np.asarray(result.toolpath.line, dtype=np.int64)[np.asarray(result.samples.segment)]
+                   if len(result.toolpath) else np.zeros(len(t), np.int64))
+
+    with atomic_open(path, inputs=inputs) as f:
+        writer = BulkMcapWriter(f, zstd_level=zstd_level, library=f"orthopost {__version__}")
+        schema_ids, channel_ids = {}, {}
+        for topic in topics:
+            name = TOPICS[topic][0]
+            if name not in schema_ids:
+                schema_ids[name] = writer.add_schema(name, "jsonschema", load_schema(name))
+            channel_ids[topic] = writer.add_channel(topic, "json", schema_ids[name])
+
+        bulks: list[_Bulk] = []
+        all_steps = np.arange(len(idx), dtype=np.int64)
+        for topic in SAMPLE_TOPICS:
+            if topic in channel_ids:
+                fields = _fields(TOPICS[topic][0])
+                bulks.append(_Bulk(channel_ids[topic], _template(fields),
+                                   [cols[name] for name, _ in fields], all_steps))
+        if "/tf" in channel_ids and len(idx):
+            jt = result.joints
+            rho = np.asarray(jt.rho)[idx]
+            p_k = np.asarray(jt.p_k)[idx]
+            quats = scene.leg_frames(p_k, rho, result.machine.revolute_axes)
+            ok = np.isfinite(rho).all(axis=1) & np.isfinite(p_k).all(axis=1) & np.isfinite(quats).all(axis=(1, 2))
+            sub = decimate(t[idx], transform_rate_hz)
+            sub = sub[ok[sub]]
+            bulks.append(_Bulk(channel_ids["/tf"], scene.transforms_template(),
+                               scene.transforms_columns(step_ns[sub], p_k[sub], rho[sub], quats[sub]), sub))
+
+        sparse: list[_Sparse] = []
+        m = result.machine
+        if "/tf" in channel_ids:
+            sparse.append(_Sparse(channel_ids["/tf"], 0, scene.static_transforms(m.rotation, m.origin)))
+        if "/scene/workspace" in channel_ids:
+            sparse.append(_Sparse(channel_ids["/scene/workspace"], 0, scene.workspace_scene(m.prescribed_box)))
+        if "/scene/machine" in channel_ids:
+            sparse.append(_Sparse(channel_ids["/scene/machine"], 0, scene.machine_scene(m.L, m.stroke)))
+        if "/scene/toolpath" in channel_ids:
+            pts = _scene_points(result)
+            sparse.append(_Sparse(channel_ids["/scene/toolpath"], 0, scene.toolpath_scene(
+                np.asarray(result.joints.p_k)[pts], np.asarray(result.joints.kappa)[pts], m.limits.kappa_max)))
+        if "/diagnostics" in channel_ids:
+            for d in result.diagnostics:
+                when = _diagnostic_time(d, t, sample_line)
+                ns = int(round(when * 1e9))
+                sparse.append(_Sparse(channel_ids["/diagnostics"], max(ns, 0), scene.log_message(
+                    ns, scene.LEVELS.get(int(d.severity), 0), f"{d.code}: {d.message}",
+                    f"orthopost.{d.check}", d.file or result.source.path, d.line or 0)))
+
+        _write_messages(writer, bulks, step_ns, sparse)
+        atts = _attachments(result, report_json)
+        for name, media, data in atts:
+            writer.add_attachment(name, media, data)
+        for name, data in _metadata(result, rate_hz, transform_rate_hz, topics).items():
+            writer.add_metadata(name, data)
+        stats = writer.finish()
+
+    by_id = {v: k for k, v in channel_ids.items()}
+    counts = {by_id[c]: n for c, n in stats["channel_message_counts"].items()}
+    return TraceSummary(path=os.fspath(path), message_count=stats["message_count"],
+                        topic_counts={tp: counts.get(tp, 0) for tp in topics},
+                        start_ns=stats["message_start_time"], end_ns=stats["message_end_time"],
+                        chunk_count=stats["chunk_count"], bytes=stats["bytes"],
+                        attachments=tuple(a[0] for a in atts))
