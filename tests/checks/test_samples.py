@@ -85,24 +85,23 @@ def test_conditioning_sample_fails_psi_beyond_the_cube_corner():
     # psi_max reaches 2 at the cube's upper corner, K = L*sqrt(2)/6 on every axis
     corner = L * math.sqrt(2) / 6
     assert psi_oracle((corner, corner, corner))[2] == pytest.approx(2.0, abs=1e-9)
-    first = r.samples.p[errs[0].first_sample][0] - ORIGIN
-    before = r.samples.p[errs[0].first_sample - 1][0] - ORIGIN
+    first = r.samples.p[errs[0].first_sample][0] + ORIGIN
+    before = r.samples.p[errs[0].first_sample - 1][0] + ORIGIN
     assert before <= corner + 1e-9 and first > corner - 1e-9
     # stroke is never left on this program
     assert not any(d.code == "RC002" for d in r.diagnostics)
 
 
 def test_feed_that_overspeeds_an_actuator_is_reported_at_its_line():
-    # near the lower corner the worst direction asks 1/psi_min of an actuator: find it by SVD
+    # along row 1 of J^-1 = n_1/(n_1.e_1), actuator 1 moves 1/(n_1.e_1) mm per tool mm
     pk = np.array([-115.0, -115.0, -115.0])
     rho = ik_oracle(pk)
     n = (np.diag(rho) - pk[None, :]) / L
     jinv = n / np.diag(n)[:, None]
-    _, sv, vt = np.linalg.svd(jinv)
-    d = vt[0] * np.sign(vt[0][np.argmax(np.abs(vt[0]))])
-    gain = np.abs(jinv @ d).max()  # actuator mm per tool mm along d
-    assert gain > 1.3
-    feed = 60000.0  # mm/min = 1000 mm/s: actuator speed ~ gain * 1000 mm/s > 1200 mm/s
+    d = jinv[0] / np.linalg.norm(jinv[0])
+    gain = np.linalg.norm(jinv[0])
+    assert gain == pytest.approx(L / math.sqrt(L * L - 2 * 115.0**2))
+    feed = 72000.0  # mm/min = 1200 mm/s of tool speed: actuator 1 needs gain * 1200 > 1200 mm/s
     a = pk - ORIGIN - 2 * d
     b = pk - ORIGIN + 2 * d
     text = (f"G21 G90 G94\nG0 X{a[0]:.4f} Y{a[1]:.4f} Z{a[2]:.4f}\n"
@@ -110,9 +109,9 @@ def test_feed_that_overspeeds_an_actuator_is_reported_at_its_line():
     r = orthopost.run("fast.ngc", text=text)
     av = [x for x in r.diagnostics if x.code == "AV001"]
     assert [x.line for x in av] == [3]
-    assert av[0].value == pytest.approx(gain * feed / 60, rel=0.02)
-    assert av[0].limit == 1200.0
-    # the rapid to the start is capped, never reported
+    assert av[0].value == pytest.approx(gain * feed / 60, rel=0.01)
+    assert av[0].limit == 1200.0 and "actuator 1" in av[0].message
+    # the rapid to the start is capped by the actuator limit, never reported
     assert all(x.line != 2 for x in av)
 
 
