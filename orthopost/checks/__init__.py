@@ -33,5 +33,6 @@ def run_checks(toolpath, samples, joints, plan, machine, only=None) -> tuple[Che
     for name, (title, fn) in CHECKS.items():
         if only is not None and name not in only:
             continue
-        out.append(CheckResult(name, title, tuple(fn(ctx))))
+        found = fn(ctx)
+        out.append(CheckResult(name, title, tuple(found or ()), applicable=found is not None))
     return tuple(out)

@@ -22,10 +22,10 @@ _KIND = {
 }
 
 
-def check_actuators(ctx, quantity: str) -> list:
+def check_actuators(ctx, quantity: str) -> list | None:
     plan, m = ctx.plan, ctx.machine
     if quantity == "acceleration" and plan.mode == "constant":
-        return []
+        return None  # not applicable: the constant-feed law has no path acceleration
     code, attr, lim_attr, unit = _KIND[quantity]
     rate = np.abs(getattr(plan, attr))  # (n, 3)
     limit = getattr(m, lim_attr)  # (3,)

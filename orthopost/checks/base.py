@@ -27,12 +27,16 @@ class CheckContext:
 class CheckResult:
     """The outcome of one check over one program.
 
-    ``passed`` is False when any of its diagnostics is an error.
+    ``passed`` is False when any of its diagnostics is an error.  A check
+    function returns ``None`` when it does not apply to the run.
     """
 
     name: str
     title: str
     diagnostics: tuple[Diagnostic, ...]
+    #: False when the check does not apply to this run (e.g. accelerations under
+    #: the constant-feed law, which has none); it then has no diagnostics.
+    applicable: bool = True
 
     @property
     def passed(self) -> bool:

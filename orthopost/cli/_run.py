@@ -70,7 +70,8 @@ def summarize(result) -> None:
         for d in c.diagnostics:
             codes[d.code] = codes.get(d.code, 0) + 1
         detail = ", ".join(f"{k} x{n}" for k, n in sorted(codes.items()))
-        click.echo(f"  {c.name:<22} {'pass' if c.passed else 'FAIL'}  {detail}", err=True)
+        state = "n/a " if not c.applicable else "pass" if c.passed else "FAIL"
+        click.echo(f"  {c.name:<22} {state}  {detail}", err=True)
 
 
 def exit_code(verdicts) -> int:

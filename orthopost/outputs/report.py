@@ -75,8 +75,8 @@ def file_report(result) -> dict:
     for c in result.checks:
         errs = [d for d in c.diagnostics if d.severity >= Severity.ERROR]
         warns = [d for d in c.diagnostics if d.severity == Severity.WARNING]
-        checks.append({"name": c.name, "title": c.title, "passed": c.passed,
-                       "errors": len(errs), "warnings": len(warns)})
+        checks.append({"name": c.name, "title": c.title, "applicable": c.applicable,
+                       "passed": c.passed, "errors": len(errs), "warnings": len(warns)})
     diags = result.diagnostics
     return {
         "file": result.source.path,
