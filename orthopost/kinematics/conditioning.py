@@ -7,8 +7,9 @@ eigenvalues of ``G = J⁻¹ J⁻ᵀ`` (the same as those of ``J⁻ᵀ J⁻¹``).
 ``G_ij = (n_i . n_j) / ((n_i . e_i)(n_j . e_j))``: six numbers per sample.
 
 Its eigenvalues come from the trigonometric (Smith 1961) solution of the
-characteristic cubic, evaluated component-wise on ``(c,)`` arrays (about
-20x faster than a batched ``np.linalg.svd``, see bench/bench_kinematics.py).
+characteristic cubic, completed by a deflation where two eigenvalues nearly
+coincide, evaluated component-wise on ``(c,)`` arrays: ~100 ns/sample
+against ~1.4 µs for a batched ``np.linalg.svd`` (bench/bench_kinematics.py).
 numpy's SVD is the tests' oracle.
 """
 
@@ -16,35 +17,42 @@ from __future__ import annotations
 
 import numpy as np
 
-from .orthoglide import _det_soa, _diag_soa, _dot, _matrices, _soa
+from .orthoglide import CHUNK, _det_soa, _diag_soa, _dot, _matrices, _soa
 
 __all__ = ["sym3_eigvalsh", "transmission_factors"]
 
 _TWO_THIRDS_PI = 2.0 * np.pi / 3.0
 
 
+#: Above this |r| two eigenvalues are close enough for the trigonometric
+#: formula's error, ~eps / sqrt(1 - |r|), to exceed a few ulps: those samples
+#: are deflated instead (at 0.99 the plain formula is still within ~10 eps).
+_DEFLATE_R = 0.99
+
+
 def sym3_eigvalsh(a00, a11, a22, a01, a02, a12, det=None):
     """Eigenvalues of real symmetric 3×3 matrices, given component-wise.
 
-    Closed form, in two steps, each accurate to a few ulps of ``|A|``:
+    Closed form, accurate to a few ulps of ``|A|`` everywhere, including
+    repeated and nearly repeated eigenvalues:
 
     1. Trigonometric solution of the characteristic cubic: with
        ``q = tr(A)/3``, ``p = sqrt(tr((A - qI)²)/6)`` and
        ``r = det((A - qI)/p)/2``, the eigenvalues are
-       ``q + 2p cos(acos(r)/3 + 2πk/3)``.  Only the *isolated* eigenvalue is
-       kept from it (the largest if ``r >= 0``, else the smallest): the
-       other two may be nearly equal, and then ``acos`` near ±1 turns an
-       ``eps`` error of ``r`` into ``sqrt(eps)`` errors of both of them
-       (1e-8 relative on the Orthoglide's diagonal, where two transmission
-       factors are equal).  The isolated one only moves by ``O(eps)``.
-    2. Deflation: its eigenvector ``v`` is parallel to the cross products of
-       any two rows of ``A - lambda I`` (well conditioned: its gap to the
-       other two eigenvalues is at least ``sqrt(3) p``); the other two
-       eigenvalues are those of the 2×2 matrix of ``A - qI`` on an
-       orthonormal basis of ``v⊥``, ``m ± hypot(d, m01)``, which has no
-       cancellation even for equal eigenvalues.  Branch-free: the three cross
-       products are summed with aligned signs, the basis is Duff et al.'s
-       (2017), and the three values are sorted by min/max.
+       ``q + 2p cos(acos(r)/3 + 2πk/3)``.  Where two eigenvalues nearly
+       coincide, ``|r| -> 1`` and ``acos`` turns an ``eps`` error of ``r``
+       into ``sqrt(eps)`` errors of both of them (1e-8 relative on the
+       Orthoglide's diagonal x = y = z, where two transmission factors are
+       equal by symmetry).  The third, *isolated* eigenvalue (the largest if
+       ``r > 0``, else the smallest) only moves by ``O(eps)``.
+    2. So where ``|r| > 0.99`` the pair is recomputed by deflation: the
+       isolated eigenvalue's eigenvector ``v`` is parallel to the cross
+       products of any two rows of ``A - lambda I`` (well conditioned: its gap
+       to the pair is at least ``sqrt(3) p``); the pair are the eigenvalues of
+       the 2×2 matrix of ``A - qI`` on an orthonormal basis of ``v⊥``,
+       ``m ± hypot(d, m01)``, which has no cancellation even for equal
+       eigenvalues.  Branch-free: the three cross products are summed with
+       aligned signs, the basis is Duff et al.'s (2017).
 
     ``p = 0`` (a multiple of the identity, e.g. the isotropic point) gives
     three times ``q`` exactly; where no eigenvector can be formed (``A`` equal
@@ -78,65 +86,71 @@ def sym3_eigvalsh(a00, a11, a22, a01, a02, a12, det=None):
              + a02 * (a01 * a12 - b11 * a02))
     with np.errstate(divide="ignore", invalid="ignore"):
         r = np.clip(det_b / (2.0 * p * p * p), -1.0, 1.0)
-        r[p == 0] = 0.0
+        r[~(p > 0)] = 0.0
         phi = np.arccos(r) * (1.0 / 3.0)
-        # the isolated eigenvalue (deviatoric, mu = lambda - q): the largest
-        # (k = 0) where r >= 0, else the smallest (k = 1)
-        mu = 2.0 * p * np.cos(phi + (r < 0) * _TWO_THIRDS_PI)
-
-        # its eigenvector: the three cross products of rows of (B - mu I) are
-        # parallel; add them with aligned signs (no cancellation, and any
-        # zero one drops out) instead of choosing one by a branch
-        c00, c11, c22 = b00 - mu, b11 - mu, b22 - mu
-        x = (a01 * a12 - a02 * c11, a02 * a01 - c00 * a12, c00 * c11 - a01 * a01)
-        y = (a01 * c22 - a02 * a12, a02 * a02 - c00 * c22, c00 * a12 - a01 * a02)
-        z = (c11 * c22 - a12 * a12, a12 * a02 - a01 * c22, a01 * a12 - c11 * a02)
-        sy = np.copysign(1.0, x[0] * y[0] + x[1] * y[1] + x[2] * y[2])
-        u = (x[0] + sy * y[0], x[1] + sy * y[1], x[2] + sy * y[2])
-        sz = np.copysign(1.0, u[0] * z[0] + u[1] * z[1] + u[2] * z[2])
-        u = (u[0] + sz * z[0], u[1] + sz * z[1], u[2] + sz * z[2])
-        nv = u[0] * u[0] + u[1] * u[1] + u[2] * u[2]
-        inv = 1.0 / np.sqrt(nv)
-        v0, v1, v2 = u[0] * inv, u[1] * inv, u[2] * inv
-
-        # branch-free orthonormal basis (e, f) of v-perp (Duff et al. 2017)
-        sg = np.copysign(1.0, v2)
-        h = -1.0 / (sg + v2)
-        k = v0 * v1 * h
-        e0, e1, e2 = 1.0 + sg * v0 * v0 * h, sg * k, -sg * v0
-        f0, f1, f2 = k, sg + v1 * v1 * h, -v1
-
-        # 2x2 projection of B on (e, f): its eigenvalues are the other two
-        be0 = b00 * e0 + a01 * e1 + a02 * e2
-        be1 = a01 * e0 + b11 * e1 + a12 * e2
-        be2 = a02 * e0 + a12 * e1 + b22 * e2
-        m_ee = e0 * be0 + e1 * be1 + e2 * be2
-        m_ef = f0 * be0 + f1 * be1 + f2 * be2
-        m_ff = (f0 * (b00 * f0 + a01 * f1 + a02 * f2) + f1 * (a01 * f0 + b11 * f1 + a12 * f2)
-                + f2 * (a02 * f0 + a12 * f1 + b22 * f2))
-        half = np.hypot(0.5 * (m_ee - m_ff), m_ef)
-        mean = 0.5 * (m_ee + m_ff)
-        mu_a, mu_b = mean - half, mean + half
-
-        # no eigenvector (every cross product 0: p = 0, A = qI, or B's entries
-        # underflow): keep the trigonometric values, within ~p of q there
-        flat = ~(nv > 0)
-        if flat.any():
-            two_p = 2.0 * p[flat]
-            mu[flat] = two_p * np.cos(phi[flat])
-            mu_a[flat] = two_p * np.cos(phi[flat] - _TWO_THIRDS_PI)
-            mu_b[flat] = two_p * np.cos(phi[flat] + _TWO_THIRDS_PI)
-        # sort the three (the isolated one may be largest or smallest)
-        mu_min, mu_mid = np.minimum(mu, mu_a), np.maximum(mu, mu_a)
-        mu_mid, mu_max = np.minimum(mu_mid, mu_b), np.maximum(mu_mid, mu_b)
-        mu_min, mu_mid = np.minimum(mu_min, mu_mid), np.maximum(mu_min, mu_mid)
+        two_p = 2.0 * p
+        mu_max = two_p * np.cos(phi)  # deviatoric eigenvalues mu = lambda - q
+        mu_mid = two_p * np.cos(phi - _TWO_THIRDS_PI)
+        mu_min = two_p * np.cos(phi + _TWO_THIRDS_PI)
+        close = np.nonzero(np.abs(r) > _DEFLATE_R)[0]
+        if len(close):
+            top = r[close] > 0
+            iso = np.where(top, mu_max[close], mu_min[close])
+            lo, hi = _deflated_pair(b00[close], b11[close], b22[close], a01[close], a02[close],
+                                    a12[close], iso)
+            ok = np.isfinite(lo) & np.isfinite(hi)  # else no eigenvector: keep trig values
+            sel, top, iso, lo, hi = close[ok], top[ok], iso[ok], lo[ok], hi[ok]
+            # sort: the isolated value may be overtaken by the pair by rounding
+            mu_max[sel] = np.where(top, np.maximum(iso, hi), hi)
+            mu_mid[sel] = np.where(top, np.minimum(iso, hi), np.maximum(iso, lo))
+            mu_min[sel] = np.where(top, lo, np.minimum(iso, lo))
         lam_max, lam_mid = q + mu_max, q + mu_mid
         if det is None:
             lam_min = q + mu_min
         else:
-            lam_min = np.broadcast_to(np.asarray(det, dtype=np.float64), shape).reshape(-1) / (lam_max * lam_mid)
+            lam_min = (np.broadcast_to(np.asarray(det, dtype=np.float64), shape).reshape(-1)
+                       / (lam_max * lam_mid))
             lam_min, lam_mid = np.minimum(lam_min, lam_mid), np.maximum(lam_min, lam_mid)
     return lam_min.reshape(shape), lam_mid.reshape(shape), lam_max.reshape(shape)
+
+
+def _deflated_pair(b00, b11, b22, a01, a02, a12, mu):
+    """The two eigenvalues of the deviator B other than its eigenvalue ``mu`` (ascending).
+
+    NaN where no eigenvector of ``mu`` can be formed (B = 0 to rounding).
+    """
+    # rows of (B - mu I): their three cross products are parallel to the
+    # eigenvector; add them with aligned signs (no cancellation, and any zero
+    # one drops out) instead of choosing the longest by a branch
+    c00, c11, c22 = b00 - mu, b11 - mu, b22 - mu
+    x = (a01 * a12 - a02 * c11, a02 * a01 - c00 * a12, c00 * c11 - a01 * a01)
+    y = (a01 * c22 - a02 * a12, a02 * a02 - c00 * c22, c00 * a12 - a01 * a02)
+    z = (c11 * c22 - a12 * a12, a12 * a02 - a01 * c22, a01 * a12 - c11 * a02)
+    sy = np.copysign(1.0, x[0] * y[0] + x[1] * y[1] + x[2] * y[2])
+    u = (x[0] + sy * y[0], x[1] + sy * y[1], x[2] + sy * y[2])
+    sz = np.copysign(1.0, u[0] * z[0] + u[1] * z[1] + u[2] * z[2])
+    u = (u[0] + sz * z[0], u[1] + sz * z[1], u[2] + sz * z[2])
+    inv = 1.0 / np.sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2])
+    v0, v1, v2 = u[0] * inv, u[1] * inv, u[2] * inv
+
+    # branch-free orthonormal basis (e, f) of v-perp (Duff et al. 2017)
+    sg = np.copysign(1.0, v2)
+    h = -1.0 / (sg + v2)
+    k = v0 * v1 * h
+    e0, e1, e2 = 1.0 + sg * v0 * v0 * h, sg * k, -sg * v0
+    f0, f1, f2 = k, sg + v1 * v1 * h, -v1
+
+    # 2x2 projection of B on (e, f)
+    be0 = b00 * e0 + a01 * e1 + a02 * e2
+    be1 = a01 * e0 + b11 * e1 + a12 * e2
+    be2 = a02 * e0 + a12 * e1 + b22 * e2
+    m_ee = e0 * be0 + e1 * be1 + e2 * be2
+    m_ef = f0 * be0 + f1 * be1 + f2 * be2
+    m_ff = (f0 * (b00 * f0 + a01 * f1 + a02 * f2) + f1 * (a01 * f0 + b11 * f1 + a12 * f2)
+            + f2 * (a02 * f0 + a12 * f1 + b22 * f2))
+    half = np.hypot(0.5 * (m_ee - m_ff), m_ef)
+    mean = 0.5 * (m_ee + m_ff)
+    return mean - half, mean + half
 
 
 def _transmission_soa(N: np.ndarray, ne: np.ndarray, det: np.ndarray):
@@ -170,6 +184,12 @@ def transmission_factors(N):
         a serial one)
     kappa : (n,) float, ``psi_max / psi_min`` (1 = isotropic, inf = singular)
     """
-    Ns = _soa(_matrices(N))
-    psi, kappa = _transmission_soa(Ns, _diag_soa(Ns), _det_soa(Ns))
-    return np.ascontiguousarray(psi.T), kappa
+    N = _matrices(N)
+    n = len(N)
+    psi, kappa = np.empty((n, 3)), np.empty(n)
+    for lo in range(0, n, CHUNK):
+        sl = slice(lo, lo + CHUNK)
+        Ns = _soa(N[sl])
+        psi_c, kappa[sl] = _transmission_soa(Ns, _diag_soa(Ns), _det_soa(Ns))
+        psi[sl] = psi_c.T
+    return psi, kappa

@@ -30,6 +30,12 @@ __all__ = [
     "path_derivatives",
 ]
 
+#: Samples per chunk in the stage and in the heavier public functions: large
+#: enough to amortize numpy's per-call overhead, small enough that a chunk's
+#: ~100 temporaries (8 bytes x CHUNK each) stay near the L2/L3 cache
+#: (bench/bench_kinematics.py measures it).
+CHUNK = 16384
+
 #: cyclic successor indices: leg i's two "other" axes are (i+1) % 3 and (i+2) % 3
 _NEXT = (1, 2, 0)
 _NEXT2 = (2, 0, 1)

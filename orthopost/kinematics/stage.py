@@ -13,16 +13,12 @@ import numpy as np
 
 from .conditioning import _transmission_soa
 from .joints import JointSamples
-from .orthoglide import (_det_soa, _diag_soa, _inverse_soa, _joint_acceleration_soa,
+from .orthoglide import (CHUNK, _det_soa, _diag_soa, _inverse_soa, _joint_acceleration_soa,
                          _joint_velocity_soa, _legs_soa, _vectors)
 from .statics import _alpha_soa, _bar_loads_soa
 
 __all__ = ["evaluate", "evaluate_points", "CHUNK"]
 
-#: Samples per chunk: large enough that numpy's per-call overhead is amortized,
-#: small enough that a chunk's ~60 temporaries (8 bytes x CHUNK each) stay
-#: near the L2/L3 cache (bench/bench_kinematics.py measures the choice).
-CHUNK = 16384
 
 _VEC_FIELDS = ("rho", "ne", "psi", "alpha", "drho_ds", "d2rho_ds2", "bar_force", "stress",
                "buckling_margin")
