@@ -27,6 +27,7 @@ def command(files, machine_file, max_step, feed_mode, tool_table, block_delete, 
       orthopost check samples/programs/*.ngc --json report.json
     """
     from ..outputs.report import file_report, invalid_file_report, report_bytes, run_report
+    from ..outputs import write_guarded
     from ..outputs.atomic import atomic_write
 
     machine = load_machine_or_exit(machine_file)
@@ -40,6 +41,8 @@ def command(files, machine_file, max_step, feed_mode, tool_table, block_delete, 
             continue
         summarize(result)
         reports.append(file_report(result))
+    status = exit_code([r["verdict"] for r in reports])
     if json_path:
-        atomic_write(json_path, report_bytes(run_report(reports, machine)), inputs=files)
-    raise SystemExit(exit_code([r["verdict"] for r in reports]))
+        data = report_bytes(run_report(reports, machine))
+        status = write_guarded(json_path, lambda p: atomic_write(p, data, inputs=(*files, machine.source))) or status
+    raise SystemExit(status)

@@ -10,15 +10,30 @@ from __future__ import annotations
 
 import sys
 
-__all__ = ["write_outputs"]
+__all__ = ["write_outputs", "write_guarded"]
+
+
+def write_guarded(path, job) -> int:
+    """Run ``job(path)``; a refused or failed write becomes a diagnostic on stderr and 2."""
+    from ..diagnostics import make
+    from .atomic import OutputRefused
+
+    try:
+        job(path)
+    except OutputRefused as exc:
+        print(make("IO004", str(exc), file=str(path)).format(), file=sys.stderr)
+        return 2
+    except OSError as exc:
+        print(make("IO005", f"cannot write {path}: {exc.strerror or exc}", file=str(path)).format(),
+              file=sys.stderr)
+        return 2
+    return 0
 
 
 def write_outputs(result, *, program=None, trace=None, report=None, samples=None,
                   trace_rate=1000.0, trace_topics=None, chord_tolerance=None, comments=False,
                   inputs=()) -> int:
     """Write the requested outputs of one pipeline Result; return 0, or 2 if a write failed."""
-    from ..diagnostics import make
-    from .atomic import OutputRefused
     from .report import file_report, report_bytes, run_report
 
     report_json = report_bytes(run_report([file_report(result)], result.machine))
@@ -41,15 +56,4 @@ def write_outputs(result, *, program=None, trace=None, report=None, samples=None
         from .trajectory import write_trajectory
 
         jobs.append((samples, lambda p: write_trajectory(p, result, inputs=inputs)))
-    status = 0
-    for path, job in jobs:
-        try:
-            job(path)
-        except OutputRefused as exc:
-            print(make("IO004", str(exc), file=str(path)).format(), file=sys.stderr)
-            status = 2
-        except OSError as exc:
-            print(make("IO005", f"cannot write {path}: {exc.strerror or exc}", file=str(path)).format(),
-                  file=sys.stderr)
-            status = 2
-    return status
+    return max([write_guarded(path, job) for path, job in jobs], default=0)
