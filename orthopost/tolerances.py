@@ -26,3 +26,14 @@ LIMIT_RTOL = 1e-9
 #: Planned-trajectory verification: finite-difference actuator rates may
 #: exceed their limits by at most this fraction (0.5 %, issue 4).
 PLAN_VERIFY_RTOL = 5e-3
+
+#: Junction deflection (rad) below which two segments count as tangent: G61
+#: does not stop there.  1e-4 rad covers the tangent mismatch of arc end points
+#: rounded to 1e-4 mm on segments longer than ~1 mm (CAM output), and is far
+#: below any corner a programmer means (0.0057 degrees).
+CORNER_ANGLE = 1e-4
+
+#: Fraction of each actuator's acceleration limit that the direction change at
+#: a blended corner may take (the rest stays for the path acceleration and the
+#: centripetal term of the neighbouring steps); docs/time-law.md, junction model.
+CORNER_SHARE = 0.5

@@ -8,6 +8,7 @@ Modes are registered in :data:`MODES` (name -> function of
 from __future__ import annotations
 
 from .constant_feed import constant_feed
+from .laws import plan_programmed, plan_safe
 from .plan import Constraint, Plan
 
 __all__ = ["plan", "Plan", "Constraint", "MODES", "DEFAULT_MODE"]
@@ -15,6 +16,8 @@ __all__ = ["plan", "Plan", "Constraint", "MODES", "DEFAULT_MODE"]
 #: time-law name -> planner function
 MODES = {
     "constant": constant_feed,
+    "safe": plan_safe,  # fastest within every actuator limit (timing/laws.py)
+    "programmed": plan_programmed,  # a Cartesian controller at the programmed feeds
 }
 
 DEFAULT_MODE = "constant"

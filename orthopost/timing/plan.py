@@ -9,7 +9,7 @@ import numpy as np
 
 from ..diagnostics import Diagnostic
 
-__all__ = ["Plan", "Constraint"]
+__all__ = ["Plan", "Constraint", "ToolTime", "Utilisation"]
 
 
 class Constraint(enum.IntEnum):
@@ -36,6 +36,30 @@ class Constraint(enum.IntEnum):
 
 
 @dataclass(frozen=True)
+class ToolTime:
+    """Machine time of one run of consecutive segments with the same tool in the spindle."""
+
+    tool: int  # tool number (0 = none)
+    line: int  # source line of the run's first segment
+    start: float  # s, planned machine time at the run's start
+    duration: float  # s, dwells included
+
+
+@dataclass(frozen=True)
+class Utilisation:
+    """Peak actuator rates of a plan, re-derived by finite differences of rho(t).
+
+    Each field is (3,) float64: peak |rate| / limit per actuator (1.0 = at the
+    limit); ``jerk_checked`` says whether the plan promised to respect jerk.
+    """
+
+    velocity: np.ndarray
+    acceleration: np.ndarray
+    jerk: np.ndarray
+    jerk_checked: bool = False
+
+
+@dataclass(frozen=True)
 class Plan:
     """Planned motion along the samples (``n`` samples, ``m`` segments).
 
@@ -51,6 +75,11 @@ class Plan:
     limiting : (m,) int8, :class:`Constraint` that bound each segment
     cycle_time : float, s
     diagnostics : tuple of Diagnostic (feed reductions, verification failures)
+    feed_planned : (m,) float64, mm/min, highest planned tool speed in each
+        segment (NaN for dwells and zero-length moves); compare with
+        ``Toolpath.feed``.  None for laws that do not fill it.
+    tool_times : tuple of ToolTime, cycle time per tool change
+    utilisation : Utilisation or None, peak actuator rates re-derived from the plan
     """
 
     mode: str
@@ -62,6 +91,9 @@ class Plan:
     limiting: np.ndarray
     cycle_time: float
     diagnostics: tuple[Diagnostic, ...] = ()
+    feed_planned: np.ndarray | None = None
+    tool_times: tuple[ToolTime, ...] = ()
+    utilisation: Utilisation | None = None
 
     def __len__(self) -> int:
         return len(self.t)

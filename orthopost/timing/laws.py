@@ -1,0 +1,360 @@
+"""The two real time laws, ``safe`` and ``programmed``, assembled from the layers.
+
+constraints (what limits) -> corners (junctions) -> planner (passes) ->
+verify (finite differences) -> :class:`~orthopost.timing.plan.Plan`.
+
+* ``safe``: the axes are the three actuators (velocity, acceleration through
+  ``rho'``, ``rho''``); the fastest law that keeps every actuator within its
+  limits.  Where an actuator limit holds a feed move below its programmed F,
+  an AV004 warning names the block.  A verification failure is PT002.
+* ``programmed``: what a Cartesian controller following the programmed feeds
+  does: the axes are two pseudo-axes of the tool's acceleration (tangential
+  ``u`` plus centripetal ``|kappa| x``, ``|u| + |kappa| x <= a_c``, with
+  ``a_c = motion.cartesian_acceleration``); actuators are not consulted.
+  Its actuator rates (``Plan.rho_dot``, ``Plan.rho_ddot``) are what the
+  actuator checks (AV001, AV002) read; jerk (AV003) is reported here.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .. import tolerances
+from ..diagnostics import make
+from ..gcode.toolpath import SegmentKind
+from ..kinematics.orthoglide import leg_directions, path_derivatives
+from .constraints import (Axes, bound_terms, curvature_caps, evaluate_bounds, feed_caps,
+                          velocity_caps)
+from .corners import BLEND_POINTS, Junctions, blend_arc, corner_caps, find_junctions
+from .plan import Constraint, Plan, ToolTime
+from .planner import PLAN_MARGIN, Problem, solve
+from .verify import MAX_RUNS, verify
+
+__all__ = ["plan_safe", "plan_programmed"]
+
+
+# -- the two models of "what is limited" ------------------------------------------
+class _Actuators:
+    """The three actuators: q_i = rho_i."""
+
+    def __init__(self, joints, machine):
+        self.joints, self.machine = joints, machine
+        ok = joints.reachable
+        self.a = np.where(ok, joints.drho_ds.T, 0.0)  # (3, n)
+        self.b = np.where(ok, joints.d2rho_ds2.T, 0.0)
+
+    def axes(self) -> Axes:
+        m = self.machine
+        return Axes(a=self.a, b=self.b, v_max=np.array(m.velocity_max),
+                    a_max=np.array(m.acceleration_max) * (1.0 - PLAN_MARGIN),
+                    velocity_code=Constraint.VELOCITY_1 + np.arange(3),
+                    acceleration_code=Constraint.ACCELERATION_1 + np.arange(3))
+
+    def _derivatives(self, at, tangent, curvature):
+        """rho', rho'' (3, k) at samples ``at`` for machine-frame tangents/curvatures (k, 3)."""
+        j, m = self.joints, self.machine
+        N = leg_directions(j.p_k[at], j.rho[at], m.L)
+        d1, d2 = path_derivatives(N, tangent @ m.rotation, curvature @ m.rotation, m.L)
+        ok = j.reachable[at][:, None] & np.isfinite(d1).all(axis=1)[:, None]
+        return np.where(ok, d1, 0.0).T, np.where(ok, d2, 0.0).T
+
+    def leaving(self, jn: Junctions):
+        return self._derivatives(jn.at, jn.t_out, jn.c_out)
+
+    def jump(self, jn: Junctions, a_out):
+        return np.abs(a_out - self.a[:, jn.at])
+
+    def blend(self, jn: Junctions):
+        """Largest |rho''| (3, J) on each junction's blend arc (0 where none)."""
+        out = np.zeros((3, len(jn)))
+        use = np.flatnonzero(~jn.stop & np.isfinite(jn.radius) & (jn.radius > 0))
+        if use.size:
+            tan, cur = blend_arc(jn.t_in[use], jn.t_out[use], jn.phi[use], jn.radius[use])
+            k = BLEND_POINTS
+            at = np.repeat(jn.at[use], k)
+            _, d2 = self._derivatives(at, tan.reshape(-1, 3), cur.reshape(-1, 3))
+            peak = np.abs(d2).reshape(3, use.size, k).max(axis=2)
+            out[:, use] = peak / np.cos(jn.phi[use] / (2 * (k - 1)))
+        return out
+
+
+class _Cartesian:
+    """A Cartesian controller: two pseudo-axes bound |u| + |kappa| x <= a_c."""
+
+    def __init__(self, samples, machine):
+        self.samples, self.machine = samples, machine
+        kappa = np.linalg.norm(samples.curvature, axis=1)
+        n = len(kappa)
+        self.a = np.ones((2, n))
+        self.b = np.stack((kappa, -kappa))
+
+    def axes(self) -> Axes:
+        a_c = self.machine.motion.cartesian_acceleration * (1.0 - PLAN_MARGIN)
+        code = np.full(2, Constraint.CARTESIAN_ACCELERATION)
+        return Axes(a=self.a, b=self.b, v_max=np.full(2, np.inf), a_max=np.full(2, a_c),
+                    velocity_code=np.full(2, Constraint.FEED), acceleration_code=code)
+
+    def leaving(self, jn: Junctions):
+        kappa = np.linalg.norm(jn.c_out, axis=1)
+        return np.ones((2, len(jn))), np.stack((kappa, -kappa))
+
+    def jump(self, jn: Junctions, a_out):
+        d = np.linalg.norm(jn.t_out - jn.t_in, axis=1)
+        return np.stack((d, d))
+
+    def blend(self, jn: Junctions):
+        with np.errstate(divide="ignore"):
+            inv_r = np.where(~jn.stop & np.isfinite(jn.radius) & (jn.radius > 0),
+                             1.0 / jn.radius, 0.0)
+        return np.stack((inv_r, inv_r))
+
+
+# -- building the problem ---------------------------------------------------------
+def _min_code(pairs):
+    """Elementwise minimum of (value, code) pairs of equal-shape arrays."""
+    best, code = pairs[0][0].copy(), np.broadcast_to(pairs[0][1], pairs[0][0].shape).copy()
+    for v, c in pairs[1:]:
+        lower = v < best
+        best[lower] = v[lower]
+        code[lower] = np.broadcast_to(c, v.shape)[lower]
+    return best, code
+
+
+def _problem(toolpath, samples, machine, model, jn: Junctions):
+    """The :class:`Problem` of one model, with per-sample caps and their constraint codes."""
+    n = len(samples)
+    axes = model.axes()
+    a_out, b_out = model.leaving(jn)
+    jump = model.jump(jn, a_out)
+    corner_sqr, a_left = corner_caps(jn, jump, axes.a_max, model.blend(jn))
+
+    speed, feed_code = feed_caps(toolpath, samples, machine.motion.rapid_feed,
+                                 machine.motion.max_feed)
+    f2 = speed**2
+    feed_sqr = np.empty(n)
+    feed_sqr[0], feed_sqr[-1] = f2[0], f2[-1]
+    feed_sqr[1:-1] = np.minimum(f2[:-1], f2[1:])
+    fcode = np.empty(n, dtype=np.int8)
+    fcode[0], fcode[1:] = feed_code[0], feed_code
+
+    vel, vel_axis = velocity_caps(axes.a, axes.v_max)
+    curv, curv_axis = curvature_caps(axes.b, axes.a_max)
+    at = jn.at
+    if len(at):  # junction samples: both sides, with what the corner leaves
+        v_out, v_ax = velocity_caps(a_out, axes.v_max)
+        lower = v_out < vel[at]
+        vel[at[lower]], vel_axis[at[lower]] = v_out[lower], v_ax[lower]
+        with np.errstate(divide="ignore"):
+            c_both = np.minimum(a_left / np.abs(axes.b[:, at]), a_left / np.abs(b_out))
+        curv[at] = c_both.min(axis=0)
+        curv_axis[at] = np.argmin(c_both, axis=0)
+    corner = np.full(n, np.inf)
+    corner[at] = corner_sqr
+    corner[-1] = 0.0  # the end: at rest
+
+    free, free_code = _min_code([(feed_sqr, fcode), (vel, axes.velocity_code[vel_axis])])
+    top, code = _min_code([(free, free_code), (curv, axes.acceleration_code[curv_axis]),
+                           (corner, np.int8(Constraint.CORNER))])
+    # stops (start, end, dwells, exact-stop corners) report NONE / CORNER, not a cap
+    code[-1] = Constraint.NONE
+    code[at[jn.stop]] = np.where(at[jn.stop] == 0, Constraint.NONE, Constraint.CORNER)
+    code[samples.dwell > 0] = Constraint.NONE
+
+    terms = bound_terms(axes.a, axes.b, axes.a_max)
+    if len(at):  # the corner's steps keep a_left (arriving side at the junction)
+        arr = bound_terms(axes.a[:, at], axes.b[:, at], a_left)
+        for name in ("acc_alpha", "acc_beta", "dec_alpha", "dec_beta"):
+            getattr(terms, name)[:, at] = getattr(arr, name)
+    leave = bound_terms(a_out, b_out, a_left)
+    prob = Problem(ds=np.diff(samples.s), top_sqr=top, free_sqr=free, terms=terms,
+                   leave_at=at, leave_terms=leave)
+    return prob, code, axes
+
+
+def _ramp_codes(prob: Problem, prof, axes, cap_code, x):
+    """Constraint code per sample: its cap where at the cap, else the ramp's axis."""
+    acc_s, dec_s, acc_ax, dec_ax = evaluate_bounds(prob.terms, prof.x_hat, with_axes=True)
+    code = cap_code.copy()
+    below = x < prob.top_sqr * (1.0 - 1e-6)
+    n = len(x)
+    if n < 2 or not below.any():
+        return code, ~below
+    rising = np.zeros(n, dtype=bool)
+    rising[1:] = x[1:] > x[:-1]  # reached from the previous sample by accelerating
+    ramp_axis = np.where(rising, acc_ax, dec_ax)
+    code[below] = axes.acceleration_code[ramp_axis[below]]
+    return code, ~below
+
+
+# -- per block and per tool -------------------------------------------------------
+def _per_segment(toolpath, samples, x, dt, code, capped, free_sqr, prof):
+    """Peak planned speed (mm/s), its constraint and whether a cap held it, per segment."""
+    m = len(toolpath)
+    n = len(x)
+    v = np.sqrt(x)
+    step_seg = samples.segment[1:]
+    vpk = np.maximum(v[:-1], v[1:])
+    rest = ~(vpk > 0)
+    if rest.any():  # one-step moves between stops: their own peak
+        a = np.minimum(prof.acc[rest], prof.dec[rest])
+        ds = np.diff(samples.s)[rest]
+        vc = np.sqrt(np.minimum(free_sqr[:-1][rest], free_sqr[1:][rest]))
+        vpk[rest] = np.minimum(np.sqrt(a * ds), vc)
+    end = np.where(v[1:] >= v[:-1], np.arange(1, n), np.arange(0, n - 1))  # sample of the peak
+    peak = np.full(m, np.nan)
+    limiting = np.full(m, Constraint.NONE, dtype=np.int8)
+    held = np.zeros(m, dtype=bool)
+    if n > 1:
+        order = np.lexsort((-vpk, step_seg))
+        segs = step_seg[order]
+        first = np.concatenate(([True], segs[1:] != segs[:-1]))
+        s_idx, k = segs[first], order[first]
+        peak[s_idx] = vpk[k]
+        limiting[s_idx] = np.where(rest[k], Constraint.ACCELERATION_1, code[end[k]])
+        held[s_idx] = capped[end[k]] & ~rest[k]
+    seg_time = np.bincount(step_seg, weights=dt, minlength=m)[:m] + toolpath.dwell
+    return peak, limiting, held, seg_time
+
+
+def _tool_times(toolpath, seg_time):
+    m = len(toolpath)
+    if m == 0:
+        return ()
+    tool = toolpath.tool
+    brk = np.flatnonzero(np.concatenate(([True], tool[1:] != tool[:-1])))
+    ends = np.append(brk[1:], m)
+    starts = np.concatenate(([0.0], np.cumsum(seg_time)))
+    return tuple(ToolTime(tool=int(tool[b]), line=int(toolpath.line[b]), start=float(starts[b]),
+                          duration=float(starts[e] - starts[b])) for b, e in zip(brk, ends))
+
+
+def _feed_warnings(toolpath, feed_planned, limiting, held):
+    """AV004: feed moves that an actuator's velocity or curvature cap holds below F."""
+    prog = toolpath.feed
+    actuator = (((limiting >= Constraint.VELOCITY_1) & (limiting <= Constraint.VELOCITY_3))
+                | ((limiting >= Constraint.ACCELERATION_1) & (limiting <= Constraint.ACCELERATION_3)))
+    with np.errstate(invalid="ignore"):
+        reduced = (held & actuator & (toolpath.kind != SegmentKind.RAPID)
+                   & (feed_planned < prog * (1.0 - 1e-3)))
+        ratio = np.where(reduced, feed_planned / prog, 1.0)
+    idx = np.flatnonzero(reduced)
+    if idx.size == 0:
+        return []
+    # one warning per run of consecutive reduced segments with the same constraint
+    new = np.ones(idx.size, dtype=bool)
+    new[1:] = (idx[1:] != idx[:-1] + 1) | (limiting[idx[1:]] != limiting[idx[:-1]])
+    starts = np.flatnonzero(new)
+    ends = np.append(starts[1:], idx.size)
+    out = []
+    for r, (b, e) in enumerate(zip(starts, ends)):
+        if r == MAX_RUNS:
+            out[-1] = out[-1].with_(message=out[-1].message
+                                    + f" ({len(starts) - r} more such places not listed)")
+            break
+        run = idx[b:e]
+        w = int(run[np.argmin(ratio[run])])
+        what = Constraint(int(limiting[w]))
+        axis = (int(what) - Constraint.VELOCITY_1) % 3 + 1
+        kind = "velocity" if what <= Constraint.VELOCITY_3 else "acceleration"
+        lines = (f"lines {int(toolpath.line[run[0]])}-{int(toolpath.line[run[-1]])}"
+                 if len(run) > 1 else f"line {int(toolpath.line[w])}")
+        out.append(make(
+            "AV004", f"feed reduced to F{feed_planned[w]:.0f} ({ratio[w] * 100:.0f} % of the "
+            f"programmed F{prog[w]:g}) by actuator {axis} {kind} limit ({lines})",
+            file=toolpath.source.path, line=int(toolpath.line[w]), column=int(toolpath.column[w]),
+            value=float(feed_planned[w]), limit=float(prog[w]), unit="mm/min"))
+    return out
+
+
+# -- actuator rates of a solved profile -------------------------------------------
+def _actuator_rates(act: _Actuators, jn: Junctions, x, dt):
+    """rho_dot (n, 3) mm/s and rho_ddot (n, 3) mm/s² of the plan, sample by sample.
+
+    ``rho_ddot`` is the larger in magnitude of the two one-sided values
+    ``a u + b x`` of the steps meeting at a sample; at a blended junction the
+    direction change ``(a_out - a_in) x / ds_mean`` is added to their mean
+    (the junction model of :mod:`orthopost.timing.corners`).
+    """
+    v = np.sqrt(x)
+    n = len(x)
+    u = np.diff(v) / dt  # (n-1,) mean path acceleration of each step
+    a_out, b_out = act.leaving(jn)
+    a_start, b_start = act.a.copy(), act.b.copy()
+    a_start[:, jn.at], b_start[:, jn.at] = a_out, b_out
+    arrive = np.zeros((3, n))
+    leave = np.zeros((3, n))
+    arrive[:, 1:] = act.a[:, 1:] * u + act.b[:, 1:] * x[1:]
+    leave[:, :-1] = a_start[:, :-1] * u + b_start[:, :-1] * x[:-1]
+    rdd = np.where(np.abs(arrive) >= np.abs(leave), arrive, leave)
+    rd = act.a * v
+    rd_out = a_out * v[jn.at]
+    rd[:, jn.at] = np.where(np.abs(rd_out) > np.abs(rd[:, jn.at]), rd_out, rd[:, jn.at])
+    blended = (x[jn.at] > 0) & (jn.at > 0)
+    if blended.any():
+        j = jn.at[blended]
+        turn = (a_out[:, blended] - act.a[:, j]) * x[j] / jn.ds_mean[blended]
+        rdd[:, j] = turn + 0.5 * (arrive[:, j] + leave[:, j])
+    bad = ~act.joints.reachable
+    rd[:, bad] = np.nan
+    rdd[:, bad] = np.nan
+    return rd.T, rdd.T
+
+
+# -- the laws ----------------------------------------------------------------------
+def _still(toolpath, samples, mode) -> Plan:
+    """A program without motion: dwells only."""
+    n, m = len(samples), len(toolpath)
+    return Plan(mode=mode, t=np.zeros(n), speed=np.zeros(n), rho_dot=np.zeros((n, 3)),
+                rho_ddot=np.zeros((n, 3)), seg_time=np.asarray(toolpath.dwell, dtype=float).copy(),
+                limiting=np.full(m, Constraint.NONE, dtype=np.int8),
+                cycle_time=float(np.sum(toolpath.dwell)), feed_planned=np.full(m, np.nan),
+                tool_times=_tool_times(toolpath, np.asarray(toolpath.dwell, dtype=float)))
+
+
+def _law(toolpath, samples, joints, machine, mode: str) -> Plan:
+    if len(samples) < 2:
+        return _still(toolpath, samples, mode)
+    jn = find_junctions(toolpath, samples)
+    act = _Actuators(joints, machine)
+    model = act if mode == "safe" else _Cartesian(samples, machine)
+    prob, cap_code, axes = _problem(toolpath, samples, machine, model, jn)
+    prof = solve(prob)
+    x, dt = prof.x, prof.dt
+    code, capped = _ramp_codes(prob, prof, axes, cap_code, x)
+
+    t = np.zeros(len(x))
+    np.cumsum(dt + samples.dwell[:-1], out=t[1:])
+    cycle = float(t[-1] + samples.dwell[-1])
+    peak, limiting, held, seg_time = _per_segment(toolpath, samples, x, dt, code, capped,
+                                                  prob.free_sqr, prof)
+    feed_planned = peak * 60.0
+    with np.errstate(invalid="ignore"):
+        at_feed = (feed_planned >= np.where(toolpath.kind == SegmentKind.RAPID,
+                                            machine.motion.rapid_feed,
+                                            np.minimum(toolpath.feed, machine.motion.max_feed))
+                   * (1.0 - 1e-6))
+    limiting = np.where(at_feed, np.where(toolpath.kind == SegmentKind.RAPID, Constraint.RAPID,
+                                          Constraint.FEED), limiting).astype(np.int8)
+    rho_dot, rho_ddot = _actuator_rates(act, jn, x, dt)
+
+    m = machine
+    util, found = verify(joints.rho.T, dt, samples.segment, toolpath, np.array(m.velocity_max),
+                         np.array(m.acceleration_max), np.array(m.jerk_max), check_jerk=False)
+    if mode == "safe":
+        diags = _feed_warnings(toolpath, feed_planned, limiting, held) + found
+    else:
+        diags = []  # AV001/AV002 come from the actuator checks on rho_dot / rho_ddot
+    return Plan(mode=mode, t=t, speed=np.sqrt(x), rho_dot=rho_dot, rho_ddot=rho_ddot,
+                seg_time=seg_time, limiting=limiting, cycle_time=cycle,
+                diagnostics=tuple(diags), feed_planned=feed_planned,
+                tool_times=_tool_times(toolpath, seg_time), utilisation=util)
+
+
+def plan_safe(toolpath, samples, joints, machine) -> Plan:
+    """The ``safe`` law: fastest motion within every actuator limit (see the module docstring)."""
+    return _law(toolpath, samples, joints, machine, "safe")
+
+
+def plan_programmed(toolpath, samples, joints, machine) -> Plan:
+    """The ``programmed`` law: a Cartesian controller at the programmed feeds."""
+    return _law(toolpath, samples, joints, machine, "programmed")

@@ -1,0 +1,144 @@
+"""Verification: the plan is checked, not trusted.
+
+Actuator velocity, acceleration and jerk are re-derived by finite
+differences of ``rho(t)`` (the joint coordinates of the samples, at the planned
+times), independently of the planner's own arithmetic, and compared with the
+limits within :data:`~orthopost.tolerances.PLAN_VERIFY_RTOL` (0.5 %).
+
+Finite differences on the non-uniform time grid (``dt_k`` = duration of step
+``k``, motion only: a dwell changes no rate)::
+
+    v_k = (rho[k+1] - rho[k]) / dt_k                       on step k
+    a_k = (v_k - v_{k-1}) / ((dt_{k-1} + dt_k) / 2)        at sample k
+    j_k = (a_{k+1} - a_k) / dt_k                           on step k
+
+For a constant path acceleration on each step these are exact for ``s(t)``
+(``a_k`` equals the time-weighted mean of the two steps' accelerations), so
+what remains is the path's own curvature in joint space, O(ds²).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .. import tolerances
+from ..diagnostics import make
+from .plan import Utilisation
+
+__all__ = ["finite_differences", "verify", "runs", "MAX_RUNS"]
+
+#: At most this many diagnostics per code and file; the last one counts the rest.
+MAX_RUNS = 200
+
+
+def finite_differences(rho: np.ndarray, dt: np.ndarray):
+    """Velocity, acceleration and jerk of ``rho(t)`` by finite differences.
+
+    Parameters
+    ----------
+    rho : (q, n) float64, mm, component-first (NaN where unreachable)
+    dt : (n-1,) float64, s, > 0, motion time of each step
+
+    Returns
+    -------
+    vel : (q, n-1) mm/s, on each step
+    acc : (q, n) mm/s², at each sample (0 at the two ends)
+    jerk : (q, n-1) mm/s³, on each step (0 on the first and last)
+    """
+    q, n = rho.shape
+    vel = np.diff(rho, axis=1) / dt
+    acc = np.zeros((q, n))
+    jerk = np.zeros((q, max(n - 1, 0)))
+    if n >= 3:
+        tau = 0.5 * (dt[:-1] + dt[1:])
+        acc[:, 1:-1] = np.diff(vel, axis=1) / tau
+    if n >= 4:
+        jerk[:, 1:-1] = np.diff(acc[:, 1:-1], axis=1) / dt[1:-1]
+    return vel, acc, jerk
+
+
+def runs(mask: np.ndarray, segment: np.ndarray, badness: np.ndarray):
+    """Maximal runs of consecutive True samples within one segment.
+
+    Returns ``first, last, worst`` (r,) int64 sample indices (worst = argmax of
+    ``badness`` in the run).
+    """
+    idx = np.flatnonzero(mask)
+    if idx.size == 0:
+        e = np.zeros(0, dtype=np.int64)
+        return e, e, e
+    new = np.ones(idx.size, dtype=bool)
+    new[1:] = (idx[1:] != idx[:-1] + 1) | (segment[idx[1:]] != segment[idx[:-1]])
+    starts = np.flatnonzero(new)
+    ends = np.append(starts[1:], idx.size) - 1
+    run = np.cumsum(new) - 1
+    order = np.lexsort((-badness[idx], run))  # within each run, worst first
+    return idx[starts], idx[ends], idx[order[starts]]
+
+
+def _peak(util: np.ndarray) -> np.ndarray:
+    """Per-axis peak of (q, k) utilisation, NaN-safe (0 when nothing is defined)."""
+    u = np.where(np.isfinite(util), util, 0.0)
+    return u.max(axis=1) if u.shape[1] else np.zeros(u.shape[0])
+
+
+def verify(rho, dt, segment, toolpath, v_max, a_max, j_max, *, check_jerk: bool,
+           code: str = "PT002", what: str = "planned trajectory fails verification"):
+    """Re-derive actuator rates from ``rho(t)`` and report every limit exceeded.
+
+    Parameters
+    ----------
+    rho : (3, n) float64, mm, actuator positions of the samples
+    dt : (n-1,) float64, s, planned motion time of each step
+    segment : (n,) int, segment of each sample (a step belongs to the segment
+        of the sample it arrives at)
+    toolpath : Toolpath, for the source lines
+    v_max, a_max, j_max : (3,) float64, mm/s, mm/s², mm/s³
+    check_jerk : bool, whether jerk is held to its limit
+    code : diagnostic code for a violation (PT002 for a plan that promised
+        the limits; AV001..AV003 style codes for a law that did not)
+
+    Returns
+    -------
+    utilisation : Utilisation (peaks of rate / limit)
+    diagnostics : list of Diagnostic
+    """
+    vel, acc, jerk = finite_differences(rho, dt)
+    with np.errstate(invalid="ignore"):
+        u_v = np.abs(vel) / v_max[:, None]
+        u_a = np.abs(acc) / a_max[:, None]
+        u_j = np.abs(jerk) / j_max[:, None]
+    util = Utilisation(velocity=_peak(u_v), acceleration=_peak(u_a), jerk=_peak(u_j),
+                       jerk_checked=check_jerk)
+    limit = 1.0 + tolerances.PLAN_VERIFY_RTOL
+    found = []
+    checks = [("velocity", u_v, vel, v_max, "mm/s", 1), ("acceleration", u_a, acc, a_max,
+                                                           "mm/s^2", 0)]
+    if check_jerk:
+        checks.append(("jerk", u_j, jerk, j_max, "mm/s^3", 1))
+    for quantity, u, rate, lim, unit, shift in checks:
+        # per sample: worst axis; step quantities are reported at their arriving sample
+        uu = np.where(np.isfinite(u), u, 0.0)
+        axis = np.argmax(uu, axis=0)
+        worst = np.take_along_axis(uu, axis[None, :], axis=0)[0]
+        bad = np.zeros(len(segment), dtype=bool)
+        badness = np.zeros(len(segment))
+        bad[shift:shift + len(worst)] = worst > limit
+        badness[shift:shift + len(worst)] = worst
+        first, last, w = runs(bad, segment, badness)
+        for r, (f, l, k) in enumerate(zip(first, last, w)):
+            if r == MAX_RUNS:
+                found[-1] = found[-1].with_(message=found[-1].message + f" ({len(first) - r} more"
+                                            " such places not listed)")
+                break
+            i = int(axis[k - shift])
+            value = float(np.abs(rate[i, k - shift]))
+            seg = int(segment[k])
+            found.append(make(
+                code, f"{what}: actuator {i + 1} {quantity} {value:.1f} {unit} (finite differences"
+                f" of rho(t)) exceeds its limit {lim[i]:g} {unit} by "
+                f"{(value / lim[i] - 1) * 100:.2f} %",
+                file=toolpath.source.path, line=int(toolpath.line[seg]),
+                column=int(toolpath.column[seg]), first_sample=int(f), worst_sample=int(k),
+                last_sample=int(l), value=value, limit=float(lim[i]), unit=unit))
+    return util, found
