@@ -78,3 +78,38 @@ def exit_code(verdicts) -> int:
     if "invalid" in verdicts:
         return EXIT_INPUT
     return EXIT_FAIL if "fail" in verdicts else EXIT_OK
+
+
+def report_options(f):
+    """--json, --junit, --sarif: machine-readable reports (docs/reports.md)."""
+    path = click.Path(dir_okay=False)
+    f = click.option("--sarif", "sarif_path", type=path, default=None,
+                     help="Write a SARIF 2.1.0 report (findings at G-code lines).")(f)
+    f = click.option("--junit", "junit_path", type=path, default=None,
+                     help="Write a JUnit XML report (a testsuite per file, a testcase per check).")(f)
+    f = click.option("--json", "json_path", type=path, default=None,
+                     help="Write the JSON report (docs/reports.md).")(f)
+    return f
+
+
+def write_reports(reports, machine, *, json_path=None, junit_path=None, sarif_path=None,
+                  inputs=()) -> int:
+    """Write the requested report formats atomically; 0, or 2 if a write failed."""
+    from ..outputs import write_guarded
+    from ..outputs.atomic import atomic_write
+
+    jobs = []
+    if json_path:
+        from ..outputs.report import report_bytes, run_report
+
+        jobs.append((json_path, lambda: report_bytes(run_report(reports, machine))))
+    if junit_path:
+        from ..outputs.junit import junit_bytes
+
+        jobs.append((junit_path, lambda: junit_bytes(reports)))
+    if sarif_path:
+        from ..outputs.sarif import sarif_bytes
+
+        jobs.append((sarif_path, lambda: sarif_bytes(reports)))
+    return max([write_guarded(p, lambda p, make=make: atomic_write(p, make(), inputs=inputs))
+                for p, make in jobs], default=0)

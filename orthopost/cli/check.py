@@ -5,17 +5,18 @@ from __future__ import annotations
 import click
 
 from ._options import load_machine_or_exit, machine_option, verbosity_options
-from ._run import exit_code, make_options, pipeline_options, run_file, summarize
+from ._run import (exit_code, make_options, pipeline_options, report_options, run_file,
+                   summarize, write_reports)
 
 
 @click.command("check")
 @click.argument("files", nargs=-1, required=True, type=click.Path(dir_okay=False, allow_dash=True))
 @machine_option
 @pipeline_options
-@click.option("--json", "json_path", type=click.Path(dir_okay=False), default=None,
-              help="Write the JSON report (docs/reports.md) to this file.")
+@report_options
 @verbosity_options
-def command(files, machine_file, max_step, feed_mode, tool_table, block_delete, json_path):
+def command(files, machine_file, max_step, feed_mode, tool_table, block_delete, json_path,
+            junit_path, sarif_path):
     """Check NC programs: reachability, conditioning, actuator limits, bar stress.
 
     A summary goes to stderr; exit 0 when every check passes, 1 when a check
@@ -26,9 +27,7 @@ def command(files, machine_file, max_step, feed_mode, tool_table, block_delete, 
       orthopost check samples/programs/pocket.ngc
       orthopost check samples/programs/*.ngc --json report.json
     """
-    from ..outputs.report import file_report, invalid_file_report, report_bytes, run_report
-    from ..outputs import write_guarded
-    from ..outputs.atomic import atomic_write
+    from ..outputs.report import file_report, invalid_file_report
 
     machine = load_machine_or_exit(machine_file)
     options = make_options(max_step, feed_mode, tool_table, block_delete)
@@ -41,8 +40,6 @@ def command(files, machine_file, max_step, feed_mode, tool_table, block_delete, 
             continue
         summarize(result)
         reports.append(file_report(result))
-    status = exit_code([r["verdict"] for r in reports])
-    if json_path:
-        data = report_bytes(run_report(reports, machine))
-        status = write_guarded(json_path, lambda p: atomic_write(p, data, inputs=(*files, machine.source))) or status
-    raise SystemExit(status)
+    status = write_reports(reports, machine, json_path=json_path, junit_path=junit_path,
+                           sarif_path=sarif_path, inputs=(*files, machine.source))
+    raise SystemExit(status or exit_code([r["verdict"] for r in reports]))
