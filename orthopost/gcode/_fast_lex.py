@@ -1,0 +1,366 @@
+"""Vectorized tokenizer of the fast path: program bytes to word arrays.
+
+The program text (ASCII) is mapped once, with :meth:`bytes.translate`, to a
+*class byte* per character::
+
+    0..9    digit value          10  '.'        11 '+'   12 '-'
+    13      blank (space, tab, and every character of a comment)
+    14..64  anything else ('(' ')' ';' '%' '#' '[' '/' ...: comments are
+            resolved, the rest makes the fast path give up)
+    65..90  letter, upper-cased  91  line feed
+
+and then processed in chunks of whole lines (about 1 MB, so that every
+temporary array stays in the CPU caches and in the allocator's free lists).
+In each chunk, with no loop over lines or characters:
+
+* comments ``( ... )`` and ``; ...`` are located among the rare special
+  characters and blanked;
+* *runs* of number characters (class <= 12) are found from the sign changes
+  of ``diff(class <= 12)``; every run must start right after a letter and
+  every letter must be followed by a run (so no word has a blank inside it and
+  no letter lacks its number);
+* each run is read as a number with SWAR arithmetic on 64-bit words: the run's
+  last 16 bytes are loaded as two little-endian ``uint64`` (unaligned views),
+  bytes before the run are masked off, the sign and the decimal point are
+  located and removed, and the digits are combined pairwise (x10, x100,
+  x10000) into an exact integer mantissa ``m < 2**53``; the value is
+  ``m / 10**k`` (k digits after the point), a single correctly rounded
+  division, hence bit-identical to Python's ``float(text)``.
+
+Anything the tokenizer does not fully understand returns ``None`` and the
+general interpreter reads the file instead.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["Words", "tokenize", "CLASS", "BLANK", "NL", "CHUNK_BYTES"]
+
+BLANK = 13
+NL = 91
+CHUNK_BYTES = 1 << 20
+_PAD = 16  # blank bytes before each chunk, so that 16-byte loads never start before 0
+
+
+def _class_table() -> bytes:
+    table = bytearray([40] * 256)  # "other"
+    for d in range(10):
+        table[48 + d] = d
+    table[ord(".")] = 10
+    table[ord("+")] = 11
+    table[ord("-")] = 12
+    for c in " \t":
+        table[ord(c)] = BLANK
+    for i in range(26):
+        table[65 + i] = 65 + i
+        table[97 + i] = 65 + i
+    table[10] = NL
+    for c, v in (("(", 14), (")", 15), (";", 16), ("%", 17)):
+        table[ord(c)] = v
+    return bytes(table)
+
+
+#: Character -> class byte (see the module docstring).
+CLASS = _class_table()
+
+_U = np.uint64
+_B80 = _U(0x8080808080808080)
+_B75 = _U(0x7575757575757575)  # + byte >= 0x80 iff byte >= 11 (a sign)
+_B76 = _U(0x7676767676767676)  # + byte >= 0x80 iff byte >= 10 (a point)
+_B0F = _U(0x0F0F0F0F0F0F0F0F)
+_M16 = _U(0x00FF00FF00FF00FF)
+_M32 = _U(0x0000FFFF0000FFFF)
+#: _KEEP[nd]: the top min(nd, 8) bytes of a little-endian 8-byte load
+_KEEP = np.array([0] + [(0xFFFFFFFFFFFFFFFF << (8 * (8 - min(k, 8)))) & 0xFFFFFFFFFFFFFFFF
+                        for k in range(1, 17)], dtype=np.uint64)
+#: _KEEP_HI[nd]: the top nd - 8 bytes of the load before it (0 when nd <= 8)
+_KEEP_HI = np.array([0] * 9 + [(0xFFFFFFFFFFFFFFFF << (8 * (16 - k))) & 0xFFFFFFFFFFFFFFFF
+                               for k in range(9, 17)], dtype=np.uint64)
+
+
+def _divisors():
+    """_DIV[popcount(point_flag - 1) + 65 * negative] = +-10**(digits after the point)."""
+    d = np.ones(130)
+    for jd in range(8):  # point at byte jd of the low word: 7 - jd digits after it
+        d[8 * jd + 7] = 10.0 ** (7 - jd)
+    d[64] = 1.0  # no point in the low word
+    d[65:] = -d[:65]
+    return d
+
+
+_DIV = _divisors()
+_EXACT = 2 ** 53
+
+
+@dataclass
+class Words:
+    """Every word of a program, in source order.
+
+    Attributes
+    ----------
+    letter : (w,) uint8, upper-case ASCII code of the word's letter
+    value : (w,) float64, the number as written (program units)
+    line : (w,) int32, 0-based index of the word's line
+    pos : (w,) int64, 0-based byte offset of the letter in the text
+    signed : (w,) bool, the number is written with a sign
+    line_start : (n_lines + 1,) int64, byte offset where each line starts
+        (the last entry is the text's length plus one)
+    comments : list of (line, column, text), every comment in source order
+    percent_lines : (p,) int64, 0-based lines that hold only ``%``
+    """
+
+    letter: np.ndarray
+    value: np.ndarray
+    line: np.ndarray
+    pos: np.ndarray
+    signed: np.ndarray
+    line_start: np.ndarray
+    comments: list
+    percent_lines: np.ndarray
+
+
+def _swar_digits(v: np.ndarray) -> np.ndarray:
+    """Eight digit bytes (byte 0 most significant) to their integer value, in place."""
+    v &= _B0F
+    v *= _U(2561)  # 10 * 2**8 + 1: pairs
+    v >>= _U(8)
+    v &= _M16
+    v *= _U(6553601)  # 100 * 2**16 + 1: quads
+    v >>= _U(16)
+    v &= _M32
+    v *= _U(42949672960001)  # 10000 * 2**32 + 1: eight digits
+    v >>= _U(32)
+    return v
+
+
+def _point_shift(v, flag):
+    """Remove the point flagged (0x80) in ``flag`` from ``v``: earlier bytes move up one byte."""
+    below = flag - _U(1)
+    below >>= _U(7)  # the bytes before the point (all ones when there is none ...)
+    below *= flag != 0  # (... hence this)
+    pt = flag >> _U(7)
+    pt *= _U(10)
+    v ^= pt  # the point's byte becomes 0
+    moved = v & below
+    moved <<= _U(8)
+    v &= ~below
+    v |= moved
+    return below
+
+
+def _numbers(buf: np.ndarray, s: np.ndarray, e: np.ndarray):
+    """Values of the number runs ``buf[s:e]`` (class bytes), or None if one is malformed.
+
+    ``s``, ``e`` : (w,) int64 indices into ``buf`` with ``e - 16 >= 0``.
+    Returns ((w,) float64 values, each equal to Python's ``float`` of the run's
+    text, (w,) bool: the run starts with a sign), or (None, None).
+    """
+    u64 = np.ndarray((len(buf) - 7,), dtype="<u8", buffer=buf, strides=(1,))
+    first = buf[s]
+    signed = first >= np.uint8(11)
+    neg = first == np.uint8(12)
+    nd = e - s
+    nd -= signed  # digits and point
+    if nd.min() < 1 or nd.max() > 16:
+        return None, None
+    lo = u64[e - 8]
+    lo &= _KEEP[nd]
+    wide = nd.max() > 8
+    if wide:
+        hi = u64[e - 16]
+        hi &= _KEEP_HI[nd]
+        if (((lo + _B75) | (hi + _B75)) & _B80).any():
+            return None, None  # a sign inside the number
+        flo = (lo + _B76) & _B80
+        fhi = (hi + _B76) & _B80
+        ndots = np.bitwise_count(flo) + np.bitwise_count(fhi)
+    else:
+        if ((lo + _B75) & _B80).any():
+            return None, None
+        flo = (lo + _B76) & _B80
+        ndots = np.bitwise_count(flo)
+    if ndots.max() > 1 or (nd - ndots).min() < 1:
+        return None, None  # two points, or no digit
+    idx = np.bitwise_count(flo - _U(1)).astype(np.intp)
+    idx += neg * 65
+    if wide:
+        in_lo = flo != 0
+        carry = hi >> _U(56)
+        bh = _point_shift(hi, fhi)
+        # a point in the low word: the whole high word moves, its top byte into the low word
+        hi_all = hi << _U(8)
+        np.copyto(hi, hi_all, where=in_lo)
+        _point_shift(lo, flo)
+        carry *= in_lo
+        lo |= carry
+        m = _swar_digits(lo)
+        m += _swar_digits(hi) * _U(100_000_000)
+        if m.max() >= _EXACT:
+            return None, None
+        div = _DIV[idx]
+        in_hi = fhi != 0  # k digits after a point in the high word: 8 + (7 - jd)
+        div[in_hi] = np.copysign(10.0 ** (15 - np.bitwise_count(bh[in_hi]) // 8), div[in_hi])
+    else:
+        _point_shift(lo, flo)
+        m = _swar_digits(lo)
+        div = _DIV[idx]
+    val = m.astype(np.float64)
+    val /= div
+    return val, signed
+
+
+def _inside(pos, st, en):
+    """(k,) bool: is each of the sorted ``pos`` inside one of the sorted intervals [st, en)?"""
+    k = np.searchsorted(st, pos, side="right") - 1
+    ok = k >= 0
+    ok[ok] = pos[ok] < en[k[ok]]
+    return ok
+
+
+def _specials(buf, raw, base, nl, comments, line0):
+    """Resolve the special characters of one chunk (comments, ``%``), or None.
+
+    ``buf`` : class bytes of the chunk (writable, with the leading pad), blanked
+    here where comments and ``%`` markers are; ``raw`` : the program's bytes;
+    ``base`` : offset in ``raw`` of ``buf[_PAD]``; ``nl`` : (l,) positions (in
+    ``buf``) of the chunk's line feeds.  Appends (line, column, text) to
+    ``comments``; returns the 0-based lines holding a ``%`` marker, or None
+    when the chunk needs the general reader.
+    """
+    sp = np.flatnonzero((buf - np.uint8(14)) < np.uint8(51))
+    if not len(sp):
+        return np.empty(0, np.int64)
+    kind = buf[sp]
+    li = np.searchsorted(nl, sp)
+    par = (kind == 14) | (kind == 15)
+    semi = kind == 16
+    if semi.any():
+        # a ';' ends the line's words; the general lexer resolves ';' mixed with parentheses
+        sl = li[semi]
+        if (np.diff(sl) == 0).any() or np.isin(sl, li[par]).any():
+            return None
+    st = np.empty(0, np.int64)
+    en = st
+    if par.any():
+        pk = kind[par]
+        pl = li[par]
+        if len(pk) % 2 or (pk[0::2] != 14).any() or (pk[1::2] != 15).any() \
+                or (pl[0::2] != pl[1::2]).any():
+            return None
+        pp = sp[par]
+        st, en = pp[0::2], pp[1::2] + 1
+    if semi.any():
+        ss = sp[semi]
+        st = np.concatenate((st, ss))
+        en = np.concatenate((en, nl[li[semi]]))
+        order = np.argsort(st, kind="stable")
+        st, en = st[order], en[order]
+    rest = ~(par | semi)
+    pct_lines = np.empty(0, np.int64)
+    if rest.any():
+        rp = sp[rest]
+        out = ~_inside(rp, st, en) if len(st) else np.ones(len(rp), bool)
+        if out.any():
+            if (buf[rp[out]] != 17).any():
+                return None  # a character outside the subset
+            pct_lines = li[rest][out]
+    if len(st):
+        ln = np.searchsorted(nl, st)
+        line_starts = np.concatenate(([_PAD], nl + 1))
+        for a, b, k in zip(st.tolist(), en.tolist(), ln.tolist()):
+            if raw[base + a - _PAD] == 0x28:
+                text = raw[base + a - _PAD + 1: base + b - _PAD - 1]
+            else:
+                text = raw[base + a - _PAD + 1: base + b - _PAD]
+            comments.append((line0 + k, a - int(line_starts[k]) + 1, text.decode("ascii")))
+        lens = en - st
+        idx = np.arange(int(lens.sum()), dtype=np.int64) + np.repeat(st - (np.cumsum(lens) - lens), lens)
+        buf[idx] = BLANK
+    if len(pct_lines):
+        if len(pct_lines) > 64 or (np.diff(pct_lines) == 0).any():
+            return None
+        buf[sp[rest][out]] = BLANK
+        for k in pct_lines.tolist():  # only a few markers: the line must now be blank
+            a = _PAD if k == 0 else int(nl[k - 1]) + 1
+            if (buf[a:int(nl[k])] != BLANK).any():
+                return None
+        pct_lines = pct_lines + line0
+    return pct_lines
+
+
+def tokenize(text: str, max_line_length: int = 252) -> Words | None:
+    """Split an ASCII program into words (see the module docstring), or None.
+
+    ``None`` means: something outside the fast path's syntax (an expression,
+    a parameter, a blank inside a word, a malformed number, a nested comment,
+    a line longer than ``max_line_length``...).
+    """
+    raw = text.encode("ascii")
+    if not raw.endswith(b"\n"):
+        raw += b"\n"
+    cls = raw.translate(CLASS)
+    allc = np.frombuffer(cls, np.uint8)
+    n = len(allc)
+    cut = [0]  # chunk boundaries, just after line feeds
+    while cut[-1] < n:
+        k = cls.find(b"\x5b", min(cut[-1] + CHUNK_BYTES, n - 1))
+        cut.append(n if k < 0 else k + 1)
+    letters, values, lines, poss, starts_all, pcts, signs = [], [], [], [], [], [], []
+    comments: list = []
+    line0 = 0
+    buf_all = np.empty(CHUNK_BYTES * 2 + _PAD, np.uint8)
+    for a, b in zip(cut[:-1], cut[1:]):
+        if b - a + _PAD > len(buf_all):
+            buf_all = np.empty(b - a + _PAD, np.uint8)
+        buf = buf_all[: b - a + _PAD]
+        buf[:_PAD] = BLANK
+        buf[_PAD:] = allc[a:b]
+        tok = np.flatnonzero(buf >= np.uint8(65))
+        tk = buf[tok]
+        isnl = tk == NL
+        nl = tok[isnl]
+        # line lengths, line end excluded
+        if (np.diff(nl, prepend=_PAD - 1) - 1).max() > max_line_length:
+            return None
+        pl = _specials(buf, raw, a, nl, comments, line0)
+        if pl is None:
+            return None
+        if len(pl):
+            pcts.append(pl)
+        if len(comments) or len(pl):
+            tok = np.flatnonzero(buf >= np.uint8(65))
+            tk = buf[tok]
+            isnl = tk == NL
+        num = buf <= np.uint8(12)
+        z = np.flatnonzero(np.diff(num.view(np.int8)))
+        rs = z[0::2] + 1
+        isl = ~isnl
+        lp = tok[isl]
+        if len(lp) != len(rs) or (lp + 1 != rs).any():
+            return None
+        if len(rs):
+            vals, sgn = _numbers(buf, rs, z[1::2] + 1)
+            if vals is None:
+                return None
+        else:
+            vals, sgn = np.empty(0), np.empty(0, bool)
+        signs.append(sgn)
+        letters.append(tk[isl])
+        values.append(vals)
+        lines.append(np.cumsum(isnl, dtype=np.int32)[isl] + np.int32(line0))
+        poss.append(lp + (a - _PAD))
+        starts_all.append(nl + (a - _PAD + 1))
+        line0 += len(nl)
+    return Words(
+        letter=np.concatenate(letters) if letters else np.empty(0, np.uint8),
+        value=np.concatenate(values) if values else np.empty(0),
+        line=np.concatenate(lines) if lines else np.empty(0, np.int32),
+        pos=np.concatenate(poss) if poss else np.empty(0, np.int64),
+        signed=np.concatenate(signs) if signs else np.empty(0, bool),
+        line_start=np.concatenate([np.zeros(1, np.int64)] + starts_all),
+        comments=comments,
+        percent_lines=np.concatenate(pcts) if pcts else np.empty(0, np.int64),
+    )

@@ -1,0 +1,472 @@
+"""The vectorized fast path: typical CAM output to a :class:`Toolpath`, no per-line loop.
+
+:func:`try_fast` reads a program with numpy only (tokenizing in
+:mod:`._fast_lex`, then modal state as forward fills, incremental positions as
+cumulative sums, arc centres and sweeps as array expressions) and returns the
+same :class:`Toolpath` the general interpreter (:mod:`.interpreter`) builds -
+same arrays, dtypes and events, values equal to the last bit or within 1e-12 mm -
+or ``None`` when the program is outside its subset, so that the general
+interpreter reads it with full diagnostics.
+
+The subset (everything else returns ``None``):
+
+* words G, M, X, Y, Z, I, J, K, R, F, S, N; ``( )`` and ``;`` comments (not
+  ``(MSG,``), ``%`` tape markers, blanks between (not inside) words, any case;
+* G0 G1 G2 G3 G80, G17 G18 G19, G20 G21, G90 G91, G90.1 G91.1, G94, G40, G49,
+  G54..G59.3 (all zero: nothing in the subset sets them), G61 G61.1 G64 (no
+  P/Q), G97, G98 G99;
+* M0 M1 M2 M30 M60 (stop events; M2/M30 end the program), M3 M4 M5 with S
+  (spindle events), M7 M8 M9 (coolant events), M48 M49;
+* IJK arcs (incremental or G90.1 absolute) and R arcs, full circles, helices
+  (no P turns);
+* no diagnostic at all: any error or warning the general interpreter would
+  report (a feed move without F, an arc whose radii differ, two words of one
+  modal group, a repeated letter, words after the program end, no motion...)
+  makes :func:`try_fast` return ``None``.  Decisions that sit within rounding
+  of a tolerance (arc radius checks, R arcs near a half circle) also return
+  ``None``, because numpy's and ``math``'s ``hypot`` may differ by one ulp.
+
+The general interpreter is the reference: every rule here mirrors a line of
+:mod:`.motion` (``execute``, ``_motion``, ``_arc``, ``_arc_r``), and
+``tests/gcode/test_fast*.py`` check both give identical toolpaths.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+
+import numpy as np
+
+from ._fast_lex import tokenize
+from .motion import (ARC_RADIUS_TOLERANCE, ARC_SPIRAL_ABS_TOLERANCE, ARC_SPIRAL_REL_TOLERANCE,
+                     PLANE_AXES)
+from .toolpath import Event, PathMode, SegmentKind, Source, Toolpath
+
+__all__ = ["try_fast", "FAST_G", "FAST_M"]
+
+# letter codes (index into per-letter tables)
+_G, _M, _X, _Y, _Z, _I, _J, _K, _R, _F, _S, _N = range(12)
+_LETTER = np.full(256, 255, np.uint8)
+for _i, _c in enumerate("GMXYZIJKRFSN"):
+    _LETTER[ord(_c)] = _i
+
+#: G codes of the fast path (code x 10) -> modal group, as in :mod:`.modal`.
+FAST_G = {0: 1, 10: 1, 20: 1, 30: 1, 800: 1, 170: 2, 180: 2, 190: 2, 900: 3, 910: 3,
+          901: 4, 911: 4, 940: 5, 200: 6, 210: 6, 400: 7, 490: 8, 980: 10, 990: 10,
+          540: 12, 550: 12, 560: 12, 570: 12, 580: 12, 590: 12, 591: 12, 592: 12, 593: 12,
+          610: 13, 611: 13, 640: 13, 970: 14}
+#: M codes of the fast path -> modal group.
+FAST_M = {0: 4, 1: 4, 2: 4, 30: 4, 60: 4, 3: 7, 4: 7, 5: 7, 7: 8, 8: 8, 9: 8, 48: 9, 49: 9}
+
+_G_GROUP = np.full(1000, -1, np.int16)
+for _k, _v in FAST_G.items():
+    _G_GROUP[_k] = _v
+_M_GROUP = np.full(100, -1, np.int16)
+for _k, _v in FAST_M.items():
+    _M_GROUP[_k] = _v
+
+_ACTIVE_COMMENTS = ("msg,", "debug,", "print,", "log,", "logopen,", "logappend,", "logclose",
+                    "probeopen", "probeclose")
+_TWO_PI = 2.0 * math.pi
+#: Margin (relative) around a tolerance within which the fast path leaves the
+#: decision to the general interpreter (numpy and math may differ by an ulp).
+_MARGIN = 1e-9
+
+
+class _Bail(Exception):
+    """The program is outside the fast path's subset (internal)."""
+
+
+def _need(cond):
+    if not cond:
+        raise _Bail
+
+
+def try_fast(text: str, file: str = "<input>", options=None, *, sha256: str | None = None):
+    """Interpret ``text`` with the vectorized fast path, or return ``None``.
+
+    Parameters
+    ----------
+    text : str
+        Program text, LF line ends (as :func:`~orthopost.gcode.interpret` takes it).
+    file : str
+        Name for the Toolpath's :class:`Source`.
+    options : GcodeOptions or None
+    sha256 : str or None
+        Hash of the raw file bytes when known (else of ``text`` encoded UTF-8).
+
+    Returns
+    -------
+    Toolpath or None
+        ``None`` when the program (or an option) is outside the subset; the
+        caller then runs the general interpreter.
+    """
+    from .options import GcodeOptions
+    opts = options if options is not None else GcodeOptions()
+    if not text.isascii() or "\r" in text:
+        return None
+    words = tokenize(text, opts.max_line_length)
+    if words is None:
+        return None
+    try:
+        return _build(text, file, opts, sha256, words)
+    except _Bail:
+        return None
+
+
+# -- helpers ------------------------------------------------------------------
+
+def _ffill(n: int, at: np.ndarray, values: np.ndarray, initial, dtype=None):
+    """(n,) array: ``values[j]`` from index ``at[j]`` on (``at`` increasing), ``initial`` before."""
+    out = np.empty(n, dtype=dtype if dtype is not None else values.dtype)
+    if not len(at):
+        out[:] = initial
+        return out
+    idx = np.zeros(n, np.int32)
+    idx[at] = np.arange(1, len(at) + 1, dtype=np.int32)
+    np.maximum.accumulate(idx, out=idx)
+    table = np.empty(len(at) + 1, dtype=out.dtype)
+    table[0] = initial
+    table[1:] = values
+    return table[idx]
+
+
+def _at_lines(sel_lines: np.ndarray, query: np.ndarray):
+    """For sorted unique ``sel_lines`` and sorted ``query``: (index, present) per query."""
+    k = np.searchsorted(sel_lines, query)
+    k = np.minimum(k, max(len(sel_lines) - 1, 0))
+    present = sel_lines[k] == query if len(sel_lines) else np.zeros(len(query), bool)
+    return k, present
+
+
+class _Letter:
+    """The words of one letter: ``line`` (sorted, unique), ``value``, ``pos``, ``signed``."""
+
+    __slots__ = ("line", "value", "pos", "signed")
+
+    def __init__(self, w, sel):
+        self.line = w.line[sel]
+        self.value = w.value[sel]
+        self.pos = w.pos[sel]
+        self.signed = w.signed[sel]
+
+
+def _build(text, file, opts, sha256, w):
+    n_lines = len(w.line_start) - 1  # lines of the text with its final line feed
+    code = _LETTER[w.letter]
+    _need(len(code) == 0 or code.max() < 12)
+    # letters that may appear once per block: one bit each; a repeat breaks OR == SUM
+    bits = (np.uint16(1) << code.astype(np.uint16))
+    bits[(code == _G) | (code == _M) | (code == _N)] = 0
+    if len(code):
+        first_word = np.flatnonzero(np.diff(w.line, prepend=-1))
+        wl = w.line[first_word]
+        ored = np.bitwise_or.reduceat(bits, first_word)
+        summed = np.add.reduceat(bits, first_word, dtype=np.uint32)
+        _need((ored == summed).all())
+    else:
+        wl = np.empty(0, np.int32)
+        ored = np.empty(0, np.uint16)
+    L = [_Letter(w, np.flatnonzero(code == c)) for c in range(12)]
+    _need(not L[_N].signed.any())
+    if len(L[_N].line):  # N must be the first word of its line (the lexer reads it so)
+        fw_pos = np.full(n_lines, -1, np.int64)
+        fw_pos[wl] = w.pos[first_word]
+        _need((fw_pos[L[_N].line] == L[_N].pos).all())
+
+    # -- G words: codes, groups, one per group and block
+    gv = L[_G].value * 10.0
+    g10 = np.round(gv)
+    _need((np.abs(gv - g10) <= 1e-6).all() and (g10 >= 0).all() and (g10 < 1000).all())
+    g10 = g10.astype(np.int64)
+    ggrp = _G_GROUP[g10]
+    _need((ggrp >= 0).all())
+    gkey = L[_G].line.astype(np.int64) * 16 + ggrp
+    _need(len(gkey) < 2 or (np.diff(np.sort(gkey)) != 0).all())
+    mv = L[_M].value
+    m_int = np.round(mv)
+    _need((np.abs(mv - m_int) <= 1e-4).all() and (m_int >= 0).all() and (m_int < 100).all())
+    m_int = m_int.astype(np.int64)
+    mgrp = _M_GROUP[m_int]
+    _need((mgrp >= 0).all())
+    mkey = L[_M].line.astype(np.int64) * 16 + mgrp
+    _need(len(mkey) < 2 or (np.diff(np.sort(mkey)) != 0).all())
+    _need(not (L[_F].value < 0).any() and not (L[_S].value < 0).any())
+
+    for c in w.comments:  # active comments are the general interpreter's
+        if c[2].strip()[:9].lower().startswith(_ACTIVE_COMMENTS):
+            raise _Bail
+
+    # -- program end: M2/M30, or a '%' after the first non-empty line
+    word_lines = wl  # lines with words, sorted
+    first_content = int(word_lines[0]) if len(word_lines) else n_lines
+    pct = np.sort(w.percent_lines)
+    end_line = n_lines
+    if len(pct):
+        if pct[0] < first_content:
+            if len(pct) > 1:
+                end_line = int(pct[1])
+        else:
+            end_line = int(pct[0])
+    stops = L[_M].line[(m_int == 2) | (m_int == 30)]
+    if len(stops):
+        end_line = min(end_line, int(stops[0]))
+    _need(not len(word_lines) or word_lines[-1] <= end_line)
+
+    def group_words(g):
+        sel = ggrp == g
+        return L[_G].line[sel], g10[sel], L[_G].pos[sel]
+
+    # -- modal state per line (values after the line's own words)
+    gl, gc, _ = group_words(5)
+    gl, gc, _ = group_words(6)
+    k_line = _ffill(n_lines, gl, np.where(gc == 200, 25.4, 1.0), 1.0, np.float64)
+
+    # -- segments: lines with a motion G word, or with axis words (modal motion)
+    has_axis_line = np.zeros(n_lines, bool)
+    axis_bits = (1 << _X) | (1 << _Y) | (1 << _Z)
+    has_axis_line[wl] = (ored & axis_bits) != 0
+    ml, mc, mpos = group_words(1)
+    motion_line = _ffill(n_lines, ml, mc, 800, np.int64)
+    g80 = mc == 800
+    if g80.any():
+        _need(not has_axis_line[ml[g80]].any())
+    is_seg = has_axis_line.copy()
+    is_seg[ml[~g80]] = True
+    seg_line = np.flatnonzero(is_seg)
+    n = len(seg_line)
+    _need(n > 0)
+    mode = motion_line[seg_line]
+    _need((mode != 800).all())
+    k_seg = k_line[seg_line]
+
+    # columns: the motion word's, else the first axis word's
+    col = np.full(n, np.iinfo(np.int64).max, np.int64)
+    for c in (_X, _Y, _Z):
+        idx = np.searchsorted(seg_line, L[c].line)  # every axis line is a segment
+        cpos = np.full(n, np.iinfo(np.int64).max, np.int64)
+        cpos[idx] = L[c].pos
+        np.minimum(col, cpos, out=col)
+    has_mg = ~g80
+    mi, _ = _at_lines(seg_line, ml[has_mg])
+    col[mi] = mpos[has_mg]
+    column = (col - w.line_start[seg_line] + 1).astype(np.int32)
+
+    # -- targets (program = machine coordinates: every offset is zero in the subset)
+    gl, gc, _ = group_words(3)
+    incr_line = _ffill(n_lines, gl, gc == 910, False, bool)
+    incr = incr_line[seg_line]
+    end = np.empty((n, 3))
+    for a, c in enumerate((_X, _Y, _Z)):
+        idx = np.searchsorted(seg_line, L[c].line)
+        present = np.zeros(n, bool)
+        present[idx] = True
+        v = np.zeros(n)
+        v[idx] = L[c].value
+        v *= k_seg
+        end[:, a] = _positions(present, v, incr)
+    start = np.empty((n, 3))
+    start[0] = 0.0
+    start[1:] = end[:-1]
+
+    # -- feed (G94 mm/min: F x the units in force before the block's G20/G21)
+    fl = L[_F].line
+    k_before = np.empty(n_lines)
+    k_before[0] = 1.0
+    k_before[1:] = k_line[:-1]
+    feed_line = _ffill(n_lines, fl, L[_F].value * k_before[fl], 0.0, np.float64)
+    feed = feed_line[seg_line]
+    moving = mode != 0
+    _need((feed[moving] > 0.0).all())
+    feed[~moving] = np.nan
+
+    kind = np.where(mode == 0, SegmentKind.RAPID, np.where(mode == 10, SegmentKind.LINE,
+                                                            SegmentKind.ARC)).astype(np.int8)
+    center = np.zeros((n, 3))
+    normal = np.zeros((n, 3))
+    sweep = np.zeros(n)
+    arc = np.flatnonzero(kind == SegmentKind.ARC)
+    if len(arc):
+        gl, gc, _ = group_words(2)
+        plane = _ffill(n_lines, gl, gc, 170, np.int64)[seg_line[arc]]
+        gl, gc, _ = group_words(4)
+        ijk_abs = _ffill(n_lines, gl, gc == 901, False, bool)[seg_line[arc]]
+        _arcs(arc, seg_line[arc], plane, ijk_abs, mode[arc], k_seg[arc], start, end, L,
+              center, normal, sweep)
+
+    # -- path control
+    gl, gc, _ = group_words(13)
+    pm_table = {610: PathMode.EXACT_PATH, 611: PathMode.EXACT_STOP, 640: PathMode.BLEND}
+    pm = np.array([pm_table[int(c)] for c in gc], np.int8) if len(gc) else np.empty(0, np.int8)
+    path_mode = _ffill(n_lines, gl, pm, PathMode.EXACT_PATH, np.int8)[seg_line]
+
+    events = _events(L, m_int, mgrp, seg_line)
+
+    if sha256 is None:
+        sha256 = hashlib.sha256(text.encode("utf-8")).hexdigest()
+    n_src = text.count("\n") + 1 - (1 if text.endswith("\n") else 0)
+    src = Source(file, sha256, n_src, text if opts.keep_text else None)
+    return Toolpath(
+        kind=kind, start=start, end=end, center=center, normal=normal, sweep=sweep, feed=feed,
+        inverse_time=np.zeros(n, bool), dwell=np.zeros(n), line=(seg_line + 1).astype(np.int32),
+        column=column, path_mode=path_mode, blend_tolerance=np.full(n, np.nan),
+        tool=np.zeros(n, np.int32), source=src, events=tuple(events), diagnostics=())
+
+
+def _positions(present, v, incr):
+    """(n,) end coordinate of each segment along one axis, mm.
+
+    ``present`` : (n,) bool, the block has this axis word; ``v`` : (n,) float,
+    its value x unit factor (0 where absent); ``incr`` : (n,) bool, G91 in force.
+    Absolute blocks set the coordinate, incremental ones add to it, in the same
+    order of floating-point operations as the general interpreter (a forward
+    fill for G90 runs, a sequential cumulative sum for G91 runs).
+    """
+    n = len(v)
+    if not incr.any():
+        at = np.flatnonzero(present)
+        return _ffill(n, at, v[at], 0.0, np.float64)
+    out = np.empty(n)
+    change = np.flatnonzero(np.diff(incr.astype(np.int8))) + 1
+    bounds = [0, *change.tolist(), n]
+    _need(len(bounds) < 200)
+    cur = 0.0
+    for a, b in zip(bounds[:-1], bounds[1:]):
+        if incr[a]:
+            seg = v[a:b].copy()
+            seg[0] += cur
+            np.cumsum(seg, out=out[a:b])
+        else:
+            at = np.flatnonzero(present[a:b])
+            out[a:b] = _ffill(b - a, at, v[a:b][at], cur, np.float64)
+        cur = float(out[b - 1])
+    return out
+
+
+def _arcs(arc, lines, plane, ijk_abs, mode, k, start, end, L, center, normal, sweep):
+    """Centres, normals and sweeps of the arc segments (``arc`` indexes the segments).
+
+    Mirrors ``MotionMixin._arc`` / ``_arc_r`` for P-less arcs.
+    """
+    m = len(arc)
+    pa = np.array([PLANE_AXES[int(p)] for p in (170, 180, 190)])  # (3, 3)
+    pidx = (plane // 10 - 17).astype(np.intp)
+    _need(((pidx >= 0) & (pidx <= 2)).all())
+    ia, ib, ic = pa[pidx, 0], pa[pidx, 1], pa[pidx, 2]
+    rows = arc
+    s = start[rows]
+    e = end[rows]
+    r_ = np.arange(m)
+    a0, b0 = s[r_, ia], s[r_, ib]
+    a1, b1 = e[r_, ia], e[r_, ib]
+    # centre letters present on the arc lines: I, J, K, R
+    got = {}
+    for c in (_I, _J, _K, _R):
+        idx, present = _at_lines(L[c].line, lines)
+        val = np.where(present, L[c].value[idx] if len(L[c].line) else 0.0, 0.0)
+        got[c] = (present, val)
+    # columns (I=0, J=1, K=2) of the plane's first / second centre offsets and the third:
+    # G17: I J (K), G18: K I (J), G19: J K (I)
+    pres = np.stack([got[c][0] for c in (_I, _J, _K)], axis=1)  # (m, 3) columns I J K
+    vals = np.stack([got[c][1] for c in (_I, _J, _K)], axis=1)
+    ca_col = np.array([0, 2, 1])[pidx]
+    cb_col = np.array([1, 0, 2])[pidx]
+    co_col = np.array([2, 1, 0])[pidx]
+    _need(not pres[r_, co_col].any())
+    has_a, has_b = pres[r_, ca_col], pres[r_, cb_col]
+    has_r = got[_R][0]
+    _need(not (has_r & (has_a | has_b)).any())
+    _need((has_r | has_a | has_b).all())
+    inch = k != 1.0
+    tol_r = np.where(inch, ARC_RADIUS_TOLERANCE["inch"] * 25.4, ARC_RADIUS_TOLERANCE["mm"])
+    ca = np.empty(m)
+    cb = np.empty(m)
+    ijk = ~has_r
+    if ijk.any():
+        oa = vals[r_, ca_col] * k
+        ob = vals[r_, cb_col] * k
+        ca_i = np.where(ijk_abs, np.where(has_a, oa, a0), a0 + oa)
+        cb_i = np.where(ijk_abs, np.where(has_b, ob, b0), b0 + ob)
+        ca[ijk], cb[ijk] = ca_i[ijk], cb_i[ijk]
+        r0 = np.hypot(ca - a0, cb - b0)[ijk]
+        r1 = np.hypot(ca - a1, cb - b1)[ijk]
+        tr = tol_r[ijk]
+        _need((np.minimum(r0, r1) >= tr * (1 + _MARGIN)).all())
+        err = np.abs(r0 - r1)
+        abs_tol = np.where(inch[ijk], ARC_SPIRAL_ABS_TOLERANCE["inch"] * 25.4,
+                           ARC_SPIRAL_ABS_TOLERANCE["mm"])
+        rel = err / np.maximum(r0, r1)
+        # pass clearly: err below abs_tol (with margin), or relative error clearly below
+        ok = (err <= 100.0 * abs_tol * (1 - _MARGIN)) & (
+            (err <= abs_tol * (1 - _MARGIN)) | (rel <= ARC_SPIRAL_REL_TOLERANCE * (1 - _MARGIN)))
+        _need(ok.all())
+    if has_r.any():
+        rr = np.flatnonzero(has_r)
+        radius = got[_R][1][rr] * k[rr]
+        A0, B0, A1, B1 = a0[rr], b0[rr], a1[rr], b1[rr]
+        _need(not ((A0 == A1) & (B0 == B1)).any())
+        abs_r = np.abs(radius)
+        ma = (A0 + A1) / 2.0
+        mb = (B0 + B1) / 2.0
+        half = np.hypot(ma - A1, mb - B1)
+        tr = tol_r[rr]
+        _need((half - abs_r <= tr - _MARGIN * np.maximum(abs_r, 1.0)).all())
+        ratio = half / abs_r
+        thr = 1.0 - 1e-12
+        _need((np.abs(ratio - thr) > 1e-14).all())
+        half = np.where(ratio > thr, abs_r, half)
+        cw_pos = ((mode[rr] == 20) & (radius > 0)) | ((mode[rr] == 30) & (radius < 0))
+        base = np.arctan2(B1 - B0, A1 - A0)
+        theta = np.where(cw_pos, base - math.pi / 2, base + math.pi / 2)
+        off = abs_r * np.cos(np.arcsin(half / abs_r))
+        ca[rr] = ma + off * np.cos(theta)
+        cb[rr] = mb + off * np.sin(theta)
+    t0 = np.arctan2(b0 - cb, a0 - ca)
+    t1 = np.arctan2(b1 - cb, a1 - ca)
+    ccw = mode == 30
+    t1 = np.where(ccw & (t1 <= t0), t1 + _TWO_PI, t1)
+    t1 = np.where(~ccw & (t1 >= t0), t1 - _TWO_PI, t1)
+    sw = t1 - t0
+    c3 = np.empty((m, 3))
+    c3[r_, ia] = ca
+    c3[r_, ib] = cb
+    c3[r_, ic] = s[r_, ic]
+    center[rows] = c3
+    nrm = np.zeros((m, 3))
+    nrm[r_, ic] = 1.0
+    normal[rows] = nrm
+    sweep[rows] = sw
+
+
+def _events(L, m_int, mgrp, seg_line):
+    """Spindle, coolant and stop events in the general interpreter's order and format."""
+    s_lines = L[_S].line
+    m_lines = L[_M].line
+    if not len(s_lines) and not len(m_lines):
+        return []
+    ev_lines = np.union1d(s_lines, m_lines)
+    before = np.searchsorted(seg_line, ev_lines, side="left")
+    has_seg = np.zeros(len(ev_lines), bool)
+    k = np.minimum(before, len(seg_line) - 1)
+    has_seg = seg_line[k] == ev_lines
+    s_at = dict(zip(s_lines.tolist(), L[_S].value.tolist()))
+    m_at: dict[int, dict[int, int]] = {}
+    for ln, g, c in zip(m_lines.tolist(), mgrp.tolist(), m_int.tolist()):
+        m_at.setdefault(ln, {})[g] = c
+    out = []
+    speed = 0.0
+    for ln, b, hs in zip(ev_lines.tolist(), before.tolist(), has_seg.tolist()):
+        line = ln + 1
+        if ln in s_at:
+            speed = s_at[ln]
+            out.append(Event(b, line, "spindle", f"S{speed:g}"))
+        mm = m_at.get(ln, {})
+        if 7 in mm:
+            c = mm[7]
+            out.append(Event(b, line, "spindle", f"M{c}" + (f" S{speed:g}" if c != 5 else "")))
+        if 8 in mm:
+            out.append(Event(b, line, "coolant", f"M{mm[8]}"))
+        if 4 in mm:
+            out.append(Event(b + (1 if hs else 0), line, "stop", f"M{mm[4]}"))
+    return out
