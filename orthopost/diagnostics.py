@@ -19,6 +19,7 @@ prefix  stage
 ``AV``  actuator velocity / acceleration / jerk
 ``BS``  parallelogram bar stress and buckling
 ``PT``  time law and outputs (short blocks, plan verification)
+``RN``  running a batch: time limits, worker crashes, internal errors
 ======  ==========================================================
 """
 
@@ -213,10 +214,16 @@ CODES: dict[str, CodeInfo] = _table(
     # -- bar stress
     ("BS001", E, "bar-stress", "bar stress above the allowable stress"),
     ("BS002", E, "bar-stress", "compressive bar force above the Euler buckling load"),
+    # -- running (batch): orthopost's own failures on one file
+    ("RN001", E, "run", "time limit exceeded on this file"),
+    ("RN002", E, "run", "worker process died on this file"),
+    ("RN003", E, "run", "internal error in orthopost on this file"),
     # -- plan and outputs
     ("PT001", W, "plan", "block shorter than the servo period"),
     ("PT002", E, "plan", "planned trajectory fails verification"),
     ("PT003", E, "plan", "joint-space program deviates beyond the chord tolerance"),
+    ("PT004", E, "plan", "joint-space program drives an actuator beyond its velocity limit"),
+    ("PT005", E, "output", "joint-space program cannot be written or read back as planned"),
 )
 del E, W, I
 

@@ -1,0 +1,652 @@
+"""The joint-space program: RS-274/NGC for a controller whose axes are the three actuators.
+
+A controller with trivial kinematics interpolates **linearly in joint space**
+between the points it is given.  On the Orthoglide a straight joint-space
+line is a curve in Cartesian space, so the points are chosen
+(:func:`select_points`) such that every joint-space block stays within a chord
+tolerance (default 1 µm, ``machine.post.chord_tolerance``) of the programmed
+Cartesian path, measured with direct kinematics against the analytic lines and
+arcs (docs/joint-program.md gives the format and the error bound).
+
+Point selection
+---------------
+1. **Candidates** are the densified samples.  Every elementary step (sample
+   to sample) is checked at its quarter points; a step whose joint chord
+   already leaves the tolerance (small arcs: densify spends the whole chord
+   tolerance on the Cartesian chord) is subdivided with points computed on
+   the analytic segment (inverse kinematics), its time interpolated.
+2. **Kept** always: the start, every segment end (so rapids' ends, dwell
+   points, tool changes and every other event, which all happen at segment
+   ends).
+3. **Greedy search**, vectorized over all segments at once: from the last
+   kept point, the longest block that holds its budget is found by galloping
+   and bisection (:func:`_greedy`); a block is checked at its interior
+   candidates and at the midpoints between them.  Long segments are cut into
+   chunks searched in parallel, so the number of numpy passes does not grow
+   with the longest segment.
+4. **Budget** of a block: ``chord_tolerance - psi_max * sqrt(3) / 2 * 10**-precision``,
+   the tolerance less what rounding the joint words to ``precision`` decimals
+   can move the tool (``psi_max``, the largest velocity transmission factor
+   on the block, bounds ``|dp| / |d rho|``).
+
+Program text
+------------
+:func:`joint_program_text` writes a provenance header, ``G21 G90 G93 G61``,
+the machine file's preamble, a positioning ``G0`` to the start point, one
+``G1`` per kept point with the inverse-time ``F`` of its planned duration
+(``G0`` for rapids), the events and dwells at their points, the postamble and
+``M2``.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .. import tolerances
+from .._version import __version__
+from ..densify import arc_points
+from ..diagnostics import Diagnostic, make
+from ..gcode.toolpath import SegmentKind
+from ..kinematics.orthoglide import direct, inverse
+from .replay import PathGeometry, path_distance, path_geometry
+
+__all__ = [
+    "Selection",
+    "JointProgram",
+    "ProgramSummary",
+    "select_points",
+    "build_joint_program",
+    "joint_program_text",
+    "write_joint_program",
+    "LINE_LIMIT",
+]
+
+#: rs274 (LinuxCNC) rejects lines longer than this (characters).
+LINE_LIMIT = 252
+
+#: Refinement of elementary steps: at most this many rounds and this many
+#: sub-steps per step per round (each round divides the error by ~factor²).
+_REFINE_ROUNDS = 4
+_REFINE_MAX = 32
+
+
+# -- candidates -----------------------------------------------------------------------
+@dataclass(frozen=True)
+class _Candidates:
+    """Candidate points (``c`` of them): the samples plus refinement points.
+
+    ``sample`` is the sample index (-1 for refinement points); ``seg`` the
+    segment of the step *ending* at the point; ``u`` its parameter on that
+    segment; ``t_arr`` / ``t_dep`` arrival and departure time (s, dwells in
+    between); ``s`` path length (mm); ``psi`` the largest transmission factor.
+    """
+
+    sample: np.ndarray
+    rho: np.ndarray
+    p_k: np.ndarray
+    seg: np.ndarray
+    u: np.ndarray
+    s: np.ndarray
+    t_arr: np.ndarray
+    t_dep: np.ndarray
+    psi: np.ndarray
+
+    def take(self, order):
+        return _Candidates(*(getattr(self, f)[order] for f in self.__dataclass_fields__))
+
+    def concat(self, other):
+        return _Candidates(*(np.concatenate((getattr(self, f), getattr(other, f)))
+                             for f in self.__dataclass_fields__))
+
+
+def _u_from(c: _Candidates, a: np.ndarray, seg: np.ndarray) -> np.ndarray:
+    """Parameter on ``seg`` of candidate ``a`` (0 when ``a`` ends the previous segment)."""
+    return np.where(c.seg[a] == seg, c.u[a], 0.0)
+
+
+def _chord_deviation(c: _Candidates, geom: PathGeometry, L: float, a, b, lam, seg):
+    """Deviation (mm) of the joint chord ``a -> b`` at parameters ``lam`` from segment ``seg``."""
+    rho = c.rho[a] + lam[:, None] * (c.rho[b] - c.rho[a])
+    q, ok = direct(rho, L)
+    ua = _u_from(c, a, seg)
+    hint = ua + lam * (c.u[b] - ua)
+    d = path_distance(geom, seg, q, hint)
+    return np.where(ok, d, np.inf)
+
+
+def _segment_points(toolpath, machine, seg, u):
+    """Analytic points of segments at parameters ``u``: (k, 3) mm in K."""
+    p = np.empty((len(seg), 3))
+    arc = toolpath.kind[seg] == SegmentKind.ARC
+    st, en = toolpath.start[seg], toolpath.end[seg]
+    p[~arc] = st[~arc] + u[~arc, None] * (en[~arc] - st[~arc])
+    if arc.any():
+        s = seg[arc]
+        h = np.einsum("ij,ij->i", en[arc] - st[arc], toolpath.normal[s])
+        p[arc] = arc_points(st[arc], toolpath.center[s], toolpath.normal[s], toolpath.sweep[s],
+                            h, u[arc])[0]
+    return machine.machine_to_kinematic(p)
+
+
+def _base_candidates(result) -> _Candidates:
+    smp, jt, plan = result.samples, result.joints, result.plan
+    n = len(smp)
+    psi = jt.psi[:, -1] if jt.psi.ndim == 2 else np.ones(n)
+    return _Candidates(
+        sample=np.arange(n), rho=np.asarray(jt.rho, np.float64), p_k=np.asarray(jt.p_k, np.float64),
+        seg=np.asarray(smp.segment, np.int64), u=np.asarray(smp.u, np.float64),
+        s=np.asarray(smp.s, np.float64), t_arr=np.asarray(plan.t, np.float64),
+        t_dep=np.asarray(plan.t, np.float64) + smp.dwell, psi=np.asarray(psi, np.float64))
+
+
+def _refine(c: _Candidates, result, geom, L, budget_of):
+    """Subdivide elementary steps whose joint chord leaves the budget (analytic points)."""
+    tp, machine = result.toolpath, result.machine
+    lam = np.array([0.25, 0.5, 0.75])
+    steps = np.arange(1, len(c.rho))  # step k: candidate k-1 -> k
+    unresolved = np.zeros(0, np.int64)
+    for _ in range(_REFINE_ROUNDS):
+        if not len(steps):
+            break
+        b = np.repeat(steps, 3)
+        a = b - 1
+        dev = _chord_deviation(c, geom, L, a, b, np.tile(lam, len(steps)), c.seg[b])
+        dev = dev.reshape(-1, 3).max(axis=1)
+        budget = budget_of(np.maximum(c.psi[steps - 1], c.psi[steps]))
+        bad = dev > budget
+        if not bad.any():
+            steps = np.zeros(0, np.int64)
+            break
+        k = steps[bad]
+        ratio = np.where(budget[bad] > 0, dev[bad] / np.maximum(budget[bad], 1e-300), np.inf)
+        # fine sub-steps (about 8 per step that fits), so that the greedy search can
+        # take blocks of nearly the longest admissible length, not just half steps
+        f = np.where(np.isfinite(ratio), np.ceil(8.0 * np.sqrt(np.minimum(ratio, 1e6))), 2)
+        f = np.clip(f, 2, _REFINE_MAX).astype(np.int64)
+        owner = np.repeat(k, f - 1)
+        j = np.arange(len(owner)) - np.repeat(np.cumsum(f - 1) - (f - 1), f - 1) + 1
+        frac = j / np.repeat(f, f - 1)
+        seg = c.seg[owner]
+        ua = _u_from(c, owner - 1, seg)
+        u = ua + frac * (c.u[owner] - ua)
+        pk = _segment_points(tp, machine, seg, u)
+        rho, _ = inverse(pk, L)
+        t0, t1 = c.t_dep[owner - 1], c.t_arr[owner]
+        tt = t0 + frac * (t1 - t0)
+        s = c.s[owner - 1] + frac * (c.s[owner] - c.s[owner - 1])
+        new = _Candidates(sample=np.full(len(owner), -1), rho=rho, p_k=pk, seg=seg, u=u, s=s,
+                          t_arr=tt, t_dep=tt, psi=c.psi[owner])
+        # order key: position between the owner's neighbours
+        key = np.concatenate((np.arange(len(c.rho), dtype=np.float64), owner - 1 + frac))
+        order = np.argsort(key, kind="stable")
+        pos_new = np.empty(len(order), np.int64)
+        pos_new[order] = np.arange(len(order))
+        c = c.concat(new).take(order)
+        # re-check the sub-steps of the steps just split (their ends moved)
+        new_idx = pos_new[len(key) - len(owner):]
+        owner_idx = pos_new[k]
+        steps = np.unique(np.concatenate((new_idx, owner_idx)))
+        steps = steps[steps >= 1]
+        unresolved = steps
+    return c, unresolved
+
+
+# -- selection ------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Selection:
+    """The kept points of a joint-space program (``k`` points, ``k - 1`` blocks).
+
+    Attributes
+    ----------
+    sample : (k,) int64, sample index of each point (-1 for a refinement point
+        computed on the analytic path between two samples)
+    rho : (k, 3) float64, mm, actuator coordinates (before encoder offsets)
+    t : (k,) float64, s, planned arrival time at each point
+    duration : (k - 1,) float64, s, planned duration of each block (dwells excluded)
+    segment : (k - 1,) int64, toolpath segment of each block
+    deviation : (k - 1,) float64, mm, largest checked deviation of each block
+    budget : (k - 1,) float64, mm, the deviation each block was allowed
+    n_candidates : int, samples plus refinement points
+    diagnostics : tuple of Diagnostic (PT001 short blocks, PT003 unmet tolerance)
+    """
+
+    sample: np.ndarray
+    rho: np.ndarray
+    t: np.ndarray
+    duration: np.ndarray
+    segment: np.ndarray
+    deviation: np.ndarray
+    budget: np.ndarray
+    n_candidates: int
+    diagnostics: tuple[Diagnostic, ...] = ()
+
+    def __len__(self) -> int:
+        return len(self.sample)
+
+
+def rounding_bound(precision: int) -> float:
+    """Largest joint-space displacement (mm) from rounding three words to ``precision`` decimals."""
+    return math.sqrt(3.0) * 0.5 * 10.0 ** -int(precision)
+
+
+def _check_blocks(c: _Candidates, geom, L, ba, bb, budget_of):
+    """Deviation of the joint chords ``ba -> bb`` (candidate indices, ``bb > ba``).
+
+    Each block is checked at its interior candidates and at the midpoints
+    between consecutive candidates (``2 (bb - ba) - 1`` points, parameter
+    ``lam`` by path length).  Returns each block's worst deviation and budget,
+    and per point its deviation, block, and index ``j`` (odd ``j``: on the
+    candidate ``lo + 1``).
+    """
+    ln = bb - ba
+    npts = 2 * ln - 1
+    blk = np.repeat(np.arange(len(ba)), npts)
+    offs = np.cumsum(npts) - npts
+    j = np.arange(len(blk)) - offs[blk]  # 0 .. 2 ln - 2
+    a, b = ba[blk], bb[blk]
+    lo = a + j // 2  # point j lies between candidates lo and lo + 1 (odd j: on lo + 1)
+    span = c.s[b] - c.s[a]
+    span = np.where(span > 0, span, 1.0)
+    lam_lo = (c.s[lo] - c.s[a]) / span
+    lam_hi = (c.s[lo + 1] - c.s[a]) / span
+    lam = np.where(j % 2 == 1, lam_hi, 0.5 * (lam_lo + lam_hi))
+    dev = _chord_deviation(c, geom, L, a, b, lam, c.seg[b])
+    worst = np.maximum.reduceat(dev, offs) if len(offs) else np.zeros(0)
+    # the block's budget: the largest psi over its candidates (both ends and inside)
+    psi_pts = np.maximum(c.psi[lo], c.psi[lo + 1])
+    budget = budget_of(np.maximum.reduceat(psi_pts, offs)) if len(offs) else np.zeros(0)
+    return worst, budget, dev, blk, j, lo
+
+
+#: Runs are cut into chunks of at most this many steps, and the chunks are
+#: searched in parallel: the number of numpy passes is bounded by the blocks of
+#: one chunk, not of the longest segment; each cut costs at most one block.
+_CHUNK = 512
+
+
+def _greedy(c: _Candidates, geom, L, ba, bb, budget_of):
+    """Greedy selection over all chunks ``[ba, bb]`` (candidate indices) at once.
+
+    From the current point of every chunk, the longest block that holds its
+    budget is found by a galloping search: try the previous block's length,
+    grow by half while it holds, then bisect between the longest block that
+    held (``lo``) and the shortest that failed (``hi``).  Every chunk advances
+    by one block per round of searches; one call of :func:`_check_blocks` per
+    search step covers every chunk.  One-step blocks always hold (the
+    candidates were refined so), so ``lo`` starts at 1.
+
+    Returns the kept candidate indices (sorted, chunk ends included).
+    """
+    kept = [ba, bb]
+    cur = ba.copy()
+    end = bb.copy()
+    guess = np.ones(len(ba), np.int64)
+    lo = np.ones(len(ba), np.int64)
+    hi = np.full(len(ba), -1, np.int64)  # -1: no failing length known yet
+    fresh = np.ones(len(ba), bool)  # the next test is the first of a new block
+    active = np.flatnonzero(end - cur > 1)
+    while len(active):
+        rem = end[active] - cur[active]
+        lo_a, hi_a = lo[active], hi[active]
+        t = np.where(fresh[active], np.maximum(guess[active], 2),
+                     np.where(hi_a < 0, lo_a + np.maximum(1, lo_a // 2), (lo_a + hi_a) // 2))
+        t = np.minimum(t, rem)
+        worst, budget, *_ = _check_blocks(c, geom, L, cur[active], cur[active] + t, budget_of)
+        good = worst <= budget
+        lo[active] = np.where(good, np.maximum(lo_a, t), lo_a)
+        hi[active] = np.where(good, hi_a, t)
+        fresh[active] = False
+        lo_a, hi_a = lo[active], hi[active]
+        done = (hi_a == lo_a + 1) | (lo_a >= rem)
+        if done.any():
+            d = active[done]
+            cur[d] += lo[d]
+            kept.append(cur[d])
+            guess[d] = lo[d]
+            lo[d] = 1
+            hi[d] = -1
+            fresh[d] = True
+        active = active[end[active] - cur[active] > 1]
+    return np.unique(np.concatenate(kept))
+
+
+def _chunks(ba, bb):
+    """Cut runs ``[ba, bb]`` into chunks of at most ``_CHUNK`` steps, as even as possible."""
+    k = np.maximum(1, -(-(bb - ba) // _CHUNK))
+    run = np.repeat(np.arange(len(ba)), k)
+    i = np.arange(len(run)) - np.repeat(np.cumsum(k) - k, k)
+    start = ba[run] + (i * (bb - ba)[run]) // k[run]
+    stop = ba[run] + ((i + 1) * (bb - ba)[run]) // k[run]
+    return start, stop
+
+
+def select_points(result, chord_tolerance: float | None = None,
+                  precision: int | None = None) -> Selection:
+    """Choose the points of the joint-space program (see the module docstring).
+
+    Parameters
+    ----------
+    result : orthopost.pipeline.Result
+    chord_tolerance : float, mm (default ``machine.post.chord_tolerance``)
+    precision : int, decimals of the joint words (default ``machine.post.precision``)
+
+    Returns
+    -------
+    Selection.  Raises ValueError if some sample is unreachable (no joint
+    coordinates exist there; :func:`write_joint_program` reports it instead).
+    """
+    machine = result.machine
+    tol = machine.post.chord_tolerance if chord_tolerance is None else float(chord_tolerance)
+    prec = machine.post.precision if precision is None else int(precision)
+    if not tol > 0:
+        raise ValueError(f"chord_tolerance must be > 0, got {tol}")
+    if not np.isfinite(result.joints.rho).all():
+        raise ValueError("some samples are unreachable: no joint-space program exists")
+    L = machine.L
+    rb = rounding_bound(prec)
+
+    def budget_of(psi):
+        return tol - rb * psi
+
+    geom = path_geometry(result.toolpath, machine)
+    cand = _base_candidates(result)
+    diags: list[Diagnostic] = []
+    if len(cand.rho) < 2:
+        return Selection(cand.sample, cand.rho, cand.t_arr, np.zeros(0), np.zeros(0, np.int64),
+                         np.zeros(0), np.zeros(0), len(cand.rho), ())
+    cand, _ = _refine(cand, result, geom, L, budget_of)
+    c = len(cand.rho)
+    # runs: one per moving segment, from the previous segment's end to its own end
+    ends = np.flatnonzero(cand.seg[1:] != cand.seg[:-1])  # candidate ending a run
+    ba = np.concatenate(([0], ends))
+    bb = np.concatenate((ends, [c - 1]))
+    keep = _greedy(cand, geom, L, *_chunks(ba, bb), budget_of)
+    dev, bud, *_ = _check_blocks(cand, geom, L, keep[:-1], keep[1:], budget_of)
+    seg = cand.seg[keep[1:]]
+    dur = cand.t_arr[keep[1:]] - cand.t_dep[keep[:-1]]
+    sel_line = result.toolpath.line
+    bad = np.flatnonzero(dev > bud)
+    src = result.source.path
+    if len(bad):
+        k = bad[np.argmax(dev[bad] - bud[bad])]
+        diags.append(make(
+            "PT003", f"{len(bad)} joint-space block(s) cannot be brought within the chord "
+            f"tolerance (worst {dev[k] * 1e3:.3f} um against a budget of {bud[k] * 1e3:.3f} um"
+            f"{'; the precision is too coarse for the tolerance' if bud[k] <= 0 else ''})",
+            file=src, line=int(sel_line[seg[k]]), value=float(dev[k]), limit=float(tol), unit="mm"))
+    diags.extend(_short_blocks(result, keep, cand, seg, dur))
+    return Selection(sample=cand.sample[keep], rho=cand.rho[keep], t=cand.t_arr[keep],
+                     duration=dur, segment=seg, deviation=dev, budget=bud, n_candidates=c,
+                     diagnostics=tuple(diags))
+
+
+def _short_blocks(result, keep, cand, seg, dur):
+    """PT001: blocks shorter than the servo period, one diagnostic per segment."""
+    servo = result.machine.motion.servo_period
+    short = np.flatnonzero(dur < servo * (1.0 - tolerances.LIMIT_RTOL))
+    if not len(short):
+        return []
+    tp = result.toolpath
+    out = []
+    s = seg[short]
+    starts = np.concatenate(([0], np.flatnonzero(np.diff(s)) + 1))
+    counts = np.diff(np.concatenate((starts, [len(s)])))
+    for st, cnt in zip(starts.tolist(), counts.tolist()):
+        grp = short[st:st + cnt]
+        w = grp[np.argmin(dur[grp])]
+        sg = int(seg[w])
+        samp = cand.sample[keep]
+        first = samp[grp[0] + 1]
+        worst = samp[w + 1]
+        last = samp[grp[-1] + 1]
+        out.append(make(
+            "PT001", f"{cnt} joint-space block(s) shorter than the servo period "
+            f"(shortest {dur[w] * 1e3:.4g} ms < {servo * 1e3:.4g} ms)",
+            file=result.source.path, line=int(tp.line[sg]), column=int(tp.column[sg]),
+            first_sample=int(first) if first >= 0 else None,
+            worst_sample=int(worst) if worst >= 0 else None,
+            last_sample=int(last) if last >= 0 else None,
+            value=float(dur[w]), limit=float(servo), unit="s",
+            time=float(cand.t_arr[keep][w + 1])))
+    return out
+
+
+# -- text --------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class JointProgram:
+    """A joint-space program and what went into it."""
+
+    text: str
+    selection: Selection
+    n_blocks: int  # motion blocks (the positioning G0 included)
+    cycle_time: float  # s, the plan's
+    diagnostics: tuple[Diagnostic, ...]
+
+
+@dataclass(frozen=True)
+class ProgramSummary:
+    """What :func:`write_joint_program` wrote (``written`` False when it refused)."""
+
+    path: str
+    written: bool
+    n_blocks: int
+    n_points: int
+    n_samples: int
+    cycle_time: float
+    max_deviation: float
+    chord_tolerance: float
+    diagnostics: tuple[Diagnostic, ...] = field(default=())
+
+
+def _comment(text: str, limit: int = LINE_LIMIT) -> str:
+    """One comment line: parentheses inside become brackets, long text is cut."""
+    body = text.replace("(", "[").replace(")", "]").replace("\n", " ").strip()
+    if len(body) + 2 > limit:
+        body = body[: limit - 5] + "..."
+    return f"({body})"
+
+
+_LENGTH_OFFSET = re.compile(r"\bG\s*4\s*[39](?:\.\d)?\b|\bH\s*[-+]?\d+(?:\.\d*)?", re.IGNORECASE)
+
+
+def _event_lines(ev, comments: bool) -> list[str]:
+    """G-code lines for one toolpath event (tool length offsets are dropped: the Cartesian
+    stage already applied them; on the joint axes they would shift an actuator)."""
+    words = ev.words.strip()
+    if ev.kind in ("comment", "message"):
+        inner = words[1:-1] if words.startswith("(") and words.endswith(")") else words
+        if ev.kind == "message":
+            if not inner.upper().startswith("MSG"):
+                inner = f"MSG, {inner}"
+            return [_comment(inner)]
+        return [_comment(inner)] if comments else []
+    words = " ".join(_LENGTH_OFFSET.sub(" ", words).split())
+    return [words] if words else []
+
+
+def _fmt_feed(f: np.ndarray) -> list[str]:
+    """Inverse-time F words with 10 significant digits, never in exponent form."""
+    out = []
+    for v in f.tolist():
+        s = "%.10g" % v
+        if "e" in s or "E" in s:
+            s = np.format_float_positional(v, precision=10, unique=False, fractional=False, trim="-")
+        out.append(s)
+    return out
+
+
+def _utilisation(result) -> str:
+    m, plan = result.machine, result.plan
+    parts = []
+    for name, arr, lim in (("velocity", plan.rho_dot, m.velocity_max),
+                           ("acceleration", plan.rho_ddot, m.acceleration_max)):
+        if arr is None or not len(arr):
+            continue
+        with np.errstate(invalid="ignore"):
+            peak = np.nanmax(np.abs(arr), axis=0) / lim
+        parts.append(name + " " + " ".join(f"{c} {100 * u:.1f}%" for c, u in
+                                           zip(m.post.axis_letters, peak)))
+    return "; ".join(parts)
+
+
+def _header(result, sel: Selection, tol: float, rapids: str) -> list[str]:
+    m, src = result.machine, result.source
+    letters = m.post.axis_letters
+    off = m.joints.encoder_offset
+    dev = float(sel.deviation.max()) if len(sel.deviation) else 0.0
+    lines = [
+        f"orthopost {__version__} joint-space program for {m.name}",
+        f"source: {src.path}",
+        f"source sha256: {src.sha256}",
+        f"machine: {m.source}",
+        f"machine sha256: {m.sha256 or 'n/a'}",
+        "axes: " + ", ".join(f"{c} = rho_{i + 1} - {off[i]:g} mm" for i, c in enumerate(letters))
+        + " [trivial kinematics]",
+        f"points: {len(sel)} of {len(result.samples)} samples; chord tolerance {tol * 1e3:g} um, "
+        f"largest checked deviation {dev * 1e3:.4f} um",
+        f"estimated cycle time: {result.plan.cycle_time:.6g} s ({result.plan.mode} time law)",
+        f"peak utilisation (plan): {_utilisation(result)}",
+        "F words: inverse time [G93], 1/min, one per G1; "
+        + ("rapids as G0 at the controller's speed" if rapids == "G0"
+           else "rapids as timed G1 blocks"),
+    ]
+    return [_comment(x) for x in lines]
+
+
+def _items(result, comments: bool):
+    """Non-motion items keyed by the sample where they happen: (sample, order, lines)."""
+    tp, smp = result.toolpath, result.samples
+    n, m = len(smp), len(tp)
+    first = np.concatenate((smp.seg_first, [n + 1]))
+
+    def at(seg):
+        return int(min(max(first[seg] - 1, 0), n - 1))
+
+    items = []
+    for ev in tp.events:
+        lines = _event_lines(ev, comments)
+        if lines:
+            items.append((at(min(ev.segment, m)), ev.segment, 0, lines))
+    for k in np.flatnonzero(tp.kind == SegmentKind.DWELL).tolist():
+        items.append((at(k), k, 1, [f"G4 P{tp.dwell[k]:.6f}".rstrip("0").rstrip(".")
+                                    if tp.dwell[k] else "G4 P0"]))
+    items.sort(key=lambda x: (x[0], x[1], x[2]))
+    return items
+
+
+def build_joint_program(result, *, chord_tolerance: float | None = None, comments: bool = False,
+                        rapids: str = "G0", selection: Selection | None = None) -> JointProgram:
+    """Select the points and write the program text (no I/O).
+
+    Parameters
+    ----------
+    result : orthopost.pipeline.Result
+    chord_tolerance : float, mm (default ``machine.post.chord_tolerance``)
+    comments : bool, carry the source program's comments over
+    rapids : ``"G0"`` (rapids at the controller's own speed) or ``"G1"`` (rapids as
+        timed G1 blocks with their planned durations)
+    selection : Selection, optional, reuse points selected before
+    """
+    if rapids not in ("G0", "G1"):
+        raise ValueError(f"rapids must be 'G0' or 'G1', got {rapids!r}")
+    m = result.machine
+    post = m.post
+    tol = post.chord_tolerance if chord_tolerance is None else float(chord_tolerance)
+    sel = selection if selection is not None else select_points(result, tol, post.precision)
+    p = int(post.precision)
+    cmd = sel.rho - np.asarray(m.joints.encoder_offset, dtype=np.float64)
+    a, b, c = post.axis_letters
+    xyz = f"{a}%.{p}f {b}%.{p}f {c}%.{p}f"
+    kind = result.toolpath.kind[sel.segment] if len(sel.segment) else np.zeros(0, np.int8)
+    g0 = (kind == SegmentKind.RAPID) & (rapids == "G0")
+    dur = np.maximum(sel.duration, 1e-9)
+    fwords = _fmt_feed(60.0 / dur)
+    body = [("G0 " + xyz % tuple(r)) if r0 else ("G1 " + xyz % tuple(r) + " F" + f)
+            for r, r0, f in zip(cmd[1:].tolist(), g0.tolist(), fwords)]
+
+    # interleave events and dwells at their points (sample index -> kept point index)
+    kept_of_sample = np.full(len(result.samples), -1, np.int64)
+    real = sel.sample >= 0
+    kept_of_sample[sel.sample[real]] = np.flatnonzero(real)
+    out: list[str] = []
+    number = post.line_numbers
+    numbered: list[str] = []
+
+    def emit(lines):
+        numbered.extend(lines)
+
+    emit(["G21 G90 G93 G61"])
+    pre = [x.rstrip() for x in post.preamble.splitlines() if x.strip()]
+    emit([("", x) for x in pre])  # verbatim marker
+    emit(["G0 " + xyz % tuple(cmd[0])])
+    done = 0
+    for sample, _seg, _order, lines in _items(result, comments):
+        j = int(kept_of_sample[sample])  # always kept: events and dwells sit at segment ends
+        if j > done:
+            emit(body[done:j])
+            done = j
+        emit(lines)
+    emit(body[done:])
+    emit([("", x.rstrip()) for x in post.postamble.splitlines() if x.strip()])
+    emit(["M2"])
+
+    out.extend(_header(result, sel, tol, rapids))
+    nno = post.line_number_start
+    for x in numbered:
+        if isinstance(x, tuple):
+            out.append(x[1])
+        elif number and not x.startswith("("):
+            out.append(f"N{nno} {x}")
+            nno += post.line_number_step
+        else:
+            out.append(x)
+    diags = list(sel.diagnostics)
+    too_long = [i for i, x in enumerate(out, 1) if len(x) > LINE_LIMIT]
+    if too_long:
+        diags.append(make("PT005", f"{len(too_long)} line(s) of the joint-space program are "
+                          f"longer than {LINE_LIMIT} characters (first: line {too_long[0]}; "
+                          "check the machine file's preamble/postamble)",
+                          file=result.source.path))
+    return JointProgram(text="\n".join(out) + "\n", selection=sel, n_blocks=len(body) + 1,
+                        cycle_time=float(result.plan.cycle_time), diagnostics=tuple(diags))
+
+
+def joint_program_text(result, **kwargs) -> str:
+    """The joint-space program as text (see :func:`build_joint_program` for the options)."""
+    return build_joint_program(result, **kwargs).text
+
+
+def write_joint_program(path, result, *, chord_tolerance: float | None = None,
+                        comments: bool = False, rapids: str = "G0",
+                        inputs=()) -> ProgramSummary:
+    """Write the joint-space program of ``result`` to ``path`` atomically.
+
+    Nothing is written (``written`` False, an error diagnostic says why) when
+    a sample is unreachable or a block cannot meet the chord tolerance.
+    Raises :class:`~orthopost.outputs.atomic.OutputRefused` if ``path`` is one
+    of ``inputs`` (the run's input files).
+    """
+    from .atomic import atomic_write
+
+    post = result.machine.post
+    tol = post.chord_tolerance if chord_tolerance is None else float(chord_tolerance)
+    n = len(result.samples)
+    if not np.isfinite(result.joints.rho).all():
+        bad = int(np.count_nonzero(~np.isfinite(result.joints.rho).all(axis=1)))
+        d = make("PT005", f"joint-space program not written: {bad} sample(s) are unreachable",
+                 file=result.source.path)
+        return ProgramSummary(str(path), False, 0, 0, n, float(result.plan.cycle_time),
+                              float("nan"), tol, (d,))
+    prog = build_joint_program(result, chord_tolerance=tol, comments=comments, rapids=rapids)
+    sel = prog.selection
+    maxdev = float(sel.deviation.max()) if len(sel.deviation) else 0.0
+    fatal = [d for d in prog.diagnostics if d.code in ("PT003", "PT005")]
+    written = not fatal
+    if written:
+        atomic_write(path, prog.text.encode("utf-8"), inputs=inputs)
+    return ProgramSummary(str(path), written, prog.n_blocks, len(sel), n, prog.cycle_time,
+                          maxdev, tol, prog.diagnostics)

@@ -1,0 +1,448 @@
+"""Replay: read a joint-space program back and measure it against the programmed path.
+
+The joint-space program (:mod:`orthopost.outputs.program`) is verified, not
+trusted.  :func:`replay` takes the program's moves alone -- parsed from its
+text by :func:`parse_joint_program`, or read by any other RS-274 reader (the
+tests use LinuxCNC's ``rs274`` trace) -- and
+
+1. interpolates every move **linearly in joint space** over its own block
+   time (G1: ``60 / F`` seconds in G93; G4: ``P`` seconds; G0: the fastest
+   the controller may go, ``max_i |d rho_i| / v_i,max``);
+2. maps points of every move through direct kinematics and measures their
+   distance to the programmed Cartesian path -- the analytic lines and arcs of
+   the :class:`~orthopost.gcode.toolpath.Toolpath`, not the kept points;
+3. differentiates rho(t) (each block's slope ``d rho / duration``) and
+   compares it with every actuator velocity limit.
+
+Array forms
+-----------
+A :class:`Moves` is structure-of-arrays over ``b`` blocks: ``kind`` (b,) int8
+(:data:`RAPID`, :data:`FEED`, :data:`DWELL`), ``rho`` (b, 3) float64 mm, the
+actuator coordinates at the block's end (the program's words plus the
+encoder offsets), ``duration`` (b,) float64 s (NaN for rapids).
+
+Path geometry is handled in the kinematic frame K (distances are the same as
+in the machine frame: the work-frame transform is rigid).
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import tolerances
+from ..diagnostics import Diagnostic, make
+from ..gcode.toolpath import SegmentKind
+from ..kinematics.orthoglide import direct
+
+__all__ = [
+    "RAPID",
+    "FEED",
+    "DWELL",
+    "Moves",
+    "PathGeometry",
+    "path_geometry",
+    "path_distance",
+    "parse_joint_program",
+    "ReplayReport",
+    "replay",
+]
+
+RAPID, FEED, DWELL = 0, 1, 2
+
+
+@dataclass(frozen=True)
+class Moves:
+    """Blocks of a joint-space program (``b`` blocks, in program order).
+
+    Attributes
+    ----------
+    kind : (b,) int8, RAPID / FEED / DWELL
+    rho : (b, 3) float64, mm, actuator coordinates at the block's end
+        (unchanged for dwells)
+    duration : (b,) float64, s; NaN for rapids (the controller's choice)
+    line : (b,) int32, 1-based line of the block in the program text (0 if unknown)
+    """
+
+    kind: np.ndarray
+    rho: np.ndarray
+    duration: np.ndarray
+    line: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.kind)
+
+    @classmethod
+    def from_lists(cls, kind, rho, duration, line=None) -> "Moves":
+        kind = np.asarray(kind, dtype=np.int8).reshape(-1)
+        b = len(kind)
+        rho = np.asarray(rho, dtype=np.float64).reshape(b, 3)
+        duration = np.asarray(duration, dtype=np.float64).reshape(b)
+        line = np.zeros(b, np.int32) if line is None else np.asarray(line, np.int32).reshape(b)
+        return cls(kind, rho, duration, line)
+
+
+# -- path geometry ------------------------------------------------------------------------
+@dataclass(frozen=True)
+class PathGeometry:
+    """Toolpath segments in the kinematic frame K (``m`` segments).
+
+    Attributes
+    ----------
+    kind : (m,) int8, SegmentKind
+    start, end, center : (m, 3) float64, mm, in K
+    normal : (m, 3) float64, unit, in K (arcs)
+    radial0 : (m, 3) float64, mm, ``start - center`` (arcs)
+    binormal0 : (m, 3) float64, mm, ``normal x radial0`` (arcs)
+    sweep : (m,) float64, rad, signed (arcs)
+    rise : (m,) float64, mm, helix rise ``(end - start) . normal`` (arcs)
+    """
+
+    kind: np.ndarray
+    start: np.ndarray
+    end: np.ndarray
+    center: np.ndarray
+    normal: np.ndarray
+    radial0: np.ndarray
+    binormal0: np.ndarray
+    sweep: np.ndarray
+    rise: np.ndarray
+
+
+def path_geometry(toolpath, machine) -> PathGeometry:
+    """The toolpath's segments mapped into K (``p_K = p @ rotation + origin``)."""
+    rot = machine.rotation
+    start = machine.machine_to_kinematic(toolpath.start)
+    end = machine.machine_to_kinematic(toolpath.end)
+    center = machine.machine_to_kinematic(toolpath.center)
+    normal = np.asarray(toolpath.normal, dtype=np.float64) @ rot
+    radial0 = start - center
+    return PathGeometry(
+        kind=np.asarray(toolpath.kind), start=start, end=end, center=center, normal=normal,
+        radial0=radial0, binormal0=np.cross(normal, radial0),
+        sweep=np.asarray(toolpath.sweep, dtype=np.float64),
+        rise=np.einsum("ij,ij->i", end - start, normal))
+
+
+def path_distance(geom: PathGeometry, seg: np.ndarray, q: np.ndarray,
+                  u_hint: np.ndarray | None = None) -> np.ndarray:
+    """Distance of points ``q`` to their segments' analytic geometry.
+
+    Parameters
+    ----------
+    geom : PathGeometry
+    seg : (k,) int, segment of each point
+    q : (k, 3) float, mm, points in K
+    u_hint : (k,) float, optional
+        Approximate segment parameter of each point (arcs with full turns or a
+        helical rise need it to pick the right turn; 0.5 when not given).
+
+    Returns
+    -------
+    (k,) float, mm.  Lines: distance to the finite segment (exact).  Planar
+    arcs: distance to the arc, exact inside its angular range and to the
+    nearer end beyond it.  Helical arcs: distance to the helix point at the
+    same angle -- an upper bound of the true distance (conservative).
+    """
+    seg = np.asarray(seg, dtype=np.intp)
+    q = np.asarray(q, dtype=np.float64)
+    out = np.empty(len(seg))
+    arc = geom.kind[seg] == SegmentKind.ARC
+    li = np.flatnonzero(~arc)
+    if len(li):
+        s = seg[li]
+        a, d = geom.start[s], geom.end[s] - geom.start[s]
+        dd = np.einsum("ij,ij->i", d, d)
+        w = np.einsum("ij,ij->i", q[li] - a, d) / np.where(dd > 0, dd, 1.0)
+        foot = a + np.clip(w, 0.0, 1.0)[:, None] * d
+        out[li] = np.linalg.norm(q[li] - foot, axis=1)
+    ai = np.flatnonzero(arc)
+    if len(ai):
+        s = seg[ai]
+        sweep, rise = geom.sweep[s], geom.rise[s]
+        v0, w0, nrm = geom.radial0[s], geom.binormal0[s], geom.normal[s]
+        r = q[ai] - geom.center[s]
+        x = np.einsum("ij,ij->i", r, v0)
+        y = np.einsum("ij,ij->i", r, w0)
+        raw = np.arctan2(y, x)  # angle from radial0, counter-clockwise about normal
+        hint = (0.5 if u_hint is None else np.asarray(u_hint, dtype=np.float64)[ai]) * sweep
+        theta = hint + (raw - hint + np.pi) % (2.0 * np.pi) - np.pi
+        theta = np.clip(theta, np.minimum(sweep, 0.0), np.maximum(sweep, 0.0))
+        frac = np.divide(theta, sweep, out=np.zeros_like(theta), where=sweep != 0)
+        c, sn = np.cos(theta)[:, None], np.sin(theta)[:, None]
+        on_path = geom.center[s] + v0 * c + w0 * sn + (frac * rise)[:, None] * nrm
+        out[ai] = np.linalg.norm(q[ai] - on_path, axis=1)
+    return out
+
+
+# -- reading the program back -----------------------------------------------------------
+_WORD = re.compile(r"([A-Za-z])\s*([-+]?(?:\d+\.?\d*|\.\d+))")
+_COMMENT = re.compile(r"\([^)]*\)|;.*$")
+
+
+def parse_joint_program(text: str, letters=("X", "Y", "Z"), offsets=(0.0, 0.0, 0.0)):
+    """Read the moves of a joint-space program (only what orthopost emits).
+
+    Understood: ``G0`` / ``G1`` with the three axis words and, in ``G93``, an
+    ``F`` word on every ``G1``; ``G4 P``; ``N`` words and comments are skipped;
+    other words (units, modes, M, S, T) do not move the actuators and are
+    ignored.
+
+    Parameters
+    ----------
+    text : str, the program
+    letters : three axis letters (``machine.post.axis_letters``)
+    offsets : (3,) mm, encoder offsets added to the words to give rho
+
+    Returns
+    -------
+    moves : Moves
+    problems : list of (line, message), empty for a well-formed program
+    """
+    letters = tuple(c.upper() for c in letters)
+    axis = {c: i for i, c in enumerate(letters)}
+    pos = [np.nan, np.nan, np.nan]
+    motion, inverse_time = None, False
+    kinds, rhos, durs, lines, problems = [], [], [], [], []
+    for no, raw in enumerate(text.splitlines(), 1):
+        words = _WORD.findall(_COMMENT.sub(" ", raw))
+        if not words:
+            continue
+        gs, vals, dwell = [], {}, False
+        for letter, num in words:
+            letter = letter.upper()
+            if letter == "G":
+                g = float(num)
+                gs.append(g)
+                if g == 4:
+                    dwell = True
+                elif g in (0, 1):
+                    motion = int(g)
+                elif g == 93:
+                    inverse_time = True
+                elif g in (94, 95):
+                    inverse_time = False
+            elif letter in axis or letter in "FP":
+                vals[letter] = float(num)
+        if dwell:
+            kinds.append(DWELL)
+            rhos.append(list(pos))
+            durs.append(vals.get("P", np.nan))
+            lines.append(no)
+            if "P" not in vals:
+                problems.append((no, "G4 without P"))
+            continue
+        moved = [c for c in letters if c in vals]
+        if not moved:
+            continue
+        if motion is None:
+            problems.append((no, "axis words with no motion mode"))
+            continue
+        for c in moved:
+            pos[axis[c]] = vals[c]
+        if motion == 1:
+            if not inverse_time or "F" not in vals or not vals["F"] > 0:
+                problems.append((no, "G1 without a positive F in G93"))
+            dur = 60.0 / vals["F"] if vals.get("F", 0) > 0 else np.nan
+        else:
+            dur = np.nan
+        kinds.append(FEED if motion == 1 else RAPID)
+        rhos.append(list(pos))
+        durs.append(dur)
+        lines.append(no)
+    moves = Moves.from_lists(kinds, np.asarray(rhos, dtype=np.float64).reshape(-1, 3)
+                             + np.asarray(offsets, dtype=np.float64), durs, lines)
+    return moves, problems
+
+
+# -- the replay itself ------------------------------------------------------------------
+@dataclass(frozen=True)
+class ReplayReport:
+    """What the replay measured.
+
+    Attributes
+    ----------
+    max_deviation : float, mm, largest distance of the replayed motion from the path
+    worst_block : int, index (into the moves) of the block where it occurs (-1 if none)
+    deviation : (b,) float, mm, largest deviation of each block (0 for dwells and the
+        first, positioning move)
+    velocity_utilisation : (3,) float, peak |rho_dot_i| / v_i,max over the feed blocks
+    cycle_time : float, s, sum of block times (rapids at the fastest the limits allow)
+    n_checked : int, points compared with the path
+    diagnostics : tuple of Diagnostic (PT003 deviation, PT004 velocity, PT005 structure)
+    """
+
+    max_deviation: float
+    worst_block: int
+    deviation: np.ndarray
+    velocity_utilisation: np.ndarray
+    cycle_time: float
+    n_checked: int
+    diagnostics: tuple[Diagnostic, ...]
+
+    @property
+    def passed(self) -> bool:
+        return not self.diagnostics
+
+
+def _rapid_times(drho, vmax):
+    return np.max(np.abs(drho) / vmax, axis=1)
+
+
+def _segment_windows(result, rapids_timed: bool):
+    """Per moving segment: its class (timed or not) and its time interval [T0, T1] (s).
+
+    Timed segments take the plan's times (departure after any dwell, arrival);
+    untimed ones (rapids written as G0) the fastest the actuator limits allow,
+    summed over the segment's sample steps.
+    """
+    tp, smp, plan, machine = result.toolpath, result.samples, result.plan, result.machine
+    moving = np.flatnonzero(smp.seg_count > 0)
+    first = smp.seg_first[moving] - 1
+    last = smp.seg_first[moving] + smp.seg_count[moving] - 1
+    T0 = plan.t[first] + smp.dwell[first]
+    T1 = plan.t[last]
+    untimed = (tp.kind[moving] == SegmentKind.RAPID) & (not rapids_timed)
+    if untimed.any():
+        step = _rapid_times(np.diff(result.joints.rho, axis=0), machine.velocity_max)
+        cum = np.concatenate(([0.0], np.cumsum(step)))
+        T0 = np.where(untimed, cum[first], T0)
+        T1 = np.where(untimed, cum[last], T1)
+    return moving, untimed, T0, T1
+
+
+def _runs(classes: np.ndarray):
+    """Run id of each element of a class sequence (a new run wherever the class changes)."""
+    if not len(classes):
+        return np.zeros(0, np.int64)
+    return np.concatenate(([0], np.cumsum(classes[1:] != classes[:-1])))
+
+
+def replay(moves: Moves, result, *, chord_tolerance: float | None = None,
+           points_per_step: int = 4, precision: int | None = None,
+           program_file: str = "<joint program>") -> ReplayReport:
+    """Replay a joint-space program against the path of ``result`` (see the module docstring).
+
+    Parameters
+    ----------
+    moves : Moves, the program's blocks; the first must be the positioning G0
+        to the start point (it is not compared with the path)
+    result : orthopost.pipeline.Result, the run the program was written from
+    chord_tolerance : float, mm (default ``machine.post.chord_tolerance``)
+    points_per_step : int
+        Points compared per ``max_step`` of Cartesian block length (at least 3 per block).
+    precision : int, optional
+        Decimals of the program's words: rate checks allow the words' rounding
+        (``10**-precision`` on a block's displacement).  Default
+        ``machine.post.precision``.
+    program_file : str
+        Name of the program, for the diagnostics (their lines are the program's).
+    """
+    machine = result.machine
+    tol = machine.post.chord_tolerance if chord_tolerance is None else float(chord_tolerance)
+    prec = machine.post.precision if precision is None else int(precision)
+    L, vmax = machine.L, machine.velocity_max
+    b = len(moves)
+    diags: list[Diagnostic] = []
+    src = program_file
+    deviation = np.zeros(b)
+    if b == 0 or len(result.samples) < 2:
+        return ReplayReport(0.0, -1, deviation, np.zeros(3), 0.0, 0, ())
+    if moves.kind[0] != RAPID:
+        diags.append(make("PT005", "joint-space program does not start with a positioning G0",
+                          file=src))
+    kind = moves.kind
+    rho_end = moves.rho
+    rho_start = np.vstack((rho_end[:1], rho_end[:-1]))
+    drho = rho_end - rho_start
+    dur = moves.duration.copy()
+    rap = kind == RAPID
+    dur[rap] = _rapid_times(drho[rap], vmax)
+    cycle = float(np.sum(dur[1:]))
+
+    # velocity: each block's slope, less the words' rounding (both ends, 0.5 ulp each)
+    feed = np.flatnonzero(kind == FEED)
+    util = np.zeros(3)
+    if len(feed):
+        slack = 10.0 ** -prec
+        rate = np.maximum(np.abs(drho[feed]) - slack, 0.0) / dur[feed, None]
+        ratio = rate / vmax
+        util = ratio.max(axis=0)
+        over = np.flatnonzero(ratio.max(axis=1) > 1.0 + tolerances.LIMIT_RTOL)
+        if len(over):
+            k = over[np.argmax(ratio[over].max(axis=1))]
+            diags.append(make(
+                "PT004", f"{len(over)} block(s) drive an actuator beyond its velocity limit "
+                f"(worst {ratio[k].max() * 100:.1f} % of the limit)", file=src,
+                line=int(moves.line[feed[k]]) or None, value=float(ratio[k].max()), limit=1.0))
+
+    # association of blocks with segments: runs of timed / untimed moves on both sides
+    motion = np.flatnonzero(kind != DWELL)[1:]  # the first move only positions
+    rapids_timed = not np.any(kind[motion] == RAPID)
+    seg_ids, untimed, T0, T1 = _segment_windows(result, rapids_timed)
+    seg_run = _runs(untimed)
+    mv_run = _runs(kind[motion] == RAPID)
+    n_runs_seg = int(seg_run[-1]) + 1 if len(seg_run) else 0
+    n_runs_mv = int(mv_run[-1]) + 1 if len(mv_run) else 0
+    if n_runs_seg != n_runs_mv or (len(motion) and untimed[0] != (kind[motion[0]] == RAPID)):
+        diags.append(make("PT005", f"joint-space program has {n_runs_mv} runs of G0/G1 moves, "
+                          f"the toolpath {n_runs_seg} runs of rapid/feed segments", file=src))
+        return ReplayReport(np.inf, -1, deviation, util, cycle, 0, tuple(diags))
+    if not len(motion):
+        return ReplayReport(0.0, -1, deviation, util, cycle, 0, tuple(diags))
+
+    # block clocks, relative to the start of their run (dwells inside a run count)
+    t_end = np.cumsum(dur)
+    t_beg = t_end - dur
+    run_first_mv = motion[np.concatenate(([0], np.flatnonzero(np.diff(mv_run)) + 1))]
+    tb = t_beg[motion] - t_beg[run_first_mv][mv_run]
+    te = t_end[motion] - t_beg[run_first_mv][mv_run]
+    run_first_seg = np.concatenate(([0], np.flatnonzero(np.diff(seg_run)) + 1))
+    R0 = T0 - T0[run_first_seg][seg_run]
+    R1 = T1 - T0[run_first_seg][seg_run]
+
+    # points along every block: midpoints of an odd number of equal parameter steps
+    p0, _ = direct(rho_start[motion], L)
+    p1, _ = direct(rho_end[motion], L)
+    step = result.options.max_step / max(int(points_per_step), 1)
+    nb = 2 * np.ceil(np.linalg.norm(p1 - p0, axis=1) / (2 * step)).astype(np.int64) + 1
+    nb = np.where(np.isfinite(nb), np.maximum(nb, 3), 3)
+    blk = np.repeat(np.arange(len(motion)), nb)
+    offs = np.concatenate(([0], np.cumsum(nb)[:-1]))
+    lam = (np.arange(len(blk)) - offs[blk] + 0.5) / nb[blk]
+    rho_q = rho_start[motion][blk] + lam[:, None] * drho[motion][blk]
+    q, ok = direct(rho_q, L)
+
+    # segment of each point: the run's segment whose time window holds the point's time
+    tq = tb[blk] + lam * (te - tb)[blk]
+    run_q = mv_run[blk]
+    # R1 is sorted within each run: shift the runs apart to search them all at once
+    big = float(max(R1.max(initial=0.0), te.max(initial=0.0))) + 1.0
+    key_seg = R1 + seg_run * big
+    pos = np.searchsorted(key_seg, tq + run_q * big)
+    lo = np.concatenate(([0], np.flatnonzero(np.diff(seg_run)) + 1))
+    hi = np.concatenate((lo[1:], [len(seg_run)])) - 1
+    pos = np.clip(pos, lo[run_q], hi[run_q])
+    geom = path_geometry(result.toolpath, machine)
+    best = np.full(len(blk), np.inf)
+    width = np.where(R1 - R0 > 0, R1 - R0, 1.0)
+    for shift, fixed_u in ((0, None), (-1, 1.0), (1, 0.0)):
+        cand = np.clip(pos + shift, lo[run_q], hi[run_q])
+        u = (tq - R0[cand]) / width[cand] if fixed_u is None else np.full(len(blk), fixed_u)
+        d = path_distance(geom, seg_ids[cand], q, np.clip(u, 0.0, 1.0))
+        best = np.minimum(best, np.where(ok, d, np.inf))
+    dev_blk = np.maximum.reduceat(best, offs) if len(offs) else np.zeros(0)
+    deviation[motion] = dev_blk
+    worst = int(motion[np.argmax(dev_blk)])
+    max_dev = float(dev_blk.max())
+    bad = np.flatnonzero(dev_blk > tol * (1.0 + tolerances.LIMIT_RTOL))
+    if len(bad):
+        k = motion[bad[np.argmax(dev_blk[bad])]]
+        diags.append(make(
+            "PT003", f"{len(bad)} block(s) of the joint-space program leave the path by more "
+            f"than the chord tolerance (worst {deviation[k] * 1e3:.3f} um > {tol * 1e3:.3f} um)",
+            file=src, line=int(moves.line[k]) or None, value=float(deviation[k]), limit=tol,
+            unit="mm"))
+    return ReplayReport(max_dev, worst, deviation, util, cycle, len(blk), tuple(diags))
