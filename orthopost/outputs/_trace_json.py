@@ -40,6 +40,11 @@ _DIGITS5 = np.frombuffer(b"".join(b"%05d" % k for k in range(100_000)), dtype=np
 #: exponents: 10**e for e in [-300, 308], exact to the nearest double
 _POW10 = np.array([float(f"1e{e}") for e in range(-300, 309)])
 _LOG10_2 = np.log10(2.0)
+#: the float's 17 bytes: sign, "d.dddd", "ddddd", "e±XXX"
+_FLOAT_REC = np.dtype([("sign", "u1"), ("hi", "V6"), ("lo", "V5"), ("exp", "V5")])
+_MANT_HI = np.frombuffer(b"".join(b"%d.%04d" % divmod(k, 10_000) for k in range(100_000)), dtype="V6")
+_DIGITS5_V = np.frombuffer(b"".join(b"%05d" % k for k in range(100_000)), dtype="V5")
+_EXP = np.frombuffer(b"".join(b"e%+04d" % k for k in range(-300, 309)), dtype="V5")
 _SPACE, _MINUS, _PLUS = ord(" "), ord("-"), ord("+")
 #: integer digit rows: 0..99999 zero-padded, then 0..99999 with leading blanks, then a blank row
 _SPACED = 100_000
@@ -56,39 +61,31 @@ def _format_floats(v: np.ndarray) -> np.ndarray:
     """(n,) float64 -> (n, 17) uint8 ASCII, see the module docstring."""
     v = np.asarray(v, dtype=np.float64)
     n = v.shape[0]
-    out = np.empty((n, FLOAT_WIDTH), dtype=np.uint8)
     finite = np.isfinite(v)
     a = np.abs(v)
     a[~finite | (a < 1e-300)] = 0.0
-    zero = a == 0.0
-    # decimal exponent from the (exact) binary one, then corrected by one step
+    # decimal exponent: floor(log10 a) from the exact binary exponent; the
+    # estimate is low by at most one, fixed by one comparison
     _, e2 = np.frexp(a)
-    e = ((e2 - 1) * _LOG10_2).astype(np.int64)
-    e -= e2 < 1  # floor, not truncation, for negative exponents
+    e = np.floor((e2 - 1) * _LOG10_2).astype(np.int64)
     np.clip(e, -300, 308, out=e)
     m = a / np.take(_POW10, e + 300)
-    e += m >= 10.0
-    e -= (m < 1.0) & ~zero
-    np.clip(e, -300, 308, out=e)
-    m = a / np.take(_POW10, e + 300)
+    big = m >= 10.0
+    m[big] *= 0.1
+    e += big
     q = np.rint(m * 1e9).astype(np.int64)
     carry = q >= 10 ** _SIG  # 9.9999999996 rounds up to 10.000000000
     if carry.any():
         q[carry] //= 10
         e[carry] += 1
-    e[zero] = 0
-    # mantissa digits: q has 10 digits = two groups of five
+    e[a == 0.0] = 0
     g_hi = q // 100_000
-    g_lo = q - g_hi * 100_000
-    d_hi = np.take(_DIGITS5, g_hi, axis=0)
-    out[:, 0] = np.where(np.signbit(v) & ~zero, _MINUS, _SPACE)
-    out[:, 1] = d_hi[:, 0]
-    out[:, 2] = ord(".")
-    out[:, 3:7] = d_hi[:, 1:]
-    out[:, 7:12] = np.take(_DIGITS5, g_lo, axis=0)
-    out[:, 12] = ord("e")
-    out[:, 13] = np.where(e < 0, _MINUS, _PLUS)
-    out[:, 14:17] = np.take(_DIGITS5, np.abs(e), axis=0)[:, 2:]
+    out = np.empty(n, dtype=_FLOAT_REC)
+    out["sign"] = np.where(np.signbit(v) & (a != 0.0), _MINUS, _SPACE)
+    out["hi"] = np.take(_MANT_HI, g_hi)
+    out["lo"] = np.take(_DIGITS5_V, q - g_hi * 100_000)
+    out["exp"] = np.take(_EXP, np.clip(e, -300, 308) + 300)
+    out = out.view(np.uint8).reshape(n, FLOAT_WIDTH)
     if not finite.all():
         out[~finite] = _NULL_F
     return out
@@ -168,25 +165,47 @@ class Template:
         self.parts = tuple(parts)
         self.holes = tuple(p for p in self.parts if isinstance(p, Hole))
         self.width = sum(len(p.encode()) if isinstance(p, str) else p.size for p in self.parts)
+        # literal runs and hole positions, holes grouped by (kind, width)
+        self._literals, groups, pos, k = [], {}, 0, 0
+        for p in self.parts:
+            if isinstance(p, str):
+                b = np.frombuffer(p.encode(), dtype=np.uint8)
+                if len(b):
+                    self._literals.append((pos, b))
+                pos += len(b)
+            else:
+                groups.setdefault((p.kind, p.size), []).append((k, pos))
+                pos += p.size
+                k += 1
+        self._groups = [(kind, width, holes) for (kind, width), holes in groups.items()]
 
     def render(self, columns) -> np.ndarray:
-        """``columns``: one (n,) array per hole, in order -> (n, width) uint8."""
+        """``columns``: one (n,) array per hole, in order -> (n, width) uint8.
+
+        Holes of one kind are formatted together (one call over all their
+        values), so the per-call cost of numpy is paid once per kind, not per hole.
+        """
         columns = list(columns)
         if len(columns) != len(self.holes):
             raise ValueError(f"template has {len(self.holes)} holes, got {len(columns)} columns")
         n = len(columns[0]) if columns else 0
+        for c in columns:
+            if len(c) != n:
+                raise ValueError(f"column of length {len(c)}, expected {n}")
         out = np.empty((n, self.width), dtype=np.uint8)
-        pos = 0
-        it = iter(columns)
-        for p in self.parts:
-            if isinstance(p, str):
-                b = np.frombuffer(p.encode(), dtype=np.uint8)
-                out[:, pos:pos + len(b)] = b
-                pos += len(b)
+        for pos, lit in self._literals:
+            out[:, pos:pos + len(lit)] = lit
+        for kind, width, holes in self._groups:
+            if kind == "f":
+                block = _format_floats(np.stack([np.asarray(columns[k], dtype=np.float64) for k, _ in holes],
+                                                axis=1).reshape(-1))
+            elif kind == "i":
+                block = _format_ints(np.stack([np.asarray(columns[k], dtype=np.int64) for k, _ in holes],
+                                              axis=1).reshape(-1), width)
             else:
-                col = next(it)
-                if len(col) != n:
-                    raise ValueError(f"column of length {len(col)}, expected {n}")
-                out[:, pos:pos + p.size] = p.render(col)
-                pos += p.size
+                block = _format_bools(np.stack([np.asarray(columns[k], dtype=bool) for k, _ in holes],
+                                               axis=1).reshape(-1))
+            block = block.reshape(n, len(holes), -1)
+            for j, (_, pos) in enumerate(holes):
+                out[:, pos:pos + block.shape[2]] = block[:, j]
         return out

@@ -24,6 +24,8 @@ from __future__ import annotations
 
 import struct
 import zlib
+from collections import deque
+from concurrent.futures import ThreadPoolExecutor
 from typing import BinaryIO
 
 import numpy as np
@@ -93,15 +95,20 @@ class BulkMcapWriter:
     Parameters
     ----------
     f : binary file open for writing
-    zstd_level : zstd compression level of the chunks
+    zstd_level : zstd compression level of the chunks (1: ~750 MB/s here, and on trace
+        JSON the same ratio as level 3, ~8x)
     library : the Header's library string
     """
 
-    def __init__(self, f: BinaryIO, *, zstd_level: int = 3, library: str = "orthopost",
+    def __init__(self, f: BinaryIO, *, zstd_level: int = 1, library: str = "orthopost",
                  profile: str = ""):
         self._out = _CrcStream(f)
         self._rb = RecordBuilder()
-        self._zstd = zstandard.ZstdCompressor(level=zstd_level)
+        self._zstd_level = zstd_level
+        # chunks are compressed (and CRC'd) on a worker thread while the caller
+        # lays out the next one; zstd and zlib release the GIL
+        self._pool = ThreadPoolExecutor(max_workers=1)
+        self._pending: deque = deque()
         self._schemas: list[Schema] = []
         self._channels: list[Channel] = []
         self._chunk_indexes: list[ChunkIndex] = []
@@ -122,6 +129,10 @@ class BulkMcapWriter:
         self._out.write(data)
         return len(data)
 
+    def close(self) -> None:
+        """Stop the compression thread without finishing the file (after an error)."""
+        self._pool.shutdown(cancel_futures=True)
+
     def add_schema(self, name: str, encoding: str, data: bytes) -> int:
         schema = Schema(id=len(self._schemas) + 1, name=name, encoding=encoding, data=data)
         self._schemas.append(schema)
@@ -138,7 +149,7 @@ class BulkMcapWriter:
         return channel.id
 
     def add_chunk(self, records, channel: np.ndarray, log_time: np.ndarray, offset: np.ndarray) -> None:
-        """Write one chunk.
+        """Queue one chunk (compressed in the background, written in call order).
 
         Parameters
         ----------
@@ -147,21 +158,33 @@ class BulkMcapWriter:
         log_time : (k,) int64 ns, log time of each message (non-decreasing)
         offset : (k,) int64, offset of each Message record within ``records``
         """
-        k = len(channel)
-        if k == 0:
+        if len(channel) == 0:
             return
-        records = memoryview(records).cast("B")
+        records = bytes(memoryview(records).cast("B"))
+        job = self._pool.submit(self._compress, records)
+        self._pending.append((job, len(records), np.asarray(channel), np.asarray(log_time),
+                              np.asarray(offset)))
+        while len(self._pending) > 2:
+            self._write_chunk(*self._pending.popleft())
+
+    def _compress(self, records: bytes):
+        return zstandard.ZstdCompressor(level=self._zstd_level).compress(records), zlib.crc32(records)
+
+    def _drain(self) -> None:
+        while self._pending:
+            self._write_chunk(*self._pending.popleft())
+
+    def _write_chunk(self, job, size, channel, log_time, offset) -> None:
+        compressed, crc = job.result()
+        k = len(channel)
         t0, t1 = int(log_time[0]), int(log_time[-1])
-        compressed = self._zstd.compress(records)
         chunk = Chunk(compression="zstd", data=compressed, message_start_time=t0,
-                      message_end_time=t1, uncompressed_crc=zlib.crc32(records),
-                      uncompressed_size=len(records))
+                      message_end_time=t1, uncompressed_crc=crc, uncompressed_size=size)
         start = self._out.pos
         length = self._emit(chunk)
         # one MessageIndex record per channel present in the chunk
         index_start = self._out.pos
         offsets: dict[int, int] = {}
-        channel = np.asarray(channel)
         for cid in np.unique(channel):
             sel = channel == cid
             m = int(sel.sum())
@@ -176,13 +199,14 @@ class BulkMcapWriter:
             message_start_time=t0, message_end_time=t1, chunk_start_offset=start,
             chunk_length=length, message_index_offsets=offsets,
             message_index_length=self._out.pos - index_start, compression="zstd",
-            compressed_size=len(compressed), uncompressed_size=len(records)))
+            compressed_size=len(compressed), uncompressed_size=size))
         self._n_messages += k
         self._t0 = t0 if self._t0 is None else min(self._t0, t0)
         self._t1 = max(self._t1, t1)
 
     def add_attachment(self, name: str, media_type: str, data: bytes, *, log_time: int = 0,
                        create_time: int = 0) -> None:
+        self._drain()
         offset = self._out.pos
         length = self._emit(Attachment(create_time=create_time, log_time=log_time, name=name,
                                        media_type=media_type, data=data))
@@ -191,6 +215,7 @@ class BulkMcapWriter:
             data_size=len(data), name=name, media_type=media_type))
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        self._drain()
         offset = self._out.pos
         length = self._emit(Metadata(name=name, metadata=dict(data)))
         self._metadata_indexes.append(MetadataIndex(offset=offset, length=length, name=name))
@@ -198,6 +223,8 @@ class BulkMcapWriter:
     # -- the end ---------------------------------------------------------------
     def finish(self) -> dict:
         """Write DataEnd, the summary and the footer; return the statistics as a dict."""
+        self._drain()
+        self._pool.shutdown()
         self._emit(DataEnd(data_section_crc=self._out.crc))
         summary_start = self._out.pos
         rb = self._rb

@@ -59,6 +59,8 @@ SAMPLE_TOPICS = ("/path", "/joints", "/conditioning", "/bars")
 MAX_SCENE_POINTS = 200_000
 #: target uncompressed size of a chunk (bytes)
 CHUNK_BYTES = 1 << 20
+#: bytes of messages rendered per numpy pass (larger passes amortize numpy's per-call cost)
+RENDER_BYTES = 16 << 20
 
 
 def load_schema(name: str) -> bytes:
@@ -197,85 +199,117 @@ class _Sparse:
     data: bytes
 
 
-def _records_for_steps(bulks: list[_Bulk], step_ns: np.ndarray, a: int, b: int):
-    """Message records of every bulk channel for steps [a, b): (bytes, channel, log_time, length)."""
+def _render_steps(bulks: list[_Bulk], step_ns: np.ndarray, a: int, b: int):
+    """Message records of every bulk channel for steps [a, b), in file order.
+
+    Returns a piece ``(data, channel, log_time, length, step)``: the records'
+    bytes (uint8) and, per message, its channel, log time, record length and step.
+    """
     width = sum(bk.record_len for bk in bulks)
     full = np.empty((b - a, width), dtype=np.uint8)
     present = np.zeros((b - a, len(bulks)), dtype=bool)
     col = 0
     for j, bk in enumerate(bulks):
         lo, hi = np.searchsorted(bk.step, [a, b])
-        rows = bk.step[lo:hi] - a
         if hi > lo:
+            rows = bk.step[lo:hi] - a
             ns = step_ns[bk.step[lo:hi]]
+            block = full[rows, col:col + bk.record_len] if hi - lo < b - a else None
             payload = bk.template.render([c[lo:hi] for c in bk.columns])
-            rec = np.hstack([message_headers(bk.channel, ns, bk.template.width), payload])
-            full[rows, col:col + bk.record_len] = rec
+            head = message_headers(bk.channel, ns, bk.template.width)
+            if block is None:  # every step present: write in place
+                full[:, col:col + 31] = head
+                full[:, col + 31:col + bk.record_len] = payload
+            else:
+                full[rows, col:col + 31] = head
+                full[rows, col + 31:col + bk.record_len] = payload
             present[rows, j] = True
         col += bk.record_len
     lens = np.array([bk.record_len for bk in bulks], dtype=np.int64)
-    if present.all():
-        data = full.reshape(-1)
-    else:
-        data = full[np.repeat(present, lens, axis=1)]
+    data = full.reshape(-1) if present.all() else full[np.repeat(present, lens, axis=1)]
     flat = present.reshape(-1)
     channel = np.tile(np.array([bk.channel for bk in bulks], dtype=np.int64), b - a)[flat]
     log_time = np.repeat(step_ns[a:b], len(bulks))[flat]
     length = np.tile(lens, b - a)[flat]
-    return data, channel, log_time, length
+    step = np.repeat(np.arange(a, b, dtype=np.int64), len(bulks))[flat]
+    return data, channel, log_time, length, step
 
 
-def _sparse_record(s: _Sparse):
+def _sparse_piece(s: _Sparse):
     head = message_headers(s.channel, np.array([s.log_time], dtype=np.int64), len(s.data))
     return (np.concatenate([head.reshape(-1), np.frombuffer(s.data, dtype=np.uint8)]),
-            np.array([s.channel]), np.array([s.log_time], dtype=np.int64),
-            np.array([31 + len(s.data)], dtype=np.int64))
+            np.array([s.channel], dtype=np.int64), np.array([s.log_time], dtype=np.int64),
+            np.array([31 + len(s.data)], dtype=np.int64), None)
+
+
+def _slice(piece, i: int, j: int):
+    """Messages [i, j) of a piece."""
+    data, channel, log_time, length, step = piece
+    off = np.concatenate([[0], np.cumsum(length)])
+    return (data[off[i]:off[j]], channel[i:j], log_time[i:j], length[i:j],
+            None if step is None else step[i:j])
+
+
+def _pieces(bulks, step_ns, sparse: list[_Sparse]):
+    """Yield pieces of messages in file (time) order: bulk steps rendered in large
+    blocks (numpy's per-call cost amortized), sparse messages spliced in."""
+    n_steps = len(step_ns)
+    sparse = sorted(sparse, key=lambda s: s.log_time)
+    # a sparse message goes after every step of the same or earlier time
+    pos = np.searchsorted(step_ns, [s.log_time for s in sparse], side="right").tolist()
+    per_step = max(sum(bk.record_len for bk in bulks), 1)
+    steps_per_block = int(min(max(1, RENDER_BYTES // per_step), 65536))
+    k = 0
+    for a in range(0, n_steps, steps_per_block) if bulks else ():
+        b = min(n_steps, a + steps_per_block)
+        while k < len(sparse) and pos[k] <= a:
+            yield _sparse_piece(sparse[k])
+            k += 1
+        piece = _render_steps(bulks, step_ns, a, b)
+        start = 0
+        while k < len(sparse) and pos[k] < b:
+            cut = int(np.searchsorted(piece[4], pos[k]))
+            if cut > start:
+                yield _slice(piece, start, cut)
+            yield _sparse_piece(sparse[k])
+            start = cut
+            k += 1
+        if start < len(piece[1]):
+            yield _slice(piece, start, len(piece[1])) if start else piece
+    for s in sparse[k:]:
+        yield _sparse_piece(s)
 
 
 def _write_messages(writer: BulkMcapWriter, bulks, step_ns, sparse: list[_Sparse]) -> None:
-    """Lay out every message in time order and hand them to ``writer`` chunk by chunk."""
-    n_steps = len(step_ns)
-    sparse = sorted(sparse, key=lambda s: s.log_time)
-    pos = np.searchsorted(step_ns, [s.log_time for s in sparse], side="right") if sparse else []
-    per_step = max(sum(bk.record_len for bk in bulks), 1)
-    steps_per_chunk = max(1, CHUNK_BYTES // per_step)
-    pieces, size = [], 0
-    k_sparse = 0
+    """Lay out every message in time order and hand them to ``writer`` in ~CHUNK_BYTES chunks."""
+    pending, size = [], 0
 
     def flush():
-        nonlocal pieces, size
-        if not pieces:
-            return
-        data = np.concatenate([p[0] for p in pieces])
-        channel = np.concatenate([p[1] for p in pieces])
-        log_time = np.concatenate([p[2] for p in pieces])
-        length = np.concatenate([p[3] for p in pieces])
-        offset = np.cumsum(length) - length
-        writer.add_chunk(data, channel, log_time, offset)
-        pieces, size = [], 0
+        nonlocal pending, size
+        if pending:
+            data = np.concatenate([p[0] for p in pending]) if len(pending) > 1 else pending[0][0]
+            channel = np.concatenate([p[1] for p in pending])
+            log_time = np.concatenate([p[2] for p in pending])
+            length = np.concatenate([p[3] for p in pending])
+            writer.add_chunk(data, channel, log_time, np.cumsum(length) - length)
+        pending, size = [], 0
 
-    a = 0
-    while a < n_steps or k_sparse < len(sparse):
-        # sparse messages that go before step a
-        while k_sparse < len(sparse) and pos[k_sparse] <= a:
-            piece = _sparse_record(sparse[k_sparse])
-            pieces.append(piece)
-            size += len(piece[0])
-            k_sparse += 1
-            if size >= CHUNK_BYTES:
+    for piece in _pieces(bulks, step_ns, sparse):
+        while len(piece[1]):
+            room = CHUNK_BYTES - size
+            cum = np.cumsum(piece[3])
+            take = int(np.searchsorted(cum, room, side="right"))
+            if take == 0 and size == 0:
+                take = 1  # one message larger than a chunk gets a chunk of its own
+            if take == 0:
                 flush()
-        if a >= n_steps:
-            break
-        b = min(n_steps, a + steps_per_chunk)
-        if k_sparse < len(sparse):
-            b = min(b, max(int(pos[k_sparse]), a + 1))
-        if bulks:
-            piece = _records_for_steps(bulks, step_ns, a, b)
-            pieces.append(piece)
-            size += len(piece[0])
-        a = b
-        if size >= CHUNK_BYTES:
-            flush()
+                continue
+            head = piece if take == len(piece[1]) else _slice(piece, 0, take)
+            pending.append(head)
+            size += int(cum[take - 1])
+            piece = _slice(piece, take, len(piece[1])) if take < len(piece[1]) else ((), (), (), (), None)
+            if size >= CHUNK_BYTES or len(piece[1]):
+                flush()
     flush()
 
 
@@ -410,73 +444,16 @@ def write_trace(path, result, *, rate_hz: float = 1000.0, topics=None,
         unknown = [t for t in topics if t not in TOPICS]
         if unknown:
             raise ValueError(f"unknown trace topic(s) {', '.join(unknown)}; known: {', '.join(TOPICS)}")
+    decimate(np.zeros(0), rate_hz)  # validates the rate before anything is written
     transform_rate_hz = min(float(transform_rate_hz), float(rate_hz))
-    t = np.asarray(result.plan.t, dtype=np.float64)
-    keep = [0, len(t) - 1]
-    for d in result.diagnostics:
-        keep += [d.worst_sample]
-    idx = decimate(t, rate_hz, keep)
-    ns_all = _nanoseconds(t)
-    step_ns = ns_all[idx]
-    cols = _sample_columns(result, idx)
-    sample_line = (np.asarray(result.toolpath.line, dtype=np.int64)[np.asarray(result.samples.segment)]
-                   if len(result.toolpath) else np.zeros(len(t), np.int64))
 
     with atomic_open(path, inputs=inputs) as f:
         writer = BulkMcapWriter(f, zstd_level=zstd_level, library=f"orthopost {__version__}")
-        schema_ids, channel_ids = {}, {}
-        for topic in topics:
-            name = TOPICS[topic][0]
-            if name not in schema_ids:
-                schema_ids[name] = writer.add_schema(name, "jsonschema", load_schema(name))
-            channel_ids[topic] = writer.add_channel(topic, "json", schema_ids[name])
-
-        bulks: list[_Bulk] = []
-        all_steps = np.arange(len(idx), dtype=np.int64)
-        for topic in SAMPLE_TOPICS:
-            if topic in channel_ids:
-                fields = _fields(TOPICS[topic][0])
-                bulks.append(_Bulk(channel_ids[topic], _template(fields),
-                                   [cols[name] for name, _ in fields], all_steps))
-        if "/tf" in channel_ids and len(idx):
-            jt = result.joints
-            rho = np.asarray(jt.rho)[idx]
-            p_k = np.asarray(jt.p_k)[idx]
-            quats = scene.leg_frames(p_k, rho, result.machine.revolute_axes)
-            ok = np.isfinite(rho).all(axis=1) & np.isfinite(p_k).all(axis=1) & np.isfinite(quats).all(axis=(1, 2))
-            sub = decimate(t[idx], transform_rate_hz)
-            sub = sub[ok[sub]]
-            bulks.append(_Bulk(channel_ids["/tf"], scene.transforms_template(),
-                               scene.transforms_columns(step_ns[sub], p_k[sub], rho[sub], quats[sub]), sub))
-
-        sparse: list[_Sparse] = []
-        m = result.machine
-        if "/tf" in channel_ids:
-            sparse.append(_Sparse(channel_ids["/tf"], 0, scene.static_transforms(m.rotation, m.origin)))
-        if "/scene/workspace" in channel_ids:
-            sparse.append(_Sparse(channel_ids["/scene/workspace"], 0, scene.workspace_scene(m.prescribed_box)))
-        if "/scene/machine" in channel_ids:
-            sparse.append(_Sparse(channel_ids["/scene/machine"], 0, scene.machine_scene(m.L, m.stroke)))
-        if "/scene/toolpath" in channel_ids:
-            pts = _scene_points(result)
-            sparse.append(_Sparse(channel_ids["/scene/toolpath"], 0, scene.toolpath_scene(
-                np.asarray(result.joints.p_k)[pts], np.asarray(result.joints.kappa)[pts], m.limits.kappa_max)))
-        if "/diagnostics" in channel_ids:
-            for d in result.diagnostics:
-                when = _diagnostic_time(d, t, sample_line)
-                ns = int(round(when * 1e9))
-                sparse.append(_Sparse(channel_ids["/diagnostics"], max(ns, 0), scene.log_message(
-                    ns, scene.LEVELS.get(int(d.severity), 0), f"{d.code}: {d.message}",
-                    f"orthopost.{d.check}", d.file or result.source.path, d.line or 0)))
-
-        _write_messages(writer, bulks, step_ns, sparse)
-        atts = _attachments(result, report_json)
-        for name, media, data in atts:
-            writer.add_attachment(name, media, data)
-        for name, data in _metadata(result, rate_hz, transform_rate_hz, topics).items():
-            writer.add_metadata(name, data)
-        stats = writer.finish()
-
+        try:
+            channel_ids, atts, stats = _fill(writer, result, topics, rate_hz, transform_rate_hz,
+                                             report_json)
+        finally:
+            writer.close()
     by_id = {v: k for k, v in channel_ids.items()}
     counts = {by_id[c]: n for c, n in stats["channel_message_counts"].items()}
     return TraceSummary(path=os.fspath(path), message_count=stats["message_count"],
@@ -484,3 +461,71 @@ def write_trace(path, result, *, rate_hz: float = 1000.0, topics=None,
                         start_ns=stats["message_start_time"], end_ns=stats["message_end_time"],
                         chunk_count=stats["chunk_count"], bytes=stats["bytes"],
                         attachments=tuple(a[0] for a in atts))
+
+
+def _fill(writer: BulkMcapWriter, result, topics, rate_hz, transform_rate_hz, report_json):
+    """Write every record of the trace through ``writer``.
+
+    Returns (topic -> channel id, attachments written, writer statistics).
+    """
+    t = np.asarray(result.plan.t, dtype=np.float64)
+    keep = [0, len(t) - 1] + [d.worst_sample for d in result.diagnostics]
+    idx = decimate(t, rate_hz, keep)
+    step_ns = _nanoseconds(t)[idx]
+    cols = _sample_columns(result, idx)
+    tp = result.toolpath
+    sample_line = (np.asarray(tp.line, dtype=np.int64)[np.asarray(result.samples.segment)]
+                   if len(tp) else np.zeros(len(t), np.int64))
+
+    schema_ids, channel_ids = {}, {}
+    for topic in topics:
+        name = TOPICS[topic][0]
+        if name not in schema_ids:
+            schema_ids[name] = writer.add_schema(name, "jsonschema", load_schema(name))
+        channel_ids[topic] = writer.add_channel(topic, "json", schema_ids[name])
+
+    bulks: list[_Bulk] = []
+    all_steps = np.arange(len(idx), dtype=np.int64)
+    for topic in SAMPLE_TOPICS:
+        if topic in channel_ids:
+            fields = _fields(TOPICS[topic][0])
+            bulks.append(_Bulk(channel_ids[topic], _template(fields),
+                               [cols[name] for name, _ in fields], all_steps))
+    m = result.machine
+    jt = result.joints
+    if "/tf" in channel_ids and len(idx):
+        sub = decimate(t[idx], transform_rate_hz)
+        rho = np.asarray(jt.rho)[idx[sub]]
+        p_k = np.asarray(jt.p_k)[idx[sub]]
+        quats = scene.leg_frames(p_k, rho, m.revolute_axes)
+        ok = (np.isfinite(rho).all(axis=1) & np.isfinite(p_k).all(axis=1)
+              & np.isfinite(quats).all(axis=(1, 2)))
+        sub, rho, p_k, quats = sub[ok], rho[ok], p_k[ok], quats[ok]
+        bulks.append(_Bulk(channel_ids["/tf"], scene.transforms_template(),
+                           scene.transforms_columns(step_ns[sub], p_k, rho, quats), sub))
+
+    sparse: list[_Sparse] = []
+    if "/tf" in channel_ids:
+        sparse.append(_Sparse(channel_ids["/tf"], 0, scene.static_transforms(m.rotation, m.origin)))
+    if "/scene/workspace" in channel_ids:
+        sparse.append(_Sparse(channel_ids["/scene/workspace"], 0, scene.workspace_scene(m.prescribed_box)))
+    if "/scene/machine" in channel_ids:
+        sparse.append(_Sparse(channel_ids["/scene/machine"], 0, scene.machine_scene(m.L, m.stroke)))
+    if "/scene/toolpath" in channel_ids:
+        pts = _scene_points(result)
+        sparse.append(_Sparse(channel_ids["/scene/toolpath"], 0, scene.toolpath_scene(
+            np.asarray(jt.p_k)[pts], np.asarray(jt.kappa)[pts], m.limits.kappa_max)))
+    if "/diagnostics" in channel_ids:
+        for d in result.diagnostics:
+            ns = max(int(round(_diagnostic_time(d, t, sample_line) * 1e9)), 0)
+            sparse.append(_Sparse(channel_ids["/diagnostics"], ns, scene.log_message(
+                ns, scene.LEVELS.get(int(d.severity), 0), f"{d.code}: {d.message}",
+                f"orthopost.{d.check}", d.file or result.source.path, d.line or 0)))
+
+    _write_messages(writer, bulks, step_ns, sparse)
+    atts = _attachments(result, report_json)
+    for name, media, data in atts:
+        writer.add_attachment(name, media, data)
+    for name, data in _metadata(result, rate_hz, transform_rate_hz, topics).items():
+        writer.add_metadata(name, data)
+    return channel_ids, atts, writer.finish()
