@@ -1,0 +1,390 @@
+"""The MCAP trace, read back by readers nobody here wrote (ORACLES.md §2).
+
+* every message validates against the JSON Schema stored in its own channel;
+* Foxglove's well-known messages carry exactly the fields of Foxglove's docs
+  (the lists below are written from docs.foxglove.dev, independently of the writer);
+* the Python ``mcap`` reader (CRCs checked) and npm ``@mcap/core`` under Node read
+  the file with the same counts;
+* values round-trip: rho, psi, kappa read back equal the Result's arrays at the
+  kept samples, to the writer's documented 10 significant digits.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import shutil
+import struct
+import subprocess
+import zlib
+from pathlib import Path
+from types import SimpleNamespace
+
+import jsonschema
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+from mcap.stream_reader import StreamReader
+
+from orthopost.checks import run_checks
+from orthopost.densify import densify
+from orthopost.gcode.toolpath import SegmentKind, Source, toolpath_from_records
+from orthopost.kinematics import evaluate
+from orthopost.machine import default_machine
+from orthopost.outputs.atomic import OutputRefused
+from orthopost.outputs.trace import TOPICS, decimate, write_trace
+from orthopost.timing.constant_feed import constant_feed
+
+NODE_DIR = Path(__file__).resolve().parents[1] / "node"
+RTOL = 1e-9  # the writer's 10 significant digits round to 5e-10 relative
+
+# -- Foxglove's documented fields (docs.foxglove.dev, "Message schemas") ------------
+TIME = {"sec", "nsec"}
+VECTOR3 = POINT3 = {"x", "y", "z"}
+QUATERNION = {"x", "y", "z", "w"}
+POSE = {"position", "orientation"}
+COLOR = {"r", "g", "b", "a"}
+LOG = {"timestamp", "level", "message", "name", "file", "line"}
+SCENE_UPDATE = {"deletions", "entities"}
+SCENE_ENTITY = {"timestamp", "frame_id", "id", "lifetime", "frame_locked", "metadata", "arrows",
+                "cubes", "spheres", "cylinders", "lines", "triangles", "texts", "models"}
+KEY_VALUE = {"key", "value"}
+LINE_PRIMITIVE = {"type", "pose", "thickness", "scale_invariant", "points", "color", "colors", "indices"}
+CUBE_PRIMITIVE = {"pose", "size", "color"}
+SPHERE_PRIMITIVE = {"pose", "size", "color"}
+FRAME_TRANSFORMS = {"transforms"}
+FRAME_TRANSFORM = {"timestamp", "parent_frame_id", "child_frame_id", "translation", "rotation"}
+LOG_LEVELS = {0, 1, 2, 3, 4, 5}  # UNKNOWN DEBUG INFO WARNING ERROR FATAL
+LINE_TYPES = {0, 1, 2}  # LINE_STRIP LINE_LOOP LINE_LIST
+
+
+def _line(a, b, feed, line, kind=SegmentKind.LINE):
+    return {"kind": int(kind), "start": a, "end": b, "feed": feed if kind == SegmentKind.LINE else np.nan,
+            "line": line}
+
+
+def make_result(records, text="(synthetic)\n", machine=None, name="prog.ngc"):
+    """A Result built stage by stage like the pipeline: densify, kinematics, constant feed, checks."""
+    machine = machine or default_machine()
+    src = Source(name, hashlib.sha256(text.encode()).hexdigest(), text.count("\n"), text)
+    tp = toolpath_from_records(records, src)
+    smp = densify(tp, 0.5, 1e-3)
+    jt = evaluate(smp, machine)
+    plan = constant_feed(tp, smp, jt, machine)
+    checks = run_checks(tp, smp, jt, plan, machine)
+    diags = [d for c in checks for d in c.diagnostics]
+    diags = [d if d.worst_sample is None or d.time is not None else d.with_(time=float(plan.t[d.worst_sample]))
+             for d in diags]
+    return SimpleNamespace(source=src, machine=machine, options=SimpleNamespace(max_step=0.5),
+                           toolpath=tp, samples=smp, joints=jt, plan=plan, checks=checks,
+                           diagnostics=tuple(diags))
+
+
+@pytest.fixture(scope="module")
+def result():
+    """Rapid in, feed moves inside the cube, one move out of the workspace (diagnostics), rapid out."""
+    recs = [
+        _line((0, 0, 0), (-50, -40, 30), np.nan, 2, SegmentKind.RAPID),
+        _line((-50, -40, 30), (60, -40, 30), 3000.0, 3),
+        _line((60, -40, 30), (60, 50, -20), 1500.0, 4),
+        _line((60, 50, -20), (160, 50, -20), 6000.0, 5),   # leaves the prescribed cube
+        _line((160, 50, -20), (0, 0, 0), np.nan, 6, SegmentKind.RAPID),
+    ]
+    text = "".join(f"(block {k})\n" for k in range(1, 8))
+    r = make_result(recs, text)
+    assert r.diagnostics, "the fixture must produce diagnostics (a move leaves the workspace)"
+    return r
+
+
+@pytest.fixture(scope="module")
+def trace(result, tmp_path_factory):
+    path = tmp_path_factory.mktemp("trace") / "t.mcap"
+    summary = write_trace(path, result, report_json=b'{"report": true}')
+    return path, summary
+
+
+def _messages(path):
+    with open(path, "rb") as f:
+        reader = make_reader(f, validate_crcs=True)
+        for schema, channel, msg in reader.iter_messages(log_time_order=False):
+            yield schema, channel, msg
+
+
+def test_every_message_validates_against_its_channels_schema(trace):
+    path, _ = trace
+    validators = {}
+    n = 0
+    for schema, channel, msg in _messages(path):
+        assert schema.encoding == "jsonschema" and channel.message_encoding == "json"
+        if schema.id not in validators:
+            spec = json.loads(schema.data)
+            jsonschema.Draft202012Validator.check_schema(spec)
+            validators[schema.id] = jsonschema.Draft202012Validator(spec)
+        validators[schema.id].validate(json.loads(msg.data))
+        n += 1
+    assert n > 100
+
+
+def _keys(obj, expected, what):
+    assert set(obj) == expected, f"{what}: {sorted(set(obj) ^ expected)}"
+
+
+def _check_time(t, what):
+    _keys(t, TIME, what)
+    assert isinstance(t["sec"], int) and isinstance(t["nsec"], int) and 0 <= t["nsec"] < 10**9
+
+
+def _check_pose(p, what):
+    _keys(p, POSE, what)
+    _keys(p["position"], VECTOR3, what + ".position")
+    _keys(p["orientation"], QUATERNION, what + ".orientation")
+
+
+def test_foxglove_messages_carry_exactly_the_documented_fields(trace):
+    path, _ = trace
+    seen = set()
+    for schema, channel, msg in _messages(path):
+        data = json.loads(msg.data)
+        if schema.name == "foxglove.Log":
+            _keys(data, LOG, "Log")
+            _check_time(data["timestamp"], "Log.timestamp")
+            assert data["level"] in LOG_LEVELS and isinstance(data["line"], int) and data["line"] >= 0
+            assert data["timestamp"]["sec"] * 10**9 + data["timestamp"]["nsec"] == msg.log_time
+        elif schema.name == "foxglove.SceneUpdate":
+            _keys(data, SCENE_UPDATE, "SceneUpdate")
+            for e in data["entities"]:
+                _keys(e, SCENE_ENTITY, "SceneEntity")
+                _check_time(e["timestamp"], "SceneEntity.timestamp")
+                _check_time(e["lifetime"], "SceneEntity.lifetime")
+                for kv in e["metadata"]:
+                    _keys(kv, KEY_VALUE, "KeyValuePair")
+                for ln in e["lines"]:
+                    _keys(ln, LINE_PRIMITIVE, "LinePrimitive")
+                    assert ln["type"] in LINE_TYPES
+                    _check_pose(ln["pose"], "LinePrimitive.pose")
+                    _keys(ln["color"], COLOR, "LinePrimitive.color")
+                    for p in ln["points"]:
+                        _keys(p, POINT3, "Point3")
+                    for c in ln["colors"]:
+                        _keys(c, COLOR, "Color")
+                    assert not ln["colors"] or len(ln["colors"]) == len(ln["points"])
+                for cube in e["cubes"]:
+                    _keys(cube, CUBE_PRIMITIVE, "CubePrimitive")
+                    _check_pose(cube["pose"], "CubePrimitive.pose")
+                    _keys(cube["size"], VECTOR3, "CubePrimitive.size")
+                    _keys(cube["color"], COLOR, "CubePrimitive.color")
+                for sph in e["spheres"]:
+                    _keys(sph, SPHERE_PRIMITIVE, "SpherePrimitive")
+                for other in ("arrows", "cylinders", "triangles", "texts", "models"):
+                    assert e[other] == []
+        elif schema.name == "foxglove.FrameTransforms":
+            _keys(data, FRAME_TRANSFORMS, "FrameTransforms")
+            for tf in data["transforms"]:
+                _keys(tf, FRAME_TRANSFORM, "FrameTransform")
+                _check_time(tf["timestamp"], "FrameTransform.timestamp")
+                assert tf["timestamp"]["sec"] * 10**9 + tf["timestamp"]["nsec"] == msg.log_time
+                _keys(tf["translation"], VECTOR3, "FrameTransform.translation")
+                _keys(tf["rotation"], QUATERNION, "FrameTransform.rotation")
+                q = np.array([tf["rotation"][k] for k in "xyzw"])
+                assert abs(np.linalg.norm(q) - 1) < 1e-8
+        else:
+            continue
+        seen.add(schema.name)
+    assert seen == {"foxglove.Log", "foxglove.SceneUpdate", "foxglove.FrameTransforms"}
+
+
+def test_python_reader_counts_crcs_and_time_order(trace, result):
+    path, summary = trace
+    with open(path, "rb") as f:
+        reader = make_reader(f, validate_crcs=True)
+        s = reader.get_summary()
+        topics = {c.id: c.topic for c in s.channels.values()}
+        counts = dict.fromkeys(topics.values(), 0)
+        last = -1
+        for _, channel, msg in reader.iter_messages(log_time_order=False):  # file order
+            counts[channel.topic] += 1
+            assert msg.log_time >= last, "log times must never decrease in file order"
+            last = msg.log_time
+        atts = {a.name: a.data for a in reader.iter_attachments()}
+        meta = {m.name: m.metadata for m in reader.iter_metadata()}
+    assert s.statistics.message_count == sum(counts.values()) == summary.message_count
+    assert {topics[c]: n for c, n in s.statistics.channel_message_counts.items()} == counts
+    assert counts == summary.topic_counts
+    assert set(counts) == set(TOPICS)
+    assert counts["/diagnostics"] == len(result.diagnostics)
+    assert counts["/scene/toolpath"] == counts["/scene/workspace"] == counts["/scene/machine"] == 1
+    assert s.statistics.message_end_time == round(result.plan.t[-1] * 1e9)
+    # attachments: the program text, the machine file, the report
+    assert atts["prog.ngc"] == result.source.text.encode()
+    assert atts["report.json"] == b'{"report": true}'
+    assert any(name.endswith(".toml") for name in atts)
+    assert meta["orthopost"]["program_sha256"] == hashlib.sha256(result.source.text.encode()).hexdigest()
+    assert meta["orthopost"]["machine_sha256"] == result.machine.sha256
+    # a streaming pass checks the data-section CRC as well
+    n = sum(1 for _ in StreamReader(str(path), validate_crcs=True).records)
+    assert n > 0
+
+
+def test_summary_crc_and_footer_follow_the_spec(trace):
+    """MCAP spec: the footer's summary_crc covers the summary section and the footer's
+    first fields (opcode, length, summary_start, summary_offset_start)."""
+    data = Path(trace[0]).read_bytes()
+    magic = b"\x89MCAP0\r\n"
+    assert data[:8] == magic and data[-8:] == magic
+    footer = data[-8 - 29:-8]
+    op, length, summary_start, summary_offset_start, crc = struct.unpack("<BQQQI", footer)
+    assert op == 0x02 and length == 20
+    assert 0 < summary_start < summary_offset_start < len(data)
+    assert zlib.crc32(data[summary_start:-8 - 4]) == crc
+
+
+def test_values_round_trip_at_the_kept_samples(trace, result):
+    path, summary = trace
+    rows = {"/joints": [], "/conditioning": [], "/path": []}
+    for _, channel, msg in _messages(path):
+        if channel.topic in rows:
+            rows[channel.topic].append((msg.log_time, json.loads(msg.data)))
+    kept = decimate(result.plan.t, 1000.0, [0, len(result.plan.t) - 1] +
+                    [d.worst_sample for d in result.diagnostics])
+    for topic, got in rows.items():
+        samples = np.array([d["sample"] for _, d in got])
+        assert np.array_equal(samples, kept), topic
+        log_t = np.array([t for t, _ in got])
+        assert np.array_equal(log_t, np.rint(result.plan.t[kept] * 1e9).astype(np.int64))
+    j = rows["/joints"]
+    rho = np.array([[d[f"rho_{k}"] if d[f"rho_{k}"] is not None else np.nan for k in (1, 2, 3)] for _, d in j])
+    np.testing.assert_allclose(rho, result.joints.rho[kept], rtol=RTOL, equal_nan=True)
+    c = rows["/conditioning"]
+    psi = np.array([[d[f"psi_{k}"] if d[f"psi_{k}"] is not None else np.nan for k in (1, 2, 3)] for _, d in c])
+    np.testing.assert_allclose(psi, result.joints.psi[kept], rtol=RTOL, equal_nan=True)
+    kappa = np.array([d["kappa"] if d["kappa"] is not None else np.nan for _, d in c])
+    np.testing.assert_allclose(kappa, result.joints.kappa[kept], rtol=RTOL, equal_nan=True)
+    p = rows["/path"]
+    lines = np.array([d["line"] for _, d in p])
+    assert np.array_equal(lines, result.toolpath.line[result.samples.segment[kept]])
+    xyz = np.array([[d["x"], d["y"], d["z"]] for _, d in p])
+    np.testing.assert_allclose(xyz, result.samples.p[kept], rtol=RTOL, atol=1e-12)
+
+
+def test_diagnostics_are_logged_at_their_time_with_their_line(trace, result):
+    path, _ = trace
+    logs = [(msg.log_time, json.loads(msg.data)) for _, ch, msg in _messages(path) if ch.topic == "/diagnostics"]
+    assert len(logs) == len(result.diagnostics)
+    want = sorted((round(d.time * 1e9), d.line, d.code) for d in result.diagnostics)
+    got = sorted((t, d["line"], d["message"].split(":")[0]) for t, d in logs)
+    assert got == want
+    levels = {d["level"] for _, d in logs}
+    assert levels <= {2, 3, 4}
+    # every diagnostic's worst sample is a kept sample: decimation hides no violation
+    kept = {json.loads(m.data)["sample"] for _, ch, m in _messages(path) if ch.topic == "/conditioning"}
+    assert {d.worst_sample for d in result.diagnostics if d.worst_sample is not None} <= kept
+
+
+def test_decimation_keeps_the_first_sample_of_each_interval():
+    t = np.array([0.0, 0.0004, 0.0009, 0.0011, 0.0019, 0.0035, 0.0036, 0.01])
+    # 1 kHz bins: [0,1) ms -> sample 0; [1,2) -> 3; [3,4) -> 5; [10,11) -> 7 (also the last)
+    assert decimate(t, 1000.0).tolist() == [0, 3, 5, 7]
+    assert decimate(t, 1000.0, keep=[4]).tolist() == [0, 3, 4, 5, 7]
+    assert decimate(t, 1e6).tolist() == list(range(8))
+    with pytest.raises(ValueError):
+        decimate(t, 0.0)
+
+
+def test_rate_and_topics_select_what_is_written(result, tmp_path):
+    t_end = result.plan.t[-1]
+    s = write_trace(tmp_path / "a.mcap", result, rate_hz=10.0, topics=["/conditioning", "/diagnostics"])
+    assert set(s.topic_counts) == {"/conditioning", "/diagnostics"}
+    # at most one sample per 0.1 s bin, plus first/last and the diagnostics' worst samples
+    assert s.topic_counts["/conditioning"] <= int(t_end * 10) + 2 + len(result.diagnostics)
+    with open(tmp_path / "a.mcap", "rb") as f:
+        topics = {c.topic for c in make_reader(f).get_summary().channels.values()}
+    assert topics == {"/conditioning", "/diagnostics"}
+    with pytest.raises(ValueError, match="unknown trace topic"):
+        write_trace(tmp_path / "b.mcap", result, topics=["/nope"])
+    assert not (tmp_path / "b.mcap").exists()
+
+
+def test_transforms_put_the_legs_where_the_kinematics_say(trace, result):
+    """Platform at p_K, carriage i at rho_i e_i, leg i's +x axis pointing from the carriage
+    to the tool: |carriage + L x_leg - platform| = 0 (closed form of the leg, in metres)."""
+    path, _ = trace
+    L = result.machine.L / 1000
+    n = 0
+    for _, ch, msg in _messages(path):
+        if ch.topic != "/tf":
+            continue
+        tfs = {tf["child_frame_id"]: tf for tf in json.loads(msg.data)["transforms"]}
+        if "platform" not in tfs:
+            assert set(tfs) == {"machine"}  # the static frame at t = 0
+            continue
+        p = np.array([tfs["platform"]["translation"][k] for k in "xyz"])
+        for i in (1, 2, 3):
+            c = np.array([tfs[f"carriage_{i}"]["translation"][k] for k in "xyz"])
+            assert np.count_nonzero(c) <= 1  # along its own axis only
+            q = tfs[f"leg_{i}"]["rotation"]
+            x, y, z, w = (q[k] for k in "xyzw")
+            # first column of the rotation matrix of q (written out, Hamilton convention)
+            axis = np.array([1 - 2 * (y * y + z * z), 2 * (x * y + z * w), 2 * (x * z - y * w)])
+            assert np.linalg.norm(c + L * axis - p) < 1e-8
+        n += 1
+    assert n > 10
+
+
+def test_refuses_to_overwrite_an_input_and_leaves_no_partial_file(result, tmp_path):
+    src = tmp_path / "prog.ngc"
+    src.write_text("G0 X0\n")
+    with pytest.raises(OutputRefused):
+        write_trace(src, result, inputs=[str(src)])
+    assert src.read_text() == "G0 X0\n"
+
+    class Boom(SimpleNamespace):
+        @property
+        def diagnostics(self):
+            raise RuntimeError("boom mid-write")
+
+    target = tmp_path / "t.mcap"
+    target.write_bytes(b"old")
+    bad = Boom(**{k: getattr(result, k) for k in ("source", "machine", "options", "toolpath",
+                                                  "samples", "joints", "plan", "checks")})
+    with pytest.raises(RuntimeError):
+        write_trace(target, bad)
+    assert target.read_bytes() == b"old"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["prog.ngc", "t.mcap"]  # no temporary left
+
+
+def test_empty_program_writes_a_valid_trace(tmp_path):
+    r = make_result([_line((0, 0, 0), (0, 0, 0), 1000.0, 1)])
+    s = write_trace(tmp_path / "e.mcap", r)
+    with open(tmp_path / "e.mcap", "rb") as f:
+        reader = make_reader(f, validate_crcs=True)
+        assert sum(1 for _ in reader.iter_messages()) == s.message_count
+
+
+@pytest.mark.node
+def test_node_mcap_core_reads_the_same_counts(trace):
+    path, summary = trace
+    out = subprocess.run([shutil.which("node") or "node", str(NODE_DIR / "read_trace.js"), str(path)],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    got = json.loads(out.stdout)
+    assert got["message_count"] == summary.message_count
+    assert got["topics"] == summary.topic_counts
+    assert got["statistics"]["message_count"] == summary.message_count
+    assert got["bad_json"] == 0 and got["decreasing_times"] == 0
+    assert got["chunk_count"] == summary.chunk_count
+    assert {a["name"] for a in got["attachments"]} == set(summary.attachments)
+    assert got["metadata"]["orthopost"]["program"] == "prog.ngc"
+
+
+@pytest.mark.node
+def test_node_rejects_a_corrupted_chunk(trace, tmp_path):
+    """The Node reader is a real oracle: flip a byte inside a chunk and it must fail."""
+    data = bytearray(Path(trace[0]).read_bytes())
+    with open(trace[0], "rb") as f:
+        idx = make_reader(f).get_summary().chunk_indexes[0]
+    data[idx.chunk_start_offset + idx.chunk_length - 10] ^= 0xFF
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(bytes(data))
+    out = subprocess.run([shutil.which("node") or "node", str(NODE_DIR / "read_trace.js"), str(bad)],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode != 0

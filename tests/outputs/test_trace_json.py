@@ -1,0 +1,63 @@
+"""The trace's vectorized JSON formatter against Python's own json parser (the oracle)."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from orthopost.outputs._trace_json import FLOAT_WIDTH, Hole, Template
+
+SPECIAL = [0.0, -0.0, 1.0, -1.0, 0.1, 0.5, 9.9999999996, 9.99999999949, 99999.99999999, 1e-5,
+           123.456, 1e23, 1e300, -1.7e308, 2.2250738585072014e-308, 5e-300, 1e-301, 5e-324,
+           float("nan"), float("inf"), float("-inf")]
+
+
+def _render(values, kind="f", width=0):
+    tpl = Template(['{"v":', Hole(kind, width), "}"])
+    rows = tpl.render([np.asarray(values)])
+    return [json.loads(r.tobytes()) for r in rows], rows
+
+
+def test_floats_parse_back_within_ten_significant_digits():
+    rng = np.random.default_rng(1)
+    x = np.concatenate([SPECIAL, rng.standard_normal(20000) * 10.0 ** rng.integers(-30, 30, 20000)])
+    got, rows = _render(x)
+    assert rows.shape == (len(x), len('{"v":}') + FLOAT_WIDTH)
+    for v, g in zip(x, got):
+        v = float(v)
+        if not math.isfinite(v):
+            assert g["v"] is None
+        elif abs(v) < 1e-300:
+            assert g["v"] == 0.0
+        else:
+            assert abs(g["v"] - v) <= 5.000001e-10 * abs(v), (v, g)
+
+
+def test_integers_and_booleans_round_trip():
+    ints = np.array([0, 1, -1, 9, 10, 99999, 100000, -100000, 10**10, 10**14, -(10**13), 123456789])
+    got, _ = _render(ints, "i", 16)
+    assert [g["v"] for g in got] == ints.tolist()
+    got, _ = _render(np.array([3, 42]), "i", 2)
+    assert [g["v"] for g in got] == [3, 42]
+    with pytest.raises(ValueError):
+        _render(np.array([123]), "i", 2)
+    got, _ = _render(np.array([True, False, True]), "b")
+    assert [g["v"] for g in got] == [True, False, True]
+
+
+def test_template_with_many_holes_of_mixed_kinds():
+    rng = np.random.default_rng(2)
+    n = 500
+    a, b, c = rng.standard_normal(n), rng.integers(0, 10**6, n), rng.random(n) > 0.5
+    tpl = Template(['{"a":', Hole("f"), ',"b":', Hole("i", 8), ',"c":', Hole("b"), ',"d":', Hole("f"),
+                    ',"nested":{"e":', Hole("i", 8), "}}"])
+    rows = tpl.render([a, b, c, -a, b + 1])
+    for k, r in enumerate(rows):
+        d = json.loads(r.tobytes())
+        assert d["b"] == b[k] and d["c"] == bool(c[k]) and d["nested"]["e"] == b[k] + 1
+        assert abs(d["a"] - a[k]) <= 1e-9 * abs(a[k]) and d["d"] == -d["a"]
+    with pytest.raises(ValueError):
+        tpl.render([a, b])
