@@ -49,8 +49,8 @@ def dk_newton(rho, p0):
 
 
 def dist_to_segment(tp, seg, q_machine):
-    """Distance of machine-frame points to segment ``seg`` (line: closed form; arc: a
-    dense polyline refined by a parabola through the nearest three samples)."""
+    """Distance of machine-frame points to segment ``seg``: lines and planar arcs in
+    closed form; a helix by projection onto a fine polyline of it (chord error 1e-7 mm)."""
     a, b = tp.start[seg], tp.end[seg]
     if tp.kind[seg] != SegmentKind.ARC:
         d = b - a
@@ -58,16 +58,25 @@ def dist_to_segment(tp, seg, q_machine):
         return np.linalg.norm(q_machine - (a + w[:, None] * d), axis=1)
     c, n, sw = tp.center[seg], tp.normal[seg], tp.sweep[seg]
     v0 = a - c
-    w0 = np.cross(n, v0)
     rise = (b - a) @ n
-    u = np.linspace(0, 1, 200001)
+    R = np.linalg.norm(v0)
+    rel = q_machine - c
+    zn = rel @ n
+    if abs(rise) < 1e-12:
+        r = np.linalg.norm(rel - np.outer(zn, n), axis=1)
+        return np.hypot(r - R, zn)
+    w0 = np.cross(n, v0)
+    u = np.linspace(0, 1, 40001)
     th = u * sw
     path = c + np.outer(np.cos(th), v0) + np.outer(np.sin(th), w0) + np.outer(u * rise, n)
-    out = np.empty(len(q_machine))
-    for i, q in enumerate(q_machine):
-        dd = np.linalg.norm(path - q, axis=1)
-        out[i] = dd.min()
-    return out
+    i = np.argmin(np.linalg.norm(path[None] - q_machine[:, None], axis=2), axis=1)
+    best = np.full(len(q_machine), np.inf)
+    for j0 in (i - 1, i):
+        j0 = np.clip(j0, 0, len(u) - 2)
+        p0, d = path[j0], path[j0 + 1] - path[j0]
+        w = np.clip(np.einsum("ij,ij->i", q_machine - p0, d) / np.einsum("ij,ij->i", d, d), 0, 1)
+        best = np.minimum(best, np.linalg.norm(q_machine - p0 - w[:, None] * d, axis=1))
+    return best
 
 
 def kept_checks(res, sel, per_block=9):
