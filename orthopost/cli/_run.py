@@ -48,7 +48,7 @@ def run_file(path, machine, options):
     except Exception as exc:  # a bug in orthopost: say so plainly, keep the batch going
         if log.isEnabledFor(logging.DEBUG):
             traceback.print_exc()
-        return None, f"{path}: internal error: {type(exc).__name__}: {exc} (run with -vv for the traceback; please report it)"
+        return None, f"internal error: {type(exc).__name__}: {exc} (run with -vv for the traceback; please report it)"
 
 
 def summarize(result) -> None:
@@ -75,9 +75,11 @@ def summarize(result) -> None:
 
 
 def exit_code(verdicts) -> int:
+    """2 if any file is bad input, else 1 if any failed or could not be finished, else 0."""
+    verdicts = set(verdicts)
     if "invalid" in verdicts:
         return EXIT_INPUT
-    return EXIT_FAIL if "fail" in verdicts else EXIT_OK
+    return EXIT_FAIL if verdicts & {"fail", "error"} else EXIT_OK
 
 
 def report_options(f):

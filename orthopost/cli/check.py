@@ -27,6 +27,7 @@ def command(files, machine_file, max_step, feed_mode, tool_table, block_delete, 
       orthopost check samples/programs/pocket.ngc
       orthopost check samples/programs/*.ngc --json report.json
     """
+    from ..diagnostics import make
     from ..outputs.report import file_report, invalid_file_report
 
     machine = load_machine_or_exit(machine_file)
@@ -35,8 +36,9 @@ def command(files, machine_file, max_step, feed_mode, tool_table, block_delete, 
     for path in files:
         result, crash = run_file(path, machine, options)
         if result is None:
-            click.echo(crash, err=True)
-            reports.append(invalid_file_report(path, []))
+            d = make("RN003", crash, file=path)
+            click.echo(d.format(), err=True)
+            reports.append(invalid_file_report(path, [d]))
             continue
         summarize(result)
         reports.append(file_report(result))

@@ -51,8 +51,10 @@ def command(file, out_path, trace_path, trace_rate, trace_topics, json_path, sam
     options = make_options(max_step, feed_mode, tool_table, block_delete)
     result, crash = run_file(file, machine, options)
     if result is None:
-        click.echo(crash, err=True)
-        raise SystemExit(2)
+        from ..diagnostics import make
+
+        click.echo(make("RN003", crash, file=file).format(), err=True)
+        raise SystemExit(1)
     summarize(result)
     v = verdict(result.diagnostics)
     program = out_path if (v == "pass" or (v == "fail" and force)) else None

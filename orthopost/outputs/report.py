@@ -24,10 +24,13 @@ INPUT_PREFIXES = ("IO", "MF", "GC")
 
 
 def verdict(diagnostics) -> str:
-    """``"invalid"`` (an input error), ``"fail"`` (a check error) or ``"pass"``."""
+    """``"invalid"`` (an input error), ``"error"`` (orthopost could not finish the file:
+    time limit, crash, internal error), ``"fail"`` (a check error) or ``"pass"``."""
     errors = [d for d in diagnostics if d.severity >= Severity.ERROR]
     if any(d.code.startswith(INPUT_PREFIXES) for d in errors):
         return "invalid"
+    if any(d.code.startswith("RN") for d in errors):
+        return "error"
     return "fail" if errors else "pass"
 
 
@@ -94,14 +97,14 @@ def file_report(result) -> dict:
 
 def invalid_file_report(path: str, diagnostics, sha256: str | None = None) -> dict:
     """The report object of a file that could not be run at all (e.g. unreadable)."""
-    return {"file": path, "sha256": sha256, "verdict": verdict(diagnostics) if diagnostics else "invalid",
+    return {"file": path, "sha256": sha256, "verdict": verdict(diagnostics) if diagnostics else "error",
             "segments": 0, "samples": 0, "feed_mode": None, "cycle_time": None, "checks": [],
             "extrema": None, "diagnostics": [d.to_dict() for d in diagnostics]}
 
 
 def run_report(files: list[dict], machine) -> dict:
     """The whole report: machine, one object per file, summary."""
-    count = {"pass": 0, "fail": 0, "invalid": 0}
+    count = {"pass": 0, "fail": 0, "invalid": 0, "error": 0}
     errors = warnings = 0
     for f in files:
         count[f["verdict"]] += 1
@@ -114,7 +117,8 @@ def run_report(files: list[dict], machine) -> dict:
         "machine": {"name": machine.name, "source": machine.source, "sha256": machine.sha256},
         "files": files,
         "summary": {"files": len(files), "passed": count["pass"], "failed": count["fail"],
-                    "invalid": count["invalid"], "errors": errors, "warnings": warnings},
+                    "invalid": count["invalid"], "unfinished": count["error"], "errors": errors,
+                    "warnings": warnings},
     }
 
 

@@ -78,7 +78,7 @@ def test_json_report_validates_and_is_deterministic(tmp_path):
     rep = json.loads(a.read_text())
     jsonschema.validate(rep, SCHEMA)
     assert [f["verdict"] for f in rep["files"]] == ["pass", "fail", "fail"]
-    assert rep["summary"] == {"files": 3, "passed": 1, "failed": 2, "invalid": 0,
+    assert rep["summary"] == {"files": 3, "passed": 1, "failed": 2, "invalid": 0, "unfinished": 0,
                               "errors": 4, "warnings": rep["summary"]["warnings"]}
     stroke = rep["files"][1]
     assert [d["line"] for d in stroke["diagnostics"] if d["severity"] == "error"] == [7, 8]

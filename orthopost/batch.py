@@ -1,0 +1,292 @@
+"""Batch validation: many programs on all cores, or on a Dask cluster.
+
+Each file runs in a worker and comes back as its report object
+(:func:`orthopost.outputs.report.file_report`), never as arrays: a worker's
+memory is its own file's.  One file's error, time-out or crash never stops the
+batch — it gets a report saying what happened (``RN`` codes) and the rest go on.
+
+Local pool
+    ``jobs`` worker processes started with the ``spawn`` method (no state
+    inherited from the parent), BLAS/OpenMP thread pools pinned to one thread
+    per worker.  The parent hands out one file at a time and watches the
+    clock: a worker that overruns ``timeout`` is terminated and replaced, and
+    a worker that dies (segfault, out-of-memory kill) is replaced; in both
+    cases its file is reported and the batch goes on.
+
+Dask
+    With ``scheduler="tcp://host:port"`` the files are mapped over a running
+    ``distributed`` cluster (extra ``orthopost[dask]``).  A time-out there
+    reports the file and cancels its task; a task's worker thread cannot be
+    interrupted mid-file, so prefer the local pool when time-outs matter.
+"""
+
+from __future__ import annotations
+
+import glob
+import multiprocessing as mp
+import os
+import time
+from dataclasses import dataclass
+from multiprocessing.connection import wait
+from pathlib import Path
+
+from .diagnostics import make
+
+__all__ = ["BatchOptions", "collect", "run_batch", "check_one", "NC_SUFFIXES"]
+
+#: file endings taken when a folder is given
+NC_SUFFIXES = (".ngc", ".nc", ".tap", ".gcode", ".cnc")
+
+_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
+                "NUMEXPR_NUM_THREADS", "VECLIB_MAXIMUM_THREADS")
+
+
+@dataclass(frozen=True)
+class BatchOptions:
+    """How to run a batch.
+
+    ``machine_file`` is a path (or None for the embedded default) rather than a
+    Machine, so that workers load it themselves; ``post_dir`` writes each
+    passing file's joint-space program there as ``<stem>.joints.ngc``.
+    """
+
+    machine_file: str | None = None
+    options: object = None  # pipeline.Options; None = defaults
+    post_dir: str | None = None
+    timeout: float | None = None  # s per file
+    jobs: int = 0  # 0 = os.cpu_count()
+    scheduler: str | None = None  # tcp://host:port for Dask
+    #: the function a worker runs per file, ``runner(path, options) -> report``; must be
+    #: importable by module and name (spawned workers unpickle it); tests inject faults here
+    runner: object = None
+
+
+def collect(paths) -> tuple[list[str], list]:
+    """Expand folders (recursively, :data:`NC_SUFFIXES`) and globs into a sorted file list.
+
+    Returns the files and an ``IO001`` diagnostic for every argument that names nothing.
+    """
+    out, diags = [], []
+    for p in paths:
+        p = str(p)
+        if os.path.isdir(p):
+            found = sorted(str(f) for f in Path(p).rglob("*")
+                           if f.is_file() and f.suffix.lower() in NC_SUFFIXES)
+        elif os.path.exists(p) or p == "-":
+            found = [p]
+        else:
+            found = sorted(glob.glob(p, recursive=True))
+            found = [f for f in found if os.path.isfile(f)]
+        if not found:
+            diags.append(make("IO001", f"no such file, folder or matching file: {p}", file=p))
+        out.extend(found)
+    seen, unique = set(), []
+    for f in out:
+        key = os.path.abspath(f)
+        if key not in seen:
+            seen.add(key)
+            unique.append(f)
+    return unique, diags
+
+
+# -- one file (runs in a worker) --------------------------------------------------
+
+_MACHINES: dict = {}
+
+
+def _machine(path):
+    if path not in _MACHINES:
+        from .machine import load_machine
+
+        _MACHINES[path] = load_machine(path)[0]
+    return _MACHINES[path]
+
+
+def check_one(path: str, bo: BatchOptions) -> dict:
+    """Run one file and return its report object (what a worker sends back)."""
+    from .outputs.report import file_report
+    from .pipeline import Options, run
+
+    machine = _machine(bo.machine_file)
+    result = run(path, machine, bo.options or Options())
+    report = file_report(result)
+    if bo.post_dir and report["verdict"] == "pass":
+        from .outputs import write_outputs
+
+        out = Path(bo.post_dir) / (Path(path).stem + ".joints.ngc")
+        failed = write_outputs(result, program=str(out), inputs=(path, machine.source))
+        report["post"] = None if failed else str(out)
+    return report
+
+
+def _run_one(path: str, bo: BatchOptions) -> dict:
+    """The worker's body: the runner on one file; an exception is orthopost's bug,
+    reported on this file only (RN003)."""
+    try:
+        return (bo.runner or check_one)(path, bo)
+    except Exception as exc:
+        return _failed(path, "RN003", f"internal error: {type(exc).__name__}: {exc}")
+
+
+def _failed(path: str, code: str, message: str) -> dict:
+    from .outputs.report import invalid_file_report
+
+    return invalid_file_report(path, [make(code, message, file=path)])
+
+
+# -- local pool --------------------------------------------------------------------
+
+def _worker(conn, bo):
+    for var in _THREAD_VARS:
+        os.environ[var] = "1"
+    while True:
+        try:
+            msg = conn.recv()
+        except EOFError:
+            return
+        if msg is None:
+            return
+        index, path = msg
+        conn.send((index, _run_one(path, bo)))
+
+
+class _Slot:
+    """One worker process, the file it is on, and when it started it."""
+
+    def __init__(self, ctx, bo):
+        self.conn, child = ctx.Pipe()
+        self.proc = ctx.Process(target=_worker, args=(child, bo), daemon=True)
+        self.proc.start()
+        child.close()
+        self.task = None  # (index, path)
+        self.started = 0.0
+
+    def give(self, index, path):
+        self.task = (index, path)
+        self.started = time.monotonic()
+        self.conn.send(self.task)
+
+    def kill(self):
+        self.proc.terminate()
+        self.proc.join(5)
+        if self.proc.is_alive():  # pragma: no cover - terminate is not always enough
+            self.proc.kill()
+            self.proc.join()
+        self.conn.close()
+
+
+def _slot_outcome(s: _Slot, ready, now: float, bo: BatchOptions):
+    """What happened to a busy slot: (report or None, whether to replace the worker)."""
+    path = s.task[1]
+    if s.conn in ready:
+        try:
+            return s.conn.recv()[1], False
+        except (EOFError, OSError):
+            pass
+    if s.conn in ready or s.proc.sentinel in ready:
+        s.proc.join(5)
+        return _failed(path, "RN002", f"worker process died (exit code {s.proc.exitcode})"), True
+    if bo.timeout and now - s.started >= bo.timeout:
+        return _failed(path, "RN001", f"time limit of {bo.timeout:g} s exceeded"), True
+    return None, False
+
+
+def _run_local(files, bo: BatchOptions, progress):
+    ctx = mp.get_context("spawn")
+    n = max(1, min(bo.jobs or os.cpu_count() or 1, len(files)))
+    saved = {v: os.environ.get(v) for v in _THREAD_VARS}
+    os.environ.update({v: "1" for v in _THREAD_VARS})  # inherited by the spawned workers
+    try:
+        slots = [_Slot(ctx, bo) for _ in range(n)]
+    finally:
+        for v, old in saved.items():
+            if old is None:
+                os.environ.pop(v, None)
+            else:
+                os.environ[v] = old
+    results: list = [None] * len(files)
+    queue = list(enumerate(files))[::-1]
+    try:
+        for s in slots:
+            if queue:
+                s.give(*queue.pop())
+        while any(s.task for s in slots):
+            busy = [s for s in slots if s.task]
+            timeout = None
+            if bo.timeout:
+                now = time.monotonic()
+                timeout = max(0.0, min(s.started + bo.timeout - now for s in busy))
+            ready = wait([s.conn for s in busy] + [s.proc.sentinel for s in busy], timeout)
+            now = time.monotonic()
+            for i, s in enumerate(slots):
+                if not s.task:
+                    continue
+                done, restart = _slot_outcome(s, ready, now, bo)
+                if done is None:
+                    continue
+                results[s.task[0]] = done
+                progress(done)
+                if restart:
+                    s.kill()
+                    slots[i] = s = _Slot(ctx, bo)
+                s.task = None
+                if queue:
+                    s.give(*queue.pop())
+    finally:
+        for s in slots:
+            try:
+                s.conn.send(None)
+            except (OSError, ValueError):
+                pass
+        for s in slots:
+            s.proc.join(5)
+            if s.proc.is_alive():
+                s.kill()
+    return results
+
+
+# -- Dask ---------------------------------------------------------------------------
+
+def _run_dask(files, bo: BatchOptions, progress):
+    try:
+        from distributed import Client, as_completed
+    except ImportError:
+        raise RuntimeError("--scheduler needs the Dask extra: pip install 'orthopost[dask]'") from None
+    results: list = [None] * len(files)
+    with Client(bo.scheduler, timeout="30s") as client:
+        futures = {client.submit(_run_one, f, bo, pure=False): i for i, f in enumerate(files)}
+        # A cluster runs tasks when it has room: the time limit applies to the batch as a whole,
+        # scaled by how many rounds of files the cluster's threads need.
+        deadline = None
+        if bo.timeout:
+            threads = max(1, sum(client.nthreads().values()))
+            deadline = bo.timeout * -(-len(files) // threads) + 5.0
+        remaining = set(futures)
+        try:
+            for fut in as_completed(list(futures), timeout=deadline):
+                i = futures[fut]
+                remaining.discard(fut)
+                if fut.status == "finished":
+                    results[i] = fut.result()
+                else:
+                    results[i] = _failed(files[i], "RN002", f"task failed on the cluster: {fut.exception()!r}")
+                progress(results[i])
+        except TimeoutError:
+            for fut in remaining:
+                i = futures[fut]
+                results[i] = _failed(files[i], "RN001", f"time limit of {bo.timeout:g} s exceeded")
+                progress(results[i])
+                fut.cancel()
+    return results
+
+
+def run_batch(files: list[str], bo: BatchOptions, progress=lambda report: None) -> list[dict]:
+    """Check every file; return their report objects in the order of ``files``.
+
+    ``progress(report)`` is called as each file finishes (in completion order).
+    """
+    if not files:
+        return []
+    if bo.scheduler:
+        return _run_dask(files, bo, progress)
+    return _run_local(files, bo, progress)
