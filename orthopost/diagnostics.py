@@ -167,6 +167,7 @@ CODES: dict[str, CodeInfo] = _table(
     ("IO003", E, "input", "file contains NUL bytes or binary data"),
     ("IO004", E, "output", "output would overwrite an input file"),
     ("IO005", E, "output", "output cannot be written"),
+    ("IO006", E, "input", "file is not a readable MCAP trace"),
     # -- machine file
     ("MF001", E, "machine", "machine file is not valid TOML"),
     ("MF002", W, "machine", "unknown key in machine file"),
