@@ -27,8 +27,8 @@ In each chunk, with no loop over lines or characters:
   ``m / 10**k`` (k digits after the point), a single correctly rounded
   division, hence bit-identical to Python's ``float(text)``.
 
-Anything the tokenizer does not fully understand returns ``None`` and the
-general interpreter reads the file instead.
+Anything the tokenizer does not fully understand raises :class:`Bail` (with
+the reason) and the general interpreter reads the file instead.
 """
 
 from __future__ import annotations
@@ -37,7 +37,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Words", "tokenize", "CLASS", "BLANK", "NL", "CHUNK_BYTES"]
+__all__ = ["Bail", "Words", "tokenize", "CLASS", "BLANK", "NL", "CHUNK_BYTES"]
+
+
+class Bail(Exception):
+    """The program is outside the fast path's subset; ``args[0]`` says why."""
 
 BLANK = 13
 NL = 91
@@ -156,7 +160,7 @@ def _numbers(buf: np.ndarray, s: np.ndarray, e: np.ndarray):
 
     ``s``, ``e`` : (w,) int64 indices into ``buf`` with ``e - 16 >= 0``.
     Returns ((w,) float64 values, each equal to Python's ``float`` of the run's
-    text, (w,) bool: the run starts with a sign), or (None, None).
+    text, (w,) bool: the run starts with a sign); raises :class:`Bail`.
     """
     u64 = np.ndarray((len(buf) - 7,), dtype="<u8", buffer=buf, strides=(1,))
     first = buf[s]
@@ -165,7 +169,7 @@ def _numbers(buf: np.ndarray, s: np.ndarray, e: np.ndarray):
     nd = e - s
     nd -= signed  # digits and point
     if nd.min() < 1 or nd.max() > 16:
-        return None, None
+        raise Bail('a number with no digits or more than 16 characters')
     lo = u64[e - 8]
     lo &= _KEEP[nd]
     wide = nd.max() > 8
@@ -173,17 +177,17 @@ def _numbers(buf: np.ndarray, s: np.ndarray, e: np.ndarray):
         hi = u64[e - 16]
         hi &= _KEEP_HI[nd]
         if (((lo + _B75) | (hi + _B75)) & _B80).any():
-            return None, None  # a sign inside the number
+            raise Bail('a sign inside a number')
         flo = (lo + _B76) & _B80
         fhi = (hi + _B76) & _B80
         ndots = np.bitwise_count(flo) + np.bitwise_count(fhi)
     else:
         if ((lo + _B75) & _B80).any():
-            return None, None
+            raise Bail('a sign inside a number')
         flo = (lo + _B76) & _B80
         ndots = np.bitwise_count(flo)
     if ndots.max() > 1 or (nd - ndots).min() < 1:
-        return None, None  # two points, or no digit
+        raise Bail('a number with two points or no digit')
     idx = np.bitwise_count(flo - _U(1)).astype(np.intp)
     idx += neg * 65
     if wide:
@@ -199,7 +203,7 @@ def _numbers(buf: np.ndarray, s: np.ndarray, e: np.ndarray):
         m = _swar_digits(lo)
         m += _swar_digits(hi) * _U(100_000_000)
         if m.max() >= _EXACT:
-            return None, None
+            raise Bail('a number beyond 2**53 units of its last digit')
         div = _DIV[idx]
         in_hi = fhi != 0  # k digits after a point in the high word: 8 + (7 - jd)
         div[in_hi] = np.copysign(10.0 ** (15 - np.bitwise_count(bh[in_hi]) // 8), div[in_hi])
@@ -220,15 +224,48 @@ def _inside(pos, st, en):
     return ok
 
 
+def _need_few(n, why, limit=4096):
+    if n > limit:
+        raise Bail(why)
+
+
+def _scan_line(raw, off, a, b):
+    """Comment intervals [start, end) of one line ``raw[off + a: off + b]``, as the lexer reads it.
+
+    Positions are in the chunk buffer's coordinates (``raw`` offset ``off``).
+    """
+    text = raw[off + a: off + b]
+    st, en = [], []
+    i = 0
+    while i < len(text):
+        c = text[i]
+        if c == 0x28:  # (
+            k = text.find(b")", i + 1)
+            if k < 0 or b"(" in text[i + 1:k]:
+                raise Bail('unbalanced or nested parentheses')
+            st.append(a + i)
+            en.append(a + k + 1)
+            i = k + 1
+            continue
+        if c == 0x3B:  # ;
+            st.append(a + i)
+            en.append(b)
+            break
+        if c == 0x29:
+            raise Bail('unbalanced or nested parentheses')
+        i += 1
+    return np.array(st, np.int64), np.array(en, np.int64)
+
+
 def _specials(buf, raw, base, nl, comments, line0):
-    """Resolve the special characters of one chunk (comments, ``%``), or None.
+    """Resolve the special characters of one chunk (comments, ``%``).
 
     ``buf`` : class bytes of the chunk (writable, with the leading pad), blanked
     here where comments and ``%`` markers are; ``raw`` : the program's bytes;
     ``base`` : offset in ``raw`` of ``buf[_PAD]``; ``nl`` : (l,) positions (in
     ``buf``) of the chunk's line feeds.  Appends (line, column, text) to
-    ``comments``; returns the 0-based lines holding a ``%`` marker, or None
-    when the chunk needs the general reader.
+    ``comments``; returns the 0-based lines holding a ``%`` marker; raises
+    :class:`Bail` when the chunk needs the general reader.
     """
     sp = np.flatnonzero((buf - np.uint8(14)) < np.uint8(51))
     if not len(sp):
@@ -237,35 +274,51 @@ def _specials(buf, raw, base, nl, comments, line0):
     li = np.searchsorted(nl, sp)
     par = (kind == 14) | (kind == 15)
     semi = kind == 16
+    mixed = np.zeros(len(sp), bool)
+    st = [np.empty(0, np.int64)]
+    en = [np.empty(0, np.int64)]
     if semi.any():
-        # a ';' ends the line's words; the general lexer resolves ';' mixed with parentheses
+        # a line with both ';' and parentheses: scanned like the general lexer does
+        both = np.intersect1d(li[semi], li[par])
+        if len(both):
+            _need_few(len(both), "';' mixed with parentheses on many lines")
+            mixed = np.isin(li, both)
+            for k in both.tolist():
+                a = _PAD if k == 0 else int(nl[k - 1]) + 1
+                s_, e_ = _scan_line(raw, base - _PAD, a, int(nl[k]))
+                st.append(s_)
+                en.append(e_)
+            par &= ~mixed
+            semi &= ~mixed
+        # the first ';' of a line ends its words; later ones are comment text
+        first = semi.copy()
         sl = li[semi]
-        if (np.diff(sl) == 0).any() or np.isin(sl, li[par]).any():
-            return None
-    st = np.empty(0, np.int64)
-    en = st
+        first[np.flatnonzero(semi)[1:][np.diff(sl) == 0]] = False
+        ss = sp[first]
+        st.append(ss)
+        en.append(nl[li[first]])
     if par.any():
         pk = kind[par]
         pl = li[par]
         if len(pk) % 2 or (pk[0::2] != 14).any() or (pk[1::2] != 15).any() \
                 or (pl[0::2] != pl[1::2]).any():
-            return None
+            raise Bail('unbalanced or nested parentheses')
         pp = sp[par]
-        st, en = pp[0::2], pp[1::2] + 1
-    if semi.any():
-        ss = sp[semi]
-        st = np.concatenate((st, ss))
-        en = np.concatenate((en, nl[li[semi]]))
+        st.append(pp[0::2])
+        en.append(pp[1::2] + 1)
+    st = np.concatenate(st)
+    en = np.concatenate(en)
+    if len(st):
         order = np.argsort(st, kind="stable")
         st, en = st[order], en[order]
-    rest = ~(par | semi)
+    rest = ~np.isin(sp, st)  # must lie in a comment, or be a '%' marker
     pct_lines = np.empty(0, np.int64)
     if rest.any():
         rp = sp[rest]
         out = ~_inside(rp, st, en) if len(st) else np.ones(len(rp), bool)
         if out.any():
             if (buf[rp[out]] != 17).any():
-                return None  # a character outside the subset
+                raise Bail('a character outside the subset')
             pct_lines = li[rest][out]
     if len(st):
         ln = np.searchsorted(nl, st)
@@ -281,20 +334,20 @@ def _specials(buf, raw, base, nl, comments, line0):
         buf[idx] = BLANK
     if len(pct_lines):
         if len(pct_lines) > 64 or (np.diff(pct_lines) == 0).any():
-            return None
+            raise Bail("more than 64 '%' markers, or two on a line")
         buf[sp[rest][out]] = BLANK
         for k in pct_lines.tolist():  # only a few markers: the line must now be blank
             a = _PAD if k == 0 else int(nl[k - 1]) + 1
             if (buf[a:int(nl[k])] != BLANK).any():
-                return None
+                raise Bail("a '%' marker on a line with words")
         pct_lines = pct_lines + line0
     return pct_lines
 
 
-def tokenize(text: str, max_line_length: int = 252) -> Words | None:
-    """Split an ASCII program into words (see the module docstring), or None.
+def tokenize(text: str, max_line_length: int = 252) -> Words:
+    """Split an ASCII program into words (see the module docstring).
 
-    ``None`` means: something outside the fast path's syntax (an expression,
+    Raises :class:`Bail` for something outside the fast path's syntax (an expression,
     a parameter, a blank inside a word, a malformed number, a nested comment,
     a line longer than ``max_line_length``...).
     """
@@ -324,10 +377,8 @@ def tokenize(text: str, max_line_length: int = 252) -> Words | None:
         nl = tok[isnl]
         # line lengths, line end excluded
         if (np.diff(nl, prepend=_PAD - 1) - 1).max() > max_line_length:
-            return None
+            raise Bail('a line longer than max_line_length')
         pl = _specials(buf, raw, a, nl, comments, line0)
-        if pl is None:
-            return None
         if len(pl):
             pcts.append(pl)
         if len(comments) or len(pl):
@@ -340,11 +391,9 @@ def tokenize(text: str, max_line_length: int = 252) -> Words | None:
         isl = ~isnl
         lp = tok[isl]
         if len(lp) != len(rs) or (lp + 1 != rs).any():
-            return None
+            raise Bail('a blank inside a word, a letter without a number or a number without a letter')
         if len(rs):
             vals, sgn = _numbers(buf, rs, z[1::2] + 1)
-            if vals is None:
-                return None
         else:
             vals, sgn = np.empty(0), np.empty(0, bool)
         signs.append(sgn)

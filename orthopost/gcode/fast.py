@@ -38,12 +38,12 @@ import math
 
 import numpy as np
 
-from ._fast_lex import tokenize
+from ._fast_lex import Bail, tokenize
 from .motion import (ARC_RADIUS_TOLERANCE, ARC_SPIRAL_ABS_TOLERANCE, ARC_SPIRAL_REL_TOLERANCE,
                      PLANE_AXES)
 from .toolpath import Event, PathMode, SegmentKind, Source, Toolpath
 
-__all__ = ["try_fast", "FAST_G", "FAST_M"]
+__all__ = ["try_fast", "explain", "FAST_G", "FAST_M"]
 
 # letter codes (index into per-letter tables)
 _G, _M, _X, _Y, _Z, _I, _J, _K, _R, _F, _S, _N = range(12)
@@ -74,13 +74,9 @@ _TWO_PI = 2.0 * math.pi
 _MARGIN = 1e-9
 
 
-class _Bail(Exception):
-    """The program is outside the fast path's subset (internal)."""
-
-
-def _need(cond):
+def _need(cond, why: str):
     if not cond:
-        raise _Bail
+        raise Bail(why)
 
 
 def try_fast(text: str, file: str = "<input>", options=None, *, sha256: str | None = None):
@@ -102,17 +98,28 @@ def try_fast(text: str, file: str = "<input>", options=None, *, sha256: str | No
         ``None`` when the program (or an option) is outside the subset; the
         caller then runs the general interpreter.
     """
+    try:
+        return _run(text, file, options, sha256)
+    except Bail:
+        return None
+
+
+def explain(text: str, options=None) -> str | None:
+    """Why :func:`try_fast` leaves ``text`` to the general interpreter (None: it does not)."""
+    try:
+        _run(text, "<input>", options, None)
+    except Bail as exc:
+        return exc.args[0]
+    return None
+
+
+def _run(text, file, options, sha256):
     from .options import GcodeOptions
     opts = options if options is not None else GcodeOptions()
-    if not text.isascii() or "\r" in text:
-        return None
-    words = tokenize(text, opts.max_line_length)
-    if words is None:
-        return None
-    try:
-        return _build(text, file, opts, sha256, words)
-    except _Bail:
-        return None
+    _need(text.isascii(), "non-ASCII text")
+    _need("\r" not in text, "a carriage return (interpret() takes LF text)")
+    _need(not opts.tool_table, "a tool table option")
+    return _build(text, file, opts, sha256, tokenize(text, opts.max_line_length))
 
 
 # -- helpers ------------------------------------------------------------------
@@ -155,7 +162,7 @@ class _Letter:
 def _build(text, file, opts, sha256, w):
     n_lines = len(w.line_start) - 1  # lines of the text with its final line feed
     code = _LETTER[w.letter]
-    _need(len(code) == 0 or code.max() < 12)
+    _need(len(code) == 0 or code.max() < 12, 'a word letter outside G M X Y Z I J K R F S N')
     # letters that may appear once per block: one bit each; a repeat breaks OR == SUM
     bits = (np.uint16(1) << code.astype(np.uint16))
     bits[(code == _G) | (code == _M) | (code == _N)] = 0
@@ -164,39 +171,39 @@ def _build(text, file, opts, sha256, w):
         wl = w.line[first_word]
         ored = np.bitwise_or.reduceat(bits, first_word)
         summed = np.add.reduceat(bits, first_word, dtype=np.uint32)
-        _need((ored == summed).all())
+        _need((ored == summed).all(), 'a letter twice in a block')
     else:
         wl = np.empty(0, np.int32)
         ored = np.empty(0, np.uint16)
     L = [_Letter(w, np.flatnonzero(code == c)) for c in range(12)]
-    _need(not L[_N].signed.any())
+    _need(not L[_N].signed.any(), 'a signed N word')
     if len(L[_N].line):  # N must be the first word of its line (the lexer reads it so)
         fw_pos = np.full(n_lines, -1, np.int64)
         fw_pos[wl] = w.pos[first_word]
-        _need((fw_pos[L[_N].line] == L[_N].pos).all())
+        _need((fw_pos[L[_N].line] == L[_N].pos).all(), 'an N word that is not the first word')
 
     # -- G words: codes, groups, one per group and block
     gv = L[_G].value * 10.0
     g10 = np.round(gv)
-    _need((np.abs(gv - g10) <= 1e-6).all() and (g10 >= 0).all() and (g10 < 1000).all())
+    _need((np.abs(gv - g10) <= 1e-6).all() and (g10 >= 0).all() and (g10 < 1000).all(), 'a G word that is not a G code')
     g10 = g10.astype(np.int64)
     ggrp = _G_GROUP[g10]
-    _need((ggrp >= 0).all())
+    _need((ggrp >= 0).all(), 'a G code outside the subset')
     gkey = L[_G].line.astype(np.int64) * 16 + ggrp
-    _need(len(gkey) < 2 or (np.diff(np.sort(gkey)) != 0).all())
+    _need(len(gkey) < 2 or (np.diff(np.sort(gkey)) != 0).all(), 'two G codes of one modal group in a block')
     mv = L[_M].value
     m_int = np.round(mv)
-    _need((np.abs(mv - m_int) <= 1e-4).all() and (m_int >= 0).all() and (m_int < 100).all())
+    _need((np.abs(mv - m_int) <= 1e-4).all() and (m_int >= 0).all() and (m_int < 100).all(), 'an M word that is not an M code')
     m_int = m_int.astype(np.int64)
     mgrp = _M_GROUP[m_int]
-    _need((mgrp >= 0).all())
+    _need((mgrp >= 0).all(), 'an M code outside the subset')
     mkey = L[_M].line.astype(np.int64) * 16 + mgrp
-    _need(len(mkey) < 2 or (np.diff(np.sort(mkey)) != 0).all())
-    _need(not (L[_F].value < 0).any() and not (L[_S].value < 0).any())
+    _need(len(mkey) < 2 or (np.diff(np.sort(mkey)) != 0).all(), 'two M codes of one modal group in a block')
+    _need(not (L[_F].value < 0).any() and not (L[_S].value < 0).any(), 'a negative F or S')
 
     for c in w.comments:  # active comments are the general interpreter's
         if c[2].strip()[:9].lower().startswith(_ACTIVE_COMMENTS):
-            raise _Bail
+            raise Bail("an active comment (MSG, DEBUG, PRINT, LOG...)")
 
     # -- program end: M2/M30, or a '%' after the first non-empty line
     word_lines = wl  # lines with words, sorted
@@ -212,7 +219,7 @@ def _build(text, file, opts, sha256, w):
     stops = L[_M].line[(m_int == 2) | (m_int == 30)]
     if len(stops):
         end_line = min(end_line, int(stops[0]))
-    _need(not len(word_lines) or word_lines[-1] <= end_line)
+    _need(not len(word_lines) or word_lines[-1] <= end_line, 'words after the program end')
 
     def group_words(g):
         sel = ggrp == g
@@ -231,14 +238,14 @@ def _build(text, file, opts, sha256, w):
     motion_line = _ffill(n_lines, ml, mc, 800, np.int64)
     g80 = mc == 800
     if g80.any():
-        _need(not has_axis_line[ml[g80]].any())
+        _need(not has_axis_line[ml[g80]].any(), 'axis words with G80')
     is_seg = has_axis_line.copy()
     is_seg[ml[~g80]] = True
     seg_line = np.flatnonzero(is_seg)
     n = len(seg_line)
-    _need(n > 0)
+    _need(n > 0, 'no motion')
     mode = motion_line[seg_line]
-    _need((mode != 800).all())
+    _need((mode != 800).all(), 'axis words without a motion mode')
     k_seg = k_line[seg_line]
 
     # columns: the motion word's, else the first axis word's
@@ -278,7 +285,7 @@ def _build(text, file, opts, sha256, w):
     feed_line = _ffill(n_lines, fl, L[_F].value * k_before[fl], 0.0, np.float64)
     feed = feed_line[seg_line]
     moving = mode != 0
-    _need((feed[moving] > 0.0).all())
+    _need((feed[moving] > 0.0).all(), 'a feed move with no feed rate')
     feed[~moving] = np.nan
 
     kind = np.where(mode == 0, SegmentKind.RAPID, np.where(mode == 10, SegmentKind.LINE,
@@ -330,7 +337,7 @@ def _positions(present, v, incr):
     out = np.empty(n)
     change = np.flatnonzero(np.diff(incr.astype(np.int8))) + 1
     bounds = [0, *change.tolist(), n]
-    _need(len(bounds) < 200)
+    _need(len(bounds) < 200, 'more than 200 switches between G90 and G91')
     cur = 0.0
     for a, b in zip(bounds[:-1], bounds[1:]):
         if incr[a]:
@@ -352,7 +359,7 @@ def _arcs(arc, lines, plane, ijk_abs, mode, k, start, end, L, center, normal, sw
     m = len(arc)
     pa = np.array([PLANE_AXES[int(p)] for p in (170, 180, 190)])  # (3, 3)
     pidx = (plane // 10 - 17).astype(np.intp)
-    _need(((pidx >= 0) & (pidx <= 2)).all())
+    _need(((pidx >= 0) & (pidx <= 2)).all(), 'bad plane')
     ia, ib, ic = pa[pidx, 0], pa[pidx, 1], pa[pidx, 2]
     rows = arc
     s = start[rows]
@@ -373,11 +380,11 @@ def _arcs(arc, lines, plane, ijk_abs, mode, k, start, end, L, center, normal, sw
     ca_col = np.array([0, 2, 1])[pidx]
     cb_col = np.array([1, 0, 2])[pidx]
     co_col = np.array([2, 1, 0])[pidx]
-    _need(not pres[r_, co_col].any())
+    _need(not pres[r_, co_col].any(), 'an arc centre word off the plane')
     has_a, has_b = pres[r_, ca_col], pres[r_, cb_col]
     has_r = got[_R][0]
-    _need(not (has_r & (has_a | has_b)).any())
-    _need((has_r | has_a | has_b).all())
+    _need(not (has_r & (has_a | has_b)).any(), 'an arc with both R and I/J/K')
+    _need((has_r | has_a | has_b).all(), 'an arc without R or centre words')
     inch = k != 1.0
     tol_r = np.where(inch, ARC_RADIUS_TOLERANCE["inch"] * 25.4, ARC_RADIUS_TOLERANCE["mm"])
     ca = np.empty(m)
@@ -392,7 +399,7 @@ def _arcs(arc, lines, plane, ijk_abs, mode, k, start, end, L, center, normal, sw
         r0 = np.hypot(ca - a0, cb - b0)[ijk]
         r1 = np.hypot(ca - a1, cb - b1)[ijk]
         tr = tol_r[ijk]
-        _need((np.minimum(r0, r1) >= tr * (1 + _MARGIN)).all())
+        _need((np.minimum(r0, r1) >= tr * (1 + _MARGIN)).all(), 'a (nearly) zero-radius arc')
         err = np.abs(r0 - r1)
         abs_tol = np.where(inch[ijk], ARC_SPIRAL_ABS_TOLERANCE["inch"] * 25.4,
                            ARC_SPIRAL_ABS_TOLERANCE["mm"])
@@ -400,21 +407,21 @@ def _arcs(arc, lines, plane, ijk_abs, mode, k, start, end, L, center, normal, sw
         # pass clearly: err below abs_tol (with margin), or relative error clearly below
         ok = (err <= 100.0 * abs_tol * (1 - _MARGIN)) & (
             (err <= abs_tol * (1 - _MARGIN)) | (rel <= ARC_SPIRAL_REL_TOLERANCE * (1 - _MARGIN)))
-        _need(ok.all())
+        _need(ok.all(), 'an arc end radius off the start radius (or within rounding of the tolerance)')
     if has_r.any():
         rr = np.flatnonzero(has_r)
         radius = got[_R][1][rr] * k[rr]
         A0, B0, A1, B1 = a0[rr], b0[rr], a1[rr], b1[rr]
-        _need(not ((A0 == A1) & (B0 == B1)).any())
+        _need(not ((A0 == A1) & (B0 == B1)).any(), 'an R arc ending at its start')
         abs_r = np.abs(radius)
         ma = (A0 + A1) / 2.0
         mb = (B0 + B1) / 2.0
         half = np.hypot(ma - A1, mb - B1)
         tr = tol_r[rr]
-        _need((half - abs_r <= tr - _MARGIN * np.maximum(abs_r, 1.0)).all())
+        _need((half - abs_r <= tr - _MARGIN * np.maximum(abs_r, 1.0)).all(), 'an R arc too small for its chord (or within rounding of it)')
         ratio = half / abs_r
         thr = 1.0 - 1e-12
-        _need((np.abs(ratio - thr) > 1e-14).all())
+        _need((np.abs(ratio - thr) > 1e-14).all(), "an R arc within rounding of a half circle's threshold")
         half = np.where(ratio > thr, abs_r, half)
         cw_pos = ((mode[rr] == 20) & (radius > 0)) | ((mode[rr] == 30) & (radius < 0))
         base = np.arctan2(B1 - B0, A1 - A0)
