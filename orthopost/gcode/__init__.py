@@ -68,11 +68,13 @@ def _sub_loader(options: GcodeOptions):
 
 
 def interpret(text: str, file: str = "<input>", options: GcodeOptions = GcodeOptions(), *,
-              sha256: str | None = None) -> Toolpath:
+              sha256: str | None = None, fast: bool = True) -> Toolpath:
     """Interpret program text into a :class:`Toolpath` (diagnostics inside it).
 
     ``text`` uses LF line ends (``read_program`` converts CRLF).  ``sha256``
-    is the hash of the raw file bytes when known (else of ``text``).
+    is the hash of the raw file bytes when known (else of ``text``).  With
+    ``fast`` (default) typical CAM output goes through the vectorized fast path
+    (:mod:`.fast`, same Toolpath); ``fast=False`` forces the general interpreter.
     """
     if sha256 is None:
         sha256 = hashlib.sha256(text.encode("utf-8")).hexdigest()
@@ -87,6 +89,11 @@ def interpret(text: str, file: str = "<input>", options: GcodeOptions = GcodeOpt
         n = sum(c * c for c in d) ** 0.5
         if len(d) != 3 or abs(n - 1.0) > 1e-9:
             raise ValueError(f"GcodeOptions.tool_direction must be a unit 3-vector, got {d}")
+    if fast and not diags:
+        from .fast import try_fast
+        tp = try_fast(text, file, options, sha256=sha256)
+        if tp is not None:
+            return tp
     prog = build_program(text, file)
     lim = options.max_line_length
     for line, raw in zip(prog.lines, text.split("\n")):

@@ -118,7 +118,9 @@ def _run(text, file, options, sha256):
     opts = options if options is not None else GcodeOptions()
     _need(text.isascii(), "non-ASCII text")
     _need("\r" not in text, "a carriage return (interpret() takes LF text)")
-    _need(not opts.tool_table, "a tool table option")
+    if opts.tool_table:  # T, M6 and G43 are outside the subset; a bad table is the general's
+        from .tooltable import read_tool_table
+        _need(not read_tool_table(opts.tool_table, opts.tool_table_units)[1], "a tool table error")
     return _build(text, file, opts, sha256, tokenize(text, opts.max_line_length))
 
 
