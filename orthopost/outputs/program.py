@@ -453,9 +453,14 @@ def _comment(text: str, limit: int = LINE_LIMIT) -> str:
 _LENGTH_OFFSET = re.compile(r"\bG\s*4\s*[39](?:\.\d)?\b|\bH\s*[-+]?\d+(?:\.\d*)?", re.IGNORECASE)
 
 
+#: the program's own end: the joint-space program ends with its own M2, after the postamble
+_PROGRAM_END = re.compile(r"\bM\s*0*(?:2|30)\b(?!\.)", re.IGNORECASE)
+
+
 def _event_lines(ev, comments: bool) -> list[str]:
     """G-code lines for one toolpath event (tool length offsets are dropped: the Cartesian
-    stage already applied them; on the joint axes they would shift an actuator)."""
+    stage already applied them, on the joint axes they would shift an actuator; program
+    ends are dropped: the joint-space program writes its own M2 last)."""
     words = ev.words.strip()
     if ev.kind in ("comment", "message"):
         inner = words[1:-1] if words.startswith("(") and words.endswith(")") else words
@@ -464,7 +469,7 @@ def _event_lines(ev, comments: bool) -> list[str]:
                 inner = f"MSG, {inner}"
             return [_comment(inner)]
         return [_comment(inner)] if comments else []
-    words = " ".join(_LENGTH_OFFSET.sub(" ", words).split())
+    words = " ".join(_PROGRAM_END.sub(" ", _LENGTH_OFFSET.sub(" ", words)).split())
     return [words] if words else []
 
 

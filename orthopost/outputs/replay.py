@@ -402,6 +402,14 @@ def replay(moves: Moves, result, *, chord_tolerance: float | None = None,
     run_first_seg = np.concatenate(([0], np.flatnonzero(np.diff(seg_run)) + 1))
     R0 = T0 - T0[run_first_seg][seg_run]
     R1 = T1 - T0[run_first_seg][seg_run]
+    # normalise each run's clock to the toolpath's: a program that runs uniformly
+    # faster or slower than planned is still compared point for point (its speed
+    # is the velocity check's business)
+    run_len_seg = np.maximum.reduceat(R1, run_first_seg)
+    first_pos = np.concatenate(([0], np.flatnonzero(np.diff(mv_run)) + 1))
+    run_len_mv = te[np.concatenate((first_pos[1:] - 1, [len(motion) - 1]))]
+    scale = np.divide(run_len_seg, run_len_mv, out=np.ones_like(run_len_seg), where=run_len_mv > 0)
+    tb, te = tb * scale[mv_run], te * scale[mv_run]
 
     # points along every block: midpoints of an odd number of equal parameter steps
     p0, _ = direct(rho_start[motion], L)

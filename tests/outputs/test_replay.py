@@ -1,0 +1,163 @@
+"""The replay check: the emitted program read back alone, against the programmed path."""
+
+from __future__ import annotations
+
+import glob
+import os
+
+import numpy as np
+import pytest
+
+from orthopost.machine import default_machine
+from orthopost.outputs.program import build_joint_program
+from orthopost.outputs.replay import (DWELL, FEED, RAPID, Moves, parse_joint_program,
+                                      path_distance, path_geometry, replay)
+
+from ._synthetic import arc, line, mixed_result, result_from_records
+
+SAMPLES = sorted(glob.glob(os.path.join(os.path.dirname(__file__), "..", "..", "samples",
+                                        "programs", "*.ngc")))
+
+
+@pytest.fixture(scope="module")
+def mixed():
+    return mixed_result()
+
+
+@pytest.fixture(scope="module")
+def mixed_prog(mixed):
+    return build_joint_program(mixed)
+
+
+def moves_of(prog, res):
+    m = res.machine
+    mv, problems = parse_joint_program(prog.text, m.post.axis_letters, m.joints.encoder_offset)
+    assert problems == []
+    return mv
+
+
+# -- geometry -------------------------------------------------------------------------------
+def test_distance_to_lines_and_arcs_in_closed_form():
+    m = default_machine()
+    R, h = 12.0, 0.0
+    recs = [line((0, 0, 0), (10, 0, 0)),
+            arc((10, 0, 0), (10 - R, 0, 0), (0, 0, 1), np.pi / 2),
+            arc((-2, 12, 0), (-2, 12, -5), (0, 1, 0), np.pi, rise=3.0)]
+    res = result_from_records(recs, m)
+    g = path_geometry(res.toolpath, m)
+    K = m.machine_to_kinematic
+    # line: 0.3 mm off its middle, and 2 mm beyond its end along it
+    q = K(np.array([[5, 0.3, 0], [12, 0, 0], [5, 0, -0.4]]))
+    np.testing.assert_allclose(path_distance(g, [0, 0, 0], q), [0.3, 2.0, 0.4], atol=1e-12)
+    # planar arc: at 30 degrees, 0.01 mm outside the circle and 0.02 above its plane
+    c = np.array([10 - R, 0, 0])
+    a = np.radians(30)
+    q = K(c + [(R + 0.01) * np.cos(a), (R + 0.01) * np.sin(a), 0.02])[None]
+    assert path_distance(g, [1], q, [1 / 3])[0] == pytest.approx(np.hypot(0.01, 0.02), abs=1e-12)
+    # beyond the arc's end angle (120 deg): the distance to its end point
+    q = K(c + [R * np.cos(np.radians(120)), R * np.sin(np.radians(120)), 0.0])[None]
+    end = np.array([10 - R, R, 0])
+    assert path_distance(g, [1], q, [1.0])[0] == pytest.approx(
+        np.linalg.norm(c + [R * np.cos(np.radians(120)), R * np.sin(np.radians(120)), 0] - end))
+    # helix: points on it are at 0; 0.01 mm radially off, between 0.01 cos(pitch) and 0.01
+    tp = res.toolpath
+    u = np.linspace(0.05, 0.95, 7)
+    v0 = tp.start[2] - tp.center[2]
+    w0 = np.cross(tp.normal[2], v0)
+    th = u * tp.sweep[2]
+    on = tp.center[2] + np.outer(np.cos(th), v0) + np.outer(np.sin(th), w0) + np.outer(u * 3.0, tp.normal[2])
+    assert path_distance(g, np.full(7, 2), K(on), u).max() < 1e-12
+    rad = (on - tp.center[2] - np.outer(u * 3.0, tp.normal[2])) / 5.0
+    d = path_distance(g, np.full(7, 2), K(on + 0.01 * rad), u)
+    pitch = np.arctan(3.0 / (5.0 * np.pi))
+    assert np.all(d <= 0.01 + 1e-12) and np.all(d >= 0.01 * np.cos(pitch) - 1e-12)
+
+
+# -- reading back -----------------------------------------------------------------------------
+def test_parse_reads_what_the_writer_meant(mixed, mixed_prog):
+    mv = moves_of(mixed_prog, mixed)
+    sel = mixed_prog.selection
+    motion = mv.kind != DWELL
+    np.testing.assert_allclose(mv.rho[motion], sel.rho, atol=0.5e-4 + 1e-12)
+    feed = mv.kind[motion][1:] == FEED
+    np.testing.assert_allclose(mv.duration[motion][1:][feed], sel.duration[feed], rtol=1e-9)
+    assert list(mv.duration[mv.kind == DWELL]) == [0.5]
+
+
+def test_parse_reports_malformed_blocks():
+    mv, problems = parse_joint_program("G21 G90 G94\nG0 X1 Y2 Z3\nG1 X2 F100\nG4\n")
+    assert [ln for ln, _ in problems] == [3, 4]
+    assert list(mv.kind) == [RAPID, FEED, DWELL]
+    np.testing.assert_array_equal(mv.rho[1], [2, 2, 3])
+
+
+# -- replay ----------------------------------------------------------------------------------
+def test_replay_passes_on_the_written_program(mixed, mixed_prog):
+    rep = replay(moves_of(mixed_prog, mixed), mixed)
+    assert rep.passed, [d.format() for d in rep.diagnostics]
+    # dense check, finer than the writer's own (4 points per 0.5 mm of block)
+    dense = replay(moves_of(mixed_prog, mixed), mixed, points_per_step=16)
+    assert dense.passed and dense.max_deviation <= 1e-3
+    assert dense.n_checked > 3 * rep.n_checked
+
+
+def test_replay_catches_points_left_out(mixed, mixed_prog):
+    mv = moves_of(mixed_prog, mixed)
+    motion = np.flatnonzero(mv.kind != DWELL)
+    sel = mixed_prog.selection
+    # drop every other interior point of the 3000 mm/min line, keeping the block times
+    on_line = np.flatnonzero(sel.segment == 2) + 1  # kept points ending blocks on segment 2
+    drop = motion[on_line[:-1][::2]]
+    keep = np.setdiff1d(np.arange(len(mv)), drop)
+    dur = mv.duration.copy()
+    dur[drop + 1] += mv.duration[drop]
+    bad = Moves(mv.kind[keep], mv.rho[keep], dur[keep], mv.line[keep])
+    rep = replay(bad, mixed)
+    assert [d.code for d in rep.diagnostics] == ["PT003"]
+    assert rep.max_deviation > 1.5e-3  # twice the length: about four times the deviation
+
+
+def test_replay_catches_a_too_fast_program(mixed, mixed_prog):
+    mv = moves_of(mixed_prog, mixed)
+    fast = Moves(mv.kind, mv.rho, mv.duration / 40.0, mv.line)
+    rep = replay(fast, mixed)
+    assert [d.code for d in rep.diagnostics] == ["PT004"]
+    assert rep.velocity_utilisation.max() > 1.0
+
+
+def test_replay_catches_a_program_of_another_shape(mixed, mixed_prog):
+    """The program's first moves (the rapid in) are missing: it starts with feed
+    moves where the toolpath starts with a rapid."""
+    mv = moves_of(mixed_prog, mixed)
+    first_feed = int(np.flatnonzero(mv.kind == FEED)[0])
+    keep = np.r_[0, first_feed:len(mv)]
+    rep = replay(Moves(mv.kind[keep], mv.rho[keep], mv.duration[keep], mv.line[keep]), mixed)
+    assert [d.code for d in rep.diagnostics] == ["PT005"]
+    assert not rep.passed
+
+
+@pytest.mark.parametrize("path", SAMPLES, ids=os.path.basename)
+def test_replay_passes_on_every_sample_program(path):
+    from orthopost.pipeline import run
+
+    res = run(path)
+    prog = build_joint_program(res)
+    assert not [d for d in prog.diagnostics if d.code in ("PT003", "PT005")]
+    rep = replay(moves_of(prog, res), res, points_per_step=8)
+    assert rep.passed, [d.format() for d in rep.diagnostics]
+    assert rep.max_deviation <= res.machine.post.chord_tolerance
+
+
+@pytest.mark.rs274
+@pytest.mark.parametrize("path", SAMPLES, ids=os.path.basename)
+def test_rs274_reads_every_sample_program_and_its_replay_passes(path):
+    from orthopost.pipeline import run
+
+    from .test_program_rs274 import rs274_moves
+
+    res = run(path)
+    prog = build_joint_program(res)
+    mv = rs274_moves(prog.text)
+    np.testing.assert_allclose(mv.rho[mv.kind != DWELL], prog.selection.rho, atol=1e-4)
+    rep = replay(mv, res)
+    assert rep.passed, [d.format() for d in rep.diagnostics]
