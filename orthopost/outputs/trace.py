@@ -412,6 +412,10 @@ def _metadata(result, rate_hz, transform_rate_hz, topics):
             "stroke_min_mm": json.dumps(list(m.joints.stroke_min)),
             "stroke_max_mm": json.dumps(list(m.joints.stroke_max)),
             "allowable_stress_mpa": repr(m.bars.allowable_stress),
+            "prescribed_min_k_mm": json.dumps(list(m.workspace.prescribed_min)),
+            "prescribed_max_k_mm": json.dumps(list(m.workspace.prescribed_max)),
+            "frame_rotation": json.dumps(m.rotation.tolist()),
+            "frame_origin_mm": json.dumps(m.origin.tolist()),
         },
     }
 
