@@ -1,12 +1,14 @@
 """orthopost: validate and post-process G-code for the Orthoglide parallel kinematic machine.
 
-Library use (the CLI is built on the same calls)::
+Library use (the CLI is built on the same calls; docs/api.md)::
 
     import orthopost
-    result = orthopost.run("part.ngc")            # embedded default machine
-    result.passed, result.plan.cycle_time
-    for d in result.diagnostics:
+    report = orthopost.check("part.ngc")              # embedded default machine
+    report.verdict, report.cycle_time
+    for d in report.diagnostics:
         print(d.format())
+    orthopost.post("part.ngc", "part-joints.ngc", trace="part.mcap")
+    result = orthopost.run("part.ngc")                # every stage's output
 
 See docs/architecture.md for the stages and their outputs.
 """
@@ -15,7 +17,7 @@ from ._version import __version__
 from .diagnostics import CODES, Diagnostic, Severity
 from .machine import Machine, default_machine, load_machine
 
-__all__ = ["__version__", "run", "Options", "Result", "Machine", "default_machine", "load_machine",
+__all__ = ["__version__", "check", "post", "Report", "run", "Options", "Result", "Machine", "default_machine", "load_machine",
            "Diagnostic", "Severity", "CODES"]
 
 
@@ -25,4 +27,8 @@ def __getattr__(name):
         from . import pipeline
 
         return getattr(pipeline, name)
+    if name in ("check", "post", "Report"):
+        from . import api
+
+        return getattr(api, name)
     raise AttributeError(f"module 'orthopost' has no attribute {name!r}")

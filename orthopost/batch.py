@@ -114,8 +114,9 @@ def check_one(path: str, bo: BatchOptions) -> dict:
         from .outputs import write_outputs
 
         out = Path(bo.post_dir) / (Path(path).stem + ".joints.ngc")
-        failed = write_outputs(result, program=str(out), inputs=(path, machine.source))
-        report["post"] = None if failed else str(out)
+        found = write_outputs(result, program=str(out), inputs=(path, machine.source))[str(out)]
+        report["post"] = None if any(d.severity >= 2 for d in found) else str(out)
+        report["diagnostics"].extend(d.to_dict() for d in found)
     return report
 
 

@@ -39,30 +39,31 @@ def make_options(max_step, feed_mode, tool_table, block_delete):
     return Options(max_step=max_step, feed_mode=feed_mode, gcode=replace(GcodeOptions(), **g))
 
 
-def run_file(path, machine, options):
-    """Run the pipeline on one file; an internal error is reported, not raised."""
-    from ..pipeline import run
+def guarded(call, path):
+    """Run ``call()`` (an api.check / api.post); an internal error becomes an RN003 Report."""
+    from ..api import Report
+    from ..diagnostics import make
 
     try:
-        return run(path, machine, options), None
-    except Exception as exc:  # a bug in orthopost: say so plainly, keep the batch going
+        return call()
+    except Exception as exc:  # a bug in orthopost: say so plainly, keep going
         if log.isEnabledFor(logging.DEBUG):
             traceback.print_exc()
-        return None, f"internal error: {type(exc).__name__}: {exc} (run with -vv for the traceback; please report it)"
+        d = make("RN003", f"internal error: {type(exc).__name__}: {exc} (run with -vv for the "
+                          "traceback; please report it)", file=str(path))
+        return Report(str(path), "error", (d,))
 
 
-def summarize(result) -> None:
-    """Human summary of one file on stderr."""
-    from ..outputs.report import verdict
-
-    print_diagnostics(result.diagnostics)
-    if quiet():
+def summarize(rep) -> None:
+    """Human summary of one file's Report on stderr."""
+    print_diagnostics(rep.diagnostics)
+    if quiet() or rep.result is None:
         return
-    v = verdict(result.diagnostics)
-    nerr = sum(d.severity >= Severity.ERROR for d in result.diagnostics)
-    nwarn = sum(d.severity == Severity.WARNING for d in result.diagnostics)
-    word = {"pass": "PASS", "fail": "FAIL", "invalid": "INVALID"}[v]
-    click.echo(f"{result.source.path}: {word}  {nerr} error(s), {nwarn} warning(s); "
+    result = rep.result
+    nerr = sum(d.severity >= Severity.ERROR for d in rep.diagnostics)
+    nwarn = sum(d.severity == Severity.WARNING for d in rep.diagnostics)
+    word = {"pass": "PASS", "fail": "FAIL", "invalid": "INVALID", "error": "ERROR"}[rep.verdict]
+    click.echo(f"{rep.file}: {word}  {nerr} error(s), {nwarn} warning(s); "
                f"{len(result.toolpath)} segments, {len(result.samples)} samples, "
                f"cycle time {result.plan.cycle_time:.2f} s ({result.plan.mode} feed law)", err=True)
     for c in result.checks:
@@ -113,5 +114,7 @@ def write_reports(reports, machine, *, json_path=None, junit_path=None, sarif_pa
         from ..outputs.sarif import sarif_bytes
 
         jobs.append((sarif_path, lambda: sarif_bytes(reports)))
-    return max([write_guarded(p, lambda p, make=make: atomic_write(p, make(), inputs=inputs))
-                for p, make in jobs], default=0)
+    failed = [d for p, make in jobs
+              for d in write_guarded(p, lambda p, make=make: atomic_write(p, make(), inputs=inputs))]
+    print_diagnostics(failed)
+    return 2 if failed else 0

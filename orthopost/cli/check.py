@@ -5,7 +5,7 @@ from __future__ import annotations
 import click
 
 from ._options import load_machine_or_exit, machine_option, verbosity_options
-from ._run import (exit_code, make_options, pipeline_options, report_options, run_file,
+from ._run import (exit_code, guarded, make_options, pipeline_options, report_options,
                    summarize, write_reports)
 
 
@@ -27,21 +27,15 @@ def command(files, machine_file, max_step, feed_mode, tool_table, block_delete, 
       orthopost check samples/programs/pocket.ngc
       orthopost check samples/programs/*.ngc --json report.json
     """
-    from ..diagnostics import make
-    from ..outputs.report import file_report, invalid_file_report
+    from ..api import check
 
     machine = load_machine_or_exit(machine_file)
     options = make_options(max_step, feed_mode, tool_table, block_delete)
     reports = []
     for path in files:
-        result, crash = run_file(path, machine, options)
-        if result is None:
-            d = make("RN003", crash, file=path)
-            click.echo(d.format(), err=True)
-            reports.append(invalid_file_report(path, [d]))
-            continue
-        summarize(result)
-        reports.append(file_report(result))
+        rep = guarded(lambda: check(path, machine=machine, options=options), path)
+        summarize(rep)
+        reports.append(rep.to_dict())
     status = write_reports(reports, machine, json_path=json_path, junit_path=junit_path,
                            sarif_path=sarif_path, inputs=(*files, machine.source))
     raise SystemExit(status or exit_code([r["verdict"] for r in reports]))

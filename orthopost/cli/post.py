@@ -5,7 +5,7 @@ from __future__ import annotations
 import click
 
 from ._options import load_machine_or_exit, machine_option, verbosity_options
-from ._run import exit_code, make_options, pipeline_options, run_file, summarize
+from ._run import exit_code, guarded, make_options, pipeline_options, summarize
 
 
 @click.command("post")
@@ -44,25 +44,19 @@ def command(file, out_path, trace_path, trace_rate, trace_topics, json_path, sam
       orthopost post samples/programs/pocket.ngc -o pocket-joints.ngc
       orthopost post part.ngc -o part-j.ngc --trace part.mcap --json part.json
     """
-    from ..outputs import write_outputs
-    from ..outputs.report import file_report, verdict
+    from ..api import post
 
     machine = load_machine_or_exit(machine_file)
     options = make_options(max_step, feed_mode, tool_table, block_delete)
-    result, crash = run_file(file, machine, options)
-    if result is None:
-        from ..diagnostics import make
-
-        click.echo(make("RN003", crash, file=file).format(), err=True)
-        raise SystemExit(1)
-    summarize(result)
-    v = verdict(result.diagnostics)
-    program = out_path if (v == "pass" or (v == "fail" and force)) else None
-    if program is None:
-        click.echo(f"{file}: joint-space program not written ({'bad input' if v == 'invalid' else 'a check failed; --force writes it anyway'})", err=True)
     topics = tuple(t.strip() for t in trace_topics.split(",")) if trace_topics else None
-    code = write_outputs(result, program=program, trace=trace_path, report=json_path,
-                         samples=samples_path, trace_rate=trace_rate, trace_topics=topics,
-                         chord_tolerance=chord_tolerance, comments=comments,
-                         inputs=(file, machine.source))
-    raise SystemExit(code or exit_code([v]))
+    rep = guarded(lambda: post(file, out_path, machine=machine, trace=trace_path, report=json_path,
+                               samples=samples_path, trace_rate=trace_rate, trace_topics=topics,
+                               chord_tolerance=chord_tolerance, comments=comments, force=force,
+                               options=options), file)
+    summarize(rep)
+    if out_path not in rep.written:
+        why = {"invalid": "bad input", "error": "orthopost could not finish the file"}.get(
+            rep.verdict, "a check failed; --force writes it anyway" if not force else "see above")
+        click.echo(f"{file}: joint-space program not written ({why})", err=True)
+    codes = {d.code for d in rep.diagnostics}
+    raise SystemExit(2 if codes & {"IO004", "IO005"} else exit_code([rep.verdict]))

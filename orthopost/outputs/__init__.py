@@ -3,37 +3,39 @@
 Every writer is atomic (:mod:`orthopost.outputs.atomic`) and refuses to write
 over an input file.  :func:`write_outputs` writes the set a ``post`` run asks
 for and turns a refused or failed write into a diagnostic (``IO004`` /
-``IO005``) on stderr and exit code 2, never a traceback.
+``IO005``), never a traceback.
 """
 
 from __future__ import annotations
 
-import sys
-
-__all__ = ["write_outputs", "write_guarded"]
+__all__ = ["write_outputs", "write_guarded", "status"]
 
 
-def write_guarded(path, job) -> int:
-    """Run ``job(path)``; a refused or failed write becomes a diagnostic on stderr and 2."""
+def write_guarded(path, job) -> list:
+    """Run ``job(path)``; return the diagnostics it reported (its return value's
+    ``diagnostics``, e.g. short blocks), or that of a refused or failed write."""
     from ..diagnostics import make
     from .atomic import OutputRefused
 
     try:
-        job(path)
+        done = job(path)
     except OutputRefused as exc:
-        print(make("IO004", str(exc), file=str(path)).format(), file=sys.stderr)
-        return 2
+        return [make("IO004", str(exc), file=str(path))]
     except OSError as exc:
-        print(make("IO005", f"cannot write {path}: {exc.strerror or exc}", file=str(path)).format(),
-              file=sys.stderr)
-        return 2
-    return 0
+        return [make("IO005", f"cannot write {path}: {exc.strerror or exc}", file=str(path))]
+    return list(getattr(done, "diagnostics", ()) or ())
 
 
 def write_outputs(result, *, program=None, trace=None, report=None, samples=None,
                   trace_rate=1000.0, trace_topics=None, chord_tolerance=None, comments=False,
-                  inputs=()) -> int:
-    """Write the requested outputs of one pipeline Result; return 0, or 2 if a write failed."""
+                  inputs=()) -> dict:
+    """Write the requested outputs of one pipeline Result.
+
+    Returns ``{path: diagnostics}`` for every output asked for: what writing it
+    reported (e.g. short blocks), and an error diagnostic when it was not
+    written (refused, failed, or the joint-space program could not meet its
+    chord tolerance).  :func:`status` turns it into an exit code.
+    """
     from .report import file_report, report_bytes, run_report
 
     report_json = report_bytes(run_report([file_report(result)], result.machine))
@@ -56,4 +58,13 @@ def write_outputs(result, *, program=None, trace=None, report=None, samples=None
         from .trajectory import write_trajectory
 
         jobs.append((samples, lambda p: write_trajectory(p, result, inputs=inputs)))
-    return max([write_guarded(path, job) for path, job in jobs], default=0)
+    return {str(path): write_guarded(path, job) for path, job in jobs}
+
+
+def status(found: dict) -> int:
+    """Exit code of :func:`write_outputs`' answer: 2 a write was refused or failed,
+    1 a writer found an error (the output was not written), else 0."""
+    diags = [d for ds in found.values() for d in ds]
+    if any(d.code in ("IO004", "IO005") for d in diags):
+        return 2
+    return 1 if any(d.severity >= 2 for d in diags) else 0

@@ -1,0 +1,132 @@
+"""The library API: :func:`check` and :func:`post` over a path or text (docs/api.md).
+
+The CLI's ``check`` and ``post`` are built on these two calls.  Neither raises
+on bad input: an unreadable program, a bad machine file or a G-code error is a
+diagnostic in the returned :class:`Report` (``verdict == "invalid"``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from os import PathLike
+
+from .diagnostics import Diagnostic, sort_key
+from .machine import Machine, load_machine
+from .pipeline import Options, Result, run
+
+__all__ = ["Report", "check", "post"]
+
+
+@dataclass(frozen=True)
+class Report:
+    """The outcome of checking (and posting) one program.
+
+    Attributes
+    ----------
+    file : str, the program's name
+    verdict : str, "pass", "fail" (a check failed), "invalid" (bad input)
+    diagnostics : tuple of Diagnostic, every finding, sorted by position
+    result : Result or None, every stage's output (None when the machine
+        file was invalid and nothing ran)
+    written : tuple of str, output files written by :func:`post`
+    """
+
+    file: str
+    verdict: str
+    diagnostics: tuple[Diagnostic, ...]
+    result: Result | None = None
+    written: tuple[str, ...] = field(default=())
+
+    @property
+    def passed(self) -> bool:
+        return self.verdict == "pass"
+
+    @property
+    def cycle_time(self) -> float | None:
+        """Planned machine time, s."""
+        return None if self.result is None else float(self.result.plan.cycle_time)
+
+    def to_dict(self) -> dict:
+        """The JSON report's object for this file (docs/reports.md)."""
+        from .outputs.report import file_report, invalid_file_report
+
+        if self.result is None:
+            return invalid_file_report(self.file, list(self.diagnostics))
+        return file_report(self.result)
+
+
+def _machine(machine) -> tuple[Machine | None, list[Diagnostic]]:
+    if isinstance(machine, Machine):
+        return machine, []
+    return load_machine(machine)
+
+
+def _options(options: Options | None, overrides: dict) -> Options:
+    options = options or Options()
+    return replace(options, **overrides) if overrides else options
+
+
+def check(program: str | PathLike, *, machine: Machine | str | PathLike | None = None,
+          text: str | None = None, options: Options | None = None, **overrides) -> Report:
+    """Check one program against the machine.
+
+    Parameters
+    ----------
+    program : path of the NC program (``"-"`` for standard input); with
+        ``text``, only its name in diagnostics
+    machine : a Machine, a machine-file path, or None for the embedded default
+    text : program text to check instead of reading ``program``
+    options : pipeline Options; keyword ``overrides`` replace single fields
+        (``max_step=0.2``, ``feed_mode="safe"``)
+
+    Examples
+    --------
+    >>> import orthopost
+    >>> r = orthopost.check("samples/programs/stroke.ngc")   # doctest: +SKIP
+    >>> r.verdict, [d.line for d in r.diagnostics if d.code == "RC002"]   # doctest: +SKIP
+    ('fail', [7, 8])
+    """
+    from .outputs.report import verdict
+
+    name = str(program)
+    m, mdiags = _machine(machine)
+    if m is None:
+        diags = tuple(sorted(mdiags, key=sort_key))
+        return Report(name, verdict(diags), diags)
+    result = run(name, m, _options(options, overrides), text=text)
+    diags = tuple(sorted((*mdiags, *result.diagnostics), key=sort_key))
+    return Report(result.source.path, verdict(diags), diags, result)
+
+
+def post(program: str | PathLike, output: str | PathLike | None, *,
+         machine: Machine | str | PathLike | None = None, text: str | None = None,
+         trace: str | PathLike | None = None, report: str | PathLike | None = None,
+         samples: str | PathLike | None = None, trace_rate: float = 1000.0,
+         trace_topics=None, chord_tolerance: float | None = None, comments: bool = False,
+         force: bool = False, options: Options | None = None, **overrides) -> Report:
+    """Check one program and write its outputs.
+
+    The joint-space program (``output``) is written only when every check
+    passes, or with ``force=True`` when only checks failed (never on bad
+    input); ``trace``, ``report`` (JSON) and ``samples`` (.csv / .npz joint
+    trajectory) are written in any case, for review.  Every file is written
+    atomically and never over an input.  Returns the :class:`Report` with
+    ``written`` listing what was written; a refused or failed write is an
+    ``IO004`` / ``IO005`` diagnostic in it.
+    """
+    from .outputs import write_outputs
+    from .outputs.report import verdict
+
+    rep = check(program, machine=machine, text=text, options=options, **overrides)
+    if rep.result is None:
+        return rep
+    want_program = output is not None and (rep.verdict == "pass" or (force and rep.verdict == "fail"))
+    targets = {"program": str(output) if want_program else None,
+               "trace": trace and str(trace), "report": report and str(report),
+               "samples": samples and str(samples)}
+    found = write_outputs(rep.result, **targets, trace_rate=trace_rate, trace_topics=trace_topics,
+                          chord_tolerance=chord_tolerance, comments=comments,
+                          inputs=(str(program), rep.result.machine.source))
+    written = tuple(p for p, ds in found.items() if not any(d.severity >= 2 for d in ds))
+    diags = tuple(sorted((*rep.diagnostics, *(d for ds in found.values() for d in ds)), key=sort_key))
+    return replace(rep, written=written, diagnostics=diags, verdict=verdict(diags))

@@ -1,0 +1,71 @@
+"""`orthopost post` and the library API (orthopost.check / orthopost.post)."""
+
+import shutil
+
+from click.testing import CliRunner
+
+import orthopost
+from orthopost.api import check, post
+from orthopost.cli import main
+from tests.conftest import SAMPLES
+
+
+def run(*args):
+    return CliRunner().invoke(main, [str(a) for a in args], catch_exceptions=False)
+
+
+def test_post_writes_program_only_when_checks_pass(tmp_path):
+    out = tmp_path / "p.ngc"
+    r = run("post", SAMPLES / "pocket.ngc", "-o", out, "--json", tmp_path / "p.json")
+    assert r.exit_code == 0, r.output
+    text = out.read_text()
+    assert text.splitlines()[0].startswith("(orthopost")
+    assert "G21 G90 G93 G61" in text and text.rstrip().endswith("M2")
+    assert (tmp_path / "p.json").exists()
+
+    out2 = tmp_path / "s.ngc"
+    r = run("post", SAMPLES / "stroke.ngc", "-o", out2, "--json", tmp_path / "s.json")
+    assert r.exit_code == 1 and not out2.exists()
+    assert "not written" in r.stderr and (tmp_path / "s.json").exists()
+
+
+def test_post_never_writes_over_its_input(tmp_path):
+    prog = tmp_path / "p.ngc"
+    shutil.copy(SAMPLES / "pocket.ngc", prog)
+    before = prog.read_bytes()
+    r = run("post", prog, "-o", prog)
+    assert r.exit_code == 2 and "IO004" in r.stderr
+    assert prog.read_bytes() == before
+    assert not [p for p in tmp_path.iterdir() if p.name != "p.ngc"]  # no temporary left behind
+
+
+def test_post_bad_input_writes_no_program(tmp_path):
+    bad = tmp_path / "bad.ngc"
+    bad.write_text("G21\nG1 X10 Y10 F1000\nG2 X20 Y10\nM2\n")  # arc with no centre or radius
+    out = tmp_path / "o.ngc"
+    r = run("post", bad, "-o", out, "--force")
+    assert r.exit_code == 2 and not out.exists()
+    assert f"{bad}:3:" in r.stderr
+
+
+def test_api_check_and_post(tmp_path):
+    rep = orthopost.api.check(SAMPLES / "stroke.ngc")
+    assert rep.verdict == "fail" and not rep.passed
+    assert [d.line for d in rep.diagnostics if d.code == "RC002"] == [7, 8]
+    assert rep.cycle_time > 0 and rep.to_dict()["verdict"] == "fail"
+
+    rep = check("inline.ngc", text="G21 G90\nG0 X10\nM2\n", max_step=0.25)
+    assert rep.passed and rep.result.options.max_step == 0.25
+    assert rep.file == "inline.ngc"
+
+    bad_machine = tmp_path / "m.toml"
+    bad_machine.write_text("[bars]\nsection_area = 0\n")
+    rep = check(SAMPLES / "pocket.ngc", machine=bad_machine)
+    assert rep.verdict == "invalid" and rep.result is None
+    assert rep.diagnostics[0].key == "bars.section_area"
+
+    out = tmp_path / "j.ngc"
+    rep = post(SAMPLES / "pocket.ngc", out, report=tmp_path / "r.json")
+    assert rep.passed and set(rep.written) == {str(out), str(tmp_path / "r.json")}
+    rep = post(SAMPLES / "stroke.ngc", tmp_path / "k.ngc", force=True)
+    assert rep.verdict == "fail" and str(tmp_path / "k.ngc") in rep.written
