@@ -42,8 +42,8 @@ def evaluate(samples, machine, *, chunk: int = CHUNK) -> JointSamples:
     Returns
     -------
     JointSamples
-        Every field filled; on rows where ``reachable`` is False every float
-        field except ``p_k`` and ``radicand`` is NaN.
+        Every field filled, read-only; on rows where ``reachable`` is False
+        every float field except ``p_k`` and ``radicand`` is NaN.
     """
     return _evaluate(samples.p, samples.tangent, samples.curvature, machine,
                      machine.rotation, machine.origin, chunk)
@@ -116,5 +116,8 @@ def _evaluate(p, tangent, curvature, machine, rotation, origin, chunk) -> JointS
         det_all[sl] = det
         kappa_all[sl] = kappa
 
-    return JointSamples(reachable=reach_all, det=det_all, kappa=kappa_all,
-                        **{name: a.T for name, a in store.items()})
+    arrays = {"reachable": reach_all, "det": det_all, "kappa": kappa_all,
+              **{name: a.T for name, a in store.items()}}
+    for a in arrays.values():
+        a.setflags(write=False)  # a stage's output is shared by every later stage
+    return JointSamples(**arrays)
