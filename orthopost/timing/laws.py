@@ -168,27 +168,41 @@ def _problem(toolpath, samples, machine, model, jn: Junctions):
     leave = bound_terms(a_out, b_out, a_left)
     prob = Problem(ds=np.diff(samples.s), top_sqr=top, free_sqr=free, terms=terms,
                    leave_at=at, leave_terms=leave)
-    return prob, code, axes
+    # the steady limit of the axes alone (velocity and curvature caps): below F,
+    # the machine cannot follow the program whatever the corners
+    steady, steady_code = _min_code([(vel, axes.velocity_code[vel_axis]),
+                                     (curv, axes.acceleration_code[curv_axis])])
+    return prob, code, axes, (steady, steady_code)
 
 
 def _ramp_codes(prob: Problem, prof, axes, cap_code, x):
-    """Constraint code per sample: its cap where at the cap, else the ramp's axis."""
+    """Constraint code per sample and whether a cap (not a ramp) holds it there.
+
+    At its cap: the cap's code.  Held by the estimate ``x_hat`` (the
+    speed-dependent term leaves no more): the acceleration code of the axis
+    whose term is largest.  Below both (on a ramp into or out of a stop or a
+    lower cap): the acceleration code of the axis that bounds the ramp.
+    """
     acc_s, dec_s, acc_ax, dec_ax = evaluate_bounds(prob.terms, prof.x_hat, with_axes=True)
     code = cap_code.copy()
-    below = x < prob.top_sqr * (1.0 - 1e-6)
+    at_top = x >= prob.top_sqr * (1.0 - 1e-6)
+    at_hat = ~at_top & (x >= prof.x_hat * (1.0 - 1e-6))
     n = len(x)
-    if n < 2 or not below.any():
-        return code, ~below
     rising = np.zeros(n, dtype=bool)
-    rising[1:] = x[1:] > x[:-1]  # reached from the previous sample by accelerating
+    rising[1:] = x[1:] > x[:-1]  # reached from the previous sample by speeding up
     ramp_axis = np.where(rising, acc_ax, dec_ax)
+    below = ~at_top
     code[below] = axes.acceleration_code[ramp_axis[below]]
-    return code, ~below
+    if at_hat.any():
+        beta = np.maximum(prob.terms.acc_beta[:, at_hat], prob.terms.dec_beta[:, at_hat])
+        code[at_hat] = axes.acceleration_code[np.argmax(beta, axis=0)]
+    return code, at_top | at_hat
 
 
 # -- per block and per tool -------------------------------------------------------
-def _per_segment(toolpath, samples, x, dt, code, capped, free_sqr, prof):
-    """Peak planned speed (mm/s), its constraint and whether a cap held it, per segment."""
+def _per_segment(toolpath, samples, x, dt, code, steady, free_sqr, prof):
+    """Per segment: peak planned speed (mm/s), its constraint, and the lowest
+    steady axis cap (mm²/s²) with its constraint."""
     m = len(toolpath)
     n = len(x)
     v = np.sqrt(x)
@@ -203,7 +217,8 @@ def _per_segment(toolpath, samples, x, dt, code, capped, free_sqr, prof):
     end = np.where(v[1:] >= v[:-1], np.arange(1, n), np.arange(0, n - 1))  # sample of the peak
     peak = np.full(m, np.nan)
     limiting = np.full(m, Constraint.NONE, dtype=np.int8)
-    held = np.zeros(m, dtype=bool)
+    low = np.full(m, np.inf)
+    low_code = np.full(m, Constraint.NONE, dtype=np.int8)
     if n > 1:
         order = np.lexsort((-vpk, step_seg))
         segs = step_seg[order]
@@ -211,9 +226,14 @@ def _per_segment(toolpath, samples, x, dt, code, capped, free_sqr, prof):
         s_idx, k = segs[first], order[first]
         peak[s_idx] = vpk[k]
         limiting[s_idx] = np.where(rest[k], Constraint.ACCELERATION_1, code[end[k]])
-        held[s_idx] = capped[end[k]] & ~rest[k]
+        st, st_code = steady
+        order = np.lexsort((st[1:], step_seg))  # lowest steady cap of each segment's samples
+        first = np.concatenate(([True], step_seg[order][1:] != step_seg[order][:-1]))
+        s_idx, k = step_seg[order][first], order[first] + 1
+        low[s_idx] = st[k]
+        low_code[s_idx] = st_code[k]
     seg_time = np.bincount(step_seg, weights=dt, minlength=m)[:m] + toolpath.dwell
-    return peak, limiting, held, seg_time
+    return peak, limiting, (low, low_code), seg_time
 
 
 def _tool_times(toolpath, seg_time):
@@ -228,13 +248,17 @@ def _tool_times(toolpath, seg_time):
                           duration=float(starts[e] - starts[b])) for b, e in zip(brk, ends))
 
 
-def _feed_warnings(toolpath, feed_planned, limiting, held):
-    """AV004: feed moves that an actuator's velocity or curvature cap holds below F."""
+def _feed_warnings(toolpath, feed_planned, low):
+    """AV004: feed moves whose actuators' steady limits (velocity, curvature) are below F.
+
+    Ramps into corners and stops slow every machine; this names only the
+    blocks where the actuators themselves cannot run the programmed feed.
+    """
     prog = toolpath.feed
-    actuator = (((limiting >= Constraint.VELOCITY_1) & (limiting <= Constraint.VELOCITY_3))
-                | ((limiting >= Constraint.ACCELERATION_1) & (limiting <= Constraint.ACCELERATION_3)))
+    low_sqr, limiting = low
     with np.errstate(invalid="ignore"):
-        reduced = (held & actuator & (toolpath.kind != SegmentKind.RAPID)
+        reduced = ((toolpath.kind != SegmentKind.RAPID)
+                   & (low_sqr < (prog / 60.0) ** 2 * (1.0 - 2e-3))
                    & (feed_planned < prog * (1.0 - 1e-3)))
         ratio = np.where(reduced, feed_planned / prog, 1.0)
     idx = np.flatnonzero(reduced)
@@ -317,16 +341,16 @@ def _law(toolpath, samples, joints, machine, mode: str) -> Plan:
     jn = find_junctions(toolpath, samples)
     act = _Actuators(joints, machine)
     model = act if mode == "safe" else _Cartesian(samples, machine)
-    prob, cap_code, axes = _problem(toolpath, samples, machine, model, jn)
+    prob, cap_code, axes, steady = _problem(toolpath, samples, machine, model, jn)
     prof = solve(prob)
     x, dt = prof.x, prof.dt
-    code, capped = _ramp_codes(prob, prof, axes, cap_code, x)
+    code, _ = _ramp_codes(prob, prof, axes, cap_code, x)
 
     t = np.zeros(len(x))
     np.cumsum(dt + samples.dwell[:-1], out=t[1:])
     cycle = float(t[-1] + samples.dwell[-1])
-    peak, limiting, held, seg_time = _per_segment(toolpath, samples, x, dt, code, capped,
-                                                  prob.free_sqr, prof)
+    peak, limiting, low, seg_time = _per_segment(toolpath, samples, x, dt, code, steady,
+                                                 prob.free_sqr, prof)
     feed_planned = peak * 60.0
     with np.errstate(invalid="ignore"):
         at_feed = (feed_planned >= np.where(toolpath.kind == SegmentKind.RAPID,
@@ -341,7 +365,7 @@ def _law(toolpath, samples, joints, machine, mode: str) -> Plan:
     util, found = verify(joints.rho.T, dt, samples.segment, toolpath, np.array(m.velocity_max),
                          np.array(m.acceleration_max), np.array(m.jerk_max), check_jerk=False)
     if mode == "safe":
-        diags = _feed_warnings(toolpath, feed_planned, limiting, held) + found
+        diags = _feed_warnings(toolpath, feed_planned, low) + found
     else:
         diags = []  # AV001/AV002 come from the actuator checks on rho_dot / rho_ddot
     return Plan(mode=mode, t=t, speed=np.sqrt(x), rho_dot=rho_dot, rho_ddot=rho_ddot,

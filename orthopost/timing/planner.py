@@ -62,12 +62,13 @@ against an upper estimate ``x_hat >= x``: with ``x`` known to stay below
 step, and adding ``x_hat`` to the caps *guarantees* ``x <= x_hat``.  Every
 iterate is therefore feasible; the iteration only makes it faster::
 
-    x_hat[0] = top caps                    (safe, but on an arc whose
-                                             curvature cap binds it leaves
-                                             no acceleration)
+    x_hat[0]   = top caps                   (exact where b is small; an arc
+                                             whose curvature cap binds is left
+                                             no acceleration at all)
     x_hat[m+1] = x[m] + RELAX (top - x[m])  (halfway back towards the caps)
 
-and the fastest iterate (shortest time) is kept.
+Exact stops cut the path into independent stretches (``x = 0`` at both ends
+of each, in every iterate), so each stretch keeps its own fastest iterate.
 
 Corners
 -------
@@ -112,9 +113,11 @@ __all__ = ["passes", "Problem", "Profile", "solve", "step_times", "RELAX", "ITER
 #: Fraction of the gap to the caps that the next estimate x_hat takes back.
 RELAX = 0.5
 
-#: Iterations of the x_hat refinement (the first included).  On the sample
-#: programs the fourth changes the cycle time by < 0.1 %.
-ITERATIONS = 4
+#: Iterations of the x_hat refinement (the first included).  On lines the
+#: second iterate is already within 0.1 % of the limit; on a 2 mm circle whose
+#: centripetal term binds everywhere, six iterates come within 2 % of toppra
+#: (tests/timing/test_toppra.py), eight within 1.5 %.
+ITERATIONS = 6
 
 #: The planner aims this fraction inside every acceleration limit, so that
 #: rounding in the cumulative sums (relative 1e-16 of sums of up to 1e13
@@ -218,14 +221,16 @@ def step_times(ds, x, acc, dec, free_sqr) -> np.ndarray:
     v = np.sqrt(x)
     v0, v1 = v[:-1], v[1:]
     dx = x[1:] - x[:-1]
-    up = dx >= 0
-    a = np.where(up, acc, dec)
+    a = np.where(dx >= 0, acc, dec)
     vhi = np.maximum(v0, v1)
     with np.errstate(divide="ignore", invalid="ignore"):
-        # full bound until the higher speed is reached, then constant speed
-        ramp = np.abs(v1 - v0) / a
-        cruise = np.maximum(ds - np.abs(dx) / (2.0 * a), 0.0) / vhi
-        dt = np.where(np.abs(dx) > 0, ramp + cruise, ds / vhi)
+        # rho = the step's mean acceleration over its bound (1 = bound over the whole
+        # step); the ramp takes rho of the step at the constant-acceleration time t_c
+        # and the rest is run at the higher speed: a convex combination, stable
+        # when both dx and a round to tiny numbers
+        t_c = 2.0 * ds / (v0 + v1)
+        rho = np.where(a > 0, np.minimum(np.abs(dx) / (2.0 * a * ds), 1.0), 1.0)
+        dt = rho * t_c + (1.0 - rho) * (ds / vhi)
     rest = ~(vhi > 0)
     if rest.any():
         a = np.minimum(acc[rest], dec[rest])
@@ -241,18 +246,41 @@ def step_times(ds, x, acc, dec, free_sqr) -> np.ndarray:
 def solve(problem: Problem, iterations: int = ITERATIONS) -> Profile:
     """Plan the fastest profile (iterating the estimate ``x_hat``; see the essay).
 
-    Returns the fastest of the iterates, each of which respects every bound.
+    Exact stops (``top_sqr == 0``) cut the path into independent stretches;
+    each stretch keeps the fastest of its iterates, every one of which
+    respects every bound.
     """
     top = problem.top_sqr
-    x_hat = top
+    n = len(top)
+    stop = top <= 0.0
+    region = np.cumsum(stop) - 1  # (n,) stretch of each sample (a stop starts one)
+    region[0] = 0
+    step_region = region[:-1]
+    n_regions = int(region[-1]) + 1
+    best_time = np.full(n_regions, np.inf)
     best = None
+    x_hat = top
+    done = 0
     for it in range(max(int(iterations), 1)):
         acc, dec = step_bounds(problem, x_hat)
         x = passes(problem.ds, np.minimum(top, x_hat), acc, dec)
         dt = step_times(problem.ds, x, acc, dec, problem.free_sqr)
-        time = float(dt.sum())
-        if best is None or time < best.time:
-            best = Profile(x=x, x_hat=x_hat, acc=acc, dec=dec, dt=dt, time=time,
-                           iterations=it + 1)
+        t_region = np.bincount(step_region, weights=dt, minlength=n_regions)
+        t_region = np.where(np.isfinite(t_region), t_region, np.inf)  # a stretch that cannot move
+        better = t_region < best_time
+        done += 1
+        if best is None:
+            best = dict(x=x, x_hat=np.array(x_hat, copy=True), acc=acc, dec=dec, dt=dt)
+        elif better.any():
+            on = better[region]
+            on_step = better[step_region]
+            np.copyto(best["x"], x, where=on)
+            np.copyto(best["x_hat"], x_hat, where=on)
+            for name, new in (("acc", acc), ("dec", dec), ("dt", dt)):
+                np.copyto(best[name], new, where=on_step)
+        best_time = np.minimum(best_time, t_region)
         x_hat = x + RELAX * (top - x)
-    return best
+    if best is None or n == 0:
+        z = np.zeros(max(n - 1, 0))
+        return Profile(x=np.zeros(n), x_hat=top, acc=z, dec=z, dt=z, time=0.0, iterations=0)
+    return Profile(time=float(best["dt"].sum()), iterations=done, **best)
