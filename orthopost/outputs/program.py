@@ -48,11 +48,10 @@ import numpy as np
 
 from .. import tolerances
 from .._version import __version__
-from ..densify import arc_points
 from ..diagnostics import Diagnostic, make
 from ..gcode.toolpath import SegmentKind
 from ..kinematics.orthoglide import direct, inverse
-from .replay import PathGeometry, path_distance, path_geometry
+from .replay import PathGeometry, path_distance, path_geometry, path_points
 
 __all__ = [
     "Selection",
@@ -118,20 +117,6 @@ def _chord_deviation(c: _Candidates, geom: PathGeometry, L: float, a, b, lam, se
     return np.where(ok, d, np.inf)
 
 
-def _segment_points(toolpath, machine, seg, u):
-    """Analytic points of segments at parameters ``u``: (k, 3) mm in K."""
-    p = np.empty((len(seg), 3))
-    arc = toolpath.kind[seg] == SegmentKind.ARC
-    st, en = toolpath.start[seg], toolpath.end[seg]
-    p[~arc] = st[~arc] + u[~arc, None] * (en[~arc] - st[~arc])
-    if arc.any():
-        s = seg[arc]
-        h = np.einsum("ij,ij->i", en[arc] - st[arc], toolpath.normal[s])
-        p[arc] = arc_points(st[arc], toolpath.center[s], toolpath.normal[s], toolpath.sweep[s],
-                            h, u[arc])[0]
-    return machine.machine_to_kinematic(p)
-
-
 def _base_candidates(result) -> _Candidates:
     smp, jt, plan = result.samples, result.joints, result.plan
     n = len(smp)
@@ -173,7 +158,7 @@ def _refine(c: _Candidates, result, geom, L, budget_of):
         seg = c.seg[owner]
         ua = _u_from(c, owner - 1, seg)
         u = ua + frac * (c.u[owner] - ua)
-        pk = _segment_points(tp, machine, seg, u)
+        pk = path_points(tp, machine, seg, u)[0]
         rho, _ = inverse(pk, L)
         t0, t1 = c.t_dep[owner - 1], c.t_arr[owner]
         tt = t0 + frac * (t1 - t0)

@@ -33,6 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import tolerances
+from ..densify import arc_points
 from ..diagnostics import Diagnostic, make
 from ..gcode.toolpath import SegmentKind
 from ..kinematics.orthoglide import direct
@@ -45,6 +46,7 @@ __all__ = [
     "PathGeometry",
     "path_geometry",
     "path_distance",
+    "path_points",
     "parse_joint_program",
     "ReplayReport",
     "replay",
@@ -175,6 +177,44 @@ def path_distance(geom: PathGeometry, seg: np.ndarray, q: np.ndarray,
         on_path = geom.center[s] + v0 * c + w0 * sn + (frac * rise)[:, None] * nrm
         out[ai] = np.linalg.norm(q[ai] - on_path, axis=1)
     return out
+
+
+def path_points(toolpath, machine, seg, u):
+    """Analytic points of segments at parameters ``u``, with their path derivatives.
+
+    Parameters
+    ----------
+    seg : (k,) int, segment indices (lines, rapids or arcs)
+    u : (k,) float, parameters in [0, 1] (proportional to path length)
+
+    Returns
+    -------
+    p : (k, 3) float, mm, in K
+    tangent : (k, 3) float, unit dp/ds, in K
+    curvature : (k, 3) float, 1/mm, d²p/ds², in K
+    """
+    seg = np.asarray(seg, dtype=np.intp)
+    u = np.asarray(u, dtype=np.float64)
+    p = np.empty((len(seg), 3))
+    tangent = np.empty((len(seg), 3))
+    curvature = np.zeros((len(seg), 3))
+    length = toolpath.length[seg]
+    safe = np.where(length > 0, length, 1.0)[:, None]
+    arc = toolpath.kind[seg] == SegmentKind.ARC
+    st, en = toolpath.start[seg], toolpath.end[seg]
+    d = en[~arc] - st[~arc]
+    p[~arc] = st[~arc] + u[~arc, None] * d
+    tangent[~arc] = d / safe[~arc]
+    if arc.any():
+        s = seg[arc]
+        h = np.einsum("ij,ij->i", en[arc] - st[arc], toolpath.normal[s])
+        pa, dp, d2p = arc_points(st[arc], toolpath.center[s], toolpath.normal[s],
+                                 toolpath.sweep[s], h, u[arc])
+        p[arc] = pa
+        tangent[arc] = dp / safe[arc]
+        curvature[arc] = d2p / safe[arc] ** 2
+    rot = machine.rotation
+    return machine.machine_to_kinematic(p), tangent @ rot, curvature @ rot
 
 
 # -- reading the program back -----------------------------------------------------------

@@ -1,0 +1,195 @@
+"""The planned joint trajectory, sampled at the controller's servo period.
+
+``orthopost post --samples OUT.csv|.npz`` writes what the actuators are meant
+to do at every servo tick: ``t`` (s), ``rho`` (mm), ``rho_dot`` (mm/s),
+``rho_ddot`` (mm/s²) and the source ``line``.
+
+Between two path samples the plan's motion is taken as uniformly accelerated
+along the path (arrival speed ``plan.speed`` at the later sample, the step's
+mean speed ``ds / dt`` -- exact for the constant-feed law, and for any law
+that is piecewise uniformly accelerated between samples).  The tool point at
+each tick is placed on the **analytic** segment (line or arc), then mapped
+through inverse kinematics; rates come from the path derivatives::
+
+    rho_dot  = rho'(s) s_dot
+    rho_ddot = rho'(s) s_ddot + rho''(s) s_dot²
+
+While the tool dwells (G4) the actuators stand still: ``rho_dot = rho_ddot = 0``.
+
+``rho`` is the kinematic joint coordinate (``rho_i = L`` at the isotropic
+point); the joint-space program's words are ``rho - encoder_offset``.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..gcode.toolpath import SegmentKind
+from ..kinematics.orthoglide import inverse, leg_directions, path_derivatives
+from .replay import path_points
+
+__all__ = ["Trajectory", "joint_trajectory", "write_trajectory", "read_trajectory", "COLUMNS"]
+
+#: CSV columns, in order (units in the names)
+COLUMNS = ("t_s", "rho1_mm", "rho2_mm", "rho3_mm", "rho_dot1_mm_s", "rho_dot2_mm_s",
+           "rho_dot3_mm_s", "rho_ddot1_mm_s2", "rho_ddot2_mm_s2", "rho_ddot3_mm_s2", "line")
+
+#: rows computed (and written) at a time, to bound memory on long programs
+_CHUNK = 200_000
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """Joint trajectory at ``k`` servo ticks.
+
+    Attributes
+    ----------
+    t : (k,) float64, s, ``0, period, 2 period, ...`` up to the cycle time
+    rho : (k, 3) float64, mm
+    rho_dot : (k, 3) float64, mm/s
+    rho_ddot : (k, 3) float64, mm/s²
+    line : (k,) int32, source line of the segment being executed (or dwelt at)
+    period : float, s
+    """
+
+    t: np.ndarray
+    rho: np.ndarray
+    rho_dot: np.ndarray
+    rho_ddot: np.ndarray
+    line: np.ndarray
+    period: float
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+
+def _ticks(result, period: float) -> np.ndarray:
+    total = float(result.plan.cycle_time)
+    k = int(np.floor(total / period * (1 + 1e-12))) + 1 if total > 0 else 1
+    return np.arange(k) * period
+
+
+def _state(result, tg: np.ndarray):
+    """Trajectory state at times ``tg`` (one chunk)."""
+    smp, plan, tp, m = result.samples, result.plan, result.toolpath, result.machine
+    n = len(smp)
+    t, dw, s = plan.t, smp.dwell, smp.s
+    i = np.clip(np.searchsorted(t, tg, side="right") - 1, 0, n - 1)
+    dep = t[i] + dw[i]
+    moving = (tg >= dep) & (i < n - 1)
+    k = len(tg)
+    rho = result.joints.rho[i].copy()
+    rho_dot = np.zeros((k, 3))
+    rho_ddot = np.zeros((k, 3))
+    line = np.empty(k, np.int32)
+    seg_here = smp.segment[np.minimum(i + 1, n - 1)]
+    line[:] = tp.line[seg_here] if len(tp) else 0
+    dwelling = (tg < dep) & (dw[i] > 0)
+    if dwelling.any():
+        ks = np.flatnonzero(tp.kind == SegmentKind.DWELL)
+        at = np.clip(smp.seg_first[ks] - 1, 0, n - 1)
+        dwell_line = np.zeros(n, np.int32)
+        dwell_line[at] = tp.line[ks]
+        line[dwelling] = dwell_line[i[dwelling]]
+    mv = np.flatnonzero(moving)
+    if len(mv):
+        a = i[mv]
+        b = a + 1
+        dt = np.maximum(t[b] - dep[mv], 1e-300)
+        ds = s[b] - s[a]
+        tau = np.clip(tg[mv] - dep[mv], 0.0, dt)
+        v_mean = ds / dt
+        v1 = plan.speed[b]
+        v0 = 2.0 * v_mean - v1
+        flat = ~(v0 >= 0) | ~np.isfinite(v1)
+        v0 = np.where(flat, v_mean, v0)
+        v1 = np.where(flat, v_mean, v1)
+        acc = (v1 - v0) / dt
+        s_loc = np.minimum(v0 * tau + 0.5 * acc * tau**2, ds)
+        s_dot = v0 + acc * tau
+        seg = smp.segment[b]
+        ua = np.where(smp.segment[a] == seg, smp.u[a], 0.0)
+        frac = np.divide(s_loc, ds, out=np.zeros_like(s_loc), where=ds > 0)
+        u = ua + frac * (smp.u[b] - ua)
+        pk, tan, cur = path_points(tp, m, seg, u)
+        r, _ = inverse(pk, m.L)
+        N = leg_directions(pk, r, m.L)
+        d1, d2 = path_derivatives(N, tan, cur, m.L)
+        rho[mv] = r
+        rho_dot[mv] = d1 * s_dot[:, None]
+        rho_ddot[mv] = d1 * acc[:, None] + d2 * (s_dot**2)[:, None]
+        line[mv] = tp.line[seg]
+    return rho, rho_dot, rho_ddot, line
+
+
+def joint_trajectory(result, period: float | None = None) -> Trajectory:
+    """Sample the planned joint trajectory every ``period`` seconds.
+
+    Parameters
+    ----------
+    result : orthopost.pipeline.Result (every sample reachable)
+    period : float, s (default ``machine.motion.servo_period``)
+    """
+    period = float(result.machine.motion.servo_period if period is None else period)
+    if not period > 0:
+        raise ValueError(f"period must be > 0, got {period}")
+    if not np.isfinite(result.joints.rho).all():
+        raise ValueError("some samples are unreachable: there is no joint trajectory")
+    tg = _ticks(result, period)
+    parts = [_state(result, tg[j:j + _CHUNK]) for j in range(0, len(tg), _CHUNK)]
+    rho, rd, rdd, line = (np.concatenate(x) for x in zip(*parts))
+    return Trajectory(tg, rho, rd, rdd, line, period)
+
+
+def _csv_bytes(tr: Trajectory, start: int, stop: int) -> bytes:
+    sl = slice(start, stop)
+    table = np.column_stack((tr.t[sl], tr.rho[sl], tr.rho_dot[sl], tr.rho_ddot[sl]))
+    buf = io.StringIO()
+    fmt = ["%.9f"] + ["%.9f"] * 3 + ["%.9g"] * 6
+    body = np.column_stack((table, tr.line[sl]))
+    np.savetxt(buf, body, fmt=fmt + ["%d"], delimiter=",")
+    return buf.getvalue().encode("ascii")
+
+
+def write_trajectory(path, result, *, period: float | None = None, inputs=()) -> Trajectory:
+    """Write the joint trajectory to ``path`` atomically: CSV (``.csv``) or NPZ (``.npz``).
+
+    CSV: a header row :data:`COLUMNS`, then one row per servo tick.  NPZ: arrays
+    ``t``, ``rho``, ``rho_dot``, ``rho_ddot``, ``line``, and ``period``,
+    ``source_sha256``, ``machine_sha256``.  Raises ValueError for another suffix.
+    """
+    from .atomic import atomic_write
+
+    suffix = os.path.splitext(os.fspath(path))[1].lower()
+    if suffix not in (".csv", ".npz"):
+        raise ValueError(f"trajectory file must end in .csv or .npz, got {os.fspath(path)!r}")
+    tr = joint_trajectory(result, period)
+    if suffix == ".csv":
+        def write(f):
+            f.write((",".join(COLUMNS) + "\n").encode("ascii"))
+            for j in range(0, len(tr), _CHUNK):
+                f.write(_csv_bytes(tr, j, j + _CHUNK))
+        atomic_write(path, write, inputs=inputs)
+    else:
+        def write(f):
+            np.savez_compressed(f, t=tr.t, rho=tr.rho, rho_dot=tr.rho_dot, rho_ddot=tr.rho_ddot,
+                                line=tr.line, period=np.float64(tr.period),
+                                source_sha256=np.str_(result.source.sha256),
+                                machine_sha256=np.str_(result.machine.sha256))
+        atomic_write(path, write, inputs=inputs)
+    return tr
+
+
+def read_trajectory(path) -> Trajectory:
+    """Read a file written by :func:`write_trajectory` (CSV or NPZ)."""
+    if os.fspath(path).lower().endswith(".npz"):
+        with np.load(path) as z:
+            return Trajectory(z["t"], z["rho"], z["rho_dot"], z["rho_ddot"], z["line"],
+                              float(z["period"]))
+    a = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    period = float(a[1, 0] - a[0, 0]) if len(a) > 1 else float("nan")
+    return Trajectory(a[:, 0], a[:, 1:4], a[:, 4:7], a[:, 7:10], a[:, 10].astype(np.int32), period)
