@@ -32,7 +32,8 @@ from ..gcode.toolpath import SegmentKind
 from ..kinematics.orthoglide import inverse, leg_directions, path_derivatives
 from .replay import path_points
 
-__all__ = ["Trajectory", "joint_trajectory", "write_trajectory", "read_trajectory", "COLUMNS"]
+__all__ = ["Trajectory", "TrajectoryFile", "joint_trajectory", "write_trajectory", "read_trajectory",
+           "COLUMNS"]
 
 #: CSV columns, in order (units in the names)
 COLUMNS = ("t_s", "rho1_mm", "rho2_mm", "rho3_mm", "rho_dot1_mm_s", "rho_dot2_mm_s",
@@ -155,33 +156,51 @@ def _csv_bytes(tr: Trajectory, start: int, stop: int) -> bytes:
     return buf.getvalue().encode("ascii")
 
 
-def write_trajectory(path, result, *, period: float | None = None, inputs=()) -> Trajectory:
+@dataclass(frozen=True)
+class TrajectoryFile:
+    """What :func:`write_trajectory` wrote (``written`` False: a diagnostic says why)."""
+
+    path: str
+    written: bool
+    n_rows: int
+    diagnostics: tuple = ()
+
+
+def write_trajectory(path, result, *, period: float | None = None, inputs=()) -> TrajectoryFile:
     """Write the joint trajectory to ``path`` atomically: CSV (``.csv``) or NPZ (``.npz``).
 
     CSV: a header row :data:`COLUMNS`, then one row per servo tick.  NPZ: arrays
     ``t``, ``rho``, ``rho_dot``, ``rho_ddot``, ``line``, and ``period``,
-    ``source_sha256``, ``machine_sha256``.  Raises ValueError for another suffix.
+    ``source_sha256``, ``machine_sha256``.  Another suffix (``IO005``) or an
+    unreachable sample (``PT005``) writes nothing and says so in ``diagnostics``;
+    writing over one of ``inputs`` raises :class:`~orthopost.outputs.atomic.OutputRefused`.
     """
+    from ..diagnostics import make
     from .atomic import atomic_write
 
-    suffix = os.path.splitext(os.fspath(path))[1].lower()
+    name = os.fspath(path)
+    suffix = os.path.splitext(name)[1].lower()
     if suffix not in (".csv", ".npz"):
-        raise ValueError(f"trajectory file must end in .csv or .npz, got {os.fspath(path)!r}")
+        return TrajectoryFile(name, False, 0, (make(
+            "IO005", f"joint trajectory file must end in .csv or .npz: {name}", file=name),))
+    if not np.isfinite(result.joints.rho).all():
+        return TrajectoryFile(name, False, 0, (make(
+            "PT005", "joint trajectory not written: some samples are unreachable",
+            file=result.source.path),))
     tr = joint_trajectory(result, period)
     if suffix == ".csv":
         def write(f):
             f.write((",".join(COLUMNS) + "\n").encode("ascii"))
             for j in range(0, len(tr), _CHUNK):
                 f.write(_csv_bytes(tr, j, j + _CHUNK))
-        atomic_write(path, write, inputs=inputs)
     else:
         def write(f):
             np.savez_compressed(f, t=tr.t, rho=tr.rho, rho_dot=tr.rho_dot, rho_ddot=tr.rho_ddot,
                                 line=tr.line, period=np.float64(tr.period),
                                 source_sha256=np.str_(result.source.sha256),
                                 machine_sha256=np.str_(result.machine.sha256))
-        atomic_write(path, write, inputs=inputs)
-    return tr
+    atomic_write(path, write, inputs=inputs)
+    return TrajectoryFile(name, True, len(tr))
 
 
 def read_trajectory(path) -> Trajectory:

@@ -83,7 +83,9 @@ def test_lines_name_the_source(res):
 @pytest.mark.parametrize("suffix", [".csv", ".npz"])
 def test_round_trip(tmp_path, res, suffix):
     out = tmp_path / f"traj{suffix}"
-    tr = write_trajectory(out, res)
+    done = write_trajectory(out, res)
+    tr = joint_trajectory(res)
+    assert done.written and done.n_rows == len(tr) and not done.diagnostics
     back = read_trajectory(out)
     assert back.period == pytest.approx(tr.period)
     np.testing.assert_allclose(back.t, tr.t, atol=1e-9)
@@ -99,10 +101,18 @@ def test_round_trip(tmp_path, res, suffix):
 
 
 def test_refuses_other_suffixes_and_inputs(tmp_path, res):
-    with pytest.raises(ValueError):
-        write_trajectory(tmp_path / "t.txt", res)
+    bad = write_trajectory(tmp_path / "t.txt", res)
+    assert not bad.written and [d.code for d in bad.diagnostics] == ["IO005"]
+    assert not (tmp_path / "t.txt").exists()
     src = tmp_path / "in.csv"
     src.write_text("x")
     with pytest.raises(OutputRefused):
         write_trajectory(src, res, inputs=(str(src),))
     assert src.read_text() == "x"
+
+
+def test_unreachable_program_writes_nothing(tmp_path):
+    far = result_from_records([line((0, 0, 0), (400, 0, 0), feed=1000)])
+    done = write_trajectory(tmp_path / "t.npz", far)
+    assert not done.written and [d.code for d in done.diagnostics] == ["PT005"]
+    assert not (tmp_path / "t.npz").exists()
