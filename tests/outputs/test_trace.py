@@ -388,3 +388,52 @@ def test_node_rejects_a_corrupted_chunk(trace, tmp_path):
     out = subprocess.run([shutil.which("node") or "node", str(NODE_DIR / "read_trace.js"), str(bad)],
                          capture_output=True, text=True, timeout=120)
     assert out.returncode != 0
+
+
+# -- the real chain on the bundled sample programs ------------------------------------
+
+def _sample_programs():
+    from tests.conftest import SAMPLES
+
+    return sorted(SAMPLES.glob("*.ngc"))
+
+
+@pytest.fixture(scope="module")
+def sample_traces(tmp_path_factory):
+    from orthopost.pipeline import run
+
+    out = []
+    d = tmp_path_factory.mktemp("samples")
+    for prog in _sample_programs():
+        r = run(str(prog))
+        s = write_trace(d / f"{prog.stem}.mcap", r, inputs=[str(prog)])
+        out.append((prog, r, d / f"{prog.stem}.mcap", s))
+    assert len(out) >= 4
+    return out
+
+
+def test_sample_programs_traces_read_back_with_their_results(sample_traces):
+    for prog, r, path, s in sample_traces:
+        validators, counts = {}, {}
+        with open(path, "rb") as f:
+            reader = make_reader(f, validate_crcs=True)
+            for schema, ch, msg in reader.iter_messages():
+                v = validators.setdefault(schema.id, jsonschema.Draft202012Validator(json.loads(schema.data)))
+                v.validate(json.loads(msg.data))
+                counts[ch.topic] = counts.get(ch.topic, 0) + 1
+            atts = {a.name: a.data for a in reader.iter_attachments()}
+        assert counts.get("/diagnostics", 0) == len(r.diagnostics), prog.name
+        assert sum(counts.values()) == s.message_count
+        assert atts[prog.name] == prog.read_bytes()
+        kept = decimate(r.plan.t, 1000.0, [0, len(r.plan.t) - 1] + [d.worst_sample for d in r.diagnostics])
+        assert counts["/joints"] == len(kept)
+
+
+@pytest.mark.node
+def test_node_reads_every_sample_trace_with_the_same_counts(sample_traces):
+    for prog, r, path, s in sample_traces:
+        out = subprocess.run([shutil.which("node") or "node", str(NODE_DIR / "read_trace.js"), str(path)],
+                             capture_output=True, text=True, timeout=120)
+        assert out.returncode == 0, (prog.name, out.stderr)
+        got = json.loads(out.stdout)
+        assert got["message_count"] == s.message_count and got["topics"] == s.topic_counts, prog.name
