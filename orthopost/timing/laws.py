@@ -248,7 +248,7 @@ def _tool_times(toolpath, seg_time):
                           duration=float(starts[e] - starts[b])) for b, e in zip(brk, ends))
 
 
-def _feed_warnings(toolpath, feed_planned, low):
+def _feed_warnings(toolpath, low):
     """AV004: feed moves whose actuators' steady limits (velocity, curvature) are below F.
 
     Ramps into corners and stops slow every machine; this names only the
@@ -257,10 +257,9 @@ def _feed_warnings(toolpath, feed_planned, low):
     prog = toolpath.feed
     low_sqr, limiting = low
     with np.errstate(invalid="ignore"):
-        reduced = ((toolpath.kind != SegmentKind.RAPID)
-                   & (low_sqr < (prog / 60.0) ** 2 * (1.0 - 2e-3))
-                   & (feed_planned < prog * (1.0 - 1e-3)))
-        ratio = np.where(reduced, feed_planned / prog, 1.0)
+        allowed = np.sqrt(low_sqr) * 60.0  # mm/min, the actuators' steady limit
+        reduced = (toolpath.kind != SegmentKind.RAPID) & (allowed < prog * (1.0 - 1e-3))
+        ratio = np.where(reduced, allowed / prog, 1.0)
     idx = np.flatnonzero(reduced)
     if idx.size == 0:
         return []
@@ -283,10 +282,10 @@ def _feed_warnings(toolpath, feed_planned, low):
         lines = (f"lines {int(toolpath.line[run[0]])}-{int(toolpath.line[run[-1]])}"
                  if len(run) > 1 else f"line {int(toolpath.line[w])}")
         out.append(make(
-            "AV004", f"feed reduced to F{feed_planned[w]:.0f} ({ratio[w] * 100:.0f} % of the "
+            "AV004", f"feed reduced to F{allowed[w]:.0f} ({ratio[w] * 100:.0f} % of the "
             f"programmed F{prog[w]:g}) by actuator {axis} {kind} limit ({lines})",
             file=toolpath.source.path, line=int(toolpath.line[w]), column=int(toolpath.column[w]),
-            value=float(feed_planned[w]), limit=float(prog[w]), unit="mm/min"))
+            value=float(allowed[w]), limit=float(prog[w]), unit="mm/min"))
     return out
 
 
@@ -365,7 +364,7 @@ def _law(toolpath, samples, joints, machine, mode: str) -> Plan:
     util, found = verify(joints.rho.T, dt, samples.segment, toolpath, np.array(m.velocity_max),
                          np.array(m.acceleration_max), np.array(m.jerk_max), check_jerk=False)
     if mode == "safe":
-        diags = _feed_warnings(toolpath, feed_planned, low) + found
+        diags = _feed_warnings(toolpath, low) + found
     else:
         diags = []  # AV001/AV002 come from the actuator checks on rho_dot / rho_ddot
     return Plan(mode=mode, t=t, speed=np.sqrt(x), rho_dot=rho_dot, rho_ddot=rho_ddot,
