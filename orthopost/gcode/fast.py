@@ -19,7 +19,8 @@ The subset (everything else returns ``None``):
   (spindle events), M7 M8 M9 (coolant events), M48 M49;
 * IJK arcs (incremental or G90.1 absolute) and R arcs, full circles, helices
   (no P turns);
-* no diagnostic at all: any error or warning the general interpreter would
+* no diagnostic but the warning for a program without M2/M30 or closing
+  ``%`` (GC022, reproduced): any other error or warning the general interpreter would
   report (a feed move without F, an arc whose radii differ, two words of one
   modal group, a repeated letter, words after the program end, no motion...)
   makes :func:`try_fast` return ``None``.  Decisions that sit within rounding
@@ -38,6 +39,7 @@ import math
 
 import numpy as np
 
+from ..diagnostics import make
 from ._fast_lex import Bail, tokenize
 from .motion import (ARC_RADIUS_TOLERANCE, ARC_SPIRAL_ABS_TOLERANCE, ARC_SPIRAL_REL_TOLERANCE,
                      PLANE_AXES)
@@ -222,6 +224,10 @@ def _build(text, file, opts, sha256, w):
     if len(stops):
         end_line = min(end_line, int(stops[0]))
     _need(not len(word_lines) or word_lines[-1] <= end_line, 'words after the program end')
+    diagnostics = ()
+    if end_line == n_lines:  # ran off the end: the general interpreter's warning, as it words it
+        diagnostics = (make("GC022", "program ends without M2, M30 or a closing %", file=file,
+                            line=text.count("\n") + 1),)
 
     def group_words(g):
         sel = ggrp == g
@@ -320,7 +326,8 @@ def _build(text, file, opts, sha256, w):
         kind=kind, start=start, end=end, center=center, normal=normal, sweep=sweep, feed=feed,
         inverse_time=np.zeros(n, bool), dwell=np.zeros(n), line=(seg_line + 1).astype(np.int32),
         column=column, path_mode=path_mode, blend_tolerance=np.full(n, np.nan),
-        tool=np.zeros(n, np.int32), source=src, events=tuple(events), diagnostics=())
+        tool=np.zeros(n, np.int32), source=src, events=tuple(events),
+        diagnostics=diagnostics)
 
 
 def _positions(present, v, incr):

@@ -1,0 +1,411 @@
+"""The vectorized fast path (orthopost/gcode/fast.py) against the general interpreter.
+
+Differential tests: two independent implementations of the same semantics -
+the general interpreter (per-block Python, itself differential-tested against
+LinuxCNC's rs274) and the fast path (numpy, no per-line loop) - must build
+identical Toolpaths on every program the fast path accepts: same arrays, same
+dtypes, floats equal or within 1e-12 mm, same events, source and diagnostics.
+The general interpreter is called with ``fast=False``.
+
+Programs: the project's samples, bench/gen_hsm.py output, hypothesis-generated
+programs of the subset, LinuxCNC's sample programs; and, for every reason the
+fast path gives up, a program that triggers it (the general interpreter then
+reads the file, so those programs must still interpret correctly).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from orthopost.gcode import GcodeOptions, interpret
+from orthopost.gcode.fast import explain, try_fast
+
+ROOT = Path(__file__).resolve().parents[2]
+SAMPLES = sorted((ROOT / "samples" / "programs").glob("*.ngc"))
+NCFILES = Path("/usr/share/linuxcnc/ncfiles")
+
+_spec = importlib.util.spec_from_file_location("gen_hsm", ROOT / "bench" / "gen_hsm.py")
+gen_hsm = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(gen_hsm)
+
+FIELDS = ("kind", "start", "end", "center", "normal", "sweep", "feed", "inverse_time", "dwell",
+          "line", "column", "path_mode", "blend_tolerance", "tool")
+
+
+def differences(a, b) -> list[str]:
+    """Every way Toolpath ``a`` differs from ``b`` (floats: beyond 1e-12)."""
+    out = []
+    if len(a) != len(b):
+        return [f"{len(a)} segments vs {len(b)}"]
+    for f in FIELDS:
+        x, y = getattr(a, f), getattr(b, f)
+        if x.dtype != y.dtype or x.shape != y.shape:
+            out.append(f"{f}: {x.dtype}{x.shape} vs {y.dtype}{y.shape}")
+            continue
+        if x.dtype.kind == "f":
+            same = (np.abs(x - y) <= 1e-12) | (np.isnan(x) & np.isnan(y))
+        else:
+            same = x == y
+        if not same.all():
+            i = int(np.flatnonzero(~same.reshape(len(x), -1).all(axis=1))[0])
+            out.append(f"{f}[{i}] (line {int(b.line[i])}): {x[i]} vs {y[i]}")
+    if a.events != b.events:
+        out.append(f"events differ: {a.events[:4]} vs {b.events[:4]}")
+    if a.diagnostics != b.diagnostics:
+        out.append(f"diagnostics differ: {a.diagnostics[:2]} vs {b.diagnostics[:2]}")
+    if a.source != b.source:
+        out.append(f"source differs: {a.source} vs {b.source}")
+    return out
+
+
+def assert_same(text: str, name: str = "prog.ngc", options: GcodeOptions = GcodeOptions(),
+                must_accept: bool = True):
+    fast = try_fast(text, name, options)
+    if fast is None:
+        assert not must_accept, f"fast path refused: {explain(text, options)}"
+        return None
+    general = interpret(text, name, options, fast=False)
+    assert all(d.code == "GC022" for d in general.diagnostics), general.diagnostics[:3]
+    problems = differences(fast, general)
+    assert not problems, problems
+    # and interpret() itself now goes through the fast path, with the same result
+    assert not differences(interpret(text, name, options), general)
+    return fast
+
+
+# -- programs on disk -----------------------------------------------------------
+
+@pytest.mark.parametrize("path", SAMPLES, ids=[p.name for p in SAMPLES])
+def test_samples(path):
+    assert_same(path.read_text(), str(path), must_accept=False)
+
+
+def test_samples_mostly_fast():
+    accepted = [p.name for p in SAMPLES if try_fast(p.read_text(), str(p)) is not None]
+    assert len(SAMPLES) == 0 or len(accepted) >= len(SAMPLES) // 2, accepted
+
+
+@pytest.mark.parametrize("seed,inch,numbers", [(0, False, True), (1, True, True), (2, False, False),
+                                                (3, True, False), (4, False, True)])
+def test_generated_hsm(seed, inch, numbers):
+    text = gen_hsm.generate(4000, seed=seed, inch=inch, line_numbers=numbers)
+    tp = assert_same(text)
+    kinds = set(np.unique(tp.kind).tolist())
+    assert kinds == {0, 1, 2}, kinds  # rapids, lines and arcs all exercised
+    assert (tp.normal[tp.kind == 2] != 0).sum(axis=0).min() > 0  # arcs in all three planes
+
+
+@pytest.mark.rs274
+def test_linuxcnc_samples():
+    """LinuxCNC's sample programs that fall within the subset give identical toolpaths."""
+    accepted = []
+    for path in sorted(NCFILES.glob("*.ngc")):
+        try:
+            text = path.read_text(encoding="utf-8")
+        except UnicodeDecodeError:
+            continue
+        if assert_same(text, str(path), must_accept=False) is not None:
+            accepted.append(path.name)
+    assert {"3dtest.ngc", "arcspiral.ngc"} <= set(accepted), accepted
+
+
+@pytest.mark.rs274
+def test_generated_against_rs274(tmp_path):
+    """The fast path's toolpath of an HSM program matches rs274's moves (an outside oracle)."""
+    from .diff import compare
+    from .rs274 import run_rs274
+    for inch in (False, True):
+        text = gen_hsm.generate(1500, seed=7, inch=inch, line_numbers=False)
+        tp = try_fast(text, "hsm.ngc")
+        assert tp is not None
+        assert compare(tp, run_rs274(text), inch=inch) == []
+
+
+# -- exact semantics, each against a closed form written here ----------------------
+
+def test_feed_before_units_on_the_same_line():
+    # F on a G20 line is read in the units in force before it (mm): 100 mm/min
+    tp = assert_same("G21 G1 X1 F10\nG20 F100 X1\nX2\nF100 Y1\nM2\n")
+    assert tp.feed.tolist() == [10.0, 100.0, 100.0, 2540.0]
+    assert tp.end[:, 0].tolist() == [1.0, 25.4, 50.8, 50.8]
+
+
+def test_incremental_and_modal_lines():
+    tp = assert_same("G91 G1 F100 X1 Y2\nX1\nZ-0.5\nG90 X0\nY7\n")
+    assert tp.end.tolist() == [[1, 2, 0], [2, 2, 0], [2, 2, -0.5], [0, 2, -0.5], [0, 7, -0.5]]
+    assert tp.column.tolist() == [5, 1, 1, 5, 1]
+
+
+def test_arcs_ijk_r_full_circle():
+    tp = assert_same("G17 G1 X10 Y0 F100\nG3 X0 Y10 I-10 J0\nG2 X10 Y0 R-10\n"
+                     "G3 X10 Y0 I-10\nG18 G2 Z10 X0 K0 I-10 Y3\nM30\n")
+    assert tp.sweep[1] == pytest.approx(math.pi / 2, abs=1e-12)
+    # R < 0: the long way round (clockwise 270 degrees about (10, 10))
+    assert tp.center[2].tolist() == pytest.approx([10.0, 10.0, 0.0], abs=1e-12)
+    assert tp.sweep[2] == pytest.approx(-1.5 * math.pi, abs=1e-12)
+    assert tp.sweep[3] == pytest.approx(2 * math.pi, abs=1e-12)  # start = end: a full turn
+    assert tp.normal[4].tolist() == [0.0, 1.0, 0.0]
+    assert tp.end[4].tolist() == [0.0, 3.0, 10.0]  # helix along Y
+
+
+def test_absolute_arc_centres_and_events():
+    tp = assert_same("%\n(header)\nN10 G21 G90 G90.1 G17\nS8000 M3 M8\nG0 X5 Y0\n"
+                     "G2 X-5 Y0 I0 J0 F300 ; half\nM5 M9\nM2\n%\n")
+    assert tp.center[1].tolist() == [0.0, 0.0, 0.0]
+    ev = [(e.segment, e.line, e.kind, e.words) for e in tp.events]
+    assert ev == [(0, 4, "spindle", "S8000"), (0, 4, "spindle", "M3 S8000"),
+                  (0, 4, "coolant", "M8"), (2, 7, "spindle", "M5"), (2, 7, "coolant", "M9"),
+                  (2, 8, "stop", "M2")]
+
+
+def test_syntax_variants():
+    tp = assert_same("g0x1y2 (c)z3\n  n5 G1 x-.5 F+2.5 ; tail (x)\n\tX1.\n(a;b) Y2\n")
+    assert tp.end.tolist() == [[1, 2, 3], [-0.5, 2, 3], [1, 2, 3], [1, 2, 3]]
+    assert tp.feed[1] == 2.5
+
+
+# -- bail-outs: each reason, and the general interpreter still reads the file ------
+
+BAIL = [
+    ("G1 X#1 F10\n", "a character outside the subset", False),
+    ("G1 X[1+2] F10\n", "a character outside the subset", False),
+    ("o100 sub\no100 endsub\nG0 X1\n", "a blank inside a word, a letter without", False),
+    ("O100 G0 X1\n", "a word letter outside", True),
+    ("G0 X1 A5\n", "a word letter outside", True),
+    ("G0 X1 X2\n", "a letter twice in a block", True),
+    ("G0 G1 X1 F10\n", "two G codes of one modal group", True),
+    ("G20 G21 G0 X1\n", "two G codes of one modal group", True),
+    ("M3 M5 G0 X1\n", "two M codes of one modal group", True),
+    ("G1.5 X1\n", "a G code outside the subset", True),
+    ("G4 P1\nG0 X1\n", "a word letter outside", False),
+    ("G93 G1 X1 F1\n", "a G code outside the subset", False),
+    ("G0 X1.2.3\n", "a number with two points", True),
+    ("G0 X-\n", "a number with no digits", True),
+    ("G0 X1-2\n", "a sign inside a number", True),
+    ("G0 X 1\n", "a blank inside a word", False),
+    ("G0 X1 (unclosed\n", "unbalanced or nested parentheses", True),
+    ("G0 X1 (a (b) c)\n", "unbalanced or nested parentheses", True),
+    ("G1 X1\n", "a feed move with no feed rate", True),
+    ("G0 X1\nG80 X2\n", "axis words with G80", True),
+    ("X1\n", "axis words without a motion mode", True),
+    ("G1 F10 X1\nM2\nG0 X3\n", "words after the program end", True),
+    ("(MSG, hello)\nG0 X1\n", "an active comment", True),
+    ("(only a comment)\n", "no motion", True),
+    ("G1 F10 X1\nG2 X4 Y0 I1 J0\n", "an arc end radius off the start radius", True),
+    ("G1 F10 X1\nG2 X2 Y1 I1 J1\n", "a (nearly) zero-radius arc", True),
+    ("G1 F10 X1\nG2 X3 R0.5\n", "an R arc too small for its chord", True),
+    ("G1 F10 X1\nG2 X1 R1\n", "an R arc ending at its start", True),
+    ("G1 F10 X1\nG2 X2 Y2 K1 I1\n", "an arc centre word off the plane", True),
+    ("G1 F10 X1\nG2 X2 R1 I1\n", "an arc with both R and I/J/K", True),
+    ("G1 F10 X1\nG2 X2\n", "an arc without R or centre words", True),
+    ("G1 F-10 X1\n", "a negative F or S", True),
+    ("N-5 G0 X1\n", "a signed N word", True),
+    ("G0 X1 N5\n", "an N word that is not the first word", False),
+    ("G0 X1\n%\nG0 X2\n", "words after the program end", True),
+    ("G0 X1 %\n", "a '%' marker on a line with words", True),
+    ("G0 X1\nX2\r\n", "a carriage return", True),
+    ("(é)\nG0 X1\n", "non-ASCII text", False),
+    ("G0 X" + "1" * 17 + "\n", "a number with no digits or more than 16", False),
+]
+
+
+@pytest.mark.parametrize("text,reason,general_complains", BAIL, ids=[b[1][:30] for b in BAIL])
+def test_bail_out(text, reason, general_complains):
+    assert try_fast(text) is None
+    why = explain(text)
+    assert why is not None and why.startswith(reason), why
+    # interpret() falls back to the general interpreter: same result as forcing it
+    general = interpret(text, fast=False)
+    assert not differences(interpret(text), general)
+    if general_complains:  # the program really has a problem: the general reports it
+        assert any(d.code != "GC022" for d in general.diagnostics), text
+
+
+def test_line_too_long_bails():
+    text = "G0 X1 (" + "c" * 260 + ")\n"
+    assert explain(text) == "a line longer than max_line_length"
+    assert any(d.code == "GC010" for d in interpret(text, fast=False).diagnostics)
+
+
+def test_bad_tool_table_bails(tmp_path):
+    bad = tmp_path / "bad.tbl"
+    bad.write_text("T1 P1 Zoops\n")
+    opts = GcodeOptions(tool_table=str(bad))
+    text = "G0 X1\n"
+    if interpret(text, options=opts, fast=False).diagnostics:
+        assert try_fast(text, options=opts) is None
+
+
+# -- numbers: the SWAR parser against Python's float --------------------------------
+
+number_text = st.builds(
+    lambda sign, a, point, b: sign + a + point + b,
+    st.sampled_from(["", "-", "+"]), st.text("0123456789", max_size=8),
+    st.sampled_from(["", "."]), st.text("0123456789", max_size=8),
+).filter(lambda s: any(c.isdigit() for c in s) and ("." in s or not s.endswith(tuple("+-"))))
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(number_text, min_size=1, max_size=40))
+def test_numbers_parse_like_float(nums):
+    from orthopost.gcode._fast_lex import Bail, tokenize
+    text = "".join(f"X{s}\n" if "." in s or s.lstrip("+-") else "" for s in nums)
+    valid = [s for s in nums if "." in s or s.lstrip("+-")]
+    # a run without a point is only digits: valid as long as it has a digit
+    try:
+        w = tokenize(text)
+    except Bail as exc:  # only for numbers of 16 digits or more
+        assert any(len(s.lstrip("+-").replace(".", "")) > 15 for s in valid), exc
+        return
+    assert w.value.tolist() == [float(s) for s in valid]
+
+
+# -- hypothesis-generated programs of the subset --------------------------------------
+
+_PLANE = {17: (0, 1, 2, "IJ"), 18: (2, 0, 1, "KI"), 19: (1, 2, 0, "JK")}
+
+
+def _num(v, nd):
+    return f"{v:.{nd}f}"
+
+
+@st.composite
+def programs(draw):
+    """A program of the subset that the general interpreter accepts without a diagnostic."""
+    inch = draw(st.booleans())
+    k = 25.4 if inch else 1.0
+    nd = 4
+    lines = []
+    if draw(st.booleans()):
+        lines.append("%")
+    lines.append(draw(st.sampled_from(["G17 G21 G90", "g21 g94 g40 g49 G80 G54 G61",
+                                       "(setup) G64 G97 G98", "N1 G90.1 G90"])))
+    lines.append("G20" if inch else "G21")
+    pos = [0.0, 0.0, 0.0]  # program units
+    plane = 17
+    incr = False
+    ijk_abs = False
+    feed_set = False
+    motion = None
+    n_moves = draw(st.integers(1, 25))
+    for i in range(n_moves):
+        op = draw(st.sampled_from(["line", "line", "rapid", "arc", "arc_r", "modal", "units",
+                                   "dist", "plane", "ijk", "event", "comment", "feed"]))
+        pre = draw(st.sampled_from(["", "", f"N{10 * i + 10} ", f"n{i} "]))
+        if op == "units":
+            inch = not inch
+            k = 25.4 if inch else 1.0
+            f = draw(st.sampled_from(["", " F100", " F0.5"]))
+            feed_set = feed_set or bool(f)
+            lines.append(pre + ("G20" if inch else "G21") + f)
+            pos = [p for p in pos]  # positions are kept in mm by the interpreter: re-derive
+            continue
+        if op == "dist":
+            incr = not incr
+            lines.append(pre + ("G91" if incr else "G90"))
+            continue
+        if op == "plane":
+            plane = draw(st.sampled_from([17, 18, 19]))
+            lines.append(pre + f"G{plane}")
+            continue
+        if op == "ijk":
+            ijk_abs = not ijk_abs
+            lines.append(pre + ("G90.1" if ijk_abs else "G91.1"))
+            continue
+        if op == "event":
+            lines.append(pre + draw(st.sampled_from(["S1000 M3", "M5", "M8", "M9", "M7", "S250",
+                                                    "M4 S10", "M0", "M48"])))
+            continue
+        if op == "comment":
+            lines.append(draw(st.sampled_from(["(note)", "; note", "", "  ", "(a=1, b;2)"])))
+            continue
+        if op == "feed":
+            lines.append(pre + "F" + _num(draw(st.floats(1, 5000)), 2))
+            feed_set = True
+            continue
+        feed = ""
+        if not feed_set and op != "rapid":
+            feed = " F" + _num(draw(st.floats(1, 5000)), 1)
+            feed_set = True
+        cur_mm = [p for p in pos]
+        if op in ("line", "rapid", "modal"):
+            target = [round(draw(st.floats(-50, 50)), 3) for _ in range(3)]
+            axes = draw(st.sets(st.sampled_from([0, 1, 2]), min_size=1))
+            words = []
+            new = list(cur_mm)
+            for a in sorted(axes):
+                v = target[a]
+                new[a] = (cur_mm[a] + v * k) if incr else v * k
+                words.append(f"{'XYZ'[a]}{_num(v, 3)}")
+            if op == "modal" and motion in (0, 1):
+                g = ""
+            else:
+                g = "G0 " if op == "rapid" else "G1 "
+                motion = 0 if op == "rapid" else 1
+            lines.append(pre + g + " ".join(words) + feed)
+            pos = new
+            continue
+        # arcs: pick a centre and an end on the circle, in the plane's axes
+        ia, ib, ic, letters = _PLANE[plane]
+        r = draw(st.floats(0.5, 20))  # program units
+        phi0 = draw(st.floats(-math.pi, math.pi))
+        dphi = draw(st.floats(0.3, 2 * math.pi - 0.3))
+        if op == "arc_r" and abs(dphi - math.pi) < 0.2:
+            dphi = math.pi + 0.4
+        ccw = draw(st.booleans())
+        full = op == "arc" and draw(st.integers(0, 9)) == 0
+        cur = [c / k for c in cur_mm]  # program units
+        ca = cur[ia] - r * math.cos(phi0)
+        cb = cur[ib] - r * math.sin(phi0)
+        phi1 = phi0 + (dphi if ccw else -dphi)
+        end = list(cur)
+        if not full:
+            end[ia] = round(ca + r * math.cos(phi1), nd)
+            end[ib] = round(cb + r * math.sin(phi1), nd)
+        if draw(st.booleans()):
+            end[ic] = round(cur[ic] + draw(st.floats(-2, 2)), nd)
+        words = ["G3" if ccw else "G2"]
+        for a in range(3):
+            if end[a] != cur[a] or (full and a == ia):
+                v = end[a] - cur[a] if incr else end[a]
+                words.append(f"{'XYZ'[a]}{_num(v, nd)}")
+        if op == "arc_r":
+            if end[ia] == cur[ia] and end[ib] == cur[ib]:
+                continue
+            words.append("R" + _num(r if dphi <= math.pi else -r, nd))
+        else:
+            oa, ob = (ca, cb) if ijk_abs else (ca - cur[ia], cb - cur[ib])
+            words.append(f"{letters[0]}{_num(oa, nd)}")
+            words.append(f"{letters[1]}{_num(ob, nd)}")
+        lines.append(pre + " ".join(words) + feed)
+        motion = 2
+        new_prog = list(end)
+        # the interpreter keeps mm; with rounding of incremental words, re-derive from words
+        pos = [new_prog[a] * k if (end[a] != cur[a] or (full and a == ia)) else cur_mm[a]
+               for a in range(3)]
+    lines.append(draw(st.sampled_from(["M2", "M30", "", "%"])))
+    sep = draw(st.sampled_from(["\n"]))
+    return sep.join(lines) + draw(st.sampled_from(["\n", ""]))
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(programs())
+def test_generated_programs(text):
+    general = interpret(text, fast=False)
+    fast = try_fast(text)
+    if fast is None:
+        # only a program the general interpreter complains about, or an arc within
+        # rounding of a tolerance, may be refused
+        why = explain(text)
+        assert any(d.code != "GC022" for d in general.diagnostics) \
+            or why.startswith(("an arc", "an R arc", "no motion")), why
+        return
+    assert all(d.code == "GC022" for d in general.diagnostics)
+    assert not differences(fast, general), differences(fast, general)
