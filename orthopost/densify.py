@@ -126,40 +126,12 @@ def densify(tp: Toolpath, max_step: float = tolerances.MAX_STEP,
     u = np.zeros(n)
     u[1:] = local / count[seg[1:]]
 
-    p = np.empty((n, 3))
-    tangent = np.zeros((n, 3))
-    curvature = np.zeros((n, 3))
-    if m:
-        p[0] = tp.start[first_moving]
-    else:
-        p[0] = 0.0
-    safe_len = np.where(length > 0, length, 1.0)
-
-    segs = seg[1:]
-    kind = tp.kind[segs]
-    straight = kind != SegmentKind.ARC
-    idx = np.nonzero(straight)[0] + 1
-    sg = seg[idx]
-    d = tp.end[sg] - tp.start[sg]
-    p[idx] = tp.start[sg] + u[idx, None] * d
-    tangent[idx] = d / safe_len[sg, None]
-
-    idx = np.nonzero(~straight)[0] + 1
-    if len(idx):
-        sg = seg[idx]
-        h = np.einsum("ij,ij->i", tp.end[sg] - tp.start[sg], tp.normal[sg])
-        pa, dp, d2p = arc_points(tp.start[sg], tp.center[sg], tp.normal[sg], tp.sweep[sg], h, u[idx])
-        p[idx] = pa
-        L = safe_len[sg, None]
-        tangent[idx] = dp / L
-        curvature[idx] = d2p / L**2
-    if n > 1:
-        tangent[0] = tangent[1]
-        curvature[0] = curvature[1]
+    p, tangent, curvature = _sample(tp, length, seg, u, first_moving, n)
 
     # cumulative path length: analytic per-segment steps (length / k), not chord sums
     ds = np.zeros(n)
-    ds[1:] = length[segs] / count[segs]
+    segs = seg[1:]
+    ds[1:] = (length / np.maximum(count, 1))[segs]
     s = np.cumsum(ds)
 
     dwell = np.zeros(n)
@@ -169,10 +141,59 @@ def densify(tp: Toolpath, max_step: float = tolerances.MAX_STEP,
         at = np.maximum(seg_first[dw] - 1, 0)
         np.add.at(dwell, at, tp.dwell[dw])
 
-    t_in, t_out = _end_tangents(tp, length, safe_len, count)
+    t_in, t_out = _end_tangents(tp, length, np.where(length > 0, length, 1.0), count)
     return PathSamples(p=p, tangent=tangent, curvature=curvature, s=s, u=u, segment=seg,
                        dwell=dwell, seg_first=seg_first, seg_count=count,
                        tangent_in=t_in, tangent_out=t_out)
+
+
+def _sample(tp, length, seg, u, first_moving, n):
+    """Positions, tangents and curvatures of every sample (see the module docstring).
+
+    Every sample is first computed as a line, ``p = start + u (end - start)``;
+    arc samples are then overwritten with the arc formula.  Per-segment terms
+    are computed once per segment and gathered per sample.
+    """
+    m = len(tp)
+    inv_len = 1.0 / np.where(length > 0, length, 1.0)
+    p = np.empty((n, 3))
+    tangent = np.empty((n, 3))
+    curvature = np.zeros((n, 3))
+    p[0] = tp.start[first_moving] if m else 0.0
+    if n == 1:
+        tangent[0] = 0.0
+        return p, tangent, curvature
+    segs = seg[1:]
+    us = u[1:, None]
+    d = tp.end - tp.start  # (m, 3)
+    np.multiply(np.take(d, segs, axis=0), us, out=p[1:])
+    p[1:] += np.take(tp.start, segs, axis=0)
+    tangent[1:] = np.take(d * inv_len[:, None], segs, axis=0)
+
+    arc_seg = tp.kind == SegmentKind.ARC
+    if arc_seg.any():
+        idx = np.flatnonzero(arc_seg[segs]) + 1
+        sg = seg[idx]
+        a = np.flatnonzero(arc_seg)
+        # per arc segment: radial start vector, its quarter turn, axial rise
+        v0 = tp.start[a] - tp.center[a]
+        w0 = np.cross(tp.normal[a], v0)
+        hn = np.einsum("ij,ij->i", d[a], tp.normal[a])[:, None] * tp.normal[a]
+        slot = np.empty(m, dtype=np.int64)
+        slot[a] = np.arange(len(a))
+        k = slot[sg]
+        th = u[idx] * tp.sweep[sg]
+        c, sn = np.cos(th)[:, None], np.sin(th)[:, None]
+        v0k, w0k = v0[k], w0[k]
+        radial = v0k * c + w0k * sn
+        p[idx] = tp.center[sg] + radial + u[idx, None] * hn[k]
+        sweep = tp.sweep[sg, None]
+        il = inv_len[sg, None]
+        tangent[idx] = ((w0k * c - v0k * sn) * sweep + hn[k]) * il
+        curvature[idx] = radial * (-(sweep * il) ** 2)
+    tangent[0] = tangent[1]
+    curvature[0] = curvature[1]
+    return p, tangent, curvature
 
 
 def _end_tangents(tp, length, safe_len, count):

@@ -43,14 +43,29 @@ class CheckResult:
         return not any(d.severity >= Severity.ERROR for d in self.diagnostics)
 
 
+class _LazyAxis:
+    """``axis[w]``: the worst actuator (0..2) of sample ``w``, computed only for the
+    samples a diagnostic is written for (the worst of each run), not for all n."""
+
+    def __init__(self, badness3: np.ndarray):
+        self._b = badness3
+
+    def __getitem__(self, w) -> int:
+        row = np.where(np.isnan(self._b[w]), -np.inf, self._b[w])
+        return int(np.argmax(row))
+
+
 def per_axis(badness3: np.ndarray):
     """Reduce (n, 3) per-actuator badness to (n,) worst badness and its actuator (0..2).
 
     NaN counts as "no violation" (unreachable samples are the reach check's business).
+    Returns ``(worst, axis)``; ``axis[w]`` is evaluated on demand for one sample.
     """
-    b = np.where(np.isnan(badness3), -np.inf, badness3)
-    axis = np.argmax(b, axis=1)
-    return b[np.arange(len(b)), axis], axis
+    b = badness3
+    with np.errstate(invalid="ignore"):
+        worst = np.fmax(np.fmax(b[:, 0], b[:, 1]), b[:, 2])  # fmax ignores NaN
+    worst[np.isnan(worst)] = -np.inf
+    return worst, _LazyAxis(badness3)
 
 
 def diagnose(ctx: CheckContext, code: str, mask, badness, describe) -> list[Diagnostic]:

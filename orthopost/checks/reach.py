@@ -30,9 +30,10 @@ def check_reach(ctx) -> list:
     # RC002: stroke
     lo, hi = m.stroke
     tol = tolerances.LIMIT_RTOL * (hi - lo)
-    over = np.maximum(j.rho - hi, lo - j.rho)  # (n, 3) mm, > 0 outside the stroke
+    # (n, 3) mm beyond the stroke, less a rounding tolerance: > 0 is a violation
+    over = np.maximum(j.rho - hi, lo - j.rho) - tol
     worst, axis = per_axis(over)
-    mask = j.reachable & (worst > tol[axis])
+    mask = j.reachable & (worst > 0)
 
     def d_stroke(w):
         i = axis[w]
