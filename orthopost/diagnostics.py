@@ -198,6 +198,7 @@ CODES: dict[str, CodeInfo] = _table(
     ("GC019", E, "gcode", "coordinate system or offset error"),
     ("GC020", E, "gcode", "canned cycle error"),
     ("GC021", I, "gcode", "message from the program (MSG comment)"),
+    ("GC022", W, "gcode", "program ends without M2, M30 or a closing %"),
     # -- reachability
     ("RC001", E, "reach", "point outside the inverse-kinematics domain (a leg cannot reach)"),
     ("RC002", E, "reach", "actuator stroke exceeded"),

@@ -70,12 +70,21 @@ def build_program(text: str, file: str) -> Program:
 
 def _link(prog: Program):
     stack: list[list] = []  # [keyword, name, index, extra]
+    labels: dict[str, int] = {}  # O-word label -> line index of the statement that opened it
     for idx, line in enumerate(prog.lines):
         ow = line.oword
         if ow is None:
             continue
         kw, name = ow.keyword, ow.name
         top = stack[-1] if stack else None
+        opens = kw in ("sub", "do", "repeat", "if") or (
+            kw == "while" and not (top is not None and top[0] == "do" and top[1] == name))
+        if opens:
+            if name in labels:
+                prog.errors.append(StructureError(idx, f"O-word label O{name} is already used on "
+                                                       f"line {labels[name] + 1}"))
+            else:
+                labels[name] = idx
         if kw in ("sub", "do", "repeat"):
             if kw == "sub" and any(s[0] == "sub" for s in stack):
                 prog.errors.append(StructureError(idx, "a subroutine definition cannot be nested"))

@@ -91,10 +91,11 @@ class Interpreter(MotionMixin):
         while not self.ended:
             if pc >= len(cur.lines):
                 if self.frames:  # a sub file ran off its end without endsub
-                    fr = self.frames[-1]
                     self.diag("GC015", "subroutine file ended without endsub", cur, len(cur.lines))
                     cur, pc = self._return(None)
                     continue
+                self.diag("GC022", "program ends without M2, M30 or a closing %", cur,
+                          len(cur.lines))
                 break
             line = cur.lines[pc]
             self.blocks += 1

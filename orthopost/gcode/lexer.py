@@ -27,7 +27,7 @@ from .expressions import ExprError, parse_bracketed, parse_target, parse_value
 __all__ = ["Word", "OWord", "Line", "LexError", "lex_line", "WORD_LETTERS", "O_KEYWORDS"]
 
 #: Letters that start a word (``o`` starts an O-word statement, ``n`` a line number).
-WORD_LETTERS = frozenset("abcdefghijklmnpqrstuvwxyz")
+WORD_LETTERS = frozenset("abcdefghijklmnpqrstuvwxyz@^")
 
 #: O-word statement keywords.
 O_KEYWORDS = ("endrepeat", "endwhile", "continue", "elseif", "endsub", "repeat", "return",

@@ -100,6 +100,7 @@ LETTERS_UNSUPPORTED: dict[str, str] = {
     "a": "rotary axis A", "b": "rotary axis B", "c": "rotary axis C",
     "u": "axis U", "v": "axis V", "w": "axis W",
     "e": "word E", "d": "word D (cutter compensation)",
+    "@": "polar coordinate radius (@)", "^": "polar coordinate angle (^)",
 }
 
 SUPPORTED_G = tuple(sorted(G_GROUPS))

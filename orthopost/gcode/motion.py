@@ -95,6 +95,7 @@ class MotionMixin:
         # 1-2: feed mode, feed rate
         if 5 in g:
             st.feed_mode = g[5][0]
+            st.feed = 0.0  # rs274 resets the feed rate on G93/G94
         if "f" in w:
             f, col = w["f"]
             if f < 0:

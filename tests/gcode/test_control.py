@@ -1,0 +1,66 @@
+"""Parameters, expressions and O-word control flow (expected values by hand)."""
+
+import numpy as np
+import pytest
+
+from orthopost.gcode import GcodeOptions, interpret
+
+
+def ends(text, **kw):
+    tp = interpret(text, fast=False, options=GcodeOptions(**kw))
+    return tp, [tuple(round(float(v), 9) for v in e) for e in tp.end]
+
+
+def test_do_while_runs_until_false():
+    # do-while: body runs, then repeats while the condition holds: Y1, Y2, Y3
+    tp, e = ends("#5=0\no8 do\n#5=[#5+1]\nG0 Y#5\no8 while [#5 lt 3]\nM2")
+    assert e == [(0, 1, 0), (0, 2, 0), (0, 3, 0)]
+
+
+def test_expressions_closed_forms():
+    tp, e = ends("G0 X[2+3*4] Y[[2+3]*4] Z[2**3**2]\nG0 X[7 mod 3] Y[-7 mod 3] Z[atan[1]/[1]]\n"
+                 "G0 X[1 eq 1.00001] Y[1 ne 1.001] Z[round[-2.5]]\nM2")
+    assert e[0] == (14, 20, 64)  # ** is left-associative: (2**3)**2
+    assert e[1] == (1, 2, 45)
+    assert e[2] == (1, 1, -3)
+
+
+def test_assignments_take_effect_after_the_line():
+    tp, e = ends("#1=1\n#1=2 G0 X#1\nG0 X#1\nM2")
+    assert e == [(1, 0, 0), (2, 0, 0)]
+
+
+def test_subroutine_locals_are_restored():
+    tp, e = ends("o1 sub\n#1=[#1*10]\n#<loc>=3\nG0 X#1\no1 endsub\n#1=7\no1 call [2]\nG0 Y#1\n"
+                 "G0 Z[exists[#<loc>]]\nM2")
+    assert e == [(20, 0, 0), (20, 7, 0), (20, 7, 0)]
+
+
+def test_loop_limit_is_a_diagnostic():
+    tp, _ = ends("o1 while [1]\nG91 G0 X1\no1 endwhile\nM2", max_loop_iterations=50)
+    assert [d.code for d in tp.diagnostics] == ["GC016"]
+    assert len(tp) == 50  # the body ran max_loop_iterations times
+
+
+def test_call_depth_limit():
+    tp, _ = ends("o1 sub\nG91 G0 X1\no1 call\no1 endsub\no1 call\nM2", max_call_depth=5)
+    assert "GC016" in [d.code for d in tp.diagnostics]
+    assert len(tp) == 5  # one move per call level
+
+
+def test_search_path_is_never_left(tmp_path):
+    inside = tmp_path / "lib"
+    inside.mkdir()
+    (tmp_path / "secret.ngc").write_text("o<secret> sub\nG0 X9\no<secret> endsub\n")
+    (inside / "link.ngc").symlink_to(tmp_path / "secret.ngc")
+    tp, _ = ends("o<link> call\nM2", search_path=(str(inside),))
+    assert [d.code for d in tp.diagnostics][0] == "GC017"
+    tp, _ = ends("o<../secret> call\nM2", search_path=(str(inside),))
+    assert "GC017" in [d.code for d in tp.diagnostics] or "GC015" in [d.code for d in tp.diagnostics]
+    assert len(tp) == 0
+
+
+def test_expression_errors_have_columns():
+    tp, _ = ends("G0 X1\nG0 X[1/0]\nG0 X[sqrt[-1]]\nG0 X#<undefined>\nM2")
+    got = [(d.code, d.line, d.column) for d in tp.diagnostics]
+    assert got == [("GC014", 2, 7), ("GC014", 3, 5), ("GC014", 4, 5)]
