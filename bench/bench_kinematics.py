@@ -7,8 +7,9 @@
    the obvious peer, ``np.linalg.svd`` of J⁻¹ batched over the samples
    (singular values only), on the same points, in ns/sample, and their ratio.
 
-Medians of ``--repeat`` runs.  Timings are wall clock: on a shared machine
-run it twice and trust the lower medians.
+Medians of ``--repeat`` runs, wall clock and CPU time of this process
+(``time.process_time``: user + system, which stays meaningful when other
+jobs share the cores; numpy runs these single-threaded).
 
     python bench/bench_kinematics.py [--sizes 1000000 10000000] [--repeat 3]
 """
@@ -40,13 +41,15 @@ def raster(n: int, machine) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return p, tangent, curvature
 
 
-def timed(fn, repeat: int) -> float:
-    times = []
+def timed(fn, repeat: int) -> tuple[float, float]:
+    """Median wall-clock and CPU seconds of ``repeat`` calls."""
+    wall, cpu = [], []
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        w0, c0 = time.perf_counter(), time.process_time()
         fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+        wall.append(time.perf_counter() - w0)
+        cpu.append(time.process_time() - c0)
+    return statistics.median(wall), statistics.median(cpu)
 
 
 def bench_evaluate(sizes, repeat):
@@ -57,15 +60,17 @@ def bench_evaluate(sizes, repeat):
 
     machine = default_machine()
     print("evaluate(): every JointSamples field, raster through the prescribed cube")
-    print(f"{'samples':>12} {'median s':>10} {'ns/sample':>10} {'M samples/s':>12} {'output MB':>10}")
+    print(f"{'samples':>12} {'wall s':>8} {'cpu s':>8} {'wall ns/sample':>15} "
+          f"{'cpu ns/sample':>14} {'output MB':>10}")
     for n in sizes:
         p, t, c = raster(n, machine)
         samples = SimpleNamespace(p=p, tangent=t, curvature=c)
-        sec = timed(lambda: evaluate(samples, machine), repeat)  # result dropped at once
+        wall, cpu = timed(lambda: evaluate(samples, machine), repeat)  # result dropped at once
         j = evaluate(samples, machine)
         mb = sum(getattr(j, f).nbytes for f in j.__dataclass_fields__) / 1e6
         del j
-        print(f"{n:>12,} {sec:>10.3f} {sec / n * 1e9:>10.1f} {n / sec / 1e6:>12.2f} {mb:>10.0f}")
+        print(f"{n:>12,} {wall:>8.3f} {cpu:>8.3f} {wall / n * 1e9:>15.1f} {cpu / n * 1e9:>14.1f} "
+              f"{mb:>10.0f}")
 
 
 def bench_psi(n, repeat):
@@ -94,11 +99,13 @@ def bench_psi(n, repeat):
         "closed form, transmission_factors(N)": lambda: transmission_factors(N),
         "np.linalg.svd(J⁻¹, compute_uv=False)": lambda: np.linalg.svd(jinv, compute_uv=False),
     }
-    print(f"\ntransmission factors of {n:,} samples (median of {repeat})")
-    res = {name: timed(fn, repeat) / n * 1e9 for name, fn in runs.items()}
-    svd = res["np.linalg.svd(J⁻¹, compute_uv=False)"]
-    for name, ns in res.items():
-        print(f"  {name:<44} {ns:>8.1f} ns/sample   svd/this = {svd / ns:>5.1f}")
+    print(f"\ntransmission factors of {n:,} samples (median of {repeat}; ns/sample, "
+          "ratio = svd / this)")
+    res = {name: timed(fn, repeat) for name, fn in runs.items()}
+    svd_wall, svd_cpu = res["np.linalg.svd(J⁻¹, compute_uv=False)"]
+    for name, (wall, cpu) in res.items():
+        print(f"  {name:<44} wall {wall / n * 1e9:>7.1f} (x{svd_wall / wall:>4.1f})"
+              f"   cpu {cpu / n * 1e9:>7.1f} (x{svd_cpu / cpu:>4.1f})")
     # same answer (a benchmark of wrong numbers is worthless)
     psi, _ = transmission_factors(N)
     ref = 1.0 / np.linalg.svd(jinv, compute_uv=False)
