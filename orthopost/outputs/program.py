@@ -11,10 +11,11 @@ arcs (docs/joint-program.md gives the format and the error bound).
 Point selection
 ---------------
 1. **Candidates** are the densified samples.  Every elementary step (sample
-   to sample) is checked at its quarter points; a step whose joint chord
-   already leaves the tolerance (small arcs: densify spends the whole chord
-   tolerance on the Cartesian chord) is subdivided with points computed on
-   the analytic segment (inverse kinematics), its time interpolated.
+   to sample) is checked at its quarter points; a segment with a step whose
+   joint chord already leaves the budget (small arcs: densify spends the
+   whole chord tolerance on the Cartesian chord) is resampled uniformly, a
+   little finer, with points computed on the analytic segment (inverse
+   kinematics), their times interpolated (:func:`_refine`).
 2. **Kept** always: the start, every segment end (so rapids' ends, dwell
    points, tool changes and every other event, which all happen at segment
    ends).
@@ -128,56 +129,92 @@ def _base_candidates(result) -> _Candidates:
         t_dep=np.asarray(plan.t, np.float64) + smp.dwell, psi=np.asarray(psi, np.float64))
 
 
+def _snap_ends(c: _Candidates, result) -> _Candidates:
+    """Put the start and every segment end exactly on the programmed end points.
+
+    Densify places an arc's last sample with the start radius; when the
+    program's end radius differs (rounded coordinates, ~1 µm), the next
+    segment starts elsewhere.  The joint-space program goes through the
+    programmed points (:func:`~orthopost.outputs.replay.path_points`).
+    """
+    tp, m = result.toolpath, result.machine
+    ends = np.flatnonzero(c.u == 1.0)
+    idx = np.concatenate(([0], ends))
+    u = np.concatenate(([0.0], np.ones(len(ends))))
+    pk = path_points(tp, m, c.seg[idx], u)[0]
+    moved = np.linalg.norm(pk - c.p_k[idx], axis=1) > 1e-12
+    if not moved.any():
+        return c
+    idx, pk = idx[moved], pk[moved]
+    rho, _ = inverse(pk, m.L)
+    out = {f: getattr(c, f).copy() for f in c.__dataclass_fields__}
+    out["rho"][idx] = rho
+    out["p_k"][idx] = pk
+    return _Candidates(**out)
+
+
 def _refine(c: _Candidates, result, geom, L, budget_of):
-    """Subdivide elementary steps whose joint chord leaves the budget (analytic points)."""
+    """Resample segments whose elementary steps leave the budget (analytic points).
+
+    Small arcs are the usual case: densify spends the whole chord tolerance on
+    their Cartesian chords.  Such a segment's interior candidates are replaced
+    by a uniform sampling ``sqrt(worst ratio)`` times finer (plus 3 %), so
+    every step is just inside the budget and greedy selection keeps about one
+    point per new step; its end sample is kept.  Times and path lengths of new
+    points are interpolated between the samples around them.  Repeats (at most
+    ``_REFINE_ROUNDS``) on the resampled segments until every step holds.
+    """
     tp, machine = result.toolpath, result.machine
+    s0, ta0, td0, psi0 = c.s.copy(), c.t_arr.copy(), c.t_dep.copy(), c.psi.copy()
+    length = tp.length
+    nsteps = np.asarray(result.samples.seg_count, np.int64).copy()
     lam = np.array([0.25, 0.5, 0.75])
     steps = np.arange(1, len(c.rho))  # step k: candidate k-1 -> k
-    unresolved = np.zeros(0, np.int64)
     for _ in range(_REFINE_ROUNDS):
         if not len(steps):
             break
         b = np.repeat(steps, 3)
-        a = b - 1
-        dev = _chord_deviation(c, geom, L, a, b, np.tile(lam, len(steps)), c.seg[b])
+        dev = _chord_deviation(c, geom, L, b - 1, b, np.tile(lam, len(steps)), c.seg[b])
         dev = dev.reshape(-1, 3).max(axis=1)
         budget = budget_of(np.maximum(c.psi[steps - 1], c.psi[steps]))
-        bad = dev > budget
+        bad = ~(dev <= budget)
         if not bad.any():
-            steps = np.zeros(0, np.int64)
             break
-        k = steps[bad]
-        ratio = np.where(budget[bad] > 0, dev[bad] / np.maximum(budget[bad], 1e-300), np.inf)
-        # fine sub-steps (about 8 per step that fits), so that the greedy search can
-        # take blocks of nearly the longest admissible length, not just half steps
-        f = np.where(np.isfinite(ratio), np.ceil(8.0 * np.sqrt(np.minimum(ratio, 1e6))), 2)
-        f = np.clip(f, 2, _REFINE_MAX).astype(np.int64)
-        owner = np.repeat(k, f - 1)
-        j = np.arange(len(owner)) - np.repeat(np.cumsum(f - 1) - (f - 1), f - 1) + 1
-        frac = j / np.repeat(f, f - 1)
-        seg = c.seg[owner]
-        ua = _u_from(c, owner - 1, seg)
-        u = ua + frac * (c.u[owner] - ua)
-        pk = path_points(tp, machine, seg, u)[0]
+        ratio = np.zeros(len(tp))
+        r = np.where(budget[bad] > 0, dev[bad] / np.maximum(budget[bad], 1e-300), 4.0)
+        np.maximum.at(ratio, c.seg[steps[bad]], np.where(np.isfinite(r), r, 4.0))
+        segs = np.flatnonzero(ratio > 0)
+        k_old = nsteps[segs]
+        k_new = np.maximum(k_old + 1, np.ceil(k_old * np.sqrt(np.minimum(ratio[segs], 1e6))
+                                              * 1.03)).astype(np.int64)
+        k_new = np.minimum(k_new, k_old * _REFINE_MAX)
+        nsteps[segs] = k_new
+        # drop the interior candidates of those segments, insert the new uniform ones
+        redo = np.zeros(len(tp), bool)
+        redo[segs] = True
+        drop = redo[c.seg] & (c.u < 1.0)
+        drop[0] = False
+        owner = np.repeat(segs, k_new - 1)
+        j = np.arange(len(owner)) - np.repeat(np.cumsum(k_new - 1) - (k_new - 1), k_new - 1) + 1
+        u = j / np.repeat(k_new, k_new - 1)
+        end_idx = np.flatnonzero(redo[c.seg] & (c.u == 1.0))
+        s_end = np.zeros(len(tp))
+        s_end[c.seg[end_idx]] = c.s[end_idx]
+        s = s_end[owner] - (1.0 - u) * length[owner]
+        hi = np.clip(np.searchsorted(s0, s), 1, len(s0) - 1)
+        lo = hi - 1
+        w = np.clip((s - s0[lo]) / np.maximum(s0[hi] - s0[lo], 1e-300), 0.0, 1.0)
+        tt = td0[lo] + w * (ta0[hi] - td0[lo])
+        pk = path_points(tp, machine, owner, u)[0]
         rho, _ = inverse(pk, L)
-        t0, t1 = c.t_dep[owner - 1], c.t_arr[owner]
-        tt = t0 + frac * (t1 - t0)
-        s = c.s[owner - 1] + frac * (c.s[owner] - c.s[owner - 1])
-        new = _Candidates(sample=np.full(len(owner), -1), rho=rho, p_k=pk, seg=seg, u=u, s=s,
-                          t_arr=tt, t_dep=tt, psi=c.psi[owner])
-        # order key: position between the owner's neighbours
-        key = np.concatenate((np.arange(len(c.rho), dtype=np.float64), owner - 1 + frac))
-        order = np.argsort(key, kind="stable")
-        pos_new = np.empty(len(order), np.int64)
-        pos_new[order] = np.arange(len(order))
-        c = c.concat(new).take(order)
-        # re-check the sub-steps of the steps just split (their ends moved)
-        new_idx = pos_new[len(key) - len(owner):]
-        owner_idx = pos_new[k]
-        steps = np.unique(np.concatenate((new_idx, owner_idx)))
+        new = _Candidates(sample=np.full(len(owner), -1), rho=rho, p_k=pk, seg=owner, u=u, s=s,
+                          t_arr=tt, t_dep=tt, psi=np.maximum(psi0[lo], psi0[hi]))
+        keep = c.take(np.flatnonzero(~drop))
+        c = keep.concat(new)
+        c = c.take(np.argsort(c.s, kind="stable"))
+        steps = np.flatnonzero(redo[c.seg])
         steps = steps[steps >= 1]
-        unresolved = steps
-    return c, unresolved
+    return c
 
 
 # -- selection ------------------------------------------------------------------------------
@@ -343,7 +380,8 @@ def select_points(result, chord_tolerance: float | None = None,
     if len(cand.rho) < 2:
         return Selection(cand.sample, cand.rho, cand.t_arr, np.zeros(0), np.zeros(0, np.int64),
                          np.zeros(0), np.zeros(0), len(cand.rho), ())
-    cand, _ = _refine(cand, result, geom, L, budget_of)
+    cand = _snap_ends(cand, result)
+    cand = _refine(cand, result, geom, L, budget_of)
     c = len(cand.rho)
     # runs: one per moving segment, from the previous segment's end to its own end
     ends = np.flatnonzero(cand.seg[1:] != cand.seg[:-1])  # candidate ending a run

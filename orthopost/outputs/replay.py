@@ -100,6 +100,8 @@ class PathGeometry:
     binormal0 : (m, 3) float64, mm, ``normal x radial0`` (arcs)
     sweep : (m,) float64, rad, signed (arcs)
     rise : (m,) float64, mm, helix rise ``(end - start) . normal`` (arcs)
+    spread : (m,) float64, relative change of the radius from start to end (arcs):
+        ``|end - center|_plane / |start - center| - 1``
     """
 
     kind: np.ndarray
@@ -111,6 +113,18 @@ class PathGeometry:
     binormal0: np.ndarray
     sweep: np.ndarray
     rise: np.ndarray
+    spread: np.ndarray
+
+
+def _spread(start, end, center, normal, kind):
+    """Relative radius change of arcs (0 elsewhere): see :func:`path_points`."""
+    v0 = start - center
+    ve = end - center
+    ve = ve - np.einsum("ij,ij->i", ve, normal)[:, None] * normal
+    r0 = np.linalg.norm(v0, axis=1)
+    r1 = np.linalg.norm(ve, axis=1)
+    arc = (kind == SegmentKind.ARC) & (r0 > 0)
+    return np.where(arc, r1 / np.where(r0 > 0, r0, 1.0) - 1.0, 0.0)
 
 
 def path_geometry(toolpath, machine) -> PathGeometry:
@@ -125,7 +139,8 @@ def path_geometry(toolpath, machine) -> PathGeometry:
         kind=np.asarray(toolpath.kind), start=start, end=end, center=center, normal=normal,
         radial0=radial0, binormal0=np.cross(normal, radial0),
         sweep=np.asarray(toolpath.sweep, dtype=np.float64),
-        rise=np.einsum("ij,ij->i", end - start, normal))
+        rise=np.einsum("ij,ij->i", end - start, normal),
+        spread=_spread(start, end, center, normal, np.asarray(toolpath.kind)))
 
 
 def path_distance(geom: PathGeometry, seg: np.ndarray, q: np.ndarray,
@@ -145,8 +160,10 @@ def path_distance(geom: PathGeometry, seg: np.ndarray, q: np.ndarray,
     -------
     (k,) float, mm.  Lines: distance to the finite segment (exact).  Planar
     arcs: distance to the arc, exact inside its angular range and to the
-    nearer end beyond it.  Helical arcs: distance to the helix point at the
-    same angle -- an upper bound of the true distance (conservative).
+    nearer end beyond it.  Helical arcs (and arcs whose end radius differs a
+    little from the start radius, see :func:`path_points`): distance to the
+    path point at the same angle -- an upper bound of the true distance
+    (conservative).
     """
     seg = np.asarray(seg, dtype=np.intp)
     q = np.asarray(q, dtype=np.float64)
@@ -174,13 +191,20 @@ def path_distance(geom: PathGeometry, seg: np.ndarray, q: np.ndarray,
         theta = np.clip(theta, np.minimum(sweep, 0.0), np.maximum(sweep, 0.0))
         frac = np.divide(theta, sweep, out=np.zeros_like(theta), where=sweep != 0)
         c, sn = np.cos(theta)[:, None], np.sin(theta)[:, None]
-        on_path = geom.center[s] + v0 * c + w0 * sn + (frac * rise)[:, None] * nrm
+        grow = (1.0 + frac * geom.spread[s])[:, None]
+        on_path = geom.center[s] + (v0 * c + w0 * sn) * grow + (frac * rise)[:, None] * nrm
         out[ai] = np.linalg.norm(q[ai] - on_path, axis=1)
     return out
 
 
 def path_points(toolpath, machine, seg, u):
     """Analytic points of segments at parameters ``u``, with their path derivatives.
+
+    Arcs follow the toolpath's formula (``orthopost.gcode.toolpath``) with one
+    refinement: their radius changes linearly in ``u`` from the start radius
+    to the end radius, so ``p(1)`` is the programmed end point (the next
+    segment's start) even when the two radii differ within the interpreter's
+    tolerance (G-code coordinates are rounded; the difference is ~1 µm).
 
     Parameters
     ----------
@@ -208,8 +232,18 @@ def path_points(toolpath, machine, seg, u):
     if arc.any():
         s = seg[arc]
         h = np.einsum("ij,ij->i", en[arc] - st[arc], toolpath.normal[s])
-        pa, dp, d2p = arc_points(st[arc], toolpath.center[s], toolpath.normal[s],
-                                 toolpath.sweep[s], h, u[arc])
+        nrm = toolpath.normal[s]
+        pa, dp, d2p = arc_points(st[arc], toolpath.center[s], nrm, toolpath.sweep[s], h, u[arc])
+        # radius from |start - center| to |end - center| linearly in u, so that the
+        # arc ends on its programmed end point (their radii differ within the
+        # interpreter's tolerance)
+        g = _spread(st[arc], en[arc], toolpath.center[s], nrm, toolpath.kind[s])[:, None]
+        ua = u[arc][:, None]
+        radial = pa - toolpath.center[s] - ua * h[:, None] * nrm
+        dradial = dp - h[:, None] * nrm
+        pa = pa + radial * (ua * g)
+        d2p = d2p * (1.0 + ua * g) + 2.0 * dradial * g
+        dp = dp + dradial * (ua * g) + radial * g
         p[arc] = pa
         tangent[arc] = dp / safe[arc]
         curvature[arc] = d2p / safe[arc] ** 2
