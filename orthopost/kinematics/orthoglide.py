@@ -114,7 +114,7 @@ def _direct_soa(R: np.ndarray, L: float):
         # both terms negative: no cancellation in the working-mode (smaller) root
         w = (-0.5 - np.sqrt(disc)) / (2.0 * B)
         P = (r2 + w) / (2.0 * R)
-        ok = (disc >= 0) & (R > 0).all(axis=0) & (R - P >= 0).all(axis=0)
+        ok = (disc >= 0) & (R > 0).all(axis=0)
     P[:, ~ok] = np.nan
     return P, ok, disc
 
@@ -201,9 +201,11 @@ def direct(rho, L):
     Returns
     -------
     p : (n, 3) float, mm, platform point in K; NaN where not ``ok``
-    ok : (n,) bool, a working-mode pose exists: ``D >= 0``, every ``rho_i > 0``
-        and every carriage ahead of the tool (``rho_i - p_i >= 0``), i.e.
-        :func:`inverse` maps ``p`` back onto ``rho``
+    ok : (n,) bool, a working-mode pose exists: ``D >= 0`` and every
+        ``rho_i > 0``.  Then :func:`inverse` maps ``p`` back onto ``rho``:
+        the smaller root has ``w < 0`` (both terms of its numerator are
+        negative, ``B > 0``), so ``rho_i - p_i = (rho_i² - w) / (2 rho_i) > 0``
+        -- every carriage is ahead of the tool, the IK's working mode.
     """
     R = _soa(_vectors(rho, "rho"))
     P, ok, _ = _direct_soa(R, _length(L))

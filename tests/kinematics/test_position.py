@@ -88,6 +88,21 @@ def test_direct_reports_no_pose_where_the_spheres_do_not_meet():
     np.testing.assert_allclose(p[1], 0.0, atol=1e-12)
 
 
+def test_direct_exists_exactly_where_the_quadratic_has_roots_and_then_round_trips():
+    # joint coordinates far beyond any stroke, from nearly 0 to over 2 L
+    rho = np.random.default_rng(6).uniform(1.0, 700.0, size=(200000, 3))
+    p, ok = direct(rho, L)
+    # the discriminant of B w² + w/2 + (A - L²), written out here
+    B = (1 / (4 * rho**2)).sum(axis=1)
+    A = (rho**2 / 4).sum(axis=1)
+    disc = 0.25 - 4 * B * (A - L**2)
+    assert 0.2 < ok.mean() < 0.8
+    np.testing.assert_array_equal(ok, disc >= 0)
+    assert np.all(np.isnan(p[~ok]))
+    back, _ = inverse(p[ok], L)
+    assert np.abs(back - rho[ok]).max() <= 1e-9
+
+
 @pytest.mark.parametrize("bad", [np.zeros(3), np.zeros((4, 2)), np.zeros((2, 3, 1))])
 def test_shapes_are_validated(bad):
     with pytest.raises(ValueError, match=r"\(n, 3\)"):
