@@ -161,3 +161,49 @@ def test_rs274_reads_every_sample_program_and_its_replay_passes(path):
     np.testing.assert_allclose(mv.rho[mv.kind != DWELL], prog.selection.rho, atol=1e-4)
     rep = replay(mv, res)
     assert rep.passed, [d.format() for d in rep.diagnostics]
+
+
+def _hsm_result(tmp_path, n_lines=400, seed=3):
+    """A CAM-style program (bench/gen_hsm.py): short G1 runs, small arcs in three planes,
+    helices, rounded coordinates (so arc end radii differ from start radii by ~1 µm)."""
+    import importlib.util
+    from pathlib import Path
+
+    from orthopost.pipeline import run
+
+    root = Path(__file__).resolve().parents[2]
+    spec = importlib.util.spec_from_file_location("gen_hsm", root / "bench" / "gen_hsm.py")
+    gen = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(gen)
+    src = tmp_path / "hsm.ngc"
+    src.write_text(gen.generate(n_lines, seed=seed))
+    return run(str(src))
+
+
+def test_replay_passes_on_a_cam_style_program(tmp_path):
+    res = _hsm_result(tmp_path)
+    assert np.isfinite(res.joints.rho).all()
+    prog = build_joint_program(res)
+    assert not [d for d in prog.diagnostics if d.code in ("PT003", "PT005")]
+    rep = replay(moves_of(prog, res), res, points_per_step=8)
+    assert rep.passed, [d.format() for d in rep.diagnostics]
+    # arc ends are the programmed end points, not the start radius's
+    tp = res.toolpath
+    from orthopost.kinematics import direct
+
+    ends = np.flatnonzero(prog.selection.sample >= 0)
+    seg_end = (res.samples.seg_first + res.samples.seg_count - 1)
+    is_end = np.isin(prog.selection.sample[ends], seg_end[res.samples.seg_count > 0])
+    p, _ = direct(prog.selection.rho[ends[is_end]], res.machine.L)
+    segs = res.samples.segment[prog.selection.sample[ends[is_end]]]
+    np.testing.assert_allclose(res.machine.kinematic_to_machine(p), tp.end[segs], atol=1e-9)
+
+
+@pytest.mark.rs274
+def test_rs274_replay_of_a_cam_style_program(tmp_path):
+    from .test_program_rs274 import rs274_moves
+
+    res = _hsm_result(tmp_path, seed=5)
+    prog = build_joint_program(res)
+    rep = replay(rs274_moves(prog.text), res)
+    assert rep.passed, [d.format() for d in rep.diagnostics]
