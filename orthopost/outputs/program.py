@@ -381,7 +381,8 @@ def select_points(result, chord_tolerance: float | None = None,
         return Selection(cand.sample, cand.rho, cand.t_arr, np.zeros(0), np.zeros(0, np.int64),
                          np.zeros(0), np.zeros(0), len(cand.rho), ())
     cand = _snap_ends(cand, result)
-    cand = _refine(cand, result, geom, L, budget_of)
+    if budget_of(float(np.max(cand.psi))) > 0:  # else: precision too coarse, PT003 below
+        cand = _refine(cand, result, geom, L, budget_of)
     c = len(cand.rho)
     # runs: one per moving segment, from the previous segment's end to its own end
     ends = np.flatnonzero(cand.seg[1:] != cand.seg[:-1])  # candidate ending a run
