@@ -96,6 +96,8 @@ def _divisors():
 
 
 _DIV = _divisors()
+_NEG65 = np.zeros(256, np.intp)
+_NEG65[12] = 65
 _EXACT = 2 ** 53
 
 
@@ -108,6 +110,7 @@ class Words:
     letter : (w,) uint8, upper-case ASCII code of the word's letter
     value : (w,) float64, the number as written (program units)
     line : (w,) int32, 0-based index of the word's line
+    first_word : (l,) int64, index of the first word of each line that has words
     pos : (w,) int64, 0-based byte offset of the letter in the text
     signed : (w,) bool, the number is written with a sign
     line_start : (n_lines + 1,) int64, byte offset where each line starts
@@ -119,6 +122,7 @@ class Words:
     letter: np.ndarray
     value: np.ndarray
     line: np.ndarray
+    first_word: np.ndarray
     pos: np.ndarray
     signed: np.ndarray
     line_start: np.ndarray
@@ -141,17 +145,18 @@ def _swar_digits(v: np.ndarray) -> np.ndarray:
 
 
 def _point_shift(v, flag):
-    """Remove the point flagged (0x80) in ``flag`` from ``v``: earlier bytes move up one byte."""
-    below = flag - _U(1)
-    below >>= _U(7)  # the bytes before the point (all ones when there is none ...)
-    below *= flag != 0  # (... hence this)
-    pt = flag >> _U(7)
-    pt *= _U(10)
-    v ^= pt  # the point's byte becomes 0
+    """Remove the point flagged (0x80) in ``flag`` from ``v``: earlier bytes move up one byte.
+
+    Returns the mask of the bytes before the point (0 when there is none).
+    """
+    g = flag >> _U(7)  # the point byte's lowest bit, or 0
+    below = g - _U(1)
+    np.minimum(below, g, out=below)  # g - 1 (the bytes before the point), or 0 when g = 0
+    g *= _U(10)
+    v -= g  # the point's byte (10) becomes 0 ...
     moved = v & below
-    moved <<= _U(8)
-    v &= ~below
-    v |= moved
+    moved *= _U(255)  # ... and x << 8 - x moves the earlier bytes up by one
+    v += moved
     return below
 
 
@@ -165,7 +170,6 @@ def _numbers(buf: np.ndarray, s: np.ndarray, e: np.ndarray):
     u64 = np.ndarray((len(buf) - 7,), dtype="<u8", buffer=buf, strides=(1,))
     first = buf[s]
     signed = first >= np.uint8(11)
-    neg = first == np.uint8(12)
     nd = e - s
     nd -= signed  # digits and point
     if nd.min() < 1 or nd.max() > 16:
@@ -189,7 +193,7 @@ def _numbers(buf: np.ndarray, s: np.ndarray, e: np.ndarray):
     if ndots.max() > 1 or (nd - ndots).min() < 1:
         raise Bail('a number with two points or no digit')
     idx = np.bitwise_count(flo - _U(1)).astype(np.intp)
-    idx += neg * 65
+    idx += _NEG65[first]
     if wide:
         in_lo = flo != 0
         carry = hi >> _U(56)
@@ -378,15 +382,16 @@ def tokenize(text: str, max_line_length: int = 252) -> Words:
         # line lengths, line end excluded
         if (np.diff(nl, prepend=_PAD - 1) - 1).max() > max_line_length:
             raise Bail('a line longer than max_line_length')
+        n_comments = len(comments)
         pl = _specials(buf, raw, a, nl, comments, line0)
         if len(pl):
             pcts.append(pl)
-        if len(comments) or len(pl):
+        if len(comments) > n_comments or len(pl):  # blanked: tokens inside comments are gone
             tok = np.flatnonzero(buf >= np.uint8(65))
             tk = buf[tok]
             isnl = tk == NL
         num = buf <= np.uint8(12)
-        z = np.flatnonzero(np.diff(num.view(np.int8)))
+        z = np.flatnonzero(num[1:] != num[:-1])
         rs = z[0::2] + 1
         isl = ~isnl
         lp = tok[isl]
@@ -399,14 +404,20 @@ def tokenize(text: str, max_line_length: int = 252) -> Words:
         signs.append(sgn)
         letters.append(tk[isl])
         values.append(vals)
-        lines.append(np.cumsum(isnl, dtype=np.int32)[isl] + np.int32(line0))
+        nl_tok = np.flatnonzero(isnl)
+        per_line = np.diff(nl_tok, prepend=-1) - 1  # words of each line
+        lines.append(np.repeat(np.arange(line0, line0 + len(nl), dtype=np.int32), per_line))
         poss.append(lp + (a - _PAD))
         starts_all.append(nl + (a - _PAD + 1))
         line0 += len(nl)
+    line = np.concatenate(lines) if lines else np.empty(0, np.int32)
+    counts = np.bincount(line, minlength=line0)
+    first_word = (np.cumsum(counts) - counts)[counts > 0]
     return Words(
         letter=np.concatenate(letters) if letters else np.empty(0, np.uint8),
+        first_word=first_word,
         value=np.concatenate(values) if values else np.empty(0),
-        line=np.concatenate(lines) if lines else np.empty(0, np.int32),
+        line=line,
         pos=np.concatenate(poss) if poss else np.empty(0, np.int64),
         signed=np.concatenate(signs) if signs else np.empty(0, bool),
         line_start=np.concatenate([np.zeros(1, np.int64)] + starts_all),

@@ -68,6 +68,9 @@ _M_GROUP = np.full(100, -1, np.int16)
 for _k, _v in FAST_M.items():
     _M_GROUP[_k] = _v
 
+#: one bit per letter that may appear once per block (not G, M, N)
+_BITS = np.array([0 if c in (_G, _M, _N) else 1 << c for c in range(12)] + [0] * 244, np.uint16)
+
 _ACTIVE_COMMENTS = ("msg,", "debug,", "print,", "log,", "logopen,", "logappend,", "logclose",
                     "probeopen", "probeclose")
 _TWO_PI = 2.0 * math.pi
@@ -130,17 +133,14 @@ def _run(text, file, options, sha256):
 
 def _ffill(n: int, at: np.ndarray, values: np.ndarray, initial, dtype=None):
     """(n,) array: ``values[j]`` from index ``at[j]`` on (``at`` increasing), ``initial`` before."""
-    out = np.empty(n, dtype=dtype if dtype is not None else values.dtype)
-    if not len(at):
-        out[:] = initial
-        return out
-    idx = np.zeros(n, np.int32)
-    idx[at] = np.arange(1, len(at) + 1, dtype=np.int32)
-    np.maximum.accumulate(idx, out=idx)
-    table = np.empty(len(at) + 1, dtype=out.dtype)
+    table = np.empty(len(at) + 1, dtype=dtype if dtype is not None else values.dtype)
     table[0] = initial
     table[1:] = values
-    return table[idx]
+    bounds = np.empty(len(at) + 2, np.int64)
+    bounds[0] = 0
+    bounds[1:-1] = at
+    bounds[-1] = n
+    return np.repeat(table, np.diff(bounds))
 
 
 def _at_lines(sel_lines: np.ndarray, query: np.ndarray):
@@ -168,10 +168,9 @@ def _build(text, file, opts, sha256, w):
     code = _LETTER[w.letter]
     _need(len(code) == 0 or code.max() < 12, 'a word letter outside G M X Y Z I J K R F S N')
     # letters that may appear once per block: one bit each; a repeat breaks OR == SUM
-    bits = (np.uint16(1) << code.astype(np.uint16))
-    bits[(code == _G) | (code == _M) | (code == _N)] = 0
+    bits = _BITS[code]
     if len(code):
-        first_word = np.flatnonzero(np.diff(w.line, prepend=-1))
+        first_word = w.first_word
         wl = w.line[first_word]
         ored = np.bitwise_or.reduceat(bits, first_word)
         summed = np.add.reduceat(bits, first_word, dtype=np.uint32)
@@ -179,7 +178,9 @@ def _build(text, file, opts, sha256, w):
     else:
         wl = np.empty(0, np.int32)
         ored = np.empty(0, np.uint16)
-    L = [_Letter(w, np.flatnonzero(code == c)) for c in range(12)]
+    order = np.argsort(code, kind="stable")  # radix sort: words grouped by letter, in line order
+    cut = np.searchsorted(code[order], np.arange(13))
+    L = [_Letter(w, order[cut[c]:cut[c + 1]]) for c in range(12)]
     _need(not L[_N].signed.any(), 'a signed N word')
     if len(L[_N].line):  # N must be the first word of its line (the lexer reads it so)
         fw_pos = np.full(n_lines, -1, np.int64)
@@ -227,7 +228,7 @@ def _build(text, file, opts, sha256, w):
     diagnostics = ()
     if end_line == n_lines:  # ran off the end: the general interpreter's warning, as it words it
         diagnostics = (make("GC022", "program ends without M2, M30 or a closing %", file=file,
-                            line=text.count("\n") + 1),)
+                            line=int(word_lines[-1]) + 1),)  # the last line with words
 
     def group_words(g):
         sel = ggrp == g
@@ -252,6 +253,8 @@ def _build(text, file, opts, sha256, w):
     seg_line = np.flatnonzero(is_seg)
     n = len(seg_line)
     _need(n > 0, 'no motion')
+    seg_of = np.full(n_lines, -1, np.int64)  # line -> its segment
+    seg_of[seg_line] = np.arange(n)
     mode = motion_line[seg_line]
     _need((mode != 800).all(), 'axis words without a motion mode')
     k_seg = k_line[seg_line]
@@ -259,12 +262,12 @@ def _build(text, file, opts, sha256, w):
     # columns: the motion word's, else the first axis word's
     col = np.full(n, np.iinfo(np.int64).max, np.int64)
     for c in (_X, _Y, _Z):
-        idx = np.searchsorted(seg_line, L[c].line)  # every axis line is a segment
+        idx = seg_of[L[c].line]  # every axis line is a segment
         cpos = np.full(n, np.iinfo(np.int64).max, np.int64)
         cpos[idx] = L[c].pos
         np.minimum(col, cpos, out=col)
     has_mg = ~g80
-    mi, _ = _at_lines(seg_line, ml[has_mg])
+    mi = seg_of[ml[has_mg]]
     col[mi] = mpos[has_mg]
     column = (col - w.line_start[seg_line] + 1).astype(np.int32)
 
@@ -274,7 +277,7 @@ def _build(text, file, opts, sha256, w):
     incr = incr_line[seg_line]
     end = np.empty((n, 3))
     for a, c in enumerate((_X, _Y, _Z)):
-        idx = np.searchsorted(seg_line, L[c].line)
+        idx = seg_of[L[c].line]
         present = np.zeros(n, bool)
         present[idx] = True
         v = np.zeros(n)
@@ -287,10 +290,8 @@ def _build(text, file, opts, sha256, w):
 
     # -- feed (G94 mm/min: F x the units in force before the block's G20/G21)
     fl = L[_F].line
-    k_before = np.empty(n_lines)
-    k_before[0] = 1.0
-    k_before[1:] = k_line[:-1]
-    feed_line = _ffill(n_lines, fl, L[_F].value * k_before[fl], 0.0, np.float64)
+    k_before = np.where(fl > 0, k_line[np.maximum(fl - 1, 0)], 1.0)
+    feed_line = _ffill(n_lines, fl, L[_F].value * k_before, 0.0, np.float64)
     feed = feed_line[seg_line]
     moving = mode != 0
     _need((feed[moving] > 0.0).all(), 'a feed move with no feed rate')
@@ -320,8 +321,8 @@ def _build(text, file, opts, sha256, w):
 
     if sha256 is None:
         sha256 = hashlib.sha256(text.encode("utf-8")).hexdigest()
-    n_src = text.count("\n") + 1 - (1 if text.endswith("\n") else 0)
-    src = Source(file, sha256, n_src, text if opts.keep_text else None)
+    # the general's count: len(text.split("\n")) less a final empty line = n_lines
+    src = Source(file, sha256, n_lines, text if opts.keep_text else None)
     return Toolpath(
         kind=kind, start=start, end=end, center=center, normal=normal, sweep=sweep, feed=feed,
         inverse_time=np.zeros(n, bool), dwell=np.zeros(n), line=(seg_line + 1).astype(np.int32),
