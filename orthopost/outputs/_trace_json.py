@@ -178,12 +178,17 @@ class Template:
                 pos += p.size
                 k += 1
         self._groups = [(kind, width, holes) for (kind, width), holes in groups.items()]
+        self._background = np.zeros(self.width, dtype=np.uint8)
+        for pos, lit in self._literals:
+            self._background[pos:pos + len(lit)] = lit
 
-    def render(self, columns) -> np.ndarray:
+    def render(self, columns, out: np.ndarray | None = None) -> np.ndarray:
         """``columns``: one (n,) array per hole, in order -> (n, width) uint8.
 
         Holes of one kind are formatted together (one call over all their
-        values), so the per-call cost of numpy is paid once per kind, not per hole.
+        values), so the per-call cost of numpy is paid once per kind, not per
+        hole.  ``out``, if given, is an (n, width) uint8 array (a view into a
+        larger buffer is fine) to render into.
         """
         columns = list(columns)
         if len(columns) != len(self.holes):
@@ -192,9 +197,11 @@ class Template:
         for c in columns:
             if len(c) != n:
                 raise ValueError(f"column of length {len(c)}, expected {n}")
-        out = np.empty((n, self.width), dtype=np.uint8)
-        for pos, lit in self._literals:
-            out[:, pos:pos + len(lit)] = lit
+        if out is None:
+            out = np.empty((n, self.width), dtype=np.uint8)
+        elif out.shape != (n, self.width) or out.dtype != np.uint8:
+            raise ValueError(f"out must be ({n}, {self.width}) uint8, got {out.shape} {out.dtype}")
+        out[:] = self._background  # every literal at once; holes are overwritten below
         for kind, width, holes in self._groups:
             if kind == "f":
                 block = _format_floats(np.stack([np.asarray(columns[k], dtype=np.float64) for k, _ in holes],

@@ -160,14 +160,14 @@ class BulkMcapWriter:
         """
         if len(channel) == 0:
             return
-        records = bytes(memoryview(records).cast("B"))
+        records = np.ascontiguousarray(records, dtype=np.uint8)  # zstd and zlib read it in place
         job = self._pool.submit(self._compress, records)
         self._pending.append((job, len(records), np.asarray(channel), np.asarray(log_time),
                               np.asarray(offset)))
         while len(self._pending) > 2:
             self._write_chunk(*self._pending.popleft())
 
-    def _compress(self, records: bytes):
+    def _compress(self, records: np.ndarray):
         return zstandard.ZstdCompressor(level=self._zstd_level).compress(records), zlib.crc32(records)
 
     def _drain(self) -> None:

@@ -27,6 +27,8 @@ import dataclasses
 import json
 import math
 import os
+from collections import deque
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from importlib import resources
 
@@ -60,7 +62,7 @@ MAX_SCENE_POINTS = 200_000
 #: target uncompressed size of a chunk (bytes)
 CHUNK_BYTES = 1 << 20
 #: bytes of messages rendered per numpy pass (larger passes amortize numpy's per-call cost)
-RENDER_BYTES = 16 << 20
+RENDER_BYTES = 4 << 20
 
 
 def load_schema(name: str) -> bytes:
@@ -213,16 +215,14 @@ def _render_steps(bulks: list[_Bulk], step_ns: np.ndarray, a: int, b: int):
         lo, hi = np.searchsorted(bk.step, [a, b])
         if hi > lo:
             rows = bk.step[lo:hi] - a
-            ns = step_ns[bk.step[lo:hi]]
-            block = full[rows, col:col + bk.record_len] if hi - lo < b - a else None
-            payload = bk.template.render([c[lo:hi] for c in bk.columns])
-            head = message_headers(bk.channel, ns, bk.template.width)
-            if block is None:  # every step present: write in place
+            head = message_headers(bk.channel, step_ns[bk.step[lo:hi]], bk.template.width)
+            cols = [c[lo:hi] for c in bk.columns]
+            if hi - lo == b - a:  # every step present: render in place
                 full[:, col:col + 31] = head
-                full[:, col + 31:col + bk.record_len] = payload
+                bk.template.render(cols, out=full[:, col + 31:col + bk.record_len])
             else:
                 full[rows, col:col + 31] = head
-                full[rows, col + 31:col + bk.record_len] = payload
+                full[rows, col + 31:col + bk.record_len] = bk.template.render(cols)
             present[rows, j] = True
         col += bk.record_len
     lens = np.array([bk.record_len for bk in bulks], dtype=np.int64)
@@ -259,25 +259,44 @@ def _pieces(bulks, step_ns, sparse: list[_Sparse]):
     pos = np.searchsorted(step_ns, [s.log_time for s in sparse], side="right").tolist()
     per_step = max(sum(bk.record_len for bk in bulks), 1)
     steps_per_block = int(min(max(1, RENDER_BYTES // per_step), 65536))
+    blocks = [(a, min(n_steps, a + steps_per_block)) for a in range(0, n_steps, steps_per_block)] if bulks else []
     k = 0
-    for a in range(0, n_steps, steps_per_block) if bulks else ():
-        b = min(n_steps, a + steps_per_block)
-        while k < len(sparse) and pos[k] <= a:
-            yield _sparse_piece(sparse[k])
-            k += 1
-        piece = _render_steps(bulks, step_ns, a, b)
-        start = 0
-        while k < len(sparse) and pos[k] < b:
-            cut = int(np.searchsorted(piece[4], pos[k]))
-            if cut > start:
-                yield _slice(piece, start, cut)
-            yield _sparse_piece(sparse[k])
-            start = cut
-            k += 1
-        if start < len(piece[1]):
-            yield _slice(piece, start, len(piece[1])) if start else piece
+    # blocks are rendered one ahead on a worker thread (numpy releases the GIL),
+    # while this thread hands the previous block to the chunk writer
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        ahead = deque(pool.submit(_render_steps, bulks, step_ns, a, b) for a, b in blocks[:2])
+        for i, (a, b) in enumerate(blocks):
+            piece = ahead.popleft().result()
+            if i + 2 < len(blocks):
+                ahead.append(pool.submit(_render_steps, bulks, step_ns, *blocks[i + 2]))
+            yield from _splice(piece, a, b, sparse, pos, k)
+            k = _consumed(sparse, pos, k, b)
     for s in sparse[k:]:
         yield _sparse_piece(s)
+
+
+def _consumed(sparse, pos, k, b):
+    """Index of the first sparse message that goes after step ``b - 1``."""
+    while k < len(sparse) and pos[k] < b:
+        k += 1
+    return k
+
+
+def _splice(piece, a, b, sparse, pos, k):
+    """The messages of steps [a, b) with the sparse messages that fall among them."""
+    while k < len(sparse) and pos[k] <= a:
+        yield _sparse_piece(sparse[k])
+        k += 1
+    start = 0
+    while k < len(sparse) and pos[k] < b:
+        cut = int(np.searchsorted(piece[4], pos[k]))
+        if cut > start:
+            yield _slice(piece, start, cut)
+        yield _sparse_piece(sparse[k])
+        start = cut
+        k += 1
+    if start < len(piece[1]):
+        yield _slice(piece, start, len(piece[1])) if start else piece
 
 
 def _write_messages(writer: BulkMcapWriter, bulks, step_ns, sparse: list[_Sparse]) -> None:
