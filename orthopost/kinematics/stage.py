@@ -73,7 +73,13 @@ def _evaluate(p, tangent, curvature, machine, rotation, origin, chunk) -> JointS
     L = machine.L
     U = machine.revolute_axes
     rot = np.asarray(rotation, dtype=np.float64)
-    org = np.asarray(origin, dtype=np.float64)
+    org = np.asarray(origin, dtype=np.float64)[:, None]
+    # the default frame is axis-aligned: skip the (c, 3) @ (3, 3) products,
+    # which cost more than the rest of the stage's input handling together
+    identity = bool(np.array_equal(rot, np.eye(3)))
+
+    def to_k(a):  # (c, 3) machine-frame vectors -> contiguous (3, c) in K
+        return np.ascontiguousarray(a.T) if identity else np.ascontiguousarray((a @ rot).T)
 
     store = {name: np.empty((3, n)) for name in ("p_k", "radicand", *_VEC_FIELDS)}
     det_all = np.empty(n)
@@ -83,7 +89,8 @@ def _evaluate(p, tangent, curvature, machine, rotation, origin, chunk) -> JointS
     for lo in range(0, n, chunk):
         hi = min(lo + chunk, n)
         sl = slice(lo, hi)
-        P = np.ascontiguousarray((p[sl] @ rot + org).T)
+        P = to_k(p[sl])
+        P += org
         store["p_k"][:, sl] = P
         rho, rad, s = _inverse_soa(P, L)
         store["radicand"][:, sl] = rad
@@ -95,8 +102,8 @@ def _evaluate(p, tangent, curvature, machine, rotation, origin, chunk) -> JointS
         det = _det_soa(N)
         psi, kappa = _transmission_soa(N, ne, det)
         alpha = _alpha_soa(N, U)
-        T = np.zeros_like(P) if tangent is None else np.ascontiguousarray((tangent[sl] @ rot).T)
-        C = np.zeros_like(P) if curvature is None else np.ascontiguousarray((curvature[sl] @ rot).T)
+        T = np.zeros_like(P) if tangent is None else to_k(tangent[sl])
+        C = np.zeros_like(P) if curvature is None else to_k(curvature[sl])
         d1 = _joint_velocity_soa(N, T, ne)
         d2 = _joint_acceleration_soa(N, T, C, d1, ne, L)
         force, stress, margin = _bar_loads_soa(N, det, alpha, machine)

@@ -126,3 +126,17 @@ def test_evaluate_validates_shapes():
         evaluate_points(np.zeros((2, 3)), DEFAULT, tangent=np.zeros((3, 3)))
     with pytest.raises(ValueError, match="chunk"):
         evaluate_points(np.zeros((2, 3)), DEFAULT, chunk=0)
+
+
+def test_empty_and_nan_inputs():
+    j = evaluate_points(np.zeros((0, 3)), DEFAULT)
+    assert len(j) == 0 and j.psi.shape == (0, 3) and j.kappa.shape == (0,)
+    # a NaN position is not reachable (the radicand comparison is False)
+    j = evaluate_points(np.array([[np.nan, 0.0, 0.0]]), DEFAULT)
+    assert j.reachable.tolist() == [False] and np.all(np.isnan(j.rho))
+
+
+def test_outputs_are_read_only(samples):
+    j = evaluate(samples, DEFAULT)
+    with pytest.raises(ValueError, match="read-only"):
+        j.rho[0, 0] = 1.0
