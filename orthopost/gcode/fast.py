@@ -225,6 +225,7 @@ def _build(text, file, opts, sha256, w):
     if len(stops):
         end_line = min(end_line, int(stops[0]))
     _need(not len(word_lines) or word_lines[-1] <= end_line, 'words after the program end')
+    _need(len(word_lines) > 0, 'no motion')
     diagnostics = ()
     if end_line == n_lines:  # ran off the end: the general interpreter's warning, as it words it
         diagnostics = (make("GC022", "program ends without M2, M30 or a closing %", file=file,
