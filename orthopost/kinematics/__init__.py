@@ -13,6 +13,7 @@ Statics: :func:`parallelogram_angles`, :func:`couple_force`, :func:`leg_forces`,
 :func:`worst_leg_force`, :func:`euler_buckling_load`, :func:`bar_loads`.
 """
 
+from . import conditioning, orthoglide, statics
 from .conditioning import sym3_eigvalsh, transmission_factors
 from .joints import JointSamples
 from .orthoglide import (direct, inverse, inverse_jacobian, joint_acceleration, joint_velocity,
@@ -21,25 +22,5 @@ from .stage import evaluate, evaluate_points
 from .statics import (bar_loads, couple_force, euler_buckling_load, leg_forces,
                       parallelogram_angles, worst_leg_force)
 
-__all__ = [
-    "evaluate",
-    "evaluate_points",
-    "JointSamples",
-    "inverse",
-    "direct",
-    "leg_directions",
-    "inverse_jacobian",
-    "serial_measure",
-    "parallel_measure",
-    "joint_velocity",
-    "joint_acceleration",
-    "path_derivatives",
-    "transmission_factors",
-    "sym3_eigvalsh",
-    "parallelogram_angles",
-    "couple_force",
-    "leg_forces",
-    "worst_leg_force",
-    "euler_buckling_load",
-    "bar_loads",
-]
+__all__ = ["evaluate", "evaluate_points", "JointSamples",
+           *orthoglide.__all__, *conditioning.__all__, *statics.__all__]
