@@ -55,7 +55,7 @@ def raster_result(n_samples: int):
                            toolpath=tp, samples=smp, joints=jt, plan=plan, checks=(), diagnostics=())
 
 
-def naive_write(path, result, rate_hz, limit_steps):
+def naive_write(path, result, rate_hz, tf_rate_hz, limit_steps):
     """One dict and one json.dumps per message, mcap Writer.add_message per message."""
     from mcap.writer import Writer
 
@@ -63,6 +63,8 @@ def naive_write(path, result, rate_hz, limit_steps):
     from orthopost.outputs.trace import SAMPLE_TOPICS, TOPICS, _fields, _nanoseconds, _sample_columns, decimate, load_schema
 
     idx = decimate(result.plan.t, rate_hz)[:limit_steps]
+    with_tf = np.zeros(len(idx), dtype=bool)
+    with_tf[decimate(result.plan.t[idx], tf_rate_hz)] = True
     cols = _sample_columns(result, idx)
     ns = _nanoseconds(result.plan.t)[idx]
     jt = result.joints
@@ -84,6 +86,8 @@ def naive_write(path, result, rate_hz, limit_steps):
                 msg = {name: lists[name][k] for name in fields[tp]}
                 w.add_message(chans[tp], t, json.dumps(msg).encode(), t)
                 n += 1
+            if not with_tf[k]:
+                continue
             stamp = {"sec": t // 1_000_000_000, "nsec": t % 1_000_000_000}
             tfs = [{"timestamp": stamp, "parent_frame_id": "K", "child_frame_id": "platform",
                     "translation": dict(zip("xyz", (p_k[k] / 1000).tolist())),
@@ -118,28 +122,33 @@ def main():
     print(f"synthetic result: {len(result.samples)} samples, cycle {result.plan.cycle_time:.1f} s "
           f"(built in {time.perf_counter() - t0:.1f} s)")
     tmp = tempfile.mkdtemp()
-    ours, sizes = [], []
+    ours, sizes, cpu = [], [], []
     summary = None
     for _ in range(args.repeat):
         p = os.path.join(tmp, "ours.mcap")
-        t0 = time.perf_counter()
-        # /tf at the full rate so both writers write the same message set
+        t0, c0 = time.perf_counter(), time.process_time()
         summary = write_trace(p, result, rate_hz=1000.0)
         dt = time.perf_counter() - t0
+        cpu.append(time.process_time() - c0)
         ours.append(summary.message_count / dt)
         sizes.append(summary.bytes)
     naive = []
     for _ in range(args.repeat):
         p = os.path.join(tmp, "naive.mcap")
         t0 = time.perf_counter()
-        n = naive_write(p, result, 1000.0, args.naive_steps)
+        n = naive_write(p, result, 1000.0, 100.0, args.naive_steps)
         naive.append(n / (time.perf_counter() - t0))
     mo, mn = statistics.median(ours), statistics.median(naive)
+    print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} "
+          "(wall-clock figures; a loaded machine lowers them)")
     print(f"orthopost write_trace: {summary.message_count} messages "
-          f"({summary.topic_counts['/path']} kept samples x 4 sample topics + /tf + scenes), "
-          f"{sizes[-1] / 1e6:.1f} MB")
+          f"({summary.topic_counts['/path']} kept samples x 4 sample topics, "
+          f"{summary.topic_counts['/tf']} /tf, scenes), {sizes[-1] / 1e6:.1f} MB")
     print(f"  median {mo:,.0f} messages/s  (runs: {', '.join(f'{x:,.0f}' for x in ours)})")
-    print(f"naive json.dumps + mcap Writer.add_message: median {mn:,.0f} messages/s "
+    print(f"  process CPU time (all threads): median {statistics.median(cpu):.2f} s = "
+          f"{summary.message_count / statistics.median(cpu):,.0f} messages per CPU-second")
+    print(f"naive json.dumps + mcap Writer.add_message (same topics and rates, first "
+          f"{args.naive_steps} kept samples): median {mn:,.0f} messages/s "
           f"(runs: {', '.join(f'{x:,.0f}' for x in naive)})")
     print(f"ratio orthopost / naive: {mo / mn:.1f}x")
 
