@@ -94,8 +94,8 @@ class Interpreter(MotionMixin):
                     self.diag("GC015", "subroutine file ended without endsub", cur, len(cur.lines))
                     cur, pc = self._return(None)
                     continue
-                self.diag("GC022", "program ends without M2, M30 or a closing %", cur,
-                          len(cur.lines))
+                last = max((ln.number for ln in cur.lines if not ln.empty), default=1)
+                self.diag("GC022", "program ends without M2, M30 or a closing %", cur, last)
                 break
             line = cur.lines[pc]
             self.blocks += 1

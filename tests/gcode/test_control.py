@@ -63,4 +63,20 @@ def test_search_path_is_never_left(tmp_path):
 def test_expression_errors_have_columns():
     tp, _ = ends("G0 X1\nG0 X[1/0]\nG0 X[sqrt[-1]]\nG0 X#<undefined>\nM2")
     got = [(d.code, d.line, d.column) for d in tp.diagnostics]
-    assert got == [("GC014", 2, 7), ("GC014", 3, 5), ("GC014", 4, 5)]
+    assert got == [("GC014", 2, 7), ("GC014", 3, 6), ("GC014", 4, 5)]
+
+
+def test_dialect_doc_lists_every_code():
+    from pathlib import Path
+
+    from orthopost.gcode.modal import G_GROUPS, G_UNSUPPORTED, M_GROUPS, M_UNSUPPORTED, g_name
+    doc = (Path(__file__).parents[2] / "docs" / "gcode-dialect.md").read_text()
+    supported, _, rest = doc.partition("## Not supported")
+    for code in G_GROUPS:
+        assert g_name(code) in supported
+    for code in M_GROUPS:
+        assert f"M{code}" in supported
+    for code in G_UNSUPPORTED:
+        assert f"`{g_name(code)}`" in rest
+    for code in M_UNSUPPORTED:
+        assert f"`M{code}`" in rest

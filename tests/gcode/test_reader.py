@@ -64,7 +64,7 @@ def test_r_arc_both_signs():
 
 
 def test_comments_n_words_and_case():
-    tp = interpret("n10 g1 x1 f100 (a comment) ; trailing\n( only a comment )\nN20 G1 Y2\n")
+    tp = interpret("n10 g1 x1 f100 (a comment) ; trailing\n( only a comment )\nN20 G1 Y2\nM2\n")
     np.testing.assert_allclose(tp.end, [[1, 0, 0], [1, 2, 0]])
     assert list(tp.line) == [1, 3]
     assert not codes(tp)
@@ -87,9 +87,14 @@ def test_error_has_line_and_column_and_changes_no_state():
 
 
 def test_rejected_block_keeps_the_modal_state():
-    tp = interpret("G1 X1 F100\nG91 G1 X1 Q\nX2\n")
+    tp = interpret("G1 X1 F100\nG91 G1 X1 Q\nX2\nM2\n")
     assert [c for c, _, _ in codes(tp)] == ["GC014"]
     np.testing.assert_allclose(tp.end[-1], [2, 0, 0])  # still G90
+
+
+def test_missing_program_end_is_a_warning():
+    tp = interpret("G0 X1\nG0 Y1")
+    assert [(d.code, d.severity) for d in tp.diagnostics] == [("GC022", Severity.WARNING)]
 
 
 def test_feed_without_rate_is_an_error():
