@@ -317,8 +317,15 @@ def _greedy(c: _Candidates, geom, L, ba, bb, budget_of):
         t = np.where(fresh[active], np.maximum(guess[active], 2),
                      np.where(hi_a < 0, lo_a + np.maximum(1, lo_a // 2), (lo_a + hi_a) // 2))
         t = np.minimum(t, rem)
-        worst, budget, *_ = _check_blocks(c, geom, L, cur[active], cur[active] + t, budget_of)
-        good = worst <= budget
+        a, b = cur[active], cur[active] + t
+        # quick rejection at the chord's middle, against the looser budget of its two
+        # ends (the block's own budget is never looser): most failing tests stop here
+        mid = _chord_deviation(c, geom, L, a, b, np.full(len(a), 0.5), c.seg[b])
+        good = mid <= budget_of(np.maximum(c.psi[a], c.psi[b]))
+        full = np.flatnonzero(good)
+        if len(full):
+            worst, budget, *_ = _check_blocks(c, geom, L, a[full], b[full], budget_of)
+            good[full] = worst <= budget
         lo[active] = np.where(good, np.maximum(lo_a, t), lo_a)
         hi[active] = np.where(good, hi_a, t)
         fresh[active] = False

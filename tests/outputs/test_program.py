@@ -336,3 +336,21 @@ def test_unreachable_points_are_not_written(tmp_path):
     summ = write_joint_program(out, res)
     assert not summ.written and not out.exists()
     assert [d.code for d in summ.diagnostics] == ["PT005"]
+
+
+def test_default_tolerance_is_the_machine_files(mixed):
+    m = mixed.machine
+    loose = type(mixed)(**{**vars(mixed), "machine": dataclasses.replace(
+        m, post=dataclasses.replace(m.post, chord_tolerance=0.01))})
+    a = select_points(loose)
+    b = select_points(mixed, chord_tolerance=0.01)
+    np.testing.assert_array_equal(a.sample, b.sample)
+    assert a.deviation.max() > 1e-3 >= select_points(mixed).deviation.max()
+
+
+def test_too_coarse_precision_is_refused(tmp_path, mixed):
+    m = mixed.machine
+    coarse = type(mixed)(**{**vars(mixed), "machine": dataclasses.replace(
+        m, post=dataclasses.replace(m.post, precision=2))})  # rounding alone: up to 8.7 um
+    summ = write_joint_program(tmp_path / "c.ngc", coarse)
+    assert not summ.written and "PT003" in [d.code for d in summ.diagnostics]
