@@ -58,7 +58,15 @@ def write_outputs(result, *, program=None, trace=None, report=None, samples=None
         from .trajectory import write_trajectory
 
         jobs.append((samples, lambda p: write_trajectory(p, result, inputs=inputs)))
-    return {str(path): write_guarded(path, job) for path, job in jobs}
+    from .atomic import check_not_input
+
+    def refuse_inputs_first(job):  # IO004 before any other objection to the path (e.g. its suffix)
+        def run(p):
+            check_not_input(p, inputs)
+            return job(p)
+        return run
+
+    return {str(path): write_guarded(path, refuse_inputs_first(job)) for path, job in jobs}
 
 
 def status(found: dict) -> int:

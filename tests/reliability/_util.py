@@ -1,0 +1,71 @@
+"""Helpers of the reliability tests: subprocess runs with their peak memory, generated programs."""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from dataclasses import dataclass
+
+from tests.conftest import ROOT
+
+__all__ = ["Run", "run_orthopost", "hsm_program", "ORTHOPOST"]
+
+#: the command line of orthopost in this interpreter (works for an installed or editable package)
+ORTHOPOST = (sys.executable, "-m", "orthopost")
+
+
+@dataclass
+class Run:
+    returncode: int
+    stdout: bytes
+    stderr: str
+    seconds: float  # wall-clock time of the whole process
+    max_rss_mb: float  # peak resident set size of the process, MB (its own rusage, from wait4)
+    timed_out: bool = False
+
+
+def run_orthopost(*args, stdin=None, cwd=None, timeout: float = 120.0, env=None) -> Run:
+    """Run ``python -m orthopost ARGS``; measure its wall time and peak RSS.
+
+    ``stdin`` is bytes or an open binary file.  The child's own rusage comes
+    from ``os.wait4`` on its pid (``RUSAGE_CHILDREN`` would mix in every
+    earlier child of the test process); stdout and stderr go through
+    temporary files so that nothing reaps the child before ``wait4``.
+    """
+    with tempfile.TemporaryFile() as fin, tempfile.TemporaryFile() as fout, \
+            tempfile.TemporaryFile() as ferr:
+        if isinstance(stdin, bytes):
+            fin.write(stdin)
+            fin.seek(0)
+            stdin = fin
+        t0 = time.perf_counter()
+        p = subprocess.Popen([*ORTHOPOST, *map(str, args)], cwd=cwd, env=env,
+                             stdin=stdin if stdin is not None else subprocess.DEVNULL,
+                             stdout=fout, stderr=ferr)
+        killed = []
+        timer = threading.Timer(timeout, lambda: (killed.append(1), p.kill()))
+        timer.start()
+        try:
+            _, status, usage = os.wait4(p.pid, 0)
+        finally:
+            timer.cancel()
+        seconds = time.perf_counter() - t0
+        p.returncode = os.waitstatus_to_exitcode(status)
+        fout.seek(0)
+        ferr.seek(0)
+        # ru_maxrss is in KiB on Linux
+        return Run(p.returncode, fout.read(), ferr.read().decode("utf-8", "replace"), seconds,
+                   usage.ru_maxrss / 1024.0, bool(killed))
+
+
+def hsm_program(n_lines: int, seed: int = 0) -> str:
+    """A CAM-like finishing program of ``n_lines`` lines (bench/gen_hsm.py)."""
+    spec = importlib.util.spec_from_file_location("_gen_hsm", ROOT / "bench" / "gen_hsm.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod.generate(n_lines, seed=seed)
