@@ -57,8 +57,8 @@ TOPICS: dict[str, tuple[str, str]] = {
 }
 SAMPLE_TOPICS = ("/path", "/joints", "/conditioning", "/bars")
 
-#: largest number of points of the toolpath line strip (segment ends always kept)
-MAX_SCENE_POINTS = 200_000
+#: largest number of points of the toolpath line strip (~140 bytes of JSON each)
+MAX_SCENE_POINTS = 100_000
 #: target uncompressed size of a chunk (bytes)
 CHUNK_BYTES = 1 << 20
 #: bytes of messages rendered per numpy pass (larger passes amortize numpy's per-call cost)
@@ -180,13 +180,28 @@ def _sample_columns(result, idx: np.ndarray) -> dict[str, np.ndarray]:
     return cols
 
 
+class _SampleBlocks:
+    """Per-sample columns computed block by block (a long program's columns for every
+    kept sample at once would take gigabytes); the four sample channels render the
+    same block one after the other, so the last block is cached."""
+
+    def __init__(self, result, idx: np.ndarray):
+        self.result, self.idx = result, idx
+        self._key, self._cols = None, None
+
+    def columns(self, lo: int, hi: int, names) -> list:
+        if self._key != (lo, hi):
+            self._key, self._cols = (lo, hi), _sample_columns(self.result, self.idx[lo:hi])
+        return [self._cols[n] for n in names]
+
+
 @dataclass
 class _Bulk:
     """Messages of one channel, one per kept step (a subset of the steps)."""
 
     channel: int
     template: Template
-    columns: list
+    columns: object  # columns(lo, hi) -> one array per hole, for messages lo..hi-1
     step: np.ndarray  # (n,) int64, index into the step list, increasing
 
     @property
@@ -216,7 +231,7 @@ def _render_steps(bulks: list[_Bulk], step_ns: np.ndarray, a: int, b: int):
         if hi > lo:
             rows = bk.step[lo:hi] - a
             head = message_headers(bk.channel, step_ns[bk.step[lo:hi]], bk.template.width)
-            cols = [c[lo:hi] for c in bk.columns]
+            cols = bk.columns(lo, hi)
             if hi - lo == b - a:  # every step present: render in place
                 full[:, col:col + 31] = head
                 bk.template.render(cols, out=full[:, col + 31:col + bk.record_len])
@@ -357,16 +372,22 @@ def _diagnostic_time(d, t: np.ndarray, sample_line: np.ndarray) -> float:
     return 0.0
 
 
-def _scene_points(result) -> np.ndarray:
-    """Indices of the samples drawn in the toolpath line strip (all, or a stride plus segment ends)."""
+def _scene_points(result, cap: int = MAX_SCENE_POINTS) -> np.ndarray:
+    """Indices of the samples drawn in the toolpath line strip, at most ``cap``.
+
+    All samples when they fit; else segment ends (the corners) first, filled up
+    with a regular stride; if the corners alone are too many, evenly spaced ones.
+    """
     n = len(result.samples)
-    if n <= MAX_SCENE_POINTS:
+    if n <= cap:
         return np.arange(n)
-    stride = int(math.ceil(n / MAX_SCENE_POINTS))
     smp = result.samples
     ends = np.asarray(smp.seg_first) + np.asarray(smp.seg_count) - 1
-    ends = ends[np.asarray(smp.seg_count) > 0]
-    return np.unique(np.concatenate([np.arange(0, n, stride), ends, [0, n - 1]]))
+    ends = np.unique(np.concatenate([[0, n - 1], ends[np.asarray(smp.seg_count) > 0]]))
+    if len(ends) >= cap:
+        return ends[np.unique(np.linspace(0, len(ends) - 1, cap).round().astype(np.int64))]
+    stride = int(math.ceil(n / (cap - len(ends))))
+    return np.unique(np.concatenate([np.arange(0, n, stride), ends]))
 
 
 def _read_bytes(path) -> bytes | None:
@@ -449,7 +470,8 @@ def write_trace(path, result, *, rate_hz: float = 1000.0, topics=None,
     path : output file (``.mcap``)
     result : pipeline Result (source, machine, options, toolpath, samples, joints, plan, diagnostics)
     rate_hz : float, samples kept per second of planned machine time (``--trace-rate``)
-    topics : iterable of topic names (``--trace-topics``), default all of :data:`TOPICS`
+    topics : iterable of topic names, or one comma-separated string (``--trace-topics``);
+        default all of :data:`TOPICS`
     report_json : bytes of the JSON report, attached as ``report.json`` when given
     inputs : the run's input paths; the trace is never written over one of them
     transform_rate_hz : float, rate of ``/tf`` (at most ``rate_hz``), default 100 Hz
@@ -463,7 +485,9 @@ def write_trace(path, result, *, rate_hz: float = 1000.0, topics=None,
     if topics is None:
         topics = list(TOPICS)
     else:
-        topics = [t for t in dict.fromkeys(topics)]
+        if isinstance(topics, str):  # "--trace-topics /path,/conditioning"
+            topics = [t.strip() for t in topics.split(",") if t.strip()]
+        topics = list(dict.fromkeys(topics))
         unknown = [t for t in topics if t not in TOPICS]
         if unknown:
             raise ValueError(f"unknown trace topic(s) {', '.join(unknown)}; known: {', '.join(TOPICS)}")
@@ -495,7 +519,6 @@ def _fill(writer: BulkMcapWriter, result, topics, rate_hz, transform_rate_hz, re
     keep = [0, len(t) - 1] + [d.worst_sample for d in result.diagnostics]
     idx = decimate(t, rate_hz, keep)
     step_ns = _nanoseconds(t)[idx]
-    cols = _sample_columns(result, idx)
     tp = result.toolpath
     sample_line = (np.asarray(tp.line, dtype=np.int64)[np.asarray(result.samples.segment)]
                    if len(tp) else np.zeros(len(t), np.int64))
@@ -509,11 +532,13 @@ def _fill(writer: BulkMcapWriter, result, topics, rate_hz, transform_rate_hz, re
 
     bulks: list[_Bulk] = []
     all_steps = np.arange(len(idx), dtype=np.int64)
+    blocks = _SampleBlocks(result, idx)
     for topic in SAMPLE_TOPICS:
         if topic in channel_ids:
             fields = _fields(TOPICS[topic][0])
+            names = [name for name, _ in fields]
             bulks.append(_Bulk(channel_ids[topic], _template(fields),
-                               [cols[name] for name, _ in fields], all_steps))
+                               lambda lo, hi, names=names: blocks.columns(lo, hi, names), all_steps))
     m = result.machine
     jt = result.joints
     if "/tf" in channel_ids and len(idx):
@@ -524,8 +549,10 @@ def _fill(writer: BulkMcapWriter, result, topics, rate_hz, transform_rate_hz, re
         ok = (np.isfinite(rho).all(axis=1) & np.isfinite(p_k).all(axis=1)
               & np.isfinite(quats).all(axis=(1, 2)))
         sub, rho, p_k, quats = sub[ok], rho[ok], p_k[ok], quats[ok]
+        tf_ns = step_ns[sub]
         bulks.append(_Bulk(channel_ids["/tf"], scene.transforms_template(),
-                           scene.transforms_columns(step_ns[sub], p_k, rho, quats), sub))
+                           lambda lo, hi: scene.transforms_columns(tf_ns[lo:hi], p_k[lo:hi], rho[lo:hi],
+                                                                   quats[lo:hi]), sub))
 
     sparse: list[_Sparse] = []
     if "/tf" in channel_ids:

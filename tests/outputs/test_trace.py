@@ -437,3 +437,21 @@ def test_node_reads_every_sample_trace_with_the_same_counts(sample_traces):
         assert out.returncode == 0, (prog.name, out.stderr)
         got = json.loads(out.stdout)
         assert got["message_count"] == s.message_count and got["topics"] == s.topic_counts, prog.name
+
+
+def test_toolpath_scene_is_capped_and_keeps_the_corners(result):
+    from orthopost.outputs.trace import _scene_points
+
+    smp = result.samples
+    ends = set((np.asarray(smp.seg_first) + np.asarray(smp.seg_count) - 1)[np.asarray(smp.seg_count) > 0])
+    pts = _scene_points(result, cap=len(ends) + 20)
+    assert len(pts) <= len(ends) + 20 + 1 and ends <= set(pts.tolist())
+    assert np.all(np.diff(pts) > 0) and pts[0] == 0 and pts[-1] == len(smp) - 1
+    few = _scene_points(result, cap=3)
+    assert len(few) == 3 and few[0] == 0 and few[-1] == len(smp) - 1
+    assert np.array_equal(_scene_points(result, cap=10**9), np.arange(len(smp)))
+
+
+def test_topics_as_a_comma_separated_string(result, tmp_path):
+    s = write_trace(tmp_path / "s.mcap", result, topics="/path, /diagnostics")
+    assert set(s.topic_counts) == {"/path", "/diagnostics"}
