@@ -108,10 +108,8 @@ def main():
           f"{sel.n_candidates - n} refinement points)")
     k = min(args.peer_samples, n)
     t_peer, kept = median_time(lambda: loop_greedy(res, k), 1)
-    print(f"  peer (Python loop per block) on {k} samples: {k / t_peer:,.0f} samples/s "
-          f"-> vectorized is {(n / t_sel) / (k / t_peer):.1f}x faster "
-          f"({len(kept)} points, ours {np.count_nonzero(sel.sample[sel.sample >= 0] < k)} on the "
-          "same samples before refinement points)")
+    print(f"  peer (Python loop per block, no refinement) on {k} samples: {k / t_peer:,.0f} "
+          f"samples/s -> vectorized is {(n / t_sel) / (k / t_peer):.1f}x faster")
 
     t_txt, prog = median_time(lambda: joint_program_text(res, selection=sel), args.repeat)
     nb = len(sel)

@@ -426,11 +426,12 @@ def _short_blocks(result, keep, cand, seg, dur):
     s = seg[short]
     starts = np.concatenate(([0], np.flatnonzero(np.diff(s)) + 1))
     counts = np.diff(np.concatenate((starts, [len(s)])))
+    samp = cand.sample[keep]
+    t_kept = cand.t_arr[keep]
     for st, cnt in zip(starts.tolist(), counts.tolist()):
         grp = short[st:st + cnt]
         w = grp[np.argmin(dur[grp])]
         sg = int(seg[w])
-        samp = cand.sample[keep]
         first = samp[grp[0] + 1]
         worst = samp[w + 1]
         last = samp[grp[-1] + 1]
@@ -442,7 +443,7 @@ def _short_blocks(result, keep, cand, seg, dur):
             worst_sample=int(worst) if worst >= 0 else None,
             last_sample=int(last) if last >= 0 else None,
             value=float(dur[w]), limit=float(servo), unit="s",
-            time=float(cand.t_arr[keep][w + 1])))
+            time=float(t_kept[w + 1])))
     return out
 
 

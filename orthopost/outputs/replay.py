@@ -102,6 +102,8 @@ class PathGeometry:
     rise : (m,) float64, mm, helix rise ``(end - start) . normal`` (arcs)
     spread : (m,) float64, relative change of the radius from start to end (arcs):
         ``|end - center|_plane / |start - center| - 1``
+    line_pack : (m, 7) float64, start, end - start, 1 / |end - start|² (gathered at once)
+    arc_pack : (m, 15) float64, center, radial0, binormal0, normal, sweep, rise, spread
     """
 
     kind: np.ndarray
@@ -114,6 +116,8 @@ class PathGeometry:
     sweep: np.ndarray
     rise: np.ndarray
     spread: np.ndarray
+    line_pack: np.ndarray
+    arc_pack: np.ndarray
 
 
 def _spread(start, end, center, normal, kind):
@@ -135,12 +139,23 @@ def path_geometry(toolpath, machine) -> PathGeometry:
     center = machine.machine_to_kinematic(toolpath.center)
     normal = np.asarray(toolpath.normal, dtype=np.float64) @ rot
     radial0 = start - center
+    binormal0 = np.cross(normal, radial0)
+    kind = np.asarray(toolpath.kind)
+    sweep = np.asarray(toolpath.sweep, dtype=np.float64)
+    rise = np.einsum("ij,ij->i", end - start, normal)
+    spread = _spread(start, end, center, normal, kind)
+    delta = end - start
+    dd = np.einsum("ij,ij->i", delta, delta)
+    inv = np.where(dd > 0, 1.0 / np.where(dd > 0, dd, 1.0), 0.0)
     return PathGeometry(
-        kind=np.asarray(toolpath.kind), start=start, end=end, center=center, normal=normal,
-        radial0=radial0, binormal0=np.cross(normal, radial0),
-        sweep=np.asarray(toolpath.sweep, dtype=np.float64),
-        rise=np.einsum("ij,ij->i", end - start, normal),
-        spread=_spread(start, end, center, normal, np.asarray(toolpath.kind)))
+        kind=kind, start=start, end=end, center=center, normal=normal, radial0=radial0,
+        binormal0=binormal0, sweep=sweep, rise=rise, spread=spread,
+        line_pack=np.column_stack((start, delta, inv)),
+        arc_pack=np.column_stack((center, radial0, binormal0, normal, sweep, rise, spread)))
+
+
+def _dot(a, b):
+    return np.einsum("ij,ij->i", a, b)
 
 
 def path_distance(geom: PathGeometry, seg: np.ndarray, q: np.ndarray,
@@ -167,34 +182,42 @@ def path_distance(geom: PathGeometry, seg: np.ndarray, q: np.ndarray,
     """
     seg = np.asarray(seg, dtype=np.intp)
     q = np.asarray(q, dtype=np.float64)
-    out = np.empty(len(seg))
     arc = geom.kind[seg] == SegmentKind.ARC
+    if not arc.any():
+        return _line_distance(geom, seg, q)
+    out = np.empty(len(seg))
     li = np.flatnonzero(~arc)
     if len(li):
-        s = seg[li]
-        a, d = geom.start[s], geom.end[s] - geom.start[s]
-        dd = np.einsum("ij,ij->i", d, d)
-        w = np.einsum("ij,ij->i", q[li] - a, d) / np.where(dd > 0, dd, 1.0)
-        foot = a + np.clip(w, 0.0, 1.0)[:, None] * d
-        out[li] = np.linalg.norm(q[li] - foot, axis=1)
+        out[li] = _line_distance(geom, seg[li], q[li])
     ai = np.flatnonzero(arc)
-    if len(ai):
-        s = seg[ai]
-        sweep, rise = geom.sweep[s], geom.rise[s]
-        v0, w0, nrm = geom.radial0[s], geom.binormal0[s], geom.normal[s]
-        r = q[ai] - geom.center[s]
-        x = np.einsum("ij,ij->i", r, v0)
-        y = np.einsum("ij,ij->i", r, w0)
-        raw = np.arctan2(y, x)  # angle from radial0, counter-clockwise about normal
-        hint = (0.5 if u_hint is None else np.asarray(u_hint, dtype=np.float64)[ai]) * sweep
-        theta = hint + (raw - hint + np.pi) % (2.0 * np.pi) - np.pi
-        theta = np.clip(theta, np.minimum(sweep, 0.0), np.maximum(sweep, 0.0))
-        frac = np.divide(theta, sweep, out=np.zeros_like(theta), where=sweep != 0)
-        c, sn = np.cos(theta)[:, None], np.sin(theta)[:, None]
-        grow = (1.0 + frac * geom.spread[s])[:, None]
-        on_path = geom.center[s] + (v0 * c + w0 * sn) * grow + (frac * rise)[:, None] * nrm
-        out[ai] = np.linalg.norm(q[ai] - on_path, axis=1)
+    hint = None if u_hint is None else np.asarray(u_hint, dtype=np.float64)[ai]
+    out[ai] = _arc_distance(geom, seg[ai], q[ai], hint)
     return out
+
+
+def _line_distance(geom, seg, q):
+    g = geom.line_pack[seg]
+    r = q - g[:, 0:3]
+    d = g[:, 3:6]
+    w = np.clip(_dot(r, d) * g[:, 6], 0.0, 1.0)
+    e = r - w[:, None] * d
+    return np.sqrt(_dot(e, e))
+
+
+def _arc_distance(geom, seg, q, hint):
+    g = geom.arc_pack[seg]
+    v0, w0, nrm = g[:, 3:6], g[:, 6:9], g[:, 9:12]
+    sweep, rise, spread = g[:, 12], g[:, 13], g[:, 14]
+    r = q - g[:, 0:3]
+    raw = np.arctan2(_dot(r, w0), _dot(r, v0))  # angle from radial0, counter-clockwise
+    mid = (0.5 if hint is None else hint) * sweep
+    theta = mid + (raw - mid + np.pi) % (2.0 * np.pi) - np.pi
+    theta = np.clip(theta, np.minimum(sweep, 0.0), np.maximum(sweep, 0.0))
+    frac = np.divide(theta, sweep, out=np.zeros_like(theta), where=sweep != 0)
+    grow = 1.0 + frac * spread
+    c, sn = (np.cos(theta) * grow)[:, None], (np.sin(theta) * grow)[:, None]
+    e = r - v0 * c - w0 * sn - (frac * rise)[:, None] * nrm
+    return np.sqrt(_dot(e, e))
 
 
 def path_points(toolpath, machine, seg, u):
