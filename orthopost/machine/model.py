@@ -142,12 +142,12 @@ class Frame:
 
 @dataclass(frozen=True)
 class Workspace:
-    prescribed_min: tuple = field(default=(-126.557, -126.557, -126.557), metadata=_p(
+    prescribed_min: tuple = field(default=(-126.5569, -126.5569, -126.5569), metadata=_p(
         "mm", "vec3", "prescribed workspace cube, lower corner in K",
-        "derived: -L/sqrt(6), where psi reaches its bounds"))
-    prescribed_max: tuple = field(default=(73.068, 73.068, 73.068), metadata=_p(
+        "derived: -L/sqrt(6) = -126.55697, rounded inward (psi stays within its bounds)"))
+    prescribed_max: tuple = field(default=(73.0677, 73.0677, 73.0677), metadata=_p(
         "mm", "vec3", "prescribed workspace cube, upper corner in K",
-        "derived: L*sqrt(2)/6, where psi reaches its bounds"))
+        "derived: L*sqrt(2)/6 = 73.06770, rounded inward (psi stays within its bounds)"))
 
 
 @dataclass(frozen=True)
