@@ -121,3 +121,8 @@ def test_overlay_and_degrees():
     assert m.limits.alpha_max == pytest.approx(math.radians(20))
     assert m.bars == default_machine().bars
     assert len(m.sha256) == 64 and m.sha256 != default_machine().sha256
+
+
+def test_sample_machine_file_is_a_byte_copy_of_the_embedded_one():
+    embedded = (ROOT / "orthopost" / "machine" / "orthoglide.toml").read_bytes()
+    assert (ROOT / "samples" / "machines" / "orthoglide.toml").read_bytes() == embedded
