@@ -33,6 +33,8 @@ the reason) and the general interpreter reads the file instead.
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -348,6 +350,49 @@ def _specials(buf, raw, base, nl, comments, line0):
     return pct_lines
 
 
+def _chunk(allc, raw, a, b, max_line_length):
+    """Tokenize ``allc[a:b]`` (whole lines); line numbers are local to the chunk.
+
+    Returns (letters, values, signed, local word lines, positions, line feed
+    positions, '%' lines, comments), positions being offsets in the text.
+    """
+    buf = np.empty(b - a + _PAD, np.uint8)
+    buf[:_PAD] = BLANK
+    buf[_PAD:] = allc[a:b]
+    tok = np.flatnonzero(buf >= np.uint8(65))
+    tk = buf[tok]
+    isnl = tk == NL
+    nl = tok[isnl]
+    # line lengths, line end excluded
+    if (np.diff(nl, prepend=_PAD - 1) - 1).max() > max_line_length:
+        raise Bail('a line longer than max_line_length')
+    comments: list = []
+    pl = _specials(buf, raw, a, nl, comments, 0)
+    if comments or len(pl):  # blanked: tokens inside comments are gone
+        tok = np.flatnonzero(buf >= np.uint8(65))
+        tk = buf[tok]
+        isnl = tk == NL
+    num = buf <= np.uint8(12)
+    z = np.flatnonzero(num[1:] != num[:-1])
+    rs = z[0::2] + 1
+    isl = ~isnl
+    lp = tok[isl]
+    if len(lp) != len(rs) or (lp + 1 != rs).any():
+        raise Bail('a blank inside a word, a letter without a number or a number without a letter')
+    if len(rs):
+        vals, sgn = _numbers(buf, rs, z[1::2] + 1)
+    else:
+        vals, sgn = np.empty(0), np.empty(0, bool)
+    nl_tok = np.flatnonzero(isnl)
+    per_line = np.diff(nl_tok, prepend=-1) - 1  # words of each line
+    lines = np.repeat(np.arange(len(nl), dtype=np.int32), per_line)
+    return tk[isl], vals, sgn, lines, lp + (a - _PAD), nl + (a - _PAD), pl, comments
+
+
+#: Threads that tokenize chunks at once (numpy releases the GIL inside each call).
+THREADS = min(2, os.cpu_count() or 1)
+
+
 def tokenize(text: str, max_line_length: int = 252) -> Words:
     """Split an ASCII program into words (see the module docstring).
 
@@ -365,62 +410,32 @@ def tokenize(text: str, max_line_length: int = 252) -> Words:
     while cut[-1] < n:
         k = cls.find(b"\x5b", min(cut[-1] + CHUNK_BYTES, n - 1))
         cut.append(n if k < 0 else k + 1)
-    letters, values, lines, poss, starts_all, pcts, signs = [], [], [], [], [], [], []
-    comments: list = []
+    jobs = list(zip(cut[:-1], cut[1:]))
+    work = lambda ab: _chunk(allc, raw, ab[0], ab[1], max_line_length)  # noqa: E731
+    if THREADS > 1 and len(jobs) > 1:
+        with ThreadPoolExecutor(THREADS) as ex:
+            parts = list(ex.map(work, jobs))
+    else:
+        parts = [work(ab) for ab in jobs]
     line0 = 0
-    buf_all = np.empty(CHUNK_BYTES * 2 + _PAD, np.uint8)
-    for a, b in zip(cut[:-1], cut[1:]):
-        if b - a + _PAD > len(buf_all):
-            buf_all = np.empty(b - a + _PAD, np.uint8)
-        buf = buf_all[: b - a + _PAD]
-        buf[:_PAD] = BLANK
-        buf[_PAD:] = allc[a:b]
-        tok = np.flatnonzero(buf >= np.uint8(65))
-        tk = buf[tok]
-        isnl = tk == NL
-        nl = tok[isnl]
-        # line lengths, line end excluded
-        if (np.diff(nl, prepend=_PAD - 1) - 1).max() > max_line_length:
-            raise Bail('a line longer than max_line_length')
-        n_comments = len(comments)
-        pl = _specials(buf, raw, a, nl, comments, line0)
-        if len(pl):
-            pcts.append(pl)
-        if len(comments) > n_comments or len(pl):  # blanked: tokens inside comments are gone
-            tok = np.flatnonzero(buf >= np.uint8(65))
-            tk = buf[tok]
-            isnl = tk == NL
-        num = buf <= np.uint8(12)
-        z = np.flatnonzero(num[1:] != num[:-1])
-        rs = z[0::2] + 1
-        isl = ~isnl
-        lp = tok[isl]
-        if len(lp) != len(rs) or (lp + 1 != rs).any():
-            raise Bail('a blank inside a word, a letter without a number or a number without a letter')
-        if len(rs):
-            vals, sgn = _numbers(buf, rs, z[1::2] + 1)
-        else:
-            vals, sgn = np.empty(0), np.empty(0, bool)
-        signs.append(sgn)
-        letters.append(tk[isl])
-        values.append(vals)
-        nl_tok = np.flatnonzero(isnl)
-        per_line = np.diff(nl_tok, prepend=-1) - 1  # words of each line
-        lines.append(np.repeat(np.arange(line0, line0 + len(nl), dtype=np.int32), per_line))
-        poss.append(lp + (a - _PAD))
-        starts_all.append(nl + (a - _PAD + 1))
-        line0 += len(nl)
-    line = np.concatenate(lines) if lines else np.empty(0, np.int32)
+    lines, pcts, comments = [], [], []
+    for p in parts:
+        lines.append(p[3] + np.int32(line0))
+        if len(p[6]):
+            pcts.append(p[6] + line0)
+        comments.extend((ln + line0, col, t) for ln, col, t in p[7])
+        line0 += len(p[5])
+    line = np.concatenate(lines)
     counts = np.bincount(line, minlength=line0)
     first_word = (np.cumsum(counts) - counts)[counts > 0]
     return Words(
-        letter=np.concatenate(letters) if letters else np.empty(0, np.uint8),
+        letter=np.concatenate([p[0] for p in parts]),
         first_word=first_word,
-        value=np.concatenate(values) if values else np.empty(0),
+        value=np.concatenate([p[1] for p in parts]),
         line=line,
-        pos=np.concatenate(poss) if poss else np.empty(0, np.int64),
-        signed=np.concatenate(signs) if signs else np.empty(0, bool),
-        line_start=np.concatenate([np.zeros(1, np.int64)] + starts_all),
+        pos=np.concatenate([p[4] for p in parts]),
+        signed=np.concatenate([p[2] for p in parts]),
+        line_start=np.concatenate([np.zeros(1, np.int64)] + [p[5] + 1 for p in parts]),
         comments=comments,
         percent_lines=np.concatenate(pcts) if pcts else np.empty(0, np.int64),
     )

@@ -136,6 +136,11 @@ def _ffill(n: int, at: np.ndarray, values: np.ndarray, initial, dtype=None):
     table = np.empty(len(at) + 1, dtype=dtype if dtype is not None else values.dtype)
     table[0] = initial
     table[1:] = values
+    if len(at) > n // 8:  # many short runs: an index forward fill beats np.repeat
+        idx = np.zeros(n, np.int32)
+        idx[at] = np.arange(1, len(at) + 1, dtype=np.int32)
+        np.maximum.accumulate(idx, out=idx)
+        return table[idx]
     bounds = np.empty(len(at) + 2, np.int64)
     bounds[0] = 0
     bounds[1:-1] = at

@@ -409,3 +409,28 @@ def test_generated_programs(text):
         return
     assert all(d.code == "GC022" for d in general.diagnostics)
     assert not differences(fast, general), differences(fast, general)
+
+
+# -- mutated programs: whatever the fast path accepts, it reads as the general does ------
+
+_NOISE = list("GMXYZIJKRFSNPTgmxyz0123456789.-+ ()\n;%/#[]\tABO")
+
+
+@settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.integers(0, 10**6), st.lists(st.tuples(st.floats(0, 1), st.integers(0, 10**6),
+                                                 st.sampled_from(_NOISE)), min_size=1,
+                                       max_size=4))
+def test_mutated_programs(seed, edits):
+    s = list(gen_hsm.generate(30, seed=seed, inch=seed % 3 == 0, line_numbers=seed % 2 == 0))
+    for op, at, ch in edits:
+        i = at % len(s)
+        if op < 0.4:
+            s.insert(i, ch)
+        elif op < 0.7:
+            del s[i]
+        else:
+            s[i] = ch
+    text = "".join(s)
+    fast = try_fast(text)
+    if fast is not None:
+        assert not differences(fast, interpret(text, fast=False))

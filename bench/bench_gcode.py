@@ -1,0 +1,199 @@
+"""Benchmark: G-code parse + interpret into Toolpath arrays, against peers in the same run.
+
+Measured on one generated HSM-style program (bench/gen_hsm.py, default 1 M lines):
+
+* **orthopost fast path** - ``read_program(path)``: read the bytes, hash them,
+  decode, tokenize and interpret into the :class:`Toolpath` (vectorized fast
+  path, :mod:`orthopost.gcode.fast`); also ``try_fast`` alone on the text;
+* **orthopost general interpreter** - ``interpret(text, fast=False)`` on the
+  first ``--general-lines`` lines (it is a per-block Python loop);
+* **rs274** (LinuxCNC) - ``rs274 -g -t TBL -v VAR PROGRAM TRACE`` with the trace
+  written to a file (ORACLES.md section 1): a full interpreter in C++;
+* **regex loop** - a plain Python loop, one ``re`` pass per line to strip
+  comments and one ``findall`` for the words (tokenizing only);
+* **gcodeparser** (PyPI) - ``parse_gcode_lines`` (tokenizing only; it fails on
+  numbers with a trailing point, so its copy of the program writes ``X0.`` as
+  ``X0.0``).
+
+Every figure is the median of ``--repeat`` runs (wall clock, ``perf_counter``);
+ratios are against the fast path's median.  Peak memory is the ``ru_maxrss`` of
+a fresh subprocess that reads the program once through the fast path, and the
+same figure for a subprocess that only imports orthopost (the baseline).
+
+Usage::
+
+    python bench/bench_gcode.py [--lines 1000000] [--repeat 5] [--program FILE]
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import os
+import re
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+
+
+def _gen_module():
+    spec = importlib.util.spec_from_file_location("gen_hsm", HERE / "gen_hsm.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _median_time(fn, repeat):
+    times = []
+    out = None
+    for _ in range(repeat):
+        t = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t)
+    return statistics.median(times), out
+
+
+_COMMENT = re.compile(r"\([^)]*\)|;.*")
+_WORD = re.compile(r"([A-Za-z])\s*([-+]?(?:\d+\.?\d*|\.\d+))")
+
+
+def regex_loop(text: str):
+    """Plain Python tokenizer: per line, drop comments, then (letter, float) words."""
+    out = []
+    sub = _COMMENT.sub
+    findall = _WORD.findall
+    for line in text.split("\n"):
+        out.append([(a.upper(), float(b)) for a, b in findall(sub("", line))])
+    return out
+
+
+_TRAILING_POINT = re.compile(r"(\d)\.(?!\d)")
+
+
+def for_gcodeparser(text: str) -> str:
+    """gcodeparser 0.3 reads ``X0.`` as an int and fails: write ``X0.0`` (same lines)."""
+    return _TRAILING_POINT.sub(r"\1.0", text)
+
+
+def gcodeparser_run(text: str):
+    from gcodeparser import parse_gcode_lines
+    return sum(1 for _ in parse_gcode_lines(text, include_comments=False))
+
+
+_MEM_SNIPPET = """
+import resource, sys
+from orthopost.gcode import read_program
+base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+if sys.argv[1] != "-":
+    tp = read_program(sys.argv[1])
+    assert len(tp) > 0
+print(base, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
+"""
+
+
+def peak_memory_mb(path: str):
+    """(baseline MB after imports, peak MB after reading ``path``) of a fresh process."""
+    res = subprocess.run([sys.executable, "-c", _MEM_SNIPPET, path], capture_output=True,
+                         text=True, check=True)
+    base, peak = (int(v) / 1024 for v in res.stdout.split())
+    return base, peak
+
+
+def rs274_run(program: str, scratch: str):
+    """Run rs274 once with the trace written to a file; returns the trace's line count."""
+    tbl = os.path.join(scratch, "tool.tbl")
+    var = os.path.join(scratch, "rs274.var")
+    with open(tbl, "w") as f:
+        f.write("T1 P1 D0.25 Z0 ;\n")
+    open(var, "w").close()  # a fresh, empty parameter file for every run
+    trace = os.path.join(scratch, "trace.txt")
+    subprocess.run(["rs274", "-g", "-t", tbl, "-v", var, program, trace], stdin=subprocess.DEVNULL,
+                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, check=True,
+                   cwd=os.path.dirname(os.path.abspath(program)))
+    with open(trace, "rb") as f:
+        return sum(1 for _ in f)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--lines", type=int, default=1_000_000)
+    ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--peer-repeat", type=int, default=3, help="runs of the slow peers")
+    ap.add_argument("--general-lines", type=int, default=100_000)
+    ap.add_argument("--program", help="use this program instead of generating one")
+    ap.add_argument("--seed", type=int, default=0)
+    a = ap.parse_args(argv)
+
+    from orthopost.gcode import interpret, read_program
+    from orthopost.gcode.fast import explain, try_fast
+
+    scratch = tempfile.mkdtemp(prefix="bench_gcode_")
+    try:
+        if a.program:
+            path = a.program
+        else:
+            path = os.path.join(scratch, "hsm.ngc")
+            t = time.perf_counter()
+            text = _gen_module().generate(a.lines, seed=a.seed)
+            with open(path, "w", encoding="ascii") as f:
+                f.write(text)
+            print(f"generated {path} in {time.perf_counter() - t:.1f} s")
+        with open(path, encoding="utf-8") as f:
+            text = f.read()
+        n_lines = text.count("\n")
+        print(f"program: {n_lines} lines, {len(text) / 1e6:.1f} MB; fast path: "
+              f"{explain(text) or 'accepted'}")
+        print(f"machine: {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}; "
+              f"median of {a.repeat} runs (peers: {a.peer_repeat})")
+        rows = []
+
+        t_read, tp = _median_time(lambda: read_program(path), a.repeat)
+        rows.append(("orthopost read_program (fast path)", t_read, n_lines,
+                     f"{len(tp)} segments, {len(tp.events)} events"))
+        t_fast, _ = _median_time(lambda: try_fast(text, path), a.repeat)
+        rows.append(("orthopost try_fast (text in memory)", t_fast, n_lines, ""))
+
+        sub = "\n".join(text.split("\n", a.general_lines)[:a.general_lines]) + "\n"
+        t_gen, tpg = _median_time(lambda: interpret(sub, path, fast=False), 1)
+        rows.append(("orthopost general interpreter", t_gen, a.general_lines,
+                     f"first {a.general_lines} lines, 1 run"))
+
+        if shutil.which("rs274"):
+            t_rs, n_trace = _median_time(lambda: rs274_run(path, scratch), a.peer_repeat)
+            rows.append(("rs274 (LinuxCNC, trace to file)", t_rs, n_lines,
+                         f"{n_trace} trace lines"))
+        else:
+            print("rs274 not installed: skipped (apt-get install linuxcnc-uspace)")
+        t_re, _ = _median_time(lambda: regex_loop(text), a.peer_repeat)
+        rows.append(("Python regex loop (tokenize only)", t_re, n_lines, ""))
+        try:
+            import gcodeparser  # noqa: F401
+            text_gp = for_gcodeparser(text)
+            t_gp, n_gp = _median_time(lambda: gcodeparser_run(text_gp), a.peer_repeat)
+            rows.append(("gcodeparser (tokenize only)", t_gp, n_lines,
+                         f"{n_gp} command lines; 'X0.' written 'X0.0'"))
+        except ImportError:
+            print("gcodeparser not installed: skipped (pip install '.[bench]')")
+
+        base, peak = peak_memory_mb(path)
+        print()
+        print(f"{'':40s} {'median s':>9s} {'M lines/s':>10s} {'vs fast':>8s}")
+        fast_rate = n_lines / t_read
+        for name, t, n, note in rows:
+            rate = n / t
+            print(f"{name:40s} {t:9.3f} {rate / 1e6:10.3f} {fast_rate / rate:7.1f}x  {note}")
+        print()
+        print(f"peak memory (ru_maxrss of a fresh process): {peak:.0f} MB after reading the "
+              f"program, {base:.0f} MB after imports alone ({peak - base:.0f} MB for the read)")
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    main()
