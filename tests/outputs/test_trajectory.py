@@ -116,3 +116,21 @@ def test_unreachable_program_writes_nothing(tmp_path):
     done = write_trajectory(tmp_path / "t.npz", far)
     assert not done.written and [d.code for d in done.diagnostics] == ["PT005"]
     assert not (tmp_path / "t.npz").exists()
+
+
+def test_accelerating_plan_rates_are_derivatives_and_within_limits():
+    """With the acceleration-limited law the trajectory's rho_dot is the time
+    derivative of its rho (finite differences) and rho_ddot stays within limits."""
+    import os
+
+    from orthopost.pipeline import Options, run
+
+    path = os.path.join(os.path.dirname(__file__), "..", "..", "samples", "programs", "pocket.ngc")
+    res = run(path, options=Options(feed_mode="safe"))
+    tr = joint_trajectory(res, period=1e-4)
+    m = res.machine
+    fd = np.gradient(tr.rho, tr.t, axis=0)
+    err = np.abs(fd - tr.rho_dot).max(axis=1)
+    assert np.percentile(err, 99) < 1e-3 * m.velocity_max.min()
+    assert (np.abs(tr.rho_ddot) / m.acceleration_max).max() <= 1.005
+    assert (np.abs(tr.rho_ddot) / m.acceleration_max).max() > 0.5
