@@ -461,7 +461,10 @@ class JointProgram:
 
 @dataclass(frozen=True)
 class ProgramSummary:
-    """What :func:`write_joint_program` wrote (``written`` False when it refused)."""
+    """What :func:`write_joint_program` wrote (``written`` False when it refused).
+
+    ``max_deviation`` (mm) is the larger of the selection's and the replay's measurement.
+    """
 
     path: str
     written: bool
@@ -472,6 +475,7 @@ class ProgramSummary:
     max_deviation: float
     chord_tolerance: float
     diagnostics: tuple[Diagnostic, ...] = field(default=())
+    replay: object = None  # ReplayReport of the verification (None when not run)
 
 
 def _comment(text: str, limit: int = LINE_LIMIT) -> str:
@@ -658,16 +662,20 @@ def joint_program_text(result, **kwargs) -> str:
 
 
 def write_joint_program(path, result, *, chord_tolerance: float | None = None,
-                        comments: bool = False, rapids: str = "G0",
+                        comments: bool = False, rapids: str = "G0", verify: bool = True,
                         inputs=()) -> ProgramSummary:
     """Write the joint-space program of ``result`` to ``path`` atomically.
 
-    Nothing is written (``written`` False, an error diagnostic says why) when
-    a sample is unreachable or a block cannot meet the chord tolerance.
+    With ``verify`` (default) the text is read back and replayed
+    (:func:`orthopost.outputs.replay.replay`) before it is written; its
+    diagnostics join the summary's.  Nothing is written (``written`` False, an
+    error diagnostic says why) when a sample is unreachable, a block cannot
+    meet the chord tolerance, or the replay finds the program off the path.
     Raises :class:`~orthopost.outputs.atomic.OutputRefused` if ``path`` is one
     of ``inputs`` (the run's input files).
     """
     from .atomic import atomic_write
+    from .replay import parse_joint_program, replay
 
     post = result.machine.post
     tol = post.chord_tolerance if chord_tolerance is None else float(chord_tolerance)
@@ -681,9 +689,19 @@ def write_joint_program(path, result, *, chord_tolerance: float | None = None,
     prog = build_joint_program(result, chord_tolerance=tol, comments=comments, rapids=rapids)
     sel = prog.selection
     maxdev = float(sel.deviation.max()) if len(sel.deviation) else 0.0
-    fatal = [d for d in prog.diagnostics if d.code in ("PT003", "PT005")]
-    written = not fatal
+    diags = list(prog.diagnostics)
+    rep = None
+    if verify and not any(d.code in ("PT003", "PT005") for d in diags):
+        m = result.machine
+        moves, problems = parse_joint_program(prog.text, m.post.axis_letters,
+                                              m.joints.encoder_offset)
+        if problems:  # pragma: no cover - the writer emitting what its reader rejects is a bug
+            raise RuntimeError(f"joint-space program unreadable: {problems[:3]}")
+        rep = replay(moves, result, chord_tolerance=tol, program_file=str(path))
+        diags.extend(rep.diagnostics)
+        maxdev = max(maxdev, rep.max_deviation)
+    written = not any(d.code in ("PT003", "PT005") for d in diags)
     if written:
         atomic_write(path, prog.text.encode("utf-8"), inputs=inputs)
     return ProgramSummary(str(path), written, prog.n_blocks, len(sel), n, prog.cycle_time,
-                          maxdev, tol, prog.diagnostics)
+                          maxdev, tol, tuple(diags), rep)

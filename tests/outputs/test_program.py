@@ -354,3 +354,12 @@ def test_too_coarse_precision_is_refused(tmp_path, mixed):
         m, post=dataclasses.replace(m.post, precision=2))})  # rounding alone: up to 8.7 um
     summ = write_joint_program(tmp_path / "c.ngc", coarse)
     assert not summ.written and "PT003" in [d.code for d in summ.diagnostics]
+
+
+def test_write_verifies_by_replay(tmp_path, mixed):
+    summ = write_joint_program(tmp_path / "v.ngc", mixed)
+    assert summ.replay is not None and summ.replay.passed and summ.replay.n_checked > 1000
+    assert summ.max_deviation == max(summ.replay.max_deviation, select_points(mixed).deviation.max())
+    unverified = write_joint_program(tmp_path / "u.ngc", mixed, verify=False)
+    assert unverified.replay is None
+    assert (tmp_path / "u.ngc").read_text() == (tmp_path / "v.ngc").read_text()
