@@ -209,17 +209,23 @@ def evaluate_bounds(terms: AffineBounds, x_hat: np.ndarray, with_axes: bool = Fa
     acc_axis, dec_axis : (k,) int8 (only ``with_axes``)
     """
     q = terms.acc_alpha.shape[0]
-    acc_rows = [terms.acc_alpha[i] - terms.acc_beta[i] * x_hat for i in range(q)]
-    dec_rows = [terms.dec_alpha[i] - terms.dec_beta[i] * x_hat for i in range(q)]
     if with_axes:
-        acc, acc_axis = _argmin_rows(acc_rows)
-        dec, dec_axis = _argmin_rows(dec_rows)
+        acc, acc_axis = _argmin_rows([terms.acc_alpha[i] - terms.acc_beta[i] * x_hat
+                                      for i in range(q)])
+        dec, dec_axis = _argmin_rows([terms.dec_alpha[i] - terms.dec_beta[i] * x_hat
+                                      for i in range(q)])
         return np.maximum(acc, 0.0), np.maximum(dec, 0.0), acc_axis, dec_axis
-    acc, dec = acc_rows[0], dec_rows[0]
-    for i in range(1, q):
-        np.minimum(acc, acc_rows[i], out=acc)
-        np.minimum(dec, dec_rows[i], out=dec)
-    return np.maximum(acc, 0.0, out=acc), np.maximum(dec, 0.0, out=dec)
+    out = []
+    for alpha, beta in ((terms.acc_alpha, terms.acc_beta), (terms.dec_alpha, terms.dec_beta)):
+        best = np.multiply(beta[0], x_hat)
+        np.subtract(alpha[0], best, out=best)
+        tmp = np.empty_like(best)
+        for i in range(1, q):
+            np.multiply(beta[i], x_hat, out=tmp)
+            np.subtract(alpha[i], tmp, out=tmp)
+            np.minimum(best, tmp, out=best)
+        out.append(np.maximum(best, 0.0, out=best))
+    return out[0], out[1]
 
 
 def pair_steps(at_sample: np.ndarray, leaving: np.ndarray | None = None,

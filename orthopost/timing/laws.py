@@ -17,14 +17,15 @@ verify (finite differences) -> :class:`~orthopost.timing.plan.Plan`.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
-from .. import tolerances
 from ..diagnostics import make
 from ..gcode.toolpath import SegmentKind
 from ..kinematics.orthoglide import leg_directions, path_derivatives
-from .constraints import (Axes, bound_terms, curvature_caps, evaluate_bounds, feed_caps,
-                          velocity_caps)
+from .constraints import (AffineBounds, Axes, bound_terms, curvature_caps, evaluate_bounds,
+                          feed_caps, velocity_caps)
 from .corners import BLEND_POINTS, Junctions, blend_arc, corner_caps, find_junctions
 from .plan import Constraint, Plan, ToolTime
 from .planner import PLAN_MARGIN, Problem, solve
@@ -53,13 +54,18 @@ class _Actuators:
     def _derivatives(self, at, tangent, curvature):
         """rho', rho'' (3, k) at samples ``at`` for machine-frame tangents/curvatures (k, 3)."""
         j, m = self.joints, self.machine
-        N = leg_directions(j.p_k[at], j.rho[at], m.L)
+        # gather from the component-first storage (rows contiguous), not the (n, 3) views
+        N = leg_directions(j.p_k.T[:, at].T, j.rho.T[:, at].T, m.L)
         d1, d2 = path_derivatives(N, tangent @ m.rotation, curvature @ m.rotation, m.L)
-        ok = j.reachable[at][:, None] & np.isfinite(d1).all(axis=1)[:, None]
-        return np.where(ok, d1, 0.0).T, np.where(ok, d2, 0.0).T
+        d1, d2 = d1.T, d2.T  # (3, k)
+        ok = j.reachable[at] & np.isfinite(d1).all(axis=0)
+        return np.where(ok, d1, 0.0), np.where(ok, d2, 0.0)
 
     def leaving(self, jn: Junctions):
-        return self._derivatives(jn.at, jn.t_out, jn.c_out)
+        cached = getattr(self, "_leaving", None)
+        if cached is None or cached[0] is not jn:
+            self._leaving = (jn, self._derivatives(jn.at, jn.t_out, jn.c_out))
+        return self._leaving[1]
 
     def jump(self, jn: Junctions, a_out):
         return np.abs(a_out - self.a[:, jn.at])
@@ -110,18 +116,21 @@ class _Cartesian:
 
 
 # -- building the problem ---------------------------------------------------------
-def _min_code(pairs):
-    """Elementwise minimum of (value, code) pairs of equal-shape arrays."""
-    best, code = pairs[0][0].copy(), np.broadcast_to(pairs[0][1], pairs[0][0].shape).copy()
-    for v, c in pairs[1:]:
-        lower = v < best
-        best[lower] = v[lower]
-        code[lower] = np.broadcast_to(c, v.shape)[lower]
-    return best, code
+@dataclass(frozen=True)
+class _Caps:
+    """Every per-sample cap (n,) mm²/s², kept apart so that codes are found only where needed."""
+
+    feed_sqr: np.ndarray
+    feed_code: np.ndarray  # (n,) int8, FEED / RAPID
+    vel: np.ndarray
+    vel_axis: np.ndarray  # (n,) int8
+    curv: np.ndarray
+    curv_axis: np.ndarray  # (n,) int8
+    corner: np.ndarray  # inf except at junctions and the end
 
 
 def _problem(toolpath, samples, machine, model, jn: Junctions):
-    """The :class:`Problem` of one model, with per-sample caps and their constraint codes."""
+    """The :class:`Problem` of one model, and its caps."""
     n = len(samples)
     axes = model.axes()
     a_out, b_out = model.leaving(jn)
@@ -130,10 +139,10 @@ def _problem(toolpath, samples, machine, model, jn: Junctions):
 
     speed, feed_code = feed_caps(toolpath, samples, machine.motion.rapid_feed,
                                  machine.motion.max_feed)
-    f2 = speed**2
+    f2 = speed * speed
     feed_sqr = np.empty(n)
     feed_sqr[0], feed_sqr[-1] = f2[0], f2[-1]
-    feed_sqr[1:-1] = np.minimum(f2[:-1], f2[1:])
+    np.minimum(f2[:-1], f2[1:], out=feed_sqr[1:-1])
     fcode = np.empty(n, dtype=np.int8)
     fcode[0], fcode[1:] = feed_code[0], feed_code
 
@@ -152,13 +161,9 @@ def _problem(toolpath, samples, machine, model, jn: Junctions):
     corner[at] = corner_sqr
     corner[-1] = 0.0  # the end: at rest
 
-    free, free_code = _min_code([(feed_sqr, fcode), (vel, axes.velocity_code[vel_axis])])
-    top, code = _min_code([(free, free_code), (curv, axes.acceleration_code[curv_axis]),
-                           (corner, np.int8(Constraint.CORNER))])
-    # stops (start, end, dwells, exact-stop corners) report NONE / CORNER, not a cap
-    code[-1] = Constraint.NONE
-    code[at[jn.stop]] = np.where(at[jn.stop] == 0, Constraint.NONE, Constraint.CORNER)
-    code[samples.dwell > 0] = Constraint.NONE
+    free = np.minimum(feed_sqr, vel)
+    top = np.minimum(free, curv)
+    np.minimum(top, corner, out=top)
 
     terms = bound_terms(axes.a, axes.b, axes.a_max)
     if len(at):  # the corner's steps keep a_left (arriving side at the junction)
@@ -168,41 +173,57 @@ def _problem(toolpath, samples, machine, model, jn: Junctions):
     leave = bound_terms(a_out, b_out, a_left)
     prob = Problem(ds=np.diff(samples.s), top_sqr=top, free_sqr=free, terms=terms,
                    leave_at=at, leave_terms=leave)
-    # the steady limit of the axes alone (velocity and curvature caps): below F,
-    # the machine cannot follow the program whatever the corners
-    steady, steady_code = _min_code([(vel, axes.velocity_code[vel_axis]),
-                                     (curv, axes.acceleration_code[curv_axis])])
-    return prob, code, axes, (steady, steady_code)
+    caps = _Caps(feed_sqr=feed_sqr, feed_code=fcode, vel=vel, vel_axis=vel_axis, curv=curv,
+                 curv_axis=curv_axis, corner=corner)
+    return prob, axes, caps
 
 
-def _ramp_codes(prob: Problem, prof, axes, cap_code, x):
-    """Constraint code per sample and whether a cap (not a ramp) holds it there.
+def _codes_at(idx, prob: Problem, prof, axes, caps: _Caps, x, stop):
+    """Constraint code at samples ``idx`` (k,) and whether a cap (not a ramp) holds them.
 
     At its cap: the cap's code.  Held by the estimate ``x_hat`` (the
     speed-dependent term leaves no more): the acceleration code of the axis
     whose term is largest.  Below both (on a ramp into or out of a stop or a
     lower cap): the acceleration code of the axis that bounds the ramp.
     """
-    acc_s, dec_s, acc_ax, dec_ax = evaluate_bounds(prob.terms, prof.x_hat, with_axes=True)
-    code = cap_code.copy()
-    at_top = x >= prob.top_sqr * (1.0 - 1e-6)
-    at_hat = ~at_top & (x >= prof.x_hat * (1.0 - 1e-6))
-    n = len(x)
-    rising = np.zeros(n, dtype=bool)
-    rising[1:] = x[1:] > x[:-1]  # reached from the previous sample by speeding up
-    ramp_axis = np.where(rising, acc_ax, dec_ax)
-    below = ~at_top
-    code[below] = axes.acceleration_code[ramp_axis[below]]
+    cand = np.stack((caps.feed_sqr[idx], caps.vel[idx], caps.curv[idx], caps.corner[idx]))
+    which = np.argmin(cand, axis=0)
+    code = np.choose(which, (caps.feed_code[idx], axes.velocity_code[caps.vel_axis[idx]],
+                             axes.acceleration_code[caps.curv_axis[idx]],
+                             np.full(len(idx), Constraint.CORNER))).astype(np.int8)
+    code[stop[idx]] = Constraint.CORNER
+    xi = x[idx]
+    at_top = xi >= prob.top_sqr[idx] * (1.0 - 1e-6)
+    at_hat = ~at_top & (xi >= prof.x_hat[idx] * (1.0 - 1e-6))
+    ramp = ~at_top & ~at_hat
+    t = prob.terms
     if at_hat.any():
-        beta = np.maximum(prob.terms.acc_beta[:, at_hat], prob.terms.dec_beta[:, at_hat])
+        j = idx[at_hat]
+        beta = np.maximum(t.acc_beta[:, j], t.dec_beta[:, j])
         code[at_hat] = axes.acceleration_code[np.argmax(beta, axis=0)]
+    if ramp.any():
+        j = idx[ramp]
+        sub = AffineBounds(t.acc_alpha[:, j], t.acc_beta[:, j], t.dec_alpha[:, j],
+                           t.dec_beta[:, j])
+        _, _, acc_ax, dec_ax = evaluate_bounds(sub, prof.x_hat[j], with_axes=True)
+        rising = (j > 0) & (x[j] > x[np.maximum(j - 1, 0)])  # reached by speeding up
+        code[ramp] = axes.acceleration_code[np.where(rising, acc_ax, dec_ax)]
     return code, at_top | at_hat
 
 
 # -- per block and per tool -------------------------------------------------------
-def _per_segment(toolpath, samples, x, dt, code, steady, free_sqr, prof):
-    """Per segment: peak planned speed (mm/s), its constraint, and the lowest
-    steady axis cap (mm²/s²) with its constraint."""
+def _first_of_runs(mask, group):
+    """Index of the first True of ``mask`` in each run of equal ``group`` (sorted), and its group."""
+    idx = np.flatnonzero(mask)
+    g = group[idx]
+    first = np.ones(len(idx), dtype=bool)
+    first[1:] = g[1:] != g[:-1]
+    return idx[first], g[first]
+
+
+def _per_segment(toolpath, samples, x, prof, free_sqr):
+    """Per segment: peak planned speed (mm/s), the sample where it is reached
+    (-1 if none), and whether it is a one-step move between stops."""
     m = len(toolpath)
     n = len(x)
     v = np.sqrt(x)
@@ -214,26 +235,35 @@ def _per_segment(toolpath, samples, x, dt, code, steady, free_sqr, prof):
         ds = np.diff(samples.s)[rest]
         vc = np.sqrt(np.minimum(free_sqr[:-1][rest], free_sqr[1:][rest]))
         vpk[rest] = np.minimum(np.sqrt(a * ds), vc)
-    end = np.where(v[1:] >= v[:-1], np.arange(1, n), np.arange(0, n - 1))  # sample of the peak
     peak = np.full(m, np.nan)
-    limiting = np.full(m, Constraint.NONE, dtype=np.int8)
+    where = np.full(m, -1, dtype=np.int64)
+    one_step = np.zeros(m, dtype=bool)
+    moving = np.flatnonzero(samples.seg_count > 0)
+    if n > 1 and moving.size:
+        starts = samples.seg_first[moving] - 1  # first step of each moving segment
+        peak[moving] = np.maximum.reduceat(vpk, starts)
+        k, seg = _first_of_runs(vpk >= peak[step_seg], step_seg)
+        where[seg] = np.where(v[k + 1] >= v[k], k + 1, k)
+        one_step[seg] = rest[k]
+    return peak, where, one_step
+
+
+def _steady_low(samples, caps: _Caps, axes):
+    """Lowest steady axis cap (velocity or curvature, mm²/s²) of each segment's
+    samples, and its constraint code."""
+    m = len(samples.seg_count)
+    steady = np.minimum(caps.vel, caps.curv)
     low = np.full(m, np.inf)
-    low_code = np.full(m, Constraint.NONE, dtype=np.int8)
-    if n > 1:
-        order = np.lexsort((-vpk, step_seg))
-        segs = step_seg[order]
-        first = np.concatenate(([True], segs[1:] != segs[:-1]))
-        s_idx, k = segs[first], order[first]
-        peak[s_idx] = vpk[k]
-        limiting[s_idx] = np.where(rest[k], Constraint.ACCELERATION_1, code[end[k]])
-        st, st_code = steady
-        order = np.lexsort((st[1:], step_seg))  # lowest steady cap of each segment's samples
-        first = np.concatenate(([True], step_seg[order][1:] != step_seg[order][:-1]))
-        s_idx, k = step_seg[order][first], order[first] + 1
-        low[s_idx] = st[k]
-        low_code[s_idx] = st_code[k]
-    seg_time = np.bincount(step_seg, weights=dt, minlength=m)[:m] + toolpath.dwell
-    return peak, limiting, (low, low_code), seg_time
+    code = np.full(m, Constraint.NONE, dtype=np.int8)
+    seg = samples.segment  # sample 0 belongs to the first moving segment
+    if len(seg):
+        starts, moving = _first_of_runs(np.ones(len(seg), dtype=bool), seg)
+        low[moving] = np.minimum.reduceat(steady, starts)
+        k, sg = _first_of_runs(steady <= low[seg], seg)
+        vel_wins = caps.vel[k] <= caps.curv[k]
+        code[sg] = np.where(vel_wins, axes.velocity_code[caps.vel_axis[k]],
+                            axes.acceleration_code[caps.curv_axis[k]])
+    return low, code
 
 
 def _tool_times(toolpath, seg_time):
@@ -300,26 +330,42 @@ def _actuator_rates(act: _Actuators, jn: Junctions, x, dt):
     """
     v = np.sqrt(x)
     n = len(x)
-    u = np.diff(v) / dt  # (n-1,) mean path acceleration of each step
+    u = np.empty(n)
+    np.divide(np.diff(v), dt, out=u[:-1])  # mean path acceleration of each step
+    u[-1] = 0.0
+    u_prev = np.empty(n)
+    u_prev[0] = 0.0
+    u_prev[1:] = u[:-1]
     a_out, b_out = act.leaving(jn)
-    a_start, b_start = act.a.copy(), act.b.copy()
-    a_start[:, jn.at], b_start[:, jn.at] = a_out, b_out
-    arrive = np.zeros((3, n))
-    leave = np.zeros((3, n))
-    arrive[:, 1:] = act.a[:, 1:] * u + act.b[:, 1:] * x[1:]
-    leave[:, :-1] = a_start[:, :-1] * u + b_start[:, :-1] * x[:-1]
-    rdd = np.where(np.abs(arrive) >= np.abs(leave), arrive, leave)
-    rd = act.a * v
-    rd_out = a_out * v[jn.at]
-    rd[:, jn.at] = np.where(np.abs(rd_out) > np.abs(rd[:, jn.at]), rd_out, rd[:, jn.at])
-    blended = (x[jn.at] > 0) & (jn.at > 0)
-    if blended.any():
-        j = jn.at[blended]
-        turn = (a_out[:, blended] - act.a[:, j]) * x[j] / jn.ds_mean[blended]
-        rdd[:, j] = turn + 0.5 * (arrive[:, j] + leave[:, j])
+    at = jn.at
+    rd = np.empty((3, n))
+    rdd = np.empty((3, n))
+    arrive = np.empty(n)
+    for i in range(3):
+        a, b = act.a[i], act.b[i]
+        np.multiply(a, v, out=rd[i])
+        bx = b * x
+        np.multiply(a, u_prev, out=arrive)  # the step arriving at each sample
+        arrive += bx
+        leave = a * u
+        leave += bx  # the step leaving each sample (arriving-side coefficients)
+        # at junctions the leaving step has its own coefficients
+        leave[at] = a_out[i] * u[at] + b_out[i] * x[at]
+        leave[-1] = 0.0
+        arrive[0] = 0.0
+        np.copyto(rdd[i], leave)
+        np.copyto(rdd[i], arrive, where=np.abs(arrive) >= np.abs(leave))
+        r_out = a_out[i] * v[at]
+        rd[i, at] = np.where(np.abs(r_out) > np.abs(rd[i, at]), r_out, rd[i, at])
+        blended = (x[at] > 0) & (at > 0)
+        if blended.any():
+            j = at[blended]
+            turn = (a_out[i, blended] - a[j]) * x[j] / jn.ds_mean[blended]
+            rdd[i, j] = turn + 0.5 * (arrive[j] + leave[j])
     bad = ~act.joints.reachable
-    rd[:, bad] = np.nan
-    rdd[:, bad] = np.nan
+    if bad.any():
+        rd[:, bad] = np.nan
+        rdd[:, bad] = np.nan
     return rd.T, rdd.T
 
 
@@ -340,31 +386,39 @@ def _law(toolpath, samples, joints, machine, mode: str) -> Plan:
     jn = find_junctions(toolpath, samples)
     act = _Actuators(joints, machine)
     model = act if mode == "safe" else _Cartesian(samples, machine)
-    prob, cap_code, axes, steady = _problem(toolpath, samples, machine, model, jn)
+    prob, axes, caps = _problem(toolpath, samples, machine, model, jn)
     prof = solve(prob)
     x, dt = prof.x, prof.dt
-    code, _ = _ramp_codes(prob, prof, axes, cap_code, x)
 
     t = np.zeros(len(x))
     np.cumsum(dt + samples.dwell[:-1], out=t[1:])
     cycle = float(t[-1] + samples.dwell[-1])
-    peak, limiting, low, seg_time = _per_segment(toolpath, samples, x, dt, code, steady,
-                                                 prob.free_sqr, prof)
+    seg_time = np.bincount(samples.segment[1:], weights=dt, minlength=len(toolpath))
+    seg_time = seg_time[:len(toolpath)] + toolpath.dwell
+
+    peak, where, one_step = _per_segment(toolpath, samples, x, prof, prob.free_sqr)
+    stop = np.zeros(len(x), dtype=bool)
+    stop[jn.at[jn.stop]] = True
+    limiting = np.full(len(toolpath), Constraint.NONE, dtype=np.int8)
+    has = where >= 0
+    if has.any():
+        code, _ = _codes_at(where[has], prob, prof, axes, caps, x, stop)
+        limiting[has] = np.where(one_step[has], axes.acceleration_code[0], code)
     feed_planned = peak * 60.0
+    rapid = toolpath.kind == SegmentKind.RAPID
     with np.errstate(invalid="ignore"):
-        at_feed = (feed_planned >= np.where(toolpath.kind == SegmentKind.RAPID,
-                                            machine.motion.rapid_feed,
-                                            np.minimum(toolpath.feed, machine.motion.max_feed))
-                   * (1.0 - 1e-6))
-    limiting = np.where(at_feed, np.where(toolpath.kind == SegmentKind.RAPID, Constraint.RAPID,
-                                          Constraint.FEED), limiting).astype(np.int8)
+        programmed = np.where(rapid, machine.motion.rapid_feed,
+                              np.minimum(toolpath.feed, machine.motion.max_feed))
+        at_feed = feed_planned >= programmed * (1.0 - 1e-6)
+    limiting = np.where(at_feed, np.where(rapid, Constraint.RAPID, Constraint.FEED),
+                        limiting).astype(np.int8)
     rho_dot, rho_ddot = _actuator_rates(act, jn, x, dt)
 
     m = machine
     util, found = verify(joints.rho.T, dt, samples.segment, toolpath, np.array(m.velocity_max),
                          np.array(m.acceleration_max), np.array(m.jerk_max), check_jerk=False)
     if mode == "safe":
-        diags = _feed_warnings(toolpath, low) + found
+        diags = _feed_warnings(toolpath, _steady_low(samples, caps, axes)) + found
     else:
         diags = []  # AV001/AV002 come from the actuator checks on rho_dot / rho_ddot
     return Plan(mode=mode, t=t, speed=np.sqrt(x), rho_dot=rho_dot, rho_ddot=rho_ddot,

@@ -108,7 +108,7 @@ import numpy as np
 from .constraints import AffineBounds, evaluate_bounds, pair_steps
 
 __all__ = ["passes", "Problem", "Profile", "solve", "step_times", "RELAX", "ITERATIONS",
-           "PLAN_MARGIN"]
+           "PLAN_MARGIN", "ITERATION_RTOL"]
 
 #: Fraction of the gap to the caps that the next estimate x_hat takes back.
 RELAX = 0.5
@@ -118,6 +118,11 @@ RELAX = 0.5
 #: centripetal term binds everywhere, six iterates come within 2 % of toppra
 #: (tests/timing/test_toppra.py), eight within 1.5 %.
 ITERATIONS = 6
+
+#: Stop iterating once an iterate gains less than this fraction of the cycle
+#: time (on the sample programs and CAM-style HSM output the second iterate
+#: already gains < 1e-4; small arcs whose centripetal term binds keep going).
+ITERATION_RTOL = 1e-4
 
 #: The planner aims this fraction inside every acceleration limit, so that
 #: rounding in the cumulative sums (relative 1e-16 of sums of up to 1e13
@@ -278,7 +283,10 @@ def solve(problem: Problem, iterations: int = ITERATIONS) -> Profile:
             np.copyto(best["x_hat"], x_hat, where=on)
             for name, new in (("acc", acc), ("dec", dec), ("dt", dt)):
                 np.copyto(best[name], new, where=on_step)
+        gain = float(np.sum(best_time[better] - t_region[better])) if it else np.inf
         best_time = np.minimum(best_time, t_region)
+        if it and not gain > ITERATION_RTOL * float(best_time.sum()):
+            break  # nothing left to gain: the estimate no longer holds anything back
         x_hat = x + RELAX * (top - x)
     if best is None or n == 0:
         z = np.zeros(max(n - 1, 0))

@@ -76,10 +76,24 @@ def runs(mask: np.ndarray, segment: np.ndarray, badness: np.ndarray):
     return idx[starts], idx[ends], idx[order[starts]]
 
 
-def _peak(util: np.ndarray) -> np.ndarray:
-    """Per-axis peak of (q, k) utilisation, NaN-safe (0 when nothing is defined)."""
-    u = np.where(np.isfinite(util), util, 0.0)
-    return u.max(axis=1) if u.shape[1] else np.zeros(u.shape[0])
+def _scan(rate: np.ndarray, lim: np.ndarray, limit: float):
+    """Per-axis peak utilisation (q,) of ``rate`` (q, k) and the entries beyond ``limit``.
+
+    NaN (unreachable samples) counts as no violation.  Returns ``peak`` (q,),
+    ``bad`` (k,) bool and, on the bad entries only, their worst axis and utilisation.
+    """
+    q = rate.shape[0]
+    peak = np.zeros(q)
+    bad = np.zeros(rate.shape[1], dtype=bool)
+    for i in range(q):
+        r = np.abs(rate[i])
+        if r.size:
+            peak[i] = np.fmax.reduce(r) / lim[i]
+            bad |= r > lim[i] * limit
+    idx = np.flatnonzero(bad)
+    util = np.abs(rate[:, idx]) / lim[:, None]
+    axis = np.argmax(np.where(np.isfinite(util), util, -np.inf), axis=0)
+    return np.where(np.isfinite(peak), peak, 0.0), idx, axis, util[axis, np.arange(len(idx))]
 
 
 def verify(rho, dt, segment, toolpath, v_max, a_max, j_max, *, check_jerk: bool,
@@ -95,44 +109,40 @@ def verify(rho, dt, segment, toolpath, v_max, a_max, j_max, *, check_jerk: bool,
     toolpath : Toolpath, for the source lines
     v_max, a_max, j_max : (3,) float64, mm/s, mm/s², mm/s³
     check_jerk : bool, whether jerk is held to its limit
-    code : diagnostic code for a violation (PT002 for a plan that promised
-        the limits; AV001..AV003 style codes for a law that did not)
+    code : diagnostic code for a violation
 
     Returns
     -------
-    utilisation : Utilisation (peaks of rate / limit)
+    utilisation : Utilisation (peaks of rate / limit, per actuator)
     diagnostics : list of Diagnostic
     """
     vel, acc, jerk = finite_differences(rho, dt)
-    with np.errstate(invalid="ignore"):
-        u_v = np.abs(vel) / v_max[:, None]
-        u_a = np.abs(acc) / a_max[:, None]
-        u_j = np.abs(jerk) / j_max[:, None]
-    util = Utilisation(velocity=_peak(u_v), acceleration=_peak(u_a), jerk=_peak(u_j),
-                       jerk_checked=check_jerk)
     limit = 1.0 + tolerances.PLAN_VERIFY_RTOL
+    n = len(segment)
+    peaks = {}
     found = []
-    checks = [("velocity", u_v, vel, v_max, "mm/s", 1), ("acceleration", u_a, acc, a_max,
-                                                           "mm/s^2", 0)]
-    if check_jerk:
-        checks.append(("jerk", u_j, jerk, j_max, "mm/s^3", 1))
-    for quantity, u, rate, lim, unit, shift in checks:
-        # per sample: worst axis; step quantities are reported at their arriving sample
-        uu = np.where(np.isfinite(u), u, 0.0)
-        axis = np.argmax(uu, axis=0)
-        worst = np.take_along_axis(uu, axis[None, :], axis=0)[0]
-        bad = np.zeros(len(segment), dtype=bool)
-        badness = np.zeros(len(segment))
-        bad[shift:shift + len(worst)] = worst > limit
-        badness[shift:shift + len(worst)] = worst
+    checks = [("velocity", vel, v_max, "mm/s", 1), ("acceleration", acc, a_max, "mm/s^2", 0),
+              ("jerk", jerk, j_max, "mm/s^3", 1)]
+    for quantity, rate, lim, unit, shift in checks:
+        peak, idx, axis, worst_util = _scan(rate, lim, limit)
+        peaks[quantity] = peak
+        if quantity == "jerk" and not check_jerk or idx.size == 0:
+            continue
+        # step quantities are reported at the sample they arrive at
+        bad = np.zeros(n, dtype=bool)
+        badness = np.zeros(n)
+        bad[idx + shift] = True
+        badness[idx + shift] = worst_util
+        ax = np.zeros(n, dtype=np.int64)
+        ax[idx + shift] = axis
         first, last, w = runs(bad, segment, badness)
         for r, (f, l, k) in enumerate(zip(first, last, w)):
             if r == MAX_RUNS:
                 found[-1] = found[-1].with_(message=found[-1].message + f" ({len(first) - r} more"
                                             " such places not listed)")
                 break
-            i = int(axis[k - shift])
-            value = float(np.abs(rate[i, k - shift]))
+            i = int(ax[k])
+            value = float(abs(rate[i, k - shift]))
             seg = int(segment[k])
             found.append(make(
                 code, f"{what}: actuator {i + 1} {quantity} {value:.1f} {unit} (finite differences"
@@ -141,4 +151,6 @@ def verify(rho, dt, segment, toolpath, v_max, a_max, j_max, *, check_jerk: bool,
                 file=toolpath.source.path, line=int(toolpath.line[seg]),
                 column=int(toolpath.column[seg]), first_sample=int(f), worst_sample=int(k),
                 last_sample=int(l), value=value, limit=float(lim[i]), unit=unit))
+    util = Utilisation(velocity=peaks["velocity"], acceleration=peaks["acceleration"],
+                       jerk=peaks["jerk"], jerk_checked=check_jerk)
     return util, found
