@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+from functools import cached_property
 
 import numpy as np
 
@@ -157,15 +158,30 @@ def _at_lines(sel_lines: np.ndarray, query: np.ndarray):
 
 
 class _Letter:
-    """The words of one letter: ``line`` (sorted, unique), ``value``, ``pos``, ``signed``."""
+    """The words of one letter: ``line`` (sorted, unique), ``value``, ``pos``, ``signed``.
 
-    __slots__ = ("line", "value", "pos", "signed")
+    Each array is gathered from the word arrays when first used.
+    """
 
     def __init__(self, w, sel):
-        self.line = w.line[sel]
-        self.value = w.value[sel]
-        self.pos = w.pos[sel]
-        self.signed = w.signed[sel]
+        self._w = w
+        self._sel = sel
+
+    @cached_property
+    def line(self):
+        return self._w.line[self._sel]
+
+    @cached_property
+    def value(self):
+        return self._w.value[self._sel]
+
+    @cached_property
+    def pos(self):
+        return self._w.pos[self._sel]
+
+    @cached_property
+    def signed(self):
+        return self._w.signed[self._sel]
 
 
 def _build(text, file, opts, sha256, w):
@@ -265,31 +281,38 @@ def _build(text, file, opts, sha256, w):
     _need((mode != 800).all(), 'axis words without a motion mode')
     k_seg = k_line[seg_line]
 
-    # columns: the motion word's, else the first axis word's
-    col = np.full(n, np.iinfo(np.int64).max, np.int64)
-    for c in (_X, _Y, _Z):
-        idx = seg_of[L[c].line]  # every axis line is a segment
-        cpos = np.full(n, np.iinfo(np.int64).max, np.int64)
-        cpos[idx] = L[c].pos
-        np.minimum(col, cpos, out=col)
-    has_mg = ~g80
-    mi = seg_of[ml[has_mg]]
-    col[mi] = mpos[has_mg]
-    column = (col - w.line_start[seg_line] + 1).astype(np.int32)
-
-    # -- targets (program = machine coordinates: every offset is zero in the subset)
+    # -- targets (program = machine coordinates: every offset is zero in the subset),
+    # and columns: the motion word's, else the first axis word's
     gl, gc, _ = group_words(3)
     incr_line = _ffill(n_lines, gl, gc == 910, False, bool)
     incr = incr_line[seg_line]
+    absolute = not incr.any()
     end = np.empty((n, 3))
+    big = np.iinfo(np.int64).max
+    col = np.full(n, big, np.int64)
     for a, c in enumerate((_X, _Y, _Z)):
-        idx = seg_of[L[c].line]
-        present = np.zeros(n, bool)
-        present[idx] = True
-        v = np.zeros(n)
-        v[idx] = L[c].value
-        v *= k_seg
-        end[:, a] = _positions(present, v, incr)
+        idx = seg_of[L[c].line]  # every axis line is a segment
+        cpos = np.full(n, big, np.int64)
+        cpos[idx] = L[c].pos
+        np.minimum(col, cpos, out=col)
+        v = L[c].value * k_seg[idx]
+        if absolute:  # G90 only: each segment takes the last value given up to it (0 before)
+            last = np.zeros(n, np.int32)
+            last[idx] = np.arange(1, len(idx) + 1, dtype=np.int32)
+            np.maximum.accumulate(last, out=last)
+            table = np.empty(len(idx) + 1)
+            table[0] = 0.0
+            table[1:] = v
+            np.take(table, last, out=end[:, a])
+        else:
+            present = np.zeros(n, bool)
+            present[idx] = True
+            vs = np.zeros(n)
+            vs[idx] = v
+            end[:, a] = _positions(present, vs, incr)
+    has_mg = ~g80
+    col[seg_of[ml[has_mg]]] = mpos[has_mg]
+    column = (col - w.line_start[seg_line] + 1).astype(np.int32)
     start = np.empty((n, 3))
     start[0] = 0.0
     start[1:] = end[:-1]
