@@ -79,11 +79,12 @@ def naive_write(path, result, rate_hz, tf_rate_hz, limit_steps):
         for topic in (*SAMPLE_TOPICS, "/tf"):
             sid = w.register_schema(TOPICS[topic][0], "jsonschema", load_schema(TOPICS[topic][0]))
             chans[topic] = w.register_channel(topic, "json", sid)
-        fields = {tp: [name for name, _ in _fields(TOPICS[tp][0])] for tp in SAMPLE_TOPICS}
+        fields = {tp: [name for name, _, _ in _fields(TOPICS[tp][0])] for tp in SAMPLE_TOPICS}
         for k in range(len(idx)):
             t = int(ns[k])
             for tp in SAMPLE_TOPICS:
-                msg = {name: lists[name][k] for name in fields[tp]}
+                msg = {name: lists[name][k] for name in fields[tp]
+                       if not (isinstance(lists[name][k], float) and lists[name][k] != lists[name][k])}
                 w.add_message(chans[tp], t, json.dumps(msg).encode(), t)
                 n += 1
             if not with_tf[k]:

@@ -15,7 +15,8 @@ Number formats (every one valid JSON, RFC 8259):
 * float: 10 significant digits in scientific form ``±d.ddddddddde±XXX``
   (17 bytes; a space stands for the ``+`` sign of the mantissa, which JSON does
   not allow).  Relative rounding error <= 5e-10.  NaN and ±inf become ``null``
-  (JSON has neither); magnitudes below 1e-300 are written as 0 (there are no
+  (JSON has neither) -- or, in an ``omit_nonfinite`` hole, the member is left
+  out; magnitudes below 1e-300 are written as 0 (there are no
   such quantities in a trace; it keeps the power-of-ten table exact).
 * int: decimal, right-aligned, padded with leading spaces to the hole width.
 * bool: ``true`` / ``false``.
@@ -134,10 +135,18 @@ def _format_bools(v: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class Hole:
-    """A typed hole in a template: ``kind`` is ``"f"`` (float), ``"i"`` (int) or ``"b"`` (bool)."""
+    """A typed hole in a template: ``kind`` is ``"f"`` (float), ``"i"`` (int) or ``"b"`` (bool).
+
+    ``omit_nonfinite`` (floats): where the value is NaN or infinite, the whole
+    member -- its comma, name and value -- is blanked with spaces, so the field
+    is absent instead of ``null``.  That keeps ``"type": "number"`` in the
+    schema (Foxglove's schema reader takes one type per field, no ``null``).
+    The hole must not be the object's first member.
+    """
 
     kind: str
     width: int = 0
+    omit_nonfinite: bool = False
 
     def render(self, values: np.ndarray) -> np.ndarray:
         if self.kind == "f":
@@ -167,16 +176,25 @@ class Template:
         self.width = sum(len(p.encode()) if isinstance(p, str) else p.size for p in self.parts)
         # literal runs and hole positions, holes grouped by (kind, width)
         self._literals, groups, pos, k = [], {}, 0, 0
+        self._omit = []  # (hole index, first byte to blank, end of the hole)
+        last_literal = b""
         for p in self.parts:
             if isinstance(p, str):
                 b = np.frombuffer(p.encode(), dtype=np.uint8)
                 if len(b):
                     self._literals.append((pos, b))
+                last_literal = p.encode()
                 pos += len(b)
             else:
+                if p.omit_nonfinite:
+                    comma = last_literal.rfind(b",")
+                    if p.kind != "f" or comma < 0:
+                        raise ValueError("an omittable hole must be a float after a ',\"name\":' literal")
+                    self._omit.append((k, pos - len(last_literal) + comma, pos + p.size))
                 groups.setdefault((p.kind, p.size), []).append((k, pos))
                 pos += p.size
                 k += 1
+                last_literal = b""
         self._groups = [(kind, width, holes) for (kind, width), holes in groups.items()]
         self._background = np.zeros(self.width, dtype=np.uint8)
         for pos, lit in self._literals:
@@ -215,4 +233,8 @@ class Template:
             block = block.reshape(n, len(holes), -1)
             for j, (_, pos) in enumerate(holes):
                 out[:, pos:pos + block.shape[2]] = block[:, j]
+        for k, start, end in self._omit:
+            bad = ~np.isfinite(np.asarray(columns[k], dtype=np.float64))
+            if bad.any():
+                out[bad, start:end] = _SPACE
         return out

@@ -124,22 +124,25 @@ def decimate(t: np.ndarray, rate_hz: float, keep=()) -> np.ndarray:
 
 # -- the per-sample channels -----------------------------------------------------
 
-def _fields(schema_name: str) -> list[tuple[str, str]]:
-    """(name, hole kind) of each property of an orthopost channel schema, in order."""
-    props = json.loads(load_schema(schema_name))["properties"]
-    out = []
-    for name, spec in props.items():
-        t = spec["type"]
-        t = t[0] if isinstance(t, list) else t
-        out.append((name, {"number": "f", "integer": "i", "boolean": "b"}[t]))
-    return out
+def _fields(schema_name: str) -> list[tuple[str, str, bool]]:
+    """(name, hole kind, required) of each property of an orthopost channel schema, in order.
+
+    A number that is not required is left out of a message where it has no
+    value (an unreachable sample, a rapid's feed)."""
+    schema = json.loads(load_schema(schema_name))
+    required = set(schema.get("required", ()))
+    return [(name, {"number": "f", "integer": "i", "boolean": "b"}[spec["type"]], name in required)
+            for name, spec in schema["properties"].items()]
 
 
 def _template(fields) -> Template:
     parts: list = []
-    for k, (name, kind) in enumerate(fields):
+    for k, (name, kind, required) in enumerate(fields):
         parts.append(("{" if k == 0 else ",") + json.dumps(name) + ":")
-        parts.append(Hole(kind, 11) if kind == "i" else Hole(kind))
+        if kind == "i":
+            parts.append(Hole("i", 11))
+        else:
+            parts.append(Hole(kind, omit_nonfinite=(kind == "f" and not required)))
     parts.append("}")
     return Template(parts)
 
@@ -536,7 +539,7 @@ def _fill(writer: BulkMcapWriter, result, topics, rate_hz, transform_rate_hz, re
     for topic in SAMPLE_TOPICS:
         if topic in channel_ids:
             fields = _fields(TOPICS[topic][0])
-            names = [name for name, _ in fields]
+            names = [name for name, _, _ in fields]
             bulks.append(_Bulk(channel_ids[topic], _template(fields),
                                lambda lo, hi, names=names: blocks.columns(lo, hi, names), all_steps))
     m = result.machine

@@ -110,6 +110,54 @@ def _messages(path):
             yield schema, channel, msg
 
 
+def _foxglove_readable(schema: dict, where: str) -> None:
+    """What Foxglove's JSON Schema reader (mcap-support parseJsonSchema) accepts: every
+    object has "type": "object" and properties; each field one type string among boolean,
+    string, number, integer, object, array (no type lists, no null); enums as oneOf of
+    numeric consts; arrays with a typed item; strings encoded only as base64."""
+    assert schema.get("type") == "object" and isinstance(schema.get("properties"), dict), where
+    for name, field in schema["properties"].items():
+        here = f"{where}.{name}"
+        if "oneOf" in field:
+            assert all(isinstance(alt.get("const"), int) for alt in field["oneOf"]), here
+            continue
+        assert field.get("type") in ("boolean", "string", "number", "integer", "object", "array"), here
+        if field["type"] == "string":
+            assert field.get("contentEncoding") in (None, "base64"), here
+        elif field["type"] == "object":
+            _foxglove_readable(field, here)
+        elif field["type"] == "array":
+            item = field["items"]
+            assert item.get("type") in ("boolean", "string", "number", "integer", "object"), here
+            if item["type"] == "object":
+                _foxglove_readable(item, here + "[]")
+
+
+def test_every_channel_schema_is_one_foxglove_can_read(trace):
+    with open(trace[0], "rb") as f:
+        schemas = make_reader(f).get_summary().schemas.values()
+    assert len(schemas) == 7
+    for sch in schemas:
+        _foxglove_readable(json.loads(sch.data), sch.name)
+
+
+def test_unreachable_samples_leave_their_values_out_and_still_validate(tmp_path):
+    # a move far outside the workspace: legs cannot reach, the kinematic values are NaN
+    r = make_result([_line((0, 0, 0), (0, 0, 0.001), 600.0, 1), _line((0, 0, 0.001), (400, 0, 0), 6000.0, 2)])
+    assert not r.joints.reachable.all()
+    path = tmp_path / "u.mcap"
+    write_trace(path, r)
+    absent = 0
+    for schema, ch, msg in _messages(path):
+        d = json.loads(msg.data)
+        jsonschema.validate(d, json.loads(schema.data))
+        assert b"null" not in msg.data
+        if ch.topic == "/conditioning" and not r.joints.reachable[d["sample"]]:
+            assert "kappa" not in d and "psi_1" not in d and {"t", "sample", "line"} <= set(d)
+            absent += 1
+    assert absent > 0
+
+
 def test_every_message_validates_against_its_channels_schema(trace):
     path, _ = trace
     validators = {}
@@ -252,12 +300,12 @@ def test_values_round_trip_at_the_kept_samples(trace, result):
         log_t = np.array([t for t, _ in got])
         assert np.array_equal(log_t, np.rint(result.plan.t[kept] * 1e9).astype(np.int64))
     j = rows["/joints"]
-    rho = np.array([[d[f"rho_{k}"] if d[f"rho_{k}"] is not None else np.nan for k in (1, 2, 3)] for _, d in j])
+    rho = np.array([[d.get(f"rho_{k}", np.nan) for k in (1, 2, 3)] for _, d in j])
     np.testing.assert_allclose(rho, result.joints.rho[kept], rtol=RTOL, equal_nan=True)
     c = rows["/conditioning"]
-    psi = np.array([[d[f"psi_{k}"] if d[f"psi_{k}"] is not None else np.nan for k in (1, 2, 3)] for _, d in c])
+    psi = np.array([[d.get(f"psi_{k}", np.nan) for k in (1, 2, 3)] for _, d in c])
     np.testing.assert_allclose(psi, result.joints.psi[kept], rtol=RTOL, equal_nan=True)
-    kappa = np.array([d["kappa"] if d["kappa"] is not None else np.nan for _, d in c])
+    kappa = np.array([d.get("kappa", np.nan) for _, d in c])
     np.testing.assert_allclose(kappa, result.joints.kappa[kept], rtol=RTOL, equal_nan=True)
     p = rows["/path"]
     lines = np.array([d["line"] for _, d in p])

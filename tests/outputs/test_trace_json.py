@@ -61,3 +61,14 @@ def test_template_with_many_holes_of_mixed_kinds():
         assert abs(d["a"] - a[k]) <= 1e-9 * abs(a[k]) and d["d"] == -d["a"]
     with pytest.raises(ValueError):
         tpl.render([a, b])
+
+
+def test_omittable_members_vanish_where_there_is_no_value():
+    tpl = Template(['{"a":', Hole("i", 4), ',"b":', Hole("f", omit_nonfinite=True), ',"c":',
+                    Hole("f", omit_nonfinite=True), "}"])
+    rows = tpl.render([np.array([1, 2, 3, 4]), np.array([1.5, np.nan, 2.5, np.inf]),
+                       np.array([np.nan, 7.0, -1.0, np.nan])])
+    got = [json.loads(r.tobytes()) for r in rows]
+    assert got == [{"a": 1, "b": 1.5}, {"a": 2, "c": 7.0}, {"a": 3, "b": 2.5, "c": -1.0}, {"a": 4}]
+    with pytest.raises(ValueError):
+        Template(['{"b":', Hole("f", omit_nonfinite=True), "}"])  # first member: no comma to drop
