@@ -23,12 +23,11 @@ scaled by the block's unit factor once, when read.
 
 from __future__ import annotations
 
-import math
 
 from ..diagnostics import Diagnostic, make
 from .blocks import BlockError, read_block
 from .control import Params, Program
-from .cycles import CycleError, expand_cycle
+from .cycles import CycleError
 from .expressions import ExprError, evaluate, param_number
 from .motion import MotionMixin
 from .state import State
@@ -66,6 +65,9 @@ class Interpreter(MotionMixin):
 
     # -- diagnostics ---------------------------------------------------------
     def diag(self, code, message, prog, line, column=None, text=None):
+        """Record a diagnostic; ``text`` defaults to the source line (stripped)."""
+        if text is None and line is not None and 0 < line <= len(prog.lines):
+            text = prog.lines[line - 1].text.strip() or None
         self.diags.append(make(code, message, file=prog.file, line=line, column=column, text=text))
 
     def _install_computed(self):
@@ -77,6 +79,28 @@ class Interpreter(MotionMixin):
         c["_incremental"] = lambda: 1.0 if st().distance == 910 else 0.0
         for i, a in enumerate("xyz"):
             c["_" + a] = (lambda i=i: self.program_position(st())[i] / st().k)
+        for a in "abcuvw":  # axes orthopost does not have: always 0, read-only as in LinuxCNC
+            c["_" + a] = lambda: 0.0
+        b = lambda v: 1.0 if v else 0.0  # noqa: E731
+        c["_motion_mode"] = lambda: float(st().motion)
+        c["_plane"] = lambda: float(st().plane)
+        c["_coord_system"] = lambda: float(530 + 10 * st().coord if st().coord <= 6
+                                           else 590 + st().coord - 6)
+        c["_inverse_time"] = lambda: b(st().feed_mode == 930)
+        c["_units_per_minute"] = lambda: b(st().feed_mode == 940)
+        c["_units_per_rev"] = lambda: 0.0
+        c["_retract_r_plane"] = lambda: b(not st().retract_old_z)
+        c["_retract_old_z"] = lambda: b(st().retract_old_z)
+        c["_ijk_absolute_mode"] = lambda: b(st().ijk_abs)
+        c["_spindle_on"] = lambda: b(st().spindle in (3, 4))
+        c["_spindle_cw"] = lambda: b(st().spindle == 3)
+        c["_flood"] = lambda: b(8 in st().coolant)
+        c["_mist"] = lambda: b(7 in st().coolant)
+        c["_feed"] = lambda: st().feed / st().k
+        c["_rpm"] = lambda: st().speed
+        c["_current_tool"] = lambda: float(st().tool)
+        c["_selected_tool"] = lambda: float(st().selected_tool)
+        c["_call_level"] = lambda: float(len(self.frames))
 
     # -- running -------------------------------------------------------------
     def run(self, prog: Program):

@@ -72,6 +72,7 @@ class Line:
     """One lexed source line (``number`` is 1-based)."""
 
     number: int
+    text: str = ""  # the source line as written
     block_delete: bool = False
     percent: bool = False
     words: list = field(default_factory=list)
@@ -122,7 +123,7 @@ def _split(text: str, line: Line):
 
 def lex_line(text: str, number: int) -> Line:
     """Lex one line of source text (without its line end)."""
-    line = Line(number)
+    line = Line(number, text)
     stripped = text.lstrip(" \t")
     if stripped.startswith("/"):
         line.block_delete = True

@@ -13,6 +13,7 @@ import math
 from .blocks import AXES, BlockError
 from .cycles import expand_cycle
 from .modal import g_name
+from .offsets import OffsetsMixin
 from .toolpath import Event, PathMode, SegmentKind
 
 __all__ = ["MotionMixin", "PLANE_AXES", "ARC_RADIUS_TOLERANCE", "ARC_SPIRAL_ABS_TOLERANCE",
@@ -37,7 +38,7 @@ ARC_SPIRAL_REL_TOLERANCE = 0.001
 _TWO_PI = 2.0 * math.pi
 
 
-class MotionMixin:
+class MotionMixin(OffsetsMixin):
     """Block execution; expects the attributes set by the Interpreter."""
 
     # -- helpers -------------------------------------------------------------
@@ -194,107 +195,6 @@ class MotionMixin:
                 self._event("stop", f"M{code}")
             else:
                 self._event("stop", f"M{code}")
-
-    # -- tool length -------------------------------------------------------------
-    def _tool_length(self, st, b, gw, k):
-        code, col = gw
-        d = self.opts.tool_direction
-        if code == 490:
-            st.tlo = (0.0, 0.0, 0.0)
-            return
-        if code == 431:
-            x = self._length_word(b, "x", k, 0.0)
-            y = self._length_word(b, "y", k, 0.0)
-            z = self._length_word(b, "z", k, 0.0)
-            st.tlo = (x + z * d[0], y + z * d[1], z * d[2])
-            return
-        if "h" in b.w:
-            h, hcol = b.w["h"]
-            h = int(h)
-        else:
-            h, hcol = st.tool, col
-        if h == 0:
-            off = (0.0, 0.0, 0.0)
-        else:
-            tool = self.tools.get(h)
-            if tool is None:
-                raise BlockError("GC018", f"tool H{h} is not in the tool table"
-                                 + ("" if self.tools else " (no tool table given)"), hcol)
-            off = (tool.x + tool.z * d[0], tool.y + tool.z * d[1], tool.z * d[2])
-        if code == 432:
-            t = st.tlo
-            st.tlo = (t[0] + off[0], t[1] + off[1], t[2] + off[2])
-        else:
-            st.tlo = off
-
-    # -- coordinate systems --------------------------------------------------------
-    def _g5x_params(self, n):
-        base = 5201 + 20 * n
-        return (self.param(base), self.param(base + 1), self.param(base + 2))
-
-    def _g10(self, st, b, k):
-        w = b.w
-        col = b.g[0][1]
-        if "l" not in w:
-            raise BlockError("GC019", "G10 needs an L word (L2 or L20)", col, "G10")
-        ell = int(w["l"][0])
-        if ell not in (2, 20):
-            raise BlockError("GC005", f"G10 L{ell} is not supported (only L2 and L20)", w["l"][1],
-                             f"L{ell}")
-        if "p" not in w:
-            raise BlockError("GC019", f"G10 L{ell} needs a P word (coordinate system 0..9)", col)
-        p, pcol = w["p"]
-        if p != int(p) or not 0 <= p <= 9:
-            raise BlockError("GC019", f"G10 P{p:g}: coordinate system must be 0..9", pcol)
-        n = int(p) or st.coord
-        if "r" in w and w["r"][0] != 0.0:
-            raise BlockError("GC005", "coordinate system rotation (G10 R) is not supported",
-                             w["r"][1], "R")
-        base = 5201 + 20 * n
-        for i, a in enumerate(AXES):
-            if a not in w:
-                continue
-            v = w[a][0] * k
-            if ell == 20:
-                v = st.pos[i] - st.tlo[i] - st.g92[i] - v
-            self.set_param(base + i, v)
-        if n == st.coord:
-            st.g5x = self._g5x_params(n)
-
-    def _g92(self, st, b, k, code):
-        if code == 920:
-            if not b.has_axes():
-                raise BlockError("GC019", "G92 needs at least one axis word", b.g[0][1], "G92")
-            g92 = list(st.g92)
-            for i, a in enumerate(AXES):
-                if a in b.w:
-                    g92[i] = st.pos[i] - st.g5x[i] - st.tlo[i] - b.w[a][0] * k
-            st.g92 = tuple(g92)
-            for i in range(3):
-                self.set_param(5211 + i, g92[i])
-            self.set_param(5210, 1.0)
-        elif code == 921:
-            st.g92 = (0.0, 0.0, 0.0)
-            for i in range(3):
-                self.set_param(5211 + i, 0.0)
-            self.set_param(5210, 0.0)
-        elif code == 922:
-            st.g92 = (0.0, 0.0, 0.0)
-            self.set_param(5210, 0.0)
-        else:
-            st.g92 = tuple(self.param(5211 + i) for i in range(3))
-            self.set_param(5210, 1.0)
-
-    def _home(self, st, b, k, code):
-        col = b.g[0][1]
-        inter = self._to_machine(st, self._target(st, b, k))
-        self._record(st, SegmentKind.RAPID, inter, col)
-        base = 5161 if code == 280 else 5181
-        given = [a in b.w for a in AXES]
-        if not any(given):
-            given = [True, True, True]
-        end = tuple(self.param(base + i) if given[i] else inter[i] for i in range(3))
-        self._record(st, SegmentKind.RAPID, end, col)
 
     # -- motion ----------------------------------------------------------------------
     def _motion(self, st, b, k, motion_g, axis_owner, g53):

@@ -35,7 +35,7 @@ import re
 import shutil
 import subprocess
 import tempfile
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 __all__ = ["Call", "Move", "Rs274Result", "run_rs274", "parse_trace", "machine_moves",
            "number_lines", "RS274"]
@@ -183,8 +183,16 @@ def run_rs274(text: str, *, tool_table: str | None = None, block_delete: bool = 
         if block_delete:
             cmd.append("-b")
         cmd += [prog, out]
-        proc = subprocess.run(cmd, cwd=wd, stdin=subprocess.DEVNULL, capture_output=True,
-                              text=True, timeout=timeout)
+        for _attempt in range(3):
+            # rs274 occasionally exits before creating its trace file (seen under load,
+            # with a signal exit status); such a run says nothing about the program: rerun it
+            open(var, "w").close()
+            proc = subprocess.run(cmd, cwd=wd, stdin=subprocess.DEVNULL, capture_output=True,
+                                  text=True, timeout=timeout)
+            if os.path.exists(out):
+                break
+        else:
+            raise RuntimeError(f"rs274 wrote no trace (exit {proc.returncode}): {proc.stderr[-500:]}")
         with open(out) as f:
             calls = parse_trace(f.read())
         res = Rs274Result(proc.returncode, calls, proc.stderr)

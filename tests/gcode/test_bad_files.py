@@ -6,7 +6,6 @@ orthopost refuses (unsupported by orthopost, supported by LinuxCNC).
 """
 
 import re
-import shutil
 from pathlib import Path
 
 import pytest

@@ -1,7 +1,5 @@
 """Parameters, expressions and O-word control flow (expected values by hand)."""
 
-import numpy as np
-import pytest
 
 from orthopost.gcode import GcodeOptions, interpret
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from orthopost.diagnostics import Severity
-from orthopost.gcode import GcodeOptions, interpret, read_program
+from orthopost.gcode import interpret, read_program
 from orthopost.gcode.toolpath import SegmentKind
 
 

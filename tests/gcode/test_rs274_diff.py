@@ -249,10 +249,42 @@ _num = st.integers(-400, 400).map(lambda i: i / 10)
 _pos = st.integers(1, 300).map(lambda i: i / 10)
 
 
+_PLANE = {"G17": ("XYZ", "IJ"), "G18": ("ZXY", "KI"), "G19": ("YZX", "JK")}
+
+
+def _r(x):
+    return round(x, 4)
+
+
+@st.composite
+def _arc(draw):
+    """A valid arc: G91 end offset computed from a centre offset and a sweep."""
+    import math
+    plane = draw(st.sampled_from(sorted(_PLANE)))
+    (a, b, c), (ia, ib) = _PLANE[plane]
+    ci, cj = draw(_num), draw(_num)
+    if abs(ci) + abs(cj) < 0.5:
+        ci = 1.0
+    th = draw(st.integers(-350, 350)) * math.pi / 180
+    # start at the origin of the offsets: centre (ci, cj); end = centre + Rot(th)(-c)
+    ex = ci + (-ci * math.cos(th) + cj * math.sin(th))
+    ey = cj + (-ci * math.sin(th) - cj * math.cos(th))
+    code = draw(st.sampled_from(["G2", "G3"]))
+    helix = f" {c}{draw(_num)}" if draw(st.booleans()) else ""
+    turns = f" P{draw(st.integers(1, 3))}" if draw(st.booleans()) else ""
+    if draw(st.booleans()):  # R form (not for full circles)
+        r = math.hypot(ci, cj) * draw(st.sampled_from([1, -1]))
+        if math.hypot(ex, ey) < 1e-3:
+            return f"{plane} G91 {code} {a}{_r(ex)} {b}{_r(ey)} {ia}{_r(ci)} {ib}{_r(cj)}\nG90"
+        return f"{plane} G91 {code} {a}{_r(ex)} {b}{_r(ey)}{helix} R{_r(r)} F120\nG90"
+    return (f"{plane} G91 {code} {a}{_r(ex)} {b}{_r(ey)}{helix} {ia}{_r(ci)} {ib}{_r(cj)}"
+            f"{turns} F150\nG90")
+
+
 @st.composite
 def _block(draw):
-    kind = draw(st.sampled_from(["g0", "g1", "arc", "arc_r", "mode", "offset", "cycle", "param",
-                                 "dwell", "tlo", "plane"]))
+    kind = draw(st.sampled_from(["g0", "g1", "arc", "arc", "arc", "mode", "offset", "cycle",
+                                 "cycle", "param", "dwell", "tlo", "coords"]))
     axes = draw(st.lists(st.sampled_from("XYZ"), min_size=1, max_size=3, unique=True))
     words = " ".join(f"{a}{draw(_num)}" for a in axes)
     if kind == "g0":
@@ -260,27 +292,38 @@ def _block(draw):
     if kind == "g1":
         return f"G1 {words} F{draw(_pos) * 10:g}"
     if kind == "arc":
-        return (f"G{draw(st.sampled_from([2, 3]))} {words} I{draw(_num)} J{draw(_num)} "
-                f"K{draw(_num)}")
-    if kind == "arc_r":
-        return f"G{draw(st.sampled_from([2, 3]))} {words} R{draw(_num)}"
+        return draw(_arc())
+    if kind == "coords":
+        return words  # coordinates only: the modal motion mode applies
     if kind == "mode":
         return draw(st.sampled_from(["G90", "G91", "G20", "G21", "G93", "G94 F100", "G61",
-                                     "G64 P0.01", "G90.1", "G91.1", "G98", "G99"]))
+                                     "G64 P0.01", "G64", "G61.1", "G90.1\nG91.1", "G98", "G99",
+                                     "G80", "G17", "G18", "G19"]))
     if kind == "offset":
-        return draw(st.sampled_from([f"G92 {words}", "G92.1", f"G10 L2 P1 {words}",
-                                     f"G10 L20 P2 {words}", "G54", "G55", f"G53 G0 {words}",
-                                     "G28.1", "G28", f"G30 {words}"]))
+        return draw(st.sampled_from([f"G92 {words}", "G92.1", "G92.2", "G92.3",
+                                     f"G10 L2 P1 {words}", f"G10 L20 P2 {words}",
+                                     f"G10 L2 P0 {words}", "G54", "G55", "G59.1",
+                                     f"G53 G0 {words}", f"G53 G1 {words} F200", "G28.1", "G28",
+                                     f"G30 {words}", "G30.1", f"G28 {words}"]))
     if kind == "cycle":
-        code = draw(st.sampled_from(["G81", "G82 P0.2", "G83 Q0.5", "G73 Q0.7", "G85", "G89 P0.1"]))
-        return f"{code} {words} R{draw(_num)} L{draw(st.integers(1, 3))} F100"
+        code = draw(st.sampled_from(["G81", "G82 P0.2", "G83 Q0.5", "G73 Q0.7", "G85",
+                                     "G89 P0.1", "G86 P0.3", "G87 I0.5 J0.2 K-0.5"]))
+        plane = draw(st.sampled_from(sorted(_PLANE)))
+        (a, b, c), _ = _PLANE[plane]
+        bottom = -draw(_pos)
+        above = draw(_pos)
+        inc = draw(st.booleans())
+        mode = "G91" if inc else "G90"
+        r = above if inc else _r(bottom + above)
+        ret = draw(st.sampled_from(["G98", "G99"]))
+        return (f"G94 F100 S500 M3\n{plane} {mode} {ret} {code} {a}{draw(_num)} {b}{draw(_num)} "
+                f"{c}{bottom} R{r} L{draw(st.integers(1, 3))}\n{a}{draw(_num)}\nG80 G90")
     if kind == "param":
         return f"#{draw(st.integers(1, 5))}=[{draw(_num)}*2] G0 X[#1+1]"
     if kind == "dwell":
         return f"G4 P{draw(_pos)}"
-    if kind == "tlo":
-        return draw(st.sampled_from(["G43 H1", "G43 H2", "G49", f"G43.1 Z{draw(_num)}"]))
-    return draw(st.sampled_from(["G17", "G18", "G19"]))
+    return draw(st.sampled_from(["G43 H1", "G43 H2", "G49", f"G43.1 Z{draw(_num)}", "G43.2 H3",
+                                 "T2 M6\nG43"]))
 
 
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
