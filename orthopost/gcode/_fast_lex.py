@@ -263,19 +263,19 @@ def _scan_line(raw, off, a, b):
     return np.array(st, np.int64), np.array(en, np.int64)
 
 
-def _specials(buf, raw, base, nl, comments, line0):
+def _specials(buf, raw, base, nl, comments, line0, sp):
     """Resolve the special characters of one chunk (comments, ``%``).
 
     ``buf`` : class bytes of the chunk (writable, with the leading pad), blanked
     here where comments and ``%`` markers are; ``raw`` : the program's bytes;
     ``base`` : offset in ``raw`` of ``buf[_PAD]``; ``nl`` : (l,) positions (in
-    ``buf``) of the chunk's line feeds.  Appends (line, column, text) to
-    ``comments``; returns the 0-based lines holding a ``%`` marker; raises
-    :class:`Bail` when the chunk needs the general reader.
+    ``buf``) of the chunk's line feeds; ``sp`` : (k,) positions of its special
+    characters (classes 14..64).  Appends (line, column, text) to ``comments``;
+    returns (the 0-based lines holding a ``%`` marker, comment starts, comment
+    ends); raises :class:`Bail` when the chunk needs the general reader.
     """
-    sp = np.flatnonzero((buf - np.uint8(14)) < np.uint8(51))
     if not len(sp):
-        return np.empty(0, np.int64)
+        return np.empty(0, np.int64), sp, sp
     kind = buf[sp]
     li = np.searchsorted(nl, sp)
     par = (kind == 14) | (kind == 15)
@@ -347,7 +347,7 @@ def _specials(buf, raw, base, nl, comments, line0):
             if (buf[a:int(nl[k])] != BLANK).any():
                 raise Bail("a '%' marker on a line with words")
         pct_lines = pct_lines + line0
-    return pct_lines
+    return pct_lines, st, en
 
 
 def _chunk(allc, raw, a, b, max_line_length):
@@ -359,16 +359,22 @@ def _chunk(allc, raw, a, b, max_line_length):
     buf = np.empty(b - a + _PAD, np.uint8)
     buf[:_PAD] = BLANK
     buf[_PAD:] = allc[a:b]
-    tok = np.flatnonzero(buf >= np.uint8(65))
+    tok = np.flatnonzero(buf >= np.uint8(14))  # letters, line feeds and special characters
     tk = buf[tok]
+    special = tk < np.uint8(65)
+    sp = np.empty(0, np.int64)
+    if special.any():
+        sp = tok[special]
+        tok = tok[~special]
+        tk = tk[~special]
     isnl = tk == NL
     nl = tok[isnl]
     # line lengths, line end excluded
     if (np.diff(nl, prepend=_PAD - 1) - 1).max() > max_line_length:
         raise Bail('a line longer than max_line_length')
     comments: list = []
-    pl = _specials(buf, raw, a, nl, comments, 0)
-    if comments or len(pl):  # blanked: tokens inside comments are gone
+    pl, st, en = _specials(buf, raw, a, nl, comments, 0, sp)
+    if len(st) or len(pl):  # blanked: the letters of comments are gone
         tok = np.flatnonzero(buf >= np.uint8(65))
         tk = buf[tok]
         isnl = tk == NL

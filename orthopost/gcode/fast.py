@@ -250,7 +250,7 @@ def _build(text, file, opts, sha256, w):
     diagnostics = ()
     if end_line == n_lines:  # ran off the end: the general interpreter's warning, as it words it
         diagnostics = (make("GC022", "program ends without M2, M30 or a closing %", file=file,
-                            line=int(word_lines[-1]) + 1),)  # the last line with words
+                            line=int(word_lines[-1]) + 1, text=_line_text(text, w, int(word_lines[-1]))),)
 
     def group_words(g):
         sel = ggrp == g
@@ -358,6 +358,12 @@ def _build(text, file, opts, sha256, w):
         column=column, path_mode=path_mode, blend_tolerance=np.full(n, np.nan),
         tool=np.zeros(n, np.int32), source=src, events=tuple(events),
         diagnostics=diagnostics)
+
+
+def _line_text(text, w, k):
+    """Line ``k`` (0-based) of ``text``, stripped, or None if blank (as the general reports it)."""
+    a, b = int(w.line_start[k]), int(w.line_start[k + 1]) - 1
+    return text[a:b].strip() or None
 
 
 def _positions(present, v, incr):
