@@ -88,6 +88,9 @@ class Line:
 
 def _split(text: str, line: Line):
     """Remove comments and blanks; returns (condensed lower-case text, columns)."""
+    if "(" not in text and ";" not in text and ")" not in text:
+        cols = [i + 1 for i, c in enumerate(text) if c != " " and c != "\t"]
+        return "".join([text[i - 1] for i in cols]).lower(), cols
     chars = []
     cols = []
     i, n = 0, len(text)

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import copy
-
 from .toolpath import PathMode
 
 __all__ = ["State"]
@@ -18,11 +16,6 @@ class State:
     and ``tlo`` are the active offsets (3-tuples, mm); ``k`` is the unit factor
     (1 for G21, 25.4 for G20).  G codes are stored times ten.
     """
-
-    __slots__ = ("pos", "k", "distance", "ijk_abs", "plane", "feed_mode", "motion", "path_mode",
-                 "blend_p", "blend_q", "retract_old_z", "coord", "g5x", "g92", "tlo", "feed",
-                 "speed", "spindle", "coolant", "tool", "selected_tool", "cycle_r", "cycle_cc",
-                 "cycle_p", "cycle_q", "cycle_ijk", "cycle_il", "ended")
 
     def __init__(self):
         self.pos = ZERO3
@@ -55,7 +48,10 @@ class State:
         self.ended = False
 
     def copy(self) -> "State":
-        return copy.copy(self)
+        # a plain dict copy: this runs once per block
+        new = object.__new__(State)
+        new.__dict__ = self.__dict__.copy()
+        return new
 
     @property
     def offset(self):

@@ -1,5 +1,7 @@
 """Parameters, expressions and O-word control flow (expected values by hand)."""
 
+import numpy as np
+import pytest
 
 from orthopost.gcode import GcodeOptions, interpret
 
@@ -78,3 +80,36 @@ def test_dialect_doc_lists_every_code():
         assert f"`{g_name(code)}`" in rest
     for code in M_UNSUPPORTED:
         assert f"`M{code}`" in rest
+
+
+def test_tool_length_along_tool_direction(tmp_path):
+    tbl = tmp_path / "t.tbl"
+    tbl.write_text("T3 P3 Z10 ;\n")
+    d = (0.6, 0.0, 0.8)
+    tp = interpret("T3 M6\nG43 H3\nG0 X0 Y0 Z0\nG49\nG0 X0 Z0\nM2", fast=False,
+                   options=GcodeOptions(tool_table=str(tbl), tool_direction=d))
+    np.testing.assert_allclose(tp.end[0], [6.0, 0.0, 8.0])  # 10 mm along (0.6, 0, 0.8)
+    np.testing.assert_allclose(tp.end[1], [0.0, 0.0, 0.0])
+
+
+def test_events_record_spindle_coolant_tool_and_messages():
+    tp = interpret("T2 M6\nS12000 M3\nG0 X1\nM8\n(MSG,Check the clamp)\nG0 X2\nM5 M9\nM2",
+                   fast=False)
+    got = [(e.segment, e.kind, e.words) for e in tp.events]
+    assert ("tool", "T2") in [(k, w) for _, k, w in got]
+    assert (0, "tool", "T2 M6") in got
+    assert (0, "spindle", "S12000") in got and (0, "spindle", "M3 S12000") in got
+    assert (1, "coolant", "M8") in got and (1, "message", "(MSG,Check the clamp)") in got
+    assert (2, "spindle", "M5") in got and (2, "coolant", "M9") in got
+    msg = [d for d in tp.diagnostics if d.code == "GC021"]
+    assert msg and msg[0].message == "Check the clamp" and msg[0].line == 5
+
+
+def test_path_control_recorded_per_segment():
+    from orthopost.gcode.toolpath import PathMode
+    tp = interpret("G64 P0.05\nG1 X1 F100\nG61.1 X2\nG61 X3\nG20 G64 P0.01 X4\nM2", fast=False)
+    assert list(tp.path_mode) == [PathMode.BLEND, PathMode.EXACT_STOP, PathMode.EXACT_PATH,
+                                  PathMode.BLEND]
+    assert tp.blend_tolerance[0] == pytest.approx(0.05)
+    assert np.isnan(tp.blend_tolerance[1]) and np.isnan(tp.blend_tolerance[2])
+    assert tp.blend_tolerance[3] == pytest.approx(0.254)  # P in inches, recorded in mm
