@@ -180,7 +180,7 @@ class Body:
         "mm", "vec3+", "carriage box edge lengths along e_i, u_i and e_i x u_i, centred on rho_i e_i",
         "assumed: spans the parallelogram's spacing d plus the bars"))
     tool_length: float = field(default=60.0, metadata=_p(
-        "mm", "positive", "tool and holder stick-out from the tool tip up along tool_direction",
+        "mm", "positive", "tool tip below the platform point, against tool_direction (the G43 length)",
         "assumed"))
     tool_radius: float = field(default=5.0, metadata=_p(
         "mm", "positive", "radius of the tool (a ball-end capsule whose lowest point is the tip)",
