@@ -139,7 +139,10 @@ def path_geometry(toolpath, machine) -> PathGeometry:
     center = machine.machine_to_kinematic(toolpath.center)
     normal = np.asarray(toolpath.normal, dtype=np.float64) @ rot
     radial0 = start - center
-    binormal0 = np.cross(normal, radial0)
+    # in the machine frame, then mapped: right-handed there even if the work-frame
+    # rotation were a reflection
+    binormal0 = np.cross(np.asarray(toolpath.normal, np.float64),
+                         np.asarray(toolpath.start - toolpath.center, np.float64)) @ rot
     kind = np.asarray(toolpath.kind)
     sweep = np.asarray(toolpath.sweep, dtype=np.float64)
     rise = np.einsum("ij,ij->i", end - start, normal)

@@ -207,3 +207,19 @@ def test_rs274_replay_of_a_cam_style_program(tmp_path):
     prog = build_joint_program(res)
     rep = replay(rs274_moves(prog.text), res)
     assert rep.passed, [d.format() for d in rep.diagnostics]
+
+
+@pytest.mark.parametrize("rotation", [
+    ((0.0, 1.0, 0.0), (-1.0, 0.0, 0.0), (0.0, 0.0, 1.0)),   # machine X along K's y
+    ((0.0, 1.0, 0.0), (1.0, 0.0, 0.0), (0.0, 0.0, 1.0)),    # a reflection (X and Y swapped)
+], ids=["rotated", "reflected"])
+def test_replay_with_a_rotated_work_frame(rotation):
+    import dataclasses
+
+    m = default_machine()
+    m = dataclasses.replace(m, frame=dataclasses.replace(m.frame, rotation=rotation))
+    res = mixed_result(m)
+    prog = build_joint_program(res)
+    rep = replay(moves_of(prog, res), res, points_per_step=8)
+    assert rep.passed, [d.format() for d in rep.diagnostics]
+    assert rep.max_deviation > 0.5e-3
