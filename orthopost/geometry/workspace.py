@@ -1,0 +1,356 @@
+"""The machine's workspace on a grid, its envelope meshes, and a program's margin to the edge.
+
+Two regions of the kinematic frame K (mm):
+
+* **reachable**: every leg's inverse-kinematics radicand is >= 0 and every
+  actuator coordinate lies within its stroke;
+* **conditioned**: reachable, every velocity transmission factor within the
+  psi bounds and the condition number within the kappa limit.
+
+Each region is the positive set of a continuous field sampled on a regular
+grid (:class:`WorkspaceField`), positive inside, zero on the boundary:
+
+* reach = min over legs of ``L - sqrt(L² - radicand_i)`` (the IK domain margin,
+  mm) and, where that is >= 0, of ``rho_i - stroke_min_i`` and
+  ``stroke_max_i - rho_i`` (mm);
+* conditioned = min(reach, ``L * log(psi_1 / psi_min)``,
+  ``L * log(psi_max / psi_3)``, ``L * log(kappa_max / kappa)``) — the log
+  ratios are scaled by L only so that both kinds of margin have comparable
+  slopes (about 1 per mm) where the minimum switches between them.
+
+Marching cubes (scikit-image) turns a field into a watertight triangle mesh
+(trimesh): the grid spans the whole reachable range plus two cells, so the
+field is negative on its border and every surface closes.
+
+:func:`boundary_margin` gives the signed distance of points to the edge of the
+conditioned workspace (mm, positive inside), pointwise from the constraints
+themselves (no grid: exact where the margin is small, see its docstring);
+:func:`program_margin` applies it to a pipeline result and names the worst
+sample and its source line.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..kinematics.conditioning import transmission_factors
+from ..kinematics.orthoglide import inverse, leg_directions
+from .sdf import grid_nodes
+
+__all__ = [
+    "DEFAULT_RESOLUTION",
+    "WorkspaceField",
+    "Envelopes",
+    "Margin",
+    "workspace_field",
+    "CONSTRAINTS",
+    "constraint_margins",
+    "field_at",
+    "envelope",
+    "workspace_meshes",
+    "kinematic_to_machine_matrix",
+    "boundary_margin",
+    "program_margin",
+]
+
+#: Default grid spacing (mm): 4 mm resolves the Orthoglide's 200 mm cube to
+#: about 0.1 % in volume (docs/workspace.md has the convergence figures) in a
+#: few seconds.
+DEFAULT_RESOLUTION = 4.0
+
+#: Points evaluated per kinematics call (memory: ~40 floats a point).
+_CHUNK = 262_144
+
+
+@dataclass(frozen=True)
+class WorkspaceField:
+    """Workspace fields sampled at the nodes of a regular grid in K.
+
+    Node ``(i, j, k)`` is at ``origin + spacing * (i, j, k)``.
+
+    Attributes
+    ----------
+    origin : (3,) float64, mm, in K
+    spacing : float, mm
+    reach : (nx, ny, nz) float64, mm, > 0 inside the reachable workspace
+    conditioned : (nx, ny, nz) float64, mm-scaled, > 0 inside the conditioned workspace
+    psi : (nx, ny, nz, 3) float64, transmission factors, ascending (NaN where unreachable)
+    kappa : (nx, ny, nz) float64, condition number (NaN where unreachable)
+    psi_bounds : (float, float), the psi bounds used
+    kappa_max : float, the kappa limit used
+    """
+
+    origin: np.ndarray
+    spacing: float
+    reach: np.ndarray
+    conditioned: np.ndarray
+    psi: np.ndarray
+    kappa: np.ndarray
+    psi_bounds: tuple[float, float]
+    kappa_max: float
+
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        return self.reach.shape
+
+    def axis(self, a: int) -> np.ndarray:
+        """Node coordinates along axis ``a`` (mm, K)."""
+        return self.origin[a] + self.spacing * np.arange(self.shape[a])
+
+
+#: Columns of :func:`constraint_margins`: three IK-domain margins, three stroke
+#: margins (mm), then psi_min, psi_max and kappa (L-scaled log ratios).
+CONSTRAINTS = ("domain_1", "domain_2", "domain_3", "stroke_1", "stroke_2", "stroke_3",
+               "psi_min", "psi_max", "kappa")
+_REACH = slice(0, 6)
+
+
+def constraint_margins(points_k, machine, psi_bounds=None, kappa_max=None):
+    """Every workspace constraint's margin at points, positive where it holds.
+
+    Parameters
+    ----------
+    points_k : (n, 3) float, mm, in K
+    machine : Machine
+    psi_bounds : (float, float), optional, default the machine's limits
+    kappa_max : float, optional, default the machine's limit
+
+    Returns
+    -------
+    margins : (n, 9) float, columns :data:`CONSTRAINTS`: ``L - sqrt(L² - radicand_i)``
+        (mm), ``min(rho_i - stroke_min_i, stroke_max_i - rho_i)`` (mm), and
+        ``L log(psi_1 / psi_min)``, ``L log(psi_max / psi_3)``, ``L log(kappa_max / kappa)``.
+        The stroke and conditioning columns are NaN where a leg cannot reach.
+    psi : (n, 3) float, ascending; NaN where unreachable
+    kappa : (n,) float; NaN where unreachable
+    """
+    lo_psi, hi_psi = psi_bounds or (machine.limits.psi_min, machine.limits.psi_max)
+    kmax = machine.limits.kappa_max if kappa_max is None else kappa_max
+    p = np.asarray(points_k, dtype=np.float64).reshape(-1, 3)
+    L = machine.L
+    stroke = machine.stroke
+    out = np.full((len(p), len(CONSTRAINTS)), np.nan)
+    rho, radicand = inverse(p, L)
+    # radicand = L² - r² with r the distance of p from leg i's axis: margin in mm
+    out[:, 0:3] = L - np.sqrt(np.maximum(L * L - radicand, 0.0))
+    ok = (radicand >= 0).all(axis=1)
+    out[:, 3:6] = np.minimum(rho - stroke[0], stroke[1] - rho)
+    out[~ok, 3:6] = np.nan
+    psi = np.full((len(p), 3), np.nan)
+    kappa = np.full(len(p), np.nan)
+    if ok.any():
+        ps, ka = transmission_factors(leg_directions(p[ok], rho[ok], L))
+        psi[ok], kappa[ok] = ps, ka
+        with np.errstate(divide="ignore", invalid="ignore"):
+            g = L * np.stack((np.log(ps[:, 0] / lo_psi), np.log(hi_psi / ps[:, 2]), np.log(kmax / ka)), axis=1)
+        out[ok, 6:9] = np.clip(np.nan_to_num(g, nan=-L, neginf=-L, posinf=L), -L, L)
+    return out, psi, kappa
+
+
+def _combine(margins):
+    """Reach and conditioned fields (n,) from :func:`constraint_margins` columns."""
+    reach = np.fmin.reduce(margins[:, _REACH], axis=1)  # fmin: NaN strokes where a leg is out
+    cond = np.where(reach >= 0, np.fmin(reach, np.fmin.reduce(margins[:, 6:], axis=1)), reach)
+    return reach, cond
+
+
+def field_at(points_k, machine, psi_bounds=None, kappa_max=None):
+    """Reach and conditioning fields at points (the pointwise form of :func:`workspace_field`).
+
+    Parameters as :func:`constraint_margins`.
+
+    Returns
+    -------
+    reach : (n,) float, mm, > 0 inside the reachable workspace
+    conditioned : (n,) float, > 0 inside the conditioned workspace
+    psi : (n, 3) float, ascending; NaN where unreachable
+    kappa : (n,) float; NaN where unreachable
+    """
+    margins, psi, kappa = constraint_margins(points_k, machine, psi_bounds, kappa_max)
+    reach, cond = _combine(margins)
+    return reach, cond, psi, kappa
+
+
+def _bounds(machine, spacing: float) -> tuple[np.ndarray, tuple[int, int, int]]:
+    """Grid origin and shape covering every reachable point plus two cells."""
+    L = machine.L
+    stroke = machine.stroke
+    # p_i = rho_i - sqrt(radicand_i), sqrt in [0, L]; |p_i| <= L from the other legs' domains
+    lo = np.maximum(stroke[0] - L, -L) - 2 * spacing
+    hi = np.minimum(stroke[1], L) + 2 * spacing
+    shape = tuple(int(n) for n in np.ceil((hi - lo) / spacing).astype(np.int64) + 1)
+    return lo, shape
+
+
+def workspace_field(machine, resolution: float = DEFAULT_RESOLUTION, psi_bounds=None,
+                    kappa_max=None) -> WorkspaceField:
+    """Sample the workspace fields on a grid of spacing ``resolution`` (mm) covering the reachable range."""
+    if not resolution > 0:
+        raise ValueError(f"resolution must be > 0 mm, got {resolution}")
+    lo_psi, hi_psi = psi_bounds or (machine.limits.psi_min, machine.limits.psi_max)
+    kmax = machine.limits.kappa_max if kappa_max is None else kappa_max
+    origin, shape = _bounds(machine, float(resolution))
+    nodes = grid_nodes(origin, float(resolution), shape)
+    n = len(nodes)
+    reach, cond, kappa = np.empty(n), np.empty(n), np.empty(n)
+    psi = np.empty((n, 3))
+    for a in range(0, n, _CHUNK):
+        b = a + _CHUNK
+        reach[a:b], cond[a:b], psi[a:b], kappa[a:b] = field_at(nodes[a:b], machine, (lo_psi, hi_psi), kmax)
+    arrays = [reach.reshape(shape), cond.reshape(shape), psi.reshape(*shape, 3), kappa.reshape(shape)]
+    for x in (origin, *arrays):
+        x.setflags(write=False)
+    return WorkspaceField(origin, float(resolution), *arrays, (float(lo_psi), float(hi_psi)), float(kmax))
+
+
+def envelope(values: np.ndarray, origin, spacing: float):
+    """Watertight mesh of ``{values > 0}`` (marching cubes, scikit-image), in the grid's frame, mm.
+
+    The volume is padded with one layer of negative values, so the surface
+    closes even where the region touches the grid's border.  Normals point
+    outwards (positive volume).  Returns ``trimesh.Trimesh`` (empty when the
+    region is empty).
+    """
+    import trimesh
+    from skimage import measure
+
+    values = np.asarray(values, dtype=np.float64)
+    if not (values > 0).any():
+        return trimesh.Trimesh()
+    floor = -max(float(np.abs(values).max()), 1.0)
+    padded = np.pad(np.nan_to_num(values, nan=floor), 1, constant_values=floor)
+    verts, faces, _, _ = measure.marching_cubes(padded, level=0.0, spacing=(spacing,) * 3,
+                                                gradient_direction="ascent")
+    verts += np.asarray(origin, dtype=np.float64) - spacing
+    mesh = trimesh.Trimesh(verts, faces, process=True)
+    if mesh.volume < 0:
+        mesh.invert()
+    return mesh
+
+
+@dataclass(frozen=True)
+class Envelopes:
+    """The workspace meshes (in K, mm) and the field they came from."""
+
+    reachable: object  # trimesh.Trimesh
+    conditioned: object  # trimesh.Trimesh
+    field: WorkspaceField
+
+
+def workspace_meshes(machine, resolution: float = DEFAULT_RESOLUTION, psi_bounds=None,
+                     kappa_max=None) -> Envelopes:
+    """Reachable and conditioned workspace meshes of ``machine``, in K (mm)."""
+    f = workspace_field(machine, resolution, psi_bounds, kappa_max)
+    return Envelopes(envelope(f.reach, f.origin, f.spacing),
+                     envelope(f.conditioned, f.origin, f.spacing), f)
+
+
+def kinematic_to_machine_matrix(machine) -> np.ndarray:
+    """(4, 4) homogeneous transform taking points of K to machine coordinates (mm).
+
+    ``p_machine = R (p_K - origin)`` with R the machine's rotation (rows: machine
+    axes in K), the inverse of :meth:`Machine.machine_to_kinematic`.
+    """
+    R = machine.rotation
+    T = np.eye(4)
+    T[:3, :3] = R
+    T[:3, 3] = -R @ machine.origin
+    return T
+
+
+def boundary_margin(points_k, machine, psi_bounds=None, kappa_max=None, *,
+                    step: float = 1e-3) -> np.ndarray:
+    """Margin of points to the conditioned workspace's edge: (n, 3) mm in K -> (n,) mm.
+
+    Positive inside the conditioned workspace (the distance to its boundary),
+    negative outside (a lower bound of the distance to it).
+
+    Every constraint ``c`` of :data:`CONSTRAINTS` gives the first-order
+    (Newton) distance ``f_c / |grad f_c|`` to its own zero set.  Inside, the
+    distance to the boundary of the intersection of the constraints is the
+    smallest of these (a straight path to the edge leaves through one of
+    them), so creases where two constraints meet need no special case; the
+    first-order step is exact for a plane and off by about ``d² / (2 R)`` at
+    distance ``d`` from a boundary of curvature radius ``R`` (0.01 mm at
+    ``d`` = 2 mm on the Orthoglide): accurate exactly where the margin is small.
+
+    The gradient takes, per axis, the larger magnitude of the forward and
+    backward differences (``step`` mm): where a constraint has a crease (two
+    transmission factors crossing, e.g. on the diagonal x = y = z) this
+    overestimates the slope, so the margin errs on the small (safe) side.
+    """
+    p = np.asarray(points_k, dtype=np.float64).reshape(-1, 3)
+    out = np.empty(len(p))
+    chunk = _CHUNK // 8
+    for a in range(0, len(p), chunk):
+        out[a:a + chunk] = _margin_chunk(p[a:a + chunk], machine, psi_bounds, kappa_max, step)
+    return out
+
+
+def _margin_chunk(p, machine, psi_bounds, kappa_max, step):
+    n = len(p)
+    offsets = np.concatenate((np.zeros((1, 3)), step * np.eye(3), -step * np.eye(3)))
+    pts = (p[None, :, :] + offsets[:, None, :]).reshape(-1, 3)
+    f = constraint_margins(pts, machine, psi_bounds, kappa_max)[0].reshape(7, n, len(CONSTRAINTS))
+    f0 = f[0]
+    fwd = (f[1:4] - f0) / step
+    bwd = (f0 - f[4:7]) / step
+    slope = np.sqrt(np.sum(np.fmax(np.abs(fwd), np.abs(bwd)) ** 2, axis=0))  # (n, C)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        d = f0 / slope
+    d = np.where(np.isfinite(d), d, np.nan)
+    reach, cond = _combine(f0)
+    inside = cond > 0
+    margin_in = np.fmin.reduce(d, axis=1)
+    margin_out = -np.fmax.reduce(np.where(d < 0, -d, np.nan), axis=1)
+    return np.where(inside, margin_in, np.where(np.isnan(margin_out), 0.0, margin_out))
+
+
+@dataclass(frozen=True)
+class Margin:
+    """A program's smallest margin to the conditioned workspace's edge.
+
+    Attributes
+    ----------
+    value : float, mm, positive inside (negative: the program leaves the
+        conditioned workspace, which the conditioning check reports too)
+    sample : int, index of the worst sample (into ``PathSamples``)
+    segment : int, its toolpath segment
+    line, column : int, its source position (1-based)
+    file : str, the program's path
+    margins : (n,) float64, mm, the margin of every sample
+    """
+
+    value: float
+    sample: int
+    segment: int
+    line: int
+    column: int
+    file: str
+    margins: np.ndarray
+
+    def message(self) -> str:
+        where = "inside" if self.value >= 0 else "outside"
+        return (f"smallest margin to the conditioned workspace edge: {abs(self.value):.2f} mm "
+                f"{where} (sample {self.sample}, line {self.line})")
+
+
+def program_margin(result) -> Margin | None:
+    """Smallest margin of a pipeline :class:`~orthopost.pipeline.Result` to the conditioned edge.
+
+    Uses ``result.joints.p_k`` (the samples in K) and ``result.machine``;
+    ``None`` when the program has no samples.
+    """
+    p_k = np.asarray(result.joints.p_k, dtype=np.float64)
+    if not len(p_k):
+        return None
+    margins = boundary_margin(p_k, result.machine)
+    finite = np.where(np.isfinite(margins), margins, np.inf)
+    worst = int(np.argmin(finite))
+    seg = int(result.samples.segment[worst])
+    tp = result.toolpath
+    margins.setflags(write=False)
+    return Margin(float(margins[worst]), worst, seg, int(tp.line[seg]), int(tp.column[seg]),
+                  tp.source.path, margins)
