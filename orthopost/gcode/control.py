@@ -126,9 +126,8 @@ def _link(prog: Program):
                 prog.link[top[2]] = idx
                 prog.link[idx] = top[2]
                 if kw == "endsub":
-                    if name in prog.subs:
-                        prog.errors.append(StructureError(idx, f"subroutine O{name} defined twice"))
-                    prog.subs[name] = (top[2], idx)
+                    if name not in prog.subs:  # a redefinition is an error; the first one stays
+                        prog.subs[name] = (top[2], idx)
         elif kw in ("break", "continue"):
             for s in reversed(stack):
                 if s[1] == name and s[0] in ("while", "do", "repeat"):

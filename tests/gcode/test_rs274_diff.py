@@ -284,7 +284,8 @@ def _arc(draw):
 @st.composite
 def _block(draw):
     kind = draw(st.sampled_from(["g0", "g1", "arc", "arc", "arc", "mode", "offset", "cycle",
-                                 "cycle", "param", "dwell", "tlo", "coords"]))
+                                 "cycle", "param", "dwell", "tlo", "coords", "expr", "flow",
+                                 "flow"]))
     axes = draw(st.lists(st.sampled_from("XYZ"), min_size=1, max_size=3, unique=True))
     words = " ".join(f"{a}{draw(_num)}" for a in axes)
     if kind == "g0":
@@ -320,13 +321,29 @@ def _block(draw):
                 f"{c}{bottom} R{r} L{draw(st.integers(1, 3))}\n{a}{draw(_num)}\nG80 G90")
     if kind == "param":
         return f"#{draw(st.integers(1, 5))}=[{draw(_num)}*2] G0 X[#1+1]"
+    if kind == "expr":
+        e = draw(st.sampled_from(["[#1*2+sin[30]]", "[cos[#2]*3]", "[abs[#3]-1]",
+                                  "[#4 mod 3]", "[2**2/4]", "[atan[#1]/[2]/10]", "[fix[#2/3]]",
+                                  "[sqrt[abs[#5]]]", "[#1 gt #2]", "[round[#3]+fup[0.2]]"]))
+        return f"G1 {draw(st.sampled_from('XYZ'))}{e} F[100+#1*0]"
+    if kind == "flow":
+        n = draw(st.integers(100, 999))
+        body = f"G91 G1 {draw(st.sampled_from('XYZ'))}{draw(_num)} F100\nG90"
+        return draw(st.sampled_from([
+            f"o{n} repeat [{draw(st.integers(0, 3))}]\n{body}\no{n} endrepeat",
+            f"#6={draw(st.integers(0, 3))}\no{n} while [#6 gt 0]\n#6=[#6-1]\n{body}\n"
+            f"o{n} endwhile",
+            f"o{n} if [#1 gt {draw(_num)}]\n{body}\no{n} elseif [#2 lt 0]\nG0 X1\n"
+            f"o{n} else\nG0 Y1\no{n} endif",
+            f"o{n} sub\n{body}\nG0 Z#1\no{n} endsub\no{n} call [{draw(_num)}]",
+        ]))
     if kind == "dwell":
         return f"G4 P{draw(_pos)}"
     return draw(st.sampled_from(["G43 H1", "G43 H2", "G49", f"G43.1 Z{draw(_num)}", "G43.2 H3",
                                  "T2 M6\nG43"]))
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.lists(_block(), min_size=1, max_size=14))
 def test_generated_programs(blocks):
     text = "G21 G90 G17 G94 F100\n" + "\n".join(blocks) + "\nM2"
