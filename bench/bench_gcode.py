@@ -16,9 +16,11 @@ Measured on one generated HSM-style program (bench/gen_hsm.py, default 1 M lines
   ``X0.0``).
 
 Every figure is the median of ``--repeat`` runs (wall clock, ``perf_counter``);
-ratios are against the fast path's median.  Peak memory is the ``ru_maxrss`` of
-a fresh subprocess that reads the program once through the fast path, and the
-same figure for a subprocess that only imports orthopost (the baseline).
+the last column says how many times longer than the fast path's
+``read_program`` each takes per line.  Peak memory is the resident high-water
+mark (VmHWM) of a fresh subprocess that reads the program once through the
+fast path (and the same figure after its imports), plus tracemalloc's peak
+during the read (numpy arrays included).
 
 Usage::
 
@@ -87,22 +89,35 @@ def gcodeparser_run(text: str):
 
 
 _MEM_SNIPPET = """
-import resource, sys
+import sys, tracemalloc
+def hwm():
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024
 from orthopost.gcode import read_program
-base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-if sys.argv[1] != "-":
-    tp = read_program(sys.argv[1])
-    assert len(tp) > 0
-print(base, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
+base = hwm()
+tracemalloc.start()
+tp = read_program(sys.argv[1])
+traced = tracemalloc.get_traced_memory()[1] / 2**20
+tracemalloc.stop()
+assert len(tp) > 0
+print(base, hwm(), traced)
 """
 
 
 def peak_memory_mb(path: str):
-    """(baseline MB after imports, peak MB after reading ``path``) of a fresh process."""
+    """Memory of a fresh process reading ``path`` through the fast path, MB.
+
+    Returns (VmHWM after the imports, VmHWM after the read, tracemalloc's peak
+    of the read).  VmHWM (the resident high-water mark of /proc/self/status)
+    is reset by exec, unlike ``ru_maxrss``, which a child inherits from the
+    benchmark process.
+    """
     res = subprocess.run([sys.executable, "-c", _MEM_SNIPPET, path], capture_output=True,
                          text=True, check=True)
-    base, peak = (int(v) / 1024 for v in res.stdout.split())
-    return base, peak
+    base, peak, traced = (float(v) for v in res.stdout.split())
+    return base, peak, traced
 
 
 def rs274_run(program: str, scratch: str):
@@ -151,6 +166,7 @@ def main(argv=None):
               f"{explain(text) or 'accepted'}")
         print(f"machine: {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}; "
               f"median of {a.repeat} runs (peers: {a.peer_repeat})")
+        base, peak, traced = peak_memory_mb(path)  # first, from a still small process
         rows = []
 
         t_read, tp = _median_time(lambda: read_program(path), a.repeat)
@@ -181,7 +197,6 @@ def main(argv=None):
         except ImportError:
             print("gcodeparser not installed: skipped (pip install '.[bench]')")
 
-        base, peak = peak_memory_mb(path)
         print()
         print(f"{'':40s} {'median s':>9s} {'M lines/s':>10s} {'vs fast':>8s}")
         fast_rate = n_lines / t_read
@@ -189,8 +204,9 @@ def main(argv=None):
             rate = n / t
             print(f"{name:40s} {t:9.3f} {rate / 1e6:10.3f} {fast_rate / rate:7.1f}x  {note}")
         print()
-        print(f"peak memory (ru_maxrss of a fresh process): {peak:.0f} MB after reading the "
-              f"program, {base:.0f} MB after imports alone ({peak - base:.0f} MB for the read)")
+        print(f"peak memory of a fresh process (VmHWM): {peak:.0f} MB after reading the program, "
+              f"{base:.0f} MB after the imports alone; tracemalloc peak of the read: "
+              f"{traced:.0f} MB")
     finally:
         shutil.rmtree(scratch, ignore_errors=True)
 

@@ -113,7 +113,7 @@ class Words:
     value : (w,) float64, the number as written (program units)
     line : (w,) int32, 0-based index of the word's line
     first_word : (l,) int64, index of the first word of each line that has words
-    pos : (w,) int64, 0-based byte offset of the letter in the text
+    pos : (w,) int32, 0-based byte offset of the letter in the text
     signed : (w,) bool, the number is written with a sign
     line_start : (n_lines + 1,) int64, byte offset where each line starts
         (the last entry is the text's length plus one)
@@ -392,7 +392,8 @@ def _chunk(allc, raw, a, b, max_line_length):
     nl_tok = np.flatnonzero(isnl)
     per_line = np.diff(nl_tok, prepend=-1) - 1  # words of each line
     lines = np.repeat(np.arange(len(nl), dtype=np.int32), per_line)
-    return tk[isl], vals, sgn, lines, lp + (a - _PAD), nl + (a - _PAD), pl, comments
+    return [tk[isl], vals, sgn, lines, (lp + (a - _PAD)).astype(np.int32), nl + (a - _PAD), pl,
+            comments]
 
 
 #: Threads that tokenize chunks at once (numpy releases the GIL inside each call).
@@ -423,24 +424,32 @@ def tokenize(text: str, max_line_length: int = 252) -> Words:
             parts = list(ex.map(work, jobs))
     else:
         parts = [work(ab) for ab in jobs]
+    del raw, cls, allc, work
     line0 = 0
-    lines, pcts, comments = [], [], []
+    pcts, comments = [], []
     for p in parts:
-        lines.append(p[3] + np.int32(line0))
+        p[3] += np.int32(line0)
         if len(p[6]):
             pcts.append(p[6] + line0)
         comments.extend((ln + line0, col, t) for ln, col, t in p[7])
         line0 += len(p[5])
-    line = np.concatenate(lines)
+
+    def join(i):  # one field at a time, freeing the chunks' copies (peak memory)
+        out = np.concatenate([p[i] for p in parts])
+        for p in parts:
+            p[i] = None
+        return out
+
+    line = join(3)
     counts = np.bincount(line, minlength=line0)
     first_word = (np.cumsum(counts) - counts)[counts > 0]
     return Words(
-        letter=np.concatenate([p[0] for p in parts]),
+        letter=join(0),
         first_word=first_word,
-        value=np.concatenate([p[1] for p in parts]),
+        value=join(1),
         line=line,
-        pos=np.concatenate([p[4] for p in parts]),
-        signed=np.concatenate([p[2] for p in parts]),
+        pos=join(4),
+        signed=join(2),
         line_start=np.concatenate([np.zeros(1, np.int64)] + [p[5] + 1 for p in parts]),
         comments=comments,
         percent_lines=np.concatenate(pcts) if pcts else np.empty(0, np.int64),

@@ -266,7 +266,7 @@ def _build(text, file, opts, sha256, w):
     axis_bits = (1 << _X) | (1 << _Y) | (1 << _Z)
     has_axis_line[wl] = (ored & axis_bits) != 0
     ml, mc, mpos = group_words(1)
-    motion_line = _ffill(n_lines, ml, mc, 800, np.int64)
+    motion_line = _ffill(n_lines, ml, mc, 800, np.int16)
     g80 = mc == 800
     if g80.any():
         _need(not has_axis_line[ml[g80]].any(), 'axis words with G80')
@@ -275,8 +275,8 @@ def _build(text, file, opts, sha256, w):
     seg_line = np.flatnonzero(is_seg)
     n = len(seg_line)
     _need(n > 0, 'no motion')
-    seg_of = np.full(n_lines, -1, np.int64)  # line -> its segment
-    seg_of[seg_line] = np.arange(n)
+    seg_of = np.full(n_lines, -1, np.int32)  # line -> its segment
+    seg_of[seg_line] = np.arange(n, dtype=np.int32)
     mode = motion_line[seg_line]
     _need((mode != 800).all(), 'axis words without a motion mode')
     k_seg = k_line[seg_line]
@@ -287,6 +287,10 @@ def _build(text, file, opts, sha256, w):
     incr_line = _ffill(n_lines, gl, gc == 910, False, bool)
     incr = incr_line[seg_line]
     absolute = not incr.any()
+    for c in (_G, _M, _N, _I, _J, _K, _R, _F, _S):  # the sparse letters, before the words go
+        for name in ("line", "value", "pos", "signed"):
+            getattr(L[c], name)
+        L[c]._w = L[c]._sel = None
     end = np.empty((n, 3))
     big = np.iinfo(np.int64).max
     col = np.full(n, big, np.int64)
@@ -310,6 +314,10 @@ def _build(text, file, opts, sha256, w):
             vs = np.zeros(n)
             vs[idx] = v
             end[:, a] = _positions(present, vs, incr)
+        L[c].__dict__.clear()  # the axis words' arrays (peak memory)
+    L[_X] = L[_Y] = L[_Z] = None
+    del code, bits, order
+    w.letter = w.value = w.line = w.pos = w.signed = None
     has_mg = ~g80
     col[seg_of[ml[has_mg]]] = mpos[has_mg]
     column = (col - w.line_start[seg_line] + 1).astype(np.int32)
