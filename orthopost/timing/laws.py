@@ -41,8 +41,11 @@ class _Actuators:
     def __init__(self, joints, machine):
         self.joints, self.machine = joints, machine
         ok = joints.reachable
-        self.a = np.where(ok, joints.drho_ds.T, 0.0)  # (3, n)
-        self.b = np.where(ok, joints.d2rho_ds2.T, 0.0)
+        if ok.all():  # component-first views of the kinematics' storage, no copy
+            self.a, self.b = joints.drho_ds.T, joints.d2rho_ds2.T  # (3, n)
+        else:  # unreachable samples (NaN) limit nothing here: the reach check reports them
+            self.a = np.where(ok, joints.drho_ds.T, 0.0)
+            self.b = np.where(ok, joints.d2rho_ds2.T, 0.0)
 
     def axes(self) -> Axes:
         m = self.machine

@@ -1,4 +1,4 @@
-"""The planner core: the fastest speed profile along the samples under per-step bounds.
+r"""The planner core: the fastest speed profile along the samples under per-step bounds.
 
 The planner essay
 =================
@@ -21,11 +21,11 @@ between two exact stops looks like this (speed against path length)::
     s_dot
       ^            F ........................................
       |              ________________________     _____
-      |             /                        \\   /     \\     actuator
-      |            /                          \\_/       \\    cap dips
-      |           /    accelerate: u = acc     cap        \\   here
-      |          /                                         \\
-      |         /                      decelerate: u = -dec \\
+      |             /                        \   /     \     actuator
+      |            /                          \_/       \    cap dips
+      |           /    accelerate: u = acc     cap        \   here
+      |          /                                         \
+      |         /                      decelerate: u = -dec \
       +--------o---------------------------------------------o------> s
              stop                                          stop
              x = 0          cruise at min(caps)            x = 0
@@ -72,10 +72,26 @@ of each, in every iterate), so each stretch keeps its own fastest iterate.
 
 Corners
 -------
-See :mod:`orthopost.timing.corners`: an exact stop is ``cap_sqr = 0``; a
-blended corner has a speed cap from its blend arc and from the direction change
-over the neighbouring steps, and those steps keep only the acceleration the
-corner leaves.  Start and end are at rest; dwells are exact stops.
+(:mod:`orthopost.timing.corners`; docs/time-law.md §3.)  An exact stop is
+``cap_sqr = 0``: G61.1 everywhere, G61 where the deflection ``phi`` exceeds
+``CORNER_ANGLE``, dwells, start and end.  A passed corner (G64) is capped twice::
+
+          t_in              The samples pass through the vertex, so the
+    ------------->o         direction change happens over the two steps
+                   \        around it; its finite-difference acceleration
+             phi    \ t_out   (a_out - a_in) x / ds_mean
+                     v      may take CORNER_SHARE of each axis' limit:
+                              corner_speed_sqr <= 0.5 a_max ds_mean / |a_out - a_in|
+
+and a controller blending it by the arc tangent to both segments that passes
+``delta`` (G64 P) from the vertex has ``r = delta cos(phi/2) / (1 - cos(phi/2))``
+(the arc's centre lies at ``r / cos(phi/2)`` from the vertex), on which every
+axis sees ``b = d²q/ds²`` of curvature ``1/r``::
+
+    corner_speed_sqr <= a_max / max over the arc |b|
+
+The two steps next to a passed corner keep only the acceleration it leaves,
+``a_max - |a_out - a_in| corner_speed_sqr / ds_mean``.
 
 Time
 ----

@@ -31,7 +31,8 @@ def curvature_cap(samples):
         return ctr + R * np.stack((np.cos(t), np.sin(t), np.zeros_like(t)), axis=1)
 
     d2 = (ik(at(th + h)) - 2 * ik(at(th)) + ik(at(th - h))) / (R * h) ** 2
-    return (A / np.abs(d2)).min(axis=1)
+    with np.errstate(divide="ignore"):  # an actuator that does not bend: no cap
+        return (A / np.abs(d2)).min(axis=1)
 
 
 def test_centripetal_term_binds():
