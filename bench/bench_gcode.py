@@ -15,8 +15,11 @@ Measured on one generated HSM-style program (bench/gen_hsm.py, default 1 M lines
   numbers with a trailing point, so its copy of the program writes ``X0.`` as
   ``X0.0``).
 
-Every figure is the median of ``--repeat`` runs (wall clock, ``perf_counter``);
-the last column says how many times longer than the fast path's
+Every figure is the median of ``--repeat`` runs, as wall clock (``perf_counter``)
+and as CPU time (user + system of this process and of rs274, from
+``getrusage``: less sensitive to other loads on a shared machine; the fast
+path's tokenizer runs two threads, so its CPU time may exceed its wall time);
+each ratio column says how many times longer than the fast path's
 ``read_program`` each takes per line.  Peak memory is the resident high-water
 mark (VmHWM) of a fresh subprocess that reads the program once through the
 fast path (and the same figure after its imports), plus tracemalloc's peak
@@ -33,6 +36,7 @@ import argparse
 import importlib.util
 import os
 import re
+import resource
 import shutil
 import statistics
 import subprocess
@@ -51,14 +55,24 @@ def _gen_module():
     return mod
 
 
+def _cpu():
+    """CPU seconds used so far by this process and its finished children (user + system)."""
+    me = resource.getrusage(resource.RUSAGE_SELF)
+    ch = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return me.ru_utime + me.ru_stime + ch.ru_utime + ch.ru_stime
+
+
 def _median_time(fn, repeat):
-    times = []
+    """(median wall s, median CPU s, last result) of ``repeat`` calls of ``fn``."""
+    walls, cpus = [], []
     out = None
     for _ in range(repeat):
+        c = _cpu()
         t = time.perf_counter()
         out = fn()
-        times.append(time.perf_counter() - t)
-    return statistics.median(times), out
+        walls.append(time.perf_counter() - t)
+        cpus.append(_cpu() - c)
+    return statistics.median(walls), statistics.median(cpus), out
 
 
 _COMMENT = re.compile(r"\([^)]*\)|;.*")
@@ -169,40 +183,43 @@ def main(argv=None):
         base, peak, traced = peak_memory_mb(path)  # first, from a still small process
         rows = []
 
-        t_read, tp = _median_time(lambda: read_program(path), a.repeat)
-        rows.append(("orthopost read_program (fast path)", t_read, n_lines,
+        t_read, c_read, tp = _median_time(lambda: read_program(path), a.repeat)
+        rows.append(("orthopost read_program (fast path)", t_read, c_read, n_lines,
                      f"{len(tp)} segments, {len(tp.events)} events"))
-        t_fast, _ = _median_time(lambda: try_fast(text, path), a.repeat)
-        rows.append(("orthopost try_fast (text in memory)", t_fast, n_lines, ""))
+        t_fast, c_fast, _ = _median_time(lambda: try_fast(text, path), a.repeat)
+        rows.append(("orthopost try_fast (text in memory)", t_fast, c_fast, n_lines, ""))
 
         sub = "\n".join(text.split("\n", a.general_lines)[:a.general_lines]) + "\n"
-        t_gen, tpg = _median_time(lambda: interpret(sub, path, fast=False), 1)
-        rows.append(("orthopost general interpreter", t_gen, a.general_lines,
+        t_gen, c_gen, _ = _median_time(lambda: interpret(sub, path, fast=False), 1)
+        rows.append(("orthopost general interpreter", t_gen, c_gen, a.general_lines,
                      f"first {a.general_lines} lines, 1 run"))
 
         if shutil.which("rs274"):
-            t_rs, n_trace = _median_time(lambda: rs274_run(path, scratch), a.peer_repeat)
-            rows.append(("rs274 (LinuxCNC, trace to file)", t_rs, n_lines,
+            t_rs, c_rs, n_trace = _median_time(lambda: rs274_run(path, scratch), a.peer_repeat)
+            rows.append(("rs274 (LinuxCNC, trace to file)", t_rs, c_rs, n_lines,
                          f"{n_trace} trace lines"))
         else:
             print("rs274 not installed: skipped (apt-get install linuxcnc-uspace)")
-        t_re, _ = _median_time(lambda: regex_loop(text), a.peer_repeat)
-        rows.append(("Python regex loop (tokenize only)", t_re, n_lines, ""))
+        t_re, c_re, _ = _median_time(lambda: regex_loop(text), a.peer_repeat)
+        rows.append(("Python regex loop (tokenize only)", t_re, c_re, n_lines, ""))
         try:
             import gcodeparser  # noqa: F401
             text_gp = for_gcodeparser(text)
-            t_gp, n_gp = _median_time(lambda: gcodeparser_run(text_gp), a.peer_repeat)
-            rows.append(("gcodeparser (tokenize only)", t_gp, n_lines,
+            t_gp, c_gp, n_gp = _median_time(lambda: gcodeparser_run(text_gp), a.peer_repeat)
+            rows.append(("gcodeparser (tokenize only)", t_gp, c_gp, n_lines,
                          f"{n_gp} command lines; 'X0.' written 'X0.0'"))
         except ImportError:
             print("gcodeparser not installed: skipped (pip install '.[bench]')")
 
         print()
-        print(f"{'':40s} {'median s':>9s} {'M lines/s':>10s} {'vs fast':>8s}")
+        print(f"{'':38s} {'wall s':>7s} {'M lines/s':>9s} {'ratio':>6s}   {'CPU s':>7s} "
+              f"{'M lines/CPU s':>13s} {'ratio':>6s}")
         fast_rate = n_lines / t_read
-        for name, t, n, note in rows:
-            rate = n / t
-            print(f"{name:40s} {t:9.3f} {rate / 1e6:10.3f} {fast_rate / rate:7.1f}x  {note}")
+        fast_cpu_rate = n_lines / c_read
+        for name, t, c, n, note in rows:
+            rate, cpu_rate = n / t, n / c
+            print(f"{name:38s} {t:7.3f} {rate / 1e6:9.3f} {fast_rate / rate:5.1f}x   {c:7.3f} "
+                  f"{cpu_rate / 1e6:13.3f} {fast_cpu_rate / cpu_rate:5.1f}x  {note}")
         print()
         print(f"peak memory of a fresh process (VmHWM): {peak:.0f} MB after reading the program, "
               f"{base:.0f} MB after the imports alone; tracemalloc peak of the read: "
