@@ -106,7 +106,8 @@ def test_feed_that_overspeeds_an_actuator_is_reported_at_its_line():
     b = pk - ORIGIN + 2 * d
     text = (f"G21 G90 G94\nG0 X{a[0]:.4f} Y{a[1]:.4f} Z{a[2]:.4f}\n"
             f"G1 X{b[0]:.4f} Y{b[1]:.4f} Z{b[2]:.4f} F{feed:.0f}\nM2\n")
-    r = orthopost.run("fast.ngc", text=text)
+    # the constant-feed law holds the programmed feed: the overspeed is an error at its line
+    r = orthopost.run("fast.ngc", options=orthopost.Options(feed_mode="constant"), text=text)
     av = [x for x in r.diagnostics if x.code == "AV001"]
     assert [x.line for x in av] == [3]
     assert av[0].value == pytest.approx(gain * feed / 60, rel=0.01)
