@@ -52,6 +52,7 @@ __all__ = [
     "workspace_meshes",
     "kinematic_to_machine_matrix",
     "boundary_margin",
+    "refine_margin",
     "program_margin",
 ]
 
@@ -59,6 +60,10 @@ __all__ = [
 #: about 0.1 % in volume (docs/workspace.md has the convergence figures) in a
 #: few seconds.
 DEFAULT_RESOLUTION = 4.0
+
+#: Samples whose margin :func:`program_margin` refines by ray casting (the
+#: smallest first-order margins, one per distinct 0.1 mm position).
+_CANDIDATES = 24
 
 #: Points evaluated per kinematics call (memory: ~40 floats a point).
 _CHUNK = 262_144
@@ -273,8 +278,10 @@ def boundary_margin(points_k, machine, psi_bounds=None, kappa_max=None, *,
     smallest of these (a straight path to the edge leaves through one of
     them), so creases where two constraints meet need no special case; the
     first-order step is exact for a plane and off by about ``d² / (2 R)`` at
-    distance ``d`` from a boundary of curvature radius ``R`` (0.01 mm at
-    ``d`` = 2 mm on the Orthoglide): accurate exactly where the margin is small.
+    distance ``d`` from a boundary of curvature radius ``R`` (R ~ 100 mm on
+    the Orthoglide's psi_max surface: 0.02 mm at 2 mm, 0.5 mm at 10 mm, ~15 %
+    at 40 mm): accurate where the margin is small.  :func:`refine_margin`
+    measures a few points exactly.
 
     The gradient takes, per axis, the larger magnitude of the forward and
     backward differences (``step`` mm): where a constraint has a crease (two
@@ -306,6 +313,49 @@ def _margin_chunk(p, machine, psi_bounds, kappa_max, step):
     margin_in = np.fmin.reduce(d, axis=1)
     margin_out = -np.fmax.reduce(np.where(d < 0, -d, np.nan), axis=1)
     return np.where(inside, margin_in, np.where(np.isnan(margin_out), 0.0, margin_out))
+
+
+def _sphere_directions(n: int) -> np.ndarray:
+    """(n, 3) nearly uniform unit vectors (Fibonacci lattice on the sphere)."""
+    i = np.arange(n) + 0.5
+    phi = np.arccos(1.0 - 2.0 * i / n)
+    theta = np.pi * (1.0 + 5.0 ** 0.5) * i
+    return np.stack((np.cos(theta) * np.sin(phi), np.sin(theta) * np.sin(phi), np.cos(phi)), axis=1)
+
+
+def refine_margin(points_k, machine, psi_bounds=None, kappa_max=None, *, estimate=None,
+                  directions: int = 400, steps: int = 20) -> np.ndarray:
+    """Distance from inside points to the conditioned edge by casting rays: (k, 3) mm -> (k,) mm.
+
+    From every point, ``directions`` rays (a Fibonacci lattice) are bisected
+    ``steps`` times for the radius where they leave the conditioned workspace;
+    the smallest radius is the margin.  It never undercuts the true distance
+    by more than the bisection's resolution and exceeds it by about
+    ``d (1 - cos(gap / 2))`` with the lattice's angular gap (0.2 % of ``d``
+    for 400 rays).  About 10 000 field evaluations a point: for a few points
+    (the candidates of :func:`program_margin`), not for whole programs.
+    Points outside the conditioned workspace get 0.
+    """
+    p = np.asarray(points_k, dtype=np.float64).reshape(-1, 3)
+    dirs = _sphere_directions(directions)
+    est = boundary_margin(p, machine, psi_bounds, kappa_max) if estimate is None else np.asarray(estimate)
+    out = np.zeros(len(p))
+    for k in range(len(p)):  # one iteration per candidate point, each fully vectorized over its rays
+        if not est[k] > 0:
+            continue
+        hi = np.full(len(dirs), 2.0 * est[k] + 10.0)
+        lo = np.zeros(len(dirs))
+        for _ in range(4):  # make sure every ray's upper end is outside
+            inside = _combine(constraint_margins(p[k] + hi[:, None] * dirs, machine, psi_bounds, kappa_max)[0])[1] > 0
+            if not inside.any():
+                break
+            hi = np.where(inside, 2.0 * hi, hi)
+        for _ in range(steps):
+            mid = 0.5 * (lo + hi)
+            inside = _combine(constraint_margins(p[k] + mid[:, None] * dirs, machine, psi_bounds, kappa_max)[0])[1] > 0
+            lo, hi = np.where(inside, mid, lo), np.where(inside, hi, mid)
+        out[k] = float(hi.min())
+    return out
 
 
 @dataclass(frozen=True)
@@ -341,14 +391,30 @@ def program_margin(result) -> Margin | None:
     """Smallest margin of a pipeline :class:`~orthopost.pipeline.Result` to the conditioned edge.
 
     Uses ``result.joints.p_k`` (the samples in K) and ``result.machine``;
-    ``None`` when the program has no samples.
+    ``None`` when the program has no samples.  Every sample gets the
+    first-order margin of :func:`boundary_margin`; the candidates for the worst
+    (first-order margin within 30 % + 1 mm of the smallest, at most
+    :data:`_CANDIDATES` distinct positions) are then measured by
+    :func:`refine_margin`, and ``margins`` holds those refined values.
     """
     p_k = np.asarray(result.joints.p_k, dtype=np.float64)
     if not len(p_k):
         return None
-    margins = boundary_margin(p_k, result.machine)
+    machine = result.machine
+    margins = boundary_margin(p_k, machine)
     finite = np.where(np.isfinite(margins), margins, np.inf)
     worst = int(np.argmin(finite))
+    if finite[worst] > 0:
+        # the first-order margins are ~exact when small but can be ~10 % off at 40 mm:
+        # cast rays from the candidates that could be the worst, and take the best of those
+        cand = np.nonzero(finite <= 1.3 * finite[worst] + 1.0)[0]
+        _, first = np.unique(np.round(p_k[cand], 1), axis=0, return_index=True)
+        cand = cand[np.sort(first)]
+        cand = cand[np.argsort(finite[cand], kind="stable")[:_CANDIDATES]]
+        exact = refine_margin(p_k[cand], machine, estimate=finite[cand])
+        margins = margins.copy()
+        margins[cand] = exact
+        worst = int(cand[np.argmin(exact)])
     seg = int(result.samples.segment[worst])
     tp = result.toolpath
     margins.setflags(write=False)
