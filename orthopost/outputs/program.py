@@ -72,6 +72,8 @@ LINE_LIMIT = 252
 #: sub-steps per step per round (each round divides the error by ~factor²).
 _REFINE_ROUNDS = 4
 _REFINE_MAX = 32
+#: ... and at most this many candidates per sample in all (a real program needs ~1.1)
+_REFINE_GROWTH = 8
 
 
 # -- candidates -----------------------------------------------------------------------
@@ -170,6 +172,7 @@ def _refine(c: _Candidates, result, geom, L, budget_of):
     nsteps = np.asarray(result.samples.seg_count, np.int64).copy()
     lam = np.array([0.25, 0.5, 0.75])
     steps = np.arange(1, len(c.rho))  # step k: candidate k-1 -> k
+    limit = _REFINE_GROWTH * len(c.rho) + 10_000
     for _ in range(_REFINE_ROUNDS):
         if not len(steps):
             break
@@ -188,6 +191,8 @@ def _refine(c: _Candidates, result, geom, L, budget_of):
         k_new = np.maximum(k_old + 1, np.ceil(k_old * np.sqrt(np.minimum(ratio[segs], 1e6))
                                               * 1.03)).astype(np.int64)
         k_new = np.minimum(k_new, k_old * _REFINE_MAX)
+        if (k_new - k_old).sum() + len(c.rho) > limit:
+            break  # beyond any real arc's needs: leave it to PT003 rather than run out of memory
         nsteps[segs] = k_new
         # drop the interior candidates of those segments, insert the new uniform ones
         redo = np.zeros(len(tp), bool)
