@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+from concurrent.futures import ThreadPoolExecutor
 from functools import cached_property
 
 import numpy as np
@@ -291,15 +292,15 @@ def _build(text, file, opts, sha256, w):
         for name in ("line", "value", "pos", "signed"):
             getattr(L[c], name)
         L[c]._w = L[c]._sel = None
-    end = np.empty((n, 3))
-    big = np.iinfo(np.int64).max
-    col = np.full(n, big, np.int64)
-    for a, c in enumerate((_X, _Y, _Z)):
-        idx = seg_of[L[c].line]  # every axis line is a segment
-        cpos = np.full(n, big, np.int64)
-        cpos[idx] = L[c].pos
-        np.minimum(col, cpos, out=col)
-        v = L[c].value * k_seg[idx]
+    big = np.iinfo(np.int32).max
+
+    def axis(c):
+        """(end coordinate (n,) mm, first column candidate (n,) int32) along one axis."""
+        letter = L[c]
+        idx = seg_of[letter.line]  # every axis line is a segment
+        cpos = np.full(n, big, np.int32)
+        cpos[idx] = letter.pos
+        v = letter.value * k_seg[idx]
         if absolute:  # G90 only: each segment takes the last value given up to it (0 before)
             last = np.zeros(n, np.int32)
             last[idx] = np.arange(1, len(idx) + 1, dtype=np.int32)
@@ -307,20 +308,33 @@ def _build(text, file, opts, sha256, w):
             table = np.empty(len(idx) + 1)
             table[0] = 0.0
             table[1:] = v
-            np.take(table, last, out=end[:, a])
+            out = table[last]
         else:
             present = np.zeros(n, bool)
             present[idx] = True
             vs = np.zeros(n)
             vs[idx] = v
-            end[:, a] = _positions(present, vs, incr)
-        L[c].__dict__.clear()  # the axis words' arrays (peak memory)
+            out = _positions(present, vs, incr)
+        letter.__dict__.clear()  # the axis words' arrays (peak memory)
+        return out, cpos
+
+    if n > 50_000:  # numpy releases the GIL: two axes at once
+        with ThreadPoolExecutor(2) as ex:
+            done = list(ex.map(axis, (_X, _Y, _Z)))
+    else:
+        done = [axis(c) for c in (_X, _Y, _Z)]
+    end = np.empty((n, 3))
+    for a in range(3):
+        end[:, a] = done[a][0]
+    col = np.minimum(np.minimum(done[0][1], done[1][1]), done[2][1])
+    del done
     L[_X] = L[_Y] = L[_Z] = None
     del code, bits, order
     w.letter = w.value = w.line = w.pos = w.signed = None
     has_mg = ~g80
     col[seg_of[ml[has_mg]]] = mpos[has_mg]
     column = (col - w.line_start[seg_line] + 1).astype(np.int32)
+    del col
     start = np.empty((n, 3))
     start[0] = 0.0
     start[1:] = end[:-1]
