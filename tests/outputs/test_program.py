@@ -9,7 +9,6 @@ the plan's arrival times, brute-force optimal block counts.
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import re
 
 import numpy as np
@@ -17,10 +16,10 @@ import pytest
 
 from orthopost.gcode.toolpath import SegmentKind
 from orthopost.outputs.atomic import OutputRefused
-from orthopost.outputs.program import (LINE_LIMIT, build_joint_program, joint_program_text,
+from orthopost.outputs.program import (LINE_LIMIT, joint_program_text,
                                        select_points, write_joint_program)
 
-from ._synthetic import RAPID, arc, line, mixed_result, result_from_records
+from ._synthetic import arc, line, mixed_result, result_from_records
 
 L = 310.0
 
@@ -114,7 +113,9 @@ def test_keeps_every_segment_end_dwell_and_event_point(mixed, mixed_sel):
     for ev in tp.events:
         at = min(smp.seg_first[ev.segment] - 1, len(smp) - 1) if ev.segment < len(tp) else len(smp) - 1
         assert at in kept
-    # no block straddles two segments: each block's end lies on its own segment
+    # no block straddles two segments: each block's end sample is on the block's segment
+    real = mixed_sel.sample[1:] >= 0
+    assert np.array_equal(smp.segment[mixed_sel.sample[1:][real]], mixed_sel.segment[real])
     assert np.all(np.diff(mixed_sel.t) >= 0)
 
 
@@ -124,8 +125,7 @@ def test_every_block_within_the_chord_tolerance_by_an_independent_check(mixed, m
     blocks = rng.choice(len(mixed_sel) - 1, size=120, replace=False)
     # include the worst block the code itself saw, and the blocks of every segment kind
     blocks = np.unique(np.concatenate((blocks, [np.argmax(mixed_sel.deviation)])))
-    sub = dataclasses.replace(mixed_sel)
-    worst = np.array([kept_checks(mixed, _pair(sub, k))[0] for k in blocks])
+    worst = np.array([kept_checks(mixed, _pair(mixed_sel, k))[0] for k in blocks])
     # the budget leaves room for rounding the words to 4 decimals
     assert worst.max() <= tol - np.sqrt(3) * 0.5e-4 * 0.5
     assert worst.max() > 0.5 * tol  # the blocks are not needlessly short
@@ -264,7 +264,6 @@ def test_joint_words_are_actuator_commands(mixed, mixed_sel):
     m = mixed.machine
     off = (1.5, -2.25, 100.0)
     m2 = dataclasses.replace(m, joints=dataclasses.replace(m.joints, encoder_offset=off))
-    res = dataclasses.replace(mixed) if False else mixed
     res = type(mixed)(**{**vars(mixed), "machine": m2})
     blocks = blocks_of(joint_program_text(res, selection=mixed_sel))
     words = np.array([[w["X"], w["Y"], w["Z"]] for _, w in blocks])

@@ -39,7 +39,7 @@ def moves_of(prog, res):
 # -- geometry -------------------------------------------------------------------------------
 def test_distance_to_lines_and_arcs_in_closed_form():
     m = default_machine()
-    R, h = 12.0, 0.0
+    R = 12.0
     recs = [line((0, 0, 0), (10, 0, 0)),
             arc((10, 0, 0), (10 - R, 0, 0), (0, 0, 1), np.pi / 2),
             arc((-2, 12, 0), (-2, 12, -5), (0, 1, 0), np.pi, rise=3.0)]
