@@ -1,4 +1,4 @@
-"""Canned cycles G73, G81-G83, G85-G87, G89: expansion into rapids, feeds and dwells.
+"""Canned cycles G73, G74, G81-G87, G89: expansion into rapids, feeds and dwells.
 
 The expansion follows RS-274/NGC as LinuxCNC 2.9 performs it, in the
 coordinates of the selected plane: ``aa``, ``bb`` in the plane and ``cc``
@@ -36,7 +36,7 @@ class CycleError(Exception):
 
 
 def expand_cycle(code, *, cur, words_abs, words_inc, incremental, retract_old_z, il,
-                 r, bottom, repeats, p, q, ijk, spindle_on, emit):
+                 r, bottom, repeats, p, q, ijk, spindle, emit):
     """Emit the moves of one cycle block.
 
     Parameters
@@ -61,10 +61,11 @@ def expand_cycle(code, *, cur, words_abs, words_inc, incremental, retract_old_z,
     q : float, mm (peck of G73/G83)
     ijk : (3,) tuple, mm
         G87: offsets along (aa, bb) and the top of the back bore (cc).
-    spindle_on : bool
+    spindle : int
+        Spindle state: 3 (M3, clockwise), 4 (M4) or 5 (stopped).
     emit : callable(kind, (aa, bb, cc) or dwell seconds)
-        ``kind`` is ``"rapid"``, ``"feed"``, ``"dwell"``, ``"spindle_stop"``
-        or ``"spindle_restart"``.
+        ``kind`` is ``"rapid"``, ``"feed"``, ``"dwell"``, ``"spindle_stop"``,
+        ``"spindle_restart"`` (the direction it had) or ``"spindle_start"`` (arg: 3 or 4).
 
     Returns
     -------
@@ -85,8 +86,12 @@ def expand_cycle(code, *, cur, words_abs, words_inc, incremental, retract_old_z,
         raise CycleError(f"R ({r:.4f}) is below the cycle bottom ({bottom:.4f})")
     if code in (830, 730) and q <= 0.0:
         raise CycleError("Q must be positive in a peck cycle")
-    if code in (860, 870) and not spindle_on:
+    if code in (860, 870) and spindle not in (3, 4):
         raise CycleError(f"the spindle must be turning in G{code // 10}")
+    if code == 840 and spindle != 3:
+        raise CycleError("the spindle must turn clockwise (M3) in G84")
+    if code == 740 and spindle != 4:
+        raise CycleError("the spindle must turn counterclockwise (M4) in G74")
     old_cc = il
     if old_cc < r:
         emit("rapid", (cur[0], cur[1], r))
@@ -125,6 +130,15 @@ def _body(code, x, y, r, clear, bottom, p, q, ijk, emit):
             depth -= q
         emit("feed", (x, y, bottom))
         emit("rapid", (x, y, clear))
+    elif code in (740, 840):  # tapping: reverse the spindle at the bottom, feed out
+        fwd, rev = (3, 4) if code == 840 else (4, 3)
+        emit("feed", (x, y, bottom))
+        emit("spindle_stop", None)
+        emit("spindle_start", rev)
+        emit("dwell", p)
+        emit("feed", (x, y, clear))
+        emit("spindle_stop", None)
+        emit("spindle_start", fwd)
     elif code == 850:
         emit("feed", (x, y, bottom))
         emit("feed", (x, y, r))

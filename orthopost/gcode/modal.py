@@ -28,8 +28,8 @@ G_GROUPS: dict[int, int] = {
     530: 0,  # G53 motion in machine coordinates
     920: 0, 921: 0, 922: 0, 923: 0,  # G92, G92.1, G92.2, G92.3
     # group 1: motion
-    0: 1, 10: 1, 20: 1, 30: 1, 730: 1, 800: 1, 810: 1, 820: 1, 830: 1, 850: 1, 860: 1,
-    870: 1, 890: 1,
+    0: 1, 10: 1, 20: 1, 30: 1, 730: 1, 740: 1, 800: 1, 810: 1, 820: 1, 830: 1, 850: 1, 860: 1,
+    840: 1, 870: 1, 890: 1,
     # group 2: plane
     170: 2, 180: 2, 190: 2,
     # group 3: distance mode
@@ -67,8 +67,7 @@ G_UNSUPPORTED: dict[int, str] = {
     410: "G41 cutter radius compensation", 411: "G41.1 dynamic cutter compensation",
     420: "G42 cutter radius compensation", 421: "G42.1 dynamic cutter compensation",
     520: "G52 local coordinate offset",
-    740: "G74 left-hand tapping cycle", 760: "G76 threading cycle",
-    840: "G84 tapping cycle (spindle-synchronized)",
+    760: "G76 threading cycle",
     880: "G88 boring cycle with manual retract",
     700: "G70 lathe finishing cycle", 710: "G71 lathe roughing cycle", 720: "G72 lathe facing cycle",
     950: "G95 feed per revolution", 960: "G96 constant surface speed",

@@ -36,6 +36,7 @@ ARC_SPIRAL_ABS_TOLERANCE = {"inch": 2 * 0.001 * math.sqrt(2), "mm": 2 * 0.01 * m
 ARC_SPIRAL_REL_TOLERANCE = 0.001
 
 _TWO_PI = 2.0 * math.pi
+_CYCLES = frozenset((730, 740, 810, 820, 830, 840, 850, 860, 870, 890))
 
 
 class MotionMixin(OffsetsMixin):
@@ -93,6 +94,7 @@ class MotionMixin(OffsetsMixin):
         if axis_owner and motion_g is not None and b.has_axes():
             raise BlockError("GC004", f"{g_name(motion_g[0])} and {g_name((g0 or g[8])[0])} both "
                              "use the axis words", motion_g[1], g_name(motion_g[0]))
+        self._check_word_users(st, b, motion_g, g0, axis_owner)
         # 1-2: feed mode, feed rate
         if 5 in g:
             st.feed_mode = g[5][0]
@@ -196,6 +198,33 @@ class MotionMixin(OffsetsMixin):
             else:
                 self._event("stop", f"M{code}")
 
+    def _check_word_users(self, st, b, motion_g, g0, axis_owner):
+        """Every R, P, Q, L, I, J, K, H word needs a code that uses it (as rs274 checks)."""
+        w = b.w
+        if motion_g is not None:
+            mt = motion_g[0]
+        elif b.has_axes() and not axis_owner:
+            mt = st.motion
+        else:
+            mt = None
+        g0c = g0[0] if g0 is not None else None
+        g13 = b.g.get(13, (None,))[0]
+        g8 = b.g.get(8, (None,))[0]
+        arc = mt in (20, 30)
+        cycle = mt in _CYCLES
+        users = {
+            "r": arc or cycle or g0c == 100,
+            "p": arc or mt in (740, 820, 840, 860, 890) or g0c in (40, 100) or g13 == 640,
+            "q": mt in (730, 830) or g0c == 100 or g13 == 640,
+            "l": g0c == 100 or (cycle and mt != 740),
+            "i": arc or mt == 870, "j": arc or mt == 870, "k": arc or mt == 870,
+            "h": g8 in (430, 432),
+        }
+        for letter, ok in users.items():
+            if letter in w and not ok:
+                raise BlockError("GC001", f"{letter.upper()} word with no code that uses it",
+                                 w[letter][1], letter.upper())
+
     # -- motion ----------------------------------------------------------------------
     def _motion(self, st, b, k, motion_g, axis_owner, g53):
         if motion_g is not None:
@@ -214,7 +243,7 @@ class MotionMixin(OffsetsMixin):
             if g53:
                 raise BlockError("GC013", "G53 needs G0 or G1 with axis words", b.g[0][1], "G53")
             return
-        if code not in (810, 820, 830, 730, 850, 860, 870, 890):
+        if code not in (730, 740, 810, 820, 830, 840, 850, 860, 870, 890):
             st.cycle_il = None
         if g53:
             if code not in (0, 10):
@@ -342,6 +371,10 @@ class MotionMixin(OffsetsMixin):
         w = b.w
         ia, ib, ic = PLANE_AXES[st.plane]
         axis_letter = AXES[ic]
+        if code in (740, 840) and st.plane != 170:
+            # rs274 2.9 swaps the axes of G74/G84 outside G17: no reference to follow
+            raise BlockError("GC005", f"{g_name(code)} outside the G17 plane is not supported",
+                             col, g_name(code))
         if st.feed_mode == 930:
             raise BlockError("GC020", "canned cycles cannot run in inverse time (G93)", col)
         if st.feed <= 0.0:
@@ -367,6 +400,8 @@ class MotionMixin(OffsetsMixin):
                 raise BlockError("GC020", f"cycle repeat count L{repeats} must be at least 1",
                                  w["l"][1])
         p = st.cycle_p
+        if code in (740, 840) and "p" in w:
+            p = w["p"][0]
         if code in (820, 860, 890):
             if "p" in w:
                 p = w["p"][0]
@@ -414,11 +449,13 @@ class MotionMixin(OffsetsMixin):
                 self._event("spindle", "M5")
             elif kind == "spindle_restart":
                 self._event("spindle", f"M{spindle_dir}")
+            elif kind == "spindle_start":
+                self._event("spindle", f"M{arg}")
 
         final, il = expand_cycle(code, cur=cur_p, words_abs=words_abs, words_inc=words_inc,
                                  incremental=inc, retract_old_z=st.retract_old_z, il=il, r=r,
                                  bottom=bottom, repeats=repeats, p=p, q=q,
-                                 ijk=(kjk[0], kjk[1], kjk[2]), spindle_on=st.spindle in (3, 4),
+                                 ijk=(kjk[0], kjk[1], kjk[2]), spindle=st.spindle,
                                  emit=emit)
         st.cycle_il = il
         st.cycle_r = r

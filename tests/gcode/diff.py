@@ -45,6 +45,9 @@ def compare(tp, res: Rs274Result, *, inch: bool = False) -> list[str]:
             problems.append(f"rs274 rejects line {res.error_line} ({res.message}); orthopost's "
                             f"first error is at line {first}: "
                             + (errors[0].format() if errors else "none"))
+        # rs274 may have emitted part of the failing block; a rejected block emits nothing here
+        while moves and moves[-1].n is not None and moves[-1].n == res.error_line:
+            moves.pop()
         n = len(moves)
         if len(tp) < n:
             problems.append(f"{len(tp)} segments before the error vs rs274's {n}")

@@ -184,15 +184,16 @@ def run_rs274(text: str, *, tool_table: str | None = None, block_delete: bool = 
             cmd.append("-b")
         cmd += [prog, out]
         for _attempt in range(3):
-            # rs274 occasionally exits before creating its trace file (seen under load,
-            # with a signal exit status); such a run says nothing about the program: rerun it
+            # rs274 occasionally dies of a signal (SIGBUS seen under load), with no or an
+            # empty trace; such a run says nothing about the program: rerun it
             open(var, "w").close()
             proc = subprocess.run(cmd, cwd=wd, stdin=subprocess.DEVNULL, capture_output=True,
                                   text=True, timeout=timeout)
-            if os.path.exists(out):
+            if os.path.exists(out) and proc.returncode >= 0:
                 break
         else:
-            raise RuntimeError(f"rs274 wrote no trace (exit {proc.returncode}): {proc.stderr[-500:]}")
+            raise RuntimeError(f"rs274 failed 3 times (exit {proc.returncode}): "
+                               f"{proc.stderr[-500:]}")
         with open(out) as f:
             calls = parse_trace(f.read())
         res = Rs274Result(proc.returncode, calls, proc.stderr)
