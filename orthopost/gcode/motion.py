@@ -274,7 +274,8 @@ class MotionMixin(OffsetsMixin):
             f = b.w["f"][0]
             if f <= 0:
                 raise BlockError("GC006", "feed move with zero inverse-time feed", b.w["f"][1])
-            return f * length, True
+            # rs274: rate = max(0.1, length * F), in program units per minute
+            return max(0.1 * st.k, f * length), True
         if st.feed <= 0.0:
             raise BlockError("GC006", "feed move with no feed rate set (F)", col)
         return st.feed, False

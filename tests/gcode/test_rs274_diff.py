@@ -169,6 +169,7 @@ FEATURES = {
     "dwell_and_spindle": "S1000 M3\nG4 P0.5\nM8\nG1 X1 F10\nM5 M9\nM2",
     "modal_motion_only_coordinates": "G1 F300\nX1\nY2\nG0\nZ3\nG2 X1 Y4 R2\nX3 Y2 R2\nM2",
     "inverse_time": "G93 G1 X10 F2\nG2 X20 I5 F1\nG94 F100 G1 X0\nM2",
+    "inverse_time_zero_length": "G93 G1 X10 F2\nG1 X10 F5\nG20 G1 X1 F1\nG1 X1 F3\nM2",
     "inverse_time_needs_f": "G93 G1 X10 F2\nG1 X20\nM2",
     "path_control": "G64 P0.1 Q0.2\nG1 X1 F100\nG61\nX2\nG61.1\nX3\nM2",
     "work_offsets": "G10 L2 P1 X10 Y20 Z30\nG0 X1 Y1 Z1\nG10 L2 P2 X-5\nG55 G0 X0\n"
