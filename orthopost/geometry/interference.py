@@ -54,8 +54,9 @@ _CARRIAGES = slice(6, 9)
 _TOOL = 9
 
 #: Default spacing (mm) of the fixture's distance grid and of the body samples:
-#: 1 mm keeps depth errors to a fraction of a millimetre.
-DEFAULT_SPACING = 1.0
+#: 2 mm keeps depths exact on flat faces and within ~0.5 mm at sharp edges,
+#: and a 100 mm fixture's grid builds in about a second.
+DEFAULT_SPACING = 2.0
 
 #: Points evaluated per distance-grid query (memory).
 _CHUNK_POINTS = 1_000_000
@@ -142,12 +143,16 @@ def grid_spacing(fixture, machine, spacing: float = DEFAULT_SPACING) -> float:
 def fixture_distance(fixture, machine, spacing: float = DEFAULT_SPACING) -> DistanceGrid:
     """The fixture's signed distance grid in K, padded enough for every capsule radius.
 
-    The spacing is ``spacing`` or coarser for a large fixture (:func:`grid_spacing`).
+    The spacing is ``spacing`` or coarser for a large fixture (:func:`grid_spacing`);
+    distances are exact (to the triangles) up to the largest capsule radius
+    plus three spacings from the surface.
     """
     h = grid_spacing(fixture, machine, spacing)
     body = machine.body
-    pad = max(body.bar_radius, body.tool_radius) + 3.0 * h
-    return DistanceGrid.from_triangles(fixture.in_kinematic_frame(machine), h, pad)
+    radius = max(body.bar_radius, body.tool_radius)
+    pad = radius + 3.0 * h
+    # capsule axes touch the surface at their radius: the exact band must reach that far
+    return DistanceGrid.from_triangles(fixture.in_kinematic_frame(machine), h, pad, band=radius + 3.0 * h)
 
 
 def _min_distance(grid: DistanceGrid, base: np.ndarray, local) -> np.ndarray:

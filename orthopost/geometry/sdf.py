@@ -11,9 +11,9 @@ Array form: node ``(i, j, k)`` of a grid sits at ``origin + spacing * (i, j, k)`
 ``values`` is ``(nx, ny, nz)`` float64, mm.  Queries interpolate trilinearly.
 
 Accuracy.  The grid starts from a Euclidean distance transform of an inside /
-outside mask (error up to about one spacing), then every node within
-:data:`BAND` spacings of the surface gets its exact distance to the mesh
-(``trimesh`` closest point).  Near the surface the interpolated distance is
+outside mask (error up to about two spacings near edges), then every node
+within a band (default :data:`BAND` spacings) of the surface gets its exact
+distance to the triangles (:mod:`._triangles`).  Near the surface the interpolated distance is
 then exact on flat faces and within about a quarter spacing at sharp edges.
 
 Outside the grid the distance is not sampled: a grid built with padding
@@ -105,7 +105,8 @@ class DistanceGrid:
 
     # -- construction ------------------------------------------------------------
     @classmethod
-    def from_mask(cls, inside: np.ndarray, origin, spacing: float, triangles=None) -> "DistanceGrid":
+    def from_mask(cls, inside: np.ndarray, origin, spacing: float, triangles=None,
+                  band: float | None = None) -> "DistanceGrid":
         """Signed distance from an inside mask exact at the nodes, refined near the surface.
 
         Parameters
@@ -117,6 +118,9 @@ class DistanceGrid:
             The surface itself: nodes within :data:`BAND` spacings get their
             exact distance to it.  Without it the grid is the distance
             transform alone (error up to about one spacing).
+        band : float, mm, optional
+            Width of the exact band (default :data:`BAND` spacings).  Queries
+            are exact within ``band`` minus a cell diagonal of the surface.
         """
         from scipy import ndimage
 
@@ -130,9 +134,10 @@ class DistanceGrid:
         if triangles is not None and len(triangles):
             # the transform overestimates by up to ~1.8 spacings next to edges and
             # corners: select wider, then keep the exact value of nodes within the band
-            idx = np.nonzero(np.abs(values.ravel()) <= (BAND + 2.0) * h)[0]
+            width = BAND * h if band is None else max(float(band), h)
+            idx = np.nonzero(np.abs(values.ravel()) <= width + 2.0 * h)[0]
             pts = origin + h * np.stack(np.unravel_index(idx, inside.shape), axis=1)
-            d = _tri.nearest_distance(pts, triangles, BAND * h)
+            d = _tri.nearest_distance(pts, triangles, width)
             flat = values.ravel().copy()
             found = np.isfinite(d)
             flat[idx[found]] = np.where(inside.ravel()[idx[found]], -d[found], d[found])
@@ -142,7 +147,8 @@ class DistanceGrid:
         return cls(origin=origin, spacing=h, values=values, pad=max(border, 0.0))
 
     @classmethod
-    def from_triangles(cls, triangles, spacing: float, pad: float) -> "DistanceGrid":
+    def from_triangles(cls, triangles, spacing: float, pad: float,
+                       band: float | None = None) -> "DistanceGrid":
         """Signed distance around a closed surface (``(m, 3, 3)`` mm), on a grid padded by ``pad`` mm.
 
         Inside / outside at the nodes by ray parity (:func:`._triangles.inside_on_grid`),
@@ -155,7 +161,7 @@ class DistanceGrid:
         origin = lo - k * h
         shape = tuple(int(n) for n in np.ceil((hi - origin) / h).astype(np.int64) + k + 1)
         inside = _tri.inside_on_grid(tri, origin, h, shape)
-        return cls.from_mask(inside, origin, h, tri)
+        return cls.from_mask(inside, origin, h, tri, band)
 
     # -- queries -----------------------------------------------------------------------
     def __call__(self, points) -> np.ndarray:
