@@ -98,7 +98,8 @@ def _divisors():
 
 
 _DIV = _divisors()
-_NEG65 = np.zeros(256, np.intp)
+_NEG65 = np.zeros(256, np.uint8)
+_LONE_POINT = _U(0x0A << 56)
 _NEG65[12] = 65
 _EXACT = 2 ** 53
 
@@ -174,11 +175,12 @@ def _numbers(buf: np.ndarray, s: np.ndarray, e: np.ndarray):
     signed = first >= np.uint8(11)
     nd = e - s
     nd -= signed  # digits and point
-    if nd.min() < 1 or nd.max() > 16:
+    longest = (nd - 1).view(np.uint64).max()  # (a sign alone wraps round)
+    if longest > 15:
         raise Bail('a number with no digits or more than 16 characters')
     lo = u64[e - 8]
     lo &= _KEEP[nd]
-    wide = nd.max() > 8
+    wide = longest >= 8
     if wide:
         hi = u64[e - 16]
         hi &= _KEEP_HI[nd]
@@ -186,15 +188,25 @@ def _numbers(buf: np.ndarray, s: np.ndarray, e: np.ndarray):
             raise Bail('a sign inside a number')
         flo = (lo + _B76) & _B80
         fhi = (hi + _B76) & _B80
-        ndots = np.bitwise_count(flo) + np.bitwise_count(fhi)
+        if (np.bitwise_count(flo) + np.bitwise_count(fhi) > np.uint8(1)).any():
+            raise Bail('a number with two points or no digit')
+        fm1 = flo - _U(1)
     else:
-        if ((lo + _B75) & _B80).any():
+        t = lo + _B75
+        t &= _B80
+        if t.any():
             raise Bail('a sign inside a number')
-        flo = (lo + _B76) & _B80
-        ndots = np.bitwise_count(flo)
-    if ndots.max() > 1 or (nd - ndots).min() < 1:
+        flo = lo + _B76
+        flo &= _B80
+        fm1 = flo - _U(1)
+        t = flo & fm1
+        if t.any():
+            raise Bail('a number with two points or no digit')
+    t = lo == _LONE_POINT  # "." or "-.": a point as the only character
+    t &= nd == 1
+    if t.any():
         raise Bail('a number with two points or no digit')
-    idx = np.bitwise_count(flo - _U(1)).astype(np.intp)
+    idx = np.bitwise_count(fm1)  # uint8: 8 * jd + 7 for a point in byte jd, 64 for none
     idx += _NEG65[first]
     if wide:
         in_lo = flo != 0

@@ -434,3 +434,18 @@ def test_mutated_programs(seed, edits):
     fast = try_fast(text)
     if fast is not None:
         assert not differences(fast, interpret(text, fast=False))
+
+
+@pytest.mark.parametrize("word", ["0.", "-0.", "+0", ".5", "-.5", "00.00", "1234567.", "12345678.",
+                                  "123456789.", ".123456789012345", "-999999999999999",
+                                  "1.2345678901234"])
+def test_number_edge_cases(word):
+    from orthopost.gcode._fast_lex import tokenize
+    assert tokenize(f"X{word} Y1\n").value.tolist() == [float(word), 1.0]
+
+
+@pytest.mark.parametrize("word", [".", "-.", "+", "1..", "..1", ".1.", "1-", "1+2", "9999999999999999"])
+def test_malformed_numbers_bail(word):
+    from orthopost.gcode._fast_lex import Bail, tokenize
+    with pytest.raises(Bail):
+        tokenize(f"X{word} Y1\n")
