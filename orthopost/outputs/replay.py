@@ -245,36 +245,46 @@ def path_points(toolpath, machine, seg, u):
     """
     seg = np.asarray(seg, dtype=np.intp)
     u = np.asarray(u, dtype=np.float64)
-    p = np.empty((len(seg), 3))
-    tangent = np.empty((len(seg), 3))
-    curvature = np.zeros((len(seg), 3))
+    k = len(seg)
+    p = np.empty((k, 3))
+    tangent = np.empty((k, 3))
+    curvature = np.zeros((k, 3))
     length = toolpath.length[seg]
-    safe = np.where(length > 0, length, 1.0)[:, None]
+    inv_len = 1.0 / np.where(length > 0, length, 1.0)
     arc = toolpath.kind[seg] == SegmentKind.ARC
-    st, en = toolpath.start[seg], toolpath.end[seg]
-    d = en[~arc] - st[~arc]
-    p[~arc] = st[~arc] + u[~arc, None] * d
-    tangent[~arc] = d / safe[~arc]
-    if arc.any():
-        s = seg[arc]
-        h = np.einsum("ij,ij->i", en[arc] - st[arc], toolpath.normal[s])
-        nrm = toolpath.normal[s]
-        pa, dp, d2p = arc_points(st[arc], toolpath.center[s], nrm, toolpath.sweep[s], h, u[arc])
+    li, ai = np.flatnonzero(~arc), np.flatnonzero(arc)
+    if len(li):
+        s = seg[li]
+        st = toolpath.start[s]
+        d = toolpath.end[s] - st
+        p[li] = st + u[li, None] * d
+        tangent[li] = d * inv_len[li, None]
+    if len(ai):
+        s = seg[ai]
+        st, en = toolpath.start[s], toolpath.end[s]
+        ctr, nrm = toolpath.center[s], toolpath.normal[s]
+        h = _dot(en - st, nrm)
+        ua = u[ai]
+        pa, dp, d2p = arc_points(st, ctr, nrm, toolpath.sweep[s], h, ua)
         # radius from |start - center| to |end - center| linearly in u, so that the
         # arc ends on its programmed end point (their radii differ within the
         # interpreter's tolerance)
-        g = _spread(st[arc], en[arc], toolpath.center[s], nrm, toolpath.kind[s])[:, None]
-        ua = u[arc][:, None]
-        radial = pa - toolpath.center[s] - ua * h[:, None] * nrm
-        dradial = dp - h[:, None] * nrm
-        pa = pa + radial * (ua * g)
-        d2p = d2p * (1.0 + ua * g) + 2.0 * dradial * g
-        dp = dp + dradial * (ua * g) + radial * g
-        p[arc] = pa
-        tangent[arc] = dp / safe[arc]
-        curvature[arc] = d2p / safe[arc] ** 2
-    rot = machine.rotation
-    return machine.machine_to_kinematic(p), tangent @ rot, curvature @ rot
+        g = _spread(st, en, ctr, nrm, toolpath.kind[s])[:, None]
+        ua = ua[:, None]
+        hn = h[:, None] * nrm
+        radial = pa - ctr - ua * hn
+        dradial = dp - hn
+        p[ai] = pa + radial * (ua * g)
+        tangent[ai] = (dp + dradial * (ua * g) + radial * g) * inv_len[ai, None]
+        curvature[ai] = (d2p * (1.0 + ua * g) + 2.0 * dradial * g) * (inv_len[ai] ** 2)[:, None]
+    rot, origin = machine.rotation, machine.origin
+    return _rotate(p, rot) + origin, _rotate(tangent, rot), _rotate(curvature, rot)
+
+
+def _rotate(v, rot):
+    """``v @ rot`` for (k, 3) ``v`` and a 3x3 ``rot``, as three fused multiply-adds
+    (numpy's matmul is slow on tall, 3-wide operands)."""
+    return v[:, 0:1] * rot[0] + v[:, 1:2] * rot[1] + v[:, 2:3] * rot[2]
 
 
 # -- reading the program back -----------------------------------------------------------
