@@ -135,3 +135,25 @@ def test_small_arcs_and_short_blocks_through_rs274():
     assert any(d.code == "PT001" for d in prog.diagnostics)
     rep = replay(rs274_moves(prog.text), res)
     assert rep.passed, [d.format() for d in rep.diagnostics]
+
+
+def test_post_command_writes_a_program_rs274_reads(tmp_path):
+    """End to end through the CLI: ``orthopost post FILE -o OUT --samples OUT.npz``."""
+    import os
+
+    from click.testing import CliRunner
+
+    from orthopost.cli import main
+    from orthopost.outputs.trajectory import read_trajectory
+
+    src = os.path.join(os.path.dirname(__file__), "..", "..", "samples", "programs", "arcs.ngc")
+    out, smp = tmp_path / "arcs-j.ngc", tmp_path / "arcs.npz"
+    r = CliRunner().invoke(main, ["post", src, "-o", str(out), "--samples", str(smp)])
+    assert r.exit_code == 0, r.output
+    text = out.read_text()
+    res = run_rs274(text, tool_table=TOOLS)
+    assert res.ok, res.message
+    feeds = [c for c in res.calls if c.name == "STRAIGHT_FEED"]
+    assert len(feeds) == text.count("\nG1 ")
+    tr = read_trajectory(smp)
+    assert len(tr) > 1000 and np.allclose(np.diff(tr.t), 1e-3)
