@@ -526,16 +526,28 @@ def _fmt_feed(f: np.ndarray) -> list[str]:
 
 
 def _utilisation(result) -> str:
+    """Peak |rate| / limit per actuator (the plan's re-derived figures when it has them)
+    and where in its stroke each actuator goes."""
     m, plan = result.machine, result.plan
-    parts = []
-    for name, arr, lim in (("velocity", plan.rho_dot, m.velocity_max),
-                           ("acceleration", plan.rho_ddot, m.acceleration_max)):
-        if arr is None or not len(arr):
-            continue
-        with np.errstate(invalid="ignore"):
-            peak = np.nanmax(np.abs(arr), axis=0) / lim
-        parts.append(name + " " + " ".join(f"{c} {100 * u:.1f}%" for c, u in
-                                           zip(m.post.axis_letters, peak)))
+    letters = m.post.axis_letters
+    u = getattr(plan, "utilisation", None)
+    if u is not None:
+        rows = [("velocity", u.velocity), ("acceleration", u.acceleration)]
+        rows.append(("jerk" if u.jerk_checked else "jerk [not planned]", u.jerk))
+    else:
+        with np.errstate(invalid="ignore", all="ignore"):
+            rows = [(name, np.nanmax(np.abs(arr), axis=0) / lim) for name, arr, lim in (
+                ("velocity", plan.rho_dot, m.velocity_max),
+                ("acceleration", plan.rho_ddot, m.acceleration_max)) if len(arr)]
+    parts = [name + " " + " ".join(f"{c} {100 * float(v):.1f}%" for c, v in zip(letters, peak))
+             for name, peak in rows]
+    rho = result.joints.rho
+    if len(rho):
+        lo, hi = m.stroke
+        frac = (rho - lo) / (hi - lo)
+        parts.append("stroke " + " ".join(
+            f"{c} {100 * a:.1f}-{100 * b:.1f}%" for c, a, b in
+            zip(letters, np.nanmin(frac, axis=0), np.nanmax(frac, axis=0))))
     return "; ".join(parts)
 
 

@@ -232,7 +232,7 @@ def test_header_and_modes(mixed):
     assert lines[0].startswith("(orthopost ")
     assert mixed.source.sha256 in text and mixed.machine.sha256 in text
     assert f"{mixed.plan.cycle_time:.6g} s" in text
-    assert "velocity X" in text and "acceleration X" in text
+    assert "velocity X" in text and "acceleration X" in text and "stroke X" in text
     assert "G21 G90 G93 G61" in lines
     assert lines[-1] == "M2"
     assert all(len(x) <= LINE_LIMIT for x in lines)
