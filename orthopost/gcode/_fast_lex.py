@@ -386,10 +386,16 @@ def _chunk(allc, raw, a, b, max_line_length):
         raise Bail('a line longer than max_line_length')
     comments: list = []
     pl, st, en = _specials(buf, raw, a, nl, comments, 0, sp)
-    if len(st) or len(pl):  # blanked: the letters of comments are gone
-        tok = np.flatnonzero(buf >= np.uint8(65))
-        tk = buf[tok]
-        isnl = tk == NL
+    if len(st):  # the letters of comments are no words: drop the tokens inside [st, en)
+        i0 = np.searchsorted(tok, st)
+        lens = np.searchsorted(tok, en) - i0
+        if lens.any():
+            drop = np.arange(int(lens.sum())) + np.repeat(i0 - (np.cumsum(lens) - lens), lens)
+            keep = np.ones(len(tok), bool)
+            keep[drop] = False
+            tok = tok[keep]
+            tk = tk[keep]
+            isnl = tk == NL
     num = buf <= np.uint8(12)
     z = np.flatnonzero(num[1:] != num[:-1])
     rs = z[0::2] + 1
