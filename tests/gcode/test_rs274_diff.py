@@ -89,8 +89,38 @@ KNOWN_DIFFERENCES = {
                     "tool length; orthopost keeps the machine position continuous",
 }
 
-#: Filled by test_sample_eligibility: samples left out and why (printed with -rA).
-EXCLUDED: dict[str, str] = {}
+#: Motion-producing samples left out of the comparison, and why (the scan's verdict on
+#: LinuxCNC 2.9's ncfiles; test_sample_eligibility checks the scan still says so).
+EXCLUDED_SAMPLES = {
+    "b-index.ngc": "rotary/UVW axis words",
+    "comp-g1.ngc": "G41/G42 cutter compensation",
+    "comp.ngc": "G41/G42 cutter compensation",
+    "comp311.ngc": "G41/G42 cutter compensation",
+    "comp311_2.ngc": "G41/G42 cutter compensation",
+    "cone.ngc": "rotary/UVW axis words",
+    "daisy.ngc": "rotary/UVW axis words",
+    "g76.ngc": "G41/G42 cutter compensation, G70-G72/G76 lathe cycles",
+    "gmoccapy_2_tools_with_cutter_radius_compensation.ngc": "G41/G42 cutter compensation",
+    "gridprobe.ngc": "G38 probing",
+    "hole-circle.ngc": "polar coordinates",
+    "lathe-g76.ngc": "G41/G42 cutter compensation, G70-G72/G76 lathe cycles",
+    "lathe_g70_71_demo.ngc": "G41/G42 cutter compensation, G70-G72/G76 lathe cycles, "
+                             "rotary/UVW axis words",
+    "lathe_g7x_face_boring.ngc": "G70-G72/G76 lathe cycles",
+    "lathe_g7x_quadrants.ngc": "G70-G72/G76 lathe cycles",
+    "lathe_pawn.ngc": "G7/G8 lathe modes",
+    "lathecomp.ngc": "G41/G42 cutter compensation",
+    "mmount.ngc": "G33 spindle-synchronized motion, G41/G42 cutter compensation",
+    "offsets.ngc": "unsupported M code",
+    "polar.ngc": "polar coordinates",
+    "smartprobe.ngc": "G38 probing",
+    "spiral.ngc": "polar coordinates",
+    "systems.ngc": "G5 splines",
+    "threading.ngc": "G33 spindle-synchronized motion",
+    "tool-length-probe.ngc": "G38 probing",
+    "toplevel.ngc": "unsupported M code",
+    "useful-subroutines.ngc": "G41/G42 cutter compensation",
+}
 
 
 def _run_both(text, *, folder=None, tools=None, block_delete=False, files=None, inch=None):
@@ -110,23 +140,6 @@ def _run_both(text, *, folder=None, tools=None, block_delete=False, files=None, 
     return tp, res, inch
 
 
-@pytest.mark.skipif(not SAMPLES, reason="LinuxCNC sample programs not installed")
-def test_sample_eligibility():
-    """The scan keeps the plain-motion samples and excludes the ones with unsupported words."""
-    kept = {name for name, text in SAMPLES if not unsupported(text)}
-    for name, text in SAMPLES:
-        why = unsupported(text)
-        if why:
-            EXCLUDED[name] = ", ".join(why)
-    # spot checks of the scan against what the samples are known to contain
-    assert "3D_Chips.ngc" in kept and "flowsnake.ngc" in kept and "arcspiral.ngc" in kept
-    assert "G41/G42 cutter compensation" in EXCLUDED["comp.ngc"]
-    assert "G33 spindle-synchronized motion" in EXCLUDED["threading.ngc"]
-    assert "polar coordinates" in EXCLUDED["polar.ngc"]
-    assert "rotary/UVW axis words" in EXCLUDED["b-index.ngc"]
-    assert "G38 probing" in EXCLUDED["gridprobe.ngc"]
-
-
 def _eligible_samples():
     out = []
     for name, text in SAMPLES:
@@ -139,6 +152,23 @@ def _eligible_samples():
 
 
 ELIGIBLE = _eligible_samples() if SAMPLES else []
+
+
+@pytest.mark.skipif(not SAMPLES, reason="LinuxCNC sample programs not installed")
+def test_sample_eligibility():
+    """The scan excludes exactly the listed motion samples, for the listed reasons."""
+    by_name = dict(SAMPLES)
+    for name, why in EXCLUDED_SAMPLES.items():
+        if name in by_name:
+            assert ", ".join(unsupported(by_name[name])) == why, name
+    eligible = {n for n, _ in ELIGIBLE}
+    assert {"3D_Chips.ngc", "flowsnake.ngc", "arcspiral.ngc"} <= eligible
+    for name, text in SAMPLES:
+        if name in eligible or name in EXCLUDED_SAMPLES or name in KNOWN_DIFFERENCES:
+            continue
+        res = run_rs274(text, tool_table=TOOLS)
+        assert not machine_moves(res.calls), (f"{name} produces motion but is neither compared "
+                                              "nor listed as excluded")
 
 
 @pytest.mark.parametrize("name,text", ELIGIBLE, ids=[n for n, _ in ELIGIBLE])
