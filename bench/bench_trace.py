@@ -60,7 +60,8 @@ def naive_write(path, result, rate_hz, tf_rate_hz, limit_steps):
     from mcap.writer import Writer
 
     from orthopost.outputs import _trace_scene as scene
-    from orthopost.outputs.trace import SAMPLE_TOPICS, TOPICS, _fields, _nanoseconds, _sample_columns, decimate, load_schema
+    from orthopost.outputs.trace import (SAMPLE_TOPICS, TOPICS, _fields, _nanoseconds, _sample_columns,
+                                         decimate, load_schema)
 
     idx = decimate(result.plan.t, rate_hz)[:limit_steps]
     with_tf = np.zeros(len(idx), dtype=bool)

@@ -34,7 +34,7 @@ def _fail(exc, file) -> None:
     from ..diagnostics import make
 
     click.echo(make(exc.code, str(exc), file=file).format(), err=True)
-    raise SystemExit(EXIT_INPUT)
+    raise SystemExit(EXIT_INPUT) from None
 
 
 def _limit(meta: dict, key, k: int):
@@ -166,7 +166,7 @@ def export(file, topic, output):
         if topic not in ti.channels:
             click.echo(make("IO006", f"{file}: no topic {topic!r}; topics: {', '.join(ti.channels)}"
                             ).format(), err=True)
-            raise SystemExit(EXIT_INPUT)
+            raise SystemExit(EXIT_INPUT) from None
         times, rows = read_topic(file, topic)
     except TraceError as exc:
         _fail(exc, file)
@@ -191,11 +191,11 @@ def export(file, topic, output):
             f.write(data)
     except OutputRefused as exc:
         click.echo(make("IO004", str(exc), file=output).format(), err=True)
-        raise SystemExit(EXIT_INPUT)
+        raise SystemExit(EXIT_INPUT) from None
     except OSError as exc:
         click.echo(make("IO005", f"cannot write {output}: {exc.strerror or exc}", file=output).format(),
                    err=True)
-        raise SystemExit(EXIT_INPUT)
+        raise SystemExit(EXIT_INPUT) from None
 
 
 def _cell(v):
@@ -225,7 +225,7 @@ def plot(file, output, dpi):
         import matplotlib
     except ImportError:
         click.echo("orthopost: trace plot needs matplotlib: pip install 'orthopost[plot]'", err=True)
-        raise SystemExit(EXIT_INPUT)
+        raise SystemExit(EXIT_INPUT) from None
     matplotlib.use("Agg")
     try:
         ti = open_info(file)
@@ -236,15 +236,15 @@ def plot(file, output, dpi):
     if "/conditioning" not in data and "/joints" not in data:
         click.echo(make("IO006", f"{file}: the trace has neither /conditioning nor /joints to plot").format(),
                    err=True)
-        raise SystemExit(EXIT_INPUT)
+        raise SystemExit(EXIT_INPUT) from None
     from ..outputs._trace_plot import draw
 
     try:
         draw(output, ti, data, dpi=dpi, inputs=[file])
     except OutputRefused as exc:
         click.echo(make("IO004", str(exc), file=output).format(), err=True)
-        raise SystemExit(EXIT_INPUT)
+        raise SystemExit(EXIT_INPUT) from None
     except OSError as exc:
         click.echo(make("IO005", f"cannot write {output}: {exc.strerror or exc}", file=output).format(),
                    err=True)
-        raise SystemExit(EXIT_INPUT)
+        raise SystemExit(EXIT_INPUT) from None

@@ -6,7 +6,6 @@ import csv
 import io
 import json
 import struct
-import zlib
 
 import numpy as np
 import pytest
