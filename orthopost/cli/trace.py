@@ -94,7 +94,7 @@ def worst_values(path, info) -> list[dict]:
 
 @click.group("trace")
 def command():
-    """Inspect MCAP traces written by ``orthopost post --trace``.
+    """Inspect MCAP traces written by "orthopost post --trace".
 
     \b
     Examples:
