@@ -7,7 +7,7 @@ The program text (ASCII) is mapped once, with :meth:`bytes.translate`, to a
     13      blank (space, tab, and every character of a comment)
     14..64  anything else ('(' ')' ';' '%' '#' '[' '/' ...: comments are
             resolved, the rest makes the fast path give up)
-    65..90  letter, upper-cased  91  line feed
+    65..90  letter: 65 + its index in LETTER_ORDER   91  line feed
 
 and then processed in chunks of whole lines (about 1 MB, so that every
 temporary array stays in the CPU caches and in the allocator's free lists).
@@ -45,6 +45,8 @@ __all__ = ["Bail", "Words", "tokenize", "CLASS", "BLANK", "NL", "CHUNK_BYTES"]
 class Bail(Exception):
     """The program is outside the fast path's subset; ``args[0]`` says why."""
 
+#: Letter codes: class byte 65 + index in this string (the fast path's letters first).
+LETTER_ORDER = "GMXYZIJKRFSNABCDEHLOPQTUVW"
 BLANK = 13
 NL = 91
 CHUNK_BYTES = 1 << 20
@@ -60,9 +62,9 @@ def _class_table() -> bytes:
     table[ord("-")] = 12
     for c in " \t":
         table[ord(c)] = BLANK
-    for i in range(26):
-        table[65 + i] = 65 + i
-        table[97 + i] = 65 + i
+    for i, c in enumerate(LETTER_ORDER):
+        table[ord(c)] = 65 + i
+        table[ord(c.lower())] = 65 + i
     table[10] = NL
     for c, v in (("(", 14), (")", 15), (";", 16), ("%", 17)):
         table[ord(c)] = v
@@ -110,7 +112,7 @@ class Words:
 
     Attributes
     ----------
-    letter : (w,) uint8, upper-case ASCII code of the word's letter
+    letter : (w,) uint8, the word's letter as a class byte: 65 + index in LETTER_ORDER
     value : (w,) float64, the number as written (program units)
     line : (w,) int32, 0-based index of the word's line
     first_word : (l,) int64, index of the first word of each line that has words

@@ -42,7 +42,7 @@ from functools import cached_property
 import numpy as np
 
 from ..diagnostics import make
-from ._fast_lex import Bail, tokenize
+from ._fast_lex import LETTER_ORDER, Bail, tokenize
 from .motion import (ARC_RADIUS_TOLERANCE, ARC_SPIRAL_ABS_TOLERANCE, ARC_SPIRAL_REL_TOLERANCE,
                      PLANE_AXES)
 from .toolpath import Event, PathMode, SegmentKind, Source, Toolpath
@@ -51,9 +51,7 @@ __all__ = ["try_fast", "explain", "FAST_G", "FAST_M"]
 
 # letter codes (index into per-letter tables)
 _G, _M, _X, _Y, _Z, _I, _J, _K, _R, _F, _S, _N = range(12)
-_LETTER = np.full(256, 255, np.uint8)
-for _i, _c in enumerate("GMXYZIJKRFSN"):
-    _LETTER[ord(_c)] = _i
+assert LETTER_ORDER.startswith("GMXYZIJKRFSN")
 
 #: G codes of the fast path (code x 10) -> modal group, as in :mod:`.modal`.
 FAST_G = {0: 1, 10: 1, 20: 1, 30: 1, 800: 1, 170: 2, 180: 2, 190: 2, 900: 3, 910: 3,
@@ -187,7 +185,7 @@ class _Letter:
 
 def _build(text, file, opts, sha256, w):
     n_lines = len(w.line_start) - 1  # lines of the text with its final line feed
-    code = _LETTER[w.letter]
+    code = w.letter - np.uint8(65)  # 0..11: the letters above; 12..25: outside the subset
     _need(len(code) == 0 or code.max() < 12, 'a word letter outside G M X Y Z I J K R F S N')
     # letters that may appear once per block: one bit each; a repeat breaks OR == SUM
     bits = _BITS[code]
@@ -201,11 +199,12 @@ def _build(text, file, opts, sha256, w):
         wl = np.empty(0, np.int32)
         ored = np.empty(0, np.uint16)
     order = np.argsort(code, kind="stable")  # radix sort: words grouped by letter, in line order
-    cut = np.searchsorted(code[order], np.arange(13))
+    cut = np.zeros(13, np.int64)
+    np.cumsum(np.bincount(code, minlength=12)[:12], out=cut[1:])
     L = [_Letter(w, order[cut[c]:cut[c + 1]]) for c in range(12)]
     _need(not L[_N].signed.any(), 'a signed N word')
     if len(L[_N].line):  # N must be the first word of its line (the lexer reads it so)
-        fw_pos = np.full(n_lines, -1, np.int64)
+        fw_pos = np.full(n_lines, -1, np.int32)
         fw_pos[wl] = w.pos[first_word]
         _need((fw_pos[L[_N].line] == L[_N].pos).all(), 'an N word that is not the first word')
 
@@ -354,6 +353,10 @@ def _build(text, file, opts, sha256, w):
     normal = np.zeros((n, 3))
     sweep = np.zeros(n)
     arc = np.flatnonzero(kind == SegmentKind.ARC)
+    arc_line = np.zeros(n_lines, bool)
+    arc_line[seg_line[arc]] = True
+    for c in (_I, _J, _K, _R):  # centre words need an arc (the general's GC001, as rs274)
+        _need(arc_line[L[c].line].all(), 'an I, J, K or R word on a block that is no arc')
     if len(arc):
         gl, gc, _ = group_words(2)
         plane = _ffill(n_lines, gl, gc, 170, np.int64)[seg_line[arc]]

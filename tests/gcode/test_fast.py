@@ -206,6 +206,8 @@ BAIL = [
     ("G1 F10 X1\nG2 X2 R1 I1\n", "an arc with both R and I/J/K", True),
     ("G1 F10 X1\nG2 X2\n", "an arc without R or centre words", True),
     ("G1 F-10 X1\n", "a negative F or S", True),
+    ("G1 F10 X1 I5\n", "an I, J, K or R word on a block that is no arc", True),
+    ("R2\nG0 X1\n", "an I, J, K or R word on a block that is no arc", True),
     ("N-5 G0 X1\n", "a signed N word", True),
     ("G0 X1 N5\n", "an N word that is not the first word", False),
     ("G0 X1\n%\nG0 X2\n", "words after the program end", True),
