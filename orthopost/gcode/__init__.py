@@ -94,14 +94,12 @@ def interpret(text: str, file: str = "<input>", options: GcodeOptions = GcodeOpt
         tp = try_fast(text, file, options, sha256=sha256)
         if tp is not None:
             return tp
-    prog = build_program(text, file)
     lim = options.max_line_length
+    prog = build_program(text, file, lim)
     for line, raw in zip(prog.lines, text.split("\n")):
         if len(raw) > lim:
-            line.error = None
-            line.words, line.assignments, line.oword = [], [], None
             diags.append(make("GC010", f"line is {len(raw)} characters long (limit {lim})",
-                              file=file, line=line.number, column=lim + 1))
+                              file=file, line=line.number, column=lim + 1, text=raw[:80]))
     interp = Interpreter(options, tools, _sub_loader(options))
     interp.run(prog)
     diags.extend(interp.diags)

@@ -8,6 +8,8 @@ unsupported codes and letters (GC005).
 
 from __future__ import annotations
 
+import math
+
 from .modal import G_GROUPS, G_UNSUPPORTED, LETTERS_UNSUPPORTED, M_GROUPS, M_UNSUPPORTED, g_name
 
 __all__ = ["Block", "BlockError", "read_block", "AXES"]
@@ -63,6 +65,9 @@ def read_block(values, line) -> Block:
     for letter, v, col in values:
         if b.first_col is None:
             b.first_col = col
+        if not math.isfinite(v):
+            raise BlockError("GC002", f"{letter.upper()} value is not a finite number", col,
+                             letter.upper())
         if letter == "n":
             continue
         if letter == "g":

@@ -60,9 +60,15 @@ class Program:
     errors: list = field(default_factory=list)
 
 
-def build_program(text: str, file: str) -> Program:
-    """Lex every line of ``text`` and link its O-word statements."""
-    lines = [lex_line(t, i + 1) for i, t in enumerate(text.split("\n"))]
+def build_program(text: str, file: str, max_line_length: int | None = None) -> Program:
+    """Lex every line of ``text`` and link its O-word statements.
+
+    Lines longer than ``max_line_length`` are not lexed (they stay empty; the
+    caller reports them).
+    """
+    lim = max_line_length
+    lines = [lex_line(t, i + 1) if lim is None or len(t) <= lim else Line(i + 1, t[:lim])
+             for i, t in enumerate(text.split("\n"))]
     prog = Program(file, lines)
     _link(prog)
     return prog

@@ -150,6 +150,8 @@ def lex_line(text: str, number: int) -> Line:
         line.error = LexError(code, exc.message, exc.column)
     except _WordError as exc:
         line.error = LexError(exc.code, exc.message, exc.column, exc.text)
+    except RecursionError:
+        line.error = LexError("GC014", "expression nested too deeply", cols[0] if cols else 1)
     return line
 
 

@@ -127,3 +127,14 @@ def test_read_program_nul_and_crlf(tmp_path):
     import hashlib
     assert tp.source.sha256 == hashlib.sha256(b"G0 X1\r\nG0 Y2\r\n").hexdigest()
     assert tp.source.n_lines == 2
+
+
+def test_hostile_input_is_diagnosed_not_raised():
+    from orthopost.gcode import GcodeOptions
+    text = ("G0 X" + "[" * 3000 + "1" + "]" * 3000 + "\nG0 X[10**300*10**300]\n"
+            "G1 X" + "#" * 2000 + "1\nG0 X1" + " " * 300 + "\nM2")
+    tp = interpret(text, options=GcodeOptions(max_line_length=100_000), fast=False)
+    assert [(d.code, d.line) for d in tp.diagnostics] == [("GC014", 1), ("GC002", 2), ("GC014", 3)]
+    tp = interpret(text, fast=False)
+    assert [(d.code, d.line, d.column) for d in tp.diagnostics if d.code == "GC010"][0] == \
+        ("GC010", 1, 253)
