@@ -131,18 +131,22 @@ def _base_candidates(result) -> _Candidates:
         t_dep=np.asarray(plan.t, np.float64) + smp.dwell, psi=np.asarray(psi, np.float64))
 
 
-def _snap_ends(c: _Candidates, result) -> _Candidates:
-    """Put the start and every segment end exactly on the programmed end points.
+def _onto_path(c: _Candidates, result, geom: PathGeometry) -> _Candidates:
+    """Put the start, every segment end and every sample of an arc whose end radius
+    differs from its start radius exactly on the programmed path.
 
-    Densify places an arc's last sample with the start radius; when the
-    program's end radius differs (rounded coordinates, ~1 µm), the next
-    segment starts elsewhere.  The joint-space program goes through the
-    programmed points (:func:`~orthopost.outputs.replay.path_points`).
+    Densify samples arcs with their start radius; when the program's end radius
+    differs (rounded coordinates: ~1 µm, more in inch programs), the arc of
+    :func:`~orthopost.outputs.replay.path_points` changes its radius linearly
+    from one to the other so that it ends where the next segment starts.  The
+    joint-space program goes through points of that path.
     """
     tp, m = result.toolpath, result.machine
-    ends = np.flatnonzero(c.u == 1.0)
-    idx = np.concatenate(([0], ends))
-    u = np.concatenate(([0.0], np.ones(len(ends))))
+    spiral = (geom.kind == SegmentKind.ARC) & (geom.spread != 0.0)
+    pick = (c.u == 1.0) | spiral[c.seg]
+    pick[0] = True
+    idx = np.flatnonzero(pick)
+    u = np.where(idx == 0, 0.0, c.u[idx])
     pk = path_points(tp, m, c.seg[idx], u)[0]
     moved = np.linalg.norm(pk - c.p_k[idx], axis=1) > 1e-12
     if not moved.any():
@@ -392,7 +396,7 @@ def select_points(result, chord_tolerance: float | None = None,
     if len(cand.rho) < 2:
         return Selection(cand.sample, cand.rho, cand.t_arr, np.zeros(0), np.zeros(0, np.int64),
                          np.zeros(0), np.zeros(0), len(cand.rho), ())
-    cand = _snap_ends(cand, result)
+    cand = _onto_path(cand, result, geom)
     if budget_of(float(np.max(cand.psi))) > 0:  # else: precision too coarse, PT003 below
         cand = _refine(cand, result, geom, L, budget_of)
     c = len(cand.rho)

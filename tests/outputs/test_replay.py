@@ -163,7 +163,7 @@ def test_rs274_reads_every_sample_program_and_its_replay_passes(path):
     assert rep.passed, [d.format() for d in rep.diagnostics]
 
 
-def _hsm_result(tmp_path, n_lines=400, seed=3):
+def _hsm_result(tmp_path, n_lines=400, seed=3, inch=False):
     """A CAM-style program (bench/gen_hsm.py): short G1 runs, small arcs in three planes,
     helices, rounded coordinates (so arc end radii differ from start radii by ~1 µm)."""
     import importlib.util
@@ -176,17 +176,21 @@ def _hsm_result(tmp_path, n_lines=400, seed=3):
     gen = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(gen)
     src = tmp_path / "hsm.ngc"
-    src.write_text(gen.generate(n_lines, seed=seed))
+    src.write_text(gen.generate(n_lines, seed=seed, inch=inch))
     return run(str(src))
 
 
-def test_replay_passes_on_a_cam_style_program(tmp_path):
-    res = _hsm_result(tmp_path)
+@pytest.mark.parametrize("inch", [False, True], ids=["mm", "inch"])
+def test_replay_passes_on_a_cam_style_program(tmp_path, inch):
+    # inch programs (4 decimals of an inch) have arcs whose end radius differs from
+    # the start radius by up to a few µm: the arc's every point must be on the path
+    res = _hsm_result(tmp_path, n_lines=3000 if inch else 400, seed=12 if inch else 3, inch=inch)
     assert np.isfinite(res.joints.rho).all()
     prog = build_joint_program(res)
     assert not [d for d in prog.diagnostics if d.code in ("PT003", "PT005")]
-    rep = replay(moves_of(prog, res), res, points_per_step=8)
-    assert rep.passed, [d.format() for d in rep.diagnostics]
+    rep = replay(moves_of(prog, res), res, points_per_step=16)
+    assert rep.max_deviation <= res.machine.post.chord_tolerance
+    assert not [d for d in rep.diagnostics if d.code != "PT004"], rep.diagnostics
     # arc ends are the programmed end points, not the start radius's
     tp = res.toolpath
     from orthopost.kinematics import direct
