@@ -68,3 +68,15 @@ def test_programmed_mode_actuator_excess_is_an_error_with_its_line():
     safe = run_pipeline("edge.ngc", m, Options(feed_mode="safe"), text=PROGRAM)
     assert not [d for d in safe.diagnostics if d.code in ("AV001", "AV002", "PT002")]
     assert [d.line for d in safe.diagnostics if d.code == "AV004"] == [3]
+
+
+def test_inverse_time_feed_is_a_speed_cap_like_any_other():
+    """G93 F60 on a 10 mm move: 1/60 min at constant speed = 10 mm/s, plus the ramps."""
+    text = "G21 G90 G94\nG0 X0 Y0 Z0\nG93 G1 X10 F60\nM2\n"
+    r = run_pipeline("g93.ngc", options=Options(feed_mode="safe"), text=text)
+    seg = [i for i, line in enumerate(r.toolpath.line) if line == 3]
+    assert len(seg) == 1
+    a = 17000.0  # along machine X with y, z fixed, rho_1 = x + const: rho_1' = 1
+    v = 10.0
+    assert r.plan.seg_time[seg[0]] == pytest.approx(10.0 / v + v / a, rel=1e-6)
+    assert r.plan.feed_planned[seg[0]] == pytest.approx(600.0, rel=1e-9)
