@@ -87,6 +87,12 @@ def command(machine_file, output, psi_bounds, kappa_max, resolution, kind, frame
     """
     import numpy as np
 
+    try:
+        import scipy  # noqa: F401
+        import skimage  # noqa: F401
+    except ModuleNotFoundError as exc:
+        click.echo(f"orthopost workspace needs {exc.name}: pip install 'orthopost[geometry]'", err=True)
+        raise SystemExit(EXIT_INPUT) from None
     from ..geometry.workspace import DEFAULT_RESOLUTION, kinematic_to_machine_matrix, workspace_meshes
     from ..outputs.atomic import OutputRefused, atomic_write
 

@@ -21,8 +21,9 @@ Each body's **clearance** to the mesh is the smallest signed distance of its
 points to the mesh surface (mm; negative = penetration, its magnitude the
 penetration depth), evaluated on the fixture's :class:`~.sdf.DistanceGrid`:
 
-1. broad phase: the body's bounding sphere; the distance is 1-Lipschitz, so
-   ``d(centre) - radius > 0`` proves the body clear;
+1. broad phase: bounding spheres (of each carriage, of each piece of
+   ``_PIECE`` sampling steps of a capsule); the distance is 1-Lipschitz, so
+   ``d(centre) - radius > 0`` proves the body (piece) clear;
 2. narrow phase, for the rest: capsule axes sampled every ``spacing`` (the
    clearance is ``min d(axis point) - r``), box surfaces sampled on a grid of
    step ``spacing``.
@@ -206,18 +207,8 @@ def clearance(poses: BodyPoses, grid: DistanceGrid, bodies=None, spacing: float 
     for j in bodies:
         if j < 6 or j == _TOOL:
             c = j if j < 6 else 6
-            a, b, r = poses.capsule_a[:, c], poses.capsule_b[:, c], poses.capsule_r[c]
-            centre = 0.5 * (a + b)
-            radius = 0.5 * np.linalg.norm(b - a, axis=1) + r
-            bound = grid(centre) - radius
-            out[:, j] = bound
-            near = np.nonzero(bound <= margin)[0]
-            if len(near):
-                length = float(np.max(np.linalg.norm(b[near] - a[near], axis=1)))
-                t = np.linspace(0.0, 1.0, max(2, int(np.ceil(length / step)) + 1))
-                an, dn = a[near], b[near] - a[near]
-                out[near, j] = _min_distance(
-                    grid, an, lambda lo, hi: an[lo:hi, None, :] + t[None, :, None] * dn[lo:hi, None, :]) - r
+            out[:, j] = _capsule_clearance(grid, poses.capsule_a[:, c], poses.capsule_b[:, c],
+                                           float(poses.capsule_r[c]), step, margin)
         else:
             i = j - 6
             centre = poses.box_center[:, i]
@@ -230,6 +221,38 @@ def clearance(poses: BodyPoses, grid: DistanceGrid, bodies=None, spacing: float 
                 cn = centre[near]
                 out[near, j] = _min_distance(grid, cn, lambda lo, hi: cn[lo:hi, None, :] + local[None, :, :])
     return out
+
+
+#: Capsules are tested piece by piece, pieces this many sampling steps long: a far
+#: piece costs one query (its bounding sphere), a near one ``_PIECE + 1``.
+_PIECE = 8
+
+
+def _capsule_clearance(grid, a, b, r, step, margin):
+    """Clearance (n,) of capsules a -> b (n, 3) of radius r: broad phase per piece, then sampled."""
+    n = len(a)
+    whole = grid(0.5 * (a + b)) - 0.5 * np.linalg.norm(b - a, axis=1) - r
+    todo = np.nonzero(whole <= margin)[0]  # the whole capsule's sphere first, then its pieces
+    if len(todo) < n:
+        out = whole.copy()
+        if len(todo):
+            out[todo] = _capsule_clearance(grid, a[todo], b[todo], r, step, margin)
+        return out
+    length = float(np.max(np.linalg.norm(b - a, axis=1))) if n else 0.0
+    k = max(1, int(np.ceil(length / (_PIECE * step))))
+    f = np.arange(k + 1) / k
+    ends = a[:, None, :] + f[None, :, None] * (b - a)[:, None, :]  # (n, k + 1, 3)
+    mid = 0.5 * (ends[:, 1:] + ends[:, :-1])
+    half = 0.5 * np.linalg.norm(ends[:, 1:] - ends[:, :-1], axis=2)
+    clear = grid(mid) - half - r  # (n, k) lower bounds
+    si, pi = np.nonzero(clear <= margin)
+    if len(si):
+        pa, pb = ends[si, pi], ends[si, pi + 1]
+        m = int(np.ceil(length / k / step)) + 1
+        t = np.linspace(0.0, 1.0, max(2, m))
+        d = pb - pa
+        clear[si, pi] = _min_distance(grid, pa, lambda lo, hi: pa[lo:hi, None, :] + t[None, :, None] * d[lo:hi, None, :]) - r
+    return clear.min(axis=1)
 
 
 @dataclass(frozen=True)

@@ -175,10 +175,13 @@ class DistanceGrid:
         flat = p.reshape(-1, 3)
         lo, hi = self.origin, self.upper
         clamped = np.clip(flat, lo, hi)
-        gap = np.linalg.norm(flat - clamped, axis=1)
-        coords = ((clamped - lo) / self.spacing).T
-        inner = ndimage.map_coordinates(self.values, coords, order=1, mode="nearest")
-        out = np.where(gap > 0, self.pad + gap, inner)
+        off = flat - clamped
+        gap = np.sqrt(np.einsum("ij,ij->i", off, off))
+        out = self.pad + gap
+        inside = np.nonzero(gap == 0)[0]
+        if len(inside):
+            coords = ((flat[inside] - lo) / self.spacing).T
+            out[inside] = ndimage.map_coordinates(self.values, coords, order=1, mode="nearest")
         return out.reshape(p.shape[:-1])
 
 
