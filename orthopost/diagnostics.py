@@ -199,6 +199,7 @@ CODES: dict[str, CodeInfo] = _table(
     ("GC020", E, "gcode", "canned cycle error"),
     ("GC021", I, "gcode", "message from the program (MSG comment)"),
     ("GC022", W, "gcode", "program ends without M2, M30 or a closing %"),
+    ("GC023", E, "gcode", "path needs more samples than the limit (a coordinate far too large?)"),
     # -- reachability
     ("RC001", E, "reach", "point outside the inverse-kinematics domain (a leg cannot reach)"),
     ("RC002", E, "reach", "actuator stroke exceeded"),
@@ -226,6 +227,10 @@ CODES: dict[str, CodeInfo] = _table(
     ("PT003", E, "plan", "joint-space program deviates beyond the chord tolerance"),
     ("PT004", E, "plan", "joint-space program drives an actuator beyond its velocity limit"),
     ("PT005", E, "output", "joint-space program cannot be written or read back as planned"),
+    # -- collisions with the fixture / stock (orthopost.geometry)
+    ("CL001", E, "collision", "a machine body (bar, carriage or tool) touches the fixture or stock"),
+    ("CL002", E, "collision", "fixture or stock file cannot be read as a mesh"),
+    ("CL003", W, "collision", "fixture or stock mesh is not watertight (depth inside it is unreliable)"),
 )
 del E, W, I
 
