@@ -74,13 +74,39 @@ def _render_steps(bulks: list[Bulk], step_ns: np.ndarray, a: int, b: int):
             present[rows, j] = True
         col += bk.record_len
     lens = np.array([bk.record_len for bk in bulks], dtype=np.int64)
-    data = full.reshape(-1) if present.all() else full[np.repeat(present, lens, axis=1)]
+    if present.all():
+        data = full.reshape(-1)
+    elif present[:, :-1].all():
+        data = _interleave_last(full, present[:, -1], int(lens[-1]))
+    else:
+        data = full[np.repeat(present, lens, axis=1)]
     flat = present.reshape(-1)
     channel = np.tile(np.array([bk.channel for bk in bulks], dtype=np.int64), b - a)[flat]
     log_time = np.repeat(step_ns[a:b], len(bulks))[flat]
     length = np.tile(lens, b - a)[flat]
     step = np.repeat(np.arange(a, b, dtype=np.int64), len(bulks))[flat]
     return data, channel, log_time, length, step
+
+
+def _interleave_last(full: np.ndarray, has_last: np.ndarray, last_len: int) -> np.ndarray:
+    """Bytes of ``full`` (steps, width) without the last channel's columns where it is absent.
+
+    The usual case (every channel at every step but ``/tf``, at a tenth of the
+    steps) as contiguous runs joined once, instead of a byte mask over the block.
+    """
+    steps, width = full.shape
+    head = width - last_len
+    rows = np.nonzero(has_last)[0]
+    flat = full.reshape(-1)
+    pieces, prev = [], 0
+    for r in rows.tolist():
+        if r > prev:  # steps prev..r-1 without the last channel
+            pieces.append(full[prev:r, :head].reshape(-1))
+        pieces.append(flat[r * width:(r + 1) * width])  # step r, with it
+        prev = r + 1
+    if prev < steps:
+        pieces.append(full[prev:, :head].reshape(-1))
+    return np.concatenate(pieces) if pieces else np.zeros(0, dtype=np.uint8)
 
 
 def _sparse_piece(s: Sparse):
