@@ -9,6 +9,7 @@ turns into an ``IO001`` / ``IO006`` diagnostic and exit code 2.
 from __future__ import annotations
 
 import json
+import struct
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -42,8 +43,9 @@ def _reader_errors():
     import zstandard
     from mcap.exceptions import McapError
 
+    # what a damaged file raises somewhere in the mcap reader, zstd or json
     return (McapError, zstandard.ZstdError, ValueError, KeyError, EOFError, IndexError,
-            AssertionError, TypeError, UnicodeDecodeError, __import__("struct").error)
+            AssertionError, TypeError, UnicodeDecodeError, struct.error)
 
 
 def _open(path):
