@@ -45,9 +45,13 @@ class MotionMixin(OffsetsMixin):
     # -- helpers -------------------------------------------------------------
     @staticmethod
     def program_position(st):
-        o = st.offset
-        p = st.pos
-        return (p[0] - o[0], p[1] - o[1], p[2] - o[2])
+        """Program coordinates (mm) of the current machine position."""
+        g5x, g92, tlo, m = st.g5x, st.g92, st.tlo, st.pos
+        x, y, z = m[0] - g5x[0] - tlo[0], m[1] - g5x[1] - tlo[1], m[2] - g5x[2] - tlo[2]
+        c, s = st.rot_cs
+        if s != 0.0:
+            x, y = c * x + s * y, -s * x + c * y
+        return (x - g92[0], y - g92[1], z - g92[2])
 
     def _record(self, st, kind, end, col, **extra):
         rec = {"kind": kind, "start": st.pos, "end": end, "line": self.cur_line,
@@ -72,9 +76,20 @@ class MotionMixin(OffsetsMixin):
                 out[i] = cur[i] + v if inc else v
         return tuple(out)
 
-    def _to_machine(self, st, p):
-        o = st.offset
-        return (p[0] + o[0], p[1] + o[1], p[2] + o[2])
+    @staticmethod
+    def _to_machine(st, p):
+        """Machine coordinates (mm) of program point ``p``: Rz(rot) (p + g92) + g5x + tlo."""
+        g5x, g92, tlo = st.g5x, st.g92, st.tlo
+        x, y, z = p[0] + g92[0], p[1] + g92[1], p[2] + g92[2]
+        c, s = st.rot_cs
+        if s != 0.0:
+            x, y = c * x - s * y, s * x + c * y
+        return (x + g5x[0] + tlo[0], y + g5x[1] + tlo[1], z + g5x[2] + tlo[2])
+
+    @staticmethod
+    def _rotate(st, v):
+        c, s = st.rot_cs
+        return v if s == 0.0 else (c * v[0] - s * v[1], s * v[0] + c * v[1], v[2])
 
     def _length_word(self, b, letter, k, default=None):
         if letter in b.w:
@@ -154,6 +169,7 @@ class MotionMixin(OffsetsMixin):
             n = {540: 1, 550: 2, 560: 3, 570: 4, 580: 5, 590: 6, 591: 7, 592: 8, 593: 9}[code]
             st.coord = n
             st.g5x = self._g5x_params(n)
+            st.set_rotation(self.param(5201 + 20 * n + 9))
         # 14: path control
         if 13 in g:
             code, col = g[13]
@@ -344,7 +360,8 @@ class MotionMixin(OffsetsMixin):
         r = math.hypot(a0 - ca, b0 - cb)
         length = math.hypot(r * sweep, end[ic] - start[ic])
         feed, inv = self._feed(st, b, col, length)
-        self._record(st, SegmentKind.ARC, end_m, col, center=center_m, normal=_UNIT[ic],
+        self._record(st, SegmentKind.ARC, end_m, col, center=center_m,
+                     normal=self._rotate(st, _UNIT[ic]),
                      sweep=sweep, feed=feed, inverse_time=inv)
 
     @staticmethod

@@ -70,10 +70,12 @@ class OffsetsMixin:
         if p != int(p) or not 0 <= p <= 9:
             raise BlockError("GC019", f"G10 P{p:g}: coordinate system must be 0..9", pcol)
         n = int(p) or st.coord
-        if "r" in w and w["r"][0] != 0.0:
-            raise BlockError("GC005", "coordinate system rotation (G10 R) is not supported",
-                             w["r"][1], "R")
         base = 5201 + 20 * n
+        if "r" in w:
+            self.set_param(base + 9, w["r"][0])
+        if ell == 20 and (self.param(base + 9) != 0.0 or st.rot != 0.0):
+            raise BlockError("GC005", "G10 L20 with a rotated coordinate system is not supported",
+                             b.g[0][1], "G10")
         for i, a in enumerate(AXES):
             if a not in w:
                 continue
@@ -83,15 +85,17 @@ class OffsetsMixin:
             self.set_param(base + i, v)
         if n == st.coord:
             st.g5x = self._g5x_params(n)
+            st.set_rotation(self.param(base + 9))
 
     def _g92(self, st, b, k, code):
         if code == 920:
             if not b.has_axes():
                 raise BlockError("GC019", "G92 needs at least one axis word", b.g[0][1], "G92")
             g92 = list(st.g92)
+            unrot = self.program_position(st)  # = Rz(-rot)(machine - g5x - tlo) - g92
             for i, a in enumerate(AXES):
                 if a in b.w:
-                    g92[i] = st.pos[i] - st.g5x[i] - st.tlo[i] - b.w[a][0] * k
+                    g92[i] = unrot[i] + st.g92[i] - b.w[a][0] * k
             st.g92 = tuple(g92)
             for i in range(3):
                 self.set_param(5211 + i, g92[i])
@@ -110,10 +114,14 @@ class OffsetsMixin:
 
     def _home(self, st, b, k, code):
         col = b.g[0][1]
+        given = [a in b.w for a in AXES]
+        if any(given) and st.rot != 0.0:
+            # rs274 mixes rotated and unrotated coordinates here: no clear reference
+            raise BlockError("GC005", f"{'G28' if code == 280 else 'G30'} with axis words in a "
+                             "rotated coordinate system is not supported", col)
         inter = self._to_machine(st, self._target(st, b, k))
         self._record(st, SegmentKind.RAPID, inter, col)
         base = 5161 if code == 280 else 5181
-        given = [a in b.w for a in AXES]
         if not any(given):
             given = [True, True, True]
         end = tuple(self.param(base + i) if given[i] else inter[i] for i in range(3))

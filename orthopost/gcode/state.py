@@ -13,7 +13,9 @@ class State:
     """Everything a block can change besides parameters.  Lengths in mm.
 
     ``pos`` is the machine position of the controlled point; ``g5x``, ``g92``
-    and ``tlo`` are the active offsets (3-tuples, mm); ``k`` is the unit factor
+    and ``tlo`` are the active offsets (3-tuples, mm), ``rot`` the XY rotation
+    of the coordinate system (deg): ``pos = Rz(rot) (program + g92) + g5x + tlo``;
+    ``k`` is the unit factor
     (1 for G21, 25.4 for G20).  G codes are stored times ten.
     """
 
@@ -31,6 +33,8 @@ class State:
         self.retract_old_z = False  # G99 is rs274's initial retract mode
         self.coord = 1
         self.g5x = ZERO3
+        self.rot = 0.0  # XY rotation of the active coordinate system (deg, G10 L2 R)
+        self.rot_cs = (1.0, 0.0)  # its (cos, sin)
         self.g92 = ZERO3
         self.tlo = ZERO3
         self.feed = 0.0  # mm/min (G94)
@@ -52,6 +56,12 @@ class State:
         new = object.__new__(State)
         new.__dict__ = self.__dict__.copy()
         return new
+
+    def set_rotation(self, deg: float):
+        import math
+        self.rot = deg
+        r = math.radians(deg)
+        self.rot_cs = (1.0, 0.0) if deg == 0.0 else (math.cos(r), math.sin(r))
 
     @property
     def offset(self):

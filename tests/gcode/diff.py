@@ -81,7 +81,7 @@ def _segment(tp, i, m: Move, tol, unit) -> str | None:
     if kind == "arc":
         if not _close(tuple(tp.center[i]), m.center, tol):
             return f"centre {tuple(tp.center[i])} vs rs274 {m.center}"
-        if not _close(tuple(tp.normal[i]), m.normal, 1e-12):
+        if not _close(tuple(tp.normal[i]), m.normal, 1e-9):
             return f"normal {tuple(tp.normal[i])} vs {m.normal}"
         sw = tp.sweep[i]
         turns = m.turns

@@ -227,6 +227,13 @@ def machine_moves(calls: list[Call]) -> list[Move]:
     pos = (0.0, 0.0, 0.0)
     moves: list[Move] = []
 
+    def to_program(m):
+        """Inverse of to_machine: program coordinates (program units) of machine point m."""
+        c, s = math.cos(math.radians(rot)), math.sin(math.radians(rot))
+        x, y, z = m[0] - g5x[0] - tlo[0], m[1] - g5x[1] - tlo[1], m[2] - g5x[2] - tlo[2]
+        x, y = c * x + s * y, -s * x + c * y
+        return ((x - g92[0]) / k, (y - g92[1]) / k, (z - g92[2]) / k)
+
     def to_machine(p):
         c, s = math.cos(math.radians(rot)), math.sin(math.radians(rot))
         x, y, z = (p[i] * k + g92[i] for i in range(3))
@@ -264,14 +271,15 @@ def machine_moves(calls: list[Call]) -> list[Move]:
             e = [0.0, 0.0, 0.0]
             e[ia], e[ib], e[ic] = v[0], v[1], v[5]
             # centre in the plane of the start: take start's axis coordinate (program units)
-            c = [0.0, 0.0, 0.0]
+            c = list(to_program(pos))  # the centre lies in the plane of the start
             c[ia], c[ib] = v[2], v[3]
             end = _add(to_machine(e), tlo)
-            cm = list(_add(to_machine(c), tlo))
-            cm[ic] = pos[ic]
-            normal = [0.0, 0.0, 0.0]
-            normal[ic] = 1.0
-            moves.append(Move("arc", call.n, pos, end, tuple(cm), tuple(normal), int(v[4]), feed))
+            cm = _add(to_machine(c), tlo)
+            axis = [0.0, 0.0, 0.0]
+            axis[ic] = 1.0
+            cr, sr = math.cos(math.radians(rot)), math.sin(math.radians(rot))
+            normal = (cr * axis[0] - sr * axis[1], sr * axis[0] + cr * axis[1], axis[2])
+            moves.append(Move("arc", call.n, pos, end, cm, normal, int(v[4]), feed))
             pos = end
         elif name == "DWELL":
             moves.append(Move("dwell", call.n, pos, pos, seconds=call.floats()[0]))

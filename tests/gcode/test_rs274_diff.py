@@ -204,6 +204,11 @@ FEATURES = {
     "path_control": "G64 P0.1 Q0.2\nG1 X1 F100\nG61\nX2\nG61.1\nX3\nM2",
     "work_offsets": "G10 L2 P1 X10 Y20 Z30\nG0 X1 Y1 Z1\nG10 L2 P2 X-5\nG55 G0 X0\n"
                     "G10 L20 P1 X0 Y0\nG54 G0 X1 Y1\nG59.3 G0 X2\nM2",
+    "xy_rotation": "G0 X5 Y5\nG10 L2 P1 X1 Y2 R30\nG0 X10 Y0\nG92 X0 Y0\nG0 X1\nG92.1\n"
+                   "G0 X1 Y1\nG18 G2 X3 Z0 I1 K0 F100\nG55\nG0 X1\nG54 G0 X2\nG17 G3 X5 Y5 R4\n"
+                   "G19 G91 G3 Y2 Z2 J1 K1 F10\nG90 G17 G81 X1 Y1 Z-1 R1\nG80\nG28.1\nG0 X9\n"
+                   "G28\nG10 L2 P0 R-45 X0\nG0 X1 Y2\nG91 G2 X1 Y1 I1 J0\nG90 G53 G0 X1\n"
+                   "G92 X1 Y1\nG30.1\nG0 X0\nG30\nM2",
     "g92_family": "G0 X5 Y5\nG92 X0 Y0\nG0 X1\nG92.2\nG0 X1\nG92.3\nG0 X2\nG92.1\nG0 X3\nM2",
     "g53_and_home": "G0 X1 Y2 Z3\nG28.1\nG0 X5\nG43.1 Z2\nG28\nG0 X0 Y0 Z0\nG53 G0 X1 Y1 Z1\n"
                     "G28 Z4\nG49\nG30.1\nG0 X9\nG30 X8\nM2",
