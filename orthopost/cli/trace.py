@@ -70,7 +70,8 @@ def worst_values(path, info) -> list[dict]:
             score = np.abs(v) if how == "absmax" else (-v if how == "min" else v)
             i = int(np.nanargmax(score))
             lim = _limit(info.metadata, limit_key, k if len(fields) > 1 else 0)
-            cand = {"quantity": label, "field": name, "value": float(v[i]),
+            cand = {"quantity": label, "field": name,
+                    "value": float(abs(v[i]) if how == "absmax" else v[i]),
                     "t": float(cols["t"][i]), "line": int(cols["line"][i]),
                     "sample": int(cols["sample"][i]), "limit": lim, "_score": float(score[i])}
             if best is None or cand["_score"] > best["_score"]:
