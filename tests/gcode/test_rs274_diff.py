@@ -84,9 +84,10 @@ SAMPLES = _samples() if os.path.isdir(NCFILES) else []
 #: Samples that use only supported words but hit a documented difference
 #: (docs/gcode-dialect.md, "Differences from rs274").
 KNOWN_DIFFERENCES = {
-    "skeleton.ngc": "M6 and G43 in one block: rs274 (standalone) re-reads its position after "
-                    "the tool change without the new offset, so its next move jumps by the "
-                    "tool length; orthopost keeps the machine position continuous",
+    "skeleton.ngc": "M6 with G43 in one block: rs274 (standalone) re-reads its position at "
+                    "the tool change from its canon, which drops tool-offset changes made "
+                    "since the last move, so its next move jumps by the tool length; "
+                    "orthopost keeps the machine position continuous",
 }
 
 #: Motion-producing samples left out of the comparison, and why (the scan's verdict on
@@ -399,8 +400,9 @@ def _block(draw):
         ]))
     if kind == "dwell":
         return f"G4 P{draw(_pos)}"
-    return draw(st.sampled_from(["G43 H1", "G43 H2", "G49", f"G43.1 Z{draw(_num)}", "G43.2 H3",
-                                 "T2 M6\nG43"]))
+    # (no M6 here: rs274 standalone re-reads its position at M6 and drops offset changes made
+    # since the last move; see KNOWN_DIFFERENCES)
+    return draw(st.sampled_from(["G43 H1", "G43 H2", "G49", f"G43.1 Z{draw(_num)}", "G43.2 H3"]))
 
 
 @settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
