@@ -36,6 +36,7 @@ from __future__ import annotations
 import os
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 
@@ -350,7 +351,8 @@ def _specials(buf, raw, base, nl, comments, line0, sp):
                 text = raw[base + a - _PAD + 1: base + b - _PAD]
             comments.append((line0 + k, a - int(line_starts[k]) + 1, text.decode("ascii")))
         lens = en - st
-        idx = np.arange(int(lens.sum()), dtype=np.int64) + np.repeat(st - (np.cumsum(lens) - lens), lens)
+        idx = np.arange(int(lens.sum()), dtype=np.int64)
+        idx += np.repeat(st - (np.cumsum(lens) - lens), lens)
         buf[idx] = BLANK
     if len(pct_lines):
         if len(pct_lines) > 64 or (np.diff(pct_lines) == 0).any():
@@ -404,7 +406,8 @@ def _chunk(allc, raw, a, b, max_line_length):
     isl = ~isnl
     lp = tok[isl]
     if len(lp) != len(rs) or (lp + 1 != rs).any():
-        raise Bail('a blank inside a word, a letter without a number or a number without a letter')
+        raise Bail("a blank inside a word, a letter without a number or a number without "
+                   "a letter")
     if len(rs):
         vals, sgn = _numbers(buf, rs, z[1::2] + 1)
     else:
@@ -414,6 +417,10 @@ def _chunk(allc, raw, a, b, max_line_length):
     lines = np.repeat(np.arange(len(nl), dtype=np.int32), per_line)
     return [tk[isl], vals, sgn, lines, (lp + (a - _PAD)).astype(np.int32), nl + (a - _PAD), pl,
             comments]
+
+
+def _chunk_of(allc, raw, max_line_length, ab):
+    return _chunk(allc, raw, ab[0], ab[1], max_line_length)
 
 
 #: Threads that tokenize chunks at once (numpy releases the GIL inside each call).
@@ -438,7 +445,7 @@ def tokenize(text: str, max_line_length: int = 252) -> Words:
         k = cls.find(b"\x5b", min(cut[-1] + CHUNK_BYTES, n - 1))
         cut.append(n if k < 0 else k + 1)
     jobs = list(zip(cut[:-1], cut[1:]))
-    work = lambda ab: _chunk(allc, raw, ab[0], ab[1], max_line_length)  # noqa: E731
+    work = partial(_chunk_of, allc, raw, max_line_length)
     if THREADS > 1 and len(jobs) > 1:
         with ThreadPoolExecutor(THREADS) as ex:
             parts = list(ex.map(work, jobs))

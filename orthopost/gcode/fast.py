@@ -132,7 +132,7 @@ def _run(text, file, options, sha256):
 # -- helpers ------------------------------------------------------------------
 
 def _ffill(n: int, at: np.ndarray, values: np.ndarray, initial, dtype=None):
-    """(n,) array: ``values[j]`` from index ``at[j]`` on (``at`` increasing), ``initial`` before."""
+    """(n,) array: ``values[j]`` from index ``at[j]`` on (``at`` increasing), else ``initial``."""
     table = np.empty(len(at) + 1, dtype=dtype if dtype is not None else values.dtype)
     table[0] = initial
     table[1:] = values
@@ -183,8 +183,12 @@ class _Letter:
         return self._w.signed[self._sel]
 
 
-def _build(text, file, opts, sha256, w):
-    n_lines = len(w.line_start) - 1  # lines of the text with its final line feed
+def _words(w, n_lines):
+    """Word checks; returns (L, lines with words, OR of their letter bits, code arrays).
+
+    ``L[c]`` is the :class:`_Letter` of letter code ``c``; the code arrays are
+    (G code x 10, its modal group, M code, its modal group), one per G / M word.
+    """
     code = w.letter - np.uint8(65)  # 0..11: the letters above; 12..25: outside the subset
     _need(len(code) == 0 or code.max() < 12, 'a word letter outside G M X Y Z I J K R F S N')
     # letters that may appear once per block: one bit each; a repeat breaks OR == SUM
@@ -211,28 +215,37 @@ def _build(text, file, opts, sha256, w):
     # -- G words: codes, groups, one per group and block
     gv = L[_G].value * 10.0
     g10 = np.round(gv)
-    _need((np.abs(gv - g10) <= 1e-6).all() and (g10 >= 0).all() and (g10 < 1000).all(), 'a G word that is not a G code')
+    _need((np.abs(gv - g10) <= 1e-6).all() and (g10 >= 0).all() and (g10 < 1000).all(),
+          'a G word that is not a G code')
     g10 = g10.astype(np.int64)
     ggrp = _G_GROUP[g10]
     _need((ggrp >= 0).all(), 'a G code outside the subset')
     gkey = L[_G].line.astype(np.int64) * 16 + ggrp
-    _need(len(gkey) < 2 or (np.diff(np.sort(gkey)) != 0).all(), 'two G codes of one modal group in a block')
+    _need(len(gkey) < 2 or (np.diff(np.sort(gkey)) != 0).all(),
+          'two G codes of one modal group in a block')
     mv = L[_M].value
     m_int = np.round(mv)
-    _need((np.abs(mv - m_int) <= 1e-4).all() and (m_int >= 0).all() and (m_int < 100).all(), 'an M word that is not an M code')
+    _need((np.abs(mv - m_int) <= 1e-4).all() and (m_int >= 0).all() and (m_int < 100).all(),
+          'an M word that is not an M code')
     m_int = m_int.astype(np.int64)
     mgrp = _M_GROUP[m_int]
     _need((mgrp >= 0).all(), 'an M code outside the subset')
     mkey = L[_M].line.astype(np.int64) * 16 + mgrp
-    _need(len(mkey) < 2 or (np.diff(np.sort(mkey)) != 0).all(), 'two M codes of one modal group in a block')
+    _need(len(mkey) < 2 or (np.diff(np.sort(mkey)) != 0).all(),
+          'two M codes of one modal group in a block')
     _need(not (L[_F].value < 0).any() and not (L[_S].value < 0).any(), 'a negative F or S')
-
     for c in w.comments:  # active comments are the general interpreter's
         if c[2].strip()[:9].lower().startswith(_ACTIVE_COMMENTS):
             raise Bail("an active comment (MSG, DEBUG, PRINT, LOG...)")
+    return L, wl, ored, (g10, ggrp, m_int, mgrp)
 
-    # -- program end: M2/M30, or a '%' after the first non-empty line
-    word_lines = wl  # lines with words, sorted
+
+def _program_end(text, file, w, L, m_int, word_lines, n_lines):
+    """Diagnostics of the program's end: () or the general's GC022 (no M2, M30 or closing %).
+
+    The program ends at the first M2/M30 or at a '%' after the first line with
+    words (the opening '%' excepted); words after it are the general's GC012.
+    """
     first_content = int(word_lines[0]) if len(word_lines) else n_lines
     pct = np.sort(w.percent_lines)
     end_line = n_lines
@@ -247,17 +260,23 @@ def _build(text, file, opts, sha256, w):
         end_line = min(end_line, int(stops[0]))
     _need(not len(word_lines) or word_lines[-1] <= end_line, 'words after the program end')
     _need(len(word_lines) > 0, 'no motion')
-    diagnostics = ()
-    if end_line == n_lines:  # ran off the end: the general interpreter's warning, as it words it
-        diagnostics = (make("GC022", "program ends without M2, M30 or a closing %", file=file,
-                            line=int(word_lines[-1]) + 1, text=_line_text(text, w, int(word_lines[-1]))),)
+    if end_line < n_lines:
+        return ()
+    last = int(word_lines[-1])  # ran off the end: the general interpreter's warning, as worded
+    return (make("GC022", "program ends without M2, M30 or a closing %", file=file,
+                 line=last + 1, text=_line_text(text, w, last)),)
+
+
+def _build(text, file, opts, sha256, w):
+    n_lines = len(w.line_start) - 1  # lines of the text with its final line feed
+    L, wl, ored, (g10, ggrp, m_int, mgrp) = _words(w, n_lines)
+    diagnostics = _program_end(text, file, w, L, m_int, wl, n_lines)
 
     def group_words(g):
         sel = ggrp == g
         return L[_G].line[sel], g10[sel], L[_G].pos[sel]
 
     # -- modal state per line (values after the line's own words)
-    gl, gc, _ = group_words(5)
     gl, gc, _ = group_words(6)
     k_line = _ffill(n_lines, gl, np.where(gc == 200, 25.4, 1.0), 1.0, np.float64)
 
@@ -281,59 +300,10 @@ def _build(text, file, opts, sha256, w):
     _need((mode != 800).all(), 'axis words without a motion mode')
     k_seg = k_line[seg_line]
 
-    # -- targets (program = machine coordinates: every offset is zero in the subset),
-    # and columns: the motion word's, else the first axis word's
+    # -- targets and columns
     gl, gc, _ = group_words(3)
-    incr_line = _ffill(n_lines, gl, gc == 910, False, bool)
-    incr = incr_line[seg_line]
-    absolute = not incr.any()
-    for c in (_G, _M, _N, _I, _J, _K, _R, _F, _S):  # the sparse letters, before the words go
-        for name in ("line", "value", "pos", "signed"):
-            getattr(L[c], name)
-        L[c]._w = L[c]._sel = None
-    big = np.iinfo(np.int32).max
-
-    def axis(c):
-        """(end coordinate (n,) mm, first column candidate (n,) int32) along one axis."""
-        letter = L[c]
-        idx = seg_of[letter.line]  # every axis line is a segment
-        cpos = np.full(n, big, np.int32)
-        cpos[idx] = letter.pos
-        v = letter.value * k_seg[idx]
-        if absolute:  # G90 only: each segment takes the last value given up to it (0 before)
-            last = np.zeros(n, np.int32)
-            last[idx] = np.arange(1, len(idx) + 1, dtype=np.int32)
-            np.maximum.accumulate(last, out=last)
-            table = np.empty(len(idx) + 1)
-            table[0] = 0.0
-            table[1:] = v
-            out = table[last]
-        else:
-            present = np.zeros(n, bool)
-            present[idx] = True
-            vs = np.zeros(n)
-            vs[idx] = v
-            out = _positions(present, vs, incr)
-        letter.__dict__.clear()  # the axis words' arrays (peak memory)
-        return out, cpos
-
-    if n > 50_000:  # numpy releases the GIL: two axes at once
-        with ThreadPoolExecutor(2) as ex:
-            done = list(ex.map(axis, (_X, _Y, _Z)))
-    else:
-        done = [axis(c) for c in (_X, _Y, _Z)]
-    end = np.empty((n, 3))
-    for a in range(3):
-        end[:, a] = done[a][0]
-    col = np.minimum(np.minimum(done[0][1], done[1][1]), done[2][1])
-    del done
-    L[_X] = L[_Y] = L[_Z] = None
-    del code, bits, order
-    w.letter = w.value = w.line = w.pos = w.signed = None
-    has_mg = ~g80
-    col[seg_of[ml[has_mg]]] = mpos[has_mg]
-    column = (col - w.line_start[seg_line] + 1).astype(np.int32)
-    del col
+    incr = _ffill(n_lines, gl, gc == 910, False, bool)[seg_line]
+    end, column = _targets(w, L, seg_line, seg_of, k_seg, incr, ml, mc, mpos)
     start = np.empty((n, 3))
     start[0] = 0.0
     start[1:] = end[:-1]
@@ -383,6 +353,63 @@ def _build(text, file, opts, sha256, w):
         column=column, path_mode=path_mode, blend_tolerance=np.full(n, np.nan),
         tool=np.zeros(n, np.int32), source=src, events=tuple(events),
         diagnostics=diagnostics)
+
+
+def _targets(w, L, seg_line, seg_of, k_seg, incr, ml, mc, mpos):
+    """End points (n, 3) mm and columns (n,) int32 of the segments.
+
+    Program coordinates are machine coordinates here (every offset is zero in
+    the subset).  The column is the motion word's, else the first axis word's.
+    The word arrays of ``w`` are released on the way (peak memory).
+    """
+    n = len(seg_line)
+    absolute = not incr.any()
+    for c in (_G, _M, _N, _I, _J, _K, _R, _F, _S):  # the sparse letters, before the words go
+        for name in ("line", "value", "pos", "signed"):
+            getattr(L[c], name)
+        L[c]._w = L[c]._sel = None
+    big = np.iinfo(np.int32).max
+
+    def axis(c):
+        """(end coordinate (n,) mm, first column candidate (n,) int32) along one axis."""
+        letter = L[c]
+        idx = seg_of[letter.line]  # every axis line is a segment
+        cpos = np.full(n, big, np.int32)
+        cpos[idx] = letter.pos
+        v = letter.value * k_seg[idx]
+        if absolute:  # G90 only: each segment takes the last value given up to it (0 before)
+            last = np.zeros(n, np.int32)
+            last[idx] = np.arange(1, len(idx) + 1, dtype=np.int32)
+            np.maximum.accumulate(last, out=last)
+            table = np.empty(len(idx) + 1)
+            table[0] = 0.0
+            table[1:] = v
+            out = table[last]
+        else:
+            present = np.zeros(n, bool)
+            present[idx] = True
+            vs = np.zeros(n)
+            vs[idx] = v
+            out = _positions(present, vs, incr)
+        letter.__dict__.clear()  # the axis words' arrays (peak memory)
+        return out, cpos
+
+    if n > 50_000:  # numpy releases the GIL: two axes at once
+        with ThreadPoolExecutor(2) as ex:
+            done = list(ex.map(axis, (_X, _Y, _Z)))
+    else:
+        done = [axis(c) for c in (_X, _Y, _Z)]
+    end = np.empty((n, 3))
+    for a in range(3):
+        end[:, a] = done[a][0]
+    col = np.minimum(np.minimum(done[0][1], done[1][1]), done[2][1])
+    del done
+    L[_X] = L[_Y] = L[_Z] = None
+    w.letter = w.value = w.line = w.pos = w.signed = None
+    has_mg = mc != 800
+    col[seg_of[ml[has_mg]]] = mpos[has_mg]
+    column = (col - w.line_start[seg_line] + 1).astype(np.int32)
+    return end, column
 
 
 def _line_text(text, w, k):
@@ -477,7 +504,8 @@ def _arcs(arc, lines, plane, ijk_abs, mode, k, start, end, L, center, normal, sw
         # pass clearly: err below abs_tol (with margin), or relative error clearly below
         ok = (err <= 100.0 * abs_tol * (1 - _MARGIN)) & (
             (err <= abs_tol * (1 - _MARGIN)) | (rel <= ARC_SPIRAL_REL_TOLERANCE * (1 - _MARGIN)))
-        _need(ok.all(), 'an arc end radius off the start radius (or within rounding of the tolerance)')
+        _need(ok.all(),
+              'an arc end radius off the start radius (or within rounding of the tolerance)')
     if has_r.any():
         rr = np.flatnonzero(has_r)
         radius = got[_R][1][rr] * k[rr]
@@ -488,10 +516,12 @@ def _arcs(arc, lines, plane, ijk_abs, mode, k, start, end, L, center, normal, sw
         mb = (B0 + B1) / 2.0
         half = np.hypot(ma - A1, mb - B1)
         tr = tol_r[rr]
-        _need((half - abs_r <= tr - _MARGIN * np.maximum(abs_r, 1.0)).all(), 'an R arc too small for its chord (or within rounding of it)')
+        _need((half - abs_r <= tr - _MARGIN * np.maximum(abs_r, 1.0)).all(),
+              'an R arc too small for its chord (or within rounding of it)')
         ratio = half / abs_r
         thr = 1.0 - 1e-12
-        _need((np.abs(ratio - thr) > 1e-14).all(), "an R arc within rounding of a half circle's threshold")
+        _need((np.abs(ratio - thr) > 1e-14).all(),
+              "an R arc within rounding of a half circle's threshold")
         half = np.where(ratio > thr, abs_r, half)
         cw_pos = ((mode[rr] == 20) & (radius > 0)) | ((mode[rr] == 30) & (radius < 0))
         base = np.arctan2(B1 - B0, A1 - A0)

@@ -92,8 +92,9 @@ def test_samples_mostly_fast():
     assert len(SAMPLES) == 0 or len(accepted) >= len(SAMPLES) // 2, accepted
 
 
-@pytest.mark.parametrize("seed,inch,numbers", [(0, False, True), (1, True, True), (2, False, False),
-                                                (3, True, False), (4, False, True)])
+@pytest.mark.parametrize("seed,inch,numbers", [(0, False, True), (1, True, True),
+                                                (2, False, False), (3, True, False),
+                                                (4, False, True)])
 def test_generated_hsm(seed, inch, numbers):
     text = gen_hsm.generate(4000, seed=seed, inch=inch, line_numbers=numbers)
     tp = assert_same(text)
@@ -446,7 +447,8 @@ def test_number_edge_cases(word):
     assert tokenize(f"X{word} Y1\n").value.tolist() == [float(word), 1.0]
 
 
-@pytest.mark.parametrize("word", [".", "-.", "+", "1..", "..1", ".1.", "1-", "1+2", "9999999999999999"])
+@pytest.mark.parametrize("word", [".", "-.", "+", "1..", "..1", ".1.", "1-", "1+2",
+                                  "9999999999999999"])
 def test_malformed_numbers_bail(word):
     from orthopost.gcode._fast_lex import Bail, tokenize
     with pytest.raises(Bail):
