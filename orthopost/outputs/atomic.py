@@ -21,6 +21,7 @@ from __future__ import annotations
 import contextlib
 import os
 import tempfile
+import threading
 from collections.abc import Callable, Iterable, Iterator
 from typing import BinaryIO
 
@@ -73,15 +74,25 @@ def atomic_open(path: PathLike, *, inputs: Iterable[PathLike | None] = ()) -> It
             f.flush()
             os.fsync(f.fileno())
         # keep the usual permissions of a new file (mkstemp makes it 0600)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
+        os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
         raise
     _fsync_folder(folder)
+
+
+def _umask() -> int:
+    # reading the umask means setting it; done under a lock so that threads
+    # writing outputs at the same time never see the temporary value
+    with _UMASK_LOCK:
+        mask = os.umask(0o077)
+        os.umask(mask)
+    return mask
+
+
+_UMASK_LOCK = threading.Lock()
 
 
 def _fsync_folder(folder: str) -> None:
