@@ -41,6 +41,7 @@ the machine file's preamble, a positioning ``G0`` to the start point, one
 
 from __future__ import annotations
 
+import itertools
 import math
 import re
 from dataclasses import dataclass, field
@@ -519,14 +520,31 @@ def _event_lines(ev, comments: bool) -> list[str]:
 
 
 def _fmt_feed(f: np.ndarray) -> list[str]:
-    """Inverse-time F words with 10 significant digits, never in exponent form."""
-    out = []
-    for v in f.tolist():
-        s = "%.10g" % v
-        if "e" in s or "E" in s:
-            s = np.format_float_positional(v, precision=10, unique=False, fractional=False, trim="-")
-        out.append(s)
+    """Inverse-time F words with 10 significant digits, never in exponent form.
+
+    All values are formatted by one ``%`` operation (C speed); the rare value
+    that ``%g`` writes with an exponent (F < 1e-4 or >= 1e10) is redone positionally.
+    """
+    if not len(f):
+        return []
+    out = (("%.10g\n" * len(f)) % tuple(f.tolist())).split("\n")[:-1]
+    for i in [i for i, x in enumerate(out) if "e" in x]:
+        out[i] = np.format_float_positional(f[i], precision=10, unique=False, fractional=False,
+                                            trim="-")
     return out
+
+
+def _fmt_blocks(cmd: np.ndarray, g0: np.ndarray, fwords: list[str], xyz: str) -> list[str]:
+    """One motion line per row of ``cmd`` (k, 3), by one ``%`` operation over all of them."""
+    k = len(cmd)
+    if not k:
+        return []
+    rapid = g0.tolist()
+    pre = [("G0" if r else "G1") for r in rapid]
+    suf = [("" if r else " F" + f) for r, f in zip(rapid, fwords)]
+    x, y, z = cmd[:, 0].tolist(), cmd[:, 1].tolist(), cmd[:, 2].tolist()
+    flat = tuple(itertools.chain.from_iterable(zip(pre, x, y, z, suf)))
+    return ((("%s " + xyz + "%s\n") * k) % flat).split("\n")[:-1]
 
 
 def _utilisation(result) -> str:
@@ -627,23 +645,37 @@ def build_joint_program(result, *, chord_tolerance: float | None = None, comment
     g0 = (kind == SegmentKind.RAPID) & (rapids == "G0")
     dur = np.maximum(sel.duration, 1e-9)
     fwords = _fmt_feed(60.0 / dur)
-    body = [("G0 " + xyz % tuple(r)) if r0 else ("G1 " + xyz % tuple(r) + " F" + f)
-            for r, r0, f in zip(cmd[1:].tolist(), g0.tolist(), fwords)]
+    body = _fmt_blocks(cmd[1:], g0, fwords, xyz)
 
     # interleave events and dwells at their points (sample index -> kept point index)
     kept_of_sample = np.full(len(result.samples), -1, np.int64)
     real = sel.sample >= 0
     kept_of_sample[sel.sample[real]] = np.flatnonzero(real)
-    out: list[str] = []
-    number = post.line_numbers
-    numbered: list[str] = []
+    out: list[str] = _header(result, sel, tol, rapids)
+    step = post.line_number_step
+    nno = [post.line_number_start]
 
-    def emit(lines):
-        numbered.extend(lines)
+    def emit(lines, verbatim=False):
+        """Append generated lines (N-numbered when asked, except comments) or verbatim ones."""
+        if verbatim or not post.line_numbers:
+            out.extend(lines)
+            return
+        if not any(x.startswith("(") for x in lines):  # motion chunks: one format operation
+            k = len(lines)
+            nums = range(nno[0], nno[0] + k * step, step)
+            flat = tuple(itertools.chain.from_iterable(zip(nums, lines)))
+            out.extend((("N%d %s\n" * k) % flat).split("\n")[:-1])
+            nno[0] += k * step
+            return
+        for x in lines:
+            if x.startswith("("):
+                out.append(x)
+            else:
+                out.append(f"N{nno[0]} {x}")
+                nno[0] += step
 
     emit(["G21 G90 G93 G61"])
-    pre = [x.rstrip() for x in post.preamble.splitlines() if x.strip()]
-    emit([("", x) for x in pre])  # verbatim marker
+    emit([x.rstrip() for x in post.preamble.splitlines() if x.strip()], verbatim=True)
     emit(["G0 " + xyz % tuple(cmd[0])])
     done = 0
     for sample, _seg, _order, lines in _items(result, comments):
@@ -653,21 +685,11 @@ def build_joint_program(result, *, chord_tolerance: float | None = None, comment
             done = j
         emit(lines)
     emit(body[done:])
-    emit([("", x.rstrip()) for x in post.postamble.splitlines() if x.strip()])
+    emit([x.rstrip() for x in post.postamble.splitlines() if x.strip()], verbatim=True)
     emit(["M2"])
-
-    out.extend(_header(result, sel, tol, rapids))
-    nno = post.line_number_start
-    for x in numbered:
-        if isinstance(x, tuple):
-            out.append(x[1])
-        elif number and not x.startswith("("):
-            out.append(f"N{nno} {x}")
-            nno += post.line_number_step
-        else:
-            out.append(x)
     diags = list(sel.diagnostics)
-    too_long = [i for i, x in enumerate(out, 1) if len(x) > LINE_LIMIT]
+    too_long = ([i for i, x in enumerate(out, 1) if len(x) > LINE_LIMIT]
+                if max(map(len, out)) > LINE_LIMIT else [])
     if too_long:
         diags.append(make("PT005", f"{len(too_long)} line(s) of the joint-space program are "
                           f"longer than {LINE_LIMIT} characters (first: line {too_long[0]}; "
