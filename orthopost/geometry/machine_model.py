@@ -19,6 +19,12 @@ as a ``ModelPrimitive`` with ``media_type = "model/gltf-binary"``, ``data`` = th
 bytes (base64 in the JSON encoding), ``url = ""``, ``scale = {1, 1, 1}``,
 ``override_color = false`` and an identity pose in the entity's frame
 (``frame_id`` the frame named by ``frame``).
+
+For a trace whose carriages and legs move by transforms (the frames of
+``orthopost.outputs._trace_scene``: ``carriage_i`` translated by rho_i e_i,
+``leg_i`` rotated so +x runs from the carriage to the tool and +y is u_i made
+orthogonal to it, ``platform`` translated to p), :func:`machine_parts` gives
+one GLB per frame, each to be put in a ``frame_locked`` entity of that frame.
 """
 
 from __future__ import annotations
@@ -27,7 +33,7 @@ import numpy as np
 
 from .interference import BODY_NAMES, body_poses
 
-__all__ = ["MEDIA_TYPE", "machine_scene", "machine_glb"]
+__all__ = ["MEDIA_TYPE", "machine_scene", "machine_glb", "machine_parts"]
 
 #: glTF binary media type, as Foxglove's ModelPrimitive wants it.
 MEDIA_TYPE = "model/gltf-binary"
@@ -121,3 +127,55 @@ def machine_glb(machine, pose=None, *, frame: str = "kinematic", scale: float = 
     S = np.diag([scale, scale, scale, 1.0])
     scene.apply_transform(S @ T)
     return scene.export(file_type="glb")
+
+
+def machine_parts(machine, *, scale: float = 0.001) -> dict[str, tuple[str, bytes]]:
+    """GLB models of the parts in their own moving frames: ``{name: (frame_id, glb)}``.
+
+    ===========  ============  ================================================
+    name         frame_id      model (in that frame)
+    ===========  ============  ================================================
+    ``rails``    ``K``         the three rails (static)
+    ``carriage_i`` ``carriage_i`` the carriage box, centred on the frame origin
+    ``leg_i``    ``leg_i``     the two bars, along +x from 0 to L, at y = ±d/2
+    ``platform`` ``platform``  the platform cube and the tool (down along -t)
+    ===========  ============  ================================================
+
+    The bars are exact at alpha_i = 0; elsewhere the parallelogram shears, and
+    in the leg frame the bars' true offset is ±(d/2)(sin alpha_i, cos alpha_i, 0):
+    drawn at ±d/2 on y they are off by up to (d/2) sin alpha_i along their own
+    axis (20 mm at the cube's far corner).  A trace that wants them exact adds
+    frames ``bar_ia`` / ``bar_ib``: parent ``carriage_i``, translation ±(d/2) u_i,
+    the rotation of ``leg_i``, and draws one bar (``y = 0``) in each.
+    """
+    import trimesh
+
+    scene = machine_scene(machine)
+    poses = body_poses(np.zeros((1, 3)), np.full((1, 3), machine.L), machine)
+    S = np.diag([scale, scale, scale, 1.0])
+    out = {}
+
+    def glb(meshes):
+        sc = trimesh.Scene()
+        for name, mesh in meshes:
+            m = mesh.copy()
+            m.apply_transform(S)
+            sc.add_geometry(m, node_name=name, geom_name=name)
+        return sc.export(file_type="glb")
+
+    out["rails"] = ("K", glb([(f"rail {i}", scene.geometry[f"rail {i}"]) for i in (1, 2, 3)]))
+    L = machine.L
+    half_d = 0.5 * machine.geometry.parallelogram_spacing
+    for i in range(3):
+        box = scene.geometry[f"carriage {i + 1}"].copy()
+        box.apply_translation(-poses.box_center[0, i])
+        out[f"carriage_{i + 1}"] = (f"carriage_{i + 1}", glb([(f"carriage {i + 1}", box)]))
+        bars = []
+        for side, sign in (("a", 1.0), ("b", -1.0)):
+            bar = _cylinder(np.array([0.0, sign * half_d, 0.0]), np.array([L, sign * half_d, 0.0]),
+                            machine.body.bar_radius)
+            bar.visual.face_colors = _COLORS["bar"]
+            bars.append((f"bar {i + 1}{side}", bar))
+        out[f"leg_{i + 1}"] = (f"leg_{i + 1}", glb(bars))
+    out["platform"] = ("platform", glb([("platform", scene.geometry["platform"]), ("tool", scene.geometry["tool"])]))
+    return out

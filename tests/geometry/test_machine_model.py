@@ -66,3 +66,19 @@ def test_machine_frame_shifts_by_the_frame_origin():
 def test_unreachable_pose_is_refused():
     with pytest.raises(ValueError):
         machine_glb(default_machine(), (400.0, 400.0, 0.0))
+
+
+def test_parts_sit_in_the_trace_frames():
+    from orthopost.geometry.machine_model import machine_parts
+
+    m = default_machine()
+    parts = machine_parts(m)
+    assert {k: f for k, (f, _) in parts.items()} == {
+        "rails": "K", "platform": "platform",
+        **{f"carriage_{i}": f"carriage_{i}" for i in (1, 2, 3)}, **{f"leg_{i}": f"leg_{i}" for i in (1, 2, 3)}}
+    leg = trimesh.load(io.BytesIO(parts["leg_1"][1]), file_type="glb").bounds
+    r, half_d = m.body.bar_radius * 1e-3, m.geometry.parallelogram_spacing / 2 * 1e-3
+    assert leg == pytest.approx(np.array([[0, -half_d - r, -r], [m.L * 1e-3, half_d + r, r]]), abs=1e-6)
+    car = trimesh.load(io.BytesIO(parts["carriage_2"][1]), file_type="glb").bounds
+    size = np.array(m.body.carriage_size) * 1e-3  # along e_2 (y), u_2 (z), e_2 x u_2 (x)
+    assert car == pytest.approx(np.array([-size[[2, 0, 1]] / 2, size[[2, 0, 1]] / 2]), abs=1e-6)
