@@ -243,6 +243,7 @@ class MotionMixin(OffsetsMixin):
 
     # -- motion ----------------------------------------------------------------------
     def _motion(self, st, b, k, motion_g, axis_owner, g53):
+        prev_motion = st.motion
         if motion_g is not None:
             code, col = motion_g
             st.motion = code
@@ -280,7 +281,7 @@ class MotionMixin(OffsetsMixin):
         elif code in (20, 30):
             self._arc(st, b, k, code, col)
         else:
-            self._cycle(st, b, k, code, col)
+            self._cycle(st, b, k, code, col, continuing=prev_motion == code)
 
     def _feed(self, st, b, col, length):
         if st.feed_mode == 930:
@@ -385,7 +386,8 @@ class MotionMixin(OffsetsMixin):
         off = abs_r * math.cos(math.asin(half / abs_r))
         return ma + off * math.cos(theta), mb + off * math.sin(theta)
 
-    def _cycle(self, st, b, k, code, col):
+    def _cycle(self, st, b, k, code, col, continuing):
+        """One canned-cycle block; ``continuing``: the same cycle was the motion mode."""
         w = b.w
         ia, ib, ic = PLANE_AXES[st.plane]
         axis_letter = AXES[ic]
@@ -397,7 +399,6 @@ class MotionMixin(OffsetsMixin):
             raise BlockError("GC020", "canned cycles cannot run in inverse time (G93)", col)
         if st.feed <= 0.0:
             raise BlockError("GC006", "canned cycle with no feed rate set (F)", col)
-        continuing = st.motion == code and st.cycle_il is not None
         if "r" in w:
             r = w["r"][0] * k
         elif continuing:
@@ -443,12 +444,11 @@ class MotionMixin(OffsetsMixin):
         inc = st.distance == 910
         words_abs = tuple(w[AXES[i]][0] * k if AXES[i] in w else None for i in (ia, ib))
         words_inc = tuple(w[AXES[i]][0] * k if AXES[i] in w else 0.0 for i in (ia, ib))
-        kjk = ijk
+        ijk_plane = ijk
         if code == 870:
-            # I/J are offsets in the plane (always incremental), K the top of the bore
-            plane_ij = {170: (ijk[0], ijk[1]), 180: (ijk[2], ijk[0]), 190: (ijk[1], ijk[2])}
-            kjk = (*plane_ij[st.plane], ijk[2] if st.plane == 170 else ijk[1] if st.plane == 180
-                   else ijk[0])
+            # I/J are offsets along the plane's axes (always incremental), K the top of the bore
+            ijk_plane = {170: ijk, 180: (ijk[2], ijk[0], ijk[1]), 190: (ijk[1], ijk[2], ijk[0])}[
+                st.plane]
         feed = st.feed
         spindle_dir = st.spindle
 
@@ -470,11 +470,10 @@ class MotionMixin(OffsetsMixin):
             elif kind == "spindle_start":
                 self._event("spindle", f"M{arg}")
 
-        final, il = expand_cycle(code, cur=cur_p, words_abs=words_abs, words_inc=words_inc,
-                                 incremental=inc, retract_old_z=st.retract_old_z, il=il, r=r,
-                                 bottom=bottom, repeats=repeats, p=p, q=q,
-                                 ijk=(kjk[0], kjk[1], kjk[2]), spindle=st.spindle,
-                                 emit=emit)
+        _, il = expand_cycle(code, cur=cur_p, words_abs=words_abs, words_inc=words_inc,
+                             incremental=inc, retract_old_z=st.retract_old_z, il=il, r=r,
+                             bottom=bottom, repeats=repeats, p=p, q=q, ijk=ijk_plane,
+                             spindle=st.spindle, emit=emit)
         st.cycle_il = il
         st.cycle_r = r
         st.cycle_cc = bottom

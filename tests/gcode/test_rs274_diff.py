@@ -224,6 +224,10 @@ FEATURES = {
     "canned_tapping": "G0 Z5\nS100 M3\nG84 X1 Y1 Z-2 R1 F10 P0.5\nX2\nG80\nM4\n"
                       "G99 G74 X2 Z-1 R1\nG91 G74 X1 Z-1 R0\nG90 G80 M3\nG91 G84 X1 Z-1 R0 L2\n"
                       "G90 G80\nG74 X0 Z-1 R1\nM2",
+    "canned_switch_needs_r": "G0 Z5\nG81 X1 Y1 Z-1 R1 F10\nG82 X2 P1 R2 Z-1\nG83 X3 Q1\nM2",
+    "canned_g87_planes": "S10 M3\nG0 Z5\nG18 G87 X1 Y-1 Z1 R1 I0.5 J-2 K0.5 F10\n"
+                         "G19 G87 X-1 Y1 Z1 R1 I-2 J0.5 K0.5\n"
+                         "G17 G91 G87 X1 Y1 Z-1 R1 I0.5 J0.3 K0.5\nM2",
     "canned_planes": "G0 X5 Y5 Z5\nG18 G81 X1 Z1 Y-1 R1 F10\nG19 G81 Y2 Z2 X-1 R2\nG17\nM2",
     "canned_errors": "G0 Z2\nG81 X1 Y1 Z3 R1 F10\nM2",
     "parameters_expressions": "#1=5\n#<abc>=[#1*2]\nG1 X#<abc> Y[sin[30]*2] Z[2**3 mod 5] "
