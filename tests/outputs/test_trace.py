@@ -503,3 +503,16 @@ def test_toolpath_scene_is_capped_and_keeps_the_corners(result):
 def test_topics_as_a_comma_separated_string(result, tmp_path):
     s = write_trace(tmp_path / "s.mcap", result, topics="/path, /diagnostics")
     assert set(s.topic_counts) == {"/path", "/diagnostics"}
+
+
+@pytest.mark.parametrize("topics", [["/tf"], ["/conditioning", "/tf"], ["/tf", "/diagnostics"],
+                                    ["/scene/toolpath"], ["/bars", "/path"]])
+def test_any_topic_subset_reads_back_in_time_order(result, tmp_path, topics):
+    path = tmp_path / "sub.mcap"
+    s = write_trace(path, result, topics=topics)
+    last, n = -1, 0
+    for _, ch, msg in _messages(path):
+        assert ch.topic in topics and msg.log_time >= last
+        json.loads(msg.data)
+        last, n = msg.log_time, n + 1
+    assert n == s.message_count == sum(s.topic_counts.values()) > 0
