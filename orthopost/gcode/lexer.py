@@ -141,6 +141,12 @@ def lex_line(text: str, number: int) -> Line:
     if not s:
         return line
     try:
+        if s[0] == "n":  # a line number may precede an O-word: N10 O100 SUB
+            j = 1
+            while j < len(s) and (s[j].isdigit() or s[j] == "."):
+                j += 1
+            if j < len(s) and s[j] == "o":
+                s, cols = s[j:], cols[j:]
         if s[0] == "o":
             line.oword = _oword(s, cols)
         else:

@@ -245,6 +245,8 @@ FEATURES = {
                    "o<square> call [2]\no100 call [3]\n#<_r>=1\nG0 X#<_r>\nM2",
     "syntax": "% \nn10 g 1 x 1 0 f 1 0 0 (comment)\nN20 G1 Y-1.5 ; comment\n"
               "(MSG, hello world)\nG1X.5Y+2.\n/G0 X100\n%\nG0 X77",
+    "n_words_before_o_words": "N10 o100 sub\nN20 G0 X#1\nN30 o100 endsub\nN40 o100 call [3]\n"
+                              "N50 M2",
     "two_codes_one_group": "G1 F100 X1\nG0 G1 X2\nM2",
     "repeated_word": "G1 F100 X1 X2\nM2",
     "g1_no_feed": "G1 X1\nM2",
