@@ -38,9 +38,9 @@ def check_resolution(machine, resolution: float) -> None:
     """Raise click.BadParameter when the grid would exceed :data:`MAX_NODES`."""
     import numpy as np
 
-    from ..geometry.workspace import _bounds
+    from ..geometry.workspace import grid_bounds
 
-    _, shape = _bounds(machine, resolution)
+    _, shape = grid_bounds(machine, resolution)
     n = int(np.prod(shape))
     if n > MAX_NODES:
         span = max(shape) * resolution

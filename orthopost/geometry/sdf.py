@@ -1,9 +1,8 @@
 """Signed distance sampled on a regular grid: :class:`DistanceGrid`.
 
-Every geometric query of this package (how far a sample is from the edge of
-the conditioned workspace, how deep a bar enters a fixture) reduces to the
-signed distance ``d(x)`` to a closed surface, **positive outside, negative
-inside**, in mm.  It is 1-Lipschitz (``|d(x) - d(y)| <= |x - y|``), which is
+The fixture queries of this package (how far a bar is from a fixture, how
+deep it enters it) reduce to the signed distance ``d(x)`` to a closed
+surface, **positive outside, negative inside**, in mm.  It is 1-Lipschitz (``|d(x) - d(y)| <= |x - y|``), which is
 what makes the sampled bodies of :mod:`.interference` safe: a body whose
 sample points are all farther than their coverage radius is clear.
 
@@ -13,8 +12,9 @@ Array form: node ``(i, j, k)`` of a grid sits at ``origin + spacing * (i, j, k)`
 Accuracy.  The grid starts from a Euclidean distance transform of an inside /
 outside mask (error up to about two spacings near edges), then every node
 within a band (default :data:`BAND` spacings) of the surface gets its exact
-distance to the triangles (:mod:`._triangles`).  Near the surface the interpolated distance is
-then exact on flat faces and within about a quarter spacing at sharp edges.
+distance to the triangles (:mod:`._triangles`).  Within the band the
+interpolated distance is then exact on flat faces and within about a quarter
+spacing where edges and creases bend the field.
 
 Outside the grid the distance is not sampled: a grid built with padding
 ``pad`` around a mesh's bounding box guarantees that a point outside it is at
@@ -30,42 +30,18 @@ import numpy as np
 
 from . import _triangles as _tri
 
-__all__ = ["DistanceGrid", "BAND", "exact_signed_distance", "grid_nodes"]
+__all__ = ["DistanceGrid", "BAND", "grid_nodes"]
 
 #: Nodes closer than this many spacings to the surface (by the distance
 #: transform) get their exact distance: 2 spacings, so every trilinear cell a
 #: query near the surface uses has exact corners (a cell diagonal is 1.73).
 BAND = 3.0
 
-#: Points per chunk for trimesh closest-point queries: trimesh gathers the
-#: candidate faces of all points at once and refuses beyond a memory limit.
-_CHUNK = 2000
-
-
 def grid_nodes(origin, spacing: float, shape) -> np.ndarray:
     """All node positions, ``(nx * ny * nz, 3)`` float64, mm, in C order of ``shape``."""
     axes = [origin[a] + spacing * np.arange(shape[a]) for a in range(3)]
     g = np.meshgrid(*axes, indexing="ij")
     return np.stack([c.ravel() for c in g], axis=1)
-
-
-def exact_signed_distance(mesh, points: np.ndarray, inside: np.ndarray | None = None) -> np.ndarray:
-    """Exact signed distance from ``points`` (n, 3) mm to the surface of ``mesh`` (mm, + outside).
-
-    ``inside`` (n,) bool gives the sign when known; otherwise the mesh's own
-    containment test decides (ray casting: a watertight mesh is needed).  Slow
-    (trimesh's closest point, ~0.1 ms a point): for tests and a few points.
-    """
-    import trimesh
-
-    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-    dist = np.empty(len(points))
-    for lo in range(0, len(points), _CHUNK):
-        _, d, _ = trimesh.proximity.closest_point(mesh, points[lo:lo + _CHUNK])
-        dist[lo:lo + _CHUNK] = d
-    if inside is None:
-        inside = mesh.contains(points)
-    return np.where(inside, -dist, dist)
 
 
 @dataclass(frozen=True)

@@ -44,6 +44,7 @@ __all__ = [
     "WorkspaceField",
     "Envelopes",
     "Margin",
+    "grid_bounds",
     "workspace_field",
     "CONSTRAINTS",
     "constraint_margins",
@@ -178,7 +179,7 @@ def field_at(points_k, machine, psi_bounds=None, kappa_max=None):
     return reach, cond, psi, kappa
 
 
-def _bounds(machine, spacing: float) -> tuple[np.ndarray, tuple[int, int, int]]:
+def grid_bounds(machine, spacing: float) -> tuple[np.ndarray, tuple[int, int, int]]:
     """Grid origin and shape covering every reachable point plus two cells."""
     L = machine.L
     stroke = machine.stroke
@@ -196,7 +197,7 @@ def workspace_field(machine, resolution: float = DEFAULT_RESOLUTION, psi_bounds=
         raise ValueError(f"resolution must be > 0 mm, got {resolution}")
     lo_psi, hi_psi = psi_bounds or (machine.limits.psi_min, machine.limits.psi_max)
     kmax = machine.limits.kappa_max if kappa_max is None else kappa_max
-    origin, shape = _bounds(machine, float(resolution))
+    origin, shape = grid_bounds(machine, float(resolution))
     nodes = grid_nodes(origin, float(resolution), shape)
     n = len(nodes)
     reach, cond, kappa = np.empty(n), np.empty(n), np.empty(n)
