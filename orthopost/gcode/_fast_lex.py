@@ -9,7 +9,7 @@ The program text (ASCII) is mapped once, with :meth:`bytes.translate`, to a
             resolved, the rest makes the fast path give up)
     65..90  letter: 65 + its index in LETTER_ORDER   91  line feed
 
-and then processed in chunks of whole lines (about 1 MB, so that every
+and then processed in chunks of whole lines (about 512 kB, so that every
 temporary array stays in the CPU caches and in the allocator's free lists).
 In each chunk, with no loop over lines or characters:
 
@@ -50,7 +50,7 @@ class Bail(Exception):
 LETTER_ORDER = "GMXYZIJKRFSNABCDEHLOPQTUVW"
 BLANK = 13
 NL = 91
-CHUNK_BYTES = 1 << 20
+CHUNK_BYTES = 1 << 19
 _PAD = 16  # blank bytes before each chunk, so that 16-byte loads never start before 0
 
 
