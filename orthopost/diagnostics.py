@@ -230,7 +230,7 @@ CODES: dict[str, CodeInfo] = _table(
     # -- collisions with the fixture / stock (orthopost.geometry)
     ("CL001", E, "collision", "a machine body (bar, carriage or tool) touches the fixture or stock"),
     ("CL002", E, "collision", "fixture or stock file cannot be read as a mesh"),
-    ("CL003", W, "collision", "fixture or stock mesh is not watertight (depth inside it is unreliable)"),
+    ("CL003", W, "collision", "fixture or stock mesh is not watertight (checked as a thin shell)"),
 )
 del E, W, I
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["point_triangle_distance", "nearest_distance", "inside_on_grid"]
+__all__ = ["point_triangle_distance", "nearest_distance", "inside_on_grid", "surface_points"]
 
 #: Largest number of (point, triangle) pairs evaluated at once (memory: ~30 floats a pair).
 _MAX_PAIRS = 2_000_000
@@ -157,3 +157,23 @@ def inside_on_grid(triangles, origin, spacing: float, shape) -> np.ndarray:
     node_keys = cols[:, None] * span + (zs[None, :] - zmin)
     below = np.searchsorted(keys, node_keys.ravel()) - np.repeat(np.searchsorted(keys, cols * span), nz)
     return (below % 2 == 1).reshape(nx, ny, nz)
+
+
+def surface_points(triangles, step: float) -> np.ndarray:
+    """Points on every triangle no farther than ``step`` apart: (m, 3) float64, mm.
+
+    A barycentric grid of ``k`` divisions along each triangle's longest edge;
+    triangles are grouped by ``k`` so the work stays vectorized.
+    """
+    tri = np.asarray(triangles, dtype=np.float64).reshape(-1, 3, 3)
+    edge = np.max(np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=2), axis=1)
+    ks = np.maximum(1, np.ceil(edge / step)).astype(np.int64)
+    out = [tri.reshape(-1, 3)]
+    for k in np.unique(ks):  # one iteration per distinct subdivision count
+        t = tri[ks == k]
+        i, j = np.meshgrid(np.arange(k + 1), np.arange(k + 1), indexing="ij")
+        keep = (i + j) <= k
+        a = (i[keep] / k)[None, :, None]
+        b = (j[keep] / k)[None, :, None]
+        out.append((t[:, None, 0] * (1 - a - b) + t[:, None, 1] * a + t[:, None, 2] * b).reshape(-1, 3))
+    return np.concatenate(out)

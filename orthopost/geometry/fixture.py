@@ -119,8 +119,8 @@ def load_fixture(path, *, units: str = "mm", rotate_z: float = 0.0, offset=(0.0,
     diags = []
     watertight = bool(mesh.is_watertight)
     if not watertight:
-        diags.append(make("CL003", f"{Path(path).name} is not watertight: contacts are found, "
-                                   "but depths inside it and parts of it far from the bodies are unreliable",
+        diags.append(make("CL003", f"{Path(path).name} is not watertight: it is checked as a thin shell "
+                                   "(a body touching its surface is a contact; a body wholly inside it is not seen)",
                           file=name))
     verts = place(mesh.vertices, UNITS[units], rotate_z, offset)
     tri = verts[np.asarray(mesh.faces)]

@@ -146,14 +146,17 @@ def fixture_distance(fixture, machine, spacing: float = DEFAULT_SPACING) -> Dist
 
     The spacing is ``spacing`` or coarser for a large fixture (:func:`grid_spacing`);
     distances are exact (to the triangles) up to the largest capsule radius
-    plus three spacings from the surface.
+    plus three spacings from the surface.  A fixture that is not watertight
+    is a thin shell: the unsigned distance to its triangles.
     """
     h = grid_spacing(fixture, machine, spacing)
     body = machine.body
     radius = max(body.bar_radius, body.tool_radius)
     pad = radius + 3.0 * h
     # capsule axes touch the surface at their radius: the exact band must reach that far
-    return DistanceGrid.from_triangles(fixture.in_kinematic_frame(machine), h, pad, band=radius + 3.0 * h)
+    # an open mesh has no inside: it is read as a thin shell (unsigned distance)
+    return DistanceGrid.from_triangles(fixture.in_kinematic_frame(machine), h, pad, band=radius + 3.0 * h,
+                                       signed=fixture.watertight)
 
 
 def _min_distance(grid: DistanceGrid, base: np.ndarray, local) -> np.ndarray:

@@ -106,6 +106,11 @@ class DistanceGrid:
         d_out = ndimage.distance_transform_edt(~inside) * h
         d_in = ndimage.distance_transform_edt(inside) * h
         values = np.where(inside, -(d_in - 0.5 * h), d_out - 0.5 * h)
+        return cls._refined(values, inside, origin, h, triangles, band)
+
+    @classmethod
+    def _refined(cls, values, inside, origin, h, triangles, band) -> "DistanceGrid":
+        """Exact distances in the band about the surface; ``inside`` signs them."""
         origin = np.asarray(origin, dtype=np.float64)
         if triangles is not None and len(triangles):
             # the transform overestimates by up to ~1.8 spacings next to edges and
@@ -124,11 +129,13 @@ class DistanceGrid:
 
     @classmethod
     def from_triangles(cls, triangles, spacing: float, pad: float,
-                       band: float | None = None) -> "DistanceGrid":
+                       band: float | None = None, signed: bool = True) -> "DistanceGrid":
         """Signed distance around a closed surface (``(m, 3, 3)`` mm), on a grid padded by ``pad`` mm.
 
         Inside / outside at the nodes by ray parity (:func:`._triangles.inside_on_grid`),
         so the surface must be closed (watertight) for the sign to be right.
+        ``signed=False`` treats the triangles as a thin shell (every node
+        outside: the unsigned distance), the safe reading of an open mesh.
         """
         tri = np.asarray(triangles, dtype=np.float64).reshape(-1, 3, 3)
         h = float(spacing)
@@ -136,8 +143,17 @@ class DistanceGrid:
         k = int(np.ceil(pad / h)) + 2
         origin = lo - k * h
         shape = tuple(int(n) for n in np.ceil((hi - origin) / h).astype(np.int64) + k + 1)
-        inside = _tri.inside_on_grid(tri, origin, h, shape)
-        return cls.from_mask(inside, origin, h, tri, band)
+        if signed:
+            return cls.from_mask(_tri.inside_on_grid(tri, origin, h, shape), origin, h, tri, band)
+        from scipy import ndimage
+
+        # unsigned: distance transform to the nodes nearest the surface, then the exact band
+        pts = _tri.surface_points(tri, 0.5 * h)
+        ijk = np.clip(np.rint((pts - origin) / h).astype(np.int64), 0, np.array(shape) - 1)
+        seed = np.zeros(shape, dtype=bool)
+        seed[ijk[:, 0], ijk[:, 1], ijk[:, 2]] = True
+        values = ndimage.distance_transform_edt(~seed) * h
+        return cls._refined(values, np.zeros(shape, dtype=bool), origin, h, tri, band)
 
     # -- queries -----------------------------------------------------------------------
     def __call__(self, points) -> np.ndarray:

@@ -124,3 +124,25 @@ def test_unreadable_and_open_meshes_are_diagnostics(tmp_path):
     open_mesh.export(path)
     fx, diags = load_fixture(path)
     assert fx is not None and not fx.watertight and [d.code for d in diags] == ["CL003"]
+
+
+def test_an_open_table_surface_is_a_thin_shell(machine):
+    # one square (two triangles) at z = TOP: open, so no inside; the plunge still touches it,
+    # and the lines above it (which a parity test would call "inside") do not
+    v = np.array([[-40, -40, TOP], [40, -40, TOP], [40, 40, TOP], [-40, 40, TOP]], float)
+    sheet = fixture_from_triangles(v[[[0, 1, 2], [0, 2, 3]]], "sheet.stl")
+    assert not sheet.watertight
+    *_, diags = _run(machine, sheet, 25.0)
+    assert [d.line for d in diags] == [5]
+    assert diags[0].value == pytest.approx(TOP - (25.0 - 60.0), abs=0.05)  # distance past the sheet
+
+
+def test_a_large_fixture_gets_a_coarser_grid(machine):
+    from orthopost.geometry.interference import MAX_NODES, grid_spacing
+
+    big = trimesh.creation.box(bounds=[[-1000, -1000, -400], [1000, 1000, -300]])
+    fx = fixture_from_triangles(big.triangles, "floor.stl")
+    h = grid_spacing(fx, machine, 2.0)
+    assert h > 2.0
+    size = np.ptp(fx.triangles.reshape(-1, 3), axis=0)
+    assert np.prod(size / h) <= MAX_NODES
