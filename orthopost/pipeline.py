@@ -8,6 +8,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from . import tolerances
 from .densify import PathSamples, densify
 from .diagnostics import Diagnostic, has_errors, sort_key
@@ -31,6 +33,9 @@ class Options:
     chord_tolerance: float = tolerances.ARC_CHORD  # mm, arc sampling
     feed_mode: str = "constant"  # time law: see orthopost.timing.MODES
     gcode: GcodeOptions = field(default_factory=GcodeOptions)
+    #: most path samples one program may need (~0.6 kB of memory each in ``check``); a program
+    #: above it is not sampled (GC023) instead of exhausting memory (docs/reliability.md)
+    max_samples: int = 5_000_000
 
 
 @dataclass(frozen=True)
@@ -56,6 +61,31 @@ class Result:
         return not has_errors(self.diagnostics)
 
 
+def _within_sample_limit(toolpath: Toolpath, options: Options) -> Toolpath:
+    """``toolpath``, or an empty one with a GC023 error when sampling it would take more
+    than ``options.max_samples`` samples (counted as densify counts them, before any is made)."""
+    from .densify import _counts
+    from .diagnostics import make
+    from .gcode.toolpath import toolpath_from_records
+
+    if not len(toolpath):
+        return toolpath
+    length = toolpath.length
+    with np.errstate(invalid="ignore", over="ignore"):
+        count = _counts(toolpath, length, options.max_step, options.chord_tolerance).astype(float)
+    count[(count < 0) | ~np.isfinite(length)] = np.inf  # int64 overflow of an absurd length
+    total = float(count.sum())
+    if total <= options.max_samples:
+        return toolpath
+    worst = int(np.argmax(count))
+    d = make("GC023", f"the path needs {total:.3g} samples at a {options.max_step:g} mm step, above "
+                      f"the limit of {options.max_samples}; this move alone needs {count[worst]:.3g} "
+                      "(is a coordinate far too large?)",
+             file=toolpath.source.path, line=int(toolpath.line[worst]),
+             column=int(toolpath.column[worst]) or None)
+    return toolpath_from_records([], toolpath.source, diagnostics=(*toolpath.diagnostics, d))
+
+
 def run(path: str, machine: Machine | None = None, options: Options = Options(), *,
         text: str | None = None) -> Result:
     """Run the chain on one program.
@@ -70,7 +100,7 @@ def run(path: str, machine: Machine | None = None, options: Options = Options(),
         Program text to use instead of reading ``path``.
     """
     machine = machine or default_machine()
-    toolpath = read_program(path, options.gcode, text=text)
+    toolpath = _within_sample_limit(read_program(path, options.gcode, text=text), options)
     samples = densify(toolpath, options.max_step, options.chord_tolerance)
     joints = evaluate(samples, machine)
     planned = plan(toolpath, samples, joints, machine, mode=options.feed_mode)
