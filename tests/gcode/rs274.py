@@ -184,11 +184,15 @@ def run_rs274(text: str, *, tool_table: str | None = None, block_delete: bool = 
             cmd.append("-b")
         cmd += [prog, out]
         for _attempt in range(3):
-            # rs274 occasionally dies of a signal (SIGBUS seen under load), with no or an
-            # empty trace; such a run says nothing about the program: rerun it
+            # a run killed by a signal (SIGBUS was seen when runs shared .tool.mmap) says
+            # nothing about the program: rerun it
             open(var, "w").close()
+            # LinuxCNC 2.9 keeps the tool table in $HOME/.tool.mmap, shared by every rs274
+            # running under that HOME: concurrent runs corrupt each other's tools (or die of
+            # SIGBUS).  Each run gets its own HOME.
+            env = dict(os.environ, HOME=wd)
             proc = subprocess.run(cmd, cwd=wd, stdin=subprocess.DEVNULL, capture_output=True,
-                                  text=True, timeout=timeout)
+                                  text=True, timeout=timeout, env=env)
             if os.path.exists(out) and proc.returncode >= 0:
                 break
         else:
