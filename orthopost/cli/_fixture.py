@@ -14,6 +14,7 @@ Usage in a command (``check``, ``post``)::
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import click
@@ -55,8 +56,8 @@ def fixture_options(f):
             specs += [FixtureSpec(p, "stock", fixture_units, fixture_rotate, fixture_offset) for p in stock_files]
             return fn(*args, fixtures=tuple(specs), **kwargs)
 
-        wrapper.__name__, wrapper.__doc__ = fn.__name__, fn.__doc__
-        return wrapper
+        # keeps the options of decorators applied below this one (click's __click_params__)
+        return functools.update_wrapper(wrapper, fn)
 
     g = build(f)
     g = click.option("--fixture-offset", callback=_offset, default=None, metavar="X,Y,Z",

@@ -83,8 +83,11 @@ def test_fixture_options_report_the_contact(tmp_path):
     seen = {}
 
     @click.command()
+    @click.option("--before", default="b")
     @fixture_options
-    def cmd(fixtures):
+    @click.option("--after", default="a")
+    def cmd(before, fixtures, after):
+        assert (before, after) == ("b", "a")
         seen["diags"] = fixture_diagnostics(result, load_fixtures_or_exit(fixtures))
 
     r = CliRunner().invoke(cmd, ["--fixture", str(path), "--fixture-units", "in",
