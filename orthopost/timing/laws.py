@@ -64,14 +64,27 @@ class _Actuators:
         ok = j.reachable[at] & np.isfinite(d1).all(axis=0)
         return np.where(ok, d1, 0.0), np.where(ok, d2, 0.0)
 
+    def chords(self, ds):
+        """Chord slopes (3, n-1) of rho over every step: what finite differences see."""
+        c = np.diff(self.joints.rho.T, axis=1)
+        c /= ds
+        return np.where(np.isfinite(c), c, 0.0)
+
     def leaving(self, jn: Junctions):
         cached = getattr(self, "_leaving", None)
         if cached is None or cached[0] is not jn:
             self._leaving = (jn, self._derivatives(jn.at, jn.t_out, jn.c_out))
         return self._leaving[1]
 
-    def jump(self, jn: Junctions, a_out):
-        return np.abs(a_out - self.a[:, jn.at])
+    def jump(self, jn: Junctions, a_out, chord=None):
+        """|a_out - a_in| (3, J), or of the chords where they turn more (finite
+        differences see the chords)."""
+        d = np.abs(a_out - self.a[:, jn.at])
+        if chord is not None and len(jn):
+            inner = jn.at > 0
+            j = jn.at[inner]
+            np.maximum(d[:, inner], np.abs(chord[:, j] - chord[:, j - 1]), out=d[:, inner])
+        return d
 
     def blend(self, jn: Junctions):
         """Largest |rho''| (3, J) on each junction's blend arc (0 where none)."""
@@ -107,7 +120,10 @@ class _Cartesian:
         kappa = np.linalg.norm(jn.c_out, axis=1)
         return np.ones((2, len(jn))), np.stack((kappa, -kappa))
 
-    def jump(self, jn: Junctions, a_out):
+    def chords(self, ds):
+        return None  # a Cartesian controller's limits are not checked on the samples
+
+    def jump(self, jn: Junctions, a_out, chord=None):
         d = np.linalg.norm(jn.t_out - jn.t_in, axis=1)
         return np.stack((d, d))
 
@@ -136,8 +152,10 @@ def _problem(toolpath, samples, machine, model, jn: Junctions):
     """The :class:`Problem` of one model, and its caps."""
     n = len(samples)
     axes = model.axes()
+    ds = np.diff(samples.s)
+    chord = model.chords(ds)
     a_out, b_out = model.leaving(jn)
-    jump = model.jump(jn, a_out)
+    jump = model.jump(jn, a_out, chord)
     corner_sqr, a_left = corner_caps(jn, jump, axes.a_max, model.blend(jn))
 
     speed, feed_code = feed_caps(toolpath, samples, machine.motion.rapid_feed,
@@ -150,14 +168,27 @@ def _problem(toolpath, samples, machine, model, jn: Junctions):
     fcode[0], fcode[1:] = feed_code[0], feed_code
 
     vel, vel_axis = velocity_caps(axes.a, axes.v_max)
-    curv, curv_axis = curvature_caps(axes.b, axes.a_max)
+    if chord is not None:
+        # the mean speed of a step runs along its chord: where the chord is steeper
+        # than rho' at both ends (samples a hair off the smooth path), cap both ends
+        # by it; elsewhere the chord lies between the ends' slopes to O(ds²)
+        steep = np.abs(chord) > np.maximum(np.abs(axes.a[:, :-1]), np.abs(axes.a[:, 1:])) * (1 + 1e-4)
+        vc, vc_axis = velocity_caps(np.where(steep, chord, 0.0), axes.v_max)
+        for lo, hi in ((slice(None, -1), slice(None)), (slice(1, None), slice(None))):
+            lower = vc < vel[lo]
+            vel[lo][lower] = vc[lower]
+            vel_axis[lo][lower] = vc_axis[lower]
+    b = axes.b
+    if chord is not None:
+        b = _discrete_curvature(b, chord, ds, jn.at)
+    curv, curv_axis = curvature_caps(b, axes.a_max)
     at = jn.at
     if len(at):  # junction samples: both sides, with what the corner leaves
         v_out, v_ax = velocity_caps(a_out, axes.v_max)
         lower = v_out < vel[at]
         vel[at[lower]], vel_axis[at[lower]] = v_out[lower], v_ax[lower]
         with np.errstate(divide="ignore"):
-            c_both = np.minimum(a_left / np.abs(axes.b[:, at]), a_left / np.abs(b_out))
+            c_both = np.minimum(a_left / np.abs(b[:, at]), a_left / np.abs(b_out))
         curv[at] = c_both.min(axis=0)
         curv_axis[at] = np.argmin(c_both, axis=0)
     corner = np.full(n, np.inf)
@@ -168,17 +199,41 @@ def _problem(toolpath, samples, machine, model, jn: Junctions):
     top = np.minimum(free, curv)
     np.minimum(top, corner, out=top)
 
-    terms = bound_terms(axes.a, axes.b, axes.a_max)
+    terms = bound_terms(axes.a, b, axes.a_max)
     if len(at):  # the corner's steps keep a_left (arriving side at the junction)
-        arr = bound_terms(axes.a[:, at], axes.b[:, at], a_left)
+        arr = bound_terms(axes.a[:, at], b[:, at], a_left)
         for name in ("acc_alpha", "acc_beta", "dec_alpha", "dec_beta"):
             getattr(terms, name)[:, at] = getattr(arr, name)
     leave = bound_terms(a_out, b_out, a_left)
-    prob = Problem(ds=np.diff(samples.s), top_sqr=top, free_sqr=free, terms=terms,
-                   leave_at=at, leave_terms=leave)
+    step_terms = None
+    if chord is not None:  # each step as a whole: its chord, its own segment's rho''
+        a_step = np.broadcast_to(axes.a_max[:, None], chord.shape)
+        if len(at):  # the steps on both sides of a passed corner keep what it leaves
+            a_step = a_step.copy()
+            inner = at > 0
+            a_step[:, at] = np.minimum(a_step[:, at], a_left)
+            a_step[:, at[inner] - 1] = np.minimum(a_step[:, at[inner] - 1], a_left[:, inner])
+        step_terms = bound_terms(chord, b[:, 1:], a_step)
+    prob = Problem(ds=ds, top_sqr=top, free_sqr=free, terms=terms,
+                   leave_at=at, leave_terms=leave, step_terms=step_terms)
     caps = _Caps(feed_sqr=feed_sqr, feed_code=fcode, vel=vel, vel_axis=vel_axis, curv=curv,
                  curv_axis=curv_axis, corner=corner)
     return prob, axes, caps
+
+
+def _discrete_curvature(b, chord, ds, at):
+    """rho'' (3, n) as the samples see it: where the chords of two neighbouring
+    steps turn faster than the analytic rho'' says (a sampled arc end a hair off
+    the next line's start, say), their turn over the mean step, which is what
+    finite differences of rho(t) feel.  Junction samples keep the analytic
+    value: the junction model covers their turn."""
+    n = b.shape[1]
+    if n < 3:
+        return b
+    bd = np.zeros_like(b)
+    bd[:, 1:-1] = np.diff(chord, axis=1) / (0.5 * (ds[:-1] + ds[1:]))
+    bd[:, at] = 0.0
+    return np.where(np.abs(bd) > np.abs(b), bd, b)
 
 
 def _codes_at(idx, prob: Problem, prof, axes, caps: _Caps, x, stop):

@@ -195,6 +195,10 @@ class Problem:
         blended junctions with the acceleration their corner leaves)
     leave_at : (J,) int64, samples whose leaving step sees other coefficients
     leave_terms : AffineBounds, (q, J), those coefficients
+    step_terms : AffineBounds, (q, n-1), optional: bounds of each step as a
+        whole, evaluated at the larger estimate of its two ends (the actuator
+        law puts the *chord* slope ``(rho[k+1] - rho[k]) / ds`` here, which is
+        what finite differences of rho(t) see)
     """
 
     ds: np.ndarray
@@ -203,6 +207,7 @@ class Problem:
     terms: AffineBounds
     leave_at: np.ndarray
     leave_terms: AffineBounds
+    step_terms: AffineBounds | None = None
 
 
 @dataclass(frozen=True)
@@ -227,8 +232,13 @@ def step_bounds(problem: Problem, x_hat: np.ndarray):
         acc_l, dec_l = evaluate_bounds(problem.leave_terms, x_hat[problem.leave_at])
     else:
         acc_l = dec_l = None
-    return (pair_steps(acc_s, acc_l, problem.leave_at),
-            pair_steps(dec_s, dec_l, problem.leave_at))
+    acc = pair_steps(acc_s, acc_l, problem.leave_at)
+    dec = pair_steps(dec_s, dec_l, problem.leave_at)
+    if problem.step_terms is not None:
+        acc_c, dec_c = evaluate_bounds(problem.step_terms, np.maximum(x_hat[:-1], x_hat[1:]))
+        np.minimum(acc, acc_c, out=acc)
+        np.minimum(dec, dec_c, out=dec)
+    return acc, dec
 
 
 def step_times(ds, x, acc, dec, free_sqr) -> np.ndarray:
