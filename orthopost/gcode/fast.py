@@ -68,8 +68,8 @@ _M_GROUP = np.full(100, -1, np.int16)
 for _k, _v in FAST_M.items():
     _M_GROUP[_k] = _v
 
-#: one bit per letter that may appear once per block (not G, M, N)
-_BITS = np.array([0 if c in (_G, _M, _N) else 1 << c for c in range(12)] + [0] * 244, np.uint16)
+#: letters that may appear once per block (GC003 otherwise)
+_ONCE = (_X, _Y, _Z, _I, _J, _K, _R, _F, _S)
 
 _ACTIVE_COMMENTS = ("msg,", "debug,", "print,", "log,", "logopen,", "logappend,", "logclose",
                     "probeopen", "probeclose")
@@ -184,32 +184,24 @@ class _Letter:
 
 
 def _words(w, n_lines):
-    """Word checks; returns (L, lines with words, OR of their letter bits, code arrays).
+    """Word checks; returns (L, lines with words, code arrays).
 
     ``L[c]`` is the :class:`_Letter` of letter code ``c``; the code arrays are
     (G code x 10, its modal group, M code, its modal group), one per G / M word.
     """
     code = w.letter - np.uint8(65)  # 0..11: the letters above; 12..25: outside the subset
     _need(len(code) == 0 or code.max() < 12, 'a word letter outside G M X Y Z I J K R F S N')
-    # letters that may appear once per block: one bit each; a repeat breaks OR == SUM
-    bits = _BITS[code]
-    if len(code):
-        first_word = w.first_word
-        wl = w.line[first_word]
-        ored = np.bitwise_or.reduceat(bits, first_word)
-        summed = np.add.reduceat(bits, first_word, dtype=np.uint32)
-        _need((ored == summed).all(), 'a letter twice in a block')
-    else:
-        wl = np.empty(0, np.int32)
-        ored = np.empty(0, np.uint16)
+    wl = w.line[w.first_word]
     order = np.argsort(code, kind="stable")  # radix sort: words grouped by letter, in line order
     cut = np.zeros(13, np.int64)
     np.cumsum(np.bincount(code, minlength=12)[:12], out=cut[1:])
     L = [_Letter(w, order[cut[c]:cut[c + 1]]) for c in range(12)]
+    for c in _ONCE:  # a letter that may appear once per block: its lines are strictly increasing
+        _need(len(L[c].line) < 2 or (np.diff(L[c].line) > 0).all(), 'a letter twice in a block')
     _need(not L[_N].signed.any(), 'a signed N word')
     if len(L[_N].line):  # N must be the first word of its line (the lexer reads it so)
         fw_pos = np.full(n_lines, -1, np.int32)
-        fw_pos[wl] = w.pos[first_word]
+        fw_pos[wl] = w.pos[w.first_word]
         _need((fw_pos[L[_N].line] == L[_N].pos).all(), 'an N word that is not the first word')
 
     # -- G words: codes, groups, one per group and block
@@ -237,7 +229,7 @@ def _words(w, n_lines):
     for c in w.comments:  # active comments are the general interpreter's
         if c[2].strip()[:9].lower().startswith(_ACTIVE_COMMENTS):
             raise Bail("an active comment (MSG, DEBUG, PRINT, LOG...)")
-    return L, wl, ored, (g10, ggrp, m_int, mgrp)
+    return L, wl, (g10, ggrp, m_int, mgrp)
 
 
 def _program_end(text, file, w, L, m_int, word_lines, n_lines):
@@ -269,7 +261,7 @@ def _program_end(text, file, w, L, m_int, word_lines, n_lines):
 
 def _build(text, file, opts, sha256, w):
     n_lines = len(w.line_start) - 1  # lines of the text with its final line feed
-    L, wl, ored, (g10, ggrp, m_int, mgrp) = _words(w, n_lines)
+    L, wl, (g10, ggrp, m_int, mgrp) = _words(w, n_lines)
     diagnostics = _program_end(text, file, w, L, m_int, wl, n_lines)
 
     def group_words(g):
@@ -282,8 +274,8 @@ def _build(text, file, opts, sha256, w):
 
     # -- segments: lines with a motion G word, or with axis words (modal motion)
     has_axis_line = np.zeros(n_lines, bool)
-    axis_bits = (1 << _X) | (1 << _Y) | (1 << _Z)
-    has_axis_line[wl] = (ored & axis_bits) != 0
+    for c in (_X, _Y, _Z):
+        has_axis_line[L[c].line] = True
     ml, mc, mpos = group_words(1)
     motion_line = _ffill(n_lines, ml, mc, 800, np.int16)
     g80 = mc == 800
