@@ -241,9 +241,13 @@ def test_bad_tool_table_bails(tmp_path):
     bad = tmp_path / "bad.tbl"
     bad.write_text("T1 P1 Zoops\n")
     opts = GcodeOptions(tool_table=str(bad))
-    text = "G0 X1\n"
-    if interpret(text, options=opts, fast=False).diagnostics:
-        assert try_fast(text, options=opts) is None
+    text = "G0 X1\nM2\n"
+    assert any(d.code == "GC018" for d in interpret(text, options=opts).diagnostics)
+    assert try_fast(text, options=opts) is None
+    assert explain(text, opts) == "a tool table error"
+    good = tmp_path / "good.tbl"
+    good.write_text("T1 P1 Z0.5 D0.25 ;\n")
+    assert_same(text, options=GcodeOptions(tool_table=str(good)))  # a table alone is no reason
 
 
 # -- numbers: the SWAR parser against Python's float --------------------------------
@@ -307,8 +311,7 @@ def programs(draw):
             k = 25.4 if inch else 1.0
             f = draw(st.sampled_from(["", " F100", " F0.5"]))
             feed_set = feed_set or bool(f)
-            lines.append(pre + ("G20" if inch else "G21") + f)
-            pos = [p for p in pos]  # positions are kept in mm by the interpreter: re-derive
+            lines.append(pre + ("G20" if inch else "G21") + f)  # positions stay in mm
             continue
         if op == "dist":
             incr = not incr
@@ -394,8 +397,7 @@ def programs(draw):
         pos = [new_prog[a] * k if (end[a] != cur[a] or (full and a == ia)) else cur_mm[a]
                for a in range(3)]
     lines.append(draw(st.sampled_from(["M2", "M30", "", "%"])))
-    sep = draw(st.sampled_from(["\n"]))
-    return sep.join(lines) + draw(st.sampled_from(["\n", ""]))
+    return "\n".join(lines) + draw(st.sampled_from(["\n", ""]))
 
 
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
