@@ -107,6 +107,14 @@ def try_fast(text: str, file: str = "<input>", options=None, *, sha256: str | No
         return _run(text, file, options, sha256)
     except Bail:
         return None
+    except Exception:  # a bug here must not cost the user the general interpreter's answer
+        if STRICT:
+            raise
+        return None
+
+
+#: Re-raise unexpected errors of the fast path instead of falling back (the tests set it).
+STRICT = False
 
 
 def explain(text: str, options=None) -> str | None:

@@ -35,6 +35,13 @@ _spec = importlib.util.spec_from_file_location("gen_hsm", ROOT / "bench" / "gen_
 gen_hsm = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(gen_hsm)
 
+@pytest.fixture(autouse=True)
+def strict_fast_path(monkeypatch):
+    """A bug in the fast path raises here instead of silently falling back."""
+    import orthopost.gcode.fast as fast
+    monkeypatch.setattr(fast, "STRICT", True)
+
+
 FIELDS = ("kind", "start", "end", "center", "normal", "sweep", "feed", "inverse_time", "dwell",
           "line", "column", "path_mode", "blend_tolerance", "tool")
 
