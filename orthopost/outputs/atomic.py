@@ -12,6 +12,11 @@ through :func:`atomic_write` or :func:`atomic_open`:
    on POSIX and Windows), then ``fsync`` the folder where the OS allows;
 4. on any exception, delete the temporary file and leave the target as it was.
 
+The temporary file is named ``.<target name>.<8 random characters>.tmp`` (``mkstemp``).
+A process killed where no cleanup can run (SIGKILL, power loss) may leave one behind,
+beside an untouched target: orthopost never reads or reuses it, and it is safe to delete
+(docs/reliability.md).
+
 Refusals are :class:`OutputRefused` (an ``OSError`` carrying the diagnostic
 code ``IO004``) so the CLI can turn them into a diagnostic and exit code 2.
 """

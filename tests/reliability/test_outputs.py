@@ -80,10 +80,13 @@ def kill_setup(tmp_path_factory):
 
 
 @pytest.mark.slow
-def test_sigkill_at_random_moments_leaves_old_or_new_outputs_never_partial(kill_setup, tmp_path):
+@pytest.mark.parametrize("sig, trials", [(signal.SIGKILL, 24), (signal.SIGINT, 12)])
+def test_signals_at_random_moments_leave_old_or_new_outputs_never_partial(kill_setup, tmp_path,
+                                                                          sig, trials):
+    """SIGKILL may leave a temporary file (nothing can clean up); SIGINT (Ctrl-C) leaves none."""
     prog_b, previous, new, write_start, total = kill_setup
-    rng = random.Random(20261212)
-    trials, mid_write, finished_some = 24, 0, 0
+    rng = random.Random(20261212 + sig)
+    mid_write = early = finished_some = 0
     for trial in range(trials):
         out = tmp_path / f"t{trial}"
         out.mkdir()
@@ -96,8 +99,8 @@ def test_sigkill_at_random_moments_leaves_old_or_new_outputs_never_partial(kill_
         p = subprocess.Popen([*ORTHOPOST, *post_args(prog_b, out)],
                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         time.sleep(delay)
-        p.send_signal(signal.SIGKILL)
-        p.wait()
+        p.send_signal(sig)
+        p.wait(timeout=60)
         now = snapshot(out)
         for name in OUTPUTS.values():
             got = now.get(name)
@@ -110,9 +113,15 @@ def test_sigkill_at_random_moments_leaves_old_or_new_outputs_never_partial(kill_
         for name in strays:
             m = TMP_RE.match(name)
             assert m and m.group("name") in OUTPUTS.values(), f"unexpected file {name} after a kill"
+        if sig != signal.SIGKILL:
+            assert not strays, f"trial {trial}: {sorted(strays)} left after {sig.name}"
         mid_write += bool(strays)
-    # the test exercised what it claims: some kills hit a write, some runs got new outputs out
-    assert mid_write >= 1, "no kill landed while an output was being written"
+        early += any(now.get(n) != new[n] for n in OUTPUTS.values())
+    # the test exercised what it claims: signals came before the end (some output not new yet),
+    # SIGKILL at least once in the middle of a write (a temporary file left), and some runs
+    # got new outputs out
+    assert early >= 1, "every run had finished before its signal"
+    assert mid_write >= 1 or sig != signal.SIGKILL, "no SIGKILL landed during a write"
     assert finished_some >= 1
 
 
