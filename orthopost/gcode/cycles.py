@@ -3,7 +3,8 @@
 The expansion follows RS-274/NGC as LinuxCNC 2.9 performs it, in the
 coordinates of the selected plane: ``aa``, ``bb`` in the plane and ``cc``
 along its normal (G17: X, Y, Z; G18: Z, X, Y; G19: Y, Z, X).  All lengths
-here are program coordinates in mm.
+here are program coordinates in program units (the interpreter scales the
+emitted points to mm), so that the peck loops accumulate exactly as rs274's.
 
 Per block (the block's words already resolved by the interpreter):
 
@@ -36,14 +37,15 @@ class CycleError(Exception):
 
 
 def expand_cycle(code, *, cur, words_abs, words_inc, incremental, retract_old_z, il,
-                 r, bottom, repeats, p, q, ijk, spindle, emit):
+                 r, bottom, repeats, p, q, ijk, spindle, emit,
+                 rapid_delta=G83_RAPID_DELTA_MM):
     """Emit the moves of one cycle block.
 
     Parameters
     ----------
     code : int
         Cycle G code times ten (730, 810 ... 890).
-    cur : (3,) tuple, mm
+    cur : (3,) tuple, program units
         Current position (aa, bb, cc) in plane order.
     words_abs : (aa or None, bb or None)
         Plane coordinates from the block in G90 (None: keep current).
@@ -54,15 +56,17 @@ def expand_cycle(code, *, cur, words_abs, words_inc, incremental, retract_old_z,
         True in G98 (retract to the initial level), False in G99 (to R).
     il : float
         Initial level (the ``cc`` where this run of cycles started).
-    r, bottom : float, mm
+    r, bottom : float, program units
         R word and bottom (Z word, or the previous bottom) as programmed.
     repeats : int
     p : float, s (dwell of G82/G86/G89)
-    q : float, mm (peck of G73/G83)
-    ijk : (3,) tuple, mm
+    q : float, program units (peck of G73/G83)
+    ijk : (3,) tuple, program units
         G87: offsets along (aa, bb) and the top of the back bore (cc).
     spindle : int
         Spindle state: 3 (M3, clockwise), 4 (M4) or 5 (stopped).
+    rapid_delta : float
+        G73/G83 back-off in program units (0.010 in, 0.254 mm).
     emit : callable(kind, (aa, bb, cc) or dwell seconds)
         ``kind`` is ``"rapid"``, ``"feed"``, ``"dwell"``, ``"spindle_stop"``,
         ``"spindle_restart"`` (the direction it had) or ``"spindle_start"`` (arg: 3 or 4).
@@ -108,11 +112,11 @@ def expand_cycle(code, *, cur, words_abs, words_inc, incremental, retract_old_z,
             emit("rapid", (aa, bb, clear))
             if clear > r:
                 emit("rapid", (aa, bb, r))
-        _body(code, aa, bb, r, clear, bottom, p, q, ijk, emit)
+        _body(code, aa, bb, r, clear, bottom, p, q, ijk, emit, rapid_delta)
     return (aa, bb, clear), il
 
 
-def _body(code, x, y, r, clear, bottom, p, q, ijk, emit):
+def _body(code, x, y, r, clear, bottom, p, q, ijk, emit, rapid_delta):
     if code == 810:
         emit("feed", (x, y, bottom))
         emit("rapid", (x, y, clear))
@@ -126,7 +130,7 @@ def _body(code, x, y, r, clear, bottom, p, q, ijk, emit):
             emit("feed", (x, y, depth))
             if code == 830:
                 emit("rapid", (x, y, r))
-            emit("rapid", (x, y, depth + G83_RAPID_DELTA_MM))
+            emit("rapid", (x, y, depth + rapid_delta))
             depth -= q
         emit("feed", (x, y, bottom))
         emit("rapid", (x, y, clear))

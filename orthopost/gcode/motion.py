@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 
 from .blocks import AXES, BlockError
-from .cycles import expand_cycle
+from .cycles import G83_RAPID_DELTA_MM, expand_cycle
 from .modal import g_name
 from .offsets import OffsetsMixin
 from .toolpath import Event, PathMode, SegmentKind
@@ -400,13 +400,13 @@ class MotionMixin(OffsetsMixin):
         if st.feed <= 0.0:
             raise BlockError("GC006", "canned cycle with no feed rate set (F)", col)
         if "r" in w:
-            r = w["r"][0] * k
+            r = w["r"][0]
         elif continuing:
             r = st.cycle_r
         else:
             raise BlockError("GC020", f"{g_name(code)} needs an R word (retract plane)", col)
         if axis_letter in w:
-            bottom = w[axis_letter][0] * k
+            bottom = w[axis_letter][0]
         elif continuing:
             bottom = st.cycle_cc
         else:
@@ -429,21 +429,23 @@ class MotionMixin(OffsetsMixin):
         q = st.cycle_q
         if code in (730, 830):
             if "q" in w:
-                q = w["q"][0] * k
+                q = w["q"][0]
             elif not continuing:
                 raise BlockError("GC020", f"{g_name(code)} needs a Q word (peck)", col)
         ijk = st.cycle_ijk
         if code == 870:
-            got = [self._length_word(b, c, k) for c in "ijk"]
+            got = [w[c][0] if c in w else None for c in "ijk"]
             if not continuing and None in got:
                 raise BlockError("GC020", "G87 needs I, J and K words", col)
             ijk = tuple(g if g is not None else o for g, o in zip(got, st.cycle_ijk))
+        # the expansion runs in program units, as rs274 does (its peck loops accumulate
+        # there; the same arithmetic gives the same number of pecks)
         cur = self.program_position(st)
-        cur_p = (cur[ia], cur[ib], cur[ic])
+        cur_p = (cur[ia] / k, cur[ib] / k, cur[ic] / k)
         il = st.cycle_il if st.cycle_il is not None else cur_p[2]
         inc = st.distance == 910
-        words_abs = tuple(w[AXES[i]][0] * k if AXES[i] in w else None for i in (ia, ib))
-        words_inc = tuple(w[AXES[i]][0] * k if AXES[i] in w else 0.0 for i in (ia, ib))
+        words_abs = tuple(w[AXES[i]][0] if AXES[i] in w else None for i in (ia, ib))
+        words_inc = tuple(w[AXES[i]][0] if AXES[i] in w else 0.0 for i in (ia, ib))
         ijk_plane = ijk
         if code == 870:
             # I/J are offsets along the plane's axes (always incremental), K the top of the bore
@@ -455,7 +457,7 @@ class MotionMixin(OffsetsMixin):
         def emit(kind, arg):
             if kind in ("rapid", "feed"):
                 p3 = [0.0, 0.0, 0.0]
-                p3[ia], p3[ib], p3[ic] = arg
+                p3[ia], p3[ib], p3[ic] = arg[0] * k, arg[1] * k, arg[2] * k
                 end = self._to_machine(st, tuple(p3))
                 if kind == "rapid":
                     self._record(st, SegmentKind.RAPID, end, col)
@@ -473,7 +475,8 @@ class MotionMixin(OffsetsMixin):
         _, il = expand_cycle(code, cur=cur_p, words_abs=words_abs, words_inc=words_inc,
                              incremental=inc, retract_old_z=st.retract_old_z, il=il, r=r,
                              bottom=bottom, repeats=repeats, p=p, q=q, ijk=ijk_plane,
-                             spindle=st.spindle, emit=emit)
+                             spindle=st.spindle, emit=emit,
+                             rapid_delta=G83_RAPID_DELTA_MM / k)
         st.cycle_il = il
         st.cycle_r = r
         st.cycle_cc = bottom
