@@ -412,9 +412,10 @@ def _block(draw):
 
 
 @settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(st.lists(_block(), min_size=1, max_size=14))
-def test_generated_programs(blocks):
-    text = "G21 G90 G17 G94 F100\n" + "\n".join(blocks) + "\nM2"
+@given(st.sampled_from(["G21 G90 G17 G94 F100", "G20 G90 G17 G94 F10"]),
+       st.lists(_block(), min_size=1, max_size=14))
+def test_generated_programs(head, blocks):
+    text = head + "\n" + "\n".join(blocks) + "\nM2"
     if re.search(r"G1[89] G9[01] G9[89] G[78]4", text):
         return  # G74/G84 outside G17: rs274 swaps axes there, orthopost refuses (documented)
     tp, res, inch = _run_both(text, tools=TOOLS, inch=False)
