@@ -175,22 +175,31 @@ def _sample(tp, length, seg, u, first_moving, n):
         idx = np.flatnonzero(arc_seg[segs]) + 1
         sg = seg[idx]
         a = np.flatnonzero(arc_seg)
-        # per arc segment: radial start vector, its quarter turn, axial rise
+        # per arc segment: radial start vector, its quarter turn, axial rise, and the relative
+        # change of radius from start to end (an arc whose end radius differs within the
+        # interpreter's tolerance is a spiral r(u) = r0 (1 + u * grow), so that it ends exactly
+        # at its programmed end point)
         v0 = tp.start[a] - tp.center[a]
         w0 = np.cross(tp.normal[a], v0)
         hn = np.einsum("ij,ij->i", d[a], tp.normal[a])[:, None] * tp.normal[a]
+        r0 = np.linalg.norm(v0, axis=1)
+        r1 = np.linalg.norm(tp.end[a] - hn - tp.center[a], axis=1)
+        grow = np.where(r0 > 0, r1 / np.where(r0 > 0, r0, 1.0) - 1.0, 0.0)
         slot = np.empty(m, dtype=np.int64)
         slot[a] = np.arange(len(a))
         k = slot[sg]
+        ui = u[idx, None]
         th = u[idx] * tp.sweep[sg]
         c, sn = np.cos(th)[:, None], np.sin(th)[:, None]
-        v0k, w0k = v0[k], w0[k]
-        radial = v0k * c + w0k * sn
-        p[idx] = tp.center[sg] + radial + u[idx, None] * hn[k]
+        v0k, w0k, gk = v0[k], w0[k], grow[k][:, None]
+        unit_radial = v0k * c + w0k * sn
+        turning = w0k * c - v0k * sn
+        scale = 1.0 + ui * gk
+        p[idx] = tp.center[sg] + unit_radial * scale + ui * hn[k]
         sweep = tp.sweep[sg, None]
         il = inv_len[sg, None]
-        tangent[idx] = ((w0k * c - v0k * sn) * sweep + hn[k]) * il
-        curvature[idx] = radial * (-(sweep * il) ** 2)
+        tangent[idx] = (unit_radial * gk + turning * (scale * sweep) + hn[k]) * il
+        curvature[idx] = (turning * (2.0 * gk * sweep) - unit_radial * (scale * sweep**2)) * il**2
     tangent[0] = tangent[1]
     curvature[0] = curvature[1]
     return p, tangent, curvature

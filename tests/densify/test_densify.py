@@ -98,3 +98,20 @@ def test_end_tangents_for_corner_model():
 def test_bad_step_is_misuse():
     with pytest.raises(ValueError):
         densify(tp(line((0, 0, 0), (1, 0, 0), 1)), max_step=0)
+
+
+def test_arc_with_slightly_different_end_radius_ends_at_its_end_point():
+    # end radius 10.002 vs start radius 10 (within rs274's tolerance): a gentle spiral
+    r0, r1 = 10.0, 10.002
+    end = (0.0, r1, 0.0)
+    t = tp(arc((r0, 0, 0), end, (0, 0, 0), (0, 0, 1), math.pi / 2, 1),
+           line(end, (-5.0, r1, 0.0), 2))
+    s = densify(t, max_step=0.1)
+    last = s.seg_first[0] + s.seg_count[0] - 1
+    np.testing.assert_allclose(s.p[last], end, atol=1e-12)
+    rad = np.linalg.norm(s.p[: last + 1, :2], axis=1)
+    assert np.all(np.diff(rad) >= -1e-12) and rad[0] == pytest.approx(r0)
+    # derivatives still match finite differences
+    ds = np.diff(s.s[: last + 1])
+    fd_t = (s.p[2:last + 1] - s.p[: last - 1]) / (ds[1:] + ds[:-1])[:, None]
+    np.testing.assert_allclose(s.tangent[1:last], fd_t, atol=1e-4)
