@@ -31,11 +31,16 @@ class Options:
 
     max_step: float = tolerances.MAX_STEP  # mm, densify step
     chord_tolerance: float = tolerances.ARC_CHORD  # mm, arc sampling
-    feed_mode: str = "constant"  # time law: see orthopost.timing.MODES
+    feed_mode: str = "safe"  # time law: see orthopost.timing.MODES
     gcode: GcodeOptions = field(default_factory=GcodeOptions)
     #: most path samples one program may need (~0.6 kB of memory each in ``check``); a program
     #: above it is not sampled (GC023) instead of exhausting memory (docs/reliability.md)
     max_samples: int = 5_000_000
+    #: loaded fixture / stock meshes (orthopost.geometry.fixture.load_fixture): the
+    #: collision check runs against each
+    fixtures: tuple = ()
+    #: measure the smallest margin to the well-conditioned workspace edge (WS001)
+    workspace_margin: bool = False
 
 
 @dataclass(frozen=True)
@@ -104,7 +109,8 @@ def run(path: str, machine: Machine | None = None, options: Options = Options(),
     samples = densify(toolpath, options.max_step, options.chord_tolerance)
     joints = evaluate(samples, machine)
     planned = plan(toolpath, samples, joints, machine, mode=options.feed_mode)
-    checks = run_checks(toolpath, samples, joints, planned, machine)
+    checks = run_checks(toolpath, samples, joints, planned, machine, fixtures=options.fixtures,
+                        margin=options.workspace_margin)
     diags = [*toolpath.diagnostics, *planned.diagnostics]
     for c in checks:
         diags.extend(c.diagnostics)

@@ -20,7 +20,7 @@ MODES = {
     "programmed": plan_programmed,  # a Cartesian controller at the programmed feeds
 }
 
-DEFAULT_MODE = "constant"
+DEFAULT_MODE = "safe"
 
 
 def plan(toolpath, samples, joints, machine, mode: str = DEFAULT_MODE) -> Plan:
