@@ -183,11 +183,18 @@ def main(argv=None):
         base, peak, traced = peak_memory_mb(path)  # first, from a still small process
         rows = []
 
-        t_read, c_read, tp = _median_time(lambda: read_program(path), a.repeat)
-        rows.append(("orthopost read_program (fast path)", t_read, c_read, n_lines,
+        # the two fast-path figures alternate, so that both see the same load
+        reads, fasts = [], []
+        for _ in range(a.repeat):
+            reads.append(_median_time(lambda: read_program(path), 1))
+            fasts.append(_median_time(lambda: try_fast(text, path), 1))
+        tp = reads[-1][2]
+        med = statistics.median
+        rows.append(("orthopost read_program (fast path)", med(r[0] for r in reads),
+                     med(r[1] for r in reads), n_lines,
                      f"{len(tp)} segments, {len(tp.events)} events"))
-        t_fast, c_fast, _ = _median_time(lambda: try_fast(text, path), a.repeat)
-        rows.append(("orthopost try_fast (text in memory)", t_fast, c_fast, n_lines, ""))
+        rows.append(("orthopost try_fast (text in memory)", med(r[0] for r in fasts),
+                     med(r[1] for r in fasts), n_lines, ""))
 
         sub = "\n".join(text.split("\n", a.general_lines)[:a.general_lines]) + "\n"
         t_gen, c_gen, _ = _median_time(lambda: interpret(sub, path, fast=False), 1)
@@ -214,8 +221,8 @@ def main(argv=None):
         print()
         print(f"{'':38s} {'wall s':>7s} {'M lines/s':>9s} {'ratio':>6s}   {'CPU s':>7s} "
               f"{'M lines/CPU s':>13s} {'ratio':>6s}")
-        fast_rate = n_lines / t_read
-        fast_cpu_rate = n_lines / c_read
+        fast_rate = n_lines / rows[0][1]
+        fast_cpu_rate = n_lines / rows[0][2]
         for name, t, c, n, note in rows:
             rate, cpu_rate = n / t, n / c
             print(f"{name:38s} {t:7.3f} {rate / 1e6:9.3f} {fast_rate / rate:5.1f}x   {c:7.3f} "
