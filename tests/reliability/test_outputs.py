@@ -127,9 +127,15 @@ def test_signals_at_random_moments_leave_old_or_new_outputs_never_partial(kill_s
 
 # -- full disk -----------------------------------------------------------------------------
 
-def _reference_outputs(tmp_path) -> dict[str, bytes]:
+def _reference_outputs(tmp_path, subprocess_run: bool = False) -> dict[str, bytes]:
+    """Outputs of an uninterrupted post of pocket.ngc, made the way the test under it runs
+    (in this process, or as a subprocess like the CLI test)."""
     ref = tmp_path / "ref"
     ref.mkdir()
+    if subprocess_run:
+        r = subprocess.run([*ORTHOPOST, *post_args(SAMPLES / "pocket.ngc", ref)], capture_output=True)
+        assert r.returncode == 0, r.stderr.decode()
+        return snapshot(ref)
     rep = orthopost.post(SAMPLES / "pocket.ngc", ref / OUTPUTS["program"],
                          trace=ref / OUTPUTS["trace"], report=ref / OUTPUTS["report"],
                          samples=ref / OUTPUTS["samples"])
@@ -235,7 +241,7 @@ def _mount_tmpfs(folder: Path, size: int) -> bool:
 
 @pytest.mark.parametrize("with_previous", [False, True])
 def test_real_full_disk_on_a_tiny_tmpfs(tmp_path, with_previous):
-    refs = _reference_outputs(tmp_path)
+    refs = _reference_outputs(tmp_path, subprocess_run=True)
     out = tmp_path / "tiny"
     out.mkdir()
     # whole pages: room for the report and the program, not for the trace
