@@ -441,7 +441,10 @@ class MotionMixin(OffsetsMixin):
         # the expansion runs in program units, as rs274 does (its peck loops accumulate
         # there; the same arithmetic gives the same number of pecks)
         cur = self.program_position(st)
-        cur_p = (cur[ia] / k, cur[ib] / k, cur[ic] / k)
+        # rounded to 1e-10 program units: a position that came from a word (Z-10.4) is
+        # that word's double again after mm -> units, so the level comparisons
+        # (current above R?) decide as rs274's do
+        cur_p = (round(cur[ia] / k, 10), round(cur[ib] / k, 10), round(cur[ic] / k, 10))
         il = st.cycle_il if st.cycle_il is not None else cur_p[2]
         inc = st.distance == 910
         words_abs = tuple(w[AXES[i]][0] if AXES[i] in w else None for i in (ia, ib))
