@@ -181,6 +181,7 @@ def _problem(toolpath, samples, machine, model, jn: Junctions):
     b = axes.b
     if chord is not None:
         b = _discrete_curvature(b, chord, ds, jn.at)
+        model.b_seen = b  # the plan's reported rho_ddot uses what it planned with
     curv, curv_axis = curvature_caps(b, axes.a_max)
     at = jn.at
     if len(at):  # junction samples: both sides, with what the corner leaves
@@ -399,8 +400,10 @@ def _actuator_rates(act: _Actuators, jn: Junctions, x, dt):
     rd = np.empty((3, n))
     rdd = np.empty((3, n))
     arrive = np.empty(n)
+    b_all = getattr(act, "b_seen", None)
+    b_all = act.b if b_all is None else b_all
     for i in range(3):
-        a, b = act.a[i], act.b[i]
+        a, b = act.a[i], b_all[i]
         np.multiply(a, v, out=rd[i])
         bx = b * x
         np.multiply(a, u_prev, out=arrive)  # the step arriving at each sample

@@ -38,3 +38,22 @@ def test_programmed_plan_is_complete(program):
     assert np.isfinite(p.t).all() and (np.diff(p.t) >= 0).all()
     assert p.cycle_time == pytest.approx(p.seg_time.sum(), rel=1e-9)
     assert sum(tt.duration for tt in p.tool_times) == pytest.approx(p.cycle_time, rel=1e-9)
+
+
+def test_arc_end_a_hair_off_the_next_line():
+    """CAM arcs end within the radius tolerance of the next block's start: the sampled
+    path then has a tiny kink one step into the line, which finite differences feel."""
+    from ._oracle import K, arc, line, run, toolpath
+
+    c = np.array(K(0, 0, 0))
+    true_end = c + (0.0, 1.0, 0.0)  # quarter turn of r = 1 mm from (1, 0, 0)
+    off = tuple(true_end - (0.0, 0.0005, 0.0))  # 0.5 µm short, along the next line
+    tp = toolpath(line(K(-20, 1e-9, 0), tuple(c + (1.0, 0, 0)), feed=6000.0),
+                  arc(tuple(c + (1.0, 0, 0)), tuple(c), (0, 0, 1), np.pi / 2, end=off, feed=6000.0),
+                  line(off, tuple(np.array(off) + (0, 20.0, 0)), feed=6000.0))  # a corner
+    for step in (0.5, 0.024):
+        samples, joints, p = run(tp, "safe", max_step=step)
+        assert not [d for d in p.diagnostics if d.code == "PT002"], step
+        v, a = fd_rates(p.t, samples.dwell, ik(samples.p))
+        assert np.abs(a).max() <= 17000.0 * 1.005, step
+        assert np.nanmax(np.abs(p.rho_ddot)) <= 17000.0 * (1 + 1e-9), step
