@@ -98,7 +98,7 @@ def _machine(path):
     if path not in _MACHINES:
         from .machine import load_machine
 
-        _MACHINES[path] = load_machine(path)[0]
+        _MACHINES[path] = load_machine(path)  # (machine or None, diagnostics)
     return _MACHINES[path]
 
 
@@ -107,7 +107,11 @@ def check_one(path: str, bo: BatchOptions) -> dict:
     from .outputs.report import file_report
     from .pipeline import Options, run
 
-    machine = _machine(bo.machine_file)
+    machine, mdiags = _machine(bo.machine_file)
+    if machine is None:  # invalid, or changed since the parent read it: never the default instead
+        from .outputs.report import invalid_file_report
+
+        return invalid_file_report(path, mdiags)
     result = run(path, machine, bo.options or Options())
     report = file_report(result)
     if bo.post_dir and report["verdict"] == "pass":
