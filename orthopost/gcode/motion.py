@@ -36,6 +36,14 @@ ARC_SPIRAL_ABS_TOLERANCE = {"inch": 2 * 0.001 * math.sqrt(2), "mm": 2 * 0.01 * m
 ARC_SPIRAL_REL_TOLERANCE = 0.001
 
 _TWO_PI = 2.0 * math.pi
+
+
+def _same_point(a0, b0, a1, b1) -> bool:
+    """Equal up to rounding (1e-12 relative, mm): what rs274 sees as equal program words."""
+    eps = 1e-12 * max(1.0, abs(a0), abs(b0), abs(a1), abs(b1))
+    return abs(a1 - a0) <= eps and abs(b1 - b0) <= eps
+
+
 _CYCLES = frozenset((730, 740, 810, 820, 830, 840, 850, 860, 870, 890))
 
 
@@ -345,6 +353,10 @@ class MotionMixin(OffsetsMixin):
                                  f"{r0:.4f} mm by {err:.4g} mm (tolerance {abs_tol:.4g} mm)", col)
         t0 = math.atan2(b0 - cb, a0 - ca)
         t1 = math.atan2(b1 - cb, a1 - ca)
+        if _same_point(a0, b0, a1, b1):
+            # a full circle; the start went through mm and offsets, so it may differ from
+            # the end word by a rounding error that must not turn 2 pi into ~0
+            t1 = t0
         if code == 30:
             if t1 <= t0:
                 t1 += _TWO_PI
@@ -367,7 +379,7 @@ class MotionMixin(OffsetsMixin):
 
     @staticmethod
     def _arc_r(a0, b0, a1, b1, radius, code, col, units):
-        if a0 == a1 and b0 == b1:
+        if _same_point(a0, b0, a1, b1):
             raise BlockError("GC007", "R-format arc with its end point equal to its start "
                              "(use I/J/K for full circles)", col, "R")
         abs_r = abs(radius)

@@ -138,3 +138,15 @@ def test_hostile_input_is_diagnosed_not_raised():
     tp = interpret(text, fast=False)
     assert [(d.code, d.line, d.column) for d in tp.diagnostics if d.code == "GC010"][0] == \
         ("GC010", 1, 253)
+
+
+def test_full_circles_survive_offsets_and_inches():
+    # the start position goes through mm and the work offsets; the end word must still be
+    # recognised as the start (a full turn, not a sliver)
+    import random
+    rng = random.Random(3)
+    for _ in range(300):
+        ox, oy, x, y, i = (round(rng.uniform(-50, 50), 4) for _ in range(5))
+        text = f"G20 G10 L2 P1 X{ox} Y{oy}\nG92 X{oy}\nG0 X{x} Y{y}\nG2 X{x} Y{y} I{i} F100\nM2"
+        tp = interpret(text, fast=False)
+        assert tp.sweep[1] == pytest.approx(-2 * math.pi), text
