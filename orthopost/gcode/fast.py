@@ -18,12 +18,14 @@ The subset (everything else returns ``None``):
 * M0 M1 M2 M30 M60 (stop events; M2/M30 end the program), M3 M4 M5 with S
   (spindle events), M7 M8 M9 (coolant events), M48 M49;
 * IJK arcs (incremental or G90.1 absolute) and R arcs, full circles, helices
-  (no P turns);
+  (no P turns); I, J, K, R only on arc blocks;
+* a tool table option is fine (nothing in the subset uses it) if it reads
+  without a diagnostic;
 * no diagnostic but the warning for a program without M2/M30 or closing
-  ``%`` (GC022, reproduced): any other error or warning the general interpreter would
-  report (a feed move without F, an arc whose radii differ, two words of one
-  modal group, a repeated letter, words after the program end, no motion...)
-  makes :func:`try_fast` return ``None``.  Decisions that sit within rounding
+  ``%`` (GC022, reproduced): any other error or warning the general
+  interpreter would report (a feed move without F, an arc whose radii differ,
+  two words of one modal group, a repeated letter, words after the program
+  end, no motion...) makes :func:`try_fast` return ``None``.  Decisions that sit within rounding
   of a tolerance (arc radius checks, R arcs near a half circle) also return
   ``None``, because numpy's and ``math``'s ``hypot`` may differ by one ulp.
 
