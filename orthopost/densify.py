@@ -116,11 +116,11 @@ def densify(tp: Toolpath, max_step: float = tolerances.MAX_STEP,
     count = _counts(tp, length, max_step, chord_tolerance)
     n_move = int(count.sum())
     first_moving = int(np.argmax(count > 0)) if n_move else 0
-    n = n_move + 1
+    n = n_move + 1 if m else 0  # no segment at all: no sample (sample 0 needs a segment)
     seg_first = np.empty(m, dtype=np.int64)
     seg_first[:] = 1 + np.concatenate(([0], np.cumsum(count)[:-1])) if m else 0
     seg = np.empty(n, dtype=np.int32)
-    seg[0] = first_moving
+    seg[:1] = first_moving
     seg[1:] = np.repeat(np.arange(m, dtype=np.int32), count)
     local = np.arange(1, n, dtype=np.int64) - seg_first[seg[1:]] + 1
     u = np.zeros(n)
@@ -159,10 +159,11 @@ def _sample(tp, length, seg, u, first_moving, n):
     p = np.empty((n, 3))
     tangent = np.empty((n, 3))
     curvature = np.zeros((n, 3))
-    p[0] = tp.start[first_moving] if m else 0.0
-    if n == 1:
-        tangent[0] = 0.0
+    if n <= 1:
+        p[:1] = tp.start[first_moving] if m else 0.0
+        tangent[:1] = 0.0
         return p, tangent, curvature
+    p[0] = tp.start[first_moving]
     segs = seg[1:]
     us = u[1:, None]
     d = tp.end - tp.start  # (m, 3)

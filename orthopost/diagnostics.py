@@ -20,6 +20,8 @@ prefix  stage
 ``BS``  parallelogram bar stress and buckling
 ``PT``  time law and outputs (short blocks, plan verification)
 ``RN``  running a batch: time limits, worker crashes, internal errors
+``WS``  workspace margin (information)
+``CL``  collisions with fixture and stock meshes
 ======  ==========================================================
 """
 
@@ -228,6 +230,7 @@ CODES: dict[str, CodeInfo] = _table(
     ("PT004", E, "plan", "joint-space program drives an actuator beyond its velocity limit"),
     ("PT005", E, "output", "joint-space program cannot be written or read back as planned"),
     # -- collisions with the fixture / stock (orthopost.geometry)
+    ("WS001", I, "workspace-margin", "smallest margin to the well-conditioned workspace edge"),
     ("CL001", E, "collision", "a machine body (bar, carriage or tool) touches the fixture or stock"),
     ("CL002", E, "collision", "fixture or stock file cannot be read as a mesh"),
     ("CL003", W, "collision", "fixture or stock mesh is not watertight (checked as a thin shell)"),

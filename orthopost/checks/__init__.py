@@ -11,6 +11,7 @@ from .conditioning import check_conditioning
 from .reach import check_reach
 from .actuators import check_actuators
 from .stress import check_stress
+from .geometry import check_collision, check_margin
 
 __all__ = ["CheckResult", "CheckContext", "CHECKS", "run_checks"]
 
@@ -23,12 +24,19 @@ CHECKS = {
     "actuator-acceleration": ("Actuator acceleration limits",
                               lambda c: check_actuators(c, "acceleration")),
     "bar-stress": ("Parallelogram bar stress and buckling", check_stress),
+    "collision": ("Bars, carriages and tool against fixture and stock meshes", check_collision),
+    "workspace-margin": ("Smallest margin to the well-conditioned workspace edge", check_margin),
 }
 
 
-def run_checks(toolpath, samples, joints, plan, machine, only=None) -> tuple[CheckResult, ...]:
-    """Run every check (or those named in ``only``) and return their results in order."""
-    ctx = CheckContext(toolpath, samples, joints, plan, machine)
+def run_checks(toolpath, samples, joints, plan, machine, only=None, *, fixtures=(),
+               margin=False) -> tuple[CheckResult, ...]:
+    """Run every check (or those named in ``only``) and return their results in order.
+
+    ``fixtures`` (orthopost.geometry.fixture.Fixture objects) enable the
+    collision check; ``margin`` the workspace-margin measurement.
+    """
+    ctx = CheckContext(toolpath, samples, joints, plan, machine, tuple(fixtures), margin)
     out = []
     for name, (title, fn) in CHECKS.items():
         if only is not None and name not in only:

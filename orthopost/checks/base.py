@@ -14,13 +14,17 @@ __all__ = ["CheckContext", "CheckResult", "per_axis", "diagnose"]
 
 @dataclass(frozen=True)
 class CheckContext:
-    """The stage outputs a check reads (toolpath, samples, joints, plan, machine)."""
+    """The stage outputs a check reads (toolpath, samples, joints, plan, machine),
+    plus what opt-in checks need: fixture / stock meshes, whether to measure the
+    workspace margin."""
 
     toolpath: object
     samples: object
     joints: object
     plan: object
     machine: object
+    fixtures: tuple = ()
+    margin: bool = False
 
 
 @dataclass(frozen=True)

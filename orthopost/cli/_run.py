@@ -28,15 +28,16 @@ def pipeline_options(f):
     return f
 
 
-def make_options(max_step, feed_mode, tool_table, block_delete):
-    from dataclasses import fields, replace
+def make_options(max_step, feed_mode, tool_table, block_delete, *, fixtures=(), margin=False):
+    """pipeline.Options from the shared flags (``fixtures``: loaded meshes)."""
+    from dataclasses import replace
 
     from ..gcode import GcodeOptions
     from ..pipeline import Options
 
-    names = {f.name for f in fields(GcodeOptions)}
-    g = {k: v for k, v in (("tool_table", tool_table), ("block_delete", block_delete)) if k in names}
-    return Options(max_step=max_step, feed_mode=feed_mode, gcode=replace(GcodeOptions(), **g))
+    gcode = replace(GcodeOptions(), tool_table=tool_table, block_delete=block_delete)
+    return Options(max_step=max_step, feed_mode=feed_mode, gcode=gcode, fixtures=tuple(fixtures),
+                   workspace_margin=margin)
 
 
 def guarded(call, path):

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import click
 
+from ._fixture import fixture_options, load_fixtures_or_exit
 from ._options import load_machine_or_exit, machine_option, verbosity_options
 from ._run import (exit_code, guarded, make_options, pipeline_options, report_options,
                    summarize, write_reports)
@@ -13,10 +14,13 @@ from ._run import (exit_code, guarded, make_options, pipeline_options, report_op
 @click.argument("files", nargs=-1, required=True, type=click.Path(dir_okay=False, allow_dash=True))
 @machine_option
 @pipeline_options
+@fixture_options
+@click.option("--margin/--no-margin", default=True, show_default=True,
+              help="Report the smallest margin to the well-conditioned workspace edge (WS001).")
 @report_options
 @verbosity_options
-def command(files, machine_file, max_step, feed_mode, tool_table, block_delete, json_path,
-            junit_path, sarif_path):
+def command(files, machine_file, max_step, feed_mode, tool_table, block_delete, fixtures, margin,
+            json_path, junit_path, sarif_path):
     """Check NC programs: reachability, conditioning, actuator limits, bar stress.
 
     A summary goes to stderr; exit 0 when every check passes, 1 when a check
@@ -26,11 +30,14 @@ def command(files, machine_file, max_step, feed_mode, tool_table, block_delete, 
     Examples:
       orthopost check samples/programs/pocket.ngc
       orthopost check samples/programs/*.ngc --json report.json
+      orthopost check part.ngc --fixture vice.stl --fixture-offset 0,0,-80
     """
     from ..api import check
 
     machine = load_machine_or_exit(machine_file)
-    options = make_options(max_step, feed_mode, tool_table, block_delete)
+    meshes = load_fixtures_or_exit(fixtures)
+    options = make_options(max_step, feed_mode, tool_table, block_delete, fixtures=meshes,
+                           margin=margin)
     reports = []
     for path in files:
         rep = guarded(lambda: check(path, machine=machine, options=options), path)

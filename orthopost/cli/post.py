@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import click
 
+from ._fixture import fixture_options, load_fixtures_or_exit
 from ._options import load_machine_or_exit, machine_option, verbosity_options
 from ._run import exit_code, guarded, make_options, pipeline_options, summarize
 
@@ -29,10 +30,11 @@ from ._run import exit_code, guarded, make_options, pipeline_options, summarize
               help="Write the joint-space program even when a check fails (never on bad input).")
 @machine_option
 @pipeline_options
+@fixture_options
 @verbosity_options
 def command(file, out_path, trace_path, trace_rate, trace_topics, json_path, samples_path,
             chord_tolerance, comments, force, machine_file, max_step, feed_mode, tool_table,
-            block_delete):
+            block_delete, fixtures):
     """Post-process FILE into a joint-space program for the three actuators.
 
     The program is written only when every check passes (or with --force when
@@ -47,7 +49,8 @@ def command(file, out_path, trace_path, trace_rate, trace_topics, json_path, sam
     from ..api import post
 
     machine = load_machine_or_exit(machine_file)
-    options = make_options(max_step, feed_mode, tool_table, block_delete)
+    options = make_options(max_step, feed_mode, tool_table, block_delete,
+                           fixtures=load_fixtures_or_exit(fixtures))
     topics = tuple(t.strip() for t in trace_topics.split(",")) if trace_topics else None
     rep = guarded(lambda: post(file, out_path, machine=machine, trace=trace_path, report=json_path,
                                samples=samples_path, trace_rate=trace_rate, trace_topics=topics,

@@ -220,6 +220,8 @@ class Template:
         elif out.shape != (n, self.width) or out.dtype != np.uint8:
             raise ValueError(f"out must be ({n}, {self.width}) uint8, got {out.shape} {out.dtype}")
         out[:] = self._background  # every literal at once; holes are overwritten below
+        if n == 0:
+            return out
         for kind, width, holes in self._groups:
             if kind == "f":
                 block = _format_floats(np.stack([np.asarray(columns[k], dtype=np.float64) for k, _ in holes],

@@ -676,7 +676,8 @@ def build_joint_program(result, *, chord_tolerance: float | None = None, comment
 
     emit(["G21 G90 G93 G61"])
     emit([x.rstrip() for x in post.preamble.splitlines() if x.strip()], verbatim=True)
-    emit(["G0 " + xyz % tuple(cmd[0])])
+    if len(cmd):  # a program without motion has no start point to go to
+        emit(["G0 " + xyz % tuple(cmd[0])])
     done = 0
     for sample, _seg, _order, lines in _items(result, comments):
         j = int(kept_of_sample[sample])  # always kept: events and dwells sit at segment ends

@@ -140,6 +140,9 @@ def joint_trajectory(result, period: float | None = None) -> Trajectory:
         raise ValueError(f"period must be > 0, got {period}")
     if not np.isfinite(result.joints.rho).all():
         raise ValueError("some samples are unreachable: there is no joint trajectory")
+    if len(result.samples) == 0:  # a program without motion: an empty trajectory
+        e3 = np.zeros((0, 3))
+        return Trajectory(np.zeros(0), e3, e3.copy(), e3.copy(), np.zeros(0, dtype=np.int32), period)
     tg = _ticks(result, period)
     parts = [_state(result, tg[j:j + _CHUNK]) for j in range(0, len(tg), _CHUNK)]
     rho, rd, rdd, line = (np.concatenate(x) for x in zip(*parts))

@@ -137,3 +137,24 @@ def test_junit_and_sarif_reports(tmp_path):
         ("RC002", 7), ("RC002", 8)]
     rules = doc["runs"][0]["tool"]["driver"]["rules"]
     assert all(rules[r["ruleIndex"]]["id"] == r["ruleId"] for r in results)
+
+
+def test_fixture_and_margin_are_wired_into_check(tmp_path):
+    import trimesh
+
+    # a 20 mm box centred 120 mm below machine zero: the tool (60 mm below the controlled
+    # point, machine file [body]) enters it when the program goes below Z = -50
+    box = trimesh.creation.box(extents=(20, 20, 20))
+    box.apply_translation((0, 0, -120))
+    stl = tmp_path / "box.stl"
+    box.export(stl)
+    prog = tmp_path / "p.ngc"
+    prog.write_text("G21 G90\nG0 X0 Y0 Z0\nG1 Z-55 F500\nG0 Z0\nM2\n")
+    r = run("check", prog, "--fixture", stl)
+    assert r.exit_code == 1
+    cl = [ln for ln in r.stderr.splitlines() if "error CL001" in ln]
+    assert cl and all(f"{prog}:3:" in ln for ln in cl)
+    assert "penetration 5.00 mm" in cl[0]  # tip at Z -115, box top at Z -110
+    assert "WS001" in r.stderr and "mm inside" in r.stderr
+    r = run("check", prog, "--no-margin")
+    assert r.exit_code == 0 and "WS001" not in r.stderr and "CL001" not in r.stderr

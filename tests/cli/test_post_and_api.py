@@ -2,6 +2,8 @@
 
 import shutil
 
+import pytest
+
 from click.testing import CliRunner
 
 import orthopost
@@ -69,3 +71,20 @@ def test_api_check_and_post(tmp_path):
     assert rep.passed and set(rep.written) == {str(out), str(tmp_path / "r.json")}
     rep = post(SAMPLES / "stroke.ngc", tmp_path / "k.ngc", force=True)
     assert rep.verdict == "fail" and str(tmp_path / "k.ngc") in rep.written
+
+
+@pytest.mark.parametrize("text", ["", "(only a comment)\n", "G21 G90\nM2\n", "G4 P1\nM2\n"])
+def test_programs_without_motion_post_every_output(tmp_path, text):
+    from mcap.reader import make_reader
+
+    prog = tmp_path / "p.ngc"
+    prog.write_text(text)
+    out = {k: tmp_path / f"o.{k}" for k in ("ngc", "mcap", "json", "npz")}
+    r = run("post", prog, "-o", out["ngc"], "--trace", out["mcap"], "--json", out["json"],
+            "--samples", out["npz"])
+    assert r.exit_code == 0, r.output
+    lines = [ln for ln in out["ngc"].read_text().splitlines() if not ln.startswith("(")]
+    assert lines[0] == "G21 G90 G93 G61" and lines[-1] == "M2"
+    assert ("G4 P1" in lines) == ("G4" in text)
+    with open(out["mcap"], "rb") as f:
+        assert make_reader(f, validate_crcs=True).get_summary() is not None
