@@ -156,8 +156,13 @@ def velocity_caps(a: np.ndarray, v_max: np.ndarray):
     cap_sqr : (k,) float64, mm²/s² (``inf`` where nothing limits)
     axis : (k,) int8, the binding axis
     """
+    rows = []
     with np.errstate(divide="ignore"):
-        return _argmin_rows([(v_max[i] / np.abs(a[i])) ** 2 for i in range(len(a))])
+        for i in range(len(a)):
+            r = np.abs(a[i])
+            np.divide(v_max[i], r, out=r)
+            rows.append(np.multiply(r, r, out=r))
+    return _argmin_rows(rows)
 
 
 def curvature_caps(b: np.ndarray, a_max: np.ndarray):
@@ -186,12 +191,16 @@ def bound_terms(a: np.ndarray, b: np.ndarray, a_max: np.ndarray) -> AffineBounds
         a_max = a_max[:, None]
     absa = np.abs(a)
     moving = absa > _A_TINY
-    with np.errstate(divide="ignore", invalid="ignore"):
-        inv = np.where(moving, 1.0 / absa, 0.0)
+    inv = np.zeros_like(absa)
+    np.divide(1.0, absa, out=inv, where=moving)
+    alpha = np.multiply(a_max, inv)
+    alpha[~moving] = np.inf
     bs = np.where(a < 0, -b, b)
-    alpha = np.where(moving, a_max * inv, np.inf)
-    return AffineBounds(acc_alpha=alpha, acc_beta=np.maximum(bs, 0.0) * inv,
-                        dec_alpha=alpha, dec_beta=np.maximum(-bs, 0.0) * inv)
+    bs *= inv
+    acc_beta = np.maximum(bs, 0.0)
+    np.negative(bs, out=bs)
+    dec_beta = np.maximum(bs, 0.0, out=bs)
+    return AffineBounds(acc_alpha=alpha, acc_beta=acc_beta, dec_alpha=alpha, dec_beta=dec_beta)
 
 
 def evaluate_bounds(terms: AffineBounds, x_hat: np.ndarray, with_axes: bool = False):
