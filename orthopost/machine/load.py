@@ -38,8 +38,8 @@ def _locate(text: str, section: str | None, key: str) -> int | None:
         m = re.match(r"\[\s*([A-Za-z0-9_.-]+)\s*\]", line)
         if m:
             current = m.group(1)
-            if section is not None and key is None:
-                return no if current == section else None
+            if section is None and current == key:  # a whole table, e.g. an unknown [section]
+                return no
             continue
         if current == section and re.match(rf"{re.escape(key)}\s*=", line):
             return no
@@ -129,7 +129,8 @@ class _Checker:
         if kind in ("digits", "count"):
             lo, hi = (0, 9) if kind == "digits" else (0, 10**9)
             if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
-                self.err("MF003" if not isinstance(v, int) else "MF004", section, key,
+                wrong_type = isinstance(v, bool) or not isinstance(v, int)
+                self.err("MF003" if wrong_type else "MF004", section, key,
                          f"expected a whole number from {lo} to {hi}, got {v!r}")
                 return None
             return v
@@ -157,17 +158,39 @@ def _cross_checks(m: Machine, chk: _Checker) -> None:
     for section, lo_key, hi_key, lo, hi in pairs:
         if any(a >= b for a, b in zip(lo, hi)):
             chk.err("MF005", section, lo_key, f"must be below {section}.{hi_key} ({list(lo)} vs {list(hi)})")
-    if m.limits.kappa_max < 1:
-        chk.err("MF004", "limits", "kappa_max", f"must be >= 1, got {m.limits.kappa_max:g}")
+    lim = m.limits
+    if lim.kappa_max < 1:
+        chk.err("MF004", "limits", "kappa_max", f"must be >= 1, got {lim.kappa_max:g}")
+    # at the isotropic (home) pose J = I: every psi is 1, so the bounds must admit 1
+    if not lim.psi_min <= 1.0 <= lim.psi_max:
+        key = "psi_min" if lim.psi_min > 1.0 else "psi_max"
+        chk.err("MF007", "limits", key, f"psi bounds [{lim.psi_min:g}, {lim.psi_max:g}] exclude the "
+                "home pose, where every transmission factor is 1")
+    if not lim.alpha_max < np.pi / 2:
+        chk.err("MF004", "limits", "alpha_max",
+                f"must be below 90 deg (a parallelogram singularity), got {np.degrees(lim.alpha_max):g}")
+    if not lim.serial_margin < 1.0:
+        chk.err("MF004", "limits", "serial_margin",
+                f"must be below 1 (n_i.e_i is at most 1), got {lim.serial_margin:g}")
+    if not lim.parallel_margin < 1.0:
+        chk.err("MF004", "limits", "parallel_margin",
+                f"must be below 1 (|det N| is 1 at the home pose), got {lim.parallel_margin:g}")
     L = m.geometry.leg_length
     lo, hi = np.array(m.joints.stroke_min), np.array(m.joints.stroke_max)
     if np.any(lo > L) or np.any(hi < L):
         chk.err("MF007", "joints", "stroke_min",
                 f"the isotropic (home) pose rho_i = L = {L:g} mm lies outside the strokes")
     box = np.array([m.workspace.prescribed_min, m.workspace.prescribed_max])
-    if np.any(np.abs(box) >= L):
+    # every corner of the prescribed cube must be within every leg's reach:
+    # leg i reaches p when the two other coordinates satisfy p_j^2 + p_k^2 <= L^2
+    corners = np.array([[box[i, 0], box[j, 1], box[k, 2]] for i in (0, 1) for j in (0, 1) for k in (0, 1)])
+    sq = corners**2
+    reach = np.stack([sq[:, 1] + sq[:, 2], sq[:, 0] + sq[:, 2], sq[:, 0] + sq[:, 1]], axis=1)
+    if np.any(reach > L * L):
+        far = corners[np.argmax(reach.max(axis=1))]
         chk.err("MF004", "workspace", "prescribed_max",
-                f"the prescribed cube must lie within |p_i| < L = {L:g} mm")
+                f"the prescribed cube's corner {far.round(3).tolist()} mm is beyond the legs' "
+                f"reach (L = {L:g} mm)")
 
 
 def _build(data: dict, file: str, text: str, base: Machine | None) -> tuple[Machine | None, list[Diagnostic]]:

@@ -126,3 +126,26 @@ def test_overlay_and_degrees():
 def test_sample_machine_file_is_a_byte_copy_of_the_embedded_one():
     embedded = (ROOT / "orthopost" / "machine" / "orthoglide.toml").read_bytes()
     assert (ROOT / "samples" / "machines" / "orthoglide.toml").read_bytes() == embedded
+
+
+@pytest.mark.parametrize("text, code, key", [
+    ("[limits]\nalpha_max = 95.0\n", "MF004", "limits.alpha_max"),  # beyond the 90 deg singularity
+    ("[limits]\nserial_margin = 2.0\n", "MF004", "limits.serial_margin"),  # n.e is at most 1
+    ("[limits]\nparallel_margin = 1.5\n", "MF004", "limits.parallel_margin"),
+    ("[limits]\npsi_min = 1.5\npsi_max = 3.0\n", "MF007", "limits.psi_min"),  # J = I at home: psi = 1
+    ("[limits]\npsi_max = 0.9\npsi_min = 0.5\n", "MF007", "limits.psi_max"),
+    # (250, 250, z): leg 3 would need sqrt(2) * 250 = 354 mm > L = 310 mm
+    ("[workspace]\nprescribed_min = [-250.0, -250.0, -250.0]\nprescribed_max = [250.0, 250.0, 250.0]\n",
+     "MF004", "workspace.prescribed_max"),
+    ("[post]\nprecision = true\n", "MF003", "post.precision"),
+])
+def test_values_the_model_cannot_use_are_refused(text, code, key):
+    m, diags = load_machine("bad.toml", text=text)
+    assert m is None
+    assert [(d.code, d.key) for d in diags if d.severity == 2] == [(code, key)]
+
+
+def test_unknown_section_has_its_line():
+    m, diags = load_machine("x.toml", text="name = \"m\"\n\n[colours]\nbars = \"red\"\n")
+    assert m is not None
+    assert [(d.code, d.key, d.line) for d in diags] == [("MF002", "colours", 3)]
