@@ -307,6 +307,10 @@ class Interpreter(MotionMixin):
 
     def _return(self, value):
         fr = self.frames.pop()
+        depth = len(self.frames)
+        for table in (self.loop_count, self.repeat_left):  # loops left by the return
+            for key in [key for key in table if key[1] > depth]:
+                del table[key]
         p = self.params
         p.numbered[1:31] = fr.saved
         p.locals = fr.saved_locals
