@@ -116,10 +116,10 @@ def test_path_control_recorded_per_segment():
 
 
 def test_return_from_inside_a_loop_resets_its_count():
-    # each call leaves its loop through return after 3 iterations; with a limit of 5 the
+    # each call leaves its loop through return after 3 iterations; with a limit of 4 the
     # second call must not inherit the first call's count
     text = ("o1 sub\n#2=0\no2 while [1]\n#2=[#2+1]\nG91 G0 X1\no3 if [#2 ge 3]\no1 return\n"
             "o3 endif\no2 endwhile\no1 endsub\no1 call\no1 call\nM2")
-    tp, _ = ends(text, max_loop_iterations=5)
+    tp, _ = ends(text, max_loop_iterations=4)
     assert not [d for d in tp.diagnostics if d.code == "GC016"]
     assert len(tp) == 6
