@@ -21,15 +21,19 @@ REPORT_VERSION = 1
 
 #: Diagnostic code prefixes that mean "bad input" (exit 2) rather than "a check failed" (exit 1).
 INPUT_PREFIXES = ("IO", "MF", "GC")
+#: ... except these, which are about outputs that could not be written: the file is then
+#: "error" (orthopost could not finish it), not bad input
+OUTPUT_CODES = ("IO004", "IO005")
 
 
 def verdict(diagnostics) -> str:
     """``"invalid"`` (an input error), ``"error"`` (orthopost could not finish the file:
-    time limit, crash, internal error), ``"fail"`` (a check error) or ``"pass"``."""
+    time limit, crash, internal error, an output that could not be written),
+    ``"fail"`` (a check error) or ``"pass"``."""
     errors = [d for d in diagnostics if d.severity >= Severity.ERROR]
-    if any(d.code.startswith(INPUT_PREFIXES) for d in errors):
+    if any(d.code.startswith(INPUT_PREFIXES) and d.code not in OUTPUT_CODES for d in errors):
         return "invalid"
-    if any(d.code.startswith("RN") for d in errors):
+    if any(d.code.startswith("RN") or d.code in OUTPUT_CODES for d in errors):
         return "error"
     return "fail" if errors else "pass"
 
