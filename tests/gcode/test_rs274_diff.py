@@ -19,6 +19,7 @@ from __future__ import annotations
 import glob
 import os
 import re
+import shutil
 
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -79,7 +80,8 @@ def _samples():
     return out
 
 
-SAMPLES = _samples() if os.path.isdir(NCFILES) else []
+#: (empty without rs274: the module must import, its tests are then skipped by conftest)
+SAMPLES = _samples() if os.path.isdir(NCFILES) and shutil.which("rs274") else []
 
 #: Samples that use only supported words but hit a documented difference
 #: (docs/gcode-dialect.md, "Differences from rs274").
