@@ -272,6 +272,9 @@ def _program_end(text, file, w, L, m_int, word_lines, n_lines):
 def _build(text, file, opts, sha256, w):
     n_lines = len(w.line_start) - 1  # lines of the text with its final line feed
     L, wl, (g10, ggrp, m_int, mgrp) = _words(w, n_lines)
+    if len(L[_N].pos):  # the general lexer wants a digit right after N ("N.5" is an error)
+        after = np.frombuffer(text.encode("ascii"), np.uint8)[np.minimum(L[_N].pos + 1, len(text) - 1)]
+        _need(((after >= 48) & (after <= 57)).all(), "an N word not followed by a digit")
     diagnostics = _program_end(text, file, w, L, m_int, wl, n_lines)
 
     def group_words(g):

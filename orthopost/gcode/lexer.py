@@ -20,9 +20,14 @@ input: problems become ``Line.error``.
 
 from __future__ import annotations
 
+import re
+
 from dataclasses import dataclass, field
 
 from .expressions import ExprError, parse_bracketed, parse_target, parse_value
+
+#: an N word's number: digits, then at most one decimal point and digits
+_LINE_NUMBER = re.compile(r"\d+\.?\d*")  # rs274 refuses N.5
 
 __all__ = ["Word", "OWord", "Line", "LexError", "lex_line", "WORD_LETTERS", "O_KEYWORDS"]
 
@@ -188,11 +193,14 @@ def _words(s: str, cols, line: Line):
         if c == "n" and not line.words and not line.assignments:
             # line number: digits only (no expressions), kept as a word
             j = i + 1
-            while j < n and (s[j].isdigit() or s[j] == "."):
+            while j < n and s[j] in "0123456789.":  # ASCII only: str.isdigit() takes '²'
                 j += 1
+            digits = s[i + 1:j]
             if j == i + 1:
                 raise _WordError("GC002", "N word without a number", col, "n")
-            line.words.append(Word("n", float(s[i + 1:j]), col, s[i:j]))
+            if not _LINE_NUMBER.fullmatch(digits):
+                raise _WordError("GC002", f"bad line number N{digits}", col, "n")
+            line.words.append(Word("n", float(digits), col, s[i:j]))
             i = j
             continue
         value, j = parse_value(s, i + 1, cols)

@@ -17,6 +17,10 @@ _EXPECT = re.compile(r"\(expect (GC\d{3}) line (\d+)\)")
 #: LinuxCNC accepts these (orthopost does not support them; endless_loop just runs on).
 RS274_ACCEPTS = {"cutter_comp.ngc", "spline.ngc", "probe.ngc", "feed_per_rev.ngc",
                  "endless_loop.ngc"}
+#: files whose error is in the N word itself: the N<line> numbering of the differential
+#: harness would replace it, so rs274 reads them as they are (see test below)
+N_WORD_ERRORS = {"bad_line_number.ngc", "unicode_digit_line_number.ngc",
+                 "line_number_without_digits.ngc"}
 
 
 def expected(path):
@@ -35,10 +39,23 @@ def test_bad_file(path):
 
 
 @pytest.mark.rs274
-@pytest.mark.parametrize("path", [p for p in BAD if p.name not in RS274_ACCEPTS],
-                         ids=[p.name for p in BAD if p.name not in RS274_ACCEPTS])
+@pytest.mark.parametrize("path", [p for p in BAD if p.name not in RS274_ACCEPTS | N_WORD_ERRORS],
+                         ids=[p.name for p in BAD if p.name not in RS274_ACCEPTS | N_WORD_ERRORS])
 def test_rs274_rejects_at_the_same_line(path):
     from .rs274 import run_rs274
     _, line = expected(path)
     res = run_rs274(path.read_text())
     assert not res.ok and res.error_line == line, (res.error_line, res.message)
+
+
+@pytest.mark.rs274
+@pytest.mark.parametrize("path", [p for p in BAD if p.name in N_WORD_ERRORS],
+                         ids=[p.name for p in BAD if p.name in N_WORD_ERRORS])
+def test_rs274_rejects_bad_line_numbers_on_the_same_line(path):
+    from .rs274 import run_rs274
+    _, line = expected(path)
+    res = run_rs274(path.read_text(encoding="utf-8"), number=False)
+    assert not res.ok
+    # unnumbered, rs274 names the line by its text: the last line it prints on stderr
+    printed = [ln for ln in res.stderr.splitlines() if ln.strip()][-1].strip()
+    assert printed == path.read_text(encoding="utf-8").split("\n")[line - 1].strip()

@@ -217,6 +217,7 @@ BAIL = [
     ("G1 F10 X1 I5\n", "an I, J, K or R word on a block that is no arc", True),
     ("R2\nG0 X1\n", "an I, J, K or R word on a block that is no arc", True),
     ("N-5 G0 X1\n", "a signed N word", True),
+    ("N.5 G0 X1\nM2\n", "an N word not followed by a digit", True),
     ("G0 X1 N5\n", "an N word that is not the first word", False),
     ("G0 X1\n%\nG0 X2\n", "words after the program end", True),
     ("G0 X1 %\n", "a '%' marker on a line with words", True),

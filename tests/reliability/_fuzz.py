@@ -44,9 +44,9 @@ class InvariantBroken(AssertionError):
 #: Bugs found by fuzzing and reported to the owner of the code (exception type, file, function).
 #: The CI slice discards inputs that hit one of these (so that the committed suite passes); the
 #: runner (bench/fuzz.py) reports them.  Remove an entry when its bug is fixed.
-KNOWN_BUGS = [
-    # a leading N word whose number the lexer's float() rejects: "N1..2", "N.", "N\u00b2"
-    ("ValueError", "gcode/lexer.py", "_words"),
+KNOWN_BUGS: list = [
+    # (exception type, file, function) of a crash found and not yet fixed; empty now
+    # (the N-word crash on "N1..2", "N.", "N\u00b2" was fixed in gcode/lexer.py)
 ]
 
 
