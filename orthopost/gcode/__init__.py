@@ -102,7 +102,7 @@ def interpret(text: str, file: str = "<input>", options: GcodeOptions = GcodeOpt
                               file=file, line=line.number, column=lim + 1, text=raw[:80]))
     interp = Interpreter(options, tools, _sub_loader(options))
     interp.run(prog)
-    diags.extend(interp.diags)
+    diags.extend(interp.diagnostics())
     if not interp.records and not any(d.severity >= 2 for d in diags):
         diags.append(make("GC011", "program has no motion", file=file))
     n_lines = len(prog.lines) - (1 if text.endswith("\n") else 0)

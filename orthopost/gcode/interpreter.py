@@ -55,6 +55,7 @@ class Interpreter(MotionMixin):
         self.records: list[dict] = []
         self.events: list = []
         self.diags: list[Diagnostic] = []
+        self._repeats: dict = {}  # (code, file, line, column, message) -> times found
         self.ended = False
         self.frames: list[_Frame] = []
         self.loop_count: dict = {}
@@ -65,10 +66,28 @@ class Interpreter(MotionMixin):
 
     # -- diagnostics ---------------------------------------------------------
     def diag(self, code, message, prog, line, column=None, text=None):
-        """Record a diagnostic; ``text`` defaults to the source line (stripped)."""
+        """Record a diagnostic; ``text`` defaults to the source line (stripped).
+
+        The same problem at the same place (a block run again by a loop or a
+        call) is recorded once and counted: see :meth:`diagnostics`.
+        """
+        key = (code, prog.file, line, column, message)
+        if key in self._repeats:
+            self._repeats[key] += 1
+            return
+        self._repeats[key] = 1
         if text is None and line is not None and 0 < line <= len(prog.lines):
             text = prog.lines[line - 1].text.strip() or None
         self.diags.append(make(code, message, file=prog.file, line=line, column=column, text=text))
+
+    def diagnostics(self) -> list[Diagnostic]:
+        """Every recorded diagnostic once, those found again saying how often."""
+        out = []
+        for d in self.diags:
+            n = self._repeats.get((d.code, d.file, d.line, d.column, d.message), 1)
+            out.append(d if n == 1 else d.with_(message=f"{d.message} (found {n} times: the block "
+                                                        "ran again in a loop or call)"))
+        return out
 
     def _install_computed(self):
         st = lambda: self.state  # noqa: E731

@@ -123,3 +123,13 @@ def test_return_from_inside_a_loop_resets_its_count():
     tp, _ = ends(text, max_loop_iterations=4)
     assert not [d for d in tp.diagnostics if d.code == "GC016"]
     assert len(tp) == 6
+
+
+def test_an_error_inside_a_loop_is_reported_once_with_its_count():
+    from orthopost.gcode import interpret
+
+    text = "#1=0\no100 while [#1 LT 500]\nG1 X1 Q5 F100\n#1=[#1+1]\no100 endwhile\nM2\n"
+    tp = interpret(text, "x.ngc")
+    errs = [d for d in tp.diagnostics if d.severity >= 2]
+    assert [(d.code, d.line) for d in errs] == [("GC001", 3)]
+    assert "found 500 times" in errs[0].message
