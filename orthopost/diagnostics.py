@@ -170,6 +170,7 @@ CODES: dict[str, CodeInfo] = _table(
     ("IO004", E, "output", "output would overwrite an input file"),
     ("IO005", E, "output", "output cannot be written"),
     ("IO006", E, "input", "file is not a readable MCAP trace"),
+    ("IO007", E, "input", "input file too large"),
     # -- machine file
     ("MF001", E, "machine", "machine file is not valid TOML"),
     ("MF002", W, "machine", "unknown key in machine file"),

@@ -37,6 +37,10 @@ class GcodeOptions:
         Longest accepted line (characters, line end excluded); rs274 accepts 252.
     keep_text : bool
         Keep the program text in ``Toolpath.source.text`` (outputs attach it).
+    max_file_bytes : int
+        Largest program file read (bytes; IO007 beyond): 1 GiB, some 40 M
+        lines of CAM output, so that ``/dev/zero`` or a wrong file cannot
+        exhaust memory.
     """
 
     block_delete: bool = False
@@ -49,3 +53,4 @@ class GcodeOptions:
     tool_direction: tuple[float, float, float] = (0.0, 0.0, 1.0)
     max_line_length: int = 252
     keep_text: bool = False
+    max_file_bytes: int = 1 << 30

@@ -59,15 +59,20 @@ def read_program(path: str, options: GcodeOptions = GcodeOptions(), *, text: str
             text = text.replace("\r\n", "\n").replace("\r", "\n")
         return interpret(text, path, options, sha256=sha)
     name = "<stdin>" if path == "-" else path
+    limit = options.max_file_bytes
     try:
         if path == "-":
-            data = sys.stdin.buffer.read()
+            data = sys.stdin.buffer.read(limit + 1)
         else:
             with open(path, "rb") as f:
-                data = f.read()
+                data = f.read(limit + 1)
     except OSError as exc:
         reason = exc.strerror or str(exc)
         return empty_toolpath(name, "", [make("IO001", f"cannot read {name}: {reason}", file=name)])
+    if len(data) > limit:
+        return empty_toolpath(name, "", [make(
+            "IO007", f"{name} is larger than {limit:,} bytes (GcodeOptions.max_file_bytes); "
+                     "not read", file=name)])
     sha = hashlib.sha256(data).hexdigest()
     decoded, diags = decode(data, name)
     if decoded is None:

@@ -150,3 +150,16 @@ def test_full_circles_survive_offsets_and_inches():
         text = f"G20 G10 L2 P1 X{ox} Y{oy}\nG92 X{oy}\nG0 X{x} Y{y}\nG2 X{x} Y{y} I{i} F100\nM2"
         tp = interpret(text, fast=False)
         assert tp.sweep[1] == pytest.approx(-2 * math.pi), text
+
+
+def test_a_file_larger_than_the_limit_is_not_read(tmp_path):
+    from orthopost.gcode import GcodeOptions, read_program
+
+    p = tmp_path / "big.ngc"
+    p.write_bytes(b"G0 X1\n" * 1000)  # 6000 bytes
+    tp = read_program(str(p), GcodeOptions(max_file_bytes=5000))
+    assert [d.code for d in tp.diagnostics] == ["IO007"] and len(tp) == 0
+    assert len(read_program(str(p), GcodeOptions(max_file_bytes=6000))) == 1000
+    # an endless source is bounded too
+    tp = read_program("/dev/zero", GcodeOptions(max_file_bytes=1 << 20))
+    assert [d.code for d in tp.diagnostics] == ["IO007"]
