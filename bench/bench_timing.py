@@ -14,9 +14,13 @@
 
 Kinematics (``evaluate``) and densify run before the clock starts.  Medians of
 ``--repeat`` runs; timings are wall clock: on a shared machine run it twice and
-trust the lower medians.
+trust the lower medians.  Each numpy pass over 10 M samples allocates 80-240 MB,
+which glibc maps and unmaps every time (page faults); with its mmap threshold
+raised the same law runs about twice as fast::
 
     python bench/bench_timing.py [--samples 1000000 10000000] [--repeat 3]
+    MALLOC_MMAP_THRESHOLD_=4294967296 MALLOC_TRIM_THRESHOLD_=4294967296 \
+        python bench/bench_timing.py
 """
 
 from __future__ import annotations
@@ -111,7 +115,9 @@ def bench_toppra(repeat, grid=2000):
     t_toppra, traj = median_time(run_toppra, repeat)
     t_ours, p = median_time(lambda: plan(tp, samples, joints, m, mode="safe"), max(repeat, 5))
     print()
-    print(f"peer: toppra {getattr(toppra, '__version__', '')} on a smooth path "
+    from importlib.metadata import version
+
+    print(f"peer: toppra {version('toppra')} on a smooth path "
           f"(3 turns, r = 30 mm), {n} grid points")
     print(f"{'':>10} {'median s':>10} {'us/point':>10} {'cycle s':>9}")
     print(f"{'toppra':>10} {t_toppra:>10.4f} {t_toppra / n * 1e6:>10.2f} {traj.duration:>9.4f}")
@@ -122,6 +128,9 @@ def bench_toppra(repeat, grid=2000):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    tuned = os.environ.get("MALLOC_MMAP_THRESHOLD_")
+    print(f"glibc MALLOC_MMAP_THRESHOLD_={tuned or 'default'}; load average "
+          f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs")
     ap.add_argument("--samples", type=int, nargs="+", default=[1_000_000, 10_000_000])
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()
