@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..diagnostics import Diagnostic, Severity, make
-from ._runs import MAX_RUNS, runs
+from .._runs import MAX_RUNS, runs
 
 __all__ = ["CheckContext", "CheckResult", "per_axis", "diagnose"]
 
@@ -73,7 +73,7 @@ def per_axis(badness3: np.ndarray):
 
 
 def diagnose(ctx: CheckContext, code: str, mask, badness, describe) -> list[Diagnostic]:
-    """One diagnostic per run of ``mask`` (see :func:`orthopost.checks._runs.runs`).
+    """One diagnostic per run of ``mask`` (see :func:`orthopost._runs.runs`).
 
     ``describe(worst_sample) -> (message, value, limit, unit)`` words the run
     at its worst sample.

@@ -29,7 +29,8 @@ from .constraints import (AffineBounds, Axes, bound_terms, curvature_caps, evalu
 from .corners import BLEND_POINTS, Junctions, blend_arc, corner_caps, find_junctions
 from .plan import Constraint, Plan, ToolTime
 from .planner import PLAN_MARGIN, Problem, solve
-from .verify import MAX_RUNS, verify
+from .._runs import MAX_RUNS
+from .verify import verify
 
 __all__ = ["plan_safe", "plan_programmed"]
 

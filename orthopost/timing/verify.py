@@ -22,13 +22,11 @@ from __future__ import annotations
 import numpy as np
 
 from .. import tolerances
+from .._runs import MAX_RUNS, runs
 from ..diagnostics import make
 from .plan import Utilisation
 
-__all__ = ["finite_differences", "verify", "runs", "MAX_RUNS"]
-
-#: At most this many diagnostics per code and file; the last one counts the rest.
-MAX_RUNS = 200
+__all__ = ["finite_differences", "verify"]
 
 
 def finite_differences(rho: np.ndarray, dt: np.ndarray):
@@ -55,25 +53,6 @@ def finite_differences(rho: np.ndarray, dt: np.ndarray):
     if n >= 4:
         jerk[:, 1:-1] = np.diff(acc[:, 1:-1], axis=1) / dt[1:-1]
     return vel, acc, jerk
-
-
-def runs(mask: np.ndarray, segment: np.ndarray, badness: np.ndarray):
-    """Maximal runs of consecutive True samples within one segment.
-
-    Returns ``first, last, worst`` (r,) int64 sample indices (worst = argmax of
-    ``badness`` in the run).
-    """
-    idx = np.flatnonzero(mask)
-    if idx.size == 0:
-        e = np.zeros(0, dtype=np.int64)
-        return e, e, e
-    new = np.ones(idx.size, dtype=bool)
-    new[1:] = (idx[1:] != idx[:-1] + 1) | (segment[idx[1:]] != segment[idx[:-1]])
-    starts = np.flatnonzero(new)
-    ends = np.append(starts[1:], idx.size) - 1
-    run = np.cumsum(new) - 1
-    order = np.lexsort((-badness[idx], run))  # within each run, worst first
-    return idx[starts], idx[ends], idx[order[starts]]
 
 
 def _scan(rate: np.ndarray, lim: np.ndarray, limit: float):

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from orthopost.checks._runs import runs
+from orthopost._runs import runs
 
 
 def test_runs_split_at_gaps_and_segment_changes():

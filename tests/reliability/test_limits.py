@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 
 import orthopost
-from orthopost.checks._runs import MAX_RUNS
+from orthopost._runs import MAX_RUNS
 from orthopost.gcode import GcodeOptions
 from orthopost.pipeline import Options
 from tests.conftest import SAMPLES

@@ -1,6 +1,8 @@
-"""Group violating samples into runs: one diagnostic per run, not one per sample.
+"""Group flagged samples into runs: one diagnostic per run, not one per sample.
 
-A run is a maximal stretch of consecutive violating samples of one segment.
+A run is a maximal stretch of consecutive flagged samples of one segment.
+Shared by the checks and the time law's verification (both sit downstream of
+densify, whose sample/segment layout this relies on).
 """
 
 from __future__ import annotations
