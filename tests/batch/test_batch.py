@@ -81,7 +81,7 @@ def test_cli_batch_reports_and_post_dir(jobdir, tmp_path):
 
 @pytest.mark.slow
 def test_dask_cluster_on_loopback(jobdir, tmp_path):
-    distributed = pytest.importorskip("distributed")
+    import distributed
     rep = tmp_path / "r.json"
     with distributed.LocalCluster(host="127.0.0.1", n_workers=2, threads_per_worker=1,
                                   processes=True, dashboard_address=None) as cluster:
