@@ -21,6 +21,9 @@ RS274_ACCEPTS = {"cutter_comp.ngc", "spline.ngc", "probe.ngc", "feed_per_rev.ngc
 #: harness would replace it, so rs274 reads them as they are (see test below)
 N_WORD_ERRORS = {"bad_line_number.ngc", "unicode_digit_line_number.ngc",
                  "line_number_without_digits.ngc"}
+#: refused by rs274 with no block to point at (it reaches the end of the file looking for
+#: the subroutine, whose path it strips to a bare name): only the refusal is compared
+RS274_NO_LINE = {"call_outside_search_path.ngc"}
 
 
 def expected(path):
@@ -39,8 +42,8 @@ def test_bad_file(path):
 
 
 @pytest.mark.rs274
-@pytest.mark.parametrize("path", [p for p in BAD if p.name not in RS274_ACCEPTS | N_WORD_ERRORS],
-                         ids=[p.name for p in BAD if p.name not in RS274_ACCEPTS | N_WORD_ERRORS])
+@pytest.mark.parametrize("path", [p for p in BAD if p.name not in RS274_ACCEPTS | N_WORD_ERRORS | RS274_NO_LINE],
+                         ids=[p.name for p in BAD if p.name not in RS274_ACCEPTS | N_WORD_ERRORS | RS274_NO_LINE])
 def test_rs274_rejects_at_the_same_line(path):
     from .rs274 import run_rs274
     _, line = expected(path)
@@ -59,3 +62,12 @@ def test_rs274_rejects_bad_line_numbers_on_the_same_line(path):
     # unnumbered, rs274 names the line by its text: the last line it prints on stderr
     printed = [ln for ln in res.stderr.splitlines() if ln.strip()][-1].strip()
     assert printed == path.read_text(encoding="utf-8").split("\n")[line - 1].strip()
+
+
+@pytest.mark.rs274
+@pytest.mark.parametrize("path", [p for p in BAD if p.name in RS274_NO_LINE],
+                         ids=[p.name for p in BAD if p.name in RS274_NO_LINE])
+def test_rs274_refuses_too(path):
+    from .rs274 import run_rs274
+    res = run_rs274(path.read_text(encoding="utf-8"))
+    assert not res.ok
