@@ -25,6 +25,7 @@ are not drawn separately.
 
 from __future__ import annotations
 
+import base64
 import json
 
 import numpy as np
@@ -140,14 +141,21 @@ def _color(r, g, b, a=1.0):
 
 
 def _entity(eid: str, frame: str, *, frame_locked=False, metadata=(), cubes=(), spheres=(),
-            lines=()):
+            lines=(), models=()):
     return {
         "timestamp": dict(_ZERO_TIME), "frame_id": frame, "id": eid,
         "lifetime": dict(_ZERO_TIME), "frame_locked": frame_locked,
         "metadata": [{"key": k, "value": v} for k, v in metadata],
         "arrows": [], "cubes": list(cubes), "spheres": list(spheres), "cylinders": [],
-        "lines": list(lines), "triangles": [], "texts": [], "models": [],
+        "lines": list(lines), "triangles": [], "texts": [], "models": list(models),
     }
+
+
+def _model(glb: bytes):
+    """A ``foxglove.ModelPrimitive`` embedding a GLB file (bytes are base64 in JSON)."""
+    return {"pose": _pose(), "scale": {"x": 1.0, "y": 1.0, "z": 1.0},
+            "color": _color(1.0, 1.0, 1.0), "override_color": False, "url": "",
+            "media_type": "model/gltf-binary", "data": base64.b64encode(glb).decode("ascii")}
 
 
 def _line(kind: int, points, color, thickness=0.002, colors=None):
@@ -209,22 +217,36 @@ def workspace_scene(box_mm: np.ndarray) -> bytes:
     return _scene([ent])
 
 
-def machine_scene(leg_length_mm: float, stroke_mm: np.ndarray) -> bytes:
-    """``foxglove.SceneUpdate`` JSON: rails (static, in K) and the moving parts (frame-locked)."""
+def machine_scene(leg_length_mm: float, stroke_mm: np.ndarray, models=None) -> bytes:
+    """``foxglove.SceneUpdate`` JSON: rails (static, in K) and the moving parts (frame-locked).
+
+    ``models`` (``{entity id: (frame_id, glb bytes)}``, from
+    :func:`orthopost.geometry.machine_model.machine_parts`) adds each part's mesh as a
+    ``ModelPrimitive`` to the entity of the same id, beside its simple primitives.
+    """
+    models = models or {}
+
+    def mesh(eid):
+        return [_model(models[eid][1])] if eid in models else []
+
     L = leg_length_mm * M_PER_MM
     lo, hi = np.asarray(stroke_mm, dtype=float) * M_PER_MM
     eye = np.eye(3)
     rails = []
     for i in range(3):
         rails += [eye[i] * lo[i], eye[i] * hi[i]]
-    ents = [_entity("rails", "K", lines=[_line(2, rails, _color(0.6, 0.6, 0.6), thickness=0.004)])]
+    ents = [_entity("rails", "K", lines=[_line(2, rails, _color(0.6, 0.6, 0.6), thickness=0.004)],
+                    models=mesh("rails"))]
     for i in range(1, 4):
         ents.append(_entity(f"carriage_{i}", f"carriage_{i}", frame_locked=True, cubes=[{
-            "pose": _pose(), "size": {"x": 0.04, "y": 0.04, "z": 0.04}, "color": _color(0.9, 0.5, 0.1)}]))
+            "pose": _pose(), "size": {"x": 0.04, "y": 0.04, "z": 0.04}, "color": _color(0.9, 0.5, 0.1)}],
+            models=mesh(f"carriage_{i}")))
         ents.append(_entity(f"leg_{i}", f"leg_{i}", frame_locked=True, lines=[
-            _line(0, [(0, 0, 0), (L, 0, 0)], _color(0.85, 0.85, 0.9), thickness=0.006)]))
+            _line(0, [(0, 0, 0), (L, 0, 0)], _color(0.85, 0.85, 0.9), thickness=0.006)],
+            models=mesh(f"leg_{i}")))
     ents.append(_entity("platform", "platform", frame_locked=True, spheres=[{
-        "pose": _pose(), "size": {"x": 0.02, "y": 0.02, "z": 0.02}, "color": _color(1.0, 1.0, 1.0)}]))
+        "pose": _pose(), "size": {"x": 0.02, "y": 0.02, "z": 0.02}, "color": _color(1.0, 1.0, 1.0)}],
+        models=mesh("platform")))
     return _scene(ents)
 
 

@@ -406,7 +406,10 @@ def _fill(writer: BulkMcapWriter, result, topics, rate_hz, transform_rate_hz, re
     if "/scene/workspace" in channel_ids:
         sparse.append(Sparse(channel_ids["/scene/workspace"], 0, scene.workspace_scene(m.prescribed_box)))
     if "/scene/machine" in channel_ids:
-        sparse.append(Sparse(channel_ids["/scene/machine"], 0, scene.machine_scene(m.L, m.stroke)))
+        from ..geometry.machine_model import machine_parts  # the machine's meshes as GLB
+
+        sparse.append(Sparse(channel_ids["/scene/machine"], 0,
+                             scene.machine_scene(m.L, m.stroke, machine_parts(m))))
     if "/scene/toolpath" in channel_ids:
         pts = _scene_points(result)
         sparse.append(Sparse(channel_ids["/scene/toolpath"], 0, scene.toolpath_scene(

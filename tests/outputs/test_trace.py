@@ -52,6 +52,21 @@ KEY_VALUE = {"key", "value"}
 LINE_PRIMITIVE = {"type", "pose", "thickness", "scale_invariant", "points", "color", "colors", "indices"}
 CUBE_PRIMITIVE = {"pose", "size", "color"}
 SPHERE_PRIMITIVE = {"pose", "size", "color"}
+MODEL_PRIMITIVE = {"pose", "scale", "color", "override_color", "url", "media_type", "data"}
+
+
+def _check_glb(data_b64: str, entity: str) -> None:
+    """An embedded model (bytes as base64, as Foxglove's JSON encoding wants) is a GLB
+    file that trimesh reads back as a non-empty mesh."""
+    import base64
+    import io
+
+    import trimesh
+
+    raw = base64.b64decode(data_b64, validate=True)
+    assert raw[:4] == b"glTF", entity  # the GLB magic
+    loaded = trimesh.load(io.BytesIO(raw), file_type="glb", force="scene")
+    assert sum(len(g.vertices) for g in loaded.geometry.values()) > 0, entity
 FRAME_TRANSFORMS = {"transforms"}
 FRAME_TRANSFORM = {"timestamp", "parent_frame_id", "child_frame_id", "translation", "rotation"}
 LOG_LEVELS = {0, 1, 2, 3, 4, 5}  # UNKNOWN DEBUG INFO WARNING ERROR FATAL
@@ -223,7 +238,14 @@ def test_foxglove_messages_carry_exactly_the_documented_fields(trace):
                     _keys(cube["color"], COLOR, "CubePrimitive.color")
                 for sph in e["spheres"]:
                     _keys(sph, SPHERE_PRIMITIVE, "SpherePrimitive")
-                for other in ("arrows", "cylinders", "triangles", "texts", "models"):
+                for model in e["models"]:
+                    _keys(model, MODEL_PRIMITIVE, "ModelPrimitive")
+                    _check_pose(model["pose"], "ModelPrimitive.pose")
+                    _keys(model["scale"], VECTOR3, "ModelPrimitive.scale")
+                    _keys(model["color"], COLOR, "ModelPrimitive.color")
+                    assert model["media_type"] == "model/gltf-binary" and model["url"] == ""
+                    _check_glb(model["data"], e["id"])
+                for other in ("arrows", "cylinders", "triangles", "texts"):
                     assert e[other] == []
         elif schema.name == "foxglove.FrameTransforms":
             _keys(data, FRAME_TRANSFORMS, "FrameTransforms")
@@ -516,3 +538,28 @@ def test_any_topic_subset_reads_back_in_time_order(result, tmp_path, topics):
         json.loads(msg.data)
         last, n = msg.log_time, n + 1
     assert n == s.message_count == sum(s.topic_counts.values()) > 0
+
+
+def test_machine_meshes_are_embedded_as_model_primitives(tmp_path):
+    import json as _json
+
+    from mcap.reader import make_reader
+
+    import orthopost
+    from orthopost.outputs.trace import write_trace
+    from tests.conftest import SAMPLES
+
+    result = orthopost.run(str(SAMPLES / "pocket.ngc"))
+    out = tmp_path / "t.mcap"
+    write_trace(out, result)
+    with open(out, "rb") as f:
+        msgs = [m for _, ch, m in make_reader(f, validate_crcs=True).iter_messages(
+            topics=["/scene/machine"])]
+    assert len(msgs) == 1
+    ents = {e["id"]: e for e in _json.loads(msgs[0].data)["entities"]}
+    parts = {"rails": "K", "platform": "platform",
+             **{f"{k}_{i}": f"{k}_{i}" for k in ("carriage", "leg") for i in (1, 2, 3)}}
+    for eid, frame in parts.items():
+        assert ents[eid]["frame_id"] == frame
+        assert len(ents[eid]["models"]) == 1, eid
+        _check_glb(ents[eid]["models"][0]["data"], eid)
