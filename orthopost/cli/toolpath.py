@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import sys
 
 import click
 
@@ -41,7 +42,7 @@ def command(file, tool_table, tool_table_units, search_path, block_delete, jsonl
                         tool_table_units=tool_table_units, search_path=tuple(search_path))
     tp = read_program(file, opts)
     print_diagnostics(tp.diagnostics)
-    out = click.get_text_stream("stdout")
+    out = sys.stdout
     if jsonl:
         for rec in tp.to_records():
             out.write(json.dumps(rec) + "\n")
