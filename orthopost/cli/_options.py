@@ -8,7 +8,7 @@ import sys
 import click
 
 __all__ = ["machine_option", "verbosity_options", "load_machine_or_exit", "print_diagnostics",
-           "EXIT_OK", "EXIT_FAIL", "EXIT_INPUT"]
+           "write_or_exit", "EXIT_OK", "EXIT_FAIL", "EXIT_INPUT"]
 
 EXIT_OK, EXIT_FAIL, EXIT_INPUT = 0, 1, 2
 
@@ -58,3 +58,14 @@ def load_machine_or_exit(path):
     if machine is None:
         raise SystemExit(EXIT_INPUT)
     return machine
+
+
+def write_or_exit(path, job) -> None:
+    """Run ``job(path)`` (an atomic write); a refused or failed write is printed as its
+    diagnostic (IO004 / IO005) and ends the command with exit code 2."""
+    from ..outputs import write_guarded
+
+    found = write_guarded(path, job)
+    print_diagnostics(found)
+    if any(d.severity >= 2 for d in found):
+        raise SystemExit(EXIT_INPUT)

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import click
 
-from ._options import EXIT_INPUT, load_machine_or_exit, machine_option, print_diagnostics, verbosity_options
+from ._options import (EXIT_INPUT, load_machine_or_exit, machine_option, print_diagnostics,
+                       verbosity_options, write_or_exit)
 from .workspace import psi_bounds_option
 
 __all__ = ["command"]
@@ -55,7 +56,7 @@ def workspace(machine_file, output, program, slices, psi_bounds, kappa_max, reso
         click.echo("orthopost plot needs matplotlib: pip install 'orthopost[plot]'", err=True)
         raise SystemExit(EXIT_INPUT) from None
     from ..geometry.plot import slice_maps, workspace_png
-    from ..outputs.atomic import OutputRefused, atomic_write
+    from ..outputs.atomic import atomic_write
 
     machine = load_machine_or_exit(machine_file)
     path_k = None
@@ -63,14 +64,7 @@ def workspace(machine_file, output, program, slices, psi_bounds, kappa_max, reso
         path_k = _program_path(program, machine)
     maps = slice_maps(machine, slices, resolution, psi_bounds, kappa_max)
     png = workspace_png(machine, maps, path_k, psi_bounds, kappa_max, dpi=dpi)
-    try:
-        atomic_write(output, png, inputs=[machine_file, program])
-    except OutputRefused as exc:
-        click.echo(f"{output}: error IO004: {exc}", err=True)
-        raise SystemExit(EXIT_INPUT) from None
-    except OSError as exc:
-        click.echo(f"{output}: error IO005: cannot write: {exc.strerror or exc}", err=True)
-        raise SystemExit(EXIT_INPUT) from None
+    write_or_exit(output, lambda p: atomic_write(p, png, inputs=[machine_file, program]))
     click.echo(f"wrote {output}", err=True)
 
 

@@ -10,7 +10,7 @@ import sys
 
 import click
 
-from ._options import EXIT_INPUT, verbosity_options
+from ._options import EXIT_INPUT, verbosity_options, write_or_exit
 
 #: worst values reported by ``info`` and marked by ``plot``:
 #: (topic, fields, "max" | "min" | "absmax", label, limit: metadata key, a number, or None)
@@ -160,7 +160,7 @@ def export(file, topic, output):
     """
     from ..diagnostics import make
     from ..outputs._trace_read import TraceError, flatten, open_info, read_topic
-    from ..outputs.atomic import OutputRefused, atomic_open
+    from ..outputs.atomic import atomic_write
 
     try:
         ti = open_info(file)
@@ -187,16 +187,7 @@ def export(file, topic, output):
     if output == "-":
         sys.stdout.write(buf.getvalue())
         return
-    try:
-        with atomic_open(output, inputs=[file]) as f:
-            f.write(data)
-    except OutputRefused as exc:
-        click.echo(make("IO004", str(exc), file=output).format(), err=True)
-        raise SystemExit(EXIT_INPUT) from None
-    except OSError as exc:
-        click.echo(make("IO005", f"cannot write {output}: {exc.strerror or exc}", file=output).format(),
-                   err=True)
-        raise SystemExit(EXIT_INPUT) from None
+    write_or_exit(output, lambda p: atomic_write(p, data, inputs=[file]))
 
 
 def _cell(v):
@@ -220,7 +211,6 @@ def plot(file, output, dpi):
     """
     from ..diagnostics import make
     from ..outputs._trace_read import TraceError, open_info, read_topic
-    from ..outputs.atomic import OutputRefused
 
     try:
         import matplotlib
@@ -240,12 +230,4 @@ def plot(file, output, dpi):
         raise SystemExit(EXIT_INPUT) from None
     from ..outputs._trace_plot import draw
 
-    try:
-        draw(output, ti, data, dpi=dpi, inputs=[file])
-    except OutputRefused as exc:
-        click.echo(make("IO004", str(exc), file=output).format(), err=True)
-        raise SystemExit(EXIT_INPUT) from None
-    except OSError as exc:
-        click.echo(make("IO005", f"cannot write {output}: {exc.strerror or exc}", file=output).format(),
-                   err=True)
-        raise SystemExit(EXIT_INPUT) from None
+    write_or_exit(output, lambda p: draw(p, ti, data, dpi=dpi, inputs=[file]))

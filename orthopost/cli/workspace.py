@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from ._options import EXIT_INPUT, load_machine_or_exit, machine_option, verbosity_options
+from ._options import EXIT_INPUT, load_machine_or_exit, machine_option, verbosity_options, write_or_exit
 
 __all__ = ["command", "psi_bounds_option", "parse_psi_bounds", "MAX_NODES", "check_resolution"]
 
@@ -94,7 +94,7 @@ def command(machine_file, output, psi_bounds, kappa_max, resolution, kind, frame
         click.echo(f"orthopost workspace needs {exc.name}: pip install 'orthopost[geometry]'", err=True)
         raise SystemExit(EXIT_INPUT) from None
     from ..geometry.workspace import DEFAULT_RESOLUTION, kinematic_to_machine_matrix, workspace_meshes
-    from ..outputs.atomic import OutputRefused, atomic_write
+    from ..outputs.atomic import atomic_write
 
     out = Path(output)
     if out.suffix.lower() not in FORMATS:
@@ -123,14 +123,7 @@ def command(machine_file, output, psi_bounds, kappa_max, resolution, kind, frame
                    + "\t".join(f"{v:.2f}" for v in (*b[0], *b[1])))
     for path, names in _targets(out, kind):
         data = _export(path, [(n, meshes[n]) for n in names])
-        try:
-            atomic_write(path, data, inputs=[machine_file])
-        except OutputRefused as exc:
-            click.echo(f"{path}: error IO004: {exc}", err=True)
-            raise SystemExit(EXIT_INPUT) from None
-        except OSError as exc:
-            click.echo(f"{path}: error IO005: cannot write: {exc.strerror or exc}", err=True)
-            raise SystemExit(EXIT_INPUT) from None
+        write_or_exit(path, lambda p, data=data: atomic_write(p, data, inputs=[machine_file]))
         click.echo(f"wrote {path} ({', '.join(names)})", err=True)
 
 
