@@ -607,7 +607,12 @@ def _items(result, comments: bool):
         return int(min(max(first[seg] - 1, 0), n - 1))
 
     items = []
-    for ev in tp.events:
+    events = tp.events
+    for k, ev in enumerate(events):
+        nxt = events[k + 1] if k + 1 < len(events) else None
+        if (nxt is not None and nxt.line == ev.line and nxt.segment == ev.segment
+                and set(ev.words.split()) <= set(nxt.words.split())):
+            continue  # e.g. "S1000" then "M3 S1000" from one block: the second says it all
         lines = _event_lines(ev, comments)
         if lines:
             items.append((at(min(ev.segment, m)), ev.segment, 0, lines))

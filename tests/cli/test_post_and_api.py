@@ -88,3 +88,15 @@ def test_programs_without_motion_post_every_output(tmp_path, text):
     assert ("G4 P1" in lines) == ("G4" in text)
     with open(out["mcap"], "rb") as f:
         assert make_reader(f, validate_crcs=True).get_summary() is not None
+
+
+def test_spindle_words_are_carried_over_once(tmp_path):
+    prog = tmp_path / "sp.ngc"
+    prog.write_text("G21\nS1000 M3\nG0 X1\nS2000\nM8\nM5 M9\nM2\n")
+    out = tmp_path / "sp.j.ngc"
+    assert run("post", prog, "-o", out).exit_code == 0
+    body = [ln for ln in out.read_text().splitlines() if not ln.startswith("(")]
+    words = " ".join(body).split()
+    assert words.count("S1000") == 1 and words.count("M3") == 1 and words.count("S2000") == 1
+    assert body.index("M3 S1000") < body.index("S2000")
+    assert "M8" in words and "M5" in words and "M9" in words and body[-1] == "M2"
