@@ -227,3 +227,34 @@ def test_replay_with_a_rotated_work_frame(rotation):
     rep = replay(moves_of(prog, res), res, points_per_step=8)
     assert rep.passed, [d.format() for d in rep.diagnostics]
     assert rep.max_deviation > 0.5e-3
+
+
+def test_plain_g1_reader_equals_the_general_word_loop(monkeypatch):
+    """parse_joint_program reads its own plain G1 lines by one regex match; forcing every
+    line through the general word loop must give the same moves."""
+    import re
+    from dataclasses import replace
+
+    import numpy as np
+
+    import orthopost
+    from orthopost.outputs import replay as R
+    from orthopost.outputs.program import build_joint_program
+    from tests.conftest import SAMPLES
+
+    for name, post in (("arcs.ngc", {}), ("pocket.ngc", {"line_numbers": True,
+                                                        "axis_letters": ("A", "B", "C")})):
+        r = orthopost.run(str(SAMPLES / name))
+        m = r.machine
+        if post:
+            m = replace(m, post=replace(m.post, **post))
+            r = replace(r, machine=m)
+        text = build_joint_program(r).text
+        fast = R.parse_joint_program(text, m.post.axis_letters, m.joints.encoder_offset)
+        with monkeypatch.context() as mp:
+            mp.setattr(R, "_PLAIN_G1", re.compile(r"(?!)"))  # matches nothing
+            slow = R.parse_joint_program(text, m.post.axis_letters, m.joints.encoder_offset)
+        assert fast[1] == slow[1] == []
+        assert len(fast[0].kind) > 100
+        for f in ("kind", "rho", "duration", "line"):
+            np.testing.assert_array_equal(getattr(fast[0], f), getattr(slow[0], f))
