@@ -1,0 +1,431 @@
+"""Point selection for the joint-space program (see :mod:`orthopost.outputs.program`).
+
+A controller with trivial kinematics interpolates **linearly in joint space**
+between the points it is given; :func:`select_points` chooses them so that every
+joint-space block stays within the chord tolerance of the programmed Cartesian
+path, measured with direct kinematics against the analytic lines and arcs.
+
+Point selection
+---------------
+1. **Candidates** are the densified samples.  Every elementary step (sample
+   to sample) is checked at its quarter points; a segment with a step whose
+   joint chord already leaves the budget (small arcs: densify spends the
+   whole chord tolerance on the Cartesian chord) is resampled uniformly, a
+   little finer, with points computed on the analytic segment (inverse
+   kinematics), their times interpolated (:func:`_refine`).
+2. **Kept** always: the start, every segment end (so rapids' ends, dwell
+   points, tool changes and every other event, which all happen at segment
+   ends).
+3. **Greedy search**, vectorized over all segments at once: from the last
+   kept point, the longest block that holds its budget is found by galloping
+   and bisection (:func:`_greedy`); a block is checked at its interior
+   candidates and at the midpoints between them.  Long segments are cut into
+   chunks searched in parallel, so the number of numpy passes does not grow
+   with the longest segment.
+4. **Budget** of a block: ``chord_tolerance - psi_max * sqrt(3) / 2 * 10**-precision``,
+   the tolerance less what rounding the joint words to ``precision`` decimals
+   can move the tool (``psi_max``, the largest velocity transmission factor
+   on the block, bounds ``|dp| / |d rho|``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import tolerances
+from ..diagnostics import Diagnostic, make
+from ..gcode.toolpath import SegmentKind
+from ..kinematics.orthoglide import direct, inverse
+from .replay import PathGeometry, path_distance, path_geometry, path_points
+
+__all__ = ["Selection", "select_points", "rounding_bound"]
+
+#: Refinement of elementary steps: at most this many rounds and this many
+#: sub-steps per step per round (each round divides the error by ~factor²).
+_REFINE_ROUNDS = 4
+_REFINE_MAX = 32
+#: ... and at most this many candidates per sample in all (a real program needs ~1.1)
+_REFINE_GROWTH = 8
+
+
+# -- candidates -----------------------------------------------------------------------
+@dataclass(frozen=True)
+class _Candidates:
+    """Candidate points (``c`` of them): the samples plus refinement points.
+
+    ``sample`` is the sample index (-1 for refinement points); ``seg`` the
+    segment of the step *ending* at the point; ``u`` its parameter on that
+    segment; ``t_arr`` / ``t_dep`` arrival and departure time (s, dwells in
+    between); ``s`` path length (mm); ``psi`` the largest transmission factor.
+    """
+
+    sample: np.ndarray
+    rho: np.ndarray
+    p_k: np.ndarray
+    seg: np.ndarray
+    u: np.ndarray
+    s: np.ndarray
+    t_arr: np.ndarray
+    t_dep: np.ndarray
+    psi: np.ndarray
+
+    def take(self, order):
+        return _Candidates(*(getattr(self, f)[order] for f in self.__dataclass_fields__))
+
+    def concat(self, other):
+        return _Candidates(*(np.concatenate((getattr(self, f), getattr(other, f)))
+                             for f in self.__dataclass_fields__))
+
+
+def _u_from(c: _Candidates, a: np.ndarray, seg: np.ndarray) -> np.ndarray:
+    """Parameter on ``seg`` of candidate ``a`` (0 when ``a`` ends the previous segment)."""
+    return np.where(c.seg[a] == seg, c.u[a], 0.0)
+
+
+def _chord_deviation(c: _Candidates, geom: PathGeometry, L: float, a, b, lam, seg):
+    """Deviation (mm) of the joint chord ``a -> b`` at parameters ``lam`` from segment ``seg``."""
+    rho = c.rho[a] + lam[:, None] * (c.rho[b] - c.rho[a])
+    q, ok = direct(rho, L)
+    ua = _u_from(c, a, seg)
+    hint = ua + lam * (c.u[b] - ua)
+    d = path_distance(geom, seg, q, hint)
+    return np.where(ok, d, np.inf)
+
+
+def _base_candidates(result) -> _Candidates:
+    smp, jt, plan = result.samples, result.joints, result.plan
+    n = len(smp)
+    psi = jt.psi[:, -1] if jt.psi.ndim == 2 else np.ones(n)
+    return _Candidates(
+        sample=np.arange(n), rho=np.asarray(jt.rho, np.float64), p_k=np.asarray(jt.p_k, np.float64),
+        seg=np.asarray(smp.segment, np.int64), u=np.asarray(smp.u, np.float64),
+        s=np.asarray(smp.s, np.float64), t_arr=np.asarray(plan.t, np.float64),
+        t_dep=np.asarray(plan.t, np.float64) + smp.dwell, psi=np.asarray(psi, np.float64))
+
+
+def _onto_path(c: _Candidates, result, geom: PathGeometry) -> _Candidates:
+    """Put the start, every segment end and every sample of an arc whose end radius
+    differs from its start radius exactly on the programmed path.
+
+    Densify samples arcs with their start radius; when the program's end radius
+    differs (rounded coordinates: ~1 µm, more in inch programs), the arc of
+    :func:`~orthopost.outputs.replay.path_points` changes its radius linearly
+    from one to the other so that it ends where the next segment starts.  The
+    joint-space program goes through points of that path.
+    """
+    tp, m = result.toolpath, result.machine
+    spiral = (geom.kind == SegmentKind.ARC) & (geom.spread != 0.0)
+    pick = (c.u == 1.0) | spiral[c.seg]
+    pick[0] = True
+    idx = np.flatnonzero(pick)
+    u = np.where(idx == 0, 0.0, c.u[idx])
+    pk = path_points(tp, m, c.seg[idx], u)[0]
+    moved = np.linalg.norm(pk - c.p_k[idx], axis=1) > 1e-12
+    if not moved.any():
+        return c
+    idx, pk = idx[moved], pk[moved]
+    rho, _ = inverse(pk, m.L)
+    out = {f: getattr(c, f).copy() for f in c.__dataclass_fields__}
+    out["rho"][idx] = rho
+    out["p_k"][idx] = pk
+    return _Candidates(**out)
+
+
+def _refine(c: _Candidates, result, geom, L, budget_of):
+    """Resample segments whose elementary steps leave the budget (analytic points).
+
+    Small arcs are the usual case: densify spends the whole chord tolerance on
+    their Cartesian chords.  Such a segment's interior candidates are replaced
+    by a uniform sampling ``sqrt(worst ratio)`` times finer (plus 3 %), so
+    every step is just inside the budget and greedy selection keeps about one
+    point per new step; its end sample is kept.  Times and path lengths of new
+    points are interpolated between the samples around them.  Repeats (at most
+    ``_REFINE_ROUNDS``) on the resampled segments until every step holds.
+    """
+    tp, machine = result.toolpath, result.machine
+    s0, ta0, td0, psi0 = c.s.copy(), c.t_arr.copy(), c.t_dep.copy(), c.psi.copy()
+    length = tp.length
+    nsteps = np.asarray(result.samples.seg_count, np.int64).copy()
+    lam = np.array([0.25, 0.5, 0.75])
+    steps = np.arange(1, len(c.rho))  # step k: candidate k-1 -> k
+    limit = _REFINE_GROWTH * len(c.rho) + 10_000
+    for _ in range(_REFINE_ROUNDS):
+        if not len(steps):
+            break
+        b = np.repeat(steps, 3)
+        dev = _chord_deviation(c, geom, L, b - 1, b, np.tile(lam, len(steps)), c.seg[b])
+        dev = dev.reshape(-1, 3).max(axis=1)
+        budget = budget_of(np.maximum(c.psi[steps - 1], c.psi[steps]))
+        bad = ~(dev <= budget)
+        if not bad.any():
+            break
+        ratio = np.zeros(len(tp))
+        r = np.where(budget[bad] > 0, dev[bad] / np.maximum(budget[bad], 1e-300), 4.0)
+        np.maximum.at(ratio, c.seg[steps[bad]], np.where(np.isfinite(r), r, 4.0))
+        segs = np.flatnonzero(ratio > 0)
+        k_old = nsteps[segs]
+        k_new = np.maximum(k_old + 1, np.ceil(k_old * np.sqrt(np.minimum(ratio[segs], 1e6))
+                                              * 1.03)).astype(np.int64)
+        k_new = np.minimum(k_new, k_old * _REFINE_MAX)
+        if (k_new - k_old).sum() + len(c.rho) > limit:
+            break  # beyond any real arc's needs: leave it to PT003 rather than run out of memory
+        nsteps[segs] = k_new
+        # drop the interior candidates of those segments, insert the new uniform ones
+        redo = np.zeros(len(tp), bool)
+        redo[segs] = True
+        drop = redo[c.seg] & (c.u < 1.0)
+        drop[0] = False
+        owner = np.repeat(segs, k_new - 1)
+        j = np.arange(len(owner)) - np.repeat(np.cumsum(k_new - 1) - (k_new - 1), k_new - 1) + 1
+        u = j / np.repeat(k_new, k_new - 1)
+        end_idx = np.flatnonzero(redo[c.seg] & (c.u == 1.0))
+        s_end = np.zeros(len(tp))
+        s_end[c.seg[end_idx]] = c.s[end_idx]
+        s = s_end[owner] - (1.0 - u) * length[owner]
+        hi = np.clip(np.searchsorted(s0, s), 1, len(s0) - 1)
+        lo = hi - 1
+        w = np.clip((s - s0[lo]) / np.maximum(s0[hi] - s0[lo], 1e-300), 0.0, 1.0)
+        tt = td0[lo] + w * (ta0[hi] - td0[lo])
+        pk = path_points(tp, machine, owner, u)[0]
+        rho, _ = inverse(pk, L)
+        new = _Candidates(sample=np.full(len(owner), -1), rho=rho, p_k=pk, seg=owner, u=u, s=s,
+                          t_arr=tt, t_dep=tt, psi=np.maximum(psi0[lo], psi0[hi]))
+        keep = c.take(np.flatnonzero(~drop))
+        c = keep.concat(new)
+        c = c.take(np.argsort(c.s, kind="stable"))
+        steps = np.flatnonzero(redo[c.seg])
+        steps = steps[steps >= 1]
+    return c
+
+
+# -- selection ------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Selection:
+    """The kept points of a joint-space program (``k`` points, ``k - 1`` blocks).
+
+    Attributes
+    ----------
+    sample : (k,) int64, sample index of each point (-1 for a refinement point
+        computed on the analytic path between two samples)
+    rho : (k, 3) float64, mm, actuator coordinates (before encoder offsets)
+    t : (k,) float64, s, planned arrival time at each point
+    duration : (k - 1,) float64, s, planned duration of each block (dwells excluded)
+    segment : (k - 1,) int64, toolpath segment of each block
+    deviation : (k - 1,) float64, mm, largest checked deviation of each block
+    budget : (k - 1,) float64, mm, the deviation each block was allowed
+    n_candidates : int, samples plus refinement points
+    diagnostics : tuple of Diagnostic (PT001 short blocks, PT003 unmet tolerance)
+    """
+
+    sample: np.ndarray
+    rho: np.ndarray
+    t: np.ndarray
+    duration: np.ndarray
+    segment: np.ndarray
+    deviation: np.ndarray
+    budget: np.ndarray
+    n_candidates: int
+    diagnostics: tuple[Diagnostic, ...] = ()
+
+    def __len__(self) -> int:
+        return len(self.sample)
+
+
+def rounding_bound(precision: int) -> float:
+    """Largest joint-space displacement (mm) from rounding three words to ``precision`` decimals."""
+    return math.sqrt(3.0) * 0.5 * 10.0 ** -int(precision)
+
+
+def _check_blocks(c: _Candidates, geom, L, ba, bb, budget_of):
+    """Deviation of the joint chords ``ba -> bb`` (candidate indices, ``bb > ba``).
+
+    Each block is checked at its interior candidates and at the midpoints
+    between consecutive candidates (``2 (bb - ba) - 1`` points, parameter
+    ``lam`` by path length).  Returns each block's worst deviation and budget,
+    and per point its deviation, block, and index ``j`` (odd ``j``: on the
+    candidate ``lo + 1``).
+    """
+    ln = bb - ba
+    npts = 2 * ln - 1
+    blk = np.repeat(np.arange(len(ba)), npts)
+    offs = np.cumsum(npts) - npts
+    j = np.arange(len(blk)) - offs[blk]  # 0 .. 2 ln - 2
+    a, b = ba[blk], bb[blk]
+    lo = a + j // 2  # point j lies between candidates lo and lo + 1 (odd j: on lo + 1)
+    span = c.s[b] - c.s[a]
+    span = np.where(span > 0, span, 1.0)
+    lam_lo = (c.s[lo] - c.s[a]) / span
+    lam_hi = (c.s[lo + 1] - c.s[a]) / span
+    lam = np.where(j % 2 == 1, lam_hi, 0.5 * (lam_lo + lam_hi))
+    dev = _chord_deviation(c, geom, L, a, b, lam, c.seg[b])
+    worst = np.maximum.reduceat(dev, offs) if len(offs) else np.zeros(0)
+    # the block's budget: the largest psi over its candidates (both ends and inside)
+    psi_pts = np.maximum(c.psi[lo], c.psi[lo + 1])
+    budget = budget_of(np.maximum.reduceat(psi_pts, offs)) if len(offs) else np.zeros(0)
+    return worst, budget, dev, blk, j, lo
+
+
+#: Runs are cut into chunks of at most this many steps, and the chunks are
+#: searched in parallel: the number of numpy passes is bounded by the blocks of
+#: one chunk, not of the longest segment; each cut costs at most one block.
+_CHUNK = 512
+
+
+def _greedy(c: _Candidates, geom, L, ba, bb, budget_of):
+    """Greedy selection over all chunks ``[ba, bb]`` (candidate indices) at once.
+
+    From the current point of every chunk, the longest block that holds its
+    budget is found by a galloping search: try the previous block's length,
+    grow by half while it holds, then bisect between the longest block that
+    held (``lo``) and the shortest that failed (``hi``).  Every chunk advances
+    by one block per round of searches; one call of :func:`_check_blocks` per
+    search step covers every chunk.  One-step blocks always hold (the
+    candidates were refined so), so ``lo`` starts at 1.
+
+    Returns the kept candidate indices (sorted, chunk ends included).
+    """
+    kept = [ba, bb]
+    cur = ba.copy()
+    end = bb.copy()
+    guess = np.ones(len(ba), np.int64)
+    lo = np.ones(len(ba), np.int64)
+    hi = np.full(len(ba), -1, np.int64)  # -1: no failing length known yet
+    fresh = np.ones(len(ba), bool)  # the next test is the first of a new block
+    active = np.flatnonzero(end - cur > 1)
+    while len(active):
+        rem = end[active] - cur[active]
+        lo_a, hi_a = lo[active], hi[active]
+        t = np.where(fresh[active], np.maximum(guess[active], 2),
+                     np.where(hi_a < 0, lo_a + np.maximum(1, lo_a // 2), (lo_a + hi_a) // 2))
+        t = np.minimum(t, rem)
+        a, b = cur[active], cur[active] + t
+        # quick rejection at the chord's middle, against the looser budget of its two
+        # ends (the block's own budget is never looser): most failing tests stop here
+        mid = _chord_deviation(c, geom, L, a, b, np.full(len(a), 0.5), c.seg[b])
+        good = mid <= budget_of(np.maximum(c.psi[a], c.psi[b]))
+        full = np.flatnonzero(good)
+        if len(full):
+            worst, budget, *_ = _check_blocks(c, geom, L, a[full], b[full], budget_of)
+            good[full] = worst <= budget
+        lo[active] = np.where(good, np.maximum(lo_a, t), lo_a)
+        hi[active] = np.where(good, hi_a, t)
+        fresh[active] = False
+        lo_a, hi_a = lo[active], hi[active]
+        done = (hi_a == lo_a + 1) | (lo_a >= rem)
+        if done.any():
+            d = active[done]
+            cur[d] += lo[d]
+            kept.append(cur[d])
+            guess[d] = lo[d]
+            lo[d] = 1
+            hi[d] = -1
+            fresh[d] = True
+        active = active[end[active] - cur[active] > 1]
+    return np.unique(np.concatenate(kept))
+
+
+def _chunks(ba, bb):
+    """Cut runs ``[ba, bb]`` into chunks of at most ``_CHUNK`` steps, as even as possible."""
+    k = np.maximum(1, -(-(bb - ba) // _CHUNK))
+    run = np.repeat(np.arange(len(ba)), k)
+    i = np.arange(len(run)) - np.repeat(np.cumsum(k) - k, k)
+    start = ba[run] + (i * (bb - ba)[run]) // k[run]
+    stop = ba[run] + ((i + 1) * (bb - ba)[run]) // k[run]
+    return start, stop
+
+
+def select_points(result, chord_tolerance: float | None = None,
+                  precision: int | None = None) -> Selection:
+    """Choose the points of the joint-space program (see the module docstring).
+
+    Parameters
+    ----------
+    result : orthopost.pipeline.Result
+    chord_tolerance : float, mm (default ``machine.post.chord_tolerance``)
+    precision : int, decimals of the joint words (default ``machine.post.precision``)
+
+    Returns
+    -------
+    Selection.  Raises ValueError if some sample is unreachable (no joint
+    coordinates exist there; :func:`write_joint_program` reports it instead).
+    """
+    machine = result.machine
+    tol = machine.post.chord_tolerance if chord_tolerance is None else float(chord_tolerance)
+    prec = machine.post.precision if precision is None else int(precision)
+    if not tol > 0:
+        raise ValueError(f"chord_tolerance must be > 0, got {tol}")
+    if not np.isfinite(result.joints.rho).all():
+        raise ValueError("some samples are unreachable: no joint-space program exists")
+    L = machine.L
+    rb = rounding_bound(prec)
+
+    def budget_of(psi):
+        return tol - rb * psi
+
+    geom = path_geometry(result.toolpath, machine)
+    cand = _base_candidates(result)
+    diags: list[Diagnostic] = []
+    if len(cand.rho) < 2:
+        return Selection(cand.sample, cand.rho, cand.t_arr, np.zeros(0), np.zeros(0, np.int64),
+                         np.zeros(0), np.zeros(0), len(cand.rho), ())
+    cand = _onto_path(cand, result, geom)
+    if budget_of(float(np.max(cand.psi))) > 0:  # else: precision too coarse, PT003 below
+        cand = _refine(cand, result, geom, L, budget_of)
+    c = len(cand.rho)
+    # runs: one per moving segment, from the previous segment's end to its own end
+    ends = np.flatnonzero(cand.seg[1:] != cand.seg[:-1])  # candidate ending a run
+    ba = np.concatenate(([0], ends))
+    bb = np.concatenate((ends, [c - 1]))
+    keep = _greedy(cand, geom, L, *_chunks(ba, bb), budget_of)
+    dev, bud, *_ = _check_blocks(cand, geom, L, keep[:-1], keep[1:], budget_of)
+    seg = cand.seg[keep[1:]]
+    dur = cand.t_arr[keep[1:]] - cand.t_dep[keep[:-1]]
+    sel_line = result.toolpath.line
+    bad = np.flatnonzero(dev > bud)
+    src = result.source.path
+    if len(bad):
+        k = bad[np.argmax(dev[bad] - bud[bad])]
+        diags.append(make(
+            "PT003", f"{len(bad)} joint-space block(s) cannot be brought within the chord "
+            f"tolerance (worst {dev[k] * 1e3:.3f} um against a budget of {bud[k] * 1e3:.3f} um"
+            f"{'; the precision is too coarse for the tolerance' if bud[k] <= 0 else ''})",
+            file=src, line=int(sel_line[seg[k]]), value=float(dev[k]), limit=float(tol), unit="mm"))
+    diags.extend(_short_blocks(result, keep, cand, seg, dur))
+    return Selection(sample=cand.sample[keep], rho=cand.rho[keep], t=cand.t_arr[keep],
+                     duration=dur, segment=seg, deviation=dev, budget=bud, n_candidates=c,
+                     diagnostics=tuple(diags))
+
+
+def _short_blocks(result, keep, cand, seg, dur):
+    """PT001: blocks shorter than the servo period, one diagnostic per segment."""
+    servo = result.machine.motion.servo_period
+    short = np.flatnonzero(dur < servo * (1.0 - tolerances.LIMIT_RTOL))
+    if not len(short):
+        return []
+    tp = result.toolpath
+    out = []
+    s = seg[short]
+    starts = np.concatenate(([0], np.flatnonzero(np.diff(s)) + 1))
+    counts = np.diff(np.concatenate((starts, [len(s)])))
+    samp = cand.sample[keep]
+    t_kept = cand.t_arr[keep]
+    for st, cnt in zip(starts.tolist(), counts.tolist()):
+        grp = short[st:st + cnt]
+        w = grp[np.argmin(dur[grp])]
+        sg = int(seg[w])
+        first = samp[grp[0] + 1]
+        worst = samp[w + 1]
+        last = samp[grp[-1] + 1]
+        out.append(make(
+            "PT001", f"{cnt} joint-space block(s) shorter than the servo period "
+            f"(shortest {dur[w] * 1e3:.4g} ms < {servo * 1e3:.4g} ms)",
+            file=result.source.path, line=int(tp.line[sg]), column=int(tp.column[sg]),
+            first_sample=int(first) if first >= 0 else None,
+            worst_sample=int(worst) if worst >= 0 else None,
+            last_sample=int(last) if last >= 0 else None,
+            value=float(dur[w]), limit=float(servo), unit="s",
+            time=float(t_kept[w + 1])))
+    return out
