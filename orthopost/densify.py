@@ -68,21 +68,50 @@ class PathSamples:
         return len(self.s)
 
 
+def _arc_eval(center, v0, w0, hn, sweep, u, grow):
+    """The arc formula, per point: ``p(u) = center + (1 + u grow) Rot(u sweep) v0 + u hn``.
+
+    center, v0 (start - center), w0 (normal x v0), hn (axial rise h * normal): (n, 3);
+    sweep, u, grow (relative change of radius from start to end, 0 for a circle): (n,).
+    Returns p, dp_du, d2p_du2, each (n, 3), mm.
+    """
+    th = u * sweep
+    c, s = np.cos(th)[:, None], np.sin(th)[:, None]
+    unit_radial = v0 * c + w0 * s
+    turning = w0 * c - v0 * s
+    uu, sw, g = u[:, None], sweep[:, None], grow[:, None]
+    scale = 1.0 + uu * g
+    p = center + unit_radial * scale + uu * hn
+    dp = unit_radial * g + turning * (scale * sw) + hn
+    d2p = turning * (2.0 * g * sw) - unit_radial * (scale * sw**2)
+    return p, dp, d2p
+
+
+def _arc_terms(start, end, center, normal):
+    """Per-arc terms of :func:`_arc_eval`: v0, w0, hn and grow, for (k, 3) inputs.
+
+    An arc whose end radius differs from its start radius (within the
+    interpreter's tolerance) is a spiral with ``grow = r_end / r_start - 1``, so
+    that it ends exactly at its programmed end point.
+    """
+    v0 = start - center
+    w0 = np.cross(normal, v0)
+    hn = np.einsum("ij,ij->i", end - start, normal)[:, None] * normal
+    r0 = np.linalg.norm(v0, axis=1)
+    r1 = np.linalg.norm(end - hn - center, axis=1)
+    grow = np.where(r0 > 0, r1 / np.where(r0 > 0, r0, 1.0) - 1.0, 0.0)
+    return v0, w0, hn, grow
+
+
 def arc_points(start, center, normal, sweep, h, u):
-    """Points, tangents (d/du) and second derivatives of arcs at parameters ``u``.
+    """Points, tangents (d/du) and second derivatives of circular arcs at parameters ``u``.
 
     All inputs are per point: start, center, normal (n, 3); sweep, h, u (n,).
     Returns p, dp_du, d2p_du2, each (n, 3), mm.
     """
     v0 = start - center
-    w0 = np.cross(normal, v0)
-    th = u * sweep
-    c, s = np.cos(th)[:, None], np.sin(th)[:, None]
-    radial = v0 * c + w0 * s
-    p = center + radial + (u * h)[:, None] * normal
-    dp = (w0 * c - v0 * s) * sweep[:, None] + h[:, None] * normal
-    d2p = -radial * (sweep**2)[:, None]
-    return p, dp, d2p
+    return _arc_eval(center, v0, np.cross(normal, v0), h[:, None] * normal, sweep, u,
+                     np.zeros(len(u)))
 
 
 def _counts(tp: Toolpath, length: np.ndarray, max_step: float, chord_tol: float) -> np.ndarray:
@@ -176,31 +205,15 @@ def _sample(tp, length, seg, u, first_moving, n):
         idx = np.flatnonzero(arc_seg[segs]) + 1
         sg = seg[idx]
         a = np.flatnonzero(arc_seg)
-        # per arc segment: radial start vector, its quarter turn, axial rise, and the relative
-        # change of radius from start to end (an arc whose end radius differs within the
-        # interpreter's tolerance is a spiral r(u) = r0 (1 + u * grow), so that it ends exactly
-        # at its programmed end point)
-        v0 = tp.start[a] - tp.center[a]
-        w0 = np.cross(tp.normal[a], v0)
-        hn = np.einsum("ij,ij->i", d[a], tp.normal[a])[:, None] * tp.normal[a]
-        r0 = np.linalg.norm(v0, axis=1)
-        r1 = np.linalg.norm(tp.end[a] - hn - tp.center[a], axis=1)
-        grow = np.where(r0 > 0, r1 / np.where(r0 > 0, r0, 1.0) - 1.0, 0.0)
+        v0, w0, hn, grow = _arc_terms(tp.start[a], tp.end[a], tp.center[a], tp.normal[a])
         slot = np.empty(m, dtype=np.int64)
         slot[a] = np.arange(len(a))
-        k = slot[sg]
-        ui = u[idx, None]
-        th = u[idx] * tp.sweep[sg]
-        c, sn = np.cos(th)[:, None], np.sin(th)[:, None]
-        v0k, w0k, gk = v0[k], w0[k], grow[k][:, None]
-        unit_radial = v0k * c + w0k * sn
-        turning = w0k * c - v0k * sn
-        scale = 1.0 + ui * gk
-        p[idx] = tp.center[sg] + unit_radial * scale + ui * hn[k]
-        sweep = tp.sweep[sg, None]
+        k = slot[sg]  # per sample: its arc's row in the per-arc terms
+        pa, dp, d2p = _arc_eval(tp.center[sg], v0[k], w0[k], hn[k], tp.sweep[sg], u[idx], grow[k])
         il = inv_len[sg, None]
-        tangent[idx] = (unit_radial * gk + turning * (scale * sweep) + hn[k]) * il
-        curvature[idx] = (turning * (2.0 * gk * sweep) - unit_radial * (scale * sweep**2)) * il**2
+        p[idx] = pa
+        tangent[idx] = dp * il
+        curvature[idx] = d2p * il**2
     tangent[0] = tangent[1]
     curvature[0] = curvature[1]
     return p, tangent, curvature
@@ -216,9 +229,9 @@ def _end_tangents(tp, length, safe_len, count):
     t_out[moving] = d[moving]
     arc = moving & (tp.kind == SegmentKind.ARC)
     if arc.any():
-        h = np.einsum("ij,ij->i", tp.end[arc] - tp.start[arc], tp.normal[arc])
+        a = np.flatnonzero(arc)
+        v0, w0, hn, grow = _arc_terms(tp.start[a], tp.end[a], tp.center[a], tp.normal[a])
         for u0, out in ((0.0, t_in), (1.0, t_out)):
-            _, dp, _ = arc_points(tp.start[arc], tp.center[arc], tp.normal[arc], tp.sweep[arc], h,
-                                  np.full(int(arc.sum()), u0))
-            out[arc] = dp / safe_len[arc, None]
+            _, dp, _ = _arc_eval(tp.center[a], v0, w0, hn, tp.sweep[a], np.full(len(a), u0), grow)
+            out[a] = dp / safe_len[a, None]
     return t_in, t_out
