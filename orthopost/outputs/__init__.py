@@ -8,7 +8,7 @@ for and turns a refused or failed write into a diagnostic (``IO004`` /
 
 from __future__ import annotations
 
-__all__ = ["write_outputs", "write_guarded", "status"]
+__all__ = ["write_outputs", "write_guarded"]
 
 
 def write_guarded(path, job) -> list:
@@ -34,7 +34,7 @@ def write_outputs(result, *, program=None, trace=None, report=None, samples=None
     Returns ``{path: diagnostics}`` for every output asked for: what writing it
     reported (e.g. short blocks), and an error diagnostic when it was not
     written (refused, failed, or the joint-space program could not meet its
-    chord tolerance).  :func:`status` turns it into an exit code.
+    chord tolerance).
     """
     from .report import file_report, report_bytes, run_report
 
@@ -68,11 +68,3 @@ def write_outputs(result, *, program=None, trace=None, report=None, samples=None
 
     return {str(path): write_guarded(path, refuse_inputs_first(job)) for path, job in jobs}
 
-
-def status(found: dict) -> int:
-    """Exit code of :func:`write_outputs`' answer: 2 a write was refused or failed,
-    1 a writer found an error (the output was not written), else 0."""
-    diags = [d for ds in found.values() for d in ds]
-    if any(d.code in ("IO004", "IO005") for d in diags):
-        return 2
-    return 1 if any(d.severity >= 2 for d in diags) else 0
