@@ -27,7 +27,7 @@ import numpy as np
 from . import tolerances
 from .gcode.toolpath import SegmentKind, Toolpath
 
-__all__ = ["PathSamples", "densify", "arc_points"]
+__all__ = ["PathSamples", "densify", "arc_points", "spiral_arc_points", "arc_spread"]
 
 
 @dataclass(frozen=True)
@@ -101,6 +101,21 @@ def _arc_terms(start, end, center, normal):
     r1 = np.linalg.norm(end - hn - center, axis=1)
     grow = np.where(r0 > 0, r1 / np.where(r0 > 0, r0, 1.0) - 1.0, 0.0)
     return v0, w0, hn, grow
+
+
+def spiral_arc_points(start, end, center, normal, sweep, u):
+    """Points and derivatives (d/du, d²/du²) of arcs as densify samples them: the radius
+    goes linearly from ``|start - center|`` to the end's, so ``p(1) = end`` exactly.
+
+    start, end, center, normal: (n, 3) per point; sweep, u: (n,).  Returns three (n, 3).
+    """
+    v0, w0, hn, grow = _arc_terms(start, end, center, normal)
+    return _arc_eval(center, v0, w0, hn, sweep, u, grow)
+
+
+def arc_spread(start, end, center, normal):
+    """(n,) relative change of radius from start to end of arcs (0 for a true circle)."""
+    return _arc_terms(start, end, center, normal)[3]
 
 
 def arc_points(start, center, normal, sweep, h, u):

@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import tolerances
-from ..densify import arc_points
+from ..densify import arc_spread, spiral_arc_points
 from ..diagnostics import Diagnostic, make
 from ..gcode.toolpath import SegmentKind
 from ..kinematics.orthoglide import direct
@@ -122,13 +122,7 @@ class PathGeometry:
 
 def _spread(start, end, center, normal, kind):
     """Relative radius change of arcs (0 elsewhere): see :func:`path_points`."""
-    v0 = start - center
-    ve = end - center
-    ve = ve - np.einsum("ij,ij->i", ve, normal)[:, None] * normal
-    r0 = np.linalg.norm(v0, axis=1)
-    r1 = np.linalg.norm(ve, axis=1)
-    arc = (kind == SegmentKind.ARC) & (r0 > 0)
-    return np.where(arc, r1 / np.where(r0 > 0, r0, 1.0) - 1.0, 0.0)
+    return np.where(kind == SegmentKind.ARC, arc_spread(start, end, center, normal), 0.0)
 
 
 def path_geometry(toolpath, machine) -> PathGeometry:
@@ -261,22 +255,14 @@ def path_points(toolpath, machine, seg, u):
         tangent[li] = d * inv_len[li, None]
     if len(ai):
         s = seg[ai]
-        st, en = toolpath.start[s], toolpath.end[s]
-        ctr, nrm = toolpath.center[s], toolpath.normal[s]
-        h = _dot(en - st, nrm)
-        ua = u[ai]
-        pa, dp, d2p = arc_points(st, ctr, nrm, toolpath.sweep[s], h, ua)
-        # radius from |start - center| to |end - center| linearly in u, so that the
-        # arc ends on its programmed end point (their radii differ within the
-        # interpreter's tolerance)
-        g = _spread(st, en, ctr, nrm, toolpath.kind[s])[:, None]
-        ua = ua[:, None]
-        hn = h[:, None] * nrm
-        radial = pa - ctr - ua * hn
-        dradial = dp - hn
-        p[ai] = pa + radial * (ua * g)
-        tangent[ai] = (dp + dradial * (ua * g) + radial * g) * inv_len[ai, None]
-        curvature[ai] = (d2p * (1.0 + ua * g) + 2.0 * dradial * g) * (inv_len[ai] ** 2)[:, None]
+        # radius from |start - center| to |end - center| linearly in u, so that the arc
+        # ends on its programmed end point (the radii differ within the interpreter's
+        # tolerance): the same curve densify samples
+        pa, dp, d2p = spiral_arc_points(toolpath.start[s], toolpath.end[s], toolpath.center[s],
+                                        toolpath.normal[s], toolpath.sweep[s], u[ai])
+        p[ai] = pa
+        tangent[ai] = dp * inv_len[ai, None]
+        curvature[ai] = d2p * (inv_len[ai] ** 2)[:, None]
     rot, origin = machine.rotation, machine.origin
     return _rotate(p, rot) + origin, _rotate(tangent, rot), _rotate(curvature, rot)
 
