@@ -38,6 +38,15 @@ def post_args(src: Path, out: Path) -> list[str]:
             "--samples", str(out / OUTPUTS["samples"]), "-q"]
 
 
+def _first_difference(got, ref) -> str:
+    """Where ``got`` first differs from the reference output, for the failure message."""
+    if got is None:
+        return ""
+    i = next((k for k, (a, b) in enumerate(zip(got, ref)) if a != b), min(len(got), len(ref)))
+    return (f" (new is {len(ref)} bytes; first difference at byte {i}: "
+            f"{got[max(0, i - 40):i + 40]!r} vs {ref[max(0, i - 40):i + 40]!r})")
+
+
 def snapshot(folder: Path) -> dict[str, bytes]:
     return {p.name: p.read_bytes() for p in folder.iterdir() if p.is_file()}
 
@@ -107,7 +116,8 @@ def test_signals_at_random_moments_leave_old_or_new_outputs_never_partial(kill_s
             allowed = [new[name]] + ([previous[name]] if had_previous else [None])
             assert any(got == a for a in allowed), (
                 f"trial {trial} (killed after {delay:.2f} s): {name} is "
-                f"{'missing' if got is None else f'{len(got)} bytes, neither old nor new'}")
+                f"{'missing' if got is None else f'{len(got)} bytes, neither old nor new'}"
+                f"{_first_difference(got, new[name])}")
             finished_some += got == new[name]
         strays = set(now) - set(OUTPUTS.values())
         for name in strays:
