@@ -54,14 +54,18 @@ __all__ = ["try_fast", "explain", "FAST_G", "FAST_M"]
 # letter codes (index into per-letter tables)
 _G, _M, _X, _Y, _Z, _I, _J, _K, _R, _F, _S, _N = range(12)
 assert LETTER_ORDER.startswith("GMXYZIJKRFSN")
+_H, _P, _Q, _T = (LETTER_ORDER.index(c) for c in "HPQT")
+#: letter codes of the fast path (every other letter is the general interpreter's)
+_FAST_LETTERS = np.zeros(len(LETTER_ORDER), bool)
+_FAST_LETTERS[[*range(12), _H, _P, _Q, _T]] = True
 
 #: G codes of the fast path (code x 10) -> modal group, as in :mod:`.modal`.
-FAST_G = {0: 1, 10: 1, 20: 1, 30: 1, 800: 1, 170: 2, 180: 2, 190: 2, 900: 3, 910: 3,
-          901: 4, 911: 4, 940: 5, 200: 6, 210: 6, 400: 7, 490: 8, 980: 10, 990: 10,
+FAST_G = {40: 0, 0: 1, 10: 1, 20: 1, 30: 1, 800: 1, 170: 2, 180: 2, 190: 2, 900: 3, 910: 3,
+          901: 4, 911: 4, 940: 5, 200: 6, 210: 6, 400: 7, 430: 8, 490: 8, 980: 10, 990: 10,
           540: 12, 550: 12, 560: 12, 570: 12, 580: 12, 590: 12, 591: 12, 592: 12, 593: 12,
           610: 13, 611: 13, 640: 13, 970: 14}
 #: M codes of the fast path -> modal group.
-FAST_M = {0: 4, 1: 4, 2: 4, 30: 4, 60: 4, 3: 7, 4: 7, 5: 7, 7: 8, 8: 8, 9: 8, 48: 9, 49: 9}
+FAST_M = {0: 4, 1: 4, 2: 4, 30: 4, 60: 4, 6: 6, 3: 7, 4: 7, 5: 7, 7: 8, 8: 8, 9: 8, 48: 9, 49: 9}
 
 _G_GROUP = np.full(1000, -1, np.int16)
 for _k, _v in FAST_G.items():
@@ -71,7 +75,7 @@ for _k, _v in FAST_M.items():
     _M_GROUP[_k] = _v
 
 #: letters that may appear once per block (GC003 otherwise)
-_ONCE = (_X, _Y, _Z, _I, _J, _K, _R, _F, _S)
+_ONCE = (_X, _Y, _Z, _I, _J, _K, _R, _F, _S, _H, _P, _Q, _T)
 
 _ACTIVE_COMMENTS = ("msg,", "debug,", "print,", "log,", "logopen,", "logappend,", "logclose",
                     "probeopen", "probeclose")
@@ -138,10 +142,12 @@ def _run(text, file, options, sha256):
     nl = np.flatnonzero(np.frombuffer(text.encode("ascii"), np.uint8) == 10)
     longest = int(np.diff(nl, prepend=-1, append=len(text)).max()) - 1 if len(text) else 0
     _need(longest <= opts.max_line_length, "a line longer than max_line_length")
-    if opts.tool_table:  # T, M6 and G43 are outside the subset; a bad table is the general's
+    tools = {}
+    if opts.tool_table:  # a table with a problem is the general interpreter's (it reports it)
         from .tooltable import read_tool_table
-        _need(not read_tool_table(opts.tool_table, opts.tool_table_units)[1], "a tool table error")
-    return _build(text, file, opts, sha256, tokenize(text, opts.max_line_length))
+        tools, tdiags = read_tool_table(opts.tool_table, opts.tool_table_units)
+        _need(not tdiags, "a tool table error")
+    return _build(text, file, opts, sha256, tokenize(text, opts.max_line_length), tools)
 
 
 # -- helpers ------------------------------------------------------------------
@@ -204,13 +210,15 @@ def _words(w, n_lines):
     ``L[c]`` is the :class:`_Letter` of letter code ``c``; the code arrays are
     (G code x 10, its modal group, M code, its modal group), one per G / M word.
     """
-    code = w.letter - np.uint8(65)  # 0..11: the letters above; 12..25: outside the subset
-    _need(len(code) == 0 or code.max() < 12, 'a word letter outside G M X Y Z I J K R F S N')
+    code = w.letter - np.uint8(65)  # index in LETTER_ORDER
+    nl_ = len(LETTER_ORDER)
+    _need(len(code) == 0 or _FAST_LETTERS[code].all(),
+          'a word letter outside G M X Y Z I J K R F S N H P Q T')
     wl = w.line[w.first_word]
     order = np.argsort(code, kind="stable")  # radix sort: words grouped by letter, in line order
-    cut = np.zeros(13, np.int64)
-    np.cumsum(np.bincount(code, minlength=12)[:12], out=cut[1:])
-    L = [_Letter(w, order[cut[c]:cut[c + 1]]) for c in range(12)]
+    cut = np.zeros(nl_ + 1, np.int64)
+    np.cumsum(np.bincount(code, minlength=nl_)[:nl_], out=cut[1:])
+    L = [_Letter(w, order[cut[c]:cut[c + 1]]) for c in range(nl_)]
     for c in _ONCE:  # a letter that may appear once per block: its lines are strictly increasing
         _need(len(L[c].line) < 2 or (np.diff(L[c].line) > 0).all(), 'a letter twice in a block')
     _need(not L[_N].signed.any(), 'a signed N word')
@@ -241,6 +249,11 @@ def _words(w, n_lines):
     _need(len(mkey) < 2 or (np.diff(np.sort(mkey)) != 0).all(),
           'two M codes of one modal group in a block')
     _need(not (L[_F].value < 0).any() and not (L[_S].value < 0).any(), 'a negative F or S')
+    for c in (_T, _H):  # integer letters (the general rounds within 1e-4: left to it)
+        v = L[c].value
+        _need(((v >= 0) & (v == np.round(v)) & (v < 2**31)).all(),
+              'a T or H word that is not a whole number >= 0')
+    _need(not (L[_P].value < 0).any(), 'a negative P word')
     for c in w.comments:  # active comments are the general interpreter's
         if c[2].strip()[:9].lower().startswith(_ACTIVE_COMMENTS):
             raise Bail("an active comment (MSG, DEBUG, PRINT, LOG...)")
@@ -274,7 +287,7 @@ def _program_end(text, file, w, L, m_int, word_lines, n_lines):
                  line=last + 1, text=_line_text(text, w, last)),)
 
 
-def _build(text, file, opts, sha256, w):
+def _build(text, file, opts, sha256, w, tools):
     n_lines = len(w.line_start) - 1  # lines of the text with its final line feed
     L, wl, (g10, ggrp, m_int, mgrp) = _words(w, n_lines)
     if len(L[_N].pos):  # the general lexer wants a digit right after N ("N.5" is an error)
@@ -290,7 +303,8 @@ def _build(text, file, opts, sha256, w):
     gl, gc, _ = group_words(6)
     k_line = _ffill(n_lines, gl, np.where(gc == 200, 25.4, 1.0), 1.0, np.float64)
 
-    # -- segments: lines with a motion G word, or with axis words (modal motion)
+    # -- segments: lines with a motion G word, or with axis words (modal motion), and
+    # G4 dwells (step 8, before the motion: a line with both is left to the general)
     has_axis_line = np.zeros(n_lines, bool)
     for c in (_X, _Y, _Z):
         has_axis_line[L[c].line] = True
@@ -301,57 +315,112 @@ def _build(text, file, opts, sha256, w):
         _need(not has_axis_line[ml[g80]].any(), 'axis words with G80')
     is_seg = has_axis_line.copy()
     is_seg[ml[~g80]] = True
+    dl, _, dpos = group_words(0)  # G4 (the only group-0 code of the subset)
+    if len(dl):
+        _need(not is_seg[dl].any(), 'a G4 dwell and a move in one block')
+        is_seg[dl] = True
     seg_line = np.flatnonzero(is_seg)
     n = len(seg_line)
     _need(n > 0, 'no motion')
     seg_of = np.full(n_lines, -1, np.int32)  # line -> its segment
     seg_of[seg_line] = np.arange(n, dtype=np.int32)
     mode = motion_line[seg_line]
+    dwell_seg = np.zeros(n, bool)
+    dwell_seg[seg_of[dl]] = True
+    mode[dwell_seg] = -1
     _need((mode != 800).all(), 'axis words without a motion mode')
     k_seg = k_line[seg_line]
+
+    # -- words that need a code using them (the general's GC001), P and Q values
+    arc_line = np.zeros(n_lines, bool)
+    arc_line[seg_line[(mode == 20) | (mode == 30)]] = True
+    for c in (_I, _J, _K, _R):  # centre words need an arc (the general's GC001, as rs274)
+        _need(arc_line[L[c].line].all(), 'an I, J, K or R word on a block that is no arc')
+    pl_, pc_, _ = group_words(13)
+    g64_line = np.zeros(n_lines, bool)
+    g64_line[pl_[pc_ == 640]] = True
+    dwell_line = np.zeros(n_lines, bool)
+    dwell_line[dl] = True
+    p_users = arc_line.astype(np.int8) + dwell_line + g64_line
+    _need((p_users[L[_P].line] == 1).all(), 'a P word with no code, or two codes, using it')
+    _need(g64_line[L[_Q].line].all(), 'a Q word without G64')
+    if len(dl):
+        k, present = _at_lines(L[_P].line, dl)
+        _need(present.all(), 'a G4 without a P word')
+        dwell_p = L[_P].value[k]
+    tool_seg, tool_words, g43_h = _tools(L, m_int, group_words(8), n_lines, tools, seg_line)
+
+    # -- tool length offsets (G43 H / G43 / G49), per segment, mm
+    tlo = _tool_offsets(group_words(8), g43_h, tools, opts.tool_direction, n_lines, seg_line)
 
     # -- targets and columns
     gl, gc, _ = group_words(3)
     incr = _ffill(n_lines, gl, gc == 910, False, bool)[seg_line]
-    end, column = _targets(w, L, seg_line, seg_of, k_seg, incr, ml, mc, mpos)
+    arc = np.flatnonzero((mode == 20) | (mode == 30))
+    end, column, p_end = _targets(w, L, seg_line, seg_of, k_seg, incr, ml, mc, mpos, tlo,
+                                  dwell_seg, arc)
     start = np.empty((n, 3))
     start[0] = 0.0
     start[1:] = end[:-1]
+    if len(dl):
+        column[seg_of[dl]] = (dpos - w.line_start[dl] + 1).astype(np.int32)
 
     # -- feed (G94 mm/min: F x the units in force before the block's G20/G21)
     fl = L[_F].line
     k_before = np.where(fl > 0, k_line[np.maximum(fl - 1, 0)], 1.0)
     feed_line = _ffill(n_lines, fl, L[_F].value * k_before, 0.0, np.float64)
     feed = feed_line[seg_line]
-    moving = mode != 0
+    moving = (mode != 0) & ~dwell_seg
     _need((feed[moving] > 0.0).all(), 'a feed move with no feed rate')
     feed[~moving] = np.nan
 
     kind = np.where(mode == 0, SegmentKind.RAPID, np.where(mode == 10, SegmentKind.LINE,
                                                             SegmentKind.ARC)).astype(np.int8)
+    kind[dwell_seg] = SegmentKind.DWELL
     center = np.zeros((n, 3))
     normal = np.zeros((n, 3))
     sweep = np.zeros(n)
-    arc = np.flatnonzero(kind == SegmentKind.ARC)
-    arc_line = np.zeros(n_lines, bool)
-    arc_line[seg_line[arc]] = True
-    for c in (_I, _J, _K, _R):  # centre words need an arc (the general's GC001, as rs274)
-        _need(arc_line[L[c].line].all(), 'an I, J, K or R word on a block that is no arc')
     if len(arc):
         gl, gc, _ = group_words(2)
         plane = _ffill(n_lines, gl, gc, 170, np.int64)[seg_line[arc]]
         gl, gc, _ = group_words(4)
         ijk_abs = _ffill(n_lines, gl, gc == 901, False, bool)[seg_line[arc]]
-        _arcs(arc, seg_line[arc], plane, ijk_abs, mode[arc], k_seg[arc], start, end, L,
-              center, normal, sweep)
+        k, present = _at_lines(L[_P].line, seg_line[arc])
+        turns = np.where(present, L[_P].value[k] if len(L[_P].line) else 1.0, 1.0)
+        _need(((turns >= 1) & (turns == np.floor(turns))).all(),
+              'an arc P word that is not a whole number of turns')
+        if tlo is None:
+            p_start, o_arc = start[arc], None
+        else:
+            o_arc = tlo[arc]
+            p_start = start[arc] - o_arc  # program_position: machine - offset
+        _arcs(arc, seg_line[arc], plane, ijk_abs, mode[arc], k_seg[arc], p_start, p_end, o_arc,
+              turns, L, center, normal, sweep)
 
-    # -- path control
-    gl, gc, _ = group_words(13)
+    # -- path control (a dwell, step 8, sees the mode before its line's G61/G64, step 14)
+    gl, gc, _ = pl_, pc_, None
     pm_table = {610: PathMode.EXACT_PATH, 611: PathMode.EXACT_STOP, 640: PathMode.BLEND}
     pm = np.array([pm_table[int(c)] for c in gc], np.int8) if len(gc) else np.empty(0, np.int8)
-    path_mode = _ffill(n_lines, gl, pm, PathMode.EXACT_PATH, np.int8)[seg_line]
+    path_mode_line = _ffill(n_lines, gl, pm, PathMode.EXACT_PATH, np.int8)
+    blend = np.full(len(gl), np.nan)
+    if len(gl):
+        k, present = _at_lines(L[_P].line, gl)
+        has_p = present & (gc == 640)
+        blend[has_p] = L[_P].value[k[has_p]] * k_line[gl[has_p]]
+    blend_line = _ffill(n_lines, gl, blend, np.nan, np.float64)
+    path_mode = path_mode_line[seg_line]
+    blend_tol = blend_line[seg_line]
+    if len(dl):
+        ds = seg_of[dl]
+        before = dl - 1
+        path_mode[ds] = np.where(before >= 0, path_mode_line[np.maximum(before, 0)],
+                                 PathMode.EXACT_PATH)
+        blend_tol[ds] = np.where(before >= 0, blend_line[np.maximum(before, 0)], np.nan)
+    dwell = np.zeros(n)
+    if len(dl):
+        dwell[seg_of[dl]] = dwell_p
 
-    events = _events(L, m_int, mgrp, seg_line)
+    events = _events(L, m_int, mgrp, seg_line, tool_words)
 
     if sha256 is None:
         sha256 = hashlib.sha256(text.encode("utf-8")).hexdigest()
@@ -359,35 +428,96 @@ def _build(text, file, opts, sha256, w):
     src = Source(file, sha256, n_lines, text if opts.keep_text else None)
     return Toolpath(
         kind=kind, start=start, end=end, center=center, normal=normal, sweep=sweep, feed=feed,
-        inverse_time=np.zeros(n, bool), dwell=np.zeros(n), line=(seg_line + 1).astype(np.int32),
-        column=column, path_mode=path_mode, blend_tolerance=np.full(n, np.nan),
-        tool=np.zeros(n, np.int32), source=src, events=tuple(events),
+        inverse_time=np.zeros(n, bool), dwell=dwell, line=(seg_line + 1).astype(np.int32),
+        column=column, path_mode=path_mode, blend_tolerance=blend_tol,
+        tool=tool_seg, source=src, events=tuple(events),
         diagnostics=diagnostics)
 
 
-def _targets(w, L, seg_line, seg_of, k_seg, incr, ml, mc, mpos):
-    """End points (n, 3) mm and columns (n,) int32 of the segments.
+def _tools(L, m_int, g8, n_lines, tools, seg_line):
+    """Tool in the spindle per segment, tool event words, H of each G43 line.
 
-    Program coordinates are machine coordinates here (every offset is zero in
-    the subset).  The column is the motion word's, else the first axis word's.
+    T (step 4) selects, M6 (step 5) changes: a segment on an M6 line already
+    has the new tool.  Returns ((n,) int32 tool, {line: [event words]} of the
+    T / M6 events, (g,) int64 the H of each G43 line: its H word or the tool
+    in the spindle).
+    """
+    tl, tv = L[_T].line, L[_T].value.astype(np.int64)
+    if tools and len(tv):
+        known = np.array(sorted(tools) + [0], np.int64)
+        _need(np.isin(tv, known).all(), 'a T word for a tool not in the tool table')
+    selected = _ffill(n_lines, tl, tv, 0, np.int64)
+    m6 = L[_M].line[m_int == 6]
+    in_spindle = _ffill(n_lines, m6, selected[m6], 0, np.int64)
+    words: dict[int, list[str]] = {}
+    for ln, t in zip(tl.tolist(), tv.tolist()):
+        words.setdefault(ln, []).append(f"T{t}")
+    for ln in m6.tolist():
+        words.setdefault(ln, []).append(f"T{int(selected[ln])} M6")
+    gl, gc, _ = g8
+    g43 = gl[gc == 430]
+    k, present = _at_lines(L[_H].line, g43)
+    h = np.where(present, L[_H].value[k].astype(np.int64) if len(L[_H].line) else 0,
+                 in_spindle[g43])
+    _need(np.isin(L[_H].line, g43).all(), 'an H word without G43')
+    return in_spindle[seg_line].astype(np.int32), words, h
+
+
+def _tool_offsets(g8, g43_h, tools, direction, n_lines, seg_line):
+    """(n, 3) tool length offset per segment, mm (None when it is zero everywhere).
+
+    The offset in force after each segment's line (G43/G49 are step 11-12,
+    before the motion), computed as :meth:`OffsetsMixin._tool_length` does:
+    ``(x + z d0, y + z d1, z d2)`` of the tool table's entry for H.
+    """
+    gl, gc, _ = g8
+    if not len(gl):
+        return None
+    d = direction
+    table = np.zeros((len(gl) + 1, 3))
+    hs = iter(g43_h.tolist())
+    for j, c in enumerate(gc.tolist()):
+        if c != 430:
+            continue  # G49: zero
+        h = next(hs)
+        if h == 0:
+            continue
+        tool = tools.get(h)
+        _need(tool is not None, 'a G43 for a tool not in the tool table')
+        table[j + 1] = (tool.x + tool.z * d[0], tool.y + tool.z * d[1], tool.z * d[2])
+    if not table.any():
+        return None
+    idx = _ffill(n_lines, gl, np.arange(1, len(gl) + 1, dtype=np.int32), 0, np.int32)
+    return table[idx[seg_line]]
+
+
+def _targets(w, L, seg_line, seg_of, k_seg, incr, ml, mc, mpos, tlo, dwell, arc):
+    """End points (n, 3) mm, columns (n,) int32 and program end points of the arcs.
+
+    Machine = program + tool length offset ``tlo`` ((n, 3) mm or None: zero);
+    every other offset is zero in the subset.  The column is the motion word's,
+    else the first axis word's.  The arcs' program end points ((len(arc), 3)
+    mm) are what ``_arc`` works with (``end`` itself where the offset is 0).
     The word arrays of ``w`` are released on the way (peak memory).
     """
     n = len(seg_line)
     absolute = not incr.any()
-    for c in (_G, _M, _N, _I, _J, _K, _R, _F, _S):  # the sparse letters, before the words go
+    for c in (_G, _M, _N, _I, _J, _K, _R, _F, _S, _H, _P, _Q, _T):  # sparse letters first
         for name in ("line", "value", "pos", "signed"):
             getattr(L[c], name)
         L[c]._w = L[c]._sel = None
     big = np.iinfo(np.int32).max
 
     def axis(c):
-        """(end coordinate (n,) mm, first column candidate (n,) int32) along one axis."""
+        """(end coordinate (n,) mm, first column candidate (n,) int32, arcs' program end)."""
         letter = L[c]
         idx = seg_of[letter.line]  # every axis line is a segment
         cpos = np.full(n, big, np.int32)
         cpos[idx] = letter.pos
         v = letter.value * k_seg[idx]
-        if absolute:  # G90 only: each segment takes the last value given up to it (0 before)
+        o = None if tlo is None or not tlo[:, c - _X].any() else tlo[:, c - _X]
+        p_arc = None
+        if absolute and o is None:  # G90 only: each segment takes the last value given up to it
             last = np.zeros(n, np.int32)
             last[idx] = np.arange(1, len(idx) + 1, dtype=np.int32)
             np.maximum.accumulate(last, out=last)
@@ -400,9 +530,20 @@ def _targets(w, L, seg_line, seg_of, k_seg, incr, ml, mc, mpos):
             present[idx] = True
             vs = np.zeros(n)
             vs[idx] = v
-            out = _positions(present, vs, incr)
+            if o is None:
+                out = _positions(present, vs, incr)
+            else:
+                out = _positions_tlo(present, vs, incr, o, dwell)
+                prev = np.empty(len(arc))
+                if len(arc):
+                    prev[:] = out[np.maximum(arc - 1, 0)]
+                    prev[arc == 0] = 0.0
+                oa = o[arc]
+                # the general's _target: the word, else the current program position
+                p_arc = np.where(oa == 0.0, out[arc],
+                                 np.where(present[arc], vs[arc], prev - oa))
         letter.__dict__.clear()  # the axis words' arrays (peak memory)
-        return out, cpos
+        return out, cpos, p_arc
 
     if n > 50_000:  # numpy releases the GIL: two axes at once
         with ThreadPoolExecutor(2) as ex:
@@ -410,8 +551,10 @@ def _targets(w, L, seg_line, seg_of, k_seg, incr, ml, mc, mpos):
     else:
         done = [axis(c) for c in (_X, _Y, _Z)]
     end = np.empty((n, 3))
+    p_end = np.empty((len(arc), 3))
     for a in range(3):
         end[:, a] = done[a][0]
+        p_end[:, a] = end[arc, a] if done[a][2] is None else done[a][2]
     col = np.minimum(np.minimum(done[0][1], done[1][1]), done[2][1])
     del done
     L[_X] = L[_Y] = L[_Z] = None
@@ -419,7 +562,7 @@ def _targets(w, L, seg_line, seg_of, k_seg, incr, ml, mc, mpos):
     has_mg = mc != 800
     col[seg_of[ml[has_mg]]] = mpos[has_mg]
     column = (col - w.line_start[seg_line] + 1).astype(np.int32)
-    return end, column
+    return end, column, p_end
 
 
 def _line_text(text, w, k):
@@ -458,10 +601,72 @@ def _positions(present, v, incr):
     return out
 
 
-def _arcs(arc, lines, plane, ijk_abs, mode, k, start, end, L, center, normal, sweep):
+def _positions_tlo(present, v, incr, o, copy):
+    """(n,) end coordinate of each segment along one axis under a tool length offset, mm.
+
+    ``o`` : (n,) float, the offset in force for each segment; ``copy`` : (n,)
+    bool, dwell segments (they keep the position as it is).  The general
+    interpreter goes through program coordinates: a given coordinate ends at
+    ``v + o``, an absent one at ``(m - o) + o`` (``m`` the previous machine
+    coordinate), which need not be ``m``.  That map is idempotent for one
+    ``o`` (checked here), so within a run of constant ``o`` an absent
+    coordinate is the map of the last value given (or of the run's first
+    position).  Incremental moves under a non-zero offset are left to the
+    general interpreter (their rounding accumulates sequentially).
+    """
+    n = len(v)
+    _need(not (incr & (o != 0.0)).any(), 'incremental (G91) moves under a tool length offset')
+    change = np.flatnonzero((np.diff(incr.astype(np.int8)) != 0) | (np.diff(o) != 0.0)) + 1
+    bounds = [0, *change.tolist(), n]
+    _need(len(bounds) < 400, 'more than 400 changes of G90/G91 or of the tool length offset')
+    out = np.empty(n)
+    cur = 0.0
+    for a, b in zip(bounds[:-1], bounds[1:]):
+        if incr[a]:  # (the offset is zero here)
+            seg = v[a:b].copy()
+            seg[0] += cur
+            np.cumsum(seg, out=out[a:b])
+        else:
+            oo = float(o[a])
+            pr = present[a:b]
+            at = np.flatnonzero(pr)
+            given = _ffill(b - a, at, v[a:b][at] + oo, cur, np.float64)
+            if oo == 0.0:
+                out[a:b] = given
+            else:
+                mapped = given - oo
+                mapped += oo
+                again = mapped - oo
+                again += oo
+                _need((again == mapped).all(), 'a tool length offset rounding case')
+                res = np.where(pr, given, mapped)
+                cp = copy[a:b] & ~pr
+                if cp.any():  # a dwell keeps the value; mapped only after an absent move
+                    i = np.arange(b - a, dtype=np.int64)
+                    lp = np.maximum.accumulate(np.where(pr, i, -1))
+                    la = np.maximum.accumulate(np.where(~pr & ~copy[a:b], i, -1))
+                    keep = cp & (la <= lp)
+                    res[keep] = given[keep]
+                out[a:b] = res
+        cur = float(out[b - 1])
+    return out
+
+
+def _same_point(a0, b0, a1, b1):
+    """(m,) bool: equal up to rounding, as ``motion._same_point`` decides."""
+    eps = 1e-12 * np.maximum(np.maximum(np.maximum(1.0, np.abs(a0)), np.maximum(np.abs(b0),
+                                                                           np.abs(a1))),
+                             np.abs(b1))
+    return (np.abs(a1 - a0) <= eps) & (np.abs(b1 - b0) <= eps)
+
+
+def _arcs(arc, lines, plane, ijk_abs, mode, k, p_start, p_end, o_arc, turns, L, center,
+          normal, sweep):
     """Centres, normals and sweeps of the arc segments (``arc`` indexes the segments).
 
-    Mirrors ``MotionMixin._arc`` / ``_arc_r`` for P-less arcs.
+    ``p_start``, ``p_end`` : (m, 3) program coordinates, mm; ``o_arc`` : (m, 3)
+    tool length offset, mm (None: zero), added to the centres; ``turns`` : (m,)
+    the P word (1 without).  Mirrors ``MotionMixin._arc`` / ``_arc_r``.
     """
     m = len(arc)
     pa = np.array([PLANE_AXES[int(p)] for p in (170, 180, 190)])  # (3, 3)
@@ -469,8 +674,8 @@ def _arcs(arc, lines, plane, ijk_abs, mode, k, start, end, L, center, normal, sw
     _need(((pidx >= 0) & (pidx <= 2)).all(), 'bad plane')
     ia, ib, ic = pa[pidx, 0], pa[pidx, 1], pa[pidx, 2]
     rows = arc
-    s = start[rows]
-    e = end[rows]
+    s = p_start
+    e = p_end
     r_ = np.arange(m)
     a0, b0 = s[r_, ia], s[r_, ib]
     a1, b1 = e[r_, ia], e[r_, ib]
@@ -520,7 +725,7 @@ def _arcs(arc, lines, plane, ijk_abs, mode, k, start, end, L, center, normal, sw
         rr = np.flatnonzero(has_r)
         radius = got[_R][1][rr] * k[rr]
         A0, B0, A1, B1 = a0[rr], b0[rr], a1[rr], b1[rr]
-        _need(not ((A0 == A1) & (B0 == B1)).any(), 'an R arc ending at its start')
+        _need(not _same_point(A0, B0, A1, B1).any(), 'an R arc ending at its start')
         abs_r = np.abs(radius)
         ma = (A0 + A1) / 2.0
         mb = (B0 + B1) / 2.0
@@ -541,14 +746,19 @@ def _arcs(arc, lines, plane, ijk_abs, mode, k, start, end, L, center, normal, sw
         cb[rr] = mb + off * np.sin(theta)
     t0 = np.arctan2(b0 - cb, a0 - ca)
     t1 = np.arctan2(b1 - cb, a1 - ca)
+    # a full circle: start and end equal up to rounding (the general's _same_point)
+    t1 = np.where(_same_point(a0, b0, a1, b1), t0, t1)
     ccw = mode == 30
     t1 = np.where(ccw & (t1 <= t0), t1 + _TWO_PI, t1)
     t1 = np.where(~ccw & (t1 >= t0), t1 - _TWO_PI, t1)
-    sw = t1 - t0
+    extra = (turns - 1) * _TWO_PI
+    sw = np.where(ccw, (t1 - t0) + extra, (t1 - t0) - extra)
     c3 = np.empty((m, 3))
     c3[r_, ia] = ca
     c3[r_, ib] = cb
     c3[r_, ic] = s[r_, ic]
+    if o_arc is not None:
+        c3 += o_arc
     center[rows] = c3
     nrm = np.zeros((m, 3))
     nrm[r_, ic] = 1.0
@@ -556,13 +766,17 @@ def _arcs(arc, lines, plane, ijk_abs, mode, k, start, end, L, center, normal, sw
     sweep[rows] = sw
 
 
-def _events(L, m_int, mgrp, seg_line):
-    """Spindle, coolant and stop events in the general interpreter's order and format."""
+def _events(L, m_int, mgrp, seg_line, tool_words):
+    """Spindle, tool, coolant and stop events in the general interpreter's order and format.
+
+    ``tool_words`` : {line: [words]} of the T and M6 events (see :func:`_tools`).
+    """
     s_lines = L[_S].line
     m_lines = L[_M].line
-    if not len(s_lines) and not len(m_lines):
+    t_lines = L[_T].line
+    if not len(s_lines) and not len(m_lines) and not len(t_lines):
         return []
-    ev_lines = np.union1d(s_lines, m_lines)
+    ev_lines = np.union1d(np.union1d(s_lines, m_lines), t_lines)
     before = np.searchsorted(seg_line, ev_lines, side="left")
     has_seg = np.zeros(len(ev_lines), bool)
     k = np.minimum(before, len(seg_line) - 1)
@@ -578,6 +792,8 @@ def _events(L, m_int, mgrp, seg_line):
         if ln in s_at:
             speed = s_at[ln]
             out.append(Event(b, line, "spindle", f"S{speed:g}"))
+        for words in tool_words.get(ln, ()):
+            out.append(Event(b, line, "tool", words))
         mm = m_at.get(ln, {})
         if 7 in mm:
             c = mm[7]
