@@ -26,7 +26,7 @@ from .._runs import MAX_RUNS, runs
 from ..diagnostics import make
 from .plan import Utilisation
 
-__all__ = ["finite_differences", "verify"]
+__all__ = ["finite_differences", "scan_rates", "verify", "CHUNK"]
 
 
 def finite_differences(rho: np.ndarray, dt: np.ndarray):
@@ -55,24 +55,108 @@ def finite_differences(rho: np.ndarray, dt: np.ndarray):
     return vel, acc, jerk
 
 
-def _scan(rate: np.ndarray, lim: np.ndarray, limit: float):
-    """Per-axis peak utilisation (q,) of ``rate`` (q, k) and the entries beyond ``limit``.
+#: Samples per chunk of the verification scan: its (3, CHUNK) temporaries
+#: stay in the L2 cache, and no full-length rate array is ever allocated.
+CHUNK = 32768
 
-    NaN (unreachable samples) counts as no violation.  Returns ``peak`` (q,),
-    ``bad`` (k,) bool and, on the bad entries only, their worst axis and utilisation.
+
+def _chunk_rates(rho: np.ndarray, dt: np.ndarray, lo: int, hi: int):
+    """The rates of :func:`finite_differences` on samples / steps ``lo .. hi-1`` only.
+
+    Returns ``vel``, ``acc``, ``jerk`` of shapes (q, hs), (q, hi - lo), (q, hs)
+    with ``hs = min(hi, n - 1) - lo`` (entry ``c`` is step / sample ``lo + c``),
+    elementwise the same arithmetic as :func:`finite_differences`.
     """
-    q = rate.shape[0]
-    peak = np.zeros(q)
-    bad = np.zeros(rate.shape[1], dtype=bool)
-    for i in range(q):
-        r = np.abs(rate[i])
-        if r.size:
-            peak[i] = np.fmax.reduce(r) / lim[i]
-            bad |= r > lim[i] * limit
-    idx = np.flatnonzero(bad)
-    util = np.abs(rate[:, idx]) / lim[:, None]
-    axis = np.argmax(np.where(np.isfinite(util), util, -np.inf), axis=0)
-    return np.where(np.isfinite(peak), peak, 0.0), idx, axis, util[axis, np.arange(len(idx))]
+    q, n = rho.shape
+    a0 = max(lo - 1, 0)  # rho samples a0 .. b0-1: one before, two after the chunk
+    b0 = min(hi + 2, n)
+    vel_x = np.diff(rho[:, a0:b0], axis=1)
+    vel_x /= dt[a0:b0 - 1]  # steps a0 .. b0-2
+    hs = min(hi, n - 1) - lo
+    vel = vel_x[:, lo - a0:lo - a0 + hs]
+    # acceleration at samples k in [k0, k1) (0 at both ends of the path)
+    acc_x = np.zeros((q, min(hi + 1, n) - lo))  # samples lo .. hi (one extra for the jerk)
+    k0, k1 = max(lo, 1), min(hi + 1, n - 1)
+    if k1 > k0:
+        tau = dt[k0 - 1:k1 - 1] + dt[k0:k1]
+        tau *= 0.5
+        d = np.subtract(vel_x[:, k0 - a0:k1 - a0], vel_x[:, k0 - 1 - a0:k1 - 1 - a0])
+        np.divide(d, tau, out=acc_x[:, k0 - lo:k1 - lo])
+    acc = acc_x[:, :hi - lo]
+    jerk = np.zeros((q, max(hs, 0)))
+    j0, j1 = max(lo, 1), min(hi, n - 2)  # jerk on steps 1 .. n-3
+    if j1 > j0:
+        d = np.subtract(acc_x[:, j0 + 1 - lo:j1 + 1 - lo], acc_x[:, j0 - lo:j1 - lo])
+        np.divide(d, dt[j0:j1], out=jerk[:, j0 - lo:j1 - lo])
+    return vel, acc, jerk
+
+
+class _Scan:
+    """Running peak utilisation and the entries beyond the limit of one rate.
+
+    NaN (unreachable samples) counts as no violation.
+    """
+
+    def __init__(self, lim: np.ndarray, limit: float):
+        self.lim, self.limit = lim, limit
+        self.peak = np.full(len(lim), -np.inf)
+        self.idx, self.axis, self.util, self.value = [], [], [], []
+
+    def add(self, rate: np.ndarray, offset: int):
+        """Scan ``rate`` (q, k), whose column ``c`` is entry ``offset + c``."""
+        if rate.shape[1] == 0:
+            return
+        bad = np.zeros(rate.shape[1], dtype=bool)
+        r = np.empty(rate.shape[1])
+        for i in range(rate.shape[0]):
+            np.abs(rate[i], out=r)
+            self.peak[i] = np.fmax(self.peak[i], np.fmax.reduce(r))
+            bad |= r > self.lim[i] * self.limit
+        idx = np.flatnonzero(bad)
+        if idx.size:
+            value = np.abs(rate[:, idx])
+            util = value / self.lim[:, None]
+            axis = np.argmax(np.where(np.isfinite(util), util, -np.inf), axis=0)
+            cols = np.arange(len(idx))
+            self.idx.append(idx + offset)
+            self.axis.append(axis)
+            self.util.append(util[axis, cols])
+            self.value.append(value[axis, cols])
+
+    def result(self):
+        """``peak`` (q,) (rate / limit), and over the bad entries: ``idx``,
+        their worst ``axis``, its utilisation and the rate's magnitude."""
+        peak = self.peak / self.lim
+        peak = np.where(np.isfinite(peak), peak, 0.0)
+        if not self.idx:
+            e = np.zeros(0)
+            return peak, np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), e, e
+        return (peak, np.concatenate(self.idx), np.concatenate(self.axis),
+                np.concatenate(self.util), np.concatenate(self.value))
+
+
+def scan_rates(rho: np.ndarray, dt: np.ndarray, limits, limit: float, chunk: int = CHUNK):
+    """Finite-difference rates of ``rho(t)`` scanned chunk by chunk against ``limits``.
+
+    Parameters
+    ----------
+    rho : (q, n) float64, mm; dt : (n-1,) float64, s
+    limits : three (q,) float64 arrays, velocity (mm/s), acceleration (mm/s²), jerk (mm/s³)
+    limit : float, allowed multiple of a limit
+
+    Returns
+    -------
+    For velocity, acceleration and jerk (in that order) the tuple of
+    :meth:`_Scan.result`: indices are steps (velocity, jerk) or samples
+    (acceleration), as in :func:`finite_differences`.
+    """
+    n = rho.shape[1]
+    scans = [_Scan(np.asarray(lim, dtype=np.float64), limit) for lim in limits]
+    for lo in range(0, n, chunk):
+        rates = _chunk_rates(rho, dt, lo, min(lo + chunk, n))
+        for sc, rate in zip(scans, rates):
+            sc.add(rate, lo)
+    return [sc.result() for sc in scans]
 
 
 def verify(rho, dt, segment, toolpath, v_max, a_max, j_max, *, check_jerk: bool,
@@ -95,15 +179,14 @@ def verify(rho, dt, segment, toolpath, v_max, a_max, j_max, *, check_jerk: bool,
     utilisation : Utilisation (peaks of rate / limit, per actuator)
     diagnostics : list of Diagnostic
     """
-    vel, acc, jerk = finite_differences(rho, dt)
     limit = 1.0 + tolerances.PLAN_VERIFY_RTOL
+    scanned = scan_rates(rho, dt, (v_max, a_max, j_max), limit)
     n = len(segment)
     peaks = {}
     found = []
-    checks = [("velocity", vel, v_max, "mm/s", 1), ("acceleration", acc, a_max, "mm/s^2", 0),
-              ("jerk", jerk, j_max, "mm/s^3", 1)]
-    for quantity, rate, lim, unit, shift in checks:
-        peak, idx, axis, worst_util = _scan(rate, lim, limit)
+    checks = [("velocity", v_max, "mm/s", 1), ("acceleration", a_max, "mm/s^2", 0),
+              ("jerk", j_max, "mm/s^3", 1)]
+    for (quantity, lim, unit, shift), (peak, idx, axis, worst_util, mag) in zip(checks, scanned):
         peaks[quantity] = peak
         if quantity == "jerk" and not check_jerk or idx.size == 0:
             continue
@@ -114,6 +197,8 @@ def verify(rho, dt, segment, toolpath, v_max, a_max, j_max, *, check_jerk: bool,
         badness[idx + shift] = worst_util
         ax = np.zeros(n, dtype=np.int64)
         ax[idx + shift] = axis
+        val = np.zeros(n)
+        val[idx + shift] = mag
         first, last, w = runs(bad, segment, badness)
         for r, (f, l, k) in enumerate(zip(first, last, w)):
             if r == MAX_RUNS:
@@ -121,7 +206,7 @@ def verify(rho, dt, segment, toolpath, v_max, a_max, j_max, *, check_jerk: bool,
                                             " such places not listed)")
                 break
             i = int(ax[k])
-            value = float(abs(rate[i, k - shift]))
+            value = float(val[k])
             seg = int(segment[k])
             found.append(make(
                 code, f"{what}: actuator {i + 1} {quantity} {value:.1f} {unit} (finite differences"
