@@ -38,6 +38,17 @@ class _Group(click.Group):
     def get_command(self, ctx, name):
         return self._load(name)
 
+    def invoke(self, ctx):
+        """Run the subcommand; Ctrl-C (SIGINT) ends it with a one-line message and exit 130,
+        never a traceback.  Every output is atomic, so an interrupted run leaves the old
+        outputs as they were (docs/reliability.md)."""
+        try:
+            return super().invoke(ctx)
+        except KeyboardInterrupt:
+            click.echo("orthopost: interrupted; no output was changed by the unfinished step",
+                       err=True)
+            ctx.exit(130)
+
     @staticmethod
     def _load(name):
         if name not in COMMANDS:
@@ -56,5 +67,6 @@ class _Group(click.Group):
 def main():
     """Validate and post-process G-code for the Orthoglide parallel kinematic machine.
 
-    Exit codes: 0 all checks pass, 1 a check failed, 2 bad input or usage.
+    Exit codes: 0 all checks pass, 1 a check failed, 2 bad input or usage,
+    130 interrupted (Ctrl-C).
     """

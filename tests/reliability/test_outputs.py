@@ -105,11 +105,20 @@ def test_signals_at_random_moments_leave_old_or_new_outputs_never_partial(kill_s
                 (out / name).write_bytes(data)
         # most kills inside the write phase, some before it (computing), some after the end
         delay = rng.uniform(max(0.0, write_start - 0.3), 1.1 * total)
-        p = subprocess.Popen([*ORTHOPOST, *post_args(prog_b, out)],
-                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        time.sleep(delay)
-        p.send_signal(sig)
-        p.wait(timeout=60)
+        err = tmp_path / f"t{trial}.stderr"
+        with open(err, "wb") as err_file:
+            p = subprocess.Popen([*ORTHOPOST, *post_args(prog_b, out)],
+                                 stdout=subprocess.DEVNULL, stderr=err_file)
+            time.sleep(delay)
+            p.send_signal(sig)
+            p.wait(timeout=60)
+        if sig == signal.SIGINT:  # Ctrl-C: a message and exit 130, never a traceback
+            stderr = err.read_text()
+            assert "Traceback" not in stderr, stderr
+            # -SIGINT: the signal came during Python's start-up, before any handler existed
+            assert p.returncode in (0, 130, -signal.SIGINT), (p.returncode, stderr)
+            if p.returncode == 130:
+                assert "orthopost: interrupted" in stderr
         now = snapshot(out)
         for name in OUTPUTS.values():
             got = now.get(name)
