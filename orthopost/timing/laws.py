@@ -34,6 +34,9 @@ from .verify import verify
 
 __all__ = ["plan_safe", "plan_programmed"]
 
+#: Samples per chunk of the actuator rates (their temporaries stay in cache).
+RATE_CHUNK = 32768
+
 
 # -- the two models of "what is limited" ------------------------------------------
 class _Actuators:
@@ -380,50 +383,78 @@ def _feed_warnings(toolpath, low):
 
 
 # -- actuator rates of a solved profile -------------------------------------------
-def _actuator_rates(act: _Actuators, jn: Junctions, x, dt):
+def _actuator_rates(act: _Actuators, jn: Junctions, x, dt, v=None, chunk: int = RATE_CHUNK):
     """rho_dot (n, 3) mm/s and rho_ddot (n, 3) mm/s² of the plan, sample by sample.
 
     ``rho_ddot`` is the larger in magnitude of the two one-sided values
     ``a u + b x`` of the steps meeting at a sample; at a blended junction the
     direction change ``(a_out - a_in) x / ds_mean`` is added to their mean
-    (the junction model of :mod:`orthopost.timing.corners`).
+    (the junction model of :mod:`orthopost.timing.corners`).  ``v`` (n,) is
+    ``sqrt(x)`` if the caller has it.  Computed ``chunk`` samples at a time
+    (cache-resident temporaries); the junctions are patched afterwards.
     """
-    v = np.sqrt(x)
+    v = np.sqrt(x) if v is None else v
     n = len(x)
-    u = np.empty(n)
-    np.divide(np.diff(v), dt, out=u[:-1])  # mean path acceleration of each step
-    u[-1] = 0.0
-    u_prev = np.empty(n)
-    u_prev[0] = 0.0
-    u_prev[1:] = u[:-1]
     a_out, b_out = act.leaving(jn)
     at = jn.at
     rd = np.empty((3, n))
     rdd = np.empty((3, n))
-    arrive = np.empty(n)
     b_all = getattr(act, "b_seen", None)
     b_all = act.b if b_all is None else b_all
-    for i in range(3):
-        a, b = act.a[i], b_all[i]
-        np.multiply(a, v, out=rd[i])
-        bx = b * x
-        np.multiply(a, u_prev, out=arrive)  # the step arriving at each sample
-        arrive += bx
-        leave = a * u
-        leave += bx  # the step leaving each sample (arriving-side coefficients)
-        # at junctions the leaving step has its own coefficients
-        leave[at] = a_out[i] * u[at] + b_out[i] * x[at]
-        leave[-1] = 0.0
-        arrive[0] = 0.0
-        np.copyto(rdd[i], leave)
-        np.copyto(rdd[i], arrive, where=np.abs(arrive) >= np.abs(leave))
-        r_out = a_out[i] * v[at]
-        rd[i, at] = np.where(np.abs(r_out) > np.abs(rd[i, at]), r_out, rd[i, at])
-        blended = (x[at] > 0) & (at > 0)
-        if blended.any():
-            j = at[blended]
-            turn = (a_out[i, blended] - a[j]) * x[j] / jn.ds_mean[blended]
-            rdd[i, j] = turn + 0.5 * (arrive[j] + leave[j])
+    m = min(chunk, n)
+    u_buf, bx, arrive, leave = np.empty(m + 1), np.empty(m), np.empty(m), np.empty(m)
+    for lo in range(0, n, chunk):
+        hi = min(lo + chunk, n)
+        k = hi - lo
+        # u[c] = mean path acceleration of step lo - 1 + c (0 before the first, after the last)
+        u = u_buf[:k + 1]
+        u0, u1 = max(lo - 1, 0), min(hi, n - 1)  # steps u0 .. u1-1 exist
+        np.subtract(v[u0 + 1:u1 + 1], v[u0:u1], out=u[u0 - lo + 1:u1 - lo + 1])
+        u[u0 - lo + 1:u1 - lo + 1] /= dt[u0:u1]
+        if lo == 0:
+            u[0] = 0.0
+        if hi == n:
+            u[k] = 0.0
+        u_prev, u_next = u[:k], u[1:]
+        xs, vs = x[lo:hi], v[lo:hi]
+        for i in range(3):
+            a, b = act.a[i, lo:hi], b_all[i, lo:hi]
+            np.multiply(a, vs, out=rd[i, lo:hi])
+            np.multiply(b, xs, out=bx[:k])
+            np.multiply(a, u_prev, out=arrive[:k])  # the step arriving at each sample
+            arrive[:k] += bx[:k]
+            np.multiply(a, u_next, out=leave[:k])
+            leave[:k] += bx[:k]  # the step leaving each sample (arriving-side coefficients)
+            if hi == n:
+                leave[k - 1] = 0.0
+            if lo == 0:
+                arrive[0] = 0.0
+            out = rdd[i, lo:hi]
+            np.copyto(out, leave[:k])
+            np.copyto(out, arrive[:k], where=np.abs(arrive[:k]) >= np.abs(leave[:k]))
+    if len(at):  # junctions: the leaving step has its own coefficients
+        xa, va = x[at], v[at]
+        ua = np.zeros(len(at))
+        inner = at < n - 1
+        ua[inner] = (v[at[inner] + 1] - va[inner]) / dt[at[inner]]
+        up = np.zeros(len(at))
+        later = at > 0
+        up[later] = (va[later] - v[at[later] - 1]) / dt[at[later] - 1]
+        blended = (xa > 0) & later
+        for i in range(3):
+            a = act.a[i, at]
+            arrive = a * up
+            arrive += b_all[i, at] * xa
+            arrive[~later] = 0.0
+            leave = a_out[i] * ua + b_out[i] * xa
+            leave[~inner] = 0.0
+            val = np.where(np.abs(arrive) >= np.abs(leave), arrive, leave)
+            if blended.any():
+                turn = (a_out[i, blended] - a[blended]) * xa[blended] / jn.ds_mean[blended]
+                val[blended] = turn + 0.5 * (arrive[blended] + leave[blended])
+            rdd[i, at] = val
+            r_out = a_out[i] * va
+            rd[i, at] = np.where(np.abs(r_out) > np.abs(rd[i, at]), r_out, rd[i, at])
     bad = ~act.joints.reachable
     if bad.any():
         rd[:, bad] = np.nan
@@ -474,7 +505,8 @@ def _law(toolpath, samples, joints, machine, mode: str) -> Plan:
         at_feed = feed_planned >= programmed * (1.0 - 1e-6)
     limiting = np.where(at_feed, np.where(rapid, Constraint.RAPID, Constraint.FEED),
                         limiting).astype(np.int8)
-    rho_dot, rho_ddot = _actuator_rates(act, jn, x, dt)
+    speed = np.sqrt(x)
+    rho_dot, rho_ddot = _actuator_rates(act, jn, x, dt, speed)
 
     m = machine
     util, found = verify(joints.rho.T, dt, samples.segment, toolpath, np.array(m.velocity_max),
@@ -483,7 +515,7 @@ def _law(toolpath, samples, joints, machine, mode: str) -> Plan:
         diags = _feed_warnings(toolpath, _steady_low(samples, caps, axes)) + found
     else:
         diags = []  # AV001/AV002 come from the actuator checks on rho_dot / rho_ddot
-    return Plan(mode=mode, t=t, speed=np.sqrt(x), rho_dot=rho_dot, rho_ddot=rho_ddot,
+    return Plan(mode=mode, t=t, speed=speed, rho_dot=rho_dot, rho_ddot=rho_ddot,
                 seg_time=seg_time, limiting=limiting, cycle_time=cycle,
                 diagnostics=tuple(diags), feed_planned=feed_planned,
                 tool_times=_tool_times(toolpath, seg_time), utilisation=util)
