@@ -5,6 +5,11 @@ Measured on one generated HSM-style program (bench/gen_hsm.py, default 1 M lines
 * **orthopost fast path** - ``read_program(path)``: read the bytes, hash them,
   decode, tokenize and interpret into the :class:`Toolpath` (vectorized fast
   path, :mod:`orthopost.gcode.fast`); also ``try_fast`` alone on the text;
+* **orthopost, tool-change header** - ``read_program`` of the same program
+  generated with ``gen_hsm.generate(..., header=True)`` (``T1 M6``, ``G43 H1``,
+  ``S12000 M3``, ``G64 P0.01``, a ``G4`` dwell, a second tool half way) and its
+  tool table: real CAM files start so, and the row shows they take the fast
+  path too (the note says whether it did);
 * **orthopost general interpreter** - ``interpret(text, fast=False)`` on the
   first ``--general-lines`` lines (it is a per-block Python loop);
 * **rs274** (LinuxCNC) - ``rs274 -g -t TBL -v VAR PROGRAM TRACE`` with the trace
@@ -195,6 +200,25 @@ def main(argv=None):
                      f"{len(tp)} segments, {len(tp.events)} events"))
         rows.append(("orthopost try_fast (text in memory)", med(r[0] for r in fasts),
                      med(r[1] for r in fasts), n_lines, ""))
+        if not a.program:  # the same program with a tool-change header (CAM style)
+            from orthopost.gcode import GcodeOptions
+            gen = _gen_module()
+            path_h = os.path.join(scratch, "hsm_header.ngc")
+            tbl_h = os.path.join(scratch, "hsm_header.tbl")
+            text_h = gen.generate(a.lines, seed=a.seed, header=True)
+            with open(path_h, "w", encoding="ascii") as f:
+                f.write(text_h)
+            with open(tbl_h, "w", encoding="ascii") as f:
+                f.write(gen.tool_table())
+            opts_h = GcodeOptions(tool_table=tbl_h)
+            n_h = text_h.count("\n")
+            why_h = explain(text_h, opts_h)
+            del text_h
+            t_h, c_h, tp_h = _median_time(lambda: read_program(path_h, opts_h), a.repeat)
+            rows.append(("orthopost read_program, T1 M6 header", t_h, c_h, n_h,
+                         f"fast path: {why_h or 'taken'}; {len(tp_h)} segments, "
+                         f"tools {sorted(set(tp_h.tool.tolist()))}"))
+            del tp_h
 
         sub = "\n".join(text.split("\n", a.general_lines)[:a.general_lines]) + "\n"
         t_gen, c_gen, _ = _median_time(lambda: interpret(sub, path, fast=False), 1)

@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import importlib.util
 import math
+import os
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -309,9 +311,24 @@ def _num(v, nd):
     return f"{v:.{nd}f}"
 
 
+#: The tool table of the generated programs with tools (mm): (x, y, z) offsets of T1..T4.
+TOOL_OFFSETS = {1: (0.0, 0.0, 10.5), 2: (0.1, 0.0, -3.25), 3: (0.0, 0.0, 0.0),
+                4: (0.0, -0.05, 25.4001)}
+_TBL_DIR = tempfile.mkdtemp(prefix="orthopost-fast-")
+TOOL_TABLE = os.path.join(_TBL_DIR, "tools.tbl")
+with open(TOOL_TABLE, "w") as _f:
+    _f.write("".join(f"T{n} P{n} X{x} Y{y} Z{z} D3 ; tool {n}\n"
+                     for n, (x, y, z) in TOOL_OFFSETS.items()))
+TOOL_OPTIONS = GcodeOptions(tool_table=TOOL_TABLE)
+
+
 @st.composite
-def programs(draw):
-    """A program of the subset that the general interpreter accepts without a diagnostic."""
+def programs(draw, tools=False):
+    """A program of the subset that the general interpreter accepts without a diagnostic.
+
+    ``tools``: also tool changes (T, M6), tool length offsets (G43 H, G43, G49:
+    the table is :data:`TOOL_TABLE`), G4 dwells, G64 P Q and multi-turn arcs (P).
+    """
     inch = draw(st.booleans())
     k = 25.4 if inch else 1.0
     nd = 4
@@ -327,11 +344,73 @@ def programs(draw):
     ijk_abs = False
     feed_set = False
     motion = None
+    tlo = (0.0, 0.0, 0.0)  # tool length offset in force, mm
+    in_spindle = 0
+
+    def set_tlo(h):
+        nonlocal tlo, pos
+        new = TOOL_OFFSETS.get(h, (0.0, 0.0, 0.0))
+        # the machine position stays: the program position moves by the offset change
+        pos = [pos[a] + tlo[a] - new[a] for a in range(3)]
+        tlo = new
+
     n_moves = draw(st.integers(1, 25))
+    ops = ["line", "line", "rapid", "arc", "arc_r", "modal", "units", "dist", "plane", "ijk",
+           "event", "comment", "feed"]
+    if tools:
+        ops += ["tool", "tool", "tlo", "dwell", "blend"]
     for i in range(n_moves):
-        op = draw(st.sampled_from(["line", "line", "rapid", "arc", "arc_r", "modal", "units",
-                                   "dist", "plane", "ijk", "event", "comment", "feed"]))
+        op = draw(st.sampled_from(ops))
         pre = draw(st.sampled_from(["", "", f"N{10 * i + 10} ", f"n{i} "]))
+        if op == "tool":
+            t = draw(st.sampled_from([0, 1, 2, 3, 4]))
+            form = draw(st.integers(0, 4))
+            if form == 0:
+                lines.append(pre + f"T{t} M6")
+                in_spindle = t
+            elif form == 1:
+                lines.append(pre + f"T{t}")
+                if draw(st.booleans()):
+                    lines.append("M6")
+                    in_spindle = t
+            elif form == 2:
+                lines.append(pre + f"T{t} M6 G43 H{t}")
+                in_spindle = t
+                set_tlo(t)
+            elif form == 3:
+                lines.append(pre + f"T{t} M6")
+                lines.append("G43")
+                in_spindle = t
+                set_tlo(t)
+            else:  # a tool change with its offset on the first move, CAM style
+                lines.append(pre + f"T{t} M6")
+                in_spindle = t
+                set_tlo(t)
+                z = round(draw(st.floats(5, 50)), 3)
+                lines.append(f"G0 G43 H{t} Z{_num(z, 3)}")
+                pos[2] = z * k if not incr else pos[2] + z * k
+                motion = 0
+            continue
+        if op == "tlo":
+            form = draw(st.integers(0, 2))
+            if form == 0:
+                h = draw(st.sampled_from([0, 1, 2, 3, 4]))
+                lines.append(pre + f"G43 H{h}")
+                set_tlo(h)
+            elif form == 1:
+                lines.append(pre + "G43")
+                set_tlo(in_spindle)
+            else:
+                lines.append(pre + "G49")
+                set_tlo(0)
+            continue
+        if op == "dwell":
+            lines.append(pre + "G4 P" + draw(st.sampled_from(["0", "0.5", "1.25", "3"])))
+            continue
+        if op == "blend":
+            lines.append(pre + draw(st.sampled_from(["G64 P0.01", "G64 P0.05 Q0.02", "G64",
+                                                    "G61", "G61.1", "G64 Q0.1"])))
+            continue
         if op == "units":
             inch = not inch
             k = 25.4 if inch else 1.0
@@ -416,6 +495,8 @@ def programs(draw):
             oa, ob = (ca, cb) if ijk_abs else (ca - cur[ia], cb - cur[ib])
             words.append(f"{letters[0]}{_num(oa, nd)}")
             words.append(f"{letters[1]}{_num(ob, nd)}")
+        if tools and draw(st.integers(0, 3)) == 0:
+            words.append(f"P{draw(st.integers(1, 3))}")  # turns
         lines.append(pre + " ".join(words) + feed)
         motion = 2
         new_prog = list(end)
@@ -426,20 +507,32 @@ def programs(draw):
     return "\n".join(lines) + draw(st.sampled_from(["\n", ""]))
 
 
+def _check_generated(text, options=GcodeOptions()):
+    general = interpret(text, fast=False, options=options)
+    fast = try_fast(text, options=options)
+    if fast is None:
+        # only a program the general interpreter complains about, an arc within
+        # rounding of a tolerance, or G91 moves under a tool length offset may be refused
+        why = explain(text, options)
+        assert any(d.code != "GC022" for d in general.diagnostics) \
+            or why.startswith(("an arc", "an R arc", "no motion", "incremental (G91)")), why
+        return None
+    assert all(d.code == "GC022" for d in general.diagnostics)
+    assert not differences(fast, general), differences(fast, general)
+    return fast
+
+
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(programs())
 def test_generated_programs(text):
-    general = interpret(text, fast=False)
-    fast = try_fast(text)
-    if fast is None:
-        # only a program the general interpreter complains about, or an arc within
-        # rounding of a tolerance, may be refused
-        why = explain(text)
-        assert any(d.code != "GC022" for d in general.diagnostics) \
-            or why.startswith(("an arc", "an R arc", "no motion")), why
-        return
-    assert all(d.code == "GC022" for d in general.diagnostics)
-    assert not differences(fast, general), differences(fast, general)
+    _check_generated(text)
+
+
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(programs(tools=True))
+def test_generated_programs_with_tools(text):
+    """Tool changes, offsets, dwells, G64 P Q and P turns: both paths agree."""
+    _check_generated(text, TOOL_OPTIONS)
 
 
 # -- mutated programs: whatever the fast path accepts, it reads as the general does ------
