@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -39,7 +40,7 @@ from .. import tolerances
 from ..diagnostics import Diagnostic, make
 from ..gcode.toolpath import SegmentKind
 from ..kinematics.orthoglide import direct, inverse
-from .replay import PathGeometry, path_distance, path_geometry, path_points
+from .replay import PathGeometry, chord_distance, path_geometry, path_points
 
 __all__ = ["Selection", "select_points", "rounding_bound"]
 
@@ -59,7 +60,10 @@ class _Candidates:
     ``sample`` is the sample index (-1 for refinement points); ``seg`` the
     segment of the step *ending* at the point; ``u`` its parameter on that
     segment; ``t_arr`` / ``t_dep`` arrival and departure time (s, dwells in
-    between); ``s`` path length (mm); ``psi`` the largest transmission factor.
+    between); ``s`` path length (mm); ``psi`` the largest transmission factor;
+    ``step_mid`` the deviation (mm) of the one-step chord ending at the point,
+    at its middle (NaN: not measured yet), which the final check of one-step
+    blocks reuses.
     """
 
     sample: np.ndarray
@@ -71,6 +75,12 @@ class _Candidates:
     t_arr: np.ndarray
     t_dep: np.ndarray
     psi: np.ndarray
+    step_mid: np.ndarray
+
+    @cached_property
+    def R(self) -> np.ndarray:
+        """(3, c) float64, mm, ``rho`` component-first (for :func:`chord_distance`)."""
+        return np.ascontiguousarray(self.rho.T)
 
     def take(self, order):
         return _Candidates(*(getattr(self, f)[order] for f in self.__dataclass_fields__))
@@ -87,12 +97,9 @@ def _u_from(c: _Candidates, a: np.ndarray, seg: np.ndarray) -> np.ndarray:
 
 def _chord_deviation(c: _Candidates, geom: PathGeometry, L: float, a, b, lam, seg):
     """Deviation (mm) of the joint chord ``a -> b`` at parameters ``lam`` from segment ``seg``."""
-    rho = c.rho[a] + lam[:, None] * (c.rho[b] - c.rho[a])
-    q, ok = direct(rho, L)
     ua = _u_from(c, a, seg)
     hint = ua + lam * (c.u[b] - ua)
-    d = path_distance(geom, seg, q, hint)
-    return np.where(ok, d, np.inf)
+    return chord_distance(geom, L, c.R, a, b, lam, seg, hint)
 
 
 def _base_candidates(result) -> _Candidates:
@@ -103,7 +110,8 @@ def _base_candidates(result) -> _Candidates:
         sample=np.arange(n), rho=np.asarray(jt.rho, np.float64), p_k=np.asarray(jt.p_k, np.float64),
         seg=np.asarray(smp.segment, np.int64), u=np.asarray(smp.u, np.float64),
         s=np.asarray(smp.s, np.float64), t_arr=np.asarray(plan.t, np.float64),
-        t_dep=np.asarray(plan.t, np.float64) + smp.dwell, psi=np.asarray(psi, np.float64))
+        t_dep=np.asarray(plan.t, np.float64) + smp.dwell, psi=np.asarray(psi, np.float64),
+        step_mid=np.full(n, np.nan))
 
 
 def _onto_path(c: _Candidates, result, geom: PathGeometry) -> _Candidates:
@@ -131,6 +139,7 @@ def _onto_path(c: _Candidates, result, geom: PathGeometry) -> _Candidates:
     out = {f: getattr(c, f).copy() for f in c.__dataclass_fields__}
     out["rho"][idx] = rho
     out["p_k"][idx] = pk
+    out["step_mid"][:] = np.nan  # the steps moved: nothing measured stands
     return _Candidates(**out)
 
 
@@ -157,7 +166,9 @@ def _refine(c: _Candidates, result, geom, L, budget_of):
             break
         b = np.repeat(steps, 3)
         dev = _chord_deviation(c, geom, L, b - 1, b, np.tile(lam, len(steps)), c.seg[b])
-        dev = dev.reshape(-1, 3).max(axis=1)
+        dev = dev.reshape(-1, 3)
+        c.step_mid[steps] = dev[:, 1]
+        dev = dev.max(axis=1)
         budget = budget_of(np.maximum(c.psi[steps - 1], c.psi[steps]))
         bad = ~(dev <= budget)
         if not bad.any():
@@ -192,8 +203,10 @@ def _refine(c: _Candidates, result, geom, L, budget_of):
         pk = path_points(tp, machine, owner, u)[0]
         rho, _ = inverse(pk, L)
         new = _Candidates(sample=np.full(len(owner), -1), rho=rho, p_k=pk, seg=owner, u=u, s=s,
-                          t_arr=tt, t_dep=tt, psi=np.maximum(psi0[lo], psi0[hi]))
+                          t_arr=tt, t_dep=tt, psi=np.maximum(psi0[lo], psi0[hi]),
+                          step_mid=np.full(len(owner), np.nan))
         keep = c.take(np.flatnonzero(~drop))
+        keep.step_mid[redo[keep.seg]] = np.nan  # their steps change: the end points' too
         c = keep.concat(new)
         c = c.take(np.argsort(c.s, kind="stable"))
         steps = np.flatnonzero(redo[c.seg])
@@ -285,8 +298,14 @@ def _greedy(c: _Candidates, geom, L, ba, bb, budget_of):
     search step covers every chunk.  One-step blocks always hold (the
     candidates were refined so), so ``lo`` starts at 1.
 
-    Returns the kept candidate indices (sorted, chunk ends included).
+    Returns the kept candidate indices (sorted, chunk ends included) and, per
+    candidate ``a`` (``(c,)`` arrays, NaN elsewhere), the worst deviation and
+    budget of the kept block starting at ``a`` when it is longer than one step
+    (measured by the search's last successful test, which checked that block).
     """
+    n = len(c.rho)
+    rec_dev = np.full(n, np.nan)
+    rec_bud = np.full(n, np.nan)
     kept = [ba, bb]
     cur = ba.copy()
     end = bb.copy()
@@ -309,7 +328,10 @@ def _greedy(c: _Candidates, geom, L, ba, bb, budget_of):
         full = np.flatnonzero(good)
         if len(full):
             worst, budget, *_ = _check_blocks(c, geom, L, a[full], b[full], budget_of)
-            good[full] = worst <= budget
+            ok = worst <= budget
+            good[full] = ok
+            rec_dev[a[full][ok]] = worst[ok]  # each good test lengthens the block at a
+            rec_bud[a[full][ok]] = budget[ok]
         lo[active] = np.where(good, np.maximum(lo_a, t), lo_a)
         hi[active] = np.where(good, hi_a, t)
         fresh[active] = False
@@ -324,7 +346,27 @@ def _greedy(c: _Candidates, geom, L, ba, bb, budget_of):
             hi[d] = -1
             fresh[d] = True
         active = active[end[active] - cur[active] > 1]
-    return np.unique(np.concatenate(kept))
+    return np.unique(np.concatenate(kept)), rec_dev, rec_bud
+
+
+def _kept_deviation(c: _Candidates, geom, L, keep, rec_dev, rec_bud, budget_of):
+    """Worst deviation and budget of the kept blocks ``keep[:-1] -> keep[1:]``.
+
+    The same figures as :func:`_check_blocks` on those blocks, without measuring
+    again what was measured: a block longer than one step was checked by the
+    greedy search's last successful test (``rec_dev``, ``rec_bud``); a one-step
+    block is checked at its middle, which is ``step_mid``.  Anything else (a
+    zero-length step, or a block no test recorded) is checked here.
+    """
+    a, b = keep[:-1], keep[1:]
+    dev, bud = rec_dev[a].copy(), rec_bud[a].copy()
+    one = (b - a == 1) & (c.s[b] > c.s[a])
+    dev[one] = c.step_mid[b[one]]
+    bud[one] = budget_of(np.maximum(c.psi[a[one]], c.psi[b[one]]))
+    redo = np.flatnonzero(np.isnan(dev) | np.isnan(bud))
+    if len(redo):
+        dev[redo], bud[redo], *_ = _check_blocks(c, geom, L, a[redo], b[redo], budget_of)
+    return dev, bud
 
 
 def _chunks(ba, bb):
@@ -379,8 +421,12 @@ def select_points(result, chord_tolerance: float | None = None,
     ends = np.flatnonzero(cand.seg[1:] != cand.seg[:-1])  # candidate ending a run
     ba = np.concatenate(([0], ends))
     bb = np.concatenate((ends, [c - 1]))
-    keep = _greedy(cand, geom, L, *_chunks(ba, bb), budget_of)
-    dev, bud, *_ = _check_blocks(cand, geom, L, keep[:-1], keep[1:], budget_of)
+    miss = np.flatnonzero(np.isnan(cand.step_mid[1:])) + 1  # steps refine did not measure
+    if len(miss):
+        cand.step_mid[miss] = _chord_deviation(cand, geom, L, miss - 1, miss,
+                                               np.full(len(miss), 0.5), cand.seg[miss])
+    keep, rec_dev, rec_bud = _greedy(cand, geom, L, *_chunks(ba, bb), budget_of)
+    dev, bud = _kept_deviation(cand, geom, L, keep, rec_dev, rec_bud, budget_of)
     seg = cand.seg[keep[1:]]
     dur = cand.t_arr[keep[1:]] - cand.t_dep[keep[:-1]]
     sel_line = result.toolpath.line
