@@ -7,6 +7,7 @@ CLI and the library API (:func:`orthopost.check`) are built on :func:`run`.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -21,6 +22,9 @@ from .machine import Machine, default_machine
 from .timing import plan
 from .timing.plan import Plan
 from .checks import CheckResult, run_checks
+
+if TYPE_CHECKING:
+    from .stream import Span
 
 __all__ = ["Options", "Result", "run"]
 
@@ -41,6 +45,9 @@ class Options:
     fixtures: tuple = ()
     #: measure the smallest margin to the well-conditioned workspace edge (WS001)
     workspace_margin: bool = False
+    #: about how many samples one chunk of a streamed run holds (orthopost.stream;
+    #: peak memory grows with it, not with the program's length)
+    chunk_samples: int = 500_000
 
 
 @dataclass(frozen=True)
@@ -60,6 +67,8 @@ class Result:
     plan: Plan
     checks: tuple[CheckResult, ...]
     diagnostics: tuple[Diagnostic, ...]
+    #: None for a whole program; where a chunk sits in its program (orthopost.stream)
+    span: "Span | None" = None
 
     @property
     def passed(self) -> bool:

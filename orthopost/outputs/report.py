@@ -60,7 +60,8 @@ def _nanmin(a, axis=None):
     return _f(r) if axis is None else [_f(v) for v in r]
 
 
-def _extrema(result) -> dict:
+def extrema(result) -> dict:
+    """The report's extrema of one Result (a whole program or a chunk)."""
     j, plan, m = result.joints, result.plan, result.machine
     return {
         "psi_min": _nanmin(j.psi[:, 0]),
@@ -94,7 +95,7 @@ def file_report(result) -> dict:
         "feed_mode": result.plan.mode,
         "cycle_time": _f(result.plan.cycle_time),
         "checks": checks,
-        "extrema": _extrema(result) if len(result.samples) else None,
+        "extrema": extrema(result) if len(result.samples) else None,
         "diagnostics": [d.to_dict() for d in diags],
     }
 
