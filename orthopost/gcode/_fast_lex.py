@@ -1,6 +1,6 @@
 """Vectorized tokenizer of the fast path: program bytes to word arrays.
 
-The program text (ASCII) is mapped once, with :meth:`bytes.translate`, to a
+The program text (ASCII) is mapped, with :meth:`bytes.translate`, to a
 *class byte* per character::
 
     0..9    digit value          10  '.'        11 '+'   12 '-'
@@ -27,6 +27,19 @@ In each chunk, with no loop over lines or characters:
   ``m / 10**k`` (k digits after the point), a single correctly rounded
   division, hence bit-identical to Python's ``float(text)``.
 
+Each chunk's words are then grouped by letter (a stable radix argsort of the
+chunk's letters) and the lines that have words and a letter twice are noted,
+still inside the worker thread; :func:`_merge` copies the chunks' groups into
+one :class:`Group` per letter.  The source-order arrays of :class:`Words`
+(``letter``, ``value``...) are merged back from the groups by byte offset only
+when asked for (the fast path does not need them).
+
+Chunks are cut at the first line feed after every ``CHUNK_BYTES``; a line
+longer than ``max_line_length`` across a cut raises before the chunk is built,
+so no chunk exceeds ``CHUNK_BYTES + max_line_length + 1`` bytes.  ``tokenize``
+accepts the program as ``str`` or as ASCII ``bytes``; each chunk is encoded
+and translated to class bytes in its worker thread.
+
 Anything the tokenizer does not fully understand raises :class:`Bail` (with
 the reason) and the general interpreter reads the file instead.
 """
@@ -40,7 +53,7 @@ from functools import partial
 
 import numpy as np
 
-__all__ = ["Bail", "Words", "tokenize", "CLASS", "BLANK", "NL", "CHUNK_BYTES"]
+__all__ = ["Bail", "Group", "Words", "tokenize", "CLASS", "BLANK", "NL", "CHUNK_BYTES"]
 
 
 class Bail(Exception):
@@ -108,32 +121,90 @@ _EXACT = 2 ** 53
 
 
 @dataclass
-class Words:
-    """Every word of a program, in source order.
+class Group:
+    """The words of one letter, in source order.
 
     Attributes
     ----------
-    letter : (w,) uint8, the word's letter as a class byte: 65 + index in LETTER_ORDER
-    value : (w,) float64, the number as written (program units)
-    line : (w,) int32, 0-based index of the word's line
-    first_word : (l,) int64, index of the first word of each line that has words
-    pos : (w,) int32, 0-based byte offset of the letter in the text
-    signed : (w,) bool, the number is written with a sign
+    line : (k,) int32, 0-based index of each word's line (increasing)
+    value : (k,) float64, the numbers as written (program units)
+    pos : (k,) int32, 0-based byte offset of each letter in the text (increasing)
+    signed : (k,) bool, the number is written with a sign
+    """
+
+    line: np.ndarray
+    value: np.ndarray
+    pos: np.ndarray
+    signed: np.ndarray
+
+
+class Words:
+    """Every word of a program, grouped by letter and (on demand) in source order.
+
+    Attributes
+    ----------
+    groups : tuple of 26 :class:`Group`, ``groups[c]`` the words of letter
+        ``LETTER_ORDER[c]`` (class byte ``65 + c``), built by the tokenizer's threads
+    counts : (26,) int64, words per letter
+    twice : (26,) bool, some line holds the letter more than once
+    word_lines : (l,) int64, 0-based lines that have words (increasing)
+    first_pos : (l,) int32, byte offset of the first word of each of those lines
     line_start : (n_lines + 1,) int64, byte offset where each line starts
         (the last entry is the text's length plus one)
     comments : list of (line, column, text), every comment in source order
     percent_lines : (p,) int64, 0-based lines that hold only ``%``
+
+    In source order (merged from the groups by byte offset on first use; they
+    may be set, e.g. to None to free them):
+
+    letter : (w,) uint8, the word's letter as a class byte: 65 + index in LETTER_ORDER
+    value : (w,) float64, the number as written (program units)
+    line : (w,) int32, 0-based index of the word's line
+    pos : (w,) int32, 0-based byte offset of the letter in the text
+    signed : (w,) bool, the number is written with a sign
+    first_word : (l,) int64, index of the first word of each line that has words
     """
 
-    letter: np.ndarray
-    value: np.ndarray
-    line: np.ndarray
-    first_word: np.ndarray
-    pos: np.ndarray
-    signed: np.ndarray
-    line_start: np.ndarray
-    comments: list
-    percent_lines: np.ndarray
+    _SOURCE = ("letter", "value", "line", "pos", "signed", "first_word")
+
+    def __init__(self, groups, twice, word_lines, first_pos, line_start, comments,
+                 percent_lines):
+        self.groups = tuple(groups)
+        self.counts = np.array([len(g.line) for g in self.groups], np.int64)
+        self.twice = twice
+        self.word_lines = word_lines
+        self.first_pos = first_pos
+        self.line_start = line_start
+        self.comments = comments
+        self.percent_lines = percent_lines
+        self._src = {}
+
+    def _source(self, name):
+        if name not in self._src:
+            if name == "first_word":
+                self._src[name] = np.searchsorted(self.pos, self.first_pos).astype(np.int64)
+                return self._src[name]
+            g = self.groups
+            pos = np.concatenate([x.pos for x in g])
+            order = np.argsort(pos, kind="stable")
+            cat = {"letter": lambda: np.repeat(np.arange(65, 65 + len(g), dtype=np.uint8),
+                                               self.counts),
+                   "value": lambda: np.concatenate([x.value for x in g]),
+                   "line": lambda: np.concatenate([x.line for x in g]),
+                   "pos": lambda: pos,
+                   "signed": lambda: np.concatenate([x.signed for x in g])}
+            for k, f in cat.items():
+                if k not in self._src:
+                    self._src[k] = f()[order]
+        return self._src[name]
+
+    def _set(self, name, value):
+        self._src[name] = value
+
+
+for _name in Words._SOURCE:
+    setattr(Words, _name, property(partial(lambda n, self: self._source(n), _name),
+                                   partial(lambda n, self, v: self._set(n, v), _name)))
 
 
 def _swar_digits(v: np.ndarray) -> np.ndarray:
@@ -366,15 +437,27 @@ def _specials(buf, raw, base, nl, comments, line0, sp):
     return pct_lines, st, en
 
 
-def _chunk(allc, raw, a, b, max_line_length):
-    """Tokenize ``allc[a:b]`` (whole lines); line numbers are local to the chunk.
+def _chunk(text, a, b, max_line_length):
+    """Tokenize ``text[a:b]`` (whole lines; a line feed is added at the very end if missing).
 
-    Returns (letters, values, signed, local word lines, positions, line feed
-    positions, '%' lines, comments), positions being offsets in the text.
+    Runs in a worker thread: the slice's encoding and translation hold the
+    GIL (about 1 ms), every numpy call after them releases it.  Line numbers
+    are local to the chunk, byte positions are the text's.
+
+    Returns a dict: ``counts`` (26,) words per letter; ``line``, ``value``,
+    ``pos``, ``signed``, the words grouped by letter (stable: source order
+    within a letter); ``twice`` (26,) bool; ``word_lines``, ``first_pos``
+    (lines with words, their first word's offset); ``nl`` (line feed offsets);
+    ``pct`` ('%' lines); ``comments``.
     """
-    buf = np.empty(b - a + _PAD, np.uint8)
+    raw = text[a:b]
+    if isinstance(raw, str):
+        raw = raw.encode("ascii")
+    if b == len(text) and not raw.endswith(b"\n"):
+        raw += b"\n"
+    buf = np.empty(len(raw) + _PAD, np.uint8)
     buf[:_PAD] = BLANK
-    buf[_PAD:] = allc[a:b]
+    buf[_PAD:] = np.frombuffer(raw.translate(CLASS), np.uint8)
     tok = np.flatnonzero(buf >= np.uint8(14))  # letters, line feeds and special characters
     tk = buf[tok]
     special = tk < np.uint8(65)
@@ -389,7 +472,7 @@ def _chunk(allc, raw, a, b, max_line_length):
     if (np.diff(nl, prepend=_PAD - 1) - 1).max() > max_line_length:
         raise Bail('a line longer than max_line_length')
     comments: list = []
-    pl, st, en = _specials(buf, raw, a, nl, comments, 0, sp)
+    pl, st, en = _specials(buf, raw, 0, nl, comments, 0, sp)
     if len(st):  # the letters of comments are no words: drop the tokens inside [st, en)
         i0 = np.searchsorted(tok, st)
         lens = np.searchsorted(tok, en) - i0
@@ -415,69 +498,110 @@ def _chunk(allc, raw, a, b, max_line_length):
     nl_tok = np.flatnonzero(isnl)
     per_line = np.diff(nl_tok, prepend=-1) - 1  # words of each line
     lines = np.repeat(np.arange(len(nl), dtype=np.int32), per_line)
-    return [tk[isl], vals, sgn, lines, (lp + (a - _PAD)).astype(np.int32), nl + (a - _PAD), pl,
-            comments]
-
-
-def _chunk_of(allc, raw, max_line_length, ab):
-    return _chunk(allc, raw, ab[0], ab[1], max_line_length)
+    lp += a - _PAD
+    pos = lp.astype(np.int32)
+    has = per_line > 0
+    word_lines = np.flatnonzero(has)
+    first_pos = pos[(np.cumsum(per_line) - per_line)[has]]
+    # group by letter (a stable radix sort of a cache-sized array)
+    let = tk[isl]
+    order = np.argsort(let, kind="stable")
+    counts = np.bincount(let, minlength=65 + len(LETTER_ORDER))[65:]
+    g_line = lines[order]
+    twice = np.zeros(len(LETTER_ORDER), bool)
+    dup = np.flatnonzero(g_line[1:] == g_line[:-1]) + 1  # few: mostly letter boundaries
+    if len(dup):
+        ends = np.cumsum(counts)
+        grp = np.searchsorted(ends, dup, side="right")
+        same = dup > ends[grp] - counts[grp]
+        twice[grp[same]] = True
+    return dict(counts=counts, line=g_line, value=vals[order], pos=pos[order],
+                signed=sgn[order], twice=twice, word_lines=word_lines, first_pos=first_pos,
+                nl=nl + (a - _PAD), pct=pl, comments=comments)
 
 
 #: Threads that tokenize chunks at once (numpy releases the GIL inside each call).
 THREADS = min(2, os.cpu_count() or 1)
 
 
-def tokenize(text: str, max_line_length: int = 252) -> Words:
-    """Split an ASCII program into words (see the module docstring).
+def _cuts(text, chunk_bytes, max_line_length):
+    """Chunk boundaries of ``text``, each just after a line feed (or the text's end).
+
+    Raises :class:`Bail` for a line longer than ``max_line_length`` that
+    would make a chunk much larger than ``chunk_bytes`` (so that a huge line
+    never costs arrays of its size).
+    """
+    nl = "\n" if isinstance(text, str) else b"\n"
+    n = len(text)
+    if not n:
+        return [0, 0]  # one empty chunk: the empty program has one (empty) line
+    cut = [0]
+    while cut[-1] < n:
+        at = min(cut[-1] + chunk_bytes, n - 1)
+        k = text.find(nl, at)
+        k = n - 1 if k < 0 else k
+        if k - at > max_line_length:
+            raise Bail('a line longer than max_line_length')
+        cut.append(k + 1)
+    return cut
+
+
+def tokenize(text, max_line_length: int = 252) -> Words:
+    """Split an ASCII program (str, or bytes) into words (see the module docstring).
 
     Raises :class:`Bail` for something outside the fast path's syntax (an expression,
     a parameter, a blank inside a word, a malformed number, a nested comment,
     a line longer than ``max_line_length``...).
     """
-    raw = text.encode("ascii")
-    if not raw.endswith(b"\n"):
-        raw += b"\n"
-    cls = raw.translate(CLASS)
-    allc = np.frombuffer(cls, np.uint8)
-    n = len(allc)
-    cut = [0]  # chunk boundaries, just after line feeds
-    while cut[-1] < n:
-        k = cls.find(b"\x5b", min(cut[-1] + CHUNK_BYTES, n - 1))
-        cut.append(n if k < 0 else k + 1)
+    if isinstance(text, str) and not text.isascii():
+        raise Bail("non-ASCII text")
+    cut = _cuts(text, CHUNK_BYTES, max_line_length)
     jobs = list(zip(cut[:-1], cut[1:]))
-    work = partial(_chunk_of, allc, raw, max_line_length)
     if THREADS > 1 and len(jobs) > 1:
         with ThreadPoolExecutor(THREADS) as ex:
-            parts = list(ex.map(work, jobs))
+            parts = list(ex.map(lambda ab: _chunk(text, ab[0], ab[1], max_line_length), jobs))
     else:
-        parts = [work(ab) for ab in jobs]
-    del raw, cls, allc, work
-    line0 = 0
+        parts = [_chunk(text, a, b, max_line_length) for a, b in jobs]
+    return _merge(parts)
+
+
+def _merge(parts) -> Words:
+    """One :class:`Words` from the chunks' results (in order), freeing them on the way."""
+    n_let = len(LETTER_ORDER)
+    line0 = np.zeros(len(parts) + 1, np.int64)
+    np.cumsum([len(p["nl"]) for p in parts], out=line0[1:])
+    counts = np.array([p["counts"] for p in parts], np.int64).reshape(len(parts), n_let)
+    starts = np.cumsum(counts, axis=1) - counts  # (chunks, letters) start in each chunk's arrays
+    at = np.cumsum(counts, axis=0) - counts  # (chunks, letters) start in the merged arrays
+    total = counts.sum(axis=0)
+    groups = []
+    for c in range(n_let):
+        tot = int(total[c])
+        g = Group(np.empty(tot, np.int32), np.empty(tot), np.empty(tot, np.int32),
+                  np.empty(tot, bool))
+        if tot:
+            for k, p in enumerate(parts):
+                m = int(counts[k, c])
+                if not m:
+                    continue
+                s, d = int(starts[k, c]), int(at[k, c])
+                src = slice(s, s + m)
+                np.add(p["line"][src], np.int32(line0[k]), out=g.line[d:d + m])
+                g.value[d:d + m] = p["value"][src]
+                g.pos[d:d + m] = p["pos"][src]
+                g.signed[d:d + m] = p["signed"][src]
+        groups.append(g)
+    twice = np.zeros(n_let, bool)
     pcts, comments = [], []
-    for p in parts:
-        p[3] += np.int32(line0)
-        if len(p[6]):
-            pcts.append(p[6] + line0)
-        comments.extend((ln + line0, col, t) for ln, col, t in p[7])
-        line0 += len(p[5])
-
-    def join(i):  # one field at a time, freeing the chunks' copies (peak memory)
-        out = np.concatenate([p[i] for p in parts])
-        for p in parts:
-            p[i] = None
-        return out
-
-    line = join(3)
-    counts = np.bincount(line, minlength=line0)
-    first_word = (np.cumsum(counts) - counts)[counts > 0]
-    return Words(
-        letter=join(0),
-        first_word=first_word,
-        value=join(1),
-        line=line,
-        pos=join(4),
-        signed=join(2),
-        line_start=np.concatenate([np.zeros(1, np.int64)] + [p[5] + 1 for p in parts]),
-        comments=comments,
-        percent_lines=np.concatenate(pcts) if pcts else np.empty(0, np.int64),
-    )
+    for k, p in enumerate(parts):
+        twice |= p["twice"]
+        if len(p["pct"]):
+            pcts.append(p["pct"] + line0[k])
+        comments.extend((ln + int(line0[k]), col, t) for ln, col, t in p["comments"])
+    word_lines = np.concatenate([p["word_lines"] + line0[k] for k, p in enumerate(parts)]) \
+        if parts else np.empty(0, np.int64)
+    first_pos = np.concatenate([p["first_pos"] for p in parts]) if parts \
+        else np.empty(0, np.int32)
+    line_start = np.concatenate([np.zeros(1, np.int64)] + [p["nl"] + 1 for p in parts])
+    return Words(groups, twice, word_lines, first_pos, line_start, comments,
+                 np.concatenate(pcts) if pcts else np.empty(0, np.int64))
