@@ -50,7 +50,11 @@ from ..gcode.toolpath import SegmentKind
 from .plan import Constraint
 
 __all__ = ["Axes", "AffineBounds", "feed_caps", "velocity_caps", "curvature_caps", "bound_terms",
-           "evaluate_bounds", "pair_steps"]
+           "evaluate_bounds", "pair_steps", "SampleBounds", "sample_bounds", "chord_at", "CHUNK"]
+
+#: Samples per chunk of the constraint building: the (q, CHUNK) temporaries
+#: stay in the L2 cache, and only the results are full length.
+CHUNK = 32768
 
 #: |a| below this (mm/mm) means "the axis does not move along the path here":
 #: its acceleration bound is infinite.  1e-12 is far below any real J⁻¹ entry.
@@ -95,15 +99,34 @@ class Axes:
 
 @dataclass(frozen=True)
 class AffineBounds:
-    """``acc(x_hat) = min_i (acc_alpha_i - acc_beta_i x_hat)``, same for ``dec``.
+    """``acc(x_hat) = min_i (alpha_i - max(beta_i, 0) x_hat)``,
+    ``dec(x_hat) = min_i (alpha_i - max(-beta_i, 0) x_hat)``.
 
-    Each array is (q, k): ``*_alpha`` mm/s², ``*_beta`` 1/mm.
+    The speed-dependent term helps one direction and hurts the other, so one
+    signed coefficient holds both: ``alpha`` (q, k) mm/s² and ``beta`` (q, k)
+    1/mm (``b sgn(a) / |a|``).  ``acc_beta`` / ``dec_beta`` are its two halves.
     """
 
-    acc_alpha: np.ndarray
-    acc_beta: np.ndarray
-    dec_alpha: np.ndarray
-    dec_beta: np.ndarray
+    alpha: np.ndarray
+    beta: np.ndarray
+
+    @property
+    def acc_alpha(self) -> np.ndarray:
+        return self.alpha
+
+    dec_alpha = acc_alpha
+
+    @property
+    def acc_beta(self) -> np.ndarray:
+        return np.maximum(self.beta, 0.0)
+
+    @property
+    def dec_beta(self) -> np.ndarray:
+        return np.maximum(-self.beta, 0.0)
+
+    def take(self, cols) -> "AffineBounds":
+        """The bounds of columns ``cols`` only."""
+        return AffineBounds(alpha=self.alpha[:, cols], beta=self.beta[:, cols])
 
 
 def feed_caps(toolpath, samples, rapid_feed: float, max_feed: float):
@@ -174,13 +197,15 @@ def curvature_caps(b: np.ndarray, a_max: np.ndarray):
         return _argmin_rows([a_max[i] / np.abs(b[i]) for i in range(len(b))])
 
 
-def bound_terms(a: np.ndarray, b: np.ndarray, a_max: np.ndarray) -> AffineBounds:
+def bound_terms(a: np.ndarray, b: np.ndarray, a_max: np.ndarray, out: AffineBounds | None = None,
+                ) -> AffineBounds:
     """Affine coefficients of the acceleration interval (see the module docstring).
 
     Parameters
     ----------
     a, b : (q, k) float64, dq/ds (-) and d²q/ds² (1/mm)
     a_max : (q,) float64, mm/s², or (q, k) for per-point limits
+    out : AffineBounds of (q, k) arrays to write into (chunk views), optional
 
     Returns
     -------
@@ -189,18 +214,40 @@ def bound_terms(a: np.ndarray, b: np.ndarray, a_max: np.ndarray) -> AffineBounds
     a_max = np.asarray(a_max, dtype=np.float64)
     if a_max.ndim == 1:
         a_max = a_max[:, None]
+    if out is None:
+        out = AffineBounds(alpha=np.empty(a.shape), beta=np.empty(a.shape))
     absa = np.abs(a)
     moving = absa > _A_TINY
     inv = np.zeros_like(absa)
     np.divide(1.0, absa, out=inv, where=moving)
-    alpha = np.multiply(a_max, inv)
-    alpha[~moving] = np.inf
-    bs = np.where(a < 0, -b, b)
+    alpha = np.multiply(a_max, inv, out=out.alpha)
+    np.invert(moving, out=moving)
+    alpha[moving] = np.inf
+    bs = out.beta
+    np.copyto(bs, b)
+    np.negative(b, out=bs, where=a < 0)  # b sgn(a)
     bs *= inv
-    acc_beta = np.maximum(bs, 0.0)
-    np.negative(bs, out=bs)
-    dec_beta = np.maximum(bs, 0.0, out=bs)
-    return AffineBounds(acc_alpha=alpha, acc_beta=acc_beta, dec_alpha=alpha, dec_beta=dec_beta)
+    return out
+
+
+def _evaluate_into(terms: AffineBounds, x_hat, acc, dec, tmp, tmp2):
+    """:func:`evaluate_bounds` (no axes) into ``acc``, ``dec`` with scratch
+    ``tmp``, ``tmp2`` (all (k,)): the same arithmetic, no allocation."""
+    q = terms.alpha.shape[0]
+    for sign, best in ((1.0, acc), (-1.0, dec)):
+        for i in range(q):
+            dst = best if i == 0 else tmp
+            if sign > 0:
+                np.maximum(terms.beta[i], 0.0, out=tmp2)
+            else:
+                np.negative(terms.beta[i], out=tmp2)
+                np.maximum(tmp2, 0.0, out=tmp2)
+            np.multiply(tmp2, x_hat, out=dst)
+            np.subtract(terms.alpha[i], dst, out=dst)
+            if i:
+                np.minimum(best, tmp, out=best)
+        np.maximum(best, 0.0, out=best)
+    return acc, dec
 
 
 def evaluate_bounds(terms: AffineBounds, x_hat: np.ndarray, with_axes: bool = False):
@@ -217,24 +264,161 @@ def evaluate_bounds(terms: AffineBounds, x_hat: np.ndarray, with_axes: bool = Fa
     acc, dec : (k,) float64, mm/s², clipped at 0
     acc_axis, dec_axis : (k,) int8 (only ``with_axes``)
     """
-    q = terms.acc_alpha.shape[0]
+    q = terms.alpha.shape[0]
     if with_axes:
-        acc, acc_axis = _argmin_rows([terms.acc_alpha[i] - terms.acc_beta[i] * x_hat
-                                      for i in range(q)])
-        dec, dec_axis = _argmin_rows([terms.dec_alpha[i] - terms.dec_beta[i] * x_hat
-                                      for i in range(q)])
+        acc_beta, dec_beta = terms.acc_beta, terms.dec_beta
+        acc, acc_axis = _argmin_rows([terms.alpha[i] - acc_beta[i] * x_hat for i in range(q)])
+        dec, dec_axis = _argmin_rows([terms.alpha[i] - dec_beta[i] * x_hat for i in range(q)])
         return np.maximum(acc, 0.0), np.maximum(dec, 0.0), acc_axis, dec_axis
-    out = []
-    for alpha, beta in ((terms.acc_alpha, terms.acc_beta), (terms.dec_alpha, terms.dec_beta)):
-        best = np.multiply(beta[0], x_hat)
-        np.subtract(alpha[0], best, out=best)
-        tmp = np.empty_like(best)
-        for i in range(1, q):
-            np.multiply(beta[i], x_hat, out=tmp)
-            np.subtract(alpha[i], tmp, out=tmp)
-            np.minimum(best, tmp, out=best)
-        out.append(np.maximum(best, 0.0, out=best))
-    return out[0], out[1]
+    k = np.shape(x_hat)[0]
+    return _evaluate_into(terms, x_hat, np.empty(k), np.empty(k), np.empty(k), np.empty(k))
+
+
+@dataclass(frozen=True)
+class SampleBounds:
+    """Per-sample and per-step limits of one set of axes (``q`` axes, ``n`` samples).
+
+    Attributes
+    ----------
+    vel : (n,) float64, mm²/s², velocity cap (also by steep chords)
+    vel_axis : (n,) int8, its axis
+    b : (q, n) float64, 1/mm, d²q/ds² as the samples see it (the analytic
+        ``b`` where chords are not checked)
+    curv : (n,) float64, mm²/s², curvature cap; curv_axis (n,) int8
+    terms : AffineBounds (q, n), at each sample (arriving side)
+    step_terms : AffineBounds (q, n-1) or None, each step as a whole (its chord)
+    """
+
+    vel: np.ndarray
+    vel_axis: np.ndarray
+    b: np.ndarray
+    curv: np.ndarray
+    curv_axis: np.ndarray
+    terms: AffineBounds
+    step_terms: AffineBounds | None
+
+
+def _min_into(best, best_axis, row, row_axis):
+    """``best = min(best, row)``, ``best_axis = row_axis`` where ``row`` is strictly lower."""
+    lower = row < best
+    np.copyto(best, row, where=lower)
+    np.copyto(best_axis, row_axis, where=lower)
+
+
+def sample_bounds(a: np.ndarray, b: np.ndarray, v_max: np.ndarray, a_max: np.ndarray,
+                  ds: np.ndarray, rho: np.ndarray | None = None, at: np.ndarray | None = None,
+                  chunk: int | None = None) -> SampleBounds:
+    """Velocity and curvature caps and acceleration terms of every sample and step.
+
+    Chunk by chunk (``chunk`` samples, default :data:`CHUNK`), with the same
+    arithmetic as :func:`velocity_caps`, :func:`curvature_caps` and
+    :func:`bound_terms` on whole arrays.  With ``rho`` (the actuators), each
+    step's chord ``(rho[k+1] - rho[k]) / ds`` is what finite differences of
+    rho(t) see, and three things follow from it:
+
+    * where a chord is steeper than ``a`` at both its ends (by 1e-4), it caps
+      the velocity at both ends (samples a hair off the smooth path);
+    * ``b`` becomes the discrete curvature where that is larger in magnitude:
+      the turn of two neighbouring chords over the mean step (the junction
+      samples ``at`` keep the analytic value: the junction model covers them);
+    * each step gets its own terms: its chord, with ``b`` at its end sample.
+
+    Parameters
+    ----------
+    a, b : (q, n) float64, dq/ds (-) and d²q/ds² (1/mm)
+    v_max, a_max : (q,) float64, mm/s and mm/s²
+    ds : (n-1,) float64, mm
+    rho : (q, n) float64, mm, optional (see above)
+    at : (J,) int64, sorted junction samples (with ``rho``)
+
+    The junctions' own corrections (their leaving side, what a corner leaves)
+    are the caller's.
+    """
+    chunk = CHUNK if chunk is None else max(int(chunk), 1)
+    q, n = a.shape
+    vel = np.empty(n)
+    vel_axis = np.zeros(n, dtype=np.int8)
+    curv = np.empty(n)
+    curv_axis = np.zeros(n, dtype=np.int8)
+    terms = AffineBounds(alpha=np.empty((q, n)), beta=np.empty((q, n)))
+    chords = rho is not None and n >= 2
+    discrete = chords and n >= 3
+    b_seen = np.empty((q, n)) if discrete else b
+    step_terms = (AffineBounds(alpha=np.empty((q, n - 1)), beta=np.empty((q, n - 1)))
+                  if chords else None)
+    at = np.zeros(0, dtype=np.int64) if at is None else np.asarray(at)
+    r = np.empty(min(chunk, n))
+    axis_no = [np.full(min(chunk, n), i, dtype=np.int8) for i in range(q)]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for lo in range(0, n, chunk):
+            hi = min(lo + chunk, n)
+            k = hi - lo
+            sl = slice(lo, hi)
+            # velocity caps (as velocity_caps): (v_max / |a|)², lowest axis
+            for i in range(q):
+                dst = vel[sl] if i == 0 else r[:k]
+                np.abs(a[i, sl], out=dst)
+                np.divide(v_max[i], dst, out=dst)
+                np.multiply(dst, dst, out=dst)
+                if i:
+                    _min_into(vel[sl], vel_axis[sl], dst, axis_no[i][:k])
+            if chords:
+                # chords of steps s0 .. s1-1: the one arriving at the chunk to its last
+                s0, s1 = max(lo - 1, 0), min(hi, n - 1)
+                ch = np.diff(rho[:, s0:s1 + 1], axis=1)
+                ch /= ds[s0:s1]
+                np.copyto(ch, 0.0, where=~np.isfinite(ch))
+                steep = np.maximum(np.abs(a[:, s0:s1]), np.abs(a[:, s0 + 1:s1 + 1]))
+                steep *= 1 + 1e-4
+                vc, vc_axis = velocity_caps(np.where(np.abs(ch) > steep, ch, 0.0), v_max)
+                # a steep step caps both its ends: first the step leaving each
+                # sample, then the one arriving (the order of the whole-array form)
+                if s1 > lo:
+                    _min_into(vel[lo:s1], vel_axis[lo:s1], vc[lo - s0:s1 - s0],
+                              vc_axis[lo - s0:s1 - s0])
+                e0 = max(lo, 1)
+                if hi > e0:
+                    _min_into(vel[e0:hi], vel_axis[e0:hi], vc[e0 - 1 - s0:hi - 1 - s0],
+                              vc_axis[e0 - 1 - s0:hi - 1 - s0])
+            if discrete:
+                bs = b_seen[:, sl]
+                np.copyto(bs, b[:, sl])
+                d0, d1 = max(lo, 1), min(hi, n - 1)  # inner samples of the chunk
+                if d1 > d0:
+                    bd = np.subtract(ch[:, d0 - s0:d1 - s0], ch[:, d0 - 1 - s0:d1 - 1 - s0])
+                    mean = ds[d0 - 1:d1 - 1] + ds[d0:d1]
+                    mean *= 0.5
+                    bd /= mean
+                    j = at[np.searchsorted(at, d0):np.searchsorted(at, d1)]
+                    bd[:, j - d0] = 0.0
+                    np.copyto(bs[:, d0 - lo:d1 - lo], bd, where=np.abs(bd) > np.abs(b[:, d0:d1]))
+            bk = b_seen[:, sl]
+            # curvature caps (as curvature_caps): a_max / |b|, lowest axis
+            for i in range(q):
+                dst = curv[sl] if i == 0 else r[:k]
+                np.abs(bk[i], out=dst)
+                np.divide(a_max[i], dst, out=dst)
+                if i:
+                    _min_into(curv[sl], curv_axis[sl], dst, axis_no[i][:k])
+            bound_terms(a[:, sl], bk, a_max,
+                        out=AffineBounds(alpha=terms.alpha[:, sl], beta=terms.beta[:, sl]))
+            if chords:  # steps t0 .. hi-2: each ends at a sample of this chunk
+                t0 = max(lo - 1, 0)
+                if hi - 1 > t0:
+                    st = slice(t0, hi - 1)
+                    bound_terms(ch[:, t0 - s0:hi - 1 - s0], b_seen[:, t0 + 1:hi], a_max,
+                                out=AffineBounds(alpha=step_terms.alpha[:, st],
+                                                 beta=step_terms.beta[:, st]))
+    return SampleBounds(vel=vel, vel_axis=vel_axis, b=b_seen, curv=curv, curv_axis=curv_axis,
+                        terms=terms, step_terms=step_terms)
+
+
+def chord_at(rho: np.ndarray, ds: np.ndarray, steps: np.ndarray) -> np.ndarray:
+    """Chord slopes (q, k) of ``rho`` (q, n) over ``steps`` (k,), 0 where not finite."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        c = rho[:, steps + 1] - rho[:, steps]
+        c /= ds[steps]
+    return np.where(np.isfinite(c), c, 0.0)
 
 
 def pair_steps(at_sample: np.ndarray, leaving: np.ndarray | None = None,

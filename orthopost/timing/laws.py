@@ -24,8 +24,8 @@ import numpy as np
 from ..diagnostics import make
 from ..gcode.toolpath import SegmentKind
 from ..kinematics.orthoglide import leg_directions, path_derivatives
-from .constraints import (AffineBounds, Axes, bound_terms, curvature_caps, evaluate_bounds,
-                          feed_caps, velocity_caps)
+from .constraints import (Axes, bound_terms, chord_at, evaluate_bounds, feed_caps,
+                          sample_bounds, velocity_caps)
 from .corners import BLEND_POINTS, Junctions, blend_arc, corner_caps, find_junctions
 from .plan import Constraint, Plan, ToolTime
 from .planner import PLAN_MARGIN, Problem, solve
@@ -68,11 +68,9 @@ class _Actuators:
         ok = j.reachable[at] & np.isfinite(d1).all(axis=0)
         return np.where(ok, d1, 0.0), np.where(ok, d2, 0.0)
 
-    def chords(self, ds):
-        """Chord slopes (3, n-1) of rho over every step: what finite differences see."""
-        c = np.diff(self.joints.rho.T, axis=1)
-        c /= ds
-        return np.where(np.isfinite(c), c, 0.0)
+    def rho(self):
+        """rho (3, n): finite differences of rho(t) see its chords, so they are checked."""
+        return self.joints.rho.T
 
     def leaving(self, jn: Junctions):
         cached = getattr(self, "_leaving", None)
@@ -82,12 +80,13 @@ class _Actuators:
 
     def jump(self, jn: Junctions, a_out, chord=None):
         """|a_out - a_in| (3, J), or of the chords where they turn more (finite
-        differences see the chords)."""
+        differences see the chords; ``chord`` = the (3, J) chords of the steps
+        leaving and arriving at the junctions)."""
         d = np.abs(a_out - self.a[:, jn.at])
         if chord is not None and len(jn):
             inner = jn.at > 0
-            j = jn.at[inner]
-            np.maximum(d[:, inner], np.abs(chord[:, j] - chord[:, j - 1]), out=d[:, inner])
+            c_out, c_in = chord
+            np.maximum(d[:, inner], np.abs(c_out[:, inner] - c_in[:, inner]), out=d[:, inner])
         return d
 
     def blend(self, jn: Junctions):
@@ -124,7 +123,7 @@ class _Cartesian:
         kappa = np.linalg.norm(jn.c_out, axis=1)
         return np.ones((2, len(jn))), np.stack((kappa, -kappa))
 
-    def chords(self, ds):
+    def rho(self):
         return None  # a Cartesian controller's limits are not checked on the samples
 
     def jump(self, jn: Junctions, a_out, chord=None):
@@ -157,8 +156,13 @@ def _problem(toolpath, samples, machine, model, jn: Junctions):
     n = len(samples)
     axes = model.axes()
     ds = np.diff(samples.s)
-    chord = model.chords(ds)
+    rho = model.rho()  # (3, n) where chords are checked, else None
+    at = jn.at
     a_out, b_out = model.leaving(jn)
+    chord = None
+    if rho is not None:  # chords of the steps on both sides of every junction
+        before = np.maximum(at - 1, 0)
+        chord = (chord_at(rho, ds, at), chord_at(rho, ds, before))
     jump = model.jump(jn, a_out, chord)
     corner_sqr, a_left = corner_caps(jn, jump, axes.a_max, model.blend(jn))
 
@@ -171,23 +175,14 @@ def _problem(toolpath, samples, machine, model, jn: Junctions):
     fcode = np.empty(n, dtype=np.int8)
     fcode[0], fcode[1:] = feed_code[0], feed_code
 
-    vel, vel_axis = velocity_caps(axes.a, axes.v_max)
-    if chord is not None:
-        # the mean speed of a step runs along its chord: where the chord is steeper
-        # than rho' at both ends (samples a hair off the smooth path), cap both ends
-        # by it; elsewhere the chord lies between the ends' slopes to O(ds²)
-        steep = np.abs(chord) > np.maximum(np.abs(axes.a[:, :-1]), np.abs(axes.a[:, 1:])) * (1 + 1e-4)
-        vc, vc_axis = velocity_caps(np.where(steep, chord, 0.0), axes.v_max)
-        for lo, hi in ((slice(None, -1), slice(None)), (slice(1, None), slice(None))):
-            lower = vc < vel[lo]
-            vel[lo][lower] = vc[lower]
-            vel_axis[lo][lower] = vc_axis[lower]
-    b = axes.b
-    if chord is not None:
-        b = _discrete_curvature(b, chord, ds, jn.at)
+    # velocity and curvature caps, the terms of every sample and step (chunked);
+    # the mean speed of a step runs along its chord: where the chord is steeper
+    # than rho' at both ends (samples a hair off the smooth path), it caps both
+    # ends; elsewhere the chord lies between the ends' slopes to O(ds²)
+    sb = sample_bounds(axes.a, axes.b, axes.v_max, axes.a_max, ds, rho=rho, at=at)
+    vel, vel_axis, b, curv, curv_axis = sb.vel, sb.vel_axis, sb.b, sb.curv, sb.curv_axis
+    if rho is not None:
         model.b_seen = b  # the plan's reported rho_ddot uses what it planned with
-    curv, curv_axis = curvature_caps(b, axes.a_max)
-    at = jn.at
     if len(at):  # junction samples: both sides, with what the corner leaves
         v_out, v_ax = velocity_caps(a_out, axes.v_max)
         lower = v_out < vel[at]
@@ -204,41 +199,28 @@ def _problem(toolpath, samples, machine, model, jn: Junctions):
     top = np.minimum(free, curv)
     np.minimum(top, corner, out=top)
 
-    terms = bound_terms(axes.a, b, axes.a_max)
+    terms = sb.terms
     if len(at):  # the corner's steps keep a_left (arriving side at the junction)
         arr = bound_terms(axes.a[:, at], b[:, at], a_left)
-        for name in ("acc_alpha", "acc_beta", "dec_alpha", "dec_beta"):
-            getattr(terms, name)[:, at] = getattr(arr, name)
+        terms.alpha[:, at], terms.beta[:, at] = arr.alpha, arr.beta
     leave = bound_terms(a_out, b_out, a_left)
-    step_terms = None
-    if chord is not None:  # each step as a whole: its chord, its own segment's rho''
-        a_step = np.broadcast_to(axes.a_max[:, None], chord.shape)
-        if len(at):  # the steps on both sides of a passed corner keep what it leaves
-            a_step = a_step.copy()
-            inner = at > 0
-            a_step[:, at] = np.minimum(a_step[:, at], a_left)
-            a_step[:, at[inner] - 1] = np.minimum(a_step[:, at[inner] - 1], a_left[:, inner])
-        step_terms = bound_terms(chord, b[:, 1:], a_step)
+    step_terms = sb.step_terms
+    if step_terms is not None and len(at):
+        # the steps on both sides of a passed corner keep what it leaves
+        inner = at > 0
+        steps = np.sort(np.concatenate((at, at[inner] - 1)))
+        steps = steps[np.concatenate(([True], steps[1:] != steps[:-1]))]  # unique
+        a_step = np.repeat(axes.a_max[:, None], len(steps), axis=1)
+        i_at, i_before = np.searchsorted(steps, at), np.searchsorted(steps, at[inner] - 1)
+        a_step[:, i_at] = np.minimum(a_step[:, i_at], a_left)
+        a_step[:, i_before] = np.minimum(a_step[:, i_before], a_left[:, inner])
+        fix = bound_terms(chord_at(rho, ds, steps), b[:, steps + 1], a_step)
+        step_terms.alpha[:, steps], step_terms.beta[:, steps] = fix.alpha, fix.beta
     prob = Problem(ds=ds, top_sqr=top, free_sqr=free, terms=terms,
                    leave_at=at, leave_terms=leave, step_terms=step_terms)
     caps = _Caps(feed_sqr=feed_sqr, feed_code=fcode, vel=vel, vel_axis=vel_axis, curv=curv,
                  curv_axis=curv_axis, corner=corner)
     return prob, axes, caps
-
-
-def _discrete_curvature(b, chord, ds, at):
-    """rho'' (3, n) as the samples see it: where the chords of two neighbouring
-    steps turn faster than the analytic rho'' says (a sampled arc end a hair off
-    the next line's start, say), their turn over the mean step, which is what
-    finite differences of rho(t) feel.  Junction samples keep the analytic
-    value: the junction model covers their turn."""
-    n = b.shape[1]
-    if n < 3:
-        return b
-    bd = np.zeros_like(b)
-    bd[:, 1:-1] = np.diff(chord, axis=1) / (0.5 * (ds[:-1] + ds[1:]))
-    bd[:, at] = 0.0
-    return np.where(np.abs(bd) > np.abs(b), bd, b)
 
 
 def _codes_at(idx, prob: Problem, prof, axes, caps: _Caps, x, stop):
@@ -262,12 +244,11 @@ def _codes_at(idx, prob: Problem, prof, axes, caps: _Caps, x, stop):
     t = prob.terms
     if at_hat.any():
         j = idx[at_hat]
-        beta = np.maximum(t.acc_beta[:, j], t.dec_beta[:, j])
+        beta = np.abs(t.beta[:, j])  # the larger of acc_beta and dec_beta
         code[at_hat] = axes.acceleration_code[np.argmax(beta, axis=0)]
     if ramp.any():
         j = idx[ramp]
-        sub = AffineBounds(t.acc_alpha[:, j], t.acc_beta[:, j], t.dec_alpha[:, j],
-                           t.dec_beta[:, j])
+        sub = t.take(j)
         _, _, acc_ax, dec_ax = evaluate_bounds(sub, prof.x_hat[j], with_axes=True)
         rising = (j > 0) & (x[j] > x[np.maximum(j - 1, 0)])  # reached by speeding up
         code[ramp] = axes.acceleration_code[np.where(rising, acc_ax, dec_ax)]
