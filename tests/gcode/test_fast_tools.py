@@ -15,6 +15,8 @@ import os
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from orthopost.gcode import GcodeOptions, interpret
 from orthopost.gcode.fast import explain, try_fast
@@ -152,6 +154,31 @@ def test_generated_hsm_with_header(tmp_path):
         ln = next(i + 1 for i, t in enumerate(text.split("\n")) if "G43 H1" in t)
         approach = int(np.flatnonzero(tp.line == ln)[0])  # G43 H1 Z5. (0.1969 in)
         assert tp.end[approach, 2] == (0.1969 * 25.4 if inch else 5.0) + z1
+
+
+_NOISE = list("GMXYZIJKRFSNHPQTgmxyzt0123456789.-+ ()\n;%")
+
+
+@settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.integers(0, 10**6), st.lists(st.tuples(st.floats(0, 1), st.integers(0, 10**6),
+                                                 st.sampled_from(_NOISE)), min_size=1,
+                                       max_size=4))
+def test_mutated_header_programs(seed, edits):
+    """Whatever the fast path accepts of a mutated tool-change program, it reads as the general."""
+    s = list(gen_hsm.generate(40, seed=seed, inch=seed % 3 == 0, line_numbers=seed % 2 == 0,
+                              header=True))
+    for op, at, ch in edits:
+        i = at % len(s)
+        if op < 0.4:
+            s.insert(i, ch)
+        elif op < 0.7:
+            del s[i]
+        else:
+            s[i] = ch
+    text = "".join(s)
+    fast = try_fast(text, options=TOOL_OPTIONS)
+    if fast is not None:
+        assert not differences(fast, interpret(text, options=TOOL_OPTIONS, fast=False))
 
 
 def test_default_gen_hsm_has_no_header():
