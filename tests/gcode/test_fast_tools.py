@@ -135,6 +135,9 @@ def test_tool_bail_outs(tmp_path):
         general = interpret(text, options=TOOL_OPTIONS, fast=False)
         assert not differences(interpret(text, options=TOOL_OPTIONS), general)
         assert any(d.code != "GC022" for d in general.diagnostics) == complains
+    text = "G0 X1\n" + "G91 X1\nG90 X1\n" * 101 + "M2\n"  # (no tool table needed)
+    assert explain(text).startswith("more than 200 switches between G90 and G91")
+    assert not differences(interpret(text), interpret(text, fast=False))
     # G91 is fine while the offset is zero, and back in G90 under an offset
     tp = same("G91 G0 X1\nX1\nG90 T1 M6 G43\nG0 Y1\nG49\nG91 Z1\nM2\n")
     assert tp.end[:, 2].tolist() == [0.0, 0.0, (0.0 - Z1) + Z1, ((0.0 - Z1) + Z1) + 1.0]
