@@ -39,10 +39,10 @@ import numpy as np
 from .. import tolerances
 from ..diagnostics import Diagnostic, make
 from ..gcode.toolpath import SegmentKind
-from ..kinematics.orthoglide import direct, inverse
+from ..kinematics.orthoglide import inverse
 from .replay import PathGeometry, chord_distance, path_geometry, path_points
 
-__all__ = ["Selection", "select_points", "rounding_bound"]
+__all__ = ["Selection", "rounding_bound", "select_points", "unmet_diagnostic"]
 
 #: Refinement of elementary steps: at most this many rounds and this many
 #: sub-steps per step per round (each round divides the error by ~factor²).
@@ -231,6 +231,8 @@ class Selection:
     budget : (k - 1,) float64, mm, the deviation each block was allowed
     n_candidates : int, samples plus refinement points
     diagnostics : tuple of Diagnostic (PT001 short blocks, PT003 unmet tolerance)
+    unmet : (blocks, worst deviation mm, its budget mm, source line) behind the PT003
+        diagnostic, or None (a streamed program adds them up over its chunks)
     """
 
     sample: np.ndarray
@@ -242,6 +244,7 @@ class Selection:
     budget: np.ndarray
     n_candidates: int
     diagnostics: tuple[Diagnostic, ...] = ()
+    unmet: tuple | None = None
 
     def __len__(self) -> int:
         return len(self.sample)
@@ -379,15 +382,31 @@ def _chunks(ba, bb):
     return start, stop
 
 
+def unmet_diagnostic(unmet, tol: float, src: str) -> Diagnostic:
+    """The PT003 diagnostic of ``unmet = (blocks, worst deviation, its budget, line)``."""
+    n, dev, bud, line = unmet
+    return make(
+        "PT003", f"{n} joint-space block(s) cannot be brought within the chord "
+        f"tolerance (worst {dev * 1e3:.3f} um against a budget of {bud * 1e3:.3f} um"
+        f"{'; the precision is too coarse for the tolerance' if bud <= 0 else ''})",
+        file=src, line=line, value=dev, limit=float(tol), unit="mm")
+
+
 def select_points(result, chord_tolerance: float | None = None,
-                  precision: int | None = None) -> Selection:
+                  precision: int | None = None, *, start=None) -> Selection:
     """Choose the points of the joint-space program (see the module docstring).
 
     Parameters
     ----------
-    result : orthopost.pipeline.Result
+    result : orthopost.pipeline.Result, a whole program or a chunk of one
+        (``result.span``: the diagnostics' sample indices are the program's)
     chord_tolerance : float, mm (default ``machine.post.chord_tolerance``)
     precision : int, decimals of the joint words (default ``machine.post.precision``)
+    start : (3,) float, mm, optional
+        Joint coordinates of the first point, for a chunk: the previous chunk's
+        last point (``Selection.rho[-1]``), which the whole program's selection
+        puts on the end of the segment before the chunk -- so that a program
+        selected chunk by chunk has exactly the points of the whole one.
 
     Returns
     -------
@@ -410,10 +429,16 @@ def select_points(result, chord_tolerance: float | None = None,
     geom = path_geometry(result.toolpath, machine)
     cand = _base_candidates(result)
     diags: list[Diagnostic] = []
+    if len(cand.rho) >= 2:
+        cand = _onto_path(cand, result, geom)
+    if start is not None and len(cand.rho):
+        rho = cand.rho.copy()  # (not the Result's own array)
+        rho[0] = start
+        cand = _Candidates(**{**{f: getattr(cand, f) for f in cand.__dataclass_fields__},
+                              "rho": rho})
     if len(cand.rho) < 2:
         return Selection(cand.sample, cand.rho, cand.t_arr, np.zeros(0), np.zeros(0, np.int64),
                          np.zeros(0), np.zeros(0), len(cand.rho), ())
-    cand = _onto_path(cand, result, geom)
     if budget_of(float(np.max(cand.psi))) > 0:  # else: precision too coarse, PT003 below
         cand = _refine(cand, result, geom, L, budget_of)
     c = len(cand.rho)
@@ -432,17 +457,15 @@ def select_points(result, chord_tolerance: float | None = None,
     sel_line = result.toolpath.line
     bad = np.flatnonzero(dev > bud)
     src = result.source.path
+    unmet = None
     if len(bad):
         k = bad[np.argmax(dev[bad] - bud[bad])]
-        diags.append(make(
-            "PT003", f"{len(bad)} joint-space block(s) cannot be brought within the chord "
-            f"tolerance (worst {dev[k] * 1e3:.3f} um against a budget of {bud[k] * 1e3:.3f} um"
-            f"{'; the precision is too coarse for the tolerance' if bud[k] <= 0 else ''})",
-            file=src, line=int(sel_line[seg[k]]), value=float(dev[k]), limit=float(tol), unit="mm"))
+        unmet = (len(bad), float(dev[k]), float(bud[k]), int(sel_line[seg[k]]))
+        diags.append(unmet_diagnostic(unmet, tol, src))
     diags.extend(_short_blocks(result, keep, cand, seg, dur))
     return Selection(sample=cand.sample[keep], rho=cand.rho[keep], t=cand.t_arr[keep],
                      duration=dur, segment=seg, deviation=dev, budget=bud, n_candidates=c,
-                     diagnostics=tuple(diags))
+                     diagnostics=tuple(diags), unmet=unmet)
 
 
 def _short_blocks(result, keep, cand, seg, dur):
@@ -457,6 +480,8 @@ def _short_blocks(result, keep, cand, seg, dur):
     starts = np.concatenate(([0], np.flatnonzero(np.diff(s)) + 1))
     counts = np.diff(np.concatenate((starts, [len(s)])))
     samp = cand.sample[keep]
+    span = getattr(result, "span", None)
+    off = span.first_sample if span is not None else 0  # the program's sample indices
     t_kept = cand.t_arr[keep]
     for st, cnt in zip(starts.tolist(), counts.tolist()):
         grp = short[st:st + cnt]
@@ -469,9 +494,9 @@ def _short_blocks(result, keep, cand, seg, dur):
             "PT001", f"{cnt} joint-space block(s) shorter than the servo period "
             f"(shortest {dur[w] * 1e3:.4g} ms < {servo * 1e3:.4g} ms)",
             file=result.source.path, line=int(tp.line[sg]), column=int(tp.column[sg]),
-            first_sample=int(first) if first >= 0 else None,
-            worst_sample=int(worst) if worst >= 0 else None,
-            last_sample=int(last) if last >= 0 else None,
+            first_sample=int(first) + off if first >= 0 else None,
+            worst_sample=int(worst) + off if worst >= 0 else None,
+            last_sample=int(last) + off if last >= 0 else None,
             value=float(dur[w]), limit=float(servo), unit="s",
             time=float(t_kept[w + 1])))
     return out

@@ -21,30 +21,47 @@ the machine file's preamble, a positioning ``G0`` to the start point, one
 ``G1`` per kept point with the inverse-time ``F`` of its planned duration
 (``G0`` for rapids), the events and dwells at their points, the postamble and
 ``M2``.
+
+Streaming
+---------
+:class:`JointProgramWriter` writes a program chunk by chunk (chunks of whole
+segments, ``orthopost.stream``): ``add(chunk)`` selects the chunk's points,
+writes its blocks to a spool file beside the target and replays them;
+``close(summary)`` writes the header (which needs the whole program: cycle
+time, peak utilisation, point count) and the spooled body into the target
+atomically.  The modal state (N numbers, the last point, the reader's modes)
+carries over from chunk to chunk, so the text is the same bytes for any cut;
+:func:`write_joint_program` is the one-chunk case.
 """
 
 from __future__ import annotations
 
+import contextlib
 import itertools
+import os
 import re
+import shutil
+import tempfile
 from dataclasses import dataclass, field
+from types import SimpleNamespace
 
 import numpy as np
 
 from .._version import __version__
 from ..diagnostics import Diagnostic, make
 from ..gcode.toolpath import SegmentKind
-from ._selection import Selection, select_points
+from ._selection import Selection, select_points, unmet_diagnostic
 
 __all__ = [
-    "Selection",
+    "LINE_LIMIT",
     "JointProgram",
+    "JointProgramWriter",
     "ProgramSummary",
-    "select_points",
+    "Selection",
     "build_joint_program",
     "joint_program_text",
+    "select_points",
     "write_joint_program",
-    "LINE_LIMIT",
 ]
 
 #: rs274 (LinuxCNC) rejects lines longer than this (characters).
@@ -140,37 +157,62 @@ def _fmt_blocks(cmd: np.ndarray, g0: np.ndarray, fwords: list[str], xyz: str) ->
     return ((("%s " + xyz + "%s\n") * k) % flat).split("\n")[:-1]
 
 
-def _utilisation(result) -> str:
-    """Peak |rate| / limit per actuator (the plan's re-derived figures when it has them)
-    and where in its stroke each actuator goes."""
+def _peaks(result):
+    """What the header's utilisation line needs from one chunk (maxima and minima
+    combine exactly over chunks): peak |rate| per actuator when the plan has no
+    re-derived utilisation, and the range of each stroke fraction."""
     m, plan = result.machine, result.plan
-    letters = m.post.axis_letters
-    u = getattr(plan, "utilisation", None)
-    if u is not None:
-        rows = [("velocity", u.velocity), ("acceleration", u.acceleration)]
-        rows.append(("jerk" if u.jerk_checked else "jerk [not planned]", u.jerk))
+    out = {}
+    with np.errstate(invalid="ignore", all="ignore"):
+        for name, arr, lim in (("velocity", plan.rho_dot, m.velocity_max),
+                               ("acceleration", plan.rho_ddot, m.acceleration_max)):
+            if len(arr):
+                out[name] = np.nanmax(np.abs(arr), axis=0) / lim
+        rho = result.joints.rho
+        if len(rho):
+            lo, hi = m.stroke
+            frac = (rho - lo) / (hi - lo)
+            out["stroke_lo"] = np.nanmin(frac, axis=0)
+            out["stroke_hi"] = np.nanmax(frac, axis=0)
+    return out
+
+
+def _merge_peaks(acc: dict, new: dict) -> dict:
+    for k, v in new.items():
+        if k not in acc:
+            acc[k] = v
+        else:
+            acc[k] = (np.fmin if k == "stroke_lo" else np.fmax)(acc[k], v)
+    return acc
+
+
+def _utilisation(machine, util, peaks: dict) -> str:
+    """Peak |rate| / limit per actuator (the plan's re-derived figures ``util`` when it
+    has them, else ``peaks``) and where in its stroke each actuator goes."""
+    letters = machine.post.axis_letters
+    if util is not None:
+        rows = [("velocity", util.velocity), ("acceleration", util.acceleration)]
+        rows.append(("jerk" if util.jerk_checked else "jerk [not planned]", util.jerk))
     else:
-        with np.errstate(invalid="ignore", all="ignore"):
-            rows = [(name, np.nanmax(np.abs(arr), axis=0) / lim) for name, arr, lim in (
-                ("velocity", plan.rho_dot, m.velocity_max),
-                ("acceleration", plan.rho_ddot, m.acceleration_max)) if len(arr)]
+        rows = [(name, peaks[name]) for name in ("velocity", "acceleration") if name in peaks]
     parts = [name + " " + " ".join(f"{c} {100 * float(v):.1f}%" for c, v in zip(letters, peak))
              for name, peak in rows]
-    rho = result.joints.rho
-    if len(rho):
-        lo, hi = m.stroke
-        frac = (rho - lo) / (hi - lo)
+    if "stroke_lo" in peaks:
         parts.append("stroke " + " ".join(
             f"{c} {100 * a:.1f}-{100 * b:.1f}%" for c, a, b in
-            zip(letters, np.nanmin(frac, axis=0), np.nanmax(frac, axis=0))))
+            zip(letters, peaks["stroke_lo"], peaks["stroke_hi"])))
     return "; ".join(parts)
 
 
-def _header(result, sel: Selection, tol: float, rapids: str) -> list[str]:
-    m, src = result.machine, result.source
+#: the header's line count (fixed: the body's line numbers are known before it is written)
+_HEADER_LINES = 10
+
+
+def _header(source, machine, tol: float, rapids: str, n_points: int, n_samples: int,
+            dev: float, cycle_time: float, mode: str, utilisation: str) -> list[str]:
+    m, src = machine, source
     letters = m.post.axis_letters
     off = m.joints.encoder_offset
-    dev = float(sel.deviation.max()) if len(sel.deviation) else 0.0
     lines = [
         f"orthopost {__version__} joint-space program for {m.name}",
         f"source: {src.path}",
@@ -179,14 +221,15 @@ def _header(result, sel: Selection, tol: float, rapids: str) -> list[str]:
         f"machine sha256: {m.sha256 or 'n/a'}",
         "axes: " + ", ".join(f"{c} = rho_{i + 1} - {off[i]:g} mm" for i, c in enumerate(letters))
         + " [trivial kinematics]",
-        f"points: {len(sel)} of {len(result.samples)} samples; chord tolerance {tol * 1e3:g} um, "
-        f"largest checked deviation {dev * 1e3:.4f} um",
-        f"estimated cycle time: {result.plan.cycle_time:.6g} s ({result.plan.mode} time law)",
-        f"peak utilisation (plan): {_utilisation(result)}",
+        (f"points: {n_points} of {n_samples} samples; chord tolerance {tol * 1e3:g} um, "
+         f"largest checked deviation {dev * 1e3:.4f} um"),
+        f"estimated cycle time: {cycle_time:.6g} s ({mode} time law)",
+        f"peak utilisation (plan): {utilisation}",
         "F words: inverse time [G93], 1/min, one per G1; "
         + ("rapids as G0 at the controller's speed" if rapids == "G0"
            else "rapids as timed G1 blocks"),
     ]
+    assert len(lines) == _HEADER_LINES
     return [_comment(x) for x in lines]
 
 
@@ -216,6 +259,161 @@ def _items(result, comments: bool):
     return items
 
 
+class _Body:
+    """The program's text after the header, chunk by chunk, and what the header and
+    the summary need to know of it.  Holds the modal state that crosses chunks: the
+    next N number, the last point (the next chunk's start), the line count."""
+
+    def __init__(self, machine, tol: float, comments: bool, rapids: str):
+        if rapids not in ("G0", "G1"):
+            raise ValueError(f"rapids must be 'G0' or 'G1', got {rapids!r}")
+        self.machine, self.tol, self.comments, self.rapids = machine, tol, comments, rapids
+        post = machine.post
+        self.post = post
+        self.p = int(post.precision)
+        a, b, c = post.axis_letters
+        self.xyz = f"{a}%.{self.p}f {b}%.{self.p}f {c}%.{self.p}f"
+        self.offset = np.asarray(machine.joints.encoder_offset, dtype=np.float64)
+        self.nno = post.line_number_start
+        self.n_lines = 0  # lines written after the header
+        self.started = False  # the first chunk (modes, preamble, positioning G0) is out
+        self.last_rho = None  # (3,) mm, the last point written
+        self.n_points = 0
+        self.n_samples = 0
+        self.n_motion = 0  # motion blocks, the positioning G0 included
+        self.max_dev = None
+        self.unmet = None  # (blocks, dev, budget, line) summed over chunks
+        self.short: list[Diagnostic] = []
+        self.too_long: list[int] = []  # line numbers (in the whole program) over LINE_LIMIT
+        self.peaks: dict = {}
+        self.cycle_time = 0.0
+        self.mode = ""
+        self.source = None
+
+    # -- lines -------------------------------------------------------------------------
+    def _emit(self, out: list, lines, verbatim=False):
+        """Append generated lines (N-numbered when asked, except comments) or verbatim ones."""
+        post = self.post
+        if verbatim or not post.line_numbers:
+            out.extend(lines)
+            return
+        step = post.line_number_step
+        if not any(x.startswith("(") for x in lines):  # motion chunks: one format operation
+            k = len(lines)
+            nums = range(self.nno, self.nno + k * step, step)
+            flat = tuple(itertools.chain.from_iterable(zip(nums, lines)))
+            out.extend((("N%d %s\n" * k) % flat).split("\n")[:-1])
+            self.nno += k * step
+            return
+        for x in lines:
+            if x.startswith("("):
+                out.append(x)
+            else:
+                out.append(f"N{self.nno} {x}")
+                self.nno += step
+
+    def _count(self, out: list):
+        """Account for lines about to be written (line numbers of over-long ones)."""
+        if out and max(map(len, out)) > LINE_LIMIT:
+            base = _HEADER_LINES + self.n_lines + 1
+            self.too_long.extend(base + i for i, x in enumerate(out) if len(x) > LINE_LIMIT)
+        self.n_lines += len(out)
+
+    def chunk(self, result, selection: Selection | None = None) -> tuple[list[str], Selection]:
+        """The lines of one chunk (the first also writes the modes, the preamble and
+        the positioning G0) and its selection."""
+        post = self.post
+        first = not self.started
+        sel = selection if selection is not None else select_points(
+            result, self.tol, post.precision, start=None if first else self.last_rho)
+        cmd = sel.rho - self.offset
+        kind = result.toolpath.kind[sel.segment] if len(sel.segment) else np.zeros(0, np.int8)
+        g0 = (kind == SegmentKind.RAPID) & (self.rapids == "G0")
+        fwords = _fmt_feed(60.0 / np.maximum(sel.duration, 1e-9))
+        body = _fmt_blocks(cmd[1:], g0, fwords, self.xyz)
+        # events and dwells at their points (sample index -> kept point index)
+        kept_of_sample = np.full(len(result.samples), -1, np.int64)
+        real = sel.sample >= 0
+        kept_of_sample[sel.sample[real]] = np.flatnonzero(real)
+        out: list[str] = []
+        if first:
+            self._emit(out, ["G21 G90 G93 G61"])
+            self._emit(out, [x.rstrip() for x in post.preamble.splitlines() if x.strip()],
+                       verbatim=True)
+            if len(cmd):  # a program without motion has no start point to go to
+                self._emit(out, ["G0 " + self.xyz % tuple(cmd[0])])
+                self.n_motion += 1
+                self.n_points += 1
+            self.n_samples = len(result.samples)
+            self.started = True
+            self.source = result.source
+        else:
+            self.n_samples += max(len(result.samples) - 1, 0)
+        done = 0
+        for sample, _seg, _order, lines in _items(result, self.comments):
+            j = int(kept_of_sample[sample])  # always kept: events and dwells sit at segment ends
+            if j > done:
+                self._emit(out, body[done:j])
+                done = j
+            self._emit(out, lines)
+        self._emit(out, body[done:])
+        self._count(out)
+        # what the header and the summary need
+        self.n_motion += len(body)
+        self.n_points += len(body)
+        if len(sel.rho):
+            self.last_rho = sel.rho[-1].copy()
+        if len(sel.deviation):
+            d = float(sel.deviation.max())
+            self.max_dev = d if self.max_dev is None else max(self.max_dev, d)
+        if sel.unmet is not None:
+            u = sel.unmet
+            self.unmet = u if self.unmet is None else (
+                self.unmet[0] + u[0], *(u[1:] if u[1] - u[2] > self.unmet[1] - self.unmet[2]
+                                        else self.unmet[1:]))
+        self.short.extend(d for d in sel.diagnostics if d.code == "PT001")
+        _merge_peaks(self.peaks, _peaks(result))
+        self.cycle_time, self.mode = float(result.plan.cycle_time), result.plan.mode
+        return out, sel
+
+    def tail(self) -> list[str]:
+        """The postamble and ``M2``."""
+        out: list[str] = []
+        self._emit(out, [x.rstrip() for x in self.post.postamble.splitlines() if x.strip()],
+                   verbatim=True)
+        self._emit(out, ["M2"])
+        self._count(out)
+        return out
+
+    def header(self, summary=None) -> list[str]:
+        """The header, from what the chunks said and the ``summary`` of the run
+        (cycle time, time law, utilisation; None: the last chunk's figures)."""
+        cycle = float(getattr(summary, "cycle_time", self.cycle_time))
+        mode = getattr(summary, "mode", self.mode)
+        util = getattr(summary, "utilisation", None)
+        n_samples = int(getattr(summary, "n_samples", self.n_samples))
+        source = getattr(summary, "source", None) or self.source
+        return _header(source, self.machine, self.tol, self.rapids, self.n_points, n_samples,
+                       self.max_dev or 0.0, cycle, mode,
+                       _utilisation(self.machine, util, self.peaks))
+
+    def diagnostics(self, src) -> list[Diagnostic]:
+        diags = []
+        if self.unmet is not None:
+            diags.append(unmet_diagnostic(self.unmet, self.tol, src))
+        diags.extend(self.short)
+        if self.too_long:
+            diags.append(make("PT005", f"{len(self.too_long)} line(s) of the joint-space program "
+                              f"are longer than {LINE_LIMIT} characters (first: line "
+                              f"{self.too_long[0]}; check the machine file's "
+                              "preamble/postamble)", file=src))
+        return diags
+
+
+def _tolerance(machine, chord_tolerance):
+    return machine.post.chord_tolerance if chord_tolerance is None else float(chord_tolerance)
+
+
 def build_joint_program(result, *, chord_tolerance: float | None = None, comments: bool = False,
                         rapids: str = "G0", selection: Selection | None = None) -> JointProgram:
     """Select the points and write the program text (no I/O).
@@ -229,73 +427,22 @@ def build_joint_program(result, *, chord_tolerance: float | None = None, comment
         timed G1 blocks with their planned durations)
     selection : Selection, optional, reuse points selected before
     """
-    if rapids not in ("G0", "G1"):
-        raise ValueError(f"rapids must be 'G0' or 'G1', got {rapids!r}")
-    m = result.machine
-    post = m.post
-    tol = post.chord_tolerance if chord_tolerance is None else float(chord_tolerance)
-    sel = selection if selection is not None else select_points(result, tol, post.precision)
-    p = int(post.precision)
-    cmd = sel.rho - np.asarray(m.joints.encoder_offset, dtype=np.float64)
-    a, b, c = post.axis_letters
-    xyz = f"{a}%.{p}f {b}%.{p}f {c}%.{p}f"
-    kind = result.toolpath.kind[sel.segment] if len(sel.segment) else np.zeros(0, np.int8)
-    g0 = (kind == SegmentKind.RAPID) & (rapids == "G0")
-    dur = np.maximum(sel.duration, 1e-9)
-    fwords = _fmt_feed(60.0 / dur)
-    body = _fmt_blocks(cmd[1:], g0, fwords, xyz)
+    tol = _tolerance(result.machine, chord_tolerance)
+    body = _Body(result.machine, tol, comments, rapids)
+    lines, sel = body.chunk(result, selection)
+    tail = body.tail()
+    out = body.header(_summary_of(result)) + lines + tail
+    return JointProgram(text="\n".join(out) + "\n", selection=sel, n_blocks=body.n_motion,
+                        cycle_time=float(result.plan.cycle_time),
+                        diagnostics=tuple(body.diagnostics(result.source.path)))
 
-    # interleave events and dwells at their points (sample index -> kept point index)
-    kept_of_sample = np.full(len(result.samples), -1, np.int64)
-    real = sel.sample >= 0
-    kept_of_sample[sel.sample[real]] = np.flatnonzero(real)
-    out: list[str] = _header(result, sel, tol, rapids)
-    step = post.line_number_step
-    nno = [post.line_number_start]
 
-    def emit(lines, verbatim=False):
-        """Append generated lines (N-numbered when asked, except comments) or verbatim ones."""
-        if verbatim or not post.line_numbers:
-            out.extend(lines)
-            return
-        if not any(x.startswith("(") for x in lines):  # motion chunks: one format operation
-            k = len(lines)
-            nums = range(nno[0], nno[0] + k * step, step)
-            flat = tuple(itertools.chain.from_iterable(zip(nums, lines)))
-            out.extend((("N%d %s\n" * k) % flat).split("\n")[:-1])
-            nno[0] += k * step
-            return
-        for x in lines:
-            if x.startswith("("):
-                out.append(x)
-            else:
-                out.append(f"N{nno[0]} {x}")
-                nno[0] += step
-
-    emit(["G21 G90 G93 G61"])
-    emit([x.rstrip() for x in post.preamble.splitlines() if x.strip()], verbatim=True)
-    if len(cmd):  # a program without motion has no start point to go to
-        emit(["G0 " + xyz % tuple(cmd[0])])
-    done = 0
-    for sample, _seg, _order, lines in _items(result, comments):
-        j = int(kept_of_sample[sample])  # always kept: events and dwells sit at segment ends
-        if j > done:
-            emit(body[done:j])
-            done = j
-        emit(lines)
-    emit(body[done:])
-    emit([x.rstrip() for x in post.postamble.splitlines() if x.strip()], verbatim=True)
-    emit(["M2"])
-    diags = list(sel.diagnostics)
-    too_long = ([i for i, x in enumerate(out, 1) if len(x) > LINE_LIMIT]
-                if max(map(len, out)) > LINE_LIMIT else [])
-    if too_long:
-        diags.append(make("PT005", f"{len(too_long)} line(s) of the joint-space program are "
-                          f"longer than {LINE_LIMIT} characters (first: line {too_long[0]}; "
-                          "check the machine file's preamble/postamble)",
-                          file=result.source.path))
-    return JointProgram(text="\n".join(out) + "\n", selection=sel, n_blocks=len(body) + 1,
-                        cycle_time=float(result.plan.cycle_time), diagnostics=tuple(diags))
+def _summary_of(result):
+    """What the header takes from ``orthopost.stream.summary_of(result)``."""
+    p = result.plan
+    return SimpleNamespace(cycle_time=float(p.cycle_time), mode=p.mode,
+                           utilisation=getattr(p, "utilisation", None),
+                           n_samples=len(result.samples), source=result.source)
 
 
 def joint_program_text(result, **kwargs) -> str:
@@ -303,11 +450,181 @@ def joint_program_text(result, **kwargs) -> str:
     return build_joint_program(result, **kwargs).text
 
 
+class JointProgramWriter:
+    """Write a joint-space program chunk by chunk (the chunk contract of ``orthopost.stream``).
+
+    >>> w = JointProgramWriter("part-joints.ngc", inputs=("part.ngc",))  # doctest: +SKIP
+    >>> for chunk in chunks:                                             # doctest: +SKIP
+    ...     w.add(chunk)
+    >>> summary = w.close(run_summary)                                   # doctest: +SKIP
+
+    ``add(chunk)`` takes the chunks in program order (``pipeline.Result``
+    objects of consecutive segment ranges; a whole-program Result is the one
+    chunk of its program); ``close(summary)`` writes the program (header,
+    then the body spooled by ``add``) atomically and returns a
+    :class:`ProgramSummary`; ``abort()`` drops everything and leaves the
+    target as it was.  The text is byte-identical to
+    :func:`write_joint_program`'s on the whole program, however it is cut.
+
+    With ``verify`` (default) every chunk's text is read back and replayed
+    against the chunk's path before it is spooled; nothing is written (the
+    summary's ``written`` is False and an error diagnostic says why) when a
+    sample is unreachable, a block cannot meet the chord tolerance, a line is
+    too long, or the replay finds the program off the path.  Raises
+    :class:`~orthopost.outputs.atomic.OutputRefused` at once if ``path`` is
+    one of ``inputs``.
+    """
+
+    def __init__(self, path, *, chord_tolerance: float | None = None, comments: bool = False,
+                 rapids: str = "G0", verify: bool = True, inputs=()):
+        from .atomic import check_not_input
+
+        if rapids not in ("G0", "G1"):
+            raise ValueError(f"rapids must be 'G0' or 'G1', got {rapids!r}")
+        self.path = os.fspath(path)
+        check_not_input(self.path, inputs)
+        self.inputs = tuple(inputs)
+        self._chord_tolerance, self._comments, self._rapids = chord_tolerance, comments, rapids
+        self._verify = verify
+        self._body: _Body | None = None
+        self._spool = None
+        self._spool_path = None
+        self._reports = []
+        self._parse_state: dict = {}
+        self._last_move_rho = None
+        self._unreachable = 0
+        self._n_chunks = 0
+        self._n_samples = 0
+        self._closed = False
+
+    # -- chunks --------------------------------------------------------------------------
+    def add(self, chunk) -> None:
+        """Select, write (to the spool) and replay one chunk."""
+        if self._closed:
+            raise ValueError("JointProgramWriter: add() after close() or abort()")
+        m = chunk.machine
+        if self._body is None:
+            self._tol = _tolerance(m, self._chord_tolerance)
+            self._body = _Body(m, self._tol, self._comments, self._rapids)
+            self._src = chunk.source.path
+            self._machine = m
+            folder = os.path.dirname(os.path.abspath(self.path))
+            fd, self._spool_path = tempfile.mkstemp(
+                prefix=f".{os.path.basename(self.path)}.", suffix=".body.tmp", dir=folder)
+            self._spool = os.fdopen(fd, "wb")
+        n = len(chunk.samples)  # neighbouring chunks share a sample
+        self._n_samples = n if not self._n_chunks else self._n_samples + max(n - 1, 0)
+        self._n_chunks += 1
+        rho = chunk.joints.rho
+        if self._unreachable or not np.isfinite(rho).all():
+            self._unreachable += int(np.count_nonzero(~np.isfinite(rho).all(axis=1)))
+            return  # nothing is written: the rest only counts the samples
+        lines, _sel = self._body.chunk(chunk)
+        text = "\n".join(lines) + "\n" if lines else ""
+        if self._verify and self._body.unmet is None and not self._body.too_long:
+            self._replay(chunk, text, len(lines))
+        self._spool.write(text.encode("utf-8"))
+
+    def _replay(self, chunk, text: str, n_lines: int) -> None:
+        from .replay import RAPID, Moves, parse_joint_program, replay
+
+        m = self._machine
+        first_line = _HEADER_LINES + self._body.n_lines - n_lines + 1
+        moves, problems = parse_joint_program(text, m.post.axis_letters, m.joints.encoder_offset,
+                                              state=self._parse_state, first_line=first_line)
+        if problems:  # pragma: no cover - the writer emitting what its reader rejects is a bug
+            raise RuntimeError(f"joint-space program unreadable: {problems[:3]}")
+        if self._last_move_rho is not None:  # the chunk starts where the last one ended
+            moves = Moves(np.concatenate(([RAPID], moves.kind)).astype(np.int8),
+                          np.vstack((self._last_move_rho, moves.rho)),
+                          np.concatenate(([np.nan], moves.duration)),
+                          np.concatenate(([0], moves.line)).astype(np.int32))
+        if len(moves):
+            self._last_move_rho = moves.rho[-1].copy()
+        self._reports.append(replay(moves, chunk, chord_tolerance=self._tol,
+                                    program_file=self.path))
+
+    # -- the end -------------------------------------------------------------------------
+    def close(self, summary=None) -> ProgramSummary:
+        """Write the program (header + spooled body + postamble + ``M2``) atomically.
+
+        ``summary`` : ``orthopost.stream.Summary`` of the run (its cycle time,
+        time law, utilisation and sample count go into the header), or None
+        (the last chunk's figures).
+        """
+        from .atomic import atomic_open
+        from .replay import merge_reports
+
+        if self._closed:
+            raise ValueError("JointProgramWriter: close() after close() or abort()")
+        self._closed = True
+        try:
+            return self._finish(summary, atomic_open, merge_reports)
+        finally:
+            self._drop_spool()
+
+    def _finish(self, summary, atomic_open, merge_reports) -> ProgramSummary:
+        body = self._body
+        n = int(getattr(summary, "n_samples", self._n_samples))
+        if body is None:  # no chunk at all: an empty program
+            raise ValueError("JointProgramWriter: close() without any chunk")
+        tol = self._tol
+        cycle = float(getattr(summary, "cycle_time", body.cycle_time))
+        if self._unreachable:
+            d = make("PT005", "joint-space program not written: "
+                     f"{self._unreachable} sample(s) are unreachable", file=self._src)
+            return ProgramSummary(self.path, False, 0, 0, n, cycle, float("nan"), tol, (d,))
+        tail = body.tail()
+        diags = body.diagnostics(self._src)
+        maxdev = body.max_dev or 0.0
+        rep = None
+        if self._verify and not any(d.code in ("PT003", "PT005") for d in diags):
+            rep = merge_reports(self._reports, chord_tolerance=tol, program_file=self.path)
+            diags.extend(rep.diagnostics)
+            maxdev = max(maxdev, rep.max_deviation)
+        written = not any(d.code in ("PT003", "PT005") for d in diags)
+        if written:
+            head = ("\n".join(body.header(summary)) + "\n").encode("utf-8")
+            self._spool.flush()
+            with atomic_open(self.path, inputs=self.inputs) as f:
+                f.write(head)
+                with open(self._spool_path, "rb") as g:
+                    shutil.copyfileobj(g, f, 1 << 20)
+                f.write(("\n".join(tail) + "\n").encode("utf-8"))
+        return ProgramSummary(self.path, written, body.n_motion, body.n_points, n, cycle,
+                              maxdev, tol, tuple(diags), rep)
+
+    def abort(self) -> None:
+        """Drop the program: nothing is written, the target stays as it was."""
+        self._closed = True
+        self._drop_spool()
+
+    def _drop_spool(self):
+        if self._spool is not None:
+            with contextlib.suppress(OSError):
+                self._spool.close()
+            self._spool = None
+        if self._spool_path is not None:
+            with contextlib.suppress(OSError):
+                os.unlink(self._spool_path)
+            self._spool_path = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        if exc_type is not None:
+            self.abort()
+        return False
+
+
 def write_joint_program(path, result, *, chord_tolerance: float | None = None,
                         comments: bool = False, rapids: str = "G0", verify: bool = True,
                         inputs=()) -> ProgramSummary:
     """Write the joint-space program of ``result`` to ``path`` atomically.
 
+    The one-chunk case of :class:`JointProgramWriter`: ``add(result)`` then
+    ``close()`` with the result's own cycle time, time law and utilisation.
     With ``verify`` (default) the text is read back and replayed
     (:func:`orthopost.outputs.replay.replay`) before it is written; its
     diagnostics join the summary's.  Nothing is written (``written`` False, an
@@ -316,34 +633,11 @@ def write_joint_program(path, result, *, chord_tolerance: float | None = None,
     Raises :class:`~orthopost.outputs.atomic.OutputRefused` if ``path`` is one
     of ``inputs`` (the run's input files).
     """
-    from .atomic import atomic_write
-    from .replay import parse_joint_program, replay
-
-    post = result.machine.post
-    tol = post.chord_tolerance if chord_tolerance is None else float(chord_tolerance)
-    n = len(result.samples)
-    if not np.isfinite(result.joints.rho).all():
-        bad = int(np.count_nonzero(~np.isfinite(result.joints.rho).all(axis=1)))
-        d = make("PT005", f"joint-space program not written: {bad} sample(s) are unreachable",
-                 file=result.source.path)
-        return ProgramSummary(str(path), False, 0, 0, n, float(result.plan.cycle_time),
-                              float("nan"), tol, (d,))
-    prog = build_joint_program(result, chord_tolerance=tol, comments=comments, rapids=rapids)
-    sel = prog.selection
-    maxdev = float(sel.deviation.max()) if len(sel.deviation) else 0.0
-    diags = list(prog.diagnostics)
-    rep = None
-    if verify and not any(d.code in ("PT003", "PT005") for d in diags):
-        m = result.machine
-        moves, problems = parse_joint_program(prog.text, m.post.axis_letters,
-                                              m.joints.encoder_offset)
-        if problems:  # pragma: no cover - the writer emitting what its reader rejects is a bug
-            raise RuntimeError(f"joint-space program unreadable: {problems[:3]}")
-        rep = replay(moves, result, chord_tolerance=tol, program_file=str(path))
-        diags.extend(rep.diagnostics)
-        maxdev = max(maxdev, rep.max_deviation)
-    written = not any(d.code in ("PT003", "PT005") for d in diags)
-    if written:
-        atomic_write(path, prog.text.encode("utf-8"), inputs=inputs)
-    return ProgramSummary(str(path), written, prog.n_blocks, len(sel), n, prog.cycle_time,
-                          maxdev, tol, tuple(diags), rep)
+    w = JointProgramWriter(path, chord_tolerance=chord_tolerance, comments=comments,
+                           rapids=rapids, verify=verify, inputs=inputs)
+    try:
+        w.add(result)
+    except BaseException:
+        w.abort()
+        raise
+    return w.close(_summary_of(result))

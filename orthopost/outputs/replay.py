@@ -28,7 +28,7 @@ in the machine frame: the work-frame transform is rigid).
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -39,17 +39,18 @@ from ..gcode.toolpath import SegmentKind
 from ..kinematics.orthoglide import direct
 
 __all__ = [
-    "RAPID",
-    "FEED",
     "DWELL",
+    "FEED",
+    "RAPID",
     "Moves",
     "PathGeometry",
-    "path_geometry",
-    "path_distance",
-    "path_points",
-    "chord_distance",
-    "parse_joint_program",
     "ReplayReport",
+    "chord_distance",
+    "merge_reports",
+    "parse_joint_program",
+    "path_distance",
+    "path_geometry",
+    "path_points",
     "replay",
 ]
 
@@ -78,7 +79,7 @@ class Moves:
         return len(self.kind)
 
     @classmethod
-    def from_lists(cls, kind, rho, duration, line=None) -> "Moves":
+    def from_lists(cls, kind, rho, duration, line=None) -> Moves:
         kind = np.asarray(kind, dtype=np.int8).reshape(-1)
         b = len(kind)
         rho = np.asarray(rho, dtype=np.float64).reshape(b, 3)
@@ -395,7 +396,8 @@ _NUM = r"([-+]?(?:\d+\.?\d*|\.\d+))"
 _PLAIN_G1 = re.compile(rf"(?:[Nn]\d+ )?G1 ([A-Z]){_NUM} ([A-Z]){_NUM} ([A-Z]){_NUM} F{_NUM}")
 
 
-def parse_joint_program(text: str, letters=("X", "Y", "Z"), offsets=(0.0, 0.0, 0.0)):
+def parse_joint_program(text: str, letters=("X", "Y", "Z"), offsets=(0.0, 0.0, 0.0), *,
+                        state: dict | None = None, first_line: int = 1):
     """Read the moves of a joint-space program (only what orthopost emits).
 
     Understood: ``G0`` / ``G1`` with the three axis words and, in ``G93``, an
@@ -408,6 +410,12 @@ def parse_joint_program(text: str, letters=("X", "Y", "Z"), offsets=(0.0, 0.0, 0
     text : str, the program
     letters : three axis letters (``machine.post.axis_letters``)
     offsets : (3,) mm, encoder offsets added to the words to give rho
+    state : dict, optional
+        The modal state a part of a program starts in, updated in place to the
+        state it ends in (``pos``: the three words, ``motion``: 0, 1 or None,
+        ``inverse_time``: bool), so that a program can be read chunk by chunk.
+        An empty dict is the state of a program's start.
+    first_line : int, the number of the text's first line in the program
 
     Returns
     -------
@@ -416,10 +424,11 @@ def parse_joint_program(text: str, letters=("X", "Y", "Z"), offsets=(0.0, 0.0, 0
     """
     letters = tuple(c.upper() for c in letters)
     axis = {c: i for i, c in enumerate(letters)}
-    pos = [np.nan, np.nan, np.nan]
-    motion, inverse_time = None, False
+    st = {} if state is None else state
+    pos = list(st.get("pos", (np.nan, np.nan, np.nan)))
+    motion, inverse_time = st.get("motion"), st.get("inverse_time", False)
     kinds, rhos, durs, lines, problems = [], [], [], [], []
-    for no, raw in enumerate(text.splitlines(), 1):
+    for no, raw in enumerate(text.splitlines(), first_line):
         plain = _PLAIN_G1.fullmatch(raw) if inverse_time else None
         if plain is not None and (plain[1], plain[3], plain[5]) == letters and float(plain[7]) > 0:
             motion = 1
@@ -476,6 +485,7 @@ def parse_joint_program(text: str, letters=("X", "Y", "Z"), offsets=(0.0, 0.0, 0
         lines.append(no)
     moves = Moves.from_lists(kinds, np.asarray(rhos, dtype=np.float64).reshape(-1, 3)
                              + np.asarray(offsets, dtype=np.float64), durs, lines)
+    st.update(pos=tuple(pos), motion=motion, inverse_time=inverse_time)
     return moves, problems
 
 
@@ -494,6 +504,8 @@ class ReplayReport:
     cycle_time : float, s, sum of block times (rapids at the fastest the limits allow)
     n_checked : int, points compared with the path
     diagnostics : tuple of Diagnostic (PT003 deviation, PT004 velocity, PT005 structure)
+    tallies : dict, ``{"PT003" | "PT004": (blocks, worst value, line)}`` behind the
+        PT003 / PT004 diagnostics (:func:`merge_reports` adds them up over chunks)
     """
 
     max_deviation: float
@@ -503,6 +515,7 @@ class ReplayReport:
     cycle_time: float
     n_checked: int
     diagnostics: tuple[Diagnostic, ...]
+    tallies: dict = field(default_factory=dict)
 
     @property
     def passed(self) -> bool:
@@ -512,6 +525,43 @@ class ReplayReport:
 #: the replay compares a point with the neighbours of its time-associated segment only
 #: when its distance to that segment exceeds this fraction of the chord tolerance
 _NEIGHBOUR_FRACTION = 0.125
+
+
+#: points per group of blocks in :func:`replay`
+_REPLAY_POINTS = 1 << 16
+
+
+def _replay_points(geom, L, R, mv, nb, tb, te, mv_run, key_seg, big, run_lo, run_hi, R0, width,
+                   seg_ids, tol):
+    """Largest distance from the path of each block ``mv`` (move indices; ``nb`` points each).
+
+    Points are the midpoints of ``nb`` equal parameter steps of each block's
+    joint chord; each is compared with the segment of its run whose time
+    window holds its time (and, when not well inside the tolerance, with that
+    segment's neighbours; the nearest counts).
+    """
+    blk = np.repeat(np.arange(len(mv)), nb)
+    offs = np.concatenate(([0], np.cumsum(nb)[:-1]))
+    lam = (np.arange(len(blk)) - offs[blk] + 0.5) / nb[blk]
+    # segment of each point: the run's segment whose time window holds the point's time
+    tq = tb[blk] + lam * (te - tb)[blk]
+    run_q = mv_run[blk]
+    lo, hi = run_lo[run_q], run_hi[run_q]
+    pos = np.clip(np.searchsorted(key_seg, tq + run_q * big), lo, hi)
+    u = np.clip((tq - R0[pos]) / width[pos], 0.0, 1.0)
+    mv_b = mv[blk]
+    best = chord_distance(geom, L, R, mv_b - 1, mv_b, lam, seg_ids[pos], u)
+    # a point whose time lands it just across a segment end is compared with the
+    # neighbouring segments too (at their near ends), and the nearest counts; well
+    # inside the tolerance that could only lower a figure far below any limit
+    near = np.flatnonzero(best > _NEIGHBOUR_FRACTION * tol)
+    if len(near):
+        for shift, fixed_u in ((-1, 1.0), (1, 0.0)):
+            cand = np.clip(pos[near] + shift, lo[near], hi[near])
+            d = chord_distance(geom, L, R, mv_b[near] - 1, mv_b[near], lam[near],
+                               seg_ids[cand], np.full(len(near), fixed_u))
+            best[near] = np.minimum(best[near], d)
+    return np.maximum.reduceat(best, offs)
 
 
 def _rapid_times(drho, vmax):
@@ -575,6 +625,7 @@ def replay(moves: Moves, result, *, chord_tolerance: float | None = None,
     diags: list[Diagnostic] = []
     src = program_file
     deviation = np.zeros(b)
+    tallies: dict = {}
     if b == 0 or len(result.samples) < 2:
         return ReplayReport(0.0, -1, deviation, np.zeros(3), 0.0, 0, ())
     if moves.kind[0] != RAPID:
@@ -600,10 +651,8 @@ def replay(moves: Moves, result, *, chord_tolerance: float | None = None,
         over = np.flatnonzero(ratio.max(axis=1) > 1.0 + tolerances.LIMIT_RTOL)
         if len(over):
             k = over[np.argmax(ratio[over].max(axis=1))]
-            diags.append(make(
-                "PT004", f"{len(over)} block(s) drive an actuator beyond its velocity limit "
-                f"(worst {ratio[k].max() * 100:.1f} % of the limit)", file=src,
-                line=int(moves.line[feed[k]]) or None, value=float(ratio[k].max()), limit=1.0))
+            tallies["PT004"] = (len(over), float(ratio[k].max()), int(moves.line[feed[k]]) or None)
+            diags.append(_tally_diagnostic("PT004", tallies["PT004"], tol, src))
 
     # association of blocks with segments: runs of timed / untimed moves on both sides
     motion = np.flatnonzero(kind != DWELL)[1:]  # the first move only positions
@@ -616,9 +665,9 @@ def replay(moves: Moves, result, *, chord_tolerance: float | None = None,
     if n_runs_seg != n_runs_mv or (len(motion) and untimed[0] != (kind[motion[0]] == RAPID)):
         diags.append(make("PT005", f"joint-space program has {n_runs_mv} runs of G0/G1 moves, "
                           f"the toolpath {n_runs_seg} runs of rapid/feed segments", file=src))
-        return ReplayReport(np.inf, -1, deviation, util, cycle, 0, tuple(diags))
+        return ReplayReport(np.inf, -1, deviation, util, cycle, 0, tuple(diags), tallies)
     if not len(motion):
-        return ReplayReport(0.0, -1, deviation, util, cycle, 0, tuple(diags))
+        return ReplayReport(0.0, -1, deviation, util, cycle, 0, tuple(diags), tallies)
 
     # block clocks, relative to the start of their run (dwells inside a run count)
     t_end = np.cumsum(dur)
@@ -645,46 +694,72 @@ def replay(moves: Moves, result, *, chord_tolerance: float | None = None,
     step = result.options.max_step / max(int(points_per_step), 1)
     nb = 2 * np.ceil(np.linalg.norm(p1 - p0, axis=1) / (2 * step)).astype(np.int64) + 1
     nb = np.where(np.isfinite(nb), np.maximum(nb, 3), 3)
-    blk = np.repeat(np.arange(len(motion)), nb)
-    offs = np.concatenate(([0], np.cumsum(nb)[:-1]))
-    lam = (np.arange(len(blk)) - offs[blk] + 0.5) / nb[blk]
-
-    # segment of each point: the run's segment whose time window holds the point's time
-    tq = tb[blk] + lam * (te - tb)[blk]
-    run_q = mv_run[blk]
     # R1 is sorted within each run: shift the runs apart to search them all at once
     big = float(max(R1.max(initial=0.0), te.max(initial=0.0))) + 1.0
     key_seg = R1 + seg_run * big
-    pos = np.searchsorted(key_seg, tq + run_q * big)
-    lo = np.concatenate(([0], np.flatnonzero(np.diff(seg_run)) + 1))
-    hi = np.concatenate((lo[1:], [len(seg_run)])) - 1
-    pos = np.clip(pos, lo[run_q], hi[run_q])
+    run_lo = np.concatenate(([0], np.flatnonzero(np.diff(seg_run)) + 1))
+    run_hi = np.concatenate((run_lo[1:], [len(seg_run)])) - 1
     geom = path_geometry(result.toolpath, machine)
     width = np.where(R1 - R0 > 0, R1 - R0, 1.0)
-    u = np.clip((tq - R0[pos]) / width[pos], 0.0, 1.0)
-    mv_b = motion[blk]
-    best = chord_distance(geom, L, R, mv_b - 1, mv_b, lam, seg_ids[pos], u)
-    # a point whose time lands it just across a segment end is compared with the
-    # neighbouring segments too (at their near ends), and the nearest counts; far
-    # inside the tolerance that can only lower a figure nobody tests against
-    near = np.flatnonzero(best > _NEIGHBOUR_FRACTION * tol)
-    for shift, fixed_u in ((-1, 1.0), (1, 0.0)):
-        if not len(near):
-            break
-        cand = np.clip(pos[near] + shift, lo[run_q[near]], hi[run_q[near]])
-        d = chord_distance(geom, L, R, mv_b[near] - 1, mv_b[near], lam[near], seg_ids[cand],
-                           np.full(len(near), fixed_u))
-        best[near] = np.minimum(best[near], d)
-    dev_blk = np.maximum.reduceat(best, offs) if len(offs) else np.zeros(0)
+    dev_blk = np.empty(len(motion))
+    # groups of whole blocks, about _REPLAY_POINTS points each (bounded temporaries)
+    cum = np.cumsum(nb)
+    cuts = np.searchsorted(cum, np.arange(_REPLAY_POINTS, int(cum[-1]), _REPLAY_POINTS))
+    bounds = np.unique(np.concatenate(([0], cuts + 1, [len(motion)])))
+    bounds = bounds[bounds <= len(motion)]
+    for g0, g1 in zip(bounds[:-1].tolist(), bounds[1:].tolist()):
+        dev_blk[g0:g1] = _replay_points(geom, L, R, motion[g0:g1], nb[g0:g1], tb[g0:g1],
+                                        te[g0:g1], mv_run[g0:g1], key_seg, big, run_lo,
+                                        run_hi, R0, width, seg_ids, tol)
     deviation[motion] = dev_blk
     worst = int(motion[np.argmax(dev_blk)])
     max_dev = float(dev_blk.max())
     bad = np.flatnonzero(dev_blk > tol * (1.0 + tolerances.LIMIT_RTOL))
     if len(bad):
         k = motion[bad[np.argmax(dev_blk[bad])]]
-        diags.append(make(
-            "PT003", f"{len(bad)} block(s) of the joint-space program leave the path by more "
-            f"than the chord tolerance (worst {deviation[k] * 1e3:.3f} um > {tol * 1e3:.3f} um)",
-            file=src, line=int(moves.line[k]) or None, value=float(deviation[k]), limit=tol,
-            unit="mm"))
-    return ReplayReport(max_dev, worst, deviation, util, cycle, len(blk), tuple(diags))
+        tallies["PT003"] = (len(bad), float(deviation[k]), int(moves.line[k]) or None)
+        diags.append(_tally_diagnostic("PT003", tallies["PT003"], tol, src))
+    return ReplayReport(max_dev, worst, deviation, util, cycle, int(nb.sum()), tuple(diags),
+                        tallies)
+
+
+def _tally_diagnostic(code, tally, tol, src):
+    """The PT003 / PT004 diagnostic of ``tally = (blocks, worst value, line)``."""
+    n, worst, line = tally
+    if code == "PT004":
+        return make("PT004", f"{n} block(s) drive an actuator beyond its velocity limit "
+                    f"(worst {worst * 100:.1f} % of the limit)", file=src, line=line,
+                    value=worst, limit=1.0)
+    return make("PT003", f"{n} block(s) of the joint-space program leave the path by more "
+                f"than the chord tolerance (worst {worst * 1e3:.3f} um > {tol * 1e3:.3f} um)",
+                file=src, line=line, value=worst, limit=tol, unit="mm")
+
+
+def merge_reports(reports, *, chord_tolerance: float,
+                  program_file: str = "<joint program>") -> ReplayReport:
+    """One :class:`ReplayReport` for a program replayed chunk by chunk.
+
+    One report is returned as it is.  Of several: the largest deviation, the
+    peak velocity utilisation, the summed cycle time and points, the PT003 /
+    PT004 diagnostics made again from the summed tallies (their worst block's
+    line), the other diagnostics as the chunks had them.  ``deviation`` (per
+    block) is not kept (empty) and ``worst_block`` is -1: a streamed program's
+    blocks are not held in memory.
+    """
+    reports = list(reports)
+    if len(reports) == 1:
+        return reports[0]
+    tallies: dict = {}
+    other = []
+    for r in reports:
+        for code, (n, worst, line) in r.tallies.items():
+            t = tallies.get(code)
+            tallies[code] = (n, worst, line) if t is None else (
+                t[0] + n, *((worst, line) if worst > t[1] else t[1:]))
+        other.extend(d for d in r.diagnostics if d.code not in r.tallies)
+    diags = other + [_tally_diagnostic(c, tallies[c], chord_tolerance, program_file)
+                     for c in ("PT004", "PT003") if c in tallies]
+    util = np.max([r.velocity_utilisation for r in reports], axis=0) if reports else np.zeros(3)
+    return ReplayReport(max((r.max_deviation for r in reports), default=0.0), -1, np.zeros(0),
+                        util, float(sum(r.cycle_time for r in reports)),
+                        int(sum(r.n_checked for r in reports)), tuple(diags), tallies)
