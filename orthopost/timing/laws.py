@@ -454,14 +454,18 @@ def _still(toolpath, samples, mode) -> Plan:
                 tool_times=_tool_times(toolpath, np.asarray(toolpath.dwell, dtype=float)))
 
 
-def _law(toolpath, samples, joints, machine, mode: str) -> Plan:
+def _law(toolpath, samples, joints, machine, mode: str, jerk: bool = False) -> Plan:
     if len(samples) < 2:
         return _still(toolpath, samples, mode)
     jn = find_junctions(toolpath, samples)
     act = _Actuators(joints, machine)
     model = act if mode == "safe" else _Cartesian(samples, machine)
     prob, axes, caps = _problem(toolpath, samples, machine, model, jn)
-    prof = solve(prob)
+    if jerk:  # opt-in: the jerk-limited law (timing/jerk.py)
+        from .jerk import limit_jerk
+        prof = limit_jerk(prob, model, jn, axes, samples, joints, machine, mode)
+    else:
+        prof = solve(prob)
     x, dt = prof.x, prof.dt
 
     t = np.zeros(len(x))
@@ -491,22 +495,25 @@ def _law(toolpath, samples, joints, machine, mode: str) -> Plan:
 
     m = machine
     util, found = verify(joints.rho.T, dt, samples.segment, toolpath, np.array(m.velocity_max),
-                         np.array(m.acceleration_max), np.array(m.jerk_max), check_jerk=False)
+                         np.array(m.acceleration_max), np.array(m.jerk_max), check_jerk=jerk,
+                         **({} if mode == "safe" else dict(code="AV003", what="at the programmed feeds")))
     if mode == "safe":
         diags = _feed_warnings(toolpath, _steady_low(samples, caps, axes)) + found
-    else:
-        diags = []  # AV001/AV002 come from the actuator checks on rho_dot / rho_ddot
+    else:  # AV001/AV002 come from the actuator checks on rho_dot / rho_ddot; AV003 from verify
+        diags = [d for d in found if d.unit == "mm/s^3"]
     return Plan(mode=mode, t=t, speed=speed, rho_dot=rho_dot, rho_ddot=rho_ddot,
                 seg_time=seg_time, limiting=limiting, cycle_time=cycle,
                 diagnostics=tuple(diags), feed_planned=feed_planned,
                 tool_times=_tool_times(toolpath, seg_time), utilisation=util)
 
 
-def plan_safe(toolpath, samples, joints, machine) -> Plan:
-    """The ``safe`` law: fastest motion within every actuator limit (see the module docstring)."""
-    return _law(toolpath, samples, joints, machine, "safe")
+def plan_safe(toolpath, samples, joints, machine, jerk: bool = False) -> Plan:
+    """The ``safe`` law: fastest motion within every actuator limit (see the module docstring);
+    ``jerk``: also within every actuator jerk limit (timing/jerk.py)."""
+    return _law(toolpath, samples, joints, machine, "safe", jerk)
 
 
-def plan_programmed(toolpath, samples, joints, machine) -> Plan:
-    """The ``programmed`` law: a Cartesian controller at the programmed feeds."""
-    return _law(toolpath, samples, joints, machine, "programmed")
+def plan_programmed(toolpath, samples, joints, machine, jerk: bool = False) -> Plan:
+    """The ``programmed`` law: a Cartesian controller at the programmed feeds; ``jerk``: with
+    the Cartesian jerk limit ``motion.cartesian_jerk`` (AV003 where an actuator exceeds its own)."""
+    return _law(toolpath, samples, joints, machine, "programmed", jerk)

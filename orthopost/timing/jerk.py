@@ -1,0 +1,467 @@
+r"""The jerk-limited time law (opt-in, ``plan(..., jerk=True)``; docs/time-law.md "Jerk").
+
+The acceleration-bounded passes (:mod:`orthopost.timing.planner`) give a
+profile whose path acceleration ``u(t)`` is piecewise constant: it jumps at
+every switch, so its jerk is unbounded.  This module turns such a profile into
+one whose jerk is bounded, with a **moving-average (FIR) filter of the path
+coordinate in time**::
+
+    s_f(t) = (1/T) * integral_{t-T}^{t} s(t') dt'          T = max_i a_i,max / j_i,max
+
+so that ``s_f' = (s(t) - s(t-T)) / T`` (the mean speed over the window),
+``s_f'' = (v(t) - v(t-T)) / T`` and ``s_f''' = (u(t) - u(t-T)) / T``.  The
+filter is exact, not sampled: the pre-filter ``s(t)`` is piecewise quadratic
+(each step ramps at its bound and cruises, :func:`_pieces`), its integral is
+evaluated in closed form, and every sample's filtered arrival time solves
+``s_f(t_k) = s_k`` by safeguarded Newton iterations, all vectorized.
+
+What makes the filtered profile respect the limits:
+
+* **path jerk** ``|a_i s_f'''| <= j_i``: the pre-filter keeps ``|a_i u| <=
+  j_i T`` (extra rows of the acceleration bounds), and an acceleration phase
+  and a deceleration phase are never closer than ``T`` in time (a peak of the
+  speed without such a *plateau* is capped lower until it has one,
+  :func:`_peaks`); then ``u(t)`` and ``u(t - T)`` never have opposite signs
+  and ``|u(t) - u(t-T)| <= j T / |a|``.  For a rest-to-rest straight move that
+  reaches ``a_max`` and ``v_max`` this is exactly the time-optimal 7-phase
+  S-curve (trapezoid time + ``a_max / j_max``).
+* **stops**: at every exact stop the pre-filter stands still for ``T`` (plus
+  any dwell), so the filtered motion comes to rest there with zero
+  acceleration, and leaves it again.
+* **speed caps**: the filtered speed is a mean of pre-filter speeds within
+  ``T`` in time; every cap is *eroded* (its running minimum over the samples
+  the first pre-filter plan passes within ``+-T``) so that the mean stays below
+  the cap where the filtered motion is.
+* **the path's geometry** (safe law): at constant speed ``v`` the
+  finite-difference jerk of the samples' ``rho`` is ``v³ D3`` with ``D3`` the
+  same differences at unit speed (curvature changes, passed corners); speed
+  caps keep that within :data:`GEOMETRY_SHARE` of each limit, and the path
+  term gets the rest.
+* **repair** (safe law): the plan is then checked by the finite differences of
+  :mod:`orthopost.timing.verify`; where an actuator still exceeds a limit
+  (speed-dependent terms mixed by the filter, ``3 rho'' v u``), the
+  pre-filter's caps and bounds are lowered over the window that feeds that
+  place, and the plan is made again, at most :data:`ROUNDS` times.  Whatever
+  remains is reported by the verification (PT002), never accepted silently.
+
+Arrays: ``(n,)`` per sample, ``(n-1,)`` per step, ``(q, n)`` component-first
+per axis; mm, s.
+"""
+
+from __future__ import annotations
+
+from dataclasses import fields, replace
+
+import numpy as np
+
+from .constraints import AffineBounds
+from .planner import Profile, solve
+from .verify import finite_differences
+
+__all__ = ["limit_jerk", "filter_width", "range_min", "GEOMETRY_SHARE", "ROUNDS"]
+
+#: Share of each actuator's jerk limit the path's own geometry may take at
+#: constant speed (the rest is for the path acceleration's changes).
+GEOMETRY_SHARE = 0.5
+
+#: Most rounds of plateau fixes and repairs (each re-plans the whole path).
+ROUNDS = 12
+
+#: A repair aims this fraction inside the limit it found exceeded.
+REPAIR_TARGET = 0.97
+
+#: A finite-difference rate above (1 + this) of its limit is repaired (the
+#: verification allows 0.5 %; the repair keeps the plan inside the limit).
+REPAIR_RTOL = 1e-4
+
+#: Plateaus are made this much longer than T (samples are discrete).
+PLATEAU_MARGIN = 0.02
+
+_DEBUG = False
+
+
+def filter_width(a_max, j_max) -> float:
+    """Filter window ``T`` (s): the largest ``a_max,i / j_max,i`` over the axes."""
+    return float(np.max(np.asarray(a_max, dtype=float) / np.asarray(j_max, dtype=float)))
+
+
+def range_min(values: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """``min(values[lo[k] : hi[k] + 1])`` for every ``k`` (``lo <= hi``), O(n log w).
+
+    Levels of doubling windows, each answering the queries of its length range
+    (``w`` the longest window), in O(n) memory.
+    """
+    values = np.asarray(values, dtype=float)
+    n = len(values)
+    lo = np.clip(lo, 0, n - 1)
+    hi = np.clip(np.maximum(hi, lo), 0, n - 1)
+    length = hi - lo + 1
+    out = np.empty(len(lo))
+    m = values.copy()  # m[k] = min(values[k : k + span])
+    span = 1
+    while True:
+        sel = np.flatnonzero((length >= span) & (length < 2 * span))
+        if sel.size:
+            out[sel] = np.minimum(m[lo[sel]], m[hi[sel] - span + 1])
+        if 2 * span > length.max(initial=1):
+            break
+        np.minimum(m[:n - span], m[span:], out=m[:n - span])
+        span *= 2
+    return out
+
+
+# -- the pre-filter profile as pieces of constant acceleration ------------------------
+class _Pieces:
+    """Pre-filter motion ``s(t)`` as ``P = 4n`` pieces: per sample ``k`` a hold
+    (standing at ``s_k``), then step ``k``'s ramp up, cruise and ramp down.
+
+    ``t0, dur, s0, v0, acc`` (P,) float64; ``S0`` (P,) longdouble, the integral
+    of ``s`` from 0 to each piece's start (mm s); ``arrive`` (n,) s.
+    """
+
+    def __init__(self, s, x, ds, acc, dec, free_sqr, hold, T):
+        n = len(x)
+        v = np.sqrt(x)
+        D = np.zeros((n, 4))
+        V = np.zeros((n, 4))
+        A = np.zeros((n, 4))
+        S = np.zeros((n, 4))
+        D[:, 0] = hold
+        S[:, 0] = s
+        if n > 1:
+            v0, v1 = v[:-1], v[1:]
+            dx = x[1:] - x[:-1]
+            up = dx >= 0
+            a_sel = np.where(up, acc, dec)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                share = np.where(a_sel > 0, np.minimum(np.abs(dx) / (2.0 * a_sel * ds), 1.0), 1.0)
+                vsum = v0 + v1
+                t_ramp = np.where(vsum > 0, share * 2.0 * ds / vsum, 0.0)
+                vhi = np.maximum(v0, v1)
+                t_cru = np.where(vhi > 0, (1.0 - share) * ds / vhi, 0.0)
+                a_r = np.where(share > 0, dx / (2.0 * share * ds), 0.0)
+            # accelerating: ramp, then cruise at v1; decelerating: cruise at v0, then ramp
+            d1 = np.where(up, t_ramp, 0.0)
+            d3 = np.where(up, 0.0, t_ramp)
+            a1 = np.where(up, a_r, 0.0)
+            a3 = np.where(up, 0.0, a_r)
+            vm = np.where(up, v1, v0)
+            rest = ~(vhi > 0)
+            if rest.any():  # a one-step move between stops: up, plateau of >= T, down
+                a = np.minimum(acc[rest], dec[rest])
+                d = ds[rest]
+                vc = np.sqrt(np.minimum(free_sqr[:-1][rest], free_sqr[1:][rest]))
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    vp = 0.5 * a * (-T + np.sqrt(T * T + 4.0 * d / a))  # plateau lasts T
+                    vm_r = np.minimum(vc, vp)
+                    d1[rest] = d3[rest] = vm_r / a
+                    t_cru[rest] = (d - vm_r * vm_r / a) / vm_r
+                a1[rest], a3[rest], vm[rest] = a, -a, vm_r
+            D[:-1, 1], D[:-1, 2], D[:-1, 3] = d1, t_cru, d3
+            A[:-1, 1], A[:-1, 3] = a1, a3
+            V[:-1, 1], V[:-1, 2], V[:-1, 3] = v0 * (~rest), vm, vm
+            S[:-1, 1] = s[:-1]
+            S[:-1, 2] = s[:-1] + V[:-1, 1] * d1 + 0.5 * a1 * d1 * d1
+            S[:-1, 3] = S[:-1, 2] + vm * t_cru
+            S[-1, 1:] = s[-1]
+        self.dur = D.ravel()
+        self.v0 = V.ravel()
+        self.acc = A.ravel()
+        self.s0 = S.ravel()
+        self.t0 = np.zeros(4 * n)
+        np.cumsum(self.dur[:-1], out=self.t0[1:])
+        self.arrive = self.t0[::4].copy()
+        ld = np.longdouble
+        d = self.dur.astype(ld)
+        piece = self.s0.astype(ld) * d + self.v0.astype(ld) * d * d / 2 + self.acc.astype(ld) * d ** 3 / 6
+        self.S0 = np.zeros(4 * n, dtype=ld)
+        np.cumsum(piece[:-1], out=self.S0[1:])
+
+    def at(self, t):
+        """Integral of s (longdouble), position and speed at times ``t`` (any, also < 0)."""
+        p = np.searchsorted(self.t0, t, side="right") - 1
+        np.clip(p, 0, len(self.t0) - 1, out=p)
+        tau = t - self.t0[p]
+        s0, v0, a = self.s0[p], self.v0[p], self.acc[p]
+        pos = s0 + tau * (v0 + 0.5 * a * tau)
+        vel = v0 + a * tau
+        ld = np.longdouble
+        tl = tau.astype(ld)
+        S = self.S0[p] + tl * (s0.astype(ld) + tl * (v0.astype(ld) / 2 + tl * a.astype(ld) / 6))
+        return S, pos, vel
+
+
+def _filtered_times(pc: _Pieces, s, T, stop):
+    """Filtered arrival time ``t_k`` (n,) s of every sample and the filtered speed (n,) mm/s.
+
+    ``s_f(t)`` is non-decreasing and ``s_f(arrive_k) <= s_k <= s_f(arrive_k + T)``:
+    safeguarded Newton in that bracket, on the samples not yet converged.
+    At a stop (after its hold of T) the arrival is exactly ``arrive + T``.
+    """
+    n = len(s)
+    lo = pc.arrive.copy()
+    hi = lo + T
+    tau = lo + 0.5 * T
+    exact = stop.copy()
+    tau[exact] = hi[exact]
+    tau[0] = 0.0
+    exact[0] = True
+    sl = s.astype(np.longdouble)
+    active = np.flatnonzero(~exact)
+    for _ in range(200):
+        if not active.size:
+            break
+        t = tau[active]
+        S1, p1, _ = pc.at(t)
+        S0, p0, _ = pc.at(t - T)
+        r = ((S1 - S0) / T - sl[active]).astype(np.float64)
+        vf = (p1 - p0) / T
+        below = r < 0
+        lo[active[below]] = t[below]
+        hi[active[~below]] = t[~below]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            new = t - r / vf
+        la, ha = lo[active], hi[active]
+        out = ~((new > la) & (new < ha))
+        new[out] = 0.5 * (la[out] + ha[out])
+        tol = 1e-13 * (1.0 + np.abs(t))
+        done = (np.abs(new - t) <= tol) | (ha - la <= tol) | (r == 0)
+        tau[active] = np.where(r == 0, t, new)
+        active = active[~done]
+    _, p1, _ = pc.at(tau)
+    _, p0, _ = pc.at(tau - T)
+    speed = np.maximum((p1 - p0) / T, 0.0)
+    speed[stop] = 0.0
+    speed[0] = 0.0
+    return tau, speed
+
+
+# -- the extra bounds and caps ---------------------------------------------------------
+def _rows(coef, f, jT):
+    """Bounds ``|a_i u| <= f j_i T`` as AffineBounds alpha rows (q, k)."""
+    absa = np.abs(coef)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(absa > 1e-12, f * jT[:, None] / absa, np.inf)
+
+
+def _join(tb: AffineBounds, coef, f_jerk, f_acc, jT) -> AffineBounds:
+    """``tb`` scaled by ``f_acc`` (k,), with the jerk rows of ``coef`` (q, k) appended."""
+    extra = _rows(coef, f_jerk, jT)
+    z = np.zeros_like(extra)
+    names = [f.name for f in fields(tb)]  # every coefficient scales the same way
+    return type(tb)(**{name: np.vstack((getattr(tb, name) * f_acc,
+                                        extra if "alpha" in name else z)) for name in names})
+
+
+def _problem(prob, top, a, a_out, chord, jT, fj, fA):
+    """The pre-filter problem: caps ``top``, bounds scaled by ``fA``, jerk rows scaled by ``fj``."""
+    at = prob.leave_at
+    kw = dict(top_sqr=top, terms=_join(prob.terms, a, fj, fA, jT),
+              leave_terms=_join(prob.leave_terms, a_out, fj[at], fA[at], jT))
+    if getattr(prob, "step_terms", None) is not None:
+        kw["step_terms"] = _join(prob.step_terms, chord, np.minimum(fj[:-1], fj[1:]),
+                                 np.minimum(fA[:-1], fA[1:]), jT)
+    return replace(prob, **kw)
+
+
+def _geometry(rho, ds, stop, j_max, top):
+    """Speed caps (n,) mm²/s² from the samples' own jerk at constant speed, and the
+    share (n,) of the jerk limit it leaves to the path acceleration's changes.
+
+    At constant speed ``v`` the finite-difference jerk of step ``k`` is
+    ``v³ D3_k`` (``D3`` the differences at unit speed, stencil ``k-1 .. k+2``):
+    the cap keeps it within :data:`GEOMETRY_SHARE`, and the share left is
+    ``1 - max_i |D3_ik| v³ / j_i`` at the capped speed.
+    """
+    n = rho.shape[1]
+    cap = np.full(n, np.inf)
+    share = np.ones(n)
+    if n < 4:
+        return cap, share
+    _, _, d3 = finite_differences(np.nan_to_num(rho), ds)  # (3, n-1), mm/mm³, at unit speed
+    d3 = np.abs(d3[:, 1:-1]) / np.asarray(j_max)[:, None]  # steps 1 .. n-3, per unit of limit
+    near = stop[:-3] | stop[1:-2] | stop[2:-1] | stop[3:]  # speed is not constant there
+    worst = np.where(near, 0.0, d3.max(axis=0))
+    with np.errstate(divide="ignore"):
+        step_cap = (GEOMETRY_SHARE / worst) ** (2.0 / 3.0)
+    x = np.minimum(top, np.inf)
+    for off in range(4):  # every sample of each stencil
+        np.minimum(cap[off:off + n - 3], step_cap, out=cap[off:off + n - 3])
+    x = np.minimum(top, cap)
+    x_step = np.minimum(np.minimum(x[:-3], x[1:-2]), np.minimum(x[2:-1], x[3:]))
+    with np.errstate(invalid="ignore"):
+        used = np.nan_to_num(worst * x_step ** 1.5, nan=0.0, posinf=GEOMETRY_SHARE)
+    left = 1.0 - np.minimum(used, GEOMETRY_SHARE)
+    for off in range(4):
+        np.minimum(share[off:off + n - 3], left, out=share[off:off + n - 3])
+    return cap, share
+
+
+def _peaks(pc: _Pieces, s, T, norm):
+    """Caps (idx, x_cap) that give every speed peak a plateau of at least ``T``.
+
+    A ramp up followed within ``T`` by a ramp down whose normalised sizes
+    (``norm`` (n,) per sample: ``max_i |a_i| / (f j_i T)``) add up to more than
+    one would make ``|u(t) - u(t-T)|`` too large: lower the speed there to
+    ``v_c`` so that, at the two ramps' accelerations, it cruises for ``T``.
+    """
+    # pieces that change the speed (rounding leaves slivers at full bound: ignored, their
+    # effect on the filtered jerk is their speed change, not their acceleration)
+    dv = np.abs(pc.acc) * pc.dur
+    nz = np.flatnonzero(dv > 1e-6 * (1.0 + pc.v0))
+    if nz.size < 2:
+        return None
+    i, j = nz[:-1], nz[1:]
+    ai, aj = pc.acc[i], pc.acc[j]
+    gap = pc.t0[j] - (pc.t0[i] + pc.dur[i])
+    size = ai * norm[i // 4] - aj * norm[j // 4]
+    sel = (ai > 0) & (aj < 0) & (gap < T) & (size > 1.0 + 1e-6)
+    if not sel.any():
+        return None
+    i, j, ai, aj, g = i[sel], j[sel], ai[sel], -aj[sel], gap[sel]
+    vp = pc.v0[i] + ai * pc.dur[i]
+    K = 0.5 / ai + 0.5 / aj
+    Tm = T * (1.0 + PLATEAU_MARGIN)
+    vc = (-Tm + np.sqrt(Tm * Tm + 4.0 * K * (K * vp * vp + g * vp))) / (2.0 * K)
+    drop = vp * vp - vc * vc
+    s_lo = pc.s0[i] + pc.dur[i] * (pc.v0[i] + 0.5 * ai * pc.dur[i]) - drop / (2.0 * ai)
+    s_hi = pc.s0[j] + drop / (2.0 * aj)
+    n = len(s)
+    k_lo = np.clip(np.searchsorted(s, s_lo, side="left") - 1, 0, n - 1)
+    k_hi = np.clip(np.searchsorted(s, s_hi, side="right"), 0, n - 1)
+    length = k_hi - k_lo + 1
+    start = np.repeat(k_lo - np.concatenate(([0], np.cumsum(length)[:-1])), length)
+    idx = start + np.arange(int(length.sum()))
+    return idx, np.repeat(vc * vc * (1.0 - 1e-9), length)
+
+
+def _violations(rho, dt, limits):
+    """Finite-difference utilisation of every step: velocity, acceleration, jerk
+    (each (n-1,) or (n,), max over the actuators, 0 where unreachable)."""
+    rates = finite_differences(rho, dt)
+    out = []
+    for rate, lim in zip(rates, limits):
+        u = np.abs(rate) / np.asarray(lim)[:, None]
+        out.append(np.nan_to_num(u, nan=0.0).max(axis=0))
+    return out
+
+
+def _repair(pc: _Pieces, tau, x_pre, util, T):
+    """Per pre-filter sample: factors for the caps, the acceleration bounds and the jerk rows."""
+    n = len(x_pre)
+    r_v, r_a, r_j = util
+    lim = 1.0 + REPAIR_RTOL
+    # per sample of the filtered plan: the factor its worst excess asks for
+    cap_f = np.ones(n)
+    acc_f = np.ones(n)
+    jerk_f = np.ones(n)
+    with np.errstate(divide="ignore"):
+        fv = np.where(r_v > lim, (REPAIR_TARGET / r_v) ** 2, 1.0)
+        fa = np.where(r_a > lim, REPAIR_TARGET / r_a, 1.0)
+        fjk = np.where(r_j > lim, REPAIR_TARGET / r_j, 1.0)
+    np.minimum(cap_f[1:], fv, out=cap_f[1:])
+    np.minimum(cap_f[:-1], fv, out=cap_f[:-1])
+    np.minimum(cap_f, fa, out=cap_f)
+    np.minimum(acc_f, fa, out=acc_f)
+    np.minimum(jerk_f[1:], fjk, out=jerk_f[1:])
+    np.minimum(jerk_f[:-1], fjk, out=jerk_f[:-1])
+    np.minimum(cap_f, jerk_f ** (2.0 / 3.0), out=cap_f)
+    # a filtered sample at time t is fed by the pre-filter over [t - T, t]: pre-filter
+    # sample k (arriving at a_k) feeds the filtered samples with t in [a_k, a_k + T]
+    # (one sample more on each side: the stencils)
+    a = pc.arrive
+    lo = np.searchsorted(tau, a, side="left") - 2
+    hi = np.searchsorted(tau, a + T, side="right") + 1
+    return (range_min(cap_f, lo, hi) * x_pre, range_min(acc_f, lo, hi), range_min(jerk_f, lo, hi))
+
+
+def limit_jerk(prob, model, jn, axes, samples, joints, machine, mode: str) -> Profile:
+    """The jerk-limited profile of one planning problem (see the module docstring).
+
+    Parameters
+    ----------
+    prob : Problem, the acceleration-bounded problem of the law
+    model : the law's model (``_Actuators`` or ``_Cartesian`` of timing/laws.py)
+    jn : Junctions
+    axes : Axes of the model
+    samples, joints, machine : the law's inputs
+    mode : "safe" (actuator jerk limits, repaired against finite differences)
+        or "programmed" (a Cartesian jerk limit, ``motion.cartesian_jerk``)
+
+    Returns
+    -------
+    Profile : ``x`` (n,) filtered squared speeds, ``dt`` (n-1,) motion time of
+        each step, ``acc``/``dec``/``x_hat`` of the last pre-filter plan
+    """
+    n = len(prob.top_sqr)
+    ds = prob.ds
+    a = axes.a
+    a_out = model.leaving(jn)[0]
+    chord = None
+    if getattr(prob, "step_terms", None) is not None:  # the step rows use the chord slopes
+        with np.errstate(invalid="ignore"):
+            chord = np.nan_to_num(np.diff(joints.rho.T, axis=1) / ds) if mode == "safe" \
+                else np.ones((axes.q, len(ds)))
+    if mode == "safe":
+        j_max = np.asarray(machine.jerk_max, dtype=float)
+    else:
+        j_max = np.full(axes.q, float(machine.motion.cartesian_jerk))
+    T = filter_width(axes.a_max, j_max)
+    jT = j_max * T
+    dwell = np.asarray(samples.dwell, dtype=float)
+    stop = prob.top_sqr <= 0.0
+    stop[0] = stop[-1] = True
+    hold = dwell + np.where(stop, T, 0.0)
+    hold[0] = dwell[0]
+    top = np.array(prob.top_sqr, dtype=float)
+    fj = np.ones(n)
+    fA = np.ones(n)
+    rho = None
+    if mode == "safe":
+        rho = joints.rho.T
+        cap, share = _geometry(rho, ds, stop, j_max, top)
+        np.minimum(top, cap, out=top)
+        fj = np.minimum(fj, share)
+        limits = (np.asarray(machine.velocity_max), np.asarray(machine.acceleration_max), j_max)
+
+    def plan_once(top, fj, fA):
+        p = solve(_problem(prob, top, a, a_out, chord, jT, fj, fA))
+        return p, _Pieces(samples.s, p.x, ds, p.acc, p.dec, prob.free_sqr, hold, T)
+
+    # erode the caps (not the stops) and the jerk shares over +-T of the first plan
+    _, pc = plan_once(top, fj, fA)
+    t0 = pc.arrive
+    lo = np.searchsorted(t0, t0 - T, side="left")
+    hi = np.searchsorted(t0, t0 + T, side="right") - 1
+    top = range_min(np.where(stop, np.inf, top), lo, hi)
+    top[stop] = 0.0
+    fj = range_min(fj, lo, hi)
+
+    rounds = 0
+    while True:
+        rounds += 1
+        p, pc = plan_once(top, fj, fA)
+        norm = np.max(np.abs(a) / (jT[:, None] * fj), axis=0)
+        fix = _peaks(pc, samples.s, T, norm)
+        if _DEBUG:
+            print("round", rounds, "time", pc.arrive[-1], "peaks", 0 if fix is None else len(fix[0]))
+        if fix is not None and rounds < ROUNDS:
+            np.minimum.at(top, fix[0], fix[1])
+            continue
+        tau, speed = _filtered_times(pc, samples.s, T, stop)
+        dt = np.diff(tau) - dwell[:-1]
+        if rho is None or rounds >= ROUNDS:
+            break
+        util = _violations(rho, dt, limits)
+        if _DEBUG:
+            print("  util", [float(u.max()) for u in util], "filtered", tau[-1], [int(np.argmax(u)) for u in util])
+        if max(float(u.max(initial=0.0)) for u in util) <= 1.0 + REPAIR_RTOL:
+            break
+        cap_x, f_acc, f_jerk = _repair(pc, tau, p.x, util, T)
+        np.minimum(top, cap_x, out=top)
+        top[stop] = 0.0
+        np.minimum(fA, f_acc, out=fA)
+        np.minimum(fj, f_jerk, out=fj)
+    x = speed * speed
+    return Profile(x=x, x_hat=np.maximum(p.x_hat, x), acc=p.acc, dec=p.dec, dt=dt,
+                   time=float(dt.sum()), iterations=rounds)
