@@ -114,10 +114,9 @@ def _divisors():
 
 
 _DIV = _divisors()
-_NEG65 = np.zeros(256, np.uint8)
 _LONE_POINT = _U(0x0A << 56)
-_NEG65[12] = 65
 _EXACT = 2 ** 53
+_LETTER_BOUNDS = np.arange(65, 66 + len(LETTER_ORDER), dtype=np.uint8)
 
 
 @dataclass
@@ -237,14 +236,35 @@ def _point_shift(v, flag):
     return below
 
 
+def _load(words: np.ndarray, at: np.ndarray) -> np.ndarray:
+    """(k,) uint64: the 8 bytes at byte offsets ``at`` as little-endian words.
+
+    ``words`` : an aligned uint64 view of the bytes (two aligned gathers and
+    shifts: about 4 times faster than indexing a stride-1 uint64 view, which
+    numpy gathers element by element); ``at + 16`` must lie within it.
+    """
+    q = at >> 3
+    r = (at & 7).astype(np.uint64)
+    r <<= _U(3)  # bits to drop from the first word
+    v = words[q]
+    q += 1
+    hi = words[q]
+    v >>= r
+    np.subtract(_U(64), r, out=r)
+    hi <<= r  # numpy defines a shift by 64 as 0 (r = 0: aligned, nothing from the next word)
+    v |= hi
+    return v
+
+
 def _numbers(buf: np.ndarray, s: np.ndarray, e: np.ndarray):
     """Values of the number runs ``buf[s:e]`` (class bytes), or None if one is malformed.
 
-    ``s``, ``e`` : (w,) int64 indices into ``buf`` with ``e - 16 >= 0``.
+    ``buf`` : (n,) uint8 with ``n % 8 == 0`` (viewed as uint64 words); ``s``,
+    ``e`` : (w,) int64 indices into ``buf`` with ``e - 16 >= 0`` and ``e + 8 <= n``.
     Returns ((w,) float64 values, each equal to Python's ``float`` of the run's
     text, (w,) bool: the run starts with a sign); raises :class:`Bail`.
     """
-    u64 = np.ndarray((len(buf) - 7,), dtype="<u8", buffer=buf, strides=(1,))
+    u64 = buf.view(np.uint64)
     first = buf[s]
     signed = first >= np.uint8(11)
     nd = e - s
@@ -252,11 +272,11 @@ def _numbers(buf: np.ndarray, s: np.ndarray, e: np.ndarray):
     longest = (nd - 1).view(np.uint64).max()  # (a sign alone wraps round)
     if longest > 15:
         raise Bail('a number with no digits or more than 16 characters')
-    lo = u64[e - 8]
+    lo = _load(u64, e - 8)
     lo &= _KEEP[nd]
     wide = longest >= 8
     if wide:
-        hi = u64[e - 16]
+        hi = _load(u64, e - 16)
         hi &= _KEEP_HI[nd]
         if (((lo + _B75) | (hi + _B75)) & _B80).any():
             raise Bail('a sign inside a number')
@@ -281,7 +301,7 @@ def _numbers(buf: np.ndarray, s: np.ndarray, e: np.ndarray):
     if t.any():
         raise Bail('a number with two points or no digit')
     idx = np.bitwise_count(fm1)  # uint8: 8 * jd + 7 for a point in byte jd, 64 for none
-    idx += _NEG65[first]
+    idx += (first == np.uint8(12)) * np.uint8(65)  # a minus sign (cheaper than a lookup)
     if wide:
         in_lo = flo != 0
         carry = hi >> _U(56)
@@ -296,13 +316,13 @@ def _numbers(buf: np.ndarray, s: np.ndarray, e: np.ndarray):
         m += _swar_digits(hi) * _U(100_000_000)
         if m.max() >= _EXACT:
             raise Bail('a number beyond 2**53 units of its last digit')
-        div = _DIV[idx]
+        div = _DIV.take(idx)
         in_hi = fhi != 0  # k digits after a point in the high word: 8 + (7 - jd)
         div[in_hi] = np.copysign(10.0 ** (15 - np.bitwise_count(bh[in_hi]) // 8), div[in_hi])
     else:
         _point_shift(lo, flo)
         m = _swar_digits(lo)
-        div = _DIV[idx]
+        div = _DIV.take(idx)  # (take: no conversion of the uint8 index, unlike _DIV[idx])
     val = m.astype(np.float64)
     val /= div
     return val, signed
@@ -455,19 +475,23 @@ def _chunk(text, a, b, max_line_length):
         raw = raw.encode("ascii")
     if b == len(text) and not raw.endswith(b"\n"):
         raw += b"\n"
-    buf = np.empty(len(raw) + _PAD, np.uint8)
-    buf[:_PAD] = BLANK
+    n = len(raw) + _PAD
+    back = np.empty((n + 23) // 8 * 8, np.uint8)  # + 16 blank bytes (or more) after the text
+    back[:_PAD] = BLANK
+    back[n:] = BLANK
+    buf = back[:n]
     buf[_PAD:] = np.frombuffer(raw.translate(CLASS), np.uint8)
     tok = np.flatnonzero(buf >= np.uint8(14))  # letters, line feeds and special characters
     tk = buf[tok]
     special = tk < np.uint8(65)
     sp = np.empty(0, np.int64)
-    if special.any():
-        sp = tok[special]
-        tok = tok[~special]
-        tk = tk[~special]
+    if special.any():  # (np.compress: 2.5 times faster than boolean indexing here)
+        sp = np.compress(special, tok)
+        special = ~special
+        tok = np.compress(special, tok)
+        tk = np.compress(special, tk)
     isnl = tk == NL
-    nl = tok[isnl]
+    nl = np.compress(isnl, tok)
     # line lengths, line end excluded
     if (np.diff(nl, prepend=_PAD - 1) - 1).max() > max_line_length:
         raise Bail('a line longer than max_line_length')
@@ -480,19 +504,19 @@ def _chunk(text, a, b, max_line_length):
             drop = np.arange(int(lens.sum())) + np.repeat(i0 - (np.cumsum(lens) - lens), lens)
             keep = np.ones(len(tok), bool)
             keep[drop] = False
-            tok = tok[keep]
-            tk = tk[keep]
+            tok = np.compress(keep, tok)
+            tk = np.compress(keep, tk)
             isnl = tk == NL
     num = buf <= np.uint8(12)
     z = np.flatnonzero(num[1:] != num[:-1])
     rs = z[0::2] + 1
     isl = ~isnl
-    lp = tok[isl]
+    lp = np.compress(isl, tok)
     if len(lp) != len(rs) or (lp + 1 != rs).any():
         raise Bail("a blank inside a word, a letter without a number or a number without "
                    "a letter")
     if len(rs):
-        vals, sgn = _numbers(buf, rs, z[1::2] + 1)
+        vals, sgn = _numbers(back, rs, z[1::2] + 1)
     else:
         vals, sgn = np.empty(0), np.empty(0, bool)
     nl_tok = np.flatnonzero(isnl)
@@ -504,9 +528,9 @@ def _chunk(text, a, b, max_line_length):
     word_lines = np.flatnonzero(has)
     first_pos = pos[(np.cumsum(per_line) - per_line)[has]]
     # group by letter (a stable radix sort of a cache-sized array)
-    let = tk[isl]
+    let = np.compress(isl, tk)
     order = np.argsort(let, kind="stable")
-    counts = np.bincount(let, minlength=65 + len(LETTER_ORDER))[65:]
+    counts = np.diff(np.searchsorted(let[order], _LETTER_BOUNDS))
     g_line = lines[order]
     twice = np.zeros(len(LETTER_ORDER), bool)
     dup = np.flatnonzero(g_line[1:] == g_line[:-1]) + 1  # few: mostly letter boundaries
