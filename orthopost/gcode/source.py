@@ -3,12 +3,18 @@
 :func:`read_program` never raises on bad user input: a missing file is an
 IO001 diagnostic and an empty Toolpath, invalid UTF-8 an IO002 at the line and
 column of the first bad byte, NUL bytes (binary files) an IO003.
+
+A file of ``HASH_THREAD_BYTES`` or more is hashed (SHA-256 of the raw bytes,
+``Source.sha256``) in a thread while it is decoded and interpreted: hashlib
+releases the GIL, so on a multi-core machine the hash costs no wall time.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import sys
+import threading
 
 from ..diagnostics import make
 from .options import GcodeOptions
@@ -73,8 +79,29 @@ def read_program(path: str, options: GcodeOptions = GcodeOptions(), *, text: str
         return empty_toolpath(name, "", [make(
             "IO007", f"{name} is larger than {limit:,} bytes (GcodeOptions.max_file_bytes); "
                      "not read", file=name)])
-    sha = hashlib.sha256(data).hexdigest()
-    decoded, diags = decode(data, name)
-    if decoded is None:
-        return empty_toolpath(name, sha, diags, data.count(b"\n") + 1)
-    return interpret(decoded, name, options, sha256=sha)
+    if len(data) < HASH_THREAD_BYTES:
+        sha = hashlib.sha256(data).hexdigest()
+        decoded, diags = decode(data, name)
+        if decoded is None:
+            return empty_toolpath(name, sha, diags, data.count(b"\n") + 1)
+        return interpret(decoded, name, options, sha256=sha)
+    # a large file: hashed in a thread (hashlib releases the GIL) while it is decoded and
+    # interpreted; the Toolpath then gets the hash (its Source is the only place it goes)
+    digest: list = []
+    hasher = threading.Thread(target=lambda: digest.append(hashlib.sha256(data).hexdigest()),
+                              name="read_program-sha256", daemon=True)
+    hasher.start()
+    try:
+        decoded, diags = decode(data, name)
+        if decoded is None:
+            hasher.join()
+            return empty_toolpath(name, digest[0], diags, data.count(b"\n") + 1)
+        tp = interpret(decoded, name, options, sha256=_PENDING)
+    finally:
+        hasher.join()
+    return dataclasses.replace(tp, source=dataclasses.replace(tp.source, sha256=digest[0]))
+
+
+#: Files of at least this many bytes are hashed in a thread, beside the reading.
+HASH_THREAD_BYTES = 1 << 20
+_PENDING = "<sha256 pending>"
