@@ -10,17 +10,26 @@ interpreter reads it with full diagnostics.
 
 The subset (everything else returns ``None``):
 
-* words G, M, X, Y, Z, I, J, K, R, F, S, N; ``( )`` and ``;`` comments (not
-  ``(MSG,``), ``%`` tape markers, blanks between (not inside) words, any case;
-* G0 G1 G2 G3 G80, G17 G18 G19, G20 G21, G90 G91, G90.1 G91.1, G94, G40, G49,
-  G54..G59.3 (all zero: nothing in the subset sets them), G61 G61.1 G64 (no
-  P/Q), G97, G98 G99;
-* M0 M1 M2 M30 M60 (stop events; M2/M30 end the program), M3 M4 M5 with S
-  (spindle events), M7 M8 M9 (coolant events), M48 M49;
-* IJK arcs (incremental or G90.1 absolute) and R arcs, full circles, helices
-  (no P turns); I, J, K, R only on arc blocks;
-* a tool table option is fine (nothing in the subset uses it) if it reads
-  without a diagnostic;
+* words G, M, X, Y, Z, I, J, K, R, F, S, N, H, P, Q, T; ``( )`` and ``;``
+  comments (not ``(MSG,``), ``%`` tape markers, blanks between (not inside)
+  words, any case;
+* G0 G1 G2 G3 G80, G4 P (dwell segments), G17 G18 G19, G20 G21, G90 G91,
+  G90.1 G91.1, G94, G40, G43 H / G43 (H: the tool in the spindle) / G49
+  (tool length offsets from the tool table, along ``tool_direction``),
+  G54..G59.3 (all zero: nothing in the subset sets them), G61 G61.1 G64 [P
+  [Q]], G97, G98 G99, G28 (intermediate point, then machine 0 on the axes it
+  names, or all: nothing in the subset stores a position), G53 with G0/G1;
+* T and M6 (tool per segment, tool events), M0 M1 M2 M30 M60 (stop events;
+  M2/M30 end the program), M3 M4 M5 with S (spindle events), M7 M8 M9
+  (coolant events), M48 M49;
+* IJK arcs (incremental or G90.1 absolute) and R arcs, full circles, helices,
+  P turns; I, J, K, R only on arc blocks, P on an arc, a G4 or a G64 (one of
+  them), Q only with G64, H only with G43;
+* positions go through program coordinates exactly as the general
+  interpreter's do (``(m - o) + o`` under a tool length offset ``o``);
+  incremental moves under a non-zero offset are done one by one, up to
+  :data:`_SEQUENTIAL_LIMIT` of them;
+* a tool table option, if it reads without a diagnostic;
 * no diagnostic but the warning for a program without M2/M30 or closing
   ``%`` (GC022, reproduced): any other error or warning the general
   interpreter would report (a feed move without F, an arc whose radii differ,
@@ -60,7 +69,7 @@ _FAST_LETTERS = np.zeros(len(LETTER_ORDER), bool)
 _FAST_LETTERS[[*range(12), _H, _P, _Q, _T]] = True
 
 #: G codes of the fast path (code x 10) -> modal group, as in :mod:`.modal`.
-FAST_G = {40: 0, 0: 1, 10: 1, 20: 1, 30: 1, 800: 1, 170: 2, 180: 2, 190: 2, 900: 3, 910: 3,
+FAST_G = {40: 0, 280: 0, 530: 0, 0: 1, 10: 1, 20: 1, 30: 1, 800: 1, 170: 2, 180: 2, 190: 2, 900: 3, 910: 3,
           901: 4, 911: 4, 940: 5, 200: 6, 210: 6, 400: 7, 430: 8, 490: 8, 980: 10, 990: 10,
           540: 12, 550: 12, 560: 12, 570: 12, 580: 12, 590: 12, 591: 12, 592: 12, 593: 12,
           610: 13, 611: 13, 640: 13, 970: 14}
@@ -210,21 +219,21 @@ def _words(w, n_lines):
     ``L[c]`` is the :class:`_Letter` of letter code ``c``; the code arrays are
     (G code x 10, its modal group, M code, its modal group), one per G / M word.
     """
-    code = w.letter - np.uint8(65)  # index in LETTER_ORDER
-    nl_ = len(LETTER_ORDER)
-    _need(len(code) == 0 or _FAST_LETTERS[code].all(),
+    _need(not w.counts[~_FAST_LETTERS].any(),
           'a word letter outside G M X Y Z I J K R F S N H P Q T')
-    wl = w.line[w.first_word]
-    order = np.argsort(code, kind="stable")  # radix sort: words grouped by letter, in line order
-    cut = np.zeros(nl_ + 1, np.int64)
-    np.cumsum(np.bincount(code, minlength=nl_)[:nl_], out=cut[1:])
-    L = [_Letter(w, order[cut[c]:cut[c + 1]]) for c in range(nl_)]
-    for c in _ONCE:  # a letter that may appear once per block: its lines are strictly increasing
-        _need(len(L[c].line) < 2 or (np.diff(L[c].line) > 0).all(), 'a letter twice in a block')
+    wl = w.word_lines
+    L = []
+    for g in w.groups:  # the tokenizer grouped the words by letter: its arrays, as cached
+        let = _Letter(None, None)
+        let.__dict__.update(line=g.line, value=g.value, pos=g.pos, signed=g.signed)
+        L.append(let)
+    w.groups = None  # the L[c] hold them now (freed letter by letter later: peak memory)
+    for c in _ONCE:  # a letter that may appear once per block
+        _need(not w.twice[c], 'a letter twice in a block')
     _need(not L[_N].signed.any(), 'a signed N word')
     if len(L[_N].line):  # N must be the first word of its line (the lexer reads it so)
         fw_pos = np.full(n_lines, -1, np.int32)
-        fw_pos[wl] = w.pos[w.first_word]
+        fw_pos[wl] = w.first_pos
         _need((fw_pos[L[_N].line] == L[_N].pos).all(), 'an N word that is not the first word')
 
     # -- G words: codes, groups, one per group and block
@@ -303,34 +312,57 @@ def _build(text, file, opts, sha256, w, tools):
     gl, gc, _ = group_words(6)
     k_line = _ffill(n_lines, gl, np.where(gc == 200, 25.4, 1.0), 1.0, np.float64)
 
-    # -- segments: lines with a motion G word, or with axis words (modal motion), and
-    # G4 dwells (step 8, before the motion: a line with both is left to the general)
+    # -- segments: lines with a motion G word, or with axis words (modal motion), G4
+    # dwells (step 8, before the motion: a line with both is left to the general) and
+    # G28 (two rapids: to the point its axis words give, then home; the axis words are
+    # G28's, not the motion mode's).  ``seg_line`` is the line of each segment.
+    ml, mc, mpos = group_words(1)
+    gl0, gc0, gp0 = group_words(0)  # G4, G28, G53: one per block (group 0)
+    dl, dpos = gl0[gc0 == 40], gp0[gc0 == 40]
+    hl, hpos = gl0[gc0 == 280], gp0[gc0 == 280]
+    l53 = gl0[gc0 == 530]
+    home_line = np.zeros(n_lines, bool)
+    home_line[hl] = True
+    if len(hl):
+        _need(not home_line[ml].any(), 'a G28 with a motion code in its block')
     has_axis_line = np.zeros(n_lines, bool)
     for c in (_X, _Y, _Z):
         has_axis_line[L[c].line] = True
-    ml, mc, mpos = group_words(1)
     motion_line = _ffill(n_lines, ml, mc, 800, np.int16)
     g80 = mc == 800
     if g80.any():
         _need(not has_axis_line[ml[g80]].any(), 'axis words with G80')
-    is_seg = has_axis_line.copy()
+    is_seg = has_axis_line & ~home_line
     is_seg[ml[~g80]] = True
-    dl, _, dpos = group_words(0)  # G4 (the only group-0 code of the subset)
     if len(dl):
         _need(not is_seg[dl].any(), 'a G4 dwell and a move in one block')
         is_seg[dl] = True
-    seg_line = np.flatnonzero(is_seg)
+    if len(l53):
+        _need(is_seg[l53].all(), 'a G53 without a move')
+    is_seg[hl] = True
+    seg_first = np.flatnonzero(is_seg)
+    _need(len(seg_first) > 0, 'no motion')
+    seg_of = np.full(n_lines, -1, np.int32)  # line -> its (first) segment
+    if len(hl):  # a G28 line has two segments
+        reps = 1 + home_line[seg_first].astype(np.int64)
+        first = np.cumsum(reps) - reps
+        seg_line = np.repeat(seg_first, reps)
+        seg_of[seg_first] = first
+    else:
+        seg_line = seg_first
+        seg_of[seg_first] = np.arange(len(seg_first), dtype=np.int32)
+    del seg_first
     n = len(seg_line)
-    _need(n > 0, 'no motion')
-    seg_of = np.full(n_lines, -1, np.int32)  # line -> its segment
-    seg_of[seg_line] = np.arange(n, dtype=np.int32)
     mode = motion_line[seg_line]
     dwell_seg = np.zeros(n, bool)
     dwell_seg[seg_of[dl]] = True
     mode[dwell_seg] = -1
+    home_seg = np.zeros(n, bool)  # the second (home) rapid of each G28
+    home_seg[seg_of[hl] + 1] = True
+    mode[seg_of[hl]] = 0
+    mode[home_seg] = 0
     _need((mode != 800).all(), 'axis words without a motion mode')
     k_seg = k_line[seg_line]
-
     # -- words that need a code using them (the general's GC001), P and Q values
     arc_line = np.zeros(n_lines, bool)
     arc_line[seg_line[(mode == 20) | (mode == 30)]] = True
@@ -356,14 +388,29 @@ def _build(text, file, opts, sha256, w, tools):
     # -- targets and columns
     gl, gc, _ = group_words(3)
     incr = _ffill(n_lines, gl, gc == 910, False, bool)[seg_line]
+    g53_seg = np.zeros(n, bool)
+    if len(l53):  # G53: machine coordinates, G0 or G1, not in G91 (the general's GC013/19)
+        g53_seg[seg_of[l53]] = True
+        _need(np.isin(mode[g53_seg], (0, 10)).all() and not incr[g53_seg].any(),
+              'a G53 without G0/G1 or in G91')
+    home_axes = None
+    if len(hl):  # the axes each G28 homes: those its block names, else all three
+        home_axes = np.stack([has_axis_line[hl]] * 3, axis=1)
+        for a, c in enumerate((_X, _Y, _Z)):
+            home_axes[:, a] = np.isin(hl, L[c].line)
+        home_axes[~home_axes.any(axis=1)] = True
     arc = np.flatnonzero((mode == 20) | (mode == 30))
     end, column, p_end = _targets(w, L, seg_line, seg_of, k_seg, incr, ml, mc, mpos, tlo,
-                                  dwell_seg, arc)
+                                  dwell_seg, arc, g53_seg, home_seg, home_axes)
     start = np.empty((n, 3))
     start[0] = 0.0
     start[1:] = end[:-1]
     if len(dl):
         column[seg_of[dl]] = (dpos - w.line_start[dl] + 1).astype(np.int32)
+    if len(hl):
+        hcol = (hpos - w.line_start[hl] + 1).astype(np.int32)
+        column[seg_of[hl]] = hcol
+        column[seg_of[hl] + 1] = hcol
 
     # -- feed (G94 mm/min: F x the units in force before the block's G20/G21)
     fl = L[_F].line
@@ -491,33 +538,39 @@ def _tool_offsets(g8, g43_h, tools, direction, n_lines, seg_line):
     return table[idx[seg_line]]
 
 
-def _targets(w, L, seg_line, seg_of, k_seg, incr, ml, mc, mpos, tlo, dwell, arc):
+def _targets(w, L, seg_line, seg_of, k_seg, incr, ml, mc, mpos, tlo, dwell, arc, g53, home,
+             home_axes):
     """End points (n, 3) mm, columns (n,) int32 and program end points of the arcs.
 
     Machine = program + tool length offset ``tlo`` ((n, 3) mm or None: zero);
-    every other offset is zero in the subset.  The column is the motion word's,
-    else the first axis word's.  The arcs' program end points ((len(arc), 3)
-    mm) are what ``_arc`` works with (``end`` itself where the offset is 0).
-    The word arrays of ``w`` are released on the way (peak memory).
+    every other offset is zero in the subset.  ``dwell``, ``g53``, ``home`` :
+    (n,) bool, G4 segments, G53 moves (their words are machine coordinates),
+    the second (home) rapid of each G28; ``home_axes`` : (h, 3) bool, the axes
+    each G28 sends home (machine 0: nothing in the subset stores a position).
+    The column is the motion word's, else the first axis word's.  The arcs'
+    program end points ((len(arc), 3) mm) are what ``_arc`` works with
+    (``end`` itself where the offset is 0).  The word arrays of ``w`` are
+    released on the way (peak memory).
     """
     n = len(seg_line)
-    absolute = not incr.any()
+    simple = not incr.any() and not g53.any() and not home.any()
     for c in (_G, _M, _N, _I, _J, _K, _R, _F, _S, _H, _P, _Q, _T):  # sparse letters first
         for name in ("line", "value", "pos", "signed"):
             getattr(L[c], name)
         L[c]._w = L[c]._sel = None
     big = np.iinfo(np.int32).max
+    home_rows = np.flatnonzero(home)
 
     def axis(c):
         """(end coordinate (n,) mm, first column candidate (n,) int32, arcs' program end)."""
         letter = L[c]
-        idx = seg_of[letter.line]  # every axis line is a segment
+        idx = seg_of[letter.line]  # every axis line is a segment (its first one)
         cpos = np.full(n, big, np.int32)
         cpos[idx] = letter.pos
         v = letter.value * k_seg[idx]
         o = None if tlo is None or not tlo[:, c - _X].any() else tlo[:, c - _X]
         p_arc = None
-        if absolute and o is None:  # G90 only: each segment takes the last value given up to it
+        if simple and o is None:  # G90 only: each segment takes the last value given up to it
             last = np.zeros(n, np.int32)
             last[idx] = np.arange(1, len(idx) + 1, dtype=np.int32)
             np.maximum.accumulate(last, out=last)
@@ -530,18 +583,20 @@ def _targets(w, L, seg_line, seg_of, k_seg, incr, ml, mc, mpos, tlo, dwell, arc)
             present[idx] = True
             vs = np.zeros(n)
             vs[idx] = v
-            if o is None:
-                out = _positions(present, vs, incr)
-            else:
-                out = _positions_tlo(present, vs, incr, o, dwell)
-                prev = np.empty(len(arc))
-                if len(arc):
-                    prev[:] = out[np.maximum(arc - 1, 0)]
-                    prev[arc == 0] = 0.0
-                oa = o[arc]
-                # the general's _target: the word, else the current program position
-                p_arc = np.where(oa == 0.0, out[arc],
-                                 np.where(present[arc], vs[arc], prev - oa))
+            mach = present & g53  # G53: the word is the machine coordinate
+            present &= ~g53
+            copy = dwell | (g53 & ~mach)
+            if len(home_rows):
+                homed = home_axes[:, c - _X]
+                mach[home_rows[homed]] = True
+                vs[home_rows[homed]] = 0.0
+                copy[home_rows[~homed]] = True
+            out = _positions(present, vs, incr, o, copy, mach)
+            if o is not None and len(arc):
+                prev = out[np.maximum(arc - 1, 0)]
+                prev[arc == 0] = 0.0
+                ps = prev - o[arc]  # the general's program_position: machine - offset
+                p_arc = np.where(present[arc], np.where(incr[arc], ps + vs[arc], vs[arc]), ps)
         letter.__dict__.clear()  # the axis words' arrays (peak memory)
         return out, cpos, p_arc
 
@@ -571,66 +626,77 @@ def _line_text(text, w, k):
     return text[a:b].strip() or None
 
 
-def _positions(present, v, incr):
+#: Incremental moves under a non-zero tool length offset done one by one (their rounding
+#: is sequential); more than this and the program is left to the general interpreter.
+_SEQUENTIAL_LIMIT = 10_000
+
+
+def _positions(present, v, incr, o, copy, mach):
     """(n,) end coordinate of each segment along one axis, mm.
 
-    ``present`` : (n,) bool, the block has this axis word; ``v`` : (n,) float,
-    its value x unit factor (0 where absent); ``incr`` : (n,) bool, G91 in force.
-    Absolute blocks set the coordinate, incremental ones add to it, in the same
-    order of floating-point operations as the general interpreter (a forward
-    fill for G90 runs, a sequential cumulative sum for G91 runs).
+    ``present`` : (n,) bool, the block gives this coordinate (program units x
+    unit factor in ``v``); ``incr`` : (n,) bool, G91 in force; ``o`` : (n,)
+    the tool length offset along the axis, mm (None: zero); ``copy`` : (n,)
+    bool, segments that keep the coordinate as it is (dwells, absent axes of
+    G53 and of a G28's home rapid); ``mach`` : (n,) bool, segments whose
+    coordinate is the machine value ``v`` (G53 words, homed axes).
+
+    The same floating-point operations as the general interpreter, which
+    goes through program coordinates: a given absolute coordinate ends at
+    ``v + o``, an incremental one at ``((m - o) + v) + o``, an absent one at
+    ``(m - o) + o`` (``m`` the previous machine coordinate), which need not
+    be ``m``.  With ``o = 0`` these are a forward fill (G90) and a sequential
+    cumulative sum (G91).  Under a non-zero ``o`` the absent map is
+    idempotent (checked), so within a run of one offset an absent coordinate
+    is the map of the last value given; G91 runs under an offset are done one
+    segment at a time (few: ``G28 G91 Z0``), up to :data:`_SEQUENTIAL_LIMIT`.
     """
     n = len(v)
-    if not incr.any():
-        at = np.flatnonzero(present)
-        return _ffill(n, at, v[at], 0.0, np.float64)
-    out = np.empty(n)
-    change = np.flatnonzero(np.diff(incr.astype(np.int8))) + 1
-    bounds = [0, *change.tolist(), n]
-    _need(len(bounds) < 200, 'more than 200 switches between G90 and G91')
-    cur = 0.0
-    for a, b in zip(bounds[:-1], bounds[1:]):
-        if incr[a]:
-            seg = v[a:b].copy()
-            seg[0] += cur
-            np.cumsum(seg, out=out[a:b])
-        else:
-            at = np.flatnonzero(present[a:b])
-            out[a:b] = _ffill(b - a, at, v[a:b][at], cur, np.float64)
-        cur = float(out[b - 1])
-    return out
-
-
-def _positions_tlo(present, v, incr, o, copy):
-    """(n,) end coordinate of each segment along one axis under a tool length offset, mm.
-
-    ``o`` : (n,) float, the offset in force for each segment; ``copy`` : (n,)
-    bool, dwell segments (they keep the position as it is).  The general
-    interpreter goes through program coordinates: a given coordinate ends at
-    ``v + o``, an absent one at ``(m - o) + o`` (``m`` the previous machine
-    coordinate), which need not be ``m``.  That map is idempotent for one
-    ``o`` (checked here), so within a run of constant ``o`` an absent
-    coordinate is the map of the last value given (or of the run's first
-    position).  Incremental moves under a non-zero offset are left to the
-    general interpreter (their rounding accumulates sequentially).
-    """
-    n = len(v)
-    _need(not (incr & (o != 0.0)).any(), 'incremental (G91) moves under a tool length offset')
+    if o is None:
+        o = np.zeros(n)
     change = np.flatnonzero((np.diff(incr.astype(np.int8)) != 0) | (np.diff(o) != 0.0)) + 1
     bounds = [0, *change.tolist(), n]
     _need(len(bounds) < 400, 'more than 400 changes of G90/G91 or of the tool length offset')
     out = np.empty(n)
     cur = 0.0
+    sequential = 0
     for a, b in zip(bounds[:-1], bounds[1:]):
-        if incr[a]:  # (the offset is zero here)
-            seg = v[a:b].copy()
-            seg[0] += cur
-            np.cumsum(seg, out=out[a:b])
+        oo = float(o[a])
+        pr, mc, cp = present[a:b], mach[a:b], copy[a:b]
+        if incr[a] and oo != 0.0:
+            sequential += b - a
+            _need(sequential <= _SEQUENTIAL_LIMIT, 'more than 10000 incremental (G91) moves '
+                  'under a tool length offset')
+            e = cur
+            for i, (p_, m_, c_, vi) in enumerate(zip(pr.tolist(), mc.tolist(), cp.tolist(),
+                                                     v[a:b].tolist())):
+                if m_:
+                    e = vi
+                elif p_:
+                    e = ((e - oo) + vi) + oo
+                elif not c_:
+                    e = (e - oo) + oo
+                out[a + i] = e
+        elif incr[a]:  # a cumulative sum, restarting at machine values
+            vv = np.where(pr, v[a:b], 0.0)
+            marks = np.flatnonzero(mc).tolist()
+            pieces = [0, *marks, b - a]
+            for s_, t_ in zip(pieces[:-1], pieces[1:]):
+                if s_ in marks:
+                    out[a + s_] = cur = float(v[a + s_])
+                    s_ += 1
+                if t_ > s_:
+                    seg = vv[s_:t_].copy()
+                    seg[0] += cur
+                    np.cumsum(seg, out=out[a + s_:a + t_])
+                    cur = float(out[a + t_ - 1])
         else:
-            oo = float(o[a])
-            pr = present[a:b]
-            at = np.flatnonzero(pr)
-            given = _ffill(b - a, at, v[a:b][at] + oo, cur, np.float64)
+            anchor = pr | mc
+            at = np.flatnonzero(anchor)
+            vals = v[a:b][at]
+            if oo != 0.0:
+                vals = np.where(mc[at], vals, vals + oo)
+            given = _ffill(b - a, at, vals, cur, np.float64)
             if oo == 0.0:
                 out[a:b] = given
             else:
@@ -639,12 +705,12 @@ def _positions_tlo(present, v, incr, o, copy):
                 again = mapped - oo
                 again += oo
                 _need((again == mapped).all(), 'a tool length offset rounding case')
-                res = np.where(pr, given, mapped)
-                cp = copy[a:b] & ~pr
-                if cp.any():  # a dwell keeps the value; mapped only after an absent move
+                res = np.where(anchor, given, mapped)
+                cp = cp & ~anchor
+                if cp.any():  # kept as it is: mapped only after an absent move
                     i = np.arange(b - a, dtype=np.int64)
-                    lp = np.maximum.accumulate(np.where(pr, i, -1))
-                    la = np.maximum.accumulate(np.where(~pr & ~copy[a:b], i, -1))
+                    lp = np.maximum.accumulate(np.where(anchor, i, -1))
+                    la = np.maximum.accumulate(np.where(~anchor & ~copy[a:b], i, -1))
                     keep = cp & (la <= lp)
                     res[keep] = given[keep]
                 out[a:b] = res
@@ -777,17 +843,15 @@ def _events(L, m_int, mgrp, seg_line, tool_words):
     if not len(s_lines) and not len(m_lines) and not len(t_lines):
         return []
     ev_lines = np.union1d(np.union1d(s_lines, m_lines), t_lines)
-    before = np.searchsorted(seg_line, ev_lines, side="left")
-    has_seg = np.zeros(len(ev_lines), bool)
-    k = np.minimum(before, len(seg_line) - 1)
-    has_seg = seg_line[k] == ev_lines
+    before = np.searchsorted(seg_line, ev_lines, side="left")  # the line's first segment
+    after = np.searchsorted(seg_line, ev_lines, side="right")  # stops: after its segments
     s_at = dict(zip(s_lines.tolist(), L[_S].value.tolist()))
     m_at: dict[int, dict[int, int]] = {}
     for ln, g, c in zip(m_lines.tolist(), mgrp.tolist(), m_int.tolist()):
         m_at.setdefault(ln, {})[g] = c
     out = []
     speed = 0.0
-    for ln, b, hs in zip(ev_lines.tolist(), before.tolist(), has_seg.tolist()):
+    for ln, b, b_after in zip(ev_lines.tolist(), before.tolist(), after.tolist()):
         line = ln + 1
         if ln in s_at:
             speed = s_at[ln]
@@ -801,5 +865,5 @@ def _events(L, m_int, mgrp, seg_line, tool_words):
         if 8 in mm:
             out.append(Event(b, line, "coolant", f"M{mm[8]}"))
         if 4 in mm:
-            out.append(Event(b + (1 if hs else 0), line, "stop", f"M{mm[4]}"))
+            out.append(Event(b_after, line, "stop", f"M{mm[4]}"))
     return out

@@ -212,6 +212,12 @@ BAIL = [
     ("G1 F10 X1\nG2 X3 R1 P1.5\n", "an arc P word that is not a whole number", True),
     ("G1 F10 X1\nG2 X3 R1 P0\n", "an arc P word that is not a whole number", True),
     ("G43.1 Z1\nG0 X1\n", "a G code outside the subset", False),
+    ("G30\nG0 X1\n", "a G code outside the subset", False),
+    ("G28 G0 X1\n", "a G28 with a motion code in its block", True),
+    ("G28 G80\nG0 X1\n", "a G28 with a motion code in its block", False),
+    ("G53\nG0 X1\n", "a G53 without a move", True),
+    ("G1 F10 X1\nG53 G2 X2 R1\n", "a G53 without G0/G1 or in G91", True),
+    ("G91 G53 G0 X1\n", "a G53 without G0/G1 or in G91", True),
     ("M61 Q1\nG0 X1\n", "an M code outside the subset", True),
     ("G93 G1 X1 F1\n", "a G code outside the subset", False),
     ("G0 X1.2.3\n", "a number with two points", True),
@@ -358,7 +364,7 @@ def programs(draw, tools=False):
     ops = ["line", "line", "rapid", "arc", "arc_r", "modal", "units", "dist", "plane", "ijk",
            "event", "comment", "feed"]
     if tools:
-        ops += ["tool", "tool", "tlo", "dwell", "blend"]
+        ops += ["tool", "tool", "tlo", "dwell", "blend", "home", "g53"]
     for i in range(n_moves):
         op = draw(st.sampled_from(ops))
         pre = draw(st.sampled_from(["", "", f"N{10 * i + 10} ", f"n{i} "]))
@@ -403,6 +409,33 @@ def programs(draw, tools=False):
             else:
                 lines.append(pre + "G49")
                 set_tlo(0)
+            continue
+        if op == "home":  # G28: machine 0 (nothing stores a position) on the axes it names
+            form = draw(st.integers(0, 2))
+            if form == 0:
+                lines.append(pre + "G28")
+                axes = [0, 1, 2]
+            elif form == 1:  # CAM style
+                lines.append(pre + ("G28 Z0" if incr else "G28 G91 Z0\nG90"))
+                axes = [2]
+            else:
+                x, y = (round(draw(st.floats(-20, 20)), 3) for _ in range(2))
+                lines.append(pre + f"G28 X{_num(x, 3)} Y{_num(y, 3)}")
+                axes = [0, 1]
+            for a in axes:
+                pos[a] = 0.0 - tlo[a]
+            continue
+        if op == "g53":
+            if incr:
+                continue
+            z = round(draw(st.floats(-5, 5)), 3)
+            if draw(st.booleans()) or not feed_set:
+                lines.append(pre + f"G53 G0 Z{_num(z, 3)}")
+                motion = 0
+            else:
+                lines.append(pre + f"G53 G1 Z{_num(z, 3)}")
+                motion = 1
+            pos[2] = z * k - tlo[2]
             continue
         if op == "dwell":
             lines.append(pre + "G4 P" + draw(st.sampled_from(["0", "0.5", "1.25", "3"])))

@@ -111,6 +111,97 @@ def test_arcs_under_an_offset():
     assert tp.center[3].tolist() == [15.0, 0.0, (Z1 - Z1) + Z1]
 
 
+def test_incremental_moves_under_an_offset():
+    # G91 under an offset: ((m - o) + v) + o, move by move; an absent axis (m - o) + o
+    tp = same("T1 M6 G43 H1\nG0 Z1.1\nG91 G1 Z0.1 F100\nZ0.1\nX1\nG4 P1\nZ-0.3\n"
+              "G2 X2 I1 J0\nG90 G1 X0\nM2\n")
+    z = 1.1 + Z1
+    want = [z]
+    for v in (0.1, 0.1, None, None, -0.3, None, None):
+        if v is None:
+            want.append(want[-1] if len(want) == 4 else (want[-1] - Z1) + Z1)  # 4: the dwell
+        else:
+            want.append(((want[-1] - Z1) + v) + Z1)
+    assert tp.end[:, 2].tolist() == want
+    assert tp.center[6].tolist() == [2.0, 0.0, (want[5] - Z1) + Z1]
+
+
+def test_g28_home_and_g53():
+    tp = same("T2 M6 G43\nG0 X1 Y2 Z3\nG28 X4\nG0 Y1\nG28\nG53 G0 Z-1\nX5\n"
+              "G53 G1 X7 F100\nG91 G28 Z1 M0\nG90 G0 X1\nM2\n")
+    o = TOOL_OFFSETS[2]
+    x1, y2, z3 = 1 + o[0], 2 + o[1], 3 + o[2]
+    mz = (z3 - o[2]) + o[2]  # Z, not named, through program coordinates
+    want = [
+        [x1, y2, z3],
+        [4 + o[0], (y2 - o[1]) + o[1], mz],  # G28 X4: the intermediate point...
+        [0.0, (y2 - o[1]) + o[1], mz],  # ... then X home (machine 0), the rest kept
+        [(0.0 - o[0]) + o[0], 1 + o[1], (mz - o[2]) + o[2]],
+    ]
+    assert tp.end[:4].tolist() == want
+    assert tp.end[5].tolist() == [0.0, 0.0, 0.0]  # G28 without words: all axes home
+    assert tp.end[6].tolist() == [0.0, 0.0, -1.0]  # G53: machine coordinates, rest kept
+    assert tp.end[7].tolist() == [5 + o[0], (0.0 - o[1]) + o[1], (-1.0 - o[2]) + o[2]]
+    assert tp.end[8].tolist() == [7.0, tp.end[7, 1], tp.end[7, 2]]  # G53 G1 keeps Y and Z
+    z_mid = ((tp.end[8, 2] - o[2]) + 1.0) + o[2]  # G91 G28 Z1: up 1 under the offset ...
+    assert tp.end[9:11, 2].tolist() == [z_mid, 0.0]  # ... then Z home
+    assert tp.kind.tolist() == [0, 0, 0, 0, 0, 0, 0, 0, 1, 0, 0, 0]
+    assert tp.column.tolist()[1:3] == [1, 1] and tp.column[9] == 5  # the G28 word
+    assert [(e.segment, e.words) for e in tp.events if e.kind == "stop"] == [(11, "M0"),
+                                                                              (12, "M2")]
+
+
+FUSION = """%
+(Fusion 360 style, LinuxCNC post)
+(T1 D=6 CR=0 - flat end mill)
+G90 G94 G40 G17 G91.1
+G21
+G28 G91 Z0
+G90
+(Face1)
+T1 M6
+S5000 M3
+G54
+M8
+G0 X10 Y5
+G43 Z15 H1
+G0 Z5
+G1 Z-1 F300
+X20
+G2 X30 Y5 I5 J0
+G3 X30 Y5 I-5 J0 P2
+G0 Z15
+G28 G91 Z0
+G90
+M9
+(Contour2)
+T2 M6
+S8000 M3
+G0 X0 Y0
+G43 Z15 H2
+G64 P0.02
+G1 Z-0.5 F200
+G4 P0.5
+X5 Y5
+G0 Z15
+G28 G91 Z0
+G90
+G49
+G28 G91 X0 Y0
+G90
+M5
+M30
+%
+"""
+
+
+def test_fusion_style_program():
+    tp = same(FUSION)
+    assert tp.tool.tolist()[0] == 0 and set(tp.tool.tolist()) == {0, 1, 2}
+    assert [e.words for e in tp.events if e.kind == "tool"] == ["T1", "T1 M6", "T2", "T2 M6"]
+    assert tp.end[-1].tolist() == [0.0, 0.0, 0.0]  # homed: machine 0
+
+
 def test_inch_table_and_tool_direction(tmp_path):
     tbl = tmp_path / "inch.tbl"
     tbl.write_text("T1 P1 Z0.1 X0.01\n")
@@ -125,7 +216,8 @@ def test_tool_bail_outs(tmp_path):
     """Reasons that need a tool table; the general interpreter then reads the file."""
     cases = [
         ("T9 M6\nG0 X1\nM2\n", "a T word for a tool not in the tool table", True),
-        ("T1 M6 G43\nG91 G0 X1\nM2\n", "incremental (G91) moves under a tool length", False),
+        ("T1 M6 G43\nG91\n" + "G0 Z0.001\n" * 10_001 + "M2\n",
+         "more than 10000 incremental (G91) moves under a tool length offset", False),
         ("T1 M6\nG43 H1\n" + "G43 H2 G0 X1\nG43 H1 X2\n" * 201 + "M2\n",
          "more than 400 changes of G90/G91 or of the tool length offset", False),
     ]
@@ -135,8 +227,8 @@ def test_tool_bail_outs(tmp_path):
         general = interpret(text, options=TOOL_OPTIONS, fast=False)
         assert not differences(interpret(text, options=TOOL_OPTIONS), general)
         assert any(d.code != "GC022" for d in general.diagnostics) == complains
-    text = "G0 X1\n" + "G91 X1\nG90 X1\n" * 101 + "M2\n"  # (no tool table needed)
-    assert explain(text).startswith("more than 200 switches between G90 and G91")
+    text = "G0 X1\n" + "G91 X1\nG90 X1\n" * 201 + "M2\n"  # (no tool table needed)
+    assert explain(text).startswith("more than 400 changes of G90/G91")
     assert not differences(interpret(text), interpret(text, fast=False))
     # G91 is fine while the offset is zero, and back in G90 under an offset
     tp = same("G91 G0 X1\nX1\nG90 T1 M6 G43\nG0 Y1\nG49\nG91 Z1\nM2\n")
@@ -204,6 +296,25 @@ def test_linuxcnc_samples_with_a_tool_table(tmp_path):
         if assert_same(text, str(path), options=opts, must_accept=False) is not None:
             accepted.append(path.name)
     assert "cds.ngc" in accepted, accepted  # T, M6, G43 in its header
+
+
+@pytest.mark.rs274
+def test_fusion_style_program_against_rs274():
+    """G28 G91 Z0, T M6, G43 Z H, G64 P, G4, P turns: the fast path's toolpath matches rs274."""
+    import tempfile
+
+    from .diff import compare
+    from .rs274 import run_rs274
+    table = "T1 P1 Z1.25 D0.25 ;\nT2 P2 Z0.8125 D0.125 ;\n"  # inch, as rs274 reads it
+    with tempfile.NamedTemporaryFile("w", suffix=".tbl", delete=False) as f:
+        f.write(table)
+    try:
+        opts = GcodeOptions(tool_table=f.name, tool_table_units="inch")
+        tp = try_fast(FUSION, "fusion.ngc", opts)
+        assert tp is not None, explain(FUSION, opts)
+        assert compare(tp, run_rs274(FUSION, tool_table=table)) == []
+    finally:
+        os.unlink(f.name)
 
 
 @pytest.mark.rs274
