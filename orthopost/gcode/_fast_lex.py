@@ -584,13 +584,18 @@ def tokenize(text, max_line_length: int = 252) -> Words:
     if THREADS > 1 and len(jobs) > 1:
         with ThreadPoolExecutor(THREADS) as ex:
             parts = list(ex.map(lambda ab: _chunk(text, ab[0], ab[1], max_line_length), jobs))
-    else:
-        parts = [_chunk(text, a, b, max_line_length) for a, b in jobs]
-    return _merge(parts)
+            return _merge(parts, ex.map)
+    parts = [_chunk(text, a, b, max_line_length) for a, b in jobs]
+    return _merge(parts, map)
 
 
-def _merge(parts) -> Words:
-    """One :class:`Words` from the chunks' results (in order), freeing them on the way."""
+def _merge(parts, run=map) -> Words:
+    """One :class:`Words` from the chunks' results (in order).
+
+    ``run`` : a ``map``; the copies into the merged arrays, one job per letter
+    and field, go through it (an executor's ``map`` runs them in its threads:
+    numpy releases the GIL while copying).
+    """
     n_let = len(LETTER_ORDER)
     line0 = np.zeros(len(parts) + 1, np.int64)
     np.cumsum([len(p["nl"]) for p in parts], out=line0[1:])
@@ -598,23 +603,25 @@ def _merge(parts) -> Words:
     starts = np.cumsum(counts, axis=1) - counts  # (chunks, letters) start in each chunk's arrays
     at = np.cumsum(counts, axis=0) - counts  # (chunks, letters) start in the merged arrays
     total = counts.sum(axis=0)
-    groups = []
-    for c in range(n_let):
-        tot = int(total[c])
-        g = Group(np.empty(tot, np.int32), np.empty(tot), np.empty(tot, np.int32),
-                  np.empty(tot, bool))
-        if tot:
-            for k, p in enumerate(parts):
-                m = int(counts[k, c])
-                if not m:
-                    continue
+    groups = [Group(np.empty(t, np.int32), np.empty(t), np.empty(t, np.int32), np.empty(t, bool))
+              for t in total.tolist()]
+
+    def copy(job):
+        c, field = job
+        out = getattr(groups[c], field)
+        for k, p in enumerate(parts):
+            m = int(counts[k, c])
+            if m:
                 s, d = int(starts[k, c]), int(at[k, c])
-                src = slice(s, s + m)
-                np.add(p["line"][src], np.int32(line0[k]), out=g.line[d:d + m])
-                g.value[d:d + m] = p["value"][src]
-                g.pos[d:d + m] = p["pos"][src]
-                g.signed[d:d + m] = p["signed"][src]
-        groups.append(g)
+                if field == "line":
+                    np.add(p["line"][s:s + m], np.int32(line0[k]), out=out[d:d + m])
+                else:
+                    out[d:d + m] = p[field][s:s + m]
+
+    big_first = np.argsort(-total, kind="stable")
+    for _ in run(copy, [(int(c), f) for c in big_first if total[c]
+                        for f in ("value", "line", "pos", "signed")]):
+        pass
     twice = np.zeros(n_let, bool)
     pcts, comments = [], []
     for k, p in enumerate(parts):
