@@ -1,26 +1,29 @@
-"""Benchmark: joint-space program writing -- point selection and G-code text.
+"""Benchmark: the joint-space program writer, against the writer of an earlier commit.
 
-Figures (medians of ``--repeat`` runs, on one HSM-style program from
-``bench/gen_hsm.py`` run through the pipeline):
+Figures on one HSM-style program from ``bench/gen_hsm.py`` run through the
+pipeline (CPU time, ``time.process_time``; medians of ``--repeat`` runs, the
+two writers alternating so that both see the same machine load):
 
-* selection: samples examined per second and points kept per second of
-  :func:`orthopost.outputs.program.select_points` (vectorized greedy search);
-  the peer is the obvious code, a Python loop over the blocks of each segment
-  doing the same galloping search one block at a time with the same checker,
-  measured on the first ``--peer-samples`` samples;
-* text: blocks per second of :func:`joint_program_text`, against the peer
-  "one G1 per sample" writer (issue 2's first program, formatted with a plain
-  f-string per block);
-* replay: blocks per second of the replay check with its own reader.
+* **writer**: µs per sample of :func:`write_joint_program` (selection, text,
+  replay, write) -- this tree's against ``--baseline`` (a git revision, loaded
+  from ``git show`` into a scratch module; default: the commit before the
+  issue-6 speed-up), the ratio, and whether both wrote the same bytes;
+* **stages** of both: point selection, text, reading the text back, replay;
+* **streamed**: µs per sample of :class:`JointProgramWriter` fed chunks of
+  ``--chunk-segments`` segments (``orthopost.stream.slice_result``), and whether
+  its bytes equal the one-shot writer's.
 
-    python bench/bench_program.py [--lines 20000] [--repeat 3] [--peer-samples 4000]
+    python bench/bench_program.py [--lines 50000] [--max-step 0.1] [--repeat 3]
+                                  [--baseline 8bdf4b0] [--chunk-segments 5000]
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import os
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -28,109 +31,137 @@ import time
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(__file__))
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+#: the last commit before the writer's issue-6 speed-up
+BASELINE = "8bdf4b0"
 
 
-def median_time(fn, repeat):
-    times, out = [], None
-    for _ in range(repeat):
-        t = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - t)
-    return statistics.median(times), out
+def cpu(fn):
+    t = time.process_time()
+    out = fn()
+    return time.process_time() - t, out
 
 
-def loop_greedy(res, n_max):
-    """The peer: one block at a time, per segment, with the writer's own checker."""
-    from orthopost.outputs import program as P
+def load_baseline(rev: str):
+    """The program, selection and replay modules of revision ``rev``, as
+    ``orthopost.outputs._bench_base_*`` (their relative imports rewired to each other)."""
+    names = {"replay": "_bench_base_replay", "_selection": "_bench_base_selection",
+             "program": "_bench_base_program"}
+    mods = {}
+    for short in ("replay", "_selection", "program"):
+        try:
+            src = subprocess.run(["git", "-C", ROOT, "show", f"{rev}:orthopost/outputs/{short}.py"],
+                                 check=True, capture_output=True, text=True).stdout
+        except (OSError, subprocess.CalledProcessError) as exc:
+            print(f"baseline {rev} not available ({exc}); only this tree is measured")
+            return None
+        for k, v in names.items():
+            src = src.replace(f"from .{k} import", f"from .{v} import")
+        full = f"orthopost.outputs.{names[short]}"
+        spec = importlib.util.spec_from_loader(full, loader=None)
+        mod = importlib.util.module_from_spec(spec)
+        mod.__package__ = "orthopost.outputs"
+        sys.modules[full] = mod
+        exec(compile(src, f"<{rev}:{short}.py>", "exec"), mod.__dict__)
+        mods[short] = mod
+    return mods
 
+
+def stages(program_mod, replay_mod, res):
+    """CPU seconds of the four stages of one write (selection, text, read back, replay)."""
     m = res.machine
-    tol, rb = m.post.chord_tolerance, P.rounding_bound(m.post.precision)
-    geom = P.path_geometry(res.toolpath, m)
-    cand = P._base_candidates(res)
-    seg = cand.seg[:n_max]
-    ends = np.flatnonzero(seg[1:] != seg[:-1]).tolist() + [len(seg) - 1]
-    kept, cur = [0], 0
-
-    def ok(a, b):
-        w, bud, *_ = P._check_blocks(cand, geom, m.L, np.array([a]), np.array([b]),
-                                     lambda psi: tol - rb * psi)
-        return w[0] <= bud[0]
-
-    for end in ends:
-        while cur < end:
-            lo, hi = 1, None
-            while True:
-                t = min(end - cur, 2 * lo if hi is None else (lo + hi) // 2)
-                if t <= lo:
-                    break
-                if ok(cur, cur + t):
-                    lo = t
-                else:
-                    hi = t
-                if hi is not None and hi == lo + 1:
-                    break
-            cur += lo
-            kept.append(cur)
-    return kept
+    t_sel, sel = cpu(lambda: program_mod.select_points(res))
+    t_txt, prog = cpu(lambda: program_mod.build_joint_program(res, selection=sel))
+    t_parse, (mv, _) = cpu(lambda: replay_mod.parse_joint_program(
+        prog.text, m.post.axis_letters, m.joints.encoder_offset))
+    t_rep, rep = cpu(lambda: replay_mod.replay(mv, res))
+    return {"select": t_sel, "text": t_txt, "read back": t_parse, "replay": t_rep}, rep
 
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--lines", type=int, default=20000)
+    ap.add_argument("--lines", type=int, default=50000)
+    ap.add_argument("--max-step", type=float, default=0.1)
     ap.add_argument("--repeat", type=int, default=3)
-    ap.add_argument("--peer-samples", type=int, default=4000)
+    ap.add_argument("--baseline", default=BASELINE)
+    ap.add_argument("--chunk-segments", type=int, default=5000)
     args = ap.parse_args()
 
     from gen_hsm import generate
 
-    from orthopost.outputs.program import joint_program_text, select_points
-    from orthopost.outputs.replay import parse_joint_program, replay
-    from orthopost.pipeline import run
+    from orthopost.outputs import program as new_program
+    from orthopost.outputs import replay as new_replay
+    from orthopost.pipeline import Options, run
 
-    text = generate(args.lines, seed=1)
+    base = load_baseline(args.baseline) if args.baseline else None
     with tempfile.TemporaryDirectory() as d:
         src = os.path.join(d, "hsm.ngc")
         with open(src, "w") as f:
-            f.write(text)
-        t0 = time.perf_counter()
-        res = run(src)
-        t_pipe = time.perf_counter() - t0
-    n = len(res.samples)
-    print(f"program: {args.lines} lines, {len(res.toolpath)} segments, {n} samples "
-          f"(pipeline {t_pipe:.2f} s)")
-    if not np.isfinite(res.joints.rho).all():
-        print("some samples unreachable; pick another seed")
-        return
+            f.write(generate(args.lines, seed=1))
+        t_pipe, res = cpu(lambda: run(src, options=Options(max_step=args.max_step)))
+        n = len(res.samples)
+        print(f"program: {args.lines} lines, {len(res.toolpath)} segments, {n} samples at "
+              f"{args.max_step} mm (pipeline {t_pipe:.2f} s CPU)")
+        if not np.isfinite(res.joints.rho).all():
+            print("some samples unreachable; pick another seed")
+            return
 
-    t_sel, sel = median_time(lambda: select_points(res), args.repeat)
-    print(f"selection: {t_sel:.3f} s, {n / t_sel:,.0f} samples/s, {len(sel) / t_sel:,.0f} points/s "
-          f"kept ({len(sel)} points, {len(sel) / n:.2f} per sample, "
-          f"{sel.n_candidates - n} refinement points)")
-    k = min(args.peer_samples, n)
-    t_peer, kept = median_time(lambda: loop_greedy(res, k), 1)
-    print(f"  peer (Python loop per block, no refinement) on {k} samples: {k / t_peer:,.0f} "
-          f"samples/s -> vectorized is {(n / t_sel) / (k / t_peer):.1f}x faster")
+        out_new, out_old = os.path.join(d, "new.ngc"), os.path.join(d, "old.ngc")
+        t_new, t_old = [], []
+        for _ in range(args.repeat):
+            t, summ = cpu(lambda: new_program.write_joint_program(out_new, res))
+            t_new.append(t)
+            if base is not None:
+                t, _ = cpu(lambda: base["program"].write_joint_program(out_old, res))
+                t_old.append(t)
+        new_us = statistics.median(t_new) / n * 1e6
+        print(f"writer (this tree): {new_us:.2f} us/sample, {statistics.median(t_new):.2f} s; "
+              f"{summ.n_blocks} blocks, max deviation {summ.max_deviation * 1e3:.3f} um, "
+              f"written {summ.written}")
+        if base is not None:
+            old_us = statistics.median(t_old) / n * 1e6
+            with open(out_new, "rb") as f, open(out_old, "rb") as g:
+                same = f.read() == g.read()
+            print(f"writer ({args.baseline}): {old_us:.2f} us/sample, "
+                  f"{statistics.median(t_old):.2f} s  -> {old_us / new_us:.1f}x faster; "
+                  f"same bytes: {same}")
 
-    t_txt, prog = median_time(lambda: joint_program_text(res, selection=sel), args.repeat)
-    nb = len(sel)
-    print(f"text: {t_txt:.3f} s, {nb / t_txt:,.0f} blocks/s ({len(prog) / 1e6:.1f} MB)")
+        s_new, rep = stages(new_program, new_replay, res)
+        rows = [("this tree", s_new)]
+        if base is not None:
+            s_old, _ = stages(base["program"], base["replay"], res)
+            rows.append((args.baseline, s_old))
+        print("stages, us/sample: " + ", ".join(rows[0][1]))
+        for name, s in rows:
+            print(f"  {name:>10}: " + "  ".join(f"{k} {v / n * 1e6:6.2f}" for k, v in s.items()))
+        if base is not None:
+            print("  ratio     : " + "  ".join(
+                f"{k} {s_old[k] / max(s_new[k], 1e-9):5.1f}x" for k in s_new))
+        print(f"  replay: {rep.n_checked} points checked, {rep.n_checked / s_new['replay']:,.0f} "
+              "points/s")
 
-    rho = res.joints.rho
-    dt = np.diff(res.plan.t)
+        try:
+            from orthopost.stream import slice_result, summary_of
+        except ImportError:
+            print("streamed: orthopost.stream not available")
+            return
+        m = len(res.toolpath)
+        bounds = list(range(0, m, max(args.chunk_segments, 1))) + [m]
+        chunks = [slice_result(res, a, b) for a, b in zip(bounds[:-1], bounds[1:])]
+        out_s = os.path.join(d, "streamed.ngc")
 
-    def naive():
-        return "\n".join(f"G1 X{r[0]:.4f} Y{r[1]:.4f} Z{r[2]:.4f} F{60 / d:.10g}"
-                         for r, d in zip(rho[1:], np.maximum(dt, 1e-9)))
+        def streamed():
+            w = new_program.JointProgramWriter(out_s)
+            for c in chunks:
+                w.add(c)
+            return w.close(summary_of(res))
 
-    t_nv, _ = median_time(naive, args.repeat)
-    print(f"  peer (one G1 per sample, f-string per block): {(n - 1) / t_nv:,.0f} blocks/s "
-          f"-> ratio {(nb / t_txt) / ((n - 1) / t_nv):.2f}")
-
-    m = res.machine
-    mv, _ = parse_joint_program(prog, m.post.axis_letters, m.joints.encoder_offset)
-    t_rep, rep = median_time(lambda: replay(mv, res), args.repeat)
-    print(f"replay: {t_rep:.3f} s, {len(mv) / t_rep:,.0f} blocks/s, {rep.n_checked / t_rep:,.0f} "
-          f"points/s, max deviation {rep.max_deviation * 1e3:.3f} um, passed {rep.passed}")
+        t_s = statistics.median(cpu(streamed)[0] for _ in range(args.repeat))
+        with open(out_new, "rb") as f, open(out_s, "rb") as g:
+            same = f.read() == g.read()
+        print(f"streamed ({len(chunks)} chunks of {args.chunk_segments} segments): "
+              f"{t_s / n * 1e6:.2f} us/sample; same bytes as the one-shot writer: {same}")
 
 
 if __name__ == "__main__":

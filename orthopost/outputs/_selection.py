@@ -95,11 +95,10 @@ def _u_from(c: _Candidates, a: np.ndarray, seg: np.ndarray) -> np.ndarray:
     return np.where(c.seg[a] == seg, c.u[a], 0.0)
 
 
-def _chord_deviation(c: _Candidates, geom: PathGeometry, L: float, a, b, lam, seg):
-    """Deviation (mm) of the joint chord ``a -> b`` at parameters ``lam`` from segment ``seg``."""
-    ua = _u_from(c, a, seg)
-    hint = ua + lam * (c.u[b] - ua)
-    return chord_distance(geom, L, c.R, a, b, lam, seg, hint)
+def _chord_deviation(c: _Candidates, geom: PathGeometry, L: float, a, b, lam):
+    """Deviation (mm) of the joint chord ``a -> b`` at parameters ``lam`` from the segment
+    of ``b`` (its parameter hint from :func:`_u_from`, computed in the kernel's chunks)."""
+    return chord_distance(geom, L, c.R, a, b, lam, cand_seg=c.seg, cand_u=c.u)
 
 
 def _base_candidates(result) -> _Candidates:
@@ -115,18 +114,18 @@ def _base_candidates(result) -> _Candidates:
 
 
 def _onto_path(c: _Candidates, result, geom: PathGeometry) -> _Candidates:
-    """Put the start, every segment end and every sample of an arc whose end radius
-    differs from its start radius exactly on the programmed path.
+    """Put the start and every segment end exactly on the programmed path.
 
-    Densify samples arcs with their start radius; when the program's end radius
-    differs (rounded coordinates: ~1 µm, more in inch programs), the arc of
-    :func:`~orthopost.outputs.replay.path_points` changes its radius linearly
-    from one to the other so that it ends where the next segment starts.  The
-    joint-space program goes through points of that path.
+    Densify samples every segment with the formula of
+    :func:`~orthopost.outputs.replay.path_points` (arcs whose end radius
+    differs from the start radius -- rounded coordinates, ~1 µm -- as the same
+    spiral, :func:`~orthopost.densify.spiral_arc_points`), so its interior
+    samples are on the path already; a segment's end point is recomputed here
+    (``p(1)`` of its own segment, the programmed end) so that the blocks'
+    ends are exactly where the check assumes them.
     """
     tp, m = result.toolpath, result.machine
-    spiral = (geom.kind == SegmentKind.ARC) & (geom.spread != 0.0)
-    pick = (c.u == 1.0) | spiral[c.seg]
+    pick = c.u == 1.0
     pick[0] = True
     idx = np.flatnonzero(pick)
     u = np.where(idx == 0, 0.0, c.u[idx])
@@ -165,7 +164,7 @@ def _refine(c: _Candidates, result, geom, L, budget_of):
         if not len(steps):
             break
         b = np.repeat(steps, 3)
-        dev = _chord_deviation(c, geom, L, b - 1, b, np.tile(lam, len(steps)), c.seg[b])
+        dev = _chord_deviation(c, geom, L, b - 1, b, np.tile(lam, len(steps)))
         dev = dev.reshape(-1, 3)
         c.step_mid[steps] = dev[:, 1]
         dev = dev.max(axis=1)
@@ -276,7 +275,7 @@ def _check_blocks(c: _Candidates, geom, L, ba, bb, budget_of):
     lam_lo = (c.s[lo] - c.s[a]) / span
     lam_hi = (c.s[lo + 1] - c.s[a]) / span
     lam = np.where(j % 2 == 1, lam_hi, 0.5 * (lam_lo + lam_hi))
-    dev = _chord_deviation(c, geom, L, a, b, lam, c.seg[b])
+    dev = _chord_deviation(c, geom, L, a, b, lam)
     worst = np.maximum.reduceat(dev, offs) if len(offs) else np.zeros(0)
     # the block's budget: the largest psi over its candidates (both ends and inside)
     psi_pts = np.maximum(c.psi[lo], c.psi[lo + 1])
@@ -326,7 +325,7 @@ def _greedy(c: _Candidates, geom, L, ba, bb, budget_of):
         a, b = cur[active], cur[active] + t
         # quick rejection at the chord's middle, against the looser budget of its two
         # ends (the block's own budget is never looser): most failing tests stop here
-        mid = _chord_deviation(c, geom, L, a, b, np.full(len(a), 0.5), c.seg[b])
+        mid = _chord_deviation(c, geom, L, a, b, np.full(len(a), 0.5))
         good = mid <= budget_of(np.maximum(c.psi[a], c.psi[b]))
         full = np.flatnonzero(good)
         if len(full):
@@ -349,7 +348,10 @@ def _greedy(c: _Candidates, geom, L, ba, bb, budget_of):
             hi[d] = -1
             fresh[d] = True
         active = active[end[active] - cur[active] > 1]
-    return np.unique(np.concatenate(kept)), rec_dev, rec_bud
+    mark = np.zeros(n, bool)
+    for k in kept:
+        mark[k] = True
+    return np.flatnonzero(mark), rec_dev, rec_bud
 
 
 def _kept_deviation(c: _Candidates, geom, L, keep, rec_dev, rec_bud, budget_of):
@@ -449,7 +451,7 @@ def select_points(result, chord_tolerance: float | None = None,
     miss = np.flatnonzero(np.isnan(cand.step_mid[1:])) + 1  # steps refine did not measure
     if len(miss):
         cand.step_mid[miss] = _chord_deviation(cand, geom, L, miss - 1, miss,
-                                               np.full(len(miss), 0.5), cand.seg[miss])
+                                               np.full(len(miss), 0.5))
     keep, rec_dev, rec_bud = _greedy(cand, geom, L, *_chunks(ba, bb), budget_of)
     dev, bud = _kept_deviation(cand, geom, L, keep, rec_dev, rec_bud, budget_of)
     seg = cand.seg[keep[1:]]

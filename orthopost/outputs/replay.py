@@ -233,7 +233,7 @@ _KERNEL_CHUNK = 1 << 13
 
 def _line_distance_soa(pack, seg, P):
     """Distance of points ``P`` (3, k) to their line segments ``seg`` (k,); ``pack`` (7, m)."""
-    g = pack[:, seg]
+    g = np.take(pack, seg, axis=1)  # (np.take: ~5x faster than pack[:, seg])
     r = P - g[0:3]
     d = g[3:6]
     w = (r[0] * d[0] + r[1] * d[1] + r[2] * d[2]) * g[6]
@@ -245,21 +245,30 @@ def _line_distance_soa(pack, seg, P):
 
 def _arc_distance_soa(pack, seg, P, hint):
     """:func:`_arc_distance` on points ``P`` (3, k); ``pack`` (15, m), ``hint`` (k,) or None."""
-    g = pack[:, seg]
+    g = np.take(pack, seg, axis=1)
     v0, w0, nrm = g[3:6], g[6:9], g[9:12]
     sweep, rise, spread = g[12], g[13], g[14]
     r = P - g[0:3]
     raw = np.arctan2(r[0] * w0[0] + r[1] * w0[1] + r[2] * w0[2],
                      r[0] * v0[0] + r[1] * v0[1] + r[2] * v0[2])
     mid = (0.5 if hint is None else hint) * sweep
-    theta = mid + (raw - mid + np.pi) % (2.0 * np.pi) - np.pi
+    # the turn nearest the hint: raw + 2 pi k within pi of mid (rint, not %: ~10x faster)
+    x = raw - mid
+    theta = mid + (x - _TWO_PI * np.rint(x * (1.0 / _TWO_PI)))
     theta = np.clip(theta, np.minimum(sweep, 0.0), np.maximum(sweep, 0.0))
     frac = np.divide(theta, sweep, out=np.zeros_like(theta), where=sweep != 0)
     grow = 1.0 + frac * spread
     c, sn = np.cos(theta) * grow, np.sin(theta) * grow
-    e = r - v0 * c - w0 * sn - (frac * rise) * nrm
-    e *= e
-    return np.sqrt(e[0] + e[1] + e[2])
+    h = frac * rise
+    acc = None
+    for i in range(3):  # one row at a time: no (3, k) temporaries
+        e = r[i] - v0[i] * c - w0[i] * sn - h * nrm[i]
+        e *= e
+        acc = e if acc is None else acc + e
+    return np.sqrt(acc)
+
+
+_TWO_PI = 2.0 * np.pi
 
 
 def _distance_soa(geom, seg, P, hint):
@@ -271,9 +280,9 @@ def _distance_soa(geom, seg, P, hint):
         return _arc_distance_soa(geom.arc_soa, seg, P, hint)
     out = np.empty(len(seg))
     li = np.flatnonzero(~arc)
-    out[li] = _line_distance_soa(geom.line_soa, seg[li], P[:, li])
+    out[li] = _line_distance_soa(geom.line_soa, seg[li], np.take(P, li, axis=1))
     ai = np.flatnonzero(arc)
-    out[ai] = _arc_distance_soa(geom.arc_soa, seg[ai], P[:, ai],
+    out[ai] = _arc_distance_soa(geom.arc_soa, seg[ai], np.take(P, ai, axis=1),
                                 None if hint is None else hint[ai])
     return out
 
@@ -294,8 +303,8 @@ def _direct_chunk(Q, L):
     return P, ok
 
 
-def chord_distance(geom: PathGeometry, L: float, R: np.ndarray, a, b, lam, seg,
-                   hint=None) -> np.ndarray:
+def chord_distance(geom: PathGeometry, L: float, R: np.ndarray, a, b, lam, seg=None,
+                   hint=None, *, cand_seg=None, cand_u=None) -> np.ndarray:
     """Distance from the path of points on joint-space chords, mapped by direct kinematics.
 
     Point ``k`` is ``rho = R[:, a_k] + lam_k (R[:, b_k] - R[:, a_k])``; its
@@ -312,6 +321,12 @@ def chord_distance(geom: PathGeometry, L: float, R: np.ndarray, a, b, lam, seg,
     lam : (k,) float, chord parameters
     seg : (k,) int, segment of each point
     hint : (k,) float, optional, approximate segment parameter (arcs)
+    cand_seg, cand_u : (c,) int and float, optional
+        Instead of ``seg`` and ``hint``: the segment and parameter of each
+        column of ``R`` (the segment of the step ending there); the point is
+        then compared with ``cand_seg[b]``, its hint interpolated between the
+        chord ends' parameters (``a``'s taken as 0 when ``a`` is on an earlier
+        segment).
 
     Returns
     -------
@@ -322,11 +337,18 @@ def chord_distance(geom: PathGeometry, L: float, R: np.ndarray, a, b, lam, seg,
     step = _KERNEL_CHUNK
     for lo in range(0, k, step):
         hi = min(lo + step, k)
-        aa, bb = a[lo:hi], b[lo:hi]
-        Ra = R[:, aa]
-        Q = Ra + lam[lo:hi] * (R[:, bb] - Ra)
+        aa, bb, ll = a[lo:hi], b[lo:hi], lam[lo:hi]
+        if cand_seg is not None:
+            sg = cand_seg[bb]
+            ua = np.where(cand_seg[aa] == sg, cand_u[aa], 0.0)
+            hn = ua + ll * (cand_u[bb] - ua)
+        else:
+            sg = seg[lo:hi]
+            hn = None if hint is None else hint[lo:hi]
+        Ra = np.take(R, aa, axis=1)
+        Q = Ra + ll * (np.take(R, bb, axis=1) - Ra)
         P, ok = _direct_chunk(Q, L)
-        d = _distance_soa(geom, seg[lo:hi], P, None if hint is None else hint[lo:hi])
+        d = _distance_soa(geom, sg, P, hn)
         out[lo:hi] = np.where(ok, d, np.inf)
     return out
 
@@ -523,8 +545,10 @@ class ReplayReport:
 
 
 #: the replay compares a point with the neighbours of its time-associated segment only
-#: when its distance to that segment exceeds this fraction of the chord tolerance
-_NEIGHBOUR_FRACTION = 0.125
+#: when its distance to that segment exceeds this fraction of the chord tolerance (the
+#: distance to the time-associated segment is an upper bound of the point's deviation;
+#: the neighbours can only lower it, which matters only where it would be reported)
+_NEIGHBOUR_FRACTION = 1.0
 
 
 #: points per group of blocks in :func:`replay`
@@ -552,8 +576,8 @@ def _replay_points(geom, L, R, mv, nb, tb, te, mv_run, key_seg, big, run_lo, run
     mv_b = mv[blk]
     best = chord_distance(geom, L, R, mv_b - 1, mv_b, lam, seg_ids[pos], u)
     # a point whose time lands it just across a segment end is compared with the
-    # neighbouring segments too (at their near ends), and the nearest counts; well
-    # inside the tolerance that could only lower a figure far below any limit
+    # neighbouring segments too (at their near ends), and the nearest counts; within
+    # the tolerance that could only lower a figure that passes anyway
     near = np.flatnonzero(best > _NEIGHBOUR_FRACTION * tol)
     if len(near):
         for shift, fixed_u in ((-1, 1.0), (1, 0.0)):
