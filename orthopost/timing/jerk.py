@@ -58,14 +58,15 @@ from .constraints import AffineBounds
 from .planner import Profile, solve
 from .verify import finite_differences
 
-__all__ = ["limit_jerk", "filter_width", "range_min", "GEOMETRY_SHARE", "ROUNDS"]
+__all__ = ["limit_jerk", "filter_width", "range_min", "GEOMETRY_SHARE", "REPAIRS", "PEAK_ROUNDS"]
 
 #: Share of each actuator's jerk limit the path's own geometry may take at
 #: constant speed (the rest is for the path acceleration's changes).
 GEOMETRY_SHARE = 0.5
 
-#: Most rounds of plateau fixes and repairs (each re-plans the whole path).
-ROUNDS = 12
+#: Most repairs, and most plateau fixes before each filtering (each re-plans the whole path).
+REPAIRS = 8
+PEAK_ROUNDS = 8
 
 #: A repair aims this fraction inside the limit it found exceeded.
 REPAIR_TARGET = 0.97
@@ -119,7 +120,7 @@ class _Pieces:
     of ``s`` from 0 to each piece's start (mm s); ``arrive`` (n,) s.
     """
 
-    def __init__(self, s, x, ds, acc, dec, free_sqr, hold, T):
+    def __init__(self, s, x, ds, acc, dec, free_sqr, hold, T_step):
         n = len(x)
         v = np.sqrt(x)
         D = np.zeros((n, 4))
@@ -152,7 +153,8 @@ class _Pieces:
                 d = ds[rest]
                 vc = np.sqrt(np.minimum(free_sqr[:-1][rest], free_sqr[1:][rest]))
                 with np.errstate(divide="ignore", invalid="ignore"):
-                    vp = 0.5 * a * (-T + np.sqrt(T * T + 4.0 * d / a))  # plateau lasts T
+                    Tp = T_step[rest] * (1.0 + PLATEAU_MARGIN)
+                    vp = 0.5 * a * (-Tp + np.sqrt(Tp * Tp + 4.0 * d / a))  # plateau lasts T
                     vm_r = np.minimum(vc, vp)
                     d1[rest] = d3[rest] = vm_r / a
                     t_cru[rest] = (d - vm_r * vm_r / a) / vm_r
@@ -191,18 +193,33 @@ class _Pieces:
         return S, pos, vel
 
 
-def _filtered_times(pc: _Pieces, s, T, stop):
+def _window_integral(pc: _Pieces, t, T, d, s_start):
+    """Mean of ``s`` over ``[t - T, t]`` (longdouble) and its derivative, the mean speed
+    (float64), with ``s`` held at ``s_start`` before ``d`` (each stretch is filtered on its own:
+    before its start it stands at the stop it leaves)."""
+    lo = np.maximum(t - T, d)
+    S1, p1, _ = pc.at(t)
+    S0, p0, _ = pc.at(lo)
+    Tl = T.astype(np.longdouble)
+    mean = (S1 - S0 + s_start.astype(np.longdouble) * (lo - (t - T)).astype(np.longdouble)) / Tl
+    return mean, (p1 - p0) / T
+
+
+def _filtered_times(pc: _Pieces, s, W):
     """Filtered arrival time ``t_k`` (n,) s of every sample and the filtered speed (n,) mm/s.
 
-    ``s_f(t)`` is non-decreasing and ``s_f(arrive_k) <= s_k <= s_f(arrive_k + T)``:
-    safeguarded Newton in that bracket, on the samples not yet converged.
-    At a stop (after its hold of T) the arrival is exactly ``arrive + T``.
+    ``s_f(t)`` is non-decreasing and ``s_f(arrive_k) <= s_k <= s_f(arrive_k + T_k)``:
+    safeguarded Newton in that bracket, on the samples not yet converged.  At a
+    stop (after its hold of ``T``) the arrival is exactly ``arrive + T``.
     """
     n = len(s)
+    T = W.T
+    d = pc.arrive[W.start] + pc.dur[4 * W.start]  # departure from each stretch's first stop
+    s_start = s[W.start]
     lo = pc.arrive.copy()
     hi = lo + T
     tau = lo + 0.5 * T
-    exact = stop.copy()
+    exact = W.stop.copy()
     tau[exact] = hi[exact]
     tau[0] = 0.0
     exact[0] = True
@@ -212,10 +229,8 @@ def _filtered_times(pc: _Pieces, s, T, stop):
         if not active.size:
             break
         t = tau[active]
-        S1, p1, _ = pc.at(t)
-        S0, p0, _ = pc.at(t - T)
-        r = ((S1 - S0) / T - sl[active]).astype(np.float64)
-        vf = (p1 - p0) / T
+        mean, vf = _window_integral(pc, t, T[active], d[active], s_start[active])
+        r = (mean - sl[active]).astype(np.float64)
         below = r < 0
         lo[active[below]] = t[below]
         hi[active[~below]] = t[~below]
@@ -228,20 +243,63 @@ def _filtered_times(pc: _Pieces, s, T, stop):
         done = (np.abs(new - t) <= tol) | (ha - la <= tol) | (r == 0)
         tau[active] = np.where(r == 0, t, new)
         active = active[~done]
-    _, p1, _ = pc.at(tau)
-    _, p0, _ = pc.at(tau - T)
-    speed = np.maximum((p1 - p0) / T, 0.0)
-    speed[stop] = 0.0
+    _, speed = _window_integral(pc, tau, T, d, s_start)
+    speed = np.maximum(speed, 0.0)
+    speed[W.stop] = 0.0
     speed[0] = 0.0
     return tau, speed
 
 
+class _Windows:
+    """The filter window of every stretch between exact stops.
+
+    ``stop`` (n,) bool; ``start`` (n,) the stop each sample's stretch leaves (a
+    stop ends the stretch that arrives at it; sample 0 starts the first);
+    ``T`` (n,) s, the window of each sample's stretch; ``T_step`` (n-1,) of
+    each step's; ``T_row`` (n,) the smaller of the two stretches at a stop.
+
+    ``T = min(T_max, (L / 2 J)^(1/3), sqrt(V / J))`` with ``L`` the stretch's
+    length, ``V`` its highest speed cap and ``J = min_i j_i / |a_i|`` its path
+    jerk: the time-optimal S-curve's window for a rest-to-rest move that never
+    reaches ``a_max`` (and ``v_max``) -- a shorter window, and a lower
+    acceleration ``J T``, is faster there; any ``T`` keeps the jerk bounded.
+    """
+
+    def __init__(self, s, free_sqr, a, j_max, T_max, stop):
+        n = len(s)
+        self.stop = stop
+        count = np.cumsum(stop)  # stops among samples 0..k
+        g = np.empty(n, dtype=np.int64)  # stretch of each sample
+        g[0] = 1
+        g[1:] = count[:-1]
+        stops = np.flatnonzero(stop)
+        self.start = stops[g - 1]
+        end = stops[np.minimum(g, len(stops) - 1)]
+        length = s[end] - s[self.start]
+        with np.errstate(divide="ignore"):
+            jp = np.min(np.asarray(j_max)[:, None] / np.abs(a), axis=0)  # path jerk, mm/s³
+        m = int(g.max()) + 1
+        lowest = np.full(m, np.inf)
+        np.minimum.at(lowest, g, jp)
+        highest = np.zeros(m)
+        np.maximum.at(highest, g, np.where(np.isfinite(free_sqr), free_sqr, 0.0))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t_len = np.cbrt(length / (2.0 * lowest[g]))
+            t_v = np.sqrt(np.sqrt(highest[g]) / lowest[g])
+        T = np.fmin(np.fmin(T_max, t_len), t_v)
+        T = np.where(np.isfinite(T) & (T > 0), T, T_max)
+        self.T = T
+        self.T_step = T[1:]
+        self.T_row = T.copy()
+        self.T_row[:-1] = np.where(stop[:-1], np.minimum(T[:-1], T[1:]), T[:-1])
+
+
 # -- the extra bounds and caps ---------------------------------------------------------
-def _rows(coef, f, jT):
-    """Bounds ``|a_i u| <= f j_i T`` as AffineBounds alpha rows (q, k)."""
+def _rows(coef, f, j_max):
+    """Bounds ``|a_i u| <= f j_i`` (``f`` (k,) = share x window, s) as alpha rows (q, k)."""
     absa = np.abs(coef)
     with np.errstate(divide="ignore", invalid="ignore"):
-        return np.where(absa > 1e-12, f * jT[:, None] / absa, np.inf)
+        return np.where(absa > 1e-12, f * j_max[:, None] / absa, np.inf)
 
 
 def _join(tb: AffineBounds, coef, f_jerk, f_acc, jT) -> AffineBounds:
@@ -254,13 +312,17 @@ def _join(tb: AffineBounds, coef, f_jerk, f_acc, jT) -> AffineBounds:
 
 
 def _problem(prob, top, a, a_out, chord, jT, fj, fA):
-    """The pre-filter problem: caps ``top``, bounds scaled by ``fA``, jerk rows scaled by ``fj``."""
+    """The pre-filter problem: caps ``top``, bounds scaled by ``fA``, jerk rows
+    ``|a_i u| <= fj j_i T`` (``jT`` = (j_max (q,), T_row (n,), T_step (n-1,)))."""
     at = prob.leave_at
-    kw = dict(top_sqr=top, terms=_join(prob.terms, a, fj, fA, jT),
-              leave_terms=_join(prob.leave_terms, a_out, fj[at], fA[at], jT))
+    j_max, T_row, T_step = jT
+    fs = fj * T_row
+    kw = dict(top_sqr=top, terms=_join(prob.terms, a, fs, fA, j_max),
+              leave_terms=_join(prob.leave_terms, a_out, fj[at] * T_step[np.minimum(at, len(T_step) - 1)],
+                                fA[at], j_max))
     if getattr(prob, "step_terms", None) is not None:
-        kw["step_terms"] = _join(prob.step_terms, chord, np.minimum(fj[:-1], fj[1:]),
-                                 np.minimum(fA[:-1], fA[1:]), jT)
+        kw["step_terms"] = _join(prob.step_terms, chord, np.minimum(fj[:-1], fj[1:]) * T_step,
+                                 np.minimum(fA[:-1], fA[1:]), j_max)
     return replace(prob, **kw)
 
 
@@ -297,7 +359,7 @@ def _geometry(rho, ds, stop, j_max, top):
     return cap, share
 
 
-def _peaks(pc: _Pieces, s, T, norm):
+def _peaks(pc: _Pieces, s, T_step, norm):
     """Caps (idx, x_cap) that give every speed peak a plateau of at least ``T``.
 
     A ramp up followed within ``T`` by a ramp down whose normalised sizes
@@ -314,11 +376,12 @@ def _peaks(pc: _Pieces, s, T, norm):
     i, j = nz[:-1], nz[1:]
     ai, aj = pc.acc[i], pc.acc[j]
     gap = pc.t0[j] - (pc.t0[i] + pc.dur[i])
+    T = T_step[np.minimum(j // 4, len(T_step) - 1)]
     size = ai * norm[i // 4] - aj * norm[j // 4]
-    sel = (ai > 0) & (aj < 0) & (gap < T) & (size > 1.0 + 1e-6)
+    sel = (ai > 0) & (aj < 0) & (gap < T * (1.0 - 1e-9)) & (size > 1.0 + 1e-6)
     if not sel.any():
         return None
-    i, j, ai, aj, g = i[sel], j[sel], ai[sel], -aj[sel], gap[sel]
+    i, j, ai, aj, g, T = i[sel], j[sel], ai[sel], -aj[sel], gap[sel], T[sel]
     vp = pc.v0[i] + ai * pc.dur[i]
     K = 0.5 / ai + 0.5 / aj
     Tm = T * (1.0 + PLATEAU_MARGIN)
@@ -346,33 +409,39 @@ def _violations(rho, dt, limits):
     return out
 
 
-def _repair(pc: _Pieces, tau, x_pre, util, T):
-    """Per pre-filter sample: factors for the caps, the acceleration bounds and the jerk rows."""
-    n = len(x_pre)
+def _repair(pc: _Pieces, tau, x_f, util, T):
+    """Per pre-filter sample: a cap (mm²/s²) and factors for the acceleration bounds and
+    the jerk rows, from the finite-difference excesses ``util`` of the filtered plan.
+
+    Each excess asks for its place's filtered speed ``x_f`` times a factor (velocity
+    ``(target/r)²``, acceleration ``target/r``, jerk ``(target/r)^(2/3)`` for the
+    ``v³`` terms) as a *flat* cap over the pre-filter window that feeds it (a cap
+    shaped like the old profile would make new speed peaks), and the factor itself
+    for the bounds there.
+    """
+    n = len(x_f)
     r_v, r_a, r_j = util
     lim = 1.0 + REPAIR_RTOL
-    # per sample of the filtered plan: the factor its worst excess asks for
-    cap_f = np.ones(n)
-    acc_f = np.ones(n)
-    jerk_f = np.ones(n)
     with np.errstate(divide="ignore"):
         fv = np.where(r_v > lim, (REPAIR_TARGET / r_v) ** 2, 1.0)
         fa = np.where(r_a > lim, REPAIR_TARGET / r_a, 1.0)
         fjk = np.where(r_j > lim, REPAIR_TARGET / r_j, 1.0)
-    np.minimum(cap_f[1:], fv, out=cap_f[1:])
-    np.minimum(cap_f[:-1], fv, out=cap_f[:-1])
-    np.minimum(cap_f, fa, out=cap_f)
-    np.minimum(acc_f, fa, out=acc_f)
+    acc_f = fa.copy()  # per filtered sample
+    jerk_f = np.ones(n)
     np.minimum(jerk_f[1:], fjk, out=jerk_f[1:])
     np.minimum(jerk_f[:-1], fjk, out=jerk_f[:-1])
-    np.minimum(cap_f, jerk_f ** (2.0 / 3.0), out=cap_f)
+    cap_f = np.minimum(acc_f, jerk_f ** (2.0 / 3.0))
+    np.minimum(cap_f[1:], fv, out=cap_f[1:])
+    np.minimum(cap_f[:-1], fv, out=cap_f[:-1])
+    x_hi = np.maximum(x_f, np.concatenate((x_f[1:], x_f[-1:])))  # a step's faster end
+    level = np.where(cap_f < 1.0, cap_f * x_hi, np.inf)
     # a filtered sample at time t is fed by the pre-filter over [t - T, t]: pre-filter
     # sample k (arriving at a_k) feeds the filtered samples with t in [a_k, a_k + T]
     # (one sample more on each side: the stencils)
     a = pc.arrive
     lo = np.searchsorted(tau, a, side="left") - 2
-    hi = np.searchsorted(tau, a + T, side="right") + 1
-    return (range_min(cap_f, lo, hi) * x_pre, range_min(acc_f, lo, hi), range_min(jerk_f, lo, hi))
+    hi = np.searchsorted(tau, a + T, side="right") + 1  # T (n,): each sample's window
+    return range_min(level, lo, hi), range_min(acc_f, lo, hi), range_min(jerk_f, lo, hi)
 
 
 def limit_jerk(prob, model, jn, axes, samples, joints, machine, mode: str) -> Profile:
@@ -406,12 +475,13 @@ def limit_jerk(prob, model, jn, axes, samples, joints, machine, mode: str) -> Pr
         j_max = np.asarray(machine.jerk_max, dtype=float)
     else:
         j_max = np.full(axes.q, float(machine.motion.cartesian_jerk))
-    T = filter_width(axes.a_max, j_max)
-    jT = j_max * T
     dwell = np.asarray(samples.dwell, dtype=float)
     stop = prob.top_sqr <= 0.0
     stop[0] = stop[-1] = True
-    hold = dwell + np.where(stop, T, 0.0)
+    W = _Windows(samples.s, prob.free_sqr, a, j_max, filter_width(axes.a_max, j_max), stop)
+    T = W.T
+    jT = (j_max, W.T_row, W.T_step)
+    hold = dwell + np.where(stop, T, 0.0)  # a stop ends its stretch: it holds for that window
     hold[0] = dwell[0]
     top = np.array(prob.top_sqr, dtype=float)
     fj = np.ones(n)
@@ -426,7 +496,7 @@ def limit_jerk(prob, model, jn, axes, samples, joints, machine, mode: str) -> Pr
 
     def plan_once(top, fj, fA):
         p = solve(_problem(prob, top, a, a_out, chord, jT, fj, fA))
-        return p, _Pieces(samples.s, p.x, ds, p.acc, p.dec, prob.free_sqr, hold, T)
+        return p, _Pieces(samples.s, p.x, ds, p.acc, p.dec, prob.free_sqr, hold, W.T_step)
 
     # erode the caps (not the stops) and the jerk shares over +-T of the first plan
     _, pc = plan_once(top, fj, fA)
@@ -438,26 +508,27 @@ def limit_jerk(prob, model, jn, axes, samples, joints, machine, mode: str) -> Pr
     fj = range_min(fj, lo, hi)
 
     rounds = 0
-    while True:
-        rounds += 1
-        p, pc = plan_once(top, fj, fA)
-        norm = np.max(np.abs(a) / (jT[:, None] * fj), axis=0)
-        fix = _peaks(pc, samples.s, T, norm)
-        if _DEBUG:
-            print("round", rounds, "time", pc.arrive[-1], "peaks", 0 if fix is None else len(fix[0]))
-        if fix is not None and rounds < ROUNDS:
+    for _ in range(REPAIRS):
+        for _ in range(PEAK_ROUNDS):
+            rounds += 1
+            p, pc = plan_once(top, fj, fA)
+            norm = np.max(np.abs(a) / (j_max[:, None] * (W.T_row * fj)), axis=0)
+            fix = _peaks(pc, samples.s, W.T_step, norm)
+            if _DEBUG:
+                print("round", rounds, "time", pc.arrive[-1], "peaks", 0 if fix is None else len(fix[0]))
+            if fix is None:
+                break
             np.minimum.at(top, fix[0], fix[1])
-            continue
-        tau, speed = _filtered_times(pc, samples.s, T, stop)
+        tau, speed = _filtered_times(pc, samples.s, W)
         dt = np.diff(tau) - dwell[:-1]
-        if rho is None or rounds >= ROUNDS:
+        if rho is None:
             break
         util = _violations(rho, dt, limits)
         if _DEBUG:
             print("  util", [float(u.max()) for u in util], "filtered", tau[-1], [int(np.argmax(u)) for u in util])
         if max(float(u.max(initial=0.0)) for u in util) <= 1.0 + REPAIR_RTOL:
             break
-        cap_x, f_acc, f_jerk = _repair(pc, tau, p.x, util, T)
+        cap_x, f_acc, f_jerk = _repair(pc, tau, speed * speed, util, T)
         np.minimum(top, cap_x, out=top)
         top[stop] = 0.0
         np.minimum(fA, f_acc, out=fA)
