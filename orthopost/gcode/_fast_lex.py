@@ -146,6 +146,9 @@ class Words:
         ``LETTER_ORDER[c]`` (class byte ``65 + c``), built by the tokenizer's threads
     counts : (26,) int64, words per letter
     twice : (26,) bool, some line holds the letter more than once
+    point_first : (26,) bool, some word of the letter has a number that starts
+        with its point, no sign before it (``N.5``: the general lexer wants a
+        digit after N)
     word_lines : (l,) int64, 0-based lines that have words (increasing)
     first_pos : (l,) int32, byte offset of the first word of each of those lines
     line_start : (n_lines + 1,) int64, byte offset where each line starts
@@ -167,10 +170,12 @@ class Words:
     _SOURCE = ("letter", "value", "line", "pos", "signed", "first_word")
 
     def __init__(self, groups, twice, word_lines, first_pos, line_start, comments,
-                 percent_lines):
+                 percent_lines, point_first=None):
         self.groups = tuple(groups)
         self.counts = np.array([len(g.line) for g in self.groups], np.int64)
         self.twice = twice
+        self.point_first = np.zeros(len(self.groups), bool) if point_first is None \
+            else point_first
         self.word_lines = word_lines
         self.first_pos = first_pos
         self.line_start = line_start
@@ -262,7 +267,8 @@ def _numbers(buf: np.ndarray, s: np.ndarray, e: np.ndarray):
     ``buf`` : (n,) uint8 with ``n % 8 == 0`` (viewed as uint64 words); ``s``,
     ``e`` : (w,) int64 indices into ``buf`` with ``e - 16 >= 0`` and ``e + 8 <= n``.
     Returns ((w,) float64 values, each equal to Python's ``float`` of the run's
-    text, (w,) bool: the run starts with a sign); raises :class:`Bail`.
+    text, (w,) bool: the run starts with a sign, (w,) uint8: the class of its
+    first byte); raises :class:`Bail`.
     """
     u64 = buf.view(np.uint64)
     first = buf[s]
@@ -325,7 +331,7 @@ def _numbers(buf: np.ndarray, s: np.ndarray, e: np.ndarray):
         div = _DIV.take(idx)  # (take: no conversion of the uint8 index, unlike _DIV[idx])
     val = m.astype(np.float64)
     val /= div
-    return val, signed
+    return val, signed, first
 
 
 def _inside(pos, st, en):
@@ -516,9 +522,9 @@ def _chunk(text, a, b, max_line_length):
         raise Bail("a blank inside a word, a letter without a number or a number without "
                    "a letter")
     if len(rs):
-        vals, sgn = _numbers(back, rs, z[1::2] + 1)
+        vals, sgn, lead = _numbers(back, rs, z[1::2] + 1)
     else:
-        vals, sgn = np.empty(0), np.empty(0, bool)
+        vals, sgn, lead = np.empty(0), np.empty(0, bool), np.empty(0, np.uint8)
     nl_tok = np.flatnonzero(isnl)
     per_line = np.diff(nl_tok, prepend=-1) - 1  # words of each line
     lines = np.repeat(np.arange(len(nl), dtype=np.int32), per_line)
@@ -532,6 +538,10 @@ def _chunk(text, a, b, max_line_length):
     order = np.argsort(let, kind="stable")
     counts = np.diff(np.searchsorted(let[order], _LETTER_BOUNDS))
     g_line = lines[order]
+    point_first = np.zeros(len(LETTER_ORDER), bool)
+    lead = lead == np.uint8(10)  # the number starts with its point (".5")
+    if lead.any():
+        point_first[np.compress(lead, let) - np.uint8(65)] = True
     twice = np.zeros(len(LETTER_ORDER), bool)
     dup = np.flatnonzero(g_line[1:] == g_line[:-1]) + 1  # few: mostly letter boundaries
     if len(dup):
@@ -540,8 +550,8 @@ def _chunk(text, a, b, max_line_length):
         same = dup > ends[grp] - counts[grp]
         twice[grp[same]] = True
     return dict(counts=counts, line=g_line, value=vals[order], pos=pos[order],
-                signed=sgn[order], twice=twice, word_lines=word_lines, first_pos=first_pos,
-                nl=nl + (a - _PAD), pct=pl, comments=comments)
+                signed=sgn[order], twice=twice, point_first=point_first, word_lines=word_lines,
+                first_pos=first_pos, nl=nl + (a - _PAD), pct=pl, comments=comments)
 
 
 #: Threads that tokenize chunks at once (numpy releases the GIL inside each call).
@@ -623,9 +633,11 @@ def _merge(parts, run=map) -> Words:
                         for f in ("value", "line", "pos", "signed")]):
         pass
     twice = np.zeros(n_let, bool)
+    point_first = np.zeros(n_let, bool)
     pcts, comments = [], []
     for k, p in enumerate(parts):
         twice |= p["twice"]
+        point_first |= p["point_first"]
         if len(p["pct"]):
             pcts.append(p["pct"] + line0[k])
         comments.extend((ln + int(line0[k]), col, t) for ln, col, t in p["comments"])
@@ -635,4 +647,4 @@ def _merge(parts, run=map) -> Words:
         else np.empty(0, np.int32)
     line_start = np.concatenate([np.zeros(1, np.int64)] + [p["nl"] + 1 for p in parts])
     return Words(groups, twice, word_lines, first_pos, line_start, comments,
-                 np.concatenate(pcts) if pcts else np.empty(0, np.int64))
+                 np.concatenate(pcts) if pcts else np.empty(0, np.int64), point_first)

@@ -24,7 +24,7 @@ _WORD = re.compile(r"([A-Za-z])([-+]?[0-9.]+)")
 
 
 def oracle(text: str):
-    """(letter index, value, line, byte offset, signed) of every word, in source order."""
+    """(letter index, value, line, byte offset, signed, text) of every word, in source order."""
     out = []
     offset = 0
     for ln, line in enumerate(text.split("\n")):
@@ -32,7 +32,7 @@ def oracle(text: str):
         for m in _WORD.finditer(blanked):
             num = m.group(2)
             out.append((LETTER_ORDER.index(m.group(1).upper()), float(num), ln,
-                        offset + m.start(), num[0] in "+-"))
+                        offset + m.start(), num[0] in "+-", num))
         offset += len(line) + 1
     return out
 
@@ -52,6 +52,7 @@ def check(text: str, w=None):
         assert w.counts[c] == len(mine)
         lines = [x[2] for x in mine]
         assert bool(w.twice[c]) == (len(set(lines)) < len(lines)), LETTER_ORDER[c]
+        assert bool(w.point_first[c]) == any(x[5].startswith(".") for x in mine)
     # source order, merged from the groups on demand
     assert w.letter.tolist() == [65 + x[0] for x in words]
     assert w.value.tolist() == [x[1] for x in words]
@@ -95,6 +96,8 @@ def test_small_programs():
     check("N10 G1 X1 X2 (x9) ; y8\ng2 x-1 y+2.5 i.5 j-.25\n")
     w = check("G90 G21 M3 M8\nX1 Y2 Y3\n")
     assert w.twice.tolist() == [c in "GMY" for c in LETTER_ORDER]
+    w = check("N.5 X-.5 Y.25\nZ0.5 I+.1\n")
+    assert w.point_first.tolist() == [c in "NY" for c in LETTER_ORDER]
 
 
 def test_bytes_input_reads_like_text():
@@ -137,7 +140,7 @@ def test_a_huge_line_bails_before_its_chunk_is_built(monkeypatch, where):
 words_st = st.lists(st.tuples(
     st.sampled_from("GMXYZIJKRFSNPQTHxyzg"),
     st.sampled_from(["", "-", "+"]),
-    st.text("0123456789", min_size=1, max_size=6),
+    st.text("0123456789", max_size=6),
     st.sampled_from(["", "."]),
     st.text("0123456789", max_size=6),
     st.sampled_from([" ", "", "  ", " (c) ", "\n", "\n\n", " ;x\n"]),
@@ -149,6 +152,8 @@ words_st = st.lists(st.tuples(
 def test_random_programs(words, chunk):
     text = ""
     for letter, sign, a, point, b, sep in words:
+        if not a + b:  # a digit somewhere (".5", "5.", "5")
+            a = "7"
         text += f"{letter}{sign}{a}{point}{b}" + (sep if sep.strip() or "\n" in sep else " ")
     old = _fast_lex.CHUNK_BYTES
     _fast_lex.CHUNK_BYTES = chunk
