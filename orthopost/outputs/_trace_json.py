@@ -20,6 +20,9 @@ Number formats (every one valid JSON, RFC 8259):
   such quantities in a trace; it keeps the power-of-ten table exact).
 * int: decimal, right-aligned, padded with leading spaces to the hole width.
 * bool: ``true`` / ``false``.
+* time (``"t"``): not JSON -- an 8-byte little-endian unsigned integer, for the
+  binary log/publish times of the MCAP Message record headers a template may
+  carry (literal parts may be ``bytes`` for the rest of those headers).
 
 Digits come from lookup tables (five digits per gather), not from Python string
 formatting, so a float costs a few tens of nanoseconds.
@@ -72,7 +75,7 @@ def _format_floats(v: np.ndarray) -> np.ndarray:
     np.clip(e, -300, 308, out=e)
     m = a / np.take(_POW10, e + 300)
     big = m >= 10.0
-    m[big] *= 0.1
+    m *= np.where(big, 0.1, 1.0)  # x * 1.0 == x: the same values as scaling only where big
     e += big
     q = np.rint(m * 1e9).astype(np.int64)
     carry = q >= 10 ** _SIG  # 9.9999999996 rounds up to 10.000000000
@@ -82,7 +85,8 @@ def _format_floats(v: np.ndarray) -> np.ndarray:
     e[a == 0.0] = 0
     g_hi = q // 100_000
     out = np.empty(n, dtype=_FLOAT_REC)
-    out["sign"] = np.where(np.signbit(v) & (a != 0.0), _MINUS, _SPACE)
+    neg = np.signbit(v) & (a != 0.0)
+    out["sign"] = neg.view(np.uint8) * np.uint8(_MINUS - _SPACE) + np.uint8(_SPACE)
     out["hi"] = np.take(_MANT_HI, g_hi)
     out["lo"] = np.take(_DIGITS5_V, q - g_hi * 100_000)
     out["exp"] = np.take(_EXP, np.clip(e, -300, 308) + 300)
@@ -155,11 +159,22 @@ class Hole:
             return _format_ints(values, self.width)
         if self.kind == "b":
             return _format_bools(values)
+        if self.kind == "t":
+            return _format_times(values)
         raise ValueError(f"unknown hole kind {self.kind!r}")
 
     @property
     def size(self) -> int:
-        return {"f": FLOAT_WIDTH, "b": 5}.get(self.kind, self.width)
+        return {"f": FLOAT_WIDTH, "b": 5, "t": 8}.get(self.kind, self.width)
+
+
+def _format_times(v: np.ndarray) -> np.ndarray:
+    """(n,) int64 ns -> (n, 8) uint8, little-endian unsigned."""
+    v = np.ascontiguousarray(v, dtype="<u8")
+    return v.view(np.uint8).reshape(len(v), 8)
+
+
+_FORMAT = {"f": (np.float64, _format_floats), "b": (bool, _format_bools), "t": (np.int64, _format_times)}
 
 
 class Template:
@@ -167,23 +182,24 @@ class Template:
 
     Parameters
     ----------
-    parts : sequence of ``str`` (literal JSON text) and :class:`Hole`
+    parts : sequence of ``str`` (literal JSON text), ``bytes`` (literal bytes)
+        and :class:`Hole`
     """
 
     def __init__(self, parts):
         self.parts = tuple(parts)
         self.holes = tuple(p for p in self.parts if isinstance(p, Hole))
-        self.width = sum(len(p.encode()) if isinstance(p, str) else p.size for p in self.parts)
+        self.width = sum(p.size if isinstance(p, Hole) else len(_bytes(p)) for p in self.parts)
         # literal runs and hole positions, holes grouped by (kind, width)
         self._literals, groups, pos, k = [], {}, 0, 0
         self._omit = []  # (hole index, first byte to blank, end of the hole)
         last_literal = b""
         for p in self.parts:
-            if isinstance(p, str):
-                b = np.frombuffer(p.encode(), dtype=np.uint8)
+            if not isinstance(p, Hole):
+                b = np.frombuffer(_bytes(p), dtype=np.uint8)
                 if len(b):
                     self._literals.append((pos, b))
-                last_literal = p.encode()
+                last_literal = _bytes(p)
                 pos += len(b)
             else:
                 if p.omit_nonfinite:
@@ -205,8 +221,9 @@ class Template:
 
         Holes of one kind are formatted together (one call over all their
         values), so the per-call cost of numpy is paid once per kind, not per
-        hole.  ``out``, if given, is an (n, width) uint8 array (a view into a
-        larger buffer is fine) to render into.
+        hole; a column passed for several holes (the same array object) is
+        formatted once.  ``out``, if given, is an (n, width) uint8 array (a view
+        into a larger buffer is fine) to render into.
         """
         columns = list(columns)
         if len(columns) != len(self.holes):
@@ -223,20 +240,32 @@ class Template:
         if n == 0:
             return out
         for kind, width, holes in self._groups:
-            if kind == "f":
-                block = _format_floats(np.stack([np.asarray(columns[k], dtype=np.float64) for k, _ in holes],
-                                                axis=1).reshape(-1))
-            elif kind == "i":
-                block = _format_ints(np.stack([np.asarray(columns[k], dtype=np.int64) for k, _ in holes],
-                                              axis=1).reshape(-1), width)
+            # each distinct column once
+            slot: dict[int, int] = {}
+            unique = []
+            for k, _ in holes:
+                if id(columns[k]) not in slot:
+                    slot[id(columns[k])] = len(unique)
+                    unique.append(columns[k])
+            if kind == "i":
+                dtype, fmt = np.int64, lambda v, width=width: _format_ints(v, width)
             else:
-                block = _format_bools(np.stack([np.asarray(columns[k], dtype=bool) for k, _ in holes],
-                                               axis=1).reshape(-1))
-            block = block.reshape(n, len(holes), -1)
-            for j, (_, pos) in enumerate(holes):
-                out[:, pos:pos + block.shape[2]] = block[:, j]
+                dtype, fmt = _FORMAT[kind]
+            if len(unique) == 1:
+                values = np.asarray(unique[0], dtype=dtype)
+            else:
+                values = np.empty((n, len(unique)), dtype=dtype)
+                for j, c in enumerate(unique):
+                    values[:, j] = c
+            block = fmt(values.reshape(-1)).reshape(n, len(unique), -1)
+            for k, pos in holes:
+                out[:, pos:pos + block.shape[2]] = block[:, slot[id(columns[k])]]
         for k, start, end in self._omit:
             bad = ~np.isfinite(np.asarray(columns[k], dtype=np.float64))
             if bad.any():
                 out[bad, start:end] = _SPACE
         return out
+
+
+def _bytes(p) -> bytes:
+    return p.encode() if isinstance(p, str) else bytes(p)

@@ -1,206 +1,191 @@
-"""Laying out the trace's messages in time order, chunk by chunk.
+"""Laying out the trace's messages: the per-sample steps rendered in bulk, cut into chunks.
 
-Per-sample channels ("bulk": one message per kept sample, or per kept
-transform sample) are rendered block by block from their templates into one
-``(steps, bytes)`` array, every step's records side by side, so a block's
-records in file order are that array's bytes (minus the records of channels
-absent at a step).  Sparse messages (scenes, logs, the static transform) are
-spliced in after every step of the same or earlier time; the result is cut
-into chunks of about :data:`CHUNK_BYTES`.
+A **step** is one kept sample: one message on each per-sample topic present
+(``/path``, ``/joints``, ``/conditioning``, ``/bars``, in that order), then, at
+the steps ``/tf`` keeps, a ``foxglove.FrameTransforms`` message.  All the
+per-sample messages of a step are *one* row of a :class:`StepLayout`
+template -- the binary Message record headers included -- so a block of steps
+renders as one ``(steps, bytes)`` array in one pass: every float of every
+topic formatted by one call, each shared column (``t``, ``sample``, ``line``,
+the log time) formatted once.  ``/tf`` rows are rendered apart and joined in
+after their steps.
+
+A :class:`Chunker` takes the messages in file order, in pieces of any size,
+and cuts them greedily into chunks of at most :data:`CHUNK_BYTES` (a message
+larger than that gets a chunk of its own).  Where the cuts fall depends only
+on the sequence of messages, never on how it was handed over: a trace
+written chunk by chunk (streaming) gets the same chunks as one written at once.
 """
 
 from __future__ import annotations
 
-from collections import deque
-from concurrent.futures import ThreadPoolExecutor
+import struct
 from dataclasses import dataclass
 
 import numpy as np
 
-from ._trace_json import Template
+from ._trace_json import Hole, Template
 from ._trace_mcap import BulkMcapWriter, message_headers
 
-__all__ = ["Bulk", "Sparse", "write_messages", "CHUNK_BYTES", "RENDER_BYTES"]
+__all__ = ["CHUNK_BYTES", "RENDER_BYTES", "Piece", "StepLayout", "Chunker", "sparse_piece"]
 
-#: target uncompressed size of a chunk (bytes)
-CHUNK_BYTES = 1 << 20
-#: bytes of messages rendered per numpy pass (larger passes amortize numpy's per-call cost)
-RENDER_BYTES = 4 << 20
+#: target uncompressed size of a chunk (bytes); zstd level 1 compresses 4 MiB
+#: chunks a little better than 1 MiB ones, and the per-chunk work is amortized
+CHUNK_BYTES = 4 << 20
+#: bytes of step messages rendered per numpy pass (larger passes amortize numpy's per-call cost)
+RENDER_BYTES = 8 << 20
 
-
-@dataclass
-class Bulk:
-    """Messages of one channel, one per kept step (a subset of the steps)."""
-
-    channel: int
-    template: Template
-    columns: object  # columns(lo, hi) -> one array per hole, for messages lo..hi-1
-    step: np.ndarray  # (n,) int64, index into the step list, increasing
-
-    @property
-    def record_len(self) -> int:
-        return 31 + self.template.width
+_OP_MESSAGE = 0x05
+_MESSAGE_FIXED = 2 + 4 + 8 + 8  # Message record content before the payload
 
 
 @dataclass
-class Sparse:
-    channel: int
-    log_time: int
-    data: bytes
+class Piece:
+    """Consecutive Message records: their bytes and, per message, channel, log time, record length."""
+
+    data: np.ndarray  # (bytes,) uint8
+    channel: np.ndarray  # (k,) int64
+    log_time: np.ndarray  # (k,) int64 ns
+    length: np.ndarray  # (k,) int64
+
+    def __len__(self) -> int:
+        return len(self.channel)
 
 
-def _render_steps(bulks: list[Bulk], step_ns: np.ndarray, a: int, b: int):
-    """Message records of every bulk channel for steps [a, b), in file order.
+def _record_template(channel: int, json_parts: list, json_width: int) -> list:
+    """Template parts of one whole Message record: header (log and publish time holes) + JSON."""
+    head = struct.pack("<BQHI", _OP_MESSAGE, _MESSAGE_FIXED + json_width, channel, 0)
+    return [head, Hole("t"), Hole("t"), *json_parts]
 
-    Returns a piece ``(data, channel, log_time, length, step)``: the records'
-    bytes (uint8) and, per message, its channel, log time, record length and step.
+
+class StepLayout:
+    """Renders steps: the sample topics' records as one template row, ``/tf`` records beside.
+
+    Parameters
+    ----------
+    sample : list of (channel id, JSON template parts, column names) for the
+        per-sample topics present, in file order; the names give the column
+        of each hole, in order
+    tf : (channel id, JSON template) of ``/tf``, or None
     """
-    width = sum(bk.record_len for bk in bulks)
-    full = np.empty((b - a, width), dtype=np.uint8)
-    present = np.zeros((b - a, len(bulks)), dtype=bool)
-    col = 0
-    for j, bk in enumerate(bulks):
-        lo, hi = np.searchsorted(bk.step, [a, b])
-        if hi > lo:
-            rows = bk.step[lo:hi] - a
-            head = message_headers(bk.channel, step_ns[bk.step[lo:hi]], bk.template.width)
-            cols = bk.columns(lo, hi)
-            if hi - lo == b - a:  # every step present: render in place
-                full[:, col:col + 31] = head
-                bk.template.render(cols, out=full[:, col + 31:col + bk.record_len])
-            else:
-                full[rows, col:col + 31] = head
-                full[rows, col + 31:col + bk.record_len] = bk.template.render(cols)
-            present[rows, j] = True
-        col += bk.record_len
-    lens = np.array([bk.record_len for bk in bulks], dtype=np.int64)
-    if present.all():
-        data = full.reshape(-1)
-    elif present[:, :-1].all():
-        data = _interleave_last(full, present[:, -1], int(lens[-1]))
-    else:
-        data = full[np.repeat(present, lens, axis=1)]
-    flat = present.reshape(-1)
-    channel = np.tile(np.array([bk.channel for bk in bulks], dtype=np.int64), b - a)[flat]
-    log_time = np.repeat(step_ns[a:b], len(bulks))[flat]
-    length = np.tile(lens, b - a)[flat]
-    step = np.repeat(np.arange(a, b, dtype=np.int64), len(bulks))[flat]
-    return data, channel, log_time, length, step
+
+    def __init__(self, sample, tf=None):
+        parts, names, self.channels, self.lengths = [], [], [], []
+        for cid, json_parts, cols in sample:
+            width = Template(json_parts).width
+            parts += _record_template(cid, json_parts, width)
+            names += ["ns", "ns", *cols]
+            self.channels.append(cid)
+            self.lengths.append(31 + width)
+        self.step = Template(parts) if sample else None
+        self.names = names
+        self.width = sum(self.lengths)
+        self.tf_channel = tf[0] if tf else None
+        self.tf = Template(_record_template(tf[0], list(tf[1].parts), tf[1].width)) if tf else None
+        self.tf_width = self.tf.width if tf else 0
+
+    def steps_per_block(self) -> int:
+        return int(min(max(1, RENDER_BYTES // max(self.width + self.tf_width // 10, 1)), 1 << 16))
+
+    def render(self, columns: dict, ns: np.ndarray, tf_rows: np.ndarray, tf_columns) -> Piece:
+        """The records of ``n`` steps.
+
+        Parameters
+        ----------
+        columns : name -> (n,) array, every name of the sample topics' holes
+        ns : (n,) int64, log time of each step
+        tf_rows : (m,) int, increasing, the steps that carry a ``/tf`` message
+        tf_columns : the ``/tf`` JSON template's columns for those m steps
+        """
+        n, m = len(ns), len(tf_rows)
+        cols = dict(columns, ns=ns)
+        rows = (self.step.render([cols[k] for k in self.names]) if self.step is not None
+                else np.zeros((n, 0), dtype=np.uint8))
+        s = len(self.channels)
+        if m == 0:
+            data = rows.reshape(-1)
+        else:
+            tfr = self.tf.render([ns[tf_rows], ns[tf_rows], *tf_columns])
+            w, wt = self.width, self.tf_width
+            flat, tflat = memoryview(rows.reshape(-1)), memoryview(tfr.reshape(-1))
+            parts, prev = [], 0
+            for j, r in enumerate(tf_rows.tolist()):
+                parts.append(flat[prev * w:(r + 1) * w])
+                parts.append(tflat[j * wt:(j + 1) * wt])
+                prev = r + 1
+            parts.append(flat[prev * w:])
+            data = np.frombuffer(b"".join(parts), dtype=np.uint8)
+        present = np.zeros((n, s + 1), dtype=bool)
+        present[:, :s] = True
+        present[tf_rows, s] = True
+        flat_present = present.reshape(-1)
+        channel = np.tile(np.array([*self.channels, self.tf_channel or 0], dtype=np.int64), n)[flat_present]
+        length = np.tile(np.array([*self.lengths, self.tf_width], dtype=np.int64), n)[flat_present]
+        log_time = np.repeat(np.asarray(ns, dtype=np.int64), s + 1)[flat_present]
+        return Piece(data, channel, log_time, length)
 
 
-def _interleave_last(full: np.ndarray, has_last: np.ndarray, last_len: int) -> np.ndarray:
-    """Bytes of ``full`` (steps, width) without the last channel's columns where it is absent.
-
-    The usual case (every channel at every step but ``/tf``, at a tenth of the
-    steps) as contiguous runs joined once, instead of a byte mask over the block.
-    """
-    steps, width = full.shape
-    head = width - last_len
-    rows = np.nonzero(has_last)[0]
-    flat = full.reshape(-1)
-    pieces, prev = [], 0
-    for r in rows.tolist():
-        if r > prev:  # steps prev..r-1 without the last channel
-            pieces.append(full[prev:r, :head].reshape(-1))
-        pieces.append(flat[r * width:(r + 1) * width])  # step r, with it
-        prev = r + 1
-    if prev < steps:
-        pieces.append(full[prev:, :head].reshape(-1))
-    return np.concatenate(pieces) if pieces else np.zeros(0, dtype=np.uint8)
+def sparse_piece(items) -> Piece:
+    """Messages given one by one: ``items`` of (channel, log time ns, payload bytes)."""
+    datas, chans, times, lens = [], [], [], []
+    for channel, log_time, payload in items:
+        head = message_headers(channel, np.array([log_time], dtype=np.int64), len(payload))
+        datas += [head.tobytes(), payload]
+        chans.append(channel)
+        times.append(log_time)
+        lens.append(31 + len(payload))
+    return Piece(np.frombuffer(b"".join(datas), dtype=np.uint8), np.array(chans, dtype=np.int64),
+                 np.array(times, dtype=np.int64), np.array(lens, dtype=np.int64))
 
 
-def _sparse_piece(s: Sparse):
-    head = message_headers(s.channel, np.array([s.log_time], dtype=np.int64), len(s.data))
-    return (np.concatenate([head.reshape(-1), np.frombuffer(s.data, dtype=np.uint8)]),
-            np.array([s.channel], dtype=np.int64), np.array([s.log_time], dtype=np.int64),
-            np.array([31 + len(s.data)], dtype=np.int64), None)
+def join_pieces(pieces) -> Piece:
+    pieces = [p for p in pieces if len(p)]
+    if not pieces:
+        return Piece(np.zeros(0, np.uint8), *(np.zeros(0, np.int64) for _ in range(3)))
+    if len(pieces) == 1:
+        return pieces[0]
+    return Piece(np.concatenate([p.data for p in pieces]),
+                 *(np.concatenate([getattr(p, f) for p in pieces]) for f in ("channel", "log_time", "length")))
 
 
-def _slice(piece, i: int, j: int):
-    """Messages [i, j) of a piece."""
-    data, channel, log_time, length, step = piece
-    off = np.concatenate([[0], np.cumsum(length)])
-    return (data[off[i]:off[j]], channel[i:j], log_time[i:j], length[i:j],
-            None if step is None else step[i:j])
+class Chunker:
+    """Cuts a stream of messages into chunks for ``writer`` (see the module docstring)."""
 
+    def __init__(self, writer: BulkMcapWriter, chunk_bytes: int = CHUNK_BYTES):
+        self.writer = writer
+        self.chunk_bytes = chunk_bytes
+        self._pending: list[tuple] = []  # (data, channel, log_time, length) slices
+        self._size = 0
 
-def _pieces(bulks, step_ns, sparse: list[Sparse]):
-    """Yield pieces of messages in file (time) order: bulk steps rendered in large
-    blocks (numpy's per-call cost amortized), sparse messages spliced in."""
-    n_steps = len(step_ns)
-    sparse = sorted(sparse, key=lambda s: s.log_time)
-    # a sparse message goes after every step of the same or earlier time
-    pos = np.searchsorted(step_ns, [s.log_time for s in sparse], side="right").tolist()
-    per_step = max(sum(bk.record_len for bk in bulks), 1)
-    steps_per_block = int(min(max(1, RENDER_BYTES // per_step), 65536))
-    blocks = [(a, min(n_steps, a + steps_per_block)) for a in range(0, n_steps, steps_per_block)] if bulks else []
-    k = 0
-    # blocks are rendered one ahead on a worker thread (numpy releases the GIL),
-    # while this thread hands the previous block to the chunk writer
-    with ThreadPoolExecutor(max_workers=1) as pool:
-        ahead = deque(pool.submit(_render_steps, bulks, step_ns, a, b) for a, b in blocks[:2])
-        for i, (a, b) in enumerate(blocks):
-            piece = ahead.popleft().result()
-            if i + 2 < len(blocks):
-                ahead.append(pool.submit(_render_steps, bulks, step_ns, *blocks[i + 2]))
-            yield from _splice(piece, a, b, sparse, pos, k)
-            k = _consumed(sparse, pos, k, b)
-    for s in sparse[k:]:
-        yield _sparse_piece(s)
-
-
-def _consumed(sparse, pos, k, b):
-    """Index of the first sparse message that goes after step ``b - 1``."""
-    while k < len(sparse) and pos[k] < b:
-        k += 1
-    return k
-
-
-def _splice(piece, a, b, sparse, pos, k):
-    """The messages of steps [a, b) with the sparse messages that fall among them."""
-    while k < len(sparse) and pos[k] <= a:
-        yield _sparse_piece(sparse[k])
-        k += 1
-    start = 0
-    while k < len(sparse) and pos[k] < b:
-        cut = int(np.searchsorted(piece[4], pos[k]))
-        if cut > start:
-            yield _slice(piece, start, cut)
-        yield _sparse_piece(sparse[k])
-        start = cut
-        k += 1
-    if start < len(piece[1]):
-        yield _slice(piece, start, len(piece[1])) if start else piece
-
-
-def write_messages(writer: BulkMcapWriter, bulks, step_ns, sparse: list[Sparse]) -> None:
-    """Lay out every message in time order and hand them to ``writer`` in ~CHUNK_BYTES chunks."""
-    pending, size = [], 0
-
-    def flush():
-        nonlocal pending, size
-        if pending:
-            data = np.concatenate([p[0] for p in pending]) if len(pending) > 1 else pending[0][0]
-            channel = np.concatenate([p[1] for p in pending])
-            log_time = np.concatenate([p[2] for p in pending])
-            length = np.concatenate([p[3] for p in pending])
-            writer.add_chunk(data, channel, log_time, np.cumsum(length) - length)
-        pending, size = [], 0
-
-    for piece in _pieces(bulks, step_ns, sparse):
-        while len(piece[1]):
-            room = CHUNK_BYTES - size
-            cum = np.cumsum(piece[3])
-            take = int(np.searchsorted(cum, room, side="right"))
-            if take == 0 and size == 0:
-                take = 1  # one message larger than a chunk gets a chunk of its own
-            if take == 0:
-                flush()
+    def add(self, piece: Piece) -> None:
+        k = len(piece)
+        if k == 0:
+            return
+        off = np.zeros(k + 1, dtype=np.int64)
+        np.cumsum(piece.length, out=off[1:])
+        i = 0
+        while i < k:
+            room = self.chunk_bytes - self._size
+            # messages i..j-1 fit in the room left
+            j = int(np.searchsorted(off, off[i] + room, side="right")) - 1
+            if j == i and self._size == 0:
+                j = i + 1  # one message larger than a chunk gets a chunk of its own
+            if j == i:
+                self.flush()
                 continue
-            head = piece if take == len(piece[1]) else _slice(piece, 0, take)
-            pending.append(head)
-            size += int(cum[take - 1])
-            piece = _slice(piece, take, len(piece[1])) if take < len(piece[1]) else ((), (), (), (), None)
-            if size >= CHUNK_BYTES or len(piece[1]):
-                flush()
-    flush()
+            self._pending.append((piece.data[off[i]:off[j]], piece.channel[i:j], piece.log_time[i:j],
+                                  piece.length[i:j]))
+            self._size += int(off[j] - off[i])
+            i = j
+            if self._size >= self.chunk_bytes or i < k:
+                self.flush()
+
+    def flush(self) -> None:
+        """Write the messages pending as one chunk."""
+        if not self._pending:
+            return
+        p = self._pending
+        data = p[0][0] if len(p) == 1 else np.concatenate([x[0] for x in p])
+        channel, log_time, length = (np.concatenate([x[f] for x in p]) for f in (1, 2, 3))
+        self.writer.add_chunk(data, channel, log_time, np.cumsum(length) - length)
+        self._pending, self._size = [], 0

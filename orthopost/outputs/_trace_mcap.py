@@ -51,6 +51,8 @@ from mcap.records import (
 __all__ = ["BulkMcapWriter", "MESSAGE_HEADER", "message_headers"]
 
 MAGIC = b"\x89MCAP0\r\n"
+#: chunks compressed at once (each on its own thread)
+COMPRESS_THREADS = 2
 
 #: Message record header: opcode, record length, channel id, sequence, log time, publish time
 MESSAGE_HEADER = np.dtype([("op", "u1"), ("len", "<u8"), ("channel", "<u2"), ("sequence", "<u4"),
@@ -96,7 +98,7 @@ class BulkMcapWriter:
     ----------
     f : binary file open for writing
     zstd_level : zstd compression level of the chunks (1: ~750 MB/s here, and on trace
-        JSON the same ratio as level 3, ~8x)
+        JSON a better ratio than level 3, ~8.6x against 7.9x, at 1.4x its speed)
     library : the Header's library string
     """
 
@@ -105,9 +107,11 @@ class BulkMcapWriter:
         self._out = _CrcStream(f)
         self._rb = RecordBuilder()
         self._zstd_level = zstd_level
-        # chunks are compressed (and CRC'd) on a worker thread while the caller
-        # lays out the next one; zstd and zlib release the GIL
-        self._pool = ThreadPoolExecutor(max_workers=1)
+        # chunks are compressed (and CRC'd) on worker threads while the caller
+        # lays out the next ones (zstd and zlib release the GIL); each chunk is
+        # compressed on its own and written in call order, so the bytes never
+        # depend on the threads' timing
+        self._pool = ThreadPoolExecutor(max_workers=COMPRESS_THREADS)
         self._pending: deque = deque()
         self._schemas: list[Schema] = []
         self._channels: list[Channel] = []
@@ -164,7 +168,7 @@ class BulkMcapWriter:
         job = self._pool.submit(self._compress, records)
         self._pending.append((job, len(records), np.asarray(channel), np.asarray(log_time),
                               np.asarray(offset)))
-        while len(self._pending) > 2:
+        while len(self._pending) > COMPRESS_THREADS + 1:
             self._write_chunk(*self._pending.popleft())
 
     def _compress(self, records: np.ndarray):
@@ -182,19 +186,21 @@ class BulkMcapWriter:
                       message_end_time=t1, uncompressed_crc=crc, uncompressed_size=size)
         start = self._out.pos
         length = self._emit(chunk)
-        # one MessageIndex record per channel present in the chunk
+        # one MessageIndex record per channel present in the chunk, in channel id order
         index_start = self._out.pos
         offsets: dict[int, int] = {}
-        for cid in np.unique(channel):
-            sel = channel == cid
-            m = int(sel.sum())
-            body = np.empty((m, 2), dtype="<u8")
-            body[:, 0] = log_time[sel]
-            body[:, 1] = offset[sel]
-            head = struct.pack("<BQHI", Opcode.MESSAGE_INDEX, 2 + 4 + 16 * m, int(cid), 16 * m)
-            offsets[int(cid)] = self._out.pos
-            self._out.write(head + body.tobytes())
-            self._counts[int(cid)] += m
+        order = np.argsort(channel, kind="stable")
+        body = np.empty((k, 2), dtype="<u8")
+        body[:, 0] = log_time[order]
+        body[:, 1] = offset[order]
+        ids, first = np.unique(channel[order], return_index=True)
+        ends = np.append(first[1:], k)
+        for cid, a, b in zip(ids.tolist(), first.tolist(), ends.tolist()):
+            m = b - a
+            head = struct.pack("<BQHI", Opcode.MESSAGE_INDEX, 2 + 4 + 16 * m, cid, 16 * m)
+            offsets[cid] = self._out.pos
+            self._out.write(head + body[a:b].tobytes())
+            self._counts[cid] += m
         self._chunk_indexes.append(ChunkIndex(
             message_start_time=t0, message_end_time=t1, chunk_start_offset=start,
             chunk_length=length, message_index_offsets=offsets,

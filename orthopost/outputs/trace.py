@@ -1,7 +1,10 @@
 """The MCAP trace: per-sample machine quantities for review in Foxglove.
 
-Entry point: :func:`write_trace`.  Topics, fields and units are documented in
-``docs/trace.md``; every channel's JSON Schema is a file under
+Entry points: :func:`write_trace` (a whole pipeline Result) and
+:class:`TraceWriter` (the same file written chunk by chunk while a program
+streams through the pipeline; ``write_trace`` is its one-chunk case, and any
+split of a program gives the same bytes).  Topics, fields and units are
+documented in ``docs/trace.md``; every channel's JSON Schema is a file under
 ``orthopost/outputs/schemas/`` (the orthopost channels' field order is their
 schema's property order).
 
@@ -11,22 +14,35 @@ Samples are densified in space (every 0.5 mm), so in time they are sparse at
 low feed and dense at rapid feed.  The trace keeps, for every interval
 ``[k/rate, (k+1)/rate)`` of planned machine time, the **first sample** that
 falls into it -- actual samples, never interpolated values, each message
-stamped with its sample's own planned time -- plus the first and last sample
-and the worst sample of every diagnostic, so decimation never hides a
-violation.  ``/tf`` uses the same rule at ``transform_rate_hz`` over the
-samples already kept (a subset of them), skipping unreachable samples.
+stamped with its sample's own planned time -- plus the last sample and the
+worst sample of every diagnostic, so decimation never hides a violation.
+``/tf`` uses the same rule at ``transform_rate_hz`` over the first samples of
+the intervals (and the last sample), skipping unreachable samples.
 
-Times are nanoseconds from program start (``round(t * 1e9)``), never
-decreasing in file order; sparse messages (scenes, logs, static transform)
-sit after every sample message of the same or earlier time.
+Layout
+------
+Times are nanoseconds from program start (``round(t * 1e9)``, never
+decreasing along the samples).  The data section holds first the *body*: the
+kept samples' messages in time order (each sample's per-sample topics, then
+its ``/tf``), written while the chunks arrive.  What needs the whole program
+follows at close, in chunks of its own sorted by time: the worst samples of
+the diagnostics that decimation did not keep already, the static messages at
+t = 0 (``/tf``'s machine frame, the three scenes) and one ``/diagnostics`` log
+per diagnostic; then the attachments and metadata, the summary and indexes.
+Those last chunks overlap the body in time, which MCAP allows: readers in log
+time order (Foxglove, ``mcap`` readers with the index) merge them by the
+chunk and message indexes.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import math
 import os
+import signal
+import threading
 from dataclasses import dataclass
 from importlib import resources
 
@@ -36,11 +52,11 @@ from .. import diagnostics as _diag
 from .._version import __version__
 from . import _trace_scene as scene
 from ._trace_json import Hole, Template
-from ._trace_layout import Bulk, Sparse, write_messages
+from ._trace_layout import Chunker, Piece, StepLayout, join_pieces, sparse_piece
 from ._trace_mcap import BulkMcapWriter
 from .atomic import atomic_open
 
-__all__ = ["TOPICS", "TraceSummary", "write_trace", "load_schema", "decimate"]
+__all__ = ["TOPICS", "TraceSummary", "TraceWriter", "write_trace", "load_schema", "decimate"]
 
 #: topic -> (schema name, what it carries); the default set is all of them
 TOPICS: dict[str, tuple[str, str]] = {
@@ -67,7 +83,7 @@ def load_schema(name: str) -> bytes:
 
 @dataclass(frozen=True)
 class TraceSummary:
-    """What :func:`write_trace` wrote.
+    """What :func:`write_trace` (or :meth:`TraceWriter.close`) wrote.
 
     Attributes
     ----------
@@ -101,20 +117,30 @@ def decimate(t: np.ndarray, rate_hz: float, keep=()) -> np.ndarray:
 
     Returns
     -------
-    (k,) int64, sorted, unique
+    (k,) int64, sorted, unique: the first sample of every interval, the last
+    sample and ``keep``
     """
     if not (rate_hz > 0 and math.isfinite(rate_hz)):
         raise ValueError(f"trace rate must be a positive number of Hz, got {rate_hz!r}")
     n = len(t)
     if n == 0:
         return np.zeros(0, dtype=np.int64)
-    b = np.floor(np.asarray(t, dtype=np.float64) * rate_hz)
-    first = np.ones(n, dtype=bool)
-    first[1:] = b[1:] != b[:-1]
+    first = _bin_firsts(np.asarray(t, dtype=np.float64), rate_hz, None)
     first[-1] = True
     keep = np.asarray([k for k in keep if k is not None and 0 <= k < n], dtype=np.int64)
     first[keep] = True
     return np.nonzero(first)[0].astype(np.int64)
+
+
+def _bin_firsts(t: np.ndarray, rate_hz: float, prev_bin) -> np.ndarray:
+    """(n,) bool: sample i is the first of its interval (``prev_bin``: the interval of the
+    sample before t[0], None at the program's start)."""
+    b = np.floor(t * rate_hz)
+    first = np.empty(len(t), dtype=bool)
+    if len(t):
+        first[0] = prev_bin is None or b[0] != prev_bin
+        first[1:] = b[1:] != b[:-1]
+    return first
 
 
 # -- the per-sample channels -----------------------------------------------------
@@ -142,14 +168,20 @@ def _template(fields) -> Template:
     return Template(parts)
 
 
-def _sample_columns(result, idx: np.ndarray) -> dict[str, np.ndarray]:
-    """Every orthopost channel field at the kept samples ``idx``, by field name."""
+def _sample_columns(result, idx: np.ndarray, first_sample: int = 0, first_segment: int = 0
+                   ) -> dict[str, np.ndarray]:
+    """Every orthopost channel field at the samples ``idx`` of ``result``, by field name.
+
+    ``idx`` are ``result``'s own (chunk-local) sample indices; ``sample`` and
+    ``segment`` are written as whole-program indices (``first_sample`` and
+    ``first_segment`` are the chunk's offsets, 0 for a whole program).
+    """
     smp, jt, plan, tp, m = result.samples, result.joints, result.plan, result.toolpath, result.machine
     seg = np.asarray(smp.segment)[idx].astype(np.int64)
     cols = {
         "t": np.asarray(plan.t, dtype=np.float64)[idx],
-        "sample": idx,
-        "segment": seg,
+        "sample": np.asarray(idx, dtype=np.int64) + first_sample,
+        "segment": seg + first_segment,
         "line": np.asarray(tp.line, dtype=np.int64)[seg] if len(tp) else np.zeros(len(idx), np.int64),
         "feed": np.asarray(tp.feed, dtype=np.float64)[seg] if len(tp) else np.full(len(idx), np.nan),
         "speed": np.asarray(plan.speed, dtype=np.float64)[idx],
@@ -178,30 +210,37 @@ def _sample_columns(result, idx: np.ndarray) -> dict[str, np.ndarray]:
     return cols
 
 
-class _SampleBlocks:
-    """Per-sample columns computed block by block (a long program's columns for every
-    kept sample at once would take gigabytes); the four sample channels render the
-    same block one after the other, so the last block is cached."""
+@dataclass
+class _Rows:
+    """What the trace needs of some samples: the channels' columns and the transforms' inputs."""
 
-    def __init__(self, result, idx: np.ndarray):
-        self.result, self.idx = result, idx
-        self._key, self._cols = None, None
+    cols: dict  # field name -> (k,) array
+    ns: np.ndarray  # (k,) int64, log time
+    p_k: np.ndarray  # (k, 3) mm
+    rho: np.ndarray  # (k, 3) mm
 
-    def columns(self, lo: int, hi: int, names) -> list:
-        if self._key != (lo, hi):
-            self._key, self._cols = (lo, hi), _sample_columns(self.result, self.idx[lo:hi])
-        return [self._cols[n] for n in names]
+    def __len__(self) -> int:
+        return len(self.ns)
+
+    @staticmethod
+    def of(result, idx, t, ns, first_sample, first_segment) -> "_Rows":
+        """Samples ``idx`` of ``result`` (chunk-local), at times ``t`` (s) and ``ns``."""
+        idx = np.asarray(idx, dtype=np.int64)
+        jt = result.joints
+        cols = _sample_columns(result, idx, first_sample, first_segment)
+        cols["t"] = np.array(t, dtype=np.float64)  # copies: a row never keeps a chunk alive
+        return _Rows(cols, np.array(ns, np.int64), np.asarray(jt.p_k)[idx], np.asarray(jt.rho)[idx])
+
+    def take(self, sel) -> "_Rows":
+        return _Rows({k: v[sel] for k, v in self.cols.items()}, self.ns[sel], self.p_k[sel], self.rho[sel])
+
+    @staticmethod
+    def concat(rows: list) -> "_Rows":
+        return _Rows({k: np.concatenate([r.cols[k] for r in rows]) for k in rows[0].cols},
+                     *(np.concatenate([getattr(r, f) for r in rows]) for f in ("ns", "p_k", "rho")))
 
 
 # -- content -----------------------------------------------------------------
-
-def _nanoseconds(t: np.ndarray) -> np.ndarray:
-    t = np.asarray(t, dtype=np.float64)
-    if t.size and not np.isfinite(t).all():
-        raise ValueError("plan.t must be finite to write a trace")
-    ns = np.rint(np.maximum(t, 0.0) * 1e9).astype(np.int64)
-    return np.maximum.accumulate(ns) if ns.size else ns
-
 
 def _diagnostic_time(d, t: np.ndarray, sample_line: np.ndarray) -> float:
     """Planned time of a diagnostic: its own, its worst or first sample's, or where its line runs."""
@@ -218,22 +257,100 @@ def _diagnostic_time(d, t: np.ndarray, sample_line: np.ndarray) -> float:
     return 0.0
 
 
-def _scene_points(result, cap: int = MAX_SCENE_POINTS) -> np.ndarray:
-    """Indices of the samples drawn in the toolpath line strip, at most ``cap``.
+def _trailing_zeros(x: np.ndarray) -> np.ndarray:
+    """(n,) int64 >= 1 -> number of trailing zero bits (exact below 2**53)."""
+    low = (x & -x).astype(np.float64)  # the lowest set bit, a power of two
+    return (np.frexp(low)[1] - 1).astype(np.int64)
 
-    All samples when they fit; else segment ends (the corners) first, filled up
-    with a regular stride; if the corners alone are too many, evenly spaced ones.
+
+class ScenePoints:
+    """Chooses the samples of the toolpath line strip, at most ``cap``, chunk by chunk.
+
+    Every sample has a priority: the first and the last sample always stay;
+    a segment end (a corner) ranks above every other sample, corners among
+    themselves by the trailing zero bits of their ordinal (1, 2, 3, ...) and
+    other samples by those of their index.  The strip draws the samples of
+    priority >= L for the smallest L that fits the cap: all samples when they
+    fit; else every corner plus every 2**L-th sample; if the corners alone are
+    too many, every 2**(L-64)-th corner.  The count at a given L only grows
+    as samples arrive, so raising L whenever the samples so far exceed the cap
+    ends at the same L as deciding on the whole program: the choice does not
+    depend on the chunks, and memory stays at about ``cap`` points.
     """
+
+    _CORNER = 64
+    _ALWAYS = 1 << 20
+
+    def __init__(self, cap: int = MAX_SCENE_POINTS):
+        if cap < 2:
+            raise ValueError("the toolpath scene needs room for at least 2 points")
+        self.cap, self.level = cap, 0
+        self._corners = 0  # corners seen so far
+        self._g = np.zeros(0, np.int64)
+        self._prio = np.zeros(0, np.int64)
+        self._p = np.zeros((0, 3))
+        self._kappa = np.zeros(0)
+        self._last = None  # (g, p_k, kappa) of the latest sample
+
+    def add(self, g: np.ndarray, p_k: np.ndarray, kappa: np.ndarray, corner: np.ndarray) -> None:
+        """Samples ``g`` (whole-program indices, increasing, continuing the previous
+        call's) with their points (n, 3) mm in K, condition numbers and corner flags."""
+        if len(g) == 0:
+            return
+        g = np.asarray(g, dtype=np.int64)
+        corner = np.asarray(corner, dtype=bool)
+        ordinal = self._corners + np.cumsum(corner)
+        self._corners = int(ordinal[-1])
+        prio = np.where(corner, self._CORNER + _trailing_zeros(np.maximum(ordinal, 1)),
+                        _trailing_zeros(np.maximum(g, 1)))
+        prio[g == 0] = self._ALWAYS
+        self._last = (int(g[-1]), np.asarray(p_k[-1], dtype=np.float64), float(kappa[-1]))
+        sel = prio >= self.level
+        self._g = np.concatenate([self._g, g[sel]])
+        self._prio = np.concatenate([self._prio, prio[sel]])
+        self._p = np.concatenate([self._p, np.asarray(p_k, dtype=np.float64)[sel]])
+        self._kappa = np.concatenate([self._kappa, np.asarray(kappa, dtype=np.float64)[sel]])
+        self._thin()
+
+    def _thin(self) -> None:
+        budget = self.cap - 2  # room besides the first and the last sample
+        inner = (self._g > 0) & (self._g < self._last[0])
+        if int(inner.sum()) <= budget:
+            return
+        prio = self._prio[inner]
+        while int((prio >= self.level).sum()) > budget:
+            self.level += 1
+        keep = self._prio >= self.level
+        self._g, self._prio, self._p, self._kappa = (a[keep] for a in (self._g, self._prio, self._p, self._kappa))
+
+    def points(self):
+        """(indices (k,), points (k, 3), kappa (k,)) of the strip, in sample order."""
+        if self._last is None:
+            return np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros(0)
+        g_last, p_last, k_last = self._last
+        inner = self._g != g_last
+        return (np.append(self._g[inner], g_last), np.vstack([self._p[inner], p_last[None]]),
+                np.append(self._kappa[inner], k_last))
+
+
+def _corner_flags(samples, lo: int) -> np.ndarray:
+    """(n - lo,) bool: samples lo.. of ``samples`` that end a segment with samples."""
+    n = len(samples)
+    count = np.asarray(samples.seg_count)
+    ends = (np.asarray(samples.seg_first) + count - 1)[count > 0]
+    flag = np.zeros(n, dtype=bool)
+    flag[ends[(ends >= 0) & (ends < n)]] = True
+    return flag[lo:]
+
+
+def _scene_points(result, cap: int = MAX_SCENE_POINTS) -> np.ndarray:
+    """Indices of the samples drawn in the toolpath line strip of a whole Result (see
+    :class:`ScenePoints`)."""
+    sp = ScenePoints(cap)
     n = len(result.samples)
-    if n <= cap:
-        return np.arange(n)
-    smp = result.samples
-    ends = np.asarray(smp.seg_first) + np.asarray(smp.seg_count) - 1
-    ends = np.unique(np.concatenate([[0, n - 1], ends[np.asarray(smp.seg_count) > 0]]))
-    if len(ends) >= cap:
-        return ends[np.unique(np.linspace(0, len(ends) - 1, cap).round().astype(np.int64))]
-    stride = int(math.ceil(n / (cap - len(ends))))
-    return np.unique(np.concatenate([np.arange(0, n, stride), ends]))
+    sp.add(np.arange(n), np.asarray(result.joints.p_k), np.asarray(result.joints.kappa),
+           _corner_flags(result.samples, 0))
+    return sp.points()[0]
 
 
 def _read_bytes(path) -> bytes | None:
@@ -244,13 +361,13 @@ def _read_bytes(path) -> bytes | None:
         return None
 
 
-def _attachments(result, report_json):
+def _attachments(summary, report_json):
     out = []
-    src = result.source
+    src = summary.source
     text = src.text.encode("utf-8") if src.text is not None else _read_bytes(src.path)
     if text is not None:
         out.append((os.path.basename(src.path) or "program.ngc", "text/plain", text))
-    m = result.machine
+    m = summary.machine
     data = _read_bytes(m.source)
     if data is None and m.source.startswith("<embedded"):
         from ..machine.load import DEFAULT_MACHINE_FILE, _default_bytes
@@ -265,12 +382,12 @@ def _attachments(result, report_json):
     return out
 
 
-def _metadata(result, rate_hz, transform_rate_hz, topics):
-    m, src = result.machine, result.source
+def _metadata(summary, rate_hz, transform_rate_hz, topics):
+    m, src = summary.machine, summary.source
     try:
-        options = json.dumps(dataclasses.asdict(result.options), default=str, sort_keys=True)
+        options = json.dumps(dataclasses.asdict(summary.options), default=str, sort_keys=True)
     except TypeError:  # not a dataclass (e.g. a test's namespace)
-        options = json.dumps(vars(result.options), default=str, sort_keys=True)
+        options = json.dumps(vars(summary.options), default=str, sort_keys=True)
     lim = m.limits
     return {
         "orthopost": {
@@ -285,9 +402,9 @@ def _metadata(result, rate_hz, transform_rate_hz, topics):
             "rate_hz": repr(float(rate_hz)),
             "transform_rate_hz": repr(float(transform_rate_hz)),
             "topics": json.dumps(list(topics)),
-            "plan_mode": str(result.plan.mode),
-            "cycle_time_s": repr(float(result.plan.cycle_time)),
-            "passed": json.dumps(not _diag.has_errors(result.diagnostics)),
+            "plan_mode": str(summary.mode),
+            "cycle_time_s": repr(float(summary.cycle_time)),
+            "passed": json.dumps(not _diag.has_errors(summary.diagnostics)),
             "display_frame": "K (kinematic frame: actuator axes, origin at the isotropic point), metres",
         },
         "limits": {
@@ -306,125 +423,340 @@ def _metadata(result, rate_hz, transform_rate_hz, topics):
     }
 
 
-def write_trace(path, result, *, rate_hz: float = 1000.0, topics=None,
-                report_json: bytes | None = None, inputs=(),
-                transform_rate_hz: float = 100.0, zstd_level: int = 3) -> TraceSummary:
-    """Write the MCAP trace of one pipeline :class:`~orthopost.pipeline.Result`, atomically.
+def _machine_parts(machine):
+    """The machine's meshes (trimesh), with Ctrl-C held back until they are made.
+
+    trimesh catches ``BaseException`` in places (optional imports, merging a
+    mesh's colours) and carries on without what failed: a KeyboardInterrupt
+    landing there was swallowed and the run finished with a *different*
+    trace (a mesh without its colours).  In the main thread SIGINT is
+    recorded meanwhile and re-delivered after.
+    """
+    def parts():
+        from ..geometry.machine_model import machine_parts
+
+        return machine_parts(machine)
+
+    if threading.current_thread() is not threading.main_thread():
+        return parts()
+    caught = []
+    try:
+        previous = signal.signal(signal.SIGINT, lambda signum, frame: caught.append(signum))
+    except ValueError:  # not the main interpreter's thread
+        return parts()
+    try:
+        return parts()
+    finally:
+        signal.signal(signal.SIGINT, previous)
+        if caught:
+            if callable(previous):
+                previous(signal.SIGINT, None)
+            elif previous == signal.SIG_DFL:
+                os.kill(os.getpid(), signal.SIGINT)
+
+
+def _topic_list(topics) -> list[str]:
+    if topics is None:
+        return list(TOPICS)
+    if isinstance(topics, str):  # "--trace-topics /path,/conditioning"
+        topics = [t.strip() for t in topics.split(",") if t.strip()]
+    topics = list(dict.fromkeys(topics))
+    unknown = [t for t in topics if t not in TOPICS]
+    if unknown:
+        raise ValueError(f"unknown trace topic(s) {', '.join(unknown)}; known: {', '.join(TOPICS)}")
+    return topics
+
+
+class TraceWriter:
+    """Writes one MCAP trace chunk by chunk: ``add(chunk)`` for each chunk in order, then
+    ``close(summary)``; ``abort()`` after a failure (see ``orthopost.stream`` for chunks).
+
+    The file is a temporary beside ``path`` until :meth:`close` renames it
+    (atomic); :meth:`abort` deletes it and leaves ``path`` as it was.  Memory
+    stays bounded: the body is written as the chunks come (a chunk's kept
+    samples are rendered and compressed, then dropped); what is kept for the
+    close is the last sample, one row per diagnostic's worst sample and the
+    toolpath scene's points (at most :data:`MAX_SCENE_POINTS`).
 
     Parameters
     ----------
     path : output file (``.mcap``)
-    result : pipeline Result (source, machine, options, toolpath, samples, joints, plan, diagnostics)
     rate_hz : float, samples kept per second of planned machine time (``--trace-rate``)
     topics : iterable of topic names, or one comma-separated string (``--trace-topics``);
         default all of :data:`TOPICS`
-    report_json : bytes of the JSON report, attached as ``report.json`` when given
-    inputs : the run's input paths; the trace is never written over one of them
     transform_rate_hz : float, rate of ``/tf`` (at most ``rate_hz``), default 100 Hz
-    zstd_level : chunk compression level
+    zstd_level : chunk compression level (1, the default, is both faster and smaller
+        than 3 on trace JSON)
+    inputs : the run's input paths; the trace is never written over one of them
+
+    Raises
+    ------
+    ValueError for a bad rate or an unknown topic (misuse), before any file is
+    made; OSError (including :class:`~orthopost.outputs.atomic.OutputRefused`)
+    when the file cannot be written.
+    """
+
+    def __init__(self, path, *, rate_hz: float = 1000.0, topics=None, transform_rate_hz: float = 100.0,
+                 zstd_level: int = 1, inputs=()):
+        self.topics = _topic_list(topics)
+        decimate(np.zeros(0), rate_hz)  # validates the rate before anything is written
+        self.rate_hz = float(rate_hz)
+        self.transform_rate_hz = min(float(transform_rate_hz), self.rate_hz)
+        decimate(np.zeros(0), self.transform_rate_hz)
+        self.path = os.fspath(path)
+        self._cm = atomic_open(path, inputs=inputs)
+        self._f = self._cm.__enter__()
+        self._done = False
+        try:
+            self._writer = BulkMcapWriter(self._f, zstd_level=zstd_level, library=f"orthopost {__version__}")
+            schema_ids, self.channel_ids = {}, {}
+            for topic in self.topics:
+                name = TOPICS[topic][0]
+                if name not in schema_ids:
+                    schema_ids[name] = self._writer.add_schema(name, "jsonschema", load_schema(name))
+                self.channel_ids[topic] = self._writer.add_channel(topic, "json", schema_ids[name])
+            sample = []
+            for topic in SAMPLE_TOPICS:
+                if topic in self.channel_ids:
+                    fields = _fields(TOPICS[topic][0])
+                    sample.append((self.channel_ids[topic], list(_template(fields).parts),
+                                   [name for name, _, _ in fields]))
+            tf = (self.channel_ids["/tf"], scene.transforms_template()) if "/tf" in self.channel_ids else None
+            self._layout = StepLayout(sample, tf)
+            self._chunker = Chunker(self._writer)
+        except BaseException:
+            self.abort()
+            raise
+        # carried from chunk to chunk
+        self._next = 0  # whole-program index of the first sample not yet seen
+        self._prev_bin = None  # decimation interval of the latest sample
+        self._prev_tf_bin = None  # /tf interval of the latest body step
+        self._ns_max = 0  # running maximum of the log times
+        self._held = None  # (_Rows of the latest sample, it is an interval's first)
+        self._start = None  # time of sample 0 when the first chunk had no other sample
+        self._candidates: dict[int, tuple] = {}  # worst sample -> (_Rows, in the body)
+        self._machine = None
+        self._scene = ScenePoints(MAX_SCENE_POINTS) if "/scene/toolpath" in self.channel_ids else None
+
+    # -- the body ---------------------------------------------------------------------
+    def add(self, chunk) -> None:
+        """Write the kept samples of the next chunk (a pipeline Result; a whole program
+        is its own one chunk)."""
+        if self._done:
+            raise ValueError("trace writer is closed")
+        span = getattr(chunk, "span", None)
+        g0 = span.first_sample if span is not None else 0
+        seg0 = span.first_segment if span is not None else 0
+        self._machine = chunk.machine
+        t_all = np.asarray(chunk.plan.t, dtype=np.float64)
+        n = len(t_all)
+        s0 = max(0, self._next - g0)  # the first sample is the previous chunk's last: skip it
+        worst = sorted({int(d.worst_sample) for d in chunk.diagnostics if d.worst_sample is not None})
+        if s0 >= n:
+            return
+        if n == 1 and span is not None and not span.last:
+            # only the shared sample (segments without samples): the next chunk starts with
+            # the same sample and knows the segment it belongs to; its time is this one's
+            # (the next starts after this chunk's dwells)
+            if s0 == 0 and self._start is None:
+                self._start = float(t_all[0])
+            return
+        t = t_all[s0:]
+        if s0 == 0 and self._start is not None:
+            t = t.copy()
+            t[0], self._start = self._start, None
+        if not np.isfinite(t).all():
+            raise ValueError("plan.t must be finite to write a trace")
+        ns = np.rint(np.maximum(t, 0.0) * 1e9).astype(np.int64)
+        ns[0] = max(ns[0], self._ns_max)
+        np.maximum.accumulate(ns, out=ns)
+        first = _bin_firsts(t, self.rate_hz, self._prev_bin)
+
+        # the diagnostics' worst samples, kept aside until the close says which are needed
+        for g in worst:
+            j = g - g0
+            if s0 <= j < n and g not in self._candidates:
+                i = j - s0
+                self._candidates[g] = (_Rows.of(chunk, [j], t[i:i + 1], ns[i:i + 1], g0, seg0), bool(first[i]))
+            elif self._held is not None and g == int(self._held[0].cols["sample"][0]):
+                self._candidates.setdefault(g, self._held)
+
+        if self._held is not None and self._held[1]:
+            self._emit(self._held[0])
+        body = np.nonzero(first[:-1])[0]  # local to t; the chunk's last sample is held back
+        block = self._layout.steps_per_block()
+        for a in range(0, len(body), block):
+            sel = body[a:a + block]
+            self._emit(_Rows.of(chunk, sel + s0, t[sel], ns[sel], g0, seg0))
+        self._held = (_Rows.of(chunk, [n - 1], t[-1:], ns[-1:], g0, seg0), bool(first[-1]))
+
+        if self._scene is not None:
+            jt = chunk.joints
+            self._scene.add(np.arange(g0 + s0, g0 + n), np.asarray(jt.p_k)[s0:], np.asarray(jt.kappa)[s0:],
+                            _corner_flags(chunk.samples, s0))
+        self._prev_bin = float(np.floor(t[-1] * self.rate_hz))
+        self._ns_max = int(ns[-1])
+        self._next = g0 + n
+
+    def _emit(self, rows: _Rows, *, last: bool = False) -> None:
+        """Append body steps (``last``: these end the program; the last one gets a /tf)."""
+        tf_rows, tf_cols = np.zeros(0, np.int64), []
+        tb = np.floor(rows.cols["t"] * self.transform_rate_hz)
+        tf_first = _bin_firsts(rows.cols["t"], self.transform_rate_hz, self._prev_tf_bin)
+        if last:
+            tf_first[-1] = True
+        self._prev_tf_bin = float(tb[-1])
+        if self._layout.tf is not None:
+            sel = np.nonzero(tf_first)[0]
+            rho, p_k = rows.rho[sel], rows.p_k[sel]
+            quats = scene.leg_frames(p_k, rho, self._machine.revolute_axes)
+            ok = (np.isfinite(rho).all(axis=1) & np.isfinite(p_k).all(axis=1)
+                  & np.isfinite(quats).all(axis=(1, 2)))
+            tf_rows = sel[ok]
+            tf_cols = scene.transforms_columns(rows.ns[tf_rows], p_k[ok], rho[ok], quats[ok])
+        self._chunker.add(self._layout.render(rows.cols, rows.ns, tf_rows, tf_cols))
+
+    # -- the end ---------------------------------------------------------------------
+    def close(self, summary, *, report_json: bytes | None = None) -> TraceSummary:
+        """Finish the file and rename it over ``path``.
+
+        Parameters
+        ----------
+        summary : ``orthopost.stream.Summary`` of the program (``summary_of(result)``
+            for a whole Result): source, machine, options, mode, cycle_time,
+            diagnostics (whole-program sample indices, ``time`` set)
+        report_json : bytes of the JSON report, attached as ``report.json`` when given
+        """
+        if self._done:
+            raise ValueError("trace writer is closed")
+        try:
+            stats, atts = self._finish(summary, report_json)
+            self._f.flush()
+            self._done = True
+            self._cm.__exit__(None, None, None)
+        except BaseException:
+            self.abort()
+            raise
+        by_id = {v: k for k, v in self.channel_ids.items()}
+        counts = {by_id[c]: n for c, n in stats["channel_message_counts"].items()}
+        return TraceSummary(path=self.path, message_count=stats["message_count"],
+                            topic_counts={tp: counts.get(tp, 0) for tp in self.topics},
+                            start_ns=stats["message_start_time"], end_ns=stats["message_end_time"],
+                            chunk_count=stats["chunk_count"], bytes=stats["bytes"],
+                            attachments=tuple(a[0] for a in atts))
+
+    def abort(self) -> None:
+        """Stop after a failure: no file is left and ``path`` keeps its old content."""
+        if self._done:
+            return
+        self._done = True
+        with contextlib.suppress(Exception):
+            self._writer.close()
+        exc = RuntimeError("trace aborted")
+        with contextlib.suppress(RuntimeError):
+            self._cm.__exit__(RuntimeError, exc, None)
+
+    def _finish(self, summary, report_json):
+        m = summary.machine if self._machine is None else self._machine
+        self._machine = m
+        ids = self.channel_ids
+        if self._held is not None:
+            self._emit(self._held[0], last=True)
+            last_g = int(self._held[0].cols["sample"][0])
+        else:
+            last_g = -1
+        self._chunker.flush()
+
+        # what needs the whole program, in time order: (ns, group, order, piece)
+        late = []
+        if self._layout.step is not None:
+            body = {g for g, (_, in_body) in self._candidates.items() if in_body} | {last_g}
+            wanted = sorted({int(d.worst_sample) for d in summary.diagnostics
+                             if d.worst_sample is not None} - body)
+            have = [g for g in wanted if g in self._candidates]
+            if len(have) < len(wanted):
+                missing = sorted(set(wanted) - set(have))[:5]
+                raise RuntimeError(f"trace: worst sample(s) {missing} of the summary's diagnostics "
+                                   "came with no chunk's diagnostics")
+            if have:
+                rows = _Rows.concat([self._candidates[g][0] for g in have])
+                piece = self._layout.render(rows.cols, rows.ns, np.zeros(0, np.int64), [])
+                per = len(self._layout.channels)
+                for r in range(len(have)):
+                    late.append((int(rows.ns[r]), 0, r, _slice(piece, r * per, (r + 1) * per)))
+        statics = []
+        if "/tf" in ids:
+            statics.append((ids["/tf"], 0, scene.static_transforms(m.rotation, m.origin)))
+        if "/scene/workspace" in ids:
+            statics.append((ids["/scene/workspace"], 0, scene.workspace_scene(m.prescribed_box)))
+        if "/scene/machine" in ids:
+            statics.append((ids["/scene/machine"], 0, scene.machine_scene(m.L, m.stroke, _machine_parts(m))))
+        if self._scene is not None:
+            _, pts, kappa = self._scene.points()
+            statics.append((ids["/scene/toolpath"], 0, scene.toolpath_scene(pts, kappa, m.limits.kappa_max)))
+        for k, item in enumerate(statics):
+            late.append((0, 1, k, sparse_piece([item])))
+        if "/diagnostics" in ids:
+            for k, d in enumerate(summary.diagnostics):
+                time = float(d.time) if d.time is not None and math.isfinite(d.time) else 0.0
+                ns = max(int(round(time * 1e9)), 0)
+                late.append((ns, 2, k, sparse_piece([(ids["/diagnostics"], ns, scene.log_message(
+                    ns, scene.LEVELS.get(int(d.severity), 0), f"{d.code}: {d.message}",
+                    f"orthopost.{d.check}", d.file or summary.source.path, d.line or 0))])))
+        late.sort(key=lambda x: x[:3])
+        self._chunker.add(join_pieces([x[3] for x in late]))
+        self._chunker.flush()
+
+        atts = _attachments(summary, report_json)
+        for name, media, data in atts:
+            self._writer.add_attachment(name, media, data)
+        for name, data in _metadata(summary, self.rate_hz, self.transform_rate_hz, self.topics).items():
+            self._writer.add_metadata(name, data)
+        return self._writer.finish(), atts
+
+
+def _slice(piece: Piece, i: int, j: int) -> Piece:
+    """Messages [i, j) of a piece."""
+    off = np.concatenate([[0], np.cumsum(piece.length)])
+    return Piece(piece.data[off[i]:off[j]], piece.channel[i:j], piece.log_time[i:j], piece.length[i:j])
+
+
+def _whole_summary(result):
+    """The Summary of a whole Result, each diagnostic's ``time`` set (its own, else its
+    worst or first sample's, else when the program reaches its line)."""
+    from ..stream import summary_of
+
+    s = summary_of(result)
+    if all(d.time is not None and math.isfinite(d.time) for d in s.diagnostics):
+        return s
+    t = np.asarray(result.plan.t, dtype=np.float64)
+    tp = result.toolpath
+    sample_line = (np.asarray(tp.line, dtype=np.int64)[np.asarray(result.samples.segment)]
+                   if len(tp) else np.zeros(len(t), np.int64))
+    diags = tuple(d if d.time is not None and math.isfinite(d.time)
+                  else d.with_(time=_diagnostic_time(d, t, sample_line)) for d in s.diagnostics)
+    return dataclasses.replace(s, diagnostics=diags)
+
+
+def write_trace(path, result, *, rate_hz: float = 1000.0, topics=None,
+                report_json: bytes | None = None, inputs=(),
+                transform_rate_hz: float = 100.0, zstd_level: int = 1) -> TraceSummary:
+    """Write the MCAP trace of one pipeline :class:`~orthopost.pipeline.Result`, atomically.
+
+    The one-chunk case of :class:`TraceWriter` (same parameters):
+    ``add(result); close(summary_of(result), report_json=report_json)``.
 
     Raises
     ------
     ValueError for a bad rate or an unknown topic (misuse); OSError (including
     :class:`~orthopost.outputs.atomic.OutputRefused`) when the file cannot be written.
     """
-    if topics is None:
-        topics = list(TOPICS)
-    else:
-        if isinstance(topics, str):  # "--trace-topics /path,/conditioning"
-            topics = [t.strip() for t in topics.split(",") if t.strip()]
-        topics = list(dict.fromkeys(topics))
-        unknown = [t for t in topics if t not in TOPICS]
-        if unknown:
-            raise ValueError(f"unknown trace topic(s) {', '.join(unknown)}; known: {', '.join(TOPICS)}")
-    decimate(np.zeros(0), rate_hz)  # validates the rate before anything is written
-    transform_rate_hz = min(float(transform_rate_hz), float(rate_hz))
-
-    with atomic_open(path, inputs=inputs) as f:
-        writer = BulkMcapWriter(f, zstd_level=zstd_level, library=f"orthopost {__version__}")
-        try:
-            channel_ids, atts, stats = _fill(writer, result, topics, rate_hz, transform_rate_hz,
-                                             report_json)
-        finally:
-            writer.close()
-    by_id = {v: k for k, v in channel_ids.items()}
-    counts = {by_id[c]: n for c, n in stats["channel_message_counts"].items()}
-    return TraceSummary(path=os.fspath(path), message_count=stats["message_count"],
-                        topic_counts={tp: counts.get(tp, 0) for tp in topics},
-                        start_ns=stats["message_start_time"], end_ns=stats["message_end_time"],
-                        chunk_count=stats["chunk_count"], bytes=stats["bytes"],
-                        attachments=tuple(a[0] for a in atts))
-
-
-def _fill(writer: BulkMcapWriter, result, topics, rate_hz, transform_rate_hz, report_json):
-    """Write every record of the trace through ``writer``.
-
-    Returns (topic -> channel id, attachments written, writer statistics).
-    """
-    t = np.asarray(result.plan.t, dtype=np.float64)
-    keep = [0, len(t) - 1] + [d.worst_sample for d in result.diagnostics]
-    idx = decimate(t, rate_hz, keep)
-    step_ns = _nanoseconds(t)[idx]
-    tp = result.toolpath
-    sample_line = (np.asarray(tp.line, dtype=np.int64)[np.asarray(result.samples.segment)]
-                   if len(tp) else np.zeros(len(t), np.int64))
-
-    schema_ids, channel_ids = {}, {}
-    for topic in topics:
-        name = TOPICS[topic][0]
-        if name not in schema_ids:
-            schema_ids[name] = writer.add_schema(name, "jsonschema", load_schema(name))
-        channel_ids[topic] = writer.add_channel(topic, "json", schema_ids[name])
-
-    bulks: list[Bulk] = []
-    all_steps = np.arange(len(idx), dtype=np.int64)
-    blocks = _SampleBlocks(result, idx)
-    for topic in SAMPLE_TOPICS:
-        if topic in channel_ids:
-            fields = _fields(TOPICS[topic][0])
-            names = [name for name, _, _ in fields]
-            bulks.append(Bulk(channel_ids[topic], _template(fields),
-                               lambda lo, hi, names=names: blocks.columns(lo, hi, names), all_steps))
-    m = result.machine
-    jt = result.joints
-    if "/tf" in channel_ids and len(idx):
-        sub = decimate(t[idx], transform_rate_hz)
-        rho = np.asarray(jt.rho)[idx[sub]]
-        p_k = np.asarray(jt.p_k)[idx[sub]]
-        quats = scene.leg_frames(p_k, rho, m.revolute_axes)
-        ok = (np.isfinite(rho).all(axis=1) & np.isfinite(p_k).all(axis=1)
-              & np.isfinite(quats).all(axis=(1, 2)))
-        sub, rho, p_k, quats = sub[ok], rho[ok], p_k[ok], quats[ok]
-        tf_ns = step_ns[sub]
-        bulks.append(Bulk(channel_ids["/tf"], scene.transforms_template(),
-                           lambda lo, hi: scene.transforms_columns(tf_ns[lo:hi], p_k[lo:hi], rho[lo:hi],
-                                                                   quats[lo:hi]), sub))
-
-    sparse: list[Sparse] = []
-    if "/tf" in channel_ids:
-        sparse.append(Sparse(channel_ids["/tf"], 0, scene.static_transforms(m.rotation, m.origin)))
-    if "/scene/workspace" in channel_ids:
-        sparse.append(Sparse(channel_ids["/scene/workspace"], 0, scene.workspace_scene(m.prescribed_box)))
-    if "/scene/machine" in channel_ids:
-        from ..geometry.machine_model import machine_parts  # the machine's meshes as GLB
-
-        sparse.append(Sparse(channel_ids["/scene/machine"], 0,
-                             scene.machine_scene(m.L, m.stroke, machine_parts(m))))
-    if "/scene/toolpath" in channel_ids:
-        pts = _scene_points(result)
-        sparse.append(Sparse(channel_ids["/scene/toolpath"], 0, scene.toolpath_scene(
-            np.asarray(jt.p_k)[pts], np.asarray(jt.kappa)[pts], m.limits.kappa_max)))
-    if "/diagnostics" in channel_ids:
-        for d in result.diagnostics:
-            ns = max(int(round(_diagnostic_time(d, t, sample_line) * 1e9)), 0)
-            sparse.append(Sparse(channel_ids["/diagnostics"], ns, scene.log_message(
-                ns, scene.LEVELS.get(int(d.severity), 0), f"{d.code}: {d.message}",
-                f"orthopost.{d.check}", d.file or result.source.path, d.line or 0)))
-
-    write_messages(writer, bulks, step_ns, sparse)
-    atts = _attachments(result, report_json)
-    for name, media, data in atts:
-        writer.add_attachment(name, media, data)
-    for name, data in _metadata(result, rate_hz, transform_rate_hz, topics).items():
-        writer.add_metadata(name, data)
-    return channel_ids, atts, writer.finish()
+    w = TraceWriter(path, rate_hz=rate_hz, topics=topics, transform_rate_hz=transform_rate_hz,
+                    zstd_level=zstd_level, inputs=inputs)
+    try:
+        w.add(result)
+        summary = _whole_summary(result)
+    except BaseException:
+        w.abort()
+        raise
+    return w.close(summary, report_json=report_json)

@@ -121,7 +121,7 @@ def trace(result, tmp_path_factory):
 def _messages(path):
     with open(path, "rb") as f:
         reader = make_reader(f, validate_crcs=True)
-        for schema, channel, msg in reader.iter_messages(log_time_order=False):
+        for schema, channel, msg in reader.iter_messages():  # log-time order, by the indexes
             yield schema, channel, msg
 
 
@@ -271,9 +271,9 @@ def test_python_reader_counts_crcs_and_time_order(trace, result):
         topics = {c.id: c.topic for c in s.channels.values()}
         counts = dict.fromkeys(topics.values(), 0)
         last = -1
-        for _, channel, msg in reader.iter_messages(log_time_order=False):  # file order
+        for _, channel, msg in reader.iter_messages():  # log-time order, through the indexes
             counts[channel.topic] += 1
-            assert msg.log_time >= last, "log times must never decrease in file order"
+            assert msg.log_time >= last, "log times must never decrease in log-time order"
             last = msg.log_time
         atts = {a.name: a.data for a in reader.iter_attachments()}
         meta = {m.name: m.metadata for m in reader.iter_metadata()}
@@ -293,6 +293,42 @@ def test_python_reader_counts_crcs_and_time_order(trace, result):
     # a streaming pass checks the data-section CRC as well
     n = sum(1 for _ in StreamReader(str(path), validate_crcs=True).records)
     assert n > 0
+
+
+def _chunks(path):
+    """(ChunkIndex, [(channel id, log time)] in file order) of every chunk, read with mcap's
+    own record classes."""
+    from mcap.data_stream import ReadDataStream
+    from mcap.records import Chunk, Message
+    from mcap.reader import breakup_chunk
+
+    out = []
+    with open(path, "rb") as f:
+        for ci in make_reader(f).get_summary().chunk_indexes:
+            f.seek(ci.chunk_start_offset + 1 + 8)
+            chunk = Chunk.read(ReadDataStream(f))
+            msgs = [(r.channel_id, r.log_time) for r in breakup_chunk(chunk, validate_crc=True)
+                    if isinstance(r, Message)]
+            out.append((ci, msgs))
+    return out
+
+
+def test_chunks_are_time_ordered_and_indexed_with_their_time_range(trace):
+    """Inside every chunk times never decrease (file order); each ChunkIndex gives its
+    chunk's first and last time; the body chunks (before the first one that goes back in
+    time: the close's chunks) follow each other in time."""
+    chunks = _chunks(trace[0])
+    assert len(chunks) >= 2
+    late = None
+    for k, (ci, msgs) in enumerate(chunks):
+        times = [t for _, t in msgs]
+        assert times == sorted(times)
+        assert (ci.message_start_time, ci.message_end_time) == (times[0], times[-1])
+        if k and late is None and times[0] < chunks[k - 1][0].message_end_time:
+            late = k
+    assert late is not None, "the scenes at t = 0 come in the close's chunks"
+    body = [t for ci, msgs in chunks[:late] for _, t in msgs]
+    assert body == sorted(body)
 
 
 def test_summary_crc_and_footer_follow_the_spec(trace):
