@@ -26,7 +26,7 @@ from .checks import CheckResult, run_checks
 if TYPE_CHECKING:
     from .stream import Span
 
-__all__ = ["Options", "Result", "run"]
+__all__ = ["Options", "Result", "run", "run_toolpath"]
 
 
 @dataclass(frozen=True)
@@ -45,9 +45,15 @@ class Options:
     fixtures: tuple = ()
     #: measure the smallest margin to the well-conditioned workspace edge (WS001)
     workspace_margin: bool = False
+    #: jerk-limited time law (safe and programmed laws; timing/jerk.py): slower, off by default
+    jerk: bool = False
     #: about how many samples one chunk of a streamed run holds (orthopost.stream;
     #: peak memory grows with it, not with the program's length)
     chunk_samples: int = 500_000
+    #: most path samples a streamed run may need (memory stays bounded by ``chunk_samples``;
+    #: this bounds the time an absurd coordinate could cost); one move may still need at
+    #: most ``max_samples`` (a chunk holds whole moves)
+    max_streamed_samples: int = 1_000_000_000
 
 
 @dataclass(frozen=True)
@@ -75,9 +81,11 @@ class Result:
         return not has_errors(self.diagnostics)
 
 
-def _within_sample_limit(toolpath: Toolpath, options: Options) -> Toolpath:
+def _within_sample_limit(toolpath: Toolpath, options: Options, limit: int | None = None,
+                         per_segment: int | None = None) -> Toolpath:
     """``toolpath``, or an empty one with a GC023 error when sampling it would take more
-    than ``options.max_samples`` samples (counted as densify counts them, before any is made)."""
+    than ``limit`` samples (default ``options.max_samples``), or one segment more than
+    ``per_segment`` (counted as densify counts them, before any is made)."""
     from .densify import _counts
     from .diagnostics import make
     from .gcode.toolpath import toolpath_from_records
@@ -89,11 +97,14 @@ def _within_sample_limit(toolpath: Toolpath, options: Options) -> Toolpath:
         count = _counts(toolpath, length, options.max_step, options.chord_tolerance).astype(float)
     count[(count < 0) | ~np.isfinite(length)] = np.inf  # int64 overflow of an absurd length
     total = float(count.sum())
-    if total <= options.max_samples:
-        return toolpath
+    limit = options.max_samples if limit is None else limit
     worst = int(np.argmax(count))
+    if total <= limit and (per_segment is None or count[worst] <= per_segment):
+        return toolpath
     d = make("GC023", f"the path needs {total:.3g} samples at a {options.max_step:g} mm step, above "
-                      f"the limit of {options.max_samples}; this move alone needs {count[worst]:.3g} "
+                      f"the limit of {limit}"
+                      + ("" if per_segment is None else f" or of {per_segment} for one move")
+                      + f"; this move alone needs {count[worst]:.3g} "
                       "(is a coordinate far too large?)",
              file=toolpath.source.path, line=int(toolpath.line[worst]),
              column=int(toolpath.column[worst]) or None)
@@ -115,9 +126,14 @@ def run(path: str, machine: Machine | None = None, options: Options = Options(),
     """
     machine = machine or default_machine()
     toolpath = _within_sample_limit(read_program(path, options.gcode, text=text), options)
+    return run_toolpath(toolpath, machine, options)
+
+
+def run_toolpath(toolpath: Toolpath, machine: Machine, options: Options = Options()) -> Result:
+    """The chain after the interpreter: densify, kinematics, time law and checks on ``toolpath``."""
     samples = densify(toolpath, options.max_step, options.chord_tolerance)
     joints = evaluate(samples, machine)
-    planned = plan(toolpath, samples, joints, machine, mode=options.feed_mode)
+    planned = plan(toolpath, samples, joints, machine, mode=options.feed_mode, jerk=options.jerk)
     checks = run_checks(toolpath, samples, joints, planned, machine, fixtures=options.fixtures,
                         margin=options.workspace_margin)
     diags = [*toolpath.diagnostics, *planned.diagnostics]

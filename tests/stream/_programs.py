@@ -52,6 +52,7 @@ def programs() -> dict[str, str]:
     progs["zigzag-g61.1.ngc"] = _zigzag("G61.1")
     progs["dwells-tools.ngc"] = _dwells_and_tools()
     progs["many-warnings.ngc"] = _many_warnings()
+    progs["fast-feeds.ngc"] = _fast_feeds()
     return progs
 
 
@@ -62,4 +63,19 @@ def _many_warnings(n: int = 240) -> str:
     for i in range(n):
         out.append(f"G1 X{1 + (i + 1) * 0.3:.3f} Y{-70 + 0.4 * (i % 2):.3f}")
     out += ["G0 Z0", "M30"]
+    return "\n".join(out) + "\n"
+
+
+def _fast_feeds() -> str:
+    """Long moves at F60000 towards the cube's corners: the actuators hold the feed down
+    (AV004 runs of several moves) and rapids between them."""
+    out = ["G21 G90 G17 G94 G64 P0.05", "G0 X0 Y0 Z0"]
+    pts = [(60, 0, 0), (60, 60, 0), (60, 60, -60), (-60, 60, -60), (-60, -60, -60), (-60, -60, 60),
+           (0, 0, 60), (40, -40, 20), (-80, 20, -20), (20, 70, 10)]
+    for k, (x, y, z) in enumerate(pts):
+        out.append(f"G1 X{x} Y{y} Z{z} F60000")
+        out.append(f"G1 X{x * 0.9:.2f} Y{y * 0.9:.2f} Z{z * 0.9:.2f}")
+        if k % 4 == 3:
+            out.append("G0 X0 Y0 Z0")
+    out.append("M30")
     return "\n".join(out) + "\n"

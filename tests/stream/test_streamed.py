@@ -1,0 +1,139 @@
+"""The streamed run equals the whole-file run cut at the same places (issue #6).
+
+For every program and several chunk sizes (down to a few samples, i.e. a cut every
+move or two), each chunk ``run_chunks`` yields must equal ``slice_result`` of the
+whole-file ``run`` for the same segments, and the Summary must equal
+``summary_of(run(...))``: arrays within 1e-9 relative, integer arrays, diagnostics,
+checks, per-block results and cycle time equal.  The whole-file run is the oracle:
+it plans the program in one piece, so its look-ahead sees everything.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import fields, is_dataclass, replace
+
+import numpy as np
+import pytest
+
+from orthopost.machine import default_machine
+from orthopost.pipeline import Options, run
+from orthopost.stream import Summary, run_chunks, slice_result, summary_of
+
+from ._programs import programs
+
+RTOL = 1e-9
+
+
+def slow_machine():
+    """Actuators at 300 mm/s: the safe law holds F60000 moves down (AV004 runs)."""
+    m = default_machine()
+    return replace(m, joints=replace(m.joints, velocity_max=(300.0, 300.0, 300.0)))
+
+
+def same(x, y, where=""):
+    """Assert x == y: floats (and float arrays, scaled by their largest value) within RTOL."""
+    if isinstance(x, np.ndarray) or isinstance(y, np.ndarray):
+        x, y = np.asarray(x), np.asarray(y)
+        assert x.shape == y.shape and x.dtype == y.dtype, where
+        if x.dtype.kind == "f":
+            scale = np.nanmax(np.abs(y)) if y.size and not np.all(np.isnan(y)) else 1.0
+            np.testing.assert_allclose(x, y, rtol=0, atol=RTOL * max(scale, 1e-300),
+                                       err_msg=where)
+        else:
+            np.testing.assert_array_equal(x, y, err_msg=where)
+    elif isinstance(x, float) or isinstance(y, float):
+        assert (x is None) == (y is None), where
+        if x is not None and not (math.isnan(x) and math.isnan(y)):
+            assert x == pytest.approx(y, rel=RTOL, abs=RTOL), where
+    elif is_dataclass(x) and not isinstance(x, type):
+        assert type(x) is type(y), where
+        names = [f.name for f in fields(x)]
+        for n in names:
+            if n in ("machine", "options", "source"):
+                assert getattr(x, n) is getattr(y, n) or getattr(x, n) == getattr(y, n), where + n
+                continue
+            same(getattr(x, n), getattr(y, n), f"{where}.{n}")
+    elif isinstance(x, (tuple, list)):
+        assert len(x) == len(y), f"{where}: {len(x)} != {len(y)}"
+        for i, (u, v) in enumerate(zip(x, y)):
+            same(u, v, f"{where}[{i}]")
+    elif isinstance(x, dict):
+        assert x.keys() == y.keys(), where
+        for k in x:
+            same(x[k], y[k], f"{where}[{k}]")
+    else:
+        assert x == y, f"{where}: {x!r} != {y!r}"
+
+
+CASES = [(name, None, False) for name in sorted(programs())] + [
+    ("fast-feeds.ngc", "slow", False), ("pocket.ngc", None, True), ("stroke.ngc", None, True),
+    ("hsm-g64.ngc", "slow", True)]
+
+
+def _run(name, machine, margin, chunk):
+    m = slow_machine() if machine == "slow" else default_machine()
+    opts = replace(Options(), workspace_margin=margin, chunk_samples=chunk)
+    text = programs()[name]
+    return run(name, m, opts, text=text), list(run_chunks(name, m, opts, text=text))
+
+
+@pytest.mark.parametrize("name,machine,margin", CASES)
+@pytest.mark.parametrize("chunk", [3, 40, 250])
+def test_chunks_equal_slices_of_the_whole_run(name, machine, margin, chunk):
+    whole, out = _run(name, machine, margin, chunk)
+    chunks, summary = out[:-1], out[-1]
+    assert isinstance(summary, Summary)
+    n = len(whole.samples)
+    if n > chunk:  # really streamed
+        assert len(chunks) >= min(n // chunk // 2, len(whole.toolpath) // 2, 2)
+    edges = [c.span.first_segment for c in chunks] + [len(whole.toolpath)]
+    assert edges[0] == 0 and all(a < b for a, b in zip(edges, edges[1:]))
+    for c, (a, b) in zip(chunks, zip(edges, edges[1:])):
+        same(c, slice_result(whole, a, b), f"{name} chunk [{a}, {b})")
+    same(summary, summary_of(whole), f"{name} summary")
+
+
+@pytest.mark.parametrize("law", ["programmed", "constant"])
+def test_other_time_laws_stream_too(law):
+    text = programs()["hsm-g64.ngc"]
+    opts = replace(Options(), feed_mode=law, chunk_samples=50)
+    whole = run("p", options=opts, text=text)
+    out = list(run_chunks("p", options=opts, text=text))
+    for c in out[:-1]:
+        a = c.span.first_segment
+        same(c, slice_result(whole, a, a + len(c.toolpath)), f"{law} chunk {a}")
+    same(out[-1], summary_of(whole), f"{law} summary")
+
+
+def test_a_small_program_is_one_chunk_identical_to_the_whole_run():
+    text = programs()["pocket.ngc"]
+    whole = run("p", text=text)
+    out = list(run_chunks("p", text=text))
+    assert len(out) == 2 and out[0].span.last and out[0].span.first_sample == 0
+    same(out[0], slice_result(whole, 0, len(whole.toolpath)))
+    for k in ("velocity", "acceleration", "jerk"):  # bit for bit: the very same plan
+        np.testing.assert_array_equal(getattr(out[1].utilisation, k),
+                                      getattr(whole.plan.utilisation, k))
+    assert out[1].diagnostics == whole.diagnostics and out[1].cycle_time == whole.plan.cycle_time
+
+
+def test_an_empty_or_bad_program_streams_its_diagnostics():
+    out = list(run_chunks("e", text="G1 X10 (no feed)\nM30\n"))
+    whole = run("e", text="G1 X10 (no feed)\nM30\n")
+    assert out[-1].diagnostics == whole.diagnostics and not out[-1].passed
+    out = list(run_chunks("e", text=""))
+    assert out[-1].n_samples == 0
+
+
+def test_the_streamed_sample_limit_is_per_move_and_per_program():
+    text = programs()["pocket.ngc"]
+    small = replace(Options(), max_samples=100, max_streamed_samples=10**9, chunk_samples=200)
+    codes = {d.code for d in list(run_chunks("p", options=small, text=text))[-1].diagnostics}
+    assert "GC023" in codes  # the full circle alone needs more than 100 samples
+    ok = replace(Options(), max_samples=400, max_streamed_samples=10**9, chunk_samples=200)
+    summary = list(run_chunks("p", options=ok, text=text))[-1]
+    assert "GC023" not in {d.code for d in summary.diagnostics}
+    assert summary.n_samples > 400  # more than the whole-file limit: streaming takes it
+    tight = replace(ok, max_streamed_samples=1000)
+    assert "GC023" in {d.code for d in list(run_chunks("p", options=tight, text=text))[-1].diagnostics}
