@@ -5,6 +5,7 @@ from __future__ import annotations
 import click
 
 from ._fixture import fixture_options, load_fixtures_or_exit
+from ._jerk import apply_jerk, jerk_option
 from ._options import load_machine_or_exit, machine_option, verbosity_options
 from ._run import (exit_code, guarded, make_options, pipeline_options, report_options,
                    summarize, write_reports)
@@ -17,10 +18,11 @@ from ._run import (exit_code, guarded, make_options, pipeline_options, report_op
 @fixture_options
 @click.option("--margin/--no-margin", default=True, show_default=True,
               help="Report the smallest margin to the well-conditioned workspace edge (WS001).")
+@jerk_option
 @report_options
 @verbosity_options
 def command(files, machine_file, max_step, feed_mode, tool_table, block_delete, fixtures, margin,
-            json_path, junit_path, sarif_path):
+            jerk_limit, json_path, junit_path, sarif_path):
     """Check NC programs: reachability, conditioning, actuator limits, bar stress.
 
     A summary goes to stderr; exit 0 when every check passes, 1 when a check
@@ -38,6 +40,7 @@ def command(files, machine_file, max_step, feed_mode, tool_table, block_delete, 
     meshes = load_fixtures_or_exit(fixtures)
     options = make_options(max_step, feed_mode, tool_table, block_delete, fixtures=meshes,
                            margin=margin)
+    options = apply_jerk(options, feed_mode, jerk_limit)
     reports = []
     for path in files:
         rep = guarded(lambda: check(path, machine=machine, options=options), path)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import click
 
 from ._fixture import fixture_options, load_fixtures_or_exit
+from ._jerk import apply_jerk, jerk_option
 from ._options import load_machine_or_exit, machine_option, verbosity_options
 from ._run import exit_code, guarded, make_options, pipeline_options, summarize
 
@@ -31,10 +32,11 @@ from ._run import exit_code, guarded, make_options, pipeline_options, summarize
 @machine_option
 @pipeline_options
 @fixture_options
+@jerk_option
 @verbosity_options
 def command(file, out_path, trace_path, trace_rate, trace_topics, json_path, samples_path,
             chord_tolerance, comments, force, machine_file, max_step, feed_mode, tool_table,
-            block_delete, fixtures):
+            block_delete, fixtures, jerk_limit):
     """Post-process FILE into a joint-space program for the three actuators.
 
     The program is written only when every check passes (or with --force when
@@ -51,6 +53,7 @@ def command(file, out_path, trace_path, trace_rate, trace_topics, json_path, sam
     machine = load_machine_or_exit(machine_file)
     options = make_options(max_step, feed_mode, tool_table, block_delete,
                            fixtures=load_fixtures_or_exit(fixtures))
+    options = apply_jerk(options, feed_mode, jerk_limit)
     topics = tuple(t.strip() for t in trace_topics.split(",")) if trace_topics else None
     rep = guarded(lambda: post(file, out_path, machine=machine, trace=trace_path, report=json_path,
                                samples=samples_path, trace_rate=trace_rate, trace_topics=topics,

@@ -63,6 +63,8 @@ def _nanmin(a, axis=None):
 def extrema(result) -> dict:
     """The report's extrema of one Result (a whole program or a chunk)."""
     j, plan, m = result.joints, result.plan, result.machine
+    u = getattr(plan, "utilisation", None)
+    jerk_checked = u is not None and u.jerk_checked
     return {
         "psi_min": _nanmin(j.psi[:, 0]),
         "psi_max": _nanmax(j.psi[:, 2]),
@@ -74,6 +76,9 @@ def extrema(result) -> dict:
         "velocity_utilisation": _nanmax(np.abs(plan.rho_dot) / m.velocity_max, axis=0),
         "acceleration_utilisation": (None if plan.mode == "constant" else
                                      _nanmax(np.abs(plan.rho_ddot) / m.acceleration_max, axis=0)),
+        # the jerk-limited law (--jerk-limit) verifies jerk: its finite-difference peaks
+        "jerk_checked": bool(jerk_checked),
+        "jerk_utilisation": [_f(v) for v in u.jerk] if jerk_checked else None,
     }
 
 
