@@ -395,9 +395,7 @@ def _build(text, file, opts, sha256, w, tools):
               'a G53 without G0/G1 or in G91')
     home_axes = None
     if len(hl):  # the axes each G28 homes: those its block names, else all three
-        home_axes = np.stack([has_axis_line[hl]] * 3, axis=1)
-        for a, c in enumerate((_X, _Y, _Z)):
-            home_axes[:, a] = np.isin(hl, L[c].line)
+        home_axes = np.stack([np.isin(hl, L[c].line) for c in (_X, _Y, _Z)], axis=1)
         home_axes[~home_axes.any(axis=1)] = True
     arc = np.flatnonzero((mode == 20) | (mode == 30))
     end, column, p_end = _targets(w, L, seg_line, seg_of, k_seg, incr, ml, mc, mpos, tlo,

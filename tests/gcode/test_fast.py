@@ -15,9 +15,11 @@ reads the file, so those programs must still interpret correctly).
 
 from __future__ import annotations
 
+import atexit
 import importlib.util
 import math
 import os
+import shutil
 import tempfile
 from pathlib import Path
 
@@ -321,6 +323,7 @@ def _num(v, nd):
 TOOL_OFFSETS = {1: (0.0, 0.0, 10.5), 2: (0.1, 0.0, -3.25), 3: (0.0, 0.0, 0.0),
                 4: (0.0, -0.05, 25.4001)}
 _TBL_DIR = tempfile.mkdtemp(prefix="orthopost-fast-")
+atexit.register(shutil.rmtree, _TBL_DIR, True)
 TOOL_TABLE = os.path.join(_TBL_DIR, "tools.tbl")
 with open(TOOL_TABLE, "w") as _f:
     _f.write("".join(f"T{n} P{n} X{x} Y{y} Z{z} D3 ; tool {n}\n"
