@@ -489,34 +489,33 @@ def _chunk(text, a, b, max_line_length):
     buf[_PAD:] = np.frombuffer(raw.translate(CLASS), np.uint8)
     tok = np.flatnonzero(buf >= np.uint8(14))  # letters, line feeds and special characters
     tk = buf[tok]
-    special = tk < np.uint8(65)
-    sp = np.empty(0, np.int64)
-    if special.any():  # (np.compress: 2.5 times faster than boolean indexing here)
-        sp = np.compress(special, tok)
-        special = ~special
-        tok = np.compress(special, tok)
-        tk = np.compress(special, tk)
     isnl = tk == NL
-    nl = np.compress(isnl, tok)
+    nl = np.compress(isnl, tok)  # (np.compress: 2.5 times faster than boolean indexing here)
+    nl_tok = np.flatnonzero(isnl)
     # line lengths, line end excluded
     if (np.diff(nl, prepend=_PAD - 1) - 1).max() > max_line_length:
         raise Bail('a line longer than max_line_length')
     comments: list = []
-    pl, st, en = _specials(buf, raw, 0, nl, comments, 0, sp)
-    if len(st):  # the letters of comments are no words: drop the tokens inside [st, en)
+    special = tk < np.uint8(65)
+    if special.any():
+        # comments and '%' resolved (or Bail), then every special character and every token
+        # inside a comment is dropped: its class set to 0 (no letter), the few indices kept
+        spi = np.flatnonzero(special)
+        pl, st, en = _specials(buf, raw, 0, nl, comments, 0, tok[spi])
         i0 = np.searchsorted(tok, st)
         lens = np.searchsorted(tok, en) - i0
-        if lens.any():
-            drop = np.arange(int(lens.sum())) + np.repeat(i0 - (np.cumsum(lens) - lens), lens)
-            keep = np.ones(len(tok), bool)
-            keep[drop] = False
-            tok = np.compress(keep, tok)
-            tk = np.compress(keep, tk)
-            isnl = tk == NL
+        inside = np.arange(int(lens.sum())) + np.repeat(i0 - (np.cumsum(lens) - lens), lens)
+        drop = np.union1d(spi, inside)
+        tk[drop] = 0
+        isl = (tk - np.uint8(65)) < np.uint8(26)
+        letters_before = nl_tok - np.arange(len(nl_tok)) - np.searchsorted(drop, nl_tok)
+    else:
+        pl = np.empty(0, np.int64)
+        isl = ~isnl
+        letters_before = nl_tok - np.arange(len(nl_tok))
     num = buf <= np.uint8(12)
     z = np.flatnonzero(num[1:] != num[:-1])
     rs = z[0::2] + 1
-    isl = ~isnl
     lp = np.compress(isl, tok)
     if len(lp) != len(rs) or (lp + 1 != rs).any():
         raise Bail("a blank inside a word, a letter without a number or a number without "
@@ -525,8 +524,7 @@ def _chunk(text, a, b, max_line_length):
         vals, sgn, lead = _numbers(back, rs, z[1::2] + 1)
     else:
         vals, sgn, lead = np.empty(0), np.empty(0, bool), np.empty(0, np.uint8)
-    nl_tok = np.flatnonzero(isnl)
-    per_line = np.diff(nl_tok, prepend=-1) - 1  # words of each line
+    per_line = np.diff(letters_before, prepend=0)  # words of each line
     lines = np.repeat(np.arange(len(nl), dtype=np.int32), per_line)
     lp += a - _PAD
     pos = lp.astype(np.int32)
