@@ -256,27 +256,35 @@ def _codes_at(idx, prob: Problem, prof, axes, caps: _Caps, x, stop):
 
 
 # -- per block and per tool -------------------------------------------------------
+def _nonzero(mask_of, n, chunk: int = RATE_CHUNK):
+    """``flatnonzero`` of a length-``n`` mask given chunk by chunk: ``mask_of(lo, hi)``."""
+    parts = [np.flatnonzero(mask_of(lo, min(lo + chunk, n))) + lo for lo in range(0, n, chunk)]
+    return np.concatenate(parts) if parts else np.zeros(0, dtype=np.int64)
+
+
 def _first_of_runs(mask, group):
-    """Index of the first True of ``mask`` in each run of equal ``group`` (sorted), and its group."""
-    idx = np.flatnonzero(mask)
+    """Index of the first True of ``mask`` in each run of equal ``group`` (sorted), and its
+    group; ``mask`` may also be the indices of its True entries (sorted)."""
+    idx = mask if mask.dtype != bool else np.flatnonzero(mask)
     g = group[idx]
     first = np.ones(len(idx), dtype=bool)
     first[1:] = g[1:] != g[:-1]
     return idx[first], g[first]
 
 
-def _per_segment(toolpath, samples, x, prof, free_sqr):
+def _per_segment(toolpath, samples, x, prof, free_sqr, v=None, ds=None):
     """Per segment: peak planned speed (mm/s), the sample where it is reached
-    (-1 if none), and whether it is a one-step move between stops."""
+    (-1 if none), and whether it is a one-step move between stops.  ``v`` =
+    sqrt(x) and ``ds`` (n-1,) mm if the caller has them."""
     m = len(toolpath)
     n = len(x)
-    v = np.sqrt(x)
+    v = np.sqrt(x) if v is None else v
     step_seg = samples.segment[1:]
     vpk = np.maximum(v[:-1], v[1:])
     rest = ~(vpk > 0)
     if rest.any():  # one-step moves between stops: their own peak
         a = np.minimum(prof.acc[rest], prof.dec[rest])
-        ds = np.diff(samples.s)[rest]
+        ds = (np.diff(samples.s) if ds is None else ds)[rest]
         vc = np.sqrt(np.minimum(free_sqr[:-1][rest], free_sqr[1:][rest]))
         vpk[rest] = np.minimum(np.sqrt(a * ds), vc)
     peak = np.full(m, np.nan)
@@ -286,7 +294,8 @@ def _per_segment(toolpath, samples, x, prof, free_sqr):
     if n > 1 and moving.size:
         starts = samples.seg_first[moving] - 1  # first step of each moving segment
         peak[moving] = np.maximum.reduceat(vpk, starts)
-        k, seg = _first_of_runs(vpk >= peak[step_seg], step_seg)
+        k, seg = _first_of_runs(_nonzero(lambda lo, hi: vpk[lo:hi] >= peak[step_seg[lo:hi]],
+                                         n - 1), step_seg)
         where[seg] = np.where(v[k + 1] >= v[k], k + 1, k)
         one_step[seg] = rest[k]
     return peak, where, one_step
@@ -296,14 +305,20 @@ def _steady_low(samples, caps: _Caps, axes):
     """Lowest steady axis cap (velocity or curvature, mm²/s²) of each segment's
     samples, and its constraint code."""
     m = len(samples.seg_count)
-    steady = np.minimum(caps.vel, caps.curv)
     low = np.full(m, np.inf)
     code = np.full(m, Constraint.NONE, dtype=np.int8)
     seg = samples.segment  # sample 0 belongs to the first moving segment
-    if len(seg):
-        starts, moving = _first_of_runs(np.ones(len(seg), dtype=bool), seg)
-        low[moving] = np.minimum.reduceat(steady, starts)
-        k, sg = _first_of_runs(steady <= low[seg], seg)
+    n = len(seg)
+    if n:
+        # the first sample of each run of one segment; the steady cap min(vel, curv)
+        # is never formed at full length (its minimum is the minimum of both minima)
+        starts = np.concatenate(([0], _nonzero(lambda lo, hi: seg[lo + 1:hi + 1] != seg[lo:hi],
+                                               n - 1) + 1))
+        moving = seg[starts]
+        low[moving] = np.minimum(np.minimum.reduceat(caps.vel, starts),
+                                 np.minimum.reduceat(caps.curv, starts))
+        k, sg = _first_of_runs(_nonzero(lambda lo, hi: np.minimum(caps.vel[lo:hi], caps.curv[lo:hi])
+                                        <= low[seg[lo:hi]], n), seg)
         vel_wins = caps.vel[k] <= caps.curv[k]
         code[sg] = np.where(vel_wins, axes.velocity_code[caps.vel_axis[k]],
                             axes.acceleration_code[caps.curv_axis[k]])
@@ -468,13 +483,16 @@ def _law(toolpath, samples, joints, machine, mode: str, jerk: bool = False) -> P
         prof = solve(prob)
     x, dt = prof.x, prof.dt
 
-    t = np.zeros(len(x))
-    np.cumsum(dt + samples.dwell[:-1], out=t[1:])
+    t = np.empty(len(x))
+    t[0] = 0.0
+    np.add(dt, samples.dwell[:-1], out=t[1:])
+    np.cumsum(t[1:], out=t[1:])
     cycle = float(t[-1] + samples.dwell[-1])
     seg_time = np.bincount(samples.segment[1:], weights=dt, minlength=len(toolpath))
     seg_time = seg_time[:len(toolpath)] + toolpath.dwell
 
-    peak, where, one_step = _per_segment(toolpath, samples, x, prof, prob.free_sqr)
+    speed = np.sqrt(x)
+    peak, where, one_step = _per_segment(toolpath, samples, x, prof, prob.free_sqr, speed, prob.ds)
     stop = np.zeros(len(x), dtype=bool)
     stop[jn.at[jn.stop]] = True
     limiting = np.full(len(toolpath), Constraint.NONE, dtype=np.int8)
@@ -490,7 +508,6 @@ def _law(toolpath, samples, joints, machine, mode: str, jerk: bool = False) -> P
         at_feed = feed_planned >= programmed * (1.0 - 1e-6)
     limiting = np.where(at_feed, np.where(rapid, Constraint.RAPID, Constraint.FEED),
                         limiting).astype(np.int8)
-    speed = np.sqrt(x)
     rho_dot, rho_ddot = _actuator_rates(act, jn, x, dt, speed)
 
     m = machine
