@@ -123,7 +123,7 @@ class Motion:
         "mm/s^2", "positive", "tool acceleration of a Cartesian controller (--feed programmed)",
         "assumed"))
     cartesian_jerk: float = field(default=100000.0, metadata=_p(
-        "mm/s^3", "positive", "tool jerk of a Cartesian controller (--feed programmed --jerk-limit)",
+        "mm/s^3", "positive", "tool jerk of a Cartesian controller (--feed-mode programmed --jerk-limit)",
         "assumed: 100 m/s^3"))
     servo_period: float = field(default=0.001, metadata=_p(
         "s", "positive", "controller servo period (shorter blocks are flagged)", "assumed: 1 ms"))

@@ -1,51 +1,51 @@
-r"""The jerk-limited time law (opt-in, ``plan(..., jerk=True)``; docs/time-law.md "Jerk").
+r"""The jerk-limited time law (opt-in, ``plan(..., jerk=True)``; docs/time-law.md §9).
 
 The acceleration-bounded passes (:mod:`orthopost.timing.planner`) give a
 profile whose path acceleration ``u(t)`` is piecewise constant: it jumps at
 every switch, so its jerk is unbounded.  This module turns such a profile into
 one whose jerk is bounded, with a **moving-average (FIR) filter of the path
-coordinate in time**::
+coordinate in time**, over a window ``T`` per stretch between exact stops::
 
-    s_f(t) = (1/T) * integral_{t-T}^{t} s(t') dt'          T = max_i a_i,max / j_i,max
+    s_f(t) = (1/T) * integral_{t-T}^{t} s(t') dt'
+    T = min(max_i a_i,max / j_i,max, (L / 2J)^(1/3), sqrt(V / J))      (:class:`_Windows`)
 
 so that ``s_f' = (s(t) - s(t-T)) / T`` (the mean speed over the window),
 ``s_f'' = (v(t) - v(t-T)) / T`` and ``s_f''' = (u(t) - u(t-T)) / T``.  The
 filter is exact, not sampled: the pre-filter ``s(t)`` is piecewise quadratic
-(each step ramps at its bound and cruises, :func:`_pieces`), its integral is
+(each step ramps at its bound and cruises, :class:`_Pieces`), its integral is
 evaluated in closed form, and every sample's filtered arrival time solves
 ``s_f(t_k) = s_k`` by safeguarded Newton iterations, all vectorized.
 
-What makes the filtered profile respect the limits:
+What makes the filtered profile respect the limits (constraints on the
+pre-filter problem, solved by the same passes):
 
 * **path jerk** ``|a_i s_f'''| <= j_i``: the pre-filter keeps ``|a_i u| <=
-  j_i T`` (extra rows of the acceleration bounds), and an acceleration phase
-  and a deceleration phase are never closer than ``T`` in time (a peak of the
-  speed without such a *plateau* is capped lower until it has one,
-  :func:`_peaks`); then ``u(t)`` and ``u(t - T)`` never have opposite signs
-  and ``|u(t) - u(t-T)| <= j T / |a|``.  For a rest-to-rest straight move that
-  reaches ``a_max`` and ``v_max`` this is exactly the time-optimal 7-phase
-  S-curve (trapezoid time + ``a_max / j_max``).
+  f_i j_i T`` (extra rows of the acceleration bounds, ``f_i`` the share left by
+  the geometry), and an acceleration phase and a deceleration phase are never
+  closer than ``T`` in time (a speed peak without such a *plateau* is capped
+  lower until it has one, :func:`_peaks`); then ``u(t)`` and ``u(t - T)`` never
+  have opposite signs.  For a rest-to-rest straight move this is the
+  time-optimal 7-phase S-curve.
 * **stops**: at every exact stop the pre-filter stands still for ``T`` (plus
   any dwell), so the filtered motion comes to rest there with zero
-  acceleration, and leaves it again.
+  acceleration; each stretch is filtered on its own.
 * **speed caps**: the filtered speed is a mean of pre-filter speeds within
   ``T`` in time; every cap is *eroded* (its running minimum over the samples
-  the first pre-filter plan passes within ``+-T``) so that the mean stays below
-  the cap where the filtered motion is.
+  the first pre-filter plan passes within ``+-T``, :func:`range_min`).
 * **the path's geometry** (safe law): at constant speed ``v`` the
   finite-difference jerk of the samples' ``rho`` is ``v³ D3`` with ``D3`` the
   same differences at unit speed (curvature changes, passed corners); speed
-  caps keep that within :data:`GEOMETRY_SHARE` of each limit, and the path
-  term gets the rest.
+  caps keep that within :data:`GEOMETRY_SHARE` of each limit
+  (:func:`_geometry`), and the path term gets the rest.
 * **repair** (safe law): the plan is then checked by the finite differences of
   :mod:`orthopost.timing.verify`; where an actuator still exceeds a limit
   (speed-dependent terms mixed by the filter, ``3 rho'' v u``), the
   pre-filter's caps and bounds are lowered over the window that feeds that
-  place, and the plan is made again, at most :data:`ROUNDS` times.  Whatever
+  place, and the plan is made again, at most :data:`REPAIRS` times.  Whatever
   remains is reported by the verification (PT002), never accepted silently.
 
-Arrays: ``(n,)`` per sample, ``(n-1,)`` per step, ``(q, n)`` component-first
-per axis; mm, s.
+``plan`` stays a pure function of its inputs.  Arrays: ``(n,)`` per sample,
+``(n-1,)`` per step, ``(q, n)`` component-first per axis; mm, s.
 """
 
 from __future__ import annotations
@@ -77,8 +77,6 @@ REPAIR_RTOL = 1e-4
 
 #: Plateaus are made this much longer than T (samples are discrete).
 PLATEAU_MARGIN = 0.02
-
-_DEBUG = False
 
 
 def filter_width(a_max, j_max) -> float:
@@ -212,7 +210,6 @@ def _filtered_times(pc: _Pieces, s, W):
     safeguarded Newton in that bracket, on the samples not yet converged.  At a
     stop (after its hold of ``T``) the arrival is exactly ``arrive + T``.
     """
-    n = len(s)
     T = W.T
     d = pc.arrive[W.start] + pc.dur[4 * W.start]  # departure from each stretch's first stop
     s_start = s[W.start]
@@ -296,7 +293,7 @@ class _Windows:
 
 # -- the extra bounds and caps ---------------------------------------------------------
 def _rows(coef, f, j_max):
-    """Bounds ``|a_i u| <= f j_i`` (``f`` (k,) = share x window, s) as alpha rows (q, k)."""
+    """Bounds ``|a_i u| <= f j_i`` (``f`` (q, k) or (k,) = share x window, s) as alpha rows (q, k)."""
     absa = np.abs(coef)
     with np.errstate(divide="ignore", invalid="ignore"):
         return np.where(absa > 1e-12, f * j_max[:, None] / absa, np.inf)
@@ -318,44 +315,43 @@ def _problem(prob, top, a, a_out, chord, jT, fj, fA):
     j_max, T_row, T_step = jT
     fs = fj * T_row
     kw = dict(top_sqr=top, terms=_join(prob.terms, a, fs, fA, j_max),
-              leave_terms=_join(prob.leave_terms, a_out, fj[at] * T_step[np.minimum(at, len(T_step) - 1)],
-                                fA[at], j_max))
+              leave_terms=_join(prob.leave_terms, a_out,
+                                fj[:, at] * T_step[np.minimum(at, len(T_step) - 1)], fA[at], j_max))
     if getattr(prob, "step_terms", None) is not None:
-        kw["step_terms"] = _join(prob.step_terms, chord, np.minimum(fj[:-1], fj[1:]) * T_step,
+        kw["step_terms"] = _join(prob.step_terms, chord, np.minimum(fj[:, :-1], fj[:, 1:]) * T_step,
                                  np.minimum(fA[:-1], fA[1:]), j_max)
     return replace(prob, **kw)
 
 
 def _geometry(rho, ds, stop, j_max, top):
     """Speed caps (n,) mm²/s² from the samples' own jerk at constant speed, and the
-    share (n,) of the jerk limit it leaves to the path acceleration's changes.
+    share (3, n) of each actuator's jerk limit left to the path acceleration's changes.
 
     At constant speed ``v`` the finite-difference jerk of step ``k`` is
     ``v³ D3_k`` (``D3`` the differences at unit speed, stencil ``k-1 .. k+2``):
-    the cap keeps it within :data:`GEOMETRY_SHARE`, and the share left is
-    ``1 - max_i |D3_ik| v³ / j_i`` at the capped speed.
+    the cap keeps it within :data:`GEOMETRY_SHARE`, and actuator ``i`` keeps
+    ``1 - |D3_ik| v³ / j_i`` at the capped speed.
     """
-    n = rho.shape[1]
+    q, n = rho.shape
     cap = np.full(n, np.inf)
-    share = np.ones(n)
+    share = np.ones((q, n))
     if n < 4:
         return cap, share
     _, _, d3 = finite_differences(np.nan_to_num(rho), ds)  # (3, n-1), mm/mm³, at unit speed
     d3 = np.abs(d3[:, 1:-1]) / np.asarray(j_max)[:, None]  # steps 1 .. n-3, per unit of limit
     near = stop[:-3] | stop[1:-2] | stop[2:-1] | stop[3:]  # speed is not constant there
-    worst = np.where(near, 0.0, d3.max(axis=0))
+    d3[:, near] = 0.0
     with np.errstate(divide="ignore"):
-        step_cap = (GEOMETRY_SHARE / worst) ** (2.0 / 3.0)
-    x = np.minimum(top, np.inf)
+        step_cap = (GEOMETRY_SHARE / d3.max(axis=0)) ** (2.0 / 3.0)
     for off in range(4):  # every sample of each stencil
         np.minimum(cap[off:off + n - 3], step_cap, out=cap[off:off + n - 3])
     x = np.minimum(top, cap)
     x_step = np.minimum(np.minimum(x[:-3], x[1:-2]), np.minimum(x[2:-1], x[3:]))
     with np.errstate(invalid="ignore"):
-        used = np.nan_to_num(worst * x_step ** 1.5, nan=0.0, posinf=GEOMETRY_SHARE)
+        used = np.nan_to_num(d3 * x_step ** 1.5, nan=0.0, posinf=GEOMETRY_SHARE)
     left = 1.0 - np.minimum(used, GEOMETRY_SHARE)
     for off in range(4):
-        np.minimum(share[off:off + n - 3], left, out=share[off:off + n - 3])
+        np.minimum(share[:, off:off + n - 3], left, out=share[:, off:off + n - 3])
     return cap, share
 
 
@@ -484,7 +480,7 @@ def limit_jerk(prob, model, jn, axes, samples, joints, machine, mode: str) -> Pr
     hold = dwell + np.where(stop, T, 0.0)  # a stop ends its stretch: it holds for that window
     hold[0] = dwell[0]
     top = np.array(prob.top_sqr, dtype=float)
-    fj = np.ones(n)
+    fj = np.ones((axes.q, n))  # share of each axis' jerk limit for the path acceleration
     fA = np.ones(n)
     rho = None
     if mode == "safe":
@@ -505,7 +501,7 @@ def limit_jerk(prob, model, jn, axes, samples, joints, machine, mode: str) -> Pr
     hi = np.searchsorted(t0, t0 + T, side="right") - 1
     top = range_min(np.where(stop, np.inf, top), lo, hi)
     top[stop] = 0.0
-    fj = range_min(fj, lo, hi)
+    fj = np.stack([range_min(row, lo, hi) for row in fj])
 
     rounds = 0
     for _ in range(REPAIRS):
@@ -514,8 +510,6 @@ def limit_jerk(prob, model, jn, axes, samples, joints, machine, mode: str) -> Pr
             p, pc = plan_once(top, fj, fA)
             norm = np.max(np.abs(a) / (j_max[:, None] * (W.T_row * fj)), axis=0)
             fix = _peaks(pc, samples.s, W.T_step, norm)
-            if _DEBUG:
-                print("round", rounds, "time", pc.arrive[-1], "peaks", 0 if fix is None else len(fix[0]))
             if fix is None:
                 break
             np.minimum.at(top, fix[0], fix[1])
@@ -524,8 +518,6 @@ def limit_jerk(prob, model, jn, axes, samples, joints, machine, mode: str) -> Pr
         if rho is None:
             break
         util = _violations(rho, dt, limits)
-        if _DEBUG:
-            print("  util", [float(u.max()) for u in util], "filtered", tau[-1], [int(np.argmax(u)) for u in util])
         if max(float(u.max(initial=0.0)) for u in util) <= 1.0 + REPAIR_RTOL:
             break
         cap_x, f_acc, f_jerk = _repair(pc, tau, speed * speed, util, T)
