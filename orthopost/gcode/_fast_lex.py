@@ -429,7 +429,11 @@ def _specials(buf, raw, base, nl, comments, line0, sp):
     if len(st):
         order = np.argsort(st, kind="stable")
         st, en = st[order], en[order]
-    rest = ~np.isin(sp, st)  # must lie in a comment, or be a '%' marker
+    # the rest (not starting a comment) must lie in one, or be a '%' marker
+    if len(st):  # (st is sorted; np.isin would allocate a table as long as the chunk)
+        rest = st[np.minimum(np.searchsorted(st, sp), len(st) - 1)] != sp
+    else:
+        rest = np.ones(len(sp), bool)
     pct_lines = np.empty(0, np.int64)
     if rest.any():
         rp = sp[rest]
@@ -441,12 +445,13 @@ def _specials(buf, raw, base, nl, comments, line0, sp):
     if len(st):
         ln = np.searchsorted(nl, st)
         line_starts = np.concatenate(([_PAD], nl + 1))
-        for a, b, k in zip(st.tolist(), en.tolist(), ln.tolist()):
+        col = st - line_starts[ln] + 1
+        for a, b, k, c in zip(st.tolist(), en.tolist(), ln.tolist(), col.tolist()):
             if raw[base + a - _PAD] == 0x28:
                 text = raw[base + a - _PAD + 1: base + b - _PAD - 1]
             else:
                 text = raw[base + a - _PAD + 1: base + b - _PAD]
-            comments.append((line0 + k, a - int(line_starts[k]) + 1, text.decode("ascii")))
+            comments.append((line0 + k, c, text.decode("ascii")))
         lens = en - st
         idx = np.arange(int(lens.sum()), dtype=np.int64)
         idx += np.repeat(st - (np.cumsum(lens) - lens), lens)
