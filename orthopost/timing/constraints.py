@@ -50,7 +50,7 @@ from ..gcode.toolpath import SegmentKind
 from .plan import Constraint
 
 __all__ = ["Axes", "AffineBounds", "feed_caps", "velocity_caps", "curvature_caps", "bound_terms",
-           "evaluate_bounds", "pair_steps", "SampleBounds", "sample_bounds", "chord_at", "CHUNK"]
+           "evaluate_bounds", "pair_steps", "SampleBounds", "sample_bounds", "chord_at", "feed_caps_sqr", "CHUNK"]
 
 #: Samples per chunk of the constraint building: the (q, CHUNK) temporaries
 #: stay in the L2 cache, and only the results are full length.
@@ -153,6 +153,48 @@ def feed_caps(toolpath, samples, rapid_feed: float, max_feed: float):
         feed = np.where(rapid | ~(feed > 0), rapid_feed, np.minimum(feed, max_feed))
     code = np.where(rapid, Constraint.RAPID, Constraint.FEED).astype(np.int8)
     return feed / 60.0, code
+
+
+def feed_caps_sqr(toolpath, samples, rapid_feed: float, max_feed: float,
+                  chunk: int | None = None):
+    """The caps of :func:`feed_caps` at the samples, squared: the lower of the
+    two steps meeting at a sample (the only step at either end).
+
+    The cap is a function of the segment, so it is found per segment and
+    gathered chunk by chunk.
+
+    Returns
+    -------
+    feed_sqr : (n,) float64, mm²/s²
+    code : (n,) int8, :class:`Constraint` FEED or RAPID of the step arriving
+        at the sample (of the first step at sample 0)
+    """
+    chunk = CHUNK if chunk is None else max(int(chunk), 1)
+    kind = toolpath.kind
+    feed = toolpath.feed
+    rapid = kind == SegmentKind.RAPID
+    with np.errstate(invalid="ignore"):
+        speed = np.where(rapid | ~(feed > 0), rapid_feed, np.minimum(feed, max_feed)) / 60.0
+    f2 = speed * speed  # (m,)
+    code_seg = np.where(rapid, Constraint.RAPID, Constraint.FEED).astype(np.int8)
+    seg = samples.segment
+    n = len(seg)
+    feed_sqr = np.empty(n)
+    code = np.empty(n, dtype=np.int8)
+    if n < 2:
+        return feed_sqr, code
+    for lo in range(0, n, chunk):
+        hi = min(lo + chunk, n)
+        s = seg[lo:min(hi + 1, n)]
+        f = f2[s]  # cap of the step arriving at each sample lo .. (hi or n-1)
+        k0 = max(lo, 1) - lo
+        k1 = min(hi, n - 1) - lo  # inner samples: both steps
+        np.minimum(f[k0:k1], f[k0 + 1:k1 + 1], out=feed_sqr[lo + k0:lo + k1])
+        code[lo:hi] = code_seg[s[:hi - lo]]
+    feed_sqr[0] = f2[seg[1]]
+    feed_sqr[-1] = f2[seg[-1]]
+    code[0] = code_seg[seg[1]]
+    return feed_sqr, code
 
 
 def _argmin_rows(rows):

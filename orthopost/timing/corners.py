@@ -156,12 +156,12 @@ def find_junctions(toolpath, samples) -> Junctions:
     toolpath : Toolpath (path modes, G64 tolerances, lengths)
     samples : PathSamples (``n >= 2``)
     """
-    seg = samples.segment.astype(np.int64)
+    seg = samples.segment
     n = len(seg)
     inner = np.flatnonzero(seg[1:-1] != seg[2:]) + 1 if n > 2 else np.zeros(0, np.int64)
     at = np.concatenate(([0], inner)).astype(np.int64)
-    seg_out = seg[at + 1]
-    seg_in = np.where(at == 0, -1, seg[at])
+    seg_out = seg[at + 1].astype(np.int64)
+    seg_in = np.where(at == 0, -1, seg[at].astype(np.int64))
     si = np.maximum(seg_in, 0)
     t_in = samples.tangent_out[si]
     t_out = samples.tangent_in[seg_out]
@@ -178,9 +178,11 @@ def find_junctions(toolpath, samples) -> Junctions:
     radius = np.where(stop, 0.0, np.where(sharp, r, np.inf))
     stop = stop | (radius <= 0)
 
-    ds = np.diff(samples.s)
-    before = ds[np.maximum(at - 1, 0)]
-    ds_mean = np.where(at == 0, ds[at], 0.5 * (before + ds[at]))
+    s = samples.s
+    ds_at = s[at + 1] - s[at]  # the steps leaving and arriving at each junction
+    prev = np.maximum(at - 1, 0)
+    before = s[prev + 1] - s[prev]
+    ds_mean = np.where(at == 0, ds_at, 0.5 * (before + ds_at))
     return Junctions(at=at, seg_in=seg_in, seg_out=seg_out, t_in=t_in, t_out=t_out,
                      c_out=_start_curvature(toolpath, seg_out), phi=phi, stop=stop,
                      radius=radius, ds_mean=ds_mean)

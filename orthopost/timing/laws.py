@@ -24,7 +24,7 @@ import numpy as np
 from ..diagnostics import make
 from ..gcode.toolpath import SegmentKind
 from ..kinematics.orthoglide import leg_directions, path_derivatives
-from .constraints import (Axes, bound_terms, chord_at, evaluate_bounds, feed_caps,
+from .constraints import (Axes, bound_terms, chord_at, evaluate_bounds, feed_caps_sqr,
                           sample_bounds, velocity_caps)
 from .corners import BLEND_POINTS, Junctions, blend_arc, corner_caps, find_junctions
 from .plan import Constraint, Plan, ToolTime
@@ -138,6 +138,23 @@ class _Cartesian:
 
 
 # -- building the problem ---------------------------------------------------------
+class _Sparse:
+    """A length-n array that is ``fill`` except at a few sorted samples ``at``:
+    ``self[idx]`` reads it at indices ``idx``."""
+
+    def __init__(self, at, value, fill):
+        self.at, self.value, self.fill = at, value, fill
+
+    def __getitem__(self, idx):
+        idx = np.asarray(idx)
+        out = np.full(idx.shape, self.fill)
+        if len(self.at):
+            pos = np.minimum(np.searchsorted(self.at, idx), len(self.at) - 1)
+            hit = self.at[pos] == idx
+            out[hit] = self.value[pos[hit]]
+        return out
+
+
 @dataclass(frozen=True)
 class _Caps:
     """Every per-sample cap (n,) mm²/s², kept apart so that codes are found only where needed."""
@@ -148,7 +165,7 @@ class _Caps:
     vel_axis: np.ndarray  # (n,) int8
     curv: np.ndarray
     curv_axis: np.ndarray  # (n,) int8
-    corner: np.ndarray  # inf except at junctions and the end
+    corner: _Sparse  # inf except at junctions and the end
 
 
 def _problem(toolpath, samples, machine, model, jn: Junctions):
@@ -166,14 +183,8 @@ def _problem(toolpath, samples, machine, model, jn: Junctions):
     jump = model.jump(jn, a_out, chord)
     corner_sqr, a_left = corner_caps(jn, jump, axes.a_max, model.blend(jn))
 
-    speed, feed_code = feed_caps(toolpath, samples, machine.motion.rapid_feed,
-                                 machine.motion.max_feed)
-    f2 = speed * speed
-    feed_sqr = np.empty(n)
-    feed_sqr[0], feed_sqr[-1] = f2[0], f2[-1]
-    np.minimum(f2[:-1], f2[1:], out=feed_sqr[1:-1])
-    fcode = np.empty(n, dtype=np.int8)
-    fcode[0], fcode[1:] = feed_code[0], feed_code
+    feed_sqr, fcode = feed_caps_sqr(toolpath, samples, machine.motion.rapid_feed,
+                                    machine.motion.max_feed)
 
     # velocity and curvature caps, the terms of every sample and step (chunked);
     # the mean speed of a step runs along its chord: where the chord is steeper
@@ -191,13 +202,11 @@ def _problem(toolpath, samples, machine, model, jn: Junctions):
             c_both = np.minimum(a_left / np.abs(b[:, at]), a_left / np.abs(b_out))
         curv[at] = c_both.min(axis=0)
         curv_axis[at] = np.argmin(c_both, axis=0)
-    corner = np.full(n, np.inf)
-    corner[at] = corner_sqr
-    corner[-1] = 0.0  # the end: at rest
+    corner = _Sparse(np.append(at, n - 1), np.append(corner_sqr, 0.0), np.inf)  # the end: at rest
 
     free = np.minimum(feed_sqr, vel)
     top = np.minimum(free, curv)
-    np.minimum(top, corner, out=top)
+    top[corner.at] = np.minimum(top[corner.at], corner.value)
 
     terms = sb.terms
     if len(at):  # the corner's steps keep a_left (arriving side at the junction)
