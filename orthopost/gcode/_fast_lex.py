@@ -212,8 +212,10 @@ for _name in Words._SOURCE:
 
 
 def _swar_digits(v: np.ndarray) -> np.ndarray:
-    """Eight digit bytes (byte 0 most significant) to their integer value, in place."""
-    v &= _B0F
+    """Eight digit bytes (byte 0 most significant) to their integer value, in place.
+
+    Every byte of ``v`` must be 0..9 (class bytes of digits are their values).
+    """
     v *= _U(2561)  # 10 * 2**8 + 1: pairs
     v >>= _U(8)
     v &= _M16
@@ -275,15 +277,15 @@ def _numbers(buf: np.ndarray, s: np.ndarray, e: np.ndarray):
     signed = first >= np.uint8(11)
     nd = e - s
     nd -= signed  # digits and point
-    longest = (nd - 1).view(np.uint64).max()  # (a sign alone wraps round)
-    if longest > 15:
+    longest = nd.max()
+    if longest > 16 or nd.min() < 1:  # (a sign alone has none)
         raise Bail('a number with no digits or more than 16 characters')
     lo = _load(u64, e - 8)
-    lo &= _KEEP[nd]
-    wide = longest >= 8
+    lo &= _KEEP.take(nd)  # (then only digits and points: signs inside raise below)
+    wide = longest > 8  # a number of 9 to 16 digits and point: two words
     if wide:
         hi = _load(u64, e - 16)
-        hi &= _KEEP_HI[nd]
+        hi &= _KEEP_HI.take(nd)
         if (((lo + _B75) | (hi + _B75)) & _B80).any():
             raise Bail('a sign inside a number')
         flo = (lo + _B76) & _B80
@@ -329,8 +331,7 @@ def _numbers(buf: np.ndarray, s: np.ndarray, e: np.ndarray):
         _point_shift(lo, flo)
         m = _swar_digits(lo)
         div = _DIV.take(idx)  # (take: no conversion of the uint8 index, unlike _DIV[idx])
-    val = m.astype(np.float64)
-    val /= div
+    val = np.divide(m, div)  # m < 2**53 converts exactly: one correctly rounded division
     return val, signed, first
 
 
