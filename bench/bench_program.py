@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import itertools
 import os
 import statistics
 import subprocess
@@ -63,7 +64,7 @@ def load_baseline(rev: str):
         mod = importlib.util.module_from_spec(spec)
         mod.__package__ = "orthopost.outputs"
         sys.modules[full] = mod
-        exec(compile(src, f"<{rev}:{short}.py>", "exec"), mod.__dict__)
+        exec(compile(src, f"<{rev}:{short}.py>", "exec"), mod.__dict__)  # noqa: S102 (our own code, an older commit)
         mods[short] = mod
     return mods
 
@@ -148,7 +149,7 @@ def main():
             return
         m = len(res.toolpath)
         bounds = list(range(0, m, max(args.chunk_segments, 1))) + [m]
-        chunks = [slice_result(res, a, b) for a, b in zip(bounds[:-1], bounds[1:])]
+        chunks = [slice_result(res, a, b) for a, b in itertools.pairwise(bounds)]
         out_s = os.path.join(d, "streamed.ngc")
 
         def streamed():

@@ -38,7 +38,6 @@ import numpy as np
 
 from .. import tolerances
 from ..diagnostics import Diagnostic, make
-from ..gcode.toolpath import SegmentKind
 from ..kinematics.orthoglide import inverse
 from .replay import PathGeometry, chord_distance, path_geometry, path_points
 
@@ -142,6 +141,35 @@ def _onto_path(c: _Candidates, result, geom: PathGeometry) -> _Candidates:
     return _Candidates(**out)
 
 
+#: a step is measured unless its predicted deviation is below this fraction of its budget
+_PREDICTED_MARGIN = 0.25
+
+
+def _steps_that_can_fail(c: _Candidates, joints, budget_of) -> np.ndarray:
+    """The elementary steps (indices ``k`` of their end candidates) that need measuring.
+
+    A one-step chord of length ``h`` deviates from the path by
+    ``h² / 8 * |J rho''|`` to leading order (the joint chord misses the joint
+    path by ``h² / 8 * rho''`` at its middle, and direct kinematics' Jacobian
+    maps that onto the tool, at most ``psi_max`` times longer).  ``rho''``
+    (``JointSamples.d2rho_ds2``) and ``psi`` come with the samples; a step
+    whose bound, with both ends' larger figures, is below ``_PREDICTED_MARGIN``
+    of its budget cannot fail and is not measured (on gen_hsm programs the
+    measured deviation is at most 1.006 times the estimate; the margin is 4).
+    A step left out still has its middle measured if it becomes a block of its own.
+    """
+    n = len(c.rho)
+    d2 = getattr(joints, "d2rho_ds2", None)
+    if d2 is None or np.shape(d2) != (n, 3) or n < 2:
+        return np.arange(1, n)
+    k2 = np.sqrt(np.einsum("ij,ij->i", d2, d2))
+    h = np.diff(c.s)
+    psi = np.maximum(c.psi[:-1], c.psi[1:])
+    pred = (h * h / 8.0) * psi * np.maximum(k2[:-1], k2[1:])
+    safe = pred <= _PREDICTED_MARGIN * budget_of(psi)  # NaN: measured
+    return np.flatnonzero(~safe) + 1
+
+
 def _refine(c: _Candidates, result, geom, L, budget_of):
     """Resample segments whose elementary steps leave the budget (analytic points).
 
@@ -158,7 +186,7 @@ def _refine(c: _Candidates, result, geom, L, budget_of):
     length = tp.length
     nsteps = np.asarray(result.samples.seg_count, np.int64).copy()
     lam = np.array([0.25, 0.5, 0.75])
-    steps = np.arange(1, len(c.rho))  # step k: candidate k-1 -> k
+    steps = _steps_that_can_fail(c, result.joints, budget_of)  # step k: candidate k-1 -> k
     limit = _REFINE_GROWTH * len(c.rho) + 10_000
     for _ in range(_REFINE_ROUNDS):
         if not len(steps):
@@ -448,10 +476,6 @@ def select_points(result, chord_tolerance: float | None = None,
     ends = np.flatnonzero(cand.seg[1:] != cand.seg[:-1])  # candidate ending a run
     ba = np.concatenate(([0], ends))
     bb = np.concatenate((ends, [c - 1]))
-    miss = np.flatnonzero(np.isnan(cand.step_mid[1:])) + 1  # steps refine did not measure
-    if len(miss):
-        cand.step_mid[miss] = _chord_deviation(cand, geom, L, miss - 1, miss,
-                                               np.full(len(miss), 0.5))
     keep, rec_dev, rec_bud = _greedy(cand, geom, L, *_chunks(ba, bb), budget_of)
     dev, bud = _kept_deviation(cand, geom, L, keep, rec_dev, rec_bud, budget_of)
     seg = cand.seg[keep[1:]]

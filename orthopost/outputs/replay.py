@@ -450,65 +450,216 @@ def parse_joint_program(text: str, letters=("X", "Y", "Z"), offsets=(0.0, 0.0, 0
     pos = list(st.get("pos", (np.nan, np.nan, np.nan)))
     motion, inverse_time = st.get("motion"), st.get("inverse_time", False)
     kinds, rhos, durs, lines, problems = [], [], [], [], []
-    for no, raw in enumerate(text.splitlines(), first_line):
-        plain = _PLAIN_G1.fullmatch(raw) if inverse_time else None
-        if plain is not None and (plain[1], plain[3], plain[5]) == letters and float(plain[7]) > 0:
-            motion = 1
-            pos = [float(plain[2]), float(plain[4]), float(plain[6])]  # a new list: the word
-            kinds.append(FEED)                                           # loop edits pos in place
-            rhos.append(tuple(pos))
-            durs.append(60.0 / float(plain[7]))
-            lines.append(no)
-            continue
-        words = _WORD.findall(_COMMENT.sub(" ", raw))
-        if not words:
-            continue
-        gs, vals, dwell = [], {}, False
-        for letter, num in words:
-            letter = letter.upper()
-            if letter == "G":
-                g = float(num)
-                gs.append(g)
-                if g == 4:
-                    dwell = True
-                elif g in (0, 1):
-                    motion = int(g)
-                elif g == 93:
-                    inverse_time = True
-                elif g in (94, 95):
-                    inverse_time = False
-            elif letter in axis or letter in "FP":
-                vals[letter] = float(num)
-        if dwell:
-            kinds.append(DWELL)
+    pieces = []  # (kind, rho, duration, line) arrays, in program order
+
+    def flush():
+        if kinds:
+            pieces.append((np.asarray(kinds, np.int8), np.asarray(rhos, np.float64).reshape(-1, 3),
+                           np.asarray(durs, np.float64), np.asarray(lines, np.int64)))
+            kinds.clear(), rhos.clear(), durs.clear(), lines.clear()
+
+    def general(numbered_lines):
+        nonlocal pos, motion, inverse_time
+        for no, raw in numbered_lines:
+            plain = _PLAIN_G1.fullmatch(raw) if inverse_time else None
+            if plain is not None and (plain[1], plain[3], plain[5]) == letters and float(plain[7]) > 0:
+                motion = 1
+                pos = [float(plain[2]), float(plain[4]), float(plain[6])]  # a new list: the word
+                kinds.append(FEED)                                           # loop edits pos in place
+                rhos.append(tuple(pos))
+                durs.append(60.0 / float(plain[7]))
+                lines.append(no)
+                continue
+            words = _WORD.findall(_COMMENT.sub(" ", raw))
+            if not words:
+                continue
+            gs, vals, dwell = [], {}, False
+            for letter, num in words:
+                letter = letter.upper()
+                if letter == "G":
+                    g = float(num)
+                    gs.append(g)
+                    if g == 4:
+                        dwell = True
+                    elif g in (0, 1):
+                        motion = int(g)
+                    elif g == 93:
+                        inverse_time = True
+                    elif g in (94, 95):
+                        inverse_time = False
+                elif letter in axis or letter in "FP":
+                    vals[letter] = float(num)
+            if dwell:
+                kinds.append(DWELL)
+                rhos.append(list(pos))
+                durs.append(vals.get("P", np.nan))
+                lines.append(no)
+                if "P" not in vals:
+                    problems.append((no, "G4 without P"))
+                continue
+            moved = [c for c in letters if c in vals]
+            if not moved:
+                continue
+            if motion is None:
+                problems.append((no, "axis words with no motion mode"))
+                continue
+            for c in moved:
+                pos[axis[c]] = vals[c]
+            if motion == 1:
+                if not inverse_time or "F" not in vals or not vals["F"] > 0:
+                    problems.append((no, "G1 without a positive F in G93"))
+                dur = 60.0 / vals["F"] if vals.get("F", 0) > 0 else np.nan
+            else:
+                dur = np.nan
+            kinds.append(FEED if motion == 1 else RAPID)
             rhos.append(list(pos))
-            durs.append(vals.get("P", np.nan))
+            durs.append(dur)
             lines.append(no)
-            if "P" not in vals:
-                problems.append((no, "G4 without P"))
-            continue
-        moved = [c for c in letters if c in vals]
-        if not moved:
-            continue
-        if motion is None:
-            problems.append((no, "axis words with no motion mode"))
-            continue
-        for c in moved:
-            pos[axis[c]] = vals[c]
-        if motion == 1:
-            if not inverse_time or "F" not in vals or not vals["F"] > 0:
-                problems.append((no, "G1 without a positive F in G93"))
-            dur = 60.0 / vals["F"] if vals.get("F", 0) > 0 else np.nan
+
+    all_lines = text.splitlines()
+    rows, plain_vals = (_plain_lines(all_lines, letters) if _VECTOR_READER
+                        else (np.zeros(0, np.int64), np.zeros((0, 4))))
+    # runs of consecutive plain G1 lines; everything between them goes through the word loop
+    if len(rows):
+        brk = np.flatnonzero(np.diff(rows) != 1) + 1
+        run_lo = np.concatenate(([0], brk))
+        run_hi = np.concatenate((brk, [len(rows)]))
+    else:
+        run_lo = run_hi = np.zeros(0, np.int64)
+    done = 0  # lines handled so far
+    for r0, r1 in zip(run_lo.tolist(), run_hi.tolist()):
+        first, last = int(rows[r0]), int(rows[r1 - 1]) + 1
+        general(zip(range(done + first_line, first + first_line), all_lines[done:first]))
+        if not inverse_time:  # not in G93: the word loop says what is wrong with them
+            general(zip(range(first + first_line, last + first_line), all_lines[first:last]))
         else:
-            dur = np.nan
-        kinds.append(FEED if motion == 1 else RAPID)
-        rhos.append(list(pos))
-        durs.append(dur)
-        lines.append(no)
-    moves = Moves.from_lists(kinds, np.asarray(rhos, dtype=np.float64).reshape(-1, 3)
-                             + np.asarray(offsets, dtype=np.float64), durs, lines)
+            flush()
+            v = plain_vals[r0:r1]
+            pieces.append((np.full(r1 - r0, FEED, np.int8), v[:, :3], 60.0 / v[:, 3],
+                           np.arange(first, last, dtype=np.int64) + first_line))
+            motion = 1
+            pos = v[-1, :3].tolist()
+        done = last
+    general(zip(range(done + first_line, len(all_lines) + first_line), all_lines[done:]))
+    flush()
+    if pieces:
+        kind_a, rho_a, dur_a, line_a = (np.concatenate(x) for x in zip(*pieces))
+    else:
+        kind_a, rho_a, dur_a, line_a = (np.zeros(0, np.int8), np.zeros((0, 3)), np.zeros(0),
+                                        np.zeros(0, np.int64))
+    moves = Moves.from_lists(kind_a, rho_a + np.asarray(offsets, dtype=np.float64), dur_a,
+                             line_a)
     st.update(pos=tuple(pos), motion=motion, inverse_time=inverse_time)
     return moves, problems
+
+
+#: read the plain G1 lines as arrays (:func:`_plain_lines`); False: all by the word loop
+_VECTOR_READER = True
+_ALLOWED = np.zeros(256, bool)
+_ALLOWED[np.frombuffer(b"0123456789.- \n", np.uint8)] = True
+
+
+def _plain_lines(lines: list[str], letters) -> tuple[np.ndarray, np.ndarray]:
+    """The lines that are exactly ``[N<digits> ]G1 <a><num> <b><num> <c><num> F<num>``
+    (``num`` as the word loop reads it, without a ``+``; F > 0), read as arrays.
+
+    Returns their indices (sorted) and their four values (k, 4): the three
+    words and F.  The lines of each kind are checked together: separators at
+    the right places, the letters at the tokens' starts and nowhere else,
+    only digits, points and minus signs besides; the numbers are then read by
+    ``float`` (a token ``float`` refuses sends the group to the word loop).
+    """
+    plain = "G1 " + letters[0]
+    numbered = " " + plain
+    groups = ([], [])
+    for i, x in enumerate(lines):
+        if x.startswith(plain):
+            groups[0].append(i)
+        elif x[:1] == "N" and numbered in x:
+            groups[1].append(i)
+    rows, vals = [], []
+    for ntok, idx in zip((5, 6), groups):
+        for _ in range(6):  # passes without the lines the one before found misfitting
+            if not idx:
+                break
+            text = "\n".join([lines[i] for i in idx]) + "\n"
+            if not text.isascii():
+                break
+            ok, v = _read_fixed(text, len(idx), ntok, letters)
+            if ok is None:
+                break
+            if ok.all():
+                rows.append(np.asarray(idx, np.int64))
+                vals.append(v)
+                break
+            idx = [i for i, good in zip(idx, ok.tolist()) if good]
+    if not rows:
+        return np.zeros(0, np.int64), np.zeros((0, 4))
+    r, v = np.concatenate(rows), np.concatenate(vals)
+    order = np.argsort(r, kind="stable")
+    return r[order], v[order]
+
+
+def _read_fixed(text: str, k: int, ntok: int, letters):
+    """``k`` newline-terminated ASCII lines of ``ntok`` tokens: which are plain G1 lines
+    (bool (k,), or None when the numbers cannot be read at all) and their values (k, 4)."""
+    buf = np.frombuffer(text.encode("ascii"), np.uint8)
+    nothing = np.zeros((k, 4))
+    is_nl = buf == 10
+    sep = np.flatnonzero(is_nl | (buf == 32))
+    nl = np.flatnonzero(is_nl)
+    count = np.diff(np.concatenate(([0], np.searchsorted(sep, nl, side="right"))))
+    if len(nl) != k:
+        return None, nothing
+    if not (count == ntok).all():
+        return count == ntok, nothing
+    S = sep.reshape(k, ntok)
+    start = np.empty((k, ntok), np.int64)
+    start[:, 0] = np.concatenate(([0], S[:-1, -1] + 1))
+    start[:, 1:] = S[:, :-1] + 1
+    length = S - start
+    ok = (buf[S[:, :-1]] == 32).all(axis=1) & (length > 0).all(axis=1)
+    g = ntok - 5  # the G1 token (after the N word of a numbered line)
+    ok &= (length[:, g] == 2) & (buf[start[:, g]] == 71) & (buf[start[:, g] + 1] == 49)
+    if g:
+        ok &= (buf[start[:, 0]] == 78) & (length[:, 0] >= 2)
+    for j, letter in enumerate((*letters, "F")):
+        ok &= (buf[start[:, g + 1 + j]] == ord(letter)) & (length[:, g + 1 + j] >= 2)
+    if not ok.all():
+        return ok, nothing
+    # blank the letters and the G1 (and N) tokens: what is left must be numbers alone
+    out = buf.copy()
+    out[start[:, g + 1:].ravel()] = 32
+    out[start[:, g]] = 32
+    out[start[:, g] + 1] = 32
+    if g:
+        out[start[:, 0]] = 32
+        # the N digits: blank the whole token (it is not a coordinate)
+        nlen = length[:, 0]
+        first = np.repeat(start[:, 0], nlen) + (np.arange(int(nlen.sum()))
+                                                - np.repeat(np.cumsum(nlen) - nlen, nlen))
+        digits = out[first]
+        ok &= np.logical_and.reduceat((digits >= 48) & (digits <= 57) | (digits == 32),
+                                      np.cumsum(nlen) - nlen)
+        out[first] = 32
+    odd = np.flatnonzero(~_ALLOWED[out])  # anything but numbers left: not plain
+    if len(odd):
+        ok[np.searchsorted(nl, odd)] = False
+        return ok, nothing
+    rest = out.tobytes().decode("ascii")
+    try:
+        v = np.array(rest.split(), dtype=np.float64)
+    except ValueError:  # some token is no number ("1.2.3"): find its lines
+        for i, line in enumerate(rest.splitlines()):
+            try:
+                [float(t) for t in line.split()]
+            except ValueError:
+                ok[i] = False
+        return ok, nothing
+    if len(v) != 4 * k:  # pragma: no cover - every token was read as one number
+        return None, nothing
+    v = v.reshape(k, 4)
+    return ok & (v[:, 3] > 0), v
 
 
 # -- the replay itself ------------------------------------------------------------------

@@ -10,8 +10,16 @@ import pytest
 
 from orthopost.machine import default_machine
 from orthopost.outputs.program import build_joint_program
-from orthopost.outputs.replay import (DWELL, FEED, RAPID, Moves, parse_joint_program,
-                                      path_distance, path_geometry, replay)
+from orthopost.outputs.replay import (
+    DWELL,
+    FEED,
+    RAPID,
+    Moves,
+    parse_joint_program,
+    path_distance,
+    path_geometry,
+    replay,
+)
 
 from ._synthetic import arc, line, mixed_result, result_from_records
 
@@ -230,8 +238,9 @@ def test_replay_with_a_rotated_work_frame(rotation):
 
 
 def test_plain_g1_reader_equals_the_general_word_loop(monkeypatch):
-    """parse_joint_program reads its own plain G1 lines by one regex match; forcing every
-    line through the general word loop must give the same moves."""
+    """parse_joint_program reads its own plain G1 lines as arrays (and by one regex match
+    where that does not apply); forcing every line through the general word loop must
+    give the same moves."""
     import re
     from dataclasses import replace
 
@@ -253,8 +262,55 @@ def test_plain_g1_reader_equals_the_general_word_loop(monkeypatch):
         fast = R.parse_joint_program(text, m.post.axis_letters, m.joints.encoder_offset)
         with monkeypatch.context() as mp:
             mp.setattr(R, "_PLAIN_G1", re.compile(r"(?!)"))  # matches nothing
+            mp.setattr(R, "_VECTOR_READER", False)
             slow = R.parse_joint_program(text, m.post.axis_letters, m.joints.encoder_offset)
         assert fast[1] == slow[1] == []
         assert len(fast[0].kind) > 100
         for f in ("kind", "rho", "duration", "line"):
             np.testing.assert_array_equal(getattr(fast[0], f), getattr(slow[0], f))
+
+
+def test_array_reader_reads_numbers_as_float_does_and_leaves_odd_lines_to_the_word_loop():
+    """The plain-line reader against Python's float() on every number (random values of
+    every magnitude and sign the writer can produce), and odd lines (wrong letters, a
+    double point, a plus sign, an exponent, a missing word, F = 0, before G93) read by the
+    word loop exactly as before."""
+    import numpy as np
+
+    from orthopost.outputs import replay as R
+
+    rng = np.random.default_rng(3)
+    vals = rng.uniform(-500, 500, (400, 3))
+    f = 10.0 ** rng.uniform(-4, 6, 400)
+    good = [f"G1 X{x:.4f} Y{y:.6f} Z{z:.1f} F{g:.10g}" for (x, y, z), g in zip(vals, f)]
+    good += ["G1 X-0.0000 Y0 Z-12 F60", "G1 X.5 Y-.25 Z7. F1."]
+    odd = ["G1 X1.2.3 Y2 Z3 F4", "G1 X+1 Y2 Z3 F4", "G1 X1e2 Y2 Z3 F4", "G1 X1 Y2 F4",
+           "G1 X1 Z2 Y3 F4", "G1 X1 Y2 Z3 F0", "G1 X1 Y2 Z3 F4 (note)", "G1  X1 Y2 Z3 F4"]
+    lines = ["G1 X1 Y2 Z3 F4", "G21 G90 G93 G61"] + good[:200] + odd + good[200:]
+    lines += [f"N{10 * i} {x}" for i, x in enumerate(good[:50] + odd[:3])]
+    text = "\n".join(lines) + "\n"
+    fast = R.parse_joint_program(text)
+    R_vec = R._VECTOR_READER
+    try:
+        R._VECTOR_READER = False
+        slow = R.parse_joint_program(text)
+    finally:
+        R._VECTOR_READER = R_vec
+    assert fast[1] == slow[1] and len(fast[1]) >= 2  # the line before G93, F0, missing Z...
+    for name in ("kind", "rho", "duration", "line"):
+        np.testing.assert_array_equal(getattr(fast[0], name), getattr(slow[0], name))
+    # the oracle: float() of each word of the good lines
+    rows = {no: x for no, x in enumerate(lines, 1)}
+    by_line = dict(zip(fast[0].line.tolist(), range(len(fast[0].line))))
+    checked = 0
+    for no, x in rows.items():
+        words = x.split()
+        if x in good or (words[0].startswith("N") and " ".join(words[1:]) in good):
+            k = by_line[no]
+            w = {t[0]: float(t[1:]) for t in words if t[0] in "XYZF"}
+            assert fast[0].rho[k].tolist() == [w["X"], w["Y"], w["Z"]]
+            assert fast[0].duration[k] == 60.0 / w["F"]
+            checked += 1
+    assert checked == len(good) + 50
+    rows_plain, _ = R._plain_lines(lines, ("X", "Y", "Z"))
+    assert len(rows_plain) >= len(good) + 50  # the good lines were read as arrays
