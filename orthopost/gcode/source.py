@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import os
+import stat
 import sys
 import threading
 
@@ -48,6 +50,21 @@ def decode(data: bytes, file: str):
     return text, []
 
 
+def _read_at_most(f, n: int) -> bytes:
+    """Up to ``n`` bytes of ``f``; a regular file is read into a buffer of its own size.
+
+    (``f.read(n)`` allocates ``n`` bytes first: 1 GiB for every program, which
+    tracemalloc counts even though the pages are never touched.)
+    """
+    st = os.fstat(f.fileno())
+    if not stat.S_ISREG(st.st_mode) or st.st_size >= n:
+        return f.read(n)
+    data = f.read(st.st_size + 1)
+    if len(data) > st.st_size:  # it grew since fstat: the rest, up to n in all
+        data += f.read(n - len(data))
+    return data
+
+
 def empty_toolpath(file: str, sha: str, diagnostics, n_lines: int = 0):
     from .toolpath import Source, toolpath_from_records
     return toolpath_from_records([], Source(file, sha, n_lines), diagnostics=diagnostics)
@@ -71,7 +88,7 @@ def read_program(path: str, options: GcodeOptions = GcodeOptions(), *, text: str
             data = sys.stdin.buffer.read(limit + 1)
         else:
             with open(path, "rb") as f:
-                data = f.read(limit + 1)
+                data = _read_at_most(f, limit + 1)
     except OSError as exc:
         reason = exc.strerror or str(exc)
         return empty_toolpath(name, "", [make("IO001", f"cannot read {name}: {reason}", file=name)])

@@ -61,3 +61,38 @@ def test_small_and_large_files_read_alike(tmp_path, monkeypatch):
     large = read_program(str(p))
     assert small.source == large.source
     assert np.array_equal(small.end, large.end) and small.events == large.events
+
+
+def test_read_at_most(tmp_path):
+    p = tmp_path / "f.bin"
+    p.write_bytes(b"x" * 1000)
+    with open(p, "rb") as f:
+        assert source._read_at_most(f, 10_000) == b"x" * 1000
+    with open(p, "rb") as f:
+        assert source._read_at_most(f, 1001) == b"x" * 1000
+    with open(p, "rb") as f:
+        assert source._read_at_most(f, 1000) == b"x" * 1000
+    with open(p, "rb") as f:
+        assert source._read_at_most(f, 10) == b"x" * 10
+    with open(p, "rb") as f, open(p, "ab") as g:  # grows after the size is taken
+        real_fstat = source.os.fstat
+        size = real_fstat(f.fileno())
+        g.write(b"y" * 500)
+        g.flush()
+        source.os.fstat = lambda fd: size
+        try:
+            assert source._read_at_most(f, 1200) == b"x" * 1000 + b"y" * 200
+        finally:
+            source.os.fstat = real_fstat
+    with open("/dev/zero", "rb") as f:  # not a regular file: read up to n
+        assert source._read_at_most(f, 3000) == bytes(3000)
+
+
+def test_limit_still_applies(tmp_path):
+    p = tmp_path / "big.ngc"
+    p.write_bytes(b"G0 X1\n" * 100)
+    from orthopost.gcode import GcodeOptions
+    tp = read_program(str(p), GcodeOptions(max_file_bytes=599))
+    assert [d.code for d in tp.diagnostics] == ["IO007"]
+    tp = read_program(str(p), GcodeOptions(max_file_bytes=600))
+    assert "IO007" not in [d.code for d in tp.diagnostics] and len(tp) == 100
