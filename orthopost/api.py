@@ -13,6 +13,7 @@ from os import PathLike
 from .diagnostics import Diagnostic, sort_key
 from .machine import Machine, load_machine
 from .pipeline import Options, Result, run
+from .stream import Summary, run_chunks, summary_of
 
 __all__ = ["Report", "check", "post"]
 
@@ -27,8 +28,12 @@ class Report:
     verdict : str, "pass", "fail" (a check failed), "invalid" (bad input)
     diagnostics : tuple of Diagnostic, every finding, sorted by position
     result : Result or None, every stage's output (None when the machine
-        file was invalid and nothing ran)
+        file was invalid and nothing ran, and for a streamed run, which keeps
+        no whole-program arrays)
     written : tuple of str, output files written by :func:`post`
+    summary : orthopost.stream.Summary or None, the whole-program figures
+        (toolpath, sample count, cycle time, checks, extrema), whether the
+        run was streamed or not (None when nothing ran)
     """
 
     file: str
@@ -36,6 +41,7 @@ class Report:
     diagnostics: tuple[Diagnostic, ...]
     result: Result | None = None
     written: tuple[str, ...] = field(default=())
+    summary: Summary | None = None
 
     @property
     def passed(self) -> bool:
@@ -44,15 +50,18 @@ class Report:
     @property
     def cycle_time(self) -> float | None:
         """Planned machine time, s."""
+        if self.summary is not None:
+            return float(self.summary.cycle_time)
         return None if self.result is None else float(self.result.plan.cycle_time)
 
     def to_dict(self) -> dict:
         """The JSON report's object for this file (docs/reports.md)."""
         from .outputs.report import file_report, invalid_file_report
 
-        if self.result is None:
+        ran = self.summary if self.summary is not None else self.result
+        if ran is None:
             return invalid_file_report(self.file, list(self.diagnostics))
-        return file_report(self.result)
+        return file_report(ran)
 
 
 def _machine(machine) -> tuple[Machine | None, list[Diagnostic]]:
@@ -67,7 +76,8 @@ def _options(options: Options | None, overrides: dict) -> Options:
 
 
 def check(program: str | PathLike, *, machine: Machine | str | PathLike | None = None,
-          text: str | None = None, options: Options | None = None, **overrides) -> Report:
+          text: str | None = None, options: Options | None = None, stream: bool = False,
+          on_chunk=None, **overrides) -> Report:
     """Check one program against the machine.
 
     Parameters
@@ -77,7 +87,12 @@ def check(program: str | PathLike, *, machine: Machine | str | PathLike | None =
     machine : a Machine, a machine-file path, or None for the embedded default
     text : program text to check instead of reading ``program``
     options : pipeline Options; keyword ``overrides`` replace single fields
-        (``max_step=0.2``, ``feed_mode="safe"``)
+        (``max_step=0.2``, ``feed_mode="safe"``, ``chunk_samples=200_000``)
+    stream : run in chunks of about ``options.chunk_samples`` samples
+        (:func:`orthopost.stream.run_chunks`): peak memory no longer grows with
+        the program's length, the verdict and diagnostics are the same, and
+        ``Report.result`` is None (``Report.summary`` has the figures)
+    on_chunk : with ``stream``, called with every chunk (a ``pipeline.Result``) in order
 
     Examples
     --------
@@ -93,9 +108,19 @@ def check(program: str | PathLike, *, machine: Machine | str | PathLike | None =
     if m is None:
         diags = tuple(sorted(mdiags, key=sort_key))
         return Report(name, verdict(diags), diags)
-    result = run(name, m, _options(options, overrides), text=text)
+    opts = _options(options, overrides)
+    if stream:
+        summary = None
+        for item in run_chunks(name, m, opts, text=text):
+            if isinstance(item, Summary):
+                summary = item
+            elif on_chunk is not None:
+                on_chunk(item)
+        diags = tuple(sorted((*mdiags, *summary.diagnostics), key=sort_key))
+        return Report(summary.source.path, verdict(diags), diags, None, summary=summary)
+    result = run(name, m, opts, text=text)
     diags = tuple(sorted((*mdiags, *result.diagnostics), key=sort_key))
-    return Report(result.source.path, verdict(diags), diags, result)
+    return Report(result.source.path, verdict(diags), diags, result, summary=summary_of(result))
 
 
 def post(program: str | PathLike, output: str | PathLike | None, *,

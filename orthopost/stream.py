@@ -363,8 +363,10 @@ def certain_stops(tp: Toolpath, counts: np.ndarray) -> np.ndarray:
     # the stop sample is where the arriving move ends; every segment from the one after
     # it up to the leaving move starts there
     hit = np.flatnonzero(stop)
-    for j in hit:  # few in number compared with samples; ranges are short
-        out[prev[j] + 1:nxt[j] + 1] = True
+    mark = np.zeros(m + 2, dtype=np.int64)  # +1 at each range's start, -1 past its end
+    np.add.at(mark, prev[hit] + 1, 1)
+    np.add.at(mark, nxt[hit] + 1, -1)
+    out[:m + 1] |= np.cumsum(mark)[:m + 1] > 0
     return out
 
 
@@ -520,7 +522,7 @@ def _window_chunk(tp: Toolpath, cum, a, b, wa, wb, machine, options, carry: _Car
     tp_w = _cut_toolpath(tp, wa, wb)
     smp_w = densify(tp_w, options.max_step, options.chord_tolerance)
     j_w = evaluate(smp_w, machine)
-    p_w = plan(tp_w, smp_w, j_w, machine, mode=options.feed_mode)
+    p_w = plan(tp_w, smp_w, j_w, machine, mode=options.feed_mode, jerk=options.jerk)
     a_w, b_w = a - wa, b - wa
     f_w, l_w = sample_bounds(smp_w.seg_count, a_w, b_w)
     f = int(cum[a])
@@ -624,8 +626,11 @@ def stream_toolpath(toolpath: Toolpath, machine, options):
     edges = _chunk_edges(cum, options.chunk_samples)
     moving = counts > 0
     path_before = np.concatenate(([0.0], np.cumsum(np.where(moving, toolpath.length, 0.0))))
-    windows = planning_windows(edges, certain_stops(toolpath, counts), path_before,
-                               braking_length(machine, options.feed_mode), moving)
+    # the jerk-limited law filters each stretch between exact stops as a whole: its
+    # windows reach the certain stops on both sides, however far
+    overlap = np.inf if options.jerk else braking_length(machine, options.feed_mode)
+    windows = planning_windows(edges, certain_stops(toolpath, counts), path_before, overlap,
+                               moving)
     carry = _Carry()
     cap = _Cap()
     times: dict = {}  # id(diagnostic) -> time of its worst sample
@@ -739,6 +744,12 @@ def _summary(toolpath, machine, options, n, cycle, tools, peaks, jerk_checked, c
     mode = options.feed_mode
     util = None if peaks is None else Utilisation(velocity=peaks[0], acceleration=peaks[1],
                                                   jerk=peaks[2], jerk_checked=jerk_checked)
+    if extrema is not None and "jerk_checked" in extrema:  # the report's, from the whole plan
+        from .outputs.report import _f
+
+        checked = util is not None and util.jerk_checked
+        extrema = {**extrema, "jerk_checked": bool(checked),
+                   "jerk_utilisation": [_f(v) for v in util.jerk] if checked else None}
     return Summary(source=toolpath.source, machine=machine, options=options, toolpath=toolpath,
                    n_samples=n, cycle_time=float(cycle), tool_times=tuple(tools),
                    utilisation=util, mode=mode, checks=tuple(checks),

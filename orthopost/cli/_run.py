@@ -58,15 +58,15 @@ def guarded(call, path):
 def summarize(rep) -> None:
     """Human summary of one file's Report on stderr."""
     print_diagnostics(rep.diagnostics)
-    if quiet() or rep.result is None:
+    result = rep.summary  # orthopost.stream.Summary: streamed or not
+    if quiet() or result is None:
         return
-    result = rep.result
     nerr = sum(d.severity >= Severity.ERROR for d in rep.diagnostics)
     nwarn = sum(d.severity == Severity.WARNING for d in rep.diagnostics)
     word = {"pass": "PASS", "fail": "FAIL", "invalid": "INVALID", "error": "ERROR"}[rep.verdict]
     click.echo(f"{rep.file}: {word}  {nerr} error(s), {nwarn} warning(s); "
-               f"{len(result.toolpath)} segments, {len(result.samples)} samples, "
-               f"cycle time {result.plan.cycle_time:.2f} s ({result.plan.mode} feed law)", err=True)
+               f"{len(result.toolpath)} segments, {result.n_samples} samples, "
+               f"cycle time {result.cycle_time:.2f} s ({result.mode} feed law)", err=True)
     for c in result.checks:
         codes = {}
         for d in c.diagnostics:

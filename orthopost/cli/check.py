@@ -27,6 +27,7 @@ def command(files, machine_file, max_step, feed_mode, tool_table, block_delete, 
 
     A summary goes to stderr; exit 0 when every check passes, 1 when a check
     fails, 2 on bad input or usage.  FILE may be '-' for standard input.
+    Programs are checked in chunks, so memory does not grow with their length.
 
     \b
     Examples:
@@ -43,7 +44,7 @@ def command(files, machine_file, max_step, feed_mode, tool_table, block_delete, 
     options = apply_jerk(options, feed_mode, jerk_limit)
     reports = []
     for path in files:
-        rep = guarded(lambda: check(path, machine=machine, options=options), path)
+        rep = guarded(lambda: check(path, machine=machine, options=options, stream=True), path)
         summarize(rep)
         reports.append(rep.to_dict())
     status = write_reports(reports, machine, json_path=json_path, junit_path=junit_path,

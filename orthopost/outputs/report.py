@@ -83,7 +83,14 @@ def extrema(result) -> dict:
 
 
 def file_report(result) -> dict:
-    """The report object of one file (a pipeline Result)."""
+    """The report object of one file: a whole-file pipeline Result, or the
+    ``orthopost.stream.Summary`` of a streamed run (the same object for the same program)."""
+    if hasattr(result, "n_samples"):  # a Summary
+        n_samples, mode, cycle = result.n_samples, result.mode, result.cycle_time
+        ext = result.extrema
+    else:
+        n_samples, mode, cycle = len(result.samples), result.plan.mode, result.plan.cycle_time
+        ext = extrema(result) if n_samples else None
     checks = []
     for c in result.checks:
         errs = [d for d in c.diagnostics if d.severity >= Severity.ERROR]
@@ -96,11 +103,11 @@ def file_report(result) -> dict:
         "sha256": result.source.sha256,
         "verdict": verdict(diags),
         "segments": len(result.toolpath),
-        "samples": len(result.samples),
-        "feed_mode": result.plan.mode,
-        "cycle_time": _f(result.plan.cycle_time),
+        "samples": n_samples,
+        "feed_mode": mode,
+        "cycle_time": _f(cycle),
         "checks": checks,
-        "extrema": extrema(result) if len(result.samples) else None,
+        "extrema": ext,
         "diagnostics": [d.to_dict() for d in diags],
     }
 

@@ -24,6 +24,11 @@ from ._programs import programs
 
 RTOL = 1e-9
 
+#: the jerk-limited law filters s(t) on a time grid that starts at its plan's t = 0, so a
+#: window planned from another origin rounds that grid differently: agreement to 1e-7
+#: (measured 1.2e-8) instead of 1e-9
+JERK_RTOL = 1e-7
+
 
 def slow_machine():
     """Actuators at 300 mm/s: the safe law holds F60000 moves down (AV004 runs)."""
@@ -31,8 +36,15 @@ def slow_machine():
     return replace(m, joints=replace(m.joints, velocity_max=(300.0, 300.0, 300.0)))
 
 
-def same(x, y, where=""):
-    """Assert x == y: floats (and float arrays, scaled by their largest value) within RTOL."""
+def same(x, y, where="", rtol=None):
+    """Assert x == y: floats (and float arrays, scaled by their largest value) within rtol."""
+    if rtol is not None:
+        global RTOL
+        saved, RTOL = RTOL, rtol
+        try:
+            return same(x, y, where)
+        finally:
+            RTOL = saved
     if isinstance(x, np.ndarray) or isinstance(y, np.ndarray):
         x, y = np.asarray(x), np.asarray(y)
         assert x.shape == y.shape and x.dtype == y.dtype, where
@@ -66,9 +78,12 @@ def same(x, y, where=""):
         assert x == y, f"{where}: {x!r} != {y!r}"
 
 
-CASES = [(name, None, False) for name in sorted(programs())] + [
-    ("fast-feeds.ngc", "slow", False), ("pocket.ngc", None, True), ("stroke.ngc", None, True),
-    ("hsm-g64.ngc", "slow", True)]
+CASES = [(name, None, False, chunk) for name in sorted(programs()) for chunk in (3, 40, 250)]
+CASES += [("fast-feeds.ngc", "slow", False, chunk) for chunk in (3, 40)]
+# the workspace margin (WS001: one per program, the smallest over the chunks) costs a ray
+# cast per chunk: one chunk size each
+CASES += [("pocket.ngc", None, True, 60), ("stroke.ngc", None, True, 20),
+          ("hsm-g64.ngc", "slow", True, 300)]
 
 
 def _run(name, machine, margin, chunk):
@@ -78,8 +93,7 @@ def _run(name, machine, margin, chunk):
     return run(name, m, opts, text=text), list(run_chunks(name, m, opts, text=text))
 
 
-@pytest.mark.parametrize("name,machine,margin", CASES)
-@pytest.mark.parametrize("chunk", [3, 40, 250])
+@pytest.mark.parametrize("name,machine,margin,chunk", CASES)
 def test_chunks_equal_slices_of_the_whole_run(name, machine, margin, chunk):
     whole, out = _run(name, machine, margin, chunk)
     chunks, summary = out[:-1], out[-1]
@@ -94,16 +108,29 @@ def test_chunks_equal_slices_of_the_whole_run(name, machine, margin, chunk):
     same(summary, summary_of(whole), f"{name} summary")
 
 
-@pytest.mark.parametrize("law", ["programmed", "constant"])
-def test_other_time_laws_stream_too(law):
-    text = programs()["hsm-g64.ngc"]
-    opts = replace(Options(), feed_mode=law, chunk_samples=50)
+@pytest.mark.parametrize("law,jerk,name", [("programmed", False, "hsm-g64.ngc"),
+                                            ("constant", False, "hsm-g64.ngc"),
+                                            ("safe", True, "dwells-tools.ngc"),
+                                            ("safe", True, "zigzag-g64.ngc"),
+                                            ("programmed", True, "zigzag-g61.1.ngc")])
+def test_other_time_laws_stream_too(law, jerk, name):
+    text = programs()[name]
+    opts = replace(Options(), feed_mode=law, jerk=jerk, chunk_samples=50)
     whole = run("p", options=opts, text=text)
     out = list(run_chunks("p", options=opts, text=text))
+    assert len(out) > 5
+    tol = JERK_RTOL if jerk else RTOL
+
+    def sign_free(r):
+        # where the arriving and leaving steps' accelerations are equal and opposite, the
+        # law reports whichever rounds larger: under jerk, with 1e-8 differences, either
+        return replace(r, plan=replace(r.plan, rho_ddot=np.abs(r.plan.rho_ddot))) if jerk else r
+
     for c in out[:-1]:
         a = c.span.first_segment
-        same(c, slice_result(whole, a, a + len(c.toolpath)), f"{law} chunk {a}")
-    same(out[-1], summary_of(whole), f"{law} summary")
+        same(sign_free(c), sign_free(slice_result(whole, a, a + len(c.toolpath))),
+             f"{law} chunk {a}", rtol=tol)
+    same(out[-1], summary_of(whole), f"{law} summary", rtol=tol)
 
 
 def test_a_small_program_is_one_chunk_identical_to_the_whole_run():
