@@ -258,17 +258,18 @@ def bound_terms(a: np.ndarray, b: np.ndarray, a_max: np.ndarray, out: AffineBoun
         a_max = a_max[:, None]
     if out is None:
         out = AffineBounds(alpha=np.empty(a.shape), beta=np.empty(a.shape))
-    absa = np.abs(a)
-    moving = absa > _A_TINY
-    inv = np.zeros_like(absa)
-    np.divide(1.0, absa, out=inv, where=moving)
+    inv = np.abs(a)
+    still = ~(inv > _A_TINY)  # the axis does not move along the path here
+    if still.any():
+        np.divide(1.0, inv, out=inv, where=~still)
+        inv[still] = 0.0
+    else:
+        np.divide(1.0, inv, out=inv)
     alpha = np.multiply(a_max, inv, out=out.alpha)
-    np.invert(moving, out=moving)
-    alpha[moving] = np.inf
-    bs = out.beta
-    np.copyto(bs, b)
-    np.negative(b, out=bs, where=a < 0)  # b sgn(a)
-    bs *= inv
+    if still.any():
+        np.copyto(alpha, np.inf, where=still)
+    bs = np.multiply(b, inv, out=out.beta)
+    np.negative(bs, out=bs, where=a < 0)  # b sgn(a) / |a|
     return out
 
 
