@@ -553,8 +553,8 @@ def _chunk(text, a, b, max_line_length):
         grp = np.searchsorted(ends, dup, side="right")
         same = dup > ends[grp] - counts[grp]
         twice[grp[same]] = True
-    return dict(counts=counts, line=g_line, value=vals[order], pos=pos[order],
-                signed=sgn[order], twice=twice, point_first=point_first, word_lines=word_lines,
+    return dict(counts=counts, order=order, line=g_line, value=vals, pos=pos, signed=sgn,
+                twice=twice, point_first=point_first, word_lines=word_lines,
                 first_pos=first_pos, nl=nl + (a - _PAD), pct=pl, comments=comments)
 
 
@@ -606,9 +606,10 @@ def tokenize(text, max_line_length: int = 252) -> Words:
 def _merge(parts, run=map) -> Words:
     """One :class:`Words` from the chunks' results (in order).
 
-    ``run`` : a ``map``; the copies into the merged arrays, one job per letter
-    and field, go through it (an executor's ``map`` runs them in its threads:
-    numpy releases the GIL while copying).
+    ``run`` : a ``map``; the gathers into the merged arrays, one job per
+    chunk, go through it (an executor's ``map`` runs them in its threads:
+    numpy releases the GIL while copying).  Each chunk's words are taken in
+    its letter order straight into their places in the merged arrays.
     """
     n_let = len(LETTER_ORDER)
     line0 = np.zeros(len(parts) + 1, np.int64)
@@ -620,21 +621,17 @@ def _merge(parts, run=map) -> Words:
     groups = [Group(np.empty(t, np.int32), np.empty(t), np.empty(t, np.int32), np.empty(t, bool))
               for t in total.tolist()]
 
-    def copy(job):
-        c, field = job
-        out = getattr(groups[c], field)
-        for k, p in enumerate(parts):
-            m = int(counts[k, c])
-            if m:
-                s, d = int(starts[k, c]), int(at[k, c])
-                if field == "line":
-                    np.add(p["line"][s:s + m], np.int32(line0[k]), out=out[d:d + m])
-                else:
-                    out[d:d + m] = p[field][s:s + m]
+    def fill(k):
+        p = parts[k]
+        for c in np.flatnonzero(counts[k]).tolist():
+            m, s, d = int(counts[k, c]), int(starts[k, c]), int(at[k, c])
+            g = groups[c]
+            idx = p["order"][s:s + m]
+            np.add(p["line"][s:s + m], np.int32(line0[k]), out=g.line[d:d + m])
+            for f in ("value", "pos", "signed"):  # (mode="clip": no buffering of out)
+                np.take(p[f], idx, out=getattr(g, f)[d:d + m], mode="clip")
 
-    big_first = np.argsort(-total, kind="stable")
-    for _ in run(copy, [(int(c), f) for c in big_first if total[c]
-                        for f in ("value", "line", "pos", "signed")]):
+    for _ in run(fill, range(len(parts))):
         pass
     twice = np.zeros(n_let, bool)
     point_first = np.zeros(n_let, bool)
