@@ -171,11 +171,18 @@ class _Pieces:
         self.t0 = np.zeros(4 * n)
         np.cumsum(self.dur[:-1], out=self.t0[1:])
         self.arrive = self.t0[::4].copy()
-        ld = np.longdouble
-        d = self.dur.astype(ld)
-        piece = self.s0.astype(ld) * d + self.v0.astype(ld) * d * d / 2 + self.acc.astype(ld) * d ** 3 / 6
-        self.S0 = np.zeros(4 * n, dtype=ld)
-        np.cumsum(piece[:-1], out=self.S0[1:])
+        self._S0 = None
+
+    @property
+    def S0(self):
+        """(P,) longdouble: the running sum is what must not round (a window's integral is
+        the difference of two of them); each piece's own integral is small and float64."""
+        if self._S0 is None:
+            d = self.dur
+            piece = d * (self.s0 + d * (0.5 * self.v0 + d * self.acc / 6.0))
+            self._S0 = np.zeros(len(d), dtype=np.longdouble)
+            np.cumsum(piece[:-1], dtype=np.longdouble, out=self._S0[1:])
+        return self._S0
 
     def at(self, t):
         """Integral of s (longdouble), position and speed at times ``t`` (any, also < 0)."""
@@ -185,9 +192,7 @@ class _Pieces:
         s0, v0, a = self.s0[p], self.v0[p], self.acc[p]
         pos = s0 + tau * (v0 + 0.5 * a * tau)
         vel = v0 + a * tau
-        ld = np.longdouble
-        tl = tau.astype(ld)
-        S = self.S0[p] + tl * (s0.astype(ld) + tl * (v0.astype(ld) / 2 + tl * a.astype(ld) / 6))
+        S = self.S0[p] + tau * (s0 + tau * (0.5 * v0 + tau * a / 6.0))
         return S, pos, vel
 
 
