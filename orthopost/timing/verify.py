@@ -10,11 +10,16 @@ Finite differences on the non-uniform time grid (``dt_k`` = duration of step
 
     v_k = (rho[k+1] - rho[k]) / dt_k                       on step k
     a_k = (v_k - v_{k-1}) / ((dt_{k-1} + dt_k) / 2)        at sample k
-    j_k = (a_{k+1} - a_k) / dt_k                           on step k
+    j_k = (a_{k+1} - a_k) / ((dt_{k-1} + dt_k + dt_{k+1}) / 3)   on step k
 
 For a constant path acceleration on each step these are exact for ``s(t)``
 (``a_k`` equals the time-weighted mean of the two steps' accelerations), so
-what remains is the path's own curvature in joint space, O(ds²).
+what remains is the path's own curvature in joint space, O(ds²).  ``a_k`` is
+twice the second divided difference and ``j_k`` six times the third (its
+stencil's centroids are ``(t_{k+2} - t_{k-1}) / 3`` apart, not ``dt_k``): exact
+for cubics on any grid, and a positive-kernel mean of the jerk otherwise, so
+never above its largest value (dividing by ``dt_k`` alone overstated it up to
+3x where steps are uneven, e.g. near every stop).
 """
 
 from __future__ import annotations
@@ -51,7 +56,7 @@ def finite_differences(rho: np.ndarray, dt: np.ndarray):
         tau = 0.5 * (dt[:-1] + dt[1:])
         acc[:, 1:-1] = np.diff(vel, axis=1) / tau
     if n >= 4:
-        jerk[:, 1:-1] = np.diff(acc[:, 1:-1], axis=1) / dt[1:-1]
+        jerk[:, 1:-1] = np.diff(acc[:, 1:-1], axis=1) / ((dt[:-2] + dt[1:-1] + dt[2:]) / 3.0)
     return vel, acc, jerk
 
 
@@ -87,7 +92,8 @@ def _chunk_rates(rho: np.ndarray, dt: np.ndarray, lo: int, hi: int):
     j0, j1 = max(lo, 1), min(hi, n - 2)  # jerk on steps 1 .. n-3
     if j1 > j0:
         d = np.subtract(acc_x[:, j0 + 1 - lo:j1 + 1 - lo], acc_x[:, j0 - lo:j1 - lo])
-        np.divide(d, dt[j0:j1], out=jerk[:, j0 - lo:j1 - lo])
+        np.divide(d, (dt[j0 - 1:j1 - 1] + dt[j0:j1] + dt[j0 + 1:j1 + 1]) / 3.0,
+                  out=jerk[:, j0 - lo:j1 - lo])
     return vel, acc, jerk
 
 
