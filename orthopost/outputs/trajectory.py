@@ -22,6 +22,7 @@ point); the joint-space program's words are ``rho - encoder_offset``.
 
 from __future__ import annotations
 
+import contextlib
 import io
 import os
 from dataclasses import dataclass
@@ -32,8 +33,8 @@ from ..gcode.toolpath import SegmentKind
 from ..kinematics.orthoglide import inverse, leg_directions, path_derivatives
 from .replay import path_points
 
-__all__ = ["Trajectory", "TrajectoryFile", "joint_trajectory", "write_trajectory", "read_trajectory",
-           "COLUMNS"]
+__all__ = ["Trajectory", "TrajectoryFile", "TrajectoryWriter", "joint_trajectory",
+           "write_trajectory", "read_trajectory", "COLUMNS"]
 
 #: CSV columns, in order (units in the names)
 COLUMNS = ("t_s", "rho1_mm", "rho2_mm", "rho3_mm", "rho_dot1_mm_s", "rho_dot2_mm_s",
@@ -68,17 +69,36 @@ class Trajectory:
         return len(self.t)
 
 
+def _tick_count(total: float, period: float) -> int:
+    """Ticks ``0, period, ...`` of a program lasting ``total`` s."""
+    return int(np.floor(total / period * (1 + 1e-12))) + 1 if total > 0 else 1
+
+
 def _ticks(result, period: float) -> np.ndarray:
-    total = float(result.plan.cycle_time)
-    k = int(np.floor(total / period * (1 + 1e-12))) + 1 if total > 0 else 1
-    return np.arange(k) * period
+    return np.arange(_tick_count(float(result.plan.cycle_time), period)) * period
 
 
-def _state(result, tg: np.ndarray):
-    """Trajectory state at times ``tg`` (one chunk)."""
+def _dwell_lines(smp, tp) -> np.ndarray:
+    """(n,) int32: the line of the last dwell at each sample (0 where none)."""
+    n = len(smp)
+    ks = np.flatnonzero(tp.kind == SegmentKind.DWELL)
+    at = np.clip(smp.seg_first[ks] - 1, 0, n - 1)
+    dwell_line = np.zeros(n, np.int32)
+    dwell_line[at] = tp.line[ks]
+    return dwell_line
+
+
+def _state(result, tg: np.ndarray, t=None, dw=None, dwell_line=None):
+    """Trajectory state at times ``tg`` (one block of ticks).
+
+    ``t`` (arrival times), ``dw`` (every dwell at each sample) and ``dwell_line`` replace
+    the result's own where given (a chunk's sample 0 is shared with the chunk before).
+    """
     smp, plan, tp, m = result.samples, result.plan, result.toolpath, result.machine
     n = len(smp)
-    t, dw, s = plan.t, smp.dwell, smp.s
+    t = plan.t if t is None else t
+    dw = smp.dwell if dw is None else dw
+    s = smp.s
     i = np.clip(np.searchsorted(t, tg, side="right") - 1, 0, n - 1)
     dep = t[i] + dw[i]
     moving = (tg >= dep) & (i < n - 1)
@@ -91,10 +111,7 @@ def _state(result, tg: np.ndarray):
     line[:] = tp.line[seg_here] if len(tp) else 0
     dwelling = (tg < dep) & (dw[i] > 0)
     if dwelling.any():
-        ks = np.flatnonzero(tp.kind == SegmentKind.DWELL)
-        at = np.clip(smp.seg_first[ks] - 1, 0, n - 1)
-        dwell_line = np.zeros(n, np.int32)
-        dwell_line[at] = tp.line[ks]
+        dwell_line = _dwell_lines(smp, tp) if dwell_line is None else dwell_line
         line[dwelling] = dwell_line[i[dwelling]]
     mv = np.flatnonzero(moving)
     if len(mv):
@@ -204,6 +221,198 @@ def write_trajectory(path, result, *, period: float | None = None, inputs=()) ->
                                 machine_sha256=np.str_(result.machine.sha256))
     atomic_write(path, write, inputs=inputs)
     return TrajectoryFile(name, True, len(tr))
+
+
+class TrajectoryWriter:
+    """Write the joint trajectory chunk by chunk (the chunk contract of ``orthopost.stream``).
+
+    ``add(chunk)`` for each chunk in program order (a whole-program Result is the
+    one chunk of its program), then ``close(summary)``; ``abort()`` leaves no
+    file and ``path`` as it was.  A chunk's ticks are those before the arrival at
+    its last sample (the ticks at and after it need the next chunk's dwells); the
+    last chunk's run to the program's end.  CSV rows go to the temporary file as
+    they come; NPZ columns are spooled beside it and zipped at the close.  The
+    output equals :func:`write_trajectory`'s on the whole program, however it is
+    cut (CSV byte for byte; NPZ array for array).
+
+    An unreachable sample (``PT005``) or another suffix than .csv / .npz (``IO005``)
+    writes nothing: ``close`` returns a :class:`TrajectoryFile` with ``written``
+    False and the diagnostic.  Writing over one of ``inputs`` raises
+    :class:`~orthopost.outputs.atomic.OutputRefused` at once.
+    """
+
+    def __init__(self, path, *, period: float | None = None, inputs=()):
+        from .atomic import check_not_input
+
+        self.path = os.fspath(path)
+        check_not_input(self.path, inputs)
+        self.inputs = tuple(inputs)
+        self.suffix = os.path.splitext(self.path)[1].lower()
+        self._period = period
+        self._refused = None  # the diagnostic that stops the file
+        if self.suffix not in (".csv", ".npz"):
+            from ..diagnostics import make
+
+            self._refused = make("IO005", "joint trajectory file must end in .csv or .npz: "
+                                 f"{self.path}", file=self.path)
+        self._cm = self._f = None
+        self._spools: dict = {}
+        self._rows = 0
+        self._next_tick = 0
+        self._carry = None  # (arrival time, dwell total, dwell line) at the latest sample
+        self._sha = None
+        self._done = False
+
+    # -- chunks ------------------------------------------------------------------------
+    def _open(self, result):
+        from .atomic import atomic_open
+
+        self._cm = atomic_open(self.path, inputs=self.inputs)
+        self._f = self._cm.__enter__()
+        if self.suffix == ".csv":
+            self._f.write((",".join(COLUMNS) + "\n").encode("ascii"))
+        else:
+            import tempfile
+
+            folder = os.path.dirname(os.path.abspath(self.path))
+            for name in ("t", "rho", "rho_dot", "rho_ddot", "line"):
+                self._spools[name] = tempfile.TemporaryFile(dir=folder)
+        self._sha = (result.source.sha256, result.machine.sha256)
+
+    def add(self, chunk) -> None:
+        """Write the ticks of the next chunk (see the class docstring)."""
+        from ..diagnostics import make
+
+        if self._done:
+            raise ValueError("TrajectoryWriter: add() after close() or abort()")
+        if self._refused is not None:
+            return
+        if not np.isfinite(chunk.joints.rho).all():
+            self._refused = make("PT005", "joint trajectory not written: some samples are "
+                                 "unreachable", file=chunk.source.path)
+            return
+        try:
+            self._add(chunk)
+        except BaseException:
+            self.abort()
+            raise
+
+    def _add(self, chunk):
+        period = float(chunk.machine.motion.servo_period if self._period is None else self._period)
+        if not period > 0:
+            raise ValueError(f"period must be > 0, got {period}")
+        self._period = period
+        if self._f is None:
+            self._open(chunk)
+        smp, plan, tp = chunk.samples, chunk.plan, chunk.toolpath
+        n = len(smp)
+        if n == 0:
+            return
+        span = getattr(chunk, "span", None)
+        first = span is None or span.first_segment == 0
+        last = span is None or span.last
+        t = np.array(plan.t)
+        dw = np.array(smp.dwell)
+        lines = _dwell_lines(smp, tp)
+        if not first:  # sample 0 is the previous chunk's last: its arrival, all its dwells
+            t0, dw0, line0 = self._carry
+            t[0] = t0
+            own = np.flatnonzero((tp.kind == SegmentKind.DWELL) & (smp.seg_first == 1))
+            total = dw0
+            for d in own:  # in program order, as densify accumulates them
+                total += float(tp.dwell[d])
+            dw[0] = total
+            lines[0] = lines[0] if own.size else line0
+        self._carry = (float(t[-1]), float(dw[-1]), int(lines[-1]))
+        if last:
+            stop = _tick_count(float(plan.cycle_time), period)
+        else:  # the ticks before the arrival at the last sample
+            stop = int(np.ceil(t[-1] / period))
+            while stop > 0 and (stop - 1) * period >= t[-1]:
+                stop -= 1
+            while stop * period < t[-1]:
+                stop += 1
+        for j in range(self._next_tick, stop, _CHUNK):
+            tg = np.arange(j, min(j + _CHUNK, stop)) * period
+            tr = Trajectory(tg, *_state(chunk, tg, t=t, dw=dw, dwell_line=lines), period)
+            self._write(tr)
+        self._next_tick = max(self._next_tick, stop)
+
+    def _write(self, tr: Trajectory):
+        self._rows += len(tr)
+        if self.suffix == ".csv":
+            self._f.write(_csv_bytes(tr, 0, len(tr)))
+            return
+        for name in ("t", "rho", "rho_dot", "rho_ddot"):
+            self._spools[name].write(np.ascontiguousarray(getattr(tr, name), np.float64).tobytes())
+        self._spools["line"].write(np.ascontiguousarray(tr.line, np.int32).tobytes())
+
+    def close(self, summary=None) -> TrajectoryFile:
+        """Finish the file and rename it over ``path`` (``summary`` is not needed: the
+        last chunk knows the program's end)."""
+        if self._done:
+            raise ValueError("TrajectoryWriter: close() after close() or abort()")
+        if self._refused is not None:
+            self.abort()
+            return TrajectoryFile(self.path, False, 0, (self._refused,))
+        try:
+            if self._f is None:  # no chunk at all (nothing ran): an empty trajectory
+                raise ValueError("TrajectoryWriter: close() before any add()")
+            if self.suffix == ".npz":
+                self._zip()
+            self._done = True
+            self._cm.__exit__(None, None, None)
+        except BaseException:
+            self.abort()
+            raise
+        self._close_spools()
+        return TrajectoryFile(self.path, True, self._rows)
+
+    def _zip(self):
+        """The spooled columns as ``np.savez_compressed`` lays them out."""
+        import zipfile
+
+        from numpy.lib import format as npformat
+
+        k = self._rows
+        shapes = {"t": (k,), "rho": (k, 3), "rho_dot": (k, 3), "rho_ddot": (k, 3), "line": (k,)}
+        dtypes = {"line": np.dtype(np.int32)}
+        with zipfile.ZipFile(self._f, mode="w", compression=zipfile.ZIP_DEFLATED,
+                             allowZip64=True) as zf:
+            for name, shape in shapes.items():
+                dt = dtypes.get(name, np.dtype(np.float64))
+                with zf.open(name + ".npy", "w", force_zip64=True) as out:
+                    npformat.write_array_header_1_0(out, {"descr": npformat.dtype_to_descr(dt),
+                                                          "fortran_order": False, "shape": shape})
+                    sp = self._spools[name]
+                    sp.seek(0)
+                    while True:
+                        block = sp.read(1 << 22)
+                        if not block:
+                            break
+                        out.write(block)
+            extra = {"period": np.float64(self._period), "source_sha256": np.str_(self._sha[0]),
+                     "machine_sha256": np.str_(self._sha[1])}
+            for name, value in extra.items():
+                with zf.open(name + ".npy", "w", force_zip64=True) as out:
+                    npformat.write_array(out, np.asanyarray(value), allow_pickle=False)
+
+    def _close_spools(self):
+        for sp in self._spools.values():
+            with contextlib.suppress(OSError):
+                sp.close()
+        self._spools = {}
+
+    def abort(self) -> None:
+        """Drop the file: nothing is written, ``path`` keeps its old content."""
+        if self._done:
+            return
+        self._done = True
+        self._close_spools()
+        if self._cm is not None:
+            exc = RuntimeError("trajectory aborted")
+            with contextlib.suppress(RuntimeError):
+                self._cm.__exit__(RuntimeError, exc, None)
 
 
 def read_trajectory(path) -> Trajectory:
