@@ -311,3 +311,37 @@ def test_cli_programmed_jerk_av003_fails(tmp_path):
     _cli("check", prog, "--feed-mode", "programmed", "--json", rep)
     assert not [d for d in json.loads(rep.read_text())["files"][0]["diagnostics"]
                 if d["code"] == "AV003"]
+
+
+# -- the verification's estimator, and failures are never accepted -------------------------
+def test_verification_jerk_is_exact_for_a_cubic_on_any_grid():
+    from orthopost.timing.verify import finite_differences
+
+    t = np.concatenate(([0.0], np.cumsum(np.random.default_rng(7).uniform(0.1, 2.0, 40))))
+    rho = np.stack((t ** 3 / 6.0, -2.0 * t ** 3 + t * t, np.zeros_like(t)))  # jerk 1, -12, 0
+    _, acc, jerk = finite_differences(rho, np.diff(t))
+    np.testing.assert_allclose(jerk[:, 1:-1], np.array([[1.0], [-12.0], [0.0]]) + 0 * jerk[:, 1:-1],
+                               rtol=1e-9, atol=1e-9)
+    centroid = (t[:-2] + t[1:-1] + t[2:]) / 3.0  # acc is exact at its stencil's centroid
+    np.testing.assert_allclose(acc[0, 1:-1], centroid, rtol=1e-9)
+
+
+def test_a_plan_left_unrepaired_is_reported_not_accepted(monkeypatch):
+    """With the repair rounds cut to one filtering, what the repair fixes in pocket.ngc
+    shows up as PT002 at a line of the program, and the oracle agrees a limit is exceeded."""
+    import orthopost.timing.jerk as jerk_law
+
+    program = str(SAMPLES / "pocket.ngc")
+    good = run_pipeline(program, options=Options(jerk=True))
+    assert not [d for d in good.diagnostics if d.code == "PT002"]
+    monkeypatch.setattr(jerk_law, "REPAIRS", 1)
+    r = run_pipeline(program, options=Options(jerk=True))
+    bad, samples, m = r.plan, r.samples, r.machine
+    pt2 = [d for d in bad.diagnostics if d.code == "PT002"]
+    assert pt2 and bad.utilisation.jerk_checked and not r.passed
+    assert {d.line for d in pt2} <= set(r.toolpath.line.tolist())  # lines of its moves
+    v, a, j = fd_rates(bad.t, samples.dwell, ik(samples.p))
+    worst = max(np.nanmax(np.abs(a) / m.acceleration_max), np.nanmax(np.abs(j) / m.jerk_max),
+                np.nanmax(np.abs(v) / m.velocity_max))
+    assert worst > 1.005
+    assert max(d.value / d.limit for d in pt2) == pytest.approx(worst, rel=1e-3)
