@@ -50,15 +50,17 @@ pre-filter problem, solved by the same passes):
 
 from __future__ import annotations
 
-from dataclasses import fields, replace
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
 from .constraints import AffineBounds
+from .plan import Constraint
 from .planner import Profile, solve
 from .verify import finite_differences
 
-__all__ = ["limit_jerk", "filter_width", "range_min", "GEOMETRY_SHARE", "REPAIRS", "PEAK_ROUNDS"]
+__all__ = ["limit_jerk", "jerk_limiting", "JerkProfile", "filter_width", "range_min",
+           "GEOMETRY_SHARE", "REPAIRS", "PEAK_ROUNDS"]
 
 #: Share of each actuator's jerk limit the path's own geometry may take at
 #: constant speed (the rest is for the path acceleration's changes).
@@ -77,6 +79,37 @@ REPAIR_RTOL = 1e-4
 
 #: Plateaus are made this much longer than T (samples are discrete).
 PLATEAU_MARGIN = 0.02
+
+
+@dataclass(frozen=True)
+class JerkProfile(Profile):
+    """A jerk-limited :class:`Profile` (``x``, ``dt`` filtered), with what the codes need:
+    ``x_pre`` (n,) mm²/s² the last pre-filter profile, ``top`` (n,) its caps, and
+    ``axis`` (n,) int8 the actuator whose jerk limit is tightest along the path."""
+
+    x_pre: np.ndarray | None = None
+    top: np.ndarray | None = None
+    axis: np.ndarray | None = None
+
+
+def jerk_limiting(prof, prob, where, limiting, mode: str):
+    """``limiting`` (m,) with ``JERK_i`` for the blocks the jerk law holds below their feed.
+
+    A block is held by jerk when, at its fastest sample ``where`` (m,) (-1: none),
+    it is below its programmed speed and either the jerk law lowered the cap there
+    (erosion, plateau, geometry, repair) or the filter smoothed its peak away.
+    Only the ``safe`` law names an actuator (``programmed`` models a Cartesian controller).
+    """
+    if mode != "safe" or not isinstance(prof, JerkProfile):
+        return limiting
+    idx = np.flatnonzero(where >= 0)
+    k = where[idx]
+    free = (limiting[idx] != Constraint.FEED) & (limiting[idx] != Constraint.RAPID)
+    held = (prof.top[k] < prob.top_sqr[k] * (1.0 - 1e-6)) | (prof.x[k] < prof.x_pre[k] * (1.0 - 1e-3))
+    sel = idx[free & held]
+    out = limiting.copy()
+    out[sel] = Constraint.JERK_1 + prof.axis[where[sel]]
+    return out
 
 
 def filter_width(a_max, j_max) -> float:
@@ -531,5 +564,7 @@ def limit_jerk(prob, model, jn, axes, samples, joints, machine, mode: str) -> Pr
         np.minimum(fA, f_acc, out=fA)
         np.minimum(fj, f_jerk, out=fj)
     x = speed * speed
-    return Profile(x=x, x_hat=np.maximum(p.x_hat, x), acc=p.acc, dec=p.dec, dt=dt,
-                   time=float(dt.sum()), iterations=rounds)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        axis = np.argmax(np.nan_to_num(np.abs(a) / j_max[:, None]), axis=0).astype(np.int8)
+    return JerkProfile(x=x, x_hat=np.maximum(p.x_hat, x), acc=p.acc, dec=p.dec, dt=dt,
+                       time=float(dt.sum()), iterations=rounds, x_pre=p.x, top=top, axis=axis)
