@@ -388,7 +388,8 @@ def _feed_warnings(toolpath, low):
 
 
 # -- actuator rates of a solved profile -------------------------------------------
-def _actuator_rates(act: _Actuators, jn: Junctions, x, dt, v=None, chunk: int = RATE_CHUNK):
+def _actuator_rates(act: _Actuators, jn: Junctions, x, dt, v=None, chunk: int = RATE_CHUNK,
+                    out=None):
     """rho_dot (n, 3) mm/s and rho_ddot (n, 3) mm/s² of the plan, sample by sample.
 
     ``rho_ddot`` is the larger in magnitude of the two one-sided values
@@ -397,13 +398,13 @@ def _actuator_rates(act: _Actuators, jn: Junctions, x, dt, v=None, chunk: int = 
     (the junction model of :mod:`orthopost.timing.corners`).  ``v`` (n,) is
     ``sqrt(x)`` if the caller has it.  Computed ``chunk`` samples at a time
     (cache-resident temporaries); the junctions are patched afterwards.
+    ``out``: two (3, n) float64 buffers to write rho_dot and rho_ddot into.
     """
     v = np.sqrt(x) if v is None else v
     n = len(x)
     a_out, b_out = act.leaving(jn)
     at = jn.at
-    rd = np.empty((3, n))
-    rdd = np.empty((3, n))
+    rd, rdd = (np.empty((3, n)), np.empty((3, n))) if out is None else out
     b_all = getattr(act, "b_seen", None)
     b_all = act.b if b_all is None else b_all
     m = min(chunk, n)
@@ -491,12 +492,6 @@ def _law(toolpath, samples, joints, machine, mode: str, jerk: bool = False) -> P
     else:
         prof = solve(prob)
     x, dt = prof.x, prof.dt
-
-    t = np.empty(len(x))
-    t[0] = 0.0
-    np.add(dt, samples.dwell[:-1], out=t[1:])
-    np.cumsum(t[1:], out=t[1:])
-    cycle = float(t[-1] + samples.dwell[-1])
     seg_time = np.bincount(samples.segment[1:], weights=dt, minlength=len(toolpath))
     seg_time = seg_time[:len(toolpath)] + toolpath.dwell
 
@@ -517,7 +512,17 @@ def _law(toolpath, samples, joints, machine, mode: str, jerk: bool = False) -> P
         at_feed = feed_planned >= programmed * (1.0 - 1e-6)
     limiting = np.where(at_feed, np.where(rapid, Constraint.RAPID, Constraint.FEED),
                         limiting).astype(np.int8)
-    rho_dot, rho_ddot = _actuator_rates(act, jn, x, dt, speed)
+    # the plan's full-length results go into buffers that are dead by now (their
+    # pages are already mapped: at 10 M samples fresh pages cost more than the work)
+    t = prof.x_hat if not jerk else np.empty(len(x))  # only _codes_at read x_hat
+    t[0] = 0.0
+    np.add(dt, samples.dwell[:-1], out=t[1:])
+    np.cumsum(t[1:], out=t[1:])
+    cycle = float(t[-1] + samples.dwell[-1])
+    terms = prob.terms  # read by _codes_at only
+    out = (terms.alpha, terms.beta) if terms.alpha.shape == (3, len(x)) else None
+    rho_dot, rho_ddot = _actuator_rates(act, jn, x, dt, speed, out=out)
+    del terms, out
 
     m = machine
     util, found = verify(joints.rho.T, dt, samples.segment, toolpath, np.array(m.velocity_max),
