@@ -145,7 +145,8 @@ def _fmt_feed(f: np.ndarray) -> list[str]:
 
 
 def _fmt_blocks(cmd: np.ndarray, g0: np.ndarray, fwords: list[str], xyz: str) -> list[str]:
-    """One motion line per row of ``cmd`` (k, 3), by one ``%`` operation over all of them."""
+    """One motion line per row of ``cmd`` (k, 3), by one ``%`` operation over all of them
+    (the reference formatting; :func:`_motion_text` does the same with integer arithmetic)."""
     k = len(cmd)
     if not k:
         return []
@@ -155,6 +156,174 @@ def _fmt_blocks(cmd: np.ndarray, g0: np.ndarray, fwords: list[str], xyz: str) ->
     x, y, z = cmd[:, 0].tolist(), cmd[:, 1].tolist(), cmd[:, 2].tolist()
     flat = tuple(itertools.chain.from_iterable(zip(pre, x, y, z, suf)))
     return ((("%s " + xyz + "%s\n") * k) % flat).split("\n")[:-1]
+
+
+_P10I = 10 ** np.arange(19, dtype=np.int64)
+
+
+def _ndigits(x: np.ndarray) -> np.ndarray:
+    """Decimal digits of non-negative int64 ``x`` (1 for 0)."""
+    return np.maximum(np.searchsorted(_P10I, x, side="right"), 1)
+
+
+def _fixed_parts(v: np.ndarray, p: int):
+    """``'%.{p}f' % v`` as parts: sign, integer part, fraction (int64), and whether the
+    integer arithmetic is certain to give the same digits.
+
+    ``v * 10**p`` is rounded once (10**p is exact); away from a tie of its
+    fraction (more than 1e-6 from .5, far beyond that rounding) the nearest
+    integer is the correctly rounded decimal, which is what ``%`` prints."""
+    s = v * float(10 ** p)
+    ok = (np.abs(s) < 1e10) & (np.abs(np.abs(s - np.trunc(s)) - 0.5) > 1e-6)
+    q = np.abs(np.rint(np.where(ok, s, 0.0))).astype(np.int64)
+    return np.signbit(v), q // _P10I[p], q % _P10I[p], ok
+
+
+def _g10_parts(f: np.ndarray):
+    """``'%.10g' % f`` (``f > 0``) as its ten significant digits ``q`` (int64) and the
+    decimal exponent ``e`` of the first, and whether the integer arithmetic is certain
+    to give those (positional form only: ``1e-4 <= f < 1e10``, away from ties and from
+    the powers of ten where the exponent changes)."""
+    ok = (f >= 1e-4) & (f < 1e10)
+    fs = np.where(ok, f, 1.0)
+    e = np.floor(np.log10(fs)).astype(np.int64)
+    for _ in range(2):  # log10 may be one off next to a power of ten
+        s = fs * _P10F[np.clip(9 - e, 0, 22)]
+        e = e - (s < 1e9 - 0.5) + (s >= 1e10 - 0.5)
+    s = fs * _P10F[np.clip(9 - e, 0, 22)]
+    ok &= (e >= -4) & (e <= 9)
+    ok &= (s >= 1e9 - 0.5 + 1e-3) & (s < 1e10 - 0.5 - 1e-3)
+    ok &= np.abs(np.abs(s - np.trunc(s)) - 0.5) > 1e-4
+    return e, np.rint(s).astype(np.int64), ok
+
+
+_P10F = 10.0 ** np.arange(23)
+
+
+_FRACTION_TABLE_MAX = 6
+_FRACTION_TABLES: dict = {}
+
+
+def _fraction_table(p: int) -> np.ndarray:
+    """(10**p, p) uint8: the p zero-padded ASCII digits of every integer below 10**p."""
+    t = _FRACTION_TABLES.get(p)
+    if t is None:
+        v = np.arange(10 ** p, dtype=np.int64)
+        t = (48 + (v[:, None] // _P10I[p - 1 - np.arange(p)]) % 10).astype(np.uint8)
+        _FRACTION_TABLES[p] = t
+    return t
+
+
+def _put_digits(buf, at, val, nd):
+    """Write the ``nd`` decimal digits of ``val`` at ``buf[at:at + nd]`` (per element)."""
+    for j in range(int(nd.max()) if len(nd) else 0):
+        if (nd > j).all():
+            buf[at + j] = 48 + (val // _P10I[nd - 1 - j]) % 10
+        else:
+            on = np.flatnonzero(nd > j)
+            buf[at[on] + j] = 48 + (val[on] // _P10I[nd[on] - 1 - j]) % 10
+
+
+def _motion_text(cmd: np.ndarray, g0: np.ndarray, feed: np.ndarray, letters, p: int,
+                 xyz: str) -> tuple[str, np.ndarray]:
+    """The motion lines ``G0|G1 <a>.. <b>.. <c>.. [F..]`` of :func:`_fmt_blocks` and
+    :func:`_fmt_feed`, byte for byte, built as one byte matrix with integer arithmetic
+    (the rare number it cannot be sure of -- a rounding tie, an exponent -- sends its
+    line to the ``%`` formatting).
+
+    cmd : (k, 3) mm; g0 : (k,) bool, rapid lines (no F); feed : (k,) 1/min, F > 0
+
+    Returns the text (``k`` newline-terminated lines) and the offset of each
+    line's end in it (k,) (after its newline; the text is ASCII).
+    """
+    k = len(cmd)
+    if not k:
+        return "", np.zeros(0, np.int64)
+    sign, ip, fp, ok = zip(*(_fixed_parts(cmd[:, i], p) for i in range(3)))
+    okall = ok[0] & ok[1] & ok[2]
+    e, q, fok = _g10_parts(feed)
+    okall &= fok | g0
+    # F digits: ten significant ones less the trailing zeros, the point after e + 1 of them
+    tz = np.zeros(k, np.int64)
+    rest = q.copy()
+    for _ in range(9):
+        z = (rest % 10 == 0) & (tz < 9)
+        tz += z
+        rest = np.where(z, rest // 10, rest)
+    sig = 10 - tz  # digits printed (without leading zeros of a value below 1)
+    int_digits = np.where(e >= 0, e + 1, 1)  # '0' before the point below 1
+    frac_digits = np.where(e >= 0, np.maximum(sig - (e + 1), 0), -e - 1 + sig)
+    f_len = np.where(g0, 0, 2 + int_digits + np.where(frac_digits > 0, 1 + frac_digits, 0))
+    nd = [_ndigits(x) for x in ip]
+    w_num = [sign[i] + nd[i] + (1 + p if p > 0 else 0) for i in range(3)]
+    length = 4 + w_num[0] + 2 + w_num[1] + 2 + w_num[2] + f_len + 1  # with the newline
+    ends = np.cumsum(length)
+    buf = np.empty(int(ends[-1]), np.uint8)  # every byte is written below
+    col = ends - length  # where each line starts, then its write position
+    buf[col] = ord("G")
+    buf[col + 1] = np.where(g0, ord("0"), ord("1"))
+    buf[col + 2] = 32
+    col = col + 3
+    for i, letter in enumerate(letters):
+        if i:
+            buf[col] = 32
+            col = col + 1
+        buf[col] = ord(letter)
+        col = col + 1
+        buf[col[sign[i]]] = ord("-")
+        col = col + sign[i]
+        _put_digits(buf, col, ip[i], nd[i])
+        col = col + nd[i]
+        if p > 0:
+            buf[col] = ord(".")
+            if p <= _FRACTION_TABLE_MAX:  # all p digits at once from a table of 10**p rows
+                buf[(col + 1)[:, None] + np.arange(p)] = _fraction_table(p)[fp[i]]
+            else:
+                _put_digits(buf, col + 1, fp[i], np.full(k, p, np.int64))
+            col = col + 1 + p
+    fr = np.flatnonzero(~g0)
+    if len(fr):
+        c = col[fr]
+        buf[c] = 32
+        buf[c + 1] = ord("F")
+        c = c + 2
+        ee, qq, ss = e[fr], q[fr], sig[fr]
+        big = ee >= 0
+        # integer part: the first e + 1 digits of q (or '0')
+        ipart = np.where(big, qq // _P10I[np.clip(9 - ee, 0, 18)], 0)
+        _put_digits(buf, c, ipart, np.where(big, ee + 1, 1))
+        c = c + np.where(big, ee + 1, 1)
+        nfrac = frac_digits[fr]
+        has = nfrac > 0
+        buf[c[has]] = ord(".")
+        c = c + has
+        # fraction: the remaining significant digits, after -e - 1 zeros below 1
+        lead = np.where(big, 0, -ee - 1)
+        for j in range(int(lead.max()) if len(lead) else 0):
+            on = lead > j
+            buf[c[on] + j] = ord("0")
+        c = c + lead
+        digits = np.where(big, nfrac, ss)
+        val = (np.where(big, qq % _P10I[np.clip(9 - ee, 0, 18)], qq)
+               // _P10I[np.clip(tz[fr], 0, 18)])
+        _put_digits(buf, c, val, digits)
+    buf[ends - 1] = 10
+    text = buf.tobytes().decode("ascii")
+    redo = np.flatnonzero(~okall)
+    if len(redo):  # rare: those lines by the reference formatting, spliced in
+        fw = _fmt_feed(feed[redo])
+        new = _fmt_blocks(cmd[redo], g0[redo], fw, xyz)
+        starts = ends - length
+        parts, at = [], 0
+        for j, line in zip(redo.tolist(), new):
+            parts += [text[at:starts[j]], line, "\n"]
+            at = int(ends[j])
+        parts.append(text[at:])
+        text = "".join(parts)
+        delta = np.zeros(k, np.int64)
+        delta[redo] = np.fromiter((len(x) + 1 for x in new), np.int64, len(new)) - length[redo]
+        ends = ends + np.cumsum(delta)
+    return text, ends
 
 
 def _peaks(result):
@@ -292,35 +461,50 @@ class _Body:
 
     # -- lines -------------------------------------------------------------------------
     def _emit(self, out: list, lines, verbatim=False):
-        """Append generated lines (N-numbered when asked, except comments) or verbatim ones."""
+        """Append generated lines (N-numbered when asked, except comments) or verbatim ones,
+        as one piece of text."""
+        if not lines:
+            return
         post = self.post
         if verbatim or not post.line_numbers:
-            out.extend(lines)
-            return
-        step = post.line_number_step
-        if not any(x.startswith("(") for x in lines):  # motion chunks: one format operation
+            done = list(lines)
+        elif not any(x.startswith("(") for x in lines):  # motion chunks: one format operation
+            step = post.line_number_step
             k = len(lines)
             nums = range(self.nno, self.nno + k * step, step)
             flat = tuple(itertools.chain.from_iterable(zip(nums, lines)))
-            out.extend((("N%d %s\n" * k) % flat).split("\n")[:-1])
+            done = (("N%d %s\n" * k) % flat).split("\n")[:-1]
             self.nno += k * step
-            return
-        for x in lines:
-            if x.startswith("("):
-                out.append(x)
-            else:
-                out.append(f"N{self.nno} {x}")
-                self.nno += step
-
-    def _count(self, out: list):
-        """Account for lines about to be written (line numbers of over-long ones)."""
-        if out and max(map(len, out)) > LINE_LIMIT:
+        else:
+            step = post.line_number_step
+            done = []
+            for x in lines:
+                if x.startswith("("):
+                    done.append(x)
+                else:
+                    done.append(f"N{self.nno} {x}")
+                    self.nno += step
+        if max(map(len, done)) > LINE_LIMIT:
             base = _HEADER_LINES + self.n_lines + 1
-            self.too_long.extend(base + i for i, x in enumerate(out) if len(x) > LINE_LIMIT)
-        self.n_lines += len(out)
+            self.too_long.extend(base + i for i, x in enumerate(done) if len(x) > LINE_LIMIT)
+        self.n_lines += len(done)
+        out.append("\n".join(done) + "\n")
 
-    def chunk(self, result, selection: Selection | None = None) -> tuple[list[str], Selection]:
-        """The lines of one chunk (the first also writes the modes, the preamble and
+    def _emit_motion(self, out: list, text: str, ends: np.ndarray, i: int, j: int):
+        """Append motion lines ``i .. j - 1`` of a chunk's motion text (``ends``: the
+        lines' end offsets), N-numbered when asked."""
+        if j <= i:
+            return
+        piece = text[(ends[i - 1] if i else 0):ends[j - 1]]
+        if self.post.line_numbers:
+            self._emit(out, piece.split("\n")[:-1])
+            return
+        # motion lines are far shorter than LINE_LIMIT (three words and an F)
+        self.n_lines += j - i
+        out.append(piece)
+
+    def chunk(self, result, selection: Selection | None = None) -> tuple[str, Selection]:
+        """The text of one chunk (the first also writes the modes, the preamble and
         the positioning G0) and its selection."""
         post = self.post
         first = not self.started
@@ -329,8 +513,9 @@ class _Body:
         cmd = sel.rho - self.offset
         kind = result.toolpath.kind[sel.segment] if len(sel.segment) else np.zeros(0, np.int8)
         g0 = (kind == SegmentKind.RAPID) & (self.rapids == "G0")
-        fwords = _fmt_feed(60.0 / np.maximum(sel.duration, 1e-9))
-        body = _fmt_blocks(cmd[1:], g0, fwords, self.xyz)
+        body, ends = _motion_text(cmd[1:], g0, 60.0 / np.maximum(sel.duration, 1e-9),
+                                  post.axis_letters, self.p, self.xyz)
+        n_body = len(ends)
         # events and dwells at their points (sample index -> kept point index)
         kept_of_sample = np.full(len(result.samples), -1, np.int64)
         real = sel.sample >= 0
@@ -353,14 +538,13 @@ class _Body:
         for sample, _seg, _order, lines in _items(result, self.comments):
             j = int(kept_of_sample[sample])  # always kept: events and dwells sit at segment ends
             if j > done:
-                self._emit(out, body[done:j])
+                self._emit_motion(out, body, ends, done, j)
                 done = j
             self._emit(out, lines)
-        self._emit(out, body[done:])
-        self._count(out)
+        self._emit_motion(out, body, ends, done, n_body)
         # what the header and the summary need
-        self.n_motion += len(body)
-        self.n_points += len(body)
+        self.n_motion += n_body
+        self.n_points += n_body
         if len(sel.rho):
             self.last_rho = sel.rho[-1].copy()
         if len(sel.deviation):
@@ -374,16 +558,15 @@ class _Body:
         self.short.extend(d for d in sel.diagnostics if d.code == "PT001")
         _merge_peaks(self.peaks, _peaks(result))
         self.cycle_time, self.mode = float(result.plan.cycle_time), result.plan.mode
-        return out, sel
+        return "".join(out), sel
 
-    def tail(self) -> list[str]:
+    def tail(self) -> str:
         """The postamble and ``M2``."""
         out: list[str] = []
         self._emit(out, [x.rstrip() for x in self.post.postamble.splitlines() if x.strip()],
                    verbatim=True)
         self._emit(out, ["M2"])
-        self._count(out)
-        return out
+        return "".join(out)
 
     def header(self, summary=None) -> list[str]:
         """The header, from what the chunks said and the ``summary`` of the run
@@ -429,10 +612,10 @@ def build_joint_program(result, *, chord_tolerance: float | None = None, comment
     """
     tol = _tolerance(result.machine, chord_tolerance)
     body = _Body(result.machine, tol, comments, rapids)
-    lines, sel = body.chunk(result, selection)
+    text, sel = body.chunk(result, selection)
     tail = body.tail()
-    out = body.header(_summary_of(result)) + lines + tail
-    return JointProgram(text="\n".join(out) + "\n", selection=sel, n_blocks=body.n_motion,
+    head = "\n".join(body.header(_summary_of(result))) + "\n"
+    return JointProgram(text=head + text + tail, selection=sel, n_blocks=body.n_motion,
                         cycle_time=float(result.plan.cycle_time),
                         diagnostics=tuple(body.diagnostics(result.source.path)))
 
@@ -519,17 +702,16 @@ class JointProgramWriter:
         if self._unreachable or not np.isfinite(rho).all():
             self._unreachable += int(np.count_nonzero(~np.isfinite(rho).all(axis=1)))
             return  # nothing is written: the rest only counts the samples
-        lines, _sel = self._body.chunk(chunk)
-        text = "\n".join(lines) + "\n" if lines else ""
+        first_line = _HEADER_LINES + self._body.n_lines + 1
+        text, _sel = self._body.chunk(chunk)
         if self._verify and self._body.unmet is None and not self._body.too_long:
-            self._replay(chunk, text, len(lines))
+            self._replay(chunk, text, first_line)
         self._spool.write(text.encode("utf-8"))
 
-    def _replay(self, chunk, text: str, n_lines: int) -> None:
+    def _replay(self, chunk, text: str, first_line: int) -> None:
         from .replay import RAPID, Moves, parse_joint_program, replay
 
         m = self._machine
-        first_line = _HEADER_LINES + self._body.n_lines - n_lines + 1
         moves, problems = parse_joint_program(text, m.post.axis_letters, m.joints.encoder_offset,
                                               state=self._parse_state, first_line=first_line)
         if problems:  # pragma: no cover - the writer emitting what its reader rejects is a bug
@@ -590,7 +772,7 @@ class JointProgramWriter:
                 f.write(head)
                 with open(self._spool_path, "rb") as g:
                     shutil.copyfileobj(g, f, 1 << 20)
-                f.write(("\n".join(tail) + "\n").encode("utf-8"))
+                f.write(tail.encode("utf-8"))
         return ProgramSummary(self.path, written, body.n_motion, body.n_points, n, cycle,
                               maxdev, tol, tuple(diags), rep)
 
