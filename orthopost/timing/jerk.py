@@ -528,8 +528,13 @@ def limit_jerk(prob, model, jn, axes, samples, joints, machine, mode: str) -> Pr
         fj = np.minimum(fj, share)
         limits = (np.asarray(machine.velocity_max), np.asarray(machine.acceleration_max), j_max)
 
+    built = {}  # the bounds change only with fj, fA (repairs); plateau fixes change caps only
+
     def plan_once(top, fj, fA):
-        p = solve(_problem(prob, top, a, a_out, chord, jT, fj, fA))
+        key = (fj.tobytes(), fA.tobytes())
+        if built.get("key") != key:
+            built.update(key=key, prob=_problem(prob, top, a, a_out, chord, jT, fj, fA))
+        p = solve(replace(built["prob"], top_sqr=top.copy()))
         return p, _Pieces(samples.s, p.x, ds, p.acc, p.dec, prob.free_sqr, hold, W.T_step)
 
     # erode the caps (not the stops) and the jerk shares over +-T of the first plan
