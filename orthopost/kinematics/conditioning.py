@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .orthoglide import CHUNK, _det_soa, _diag_soa, _dot, _matrices, _soa
+from .orthoglide import CHUNK, Scratch, _det_soa, _diag_soa, _dot, _matrices, _soa
 
 __all__ = ["sym3_eigvalsh", "transmission_factors"]
 
@@ -77,41 +77,115 @@ def sym3_eigvalsh(a00, a11, a22, a01, a02, a12, det=None):
     entries = np.broadcast_arrays(*(np.asarray(a, dtype=np.float64)
                                     for a in (a00, a11, a22, a01, a02, a12)))
     shape = entries[0].shape
-    a00, a11, a22, a01, a02, a12 = (a.reshape(-1) for a in entries)
-    q = (a00 + a11 + a22) * (1.0 / 3.0)
-    b00, b11, b22 = a00 - q, a11 - q, a22 - q
-    off2 = a01 * a01 + a02 * a02 + a12 * a12
-    p = np.sqrt((b00 * b00 + b11 * b11 + b22 * b22 + 2.0 * off2) * (1.0 / 6.0))
-    det_b = (b00 * (b11 * b22 - a12 * a12) - a01 * (a01 * b22 - a12 * a02)
-             + a02 * (a01 * a12 - b11 * a02))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        r = np.clip(det_b / (2.0 * p * p * p), -1.0, 1.0)
-        r[~(p > 0)] = 0.0
-        phi = np.arccos(r) * (1.0 / 3.0)
-        two_p = 2.0 * p
-        mu_max = two_p * np.cos(phi)  # deviatoric eigenvalues mu = lambda - q
-        mu_mid = two_p * np.cos(phi - _TWO_THIRDS_PI)
-        mu_min = two_p * np.cos(phi + _TWO_THIRDS_PI)
-        close = np.nonzero(np.abs(r) > _DEFLATE_R)[0]
-        if len(close):
-            top = r[close] > 0
-            iso = np.where(top, mu_max[close], mu_min[close])
-            lo, hi = _deflated_pair(b00[close], b11[close], b22[close], a01[close], a02[close],
-                                    a12[close], iso)
-            ok = np.isfinite(lo) & np.isfinite(hi)  # else no eigenvector: keep trig values
-            sel, top, iso, lo, hi = close[ok], top[ok], iso[ok], lo[ok], hi[ok]
-            # sort: the isolated value may be overtaken by the pair by rounding
-            mu_max[sel] = np.where(top, np.maximum(iso, hi), hi)
-            mu_mid[sel] = np.where(top, np.minimum(iso, hi), np.maximum(iso, lo))
-            mu_min[sel] = np.where(top, lo, np.minimum(iso, lo))
-        lam_max, lam_mid = q + mu_max, q + mu_mid
+    flat = [a.reshape(-1) for a in entries]
+    n = flat[0].size
+    D = np.stack(flat[:3])
+    O = np.stack((flat[3], flat[5], flat[4]))  # (a01, a12, a20): cyclic order
+    if det is not None:
+        det = np.ascontiguousarray(np.broadcast_to(np.asarray(det, dtype=np.float64),
+                                                   shape).reshape(-1))
+    lam = np.empty((3, n))
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        _eigvalsh_into(D, O, det, lam, Scratch(n))
+    return lam[0].reshape(shape), lam[1].reshape(shape), lam[2].reshape(shape)
+
+
+def _eigvalsh_into(D, O, det, lam, ws) -> None:
+    """:func:`sym3_eigvalsh` in place, on component-first arrays of ``k`` matrices.
+
+    D : (3, k) diagonals (a00, a11, a22); O : (3, k) off-diagonals in cyclic
+    order (a01, a12, a20); det : (k,) or None; lam : (3, k) output, ascending
+    rows; ws : :class:`~orthopost.kinematics.orthoglide.Scratch` of >= k columns.
+    Every operation writes into ``lam`` or ``ws`` (no temporaries of size k
+    except on the rows that are deflated).  Call under ``np.errstate``
+    ignoring divide/invalid/over.
+    """
+    k = D.shape[1]
+    q, p, t, u, db, r, two_p, phi = (ws.v(name, k) for name in
+                                     ("e_q", "e_p", "e_t", "e_u", "e_db", "e_r", "e_2p", "e_phi"))
+    B, B2, O2 = ws.m("e_B", 3, k), ws.m("e_B2", 3, k), ws.m("e_O2", 3, k)
+    np.add(D[0], D[1], out=q)
+    np.add(q, D[2], out=q)
+    np.multiply(q, 1.0 / 3.0, out=q)
+    np.subtract(D, q, out=B)  # the deviator's diagonal
+    b00, b11, b22 = B
+    a01, a12, a02 = O
+    np.multiply(O, O, out=O2)
+    np.multiply(B, B, out=B2)
+    # p = sqrt((b00² + b11² + b22² + 2 (a01² + a02² + a12²)) / 6)
+    np.add(O2[0], O2[2], out=t)
+    np.add(t, O2[1], out=t)
+    np.multiply(t, 2.0, out=t)
+    np.add(B2[0], B2[1], out=p)
+    np.add(p, B2[2], out=p)
+    np.add(p, t, out=p)
+    np.multiply(p, 1.0 / 6.0, out=p)
+    np.sqrt(p, out=p)
+    # det(B) = b00 (b11 b22 - a12²) - a01 (a01 b22 - a12 a02) + a02 (a01 a12 - b11 a02)
+    np.multiply(b11, b22, out=db)
+    np.subtract(db, O2[1], out=db)
+    np.multiply(db, b00, out=db)
+    np.multiply(a01, b22, out=t)
+    np.multiply(a12, a02, out=u)
+    np.subtract(t, u, out=t)
+    np.multiply(t, a01, out=t)
+    np.subtract(db, t, out=db)
+    np.multiply(a01, a12, out=t)
+    np.multiply(b11, a02, out=u)
+    np.subtract(t, u, out=t)
+    np.multiply(t, a02, out=t)
+    np.add(db, t, out=db)
+    # r = det(B) / (2 p³), clipped; 0 where p = 0 (or NaN)
+    np.multiply(p, 2.0, out=two_p)
+    np.multiply(two_p, p, out=t)
+    np.multiply(t, p, out=t)
+    np.divide(db, t, out=r)
+    np.clip(r, -1.0, 1.0, out=r)
+    flag = ws.flags("e_flag", k)
+    np.greater(p, 0.0, out=flag)
+    if not flag.all():
+        np.logical_not(flag, out=flag)
+        r[flag] = 0.0
+    np.arccos(r, out=phi)
+    np.multiply(phi, 1.0 / 3.0, out=phi)
+    # deviatoric eigenvalues mu = lambda - q, in lam's rows (max, mid; min if needed)
+    mu_min, mu_mid, mu_max = lam
+    np.cos(phi, out=t)
+    np.multiply(two_p, t, out=mu_max)
+    np.subtract(phi, _TWO_THIRDS_PI, out=t)
+    np.cos(t, out=t)
+    np.multiply(two_p, t, out=mu_mid)
+    if det is None:
+        np.add(phi, _TWO_THIRDS_PI, out=t)
+        np.cos(t, out=t)
+        np.multiply(two_p, t, out=mu_min)
+    np.abs(r, out=t)
+    np.greater(t, _DEFLATE_R, out=flag)
+    close = np.flatnonzero(flag)
+    if close.size:
+        top = r[close] > 0
+        low = (mu_min[close] if det is None
+               else two_p[close] * np.cos(phi[close] + _TWO_THIRDS_PI))
+        iso = np.where(top, mu_max[close], low)
+        lo, hi = _deflated_pair(b00[close], b11[close], b22[close], a01[close], a02[close],
+                                a12[close], iso)
+        ok = np.isfinite(lo) & np.isfinite(hi)  # else no eigenvector: keep trig values
+        sel, top, iso, lo, hi = close[ok], top[ok], iso[ok], lo[ok], hi[ok]
+        # sort: the isolated value may be overtaken by the pair by rounding
+        mu_max[sel] = np.where(top, np.maximum(iso, hi), hi)
+        mu_mid[sel] = np.where(top, np.minimum(iso, hi), np.maximum(iso, lo))
         if det is None:
-            lam_min = q + mu_min
-        else:
-            lam_min = (np.broadcast_to(np.asarray(det, dtype=np.float64), shape).reshape(-1)
-                       / (lam_max * lam_mid))
-            lam_min, lam_mid = np.minimum(lam_min, lam_mid), np.maximum(lam_min, lam_mid)
-    return lam_min.reshape(shape), lam_mid.reshape(shape), lam_max.reshape(shape)
+            mu_min[sel] = np.where(top, lo, np.minimum(iso, lo))
+    np.add(mu_max, q, out=mu_max)  # now lam_max
+    np.add(mu_mid, q, out=mu_mid)
+    if det is None:
+        np.add(mu_min, q, out=mu_min)
+        return
+    np.multiply(mu_max, mu_mid, out=t)
+    np.divide(det, t, out=mu_min)
+    np.minimum(mu_min, mu_mid, out=t)
+    np.maximum(mu_min, mu_mid, out=mu_mid)
+    np.copyto(mu_min, t)
 
 
 def _deflated_pair(b00, b11, b22, a01, a02, a12, mu):
@@ -153,19 +227,32 @@ def _deflated_pair(b00, b11, b22, a01, a02, a12, mu):
     return mean - half, mean + half
 
 
+def _psi_kappa_into(lam, psi, kappa) -> None:
+    """psi = 1/sqrt(lambda) (ascending: lam is), kappa = sqrt(lam_max / lam_min), in place.
+
+    lam : (3, k) ascending eigenvalues of G; psi : (3, k) out; kappa : (k,) out.
+    """
+    np.sqrt(lam[::-1], out=psi)
+    np.divide(1.0, psi, out=psi)
+    np.divide(lam[2], lam[0], out=kappa)
+    np.sqrt(kappa, out=kappa)
+
+
 def _transmission_soa(N: np.ndarray, ne: np.ndarray, det: np.ndarray):
-    """psi (3, c) ascending and kappa (c,) from a (3, 3, c) leg matrix."""
+    """psi (3, c) ascending and kappa (c,) from a (3, 3, c) leg matrix (any rows n_i)."""
+    k = N.shape[2]
+    ws = Scratch(k)
+    D, O, lam = ws.m("g_D", 3, k), ws.m("g_O", 3, k), ws.m("g_lam", 3, k)
+    psi, kappa = np.empty((3, k)), np.empty(k)
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         inv = 1.0 / ne
-        g = [[None] * 3 for _ in range(3)]
         for i in range(3):
-            for j in range(i, 3):
-                g[i][j] = _dot(N[i], N[j]) * (inv[i] * inv[j])
+            D[i] = _dot(N[i], N[i]) * (inv[i] * inv[i])
+        for row, (i, j) in enumerate(((0, 1), (1, 2), (0, 2))):
+            O[row] = _dot(N[i], N[j]) * (inv[i] * inv[j])
         det_g = (det * inv[0] * inv[1] * inv[2]) ** 2
-        lam_min, lam_mid, lam_max = sym3_eigvalsh(g[0][0], g[1][1], g[2][2], g[0][1], g[0][2],
-                                                  g[1][2], det=det_g)
-        psi = np.stack((1.0 / np.sqrt(lam_max), 1.0 / np.sqrt(lam_mid), 1.0 / np.sqrt(lam_min)))
-        kappa = np.sqrt(lam_max / lam_min)
+        _eigvalsh_into(D, O, det_g, lam, ws)
+        _psi_kappa_into(lam, psi, kappa)
     return psi, kappa
 
 

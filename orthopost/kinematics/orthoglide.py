@@ -41,6 +41,39 @@ _NEXT = (1, 2, 0)
 _NEXT2 = (2, 0, 1)
 
 
+class Scratch:
+    """Named float64 work buffers of ``c`` columns, reused chunk after chunk.
+
+    ``v(name, k)`` is a ``(k,)`` view, ``m(name, rows, k)`` a ``(rows, k)``
+    view (each row contiguous), ``flags(name, k)`` a ``(k,)`` bool view; the
+    buffer behind a name is allocated on first use and ``k <= c``.  The
+    in-place kernels (:func:`orthopost.kinematics.evaluate`) write every
+    intermediate into these instead of allocating per operation.
+    """
+
+    def __init__(self, c: int):
+        self.c = int(c)
+        self._buf: dict = {}
+
+    def m(self, name: str, rows: int, k: int) -> np.ndarray:
+        b = self._buf.get(name)
+        if b is None:
+            b = self._buf[name] = np.empty((rows, self.c))
+        return b[:, :k]
+
+    def v(self, name: str, k: int) -> np.ndarray:
+        b = self._buf.get(name)
+        if b is None:
+            b = self._buf[name] = np.empty(self.c)
+        return b[:k]
+
+    def flags(self, name: str, k: int) -> np.ndarray:
+        b = self._buf.get(name)
+        if b is None:
+            b = self._buf[name] = np.empty(self.c, dtype=bool)
+        return b[:k]
+
+
 # -- input checking -------------------------------------------------------------
 def _vectors(a, name: str) -> np.ndarray:
     a = np.asarray(a, dtype=np.float64)
