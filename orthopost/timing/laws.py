@@ -487,7 +487,7 @@ def _law(toolpath, samples, joints, machine, mode: str, jerk: bool = False) -> P
     model = act if mode == "safe" else _Cartesian(samples, machine)
     prob, axes, caps = _problem(toolpath, samples, machine, model, jn)
     if jerk:  # opt-in: the jerk-limited law (timing/jerk.py)
-        from .jerk import limit_jerk
+        from .jerk import jerk_limiting, limit_jerk
         prof = limit_jerk(prob, model, jn, axes, samples, joints, machine, mode)
     else:
         prof = solve(prob)
@@ -512,6 +512,8 @@ def _law(toolpath, samples, joints, machine, mode: str, jerk: bool = False) -> P
         at_feed = feed_planned >= programmed * (1.0 - 1e-6)
     limiting = np.where(at_feed, np.where(rapid, Constraint.RAPID, Constraint.FEED),
                         limiting).astype(np.int8)
+    if jerk:  # blocks the jerk law holds below their feed: JERK_i (timing/jerk.py)
+        limiting = jerk_limiting(prof, prob, where, limiting, mode)
     # the plan's full-length results go into buffers that are dead by now (their
     # pages are already mapped: at 10 M samples fresh pages cost more than the work)
     t = prof.x_hat if not jerk else np.empty(len(x))  # only _codes_at read x_hat

@@ -345,3 +345,19 @@ def test_a_plan_left_unrepaired_is_reported_not_accepted(monkeypatch):
                 np.nanmax(np.abs(v) / m.velocity_max))
     assert worst > 1.005
     assert max(d.value / d.limit for d in pt2) == pytest.approx(worst, rel=1e-3)
+
+
+def test_a_block_the_jerk_law_holds_below_its_feed_says_jerk():
+    """20 mm at F30000: the acceleration law reaches 500 mm/s (sqrt(A L) = 583), the
+    S-curve cannot (it needs 500 * 2 sqrt(500 / J) = 31.6 mm): JERK_1, actuator 1."""
+    from orthopost.timing import Constraint
+
+    tp = toolpath(line(K(-76.75, 0, 0), K(-56.75, 0, 0), feed=30000.0))
+    _, _, acc_law = run(tp, jerk=False)
+    assert acc_law.limiting[0] == Constraint.FEED
+    _, _, p = run(tp)
+    assert p.limiting[0] == Constraint.JERK_1
+    assert p.feed_planned[0] < 30000.0 * 0.99
+    # a long move at the same feed reaches it: FEED
+    _, _, long = run(toolpath(line(K(-76.75, 0, 0), K(23.25, 0, 0), feed=30000.0)))
+    assert long.limiting[0] == Constraint.FEED
