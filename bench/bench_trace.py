@@ -1,11 +1,20 @@
-"""Benchmark: MCAP trace writing speed (messages/s), orthopost's bulk writer vs a naive one.
+"""Benchmark: MCAP trace writing speed (messages/s), today's writer vs peers in the same run.
 
-The naive peer is what the obvious code does: ``json.dumps`` of one dict per
-message and ``mcap.writer.Writer.add_message`` per message (zstd chunks too),
-measured in the same run on the same kept samples.  Prints medians of
-``--repeat`` runs and the ratio.
+Peers, on the same Result:
 
-    python bench/bench_trace.py [--samples 300000] [--repeat 3]
+* **baseline** -- the writer as it was at commit ``BASELINE`` (before streaming and
+  the fused step template), loaded from git (``bench/_baseline.py``), at its default
+  zstd level 3 and at level 1;
+* **naive** -- what the obvious code does: ``json.dumps`` of one dict per message and
+  ``mcap.writer.Writer.add_message`` per message (zstd chunks too), on the first
+  ``--naive-steps`` kept samples.
+
+Today's writer is timed one-shot (``write_trace``) and streamed (``TraceWriter``
+fed ``--chunks`` slices of the Result, which must give the same bytes).  Runs are
+interleaved; figures are medians of ``--repeat`` runs: wall-clock messages/s and
+messages per CPU-second (process CPU time, all threads), and the ratios.
+
+    python bench/bench_trace.py [--samples 300000] [--repeat 3] [--chunks 4]
 """
 
 from __future__ import annotations
@@ -14,12 +23,20 @@ import argparse
 import hashlib
 import json
 import os
+import resource
 import statistics
 import tempfile
 import time
-from types import SimpleNamespace
 
 import numpy as np
+
+#: the trace writer before issue #6's streaming and speed work
+BASELINE = "8bdf4b0"
+
+
+def _cpu() -> float:
+    u = resource.getrusage(resource.RUSAGE_SELF)
+    return u.ru_utime + u.ru_stime
 
 
 def raster_result(n_samples: int):
@@ -28,6 +45,7 @@ def raster_result(n_samples: int):
     from orthopost.gcode.toolpath import SegmentKind, Source, toolpath_from_records
     from orthopost.kinematics import evaluate
     from orthopost.machine import default_machine
+    from orthopost.pipeline import Options, Result
     from orthopost.timing.constant_feed import constant_feed
 
     machine = default_machine()
@@ -51,8 +69,8 @@ def raster_result(n_samples: int):
     smp = densify(tp, step, 1e-3)
     jt = evaluate(smp, machine)
     plan = constant_feed(tp, smp, jt, machine)
-    return SimpleNamespace(source=src, machine=machine, options=SimpleNamespace(max_step=step),
-                           toolpath=tp, samples=smp, joints=jt, plan=plan, checks=(), diagnostics=())
+    return Result(source=src, machine=machine, options=Options(max_step=step), toolpath=tp,
+                  samples=smp, joints=jt, plan=plan, checks=(), diagnostics=())
 
 
 def naive_write(path, result, rate_hz, tf_rate_hz, limit_steps):
@@ -60,14 +78,13 @@ def naive_write(path, result, rate_hz, tf_rate_hz, limit_steps):
     from mcap.writer import Writer
 
     from orthopost.outputs import _trace_scene as scene
-    from orthopost.outputs.trace import (SAMPLE_TOPICS, TOPICS, _fields, _nanoseconds, _sample_columns,
-                                         decimate, load_schema)
+    from orthopost.outputs.trace import SAMPLE_TOPICS, TOPICS, _fields, _sample_columns, decimate, load_schema
 
     idx = decimate(result.plan.t, rate_hz)[:limit_steps]
     with_tf = np.zeros(len(idx), dtype=bool)
     with_tf[decimate(result.plan.t[idx], tf_rate_hz)] = True
     cols = _sample_columns(result, idx)
-    ns = _nanoseconds(result.plan.t)[idx]
+    ns = np.rint(result.plan.t * 1e9).astype(np.int64)[idx]
     jt = result.joints
     rho, p_k = np.asarray(jt.rho)[idx], np.asarray(jt.p_k)[idx]
     quats = scene.leg_frames(p_k, rho, result.machine.revolute_axes)
@@ -109,50 +126,80 @@ def naive_write(path, result, rate_hz, tf_rate_hz, limit_steps):
     return n
 
 
+def streamed_write(path, result, chunks: int):
+    """TraceWriter over ``chunks`` slices of the Result (what a streamed run hands it)."""
+    from orthopost.outputs.trace import TraceWriter
+    from orthopost.stream import slice_result, summary_of
+
+    m = len(result.toolpath)
+    edges = np.unique(np.linspace(0, m, chunks + 1).round().astype(int))
+    w = TraceWriter(path, rate_hz=1000.0)
+    for a, b in zip(edges[:-1], edges[1:]):
+        w.add(slice_result(result, int(a), int(b)))
+    return w.close(summary_of(result))
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--samples", type=int, default=300_000)
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--chunks", type=int, default=4, help="slices the streamed writer gets")
     ap.add_argument("--naive-steps", type=int, default=20_000,
                     help="kept samples the naive writer formats (it is slow)")
     args = ap.parse_args()
 
+    import _baseline
     from orthopost.outputs.trace import write_trace
 
+    base = _baseline.load(BASELINE)
     t0 = time.perf_counter()
     result = raster_result(args.samples)
     print(f"synthetic result: {len(result.samples)} samples, cycle {result.plan.cycle_time:.1f} s "
           f"(built in {time.perf_counter() - t0:.1f} s)")
     tmp = tempfile.mkdtemp()
-    ours, sizes, cpu = [], [], []
-    summary = None
+    writers = {
+        "write_trace (today, one shot)": lambda p: write_trace(p, result, rate_hz=1000.0),
+        f"TraceWriter (today, {args.chunks} chunks)": lambda p: streamed_write(p, result, args.chunks),
+        f"baseline {BASELINE} (zstd 3, its default)": lambda p: base.write_trace(p, result, rate_hz=1000.0),
+        f"baseline {BASELINE} at zstd 1": lambda p: base.write_trace(p, result, rate_hz=1000.0, zstd_level=1),
+    }
+    wall = {k: [] for k in writers}
+    cpu = {k: [] for k in writers}
+    info = {}
     for _ in range(args.repeat):
-        p = os.path.join(tmp, "ours.mcap")
-        t0, c0 = time.perf_counter(), time.process_time()
-        summary = write_trace(p, result, rate_hz=1000.0)
-        dt = time.perf_counter() - t0
-        cpu.append(time.process_time() - c0)
-        ours.append(summary.message_count / dt)
-        sizes.append(summary.bytes)
+        for name, fn in writers.items():
+            p = os.path.join(tmp, f"{len(info)}.mcap")
+            t0, c0 = time.perf_counter(), _cpu()
+            s = fn(p)
+            wall[name].append(s.message_count / (time.perf_counter() - t0))
+            cpu[name].append(s.message_count / (_cpu() - c0))
+            info[name] = (s, open(p, "rb").read())
+            os.unlink(p)
+    one, streamed = list(writers)[:2]
+    same = info[one][1] == info[streamed][1]
     naive = []
     for _ in range(args.repeat):
         p = os.path.join(tmp, "naive.mcap")
         t0 = time.perf_counter()
         n = naive_write(p, result, 1000.0, 100.0, args.naive_steps)
         naive.append(n / (time.perf_counter() - t0))
-    mo, mn = statistics.median(ours), statistics.median(naive)
+    s = info[one][0]
     print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} "
-          "(wall-clock figures; a loaded machine lowers them)")
-    print(f"orthopost write_trace: {summary.message_count} messages "
-          f"({summary.topic_counts['/path']} kept samples x 4 sample topics, "
-          f"{summary.topic_counts['/tf']} /tf, scenes), {sizes[-1] / 1e6:.1f} MB")
-    print(f"  median {mo:,.0f} messages/s  (runs: {', '.join(f'{x:,.0f}' for x in ours)})")
-    print(f"  process CPU time (all threads): median {statistics.median(cpu):.2f} s = "
-          f"{summary.message_count / statistics.median(cpu):,.0f} messages per CPU-second")
-    print(f"naive json.dumps + mcap Writer.add_message (same topics and rates, first "
-          f"{args.naive_steps} kept samples): median {mn:,.0f} messages/s "
-          f"(runs: {', '.join(f'{x:,.0f}' for x in naive)})")
-    print(f"ratio orthopost / naive: {mo / mn:.1f}x")
+          "(wall-clock figures suffer most from load; CPU figures less)")
+    print(f"trace: {s.message_count} messages ({s.topic_counts['/path']} kept samples x 4 sample topics, "
+          f"{s.topic_counts['/tf']} /tf, scenes); streamed file identical to one-shot: {same}")
+    print(f"{'writer':44s} {'msgs/s (wall)':>14s} {'msgs/CPU-s':>12s} {'MB':>6s} {'chunks':>6s}")
+    for name in writers:
+        st = info[name][0]
+        print(f"{name:44s} {statistics.median(wall[name]):14,.0f} {statistics.median(cpu[name]):12,.0f} "
+              f"{st.bytes / 1e6:6.1f} {st.chunk_count:6d}")
+    print(f"{'naive json.dumps + Writer.add_message':44s} {statistics.median(naive):14,.0f}")
+    b3, b1 = list(writers)[2:]
+    for name in (one, streamed):
+        print(f"ratio {name} / baseline (zstd 3): wall {statistics.median(wall[name]) / statistics.median(wall[b3]):.2f}x, "
+              f"CPU {statistics.median(cpu[name]) / statistics.median(cpu[b3]):.2f}x; / baseline at zstd 1: "
+              f"CPU {statistics.median(cpu[name]) / statistics.median(cpu[b1]):.2f}x")
+    print(f"ratio today / naive (wall): {statistics.median(wall[one]) / statistics.median(naive):.1f}x")
 
 
 if __name__ == "__main__":

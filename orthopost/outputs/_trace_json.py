@@ -37,6 +37,10 @@ import numpy as np
 __all__ = ["Hole", "Template", "FLOAT_WIDTH"]
 
 FLOAT_WIDTH = 17
+#: rows rendered into at once (bytes): small enough to stay in a core's cache
+_SLAB_BYTES = 512 << 10
+#: floats formatted at once
+_FLOAT_SLAB = 16384
 _SIG = 10  # significant digits of a float
 
 #: row k: the five ASCII digits of k (00000 .. 99999)
@@ -64,6 +68,16 @@ _NULL_F = np.frombuffer(b" " * (FLOAT_WIDTH - 4) + b"null", dtype=np.uint8)
 def _format_floats(v: np.ndarray) -> np.ndarray:
     """(n,) float64 -> (n, 17) uint8 ASCII, see the module docstring."""
     v = np.asarray(v, dtype=np.float64)
+    if len(v) <= _FLOAT_SLAB:
+        return _format_float_slab(v)
+    # a slab at a time: the ~20 temporaries of a slab stay in the cache
+    out = np.empty((len(v), FLOAT_WIDTH), dtype=np.uint8)
+    for a in range(0, len(v), _FLOAT_SLAB):
+        out[a:a + _FLOAT_SLAB] = _format_float_slab(v[a:a + _FLOAT_SLAB])
+    return out
+
+
+def _format_float_slab(v: np.ndarray) -> np.ndarray:
     n = v.shape[0]
     finite = np.isfinite(v)
     a = np.abs(v)
@@ -236,9 +250,9 @@ class Template:
             out = np.empty((n, self.width), dtype=np.uint8)
         elif out.shape != (n, self.width) or out.dtype != np.uint8:
             raise ValueError(f"out must be ({n}, {self.width}) uint8, got {out.shape} {out.dtype}")
-        out[:] = self._background  # every literal at once; holes are overwritten below
         if n == 0:
             return out
+        blocks = []
         for kind, width, holes in self._groups:
             # each distinct column once
             slot: dict[int, int] = {}
@@ -258,8 +272,18 @@ class Template:
                 for j, c in enumerate(unique):
                     values[:, j] = c
             block = fmt(values.reshape(-1)).reshape(n, len(unique), -1)
-            for k, pos in holes:
-                out[:, pos:pos + block.shape[2]] = block[:, slot[id(columns[k])]]
+            blocks.append((block, [(pos, slot[id(columns[k])]) for k, pos in holes]))
+        # scatter the formatted values into the rows a slab of rows at a time, so
+        # the rows being written stay in the cache
+        slab = max(1, _SLAB_BYTES // max(self.width, 1))
+        for a in range(0, n, slab):
+            rows = out[a:a + slab]
+            rows[:] = self._background  # every literal at once; holes are overwritten below
+            for block, places in blocks:
+                part = block[a:a + slab]
+                w = part.shape[2]
+                for pos, j in places:
+                    rows[:, pos:pos + w] = part[:, j]
         for k, start, end in self._omit:
             bad = ~np.isfinite(np.asarray(columns[k], dtype=np.float64))
             if bad.any():

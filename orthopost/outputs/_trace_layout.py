@@ -33,7 +33,7 @@ __all__ = ["CHUNK_BYTES", "RENDER_BYTES", "Piece", "StepLayout", "Chunker", "spa
 #: chunks a little better than 1 MiB ones, and the per-chunk work is amortized
 CHUNK_BYTES = 4 << 20
 #: bytes of step messages rendered per numpy pass (larger passes amortize numpy's per-call cost)
-RENDER_BYTES = 8 << 20
+RENDER_BYTES = 16 << 20
 
 _OP_MESSAGE = 0x05
 _MESSAGE_FIXED = 2 + 4 + 8 + 8  # Message record content before the payload
@@ -85,7 +85,7 @@ class StepLayout:
         self.tf_width = self.tf.width if tf else 0
 
     def steps_per_block(self) -> int:
-        return int(min(max(1, RENDER_BYTES // max(self.width + self.tf_width // 10, 1)), 1 << 16))
+        return int(min(max(1, RENDER_BYTES // max(self.width + self.tf_width // 10, 1)), 1 << 17))
 
     def render(self, columns: dict, ns: np.ndarray, tf_rows: np.ndarray, tf_columns) -> Piece:
         """The records of ``n`` steps.
