@@ -27,7 +27,7 @@ import numpy as np
 from . import tolerances
 from .gcode.toolpath import SegmentKind, Toolpath
 
-__all__ = ["PathSamples", "densify", "arc_points", "spiral_arc_points", "arc_spread"]
+__all__ = ["PathSamples", "densify", "arc_points", "spiral_arc_points", "arc_spread", "CHUNK"]
 
 
 @dataclass(frozen=True)
@@ -141,8 +141,20 @@ def _counts(tp: Toolpath, length: np.ndarray, max_step: float, chord_tol: float)
     return np.where(moving, np.maximum(k, 1), 0).astype(np.int64)
 
 
+#: Samples per chunk of :func:`densify`'s kernel: the (18, CHUNK) gathered
+#: per-segment terms and a dozen (3, CHUNK) temporaries stay within the L2 cache.
+CHUNK = 8192
+
+# rows of the per-segment table (component-first, (18, m)): the line formula
+# needs the first 10, the arc formula all of them
+_BASE, _COUNT, _DS, _INV_LEN = 0, 1, 2, 3
+_CENTER, _HN, _V0, _W0 = slice(4, 7), slice(7, 10), slice(10, 13), slice(13, 16)
+_SWEEP, _GROW = 16, 17
+_LINE_ROWS, _ARC_ROWS = 10, 18
+
+
 def densify(tp: Toolpath, max_step: float = tolerances.MAX_STEP,
-            chord_tolerance: float = tolerances.ARC_CHORD) -> PathSamples:
+            chord_tolerance: float = tolerances.ARC_CHORD, *, chunk: int = CHUNK) -> PathSamples:
     """Sample a toolpath.
 
     Parameters
@@ -152,9 +164,13 @@ def densify(tp: Toolpath, max_step: float = tolerances.MAX_STEP,
         Largest path-length step between samples (default 0.5 mm).
     chord_tolerance : float, mm
         Largest distance between an arc and the chord of two samples (default 1 µm).
+    chunk : int
+        Samples per internal chunk (speed only; the result does not depend on it).
     """
     if max_step <= 0 or chord_tolerance <= 0:
         raise ValueError("max_step and chord_tolerance must be > 0")
+    if int(chunk) < 1:
+        raise ValueError(f"chunk must be >= 1, got {chunk}")
     m = len(tp)
     length = tp.length
     count = _counts(tp, length, max_step, chord_tolerance)
@@ -162,21 +178,28 @@ def densify(tp: Toolpath, max_step: float = tolerances.MAX_STEP,
     first_moving = int(np.argmax(count > 0)) if n_move else 0
     n = n_move + 1 if m else 0  # no segment at all: no sample (sample 0 needs a segment)
     seg_first = np.empty(m, dtype=np.int64)
-    seg_first[:] = 1 + np.concatenate(([0], np.cumsum(count)[:-1])) if m else 0
+    if m:
+        seg_first[0] = 1
+        np.cumsum(count[:-1], out=seg_first[1:])
+        seg_first[1:] += 1
     seg = np.empty(n, dtype=np.int32)
     seg[:1] = first_moving
     seg[1:] = np.repeat(np.arange(m, dtype=np.int32), count)
-    local = np.arange(1, n, dtype=np.int64) - seg_first[seg[1:]] + 1
-    u = np.zeros(n)
-    u[1:] = local / count[seg[1:]]
 
-    p, tangent, curvature = _sample(tp, length, seg, u, first_moving, n)
-
-    # cumulative path length: analytic per-segment steps (length / k), not chord sums
-    ds = np.zeros(n)
-    segs = seg[1:]
-    ds[1:] = (length / np.maximum(count, 1))[segs]
-    s = np.cumsum(ds)
+    p = np.empty((n, 3))
+    tangent = np.empty((n, 3))
+    curvature = np.empty((n, 3))
+    s = np.empty(n)
+    u = np.empty(n)
+    if n > 1:
+        _sample(tp, length, count, seg_first, seg, p, tangent, curvature, s, u, int(chunk))
+    if n:
+        # sample 0: the first moving segment's start, with the derivatives of its first sample
+        p[0] = tp.start[first_moving]
+        tangent[0] = tangent[1] if n > 1 else 0.0
+        curvature[0] = curvature[1] if n > 1 else 0.0
+        s[0] = 0.0
+        u[0] = 0.0
 
     dwell = np.zeros(n)
     dw = np.nonzero(tp.kind == SegmentKind.DWELL)[0]
@@ -191,60 +214,133 @@ def densify(tp: Toolpath, max_step: float = tolerances.MAX_STEP,
                        tangent_in=t_in, tangent_out=t_out)
 
 
-def _sample(tp, length, seg, u, first_moving, n):
-    """Positions, tangents and curvatures of every sample (see the module docstring).
+def _segment_table(tp, length, count, seg_first):
+    """(18, m) float64: every per-segment term the samples need (rows: ``_BASE`` ...).
 
-    Every sample is first computed as a line, ``p = start + u (end - start)``;
-    arc samples are then overwritten with the arc formula.  Per-segment terms
-    are computed once per segment and gathered per sample.
+    A line is written as an arc without turn: centre = start, v0 = w0 = 0,
+    hn = end - start, sweep = grow = 0, for which the arc formula reduces to
+    ``start + u (end - start)`` exactly (products with 0 are exact).
     """
     m = len(tp)
-    inv_len = 1.0 / np.where(length > 0, length, 1.0)
-    p = np.empty((n, 3))
-    tangent = np.empty((n, 3))
-    curvature = np.zeros((n, 3))
-    if n <= 1:
-        p[:1] = tp.start[first_moving] if m else 0.0
-        tangent[:1] = 0.0
-        return p, tangent, curvature
-    p[0] = tp.start[first_moving]
-    segs = seg[1:]
-    us = u[1:, None]
-    d = tp.end - tp.start  # (m, 3)
-    np.multiply(np.take(d, segs, axis=0), us, out=p[1:])
-    p[1:] += np.take(tp.start, segs, axis=0)
-    tangent[1:] = np.take(d * inv_len[:, None], segs, axis=0)
-
-    arc_seg = tp.kind == SegmentKind.ARC
-    if arc_seg.any():
-        idx = np.flatnonzero(arc_seg[segs]) + 1
-        sg = seg[idx]
-        a = np.flatnonzero(arc_seg)
+    tab = np.zeros((_ARC_ROWS, m))
+    tab[_BASE] = seg_first
+    tab[_BASE] -= 1.0  # u = (sample index - base) / count
+    tab[_COUNT] = count
+    np.divide(length, np.maximum(count, 1), out=tab[_DS])
+    np.divide(1.0, np.where(length > 0, length, 1.0), out=tab[_INV_LEN])
+    tab[_CENTER] = tp.start.T
+    tab[_HN] = (tp.end - tp.start).T
+    a = np.flatnonzero(tp.kind == SegmentKind.ARC)
+    if a.size:
         v0, w0, hn, grow = _arc_terms(tp.start[a], tp.end[a], tp.center[a], tp.normal[a])
-        slot = np.empty(m, dtype=np.int64)
-        slot[a] = np.arange(len(a))
-        k = slot[sg]  # per sample: its arc's row in the per-arc terms
-        pa, dp, d2p = _arc_eval(tp.center[sg], v0[k], w0[k], hn[k], tp.sweep[sg], u[idx], grow[k])
-        il = inv_len[sg, None]
-        p[idx] = pa
-        tangent[idx] = dp * il
-        curvature[idx] = d2p * il**2
-    tangent[0] = tangent[1]
-    curvature[0] = curvature[1]
-    return p, tangent, curvature
+        tab[_CENTER, a] = tp.center[a].T
+        tab[_V0, a] = v0.T
+        tab[_W0, a] = w0.T
+        tab[_HN, a] = hn.T
+        tab[_SWEEP, a] = tp.sweep[a]
+        tab[_GROW, a] = grow
+    return tab
+
+
+def _sample(tp, length, count, seg_first, seg, p, tangent, curvature, s, u, chunk):
+    """Fill samples 1..n-1 of ``p``, ``tangent``, ``curvature``, ``s`` and ``u`` in place.
+
+    Chunk by chunk: the segment terms of the chunk's samples are gathered with
+    one ``np.take`` (per-segment table, component-first), then every sample
+    is evaluated with the arc formula of :func:`_arc_eval` -- or, in chunks
+    without an arc, the line formula -- writing straight into the (n, 3)
+    outputs through their (3, k) transposed views.  The path length ``s`` is
+    the running sum of the analytic per-segment steps ``length / k`` (not of
+    chord lengths), carried from chunk to chunk so that it is the same sum as
+    one ``np.cumsum`` over the whole path.
+    """
+    n = len(seg)
+    tab = _segment_table(tp, length, count, seg_first)
+    arcs_before = np.concatenate(([0], np.cumsum(tp.kind == SegmentKind.ARC)))
+    c = min(chunk, n - 1)
+    g = np.empty((_ARC_ROWS, c))
+    t1, t2, t3, t4 = (np.empty(c) for _ in range(4))
+    A, B, T3 = (np.empty((3, c)) for _ in range(3))
+    index = np.arange(c, dtype=np.float64)
+    carry = 0.0
+    with np.errstate(invalid="ignore", over="ignore"):
+        for lo in range(1, n, c):
+            hi = min(lo + c, n)
+            k = hi - lo
+            sg = seg[lo:hi]
+            has_arc = arcs_before[int(sg[-1]) + 1] > arcs_before[int(sg[0])]
+            rows = _ARC_ROWS if has_arc else _LINE_ROWS
+            G = g[:rows, :k]
+            np.take(tab[:rows], sg, axis=1, out=G, mode="clip")
+            uu = u[lo:hi]
+            np.add(index[:k], float(lo), out=uu)
+            np.subtract(uu, G[_BASE], out=uu)
+            np.divide(uu, G[_COUNT], out=uu)
+            # s: running sum of the steps, continued from the previous chunk
+            G[_DS, 0] += carry
+            np.cumsum(G[_DS], out=s[lo:hi])
+            carry = s[hi - 1]
+            P, Tg, Cv = p[lo:hi].T, tangent[lo:hi].T, curvature[lo:hi].T
+            if has_arc:
+                _arc_chunk(G, uu, P, Tg, Cv, A[:, :k], B[:, :k], T3[:, :k],
+                           t1[:k], t2[:k], t3[:k], t4[:k])
+            else:
+                np.multiply(G[_HN], uu, out=P)
+                np.add(G[_CENTER], P, out=P)
+                np.multiply(G[_HN], G[_INV_LEN], out=Tg)
+                Cv[...] = 0.0
+
+
+def _arc_chunk(G, uu, P, Tg, Cv, ur, tu, tmp, cs, sn, scale, w):
+    """:func:`_arc_eval`'s formula, in place, on gathered terms ``G`` (18, k).
+
+    Same operations in the same order as :func:`_arc_eval` (so the same
+    floating-point results); outputs P, Tg, Cv are (3, k) views.
+    """
+    v0, w0, hn = G[_V0], G[_W0], G[_HN]
+    sweep, grow, il = G[_SWEEP], G[_GROW], G[_INV_LEN]
+    np.multiply(uu, sweep, out=w)  # theta
+    np.cos(w, out=cs)
+    np.sin(w, out=sn)
+    np.multiply(v0, cs, out=ur)  # unit_radial = v0 cos + w0 sin
+    np.multiply(w0, sn, out=tmp)
+    np.add(ur, tmp, out=ur)
+    np.multiply(w0, cs, out=tu)  # turning = w0 cos - v0 sin
+    np.multiply(v0, sn, out=tmp)
+    np.subtract(tu, tmp, out=tu)
+    np.multiply(uu, grow, out=scale)  # scale = 1 + u grow
+    np.add(scale, 1.0, out=scale)
+    # p = center + unit_radial * scale + u * hn
+    np.multiply(ur, scale, out=P)
+    np.add(G[_CENTER], P, out=P)
+    np.multiply(uu, hn, out=tmp)
+    np.add(P, tmp, out=P)
+    # dp/du = unit_radial * grow + turning * (scale * sweep) + hn
+    np.multiply(scale, sweep, out=w)
+    np.multiply(ur, grow, out=Tg)
+    np.multiply(tu, w, out=tmp)
+    np.add(Tg, tmp, out=Tg)
+    np.add(Tg, hn, out=Tg)
+    np.multiply(Tg, il, out=Tg)
+    # d2p/du2 = turning * (2 grow sweep) - unit_radial * (scale * sweep²)
+    np.multiply(grow, 2.0, out=w)
+    np.multiply(w, sweep, out=w)
+    np.multiply(tu, w, out=Cv)
+    np.multiply(sweep, sweep, out=w)
+    np.multiply(scale, w, out=w)
+    np.multiply(ur, w, out=tmp)
+    np.subtract(Cv, tmp, out=Cv)
+    np.multiply(il, il, out=w)
+    np.multiply(Cv, w, out=Cv)
 
 
 def _end_tangents(tp, length, safe_len, count):
-    m = len(tp)
-    t_in = np.zeros((m, 3))
-    t_out = np.zeros((m, 3))
     moving = count > 0
     d = (tp.end - tp.start) / safe_len[:, None]
-    t_in[moving] = d[moving]
-    t_out[moving] = d[moving]
-    arc = moving & (tp.kind == SegmentKind.ARC)
-    if arc.any():
-        a = np.flatnonzero(arc)
+    t_in = np.where(moving[:, None], d, 0.0)
+    t_out = t_in.copy()
+    a = np.flatnonzero(moving & (tp.kind == SegmentKind.ARC))
+    if a.size:
         v0, w0, hn, grow = _arc_terms(tp.start[a], tp.end[a], tp.center[a], tp.normal[a])
         for u0, out in ((0.0, t_in), (1.0, t_out)):
             _, dp, _ = _arc_eval(tp.center[a], v0, w0, hn, tp.sweep[a], np.full(len(a), u0), grow)
