@@ -361,3 +361,21 @@ def test_a_block_the_jerk_law_holds_below_its_feed_says_jerk():
     # a long move at the same feed reaches it: FEED
     _, _, long = run(toolpath(line(K(-76.75, 0, 0), K(23.25, 0, 0), feed=30000.0)))
     assert long.limiting[0] == Constraint.FEED
+
+
+def test_dwell_between_two_s_curves():
+    """Two 50 mm moves at F6000 around a 1.5 s dwell: two S-curves plus the dwell, at rest
+    through it (the filtered motion stands still exactly for the dwell)."""
+    from orthopost.gcode.toolpath import SegmentKind
+
+    m = default_machine()
+    tp = toolpath(line(K(-50, 0, 0), K(0, 0, 0), feed=6000.0),
+                  dict(kind=SegmentKind.DWELL, start=K(0, 0, 0), end=K(0, 0, 0), dwell=1.5),
+                  line(K(0, 0, 0), K(50, 0, 0), feed=6000.0))
+    samples, _, p = run(tp, "safe", m)
+    one = s_curve_time(50.0, 100.0, m.acceleration_max[0], m.jerk_max[0])
+    assert p.cycle_time == pytest.approx(2 * one + 1.5, rel=1e-6)
+    assert p.seg_time[1] == pytest.approx(1.5)
+    j = int(np.flatnonzero(samples.dwell > 0)[0])
+    assert p.speed[j] == 0.0 and p.t[j + 1] - p.t[j] > 1.5
+    assert_within_limits(p.t, samples.dwell, samples.p, m)
