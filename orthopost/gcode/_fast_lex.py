@@ -511,7 +511,9 @@ def _chunk(text, a, b, max_line_length):
         i0 = np.searchsorted(tok, st)
         lens = np.searchsorted(tok, en) - i0
         inside = np.arange(int(lens.sum())) + np.repeat(i0 - (np.cumsum(lens) - lens), lens)
-        drop = np.union1d(spi, inside)
+        # every special character lies in a comment now, but the '%' markers (class 17)
+        pct = np.compress(tk[spi] == np.uint8(17), spi)
+        drop = np.union1d(inside, pct) if len(pct) else inside  # sorted, unique
         tk[drop] = 0
         isl = (tk - np.uint8(65)) < np.uint8(26)
         letters_before = nl_tok - np.arange(len(nl_tok)) - np.searchsorted(drop, nl_tok)

@@ -94,6 +94,9 @@ def test_small_programs():
     check("G1 X1")  # no final line feed
     check("\n\n\nX1\n\n")
     check("N10 G1 X1 X2 (x9) ; y8\ng2 x-1 y+2.5 i.5 j-.25\n")
+    w = check("%\n(50% X9) X1 ; Y2 (%)\nY3 (a)(b) Z4\n%\n")
+    assert w.percent_lines.tolist() == [0, 3]
+    assert w.comments == [(1, 1, "50% X9"), (1, 13, " Y2 (%)"), (2, 4, "a"), (2, 7, "b")]
     w = check("G90 G21 M3 M8\nX1 Y2 Y3\n")
     assert w.twice.tolist() == [c in "GMY" for c in LETTER_ORDER]
     w = check("N.5 X-.5 Y.25\nZ0.5 I+.1\n")
