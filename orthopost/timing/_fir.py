@@ -1,0 +1,230 @@
+"""The moving-average filter of the jerk law (timing/jerk.py; docs/time-law.md §9).
+
+The pre-filter motion ``s(t)`` as pieces of constant acceleration
+(:class:`Pieces`), the exact integral of ``s`` over a window, the filtered
+arrival time of every sample (:func:`filtered_times`), the window of every
+stretch between exact stops (:class:`Windows`) and running minima over
+variable windows (:func:`range_min`).  Arrays: ``(n,)`` per sample, ``(n-1,)``
+per step, ``(P,) = (4n,)`` per piece; mm, s.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["Pieces", "Windows", "filtered_times", "range_min", "PLATEAU_MARGIN"]
+
+#: Plateaus are made this much longer than T (samples are discrete).
+PLATEAU_MARGIN = 0.02
+
+
+def range_min(values: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """``min(values[lo[k] : hi[k] + 1])`` for every ``k`` (``lo <= hi``), O(n log w).
+
+    Levels of doubling windows, each answering the queries of its length range
+    (``w`` the longest window), in O(n) memory.
+    """
+    values = np.asarray(values, dtype=float)
+    n = len(values)
+    lo = np.clip(lo, 0, n - 1)
+    hi = np.clip(np.maximum(hi, lo), 0, n - 1)
+    length = hi - lo + 1
+    out = np.empty(len(lo))
+    m = values.copy()  # m[k] = min(values[k : k + span])
+    span = 1
+    while True:
+        sel = np.flatnonzero((length >= span) & (length < 2 * span))
+        if sel.size:
+            out[sel] = np.minimum(m[lo[sel]], m[hi[sel] - span + 1])
+        if 2 * span > length.max(initial=1):
+            break
+        np.minimum(m[:n - span], m[span:], out=m[:n - span])
+        span *= 2
+    return out
+
+
+# -- the pre-filter profile as pieces of constant acceleration ------------------------
+class Pieces:
+    """Pre-filter motion ``s(t)`` as ``P = 4n`` pieces: per sample ``k`` a hold
+    (standing at ``s_k``), then step ``k``'s ramp up, cruise and ramp down.
+
+    ``t0, dur, s0, v0, acc`` (P,) float64; ``S0`` (P,) longdouble, the integral
+    of ``s`` from 0 to each piece's start (mm s); ``arrive`` (n,) s.
+    """
+
+    def __init__(self, s, x, ds, acc, dec, free_sqr, hold, T_step):
+        n = len(x)
+        v = np.sqrt(x)
+        D = np.zeros((n, 4))
+        V = np.zeros((n, 4))
+        A = np.zeros((n, 4))
+        S = np.zeros((n, 4))
+        D[:, 0] = hold
+        S[:, 0] = s
+        if n > 1:
+            v0, v1 = v[:-1], v[1:]
+            dx = x[1:] - x[:-1]
+            up = dx >= 0
+            a_sel = np.where(up, acc, dec)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                share = np.where(a_sel > 0, np.minimum(np.abs(dx) / (2.0 * a_sel * ds), 1.0), 1.0)
+                vsum = v0 + v1
+                t_ramp = np.where(vsum > 0, share * 2.0 * ds / vsum, 0.0)
+                vhi = np.maximum(v0, v1)
+                t_cru = np.where(vhi > 0, (1.0 - share) * ds / vhi, 0.0)
+                a_r = np.where(share > 0, dx / (2.0 * share * ds), 0.0)
+            # accelerating: ramp, then cruise at v1; decelerating: cruise at v0, then ramp
+            d1 = np.where(up, t_ramp, 0.0)
+            d3 = np.where(up, 0.0, t_ramp)
+            a1 = np.where(up, a_r, 0.0)
+            a3 = np.where(up, 0.0, a_r)
+            vm = np.where(up, v1, v0)
+            rest = ~(vhi > 0)
+            if rest.any():  # a one-step move between stops: up, plateau of >= T, down
+                a = np.minimum(acc[rest], dec[rest])
+                d = ds[rest]
+                vc = np.sqrt(np.minimum(free_sqr[:-1][rest], free_sqr[1:][rest]))
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    Tp = T_step[rest] * (1.0 + PLATEAU_MARGIN)
+                    vp = 0.5 * a * (-Tp + np.sqrt(Tp * Tp + 4.0 * d / a))  # plateau lasts T
+                    vm_r = np.minimum(vc, vp)
+                    d1[rest] = d3[rest] = vm_r / a
+                    t_cru[rest] = (d - vm_r * vm_r / a) / vm_r
+                a1[rest], a3[rest], vm[rest] = a, -a, vm_r
+            D[:-1, 1], D[:-1, 2], D[:-1, 3] = d1, t_cru, d3
+            A[:-1, 1], A[:-1, 3] = a1, a3
+            V[:-1, 1], V[:-1, 2], V[:-1, 3] = v0 * (~rest), vm, vm
+            S[:-1, 1] = s[:-1]
+            S[:-1, 2] = s[:-1] + V[:-1, 1] * d1 + 0.5 * a1 * d1 * d1
+            S[:-1, 3] = S[:-1, 2] + vm * t_cru
+            S[-1, 1:] = s[-1]
+        self.dur = D.ravel()
+        self.v0 = V.ravel()
+        self.acc = A.ravel()
+        self.s0 = S.ravel()
+        self.t0 = np.zeros(4 * n)
+        np.cumsum(self.dur[:-1], out=self.t0[1:])
+        self.arrive = self.t0[::4].copy()
+        self._S0 = None
+
+    @property
+    def S0(self):
+        """(P,) longdouble: the running sum is what must not round (a window's integral is
+        the difference of two of them); each piece's own integral is small and float64."""
+        if self._S0 is None:
+            d = self.dur
+            piece = d * (self.s0 + d * (0.5 * self.v0 + d * self.acc / 6.0))
+            self._S0 = np.zeros(len(d), dtype=np.longdouble)
+            np.cumsum(piece[:-1], dtype=np.longdouble, out=self._S0[1:])
+        return self._S0
+
+    def at(self, t):
+        """Integral of s (longdouble), position and speed at times ``t`` (any, also < 0)."""
+        p = np.searchsorted(self.t0, t, side="right") - 1
+        np.clip(p, 0, len(self.t0) - 1, out=p)
+        tau = t - self.t0[p]
+        s0, v0, a = self.s0[p], self.v0[p], self.acc[p]
+        pos = s0 + tau * (v0 + 0.5 * a * tau)
+        vel = v0 + a * tau
+        S = self.S0[p] + tau * (s0 + tau * (0.5 * v0 + tau * a / 6.0))
+        return S, pos, vel
+
+
+def _window_integral(pc: Pieces, t, T, d, s_start):
+    """Mean of ``s`` over ``[t - T, t]`` (longdouble) and its derivative, the mean speed
+    (float64), with ``s`` held at ``s_start`` before ``d`` (each stretch is filtered on its own:
+    before its start it stands at the stop it leaves)."""
+    lo = np.maximum(t - T, d)
+    S1, p1, _ = pc.at(t)
+    S0, p0, _ = pc.at(lo)
+    Tl = T.astype(np.longdouble)
+    mean = (S1 - S0 + s_start.astype(np.longdouble) * (lo - (t - T)).astype(np.longdouble)) / Tl
+    return mean, (p1 - p0) / T
+
+
+def filtered_times(pc: Pieces, s, W):
+    """Filtered arrival time ``t_k`` (n,) s of every sample and the filtered speed (n,) mm/s.
+
+    ``s_f(t)`` is non-decreasing and ``s_f(arrive_k) <= s_k <= s_f(arrive_k + T_k)``:
+    safeguarded Newton in that bracket, on the samples not yet converged.  At a
+    stop (after its hold of ``T``) the arrival is exactly ``arrive + T``.
+    """
+    T = W.T
+    d = pc.arrive[W.start] + pc.dur[4 * W.start]  # departure from each stretch's first stop
+    s_start = s[W.start]
+    lo = pc.arrive.copy()
+    hi = lo + T
+    tau = lo + 0.5 * T
+    exact = W.stop.copy()
+    tau[exact] = hi[exact]
+    tau[0] = 0.0
+    exact[0] = True
+    sl = s.astype(np.longdouble)
+    active = np.flatnonzero(~exact)
+    for _ in range(200):
+        if not active.size:
+            break
+        t = tau[active]
+        mean, vf = _window_integral(pc, t, T[active], d[active], s_start[active])
+        r = (mean - sl[active]).astype(np.float64)
+        below = r < 0
+        lo[active[below]] = t[below]
+        hi[active[~below]] = t[~below]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            new = t - r / vf
+        la, ha = lo[active], hi[active]
+        out = ~((new > la) & (new < ha))
+        new[out] = 0.5 * (la[out] + ha[out])
+        tol = 1e-13 * (1.0 + np.abs(t))
+        done = (np.abs(new - t) <= tol) | (ha - la <= tol) | (r == 0)
+        tau[active] = np.where(r == 0, t, new)
+        active = active[~done]
+    _, speed = _window_integral(pc, tau, T, d, s_start)
+    speed = np.maximum(speed, 0.0)
+    speed[W.stop] = 0.0
+    speed[0] = 0.0
+    return tau, speed
+
+
+class Windows:
+    """The filter window of every stretch between exact stops.
+
+    ``stop`` (n,) bool; ``start`` (n,) the stop each sample's stretch leaves (a
+    stop ends the stretch that arrives at it; sample 0 starts the first);
+    ``T`` (n,) s, the window of each sample's stretch; ``T_step`` (n-1,) of
+    each step's; ``T_row`` (n,) the smaller of the two stretches at a stop.
+
+    ``T = min(T_max, (L / 2 J)^(1/3), sqrt(V / J))`` with ``L`` the stretch's
+    length, ``V`` its highest speed cap and ``J = min_i j_i / |a_i|`` its path
+    jerk: the time-optimal S-curve's window for a rest-to-rest move that never
+    reaches ``a_max`` (and ``v_max``) -- a shorter window, and a lower
+    acceleration ``J T``, is faster there; any ``T`` keeps the jerk bounded.
+    """
+
+    def __init__(self, s, free_sqr, a, j_max, T_max, stop):
+        n = len(s)
+        self.stop = stop
+        count = np.cumsum(stop)  # stops among samples 0..k
+        g = np.empty(n, dtype=np.int64)  # stretch of each sample
+        g[0] = 1
+        g[1:] = count[:-1]
+        stops = np.flatnonzero(stop)
+        self.start = stops[g - 1]
+        end = stops[np.minimum(g, len(stops) - 1)]
+        length = s[end] - s[self.start]
+        with np.errstate(divide="ignore"):
+            jp = np.min(np.asarray(j_max)[:, None] / np.abs(a), axis=0)  # path jerk, mm/s³
+        m = int(g.max()) + 1
+        lowest = np.full(m, np.inf)
+        np.minimum.at(lowest, g, jp)
+        highest = np.zeros(m)
+        np.maximum.at(highest, g, np.where(np.isfinite(free_sqr), free_sqr, 0.0))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t_len = np.cbrt(length / (2.0 * lowest[g]))
+            t_v = np.sqrt(np.sqrt(highest[g]) / lowest[g])
+        T = np.fmin(np.fmin(T_max, t_len), t_v)
+        T = np.where(np.isfinite(T) & (T > 0), T, T_max)
+        self.T = T
+        self.T_step = T[1:]
+        self.T_row = T.copy()
+        self.T_row[:-1] = np.where(stop[:-1], np.minimum(T[:-1], T[1:]), T[:-1])
