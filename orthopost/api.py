@@ -128,7 +128,8 @@ def post(program: str | PathLike, output: str | PathLike | None, *,
          trace: str | PathLike | None = None, report: str | PathLike | None = None,
          samples: str | PathLike | None = None, trace_rate: float = 1000.0,
          trace_topics=None, chord_tolerance: float | None = None, comments: bool = False,
-         force: bool = False, options: Options | None = None, **overrides) -> Report:
+         force: bool = False, options: Options | None = None, stream: bool = False,
+         **overrides) -> Report:
     """Check one program and write its outputs.
 
     The joint-space program (``output``) is written only when every check
@@ -138,10 +139,21 @@ def post(program: str | PathLike, output: str | PathLike | None, *,
     atomically and never over an input.  Returns the :class:`Report` with
     ``written`` listing what was written; a refused or failed write is an
     ``IO004`` / ``IO005`` diagnostic in it.
+
+    With ``stream`` the program runs in chunks (:func:`check`'s ``stream``) and
+    every output is written chunk by chunk (:class:`orthopost.outputs.OutputSet`):
+    the same files, with memory bounded by ``options.chunk_samples``;
+    ``Report.result`` is then None.
     """
     from .outputs import write_outputs
     from .outputs.report import verdict
 
+    if stream:
+        return _post_streamed(program, output, machine=machine, text=text, trace=trace,
+                              report=report, samples=samples, trace_rate=trace_rate,
+                              trace_topics=trace_topics, chord_tolerance=chord_tolerance,
+                              comments=comments, force=force,
+                              options=_options(options, overrides))
     rep = check(program, machine=machine, text=text, options=options, **overrides)
     if rep.result is None:
         return rep
@@ -154,4 +166,43 @@ def post(program: str | PathLike, output: str | PathLike | None, *,
                           inputs=(str(program), rep.result.machine.source))
     written = tuple(p for p, ds in found.items() if not any(d.severity >= 2 for d in ds))
     diags = tuple(sorted((*rep.diagnostics, *(d for ds in found.values() for d in ds)), key=sort_key))
+    return replace(rep, written=written, diagnostics=diags, verdict=verdict(diags))
+
+
+def _post_streamed(program, output, *, machine, text, trace, report, samples, trace_rate,
+                   trace_topics, chord_tolerance, comments, force, options) -> Report:
+    """:func:`post` in chunks: every chunk goes to every writer as it comes."""
+    from .diagnostics import Severity
+    from .outputs import OutputSet
+    from .outputs.report import verdict
+
+    name = str(program)
+    m, mdiags = _machine(machine)
+    if m is None:
+        diags = tuple(sorted(mdiags, key=sort_key))
+        return Report(name, verdict(diags), diags)
+    outs = OutputSet(program=output, trace=trace, report=report, samples=samples,
+                     trace_rate=trace_rate, trace_topics=trace_topics,
+                     chord_tolerance=chord_tolerance, comments=comments,
+                     inputs=(name, m.source))
+
+    def each(chunk):
+        if output is not None and not force and any(
+                d.severity >= Severity.ERROR for d in chunk.diagnostics):
+            outs.drop_program()  # a check failed: the program will not be written
+        outs.add(chunk)
+
+    try:
+        rep = check(program, machine=m, text=text, options=options, stream=True, on_chunk=each)
+        rep = replace(rep, diagnostics=tuple(sorted((*mdiags, *rep.diagnostics), key=sort_key)))
+        rep = replace(rep, verdict=verdict(rep.diagnostics))
+        if output is not None and not (rep.verdict == "pass" or (force and rep.verdict == "fail")):
+            outs.drop_program()
+        found = outs.close(rep.summary)
+    except BaseException:
+        outs.abort()
+        raise
+    written = tuple(p for p, ds in found.items() if not any(d.severity >= 2 for d in ds))
+    diags = tuple(sorted((*rep.diagnostics, *(d for ds in found.values() for d in ds)),
+                         key=sort_key))
     return replace(rep, written=written, diagnostics=diags, verdict=verdict(diags))

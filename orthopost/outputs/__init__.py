@@ -68,3 +68,93 @@ def write_outputs(result, *, program=None, trace=None, report=None, samples=None
 
     return {str(path): write_guarded(path, refuse_inputs_first(job)) for path, job in jobs}
 
+
+
+class OutputSet:
+    """The incremental writers of one streamed ``post``: ``add(chunk)`` for every chunk,
+    then ``close(summary, program_ok)`` (see ``orthopost.stream`` for chunks).
+
+    The same outputs as :func:`write_outputs`, written chunk by chunk: the
+    joint-space program (:class:`~orthopost.outputs.program.JointProgramWriter`),
+    the MCAP trace (:class:`~orthopost.outputs.trace.TraceWriter`), the joint
+    trajectory (:class:`~orthopost.outputs.trajectory.TrajectoryWriter`) and the
+    JSON report (from the Summary, at the close).  A refused or failed output is an
+    ``IO004`` / ``IO005`` diagnostic of its path and the others go on; ``close``
+    returns ``{path: diagnostics}`` in :func:`write_outputs`' order.
+    """
+
+    def __init__(self, *, program=None, trace=None, report=None, samples=None,
+                 trace_rate=1000.0, trace_topics=None, chord_tolerance=None, comments=False,
+                 inputs=()):
+        from .atomic import check_not_input
+
+        self.inputs = tuple(inputs)
+        self.order = [str(p) for p in (report, program, trace, samples) if p]
+        self.found: dict = {}
+        self.writers: dict = {}
+        self.report = report and str(report)
+        self.program = program and str(program)
+        self.trace = trace and str(trace)
+        makers = []
+        if program:
+            from .program import JointProgramWriter
+
+            makers.append((program, lambda p: JointProgramWriter(
+                p, chord_tolerance=chord_tolerance, comments=comments, inputs=inputs)))
+        if trace:
+            from .trace import TraceWriter
+
+            makers.append((trace, lambda p: TraceWriter(p, rate_hz=trace_rate, topics=trace_topics,
+                                                        inputs=inputs)))
+        if samples:
+            from .trajectory import TrajectoryWriter
+
+            makers.append((samples, lambda p: TrajectoryWriter(p, inputs=inputs)))
+        if report:
+            self.found[str(report)] = write_guarded(report, lambda p: check_not_input(p, inputs))
+        for path, make in makers:
+            box = []
+            self.found[str(path)] = write_guarded(path, lambda p, make=make: box.append(make(p)))
+            if box:
+                self.writers[str(path)] = box[0]
+
+    def _guard(self, path, call) -> None:
+        """Run ``call()`` on ``path``'s writer; a refused or failed write drops that output."""
+        diags = write_guarded(path, lambda p: call())
+        if diags and any(d.severity >= 2 for d in diags):
+            w = self.writers.pop(path, None)
+            if w is not None:
+                w.abort()
+        self.found[path] = self.found.get(path, []) + diags
+
+    def add(self, chunk) -> None:
+        for path, w in list(self.writers.items()):
+            self._guard(path, lambda w=w: w.add(chunk))
+
+    def drop_program(self) -> None:
+        """The joint-space program will not be written (a check failed): stop it now."""
+        w = self.writers.pop(self.program, None) if self.program else None
+        if w is not None:
+            w.abort()
+            self.order.remove(self.program)
+            self.found.pop(self.program, None)
+
+    def close(self, summary) -> dict:
+        from .atomic import atomic_write
+        from .report import file_report, report_bytes, run_report
+
+        report_json = report_bytes(run_report([file_report(summary)], summary.machine))
+        if self.report and not self.found.get(self.report):
+            self._guard(self.report, lambda: atomic_write(self.report, report_json,
+                                                          inputs=self.inputs))
+        for path, w in list(self.writers.items()):
+            if path == self.trace:
+                self._guard(path, lambda w=w: w.close(summary, report_json=report_json))
+            else:
+                self._guard(path, lambda w=w: w.close(summary))
+        return {p: self.found.get(p, []) for p in self.order}
+
+    def abort(self) -> None:
+        for w in self.writers.values():
+            w.abort()
+        self.writers = {}

@@ -123,6 +123,9 @@ def _state(result, tg: np.ndarray, t=None, dw=None, dwell_line=None):
         v_mean = ds / dt
         v1 = plan.speed[b]
         v0 = 2.0 * v_mean - v1
+        # a step leaving a stop has v0 = 0 up to rounding: keep it accelerating from rest
+        # (a rounding below 0 must not flip it to the flat profile, ds / 4 away)
+        v0 = np.where((v0 < 0) & (v0 >= -1e-9 * np.abs(v1)), 0.0, v0)
         flat = ~(v0 >= 0) | ~np.isfinite(v1)
         v0 = np.where(flat, v_mean, v0)
         v1 = np.where(flat, v_mean, v1)
