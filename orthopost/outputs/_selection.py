@@ -170,6 +170,10 @@ def _steps_that_can_fail(c: _Candidates, joints, budget_of) -> np.ndarray:
     return np.flatnonzero(~safe) + 1
 
 
+#: refine measures a step's quarter points where its middle exceeds this fraction of its budget
+_QUARTERS_FROM = 0.5
+
+
 def _refine(c: _Candidates, result, geom, L, budget_of):
     """Resample segments whose elementary steps leave the budget (analytic points).
 
@@ -191,12 +195,17 @@ def _refine(c: _Candidates, result, geom, L, budget_of):
     for _ in range(_REFINE_ROUNDS):
         if not len(steps):
             break
-        b = np.repeat(steps, 3)
-        dev = _chord_deviation(c, geom, L, b - 1, b, np.tile(lam, len(steps)))
-        dev = dev.reshape(-1, 3)
-        c.step_mid[steps] = dev[:, 1]
-        dev = dev.max(axis=1)
+        # the middle first; the quarter points where the middle is not well inside
+        # the budget (a one-step chord's deviation is parabolic to leading order: the
+        # quarters are 3/4 of the middle)
+        dev = _chord_deviation(c, geom, L, steps - 1, steps, np.full(len(steps), 0.5))
+        c.step_mid[steps] = dev
         budget = budget_of(np.maximum(c.psi[steps - 1], c.psi[steps]))
+        more = np.flatnonzero(~(dev <= _QUARTERS_FROM * budget))
+        if len(more):
+            b = np.repeat(steps[more], 2)
+            q = _chord_deviation(c, geom, L, b - 1, b, np.tile(lam[[0, 2]], len(more)))
+            dev[more] = np.maximum(dev[more], q.reshape(-1, 2).max(axis=1))
         bad = ~(dev <= budget)
         if not bad.any():
             break
@@ -317,6 +326,10 @@ def _check_blocks(c: _Candidates, geom, L, ba, bb, budget_of):
 _CHUNK = 512
 
 
+#: chunks of at most this many steps are first tried as one block
+_WHOLE_FIRST = 16
+
+
 def _greedy(c: _Candidates, geom, L, ba, bb, budget_of):
     """Greedy selection over all chunks ``[ba, bb]`` (candidate indices) at once.
 
@@ -339,7 +352,9 @@ def _greedy(c: _Candidates, geom, L, ba, bb, budget_of):
     kept = [ba, bb]
     cur = ba.copy()
     end = bb.copy()
-    guess = np.ones(len(ba), np.int64)
+    # the first block of a short chunk is tried whole first: on short segments (HSM
+    # programs) it usually holds, and the search ends at its first test
+    guess = np.where(bb - ba <= _WHOLE_FIRST, bb - ba, 1).astype(np.int64)
     lo = np.ones(len(ba), np.int64)
     hi = np.full(len(ba), -1, np.int64)  # -1: no failing length known yet
     fresh = np.ones(len(ba), bool)  # the next test is the first of a new block
