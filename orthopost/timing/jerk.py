@@ -60,8 +60,8 @@ from .plan import Constraint
 from .planner import Profile, solve
 from .verify import finite_differences
 
-__all__ = ["limit_jerk", "jerk_limiting", "JerkProfile", "filter_width", "range_min",
-           "GEOMETRY_SHARE", "REPAIRS", "PEAK_ROUNDS"]
+__all__ = ["limit_jerk", "jerk_limiting", "JerkProfile", "filter_width", "GEOMETRY_SHARE",
+           "REPAIRS", "PEAK_ROUNDS"]
 
 #: Share of each actuator's jerk limit the path's own geometry may take at
 #: constant speed (the rest is for the path acceleration's changes).
@@ -77,7 +77,6 @@ REPAIR_TARGET = 0.97
 #: A finite-difference rate above (1 + this) of its limit is repaired (the
 #: verification allows 0.5 %; the repair keeps the plan inside the limit).
 REPAIR_RTOL = 1e-4
-
 
 
 @dataclass(frozen=True)
