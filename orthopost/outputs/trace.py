@@ -673,11 +673,9 @@ class TraceWriter:
             body = {g for g, (_, in_body) in self._candidates.items() if in_body} | {last_g}
             wanted = sorted({int(d.worst_sample) for d in summary.diagnostics
                              if d.worst_sample is not None} - body)
+            # a worst sample that no chunk's diagnostics named (a diagnostic found only
+            # over the whole program) cannot be written any more: its log still is
             have = [g for g in wanted if g in self._candidates]
-            if len(have) < len(wanted):
-                missing = sorted(set(wanted) - set(have))[:5]
-                raise RuntimeError(f"trace: worst sample(s) {missing} of the summary's diagnostics "
-                                   "came with no chunk's diagnostics")
             if have:
                 rows = _Rows.concat([self._candidates[g][0] for g in have])
                 piece = self._layout.render(rows.cols, rows.ns, np.zeros(0, np.int64), [])
