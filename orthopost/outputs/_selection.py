@@ -241,10 +241,8 @@ def _refine(c: _Candidates, result, geom, L, budget_of):
         new = _Candidates(sample=np.full(len(owner), -1), rho=rho, p_k=pk, seg=owner, u=u, s=s,
                           t_arr=tt, t_dep=tt, psi=np.maximum(psi0[lo], psi0[hi]),
                           step_mid=np.full(len(owner), np.nan))
-        keep = c.take(np.flatnonzero(~drop))
-        keep.step_mid[redo[keep.seg]] = np.nan  # their steps change: the end points' too
-        c = keep.concat(new)
-        c = c.take(np.argsort(c.s, kind="stable"))
+        c = _merge(c, np.flatnonzero(~drop), new)
+        c.step_mid[redo[c.seg]] = np.nan  # their steps change: the end points' too
         steps = np.flatnonzero(redo[c.seg])
         steps = steps[steps >= 1]
     return c
@@ -395,6 +393,28 @@ def _greedy(c: _Candidates, geom, L, ba, bb, budget_of):
     for k in kept:
         mark[k] = True
     return np.flatnonzero(mark), rec_dev, rec_bud
+
+
+def _merge(c: _Candidates, keep: np.ndarray, new: _Candidates) -> _Candidates:
+    """Candidates ``c[keep]`` and ``new`` in order of path length (stable: of equal
+    ``s``, the kept ones first), each field written once."""
+    ks = c.s[keep]
+    if len(new.s) > 1 and not (np.diff(new.s) >= 0).all():  # pragma: no cover - new is sorted
+        both = c.take(keep).concat(new)
+        return both.take(np.argsort(both.s, kind="stable"))
+    pos_new = np.searchsorted(ks, new.s, side="right") + np.arange(len(new.s))
+    total = len(keep) + len(new.s)
+    is_new = np.zeros(total, bool)
+    is_new[pos_new] = True
+    pos_keep = np.flatnonzero(~is_new)
+    out = {}
+    for f in c.__dataclass_fields__:
+        a, b = getattr(c, f), getattr(new, f)
+        arr = np.empty((total,) + a.shape[1:], dtype=np.result_type(a, b))
+        arr[pos_keep] = a[keep]
+        arr[pos_new] = b
+        out[f] = arr
+    return _Candidates(**out)
 
 
 def _kept_deviation(c: _Candidates, geom, L, keep, rec_dev, rec_bud, budget_of):

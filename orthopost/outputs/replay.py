@@ -555,6 +555,7 @@ def parse_joint_program(text: str, letters=("X", "Y", "Z"), offsets=(0.0, 0.0, 0
 
 #: read the plain G1 lines as arrays (:func:`_plain_lines`); False: all by the word loop
 _VECTOR_READER = True
+_ALLOWED_BYTES = b"0123456789.- \n"
 _ALLOWED = np.zeros(256, bool)
 _ALLOWED[np.frombuffer(b"0123456789.- \n", np.uint8)] = True
 
@@ -642,11 +643,12 @@ def _read_fixed(text: str, k: int, ntok: int, letters):
         ok &= np.logical_and.reduceat((digits >= 48) & (digits <= 57) | (digits == 32),
                                       np.cumsum(nlen) - nlen)
         out[first] = 32
-    odd = np.flatnonzero(~_ALLOWED[out])  # anything but numbers left: not plain
-    if len(odd):
+    raw = out.tobytes()
+    if raw.translate(None, _ALLOWED_BYTES):  # anything but numbers left: not plain (its lines)
+        odd = np.flatnonzero(~_ALLOWED[out])
         ok[np.searchsorted(nl, odd)] = False
         return ok, nothing
-    rest = out.tobytes().decode("ascii")
+    rest = raw.decode("ascii")
     try:
         v = np.array(rest.split(), dtype=np.float64)
     except ValueError:  # some token is no number ("1.2.3"): find its lines
