@@ -275,21 +275,27 @@ def bound_terms(a: np.ndarray, b: np.ndarray, a_max: np.ndarray, out: AffineBoun
 
 def _evaluate_into(terms: AffineBounds, x_hat, acc, dec, tmp, tmp2):
     """:func:`evaluate_bounds` (no axes) into ``acc``, ``dec`` with scratch
-    ``tmp``, ``tmp2`` (all (k,)): the same arithmetic, no allocation."""
+    ``tmp``, ``tmp2`` (all (k,)), without allocation.
+
+    For finite ``x_hat >= 0`` (every estimate is) ``max(beta, 0) x_hat =
+    max(beta x_hat, 0)`` and ``max(-beta, 0) x_hat = -min(beta x_hat, 0)``
+    exactly, so one product per axis serves both bounds.
+    """
     q = terms.alpha.shape[0]
-    for sign, best in ((1.0, acc), (-1.0, dec)):
-        for i in range(q):
-            dst = best if i == 0 else tmp
-            if sign > 0:
-                np.maximum(terms.beta[i], 0.0, out=tmp2)
-            else:
-                np.negative(terms.beta[i], out=tmp2)
-                np.maximum(tmp2, 0.0, out=tmp2)
-            np.multiply(tmp2, x_hat, out=dst)
-            np.subtract(terms.alpha[i], dst, out=dst)
-            if i:
-                np.minimum(best, tmp, out=best)
-        np.maximum(best, 0.0, out=best)
+    for i in range(q):
+        w = np.multiply(terms.beta[i], x_hat, out=tmp2)
+        dst = acc if i == 0 else tmp
+        np.maximum(w, 0.0, out=dst)
+        np.subtract(terms.alpha[i], dst, out=dst)
+        if i:
+            np.minimum(acc, dst, out=acc)
+        dst = dec if i == 0 else tmp
+        np.minimum(w, 0.0, out=dst)
+        np.add(terms.alpha[i], dst, out=dst)
+        if i:
+            np.minimum(dec, dst, out=dec)
+    np.maximum(acc, 0.0, out=acc)
+    np.maximum(dec, 0.0, out=dec)
     return acc, dec
 
 
