@@ -30,6 +30,11 @@ from typing import BinaryIO
 
 import numpy as np
 import zstandard
+
+try:  # ISA-L's CRC-32: the same values as zlib's, ~5x faster (SIMD)
+    from isal.isal_zlib import crc32
+except ImportError:  # pragma: no cover - isal is a dependency; zlib gives the same bytes
+    from zlib import crc32
 from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
 from mcap.records import (
@@ -88,7 +93,7 @@ class _CrcStream:
     def write(self, data) -> None:
         self.f.write(data)
         self.pos += len(data)
-        self.crc = zlib.crc32(data, self.crc)
+        self.crc = crc32(data, self.crc)
 
 
 class BulkMcapWriter:
@@ -172,7 +177,7 @@ class BulkMcapWriter:
             self._write_chunk(*self._pending.popleft())
 
     def _compress(self, records: np.ndarray):
-        return zstandard.ZstdCompressor(level=self._zstd_level).compress(records), zlib.crc32(records)
+        return zstandard.ZstdCompressor(level=self._zstd_level).compress(records), crc32(records)
 
     def _drain(self) -> None:
         while self._pending:
