@@ -115,3 +115,62 @@ def test_arc_with_slightly_different_end_radius_ends_at_its_end_point():
     ds = np.diff(s.s[: last + 1])
     fd_t = (s.p[2:last + 1] - s.p[: last - 1]) / (ds[1:] + ds[:-1])[:, None]
     np.testing.assert_allclose(s.tangent[1:last], fd_t, atol=1e-4)
+
+
+def mixed_toolpath():
+    """Rapids, lines, arcs in three planes, a helix, a spiral, a dwell and a zero-length move."""
+    recs, p = [], np.zeros(3)
+    rng = np.random.default_rng(5)
+    for i in range(60):
+        kind = i % 5
+        if kind in (0, 1, 2):
+            q = p + rng.normal(size=3) * 3
+            recs.append(line(tuple(p), tuple(q), i + 1,
+                             SegmentKind.RAPID if kind == 0 else SegmentKind.LINE))
+        elif kind == 3:
+            normal = np.eye(3)[i % 3]
+            center = p + np.cross(normal, rng.normal(size=3))
+            v = p - center
+            sweep = rng.uniform(-2 * np.pi, 2 * np.pi)
+            w = np.cross(normal, v)
+            grow = 1.0 + 1e-4 * (i % 2)  # every other arc a gentle spiral
+            q = center + grow * (v * math.cos(sweep) + w * math.sin(sweep)) + normal * (i % 3)
+            recs.append(arc(tuple(p), tuple(q), tuple(center), tuple(normal), sweep, i + 1))
+        else:
+            recs.append({"kind": SegmentKind.DWELL, "start": tuple(p), "end": tuple(p),
+                         "line": i + 1, "dwell": 0.5})
+            q = p
+            recs.append(line(tuple(p), tuple(p), i + 1))
+        p = np.asarray(q, dtype=float)
+    return tp(*recs)
+
+
+def test_chunking_changes_no_bit():
+    # small chunks hold lines only (the line formula) or both kinds (the arc
+    # formula, which must give lines the same bits); one chunk holds all
+    t = mixed_toolpath()
+    ref = densify(t, max_step=0.05, chunk=10**7)
+    assert len(ref) > 2000
+    for chunk in (1, 3, 64, 1000):
+        got = densify(t, max_step=0.05, chunk=chunk)
+        for name in ("p", "tangent", "curvature", "s", "u", "segment", "dwell", "seg_first",
+                     "seg_count", "tangent_in", "tangent_out"):
+            np.testing.assert_array_equal(getattr(got, name), getattr(ref, name),
+                                          err_msg=f"{name}, chunk {chunk}")
+    # line samples are start + (k / K) (end - start) at k = 1..K, tangent (end - start) / length
+    for i in np.flatnonzero((t.kind != SegmentKind.ARC) & (ref.seg_count > 0)):
+        K, f = ref.seg_count[i], ref.seg_first[i]
+        d = t.end[i] - t.start[i]
+        want = t.start[i] + (np.arange(1, K + 1) / K)[:, None] * d
+        np.testing.assert_array_equal(ref.p[f:f + K], want)
+        np.testing.assert_allclose(ref.tangent[f:f + K], np.broadcast_to(
+            d / np.linalg.norm(d), (K, 3)), rtol=0, atol=1e-15)
+        assert not ref.curvature[f:f + K].any()
+    # s is the running sum of length / K over the samples
+    steps = np.repeat(t.length / np.maximum(ref.seg_count, 1), ref.seg_count)
+    np.testing.assert_allclose(ref.s[1:], np.cumsum(steps), rtol=1e-13)
+
+
+def test_bad_chunk_is_misuse():
+    with pytest.raises(ValueError, match="chunk"):
+        densify(tp(line((0, 0, 0), (1, 0, 0), 1)), chunk=0)
