@@ -419,16 +419,18 @@ def sample_bounds(a: np.ndarray, b: np.ndarray, v_max: np.ndarray, a_max: np.nda
                 np.copyto(ch, 0.0, where=~np.isfinite(ch))
                 steep = np.maximum(np.abs(a[:, s0:s1]), np.abs(a[:, s0 + 1:s1 + 1]))
                 steep *= 1 + 1e-4
-                vc, vc_axis = velocity_caps(np.where(np.abs(ch) > steep, ch, 0.0), v_max)
-                # a steep step caps both its ends: first the step leaving each
-                # sample, then the one arriving (the order of the whole-array form)
-                if s1 > lo:
-                    _min_into(vel[lo:s1], vel_axis[lo:s1], vc[lo - s0:s1 - s0],
-                              vc_axis[lo - s0:s1 - s0])
-                e0 = max(lo, 1)
-                if hi > e0:
-                    _min_into(vel[e0:hi], vel_axis[e0:hi], vc[e0 - 1 - s0:hi - 1 - s0],
-                              vc_axis[e0 - 1 - s0:hi - 1 - s0])
+                is_steep = np.abs(ch) > steep
+                if is_steep.any():  # (elsewhere their caps are inf and change nothing)
+                    vc, vc_axis = velocity_caps(np.where(is_steep, ch, 0.0), v_max)
+                    # a steep step caps both its ends: first the step leaving each
+                    # sample, then the one arriving (the order of the whole-array form)
+                    if s1 > lo:
+                        _min_into(vel[lo:s1], vel_axis[lo:s1], vc[lo - s0:s1 - s0],
+                                  vc_axis[lo - s0:s1 - s0])
+                    e0 = max(lo, 1)
+                    if hi > e0:
+                        _min_into(vel[e0:hi], vel_axis[e0:hi], vc[e0 - 1 - s0:hi - 1 - s0],
+                                  vc_axis[e0 - 1 - s0:hi - 1 - s0])
             if discrete:
                 bs = b_seen[:, sl]
                 np.copyto(bs, b[:, sl])
