@@ -243,15 +243,17 @@ def _point_shift(v, flag):
     return below
 
 
-def _load(words: np.ndarray, at: np.ndarray) -> np.ndarray:
-    """(k,) uint64: the 8 bytes at byte offsets ``at`` as little-endian words.
+def _load(words: np.ndarray, end: np.ndarray, back: int) -> np.ndarray:
+    """(k,) uint64: the 8 bytes at byte offsets ``end - back`` as little-endian words.
 
     ``words`` : an aligned uint64 view of the bytes (two aligned gathers and
     shifts: about 4 times faster than indexing a stride-1 uint64 view, which
-    numpy gathers element by element); ``at + 16`` must lie within it.
+    numpy gathers element by element); ``end`` : (k,) int64 >= ``back``, with
+    ``end - back + 16`` within the bytes; ``back`` : a multiple of 8.
     """
-    q = at >> 3
-    r = (at & 7).astype(np.uint64)
+    q = end >> 3
+    q -= back >> 3
+    r = (end & 7).view(np.uint64)  # (end - back) & 7; non-negative, so the view is exact
     r <<= _U(3)  # bits to drop from the first word
     v = words[q]
     q += 1
@@ -280,11 +282,11 @@ def _numbers(buf: np.ndarray, s: np.ndarray, e: np.ndarray):
     longest = nd.max()
     if longest > 16 or nd.min() < 1:  # (a sign alone has none)
         raise Bail('a number with no digits or more than 16 characters')
-    lo = _load(u64, e - 8)
+    lo = _load(u64, e, 8)
     lo &= _KEEP.take(nd)  # (then only digits and points: signs inside raise below)
     wide = longest > 8  # a number of 9 to 16 digits and point: two words
     if wide:
-        hi = _load(u64, e - 16)
+        hi = _load(u64, e, 16)
         hi &= _KEEP_HI.take(nd)
         if (((lo + _B75) | (hi + _B75)) & _B80).any():
             raise Bail('a sign inside a number')
@@ -304,10 +306,11 @@ def _numbers(buf: np.ndarray, s: np.ndarray, e: np.ndarray):
         t = flo & fm1
         if t.any():
             raise Bail('a number with two points or no digit')
-    t = lo == _LONE_POINT  # "." or "-.": a point as the only character
-    t &= nd == 1
+    t = lo == _LONE_POINT  # "." or "-.": a point as the only character (or "0.", "00.")
     if t.any():
-        raise Bail('a number with two points or no digit')
+        t &= nd == 1
+        if t.any():
+            raise Bail('a number with two points or no digit')
     idx = np.bitwise_count(fm1)  # uint8: 8 * jd + 7 for a point in byte jd, 64 for none
     idx += (first == np.uint8(12)) * np.uint8(65)  # a minus sign (cheaper than a lookup)
     if wide:
