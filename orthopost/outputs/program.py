@@ -37,6 +37,7 @@ carries over from chunk to chunk, so the text is the same bytes for any cut;
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import itertools
 import os
 import re
@@ -723,8 +724,11 @@ class JointProgramWriter:
                           np.concatenate(([0], moves.line)).astype(np.int32))
         if len(moves):
             self._last_move_rho = moves.rho[-1].copy()
-        self._reports.append(replay(moves, chunk, chord_tolerance=self._tol,
-                                    program_file=self.path))
+        rep = replay(moves, chunk, chord_tolerance=self._tol, program_file=self.path)
+        if self._reports:  # streamed: per-block figures are not kept (memory stays bounded)
+            self._reports[0] = dataclasses.replace(self._reports[0], deviation=np.zeros(0))
+            rep = dataclasses.replace(rep, deviation=np.zeros(0))
+        self._reports.append(rep)
 
     # -- the end -------------------------------------------------------------------------
     def close(self, summary=None) -> ProgramSummary:
