@@ -151,6 +151,9 @@ class Words:
         digit after N)
     word_lines : (l,) int64, 0-based lines that have words (increasing)
     first_pos : (l,) int32, byte offset of the first word of each of those lines
+    first_count : (26,) int64, words of each letter that are the first word of
+        their line (``first_count[c] == counts[c]``: letter ``c`` is never
+        preceded by another word on its line)
     line_start : (n_lines + 1,) int64, byte offset where each line starts
         (the last entry is the text's length plus one)
     comments : list of (line, column, text), every comment in source order
@@ -170,7 +173,7 @@ class Words:
     _SOURCE = ("letter", "value", "line", "pos", "signed", "first_word")
 
     def __init__(self, groups, twice, word_lines, first_pos, line_start, comments,
-                 percent_lines, point_first=None):
+                 percent_lines, point_first=None, first_count=None):
         self.groups = tuple(groups)
         self.counts = np.array([len(g.line) for g in self.groups], np.int64)
         self.twice = twice
@@ -178,6 +181,10 @@ class Words:
             else point_first
         self.word_lines = word_lines
         self.first_pos = first_pos
+        if first_count is None:  # (the tokenizer counts them in its threads)
+            first_count = np.array([np.isin(g.pos, first_pos).sum() for g in self.groups],
+                                   np.int64)
+        self.first_count = first_count
         self.line_start = line_start
         self.comments = comments
         self.percent_lines = percent_lines
@@ -541,9 +548,11 @@ def _chunk(text, a, b, max_line_length):
     pos = lp.astype(np.int32)
     has = per_line > 0
     word_lines = np.flatnonzero(has)
-    first_pos = pos[(np.cumsum(per_line) - per_line)[has]]
+    first_idx = (np.cumsum(per_line) - per_line)[has]
+    first_pos = pos[first_idx]
     # group by letter (a stable radix sort of a cache-sized array)
     let = np.compress(isl, tk)
+    first_count = np.bincount(let[first_idx], minlength=65 + len(LETTER_ORDER))[65:]
     order = np.argsort(let, kind="stable")
     counts = np.diff(np.searchsorted(let[order], _LETTER_BOUNDS))
     g_line = lines[order]
@@ -560,7 +569,8 @@ def _chunk(text, a, b, max_line_length):
         twice[grp[same]] = True
     return dict(counts=counts, order=order, line=g_line, value=vals, pos=pos, signed=sgn,
                 twice=twice, point_first=point_first, word_lines=word_lines,
-                first_pos=first_pos, nl=nl + (a - _PAD), pct=pl, comments=comments)
+                first_pos=first_pos, first_count=first_count, nl=nl + (a - _PAD), pct=pl,
+                comments=comments)
 
 
 #: Threads that tokenize chunks at once (numpy releases the GIL inside each call).
@@ -652,5 +662,7 @@ def _merge(parts, run=map) -> Words:
     first_pos = np.concatenate([p["first_pos"] for p in parts]) if parts \
         else np.empty(0, np.int32)
     line_start = np.concatenate([np.zeros(1, np.int64)] + [p["nl"] + 1 for p in parts])
+    first_count = np.sum([p["first_count"] for p in parts], axis=0).astype(np.int64)
     return Words(groups, twice, word_lines, first_pos, line_start, comments,
-                 np.concatenate(pcts) if pcts else np.empty(0, np.int64), point_first)
+                 np.concatenate(pcts) if pcts else np.empty(0, np.int64), point_first,
+                 first_count)

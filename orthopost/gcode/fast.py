@@ -231,10 +231,8 @@ def _words(w, n_lines):
     for c in _ONCE:  # a letter that may appear once per block
         _need(not w.twice[c], 'a letter twice in a block')
     _need(not L[_N].signed.any(), 'a signed N word')
-    if len(L[_N].line):  # N must be the first word of its line (the lexer reads it so)
-        fw_pos = np.full(n_lines, -1, np.int32)
-        fw_pos[wl] = w.first_pos
-        _need((fw_pos[L[_N].line] == L[_N].pos).all(), 'an N word that is not the first word')
+    # N must be the first word of its line (the lexer reads it so): counted by the tokenizer
+    _need(w.first_count[_N] == w.counts[_N], 'an N word that is not the first word')
 
     # -- G words: codes, groups, one per group and block
     gv = L[_G].value * 10.0

@@ -53,6 +53,10 @@ def check(text: str, w=None):
         lines = [x[2] for x in mine]
         assert bool(w.twice[c]) == (len(set(lines)) < len(lines)), LETTER_ORDER[c]
         assert bool(w.point_first[c]) == any(x[5].startswith(".") for x in mine)
+        firsts = {}
+        for x in words:
+            firsts.setdefault(x[2], x[3])
+        assert w.first_count[c] == sum(firsts[x[2]] == x[3] for x in mine)
     # source order, merged from the groups on demand
     assert w.letter.tolist() == [65 + x[0] for x in words]
     assert w.value.tolist() == [x[1] for x in words]
