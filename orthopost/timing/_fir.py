@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["Pieces", "Windows", "filtered_times", "range_min", "PLATEAU_MARGIN"]
+__all__ = ["Pieces", "Windows", "filtered_times", "range_min", "spread_min", "PLATEAU_MARGIN"]
 
 #: Plateaus are made this much longer than T (samples are discrete).
 PLATEAU_MARGIN = 0.02
@@ -40,6 +40,34 @@ def range_min(values: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
             break
         np.minimum(m[:n - span], m[span:], out=m[:n - span])
         span *= 2
+    return out
+
+
+def spread_min(values: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """``out[k] = min(values[j] for j with lo[j] <= k <= hi[j])`` (each ``values[j]`` spread
+    over its own range ``lo[j] .. hi[j]``, which holds ``j``), O(n log w).
+
+    Each range is covered by two power-of-two blocks of its level; the levels are
+    then pushed down, halving the blocks, to single samples.
+    """
+    values = np.asarray(values, dtype=float)
+    n = len(values)
+    lo = np.clip(lo, 0, n - 1)
+    hi = np.clip(np.maximum(hi, lo), 0, n - 1)
+    level = np.floor(np.log2(hi - lo + 1)).astype(np.int64)
+    top = int(level.max(initial=0))
+    out = None
+    for p in range(top, -1, -1):
+        cur = np.full(n, np.inf)  # cur[i]: the minimum over blocks [i, i + 2^p - 1]
+        sel = np.flatnonzero(level == p)
+        if sel.size:
+            np.minimum.at(cur, lo[sel], values[sel])
+            np.minimum.at(cur, hi[sel] - (1 << p) + 1, values[sel])
+        if out is not None:  # the level above, halved: [i, i + 2w - 1] = [i, ..] + [i + w, ..]
+            w = 1 << p
+            np.minimum(cur, out, out=cur)
+            np.minimum(cur[w:], out[:n - w], out=cur[w:])
+        out = cur
     return out
 
 

@@ -54,7 +54,7 @@ from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
-from ._fir import PLATEAU_MARGIN, Pieces, Windows, filtered_times, range_min
+from ._fir import PLATEAU_MARGIN, Pieces, Windows, filtered_times, range_min, spread_min
 from .constraints import AffineBounds
 from .plan import Constraint
 from .planner import Profile, solve
@@ -179,6 +179,18 @@ def _geometry(rho, ds, stop, j_max, top):
     return cap, share
 
 
+def _crawling_corners(jn, cap, ds, T):
+    """Passed corners (samples) whose cap (mm²/s², the corner's own or the geometry's)
+    would make the tool crawl: the erosion holds a cap over the steps next to it, and
+    where crossing them at the cap takes longer than ``2 T`` an exact stop there (a hold
+    of at most ``T``) is faster, and never less safe."""
+    at = jn.at[~jn.stop]
+    at = at[(at > 0) & (at < len(cap) - 1)]
+    with np.errstate(divide="ignore"):
+        crossing = (ds[at - 1] + ds[at]) / np.sqrt(cap[at])
+    return at[crossing > 2.0 * T]
+
+
 def _peaks(pc: Pieces, s, T_step, norm):
     """Caps (idx, x_cap) that give every speed peak a plateau of at least ``T``.
 
@@ -216,6 +228,25 @@ def _peaks(pc: Pieces, s, T_step, norm):
     start = np.repeat(k_lo - np.concatenate(([0], np.cumsum(length)[:-1])), length)
     idx = start + np.arange(int(length.sum()))
     return idx, np.repeat(vc * vc * (1.0 - 1e-9), length)
+
+
+def _erode(s, top, stop, T):
+    """Caps (n,) mm²/s² eroded: each cap ``x_j`` (not a stop) spread over
+    ``|s - s_j| <= sqrt(x_j) T_j`` (and one sample beyond).
+
+    Where the pre-filter runs at most ``c`` over ``[s_j - c T, s_j + c T]`` it
+    spends at least ``T`` on either side of ``s_j``, so every speed the filter
+    averages into the filtered speed at ``s_j`` is at most ``c``.
+    """
+    src = np.where(stop, np.inf, top)
+    with np.errstate(invalid="ignore"):
+        r = np.sqrt(src) * T
+    r = np.where(np.isfinite(r), r, 0.0)
+    lo = np.searchsorted(s, s - r, side="left") - 1
+    hi = np.searchsorted(s, s + r, side="right")
+    out = spread_min(src, lo, hi)
+    out[stop] = 0.0
+    return out
 
 
 def _violations(rho, dt, limits):
@@ -298,17 +329,23 @@ def limit_jerk(prob, model, jn, axes, samples, joints, machine, mode: str) -> Pr
     dwell = np.asarray(samples.dwell, dtype=float)
     stop = prob.top_sqr <= 0.0
     stop[0] = stop[-1] = True
-    W = Windows(samples.s, prob.free_sqr, a, j_max, filter_width(axes.a_max, j_max), stop)
+    top = np.array(prob.top_sqr, dtype=float)
+    T_max = filter_width(axes.a_max, j_max)
+    rho = None
+    if mode == "safe":
+        rho = joints.rho.T
+        crawl = _crawling_corners(jn, np.minimum(top, _geometry(rho, ds, stop, j_max, top)[0]),
+                                  ds, T_max)
+        stop[crawl] = True
+        top[crawl] = 0.0
+    W = Windows(samples.s, prob.free_sqr, a, j_max, T_max, stop)
     T = W.T
     jT = (j_max, W.T_row, W.T_step)
     hold = dwell + np.where(stop, T, 0.0)  # a stop ends its stretch: it holds for that window
     hold[0] = dwell[0]
-    top = np.array(prob.top_sqr, dtype=float)
     fj = np.ones((axes.q, n))  # share of each axis' jerk limit for the path acceleration
     fA = np.ones(n)
-    rho = None
     if mode == "safe":
-        rho = joints.rho.T
         cap, share = _geometry(rho, ds, stop, j_max, top)
         np.minimum(top, cap, out=top)
         fj = np.minimum(fj, share)
@@ -323,14 +360,15 @@ def limit_jerk(prob, model, jn, axes, samples, joints, machine, mode: str) -> Pr
         p = solve(replace(built["prob"], top_sqr=top.copy()))
         return p, Pieces(samples.s, p.x, ds, p.acc, p.dec, prob.free_sqr, hold, W.T_step)
 
-    # erode the caps (not the stops) and the jerk shares over +-T of the first plan
-    _, pc = plan_once(top, fj, fA)
-    t0 = pc.arrive
-    lo = np.searchsorted(t0, t0 - T, side="left")
-    hi = np.searchsorted(t0, t0 + T, side="right") - 1
-    top = range_min(np.where(stop, np.inf, top), lo, hi)
-    top[stop] = 0.0
-    fj = np.stack([range_min(row, lo, hi) for row in fj])
+    # erode the caps (not the stops): a cap of speed c holds over +-c T around it, so that
+    # the pre-filter runs at most c for at least T on either side of it
+    top = _erode(samples.s, top, stop, T)
+    if (fj < 1.0).any():  # the jerk shares hold over +-T of the first plan (a faster one)
+        _, pc = plan_once(top, fj, fA)
+        t0 = pc.arrive
+        lo = np.searchsorted(t0, t0 - T, side="left")
+        hi = np.searchsorted(t0, t0 + T, side="right") - 1
+        fj = np.stack([range_min(row, lo, hi) for row in fj])
 
     rounds = 0
     for _ in range(REPAIRS):
