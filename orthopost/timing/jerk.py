@@ -116,34 +116,53 @@ def filter_width(a_max, j_max) -> float:
 
 
 # -- the extra bounds and caps ---------------------------------------------------------
-def _rows(coef, f, j_max):
-    """Bounds ``|a_i u| <= f j_i`` (``f`` (q, k) or (k,) = share x window, s) as alpha rows (q, k)."""
-    absa = np.abs(coef)
+def _rows(a, b, v, T, f, j_max):
+    """Jerk rows as AffineBounds alpha rows (q, k): ``|u| <= f j_i T / (|a_i| + 3 |b_i| v T)``.
+
+    The filtered jerk of axis ``i`` is ``a_i s_f''' + 3 b_i v u + c_i v^3`` with
+    ``|s_f'''| <= |u| / T``; the rows keep the first two within ``f_i j_i`` (``f``
+    (q, k) the share the geometry's ``c_i v^3`` leaves), ``v`` (k,) an upper bound
+    of the speed (the caps), ``T`` (k,) the window, ``a``, ``b`` (q, k).
+    """
+    den = np.abs(a) + 3.0 * np.abs(b) * (v * T)
     with np.errstate(divide="ignore", invalid="ignore"):
-        return np.where(absa > 1e-12, f * j_max[:, None] / absa, np.inf)
+        return np.where(den > 1e-12, f * T * j_max[:, None] / den, np.inf)
 
 
-def _join(tb: AffineBounds, coef, f_jerk, f_acc, jT) -> AffineBounds:
-    """``tb`` scaled by ``f_acc`` (k,), with the jerk rows of ``coef`` (q, k) appended."""
-    extra = _rows(coef, f_jerk, jT)
+def _join(tb: AffineBounds, extra) -> AffineBounds:
+    """``tb`` with the rows ``extra`` (q, k) of alpha appended (beta 0)."""
     z = np.zeros_like(extra)
-    names = [f.name for f in fields(tb)]  # every coefficient scales the same way
-    return type(tb)(**{name: np.vstack((getattr(tb, name) * f_acc,
-                                        extra if "alpha" in name else z)) for name in names})
+    names = [f.name for f in fields(tb)]
+    return type(tb)(**{name: np.vstack((getattr(tb, name), extra if "alpha" in name else z))
+                       for name in names})
 
 
-def _problem(prob, top, a, a_out, chord, jT, fj, fA):
-    """The pre-filter problem: caps ``top``, bounds scaled by ``fA``, jerk rows
-    ``|a_i u| <= fj j_i T`` (``jT`` = (j_max (q,), T_row (n,), T_step (n-1,)))."""
+def _scaled(tb: AffineBounds, f) -> AffineBounds:
+    """``tb`` with every coefficient times ``f`` (k,): the bound scales by ``f``."""
+    return type(tb)(**{g.name: getattr(tb, g.name) * f for g in fields(tb)})
+
+
+def _problem(prob, top, coef, jT, fj, fA, v):
+    """The pre-filter problem: caps ``top``, acceleration bounds scaled by ``fA`` (n,),
+    jerk rows (:func:`_rows`) with shares ``fj`` (q, n).
+
+    ``coef`` = ((a, b) (q, n) at the samples, (a_out, b_out) (q, J) leaving the
+    junctions, chord (q, n-1) or None); ``jT`` = (j_max (q,), T_row (n,), T_step (n-1,));
+    ``v`` (n,) mm/s an upper bound of the speed.
+    """
+    (a, b), (a_out, b_out), chord = coef
     at = prob.leave_at
     j_max, T_row, T_step = jT
-    fs = fj * T_row
-    kw = dict(top_sqr=top, terms=_join(prob.terms, a, fs, fA, j_max),
-              leave_terms=_join(prob.leave_terms, a_out,
-                                fj[:, at] * T_step[np.minimum(at, len(T_step) - 1)], fA[at], j_max))
+    T_at = T_step[np.minimum(at, len(T_step) - 1)]
+    kw = dict(top_sqr=top,
+              terms=_join(_scaled(prob.terms, fA), _rows(a, b, v, T_row, fj, j_max)),
+              leave_terms=_join(_scaled(prob.leave_terms, fA[at]),
+                                _rows(a_out, b_out, v[at], T_at, fj[:, at], j_max)))
     if getattr(prob, "step_terms", None) is not None:
-        kw["step_terms"] = _join(prob.step_terms, chord, np.minimum(fj[:, :-1], fj[:, 1:]) * T_step,
-                                 np.minimum(fA[:-1], fA[1:]), j_max)
+        kw["step_terms"] = _join(
+            _scaled(prob.step_terms, np.minimum(fA[:-1], fA[1:])),
+            _rows(chord, b[:, 1:], np.maximum(v[:-1], v[1:]), T_step,
+                  np.minimum(fj[:, :-1], fj[:, 1:]), j_max))
     return replace(prob, **kw)
 
 
@@ -316,7 +335,9 @@ def limit_jerk(prob, model, jn, axes, samples, joints, machine, mode: str) -> Pr
     n = len(prob.top_sqr)
     ds = prob.ds
     a = axes.a
-    a_out = model.leaving(jn)[0]
+    a_out, b_out = model.leaving(jn)
+    b = getattr(model, "b_seen", None)
+    b = axes.b if b is None else b  # rho'' as the plan sees it (laws._discrete_curvature)
     chord = None
     if getattr(prob, "step_terms", None) is not None:  # the step rows use the chord slopes
         with np.errstate(invalid="ignore"):
@@ -352,19 +373,27 @@ def limit_jerk(prob, model, jn, axes, samples, joints, machine, mode: str) -> Pr
         limits = (np.asarray(machine.velocity_max), np.asarray(machine.acceleration_max), j_max)
 
     built = {}  # the bounds change only with fj, fA (repairs); plateau fixes change caps only
+    coef = ((a, b), (a_out, b_out), chord)
 
-    def plan_once(top, fj, fA):
-        key = (fj.tobytes(), fA.tobytes())
+    def plan_once(top, fj, fA, coef=coef):
+        key = (fj.tobytes(), fA.tobytes(), id(coef))
         if built.get("key") != key:
-            built.update(key=key, prob=_problem(prob, top, a, a_out, chord, jT, fj, fA))
+            built.update(key=key, prob=_problem(prob, top, coef, jT, fj, fA, v_bound))
         p = solve(replace(built["prob"], top_sqr=top.copy()))
         return p, Pieces(samples.s, p.x, ds, p.acc, p.dec, prob.free_sqr, hold, W.T_step)
 
     # erode the caps (not the stops): a cap of speed c holds over +-c T around it, so that
     # the pre-filter runs at most c for at least T on either side of it
     top = _erode(samples.s, top, stop, T)
+    # a first plan without the speed-dependent part of the jerk rows: every later plan has
+    # more constraints and lower caps, so its speeds bound theirs (the rows' 3 |b| v term)
+    v_bound = np.sqrt(top)
+    zero = (a, np.zeros_like(b)), (a_out, np.zeros_like(b_out)), chord
+    first, pc = plan_once(top, fj, fA, coef=zero)
+    v_bound = np.sqrt(first.x) * (1.0 + 1e-3)
+    np.maximum(v_bound[1:], v_bound[:-1], out=v_bound[1:])  # the faster neighbour, both sides
+    np.maximum(v_bound[:-1], v_bound[1:], out=v_bound[:-1])
     if (fj < 1.0).any():  # the jerk shares hold over +-T of the first plan (a faster one)
-        _, pc = plan_once(top, fj, fA)
         t0 = pc.arrive
         lo = np.searchsorted(t0, t0 - T, side="left")
         hi = np.searchsorted(t0, t0 + T, side="right") - 1
