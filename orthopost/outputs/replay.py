@@ -28,6 +28,7 @@ in the machine frame: the work-frame transform is rigid).
 from __future__ import annotations
 
 import re
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -517,8 +518,11 @@ def parse_joint_program(text: str, letters=("X", "Y", "Z"), offsets=(0.0, 0.0, 0
             lines.append(no)
 
     all_lines = text.splitlines()
-    rows, plain_vals = (_plain_lines(all_lines, letters) if _VECTOR_READER
-                        else (np.zeros(0, np.int64), np.zeros((0, 4))))
+    if not _VECTOR_READER:
+        rows, plain_vals = np.zeros(0, np.int64), np.zeros((0, 4))
+    else:
+        found = _plain_rows(text, len(all_lines), letters)
+        rows, plain_vals = found if found is not None else _plain_lines(all_lines, letters)
     # runs of consecutive plain G1 lines; everything between them goes through the word loop
     if len(rows):
         brk = np.flatnonzero(np.diff(rows) != 1) + 1
@@ -535,9 +539,11 @@ def parse_joint_program(text: str, letters=("X", "Y", "Z"), offsets=(0.0, 0.0, 0
         else:
             flush()
             v = plain_vals[r0:r1]
-            pieces.append((np.full(r1 - r0, FEED, np.int8), v[:, :3], 60.0 / v[:, 3],
+            feed = ~np.isnan(v[:, 3])  # G1 (with its F) or G0
+            pieces.append((np.where(feed, FEED, RAPID).astype(np.int8), v[:, :3],
+                           np.where(feed, 60.0 / np.where(feed, v[:, 3], 1.0), np.nan),
                            np.arange(first, last, dtype=np.int64) + first_line))
-            motion = 1
+            motion = 1 if feed[-1] else 0
             pos = v[-1, :3].tolist()
         done = last
     general(zip(range(done + first_line, len(all_lines) + first_line), all_lines[done:]))
@@ -558,6 +564,117 @@ _VECTOR_READER = True
 _ALLOWED_BYTES = b"0123456789.- \n"
 _ALLOWED = np.zeros(256, bool)
 _ALLOWED[np.frombuffer(b"0123456789.- \n", np.uint8)] = True
+
+
+_LINE_BREAKS = (b"\r", b"\x0b", b"\x0c", b"\x1c", b"\x1d", b"\x1e")
+
+
+def _numbers(text: str) -> np.ndarray | None:
+    """The space-separated decimal numbers of ``text`` (only digits, points, minus
+    signs and spaces), as ``float`` reads them; None if one is malformed."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        try:
+            return np.fromstring(text, dtype=np.float64, sep=" ")
+        except (ValueError, DeprecationWarning):
+            return None
+
+
+def _plain_rows(text: str, n_lines: int, letters):
+    """The plain motion lines of the whole text at once, without a Python loop over its
+    lines: ``[N<digits> ]G1 <a><num> <b><num> <c><num> F<num>`` (F > 0) and
+    ``[N<digits> ]G0 <a><num> <b><num> <c><num>``.
+
+    Returns (indices (k,), values (k, 4): the three words and F, NaN for G0), or
+    None when the text is not plain ASCII with ``\\n`` line ends or a plain-looking
+    line holds something else (then :func:`_plain_lines` reads the G1 lines line by
+    line and the word loop the rest).
+    """
+    if not text.isascii():
+        return None
+    data = (text if text.endswith("\n") else text + "\n").encode("ascii")
+    if any(data.find(ch) >= 0 for ch in _LINE_BREAKS):  # splitlines() would cut there too
+        return None
+    buf = np.frombuffer(data, np.uint8)
+    nl = np.flatnonzero(buf == 10)
+    if len(nl) != n_lines:
+        return None
+    starts = np.concatenate(([0], nl[:-1] + 1))
+    sp = np.flatnonzero(buf == 32)
+    first_sp = np.searchsorted(sp, starts)  # index in sp of each line's first space
+    n_sp = np.searchsorted(sp, nl) - first_sp  # spaces per line
+    a, b, c = (ord(x) for x in letters)
+    pad = np.concatenate((buf, np.zeros(8, np.uint8)))  # reads past a line end stay in bounds
+
+    def motion_at(at):  # "G0 a" / "G1 a" at ``at``: 0, 1, or -1
+        g = (pad[at] == 71) & (pad[at + 2] == 32) & (pad[at + 3] == a)
+        return np.where(g & (pad[at + 1] == 49), 1, np.where(g & (pad[at + 1] == 48), 0, -1))
+
+    m_plain = motion_at(starts)
+    num_sp = sp[np.minimum(first_sp, len(sp) - 1)] if len(sp) else starts
+    m_num = np.where(pad[starts] == 78, motion_at(num_sp + 1), -1)
+    # words per line: 4 for G1 (with F), 3 for G0; spaces: one per word, one more for N
+    is_num = (m_plain < 0) & (m_num >= 0)
+    motion = np.where(is_num, m_num, m_plain)
+    words = np.where(motion == 1, 4, 3)
+    rows_all = np.flatnonzero((motion >= 0) & (n_sp == words + is_num))
+    if not len(rows_all):
+        return np.zeros(0, np.int64), np.zeros((0, 4))
+    skip = is_num[rows_all].astype(np.int64)  # the N word's space comes first
+    nw = words[rows_all]
+    j4 = np.arange(4)
+    idx = first_sp[rows_all, None] + skip[:, None] + np.minimum(j4, nw[:, None] - 1)
+    S = sp[np.minimum(idx, len(sp) - 1)]  # the spaces before the words (last repeated for G0)
+    end = nl[rows_all]
+    tok_end = np.where(j4 + 1 < nw[:, None], np.column_stack((S[:, 1:], end)), end[:, None])
+    length = tok_end - S - 1
+    ok = ((length >= 2) | (j4 >= nw[:, None])).all(axis=1)
+    for j, letter in enumerate((a, b, c, ord("F"))):
+        ok &= (pad[S[:, j] + 1] == letter) | (j >= nw)
+    # N<digits>: every byte between N and the space before "G." is a digit
+    nrow = np.flatnonzero(skip)
+    if len(nrow):
+        n_lo = starts[rows_all[nrow]] + 1
+        n_len = np.maximum(S[nrow, 0] - 3 - n_lo, 0)  # S[:, 0] - 3: the space before "G."
+        ok[nrow] &= n_len >= 1
+        at = np.repeat(n_lo, n_len) + (np.arange(int(n_len.sum()))
+                                       - np.repeat(np.cumsum(n_len) - n_len, n_len))
+        if len(at):
+            d = pad[at]
+            has = n_len > 0
+            ok[nrow[has]] &= np.logical_and.reduceat((d >= 48) & (d <= 57),
+                                                     (np.cumsum(n_len) - n_len)[has])
+    good = rows_all[ok]
+    S, nw, isn = S[ok], nw[ok], skip[ok].astype(bool)
+    # blank everything but the good lines' numbers
+    keep_line = np.zeros(n_lines, bool)
+    keep_line[good] = True
+    out = np.where(np.repeat(keep_line, nl - starts + 1), buf, np.uint8(32))
+    out[(S + 1)[j4 < nw[:, None]]] = 32  # the letters
+    st = starts[good]
+    g_at = np.where(isn, S[:, 0] - 2, st)  # the "G." token
+    out[g_at] = 32
+    out[g_at + 1] = 32
+    if isn.any():  # the N words, digits and all
+        lo_n, hi_n = st[isn], S[isn, 0] - 2
+        n_len = hi_n - lo_n
+        at = np.repeat(lo_n, n_len) + (np.arange(int(n_len.sum()))
+                                       - np.repeat(np.cumsum(n_len) - n_len, n_len))
+        out[at] = 32
+    out[nl] = 32
+    raw = out.tobytes()
+    if raw.translate(None, _ALLOWED_BYTES.replace(b"\n", b"")):
+        return None  # odd characters in a plain-looking line: the line-by-line reader decides
+    v = _numbers(raw.decode("ascii"))
+    if v is None or len(v) != int(nw.sum()):
+        return None
+    vals = np.full((len(good), 4), np.nan)
+    off = np.cumsum(nw) - nw
+    for j in range(4):
+        on = nw > j
+        vals[on, j] = v[off[on] + j]
+    pos = (nw == 3) | (vals[:, 3] > 0)
+    return good[pos], vals[pos]
 
 
 def _plain_lines(lines: list[str], letters) -> tuple[np.ndarray, np.ndarray]:
