@@ -19,9 +19,10 @@ evaluated in closed form, and every sample's filtered arrival time solves
 What makes the filtered profile respect the limits (constraints on the
 pre-filter problem, solved by the same passes):
 
-* **path jerk** ``|a_i s_f'''| <= j_i``: the pre-filter keeps ``|a_i u| <=
-  f_i j_i T`` (extra rows of the acceleration bounds, ``f_i`` the share left by
-  the geometry), and an acceleration phase and a deceleration phase are never
+* **path jerk** ``|a_i s_f''' + 3 b_i v u| <= f_i j_i``: the pre-filter keeps
+  ``|u| (|a_i| / T + 3 |b_i| v) <= f_i j_i`` (extra rows of the acceleration
+  bounds, :func:`_rows`; ``f_i`` the share left by the geometry, ``v`` the
+  speeds of a first, faster plan), and an acceleration phase and a deceleration phase are never
   closer than ``T`` in time (a speed peak without such a *plateau* is capped
   lower until it has one, :func:`_peaks`); then ``u(t)`` and ``u(t - T)`` never
   have opposite signs.  For a rest-to-rest straight move this is the
@@ -30,8 +31,9 @@ pre-filter problem, solved by the same passes):
   any dwell), so the filtered motion comes to rest there with zero
   acceleration; each stretch is filtered on its own.
 * **speed caps**: the filtered speed is a mean of pre-filter speeds within
-  ``T`` in time; every cap is *eroded* (its running minimum over the samples
-  the first pre-filter plan passes within ``+-T``, :func:`~orthopost.timing._fir.range_min`).
+  ``T`` in time; every cap ``c`` is *eroded* (spread over ``+-c T`` around it,
+  :func:`_erode`), and passed corners that would make the tool crawl become
+  exact stops (:func:`_crawling_corners`).
 * **the path's geometry** (safe law): at constant speed ``v`` the
   finite-difference jerk of the samples' ``rho`` is ``v³ D3`` with ``D3`` the
   same differences at unit speed (curvature changes, passed corners); speed
