@@ -379,3 +379,19 @@ def test_dwell_between_two_s_curves():
     j = int(np.flatnonzero(samples.dwell > 0)[0])
     assert p.speed[j] == 0.0 and p.t[j + 1] - p.t[j] > 1.5
     assert_within_limits(p.t, samples.dwell, samples.p, m)
+
+
+def test_range_and_spread_minima_against_loops():
+    from orthopost.timing._fir import range_min, spread_min
+
+    rng = np.random.default_rng(3)
+    for _ in range(100):
+        n = int(rng.integers(1, 80))
+        v = rng.uniform(0.0, 10.0, n)
+        lo = np.arange(n) - rng.integers(0, 25, n)
+        hi = np.arange(n) + rng.integers(0, 25, n)
+        lc, hc = np.clip(lo, 0, n - 1), np.clip(hi, 0, n - 1)
+        want_range = [v[lc[k]:hc[k] + 1].min() for k in range(n)]
+        want_spread = [min(v[j] for j in range(n) if lc[j] <= k <= hc[j]) for k in range(n)]
+        np.testing.assert_array_equal(range_min(v, lo, hi), want_range)
+        np.testing.assert_array_equal(spread_min(v, lo, hi), want_spread)
