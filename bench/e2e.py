@@ -6,7 +6,11 @@ Figures printed (medians of --repeat runs, each in a fresh process):
     and the JSON report: wall time and peak RSS (targets: <= 10 s, <= 1.5 GB);
   * with --big, the same for a 10M-line program and the ratios to the 1M run
     (targets: time <= 11x, peak RSS within 20 %);
-  * a batch of 16 files on 1 and on 2 workers, and the speed-up (target >= 1.7x).
+  * a batch of 16 files on 1 and on 2 workers, and the speed-up (target >= 1.7x);
+  * bounded memory (issue 6): peak RSS and CPU time of `orthopost check` (streamed) and of a
+    streamed `post` (orthopost.post(stream=True), every output) on programs of --mem-lines
+    and 4x as many lines, beside the whole-file check measured in the same run, and the
+    ratios 4x / 1x (streamed: near 1; whole-file: grows with the program).
 
 The HSM programs come from bench/gen_hsm.py; they wander slightly outside the
 prescribed workspace (stroke / conditioning errors on a few lines), so the
@@ -32,13 +36,16 @@ sys.path.insert(0, str(HERE))
 from gen_hsm import generate  # noqa: E402
 
 
-def timed(cmd: list[str]) -> tuple[float, float, int]:
-    """Run ``cmd``; return (wall s, peak RSS MB of that process, exit code)."""
+def timed(cmd: list[str], with_cpu: bool = False):
+    """Run ``cmd``; return (wall s, peak RSS MB of that process, exit code), and its CPU
+    time s (user + system) with ``with_cpu``."""
     t0 = time.perf_counter()
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     _, status, usage = os.wait4(proc.pid, 0)
     wall = time.perf_counter() - t0
     proc.returncode = os.waitstatus_to_exitcode(status)
+    if with_cpu:
+        return wall, usage.ru_maxrss / 1024.0, proc.returncode, usage.ru_utime + usage.ru_stime
     return wall, usage.ru_maxrss / 1024.0, proc.returncode
 
 
@@ -61,6 +68,37 @@ def measure(cmd, repeat):
     return (statistics.median(r[0] for r in runs), statistics.median(r[1] for r in runs), codes)
 
 
+_API = """
+import sys, orthopost
+src, out, how = sys.argv[1], sys.argv[2], sys.argv[3]
+step = float(sys.argv[4])
+if how == "post":
+    orthopost.post(src, out + "/j.ngc", trace=out + "/t.mcap", report=out + "/r.json",
+                   force=True, stream=True, max_step=step)
+else:
+    orthopost.check(src, stream=how == "stream", max_step=step)
+"""
+
+
+def memory(a, out: Path) -> None:
+    """Peak RSS of streamed check / post against the whole-file check, at two lengths."""
+    rows = {}
+    for lines in (a.mem_lines, 4 * a.mem_lines):
+        src = program(a.cache, lines)
+        cli = [sys.executable, "-m", "orthopost", "check", str(src), "--max-step",
+               str(a.max_step), "-q"]
+        api = [sys.executable, "-c", _API, str(src), str(out)]
+        for name, cmd in (("check, streamed (CLI)", cli),
+                          ("check, whole-file (api, stream=False)", api + ["whole", str(a.max_step)]),
+                          ("post, streamed (api, every output)", api + ["post", str(a.max_step)])):
+            wall, rss, code, cpu = timed(cmd, with_cpu=True)
+            rows.setdefault(name, []).append((lines, wall, cpu, rss, code))
+    for name, ((l1, w1, c1, r1, e1), (l4, w4, c4, r4, e4)) in rows.items():
+        print(f"{name}: {l1:,} lines {c1:.2f} s CPU {r1:,.0f} MB; {l4:,} lines {c4:.2f} s CPU "
+              f"{r4:,.0f} MB; 4x lines -> RSS x{r4 / r1:.2f}, CPU x{c4 / c1:.2f} "
+              f"(exit {e1}, {e4})")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--lines", type=int, default=1_000_000)
@@ -69,11 +107,17 @@ def main() -> None:
     ap.add_argument("--max-step", type=float, default=0.1)
     ap.add_argument("--batch-lines", type=int, default=50_000)
     ap.add_argument("--cache", type=Path, default=Path(tempfile.gettempdir()) / "orthopost-bench")
+    ap.add_argument("--mem-lines", type=int, default=100_000,
+                    help="shorter program of the bounded-memory figures (the other is 4x)")
+    ap.add_argument("--memory-only", action="store_true", help="only the bounded-memory figures")
     a = ap.parse_args()
     a.cache.mkdir(parents=True, exist_ok=True)
 
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp)
+        memory(a, out)
+        if a.memory_only:
+            return
         src = program(a.cache, a.lines)
         wall, rss, codes = measure(post_cmd(src, out, a.max_step), a.repeat)
         samples = _samples(out / "report.json")

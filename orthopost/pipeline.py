@@ -49,7 +49,7 @@ class Options:
     jerk: bool = False
     #: about how many samples one chunk of a streamed run holds (orthopost.stream;
     #: peak memory grows with it, not with the program's length)
-    chunk_samples: int = 500_000
+    chunk_samples: int = 200_000
     #: most path samples a streamed run may need (memory stays bounded by ``chunk_samples``;
     #: this bounds the time an absurd coordinate could cost); one move may still need at
     #: most ``max_samples`` (a chunk holds whole moves)

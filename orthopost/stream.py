@@ -623,6 +623,7 @@ def stream_toolpath(toolpath: Toolpath, machine, options):
         yield slice_result(whole, 0, m) if m else replace(whole, span=Span(0, 0, True))
         yield summary_of(whole)
         return
+    _release_memory()  # what the interpreter freed
     edges = _chunk_edges(cum, options.chunk_samples)
     moving = counts > 0
     path_before = np.concatenate(([0.0], np.cumsum(np.where(moving, toolpath.length, 0.0))))
@@ -704,9 +705,34 @@ def stream_toolpath(toolpath: Toolpath, machine, options):
                 peaks[i] = np.fmax(peaks[i], pk)
         carry = _Carry(s=float(smp_c.s[-1]), t=float(t_arr[-1]), end=float(p_c.cycle_time),
                        rho=np.array(j_c.rho[-4:]), dt_tail=np.array(dt_c[-3:]))
+        del view, found, checks, smp_c, j_c, p_c, own, timed
         yield chunk
+        del chunk
+        _release_memory()
     yield _summary(toolpath, machine, options, int(cum[-1]) + 1, carry.end, tools, peaks,
                    jerk_checked, check_diags, plan_diags, applicable, titles, extrema, cap, times)
+
+
+def _release_memory() -> None:
+    """Hand the freed heap of the last chunk back to the system (glibc ``malloc_trim``).
+
+    A chunk's arrays are a few MB each: glibc serves them from its heap once its
+    dynamic mmap threshold has risen, and the freed heap then stays resident, so
+    without this the resident size creeps up chunk after chunk.  Elsewhere a no-op.
+    """
+    global _TRIM
+    if _TRIM is None:
+        try:
+            import ctypes
+
+            _TRIM = ctypes.CDLL("libc.so.6").malloc_trim
+        except (OSError, AttributeError):
+            _TRIM = False
+    if _TRIM:
+        _TRIM(0)
+
+
+_TRIM = None
 
 
 def _extrema_of(chunk):
