@@ -128,10 +128,20 @@ def main():
                   f"{statistics.median(t_old):.2f} s  -> {old_us / new_us:.1f}x faster; "
                   f"same bytes: {same}")
 
-        s_new, rep = stages(new_program, new_replay, res)
+        runs_new, runs_old = [], []
+        for _ in range(args.repeat):  # alternating, medians per stage
+            s_new, rep = stages(new_program, new_replay, res)
+            runs_new.append(s_new)
+            if base is not None:
+                runs_old.append(stages(base["program"], base["replay"], res)[0])
+
+        def med(runs):
+            return {k: statistics.median(r[k] for r in runs) for k in runs[0]}
+
+        s_new = med(runs_new)
         rows = [("this tree", s_new)]
         if base is not None:
-            s_old, _ = stages(base["program"], base["replay"], res)
+            s_old = med(runs_old)
             rows.append((args.baseline, s_old))
         print("stages, us/sample: " + ", ".join(rows[0][1]))
         for name, s in rows:
