@@ -299,8 +299,8 @@ def _chunks(path):
     """(ChunkIndex, [(channel id, log time)] in file order) of every chunk, read with mcap's
     own record classes."""
     from mcap.data_stream import ReadDataStream
-    from mcap.records import Chunk, Message
     from mcap.reader import breakup_chunk
+    from mcap.records import Chunk, Message
 
     out = []
     with open(path, "rb") as f:

@@ -14,7 +14,6 @@ import os
 import signal
 import weakref
 
-import numpy as np
 import pytest
 from mcap.reader import make_reader
 
