@@ -509,23 +509,17 @@ def solve(problem: Problem, iterations: int = ITERATIONS, chunk: int | None = No
         t_region = np.where(np.isfinite(t_region), t_region, np.inf)  # a stretch that cannot move
         better = t_region < best_time
         done += 1
-        if cur is not best and better.any():
-            before = 0
-            for lo in range(0, n, chunk):
-                hi = min(lo + chunk, n)
-                reg = _region_of(stop, lo, hi, before)
-                before += int(np.count_nonzero(stop[lo:hi]))
-                on = better[reg]
-                np.copyto(best.x[lo:hi], cur.x[lo:hi], where=on)
-                np.copyto(best.x_hat[lo:hi], cur.x_hat[lo:hi], where=on)
-                s1 = min(hi, n - 1)
-                if s1 > lo:
-                    on = on[:s1 - lo]
-                    for name in ("acc", "dec", "dt"):
-                        np.copyto(getattr(best, name)[lo:s1], getattr(cur, name)[lo:s1], where=on)
         gain = float(np.sum(best_time[better] - t_region[better])) if it else np.inf
         best_time = np.minimum(best_time, t_region)
-        if it and not gain > ITERATION_RTOL * float(best_time.sum()):
+        last = it + 1 >= max(int(iterations), 1) or (
+            it and not gain > ITERATION_RTOL * float(best_time.sum()))
+        if cur is not best and better.any():
+            if last:  # cur.x is not needed any more: merge into cur and keep it
+                _merge(cur, best, ~better, stop, n, chunk)
+                best, cur = cur, best
+            else:
+                _merge(best, cur, better, stop, n, chunk)
+        if last:
             break  # nothing left to gain: the estimate no longer holds anything back
         prev_x = cur.x
         if cur is best:
@@ -536,6 +530,29 @@ def solve(problem: Problem, iterations: int = ITERATIONS, chunk: int | None = No
             cur = spare
     return Profile(x=best.x, x_hat=best.x_hat, acc=best.acc, dec=best.dec, dt=best.dt,
                    time=float(best.dt.sum()), iterations=done)
+
+
+def _merge(dst: _Iterate, src: _Iterate, take, stop, n, chunk):
+    """Copy ``src`` into ``dst`` on the stretches where ``take`` (per stretch) is
+    True; chunks without such a stretch are skipped."""
+    if not take.any():
+        return
+    before = 0
+    for lo in range(0, n, chunk):
+        hi = min(lo + chunk, n)
+        count = int(np.count_nonzero(stop[lo:hi]))
+        r0 = max(before + int(stop[lo]) - 1, 0)
+        r1 = max(before + count - 1, 0)
+        if take[r0:r1 + 1].any():
+            on = take[_region_of(stop, lo, hi, before)]
+            np.copyto(dst.x[lo:hi], src.x[lo:hi], where=on)
+            np.copyto(dst.x_hat[lo:hi], src.x_hat[lo:hi], where=on)
+            s1 = min(hi, n - 1)
+            if s1 > lo:
+                on = on[:s1 - lo]
+                for name in ("acc", "dec", "dt"):
+                    np.copyto(getattr(dst, name)[lo:s1], getattr(src, name)[lo:s1], where=on)
+        before += count
 
 
 def _region_of(stop, lo, hi, before):
