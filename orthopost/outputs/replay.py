@@ -983,8 +983,9 @@ def replay(moves: Moves, result, *, chord_tolerance: float | None = None,
 
     # points along every block: midpoints of an odd number of equal parameter steps
     R = np.ascontiguousarray(rho_end.T)
-    p0, _ = direct(rho_start[motion], L)
-    p1, _ = direct(rho_end[motion], L)
+    p_end, _ = direct(rho_end, L)  # a block starts where the one before it ends
+    p0 = np.vstack((p_end[:1], p_end[:-1]))[motion]
+    p1 = p_end[motion]
     step = result.options.max_step / max(int(points_per_step), 1)
     nb = 2 * np.ceil(np.linalg.norm(p1 - p0, axis=1) / (2 * step)).astype(np.int64) + 1
     nb = np.where(np.isfinite(nb), np.maximum(nb, 3), 3)
@@ -999,8 +1000,9 @@ def replay(moves: Moves, result, *, chord_tolerance: float | None = None,
     # groups of whole blocks, about _REPLAY_POINTS points each (bounded temporaries)
     cum = np.cumsum(nb)
     cuts = np.searchsorted(cum, np.arange(_REPLAY_POINTS, int(cum[-1]), _REPLAY_POINTS))
-    bounds = np.unique(np.concatenate(([0], cuts + 1, [len(motion)])))
+    bounds = np.concatenate(([0], cuts + 1, [len(motion)]))  # sorted
     bounds = bounds[bounds <= len(motion)]
+    bounds = bounds[np.concatenate(([True], np.diff(bounds) > 0))]
     for g0, g1 in zip(bounds[:-1].tolist(), bounds[1:].tolist()):
         dev_blk[g0:g1] = _replay_points(geom, L, R, motion[g0:g1], nb[g0:g1], tb[g0:g1],
                                         te[g0:g1], mv_run[g0:g1], key_seg, big, run_lo,
