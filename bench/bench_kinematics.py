@@ -1,84 +1,151 @@
-"""Benchmark: the kinematics stage.
+"""Benchmark: densify and the kinematics stage, today's code against the previous one.
 
-1. ``evaluate()`` throughput (samples/s, ns/sample) at 1 M and 10 M samples of
-   a raster path through the prescribed cube (every JointSamples field), with
-   the peak memory the outputs need.
+1. ``densify()`` and ``evaluate()`` (every JointSamples field) on generated
+   HSM programs (bench/gen_hsm.py) sampled at 0.1 mm: ~1 M samples (80 k
+   lines) and ~10 M samples (800 k lines), in ns/sample, wall clock and CPU
+   time, next to the implementation of commit ``--baseline`` (loaded from git
+   by bench/_kin_baseline.py) measured in the same run, with the ratio.
+   Today's results are checked against the baseline's (densify bit for bit,
+   evaluate to rounding) so that a fast wrong answer cannot pass unnoticed.
 2. Transmission factors: the closed form (``transmission_factors``) against
    the obvious peer, ``np.linalg.svd`` of J⁻¹ batched over the samples
-   (singular values only), on the same points, in ns/sample, and their ratio.
+   (singular values only), in ns/sample, and their ratio.
 
-Medians of ``--repeat`` runs, wall clock and CPU time of this process
-(``time.process_time``: user + system, which stays meaningful when other
-jobs share the cores; numpy runs these single-threaded).
+Medians (and minima) of ``--repeat`` rounds (``--repeat-big`` for the 10 M
+case), today's and the baseline's runs alternating; CPU time is user + system
+of this process (``getrusage``), which stays meaningful when other jobs share
+the cores, and "of it sys" is the kernel's part: page faults and zeroing of
+the fresh output memory (35 float64 per sample for evaluate), the same for
+both implementations and very variable on a busy machine (transparent huge
+pages compaction).  The load average is printed before and after.
+Every stage is single-threaded.  The programs are cached in the temporary
+folder.
 
-    python bench/bench_kinematics.py [--sizes 1000000 10000000] [--repeat 3]
+    python bench/bench_kinematics.py [--lines 80000 800000] [--repeat 3] [--repeat-big 1]
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import resource
 import statistics
+import sys
+import tempfile
 import time
+from types import SimpleNamespace
 
 import numpy as np
 
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, HERE)
 
-def raster(n: int, machine) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """n samples 0.5 mm apart along a boustrophedon over the cube (machine frame)."""
-    lo, hi = machine.kinematic_to_machine(machine.prescribed_box)
-    rng = np.random.default_rng(0)
-    s = np.arange(n) * 0.5
-    width = hi[0] - lo[0]
-    row = s // width
-    u = s - row * width
-    x = np.where(row % 2 == 0, lo[0] + u, hi[0] - u)
-    y = lo[1] + (row * 1.0) % (hi[1] - lo[1])
-    z = lo[2] + (row * 0.01) % (hi[2] - lo[2])
-    p = np.stack([x, y, z], axis=1)
-    tangent = np.zeros_like(p)
-    tangent[:, 0] = np.where(row % 2 == 0, 1.0, -1.0)
-    curvature = rng.normal(scale=1e-3, size=p.shape)
-    return p, tangent, curvature
+import _kin_baseline  # noqa: E402
+
+#: evaluate() is compared with the baseline on this many samples (two 35-float
+#: outputs of 10 M samples would need 5.6 GB)
+CHECK = 2_000_000
+
+
+def _usage():
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return time.perf_counter(), r.ru_utime, r.ru_stime
+
+
+def timed_pairs(fns: dict, repeat: int) -> dict:
+    """Run the functions of ``fns`` in turn, ``repeat`` rounds (so that every
+    implementation sees the same machine load); per name: median wall s, median
+    and min CPU s (user + system), median system s.  Results are dropped at once."""
+    runs = {name: [] for name in fns}
+    for _ in range(repeat):
+        for name, fn in fns.items():
+            w0, u0, s0 = _usage()
+            fn()
+            w1, u1, s1 = _usage()
+            runs[name].append((w1 - w0, (u1 - u0) + (s1 - s0), s1 - s0))
+    med = statistics.median
+    return {name: (med(r[0] for r in rs), med(r[1] for r in rs), min(r[1] for r in rs),
+                   med(r[2] for r in rs)) for name, rs in runs.items()}
 
 
 def timed(fn, repeat: int) -> tuple[float, float]:
     """Median wall-clock and CPU seconds of ``repeat`` calls."""
-    wall, cpu = [], []
-    for _ in range(repeat):
-        w0, c0 = time.perf_counter(), time.process_time()
-        fn()
-        wall.append(time.perf_counter() - w0)
-        cpu.append(time.process_time() - c0)
-    return statistics.median(wall), statistics.median(cpu)
+    r = timed_pairs({"x": fn}, repeat)["x"]
+    return r[0], r[1]
 
 
-def bench_evaluate(sizes, repeat):
-    from types import SimpleNamespace
+def program(lines: int):
+    from gen_hsm import generate
 
+    from orthopost.gcode import read_program
+
+    path = os.path.join(tempfile.gettempdir(), f"orthopost-bench-hsm-{lines}.ngc")
+    if not os.path.exists(path):
+        with open(path + ".part", "w") as f:
+            f.write(generate(lines, seed=0))
+        os.replace(path + ".part", path)
+    return read_program(path)
+
+
+def _same_samples(a, b) -> bool:
+    return all(np.array_equal(getattr(a, f), getattr(b, f)) for f in a.__dataclass_fields__)
+
+
+def _joint_difference(a, b) -> float:
+    """Largest |a - b| / (1 + |b|) over the float fields (NaN positions must agree)."""
+    worst = 0.0
+    for f in a.__dataclass_fields__:
+        x, y = getattr(a, f), getattr(b, f)
+        if x.dtype == bool:
+            if not np.array_equal(x, y):
+                return np.inf
+            continue
+        if not np.array_equal(np.isnan(x), np.isnan(y)):
+            return np.inf
+        ok = np.isfinite(x) & np.isfinite(y)
+        if ok.any():
+            worst = max(worst, float(np.max(np.abs(x[ok] - y[ok]) / (1 + np.abs(y[ok])))))
+    return worst
+
+
+def bench_stages(lines_list, repeat, repeat_big, baseline):
+    from orthopost.densify import densify
     from orthopost.kinematics import evaluate
     from orthopost.machine import default_machine
 
+    old_densify, old_kin = _kin_baseline.load(baseline)
     machine = default_machine()
-    print("evaluate(): every JointSamples field, raster through the prescribed cube")
-    print(f"{'samples':>12} {'wall s':>8} {'cpu s':>8} {'wall ns/sample':>15} "
-          f"{'cpu ns/sample':>14} {'output MB':>10}")
-    for n in sizes:
-        p, t, c = raster(n, machine)
-        samples = SimpleNamespace(p=p, tangent=t, curvature=c)
-        wall, cpu = timed(lambda: evaluate(samples, machine), repeat)  # result dropped at once
-        j = evaluate(samples, machine)
-        mb = sum(getattr(j, f).nbytes for f in j.__dataclass_fields__) / 1e6
-        del j
-        print(f"{n:>12,} {wall:>8.3f} {cpu:>8.3f} {wall / n * 1e9:>15.1f} {cpu / n * 1e9:>14.1f} "
-              f"{mb:>10.0f}")
+    print(f"densify (0.1 mm) and evaluate() on gen_hsm programs; baseline = {baseline[:10]}")
+    print(f"{'stage':<9} {'samples':>11} {'impl':<9} {'wall ns':>8} {'cpu ns':>7} "
+          f"{'min cpu':>7} {'of it sys':>9} {'cpu ratio':>9} {'min ratio':>9}   (per sample)")
+    for lines in lines_list:
+        tp = program(lines)
+        samples = densify(tp, 0.1)
+        n = len(samples)
+        rep = repeat if n < 3_000_000 else repeat_big
+        same = _same_samples(samples, old_densify.densify(tp, 0.1))
+        for stage, fns in (("densify", {"baseline": lambda: old_densify.densify(tp, 0.1),
+                                        "today": lambda: densify(tp, 0.1)}),
+                           ("evaluate", {"baseline": lambda: old_kin.evaluate(samples, machine),
+                                         "today": lambda: evaluate(samples, machine)})):
+            res = timed_pairs(fns, rep)
+            for impl in ("today", "baseline"):
+                wall, cpu, cpu_min, sys_ = res[impl]
+                print(f"{stage:<9} {n:>11,} {impl:<9} {wall / n * 1e9:>8.1f} {cpu / n * 1e9:>7.1f} "
+                      f"{cpu_min / n * 1e9:>7.1f} {sys_ / n * 1e9:>9.1f} "
+                      f"{res['baseline'][1] / cpu:>8.2f}x {res['baseline'][2] / cpu_min:>8.2f}x")
+        head = SimpleNamespace(p=samples.p[:CHECK], tangent=samples.tangent[:CHECK],
+                               curvature=samples.curvature[:CHECK])
+        diff = _joint_difference(evaluate(head, machine), old_kin.evaluate(head, machine))
+        print(f"  {lines:,} lines: densify bit-identical to the baseline: {same}; evaluate "
+              f"max |today - baseline| / (1 + |baseline|) = {diff:.1e} "
+              f"(first {min(n, CHECK):,} samples)")
+        del samples
 
 
 def bench_psi(n, repeat):
     from orthopost.kinematics import (inverse, inverse_jacobian, leg_directions,
                                       transmission_factors)
-    from orthopost.kinematics.conditioning import _transmission_soa
-    from orthopost.kinematics.orthoglide import _det_soa, _diag_soa, _soa
-    from orthopost.kinematics.stage import CHUNK
     from orthopost.machine import default_machine
 
     machine = default_machine()
@@ -87,15 +154,7 @@ def bench_psi(n, repeat):
     rho, _ = inverse(p, machine.L)
     N = leg_directions(p, rho, machine.L)
     jinv = inverse_jacobian(N)
-    Ns = _soa(N)
-    ne, det = _diag_soa(Ns), _det_soa(Ns)
-
-    def closed_chunked():  # as evaluate() runs it: component-first chunks
-        for a in range(0, n, CHUNK):
-            _transmission_soa(Ns[:, :, a:a + CHUNK], ne[:, a:a + CHUNK], det[a:a + CHUNK])
-
     runs = {
-        "closed form, chunked SoA (as in evaluate)": closed_chunked,
         "closed form, transmission_factors(N)": lambda: transmission_factors(N),
         "np.linalg.svd(J⁻¹, compute_uv=False)": lambda: np.linalg.svd(jinv, compute_uv=False),
     }
@@ -106,7 +165,6 @@ def bench_psi(n, repeat):
     for name, (wall, cpu) in res.items():
         print(f"  {name:<44} wall {wall / n * 1e9:>7.1f} (x{svd_wall / wall:>4.1f})"
               f"   cpu {cpu / n * 1e9:>7.1f} (x{svd_cpu / cpu:>4.1f})")
-    # same answer (a benchmark of wrong numbers is worthless)
     psi, _ = transmission_factors(N)
     ref = 1.0 / np.linalg.svd(jinv, compute_uv=False)
     print(f"  max |psi / psi_svd - 1| = {np.abs(psi / ref - 1).max():.2e}")
@@ -114,12 +172,17 @@ def bench_psi(n, repeat):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--sizes", type=int, nargs="+", default=[1_000_000, 10_000_000])
-    ap.add_argument("--psi-samples", type=int, default=1_000_000)
+    ap.add_argument("--lines", type=int, nargs="+", default=[80_000, 800_000],
+                    help="program sizes (80 k lines ~ 1 M samples at 0.1 mm)")
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--repeat-big", type=int, default=1, help="repeats at >= 3 M samples")
+    ap.add_argument("--psi-samples", type=int, default=1_000_000)
+    ap.add_argument("--baseline", default=_kin_baseline.BASELINE, help="commit to compare with")
     args = ap.parse_args(argv)
-    bench_evaluate(args.sizes, args.repeat)
+    print("load average at start: {:.2f} {:.2f} {:.2f}".format(*os.getloadavg()))
+    bench_stages(args.lines, args.repeat, args.repeat_big, args.baseline)
     bench_psi(args.psi_samples, args.repeat)
+    print("load average at end: {:.2f} {:.2f} {:.2f}".format(*os.getloadavg()))
 
 
 if __name__ == "__main__":

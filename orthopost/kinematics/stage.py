@@ -23,11 +23,16 @@ import numpy as np
 
 from .conditioning import _eigvalsh_into, _psi_kappa_into
 from .joints import JointSamples
-from .orthoglide import CHUNK, Scratch, _vectors
+from .orthoglide import Scratch, _vectors
 from .statics import euler_buckling_load
 
 __all__ = ["evaluate", "evaluate_points", "CHUNK"]
 
+
+#: Samples per chunk of the stage's kernel: its ~85 buffer rows of CHUNK
+#: float64 (2.8 MB) stay near the L2 cache; measured best among 4 k-32 k
+#: (bench/bench_kinematics.py, docs/kinematics.md §7).
+CHUNK = 4096
 
 _VEC_FIELDS = ("rho", "ne", "psi", "alpha", "drho_ds", "d2rho_ds2", "bar_force", "stress",
                "buckling_margin")
