@@ -386,6 +386,11 @@ def _scan_line(raw, off, a, b):
     return np.array(st, np.int64), np.array(en, np.int64)
 
 
+def _is_paren(raw: bytes, at: np.ndarray) -> np.ndarray:
+    """(k,) int64: 1 where ``raw[at]`` is '(' (the comment text then ends before ')'), else 0."""
+    return (np.frombuffer(raw, np.uint8)[at] == 0x28).astype(np.int64)
+
+
 def _specials(buf, raw, base, nl, comments, line0, sp):
     """Resolve the special characters of one chunk (comments, ``%``).
 
@@ -457,12 +462,13 @@ def _specials(buf, raw, base, nl, comments, line0, sp):
         ln = np.searchsorted(nl, st)
         line_starts = np.concatenate(([_PAD], nl + 1))
         col = st - line_starts[ln] + 1
-        for a, b, k, c in zip(st.tolist(), en.tolist(), ln.tolist(), col.tolist()):
-            if raw[base + a - _PAD] == 0x28:
-                text = raw[base + a - _PAD + 1: base + b - _PAD - 1]
-            else:
-                text = raw[base + a - _PAD + 1: base + b - _PAD]
-            comments.append((line0 + k, c, text.decode("ascii")))
+        # the text between '(' and ')', or after ';' up to the line end
+        t0 = st + (base + 1 - _PAD)
+        t1 = en + (base - _PAD)
+        t1 -= _is_paren(raw, t0 - 1)
+        chars = raw.decode("ascii")
+        comments.extend(zip((ln + line0).tolist(), col.tolist(),
+                            [chars[x:y] for x, y in zip(t0.tolist(), t1.tolist())]))
         lens = en - st
         idx = np.arange(int(lens.sum()), dtype=np.int64)
         idx += np.repeat(st - (np.cumsum(lens) - lens), lens)
@@ -526,7 +532,9 @@ def _chunk(text, a, b, max_line_length):
         drop = np.union1d(inside, pct) if len(pct) else inside  # sorted, unique
         tk[drop] = 0
         isl = (tk - np.uint8(65)) < np.uint8(26)
-        letters_before = nl_tok - np.arange(len(nl_tok)) - np.searchsorted(drop, nl_tok)
+        # dropped tokens before each line feed: counted per line (few) and summed up
+        dropped = np.cumsum(np.bincount(np.searchsorted(nl_tok, drop), minlength=len(nl_tok)))
+        letters_before = nl_tok - np.arange(len(nl_tok)) - dropped[:len(nl_tok)]
     else:
         pl = np.empty(0, np.int64)
         isl = ~isnl
