@@ -182,6 +182,23 @@ def _problem(toolpath, samples, machine, model, jn: Junctions):
         chord = (chord_at(rho, ds, at), chord_at(rho, ds, before))
     jump = model.jump(jn, a_out, chord)
     corner_sqr, a_left = corner_caps(jn, jump, axes.a_max, model.blend(jn))
+    passed = ~jn.stop
+    # the safe law plans the sampled path the joint program follows (§3 of time-law.md);
+    # the programmed law models a blending Cartesian controller, which does neither
+    sampled = isinstance(model, _Actuators)
+    if sampled and len(at):
+        # a corner passed at speed v holds the two steps meeting there at v (see below);
+        # where that is slower than stopping there and ramping out at the full path
+        # acceleration a the axes allow (ds / v - v / a > 0, i.e. v² < a ds, with both
+        # sides' ramps beyond alike), stop there instead
+        with np.errstate(divide="ignore", invalid="ignore"):
+            slope = np.maximum(np.abs(axes.a[:, at]), np.abs(a_out))
+            a_path = np.min(np.where(slope > 0, axes.a_max[:, None] / slope, np.inf), axis=0)
+        slow = passed & (corner_sqr < (1.0 - 1e-9) * a_path * jn.ds_mean)  # a tie passes
+        if slow.any():
+            corner_sqr = np.where(slow, 0.0, corner_sqr)
+            a_left = np.where(slow, np.broadcast_to(axes.a_max[:, None], a_left.shape), a_left)
+            passed = passed & ~slow
 
     feed_sqr, fcode = feed_caps_sqr(toolpath, samples, machine.motion.rapid_feed,
                                     machine.motion.max_feed)
@@ -207,6 +224,13 @@ def _problem(toolpath, samples, machine, model, jn: Junctions):
     free = np.minimum(feed_sqr, vel)
     top = np.minimum(free, curv)
     top[corner.at] = np.minimum(top[corner.at], corner.value)
+    if sampled and len(at):
+        # the corner model bounds the vertex's finite-difference acceleration by the speed
+        # of the two steps meeting there: both of their far ends keep the corner's cap too,
+        # or a step could leave (or reach) the vertex at its own, higher, speed
+        for nb in (at - 1, at + 1):
+            ok = (nb >= 0) & (nb < n) & passed  # an exact stop's steps ramp as usual
+            np.minimum.at(top, nb[ok], corner_sqr[ok])
 
     terms = sb.terms
     if len(at):  # the corner's steps keep a_left (arriving side at the junction)

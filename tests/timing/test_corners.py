@@ -39,30 +39,99 @@ def test_exact_stop_at_a_sharp_corner():
     assert p.limiting.tolist() == [Constraint.FEED, Constraint.FEED]
 
 
+def _bend(phi, mode, tol, feed=30000.0):
+    out = K(50 * math.cos(phi), 50 * math.sin(phi), 0)
+    return toolpath(line(K(-50, 0, 0), K(0, 0, 0), feed=feed, path_mode=mode, blend_tolerance=tol),
+                    line(K(0, 0, 0), out, feed=feed, path_mode=mode, blend_tolerance=tol))
+
+
 def test_blend_bound_under_g64_p():
-    P = 0.005  # mm
-    samples, _, p = run(corner(mode=PathMode.BLEND, tol=P))
-    phi = math.pi / 2
+    """A 20-degree corner under G64 P0.01, at the 0.5 mm step.
+
+    On the blend arc the tangent turns from e_x by theta in [0, phi] with curvature
+    c = (-sin theta, cos theta, 0) / r, so rho_x'' = -sin theta / r - sin² theta / L and
+    rho_y'' = cos theta / r - cos² theta / L: the largest is rho_y'' at the arc's start,
+    1/r - 1/L (above sin phi / r + sin² phi / L).  The sampled-corner bound
+    (0.5 A ds / sin phi) is looser, and passing beats stopping (v² > A ds)."""
+    P, phi, ds = 0.01, math.radians(20), 0.5
+    samples, _, p = run(_bend(phi, PathMode.BLEND, P))
     r = P * math.cos(phi / 2) / (1 - math.cos(phi / 2))
-    # on the blend arc at the vertex: |rho_x''| peaks at the arc's end (t = e_y,
-    # c = -e_x / r): 1/r + 1/L
-    v_blend = math.sqrt(A / (1 / r + 1 / L))
+    assert 1 / r - 1 / L > math.sin(phi) / r + math.sin(phi) ** 2 / L
+    x_blend = A / (1 / r - 1 / L)
+    assert A * ds < x_blend < 0.5 * A * ds / math.sin(phi)  # the blend bound binds
+    v_blend = math.sqrt(x_blend)
     # the planner samples the arc at 17 points and divides by cos(phi / 32), the
     # most a sampled sinusoid can miss its peak by: never faster, at most that slower
     v = p.speed[corner_sample(samples)]
     assert v_blend * math.sqrt(math.cos(phi / 32)) * (1 - 1e-6) <= v <= v_blend
-    exact = run(corner())[2]
+    exact = run(_bend(phi, PathMode.EXACT_PATH, float("nan")))[2]
+    assert exact.speed[corner_sample(samples)] == 0.0
     assert p.cycle_time < exact.cycle_time
+    _, a = fd_rates(p.t, samples.dwell, ik(samples.p))
+    assert np.abs(a).max() <= A * 1.005
+
+
+def test_a_corner_slower_to_pass_than_to_stop_at_is_an_exact_stop():
+    """A 90-degree corner under G64 P0.005 at the 0.5 mm step: its blend speed (14 mm/s)
+    would hold both 0.5 mm steps at it (0.07 s); stopping and ramping out is faster
+    (passing wins only where v² > A ds)."""
+    samples, _, p = run(corner(mode=PathMode.BLEND, tol=0.005))
+    assert p.speed[corner_sample(samples)] == 0.0
+    exact = run(corner())[2]
+    assert p.cycle_time == pytest.approx(exact.cycle_time, rel=1e-12)
+
+
+def test_passed_corners_of_cam_output_verify():
+    """G64 P0.01 CAM output (bench/gen_hsm.py with its tool-change header): every passed
+    corner's finite-difference actuator acceleration stays within the limit.  (Once the
+    steps next to a passed vertex left it at their own speed, 3-17 % over.)"""
+    import importlib.util
+    import os
+
+    from orthopost.densify import densify
+    from orthopost.gcode import GcodeOptions, interpret
+    from orthopost.kinematics import evaluate
+    from orthopost.timing import plan
+
+    here = os.path.join(os.path.dirname(__file__), "..", "..", "bench", "gen_hsm.py")
+    spec = importlib.util.spec_from_file_location("gen_hsm", here)
+    g = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(g)
+    m = default_machine()
+    text = g.generate(4000, seed=3, header=True)
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as d:
+        table = os.path.join(d, "tools.tbl")
+        with open(table, "w") as f:
+            f.write(g.tool_table())
+        tp = interpret(text, "hsm.ngc", GcodeOptions(tool_table=table))
+    samples = densify(tp, max_step=0.5)
+    joints = evaluate(samples, m)
+    p = plan(tp, samples, joints, m, mode="safe")
+    assert not [d for d in p.diagnostics if d.code == "PT002"]
+    passed = np.count_nonzero(p.speed[samples.seg_first[1:] - 1] > 0)
+    assert passed > 100  # the program does pass corners
+    _, a = fd_rates(p.t, samples.dwell, ik(samples.p))
+    assert np.nanmax(np.abs(a)) <= A * 1.005
 
 
 def test_sampled_corner_bound_with_a_loose_tolerance():
-    """With P = 1 mm the blend arc allows more than the sampled path does."""
-    samples, joints, p = run(corner(mode=PathMode.BLEND, tol=1.0))
+    """With P = 1 mm the blend arc allows more than the sampled path does (20 degrees)."""
+    phi = math.radians(20)
+    samples, joints, p = run(_bend(phi, PathMode.BLEND, 1.0))
     j = corner_sample(samples)
     ds_mean = 0.5  # both neighbouring steps are 0.5 mm long
-    jump = 1.0  # |rho_1' out - rho_1' in| = |0 - 1|
+    # the largest change of an actuator's slope at the vertex: rho_2' goes 0 -> sin phi (the
+    # chords of the two steps, which the finite differences see, turn a little less)
+    q = ik(samples.p[j - 1:j + 2])
+    chords = np.abs((q[2] - q[1]) / ds_mean - (q[1] - q[0]) / ds_mean).max()
+    jump = max(math.sin(phi), chords)
     v_sampled = math.sqrt(0.5 * A * ds_mean / jump)
-    assert p.speed[j] == pytest.approx(v_sampled, rel=1e-4)
+    # never above the bound; the other terms at the vertex (the half of the limit the
+    # corner leaves, rho'' along the leaving line) take a few tenths of a percent
+    assert 0.99 * v_sampled <= p.speed[j] <= v_sampled
+    assert A * ds_mean < p.speed[j] ** 2  # worth passing: faster than a stop
     # and the joint motion through the vertex stays within the acceleration limit
     v, a = fd_rates(p.t, samples.dwell, ik(samples.p))
     assert np.abs(a).max() <= A * 1.005
