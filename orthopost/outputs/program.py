@@ -215,6 +215,20 @@ def _fraction_table(p: int) -> np.ndarray:
     return t
 
 
+def _put_int(buf, at, val, nd):
+    """:func:`_put_digits` by table rows (values below 10**4, grouped by digit count)."""
+    if len(val) and int(val.max()) < 10 ** 4:
+        table = _fraction_table(4)
+        for g in np.unique(nd).tolist():
+            on = np.flatnonzero(nd == g) if g != nd[0] or not (nd == g).all() else None
+            if on is None:
+                buf[at[:, None] + np.arange(g)] = table[val, 4 - g:]
+            else:
+                buf[at[on, None] + np.arange(g)] = table[val[on], 4 - g:]
+        return
+    _put_digits(buf, at, val, nd)
+
+
 def _put_digits(buf, at, val, nd):
     """Write the ``nd`` decimal digits of ``val`` at ``buf[at:at + nd]`` (per element)."""
     for j in range(int(nd.max()) if len(nd) else 0):
@@ -246,11 +260,12 @@ def _motion_text(cmd: np.ndarray, g0: np.ndarray, feed: np.ndarray, letters, p: 
     okall &= fok | g0
     # F digits: ten significant ones less the trailing zeros, the point after e + 1 of them
     tz = np.zeros(k, np.int64)
-    rest = q.copy()
-    for _ in range(9):
-        z = (rest % 10 == 0) & (tz < 9)
-        tz += z
-        rest = np.where(z, rest // 10, rest)
+    idx = np.flatnonzero(q % 10 == 0)  # most have none: follow only those that do
+    rest = q[idx] // 10
+    while len(idx):
+        tz[idx] += 1
+        more = (rest % 10 == 0) & (tz[idx] < 9)
+        idx, rest = idx[more], rest[more] // 10
     sig = 10 - tz  # digits printed (without leading zeros of a value below 1)
     int_digits = np.where(e >= 0, e + 1, 1)  # '0' before the point below 1
     frac_digits = np.where(e >= 0, np.maximum(sig - (e + 1), 0), -e - 1 + sig)
@@ -273,7 +288,7 @@ def _motion_text(cmd: np.ndarray, g0: np.ndarray, feed: np.ndarray, letters, p: 
         col = col + 1
         buf[col[sign[i]]] = ord("-")
         col = col + sign[i]
-        _put_digits(buf, col, ip[i], nd[i])
+        _put_int(buf, col, ip[i], nd[i])
         col = col + nd[i]
         if p > 0:
             buf[col] = ord(".")

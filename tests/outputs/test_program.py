@@ -16,8 +16,12 @@ import pytest
 
 from orthopost.gcode.toolpath import SegmentKind
 from orthopost.outputs.atomic import OutputRefused
-from orthopost.outputs.program import (LINE_LIMIT, joint_program_text,
-                                       select_points, write_joint_program)
+from orthopost.outputs.program import (
+    LINE_LIMIT,
+    joint_program_text,
+    select_points,
+    write_joint_program,
+)
 
 from ._synthetic import arc, line, mixed_result, result_from_records
 
@@ -221,7 +225,7 @@ def blocks_of(text, letters="XYZ"):
         ln = re.sub(r"\(.*?\)", "", ln).strip()
         m = re.match(r"(?:N\d+\s+)?G([01])\s+(.*)$", ln)
         if m:
-            words = dict((w[0], float(w[1:])) for w in m.group(2).split())
+            words = {w[0]: float(w[1:]) for w in m.group(2).split()}
             out.append((int(m.group(1)), words))
     return out
 
@@ -362,3 +366,39 @@ def test_write_verifies_by_replay(tmp_path, mixed):
     unverified = write_joint_program(tmp_path / "u.ngc", mixed, verify=False)
     assert unverified.replay is None
     assert (tmp_path / "u.ngc").read_text() == (tmp_path / "v.ngc").read_text()
+
+
+@pytest.mark.parametrize("precision", [0, 1, 3, 4, 6, 8])
+def test_integer_formatting_equals_percent_formatting(precision):
+    """The motion lines built with integer arithmetic are byte for byte what Python's
+    % formatting writes ('%.{p}f' words, '%.10g' F words, positional), on random values
+    and on the hard ones: exact rounding ties, negative values rounding to zero, F next
+    to powers of ten, F that %g would write with an exponent."""
+    from orthopost.outputs.program import _motion_text
+
+    rng = np.random.default_rng(precision)
+    k = 4000
+    cmd = rng.uniform(-600, 600, (k, 3)) * 10.0 ** rng.integers(-6, 1, (k, 1))
+    cmd[:20] = [[0.03125, -0.03125, 2.5], [-0.00001, -0.0, 0.0], [999.99995, 9999.5, -0.5],
+                [1e-9, -1e-9, 123.456789], *([[1.0, 2.0, 3.0]] * 16)]
+    feed = 10.0 ** rng.uniform(-5, 11, k)
+    feed[:16] = [1e-4, 9.9999999999e-5, 1e10, 9999999999.4, 9999999999.6, 1.0, 10.0, 100.0,
+                 0.1, 60.0, 4833.685635, 1.00000000005, 2.5, 0.00012345678905, 123456.78905,
+                 7.241379310]
+    g0 = rng.random(k) < 0.2
+    letters = ("X", "Y", "Z")
+    xyz = f"X%.{precision}f Y%.{precision}f Z%.{precision}f"
+    want = []
+    for (x, y, z), f, r in zip(cmd.tolist(), feed.tolist(), g0.tolist()):
+        line = ("G0 " if r else "G1 ") + xyz % (x, y, z)
+        if not r:
+            fw = f"{f:.10g}"
+            if "e" in fw:
+                fw = np.format_float_positional(f, precision=10, unique=False,
+                                                fractional=False, trim="-")
+            line += " F" + fw
+        want.append(line)
+    text, ends = _motion_text(cmd, g0, feed, letters, precision, xyz)
+    got = text.split("\n")[:-1]
+    assert got == want
+    np.testing.assert_array_equal(ends, np.cumsum([len(x) + 1 for x in want]))
