@@ -86,9 +86,9 @@ def memory(a, out: Path) -> None:
     for lines in (a.mem_lines, 4 * a.mem_lines):
         src = program(a.cache, lines)
         cli = [sys.executable, "-m", "orthopost", "check", str(src), "--max-step",
-               str(a.max_step), "-q"]
+               str(a.max_step), "--no-margin", "-q"]  # the api rows measure no margin either
         api = [sys.executable, "-c", _API, str(src), str(out)]
-        for name, cmd in (("check, streamed (CLI)", cli),
+        for name, cmd in (("check, streamed (CLI, --no-margin)", cli),
                           ("check, whole-file (api, stream=False)", api + ["whole", str(a.max_step)]),
                           ("post, streamed (api, every output)", api + ["post", str(a.max_step)])):
             wall, rss, code, cpu = timed(cmd, with_cpu=True)

@@ -29,14 +29,17 @@ from ._run import exit_code, guarded, make_options, pipeline_options, summarize
 @click.option("--comments/--no-comments", default=False, help="Carry source comments over.")
 @click.option("--force", is_flag=True,
               help="Write the joint-space program even when a check fails (never on bad input).")
+@click.option("--stream/--no-stream", default=False, show_default=True,
+              help="Process and write the program in chunks: memory no longer grows with its "
+                   "length (the same outputs).")
 @machine_option
 @pipeline_options
 @fixture_options
 @jerk_option
 @verbosity_options
 def command(file, out_path, trace_path, trace_rate, trace_topics, json_path, samples_path,
-            chord_tolerance, comments, force, machine_file, max_step, feed_mode, tool_table,
-            block_delete, fixtures, jerk_limit):
+            chord_tolerance, comments, force, stream, machine_file, max_step, feed_mode,
+            tool_table, block_delete, fixtures, jerk_limit):
     """Post-process FILE into a joint-space program for the three actuators.
 
     The program is written only when every check passes (or with --force when
@@ -58,7 +61,7 @@ def command(file, out_path, trace_path, trace_rate, trace_topics, json_path, sam
     rep = guarded(lambda: post(file, out_path, machine=machine, trace=trace_path, report=json_path,
                                samples=samples_path, trace_rate=trace_rate, trace_topics=topics,
                                chord_tolerance=chord_tolerance, comments=comments, force=force,
-                               options=options), file)
+                               options=options, stream=stream), file)
     summarize(rep)
     if out_path not in rep.written:
         why = {"invalid": "bad input", "error": "orthopost could not finish the file"}.get(

@@ -95,3 +95,19 @@ def test_streamed_post_refuses_to_write_over_its_input(tmp_path):
     rep = orthopost.post(src, src, samples=tmp_path / "s.csv", stream=True, chunk_samples=200)
     assert "IO004" in {d.code for d in rep.diagnostics}
     assert src.read_text() == programs()["pocket.ngc"] and (tmp_path / "s.csv").exists()
+
+
+def test_cli_post_stream_writes_the_same_program(tmp_path):
+    from click.testing import CliRunner
+
+    from orthopost.cli import main
+
+    src = tmp_path / "p.ngc"
+    src.write_text(programs()["hsm-g64.ngc"])
+    outs = []
+    for flag in ("--no-stream", "--stream"):
+        out = tmp_path / f"j{flag}.ngc"
+        res = CliRunner().invoke(main, ["post", str(src), "-o", str(out), flag, "-q"])
+        assert res.exit_code == 0, res.output
+        outs.append(out.read_bytes())
+    assert outs[0] == outs[1]
