@@ -112,6 +112,19 @@ one-step move between two stops) is run as accelerate-(cruise)-decelerate:
 ``dt = 2 sqrt(ds / a)`` or, if its speed cap ``v_c`` is lower,
 ``ds / v_c + v_c / a``.
 
+Chunks
+------
+Every loop runs over chunks of :data:`PLAN_CHUNK` samples, so that its
+temporaries stay in the L2 cache and no full-length temporary is ever made;
+only the iterates (``x``, ``x_hat``, ``acc``, ``dec``, ``dt``) are full
+length.  The cumulative sums and minima of (2) and (3) carry their running
+value into the next chunk by adding it to (comparing it with) the chunk's
+first element, which is exactly the sequential arithmetic of the whole-array
+form, and the stretch times are summed in order the same way: the result is
+the same to the last bit whatever the chunk size.  The backward result lives
+in the ``dt`` buffer until the forward pass's step times replace it (one chunk
+behind), and ``G`` in ``x`` until ``x`` replaces it.
+
 Units: mm, s; ``*_sqr`` is mm²/s²; accelerations mm/s².
 """
 
@@ -132,7 +145,9 @@ RELAX = 0.5
 #: Iterations of the x_hat refinement (the first included).  On lines the
 #: second iterate is already within 0.1 % of the limit; on a 2 mm circle whose
 #: centripetal term binds everywhere, six iterates come within 2 % of toppra
-#: (tests/timing/test_toppra.py), eight within 1.5 %.
+#: (tests/timing/test_toppra.py), eight within 1.5 %.  On CAM-style HSM output
+#: the loop stops after two (the second gains ~2e-5 of the cycle time, moving
+#: 3-17 % of the samples): one iterate alone would not give the same plan.
 ITERATIONS = 6
 
 #: Stop iterating once an iterate gains less than this fraction of the cycle
