@@ -92,7 +92,6 @@ _U = np.uint64
 _B80 = _U(0x8080808080808080)
 _B75 = _U(0x7575757575757575)  # + byte >= 0x80 iff byte >= 11 (a sign)
 _B76 = _U(0x7676767676767676)  # + byte >= 0x80 iff byte >= 10 (a point)
-_B0F = _U(0x0F0F0F0F0F0F0F0F)
 _M16 = _U(0x00FF00FF00FF00FF)
 _M32 = _U(0x0000FFFF0000FFFF)
 #: _KEEP[nd]: the top min(nd, 8) bytes of a little-endian 8-byte load
@@ -492,11 +491,14 @@ def _chunk(text, a, b, max_line_length):
     GIL (about 1 ms), every numpy call after them releases it.  Line numbers
     are local to the chunk, byte positions are the text's.
 
-    Returns a dict: ``counts`` (26,) words per letter; ``line``, ``value``,
-    ``pos``, ``signed``, the words grouped by letter (stable: source order
-    within a letter); ``twice`` (26,) bool; ``word_lines``, ``first_pos``
-    (lines with words, their first word's offset); ``nl`` (line feed offsets);
-    ``pct`` ('%' lines); ``comments``.
+    Returns a dict: ``counts`` (26,) words per letter; ``order`` (w,) the
+    stable argsort of the words' letters (source order within a letter);
+    ``line`` (w,) int32 the words' local lines, already in that order;
+    ``value``, ``pos``, ``signed`` (w,) in source order (:func:`_merge` takes
+    them through ``order``); ``twice``, ``point_first``, ``first_count`` (26,)
+    per-letter flags and counts (see :class:`Words`); ``word_lines``,
+    ``first_pos`` (lines with words, their first word's offset); ``nl`` (line
+    feed offsets); ``pct`` ('%' lines); ``comments``.
     """
     raw = text[a:b]
     if isinstance(raw, str):
@@ -575,10 +577,10 @@ def _chunk(text, a, b, max_line_length):
         grp = np.searchsorted(ends, dup, side="right")
         same = dup > ends[grp] - counts[grp]
         twice[grp[same]] = True
-    return dict(counts=counts, order=order, line=g_line, value=vals, pos=pos, signed=sgn,
-                twice=twice, point_first=point_first, word_lines=word_lines,
-                first_pos=first_pos, first_count=first_count, nl=nl + (a - _PAD), pct=pl,
-                comments=comments)
+    return {"counts": counts, "order": order, "line": g_line, "value": vals, "pos": pos,
+            "signed": sgn, "twice": twice, "point_first": point_first,
+            "word_lines": word_lines, "first_pos": first_pos, "first_count": first_count,
+            "nl": nl + (a - _PAD), "pct": pl, "comments": comments}
 
 
 #: Threads that tokenize chunks at once (numpy releases the GIL inside each call).
