@@ -655,6 +655,8 @@ def _merge(parts, run=map) -> Words:
             np.add(p["line"][s:s + m], np.int32(line0[k]), out=g.line[d:d + m])
             for f in ("value", "pos", "signed"):  # (mode="clip": no buffering of out)
                 np.take(p[f], idx, out=getattr(g, f)[d:d + m], mode="clip")
+        for f in ("order", "line", "value", "pos", "signed"):  # (peak memory)
+            del p[f]
 
     for _ in run(fill, range(len(parts))):
         pass
