@@ -1,0 +1,543 @@
+"""The streamed run: a program through the chain in chunks (docs/architecture.md "Chunks").
+
+:func:`run_chunks` (re-exported by :mod:`orthopost.stream`) interprets the whole
+program, then plans, checks and yields one chunk of whole moves at a time, each
+planned on a window that reaches past it to certain exact stops or a braking
+distance, so that the look-ahead of the time law crosses the cuts; the last item
+is the program's :class:`~orthopost.stream.Summary`.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from .checks import CheckResult
+from .densify import PathSamples
+from .diagnostics import Diagnostic, sort_key
+from .gcode.toolpath import SegmentKind, Toolpath
+from .kinematics.joints import JointSamples
+from .stream import (MORE_SUFFIX, PROGRAM_CODES, Span, Summary, _cut_joints, _cut_samples,
+                     _cut_toolpath, sample_bounds, slice_result, summary_of, tool_runs)
+from .timing.plan import Plan, ToolTime, Utilisation
+
+__all__ = ["run_chunks", "stream_toolpath", "certain_stops", "planning_windows",
+           "braking_length", "STOP_MARGIN", "BRAKING_SAFETY"]
+
+#: whole moves kept on the far side of an exact stop that bounds a planning window
+STOP_MARGIN = 2
+
+#: the braking overlap is this many times the distance from the highest speed to rest
+#: at the reference deceleration (see :func:`braking_length`)
+BRAKING_SAFETY = 4.0
+
+
+def _chunk_edges(cum: np.ndarray, target: int) -> np.ndarray:
+    """Segment indices cutting a program into chunks of about ``target`` samples.
+
+    cum : (m+1,) int, samples before each segment (``cum[m]`` = moving samples).
+    Returns (k+1,) int64 increasing from 0 to m; every chunk has at least one segment.
+    """
+    m = len(cum) - 1
+    total = int(cum[-1])
+    k = max(1, -(-total // max(int(target), 1)))
+    want = np.searchsorted(cum, np.arange(1, k) * (total / k), side="left")
+    edges = np.unique(np.concatenate(([0], want, [m])))
+    return edges[(edges >= 0) & (edges <= m)].astype(np.int64)
+
+
+def _end_tangents(tp: Toolpath, moving: np.ndarray):
+    """Unit tangents (m, 3) at the start and end of every segment (zeros where not moving)."""
+    from .densify import spiral_arc_points
+
+    length = tp.length
+    safe = np.where(length > 0, length, 1.0)[:, None]
+    t_in = np.where(moving[:, None], (tp.end - tp.start) / safe, 0.0)
+    t_out = t_in.copy()
+    arc = np.flatnonzero(moving & (tp.kind == SegmentKind.ARC))
+    if arc.size:
+        args = (tp.start[arc], tp.end[arc], tp.center[arc], tp.normal[arc], tp.sweep[arc])
+        for u0, out in ((0.0, t_in), (1.0, t_out)):
+            _, dp, _ = spiral_arc_points(*args, np.full(arc.size, u0))
+            out[arc] = dp / safe[arc]
+    return t_in, t_out
+
+
+def certain_stops(tp: Toolpath, counts: np.ndarray) -> np.ndarray:
+    """(m+1,) bool: the junction before segment ``i`` is an exact stop (``x = 0``) under
+    every time law with corners (docs/time-law.md §3), ``i = m`` the program's end.
+
+    A stop here is one of: the program's start and end; a dwell before the segment;
+    the arriving move in G61.1; the arriving move in G61 with a deflection above
+    ``CORNER_ANGLE``; a reversal.  Only junctions between moves with samples count (a
+    zero-length move or a dwell is no junction of its own).  The time law may stop at
+    more places (a blend radius of 0); these are the ones it never passes at speed.
+    """
+    from . import tolerances
+    from .gcode.toolpath import PathMode
+
+    m = len(tp)
+    out = np.zeros(m + 1, dtype=bool)
+    out[0] = out[m] = True
+    moving = counts > 0
+    mv = np.flatnonzero(moving)
+    if mv.size < 2:
+        return out
+    t_in, t_out = _end_tangents(tp, moving)
+    prev, nxt = mv[:-1], mv[1:]
+    cosphi = np.clip(np.einsum("ij,ij->i", t_out[prev], t_in[nxt]), -1.0, 1.0)
+    phi = np.arccos(cosphi)
+    mode = tp.path_mode[prev]
+    dwell_between = np.zeros(mv.size - 1, dtype=bool)
+    dw = np.flatnonzero((tp.kind == SegmentKind.DWELL) & (tp.dwell > 0))
+    if dw.size:  # a dwell between two moves: the move after it starts from rest
+        after = np.searchsorted(mv, dw)  # index into mv of the first move after the dwell
+        ok = (after > 0) & (after < mv.size)
+        dwell_between[after[ok] - 1] = True
+    stop = (dwell_between | (mode == PathMode.EXACT_STOP)
+            | ((mode == PathMode.EXACT_PATH) & (phi > tolerances.CORNER_ANGLE))
+            | (phi >= np.pi * (1 - 1e-12)))
+    # the stop sample is where the arriving move ends; every segment from the one after
+    # it up to the leaving move starts there
+    hit = np.flatnonzero(stop)
+    mark = np.zeros(m + 2, dtype=np.int64)  # +1 at each range's start, -1 past its end
+    np.add.at(mark, prev[hit] + 1, 1)
+    np.add.at(mark, nxt[hit] + 1, -1)
+    out[:m + 1] |= np.cumsum(mark)[:m + 1] > 0
+    return out
+
+
+def braking_length(machine, mode: str) -> float:
+    """mm of path after which the rest at a window's end cannot reach the kept part.
+
+    The highest tool speed any law plans is ``v_top = max(rapid_feed, max_feed) / 60``.
+    Slowing down from it at a deceleration of at least ``a_ref`` takes
+    ``v_top² / (2 a_ref)`` of path.  ``a_ref`` is the tool's deceleration when one
+    actuator at its acceleration limit holds it with ``|rho'(s)| <= 1 / psi_min`` (the
+    prescribed workspace), or the Cartesian acceleration for the programmed law; the
+    overlap is :data:`BRAKING_SAFETY` times that distance (the centripetal terms
+    ``rho''(s) s_dot²`` eat into the deceleration on curved stretches).
+    """
+    mo = machine.motion
+    v_top = max(mo.rapid_feed, mo.max_feed) / 60.0
+    if mode == "programmed":
+        a_ref = mo.cartesian_acceleration
+    else:
+        a_ref = float(np.min(machine.acceleration_max)) * float(machine.limits.psi_min)
+    return BRAKING_SAFETY * v_top * v_top / (2.0 * a_ref)
+
+
+def planning_windows(edges: np.ndarray, stops: np.ndarray, path_before: np.ndarray,
+                     overlap: float, moving: np.ndarray) -> np.ndarray:
+    """(k, 2) int64: the segments ``[wa, wb)`` each chunk is planned on.
+
+    A chunk ``[a, b)`` is extended backwards to ``STOP_MARGIN`` moves before the last
+    certain stop at or before ``a`` (:func:`certain_stops`), or until ``overlap`` mm of
+    path lie between the window's start and ``a``, whichever comes first; forwards the
+    same way from ``b``.  ``path_before`` (m+1,) is the path length before each segment;
+    ``moving`` (m,) the segments with samples.
+    """
+    m = len(moving)
+    stop_at = np.flatnonzero(stops)
+    mv = np.flatnonzero(moving)
+    out = np.empty((len(edges) - 1, 2), dtype=np.int64)
+    for c, (a, b) in enumerate(zip(edges[:-1], edges[1:])):
+        # backwards: the last stop at or before a, then STOP_MARGIN moves earlier
+        s = stop_at[np.searchsorted(stop_at, a, side="right") - 1]
+        k = np.searchsorted(mv, s) - STOP_MARGIN
+        wa_stop = int(mv[k]) if k >= 0 else 0
+        wa_brake = int(np.searchsorted(path_before, path_before[a] - overlap, side="right")) - 1
+        wa = max(wa_stop, max(wa_brake, 0))
+        # forwards: the first stop at or after b, then STOP_MARGIN moves later
+        s = stop_at[np.searchsorted(stop_at, b, side="left")]
+        k = np.searchsorted(mv, s) + STOP_MARGIN
+        wb_stop = int(mv[k]) + 1 if k < mv.size else m
+        wb_brake = int(np.searchsorted(path_before, path_before[b] + overlap, side="left"))
+        wb = min(wb_stop, wb_brake, m)
+        out[c] = (min(wa, a), max(wb, b))
+    return out
+
+
+def _rows(obj, cls, rows):
+    """A copy of a per-sample dataclass (PathSamples fields excepted) restricted to ``rows``."""
+    return cls(**{k: np.array(getattr(obj, k)[rows]) for k in cls.__dataclass_fields__})
+
+
+def _check_view(smp_c: PathSamples, joints_c: JointSamples, plan_c: Plan, skip_first: bool):
+    """The chunk without its sample 0 (the previous chunk's last), for the checks."""
+    if not skip_first:
+        return smp_c, joints_c, plan_c
+    rows = slice(1, None)
+    seg = np.array(smp_c.segment[1:])
+    view = PathSamples(p=smp_c.p[rows], tangent=smp_c.tangent[rows],
+                       curvature=smp_c.curvature[rows], s=smp_c.s[rows], u=smp_c.u[rows],
+                       segment=seg, dwell=smp_c.dwell[rows], seg_first=smp_c.seg_first - 1,
+                       seg_count=smp_c.seg_count, tangent_in=smp_c.tangent_in,
+                       tangent_out=smp_c.tangent_out)
+    jv = _rows(joints_c, JointSamples, rows)
+    pv = replace(plan_c, t=plan_c.t[rows], speed=plan_c.speed[rows],
+                 rho_dot=plan_c.rho_dot[rows], rho_ddot=plan_c.rho_ddot[rows])
+    return view, jv, pv
+
+
+_SAMPLE_IN_MESSAGE = re.compile(r"\(sample (\d+),")
+
+
+def _shift(d: Diagnostic, by: int) -> Diagnostic:
+    """``d`` with its sample indices (and a "(sample N," in its message) moved by ``by``."""
+    if d.worst_sample is None or by == 0:
+        return d
+    msg = _SAMPLE_IN_MESSAGE.sub(lambda mt: f"(sample {int(mt.group(1)) + by},", d.message)
+    return d.with_(first_sample=d.first_sample + by, worst_sample=d.worst_sample + by,
+                   last_sample=d.last_sample + by, message=msg)
+
+
+class _Cap:
+    """The per-program cap (``_runs.MAX_RUNS``) applied across chunks, per (code, unit)."""
+
+    def __init__(self):
+        from ._runs import MAX_RUNS
+
+        self.limit = MAX_RUNS
+        self.listed: dict = {}
+        self.more: dict = {}
+        self.last: dict = {}  # key -> the last listed diagnostic (gets the suffix)
+
+    def take(self, diags) -> list:
+        out = []
+        for d in diags:
+            key = (d.code, d.unit)
+            mt = MORE_SUFFIX.search(d.message)
+            if mt is not None:  # the chunk's own cap: these many more in the chunk
+                self.more[key] = self.more.get(key, 0) + int(mt.group(1))
+                d = d.with_(message=d.message[:mt.start()])
+            if self.listed.get(key, 0) >= self.limit:
+                self.more[key] = self.more.get(key, 0) + 1
+                continue
+            self.listed[key] = self.listed.get(key, 0) + 1
+            self.last[key] = d
+            out.append(d)
+        return out
+
+    def finish(self, diags) -> list:
+        """``diags`` with the suffix on the last listed diagnostic of every capped kind."""
+        tag = {id(self.last[k]): n for k, n in self.more.items() if n and k in self.last}
+        return [d.with_(message=d.message + f" ({tag[id(d)]} more such places not listed)")
+                if id(d) in tag else d for d in diags]
+
+
+def _line_owned(d: Diagnostic, tp_w: Toolpath, a_w: int, b_w: int) -> bool:
+    """A diagnostic without samples belongs to segments [a_w, b_w) of the window when the
+    window's first segment at its line and column is one of them."""
+    at = np.flatnonzero((tp_w.line == (d.line or 0)) & (tp_w.column == (d.column or 1)))
+    return at.size > 0 and a_w <= int(at[0]) < b_w
+
+
+@dataclass
+class _Carry:
+    """What one chunk hands to the next: where it ended, and the last samples' rho and t
+    (the finite-difference stencils of the utilisation cross the cut)."""
+
+    s: float = 0.0  # mm, path length at the shared sample
+    t: float = 0.0  # s, arrival time at the shared sample
+    end: float = 0.0  # s, when the chunk ended (its own dwells at the shared sample done)
+    rho: np.ndarray | None = None  # (k, 3) mm, the last samples (the shared one last)
+    dt_tail: np.ndarray | None = None  # (k-1,) s, motion time of the steps between them
+
+
+def _window_chunk(tp: Toolpath, cum, a, b, wa, wb, machine, options, carry: _Carry):
+    """Plan the window [wa, wb) and cut chunk [a, b) out of it (module docstring).
+
+    Returns the chunk Result (checks not yet run), the window's plan diagnostics owned by
+    the chunk (sample indices whole-program), and the dwell of the window at each kept sample.
+    """
+    from .densify import densify
+    from .kinematics import evaluate
+    from .pipeline import Result
+    from .timing import plan
+
+    tp_w = _cut_toolpath(tp, wa, wb)
+    smp_w = densify(tp_w, options.max_step, options.chord_tolerance)
+    j_w = evaluate(smp_w, machine)
+    p_w = plan(tp_w, smp_w, j_w, machine, mode=options.feed_mode, jerk=options.jerk)
+    a_w, b_w = a - wa, b - wa
+    f_w, l_w = sample_bounds(smp_w.seg_count, a_w, b_w)
+    f = int(cum[a])
+    rows = slice(f_w, l_w + 1)
+    smp_c = _cut_samples(smp_w, tp_w, a_w, b_w, f_w, l_w)
+    s_w = smp_w.s[rows]
+    smp_c = replace(smp_c, s=s_w - s_w[0] + carry.s if a else np.array(s_w))
+    t_w = p_w.t[rows]
+    t = t_w - t_w[0] + carry.t if a else np.array(t_w)
+    t[0] = carry.end if a else t_w[0]
+    seg_time = np.array(p_w.seg_time[a_w:b_w])
+    plan_c = Plan(mode=p_w.mode, t=t, speed=np.array(p_w.speed[rows]),
+                  rho_dot=np.array(p_w.rho_dot[rows]), rho_ddot=np.array(p_w.rho_ddot[rows]),
+                  seg_time=seg_time, limiting=np.array(p_w.limiting[a_w:b_w]),
+                  cycle_time=float(t[-1] + smp_c.dwell[-1]), diagnostics=(),
+                  feed_planned=(None if p_w.feed_planned is None
+                                else np.array(p_w.feed_planned[a_w:b_w])),
+                  tool_times=(tool_runs(np.asarray(tp.tool[a:b]), np.asarray(tp.line[a:b]),
+                                        seg_time, float(t[0])) if p_w.tool_times else ()),
+                  utilisation=None)
+    offset = int(cum[wa])  # window sample i is whole sample offset + i
+    with_samples, program_wide = [], []
+    for d in p_w.diagnostics:
+        if d.worst_sample is not None:
+            if a_w <= int(smp_w.segment[d.worst_sample]) < b_w:
+                with_samples.append(_shift(d, offset))
+        elif _line_owned(d, tp_w, a_w, b_w):
+            program_wide.append(d)
+    joints_c = _cut_joints(j_w, f_w, l_w)
+    chunk = Result(tp.source, machine, options, _cut_toolpath(tp, a, b), smp_c, joints_c, plan_c,
+                   (), (), span=Span(a, f, b == len(tp)))
+    # motion time of each step, from the window's own clock (smaller than the absolute
+    # times, so less rounding for the finite differences of the utilisation)
+    dt_c = np.diff(t_w) - smp_w.dwell[rows][:-1]
+    return chunk, with_samples, program_wide, dt_c, p_w.utilisation
+
+
+def _peaks(rho: np.ndarray, dt: np.ndarray, machine):
+    """Peak |rate| / limit (3,) of velocity, acceleration and jerk by finite differences of
+    rho(t) (orthopost.timing.verify), for rho (k, 3) mm and the steps' motion times
+    dt (k-1,) s."""
+    from .timing.verify import finite_differences
+
+    if len(rho) < 2:
+        return np.zeros(3), np.zeros(3), np.zeros(3)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rates = finite_differences(rho.T, dt)
+    lims = (machine.velocity_max, machine.acceleration_max, machine.jerk_max)
+    out = []
+    for rate, lim in zip(rates, lims):
+        if rate.shape[1] == 0:
+            out.append(np.zeros(3))
+            continue
+        with np.errstate(invalid="ignore"):
+            pk = np.fmax.reduce(np.abs(rate), axis=1) / np.asarray(lim)
+        out.append(np.where(np.isfinite(pk), pk, 0.0))
+    return tuple(out)
+
+
+def _merge_extrema(acc: dict | None, new: dict | None) -> dict | None:
+    if acc is None or new is None:
+        return new if acc is None else acc
+    out = {}
+    for k, v in acc.items():
+        w = new[k]
+        pick = min if ("min" in k and "utilisation" not in k) else max
+        if isinstance(v, list):
+            out[k] = [x if y is None else y if x is None else pick(x, y) for x, y in zip(v, w)]
+        else:
+            out[k] = w if v is None else v if w is None else pick(v, w)
+    return out
+
+
+def _join_tool_times(runs: list, new) -> None:
+    """Append a chunk's tool runs to ``runs``, joining a run split by the cut."""
+    for tt in new:
+        if runs and runs[-1].tool == tt.tool:  # runs inside a chunk are maximal
+            prev = runs[-1]
+            runs[-1] = ToolTime(prev.tool, prev.line, prev.start, tt.start + tt.duration - prev.start)
+        else:
+            runs.append(tt)
+
+
+def stream_toolpath(toolpath: Toolpath, machine, options):
+    """Stream an interpreted program: yield chunk Results, then its :class:`Summary`.
+
+    See :func:`run_chunks`.
+    """
+    from .checks import run_checks
+    from .densify import _counts
+    from .pipeline import run_toolpath
+
+    counts = _counts(toolpath, toolpath.length, options.max_step, options.chord_tolerance)
+    cum = np.concatenate(([0], np.cumsum(counts)))
+    m = len(toolpath)
+    if m == 0 or cum[-1] <= options.chunk_samples:  # one chunk: the whole-file run itself
+        whole = run_toolpath(toolpath, machine, options)
+        yield slice_result(whole, 0, m) if m else replace(whole, span=Span(0, 0, True))
+        yield summary_of(whole)
+        return
+    _release_memory()  # what the interpreter freed
+    edges = _chunk_edges(cum, options.chunk_samples)
+    moving = counts > 0
+    path_before = np.concatenate(([0.0], np.cumsum(np.where(moving, toolpath.length, 0.0))))
+    # the jerk-limited law filters each stretch between exact stops as a whole: its
+    # windows reach the certain stops on both sides, however far
+    overlap = np.inf if options.jerk else braking_length(machine, options.feed_mode)
+    windows = planning_windows(edges, certain_stops(toolpath, counts), path_before, overlap,
+                               moving)
+    carry = _Carry()
+    cap = _Cap()
+    times: dict = {}  # id(diagnostic) -> time of its worst sample
+    keep: list = []
+    check_diags: dict = {}
+    plan_diags: list = []
+    applicable: dict = {}
+    titles: dict = {}
+    tools: list = []
+    extrema = None
+    peaks = [np.zeros(3), np.zeros(3), np.zeros(3)]
+    jerk_checked = False
+    for (a, b), (wa, wb) in zip(zip(edges[:-1], edges[1:]), windows):
+        a, b, wa, wb = int(a), int(b), int(wa), int(wb)
+        chunk, pd_samples, pd_program, dt_c, util_w = _window_chunk(
+            toolpath, cum, a, b, wa, wb, machine, options, carry)
+        if util_w is not None:
+            jerk_checked = util_w.jerk_checked
+        else:
+            peaks = None  # a law that does not verify its plan (constant feed)
+        f = chunk.span.first_sample
+        smp_c, j_c, p_c = chunk.samples, chunk.joints, chunk.plan
+        view = _check_view(smp_c, j_c, p_c, skip_first=a > 0)
+        t_arr = np.array(p_c.t)  # arrival times (t[0] of a chunk is when it starts)
+        if a:
+            t_arr[0] = carry.t
+
+        def t_arr_of(k, t_arr=t_arr, f=f):
+            return t_arr[k - f]
+        by = f + (1 if a > 0 else 0)
+        checks = []
+        if len(view[0]):
+            found = run_checks(chunk.toolpath, *view, machine, fixtures=options.fixtures,
+                               margin=options.workspace_margin)
+        else:  # no samples of its own (dwells only): nothing to check, as the first chunk said
+            found = tuple(CheckResult(k, titles[k], (), applicable=applicable[k]) for k in titles)
+        for c in found:
+            titles[c.name] = c.title
+            applicable[c.name] = applicable.get(c.name, False) or c.applicable
+            mine, wide = [], []
+            for d in c.diagnostics:
+                d = _shift(d, by)
+                (wide if d.code in PROGRAM_CODES or d.worst_sample is None else mine).append(d)
+            mine = cap.take(mine)
+            for d in wide:
+                if d.worst_sample is not None:
+                    times[id(d)] = float(t_arr_of(d.worst_sample))
+            keep.extend(wide)
+            check_diags.setdefault(c.name, []).extend(mine)
+            check_diags.setdefault(("wide", c.name), []).extend(wide)
+            checks.append(replace(c, diagnostics=tuple(mine)))
+        pd_samples = cap.take(pd_samples)
+        plan_diags.extend(pd_samples)
+        plan_diags.extend(cap.take(pd_program))
+        own = [*pd_samples, *(d for c in checks for d in c.diagnostics)]
+        timed = [d.with_(time=float(t_arr[d.worst_sample - f])) for d in own]
+        times.update((id(d), td.time) for d, td in zip(own, timed))
+        keep.extend(own)  # the ids above stay valid while these live
+        chunk = replace(chunk, checks=tuple(checks), plan=replace(p_c, diagnostics=tuple(pd_samples)),
+                        diagnostics=tuple(sorted(timed, key=sort_key)))
+        # summary quantities
+        _join_tool_times(tools, p_c.tool_times)
+        extrema = _merge_extrema(extrema, _extrema_of(chunk))
+        if carry.rho is not None:
+            rho = np.concatenate((carry.rho[:-1], j_c.rho))
+            dt = np.concatenate((carry.dt_tail, dt_c))
+        else:
+            rho, dt = j_c.rho, dt_c
+        if peaks is not None:
+            for i, pk in enumerate(_peaks(rho, dt, machine)):  # the stencils across the cut too
+                peaks[i] = np.fmax(peaks[i], pk)
+        carry = _Carry(s=float(smp_c.s[-1]), t=float(t_arr[-1]), end=float(p_c.cycle_time),
+                       rho=np.array(j_c.rho[-4:]), dt_tail=np.array(dt_c[-3:]))
+        del view, found, checks, smp_c, j_c, p_c, own, timed
+        yield chunk
+        del chunk
+        _release_memory()
+    yield _summary(toolpath, machine, options, int(cum[-1]) + 1, carry.end, tools, peaks,
+                   jerk_checked, check_diags, plan_diags, applicable, titles, extrema, cap, times)
+
+
+def _release_memory() -> None:
+    """Hand the freed heap of the last chunk back to the system (glibc ``malloc_trim``).
+
+    A chunk's arrays are a few MB each: glibc serves them from its heap once its
+    dynamic mmap threshold has risen, and the freed heap then stays resident, so
+    without this the resident size creeps up chunk after chunk.  Elsewhere a no-op.
+    """
+    global _TRIM
+    if _TRIM is None:
+        try:
+            import ctypes
+
+            _TRIM = ctypes.CDLL("libc.so.6").malloc_trim
+        except (OSError, AttributeError):
+            _TRIM = False
+    if _TRIM:
+        _TRIM(0)
+
+
+_TRIM = None
+
+
+def _extrema_of(chunk):
+    from .outputs.report import extrema
+
+    return extrema(chunk) if len(chunk.samples) else None
+
+
+def _summary(toolpath, machine, options, n, cycle, tools, peaks, jerk_checked, check_diags,
+             plan_diags, applicable, titles, extrema, cap, times) -> Summary:
+    from .checks import CheckResult
+
+    def timed(found):
+        out = cap.finish(found)  # same order and length
+        return [d if id(g) not in times else d.with_(time=times[id(g)])
+                for g, d in zip(found, out)]
+
+    checks = []
+    everything = [*toolpath.diagnostics, *timed(plan_diags)]
+    for name, title in titles.items():
+        wide = check_diags.get(("wide", name), [])
+        if wide:  # one per program: the smallest over the chunks (first on ties)
+            codes = {}
+            for d in wide:
+                best = codes.get(d.code)
+                if best is None or (d.value if d.value is not None else np.inf) < best.value:
+                    codes[d.code] = d
+            wide = list(codes.values())
+        found = check_diags.get(name, [])
+        order = lambda d: (d.code, d.first_sample or 0)  # noqa: E731 - the checks' own order
+        checks.append(CheckResult(name, title, tuple(sorted(cap.finish(found) + wide, key=order)),
+                                  applicable=applicable[name]))
+        everything.extend(timed(found))
+        everything.extend(d if id(d) not in times else d.with_(time=times[id(d)]) for d in wide)
+    mode = options.feed_mode
+    util = None if peaks is None else Utilisation(velocity=peaks[0], acceleration=peaks[1],
+                                                  jerk=peaks[2], jerk_checked=jerk_checked)
+    if extrema is not None and "jerk_checked" in extrema:  # the report's, from the whole plan
+        from .outputs.report import _f
+
+        checked = util is not None and util.jerk_checked
+        extrema = {**extrema, "jerk_checked": bool(checked),
+                   "jerk_utilisation": [_f(v) for v in util.jerk] if checked else None}
+    return Summary(source=toolpath.source, machine=machine, options=options, toolpath=toolpath,
+                   n_samples=n, cycle_time=float(cycle), tool_times=tuple(tools),
+                   utilisation=util, mode=mode, checks=tuple(checks),
+                   diagnostics=tuple(sorted(everything, key=sort_key)), extrema=extrema)
+
+
+def run_chunks(path: str, machine=None, options=None, *, text: str | None = None):
+    """Run the chain on one program in chunks: yield chunk Results, then its Summary.
+
+    The program is interpreted whole (the Toolpath costs about 150 bytes per
+    segment); densify, kinematics, the time law and the checks then run on one
+    chunk of about ``options.chunk_samples`` samples at a time, so peak memory
+    depends on the chunk size, not on the program's length.  Each chunk equals
+    ``slice_result(run(...), a, b)`` (docs/architecture.md "Chunks"); the
+    :class:`Summary` equals ``summary_of(run(...))``.
+    """
+    from .gcode import read_program
+    from .machine import default_machine
+    from .pipeline import Options, _within_sample_limit
+
+    options = options or Options()
+    machine = machine or default_machine()
+    toolpath = _within_sample_limit(read_program(path, options.gcode, text=text), options,
+                                    limit=options.max_streamed_samples,
+                                    per_segment=options.max_samples)
+    yield from stream_toolpath(toolpath, machine, options)
