@@ -841,7 +841,18 @@ def _replay_points(geom, L, R, mv, nb, tb, te, mv_run, key_seg, big, run_lo, run
     tq = tb[blk] + lam * (te - tb)[blk]
     run_q = mv_run[blk]
     lo, hi = run_lo[run_q], run_hi[run_q]
-    pos = np.clip(np.searchsorted(key_seg, tq + run_q * big), lo, hi)
+    # a block whose first and last points fall in one segment's window has all its
+    # points there (time grows along a block): search per block, per point only the rest
+    span = te - tb
+    shift = mv_run * big
+    b_lo, b_hi = run_lo[mv_run], run_hi[mv_run]
+    first = np.clip(np.searchsorted(key_seg, tb + (0.5 / nb) * span + shift), b_lo, b_hi)
+    last = np.clip(np.searchsorted(key_seg, tb + ((nb - 0.5) / nb) * span + shift), b_lo, b_hi)
+    pos = np.repeat(first, nb)
+    split = np.flatnonzero(np.repeat(first != last, nb))
+    if len(split):
+        pos[split] = np.clip(np.searchsorted(key_seg, tq[split] + run_q[split] * big),
+                             lo[split], hi[split])
     u = np.clip((tq - R0[pos]) / width[pos], 0.0, 1.0)
     mv_b = mv[blk]
     best = chord_distance(geom, L, R, mv_b - 1, mv_b, lam, seg_ids[pos], u)
