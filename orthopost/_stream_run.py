@@ -474,6 +474,49 @@ def _release_memory() -> None:
 _TRIM = None
 
 
+_CONTACT = re.compile(r"^(?P<names>.+?) (?:touches|touch) the (?P<what>\w+) (?P<rest>.+)$")
+
+
+def _join_contacts(pieces: list, times: dict) -> list:
+    """CL001 contact runs of all chunks, with the pieces a cut split joined again.
+
+    A contact run is a run of consecutive samples (across segments) where a body
+    meets one fixture (``geometry.interference.contacts``); a cut splits it into a
+    piece ending at a chunk's last sample and one starting at the next sample of
+    the next chunk.  The joined run spans both, has the deeper piece's worst sample,
+    depth and wording, the bodies of both (in the interference check's order) and
+    the first piece's line.  Returned fixture by fixture (the order of their first
+    contact), each in program order, as the whole-file check lists them.
+    """
+    from .geometry.interference import BODY_NAMES
+
+    def fixture(d):
+        m = _CONTACT.match(d.message)
+        return (m.group("what"), m.group("rest").split(": penetration")[0]) if m else d.message
+
+    runs: dict = {}
+    for d in pieces:
+        prev = runs.setdefault(fixture(d), [])
+        if prev and prev[-1].last_sample + 1 == d.first_sample:
+            a = prev[-1]
+            deep = a if a.value >= d.value else d
+            ma, md, mw = _CONTACT.match(a.message), _CONTACT.match(d.message), _CONTACT.match(
+                deep.message)
+            names = set(ma.group("names").split(", ")) | set(md.group("names").split(", "))
+            names = [b for b in BODY_NAMES if b in names]
+            verb = "touches" if len(names) == 1 else "touch"
+            joined = a.with_(message=f"{', '.join(names)} {verb} the {mw.group('what')} "
+                                     f"{mw.group('rest')}",
+                             last_sample=d.last_sample, worst_sample=deep.worst_sample,
+                             value=deep.value)
+            if id(deep) in times:
+                times[id(joined)] = times[id(deep)]
+            prev[-1] = joined
+        else:
+            prev.append(d)
+    return [d for group in runs.values() for d in group]
+
+
 def _extrema_of(chunk):
     from .outputs.report import extrema
 
@@ -493,17 +536,21 @@ def _summary(toolpath, machine, options, n, cycle, tools, peaks, jerk_checked, c
     everything = [*toolpath.diagnostics, *timed(plan_diags)]
     for name, title in titles.items():
         wide = check_diags.get(("wide", name), [])
-        if wide:  # one per program: the smallest over the chunks (first on ties)
-            codes = {}
-            for d in wide:
-                best = codes.get(d.code)
-                if best is None or (d.value if d.value is not None else np.inf) < best.value:
-                    codes[d.code] = d
-            wide = list(codes.values())
+        margins = [d for d in wide if d.code == "WS001"]
+        wide = [d for d in wide if d.code != "WS001"]
+        if margins:  # one per program: the smallest over the chunks (first on ties)
+            best = margins[0]
+            for d in margins[1:]:
+                if (d.value if d.value is not None else np.inf) < best.value:
+                    best = d
+            margins = [best]
+        contacts = _join_contacts([d for d in wide if d.code == "CL001"], times)
+        wide = [d for d in wide if d.code != "CL001"] + margins
         found = check_diags.get(name, [])
         order = lambda d: (d.code, d.first_sample or 0)  # noqa: E731 - the checks' own order
-        checks.append(CheckResult(name, title, tuple(sorted(cap.finish(found) + wide, key=order)),
-                                  applicable=applicable[name]))
+        listed = sorted(cap.finish(found) + wide, key=order) + contacts  # fixture by fixture
+        checks.append(CheckResult(name, title, tuple(listed), applicable=applicable[name]))
+        wide = wide + contacts
         everything.extend(timed(found))
         everything.extend(d if id(d) not in times else d.with_(time=times[id(d)]) for d in wide)
     mode = options.feed_mode

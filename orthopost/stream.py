@@ -42,7 +42,8 @@ Result.  The conventions (also in /work/notes/chunks.md):
   segments, with **whole-program sample indices** and ``time`` set (local
   index = ``d.worst_sample - span.first_sample``).  Diagnostics without
   samples (the interpreter's, the time law's AV004 feed reductions) and those
-  about the program as a whole (:data:`PROGRAM_CODES`: the WS001 margin) are
+  about the program as a whole (:data:`PROGRAM_CODES`: the WS001 margin; the
+  CL001 contacts, whose runs of samples cross segments and so cuts) are
   only in the Summary, and so is the toolpath's ``diagnostics`` tuple (a chunk's is
   empty).  A chunk's diagnostics never carry the "(N more such places not
   listed)" suffix of the per-program cap (``orthopost._runs.MAX_RUNS``): the
@@ -72,7 +73,7 @@ __all__ = ["Span", "Summary", "summary_of", "slice_result", "run_chunks", "strea
 
 #: diagnostics about the program as a whole (one per program, found by comparing every
 #: sample): only in the Summary, like those without samples
-PROGRAM_CODES = frozenset({"WS001"})
+PROGRAM_CODES = frozenset({"WS001", "CL001"})  # CL001: contact runs cross segments and cuts
 
 #: The suffix the per-program cap appends to the last listed diagnostic of a kind.
 MORE_SUFFIX = re.compile(r" \((\d+) more such places not listed\)$")

@@ -164,3 +164,25 @@ def test_the_streamed_sample_limit_is_per_move_and_per_program():
     assert summary.n_samples > 400  # more than the whole-file limit: streaming takes it
     tight = replace(ok, max_streamed_samples=1000)
     assert "GC023" in {d.code for d in list(run_chunks("p", options=tight, text=text))[-1].diagnostics}
+
+
+def test_fixture_collisions_stream_too():
+    """The collision check (CL codes: runs of samples where a body meets a fixture mesh)."""
+    trimesh = pytest.importorskip("trimesh")
+    from orthopost.geometry.fixture import fixture_from_triangles
+
+    box = trimesh.creation.box(bounds=[[-40, -40, -70], [40, 40, -8]])
+    fx = fixture_from_triangles(box.triangles, "box.stl")
+    text = programs()["pocket.ngc"]  # cuts down to Z-15: into the box
+    opts = replace(Options(), fixtures=(fx,), chunk_samples=60)
+    whole = run("p", options=opts, text=text)
+    assert any(d.code.startswith("CL") for d in whole.diagnostics)
+    out = list(run_chunks("p", options=opts, text=text))
+    cuts = [c.span.first_sample for c in out[1:-1]]
+    crossing = [d for d in whole.diagnostics if d.code == "CL001"
+                and any(d.first_sample <= f < d.last_sample for f in cuts)]
+    assert crossing  # a contact run that the cuts split: the Summary joins it again
+    for c in out[:-1]:
+        a = c.span.first_segment
+        same(c, slice_result(whole, a, a + len(c.toolpath)), f"chunk {a}")
+    same(out[-1], summary_of(whole), "summary")
