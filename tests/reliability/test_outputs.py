@@ -29,7 +29,8 @@ from tests.reliability._util import ORTHOPOST, hsm_program
 
 OUTPUTS = {"program": "out.ngc", "trace": "out.mcap", "report": "out.json", "samples": "out.npz"}
 #: atomic.py's temporary name: mkstemp(prefix=".<basename>.", suffix=".tmp"), 8 random characters
-TMP_RE = re.compile(r"^\.(?P<name>.+)\.[A-Za-z0-9_]{8}\.tmp$")
+# an output's temporary file, or the joint-space program's spooled body (JointProgramWriter)
+TMP_RE = re.compile(r"^\.(?P<name>.+?)\.[A-Za-z0-9_]{8}(\.body)?\.tmp$")
 
 
 def post_args(src: Path, out: Path) -> list[str]:
