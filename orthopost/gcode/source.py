@@ -105,14 +105,19 @@ def read_program(path: str, options: GcodeOptions = GcodeOptions(), *, text: str
     # a large file: hashed in a thread (hashlib releases the GIL) while it is decoded and
     # interpreted; the Toolpath then gets the hash (its Source is the only place it goes)
     digest: list = []
-    hasher = threading.Thread(target=lambda: digest.append(hashlib.sha256(data).hexdigest()),
-                              name="read_program-sha256", daemon=True)
+
+    def hash_bytes(raw: bytes):
+        digest.append(hashlib.sha256(raw).hexdigest())
+
+    hasher = threading.Thread(target=hash_bytes, args=(data,), name="read_program-sha256",
+                              daemon=True)
     hasher.start()
     try:
         decoded, diags = decode(data, name)
         if decoded is None:
             hasher.join()
             return empty_toolpath(name, digest[0], diags, data.count(b"\n") + 1)
+        del data  # the bytes are not needed any more (the hasher holds them while it runs)
         tp = interpret(decoded, name, options, sha256=_PENDING)
     finally:
         hasher.join()
