@@ -50,7 +50,8 @@ from ..gcode.toolpath import SegmentKind
 from .plan import Constraint
 
 __all__ = ["Axes", "AffineBounds", "feed_caps", "velocity_caps", "curvature_caps", "bound_terms",
-           "evaluate_bounds", "pair_steps", "SampleBounds", "sample_bounds", "chord_at", "feed_caps_sqr", "CHUNK"]
+           "evaluate_bounds", "pair_steps", "SampleBounds", "sample_bounds", "chord_at",
+           "feed_caps_sqr", "CHUNK"]
 
 #: Samples per chunk of the constraint building: the (q, CHUNK) temporaries
 #: stay in the L2 cache, and only the results are full length.
@@ -124,7 +125,7 @@ class AffineBounds:
     def dec_beta(self) -> np.ndarray:
         return np.maximum(-self.beta, 0.0)
 
-    def take(self, cols) -> "AffineBounds":
+    def take(self, cols) -> AffineBounds:
         """The bounds of columns ``cols`` only."""
         return AffineBounds(alpha=self.alpha[:, cols], beta=self.beta[:, cols])
 

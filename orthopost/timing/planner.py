@@ -500,7 +500,7 @@ def solve(problem: Problem, iterations: int = ITERATIONS, chunk: int | None = No
         def cap(sl, x_hat=x_hat):
             return np.minimum(top[sl], x_hat[sl], out=sc.buf[9][:sl.stop - sl.start])
 
-        def timed(lo, hi, cur=cur):
+        def timed(lo, hi, cur=cur, state=state, t_region=t_region):
             s0, s1 = max(lo - 1, 0), hi - 1  # steps whose both ends are final
             if s1 <= s0:
                 return
