@@ -146,11 +146,8 @@ def _run(text, file, options, sha256):
     opts = options if options is not None else GcodeOptions()
     _need(text.isascii(), "non-ASCII text")
     _need("\r" not in text, "a carriage return (interpret() takes LF text)")
-    # before tokenizing (~24 bytes of arrays per character): a line over the limit is the
-    # general interpreter's GC010, which never lexes it
-    nl = np.flatnonzero(np.frombuffer(text.encode("ascii"), np.uint8) == 10)
-    longest = int(np.diff(nl, prepend=-1, append=len(text)).max()) - 1 if len(text) else 0
-    _need(longest <= opts.max_line_length, "a line longer than max_line_length")
+    # a line over the limit is the general interpreter's GC010: the tokenizer refuses it
+    # (Bail) while cutting the text into chunks and in each chunk, before any large array
     tools = {}
     if opts.tool_table:  # a table with a problem is the general interpreter's (it reports it)
         from .tooltable import read_tool_table
