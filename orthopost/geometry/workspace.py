@@ -371,7 +371,8 @@ class Margin:
     segment : int, its toolpath segment
     line, column : int, its source position (1-based)
     file : str, the program's path
-    margins : (n,) float64, mm, the margin of every sample
+    margins : (n,) float64, mm, the margin of every sample measured (NaN where
+        the path's length bounds it well above the worst: see :func:`program_margin`)
     """
 
     value: float
@@ -388,12 +389,55 @@ class Margin:
                 f"{where} (sample {self.sample}, line {self.line})")
 
 
+#: path length (mm) between the samples measured first by :func:`_pruned_margins`
+PRUNE_STEP = 2.0
+#: how much faster than the path the first-order margin is allowed to change there
+#: (the true distance to the edge changes at most as fast: 1 mm per mm)
+PRUNE_SLOPE = 1.5
+
+
+def _pruned_margins(p_k, s, machine):
+    """First-order margins (n,) of the samples that could be among the worst, NaN elsewhere.
+
+    The distance to the edge changes by at most the distance moved, and a sample
+    between two measured ones ``a``, ``b`` (path length ``Δs`` apart) is within
+    ``s_i - s_a`` of one and ``s_b - s_i`` of the other, so its margin is at least
+    ``(m_a + m_b - Δs) / 2``.  Samples every :data:`PRUNE_STEP` mm of path (and
+    the path's ends) are measured first; a stretch between two of them is measured
+    sample by sample only if that bound (with slope :data:`PRUNE_SLOPE`, for the
+    first-order estimate's own error) reaches 30 % + 1 mm above the smallest
+    measured (the candidates' window of :func:`program_margin`).  Where the
+    path is long and away from the edge this measures a few percent of the samples.
+    """
+    n = len(p_k)
+    if n <= 2:
+        return boundary_margin(p_k, machine)
+    cell = np.floor((s - s[0]) / PRUNE_STEP)
+    first = np.flatnonzero(np.diff(cell) > 0) + 1
+    keep = np.unique(np.concatenate(([0], first, [n - 1])))
+    out = np.full(n, np.nan)
+    out[keep] = boundary_margin(p_k[keep], machine)
+    mk = np.where(np.isfinite(out[keep]), out[keep], -np.inf)  # unknown: measure around it
+    low = np.min(mk)
+    window = low + 0.3 * abs(low) + 1.0 if np.isfinite(low) else np.inf
+    a, b = keep[:-1], keep[1:]
+    lower = 0.5 * (mk[:-1] + mk[1:] - PRUNE_SLOPE * (s[b] - s[a]))
+    todo = (b - a > 1) & ~(lower > window)
+    if todo.any():
+        lo, counts = a[todo] + 1, b[todo] - a[todo] - 1  # the samples strictly between
+        offset = np.repeat(lo - np.concatenate(([0], np.cumsum(counts)[:-1])), counts)
+        idx = offset + np.arange(int(counts.sum()))
+        out[idx] = boundary_margin(p_k[idx], machine)
+    return out
+
+
 def program_margin(result) -> Margin | None:
     """Smallest margin of a pipeline :class:`~orthopost.pipeline.Result` to the conditioned edge.
 
     Uses ``result.joints.p_k`` (the samples in K) and ``result.machine``;
-    ``None`` when the program has no samples.  Every sample gets the
-    first-order margin of :func:`boundary_margin`; the candidates for the worst
+    ``None`` when the program has no samples.  The samples get the
+    first-order margin of :func:`boundary_margin` where they could be among the worst
+    (:func:`_pruned_margins`: exact pruning by the path's length); the candidates for the worst
     (first-order margin within 30 % + 1 mm of the smallest, at most
     :data:`_CANDIDATES` distinct positions) are then measured by
     :func:`refine_margin`, and ``margins`` holds those refined values.
@@ -402,7 +446,7 @@ def program_margin(result) -> Margin | None:
     if not len(p_k):
         return None
     machine = result.machine
-    margins = boundary_margin(p_k, machine)
+    margins = _pruned_margins(p_k, np.asarray(result.samples.s, dtype=np.float64), machine)
     finite = np.where(np.isfinite(margins), margins, np.inf)
     worst = int(np.argmin(finite))
     if finite[worst] > 0:

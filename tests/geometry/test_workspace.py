@@ -144,4 +144,53 @@ def test_program_margin_names_the_worst_line(machine):
     assert m.line == 4 and m.file == "m.ngc"
     assert m.value == pytest.approx(3.45, abs=0.02)
     assert np.allclose(samples.p[m.sample], near)
-    assert m.margins.shape == (len(samples),) and m.margins.min() == m.value
+    assert m.margins.shape == (len(samples),) and np.nanmin(m.margins) == m.value
+
+
+def pruned_first(result):
+    """Path length (mm) of the worst sample when every sample is measured."""
+    m = boundary_margin(result.joints.p_k, result.machine)
+    return float(result.samples.s[int(np.nanargmin(m))])
+
+
+def _result_of(machine, recs, max_step=0.1):
+    tp = toolpath_from_records(recs, Source("m.ngc", "", 9))
+    samples = densify(tp, max_step)
+    return SimpleNamespace(toolpath=tp, samples=samples, joints=evaluate(samples, machine),
+                           machine=machine)
+
+
+@pytest.mark.parametrize("case", ["hsm", "grazing line"])
+def test_pruned_margin_equals_measuring_every_sample(machine, monkeypatch, case):
+    """Pruning by path length (the distance to the edge changes no faster than the tool
+    moves) measures a fraction of the samples and finds the same worst sample and value
+    as measuring every one of them (PRUNE_STEP ~ 0)."""
+    import os
+    import sys
+
+    from orthopost.geometry import workspace as ws
+    from orthopost.gcode import interpret
+
+    if case == "hsm":
+        sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "..", "bench"))
+        from gen_hsm import generate
+
+        tp = interpret(generate(3000, seed=5), "hsm.ngc")
+        samples = densify(tp, 0.1)
+        result = SimpleNamespace(toolpath=tp, samples=samples, joints=evaluate(samples, machine),
+                                 machine=machine)
+    else:  # out to 2.45 mm from the stroke end and back: the closest sample lies between two
+        # of those measured first (s = 54.25 mm, measured every 2 mm)
+        start, near, back = (-100.0, 26.75, 26.75), (-154.25, 26.75, 26.75), (-100.0, 31.75, 26.75)
+        result = _result_of(machine, [
+            dict(kind=SegmentKind.LINE, start=start, end=near, line=3, feed=600),
+            dict(kind=SegmentKind.LINE, start=near, end=back, line=4, feed=600)])
+        assert pruned_first(result) % 2.0 != 0.0
+    pruned = program_margin(result)
+    measured = np.isfinite(pruned.margins)
+    monkeypatch.setattr(ws, "PRUNE_STEP", 1e-12)
+    every = program_margin(result)
+    assert np.isfinite(every.margins).all()
+    assert (pruned.sample, pruned.value, pruned.line) == (every.sample, every.value, every.line)
+    assert measured.mean() < 0.5  # it did prune
+    assert np.array_equal(pruned.margins[measured], every.margins[measured])
