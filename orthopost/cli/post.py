@@ -29,9 +29,9 @@ from ._run import exit_code, guarded, make_options, pipeline_options, summarize
 @click.option("--comments/--no-comments", default=False, help="Carry source comments over.")
 @click.option("--force", is_flag=True,
               help="Write the joint-space program even when a check fails (never on bad input).")
-@click.option("--stream/--no-stream", default=False, show_default=True,
-              help="Process and write the program in chunks: memory no longer grows with its "
-                   "length (the same outputs).")
+@click.option("--stream/--no-stream", default=True, show_default=True,
+              help="Process and write the program in chunks, so memory does not grow with the "
+                   "number of samples; --no-stream runs it whole (same verdict and program).")
 @machine_option
 @pipeline_options
 @fixture_options

@@ -325,13 +325,8 @@ def _path_derivatives(X, S, tangent, curvature, out, frame, ws) -> None:
     """
     k = X.shape[1]
     V, XV = ws.m("V", 5, k), ws.m("XV", 5, k)
-    frame.vectors(tangent, V[:3])
-    V[3:] = V[:2]
-    np.multiply(X[1:5], V[1:5], out=XV[1:5])
     d1 = out["drho_ds"]
-    np.multiply(S[:3], V[:3], out=d1)
-    np.subtract(d1, XV[1:4], out=d1)
-    np.subtract(d1, XV[2:5], out=d1)
+    _legs_dot(X, S, frame, tangent, V, XV, d1)  # a_i . t
     np.divide(d1, S[:3], out=d1)
     W = ws.m("T3", 3, k)  # |rho'_i e_i - t|²
     np.subtract(d1, V[:3], out=W)
@@ -339,12 +334,18 @@ def _path_derivatives(X, S, tangent, curvature, out, frame, ws) -> None:
     np.multiply(V[1:5], V[1:5], out=XV[1:5])
     np.add(W, XV[1:4], out=W)
     np.add(W, XV[2:5], out=W)
-    frame.vectors(curvature, V[:3])
-    V[3:] = V[:2]
-    np.multiply(X[1:5], V[1:5], out=XV[1:5])
     d2 = out["d2rho_ds2"]
-    np.multiply(S[:3], V[:3], out=d2)
-    np.subtract(d2, XV[1:4], out=d2)
-    np.subtract(d2, XV[2:5], out=d2)
+    _legs_dot(X, S, frame, curvature, V, XV, d2)  # a_i . C
     np.subtract(d2, W, out=d2)
     np.divide(d2, S[:3], out=d2)
+
+
+def _legs_dot(X, S, frame, vectors, V, XV, dst) -> None:
+    """``a_i . v = s_i v_i - x_{i+1} v_{i+1} - x_{i+2} v_{i+2}`` (3, k) into ``dst``, with ``v``
+    the kinematic-frame components of ``vectors``, left (cyclically extended) in ``V`` (5, k)."""
+    frame.vectors(vectors, V[:3])
+    V[3:] = V[:2]
+    np.multiply(X[1:5], V[1:5], out=XV[1:5])
+    np.multiply(S[:3], V[:3], out=dst)
+    np.subtract(dst, XV[1:4], out=dst)
+    np.subtract(dst, XV[2:5], out=dst)

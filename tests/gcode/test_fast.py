@@ -576,12 +576,9 @@ def test_generated_programs_with_tools(text):
 _NOISE = list("GMXYZIJKRFSNPTgmxyz0123456789.-+ ()\n;%/#[]\tABO")
 
 
-@settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(st.integers(0, 10**6), st.lists(st.tuples(st.floats(0, 1), st.integers(0, 10**6),
-                                                 st.sampled_from(_NOISE)), min_size=1,
-                                       max_size=4))
-def test_mutated_programs(seed, edits):
-    s = list(gen_hsm.generate(30, seed=seed, inch=seed % 3 == 0, line_numbers=seed % 2 == 0))
+def mutated(text: str, edits) -> str:
+    """``text`` with the (op, at, char) edits applied: insert, delete or replace a character."""
+    s = list(text)
     for op, at, ch in edits:
         i = at % len(s)
         if op < 0.4:
@@ -590,7 +587,16 @@ def test_mutated_programs(seed, edits):
             del s[i]
         else:
             s[i] = ch
-    text = "".join(s)
+    return "".join(s)
+
+
+@settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.integers(0, 10**6), st.lists(st.tuples(st.floats(0, 1), st.integers(0, 10**6),
+                                                 st.sampled_from(_NOISE)), min_size=1,
+                                       max_size=4))
+def test_mutated_programs(seed, edits):
+    text = mutated(gen_hsm.generate(30, seed=seed, inch=seed % 3 == 0, line_numbers=seed % 2 == 0),
+                   edits)
     fast = try_fast(text)
     if fast is not None:
         assert not differences(fast, interpret(text, fast=False))

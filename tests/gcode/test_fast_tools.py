@@ -21,8 +21,15 @@ from hypothesis import strategies as st
 from orthopost.gcode import GcodeOptions, interpret
 from orthopost.gcode.fast import explain, try_fast
 
-from .test_fast import (NCFILES, TOOL_OFFSETS, TOOL_OPTIONS, assert_same, differences,
-                        gen_hsm)
+from .test_fast import (
+    NCFILES,
+    TOOL_OFFSETS,
+    TOOL_OPTIONS,
+    assert_same,
+    differences,
+    gen_hsm,
+    mutated,
+)
 
 Z1, Z2 = TOOL_OFFSETS[1][2], TOOL_OFFSETS[2][2]  # 10.5, -3.25 mm
 X2 = TOOL_OFFSETS[2][0]  # 0.1 mm
@@ -52,7 +59,7 @@ def test_cam_header_tool_and_offset():
 def test_offset_round_trip_of_absent_axes():
     # an axis the block does not name goes through program coordinates: (m - o) + o
     z = 1.1 + Z1
-    tp = same(f"T1 M6 G43 H1\nG0 Z1.1\nT2 M6\nG43\nX1\nY2\nG43 H0\nX3\nG49\nY4\nM2\n")
+    tp = same("T1 M6 G43 H1\nG0 Z1.1\nT2 M6\nG43\nX1\nY2\nG43 H0\nX3\nG49\nY4\nM2\n")
     want_z = [z, (z - Z2) + Z2, (((z - Z2) + Z2) - Z2) + Z2]
     assert tp.end[:3, 2].tolist() == want_z
     assert tp.end[1, 0] == 1.0 + X2  # T2 also has an X offset
@@ -260,17 +267,8 @@ _NOISE = list("GMXYZIJKRFSNHPQTgmxyzt0123456789.-+ ()\n;%")
                                        max_size=4))
 def test_mutated_header_programs(seed, edits):
     """Whatever the fast path accepts of a mutated tool-change program, it reads as the general."""
-    s = list(gen_hsm.generate(40, seed=seed, inch=seed % 3 == 0, line_numbers=seed % 2 == 0,
-                              header=True))
-    for op, at, ch in edits:
-        i = at % len(s)
-        if op < 0.4:
-            s.insert(i, ch)
-        elif op < 0.7:
-            del s[i]
-        else:
-            s[i] = ch
-    text = "".join(s)
+    text = mutated(gen_hsm.generate(40, seed=seed, inch=seed % 3 == 0, line_numbers=seed % 2 == 0,
+                                    header=True), edits)
     fast = try_fast(text, options=TOOL_OPTIONS)
     if fast is not None:
         assert not differences(fast, interpret(text, options=TOOL_OPTIONS, fast=False))

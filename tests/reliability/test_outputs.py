@@ -115,7 +115,11 @@ def test_signals_at_random_moments_leave_old_or_new_outputs_never_partial(kill_s
             p.wait(timeout=60)
         if sig == signal.SIGINT:  # Ctrl-C: a message and exit 130, never a traceback
             stderr = err.read_text()
-            assert "Traceback" not in stderr, stderr
+            # ... once orthopost's code runs: a signal inside the interpreter's own start-up
+            # (importing numpy and the package, ~0.1 s) gets Python's KeyboardInterrupt report
+            starting = (stderr.rstrip().endswith("KeyboardInterrupt") and "orthopost/cli" not in
+                        stderr and "<frozen runpy>" in stderr)
+            assert "Traceback" not in stderr or starting, stderr
             # -SIGINT: the signal came during Python's start-up, before any handler existed
             assert p.returncode in (0, 130, -signal.SIGINT), (p.returncode, stderr)
             if p.returncode == 130:
