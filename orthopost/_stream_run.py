@@ -383,6 +383,7 @@ def stream_toolpath(toolpath: Toolpath, machine, options):
     extrema = None
     peaks = [np.zeros(3), np.zeros(3), np.zeros(3)]
     jerk_checked = False
+    best_margin = None  # the smallest WS001 margin of the chunks so far (mm)
     for (a, b), (wa, wb) in zip(zip(edges[:-1], edges[1:]), windows):
         a, b, wa, wb = int(a), int(b), int(wa), int(wb)
         chunk, pd_samples, pd_program, dt_c, util_w = _window_chunk(
@@ -404,7 +405,7 @@ def stream_toolpath(toolpath: Toolpath, machine, options):
         checks = []
         if len(view[0]):
             found = run_checks(chunk.toolpath, *view, machine, fixtures=options.fixtures,
-                               margin=options.workspace_margin)
+                               margin=options.workspace_margin, margin_to_beat=best_margin)
         else:  # no samples of its own (dwells only): nothing to check, as the first chunk said
             found = tuple(CheckResult(k, titles[k], (), applicable=applicable[k]) for k in titles)
         for c in found:
@@ -413,6 +414,8 @@ def stream_toolpath(toolpath: Toolpath, machine, options):
             mine, wide = [], []
             for d in c.diagnostics:
                 d = _shift(d, by)
+                if d.code == "WS001" and d.value is not None:
+                    best_margin = d.value if best_margin is None else min(best_margin, d.value)
                 (wide if d.code in PROGRAM_CODES or d.worst_sample is None else mine).append(d)
             mine = cap.take(mine)
             for d in wide:

@@ -30,13 +30,15 @@ CHECKS = {
 
 
 def run_checks(toolpath, samples, joints, plan, machine, only=None, *, fixtures=(),
-               margin=False) -> tuple[CheckResult, ...]:
+               margin=False, margin_to_beat=None) -> tuple[CheckResult, ...]:
     """Run every check (or those named in ``only``) and return their results in order.
 
     ``fixtures`` (orthopost.geometry.fixture.Fixture objects) enable the
-    collision check; ``margin`` the workspace-margin measurement.
+    collision check; ``margin`` the workspace-margin measurement;
+    ``margin_to_beat`` (mm), the smallest margin of the program's other chunks so far.
     """
-    ctx = CheckContext(toolpath, samples, joints, plan, machine, tuple(fixtures), margin)
+    ctx = CheckContext(toolpath, samples, joints, plan, machine, tuple(fixtures), margin,
+                       margin_to_beat)
     out = []
     for name, (title, fn) in CHECKS.items():
         if only is not None and name not in only:

@@ -25,6 +25,9 @@ class CheckContext:
     machine: object
     fixtures: tuple = ()
     margin: bool = False
+    #: the smallest margin found so far elsewhere in the same program (mm; streamed chunks):
+    #: the margin's ray casting runs only where this part's first-order worst could beat it
+    margin_to_beat: float | None = None
 
 
 @dataclass(frozen=True)

@@ -28,7 +28,7 @@ def check_margin(ctx) -> list | None:
         return None
     from ..geometry.workspace import program_margin
 
-    m = program_margin(ctx)
+    m = program_margin(ctx, beat=ctx.margin_to_beat)
     if m is None:
         return []
     return [make("WS001", m.message(), file=m.file, line=m.line, column=m.column,

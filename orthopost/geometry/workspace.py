@@ -419,7 +419,7 @@ def _pruned_margins(p_k, s, machine):
     out[keep] = boundary_margin(p_k[keep], machine)
     mk = np.where(np.isfinite(out[keep]), out[keep], -np.inf)  # unknown: measure around it
     low = np.min(mk)
-    window = low + 0.3 * abs(low) + 1.0 if np.isfinite(low) else np.inf
+    window = _window(low) if np.isfinite(low) else np.inf
     a, b = keep[:-1], keep[1:]
     lower = 0.5 * (mk[:-1] + mk[1:] - PRUNE_SLOPE * (s[b] - s[a]))
     todo = (b - a > 1) & ~(lower > window)
@@ -431,7 +431,12 @@ def _pruned_margins(p_k, s, machine):
     return out
 
 
-def program_margin(result) -> Margin | None:
+def _window(low: float) -> float:
+    """The candidates' window above the smallest first-order margin ``low``: 30 % + 1 mm."""
+    return low + 0.3 * abs(low) + 1.0
+
+
+def program_margin(result, *, beat: float | None = None) -> Margin | None:
     """Smallest margin of a pipeline :class:`~orthopost.pipeline.Result` to the conditioned edge.
 
     Uses ``result.joints.p_k`` (the samples in K) and ``result.machine``;
@@ -441,6 +446,11 @@ def program_margin(result) -> Margin | None:
     (first-order margin within 30 % + 1 mm of the smallest, at most
     :data:`_CANDIDATES` distinct positions) are then measured by
     :func:`refine_margin`, and ``margins`` holds those refined values.
+
+    ``beat`` (mm): the smallest margin already found in other parts of the same program
+    (a streamed run's earlier chunks).  Where this part's first-order worst lies above the
+    candidates' window of ``beat`` it cannot be the program's worst, and the ray casting
+    (~0.1-0.5 s) is skipped: the first-order value is returned.
     """
     p_k = np.asarray(result.joints.p_k, dtype=np.float64)
     if not len(p_k):
@@ -449,10 +459,11 @@ def program_margin(result) -> Margin | None:
     margins = _pruned_margins(p_k, np.asarray(result.samples.s, dtype=np.float64), machine)
     finite = np.where(np.isfinite(margins), margins, np.inf)
     worst = int(np.argmin(finite))
-    if finite[worst] > 0:
+    could_win = beat is None or finite[worst] <= _window(beat)
+    if finite[worst] > 0 and could_win:
         # the first-order margins are ~exact when small but can be ~10 % off at 40 mm:
         # cast rays from the candidates that could be the worst, and take the best of those
-        cand = np.nonzero(finite <= 1.3 * finite[worst] + 1.0)[0]
+        cand = np.nonzero(finite <= _window(finite[worst]))[0]
         _, first = np.unique(np.round(p_k[cand], 1), axis=0, return_index=True)
         cand = cand[np.sort(first)]
         cand = cand[np.argsort(finite[cand], kind="stable")[:_CANDIDATES]]

@@ -186,3 +186,29 @@ def test_fixture_collisions_stream_too():
         a = c.span.first_segment
         same(c, slice_result(whole, a, a + len(c.toolpath)), f"chunk {a}")
     same(out[-1], summary_of(whole), "summary")
+
+
+def test_the_margin_ray_casts_only_chunks_that_can_hold_the_worst(monkeypatch):
+    """WS001 streamed: each chunk's ray casting (the exact margin, ~0.1-0.5 s) runs only if
+    its first-order worst could beat the smallest margin of the chunks before it; the
+    program's margin is still the whole-file run's."""
+    from orthopost.geometry import workspace as ws
+
+    calls = []
+    real = ws.refine_margin
+
+    def counting(*args, **kwargs):
+        calls.append(1)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(ws, "refine_margin", counting)
+    whole, out = _run("pocket.ngc", None, True, 60)  # the whole-file run, then the streamed one
+    chunks, summary = out[:-1], out[-1]
+    streamed_calls = len(calls) - 1
+    assert len(chunks) >= 10
+    assert 1 <= streamed_calls < len(chunks)  # (14 chunks, 8 ray casts here)
+    ws1 = [d for d in summary.diagnostics if d.code == "WS001"]
+    ref = [d for d in whole.diagnostics if d.code == "WS001"]
+    assert len(ws1) == len(ref) == 1
+    assert (ws1[0].value, ws1[0].line, ws1[0].worst_sample) == (ref[0].value, ref[0].line,
+                                                                  ref[0].worst_sample)
