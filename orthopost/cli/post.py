@@ -31,7 +31,8 @@ from ._run import exit_code, guarded, make_options, pipeline_options, summarize
               help="Write the joint-space program even when a check fails (never on bad input).")
 @click.option("--stream/--no-stream", default=True, show_default=True,
               help="Process and write the program in chunks, so memory does not grow with the "
-                   "number of samples; --no-stream runs it whole (same verdict and program).")
+                   "number of samples; --no-stream runs it whole (same verdict and diagnostics; "
+                   "the outputs' numbers agree to ~1e-9, a last printed digit may differ).")
 @machine_option
 @pipeline_options
 @fixture_options
