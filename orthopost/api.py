@@ -129,7 +129,7 @@ def post(program: str | PathLike, output: str | PathLike | None, *,
          samples: str | PathLike | None = None, trace_rate: float = 1000.0,
          trace_topics=None, chord_tolerance: float | None = None, comments: bool = False,
          force: bool = False, options: Options | None = None, stream: bool = False,
-         **overrides) -> Report:
+         on_chunk=None, **overrides) -> Report:
     """Check one program and write its outputs.
 
     The joint-space program (``output``) is written only when every check
@@ -143,7 +143,8 @@ def post(program: str | PathLike, output: str | PathLike | None, *,
     With ``stream`` the program runs in chunks (:func:`check`'s ``stream``) and
     every output is written chunk by chunk (:class:`orthopost.outputs.OutputSet`):
     the same files, with memory bounded by ``options.chunk_samples``;
-    ``Report.result`` is then None.
+    ``Report.result`` is then None, and ``on_chunk`` is called with every chunk
+    once the writers have it (e.g. for a progress bar).
     """
     from .outputs import write_outputs
     from .outputs.report import verdict
@@ -153,7 +154,7 @@ def post(program: str | PathLike, output: str | PathLike | None, *,
                               report=report, samples=samples, trace_rate=trace_rate,
                               trace_topics=trace_topics, chord_tolerance=chord_tolerance,
                               comments=comments, force=force,
-                              options=_options(options, overrides))
+                              options=_options(options, overrides), on_chunk=on_chunk)
     rep = check(program, machine=machine, text=text, options=options, **overrides)
     if rep.result is None:
         return rep
@@ -170,7 +171,8 @@ def post(program: str | PathLike, output: str | PathLike | None, *,
 
 
 def _post_streamed(program, output, *, machine, text, trace, report, samples, trace_rate,
-                   trace_topics, chord_tolerance, comments, force, options) -> Report:
+                   trace_topics, chord_tolerance, comments, force, options,
+                   on_chunk=None) -> Report:
     """:func:`post` in chunks: every chunk goes to every writer as it comes."""
     from .diagnostics import Severity
     from .outputs import OutputSet
@@ -191,6 +193,8 @@ def _post_streamed(program, output, *, machine, text, trace, report, samples, tr
                 d.severity >= Severity.ERROR for d in chunk.diagnostics):
             outs.drop_program()  # a check failed: the program will not be written
         outs.add(chunk)
+        if on_chunk is not None:
+            on_chunk(chunk)
 
     try:
         rep = check(program, machine=m, text=text, options=options, stream=True, on_chunk=each)

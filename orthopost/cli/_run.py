@@ -119,3 +119,39 @@ def write_reports(reports, machine, *, json_path=None, junit_path=None, sarif_pa
               for d in write_guarded(p, lambda p, make=make: atomic_write(p, make(), inputs=inputs))]
     print_diagnostics(failed)
     return 2 if failed else 0
+
+
+class LineProgress:
+    """A progress bar on stderr for one streamed program, by source line: advanced to the
+    line of each chunk's last move (``on_chunk``), filled at :meth:`close`.
+
+    Shown only on a terminal and without ``-q``, and only once a program has run for a
+    second (tqdm's ``delay``): short programs print nothing.  ``stream`` (a file object)
+    forces it on, and ``ncols`` fixes its width, for tests (by default it follows the
+    terminal's width).
+    """
+
+    def __init__(self, path: str, *, stream=None, ncols: int | None = None):
+        import sys
+
+        self._bar = None
+        out = stream if stream is not None else sys.stderr
+        if stream is None and (not out.isatty() or quiet()):
+            return
+        from tqdm import tqdm
+
+        self._bar = tqdm(total=None, unit="line", desc=str(path), file=out, delay=1.0,
+                         ncols=ncols, dynamic_ncols=ncols is None, leave=False)
+
+    def __call__(self, chunk) -> None:
+        if self._bar is None:
+            return
+        self._bar.total = chunk.source.n_lines
+        if len(chunk.toolpath):
+            self._bar.update(max(int(chunk.toolpath.line[-1]) - self._bar.n, 0))
+
+    def close(self) -> None:
+        if self._bar is not None:
+            if self._bar.total:
+                self._bar.update(self._bar.total - self._bar.n)
+            self._bar.close()

@@ -7,8 +7,8 @@ import click
 from ._fixture import fixture_options, load_fixtures_or_exit
 from ._jerk import apply_jerk, jerk_option
 from ._options import load_machine_or_exit, machine_option, verbosity_options
-from ._run import (exit_code, guarded, make_options, pipeline_options, report_options,
-                   summarize, write_reports)
+from ._run import (LineProgress, exit_code, guarded, make_options, pipeline_options,
+                   report_options, summarize, write_reports)
 
 
 @click.command("check")
@@ -27,7 +27,8 @@ def command(files, machine_file, max_step, feed_mode, tool_table, block_delete, 
 
     A summary goes to stderr; exit 0 when every check passes, 1 when a check
     fails, 2 on bad input or usage.  FILE may be '-' for standard input.
-    Programs are checked in chunks, so memory does not grow with their length.
+    Programs are checked in chunks, so memory does not grow with their length; on a
+    terminal a progress bar (by source line) shows once a program takes over a second.
 
     \b
     Examples:
@@ -44,7 +45,12 @@ def command(files, machine_file, max_step, feed_mode, tool_table, block_delete, 
     options = apply_jerk(options, feed_mode, jerk_limit)
     reports = []
     for path in files:
-        rep = guarded(lambda: check(path, machine=machine, options=options, stream=True), path)
+        bar = LineProgress(path)
+        try:
+            rep = guarded(lambda: check(path, machine=machine, options=options, stream=True,
+                                        on_chunk=bar), path)
+        finally:
+            bar.close()
         summarize(rep)
         reports.append(rep.to_dict())
     status = write_reports(reports, machine, json_path=json_path, junit_path=junit_path,

@@ -7,7 +7,7 @@ import click
 from ._fixture import fixture_options, load_fixtures_or_exit
 from ._jerk import apply_jerk, jerk_option
 from ._options import load_machine_or_exit, machine_option, verbosity_options
-from ._run import exit_code, guarded, make_options, pipeline_options, summarize
+from ._run import LineProgress, exit_code, guarded, make_options, pipeline_options, summarize
 
 
 @click.command("post")
@@ -45,7 +45,8 @@ def command(file, out_path, trace_path, trace_rate, trace_topics, json_path, sam
 
     The program is written only when every check passes (or with --force when
     only checks failed); the trace and report are written in any case, for
-    review.  Outputs are written atomically and never over an input file.
+    review.  Outputs are written atomically and never over an input file.  On a
+    terminal a progress bar (by source line) shows once a program takes over a second.
 
     \b
     Examples:
@@ -59,10 +60,15 @@ def command(file, out_path, trace_path, trace_rate, trace_topics, json_path, sam
                            fixtures=load_fixtures_or_exit(fixtures))
     options = apply_jerk(options, feed_mode, jerk_limit)
     topics = tuple(t.strip() for t in trace_topics.split(",")) if trace_topics else None
-    rep = guarded(lambda: post(file, out_path, machine=machine, trace=trace_path, report=json_path,
-                               samples=samples_path, trace_rate=trace_rate, trace_topics=topics,
-                               chord_tolerance=chord_tolerance, comments=comments, force=force,
-                               options=options, stream=stream), file)
+    bar = LineProgress(file)
+    try:
+        rep = guarded(lambda: post(file, out_path, machine=machine, trace=trace_path,
+                                   report=json_path, samples=samples_path, trace_rate=trace_rate,
+                                   trace_topics=topics, chord_tolerance=chord_tolerance,
+                                   comments=comments, force=force, options=options,
+                                   stream=stream, on_chunk=bar if stream else None), file)
+    finally:
+        bar.close()
     summarize(rep)
     if out_path not in rep.written:
         why = {"invalid": "bad input", "error": "orthopost could not finish the file"}.get(
