@@ -8,6 +8,8 @@ them, so a missing install step can never pass silently.
 
 from __future__ import annotations
 
+import functools
+import importlib.util
 import os
 import shutil
 from pathlib import Path
@@ -16,6 +18,15 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 SAMPLES = ROOT / "samples" / "programs"
+
+
+@functools.cache
+def gen_hsm():
+    """bench/gen_hsm.py (the CAM-style program generator the tests read) as a module."""
+    spec = importlib.util.spec_from_file_location("gen_hsm", ROOT / "bench" / "gen_hsm.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
 
 
 def _missing(item) -> str | None:

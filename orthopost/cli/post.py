@@ -66,7 +66,7 @@ def command(file, out_path, trace_path, trace_rate, trace_topics, json_path, sam
                                    report=json_path, samples=samples_path, trace_rate=trace_rate,
                                    trace_topics=topics, chord_tolerance=chord_tolerance,
                                    comments=comments, force=force, options=options,
-                                   stream=stream, on_chunk=bar if stream else None), file)
+                                   stream=stream, on_chunk=bar), file)
     finally:
         bar.close()
     summarize(rep)

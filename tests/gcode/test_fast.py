@@ -16,7 +16,6 @@ reads the file, so those programs must still interpret correctly).
 from __future__ import annotations
 
 import atexit
-import importlib.util
 import math
 import os
 import shutil
@@ -30,14 +29,13 @@ from hypothesis import strategies as st
 
 from orthopost.gcode import GcodeOptions, interpret
 from orthopost.gcode.fast import explain, try_fast
+from tests.conftest import gen_hsm as load_gen_hsm
 
 ROOT = Path(__file__).resolve().parents[2]
 SAMPLES = sorted((ROOT / "samples" / "programs").glob("*.ngc"))
 NCFILES = Path("/usr/share/linuxcnc/ncfiles")
 
-_spec = importlib.util.spec_from_file_location("gen_hsm", ROOT / "bench" / "gen_hsm.py")
-gen_hsm = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(gen_hsm)
+gen_hsm = load_gen_hsm()
 
 @pytest.fixture(autouse=True)
 def strict_fast_path(monkeypatch):

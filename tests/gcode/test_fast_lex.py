@@ -6,9 +6,7 @@ with a regex, numbers read with ``float``), independent of the numpy tokenizer.
 
 from __future__ import annotations
 
-import importlib.util
 import re
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,8 +15,8 @@ from hypothesis import strategies as st
 
 from orthopost.gcode import _fast_lex
 from orthopost.gcode._fast_lex import LETTER_ORDER, Bail, tokenize
+from tests.conftest import gen_hsm
 
-ROOT = Path(__file__).resolve().parents[2]
 _COMMENT = re.compile(r"\([^()]*\)|;.*")
 _WORD = re.compile(r"([A-Za-z])([-+]?[0-9.]+)")
 
@@ -77,10 +75,7 @@ def check(text: str, w=None):
 
 
 def _hsm(lines, seed):
-    spec = importlib.util.spec_from_file_location("gen_hsm", ROOT / "bench" / "gen_hsm.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod.generate(lines, seed=seed)
+    return gen_hsm().generate(lines, seed=seed)
 
 
 @pytest.mark.parametrize("threads", [1, 2])

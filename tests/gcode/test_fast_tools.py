@@ -297,41 +297,36 @@ def test_linuxcnc_samples_with_a_tool_table(tmp_path):
 
 
 @pytest.mark.rs274
-def test_fusion_style_program_against_rs274():
-    """G28 G91 Z0, T M6, G43 Z H, G64 P, G4, P turns: the fast path's toolpath matches rs274."""
+def _fast_against_rs274(text: str, table: str, *, inch: bool = False):
+    """The fast path's Toolpath of ``text`` with the tool table ``table`` (inch, as rs274
+    reads tool tables), and its differences from rs274's reading of the same program."""
     import tempfile
 
     from .diff import compare
     from .rs274 import run_rs274
-    table = "T1 P1 Z1.25 D0.25 ;\nT2 P2 Z0.8125 D0.125 ;\n"  # inch, as rs274 reads it
+
     with tempfile.NamedTemporaryFile("w", suffix=".tbl", delete=False) as f:
         f.write(table)
     try:
         opts = GcodeOptions(tool_table=f.name, tool_table_units="inch")
-        tp = try_fast(FUSION, "fusion.ngc", opts)
-        assert tp is not None, explain(FUSION, opts)
-        assert compare(tp, run_rs274(FUSION, tool_table=table)) == []
+        tp = try_fast(text, "prog.ngc", opts)
+        assert tp is not None, explain(text, opts)
+        return tp, compare(tp, run_rs274(text, tool_table=table), inch=inch)
     finally:
         os.unlink(f.name)
+
+
+def test_fusion_style_program_against_rs274():
+    """G28 G91 Z0, T M6, G43 Z H, G64 P, G4, P turns: the fast path's toolpath matches rs274."""
+    table = "T1 P1 Z1.25 D0.25 ;\nT2 P2 Z0.8125 D0.125 ;\n"
+    assert _fast_against_rs274(FUSION, table)[1] == []
 
 
 @pytest.mark.rs274
 def test_header_program_against_rs274():
     """A CAM-style program with tool changes, read by the fast path, matches rs274."""
-    import tempfile
-
-    from .diff import compare
-    from .rs274 import run_rs274
     for inch in (False, True):
         text = gen_hsm.generate(1500, seed=11, inch=inch, line_numbers=False, header=True)
-        table = gen_hsm.tool_table(inch=True)  # rs274 reads tool tables as inch
-        with tempfile.NamedTemporaryFile("w", suffix=".tbl", delete=False) as f:
-            f.write(table)
-        try:
-            opts = GcodeOptions(tool_table=f.name, tool_table_units="inch")
-            tp = try_fast(text, "hsm.ngc", opts)
-            assert tp is not None, explain(text, opts)
-            assert (tp.kind == 3).any() and set(tp.tool.tolist()) == {1, 2}
-            assert compare(tp, run_rs274(text, tool_table=table), inch=inch) == []
-        finally:
-            os.unlink(f.name)
+        tp, diffs = _fast_against_rs274(text, gen_hsm.tool_table(inch=True), inch=inch)
+        assert (tp.kind == 3).any() and set(tp.tool.tolist()) == {1, 2}
+        assert diffs == []

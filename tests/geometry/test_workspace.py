@@ -165,17 +165,12 @@ def test_pruned_margin_equals_measuring_every_sample(machine, monkeypatch, case)
     """Pruning by path length (the distance to the edge changes no faster than the tool
     moves) measures a fraction of the samples and finds the same worst sample and value
     as measuring every one of them (PRUNE_STEP ~ 0)."""
-    import os
-    import sys
-
-    from orthopost.geometry import workspace as ws
     from orthopost.gcode import interpret
+    from orthopost.geometry import workspace as ws
+    from tests.conftest import gen_hsm
 
     if case == "hsm":
-        sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "..", "bench"))
-        from gen_hsm import generate
-
-        tp = interpret(generate(3000, seed=5), "hsm.ngc")
+        tp = interpret(gen_hsm().generate(3000, seed=5), "hsm.ngc")
         samples = densify(tp, 0.1)
         result = SimpleNamespace(toolpath=tp, samples=samples, joints=evaluate(samples, machine),
                                  machine=machine)

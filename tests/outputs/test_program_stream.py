@@ -11,7 +11,6 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import os
-import sys
 
 import numpy as np
 import pytest
@@ -20,10 +19,9 @@ from orthopost.outputs.atomic import OutputRefused
 from orthopost.outputs.program import JointProgramWriter, write_joint_program
 from orthopost.pipeline import Options, run
 from orthopost.stream import slice_result, summary_of
-from tests.conftest import ROOT
+from tests.conftest import gen_hsm
 
-sys.path.insert(0, str(ROOT / "bench"))
-from gen_hsm import generate
+generate = gen_hsm().generate
 
 
 def _dwells_events() -> str:

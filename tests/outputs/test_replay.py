@@ -174,17 +174,11 @@ def test_rs274_reads_every_sample_program_and_its_replay_passes(path):
 def _hsm_result(tmp_path, n_lines=400, seed=3, inch=False):
     """A CAM-style program (bench/gen_hsm.py): short G1 runs, small arcs in three planes,
     helices, rounded coordinates (so arc end radii differ from start radii by ~1 µm)."""
-    import importlib.util
-    from pathlib import Path
-
     from orthopost.pipeline import run
+    from tests.conftest import gen_hsm
 
-    root = Path(__file__).resolve().parents[2]
-    spec = importlib.util.spec_from_file_location("gen_hsm", root / "bench" / "gen_hsm.py")
-    gen = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(gen)
     src = tmp_path / "hsm.ngc"
-    src.write_text(gen.generate(n_lines, seed=seed, inch=inch))
+    src.write_text(gen_hsm().generate(n_lines, seed=seed, inch=inch))
     return run(str(src))
 
 

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import os
 import subprocess
 import sys
@@ -11,7 +10,7 @@ import threading
 import time
 from dataclasses import dataclass
 
-from tests.conftest import ROOT
+from tests.conftest import gen_hsm
 
 __all__ = ["Run", "run_orthopost", "hsm_program", "ORTHOPOST"]
 
@@ -91,7 +90,4 @@ finally:
 
 def hsm_program(n_lines: int, seed: int = 0) -> str:
     """A CAM-like finishing program of ``n_lines`` lines (bench/gen_hsm.py)."""
-    spec = importlib.util.spec_from_file_location("_gen_hsm", ROOT / "bench" / "gen_hsm.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod.generate(n_lines, seed=seed)
+    return gen_hsm().generate(n_lines, seed=seed)

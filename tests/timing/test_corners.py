@@ -85,22 +85,18 @@ def test_passed_corners_of_cam_output_verify():
     """G64 P0.01 CAM output (bench/gen_hsm.py with its tool-change header): every passed
     corner's finite-difference actuator acceleration stays within the limit.  (Once the
     steps next to a passed vertex left it at their own speed, 3-17 % over.)"""
-    import importlib.util
     import os
+    import tempfile
 
     from orthopost.densify import densify
     from orthopost.gcode import GcodeOptions, interpret
     from orthopost.kinematics import evaluate
     from orthopost.timing import plan
+    from tests.conftest import gen_hsm
 
-    here = os.path.join(os.path.dirname(__file__), "..", "..", "bench", "gen_hsm.py")
-    spec = importlib.util.spec_from_file_location("gen_hsm", here)
-    g = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(g)
+    g = gen_hsm()
     m = default_machine()
     text = g.generate(4000, seed=3, header=True)
-    import tempfile
-
     with tempfile.TemporaryDirectory() as d:
         table = os.path.join(d, "tools.tbl")
         with open(table, "w") as f:

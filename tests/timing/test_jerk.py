@@ -6,7 +6,6 @@ differentiated here by divided differences (exact for a cubic on any grid);
 rs274-free gen_hsm output for a CAM-like path.
 """
 
-import importlib.util
 import json
 import math
 from dataclasses import replace
@@ -21,7 +20,7 @@ from orthopost.kinematics import evaluate
 from orthopost.machine import default_machine
 from orthopost.pipeline import Options, run as run_pipeline
 from orthopost.timing import plan
-from tests.conftest import ROOT, SAMPLES
+from tests.conftest import ROOT, SAMPLES, gen_hsm
 
 from ._oracle import K, PathMode, arc, ik, line, toolpath
 
@@ -162,16 +161,11 @@ def test_small_arc_between_lines_respects_every_limit():
     assert p.cycle_time >= p_acc.cycle_time
 
 
-def _gen_hsm():
-    spec = importlib.util.spec_from_file_location("gen_hsm", ROOT / "bench" / "gen_hsm.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
 
 
 @pytest.mark.parametrize("header", [False, True], ids=["G61", "G64-P0.01"])
 def test_cam_output_respects_every_limit(header, tmp_path):
-    g = _gen_hsm()
+    g = gen_hsm()
     text = g.generate(400, seed=5, header=header)
     table = tmp_path / "tools.tbl"
     table.write_text(g.tool_table())
