@@ -1,0 +1,35 @@
+"""orthopost._jit: the shared numba options, and numba kept out of start-up."""
+import subprocess
+import sys
+
+import numpy as np
+
+from orthopost._jit import kernel
+
+
+@kernel
+def _ratio(a, b):
+    out = np.empty(a.shape[0])
+    for i in range(a.shape[0]):
+        out[i] = a[i] / b[i]
+    return out
+
+
+def test_kernel_divides_like_numpy():
+    # error_model="numpy": 1/0 is inf and 0/0 NaN, as numpy gives, not ZeroDivisionError
+    a = np.array([1.0, -1.0, 0.0, 3.0])
+    b = np.array([0.0, 0.0, 0.0, 7.0])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        expected = a / b
+    np.testing.assert_array_equal(_ratio(a, b), expected)
+
+
+def test_start_up_does_not_import_numba():
+    code = ("import sys\n"
+            "from click.testing import CliRunner\n"
+            "import orthopost, orthopost.cli\n"
+            "r = CliRunner().invoke(orthopost.cli.main, ['--help'])\n"
+            "assert r.exit_code == 0, r.output\n"
+            "print('numba' in sys.modules)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
