@@ -161,8 +161,8 @@ def planning_windows(edges: np.ndarray, stops: np.ndarray, path_before: np.ndarr
 
 
 def _rows(obj, cls, rows):
-    """A copy of a per-sample dataclass (PathSamples fields excepted) restricted to ``rows``."""
-    return cls(**{k: np.array(getattr(obj, k)[rows]) for k in cls.__dataclass_fields__})
+    """A per-sample dataclass (PathSamples fields excepted) restricted to ``rows`` (views)."""
+    return cls(**{k: getattr(obj, k)[rows] for k in cls.__dataclass_fields__})
 
 
 def _check_view(smp_c: PathSamples, joints_c: JointSamples, plan_c: Plan, skip_first: bool):
@@ -170,7 +170,7 @@ def _check_view(smp_c: PathSamples, joints_c: JointSamples, plan_c: Plan, skip_f
     if not skip_first:
         return smp_c, joints_c, plan_c
     rows = slice(1, None)
-    seg = np.array(smp_c.segment[1:])
+    seg = smp_c.segment[1:]
     view = PathSamples(p=smp_c.p[rows], tangent=smp_c.tangent[rows],
                        curvature=smp_c.curvature[rows], s=smp_c.s[rows], u=smp_c.u[rows],
                        segment=seg, dwell=smp_c.dwell[rows], seg_first=smp_c.seg_first - 1,
@@ -266,15 +266,17 @@ def _window_chunk(tp: Toolpath, cum, a, b, wa, wb, machine, options, carry: _Car
     f_w, l_w = sample_bounds(smp_w.seg_count, a_w, b_w)
     f = int(cum[a])
     rows = slice(f_w, l_w + 1)
-    smp_c = _cut_samples(smp_w, tp_w, a_w, b_w, f_w, l_w)
+    # views of the window's arrays where the chunk keeps the values as they are (the
+    # window is dropped right after, so they hold about the chunk's memory, uncopied)
+    smp_c = _cut_samples(smp_w, tp_w, a_w, b_w, f_w, l_w, copy=False)
     s_w = smp_w.s[rows]
     smp_c = replace(smp_c, s=s_w - s_w[0] + carry.s if a else np.array(s_w))
     t_w = p_w.t[rows]
     t = t_w - t_w[0] + carry.t if a else np.array(t_w)
     t[0] = carry.end if a else t_w[0]
     seg_time = np.array(p_w.seg_time[a_w:b_w])
-    plan_c = Plan(mode=p_w.mode, t=t, speed=np.array(p_w.speed[rows]),
-                  rho_dot=np.array(p_w.rho_dot[rows]), rho_ddot=np.array(p_w.rho_ddot[rows]),
+    plan_c = Plan(mode=p_w.mode, t=t, speed=p_w.speed[rows],
+                  rho_dot=p_w.rho_dot[rows], rho_ddot=p_w.rho_ddot[rows],
                   seg_time=seg_time, limiting=np.array(p_w.limiting[a_w:b_w]),
                   cycle_time=float(t[-1] + smp_c.dwell[-1]), diagnostics=(),
                   feed_planned=(None if p_w.feed_planned is None
@@ -290,7 +292,7 @@ def _window_chunk(tp: Toolpath, cum, a, b, wa, wb, machine, options, carry: _Car
                 with_samples.append(_shift(d, offset))
         elif _line_owned(d, tp_w, a_w, b_w):
             program_wide.append(d)
-    joints_c = _cut_joints(j_w, f_w, l_w)
+    joints_c = _cut_joints(j_w, f_w, l_w, copy=False)
     chunk = Result(tp.source, machine, options, _cut_toolpath(tp, a, b), smp_c, joints_c, plan_c,
                    (), (), span=Span(a, f, b == len(tp)))
     # motion time of each step, from the window's own clock (smaller than the absolute

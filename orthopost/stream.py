@@ -182,25 +182,34 @@ def first_moving(seg_count_chunk: np.ndarray) -> int:
     return int(np.argmax(moving)) if moving.any() else 0
 
 
-def _cut_samples(smp: PathSamples, tp: Toolpath, a: int, b: int, f: int, l: int) -> PathSamples:
+def _cut_samples(smp: PathSamples, tp: Toolpath, a: int, b: int, f: int, l: int, *,
+                 copy: bool = True) -> PathSamples:
+    """Samples ``f .. l`` of segments ``[a, b)`` as a chunk's PathSamples (module docstring).
+
+    ``copy=False`` leaves ``p``, ``tangent``, ``curvature`` and ``s`` views of ``smp``'s
+    arrays (a streamed window's, dropped right after): the same values without copying."""
     rows = slice(f, l + 1)
     n_c = l - f + 1
+    keep = np.array if copy else (lambda x: x)
     u = np.array(smp.u[rows])
     u[0] = 0.0
-    seg = np.array(smp.segment[rows]) - a
+    seg = np.array(smp.segment[rows], dtype=smp.segment.dtype)
+    seg -= a
     seg[0] = first_moving(smp.seg_count[a:b])
     return PathSamples(
-        p=np.array(smp.p[rows]), tangent=np.array(smp.tangent[rows]),
-        curvature=np.array(smp.curvature[rows]), s=np.array(smp.s[rows]), u=u,
-        segment=seg.astype(smp.segment.dtype),
+        p=keep(smp.p[rows]), tangent=keep(smp.tangent[rows]),
+        curvature=keep(smp.curvature[rows]), s=keep(smp.s[rows]), u=u,
+        segment=seg,
         dwell=own_dwell(tp, smp.seg_count, a, b, f, n_c),
         seg_first=np.array(smp.seg_first[a:b]) - f, seg_count=np.array(smp.seg_count[a:b]),
         tangent_in=np.array(smp.tangent_in[a:b]), tangent_out=np.array(smp.tangent_out[a:b]))
 
 
-def _cut_joints(j: JointSamples, f: int, l: int) -> JointSamples:
+def _cut_joints(j: JointSamples, f: int, l: int, *, copy: bool = True) -> JointSamples:
+    """Samples ``f .. l`` of ``j``: copies, or (``copy=False``) views of its read-only arrays."""
     rows = slice(f, l + 1)
-    return JointSamples(**{name: np.array(getattr(j, name)[rows])
+    keep = np.array if copy else (lambda x: x)
+    return JointSamples(**{name: keep(getattr(j, name)[rows])
                            for name in JointSamples.__dataclass_fields__})
 
 
