@@ -47,7 +47,6 @@ from __future__ import annotations
 
 import hashlib
 import math
-from concurrent.futures import ThreadPoolExecutor
 from functools import cached_property
 
 import numpy as np
@@ -294,9 +293,8 @@ def _program_end(text, file, w, L, m_int, word_lines, n_lines):
 def _build(text, file, opts, sha256, w, tools):
     n_lines = len(w.line_start) - 1  # lines of the text with its final line feed
     L, wl, (g10, ggrp, m_int, mgrp) = _words(w, n_lines)
-    if len(L[_N].pos):  # the general lexer wants a digit right after N ("N.5" is an error)
-        after = np.frombuffer(text.encode("ascii"), np.uint8)[np.minimum(L[_N].pos + 1, len(text) - 1)]
-        _need(((after >= 48) & (after <= 57)).all(), "an N word not followed by a digit")
+    # the general lexer wants a digit right after N ("N.5" is an error; signs are refused)
+    _need(not w.point_first[_N], "an N word not followed by a digit")
     diagnostics = _program_end(text, file, w, L, m_int, wl, n_lines)
 
     def group_words(g):
@@ -545,33 +543,30 @@ def _targets(w, L, seg_line, seg_of, k_seg, incr, ml, mc, mpos, tlo, dwell, arc,
     (``end`` itself where the offset is 0).  The word arrays of ``w`` are
     released on the way (peak memory).
     """
+    from . import _seg_kernels as K
+
     n = len(seg_line)
     simple = not incr.any() and not g53.any() and not home.any()
     for c in (_G, _M, _N, _I, _J, _K, _R, _F, _S, _H, _P, _Q, _T):  # sparse letters first
         for name in ("line", "value", "pos", "signed"):
             getattr(L[c], name)
         L[c]._w = L[c]._sel = None
-    big = np.iinfo(np.int32).max
     home_rows = np.flatnonzero(home)
+    end = np.empty((n, 3))
+    p_end = np.empty((len(arc), 3))
+    col = np.full(n, np.iinfo(np.int32).max, np.int32)  # the first word's offset
 
-    def axis(c):
-        """(end coordinate (n,) mm, first column candidate (n,) int32, arcs' program end)."""
+    for c in (_X, _Y, _Z):
+        a = c - _X
         letter = L[c]
-        idx = seg_of[letter.line]  # every axis line is a segment (its first one)
-        cpos = np.full(n, big, np.int32)
-        cpos[idx] = letter.pos
-        v = letter.value * k_seg[idx]
-        o = None if tlo is None or not tlo[:, c - _X].any() else tlo[:, c - _X]
-        p_arc = None
+        o = None if tlo is None or not tlo[:, a].any() else tlo[:, a]
         if simple and o is None:  # G90 only: each segment takes the last value given up to it
-            last = np.zeros(n, np.int32)
-            last[idx] = np.arange(1, len(idx) + 1, dtype=np.int32)
-            np.maximum.accumulate(last, out=last)
-            table = np.empty(len(idx) + 1)
-            table[0] = 0.0
-            table[1:] = v
-            out = table[last]
+            K.fill_axis(seg_of, letter.line, letter.value, letter.pos, k_seg, end[:, a], col)
+            p_end[:, a] = end[arc, a]
         else:
+            idx = seg_of[letter.line]  # every axis line is a segment (its first one)
+            col[idx] = np.minimum(col[idx], letter.pos)
+            v = letter.value * k_seg[idx]
             present = np.zeros(n, bool)
             present[idx] = True
             vs = np.zeros(n)
@@ -580,36 +575,27 @@ def _targets(w, L, seg_line, seg_of, k_seg, incr, ml, mc, mpos, tlo, dwell, arc,
             present &= ~g53
             copy = dwell | (g53 & ~mach)
             if len(home_rows):
-                homed = home_axes[:, c - _X]
+                homed = home_axes[:, a]
                 mach[home_rows[homed]] = True
                 vs[home_rows[homed]] = 0.0
                 copy[home_rows[~homed]] = True
             out = _positions(present, vs, incr, o, copy, mach)
+            end[:, a] = out
             if o is not None and len(arc):
                 prev = out[np.maximum(arc - 1, 0)]
                 prev[arc == 0] = 0.0
                 ps = prev - o[arc]  # the general's program_position: machine - offset
-                p_arc = np.where(present[arc], np.where(incr[arc], ps + vs[arc], vs[arc]), ps)
+                p_end[:, a] = np.where(present[arc], np.where(incr[arc], ps + vs[arc], vs[arc]),
+                                       ps)
+            else:
+                p_end[:, a] = end[arc, a]
         letter.__dict__.clear()  # the axis words' arrays (peak memory)
-        return out, cpos, p_arc
-
-    if n > 50_000:  # numpy releases the GIL: two axes at once
-        with ThreadPoolExecutor(2) as ex:
-            done = list(ex.map(axis, (_X, _Y, _Z)))
-    else:
-        done = [axis(c) for c in (_X, _Y, _Z)]
-    end = np.empty((n, 3))
-    p_end = np.empty((len(arc), 3))
-    for a in range(3):
-        end[:, a] = done[a][0]
-        p_end[:, a] = end[arc, a] if done[a][2] is None else done[a][2]
-    col = np.minimum(np.minimum(done[0][1], done[1][1]), done[2][1])
-    del done
     L[_X] = L[_Y] = L[_Z] = None
     w.letter = w.value = w.line = w.pos = w.signed = None
     has_mg = mc != 800
     col[seg_of[ml[has_mg]]] = mpos[has_mg]
-    column = (col - w.line_start[seg_line] + 1).astype(np.int32)
+    column = np.empty(n, np.int32)
+    K.columns(col, w.line_start, seg_line, column)
     return end, column, p_end
 
 

@@ -1,0 +1,53 @@
+"""Compiled kernels of the fast path's segment stage (:mod:`.fast`).
+
+Imported lazily by :mod:`.fast` only (orthopost/_jit.py's rules).  Each kernel
+does in one pass over the segments what numpy does in several (scatter,
+forward fill, gathers), writing straight into the Toolpath's arrays.
+"""
+
+from __future__ import annotations
+
+from .._jit import kernel
+
+
+@kernel
+def fill_axis(seg_of, line, value, pos, k_seg, out, col):
+    """One axis of the segments' end points in G90 with no offset: the last value given.
+
+    Parameters
+    ----------
+    seg_of : (n_lines,) int32, index of each line's (first) segment; every line in
+        ``line`` has one, and they increase with the line.
+    line : (m,) int32, increasing 0-based lines of the axis words; ``value`` : (m,)
+        float64, their numbers (program units); ``pos`` : (m,) int32, byte offsets
+        of their letters.
+    k_seg : (n,) float64, mm per program unit of each segment.
+    out : (n,) float64 (may be a strided view), set to ``value * k_seg`` at the
+        words' segments and forward-filled between them (0 before the first), mm.
+    col : (n,) int32, lowered to the word's offset where it is smaller (the
+        segment's column candidate).
+    """
+    n = out.shape[0]
+    m = line.shape[0]
+    j = 0
+    nxt = seg_of[line[0]] if m else n
+    last = 0.0
+    for i in range(n):
+        if i == nxt:
+            last = value[j] * k_seg[i]
+            if pos[j] < col[i]:
+                col[i] = pos[j]
+            j += 1
+            nxt = seg_of[line[j]] if j < m else n
+        out[i] = last
+
+
+@kernel
+def columns(col, line_start, seg_line, out):
+    """``out[i] = col[i] - line_start[seg_line[i]] + 1``: 1-based columns from byte offsets.
+
+    ``col`` : (n,) int32 byte offset of each segment's word; ``line_start`` :
+    (n_lines + 1,) int64; ``seg_line`` : (n,) 0-based lines; ``out`` : (n,) int32.
+    """
+    for i in range(col.shape[0]):
+        out[i] = col[i] - line_start[seg_line[i]] + 1
