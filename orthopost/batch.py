@@ -1,14 +1,20 @@
 """Batch validation: many programs on all cores, or on a Dask cluster.
 
 Each file runs in a worker and comes back as its report object
-(:func:`orthopost.outputs.report.file_report`), never as arrays: a worker's
-memory is its own file's.  One file's error, time-out or crash never stops the
+(:func:`orthopost.outputs.report.file_report`), never as arrays.  A worker
+streams its file through the pipeline in chunks, as ``orthopost check`` does
+(``orthopost.check(..., stream=True)``; with ``post_dir`` the streamed
+``orthopost.post``): its memory is bounded by ``Options.chunk_samples``, not by
+the file's length, and its report is the one ``orthopost check`` gives for the
+same file and options.  One file's error, time-out or crash never stops the
 batch — it gets a report saying what happened (``RN`` codes) and the rest go on.
 
 Local pool
     ``jobs`` worker processes started with the ``spawn`` method (no state
-    inherited from the parent), BLAS/OpenMP thread pools pinned to one thread
-    per worker.  The parent hands out one file at a time and watches the
+    inherited from the parent), BLAS/OpenMP and numba thread pools pinned to
+    one thread per worker (the environment variables of :data:`THREAD_VARS`,
+    inherited by the spawned process before it imports numpy or numba, and
+    :func:`orthopost._jit.set_threads` ``(1)``).  The parent hands out one file at a time and watches the
     clock: a worker that overruns ``timeout`` is terminated and replaced, and
     a worker that dies (segfault, out-of-memory kill) is replaced; in both
     cases its file is reported and the batch goes on.
@@ -18,6 +24,9 @@ Dask
     ``distributed`` cluster (extra ``orthopost[dask]``).  A time-out there
     reports the file and cancels its task; a task's worker thread cannot be
     interrupted mid-file, so prefer the local pool when time-outs matter.
+    Every task pins numba's threads to one (``set_threads(1)``, which numba
+    applies per thread); the BLAS pools of a running cluster are its own:
+    start its workers with the variables of :data:`THREAD_VARS` set to 1.
 """
 
 from __future__ import annotations
@@ -32,13 +41,15 @@ from pathlib import Path
 
 from .diagnostics import make
 
-__all__ = ["BatchOptions", "collect", "run_batch", "check_one", "NC_SUFFIXES"]
+__all__ = ["BatchOptions", "collect", "run_batch", "check_one", "NC_SUFFIXES", "THREAD_VARS"]
 
 #: file endings taken when a folder is given
 NC_SUFFIXES = (".ngc", ".nc", ".tap", ".gcode", ".cnc")
 
-_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
-                "NUMEXPR_NUM_THREADS", "VECLIB_MAXIMUM_THREADS")
+#: environment variables that size the thread pools of BLAS, OpenMP and numba: set to 1 in
+#: every local worker (a spawned process reads them when it imports numpy or numba)
+THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
+               "NUMEXPR_NUM_THREADS", "VECLIB_MAXIMUM_THREADS", "NUMBA_NUM_THREADS")
 
 
 @dataclass(frozen=True)
@@ -103,31 +114,49 @@ def _machine(path):
 
 
 def check_one(path: str, bo: BatchOptions) -> dict:
-    """Run one file and return its report object (what a worker sends back)."""
-    from .outputs.report import file_report
-    from .pipeline import Options, run
+    """Run one file, streamed, and return its report object (what a worker sends back).
+
+    The file goes through :func:`orthopost.check` with ``stream=True`` (with
+    ``bo.post_dir``, :func:`orthopost.post` with ``stream=True``, writing only
+    the joint-space program, ``<post_dir>/<stem>.joints.ngc``, and only when
+    every check passes): the report is the ``orthopost check`` report of the
+    file; a passing file's also has ``post`` (the program written, or None)
+    and the diagnostics of writing it (IO004 / IO005 make its verdict
+    ``error``).
+    """
+    from .api import check, post
+    from .pipeline import Options
 
     machine, mdiags = _machine(bo.machine_file)
     if machine is None:  # invalid, or changed since the parent read it: never the default instead
         from .outputs.report import invalid_file_report
 
         return invalid_file_report(path, mdiags)
-    result = run(path, machine, bo.options or Options())
-    report = file_report(result)
-    if bo.post_dir and report["verdict"] == "pass":
-        from .outputs import write_outputs
+    options = bo.options or Options()
+    if not bo.post_dir:
+        return check(path, machine=machine, options=options, stream=True).to_dict()
+    out = str(Path(bo.post_dir) / (Path(path).stem + ".joints.ngc"))
+    rep = post(path, out, machine=machine, options=options, stream=True)
+    report = rep.to_dict()  # the checks' report: the Summary's diagnostics only
+    if report["verdict"] == "pass":
+        from .outputs.report import verdict
 
-        out = Path(bo.post_dir) / (Path(path).stem + ".joints.ngc")
-        found = write_outputs(result, program=str(out), inputs=(path, machine.source))[str(out)]
-        report["post"] = None if any(d.severity >= 2 for d in found) else str(out)
+        checked = {id(d) for d in rep.summary.diagnostics}
+        found = [d for d in rep.diagnostics if id(d) not in checked]  # writing the program
+        report["post"] = out if out in rep.written else None
         report["diagnostics"].extend(d.to_dict() for d in found)
+        report["verdict"] = verdict([*rep.summary.diagnostics, *found])
     return report
 
 
 def _run_one(path: str, bo: BatchOptions) -> dict:
     """The worker's body: the runner on one file; an exception is orthopost's bug,
-    reported on this file only (RN003)."""
+    reported on this file only (RN003).  numba's thread count is per thread: set here,
+    in the thread that runs the file (a Dask task's, or the local worker's)."""
     try:
+        from ._jit import set_threads
+
+        set_threads(1)
         return (bo.runner or check_one)(path, bo)
     except Exception as exc:
         return _failed(path, "RN003", f"internal error: {type(exc).__name__}: {exc}")
@@ -142,7 +171,7 @@ def _failed(path: str, code: str, message: str) -> dict:
 # -- local pool --------------------------------------------------------------------
 
 def _worker(conn, bo):
-    for var in _THREAD_VARS:
+    for var in THREAD_VARS:
         os.environ[var] = "1"
     while True:
         try:
@@ -199,8 +228,8 @@ def _slot_outcome(s: _Slot, ready, now: float, bo: BatchOptions):
 def _run_local(files, bo: BatchOptions, progress):
     ctx = mp.get_context("spawn")
     n = max(1, min(bo.jobs or os.cpu_count() or 1, len(files)))
-    saved = {v: os.environ.get(v) for v in _THREAD_VARS}
-    os.environ.update({v: "1" for v in _THREAD_VARS})  # inherited by the spawned workers
+    saved = {v: os.environ.get(v) for v in THREAD_VARS}
+    os.environ.update({v: "1" for v in THREAD_VARS})  # inherited by the spawned workers
     try:
         slots = [_Slot(ctx, bo) for _ in range(n)]
     finally:

@@ -17,7 +17,8 @@ from ._run import exit_code, make_options, pipeline_options, report_options, wri
 @click.option("--scheduler", default=None, metavar="tcp://HOST:PORT",
               help="Run on a Dask distributed cluster instead of local processes.")
 @click.option("--post-dir", type=click.Path(file_okay=False), default=None,
-              help="Write each passing file's joint-space program into this folder.")
+              help="Write each passing file's joint-space program into this folder, as "
+                   "<stem>.joints.ngc (streamed, like 'orthopost post').")
 @click.option("--timeout", type=click.FloatRange(min=0.001), default=None,
               help="Time limit per file, s (the file is then reported and the batch goes on).")
 @machine_option
@@ -29,9 +30,13 @@ def command(paths, jobs, scheduler, post_dir, timeout, machine_file, max_step, f
     """Check many programs: PATHS are files, folders (searched recursively for
     .ngc .nc .tap .gcode .cnc) or glob patterns.
 
-    One file's error, time-out or crash never stops the batch.  A progress bar
-    shows on a terminal; a summary table ends the run.  Exit 0 when every file
-    passes, 1 when any fails or cannot be finished, 2 when any is bad input.
+    Each file is checked in chunks, as 'orthopost check' does (memory does not
+    grow with its length; its report is the one 'orthopost check --no-margin'
+    gives), in worker processes with one thread each.  One file's error,
+    time-out or crash never stops the batch.  A progress bar shows on a
+    terminal; a summary table ends the run.  Exit 0 when every file passes,
+    1 when any fails or cannot be finished, 2 when any is bad input or an
+    output cannot be written.
 
     \b
     Examples:
@@ -74,7 +79,8 @@ def command(paths, jobs, scheduler, post_dir, timeout, machine_file, max_step, f
     status = write_reports(reports, machine, json_path=json_path, junit_path=junit_path,
                            sarif_path=sarif_path, inputs=(*files, machine.source))
     verdicts = [r["verdict"] for r in reports] + (["invalid"] if missing else [])
-    raise SystemExit(status or exit_code(verdicts))
+    unwritten = any(d["code"] in ("IO004", "IO005") for r in reports for d in r["diagnostics"])
+    raise SystemExit(status or (2 if unwritten else exit_code(verdicts)))
 
 
 def _summary(reports) -> None:

@@ -15,3 +15,47 @@ def crash_or_hang(path, bo):
     if name.startswith("raise"):
         raise RuntimeError("boom")
     return check_one(path, bo)
+
+
+# -- probes: runners that report on the worker itself ------------------------------------
+
+def _vmhwm_mb() -> float:
+    """Peak resident memory of this process so far, MB (VmHWM: this process only)."""
+    with open("/proc/self/status") as f:
+        return next(int(line.split()[1]) for line in f if line.startswith("VmHWM:")) / 1024.0
+
+
+def threads_probe(path, bo):
+    """What a worker's thread pools are sized to: numba's in the thread that runs the file
+    and in a thread it starts (numba's count is per thread: a new thread starts at
+    NUMBA_NUM_THREADS), and the BLAS / OpenMP variables."""
+    import threading
+
+    import numba
+
+    from orthopost.batch import THREAD_VARS
+
+    seen = {}
+    t = threading.Thread(target=lambda: seen.setdefault("new", numba.get_num_threads()))
+    t.start()
+    t.join()
+    return {"file": path, "verdict": "pass", "numba": numba.get_num_threads(),
+            "numba_new_thread": seen["new"], "numba_max": numba.config.NUMBA_NUM_THREADS,
+            "env": {v: os.environ.get(v) for v in THREAD_VARS}}
+
+
+def peak_probe(path, bo):
+    """The batch's own runner on the file, then the worker's peak RSS (MB) in the report."""
+    report = check_one(path, bo)
+    report["peak_mb"] = _vmhwm_mb()
+    return report
+
+
+def whole_file_peak_probe(path, bo):
+    """The control: the file run whole (every stage's arrays at once), then the peak RSS."""
+    from orthopost.outputs.report import file_report
+    from orthopost.pipeline import run
+
+    report = file_report(run(path, None, bo.options))
+    report["peak_mb"] = _vmhwm_mb()
+    return report
