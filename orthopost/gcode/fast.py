@@ -393,9 +393,7 @@ def _build(text, file, opts, sha256, w, tools):
     arc = np.flatnonzero((mode == 20) | (mode == 30))
     end, column, p_end = _targets(w, L, seg_line, seg_of, k_seg, incr, ml, mc, mpos, tlo,
                                   dwell_seg, arc, g53_seg, home_seg, home_axes)
-    start = np.empty((n, 3))
-    start[0] = 0.0
-    start[1:] = end[:-1]
+    start = end.base[:-1]  # (see _targets: one buffer, each segment starts where the last ended)
     if len(dl):
         column[seg_of[dl]] = (dpos - w.line_start[dl] + 1).astype(np.int32)
     if len(hl):
@@ -533,6 +531,9 @@ def _targets(w, L, seg_line, seg_of, k_seg, incr, ml, mc, mpos, tlo, dwell, arc,
              home_axes):
     """End points (n, 3) mm, columns (n,) int32 and program end points of the arcs.
 
+    ``end`` is a view of an (n + 1, 3) array whose first row is the origin (its
+    rows 0..n-1 are the start points).
+
     Machine = program + tool length offset ``tlo`` ((n, 3) mm or None: zero);
     every other offset is zero in the subset.  ``dwell``, ``g53``, ``home`` :
     (n,) bool, G4 segments, G53 moves (their words are machine coordinates),
@@ -552,7 +553,11 @@ def _targets(w, L, seg_line, seg_of, k_seg, incr, ml, mc, mpos, tlo, dwell, arc,
             getattr(L[c], name)
         L[c]._w = L[c]._sel = None
     home_rows = np.flatnonzero(home)
-    end = np.empty((n, 3))
+    # the end points are rows 1..n of one (n + 1, 3) buffer whose rows 0..n-1 are the
+    # start points (read-only views in the Toolpath: half the memory and no copy)
+    points = np.empty((n + 1, 3))
+    points[0] = 0.0
+    end = points[1:]
     p_end = np.empty((len(arc), 3))
     col = np.full(n, np.iinfo(np.int32).max, np.int32)  # the first word's offset
 
