@@ -51,3 +51,21 @@ def columns(col, line_start, seg_line, out):
     """
     for i in range(col.shape[0]):
         out[i] = col[i] - line_start[seg_line[i]] + 1
+
+
+@kernel
+def ffill_at(at, table, query, out):
+    """``out[i] = table[k]``, k the number of ``at`` entries ``<= query[i]``.
+
+    ``at`` : (m,) strictly increasing lines of the changes; ``table`` : (m + 1,),
+    the value before the first change then after each; ``query`` : (q,)
+    non-decreasing lines; ``out`` : (q,) of ``table``'s dtype.  One merge of the
+    two sorted arrays (a forward fill read at the query lines).
+    """
+    j = 0
+    m = at.shape[0]
+    for i in range(query.shape[0]):
+        q = query[i]
+        while j < m and at[j] <= q:
+            j += 1
+        out[i] = table[j]

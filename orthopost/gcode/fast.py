@@ -174,6 +174,22 @@ def _ffill(n: int, at: np.ndarray, values: np.ndarray, initial, dtype=None):
     return np.repeat(table, np.diff(bounds))
 
 
+def _ffill_at(at, values, initial, query, dtype=None):
+    """(q,) array: for each of the sorted ``query`` lines, the last ``values[j]`` with
+    ``at[j] <= query`` (``at`` strictly increasing), else ``initial``.
+
+    ``_ffill(n, at, values, initial)[query]`` without the (n,) temporary: one
+    compiled merge of the two sorted arrays.
+    """
+    from . import _seg_kernels as K
+    table = np.empty(len(at) + 1, dtype=dtype if dtype is not None else values.dtype)
+    table[0] = initial
+    table[1:] = values
+    out = np.empty(len(query), table.dtype)
+    K.ffill_at(at, table, query, out)
+    return out
+
+
 def _at_lines(sel_lines: np.ndarray, query: np.ndarray):
     """For sorted unique ``sel_lines`` and sorted ``query``: (index, present) per query."""
     k = np.searchsorted(sel_lines, query)
@@ -302,8 +318,11 @@ def _build(text, file, opts, sha256, w, tools):
         return L[_G].line[sel], g10[sel], L[_G].pos[sel]
 
     # -- modal state per line (values after the line's own words)
-    gl, gc, _ = group_words(6)
-    k_line = _ffill(n_lines, gl, np.where(gc == 200, 25.4, 1.0), 1.0, np.float64)
+    u_at, gc, _ = group_words(6)
+    u_k = np.where(gc == 200, 25.4, 1.0)  # mm per program unit from each G20/G21 line on
+
+    def units(query):
+        return _ffill_at(u_at, u_k, 1.0, query, np.float64)
 
     # -- segments: lines with a motion G word, or with axis words (modal motion), G4
     # dwells (step 8, before the motion: a line with both is left to the general) and
@@ -321,7 +340,6 @@ def _build(text, file, opts, sha256, w, tools):
     has_axis_line = np.zeros(n_lines, bool)
     for c in (_X, _Y, _Z):
         has_axis_line[L[c].line] = True
-    motion_line = _ffill(n_lines, ml, mc, 800, np.int16)
     g80 = mc == 800
     if g80.any():
         _need(not has_axis_line[ml[g80]].any(), 'axis words with G80')
@@ -346,7 +364,7 @@ def _build(text, file, opts, sha256, w, tools):
         seg_of[seg_first] = np.arange(len(seg_first), dtype=np.int32)
     del seg_first
     n = len(seg_line)
-    mode = motion_line[seg_line]
+    mode = _ffill_at(ml, mc, 800, seg_line, np.int16)
     dwell_seg = np.zeros(n, bool)
     dwell_seg[seg_of[dl]] = True
     mode[dwell_seg] = -1
@@ -355,7 +373,7 @@ def _build(text, file, opts, sha256, w, tools):
     mode[seg_of[hl]] = 0
     mode[home_seg] = 0
     _need((mode != 800).all(), 'axis words without a motion mode')
-    k_seg = k_line[seg_line]
+    k_seg = units(seg_line)
     # -- words that need a code using them (the general's GC001), P and Q values
     arc_line = np.zeros(n_lines, bool)
     arc_line[seg_line[(mode == 20) | (mode == 30)]] = True
@@ -380,7 +398,7 @@ def _build(text, file, opts, sha256, w, tools):
 
     # -- targets and columns
     gl, gc, _ = group_words(3)
-    incr = _ffill(n_lines, gl, gc == 910, False, bool)[seg_line]
+    incr = _ffill_at(gl, gc == 910, False, seg_line, bool)
     g53_seg = np.zeros(n, bool)
     if len(l53):  # G53: machine coordinates, G0 or G1, not in G91 (the general's GC013/19)
         g53_seg[seg_of[l53]] = True
@@ -403,9 +421,8 @@ def _build(text, file, opts, sha256, w, tools):
 
     # -- feed (G94 mm/min: F x the units in force before the block's G20/G21)
     fl = L[_F].line
-    k_before = np.where(fl > 0, k_line[np.maximum(fl - 1, 0)], 1.0)
-    feed_line = _ffill(n_lines, fl, L[_F].value * k_before, 0.0, np.float64)
-    feed = feed_line[seg_line]
+    k_before = units(fl - 1)  # (line -1: before the program, 1.0)
+    feed = _ffill_at(fl, L[_F].value * k_before, 0.0, seg_line, np.float64)
     moving = (mode != 0) & ~dwell_seg
     _need((feed[moving] > 0.0).all(), 'a feed move with no feed rate')
     feed[~moving] = np.nan
@@ -418,9 +435,9 @@ def _build(text, file, opts, sha256, w, tools):
     sweep = np.zeros(n)
     if len(arc):
         gl, gc, _ = group_words(2)
-        plane = _ffill(n_lines, gl, gc, 170, np.int64)[seg_line[arc]]
+        plane = _ffill_at(gl, gc, 170, seg_line[arc], np.int64)
         gl, gc, _ = group_words(4)
-        ijk_abs = _ffill(n_lines, gl, gc == 901, False, bool)[seg_line[arc]]
+        ijk_abs = _ffill_at(gl, gc == 901, False, seg_line[arc], bool)
         k, present = _at_lines(L[_P].line, seg_line[arc])
         turns = np.where(present, L[_P].value[k] if len(L[_P].line) else 1.0, 1.0)
         _need(((turns >= 1) & (turns == np.floor(turns))).all(),
@@ -437,21 +454,17 @@ def _build(text, file, opts, sha256, w, tools):
     gl, gc, _ = pl_, pc_, None
     pm_table = {610: PathMode.EXACT_PATH, 611: PathMode.EXACT_STOP, 640: PathMode.BLEND}
     pm = np.array([pm_table[int(c)] for c in gc], np.int8) if len(gc) else np.empty(0, np.int8)
-    path_mode_line = _ffill(n_lines, gl, pm, PathMode.EXACT_PATH, np.int8)
     blend = np.full(len(gl), np.nan)
     if len(gl):
         k, present = _at_lines(L[_P].line, gl)
         has_p = present & (gc == 640)
-        blend[has_p] = L[_P].value[k[has_p]] * k_line[gl[has_p]]
-    blend_line = _ffill(n_lines, gl, blend, np.nan, np.float64)
-    path_mode = path_mode_line[seg_line]
-    blend_tol = blend_line[seg_line]
+        blend[has_p] = L[_P].value[k[has_p]] * units(gl[has_p])
+    path_mode = _ffill_at(gl, pm, PathMode.EXACT_PATH, seg_line, np.int8)
+    blend_tol = _ffill_at(gl, blend, np.nan, seg_line, np.float64)
     if len(dl):
         ds = seg_of[dl]
-        before = dl - 1
-        path_mode[ds] = np.where(before >= 0, path_mode_line[np.maximum(before, 0)],
-                                 PathMode.EXACT_PATH)
-        blend_tol[ds] = np.where(before >= 0, blend_line[np.maximum(before, 0)], np.nan)
+        path_mode[ds] = _ffill_at(gl, pm, PathMode.EXACT_PATH, dl - 1, np.int8)
+        blend_tol[ds] = _ffill_at(gl, blend, np.nan, dl - 1, np.float64)
     dwell = np.zeros(n)
     if len(dl):
         dwell[seg_of[dl]] = dwell_p
@@ -482,21 +495,23 @@ def _tools(L, m_int, g8, n_lines, tools, seg_line):
     if tools and len(tv):
         known = np.array(sorted(tools) + [0], np.int64)
         _need(np.isin(tv, known).all(), 'a T word for a tool not in the tool table')
-    selected = _ffill(n_lines, tl, tv, 0, np.int64)
     m6 = L[_M].line[m_int == 6]
-    in_spindle = _ffill(n_lines, m6, selected[m6], 0, np.int64)
+    selected = _ffill_at(tl, tv, 0, m6, np.int64)  # at each M6 line
+
+    def in_spindle(query, dtype=np.int64):
+        return _ffill_at(m6, selected, 0, query, dtype)
     words: dict[int, list[str]] = {}
     for ln, t in zip(tl.tolist(), tv.tolist()):
         words.setdefault(ln, []).append(f"T{t}")
-    for ln in m6.tolist():
-        words.setdefault(ln, []).append(f"T{int(selected[ln])} M6")
+    for ln, t in zip(m6.tolist(), selected.tolist()):
+        words.setdefault(ln, []).append(f"T{t} M6")
     gl, gc, _ = g8
     g43 = gl[gc == 430]
     k, present = _at_lines(L[_H].line, g43)
     h = np.where(present, L[_H].value[k].astype(np.int64) if len(L[_H].line) else 0,
-                 in_spindle[g43])
+                 in_spindle(g43))
     _need(np.isin(L[_H].line, g43).all(), 'an H word without G43')
-    return in_spindle[seg_line].astype(np.int32), words, h
+    return in_spindle(seg_line, np.int32), words, h
 
 
 def _tool_offsets(g8, g43_h, tools, direction, n_lines, seg_line):
@@ -523,8 +538,8 @@ def _tool_offsets(g8, g43_h, tools, direction, n_lines, seg_line):
         table[j + 1] = (tool.x + tool.z * d[0], tool.y + tool.z * d[1], tool.z * d[2])
     if not table.any():
         return None
-    idx = _ffill(n_lines, gl, np.arange(1, len(gl) + 1, dtype=np.int32), 0, np.int32)
-    return table[idx[seg_line]]
+    idx = _ffill_at(gl, np.arange(1, len(gl) + 1, dtype=np.int32), 0, seg_line, np.int32)
+    return table[idx]
 
 
 def _targets(w, L, seg_line, seg_of, k_seg, incr, ml, mc, mpos, tlo, dwell, arc, g53, home,
