@@ -12,6 +12,7 @@ from os import PathLike
 
 from .diagnostics import Diagnostic, sort_key
 from .machine import Machine, load_machine
+from .outputs.trace import DEFAULT_RATE_HZ
 from .pipeline import Options, Result, run
 from .stream import Summary, run_chunks, summary_of
 
@@ -126,7 +127,7 @@ def check(program: str | PathLike, *, machine: Machine | str | PathLike | None =
 def post(program: str | PathLike, output: str | PathLike | None, *,
          machine: Machine | str | PathLike | None = None, text: str | None = None,
          trace: str | PathLike | None = None, report: str | PathLike | None = None,
-         samples: str | PathLike | None = None, trace_rate: float = 1000.0,
+         samples: str | PathLike | None = None, trace_rate: float = DEFAULT_RATE_HZ,
          trace_topics=None, chord_tolerance: float | None = None, comments: bool = False,
          force: bool = False, options: Options | None = None, stream: bool = False,
          on_chunk=None, **overrides) -> Report:

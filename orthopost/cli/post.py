@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import click
 
+from ..outputs.trace import DEFAULT_RATE_HZ
 from ._fixture import fixture_options, load_fixtures_or_exit
 from ._jerk import apply_jerk, jerk_option
 from ._options import load_machine_or_exit, machine_option, verbosity_options
@@ -16,8 +17,9 @@ from ._run import LineProgress, exit_code, guarded, make_options, pipeline_optio
               help="Joint-space program to write (RS-274/NGC, G93).")
 @click.option("--trace", "trace_path", type=click.Path(dir_okay=False), default=None,
               help="Also write an MCAP trace for Foxglove.")
-@click.option("--trace-rate", type=click.FloatRange(min=1e-3), default=1000.0, show_default=True,
-              help="Trace sample rate, Hz of machine time.")
+@click.option("--trace-rate", type=click.FloatRange(min=1e-3), default=DEFAULT_RATE_HZ, show_default=True,
+              help="Trace sample rate, Hz of machine time (the first, the last and every "
+                   "diagnostic's worst sample are always kept).")
 @click.option("--trace-topics", default=None,
               help="Comma-separated trace topics to write (default: all).")
 @click.option("--json", "json_path", type=click.Path(dir_okay=False), default=None,

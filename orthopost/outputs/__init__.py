@@ -8,6 +8,8 @@ for and turns a refused or failed write into a diagnostic (``IO004`` /
 
 from __future__ import annotations
 
+from .trace import DEFAULT_RATE_HZ
+
 __all__ = ["write_outputs", "write_guarded"]
 
 
@@ -27,7 +29,7 @@ def write_guarded(path, job) -> list:
 
 
 def write_outputs(result, *, program=None, trace=None, report=None, samples=None,
-                  trace_rate=1000.0, trace_topics=None, chord_tolerance=None, comments=False,
+                  trace_rate=DEFAULT_RATE_HZ, trace_topics=None, chord_tolerance=None, comments=False,
                   inputs=()) -> dict:
     """Write the requested outputs of one pipeline Result.
 
@@ -84,7 +86,7 @@ class OutputSet:
     """
 
     def __init__(self, *, program=None, trace=None, report=None, samples=None,
-                 trace_rate=1000.0, trace_topics=None, chord_tolerance=None, comments=False,
+                 trace_rate=DEFAULT_RATE_HZ, trace_topics=None, chord_tolerance=None, comments=False,
                  inputs=()):
         from .atomic import check_not_input
 

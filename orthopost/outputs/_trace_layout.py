@@ -6,9 +6,9 @@ the steps ``/tf`` keeps, a ``foxglove.FrameTransforms`` message.  All the
 per-sample messages of a step are *one* row of a :class:`StepLayout`
 template -- the binary Message record headers included -- so a block of steps
 renders as one ``(steps, bytes)`` array in one pass: every float of every
-topic formatted by one call, each shared column (``t``, ``sample``, ``line``,
-the log time) formatted once.  ``/tf`` rows are rendered apart and joined in
-after their steps.
+topic by one compiled pass (``_trace_kernels``).  ``/tf`` rows, rendered by a
+template of their own, are written in place right after their steps, so a
+block's messages are one buffer in file order without any join.
 
 A :class:`Chunker` takes the messages in file order, in pieces of any size,
 and cuts them greedily into chunks of at most :data:`CHUNK_BYTES` (a message
@@ -99,22 +99,22 @@ class StepLayout:
         """
         n, m = len(ns), len(tf_rows)
         cols = dict(columns, ns=ns)
-        rows = (self.step.render([cols[k] for k in self.names]) if self.step is not None
-                else np.zeros((n, 0), dtype=np.uint8))
         s = len(self.channels)
-        if m == 0:
-            data = rows.reshape(-1)
-        else:
-            tfr = self.tf.render([ns[tf_rows], ns[tf_rows], *tf_columns])
-            w, wt = self.width, self.tf_width
-            flat, tflat = memoryview(rows.reshape(-1)), memoryview(tfr.reshape(-1))
-            parts, prev = [], 0
-            for j, r in enumerate(tf_rows.tolist()):
-                parts.append(flat[prev * w:(r + 1) * w])
-                parts.append(tflat[j * wt:(j + 1) * wt])
-                prev = r + 1
-            parts.append(flat[prev * w:])
-            data = np.frombuffer(b"".join(parts), dtype=np.uint8)
+        tf_rows = np.asarray(tf_rows, dtype=np.int64)
+        w, wt = self.width, self.tf_width
+        # step r starts after r steps and the /tf messages of the steps before it; each
+        # /tf message right after its step: rows rendered in place, nothing joined after
+        tf_before = np.zeros(n, dtype=np.int64)
+        if m:
+            np.add.at(tf_before, tf_rows[tf_rows + 1 < n] + 1, 1)
+            np.cumsum(tf_before, out=tf_before)
+        step_off = np.arange(n, dtype=np.int64) * w + tf_before * wt
+        data = np.empty(n * w + m * wt, dtype=np.uint8)
+        if self.step is not None:
+            self.step.render_at(data, step_off, [cols[k] for k in self.names])
+        if m:
+            t = ns[tf_rows]
+            self.tf.render_at(data, step_off[tf_rows] + w, [t, t, *tf_columns])
         present = np.zeros((n, s + 1), dtype=bool)
         present[:, :s] = True
         present[tf_rows, s] = True

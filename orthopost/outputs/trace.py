@@ -56,7 +56,8 @@ from ._trace_layout import Chunker, Piece, StepLayout, join_pieces, sparse_piece
 from ._trace_mcap import BulkMcapWriter
 from .atomic import atomic_open
 
-__all__ = ["TOPICS", "TraceSummary", "TraceWriter", "write_trace", "load_schema", "decimate"]
+__all__ = ["TOPICS", "DEFAULT_RATE_HZ", "DEFAULT_TRANSFORM_RATE_HZ", "TraceSummary", "TraceWriter",
+           "write_trace", "load_schema", "decimate"]
 
 #: topic -> (schema name, what it carries); the default set is all of them
 TOPICS: dict[str, tuple[str, str]] = {
@@ -71,6 +72,16 @@ TOPICS: dict[str, tuple[str, str]] = {
     "/scene/machine": ("foxglove.SceneUpdate", "rails, carriages, legs, platform"),
 }
 SAMPLE_TOPICS = ("/path", "/joints", "/conditioning", "/bars")
+
+#: default trace rate (Hz of planned machine time, ``--trace-rate``): smooth plots in
+#: Foxglove, and with ``/tf`` at the same rate a moving machine in the 3D panel.  A
+#: densified path has a sample every ~0.1-0.5 mm, i.e. every millisecond or so at
+#: cutting feeds: 1 kHz kept nearly all of them (a 1 M-line program: ~40 M messages,
+#: ~4 GB).  Decimation always keeps the first and last samples and the worst sample of
+#: every diagnostic, so the lower rate hides no violation.
+DEFAULT_RATE_HZ = 100.0
+#: default ``/tf`` rate (Hz); never above the trace rate
+DEFAULT_TRANSFORM_RATE_HZ = 100.0
 
 #: largest number of points of the toolpath line strip (~140 bytes of JSON each)
 MAX_SCENE_POINTS = 100_000
@@ -481,10 +492,12 @@ class TraceWriter:
     Parameters
     ----------
     path : output file (``.mcap``)
-    rate_hz : float, samples kept per second of planned machine time (``--trace-rate``)
+    rate_hz : float, samples kept per second of planned machine time (``--trace-rate``),
+        default :data:`DEFAULT_RATE_HZ`
     topics : iterable of topic names, or one comma-separated string (``--trace-topics``);
         default all of :data:`TOPICS`
-    transform_rate_hz : float, rate of ``/tf`` (at most ``rate_hz``), default 100 Hz
+    transform_rate_hz : float, rate of ``/tf`` (at most ``rate_hz``: a higher one is lowered
+        to it), default :data:`DEFAULT_TRANSFORM_RATE_HZ`
     zstd_level : chunk compression level (1, the default, is both faster and smaller
         than 3 on trace JSON)
     inputs : the run's input paths; the trace is never written over one of them
@@ -496,8 +509,8 @@ class TraceWriter:
     when the file cannot be written.
     """
 
-    def __init__(self, path, *, rate_hz: float = 1000.0, topics=None, transform_rate_hz: float = 100.0,
-                 zstd_level: int = 1, inputs=()):
+    def __init__(self, path, *, rate_hz: float = DEFAULT_RATE_HZ, topics=None,
+                 transform_rate_hz: float = DEFAULT_TRANSFORM_RATE_HZ, zstd_level: int = 1, inputs=()):
         self.topics = _topic_list(topics)
         decimate(np.zeros(0), rate_hz)  # validates the rate before anything is written
         self.rate_hz = float(rate_hz)
@@ -736,9 +749,9 @@ def _whole_summary(result):
     return dataclasses.replace(s, diagnostics=diags)
 
 
-def write_trace(path, result, *, rate_hz: float = 1000.0, topics=None,
+def write_trace(path, result, *, rate_hz: float = DEFAULT_RATE_HZ, topics=None,
                 report_json: bytes | None = None, inputs=(),
-                transform_rate_hz: float = 100.0, zstd_level: int = 1) -> TraceSummary:
+                transform_rate_hz: float = DEFAULT_TRANSFORM_RATE_HZ, zstd_level: int = 1) -> TraceSummary:
     """Write the MCAP trace of one pipeline :class:`~orthopost.pipeline.Result`, atomically.
 
     The one-chunk case of :class:`TraceWriter` (same parameters):

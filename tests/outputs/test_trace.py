@@ -12,7 +12,9 @@
 from __future__ import annotations
 
 import hashlib
+import inspect
 import json
+import math
 import shutil
 import struct
 import subprocess
@@ -32,11 +34,25 @@ from orthopost.gcode.toolpath import SegmentKind, Source, toolpath_from_records
 from orthopost.kinematics import evaluate
 from orthopost.machine import default_machine
 from orthopost.outputs.atomic import OutputRefused
-from orthopost.outputs.trace import TOPICS, decimate, write_trace
+from orthopost.outputs.trace import DEFAULT_RATE_HZ, TOPICS, TraceWriter, decimate, write_trace
 from orthopost.timing.constant_feed import constant_feed
 
 NODE_DIR = Path(__file__).resolve().parents[1] / "node"
 RTOL = 1e-9  # the writer's 10 significant digits round to 5e-10 relative
+
+
+def kept_at(t, rate_hz, must=()):
+    """The decimation rule of docs/trace.md written out: the first sample of every
+    interval [k/rate, (k+1)/rate) of planned time, the last sample, and ``must``."""
+    kept, prev = set(), None
+    for i, ti in enumerate(np.asarray(t, dtype=float).tolist()):
+        k = math.floor(ti * rate_hz)
+        if k != prev:
+            kept.add(i)
+        prev = k
+    kept.add(len(t) - 1)
+    kept.update(m for m in must if m is not None)
+    return np.array(sorted(kept), dtype=np.int64)
 
 # -- Foxglove's documented fields (docs.foxglove.dev, "Message schemas") ------------
 TIME = {"sec", "nsec"}
@@ -350,8 +366,8 @@ def test_values_round_trip_at_the_kept_samples(trace, result):
     for _, channel, msg in _messages(path):
         if channel.topic in rows:
             rows[channel.topic].append((msg.log_time, json.loads(msg.data)))
-    kept = decimate(result.plan.t, 1000.0, [0, len(result.plan.t) - 1] +
-                    [d.worst_sample for d in result.diagnostics])
+    # written at the default rate
+    kept = kept_at(result.plan.t, DEFAULT_RATE_HZ, [d.worst_sample for d in result.diagnostics])
     for topic, got in rows.items():
         samples = np.array([d["sample"] for _, d in got])
         assert np.array_equal(samples, kept), topic
@@ -394,6 +410,24 @@ def test_decimation_keeps_the_first_sample_of_each_interval():
     assert decimate(t, 1e6).tolist() == list(range(8))
     with pytest.raises(ValueError):
         decimate(t, 0.0)
+
+
+def test_one_default_rate_behind_every_entry_point(tmp_path):
+    import orthopost.api
+    import orthopost.outputs
+    from orthopost.cli.post import command
+
+    assert DEFAULT_RATE_HZ == 100.0  # issue #6: 1 kHz kept nearly every sample of a 0.1-0.5 mm path
+    for fn, name in ((write_trace, "rate_hz"), (TraceWriter, "rate_hz"), (orthopost.api.post, "trace_rate"),
+                     (orthopost.outputs.write_outputs, "trace_rate"),
+                     (orthopost.outputs.OutputSet, "trace_rate")):
+        assert inspect.signature(fn).parameters[name].default == DEFAULT_RATE_HZ, fn
+    assert next(p for p in command.params if p.name == "trace_rate").default == DEFAULT_RATE_HZ
+    # /tf is never faster than the trace: a slower trace rate lowers it
+    w = TraceWriter(tmp_path / "r.mcap", rate_hz=20.0)
+    assert (w.rate_hz, w.transform_rate_hz) == (20.0, 20.0)
+    w.abort()
+    assert not (tmp_path / "r.mcap").exists()
 
 
 def test_rate_and_topics_select_what_is_written(result, tmp_path):
@@ -531,7 +565,7 @@ def test_sample_programs_traces_read_back_with_their_results(sample_traces):
         assert counts.get("/diagnostics", 0) == len(r.diagnostics), prog.name
         assert sum(counts.values()) == s.message_count
         assert atts[prog.name] == prog.read_bytes()
-        kept = decimate(r.plan.t, 1000.0, [0, len(r.plan.t) - 1] + [d.worst_sample for d in r.diagnostics])
+        kept = kept_at(r.plan.t, DEFAULT_RATE_HZ, [d.worst_sample for d in r.diagnostics])
         assert counts["/joints"] == len(kept)
 
 

@@ -13,9 +13,9 @@ from click.testing import CliRunner
 from mcap.reader import make_reader
 
 from orthopost.cli import main
-from orthopost.outputs.trace import decimate, write_trace
+from orthopost.outputs.trace import DEFAULT_RATE_HZ, write_trace
 
-from .test_trace import make_result, result  # noqa: F401  (module fixture)
+from .test_trace import kept_at, make_result, result  # noqa: F401  (module fixture)
 
 
 @pytest.fixture(scope="module")
@@ -31,8 +31,7 @@ def _run(*args):
 
 
 def _kept(result):  # noqa: F811
-    return decimate(result.plan.t, 1000.0, [0, len(result.plan.t) - 1] +
-                    [d.worst_sample for d in result.diagnostics])
+    return kept_at(result.plan.t, DEFAULT_RATE_HZ, [d.worst_sample for d in result.diagnostics])
 
 
 def test_info_reports_topics_counts_time_range_and_worst_values(trace_file, result):  # noqa: F811
