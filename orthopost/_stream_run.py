@@ -23,7 +23,7 @@ from .stream import (MORE_SUFFIX, PROGRAM_CODES, Span, Summary, _cut_joints, _cu
                      _cut_toolpath, sample_bounds, slice_result, summary_of, tool_runs)
 from .timing.plan import Plan, ToolTime, Utilisation
 
-__all__ = ["run_chunks", "stream_toolpath", "certain_stops", "planning_windows",
+__all__ = ["run_chunks", "prefetched", "stream_toolpath", "certain_stops", "planning_windows",
            "braking_length", "STOP_MARGIN", "BRAKING_SAFETY"]
 
 #: whole moves kept on the far side of an exact stop that bounds a planning window
@@ -582,12 +582,98 @@ def run_chunks(path: str, machine=None, options=None, *, text: str | None = None
     depends on the chunk size, not on the program's length.  Each chunk equals
     ``slice_result(run(...), a, b)`` (docs/architecture.md "Chunks"); the
     :class:`Summary` equals ``summary_of(run(...))``.
+
+    With ``options.prefetch`` > 0 the chunks are computed on a worker thread, at most
+    that many finished chunks ahead of the caller (:func:`prefetched`), so that what
+    the caller does with a chunk (the writers) overlaps the next chunk's computation;
+    the same items in the same order either way.
     """
-    from .gcode import read_program
-    from .machine import default_machine
-    from .pipeline import Options, _within_sample_limit
+    from .pipeline import Options
 
     options = options or Options()
+    chunks = _run_chunks(path, machine, options, text)
+    return prefetched(chunks, options.prefetch) if options.prefetch > 0 else chunks
+
+
+class _Raised:
+    """An exception of the worker thread, to be raised again in the caller's."""
+
+    def __init__(self, exc: BaseException):
+        self.exc = exc
+
+
+_END = object()
+
+
+def prefetched(items, depth: int = 1):
+    """Iterate the generator ``items``, advanced on a worker thread ``depth`` items ahead.
+
+    The worker runs ``next(items)`` and hands each item over through a queue of
+    ``depth`` places, so at most ``depth`` finished items wait while it computes the
+    next: memory stays bounded, and the caller gets the items in their order.  An
+    exception in ``items`` is raised in the caller at that point of the sequence
+    (the worker never prints).  When the caller stops early -- ``close()``, an
+    exception of its own, a Ctrl-C (which Python delivers to the main thread) -- the
+    worker finishes the item it is computing, closes ``items`` (its ``finally``
+    clauses run) and ends; it is a daemon thread, so an interrupted program exits
+    without waiting for it.  The worker starts at the first ``next()``.
+    """
+    import queue
+    import threading
+
+    handoff: queue.Queue = queue.Queue(maxsize=max(1, int(depth)))
+    stop = threading.Event()
+
+    def put(item) -> bool:
+        while not stop.is_set():
+            try:
+                handoff.put(item, timeout=0.1)
+                return True
+            except queue.Full:
+                continue
+        return False
+
+    def work():
+        try:
+            for item in items:
+                if not put(item):
+                    break
+            else:
+                put(_END)
+        except BaseException as exc:  # noqa: BLE001 - handed to the caller, raised there
+            put(_Raised(exc))
+        finally:
+            try:
+                items.close()
+            except BaseException:  # noqa: BLE001 - the caller has gone; nothing to tell
+                pass
+
+    worker = threading.Thread(target=work, name="orthopost-chunks", daemon=True)
+    worker.start()
+    try:
+        while True:
+            item = handoff.get()
+            if item is _END:
+                break
+            if isinstance(item, _Raised):
+                raise item.exc
+            yield item
+            del item
+        worker.join()
+    finally:
+        stop.set()
+        while True:  # unblock a worker waiting to hand over, and drop what it made
+            try:
+                handoff.get_nowait()
+            except queue.Empty:
+                break
+
+
+def _run_chunks(path, machine, options, text):
+    from .gcode import read_program
+    from .machine import default_machine
+    from .pipeline import _within_sample_limit
+
     machine = machine or default_machine()
     toolpath = _within_sample_limit(read_program(path, options.gcode, text=text), options,
                                     limit=options.max_streamed_samples,

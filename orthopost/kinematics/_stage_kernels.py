@@ -1,0 +1,247 @@
+"""The kinematics stage's compiled kernel: every JointSamples field in one pass per sample.
+
+:func:`evaluate_into` is the fused closed forms of :mod:`orthopost.kinematics.stage`
+(docs/kinematics.md §7) written per sample instead of as ~270 numpy passes over
+chunks: the same expressions, in the same order of operations (so the arithmetic
+gives the same bits; only ``acos``, ``asin`` and ``cos`` come from the C library
+instead of numpy's loops, a last-ulp matter), with one loop over the samples and
+nothing but the outputs in memory.  Compiled by :func:`orthopost._jit.kernel`
+(no fastmath, numpy's division semantics, GIL released); imported lazily by the stage.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .._jit import kernel
+
+_TWO_THIRDS_PI = 2.0 * np.pi / 3.0
+
+#: |r| above which the two close eigenvalues are recomputed by deflation
+#: (conditioning._DEFLATE_R, repeated here as a compile-time constant)
+_DEFLATE_R = 0.99
+
+
+@kernel
+def _nmax(a, b):
+    """np.maximum of two floats: NaN if either is NaN."""
+    if a != a or b != b:
+        return a + b
+    return a if a >= b else b
+
+
+@kernel
+def _nmin(a, b):
+    """np.minimum of two floats: NaN if either is NaN."""
+    if a != a or b != b:
+        return a + b
+    return a if a <= b else b
+
+
+@kernel
+def _deflated_pair(b00, b11, b22, a01, a02, a12, mu):
+    """conditioning._deflated_pair for one matrix: the deviator's two eigenvalues other
+    than ``mu``, ascending (NaN where no eigenvector of ``mu`` can be formed)."""
+    c00, c11, c22 = b00 - mu, b11 - mu, b22 - mu
+    x0, x1, x2 = a01 * a12 - a02 * c11, a02 * a01 - c00 * a12, c00 * c11 - a01 * a01
+    y0, y1, y2 = a01 * c22 - a02 * a12, a02 * a02 - c00 * c22, c00 * a12 - a01 * a02
+    z0, z1, z2 = c11 * c22 - a12 * a12, a12 * a02 - a01 * c22, a01 * a12 - c11 * a02
+    sy = np.copysign(1.0, x0 * y0 + x1 * y1 + x2 * y2)
+    u0, u1, u2 = x0 + sy * y0, x1 + sy * y1, x2 + sy * y2
+    sz = np.copysign(1.0, u0 * z0 + u1 * z1 + u2 * z2)
+    u0, u1, u2 = u0 + sz * z0, u1 + sz * z1, u2 + sz * z2
+    inv = 1.0 / np.sqrt(u0 * u0 + u1 * u1 + u2 * u2)
+    v0, v1, v2 = u0 * inv, u1 * inv, u2 * inv
+    sg = np.copysign(1.0, v2)
+    h = -1.0 / (sg + v2)
+    k = v0 * v1 * h
+    e0, e1, e2 = 1.0 + sg * v0 * v0 * h, sg * k, -sg * v0
+    f0, f1, f2 = k, sg + v1 * v1 * h, -v1
+    be0 = b00 * e0 + a01 * e1 + a02 * e2
+    be1 = a01 * e0 + b11 * e1 + a12 * e2
+    be2 = a02 * e0 + a12 * e1 + b22 * e2
+    m_ee = e0 * be0 + e1 * be1 + e2 * be2
+    m_ef = f0 * be0 + f1 * be1 + f2 * be2
+    m_ff = (f0 * (b00 * f0 + a01 * f1 + a02 * f2) + f1 * (a01 * f0 + b11 * f1 + a12 * f2)
+            + f2 * (a02 * f0 + a12 * f1 + b22 * f2))
+    half = np.hypot(0.5 * (m_ee - m_ff), m_ef)
+    mean = 0.5 * (m_ee + m_ff)
+    return mean - half, mean + half
+
+
+@kernel
+def evaluate_into(p, tangent, curvature, has_t, has_c, rot, org, identity,
+                  L2, inv_L, inv_L3, half_force_L, couple, section, euler,
+                  shifts, coefs, scaled,
+                  p_k, radicand, rho, ne, psi, alpha, drho_ds, d2rho_ds2, bar_force, stress,
+                  buckling_margin, det, kappa, reachable, E):
+    """Fill the component-first outputs for samples ``0 .. n-1``, but for three steps:
+    ``alpha`` holds the clipped ``n_i . u_i`` (``np.arcsin`` of it is alpha), ``E[9]``
+    the clipped cubic argument ``r`` (``np.arccos`` of it into ``E[10]``, then
+    :func:`eigen_finish` gives psi and kappa).  numpy's arcsin and arccos are vectorized (~2 ns a value
+    against ~20 for the C library's, and the same bits as the numpy stage had).
+
+    Parameters
+    ----------
+    p, tangent, curvature : (n, 3) float64, mm / unit / 1/mm, machine frame
+        (``tangent``/``curvature`` ignored, taken as 0, unless ``has_t``/``has_c``)
+    rot : (3, 3), org : (3,) : ``p_K = p @ rot + org`` (``identity``: rot is I)
+    L2, inv_L, inv_L3, half_force_L, couple, section, euler : float, the machine's
+        scalars (stage._Constants)
+    shifts : (q,) int64, coefs : (q, 3) float64, scaled : (q,) bool : the terms of
+        ``n_i . u_i`` (stage._alpha_terms; a term's coefficients are applied if scaled)
+    p_k ... buckling_margin : (3, n) float64 outputs; det, kappa : (n,); reachable : (n,) bool
+    E : (11, n) float64 scratch: per sample the deviator of G (b00, b11, b22, a01, a12,
+        a02), q = tr(G)/3, 2p, det G and r (conditioning._eigvalsh_into's names); row 10
+        is left for ``acos(r)``
+    """
+    n = p.shape[0]
+    nan = np.nan
+    for k in range(n):
+        # -- the point in K
+        x, y, z = _to_k(p[k, 0], p[k, 1], p[k, 2], rot, identity)
+        x, y, z = x + org[0], y + org[1], z + org[2]
+        p_k[0, k], p_k[1, k], p_k[2, k] = x, y, z
+        # -- pose: radicands, reachability, s = sqrt(radicand), rho = x + s
+        xx, yy, zz = x * x, y * y, z * z
+        rad_x, rad_y, rad_z = (L2 - yy) - zz, (L2 - zz) - xx, (L2 - xx) - yy
+        radicand[0, k], radicand[1, k], radicand[2, k] = rad_x, rad_y, rad_z
+        ok = rad_x >= 0.0 and rad_y >= 0.0 and rad_z >= 0.0
+        reachable[k] = ok
+        if not ok:
+            for i in range(3):
+                rho[i, k] = nan
+                ne[i, k] = nan
+                psi[i, k] = nan
+                alpha[i, k] = nan
+                drho_ds[i, k] = nan
+                d2rho_ds2[i, k] = nan
+                bar_force[i, k] = nan
+                stress[i, k] = nan
+                buckling_margin[i, k] = nan
+            det[k] = nan
+            kappa[k] = nan
+            E[9, k] = 0.0
+            continue
+        sx, sy, sz = np.sqrt(rad_x), np.sqrt(rad_y), np.sqrt(rad_z)
+        rx, ry, rz = x + sx, y + sy, z + sz
+        rho[0, k], rho[1, k], rho[2, k] = rx, ry, rz
+        ne[0, k], ne[1, k], ne[2, k] = sx * inv_L, sy * inv_L, sz * inv_L
+        # -- leg products: c_i, det A, |a_{i+1} x a_{i+2}|
+        c0, c1, c2 = sy * sz - y * z, sz * sx - z * x, sx * sy - x * y
+        dA = sx * c0 - (y * rz + z * ry) * x
+        det[k] = dA * inv_L3
+        rxx, ryy, rzz = rx * rx, ry * ry, rz * rz
+        cr0 = np.sqrt((ryy + rzz) * xx + c0 * c0)
+        cr1 = np.sqrt((rzz + rxx) * yy + c1 * c1)
+        cr2 = np.sqrt((rxx + ryy) * zz + c2 * c2)
+        # -- conditioning: G = J^-1 J^-T, up to the cubic's argument r
+        i0, i1, i2 = 1.0 / sx, 1.0 / sy, 1.0 / sz
+        d0, d1, d2 = (i0 * i0) * L2, (i1 * i1) * L2, (i2 * i2) * L2
+        kx0, kx1, kx2 = sx * x, sy * y, sz * z
+        a01 = ((zz - kx0) - kx1) * (i0 * i1)
+        a12 = ((xx - kx1) - kx2) * (i1 * i2)
+        a02 = ((yy - kx2) - kx0) * (i2 * i0)
+        det_g = ((i0 * i1) * i2) * dA
+        det_g = det_g * det_g
+        q = ((d0 + d1) + d2) * (1.0 / 3.0)
+        b00, b11, b22 = d0 - q, d1 - q, d2 - q
+        t = ((a01 * a01 + a02 * a02) + a12 * a12) * 2.0
+        pp = np.sqrt(((((b00 * b00 + b11 * b11) + b22 * b22) + t) * (1.0 / 6.0)))
+        db = (b11 * b22 - a12 * a12) * b00 - (a01 * b22 - a12 * a02) * a01
+        db = db + (a01 * a12 - b11 * a02) * a02
+        two_p = pp * 2.0
+        r = db / ((two_p * pp) * pp)
+        if r < -1.0:
+            r = -1.0
+        elif r > 1.0:
+            r = 1.0
+        if not pp > 0.0:
+            r = 0.0
+        E[0, k], E[1, k], E[2, k] = b00, b11, b22
+        E[3, k], E[4, k], E[5, k] = a01, a12, a02
+        E[6, k], E[7, k], E[8, k], E[9, k] = q, two_p, det_g, r
+        # -- bar loads: sin alpha_i = n_i . u_i, worst bar force, stress, buckling
+        half_over = half_force_L / abs(dA)
+        for i in range(3):
+            if i == 0:
+                s_i, n1, n2, cr = sx, y, z, cr0
+            elif i == 1:
+                s_i, n1, n2, cr = sy, z, x, cr1
+            else:
+                s_i, n1, n2, cr = sz, x, y, cr2
+            a = 0.0
+            for j in range(shifts.shape[0]):
+                sh = shifts[j]
+                term = s_i * inv_L if sh == 0 else (n1 if sh == 1 else n2) * (-inv_L)
+                if scaled[j]:
+                    term = term * coefs[j, i]
+                a = term if j == 0 else a + term
+            if a < -1.0:
+                a = -1.0
+            elif a > 1.0:
+                a = 1.0
+            alpha[i, k] = a  # its arcsin: numpy's, after the kernel
+            force = cr * half_over + couple / np.sqrt(1.0 - a * a)
+            bar_force[i, k] = force
+            stress[i, k] = force / section
+            buckling_margin[i, k] = euler / force
+        # -- path derivatives: rho' = (a_i . t) / s_i, rho'' = (a_i . C - |rho' e_i - t|²) / s_i
+        tx = ty = tz = 0.0
+        if has_t:
+            tx, ty, tz = _to_k(tangent[k, 0], tangent[k, 1], tangent[k, 2], rot, identity)
+        g0 = ((sx * tx - y * ty) - z * tz) / sx
+        g1 = ((sy * ty - z * tz) - x * tx) / sy
+        g2 = ((sz * tz - x * tx) - y * ty) / sz
+        drho_ds[0, k], drho_ds[1, k], drho_ds[2, k] = g0, g1, g2
+        w0 = ((g0 - tx) * (g0 - tx) + ty * ty) + tz * tz
+        w1 = ((g1 - ty) * (g1 - ty) + tz * tz) + tx * tx
+        w2 = ((g2 - tz) * (g2 - tz) + tx * tx) + ty * ty
+        cx = cy = cz = 0.0
+        if has_c:
+            cx, cy, cz = _to_k(curvature[k, 0], curvature[k, 1], curvature[k, 2], rot, identity)
+        d2rho_ds2[0, k] = (((sx * cx - y * cy) - z * cz) - w0) / sx
+        d2rho_ds2[1, k] = (((sy * cy - z * cz) - x * cx) - w1) / sy
+        d2rho_ds2[2, k] = (((sz * cz - x * cx) - y * cy) - w2) / sz
+
+
+@kernel
+def _to_k(a0, a1, a2, rot, identity):
+    """A machine-frame vector's components in K, ``a @ rot`` (itself if ``identity``)."""
+    if identity:
+        return a0, a1, a2
+    return ((a0 * rot[0, 0] + a1 * rot[1, 0]) + a2 * rot[2, 0],
+            (a0 * rot[0, 1] + a1 * rot[1, 1]) + a2 * rot[2, 1],
+            (a0 * rot[0, 2] + a1 * rot[1, 2]) + a2 * rot[2, 2])
+
+
+@kernel
+def eigen_finish(E, reachable, psi, kappa):
+    """psi (3, n) and kappa (n,) from :func:`evaluate_into`'s ``E`` (11, n), its row 10
+    filled with ``acos(r)``: conditioning._eigvalsh_into with det, then _psi_kappa_into."""
+    for k in range(E.shape[1]):
+        if not reachable[k]:
+            continue
+        b00, b11, b22, a01, a12, a02 = E[0, k], E[1, k], E[2, k], E[3, k], E[4, k], E[5, k]
+        q, two_p, det_g = E[6, k], E[7, k], E[8, k]
+        r = E[9, k]
+        phi = E[10, k] * (1.0 / 3.0)
+        mu_max = two_p * np.cos(phi)
+        mu_mid = two_p * np.cos(phi - _TWO_THIRDS_PI)
+        if abs(r) > _DEFLATE_R:
+            top = r > 0.0
+            iso = mu_max if top else two_p * np.cos(phi + _TWO_THIRDS_PI)
+            lo, hi = _deflated_pair(b00, b11, b22, a01, a02, a12, iso)
+            if np.isfinite(lo) and np.isfinite(hi):
+                if top:
+                    mu_max, mu_mid = _nmax(iso, hi), _nmin(iso, hi)
+                else:
+                    mu_max, mu_mid = hi, _nmax(iso, lo)
+        lam2 = mu_max + q
+        lam1 = mu_mid + q
+        lam0 = det_g / (lam2 * lam1)
+        lam0, lam1 = _nmin(lam0, lam1), _nmax(lam0, lam1)
+        psi[0, k] = 1.0 / np.sqrt(lam2)
+        psi[1, k] = 1.0 / np.sqrt(lam1)
+        psi[2, k] = 1.0 / np.sqrt(lam0)
+        kappa[k] = np.sqrt(lam2 / lam0)
