@@ -72,3 +72,56 @@ def test_omittable_members_vanish_where_there_is_no_value():
     assert got == [{"a": 1, "b": 1.5}, {"a": 2, "c": 7.0}, {"a": 3, "b": 2.5, "c": -1.0}, {"a": 4}]
     with pytest.raises(ValueError):
         Template(['{"b":', Hole("f", omit_nonfinite=True), "}"])  # first member: no comma to drop
+
+
+def _numpy_reference(v):
+    """The numpy formatter the compiled kernel replaced (commit 5125a1f), kept here as the
+    reference the kernel's bytes must equal: (n,) float64 -> (n, 17) bytes."""
+    v = np.asarray(v, dtype=np.float64)
+    finite = np.isfinite(v)
+    a = np.abs(v)
+    a[~finite | (a < 1e-300)] = 0.0
+    _, e2 = np.frexp(a)
+    e = np.clip(np.floor((e2 - 1) * np.log10(2.0)).astype(np.int64), -300, 308)
+    m = a / np.array([float(f"1e{k}") for k in range(-300, 309)])[e + 300]
+    big = m >= 10.0
+    m *= np.where(big, 0.1, 1.0)
+    e += big
+    q = np.rint(m * 1e9).astype(np.int64)
+    carry = q >= 10**10
+    q[carry] //= 10
+    e[carry] += 1
+    e[a == 0.0] = 0
+    neg = np.signbit(v) & (a != 0.0)
+    out = []
+    for k in range(len(v)):
+        if not finite[k]:
+            out.append(b" " * 13 + b"null")
+            continue
+        d = b"%010d" % q[k]
+        out.append((b"-" if neg[k] else b" ") + d[:1] + b"." + d[1:] + b"e%+04d" % e[k])
+    return out
+
+
+def test_floats_are_the_numpy_formatters_bytes_and_python_rounding():
+    # byte for byte the formatter the trace had before the kernel (so traces keep their
+    # text); and, independently, Python's correctly rounded "%.9e" in all but the cases
+    # where the quotient a / 10**e rounds across a last-digit boundary (off by one unit)
+    rng = np.random.default_rng(7)
+    x = np.concatenate([SPECIAL, [1e-300, 9.999999999e-301, 1.7976931348623157e308, 0.5e-9, 2.5e-9],
+                        rng.standard_normal(30000) * 10.0 ** rng.integers(-300, 300, 30000),
+                        rng.integers(-10**6, 10**6, 5000) / 8.0])
+    _, rows = _render(x)
+    got = [bytes(r[5:5 + FLOAT_WIDTH]) for r in rows]
+    assert got == _numpy_reference(x)
+    off_by_one = 0
+    for v, g in zip(x.tolist(), got):
+        if not math.isfinite(v) or abs(v) < 1e-300:
+            continue
+        py = ("%.9e" % abs(v)).encode()
+        mant, exp = py.split(b"e")
+        want = (b"-" if v < 0 else b" ") + mant + b"e%+04d" % int(exp)
+        if g != want:
+            off_by_one += 1
+            assert abs(float(g) - float(want)) <= 1.0000001e-9 * 10.0 ** int(exp) * 1.0000001, (v, g, want)
+    assert off_by_one <= len(x) // 1000, off_by_one
