@@ -141,16 +141,16 @@ def _counts(tp: Toolpath, length: np.ndarray, max_step: float, chord_tol: float)
     return np.where(moving, np.maximum(k, 1), 0).astype(np.int64)
 
 
-#: Samples per chunk of :func:`densify`'s kernel: the (18, CHUNK) gathered
-#: per-segment terms and a dozen (3, CHUNK) temporaries stay within the L2 cache.
-CHUNK = 8192
+#: Samples per call of :func:`densify`'s compiled kernel (speed only: each call
+#: costs a few microseconds; the result does not depend on it).
+CHUNK = 65536
 
 # rows of the per-segment table (component-first, (18, m)): the line formula
-# needs the first 10, the arc formula all of them
+# needs the first 10, the arc formula all of them (_densify_kernels reads them by number)
 _BASE, _COUNT, _DS, _INV_LEN = 0, 1, 2, 3
 _CENTER, _HN, _V0, _W0 = slice(4, 7), slice(7, 10), slice(10, 13), slice(13, 16)
 _SWEEP, _GROW = 16, 17
-_LINE_ROWS, _ARC_ROWS = 10, 18
+_ARC_ROWS = 18
 
 
 def densify(tp: Toolpath, max_step: float = tolerances.MAX_STEP,
@@ -245,93 +245,23 @@ def _segment_table(tp, length, count, seg_first):
 def _sample(tp, length, count, seg_first, seg, p, tangent, curvature, s, u, chunk):
     """Fill samples 1..n-1 of ``p``, ``tangent``, ``curvature``, ``s`` and ``u`` in place.
 
-    Chunk by chunk: the segment terms of the chunk's samples are gathered with
-    one ``np.take`` (per-segment table, component-first), then every sample
-    is evaluated with the arc formula of :func:`_arc_eval` -- or, in chunks
-    without an arc, the line formula -- writing straight into the (n, 3)
-    outputs through their (3, k) transposed views.  The path length ``s`` is
-    the running sum of the analytic per-segment steps ``length / k`` (not of
-    chord lengths), carried from chunk to chunk so that it is the same sum as
-    one ``np.cumsum`` over the whole path.
+    One compiled pass over the samples (``_densify_kernels.sample_into``), in calls of
+    ``chunk`` samples: each sample reads its segment's terms from the per-segment
+    table and evaluates the arc formula of :func:`_arc_eval` (arcs) or the line
+    formula ``start + u (end - start)`` (everything else).  The path length ``s`` is
+    the running sum of the analytic per-segment steps ``length / k`` (not of chord
+    lengths), carried from call to call so that it is the same sum as one
+    ``np.cumsum`` over the whole path.
     """
+    from ._densify_kernels import sample_into
+
     n = len(seg)
     tab = _segment_table(tp, length, count, seg_first)
-    arcs_before = np.concatenate(([0], np.cumsum(tp.kind == SegmentKind.ARC)))
-    c = min(chunk, n - 1)
-    g = np.empty((_ARC_ROWS, c))
-    t1, t2, t3, t4 = (np.empty(c) for _ in range(4))
-    A, B, T3 = (np.empty((3, c)) for _ in range(3))
-    index = np.arange(c, dtype=np.float64)
+    is_arc = np.ascontiguousarray(tp.kind == SegmentKind.ARC)
     carry = 0.0
-    with np.errstate(invalid="ignore", over="ignore"):
-        for lo in range(1, n, c):
-            hi = min(lo + c, n)
-            k = hi - lo
-            sg = seg[lo:hi]
-            has_arc = arcs_before[int(sg[-1]) + 1] > arcs_before[int(sg[0])]
-            rows = _ARC_ROWS if has_arc else _LINE_ROWS
-            G = g[:rows, :k]
-            np.take(tab[:rows], sg, axis=1, out=G, mode="clip")
-            uu = u[lo:hi]
-            np.add(index[:k], float(lo), out=uu)
-            np.subtract(uu, G[_BASE], out=uu)
-            np.divide(uu, G[_COUNT], out=uu)
-            # s: running sum of the steps, continued from the previous chunk
-            G[_DS, 0] += carry
-            np.cumsum(G[_DS], out=s[lo:hi])
-            carry = s[hi - 1]
-            P, Tg, Cv = p[lo:hi].T, tangent[lo:hi].T, curvature[lo:hi].T
-            if has_arc:
-                _arc_chunk(G, uu, P, Tg, Cv, A[:, :k], B[:, :k], T3[:, :k],
-                           t1[:k], t2[:k], t3[:k], t4[:k])
-            else:
-                np.multiply(G[_HN], uu, out=P)
-                np.add(G[_CENTER], P, out=P)
-                np.multiply(G[_HN], G[_INV_LEN], out=Tg)
-                Cv[...] = 0.0
-
-
-def _arc_chunk(G, uu, P, Tg, Cv, ur, tu, tmp, cs, sn, scale, w):
-    """:func:`_arc_eval`'s formula, in place, on gathered terms ``G`` (18, k).
-
-    Same operations in the same order as :func:`_arc_eval` (so the same
-    floating-point results); outputs P, Tg, Cv are (3, k) views.
-    """
-    v0, w0, hn = G[_V0], G[_W0], G[_HN]
-    sweep, grow, il = G[_SWEEP], G[_GROW], G[_INV_LEN]
-    np.multiply(uu, sweep, out=w)  # theta
-    np.cos(w, out=cs)
-    np.sin(w, out=sn)
-    np.multiply(v0, cs, out=ur)  # unit_radial = v0 cos + w0 sin
-    np.multiply(w0, sn, out=tmp)
-    np.add(ur, tmp, out=ur)
-    np.multiply(w0, cs, out=tu)  # turning = w0 cos - v0 sin
-    np.multiply(v0, sn, out=tmp)
-    np.subtract(tu, tmp, out=tu)
-    np.multiply(uu, grow, out=scale)  # scale = 1 + u grow
-    np.add(scale, 1.0, out=scale)
-    # p = center + unit_radial * scale + u * hn
-    np.multiply(ur, scale, out=P)
-    np.add(G[_CENTER], P, out=P)
-    np.multiply(uu, hn, out=tmp)
-    np.add(P, tmp, out=P)
-    # dp/du = unit_radial * grow + turning * (scale * sweep) + hn
-    np.multiply(scale, sweep, out=w)
-    np.multiply(ur, grow, out=Tg)
-    np.multiply(tu, w, out=tmp)
-    np.add(Tg, tmp, out=Tg)
-    np.add(Tg, hn, out=Tg)
-    np.multiply(Tg, il, out=Tg)
-    # d2p/du2 = turning * (2 grow sweep) - unit_radial * (scale * sweep²)
-    np.multiply(grow, 2.0, out=w)
-    np.multiply(w, sweep, out=w)
-    np.multiply(tu, w, out=Cv)
-    np.multiply(sweep, sweep, out=w)
-    np.multiply(scale, w, out=w)
-    np.multiply(ur, w, out=tmp)
-    np.subtract(Cv, tmp, out=Cv)
-    np.multiply(il, il, out=w)
-    np.multiply(Cv, w, out=Cv)
+    for lo in range(1, n, chunk):
+        carry = sample_into(tab, is_arc, seg, p, tangent, curvature, s, u, lo,
+                            min(lo + chunk, n), carry)
 
 
 def _end_tangents(tp, length, safe_len, count):
