@@ -134,10 +134,12 @@ def _onto_path(c: _Candidates, result, geom: PathGeometry) -> _Candidates:
         return c
     idx, pk = idx[moved], pk[moved]
     rho, _ = inverse(pk, m.L)
-    out = {f: getattr(c, f).copy() for f in c.__dataclass_fields__}
+    out = {f: getattr(c, f) for f in c.__dataclass_fields__}
+    out["rho"] = c.rho.copy()  # (the Result's arrays stay as they are)
     out["rho"][idx] = rho
+    out["p_k"] = c.p_k.copy()
     out["p_k"][idx] = pk
-    out["step_mid"][:] = np.nan  # the steps moved: nothing measured stands
+    out["step_mid"] = np.full(len(c.rho), np.nan)  # the steps moved: nothing measured stands
     return _Candidates(**out)
 
 
@@ -186,7 +188,7 @@ def _refine(c: _Candidates, result, geom, L, budget_of):
     ``_REFINE_ROUNDS``) on the resampled segments until every step holds.
     """
     tp, machine = result.toolpath, result.machine
-    s0, ta0, td0, psi0 = c.s.copy(), c.t_arr.copy(), c.t_dep.copy(), c.psi.copy()
+    s0, ta0, td0, psi0 = c.s, c.t_arr, c.t_dep, c.psi  # (never written in place)
     length = tp.length
     nsteps = np.asarray(result.samples.seg_count, np.int64).copy()
     lam = np.array([0.25, 0.5, 0.75])
@@ -328,92 +330,75 @@ _CHUNK = 512
 _WHOLE_FIRST = 16
 
 
-def _greedy(c: _Candidates, geom, L, ba, bb, budget_of):
-    """Greedy selection over all chunks ``[ba, bb]`` (candidate indices) at once.
+def _greedy(c: _Candidates, geom, L, ba, bb, tol: float, rb: float):
+    """Greedy selection over all chunks ``[ba, bb]`` (candidate indices).
 
     From the current point of every chunk, the longest block that holds its
-    budget is found by a galloping search: try the previous block's length,
-    grow by half while it holds, then bisect between the longest block that
-    held (``lo``) and the shortest that failed (``hi``).  Every chunk advances
-    by one block per round of searches; one call of :func:`_check_blocks` per
-    search step covers every chunk.  One-step blocks always hold (the
-    candidates were refined so), so ``lo`` starts at 1.
+    budget (``tol - rb * psi_max``) is found by a galloping search: try the
+    previous block's length (a chunk of at most ``_WHOLE_FIRST`` steps whole,
+    first), grow by half while it holds, then bisect between the longest block
+    that held (``lo``) and the shortest that failed (``hi``); a test is first
+    made at the chord's middle against the looser budget of its two ends, and
+    only a block that passes there is checked in full (:func:`_check_blocks`'s
+    points, stopping at the first beyond the budget).  One-step blocks always
+    hold (the candidates were refined so), so ``lo`` starts at 1.  A compiled
+    loop (``_program_kernels.greedy``), the chunks shared out between threads
+    (they are independent).
 
     Returns the kept candidate indices (sorted, chunk ends included) and, per
     candidate ``a`` (``(c,)`` arrays, NaN elsewhere), the worst deviation and
     budget of the kept block starting at ``a`` when it is longer than one step
     (measured by the search's last successful test, which checked that block).
     """
+    from . import _program_kernels as K
+
     n = len(c.rho)
     rec_dev = np.full(n, np.nan)
     rec_bud = np.full(n, np.nan)
-    kept = [ba, bb]
-    cur = ba.copy()
-    end = bb.copy()
-    # the first block of a short chunk is tried whole first: on short segments (HSM
-    # programs) it usually holds, and the search ends at its first test
-    guess = np.where(bb - ba <= _WHOLE_FIRST, bb - ba, 1).astype(np.int64)
-    lo = np.ones(len(ba), np.int64)
-    hi = np.full(len(ba), -1, np.int64)  # -1: no failing length known yet
-    fresh = np.ones(len(ba), bool)  # the next test is the first of a new block
-    active = np.flatnonzero(end - cur > 1)
-    while len(active):
-        rem = end[active] - cur[active]
-        lo_a, hi_a = lo[active], hi[active]
-        t = np.where(fresh[active], np.maximum(guess[active], 2),
-                     np.where(hi_a < 0, lo_a + np.maximum(1, lo_a // 2), (lo_a + hi_a) // 2))
-        t = np.minimum(t, rem)
-        a, b = cur[active], cur[active] + t
-        # quick rejection at the chord's middle, against the looser budget of its two
-        # ends (the block's own budget is never looser): most failing tests stop here
-        mid = _chord_deviation(c, geom, L, a, b, np.full(len(a), 0.5))
-        good = mid <= budget_of(np.maximum(c.psi[a], c.psi[b]))
-        full = np.flatnonzero(good)
-        if len(full):
-            worst, budget, *_ = _check_blocks(c, geom, L, a[full], b[full], budget_of)
-            ok = worst <= budget
-            good[full] = ok
-            rec_dev[a[full][ok]] = worst[ok]  # each good test lengthens the block at a
-            rec_bud[a[full][ok]] = budget[ok]
-        lo[active] = np.where(good, np.maximum(lo_a, t), lo_a)
-        hi[active] = np.where(good, hi_a, t)
-        fresh[active] = False
-        lo_a, hi_a = lo[active], hi[active]
-        done = (hi_a == lo_a + 1) | (lo_a >= rem)
-        if done.any():
-            d = active[done]
-            cur[d] += lo[d]
-            kept.append(cur[d])
-            guess[d] = lo[d]
-            lo[d] = 1
-            hi[d] = -1
-            fresh[d] = True
-        active = active[end[active] - cur[active] > 1]
     mark = np.zeros(n, bool)
-    for k in kept:
-        mark[k] = True
+    args = (geom.kind, geom.line_pack, geom.arc_pack, float(L), c.R, c.seg, c.u, c.s, c.psi,
+            float(tol), float(rb))
+    ba = np.asarray(ba, np.int64)
+    bb = np.asarray(bb, np.int64)
+
+    def part(i, j):
+        K.greedy(*args, ba[i:j], bb[i:j], _WHOLE_FIRST, mark, rec_dev, rec_bud)
+
+    K.share_out(part, len(ba), weight=bb - ba)
     return np.flatnonzero(mark), rec_dev, rec_bud
 
 
 def _merge(c: _Candidates, keep: np.ndarray, new: _Candidates) -> _Candidates:
     """Candidates ``c[keep]`` and ``new`` in order of path length (stable: of equal
-    ``s``, the kept ones first), each field written once."""
+    ``s``, the kept ones first), each field written once.
+
+    ``keep`` (sorted) is a few long runs of consecutive candidates and ``new`` a few
+    groups inserted between them (the refined segments): each field is put together
+    from slices, one per run or group."""
+    keep = np.asarray(keep, np.int64)
     ks = c.s[keep]
     if len(new.s) > 1 and not (np.diff(new.s) >= 0).all():  # pragma: no cover - new is sorted
         both = c.take(keep).concat(new)
         return both.take(np.argsort(both.s, kind="stable"))
-    pos_new = np.searchsorted(ks, new.s, side="right") + np.arange(len(new.s))
-    total = len(keep) + len(new.s)
-    is_new = np.zeros(total, bool)
-    is_new[pos_new] = True
-    pos_keep = np.flatnonzero(~is_new)
+    ins = np.searchsorted(ks, new.s, side="right")  # kept candidates before each new one
+    run_starts = np.flatnonzero(np.diff(keep) != 1) + 1
+    cuts = np.unique(np.concatenate(([0, len(keep)], run_starts, ins)))
+    new_lo = np.searchsorted(ins, cuts, side="left").tolist()
+    new_hi = np.searchsorted(ins, cuts, side="right").tolist()
+    first = keep[np.minimum(cuts, max(len(keep) - 1, 0))].tolist() if len(keep) else []
+    sizes = np.diff(cuts).tolist()
+    plan = []  # (from new?, start, stop) in output order
+    for t in range(len(cuts)):
+        if new_hi[t] > new_lo[t]:
+            plan.append((True, new_lo[t], new_hi[t]))
+        if t < len(sizes) and sizes[t]:
+            plan.append((False, first[t], first[t] + sizes[t]))
     out = {}
     for f in c.__dataclass_fields__:
         a, b = getattr(c, f), getattr(new, f)
-        arr = np.empty((total,) + a.shape[1:], dtype=np.result_type(a, b))
-        arr[pos_keep] = a[keep]
-        arr[pos_new] = b
-        out[f] = arr
+        dt = np.result_type(a, b)
+        out[f] = np.concatenate([(b if from_new else a)[i:j] for from_new, i, j in plan],
+                                dtype=dt) if plan else np.zeros((0,) + a.shape[1:], dt)
     return _Candidates(**out)
 
 
@@ -511,7 +496,7 @@ def select_points(result, chord_tolerance: float | None = None,
     ends = np.flatnonzero(cand.seg[1:] != cand.seg[:-1])  # candidate ending a run
     ba = np.concatenate(([0], ends))
     bb = np.concatenate((ends, [c - 1]))
-    keep, rec_dev, rec_bud = _greedy(cand, geom, L, *_chunks(ba, bb), budget_of)
+    keep, rec_dev, rec_bud = _greedy(cand, geom, L, *_chunks(ba, bb), tol, rb)
     dev, bud = _kept_deviation(cand, geom, L, keep, rec_dev, rec_bud, budget_of)
     seg = cand.seg[keep[1:]]
     dur = cand.t_arr[keep[1:]] - cand.t_dep[keep[:-1]]

@@ -159,185 +159,48 @@ def _fmt_blocks(cmd: np.ndarray, g0: np.ndarray, fwords: list[str], xyz: str) ->
     return ((("%s " + xyz + "%s\n") * k) % flat).split("\n")[:-1]
 
 
-_P10I = 10 ** np.arange(19, dtype=np.int64)
-
-
-def _ndigits(x: np.ndarray) -> np.ndarray:
-    """Decimal digits of non-negative int64 ``x`` (1 for 0)."""
-    return np.maximum(np.searchsorted(_P10I, x, side="right"), 1)
-
-
-def _fixed_parts(v: np.ndarray, p: int):
-    """``'%.{p}f' % v`` as parts: sign, integer part, fraction (int64), and whether the
-    integer arithmetic is certain to give the same digits.
-
-    ``v * 10**p`` is rounded once (10**p is exact); away from a tie of its
-    fraction (more than 1e-6 from .5, far beyond that rounding) the nearest
-    integer is the correctly rounded decimal, which is what ``%`` prints."""
-    s = v * float(10 ** p)
-    ok = (np.abs(s) < 1e10) & (np.abs(np.abs(s - np.trunc(s)) - 0.5) > 1e-6)
-    q = np.abs(np.rint(np.where(ok, s, 0.0))).astype(np.int64)
-    return np.signbit(v), q // _P10I[p], q % _P10I[p], ok
-
-
-def _g10_parts(f: np.ndarray):
-    """``'%.10g' % f`` (``f > 0``) as its ten significant digits ``q`` (int64) and the
-    decimal exponent ``e`` of the first, and whether the integer arithmetic is certain
-    to give those (positional form only: ``1e-4 <= f < 1e10``, away from ties and from
-    the powers of ten where the exponent changes)."""
-    ok = (f >= 1e-4) & (f < 1e10)
-    fs = np.where(ok, f, 1.0)
-    e = np.floor(np.log10(fs)).astype(np.int64)
-    for _ in range(2):  # log10 may be one off next to a power of ten
-        s = fs * _P10F[np.clip(9 - e, 0, 22)]
-        e = e - (s < 1e9 - 0.5) + (s >= 1e10 - 0.5)
-    s = fs * _P10F[np.clip(9 - e, 0, 22)]
-    ok &= (e >= -4) & (e <= 9)
-    ok &= (s >= 1e9 - 0.5 + 1e-3) & (s < 1e10 - 0.5 - 1e-3)
-    ok &= np.abs(np.abs(s - np.trunc(s)) - 0.5) > 1e-4
-    return e, np.rint(s).astype(np.int64), ok
-
-
-_P10F = 10.0 ** np.arange(23)
-
-
-_FRACTION_TABLE_MAX = 6
-_FRACTION_TABLES: dict = {}
-
-
-def _fraction_table(p: int) -> np.ndarray:
-    """(10**p, p) uint8: the p zero-padded ASCII digits of every integer below 10**p."""
-    t = _FRACTION_TABLES.get(p)
-    if t is None:
-        v = np.arange(10 ** p, dtype=np.int64)
-        t = (48 + (v[:, None] // _P10I[p - 1 - np.arange(p)]) % 10).astype(np.uint8)
-        _FRACTION_TABLES[p] = t
-    return t
-
-
-def _put_int(buf, at, val, nd):
-    """:func:`_put_digits` by table rows (values below 10**4, grouped by digit count)."""
-    if len(val) and int(val.max()) < 10 ** 4:
-        table = _fraction_table(4)
-        for g in np.unique(nd).tolist():
-            on = np.flatnonzero(nd == g) if g != nd[0] or not (nd == g).all() else None
-            if on is None:
-                buf[at[:, None] + np.arange(g)] = table[val, 4 - g:]
-            else:
-                buf[at[on, None] + np.arange(g)] = table[val[on], 4 - g:]
-        return
-    _put_digits(buf, at, val, nd)
-
-
-def _put_digits(buf, at, val, nd):
-    """Write the ``nd`` decimal digits of ``val`` at ``buf[at:at + nd]`` (per element)."""
-    for j in range(int(nd.max()) if len(nd) else 0):
-        if (nd > j).all():
-            buf[at + j] = 48 + (val // _P10I[nd - 1 - j]) % 10
-        else:
-            on = np.flatnonzero(nd > j)
-            buf[at[on] + j] = 48 + (val[on] // _P10I[nd[on] - 1 - j]) % 10
-
-
 def _motion_text(cmd: np.ndarray, g0: np.ndarray, feed: np.ndarray, letters, p: int,
                  xyz: str) -> tuple[str, np.ndarray]:
     """The motion lines ``G0|G1 <a>.. <b>.. <c>.. [F..]`` of :func:`_fmt_blocks` and
-    :func:`_fmt_feed`, byte for byte, built as one byte matrix with integer arithmetic
-    (the rare number it cannot be sure of -- a rounding tie, an exponent -- sends its
-    line to the ``%`` formatting).
+    :func:`_fmt_feed`, byte for byte, written into one byte buffer with integer
+    arithmetic by a compiled loop (``_program_text.format_motion``; the rare number
+    it cannot be sure of -- a rounding tie, an exponent -- sends its line to the ``%``
+    formatting).
 
     cmd : (k, 3) mm; g0 : (k,) bool, rapid lines (no F); feed : (k,) 1/min, F > 0
 
     Returns the text (``k`` newline-terminated lines) and the offset of each
     line's end in it (k,) (after its newline; the text is ASCII).
     """
+    from . import _program_text as T
+
     k = len(cmd)
     if not k:
         return "", np.zeros(0, np.int64)
-    sign, ip, fp, ok = zip(*(_fixed_parts(cmd[:, i], p) for i in range(3)))
-    okall = ok[0] & ok[1] & ok[2]
-    e, q, fok = _g10_parts(feed)
-    okall &= fok | g0
-    # F digits: ten significant ones less the trailing zeros, the point after e + 1 of them
-    tz = np.zeros(k, np.int64)
-    idx = np.flatnonzero(q % 10 == 0)  # most have none: follow only those that do
-    rest = q[idx] // 10
-    while len(idx):
-        tz[idx] += 1
-        more = (rest % 10 == 0) & (tz[idx] < 9)
-        idx, rest = idx[more], rest[more] // 10
-    sig = 10 - tz  # digits printed (without leading zeros of a value below 1)
-    int_digits = np.where(e >= 0, e + 1, 1)  # '0' before the point below 1
-    frac_digits = np.where(e >= 0, np.maximum(sig - (e + 1), 0), -e - 1 + sig)
-    f_len = np.where(g0, 0, 2 + int_digits + np.where(frac_digits > 0, 1 + frac_digits, 0))
-    nd = [_ndigits(x) for x in ip]
-    w_num = [sign[i] + nd[i] + (1 + p if p > 0 else 0) for i in range(3)]
-    length = 4 + w_num[0] + 2 + w_num[1] + 2 + w_num[2] + f_len + 1  # with the newline
-    ends = np.cumsum(length)
-    buf = np.empty(int(ends[-1]), np.uint8)  # every byte is written below
-    col = ends - length  # where each line starts, then its write position
-    buf[col] = ord("G")
-    buf[col + 1] = np.where(g0, ord("0"), ord("1"))
-    buf[col + 2] = 32
-    col = col + 3
-    for i, letter in enumerate(letters):
-        if i:
-            buf[col] = 32
-            col = col + 1
-        buf[col] = ord(letter)
-        col = col + 1
-        buf[col[sign[i]]] = ord("-")
-        col = col + sign[i]
-        _put_int(buf, col, ip[i], nd[i])
-        col = col + nd[i]
-        if p > 0:
-            buf[col] = ord(".")
-            if p <= _FRACTION_TABLE_MAX:  # all p digits at once from a table of 10**p rows
-                buf[(col + 1)[:, None] + np.arange(p)] = _fraction_table(p)[fp[i]]
-            else:
-                _put_digits(buf, col + 1, fp[i], np.full(k, p, np.int64))
-            col = col + 1 + p
-    fr = np.flatnonzero(~g0)
-    if len(fr):
-        c = col[fr]
-        buf[c] = 32
-        buf[c + 1] = ord("F")
-        c = c + 2
-        ee, qq, ss = e[fr], q[fr], sig[fr]
-        big = ee >= 0
-        # integer part: the first e + 1 digits of q (or '0')
-        ipart = np.where(big, qq // _P10I[np.clip(9 - ee, 0, 18)], 0)
-        _put_digits(buf, c, ipart, np.where(big, ee + 1, 1))
-        c = c + np.where(big, ee + 1, 1)
-        nfrac = frac_digits[fr]
-        has = nfrac > 0
-        buf[c[has]] = ord(".")
-        c = c + has
-        # fraction: the remaining significant digits, after -e - 1 zeros below 1
-        lead = np.where(big, 0, -ee - 1)
-        for j in range(int(lead.max()) if len(lead) else 0):
-            on = lead > j
-            buf[c[on] + j] = ord("0")
-        c = c + lead
-        digits = np.where(big, nfrac, ss)
-        val = (np.where(big, qq % _P10I[np.clip(9 - ee, 0, 18)], qq)
-               // _P10I[np.clip(tz[fr], 0, 18)])
-        _put_digits(buf, c, val, digits)
-    buf[ends - 1] = 10
-    text = buf.tobytes().decode("ascii")
-    redo = np.flatnonzero(~okall)
+    p = int(p)
+    if p > 18 or len(letters) != 3:  # beyond int64 digits: the reference formatting
+        lines = _fmt_blocks(cmd, g0, _fmt_feed(feed), xyz)
+        return "".join(x + "\n" for x in lines), np.cumsum([len(x) + 1 for x in lines])
+    buf = np.empty(k * T.line_bound(p), np.uint8)
+    ends = np.empty(k, np.int64)
+    ok = np.empty(k, bool)
+    codes = np.frombuffer("".join(letters).encode("ascii"), np.uint8).copy()
+    size = T.format_motion(np.ascontiguousarray(cmd, np.float64), np.ascontiguousarray(g0, bool),
+                           np.ascontiguousarray(feed, np.float64), codes, p, float(10 ** p),
+                           buf, ends, ok)
+    text = buf[:size].tobytes().decode("ascii")
+    redo = np.flatnonzero(~ok)
     if len(redo):  # rare: those lines by the reference formatting, spliced in
-        fw = _fmt_feed(feed[redo])
-        new = _fmt_blocks(cmd[redo], g0[redo], fw, xyz)
-        starts = ends - length
+        new = _fmt_blocks(cmd[redo], g0[redo], _fmt_feed(feed[redo]), xyz)
         parts, at = [], 0
         for j, line in zip(redo.tolist(), new):
-            parts += [text[at:starts[j]], line, "\n"]
-            at = int(ends[j])
+            cut = int(ends[j])  # the line was left out: its place
+            parts += [text[at:cut], line, "\n"]
+            at = cut
         parts.append(text[at:])
         text = "".join(parts)
         delta = np.zeros(k, np.int64)
-        delta[redo] = np.fromiter((len(x) + 1 for x in new), np.int64, len(new)) - length[redo]
+        delta[redo] = np.fromiter((len(x) + 1 for x in new), np.int64, len(new))
         ends = ends + np.cumsum(delta)
     return text, ends
 

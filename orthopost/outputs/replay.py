@@ -28,7 +28,6 @@ in the machine frame: the work-frame transform is rigid).
 from __future__ import annotations
 
 import re
-import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -310,8 +309,9 @@ def chord_distance(geom: PathGeometry, L: float, R: np.ndarray, a, b, lam, seg=N
 
     Point ``k`` is ``rho = R[:, a_k] + lam_k (R[:, b_k] - R[:, a_k])``; its
     tool point (direct kinematics) is compared with segment ``seg_k`` as
-    :func:`path_distance` does.  Evaluated in chunks of ``_KERNEL_CHUNK``
-    points, component-first.
+    :func:`path_distance` does.  A compiled loop over the points
+    (``_program_kernels.point_distance``; :func:`_chord_distance_numpy` is the same
+    arithmetic in numpy).
 
     Parameters
     ----------
@@ -333,6 +333,26 @@ def chord_distance(geom: PathGeometry, L: float, R: np.ndarray, a, b, lam, seg=N
     -------
     (k,) float64, mm; ``inf`` where direct kinematics has no working-mode pose.
     """
+    from . import _program_kernels as K
+
+    a = np.asarray(a, np.int64)
+    b = np.asarray(b, np.int64)
+    lam = np.asarray(lam, np.float64)
+    R = np.ascontiguousarray(R, np.float64)
+    if cand_seg is not None:
+        return K.candidate_distances(geom.kind, geom.line_pack, geom.arc_pack, float(L), R, a,
+                                     b, lam, np.asarray(cand_seg, np.int64),
+                                     np.asarray(cand_u, np.float64))
+    has = hint is not None
+    return K.chord_distances(geom.kind, geom.line_pack, geom.arc_pack, float(L), R, a, b, lam,
+                             np.asarray(seg, np.int64),
+                             np.asarray(hint, np.float64) if has else lam, has)
+
+
+def _chord_distance_numpy(geom: PathGeometry, L: float, R: np.ndarray, a, b, lam, seg=None,
+                          hint=None, *, cand_seg=None, cand_u=None) -> np.ndarray:
+    """The numpy formulation of :func:`chord_distance` (in chunks of ``_KERNEL_CHUNK``
+    points, component-first): the reference the tests compare the compiled kernel with."""
     k = len(a)
     out = np.empty(k)
     step = _KERNEL_CHUNK
@@ -517,12 +537,14 @@ def parse_joint_program(text: str, letters=("X", "Y", "Z"), offsets=(0.0, 0.0, 0
             durs.append(dur)
             lines.append(no)
 
-    all_lines = text.splitlines()
-    if not _VECTOR_READER:
-        rows, plain_vals = np.zeros(0, np.int64), np.zeros((0, 4))
+    found = _plain_rows(text, letters) if _VECTOR_READER else None
+    if found is not None:  # the lines between the plain ones are cut out of the text
+        rows, plain_vals, line_start = found
+        all_lines = _Lines(text, line_start)
     else:
-        found = _plain_rows(text, len(all_lines), letters)
-        rows, plain_vals = found if found is not None else _plain_lines(all_lines, letters)
+        all_lines = text.splitlines()
+        rows, plain_vals = (_plain_lines(all_lines, letters) if _VECTOR_READER
+                            else (np.zeros(0, np.int64), np.zeros((0, 4))))
     # runs of consecutive plain G1 lines; everything between them goes through the word loop
     if len(rows):
         brk = np.flatnonzero(np.diff(rows) != 1) + 1
@@ -569,112 +591,50 @@ _ALLOWED[np.frombuffer(b"0123456789.- \n", np.uint8)] = True
 _LINE_BREAKS = (b"\r", b"\x0b", b"\x0c", b"\x1c", b"\x1d", b"\x1e")
 
 
-def _numbers(text: str) -> np.ndarray | None:
-    """The space-separated decimal numbers of ``text`` (only digits, points, minus
-    signs and spaces), as ``float`` reads them; None if one is malformed."""
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        try:
-            return np.fromstring(text, dtype=np.float64, sep=" ")
-        except (ValueError, DeprecationWarning):
-            return None
+class _Lines:
+    """``text.splitlines()`` by slices, cut at the line starts ``line_start``
+    ((lines + 1,) offsets; the text is ASCII and its only line break is ``\\n``)."""
+
+    def __init__(self, text: str, line_start: np.ndarray):
+        self.text, self.start = text, line_start
+        self.n = len(line_start) - 1
+
+    def __len__(self) -> int:
+        return self.n
+
+    def __getitem__(self, sl: slice) -> list[str]:
+        a, b, _ = sl.indices(self.n)
+        if b <= a:
+            return []
+        return self.text[int(self.start[a]):int(self.start[b])].splitlines()
 
 
-def _plain_rows(text: str, n_lines: int, letters):
-    """The plain motion lines of the whole text at once, without a Python loop over its
-    lines: ``[N<digits> ]G1 <a><num> <b><num> <c><num> F<num>`` (F > 0) and
-    ``[N<digits> ]G0 <a><num> <b><num> <c><num>``.
+def _plain_rows(text: str, letters):
+    """The plain motion lines of the whole text, by a compiled scan of its bytes
+    (``_program_text.read_plain``): ``[N<digits> ]G1 <a><num> <b><num> <c><num> F<num>``
+    (F > 0) and ``[N<digits> ]G0 <a><num> <b><num> <c><num>``, the numbers read as
+    ``float`` reads them (or the line is left to the word loop).
 
-    Returns (indices (k,), values (k, 4): the three words and F, NaN for G0), or
-    None when the text is not plain ASCII with ``\\n`` line ends or a plain-looking
-    line holds something else (then :func:`_plain_lines` reads the G1 lines line by
-    line and the word loop the rest).
+    Returns (indices (k,), values (k, 4): the three words and F, NaN for G0, line
+    starts (lines + 1,) offsets), or None when the text is not plain ASCII with
+    ``\\n`` line ends (then :func:`_plain_lines` reads the G1 lines line by line and
+    the word loop the rest).
     """
-    if not text.isascii():
+    from . import _program_text as T
+
+    if not text or not text.isascii() or len(letters) != 3:
         return None
     data = (text if text.endswith("\n") else text + "\n").encode("ascii")
     if any(data.find(ch) >= 0 for ch in _LINE_BREAKS):  # splitlines() would cut there too
         return None
+    n_lines = data.count(b"\n")
     buf = np.frombuffer(data, np.uint8)
-    nl = np.flatnonzero(buf == 10)
-    if len(nl) != n_lines:
-        return None
-    starts = np.concatenate(([0], nl[:-1] + 1))
-    sp = np.flatnonzero(buf == 32)
-    first_sp = np.searchsorted(sp, starts)  # index in sp of each line's first space
-    n_sp = np.searchsorted(sp, nl) - first_sp  # spaces per line
-    a, b, c = (ord(x) for x in letters)
-    pad = np.concatenate((buf, np.zeros(8, np.uint8)))  # reads past a line end stay in bounds
-
-    def motion_at(at):  # "G0 a" / "G1 a" at ``at``: 0, 1, or -1
-        g = (pad[at] == 71) & (pad[at + 2] == 32) & (pad[at + 3] == a)
-        return np.where(g & (pad[at + 1] == 49), 1, np.where(g & (pad[at + 1] == 48), 0, -1))
-
-    m_plain = motion_at(starts)
-    num_sp = sp[np.minimum(first_sp, len(sp) - 1)] if len(sp) else starts
-    m_num = np.where(pad[starts] == 78, motion_at(num_sp + 1), -1)
-    # words per line: 4 for G1 (with F), 3 for G0; spaces: one per word, one more for N
-    is_num = (m_plain < 0) & (m_num >= 0)
-    motion = np.where(is_num, m_num, m_plain)
-    words = np.where(motion == 1, 4, 3)
-    rows_all = np.flatnonzero((motion >= 0) & (n_sp == words + is_num))
-    if not len(rows_all):
-        return np.zeros(0, np.int64), np.zeros((0, 4))
-    skip = is_num[rows_all].astype(np.int64)  # the N word's space comes first
-    nw = words[rows_all]
-    j4 = np.arange(4)
-    idx = first_sp[rows_all, None] + skip[:, None] + np.minimum(j4, nw[:, None] - 1)
-    S = sp[np.minimum(idx, len(sp) - 1)]  # the spaces before the words (last repeated for G0)
-    end = nl[rows_all]
-    tok_end = np.where(j4 + 1 < nw[:, None], np.column_stack((S[:, 1:], end)), end[:, None])
-    length = tok_end - S - 1
-    ok = ((length >= 2) | (j4 >= nw[:, None])).all(axis=1)
-    for j, letter in enumerate((a, b, c, ord("F"))):
-        ok &= (pad[S[:, j] + 1] == letter) | (j >= nw)
-    # N<digits>: every byte between N and the space before "G." is a digit
-    nrow = np.flatnonzero(skip)
-    if len(nrow):
-        n_lo = starts[rows_all[nrow]] + 1
-        n_len = np.maximum(S[nrow, 0] - 3 - n_lo, 0)  # S[:, 0] - 3: the space before "G."
-        ok[nrow] &= n_len >= 1
-        at = np.repeat(n_lo, n_len) + (np.arange(int(n_len.sum()))
-                                       - np.repeat(np.cumsum(n_len) - n_len, n_len))
-        if len(at):
-            d = pad[at]
-            has = n_len > 0
-            ok[nrow[has]] &= np.logical_and.reduceat((d >= 48) & (d <= 57),
-                                                     (np.cumsum(n_len) - n_len)[has])
-    good = rows_all[ok]
-    S, nw, isn = S[ok], nw[ok], skip[ok].astype(bool)
-    # blank everything but the good lines' numbers
-    keep_line = np.zeros(n_lines, bool)
-    keep_line[good] = True
-    out = np.where(np.repeat(keep_line, nl - starts + 1), buf, np.uint8(32))
-    out[(S + 1)[j4 < nw[:, None]]] = 32  # the letters
-    st = starts[good]
-    g_at = np.where(isn, S[:, 0] - 2, st)  # the "G." token
-    out[g_at] = 32
-    out[g_at + 1] = 32
-    if isn.any():  # the N words, digits and all
-        lo_n, hi_n = st[isn], S[isn, 0] - 2
-        n_len = hi_n - lo_n
-        at = np.repeat(lo_n, n_len) + (np.arange(int(n_len.sum()))
-                                       - np.repeat(np.cumsum(n_len) - n_len, n_len))
-        out[at] = 32
-    out[nl] = 32
-    raw = out.tobytes()
-    if raw.translate(None, _ALLOWED_BYTES.replace(b"\n", b"")):
-        return None  # odd characters in a plain-looking line: the line-by-line reader decides
-    v = _numbers(raw.decode("ascii"))
-    if v is None or len(v) != int(nw.sum()):
-        return None
-    vals = np.full((len(good), 4), np.nan)
-    off = np.cumsum(nw) - nw
-    for j in range(4):
-        on = nw > j
-        vals[on, j] = v[off[on] + j]
-    pos = (nw == 3) | (vals[:, 3] > 0)
-    return good[pos], vals[pos]
+    line_start = np.empty(n_lines + 1, np.int64)
+    rows = np.empty(n_lines, np.int64)
+    vals = np.empty((n_lines, 4))
+    codes = np.frombuffer("".join(letters).encode("ascii"), np.uint8).copy()
+    _, k = T.read_plain(buf, codes, line_start, rows, vals)
+    return rows[:k], vals[:k], line_start
 
 
 def _plain_lines(lines: list[str], letters) -> tuple[np.ndarray, np.ndarray]:
@@ -821,10 +781,6 @@ class ReplayReport:
 _NEIGHBOUR_FRACTION = 1.0
 
 
-#: points per group of blocks in :func:`replay`
-_REPLAY_POINTS = 1 << 16
-
-
 def _replay_points(geom, L, R, mv, nb, tb, te, mv_run, key_seg, big, run_lo, run_hi, R0, width,
                    seg_ids, tol):
     """Largest distance from the path of each block ``mv`` (move indices; ``nb`` points each).
@@ -832,41 +788,23 @@ def _replay_points(geom, L, R, mv, nb, tb, te, mv_run, key_seg, big, run_lo, run
     Points are the midpoints of ``nb`` equal parameter steps of each block's
     joint chord; each is compared with the segment of its run whose time
     window holds its time (and, when not well inside the tolerance, with that
-    segment's neighbours; the nearest counts).
+    segment's neighbours; the nearest counts).  A compiled loop
+    (``_program_kernels.replay_blocks``), the blocks shared out between threads.
     """
-    blk = np.repeat(np.arange(len(mv)), nb)
-    offs = np.concatenate(([0], np.cumsum(nb)[:-1]))
-    lam = (np.arange(len(blk)) - offs[blk] + 0.5) / nb[blk]
-    # segment of each point: the run's segment whose time window holds the point's time
-    tq = tb[blk] + lam * (te - tb)[blk]
-    run_q = mv_run[blk]
-    lo, hi = run_lo[run_q], run_hi[run_q]
-    # a block whose first and last points fall in one segment's window has all its
-    # points there (time grows along a block): search per block, per point only the rest
-    span = te - tb
-    shift = mv_run * big
-    b_lo, b_hi = run_lo[mv_run], run_hi[mv_run]
-    first = np.clip(np.searchsorted(key_seg, tb + (0.5 / nb) * span + shift), b_lo, b_hi)
-    last = np.clip(np.searchsorted(key_seg, tb + ((nb - 0.5) / nb) * span + shift), b_lo, b_hi)
-    pos = np.repeat(first, nb)
-    split = np.flatnonzero(np.repeat(first != last, nb))
-    if len(split):
-        pos[split] = np.clip(np.searchsorted(key_seg, tq[split] + run_q[split] * big),
-                             lo[split], hi[split])
-    u = np.clip((tq - R0[pos]) / width[pos], 0.0, 1.0)
-    mv_b = mv[blk]
-    best = chord_distance(geom, L, R, mv_b - 1, mv_b, lam, seg_ids[pos], u)
-    # a point whose time lands it just across a segment end is compared with the
-    # neighbouring segments too (at their near ends), and the nearest counts; within
-    # the tolerance that could only lower a figure that passes anyway
-    near = np.flatnonzero(best > _NEIGHBOUR_FRACTION * tol)
-    if len(near):
-        for shift, fixed_u in ((-1, 1.0), (1, 0.0)):
-            cand = np.clip(pos[near] + shift, lo[near], hi[near])
-            d = chord_distance(geom, L, R, mv_b[near] - 1, mv_b[near], lam[near],
-                               seg_ids[cand], np.full(len(near), fixed_u))
-            best[near] = np.minimum(best[near], d)
-    return np.maximum.reduceat(best, offs)
+    from . import _program_kernels as K
+
+    out = np.empty(len(mv))
+    i64 = np.int64
+    mv, nb, mv_run = mv.astype(i64), nb.astype(i64), mv_run.astype(i64)
+    run_lo, run_hi, seg_ids = run_lo.astype(i64), run_hi.astype(i64), seg_ids.astype(i64)
+
+    def part(i, j):
+        K.replay_blocks(geom.kind, geom.line_pack, geom.arc_pack, float(L), R, mv[i:j], nb[i:j],
+                        tb[i:j], te[i:j], mv_run[i:j], key_seg, float(big), run_lo, run_hi, R0,
+                        width, seg_ids, float(_NEIGHBOUR_FRACTION * tol), out[i:j])
+
+    K.share_out(part, len(mv), weight=nb)
+    return out
 
 
 def _rapid_times(drho, vmax):
@@ -1007,17 +945,8 @@ def replay(moves: Moves, result, *, chord_tolerance: float | None = None,
     run_hi = np.concatenate((run_lo[1:], [len(seg_run)])) - 1
     geom = path_geometry(result.toolpath, machine)
     width = np.where(R1 - R0 > 0, R1 - R0, 1.0)
-    dev_blk = np.empty(len(motion))
-    # groups of whole blocks, about _REPLAY_POINTS points each (bounded temporaries)
-    cum = np.cumsum(nb)
-    cuts = np.searchsorted(cum, np.arange(_REPLAY_POINTS, int(cum[-1]), _REPLAY_POINTS))
-    bounds = np.concatenate(([0], cuts + 1, [len(motion)]))  # sorted
-    bounds = bounds[bounds <= len(motion)]
-    bounds = bounds[np.concatenate(([True], np.diff(bounds) > 0))]
-    for g0, g1 in zip(bounds[:-1].tolist(), bounds[1:].tolist()):
-        dev_blk[g0:g1] = _replay_points(geom, L, R, motion[g0:g1], nb[g0:g1], tb[g0:g1],
-                                        te[g0:g1], mv_run[g0:g1], key_seg, big, run_lo,
-                                        run_hi, R0, width, seg_ids, tol)
+    dev_blk = _replay_points(geom, L, R, motion, nb, tb, te, mv_run, key_seg, big, run_lo,
+                             run_hi, R0, width, seg_ids, tol)
     deviation[motion] = dev_blk
     worst = int(motion[np.argmax(dev_blk)])
     max_dev = float(dev_blk.max())

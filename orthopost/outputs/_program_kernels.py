@@ -1,0 +1,328 @@
+"""Compiled kernels of the joint-space program: a joint chord's deviation from the path,
+the greedy point selection, and the replay's points (numba, :mod:`orthopost._jit`).
+
+Imported lazily by :mod:`orthopost.outputs._selection` and :mod:`orthopost.outputs.replay`
+(never at ``import orthopost``).
+
+The arithmetic is that of the numpy formulas they replace
+(:func:`orthopost.outputs.replay.chord_distance` and its ``_direct_chunk``,
+``_line_distance_soa``, ``_arc_distance_soa``), operation for operation in the same
+order, so that the deviations -- and with them the selection's decisions and the
+program's bytes -- are the same (the transcendental functions ``atan2``, ``sin`` and
+``cos`` come from the C library rather than numpy's SIMD loops and may differ in the
+last bit; a test compares the two on random chords and the program tests compare the
+bytes with the numpy writer's).
+
+Array forms: joint coordinates ``R`` are component-first (3, c) float64 mm; the
+segments are the row-major packs of :class:`~orthopost.outputs.replay.PathGeometry`
+(``line_pack`` (m, 7), ``arc_pack`` (m, 15)) and ``kind`` (m,) int8.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .._jit import kernel
+
+_ARC = 2  # SegmentKind.ARC (checked against the enum by the tests)
+_TWO_PI = 2.0 * np.pi
+_INV_TWO_PI = 1.0 / _TWO_PI
+
+
+def inline(fn):
+    """A device function of the kernels, compiled inline into each kernel that calls it
+    (a call costs reference counts and the arrays' structs: 4x the time of a line's
+    distance); the shared options of :func:`orthopost._jit.kernel`."""
+    import numba
+
+    from .._jit import OPTIONS
+
+    return numba.njit(inline="always", **OPTIONS)(fn)
+
+
+@inline
+def _fmax(x, y):
+    """``np.maximum`` of two floats (NaN if either is NaN)."""
+    if x != x or y != y:
+        return math.nan
+    return x if x >= y else y
+
+
+@inline
+def point_distance(kind, line_pack, arc_pack, L, R, a, b, lam, seg, hint, has_hint):
+    """Distance (mm) from segment ``seg`` of the tool point on the joint chord
+    ``R[:, a] -> R[:, b]`` at parameter ``lam`` (direct kinematics, working mode;
+    ``inf`` where it has no pose).  ``hint``: the segment parameter near the point
+    (arcs; 0.5 when ``has_hint`` is False)."""
+    a0, a1, a2 = R[0, a], R[1, a], R[2, a]
+    q0 = a0 + lam * (R[0, b] - a0)
+    q1 = a1 + lam * (R[1, b] - a1)
+    q2 = a2 + lam * (R[2, b] - a2)
+    r20, r21, r22 = q0 * q0, q1 * q1, q2 * q2
+    B = 0.25 / r20 + 0.25 / r21 + 0.25 / r22
+    A = 0.25 * (r20 + r21 + r22)
+    disc = 0.25 - 4.0 * B * (A - L * L)
+    if not (disc >= 0.0 and q0 > 0.0 and q1 > 0.0 and q2 > 0.0):
+        return math.inf
+    w = (-0.5 - math.sqrt(disc)) / (2.0 * B)
+    p0 = (r20 + w) / (2.0 * q0)
+    p1 = (r21 + w) / (2.0 * q1)
+    p2 = (r22 + w) / (2.0 * q2)
+    if kind[seg] != _ARC:
+        d0, d1, d2 = line_pack[seg, 3], line_pack[seg, 4], line_pack[seg, 5]
+        r0, r1, r2 = p0 - line_pack[seg, 0], p1 - line_pack[seg, 1], p2 - line_pack[seg, 2]
+        t = (r0 * d0 + r1 * d1 + r2 * d2) * line_pack[seg, 6]
+        if t < 0.0:
+            t = 0.0
+        elif t > 1.0:
+            t = 1.0
+        e0, e1, e2 = r0 - t * d0, r1 - t * d1, r2 - t * d2
+        return math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+    # (indexing the pack element by element: a row view costs a reference count)
+    v0, v1, v2 = arc_pack[seg, 3], arc_pack[seg, 4], arc_pack[seg, 5]
+    w0, w1, w2 = arc_pack[seg, 6], arc_pack[seg, 7], arc_pack[seg, 8]
+    r0, r1, r2 = p0 - arc_pack[seg, 0], p1 - arc_pack[seg, 1], p2 - arc_pack[seg, 2]
+    X = r0 * v0 + r1 * v1 + r2 * v2
+    Y = r0 * w0 + r1 * w1 + r2 * w2
+    raw = math.atan2(Y, X)
+    sweep = arc_pack[seg, 12]
+    mid = (hint if has_hint else 0.5) * sweep
+    x = raw - mid
+    theta = mid + (x - _TWO_PI * np.rint(x * _INV_TWO_PI))
+    lo = sweep if sweep < 0.0 else 0.0
+    hi = sweep if sweep > 0.0 else 0.0
+    h2 = X * X + Y * Y
+    inside = h2 > 0.0
+    if theta < lo:
+        theta = lo
+        inside = False
+    elif theta > hi:
+        theta = hi
+        inside = False
+    frac = theta / sweep if sweep != 0.0 else 0.0
+    grow = 1.0 + frac * arc_pack[seg, 14]
+    if inside:  # cos and sin of the point's own angle
+        hr = 1.0 / math.sqrt(h2)
+        c = X * hr * grow
+        sn = Y * hr * grow
+    else:
+        c = math.cos(theta) * grow
+        sn = math.sin(theta) * grow
+    h = frac * arc_pack[seg, 13]
+    e0 = r0 - v0 * c - w0 * sn - h * arc_pack[seg, 9]
+    e1 = r1 - v1 * c - w1 * sn - h * arc_pack[seg, 10]
+    e2 = r2 - v2 * c - w2 * sn - h * arc_pack[seg, 11]
+    return math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+
+
+@kernel
+def chord_distances(kind, line_pack, arc_pack, L, R, a, b, lam, seg, hint, has_hint):
+    """:func:`point_distance` of ``k`` points: ``a, b, seg`` (k,) int64, ``lam, hint``
+    (k,) float64 (``hint`` ignored unless ``has_hint``).  Returns (k,) float64 mm."""
+    k = a.shape[0]
+    out = np.empty(k)
+    for i in range(k):
+        out[i] = point_distance(kind, line_pack, arc_pack, L, R, a[i], b[i], lam[i], seg[i],
+                                hint[i] if has_hint else 0.5, has_hint)
+    return out
+
+
+@kernel
+def candidate_distances(kind, line_pack, arc_pack, L, R, a, b, lam, cand_seg, cand_u):
+    """:func:`chord_distances` with each point compared with the segment of its chord's
+    end candidate ``cand_seg[b]``, its hint interpolated between the ends' parameters
+    (``cand_u[a]`` taken as 0 when ``a`` is on an earlier segment)."""
+    k = a.shape[0]
+    out = np.empty(k)
+    for i in range(k):
+        ai, bi = a[i], b[i]
+        sg = cand_seg[bi]
+        ua = cand_u[ai] if cand_seg[ai] == sg else 0.0
+        hn = ua + lam[i] * (cand_u[bi] - ua)
+        out[i] = point_distance(kind, line_pack, arc_pack, L, R, ai, bi, lam[i], sg, hn, True)
+    return out
+
+
+@inline
+def _cand_point(kind, line_pack, arc_pack, L, R, cand_seg, cand_u, a, b, lam):
+    sg = cand_seg[b]
+    ua = cand_u[a] if cand_seg[a] == sg else 0.0
+    hn = ua + lam * (cand_u[b] - ua)
+    return point_distance(kind, line_pack, arc_pack, L, R, a, b, lam, sg, hn, True)
+
+
+@inline
+def _check_block(kind, line_pack, arc_pack, L, R, cand_seg, cand_u, s, psi, tol, rb, a, b):
+    """One block ``a -> b`` checked at its interior candidates and the midpoints between
+    them (``_selection._check_blocks``), stopping at the first point beyond its budget.
+    Returns (holds, worst deviation mm, budget mm)."""
+    pm = psi[a]
+    for i in range(a + 1, b + 1):
+        pm = _fmax(pm, psi[i])
+    budget = tol - rb * pm
+    span = s[b] - s[a]
+    if not span > 0.0:
+        span = 1.0
+    worst = -math.inf
+    sa = s[a]
+    for j in range(2 * (b - a) - 1):
+        lo = a + j // 2
+        lam_hi = (s[lo + 1] - sa) / span
+        if j % 2 == 1:
+            lam = lam_hi
+        else:
+            lam = 0.5 * ((s[lo] - sa) / span + lam_hi)
+        d = _cand_point(kind, line_pack, arc_pack, L, R, cand_seg, cand_u, a, b, lam)
+        if not d <= budget:
+            return False, d, budget
+        if d > worst:
+            worst = d
+    return True, worst, budget
+
+
+@kernel
+def greedy(kind, line_pack, arc_pack, L, R, cand_seg, cand_u, s, psi, tol, rb,
+           ba, bb, whole_first, mark, rec_dev, rec_bud):
+    """Greedy selection over the chunks ``ba[i] -> bb[i]`` (candidate indices), in place.
+
+    The search of ``_selection._greedy``, one chunk after the other (the chunks are
+    independent): from the current point, try the previous block's length (a chunk of
+    at most ``whole_first`` steps whole, first), grow by half while the block holds,
+    then bisect; a test is first made at the chord's middle against the looser budget
+    of its two ends.  Sets ``mark`` (c,) bool at the kept candidates and, per
+    candidate ``a`` starting a kept block longer than one step, ``rec_dev`` /
+    ``rec_bud`` (c,) float64 mm: the worst deviation and budget measured by the
+    search's last successful test of that block (the chunk ends included).
+    Budget of a block: ``tol - rb * psi_max`` (mm).
+    """
+    for i in range(ba.shape[0]):
+        cur, end = ba[i], bb[i]
+        mark[cur] = True
+        mark[end] = True
+        guess = end - cur if end - cur <= whole_first else 1
+        lo, hi, fresh = 1, -1, True
+        while end - cur > 1:
+            rem = end - cur
+            if fresh:
+                t = guess if guess > 2 else 2
+            elif hi < 0:
+                t = lo + (lo // 2 if lo // 2 > 1 else 1)
+            else:
+                t = (lo + hi) // 2
+            if t > rem:
+                t = rem
+            a, b = cur, cur + t
+            mid = _cand_point(kind, line_pack, arc_pack, L, R, cand_seg, cand_u, a, b, 0.5)
+            good = mid <= tol - rb * _fmax(psi[a], psi[b])
+            if good:
+                ok, worst, budget = _check_block(kind, line_pack, arc_pack, L, R, cand_seg,
+                                                 cand_u, s, psi, tol, rb, a, b)
+                good = ok
+                if ok:
+                    rec_dev[a] = worst
+                    rec_bud[a] = budget
+            if good:
+                if t > lo:
+                    lo = t
+            else:
+                hi = t
+            fresh = False
+            if hi == lo + 1 or lo >= rem:
+                cur += lo
+                mark[cur] = True
+                guess = lo
+                lo, hi, fresh = 1, -1, True
+
+
+@kernel
+def replay_blocks(kind, line_pack, arc_pack, L, R, mv, nb, tb, te, mv_run, key_seg, big,
+                  run_lo, run_hi, R0, width, seg_ids, near_tol, out):
+    """Largest distance from the path of each block ``mv[i]`` (move index; the chord
+    ``R[:, mv - 1] -> R[:, mv]``), written to ``out[i]`` (mm).
+
+    The points are the midpoints of ``nb[i]`` equal parameter steps; each is compared
+    with the segment of its run (``mv_run``) whose time window holds its time
+    (``tb + lam (te - tb)``, searched in ``key_seg``: the windows' ends shifted by
+    ``run * big``), at the parameter its time gives in that window (``R0``,
+    ``width``); where that distance exceeds ``near_tol`` also with the two
+    neighbouring segments of the run at their near ends, and the nearest counts
+    (``replay._replay_points``).
+    """
+    nk = key_seg.shape[0]
+    for i in range(mv.shape[0]):
+        m = mv[i]
+        n = nb[i]
+        run = mv_run[i]
+        lo, hi = run_lo[run], run_hi[run]
+        shift = run * big
+        span = te[i] - tb[i]
+        worst = -math.inf
+        raw = 0
+        for j in range(n):
+            lam = (j + 0.5) / n
+            tq = tb[i] + lam * span
+            x = tq + shift
+            if j == 0 or x != x:
+                raw = np.searchsorted(key_seg, x)
+            else:  # the times grow along the block: advance from the last point's place
+                while raw < nk and key_seg[raw] < x:
+                    raw += 1
+            pos = raw
+            if pos < lo:
+                pos = lo
+            elif pos > hi:
+                pos = hi
+            u = (tq - R0[pos]) / width[pos]
+            if u < 0.0:
+                u = 0.0
+            elif u > 1.0:
+                u = 1.0
+            d = point_distance(kind, line_pack, arc_pack, L, R, m - 1, m, lam, seg_ids[pos],
+                               u, True)
+            if d > near_tol:
+                p = pos - 1 if pos - 1 > lo else lo
+                d = min(d, point_distance(kind, line_pack, arc_pack, L, R, m - 1, m, lam,
+                                          seg_ids[p], 1.0, True))
+                p = pos + 1 if pos + 1 < hi else hi
+                d = min(d, point_distance(kind, line_pack, arc_pack, L, R, m - 1, m, lam,
+                                          seg_ids[p], 0.0, True))
+            if d > worst or d != d:
+                worst = d
+        out[i] = worst
+
+
+# -- threads ------------------------------------------------------------------------------
+#: below this much work (points or steps) a kernel runs on the calling thread alone
+_MIN_SHARED_WORK = 40_000
+_POOL = None
+
+
+def share_out(fn, n: int, weight=None) -> None:
+    """Run ``fn(i, j)`` over ``[0, n)`` cut into one contiguous part per thread
+    (``numba.get_num_threads()``, which :func:`orthopost._jit.set_threads` bounds),
+    the parts of about equal ``weight`` ((n,) work per item; default 1 each).
+
+    ``fn`` calls a ``nogil`` kernel writing disjoint parts of its outputs, so the
+    parts run at once on several cores; small work stays on the calling thread.
+    """
+    import numba
+
+    global _POOL
+    threads = min(int(numba.get_num_threads()), 2)
+    w = np.ones(n) if weight is None else np.asarray(weight, np.float64)
+    total = float(w.sum()) if n else 0.0
+    if threads < 2 or n < 2 or total < _MIN_SHARED_WORK:
+        fn(0, n)
+        return
+    cum = np.cumsum(w)
+    cuts = [0] + [int(np.searchsorted(cum, total * k / threads)) for k in range(1, threads)]
+    cuts = sorted(set(min(max(c, 0), n) for c in cuts + [n]))
+    if _POOL is None:
+        from concurrent.futures import ThreadPoolExecutor
+
+        _POOL = ThreadPoolExecutor(max_workers=2, thread_name_prefix="orthopost-program")
+    futures = [_POOL.submit(fn, i, j) for i, j in zip(cuts[:-1], cuts[1:])]
+    for f in futures:
+        f.result()

@@ -1,0 +1,244 @@
+"""Compiled kernels of the joint-space program's text: the motion lines written into a
+byte buffer, and the plain motion lines read back (numba, :mod:`orthopost._jit`).
+
+Imported lazily by :mod:`orthopost.outputs.program` and :mod:`orthopost.outputs.replay`.
+
+Writing (:func:`format_motion`) follows ``program._motion_text``'s integer arithmetic,
+which reproduces ``'%.{p}f'`` and ``'%.10g'`` (positional) byte for byte away from a
+rounding tie; a line with a number it cannot be sure of is left out (``ok`` False) for
+the ``%`` formatting.  Reading (:func:`read_plain`) is independent of the writer: it
+scans the text's bytes, and reads a number only when ``float`` would give the same
+double by one correctly rounded division (at most 15 digits and 22 decimals: the
+digits and ``10**decimals`` are exact doubles); anything else leaves its line to the
+general word loop.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .._jit import kernel
+from ._program_kernels import inline
+
+#: 10**k, k = 0..22: exact doubles; and as int64, k = 0..18
+P10F = 10.0 ** np.arange(23)
+P10I = 10 ** np.arange(19, dtype=np.int64)
+
+
+@inline
+def _put_uint(buf, at, v, width):
+    """Write the ``width`` decimal digits of ``v`` (>= 0, zero-padded) at ``buf[at:]``."""
+    for j in range(width - 1, -1, -1):
+        buf[at + j] = 48 + v % 10
+        v //= 10
+    return at + width
+
+
+@inline
+def _ndigits(v):
+    n = 1
+    while v >= 10:
+        v //= 10
+        n += 1
+    return n
+
+
+@kernel
+def format_motion(cmd, g0, feed, letters, p, p10f, buf, ends, ok):
+    """Write ``G0|G1 <a>.. <b>.. <c>.. [F..]`` lines into ``buf`` (uint8).
+
+    cmd : (k, 3) float64, mm, the words; g0 : (k,) bool, rapid lines (no F);
+    feed : (k,) float64, 1/min (F > 0); letters : (3,) uint8; p : int, decimals;
+    p10f : float, ``10.0**p``; buf : uint8, at least :func:`line_bound` bytes per line.
+
+    Fills ``ends`` (k,) int64 with the offset after each line's newline and ``ok``
+    (k,) bool; a line whose ``ok`` is False is not written (zero length).  Returns
+    the number of bytes written.
+    """
+    pos = 0
+    p10i = P10I[p]
+    for i in range(cmd.shape[0]):
+        good = True
+        for j in range(3):
+            s = cmd[i, j] * p10f
+            if not (abs(s) < 1e10 and abs(abs(s - math.trunc(s)) - 0.5) > 1e-6):
+                good = False
+        e = 0
+        q = np.int64(0)
+        if not g0[i]:
+            f = feed[i]
+            if not (f >= 1e-4 and f < 1e10):
+                good = False
+            else:
+                e = int(math.floor(math.log10(f)))
+                for _ in range(2):  # log10 may be one off next to a power of ten
+                    s = f * P10F[min(max(9 - e, 0), 22)]
+                    e = e - (1 if s < 1e9 - 0.5 else 0) + (1 if s >= 1e10 - 0.5 else 0)
+                s = f * P10F[min(max(9 - e, 0), 22)]
+                if not (e >= -4 and e <= 9 and s >= 1e9 - 0.5 + 1e-3 and s < 1e10 - 0.5 - 1e-3
+                        and abs(abs(s - math.trunc(s)) - 0.5) > 1e-4):
+                    good = False
+                else:
+                    q = np.int64(np.rint(s))
+        ok[i] = good
+        if not good:
+            ends[i] = pos
+            continue
+        buf[pos] = 71  # G
+        buf[pos + 1] = 48 if g0[i] else 49
+        pos += 2
+        for j in range(3):
+            v = cmd[i, j]
+            n = np.int64(abs(np.rint(v * p10f)))
+            buf[pos] = 32
+            buf[pos + 1] = letters[j]
+            pos += 2
+            if v < 0.0 or (v == 0.0 and math.copysign(1.0, v) < 0.0):
+                buf[pos] = 45  # '-', as '%f' writes a negative value rounding to zero too
+                pos += 1
+            ip = n // p10i
+            pos = _put_uint(buf, pos, ip, _ndigits(ip))
+            if p > 0:
+                buf[pos] = 46
+                pos = _put_uint(buf, pos + 1, n % p10i, p)
+        if not g0[i]:
+            buf[pos] = 32
+            buf[pos + 1] = 70  # F
+            pos += 2
+            # q: the ten significant digits; %g drops the trailing zeros (and a bare point)
+            sig = 10
+            r = q
+            while sig > 1 and r % 10 == 0:
+                r //= 10
+                sig -= 1
+            if e >= 0:
+                pos = _put_uint(buf, pos, q // P10I[9 - e], e + 1)
+                nfrac = sig - (e + 1)
+                if nfrac > 0:
+                    buf[pos] = 46
+                    rest = (q % P10I[9 - e]) // P10I[10 - sig]
+                    pos = _put_uint(buf, pos + 1, rest, nfrac)
+            else:
+                buf[pos] = 48
+                buf[pos + 1] = 46
+                pos += 2
+                for _ in range(-e - 1):
+                    buf[pos] = 48
+                    pos += 1
+                pos = _put_uint(buf, pos, r, sig)
+        buf[pos] = 10
+        pos += 1
+        ends[i] = pos
+    return pos
+
+
+def line_bound(p: int) -> int:
+    """Most bytes :func:`format_motion` writes for one line with ``p`` decimals."""
+    return 3 + 3 * (3 + 11 + 1 + p) + 2 + 16 + 1
+
+
+@inline
+def _number(buf, i, stop):
+    """Read ``-?(\\d+\\.?\\d*|\\.\\d+)`` at ``buf[i:stop]`` (the whole token).
+
+    Returns (value, ok): ok False when the token is not such a number or has more
+    than 15 digits or 22 decimals (then ``float`` may round otherwise than
+    ``digits / 10**decimals``)."""
+    neg = False
+    if i < stop and buf[i] == 45:
+        neg = True
+        i += 1
+    m = np.int64(0)
+    nd = 0
+    nfrac = 0
+    point = False
+    any_int = False
+    any_frac = False
+    while i < stop:
+        c = buf[i]
+        if c >= 48 and c <= 57:
+            if nd < 16:
+                m = m * 10 + (c - 48)
+            nd += 1
+            if point:
+                nfrac += 1
+                any_frac = True
+            else:
+                any_int = True
+        elif c == 46 and not point:
+            point = True
+        else:
+            return 0.0, False
+        i += 1
+    if not (any_int or any_frac) or nd > 15 or nfrac > 22:
+        return 0.0, False
+    v = m / P10F[nfrac] if nfrac else float(m)
+    return (-v if neg else v), True
+
+
+@kernel
+def read_plain(buf, letters, line_start, rows, vals):
+    """Find and read the plain motion lines of ``buf`` (ASCII, lines ended by ``\\n``).
+
+    Plain lines are exactly ``[N<digits> ]G1 <a><num> <b><num> <c><num> F<num>`` with
+    F > 0, and ``[N<digits> ]G0 <a><num> <b><num> <c><num>`` (single spaces, nothing
+    else; ``num`` as :func:`_number` reads it).
+
+    buf : (n,) uint8, the text, its last byte ``\\n``; letters : (3,) uint8.
+    Fills ``line_start`` (lines + 1,) int64 with each line's first byte (the last
+    entry: ``n``), ``rows`` with the plain lines' indices and ``vals`` (rows, 4) with
+    their three words and F (NaN for G0); returns (lines, plain lines).
+    """
+    n = buf.shape[0]
+    line = 0
+    k = 0
+    i = 0
+    while i < n:
+        line_start[line] = i
+        e = i
+        while buf[e] != 10:
+            e += 1
+        # [N<digits> ]
+        j = i
+        if buf[j] == 78:
+            j += 1
+            d0 = j
+            while j < e and buf[j] >= 48 and buf[j] <= 57:
+                j += 1
+            if j == d0 or j >= e or buf[j] != 32:
+                j = -1
+            else:
+                j += 1
+        good = j >= 0 and j + 2 < e and buf[j] == 71 and buf[j + 2] == 32 and (
+            buf[j + 1] == 48 or buf[j + 1] == 49)
+        if good:
+            feed = buf[j + 1] == 49
+            nw = 4 if feed else 3
+            t = j + 3
+            for w in range(nw):
+                stop = t
+                while stop < e and buf[stop] != 32:
+                    stop += 1
+                letter = letters[w] if w < 3 else 70
+                if stop - t < 2 or buf[t] != letter or (w == nw - 1) != (stop == e):
+                    good = False
+                    break
+                v, okv = _number(buf, t + 1, stop)
+                if not okv:
+                    good = False
+                    break
+                vals[k, w] = v
+                t = stop + 1
+            if good and not feed:
+                vals[k, 3] = math.nan
+            if good and feed and not vals[k, 3] > 0.0:
+                good = False
+        if good:
+            rows[k] = line
+            k += 1
+        line += 1
+        i = e + 1
+    line_start[line] = n
+    return line, k
