@@ -360,11 +360,11 @@ def sample_bounds(a: np.ndarray, b: np.ndarray, v_max: np.ndarray, a_max: np.nda
                   chunk: int | None = None) -> SampleBounds:
     """Velocity and curvature caps and acceleration terms of every sample and step.
 
-    Chunk by chunk (``chunk`` samples, default :data:`CHUNK`), with the same
-    arithmetic as :func:`velocity_caps`, :func:`curvature_caps` and
-    :func:`bound_terms` on whole arrays.  With ``rho`` (the actuators), each
-    step's chord ``(rho[k+1] - rho[k]) / ds`` is what finite differences of
-    rho(t) see, and three things follow from it:
+    One compiled loop over the samples (``timing._kernels.sample_bounds_range``, on
+    both cores), with the same arithmetic as :func:`velocity_caps`,
+    :func:`curvature_caps` and :func:`bound_terms` on whole arrays.  With ``rho`` (the
+    actuators), each step's chord ``(rho[k+1] - rho[k]) / ds`` is what finite
+    differences of rho(t) see, and three things follow from it:
 
     * where a chord is steeper than ``a`` at both its ends (by 1e-4), it caps
       the velocity at both ends (samples a hair off the smooth path);
@@ -380,87 +380,38 @@ def sample_bounds(a: np.ndarray, b: np.ndarray, v_max: np.ndarray, a_max: np.nda
     ds : (n-1,) float64, mm
     rho : (q, n) float64, mm, optional (see above)
     at : (J,) int64, sorted junction samples (with ``rho``)
+    chunk : ignored (kept for callers)
 
     The junctions' own corrections (their leaving side, what a corner leaves)
     are the caller's.
     """
-    chunk = CHUNK if chunk is None else max(int(chunk), 1)
+    from . import _kernels as K
+
     q, n = a.shape
+    f64 = np.ascontiguousarray
+    a = f64(a, dtype=np.float64)
+    b = f64(b, dtype=np.float64)
+    v_max = f64(v_max, dtype=np.float64)
+    a_max = f64(a_max, dtype=np.float64)
+    ds = f64(ds, dtype=np.float64)
     vel = np.empty(n)
-    vel_axis = np.zeros(n, dtype=np.int8)
+    vel_axis = np.empty(n, dtype=np.int8)
     curv = np.empty(n)
-    curv_axis = np.zeros(n, dtype=np.int8)
+    curv_axis = np.empty(n, dtype=np.int8)
     terms = AffineBounds(alpha=np.empty((q, n)), beta=np.empty((q, n)))
     chords = rho is not None and n >= 2
     discrete = chords and n >= 3
     b_seen = np.empty((q, n)) if discrete else b
     step_terms = (AffineBounds(alpha=np.empty((q, n - 1)), beta=np.empty((q, n - 1)))
                   if chords else None)
-    at = np.zeros(0, dtype=np.int64) if at is None else np.asarray(at)
-    r = np.empty(min(chunk, n))
-    axis_no = [np.full(min(chunk, n), i, dtype=np.int8) for i in range(q)]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        for lo in range(0, n, chunk):
-            hi = min(lo + chunk, n)
-            k = hi - lo
-            sl = slice(lo, hi)
-            # velocity caps (as velocity_caps): (v_max / |a|)², lowest axis
-            for i in range(q):
-                dst = vel[sl] if i == 0 else r[:k]
-                np.abs(a[i, sl], out=dst)
-                np.divide(v_max[i], dst, out=dst)
-                np.multiply(dst, dst, out=dst)
-                if i:
-                    _min_into(vel[sl], vel_axis[sl], dst, axis_no[i][:k])
-            if chords:
-                # chords of steps s0 .. s1-1: the one arriving at the chunk to its last
-                s0, s1 = max(lo - 1, 0), min(hi, n - 1)
-                ch = np.diff(rho[:, s0:s1 + 1], axis=1)
-                ch /= ds[s0:s1]
-                np.copyto(ch, 0.0, where=~np.isfinite(ch))
-                steep = np.maximum(np.abs(a[:, s0:s1]), np.abs(a[:, s0 + 1:s1 + 1]))
-                steep *= 1 + 1e-4
-                is_steep = np.abs(ch) > steep
-                if is_steep.any():  # (elsewhere their caps are inf and change nothing)
-                    vc, vc_axis = velocity_caps(np.where(is_steep, ch, 0.0), v_max)
-                    # a steep step caps both its ends: first the step leaving each
-                    # sample, then the one arriving (the order of the whole-array form)
-                    if s1 > lo:
-                        _min_into(vel[lo:s1], vel_axis[lo:s1], vc[lo - s0:s1 - s0],
-                                  vc_axis[lo - s0:s1 - s0])
-                    e0 = max(lo, 1)
-                    if hi > e0:
-                        _min_into(vel[e0:hi], vel_axis[e0:hi], vc[e0 - 1 - s0:hi - 1 - s0],
-                                  vc_axis[e0 - 1 - s0:hi - 1 - s0])
-            if discrete:
-                bs = b_seen[:, sl]
-                np.copyto(bs, b[:, sl])
-                d0, d1 = max(lo, 1), min(hi, n - 1)  # inner samples of the chunk
-                if d1 > d0:
-                    bd = np.subtract(ch[:, d0 - s0:d1 - s0], ch[:, d0 - 1 - s0:d1 - 1 - s0])
-                    mean = ds[d0 - 1:d1 - 1] + ds[d0:d1]
-                    mean *= 0.5
-                    bd /= mean
-                    j = at[np.searchsorted(at, d0):np.searchsorted(at, d1)]
-                    bd[:, j - d0] = 0.0
-                    np.copyto(bs[:, d0 - lo:d1 - lo], bd, where=np.abs(bd) > np.abs(b[:, d0:d1]))
-            bk = b_seen[:, sl]
-            # curvature caps (as curvature_caps): a_max / |b|, lowest axis
-            for i in range(q):
-                dst = curv[sl] if i == 0 else r[:k]
-                np.abs(bk[i], out=dst)
-                np.divide(a_max[i], dst, out=dst)
-                if i:
-                    _min_into(curv[sl], curv_axis[sl], dst, axis_no[i][:k])
-            bound_terms(a[:, sl], bk, a_max,
-                        out=AffineBounds(alpha=terms.alpha[:, sl], beta=terms.beta[:, sl]))
-            if chords:  # steps t0 .. hi-2: each ends at a sample of this chunk
-                t0 = max(lo - 1, 0)
-                if hi - 1 > t0:
-                    st = slice(t0, hi - 1)
-                    bound_terms(ch[:, t0 - s0:hi - 1 - s0], b_seen[:, t0 + 1:hi], a_max,
-                                out=AffineBounds(alpha=step_terms.alpha[:, st],
-                                                 beta=step_terms.beta[:, st]))
+    is_at = np.zeros(n, dtype=bool)
+    if at is not None and len(at):
+        is_at[np.asarray(at)] = True
+    rho_c = f64(rho, dtype=np.float64) if chords else a
+    s_alpha, s_beta = ((step_terms.alpha, step_terms.beta) if chords
+                       else (np.empty((q, 1)), np.empty((q, 1))))
+    K.split(K.sample_bounds_range, n, a, b, rho_c, ds, v_max, a_max, is_at, chords, discrete,
+            vel, vel_axis, b_seen if discrete else np.empty((q, 1)), curv, curv_axis, terms.alpha, terms.beta, s_alpha, s_beta)
     return SampleBounds(vel=vel, vel_axis=vel_axis, b=b_seen, curv=curv, curv_axis=curv_axis,
                         terms=terms, step_terms=step_terms)
 

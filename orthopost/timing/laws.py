@@ -431,37 +431,11 @@ def _actuator_rates(act: _Actuators, jn: Junctions, x, dt, v=None, chunk: int = 
     rd, rdd = (np.empty((3, n)), np.empty((3, n))) if out is None else out
     b_all = getattr(act, "b_seen", None)
     b_all = act.b if b_all is None else b_all
-    m = min(chunk, n)
-    u_buf, bx, arrive, leave = np.empty(m + 1), np.empty(m), np.empty(m), np.empty(m)
-    for lo in range(0, n, chunk):
-        hi = min(lo + chunk, n)
-        k = hi - lo
-        # u[c] = mean path acceleration of step lo - 1 + c (0 before the first, after the last)
-        u = u_buf[:k + 1]
-        u0, u1 = max(lo - 1, 0), min(hi, n - 1)  # steps u0 .. u1-1 exist
-        np.subtract(v[u0 + 1:u1 + 1], v[u0:u1], out=u[u0 - lo + 1:u1 - lo + 1])
-        u[u0 - lo + 1:u1 - lo + 1] /= dt[u0:u1]
-        if lo == 0:
-            u[0] = 0.0
-        if hi == n:
-            u[k] = 0.0
-        u_prev, u_next = u[:k], u[1:]
-        xs, vs = x[lo:hi], v[lo:hi]
-        for i in range(3):
-            a, b = act.a[i, lo:hi], b_all[i, lo:hi]
-            np.multiply(a, vs, out=rd[i, lo:hi])
-            np.multiply(b, xs, out=bx[:k])
-            np.multiply(a, u_prev, out=arrive[:k])  # the step arriving at each sample
-            arrive[:k] += bx[:k]
-            np.multiply(a, u_next, out=leave[:k])
-            leave[:k] += bx[:k]  # the step leaving each sample (arriving-side coefficients)
-            if hi == n:
-                leave[k - 1] = 0.0
-            if lo == 0:
-                arrive[0] = 0.0
-            out = rdd[i, lo:hi]
-            np.copyto(out, leave[:k])
-            np.copyto(out, arrive[:k], where=np.abs(arrive[:k]) >= np.abs(leave[:k]))
+    from . import _kernels as K
+
+    f64 = np.ascontiguousarray
+    K.split(K.rates_range, n, f64(act.a, dtype=np.float64), f64(b_all, dtype=np.float64),
+            f64(x, dtype=np.float64), f64(v, dtype=np.float64), f64(dt, dtype=np.float64), rd, rdd)
     if len(at):  # junctions: the leaving step has its own coefficients
         xa, va = x[at], v[at]
         ua = np.zeros(len(at))
@@ -553,7 +527,8 @@ def _law(toolpath, samples, joints, machine, mode: str, jerk: bool = False) -> P
     m = machine
     util, found = verify(joints.rho.T, dt, samples.segment, toolpath, np.array(m.velocity_max),
                          np.array(m.acceleration_max), np.array(m.jerk_max), check_jerk=jerk,
-                         **({} if mode == "safe" else dict(code="AV003", what="at the programmed feeds")))
+                         **({} if mode == "safe" else dict(code="AV003", what="at the programmed feeds",
+                                              quantities=("jerk",))))
     if mode == "safe":
         diags = _feed_warnings(toolpath, _steady_low(samples, caps, axes)) + found
     else:  # AV001/AV002 come from the actuator checks on rho_dot / rho_ddot; AV003 from verify

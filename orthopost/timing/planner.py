@@ -134,7 +134,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .constraints import AffineBounds, _evaluate_into, evaluate_bounds
+from .constraints import AffineBounds
 
 __all__ = ["passes", "Problem", "Profile", "solve", "step_times", "RELAX", "ITERATIONS",
            "PLAN_MARGIN", "ITERATION_RTOL", "PLAN_CHUNK", "step_bounds"]
@@ -161,8 +161,7 @@ ITERATION_RTOL = 1e-4
 PLAN_MARGIN = 1e-6
 
 
-#: Samples per chunk of the planner's loops (bounds, passes, step times): the
-#: chunk's temporaries stay in the L2 cache; only the iterates are full length.
+#: Kept for callers that passed a chunk size: the compiled passes need no chunks.
 PLAN_CHUNK = 32768
 
 
@@ -170,9 +169,8 @@ def passes(ds: np.ndarray, cap_sqr: np.ndarray, acc: np.ndarray, dec: np.ndarray
            chunk: int | None = None) -> np.ndarray:
     """Backward and forward passes in closed form (equations (2) and (3)).
 
-    Chunk by chunk: the cumulative sums and minima carry their running value
-    from one chunk into the next (added to / compared with its first element),
-    so the result is the same as on whole arrays, to the last bit.
+    One compiled loop per pass (``timing._kernels.passes``), in the order of the
+    sequential recurrences; ``chunk`` is ignored.
 
     Parameters
     ----------
@@ -185,87 +183,18 @@ def passes(ds: np.ndarray, cap_sqr: np.ndarray, acc: np.ndarray, dec: np.ndarray
     x : (n,) float64, mm²/s², the largest profile below ``cap_sqr`` whose
         steps satisfy ``-dec <= (x[k+1] - x[k]) / (2 ds) <= acc``
     """
+    from . import _kernels as K
+
     n = len(cap_sqr)
     if n == 0:
         return np.zeros(0)
-    chunk = PLAN_CHUNK if chunk is None else max(int(chunk), 1)
-    x = np.empty(n)
-    xb = np.empty(n)
-    _Passes(ds, chunk).run(lambda sl: cap_sqr[sl], float(cap_sqr.max()), acc, dec, x, xb)
+    cap = np.ascontiguousarray(cap_sqr, dtype=np.float64)
+    x, xb = np.empty(n), np.empty(n)
+    f64 = np.ascontiguousarray
+    K.passes(f64(ds, dtype=np.float64), cap, cap, float(cap.max()), f64(acc, dtype=np.float64),
+             f64(dec, dtype=np.float64), cap, np.zeros(n, dtype=bool), False, x, xb,
+             np.empty(0), np.zeros(1))
     return x
-
-
-class _Passes:
-    """The chunked passes over one grid of ``n`` samples (``ds`` (n-1,) mm)."""
-
-    def __init__(self, ds, chunk):
-        self.ds, self.chunk = ds, chunk
-        self.n = len(ds) + 1
-        m = min(chunk, self.n) + 1
-        self.inc, self.tmp, self.h = np.empty(m), np.empty(m), np.empty(m)
-
-    def _increments(self, bound, lo, hi, top):
-        """min(2 bound ds, top) of steps lo-1 .. hi-2 as the cumulative sum's
-        entries ``lo .. hi-1`` (entry 0 is 0)."""
-        k = hi - lo
-        inc = self.inc[:k]
-        s0 = max(lo - 1, 0)
-        off = s0 - (lo - 1)  # 1 in the first chunk (entry 0 has no step)
-        if off:
-            inc[0] = 0.0
-        seg = inc[off:]
-        np.multiply(bound[s0:hi - 1], 2.0, out=seg)  # 2.0 * bound, the same product
-        seg *= self.ds[s0:hi - 1]
-        np.minimum(seg, top, out=seg)
-        return inc
-
-    def run(self, cap, top, acc, dec, x, xb, after=None):
-        """Fill ``x`` (n,) with the passes' profile below ``cap(slice)``.
-
-        ``xb`` (n,) is scratch (the backward result); ``x`` holds G first.
-        ``after(lo, hi)``, if given, is called once ``x[lo:hi]`` is final
-        (chunks in order).
-        """
-        n, chunk = self.n, self.chunk
-        carry = 0.0
-        for lo in range(0, n, chunk):  # G: cumulative sum of the deceleration increments
-            hi = min(lo + chunk, n)
-            inc = self._increments(dec, lo, hi, top)
-            inc[0] += carry
-            np.cumsum(inc, out=x[lo:hi])
-            carry = x[hi - 1]
-        run_min = np.inf
-        tmp = self.tmp
-        for hi in range(n, 0, -chunk):  # backward: reversed cumulative minimum of cap + G
-            lo = max(hi - chunk, 0)
-            k = hi - lo
-            t = tmp[:k]
-            np.add(cap(slice(lo, hi)), x[lo:hi], out=t)
-            r = t[::-1]
-            r[0] = min(r[0], run_min)
-            np.minimum.accumulate(r, out=r)
-            run_min = t[0]
-            np.subtract(t, x[lo:hi], out=xb[lo:hi])
-        carry, run_min = 0.0, np.inf
-        h = self.h
-        for lo in range(0, n, chunk):  # forward: H, then H + cumulative minimum of xb - H
-            hi = min(lo + chunk, n)
-            k = hi - lo
-            inc = self._increments(acc, lo, hi, top)
-            inc[0] += carry
-            H = np.cumsum(inc, out=h[:k])
-            carry = H[k - 1]
-            t = tmp[:k]
-            np.subtract(xb[lo:hi], H, out=t)
-            t[0] = min(t[0], run_min)
-            np.minimum.accumulate(t, out=t)
-            run_min = t[k - 1]
-            out = x[lo:hi]
-            np.add(t, H, out=out)
-            np.minimum(out, cap(slice(lo, hi)), out=out)
-            np.maximum(out, 0.0, out=out)
-            if after is not None:
-                after(lo, hi)
 
 
 @dataclass(frozen=True)
@@ -313,104 +242,49 @@ class Profile:
     iterations: int
 
 
-class _Scratch:
-    """Chunk-sized temporaries, allocated once per solve."""
-
-    def __init__(self, m):
-        self.buf = [np.empty(m + 1) for _ in range(10)]
-        self.flag = [np.empty(m + 1, dtype=bool) for _ in range(2)]
+def _c(a):
+    return np.ascontiguousarray(a, dtype=np.float64)
 
 
-def _step_bounds_into(problem: Problem, x_hat, lo, hi, acc, dec, leave, sc: _Scratch):
-    """Bounds of steps ``lo .. hi-1`` (as :func:`step_bounds`) into ``acc``,
-    ``dec`` (views of those steps); ``leave`` = (acc_l, dec_l) of the junctions."""
-    k = hi - lo
-    b = sc.buf
-    acc_s, dec_s = b[0][:k + 1], b[1][:k + 1]
-    xs = x_hat[lo:hi + 1]
-    t = problem.terms
-    _evaluate_into(t.take(slice(lo, hi + 1)), xs, acc_s, dec_s, b[2][:k + 1], b[3][:k + 1])
-    at = problem.leave_at
-    i0, i1 = np.searchsorted(at, lo), np.searchsorted(at, hi)
-    if i1 > i0:  # junctions: the leaving step sees the leaving coefficients
-        j = at[i0:i1] - lo
-        acc_start, dec_start = b[4][:k], b[5][:k]
-        np.copyto(acc_start, acc_s[:k])
-        np.copyto(dec_start, dec_s[:k])
-        acc_start[j] = leave[0][i0:i1]
-        dec_start[j] = leave[1][i0:i1]
-    else:
-        acc_start, dec_start = acc_s[:k], dec_s[:k]
-    np.minimum(acc_start, acc_s[1:], out=acc)
-    np.minimum(dec_start, dec_s[1:], out=dec)
-    if problem.step_terms is not None:
-        xm = np.maximum(xs[:-1], xs[1:], out=b[6][:k])
-        acc_c, dec_c = b[7][:k], b[8][:k]
-        _evaluate_into(problem.step_terms.take(slice(lo, hi)), xm, acc_c, dec_c, b[2][:k],
-                       b[3][:k])
-        np.minimum(acc, acc_c, out=acc)
-        np.minimum(dec, dec_c, out=dec)
+class _Bounds:
+    """A problem's terms as the compiled step bounds take them (contiguous float64)."""
 
+    def __init__(self, problem: Problem, n):
+        t = problem.terms
+        self.t_alpha, self.t_beta = _c(t.alpha), _c(t.beta)
+        at = np.asarray(problem.leave_at, dtype=np.int64)
+        lt = problem.leave_terms
+        if len(at) and np.any(at[1:] < at[:-1]):  # the kernel walks them in order
+            order = np.argsort(at, kind="stable")
+            at, lt = at[order], lt.take(order)
+        self.at = np.ascontiguousarray(at)
+        if len(at):
+            self.l_alpha, self.l_beta = _c(lt.alpha), _c(lt.beta)
+        else:
+            q = self.t_alpha.shape[0]
+            self.l_alpha, self.l_beta = np.zeros((q, 1)), np.zeros((q, 1))
+        st = problem.step_terms
+        self.has_step = st is not None
+        if st is not None:
+            self.s_alpha, self.s_beta = _c(st.alpha), _c(st.beta)
+        else:
+            self.s_alpha, self.s_beta = self.t_alpha, self.t_beta  # not read
 
-def _leave_bounds(problem: Problem, x_hat):
-    if len(problem.leave_at):
-        return evaluate_bounds(problem.leave_terms, x_hat[problem.leave_at])
-    return np.zeros(0), np.zeros(0)
+    def into(self, x_hat, acc, dec):
+        """Bounds (n-1,) mm/s² of every step at ``x_hat`` (n,) into ``acc``, ``dec``."""
+        from . import _kernels as K
+
+        K.split(K.step_bounds_range, len(acc), x_hat, self.t_alpha, self.t_beta,
+                self.at, self.l_alpha, self.l_beta, self.has_step, self.s_alpha,
+                self.s_beta, acc, dec)
 
 
 def step_bounds(problem: Problem, x_hat: np.ndarray, chunk: int | None = None):
     """Acceleration and deceleration bounds (n-1,) mm/s² of every step, valid for ``x <= x_hat``."""
-    chunk = PLAN_CHUNK if chunk is None else max(int(chunk), 1)
     n = len(x_hat)
     acc, dec = np.empty(n - 1), np.empty(n - 1)
-    sc = _Scratch(min(chunk, n))
-    leave = _leave_bounds(problem, x_hat)
-    for lo in range(0, n - 1, chunk):
-        hi = min(lo + chunk, n - 1)
-        _step_bounds_into(problem, x_hat, lo, hi, acc[lo:hi], dec[lo:hi], leave, sc)
+    _Bounds(problem, n).into(_c(x_hat), acc, dec)
     return acc, dec
-
-
-def _step_times_into(ds, x, acc, dec, free_sqr, out, sc: _Scratch | None = None):
-    """:func:`step_times` of the steps of ``ds`` (k,) into ``out`` (k,); ``x``,
-    ``free_sqr`` (k+1,).  The same arithmetic, chunk-sized temporaries."""
-    k = len(ds)
-    sc = _Scratch(k) if sc is None else sc
-    b = sc.buf
-    v = np.sqrt(x, out=b[0][:k + 1])
-    v0, v1 = v[:-1], v[1:]
-    dx = np.subtract(x[1:], x[:-1], out=b[1][:k])
-    rising = np.greater_equal(dx, 0, out=sc.flag[0][:k])
-    a = np.where(rising, acc, dec)
-    vhi = np.maximum(v0, v1, out=b[2][:k])
-    with np.errstate(divide="ignore", invalid="ignore"):
-        # rho = the step's mean acceleration over its bound (1 = bound over the whole
-        # step); the ramp takes rho of the step at the constant-acceleration time t_c
-        # and the rest is run at the higher speed: a convex combination, stable
-        # when both dx and a round to tiny numbers
-        t_c = np.add(v0, v1, out=b[3][:k])
-        np.divide(2.0 * ds, t_c, out=t_c)
-        den = np.multiply(a, 2.0, out=b[4][:k])  # 2.0 * a * ds
-        den *= ds
-        rho = np.abs(dx, out=b[5][:k])
-        rho /= den
-        np.minimum(rho, 1.0, out=rho)
-        np.copyto(rho, 1.0, where=~(a > 0))
-        np.multiply(rho, t_c, out=out)
-        rest_t = np.subtract(1.0, rho, out=b[6][:k])
-        cruise = np.divide(ds, vhi, out=b[7][:k])
-        rest_t *= cruise
-        out += rest_t
-    rest = ~(vhi > 0)
-    if rest.any():
-        a = np.minimum(acc[rest], dec[rest])
-        d = ds[rest]
-        vc = np.sqrt(np.minimum(free_sqr[:-1][rest], free_sqr[1:][rest]))
-        with np.errstate(divide="ignore", invalid="ignore"):
-            bang = 2.0 * np.sqrt(d / a)
-            trap = d / vc + vc / a
-        out[rest] = np.where(vc * vc < a * d, trap, bang)
-    return out
 
 
 def step_times(ds, x, acc, dec, free_sqr, chunk: int | None = None) -> np.ndarray:
@@ -421,14 +295,11 @@ def step_times(ds, x, acc, dec, free_sqr, chunk: int | None = None) -> np.ndarra
     ds : (n-1,) mm; x : (n,) mm²/s²; acc, dec : (n-1,) mm/s²;
     free_sqr : (n,) mm²/s², speed caps without stops
     """
-    chunk = PLAN_CHUNK if chunk is None else max(int(chunk), 1)
+    from . import _kernels as K
+
     k = len(ds)
     dt = np.empty(k)
-    sc = _Scratch(min(chunk, max(k, 1)))
-    for lo in range(0, k, chunk):
-        hi = min(lo + chunk, k)
-        _step_times_into(ds[lo:hi], x[lo:hi + 1], acc[lo:hi], dec[lo:hi], free_sqr[lo:hi + 1],
-                         dt[lo:hi], sc)
+    K.split(K.step_times_range, k, _c(ds), _c(x), _c(acc), _c(dec), _c(free_sqr), dt)
     return dt
 
 
@@ -448,12 +319,13 @@ def solve(problem: Problem, iterations: int = ITERATIONS, chunk: int | None = No
 
     Exact stops (``top_sqr == 0``) cut the path into independent stretches;
     each stretch keeps the fastest of its iterates, every one of which
-    respects every bound.  Every loop runs over chunks of ``chunk`` samples
-    (default :data:`PLAN_CHUNK`); only the iterates are full length.
+    respects every bound.  Each iterate is a few compiled loops over the
+    samples (``timing._kernels``); ``chunk`` is ignored.
     """
-    chunk = PLAN_CHUNK if chunk is None else max(int(chunk), 1)
-    top = problem.top_sqr
-    ds, free = problem.ds, problem.free_sqr
+    from . import _kernels as K
+
+    top = _c(problem.top_sqr)
+    ds, free = _c(problem.ds), _c(problem.free_sqr)
     n = len(top)
     if n == 0:
         z = np.zeros(0)
@@ -465,8 +337,7 @@ def solve(problem: Problem, iterations: int = ITERATIONS, chunk: int | None = No
     stop = top <= 0.0
     n_regions = max(int(np.count_nonzero(stop[1:])) + 1, 1)  # a stop starts a stretch
     best_time = np.full(n_regions, np.inf)
-    sc = _Scratch(min(chunk, n))
-    pas = _Passes(ds, chunk)
+    bounds = _Bounds(problem, n)
     best = _Iterate(n)
     cur = best
     spare = None
@@ -475,52 +346,12 @@ def solve(problem: Problem, iterations: int = ITERATIONS, chunk: int | None = No
     for it in range(max(int(iterations), 1)):
         # the estimate, its caps' largest value, and every step's bounds
         x_hat = cur.x_hat
-        cap_max = 0.0
-        if prev_x is None:
-            np.copyto(x_hat, top)
-            cap_max = float(top.max())
-        else:
-            for lo in range(0, n, chunk):  # x_hat = x + RELAX (top - x)
-                hi = min(lo + chunk, n)
-                h = x_hat[lo:hi]
-                np.subtract(top[lo:hi], prev_x[lo:hi], out=h)
-                h *= RELAX
-                h += prev_x[lo:hi]
-                cap_max = max(cap_max, float(np.minimum(top[lo:hi], h, out=sc.buf[9][:hi - lo])
-                                             .max()))
-        leave = _leave_bounds(problem, x_hat)
-        for lo in range(0, n - 1, chunk):
-            hi = min(lo + chunk, n - 1)
-            _step_bounds_into(problem, x_hat, lo, hi, cur.acc[lo:hi], cur.dec[lo:hi], leave, sc)
-
-        # the passes; each chunk's steps are timed as soon as their end samples are final
+        cap_max = K.estimate(top, top if prev_x is None else prev_x, RELAX, prev_x is None, x_hat)
+        bounds.into(x_hat, cur.acc, cur.dec)
+        # the passes, each step timed and summed per stretch as soon as its ends are final
         t_region = np.zeros(n_regions)
-        state = {"carry": 0.0, "region": 0, "stops": 0}
-
-        def cap(sl, x_hat=x_hat):
-            return np.minimum(top[sl], x_hat[sl], out=sc.buf[9][:sl.stop - sl.start])
-
-        def timed(lo, hi, cur=cur, state=state, t_region=t_region):
-            s0, s1 = max(lo - 1, 0), hi - 1  # steps whose both ends are final
-            if s1 <= s0:
-                return
-            dt = cur.dt[s0:s1]
-            _step_times_into(ds[s0:s1], cur.x[s0:s1 + 1], cur.acc[s0:s1], cur.dec[s0:s1],
-                             free[s0:s1 + 1], dt, sc)
-            # stretch of each step (that of its start sample), summed per stretch in
-            # order: a stretch continued from the last chunk starts from its sum so far
-            reg = _region_of(stop, s0, s1, state["stops"])
-            state["stops"] += int(np.count_nonzero(stop[s0:s1]))
-            r0 = int(reg[0])
-            w = dt
-            if r0 == state["region"] and state["carry"] != 0.0:
-                w = dt.copy()
-                w[0] += state["carry"]
-            part = np.bincount(reg - r0, weights=w)
-            t_region[r0:r0 + len(part)] = part
-            state["region"], state["carry"] = int(reg[-1]), float(part[-1])
-
-        pas.run(cap, cap_max, cur.acc, cur.dec, cur.x, cur.dt_buf, after=timed)
+        K.passes(ds, top, x_hat, float(cap_max), cur.acc, cur.dec, free, stop, True, cur.x,
+                 cur.dt_buf, cur.dt, t_region)
         t_region = np.where(np.isfinite(t_region), t_region, np.inf)  # a stretch that cannot move
         better = t_region < best_time
         done += 1
@@ -530,10 +361,10 @@ def solve(problem: Problem, iterations: int = ITERATIONS, chunk: int | None = No
             it and not gain > ITERATION_RTOL * float(best_time.sum()))
         if cur is not best and better.any():
             if last:  # cur.x is not needed any more: merge into cur and keep it
-                _merge(cur, best, ~better, stop, n, chunk)
+                _merge(cur, best, ~better, stop)
                 best, cur = cur, best
             else:
-                _merge(best, cur, better, stop, n, chunk)
+                _merge(best, cur, better, stop)
         if last:
             break  # nothing left to gain: the estimate no longer holds anything back
         prev_x = cur.x
@@ -541,40 +372,17 @@ def solve(problem: Problem, iterations: int = ITERATIONS, chunk: int | None = No
             cur = spare = _Iterate(n)
         else:
             # the next estimate is computed from cur.x into cur.x_hat before cur.x
-            # is overwritten (chunk by chunk), so one spare iterate suffices
+            # is overwritten, so one spare iterate suffices
             cur = spare
     return Profile(x=best.x, x_hat=best.x_hat, acc=best.acc, dec=best.dec, dt=best.dt,
                    time=float(best.dt.sum()), iterations=done)
 
 
-def _merge(dst: _Iterate, src: _Iterate, take, stop, n, chunk):
-    """Copy ``src`` into ``dst`` on the stretches where ``take`` (per stretch) is
-    True; chunks without such a stretch are skipped."""
+def _merge(dst: _Iterate, src: _Iterate, take, stop):
+    """Copy ``src`` into ``dst`` on the stretches where ``take`` (per stretch) is True."""
+    from . import _kernels as K
+
     if not take.any():
         return
-    before = 0
-    for lo in range(0, n, chunk):
-        hi = min(lo + chunk, n)
-        count = int(np.count_nonzero(stop[lo:hi]))
-        r0 = max(before + int(stop[lo]) - 1, 0)
-        r1 = max(before + count - 1, 0)
-        if take[r0:r1 + 1].any():
-            on = take[_region_of(stop, lo, hi, before)]
-            np.copyto(dst.x[lo:hi], src.x[lo:hi], where=on)
-            np.copyto(dst.x_hat[lo:hi], src.x_hat[lo:hi], where=on)
-            s1 = min(hi, n - 1)
-            if s1 > lo:
-                on = on[:s1 - lo]
-                for name in ("acc", "dec", "dt"):
-                    np.copyto(getattr(dst, name)[lo:s1], getattr(src, name)[lo:s1], where=on)
-        before += count
-
-
-def _region_of(stop, lo, hi, before):
-    """Stretch (k,) int64 of samples lo .. hi-1 (a stop starts one; sample 0 is
-    in stretch 0); ``before`` = the number of stops before ``lo``."""
-    reg = np.cumsum(stop[lo:hi], dtype=np.int64)
-    reg += before - 1
-    if lo == 0:
-        reg[0] = 0
-    return np.maximum(reg, 0, out=reg)
+    K.merge(take, stop, dst.x, dst.x_hat, dst.acc, dst.dec, dst.dt_buf, src.x, src.x_hat,
+            src.acc, src.dec, src.dt_buf)

@@ -141,14 +141,22 @@ class _Scan:
                 np.concatenate(self.util), np.concatenate(self.value))
 
 
-def scan_rates(rho: np.ndarray, dt: np.ndarray, limits, limit: float, chunk: int = CHUNK):
-    """Finite-difference rates of ``rho(t)`` scanned chunk by chunk against ``limits``.
+def scan_rates(rho: np.ndarray, dt: np.ndarray, limits, limit: float, chunk: int = CHUNK,
+               collect=(True, True, True)):
+    """Finite-difference rates of ``rho(t)`` scanned against ``limits``.
+
+    One compiled loop (``timing._kernels.fd_scan``, on both cores) computes the rates of
+    :func:`finite_differences` from ``rho`` and ``dt`` with the same arithmetic and keeps
+    only their peaks and the entries beyond the limit: no rate array is ever stored.
 
     Parameters
     ----------
     rho : (q, n) float64, mm; dt : (n-1,) float64, s
     limits : three (q,) float64 arrays, velocity (mm/s), acceleration (mm/s²), jerk (mm/s³)
     limit : float, allowed multiple of a limit
+    chunk : ignored (kept for callers)
+    collect : three bools: list the entries beyond the limit of that rate (else only
+        its peak is found)
 
     Returns
     -------
@@ -156,17 +164,47 @@ def scan_rates(rho: np.ndarray, dt: np.ndarray, limits, limit: float, chunk: int
     :meth:`_Scan.result`: indices are steps (velocity, jerk) or samples
     (acceleration), as in :func:`finite_differences`.
     """
-    n = rho.shape[1]
-    scans = [_Scan(np.asarray(lim, dtype=np.float64), limit) for lim in limits]
-    for lo in range(0, n, chunk):
-        rates = _chunk_rates(rho, dt, lo, min(lo + chunk, n))
-        for sc, rate in zip(scans, rates):
-            sc.add(rate, lo)
-    return [sc.result() for sc in scans]
+    from . import _kernels as K
+
+    rho = np.ascontiguousarray(rho, dtype=np.float64)
+    dt = np.ascontiguousarray(dt, dtype=np.float64)
+    q, n = rho.shape
+    lims = np.ascontiguousarray(np.array([np.asarray(x, dtype=np.float64) for x in limits]))
+    want = np.array(collect, dtype=bool)
+
+    def scan(lo, hi, cap):
+        out = (np.full((3, q), -np.inf), np.empty((3, cap), dtype=np.int64),
+               np.empty((3, cap), dtype=np.int64), np.empty((3, cap)), np.empty((3, cap)),
+               np.zeros(3, dtype=np.int64))
+        K.fd_scan(lo, hi, rho, dt, lims, float(limit), want, *out)
+        if out[5].max() > cap:  # more than room for: once more with room for all
+            return scan(lo, hi, int(out[5].max()))
+        return out
+
+    parts = K.split(scan, n, 4096)
+    results = []
+    for r in range(3):
+        m = rho.shape[1] - (0 if r == 1 else 1)
+        peak = np.full(q, -np.inf)
+        for p in parts:
+            peak = np.fmax(peak, p[0][r])
+        if m <= 0:
+            peak = np.full(q, -np.inf)
+        peak = peak / lims[r]
+        peak = np.where(np.isfinite(peak), peak, 0.0)
+        cnt = [int(p[5][r]) for p in parts]
+        if not sum(cnt):
+            e = np.zeros(0)
+            results.append((peak, np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), e, e))
+            continue
+        cat = [np.concatenate([p[f][r, :c] for p, c in zip(parts, cnt)]) for f in (1, 2, 3, 4)]
+        results.append((peak, *cat))
+    return results
 
 
 def verify(rho, dt, segment, toolpath, v_max, a_max, j_max, *, check_jerk: bool,
-           code: str = "PT002", what: str = "planned trajectory fails verification"):
+           code: str = "PT002", what: str = "planned trajectory fails verification",
+           quantities=("velocity", "acceleration", "jerk")):
     """Re-derive actuator rates from ``rho(t)`` and report every limit exceeded.
 
     Parameters
@@ -179,6 +217,8 @@ def verify(rho, dt, segment, toolpath, v_max, a_max, j_max, *, check_jerk: bool,
     v_max, a_max, j_max : (3,) float64, mm/s, mm/s², mm/s³
     check_jerk : bool, whether jerk is held to its limit
     code : diagnostic code for a violation
+    quantities : the rates whose violations are reported (jerk only with
+        ``check_jerk``); the peaks of all three are measured
 
     Returns
     -------
@@ -186,7 +226,9 @@ def verify(rho, dt, segment, toolpath, v_max, a_max, j_max, *, check_jerk: bool,
     diagnostics : list of Diagnostic
     """
     limit = 1.0 + tolerances.PLAN_VERIFY_RTOL
-    scanned = scan_rates(rho, dt, (v_max, a_max, j_max), limit)
+    report = {q for q in quantities if q != "jerk" or check_jerk}
+    scanned = scan_rates(rho, dt, (v_max, a_max, j_max), limit,
+                         collect=tuple(q in report for q in ("velocity", "acceleration", "jerk")))
     n = len(segment)
     peaks = {}
     found = []
@@ -194,7 +236,7 @@ def verify(rho, dt, segment, toolpath, v_max, a_max, j_max, *, check_jerk: bool,
               ("jerk", j_max, "mm/s^3", 1)]
     for (quantity, lim, unit, shift), (peak, idx, axis, worst_util, mag) in zip(checks, scanned):
         peaks[quantity] = peak
-        if quantity == "jerk" and not check_jerk or idx.size == 0:
+        if quantity not in report or idx.size == 0:
             continue
         # step quantities are reported at the sample they arrive at
         bad = np.zeros(n, dtype=bool)

@@ -1,0 +1,486 @@
+"""Compiled loops of the time law (orthopost._jit rules: imported lazily, no I/O).
+
+Each kernel is the per-sample arithmetic of a numpy form that the time law used before
+(docs/time-law.md §7), fused into one loop over the samples, with the same operations in the
+same order: the results are the same to the last bit (tests/timing/test_kernels.py compares
+them with the numpy forms kept there).  Minimum and maximum follow numpy's
+``np.minimum`` / ``np.maximum`` (a NaN operand gives NaN), comparisons numpy's (NaN is never
+lower).
+
+Kernels that are independent per sample take a range ``lo, hi`` so that the caller can run
+them on both cores from threads (they release the GIL).  Sequential recurrences (the passes'
+cumulative sums and minima) run on one core.
+
+Units as in the calling modules: mm, s, mm²/s² for squared speeds, mm/s² for accelerations.
+Per-axis arrays are component-first, ``(q, n)``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .._jit import kernel
+
+_POOL = None
+_CALLED: set = set()
+
+
+def threads() -> int:
+    """Threads the per-sample kernels may use: numba's thread count
+    (:func:`orthopost._jit.set_threads`), at most the CPUs."""
+    import numba
+
+    return max(1, int(numba.get_num_threads()))
+
+
+def split(fn, n: int, *args, grain: int = 1 << 16):
+    """Run ``fn(lo, hi, *args)`` over ``[0, n)`` in :func:`threads` contiguous ranges, on
+    threads (the kernels release the GIL); ranges of fewer than ``grain`` items are not
+    split.  Returns the list of the calls' results, in range order."""
+    global _POOL
+    t = min(threads(), max(n // grain, 1))
+    if t <= 1 or fn not in _CALLED:  # the first call compiles (or loads) on this thread
+        _CALLED.add(fn)
+        return [fn(0, n, *args)]
+    if _POOL is None or _POOL._max_workers < t:
+        from concurrent.futures import ThreadPoolExecutor
+
+        _POOL = ThreadPoolExecutor(max_workers=t, thread_name_prefix="orthopost-timing")
+    bounds = [n * i // t for i in range(t + 1)]
+    futures = [_POOL.submit(fn, bounds[i], bounds[i + 1], *args) for i in range(t)]
+    return [f.result() for f in futures]
+
+#: |a| below this means the axis does not move along the path (constraints._A_TINY).
+A_TINY = 1e-12
+
+
+@kernel
+def _fmin(a, b):
+    """np.minimum of two floats (NaN propagates)."""
+    if a <= b or a != a:
+        return a
+    return b
+
+
+@kernel
+def _fmax(a, b):
+    """np.maximum of two floats (NaN propagates)."""
+    if a >= b or a != a:
+        return a
+    return b
+
+
+@kernel
+def _term(a, b, a_max):
+    """bound_terms of one axis at one point: (alpha, beta) of ``a`` (-), ``b`` (1/mm),
+    ``a_max`` (mm/s²)."""
+    inv = abs(a)
+    if not inv > A_TINY:
+        alpha = np.inf
+        inv = 0.0
+    else:
+        inv = 1.0 / inv
+        alpha = a_max * inv
+    beta = b * inv
+    if a < 0:
+        beta = -beta
+    return alpha, beta
+
+
+@kernel
+def sample_bounds_range(lo, hi, a, b, rho, ds, v_max, a_max, is_at, chords, discrete,
+                        vel, vel_axis, b_seen, curv, curv_axis, t_alpha, t_beta, s_alpha, s_beta):
+    """constraints.sample_bounds on samples ``lo .. hi-1`` (and the steps ending there).
+
+    Parameters
+    ----------
+    a, b : (q, n) float64, dq/ds (-) and d²q/ds² (1/mm)
+    rho : (q, n) float64, mm (read only if ``chords``)
+    ds : (n-1,) float64, mm
+    v_max, a_max : (q,) float64, mm/s and mm/s²
+    is_at : (n,) bool, junction samples (their discrete curvature is not used)
+    chords, discrete : bool, check the chords (``rho`` given, n >= 2) / the discrete
+        curvature (also n >= 3)
+
+    Outputs (written on the range): vel, curv (n,) mm²/s²; vel_axis, curv_axis (n,) int8;
+    b_seen (q, n) 1/mm (only if ``discrete``); t_alpha, t_beta (q, n) the sample terms;
+    s_alpha, s_beta (q, n-1) the step terms (only if ``chords``; step k-1 with sample k).
+    Each chord is computed once (the one before the range too).
+    """
+    q, n = a.shape
+    ch_prev = np.zeros(q)
+    ch_cur = np.zeros(q)
+    steep_f = 1 + 1e-4
+    vc_prev, vax_prev = np.inf, 0
+    for k in range(max(lo - 1, 0), hi):
+        # the chords of step k, and the velocity cap² of those steeper than a at both
+        # ends (by 1e-4; the others cap nothing) with its axis
+        vc_cur, vax_cur = np.inf, 0
+        if chords and k <= n - 2:
+            for i in range(q):
+                c = (rho[i, k + 1] - rho[i, k]) / ds[k]
+                if not math.isfinite(c):
+                    c = 0.0
+                ch_cur[i] = c
+                steep = _fmax(abs(a[i, k]), abs(a[i, k + 1])) * steep_f
+                if not abs(c) > steep:
+                    c = 0.0
+                d = v_max[i] / abs(c)
+                d = d * d
+                if i == 0:
+                    vc_cur = d
+                elif d < vc_cur:
+                    vc_cur, vax_cur = d, i
+        if k < lo:  # the step before the range
+            for i in range(q):
+                ch_prev[i] = ch_cur[i]
+            vc_prev, vax_prev = vc_cur, vax_cur
+            continue
+        # velocity caps: (v_max / |a|)², lowest axis (a strictly lower one wins)
+        best = np.inf
+        ax = 0
+        for i in range(q):
+            d = v_max[i] / abs(a[i, k])
+            d = d * d
+            if i == 0:
+                best = d
+            elif d < best:
+                best, ax = d, i
+        if chords:
+            # a steep step caps both its ends: first the step leaving the sample, then
+            # the one arriving
+            if k <= n - 2 and vc_cur < best:
+                best, ax = vc_cur, vax_cur
+            if k >= 1 and vc_prev < best:
+                best, ax = vc_prev, vax_prev
+        vel[k] = best
+        vel_axis[k] = ax
+        # the curvature as the samples see it, the sample's terms, its curvature cap
+        inner = discrete and k >= 1 and k <= n - 2 and not is_at[k]
+        mean = (ds[k - 1] + ds[k]) * 0.5 if inner else 1.0
+        best = np.inf
+        ax = 0
+        for i in range(q):
+            bk = b[i, k]
+            if inner:
+                bd = (ch_cur[i] - ch_prev[i]) / mean
+                if abs(bd) > abs(bk):
+                    bk = bd
+            if discrete:
+                b_seen[i, k] = bk
+            al, be = _term(a[i, k], bk, a_max[i])
+            t_alpha[i, k] = al
+            t_beta[i, k] = be
+            d = a_max[i] / abs(bk)
+            if i == 0:
+                best = d
+            elif d < best:
+                best, ax = d, i
+            if chords and k >= 1:  # the step ending here: its chord, b at its end
+                al, be = _term(ch_prev[i], bk, a_max[i])
+                s_alpha[i, k - 1] = al
+                s_beta[i, k - 1] = be
+        curv[k] = best
+        curv_axis[k] = ax
+        for i in range(q):
+            ch_prev[i] = ch_cur[i]
+        vc_prev, vax_prev = vc_cur, vax_cur
+
+
+@kernel
+def step_bounds_range(lo, hi, x_hat, t_alpha, t_beta, at, l_alpha, l_beta, has_step,
+                      s_alpha, s_beta, acc, dec):
+    """Acceleration / deceleration bounds (mm/s²) of steps ``lo .. hi-1`` at the estimate
+    ``x_hat`` (n,) (planner.step_bounds): the lower of the terms at both ends (the
+    leaving terms at the junctions ``at`` (J,) int64, sorted: column ``j`` of
+    ``l_alpha`` / ``l_beta`` for the step leaving ``at[j]``; the last listing of a sample
+    wins) and, if ``has_step``, of the step's own terms at the larger estimate of its two
+    ends.  Each sample's terms are evaluated once.
+
+    The evaluation (constraints.evaluate_bounds) is written out in the loop: a helper
+    taking arrays would cost reference counting on every call.
+    """
+    q = t_alpha.shape[0]
+    nj = at.shape[0]
+    p = np.searchsorted(at, lo)
+    a1 = d1 = 0.0
+    for k in range(lo - 1, hi):
+        a0, d0 = a1, d1
+        # the terms of sample k + 1 at its estimate
+        x = x_hat[k + 1]
+        for i in range(q):
+            w = t_beta[i, k + 1] * x
+            ai = t_alpha[i, k + 1] - _fmax(w, 0.0)
+            di = t_alpha[i, k + 1] + _fmin(w, 0.0)
+            if i == 0:
+                a1, d1 = ai, di
+            else:
+                a1 = _fmin(a1, ai)
+                d1 = _fmin(d1, di)
+        a1 = _fmax(a1, 0.0)
+        d1 = _fmax(d1, 0.0)
+        if k < lo:
+            continue
+        while p < nj and at[p] < k:
+            p += 1
+        if p < nj and at[p] == k:  # a junction: the leaving terms
+            while p + 1 < nj and at[p + 1] == k:
+                p += 1
+            x = x_hat[k]
+            for i in range(q):
+                w = l_beta[i, p] * x
+                ai = l_alpha[i, p] - _fmax(w, 0.0)
+                di = l_alpha[i, p] + _fmin(w, 0.0)
+                if i == 0:
+                    a0, d0 = ai, di
+                else:
+                    a0 = _fmin(a0, ai)
+                    d0 = _fmin(d0, di)
+            a0 = _fmax(a0, 0.0)
+            d0 = _fmax(d0, 0.0)
+        ac = _fmin(a0, a1)
+        de = _fmin(d0, d1)
+        if has_step:
+            x = _fmax(x_hat[k], x_hat[k + 1])
+            a2 = d2 = 0.0
+            for i in range(q):
+                w = s_beta[i, k] * x
+                ai = s_alpha[i, k] - _fmax(w, 0.0)
+                di = s_alpha[i, k] + _fmin(w, 0.0)
+                if i == 0:
+                    a2, d2 = ai, di
+                else:
+                    a2 = _fmin(a2, ai)
+                    d2 = _fmin(d2, di)
+            ac = _fmin(ac, _fmax(a2, 0.0))
+            de = _fmin(de, _fmax(d2, 0.0))
+        acc[k] = ac
+        dec[k] = de
+
+
+@kernel
+def estimate(top, prev_x, relax, first, x_hat):
+    """The estimate (n,) mm²/s² into ``x_hat``: ``top`` if ``first``, else
+    ``prev_x + relax (top - prev_x)``; returns the largest of ``min(top, x_hat)``."""
+    n = top.shape[0]
+    cap_max = 0.0
+    if first:
+        cap_max = top[0]
+        for k in range(n):
+            x_hat[k] = top[k]
+            cap_max = _fmax(cap_max, top[k])
+        return cap_max
+    for k in range(n):
+        h = (top[k] - prev_x[k]) * relax
+        h = h + prev_x[k]
+        x_hat[k] = h
+        c = _fmin(top[k], h)
+        if c > cap_max:
+            cap_max = c
+    return cap_max
+
+
+@kernel
+def step_time(ds, x0, x1, acc, dec, f0, f1):
+    """Duration (s) of one step (planner "Time"): end speeds² ``x0``, ``x1``, bounds
+    ``acc``, ``dec``, speed caps² ``f0``, ``f1`` of its ends (for a step between stops)."""
+    v0 = math.sqrt(x0)
+    v1 = math.sqrt(x1)
+    dx = x1 - x0
+    a = acc if dx >= 0 else dec
+    vhi = _fmax(v0, v1)
+    if not vhi > 0:
+        a = _fmin(acc, dec)
+        vc = math.sqrt(_fmin(f0, f1))
+        if vc * vc < a * ds:
+            return ds / vc + vc / a
+        return 2.0 * math.sqrt(ds / a)
+    t_c = (2.0 * ds) / (v0 + v1)
+    den = a * 2.0 * ds
+    r = abs(dx) / den
+    r = _fmin(r, 1.0)
+    if not a > 0:
+        r = 1.0
+    return r * t_c + (1.0 - r) * (ds / vhi)
+
+
+@kernel
+def passes(ds, top, x_hat, cap_max, acc, dec, free, stop, timed, x, xb, dt, t_region):
+    """The backward and forward passes (planner equations (2) and (3)) below
+    ``min(top, x_hat)`` into ``x`` (n,), with ``xb`` (n,) as scratch, sequentially
+    (the cumulative sums and minima in order, increments clipped at ``cap_max``).
+
+    If ``timed``: the step times into ``dt`` (n-1,) s and their sum per stretch into
+    ``t_region`` (a stop sample ``stop`` (n,) bool starts a stretch; a step belongs to the
+    stretch of its first sample), in step order.
+    """
+    n = top.shape[0]
+    # G (in x): cumulative sum of the deceleration increments
+    g = 0.0
+    x[0] = 0.0
+    for k in range(n - 1):
+        g = g + _fmin(dec[k] * 2.0 * ds[k], cap_max)
+        x[k + 1] = g
+    # backward: reversed cumulative minimum of cap + G, minus G
+    m = np.inf
+    for k in range(n - 1, -1, -1):
+        t = _fmin(top[k], x_hat[k]) + x[k]
+        m = _fmin(t, m) if k < n - 1 else t
+        xb[k] = m - x[k]
+    # forward: H + cumulative minimum of xb - H, within the caps and >= 0
+    h = 0.0
+    m = np.inf
+    before = 1 if stop[0] else 0
+    reg = 0
+    for k in range(n):
+        if k:
+            h = h + _fmin(acc[k - 1] * 2.0 * ds[k - 1], cap_max)
+        t = xb[k] - h
+        m = t if k == 0 else _fmin(m, t)
+        v = m + h
+        v = _fmin(v, _fmin(top[k], x_hat[k]))
+        x[k] = _fmax(v, 0.0)
+        if timed and k:
+            s = k - 1
+            d = step_time(ds[s], x[s], x[k], acc[s], dec[s], free[s], free[k])
+            dt[s] = d
+            t_region[reg] += d
+        if k and stop[k]:
+            before += 1
+        reg = max(before - 1, 0) if k else 0
+
+
+@kernel
+def step_times_range(lo, hi, ds, x, acc, dec, free, dt):
+    """:func:`step_time` of steps ``lo .. hi-1`` into ``dt`` (n-1,) s."""
+    for k in range(lo, hi):
+        dt[k] = step_time(ds[k], x[k], x[k + 1], acc[k], dec[k], free[k], free[k + 1])
+
+
+@kernel
+def merge(take, stop, dst_x, dst_h, dst_a, dst_d, dst_t, src_x, src_h, src_a, src_d, src_t):
+    """Copy the ``src`` iterate into ``dst`` on the stretches where ``take`` (per stretch)."""
+    n = stop.shape[0]
+    before = 1 if stop[0] else 0
+    for k in range(n):
+        if k and stop[k]:
+            before += 1
+        reg = max(before - 1, 0) if k else 0
+        if take[reg]:
+            dst_x[k] = src_x[k]
+            dst_h[k] = src_h[k]
+            if k < n - 1:
+                dst_a[k] = src_a[k]
+                dst_d[k] = src_d[k]
+                dst_t[k] = src_t[k]
+
+
+@kernel
+def rates_range(lo, hi, a, b, x, v, dt, rd, rdd):
+    """laws._actuator_rates without the junctions, on samples ``lo .. hi-1``: rho_dot
+    ``a v`` (mm/s) into ``rd`` and rho_ddot (mm/s²) into ``rdd`` (both (q, n)), the
+    larger in magnitude of the arriving and the leaving step's ``a u + b x``."""
+    q, n = a.shape
+    for k in range(lo, hi):
+        u_prev = 0.0 if k == 0 else (v[k] - v[k - 1]) / dt[k - 1]
+        u_next = 0.0 if k == n - 1 else (v[k + 1] - v[k]) / dt[k]
+        for i in range(q):
+            ai = a[i, k]
+            rd[i, k] = ai * v[k]
+            bx = b[i, k] * x[k]
+            arrive = 0.0 if k == 0 else ai * u_prev + bx
+            leave = 0.0 if k == n - 1 else ai * u_next + bx
+            rdd[i, k] = arrive if abs(arrive) >= abs(leave) else leave
+
+
+@kernel
+def fd_scan(lo, hi, rho, dt, lims, limit, collect, peaks, idx, axis, util, value, count):
+    """Finite differences of rho(t) (verify.finite_differences) scanned on samples /
+    steps ``lo .. hi-1``: per rate (0 velocity on steps, 1 acceleration at samples,
+    2 jerk on steps) and axis the peak |rate| (NaN ignored, into ``peaks`` (3, q), start
+    at -inf), and where ``collect[r]``, every entry beyond ``lims[r] * limit`` (any axis):
+    its index, worst axis, its |rate| / limit and |rate| into row ``r`` of ``idx``,
+    ``axis``, ``util``, ``value`` ((3, cap)); ``count`` (3,) counts them (beyond ``cap``
+    they are counted, not stored).  One pass: each velocity and acceleration is
+    computed once (and those just before the range).
+
+    rho (q, n) mm; dt (n-1,) s; lims (3, q): mm/s, mm/s², mm/s³.
+    """
+    q, n = rho.shape
+    cap = idx.shape[1]
+    v_prev = np.zeros(q)
+    v_cur = np.zeros(q)
+    a_prev = np.zeros(q)
+    a_cur = np.zeros(q)
+    r = np.empty((3, q))  # |rate| of this round's entries
+    at = np.empty(3, dtype=np.int64)  # their index, -1 = none
+    if lo >= 1:
+        for i in range(q):
+            v_prev[i] = (rho[i, lo] - rho[i, lo - 1]) / dt[lo - 1]
+        if lo >= 2 and lo - 1 <= n - 2:  # acceleration at sample lo - 1
+            tau = (dt[lo - 2] + dt[lo - 1]) * 0.5
+            for i in range(q):
+                v0 = (rho[i, lo - 1] - rho[i, lo - 2]) / dt[lo - 2]
+                a_prev[i] = (v_prev[i] - v0) / tau
+    last = min(hi, n - 1)  # samples lo .. last: the one after the range for the jerk
+    for k in range(lo, last + 1):
+        at[0] = at[1] = at[2] = -1
+        if k <= n - 2:  # velocity on step k
+            for i in range(q):
+                v_cur[i] = (rho[i, k + 1] - rho[i, k]) / dt[k]
+                r[0, i] = abs(v_cur[i])
+            if k < hi:
+                at[0] = k
+        if k >= 1 and k <= n - 2:  # acceleration at sample k
+            tau = (dt[k - 1] + dt[k]) * 0.5
+            for i in range(q):
+                a_cur[i] = (v_cur[i] - v_prev[i]) / tau
+        else:
+            for i in range(q):
+                a_cur[i] = 0.0
+        if k < hi:
+            at[1] = k
+            for i in range(q):
+                r[1, i] = abs(a_cur[i])
+        s = k - 1  # jerk on step s (0 on the first and the last)
+        if s >= lo and s <= n - 2:
+            at[2] = s
+            if s >= 1 and s <= n - 3:
+                tau3 = (dt[s - 1] + dt[s] + dt[s + 1]) / 3.0
+                for i in range(q):
+                    r[2, i] = abs((a_cur[i] - a_prev[i]) / tau3)
+            else:
+                for i in range(q):
+                    r[2, i] = 0.0
+        for kind in range(3):
+            if at[kind] < 0:
+                continue
+            bad = False
+            for i in range(q):
+                ri = r[kind, i]
+                if ri == ri:  # fmax: NaN ignored
+                    if not peaks[kind, i] >= ri:
+                        peaks[kind, i] = ri
+                if ri > lims[kind, i] * limit:
+                    bad = True
+            if bad and collect[kind]:
+                c = count[kind]
+                if c < cap:
+                    best = -np.inf
+                    bi = 0
+                    for i in range(q):
+                        u = r[kind, i] / lims[kind, i]
+                        if not math.isfinite(u):
+                            u = -np.inf
+                        if u > best:
+                            best, bi = u, i
+                    idx[kind, c] = at[kind]
+                    axis[kind, c] = bi
+                    util[kind, c] = r[kind, bi] / lims[kind, bi]
+                    value[kind, c] = r[kind, bi]
+                count[kind] = c + 1
+        for i in range(q):
+            v_prev[i] = v_cur[i]
+            a_prev[i] = a_cur[i]
