@@ -295,7 +295,10 @@ def tokenize(text, max_line_length: int = 252) -> Words:
     run(write)
     groups = [Group(*(o[f][s:s + m] for f in ("line", "value", "pos", "signed")))
               for s, m in zip(letter_at.tolist(), per_letter.tolist())]
-    chars = data.decode("ascii") if not isinstance(text, str) else text
-    comments = [(ln, col, chars[t0:t1]) for ln, col, t0, t1 in o["comments"].tolist()]
+    if isinstance(text, str):
+        comments = [(ln, col, text[t0:t1]) for ln, col, t0, t1 in o["comments"].tolist()]
+    else:
+        comments = [(ln, col, data[t0:t1].decode("ascii"))
+                    for ln, col, t0, t1 in o["comments"].tolist()]
     return Words(groups, twice.any(axis=0), o["word_lines"], o["first_pos"], o["line_start"],
                  comments, o["pct"], point_first.any(axis=0), first_count.sum(axis=0))

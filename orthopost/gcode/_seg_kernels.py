@@ -7,6 +7,8 @@ forward fill, gathers), writing straight into the Toolpath's arrays.
 
 from __future__ import annotations
 
+import numpy as np
+
 from .._jit import kernel
 
 
@@ -69,3 +71,31 @@ def ffill_at(at, table, query, out):
         while j < m and at[j] <= q:
             j += 1
         out[i] = table[j]
+
+
+@kernel
+def finish(mode, dwell, seg_line, feed, kind, line):
+    """Segment kinds and lines; rapids and dwells get a NaN feed.
+
+    ``mode`` : (n,) int16 motion code x 10 of each segment (0, 10, 20, 30; -1 on a
+    dwell); ``dwell`` : (n,) bool; ``seg_line`` : (n,) int64, 0-based lines;
+    ``feed`` : (n,) float64 mm/min, NaN written where nothing feeds; ``kind`` : (n,)
+    int8 :class:`~orthopost.gcode.toolpath.SegmentKind` out; ``line`` : (n,) int32,
+    1-based, out.  Returns False if a feed move has no feed rate (``feed <= 0``).
+    """
+    ok = True
+    nan = np.nan
+    for i in range(mode.shape[0]):
+        md = mode[i]
+        if dwell[i]:
+            kind[i] = 3  # DWELL
+            feed[i] = nan
+        elif md == 0:
+            kind[i] = 0  # RAPID
+            feed[i] = nan
+        else:
+            if not feed[i] > 0.0:
+                ok = False
+            kind[i] = 1 if md == 10 else 2  # LINE, ARC
+        line[i] = seg_line[i] + 1
+    return ok

@@ -59,6 +59,9 @@ from .toolpath import Event, PathMode, SegmentKind, Source, Toolpath
 
 __all__ = ["try_fast", "explain", "FAST_G", "FAST_M"]
 
+# (the kinds _seg_kernels.finish writes)
+assert (SegmentKind.RAPID, SegmentKind.LINE, SegmentKind.ARC, SegmentKind.DWELL) == (0, 1, 2, 3)
+
 # letter codes (index into per-letter tables)
 _G, _M, _X, _Y, _Z, _I, _J, _K, _R, _F, _S, _N = range(12)
 assert LETTER_ORDER.startswith("GMXYZIJKRFSN")
@@ -103,8 +106,10 @@ def try_fast(text: str, file: str = "<input>", options=None, *, sha256: str | No
 
     Parameters
     ----------
-    text : str
-        Program text, LF line ends (as :func:`~orthopost.gcode.interpret` takes it).
+    text : str or bytes
+        Program text, LF line ends (as :func:`~orthopost.gcode.interpret` takes it),
+        or the file's bytes when they are ASCII (:func:`~orthopost.gcode.read_program`
+        passes them, so that a program the fast path reads is never decoded).
     file : str
         Name for the Toolpath's :class:`Source`.
     options : GcodeOptions or None
@@ -144,7 +149,8 @@ def _run(text, file, options, sha256):
     from .options import GcodeOptions
     opts = options if options is not None else GcodeOptions()
     _need(text.isascii(), "non-ASCII text")
-    _need("\r" not in text, "a carriage return (interpret() takes LF text)")
+    _need(("\r" if isinstance(text, str) else b"\r") not in text,
+          "a carriage return (interpret() takes LF text)")
     # a line over the limit is the general interpreter's GC010: the tokenizer refuses it
     # (Bail) while cutting the text into chunks and in each chunk, before any large array
     tools = {}
@@ -307,6 +313,8 @@ def _program_end(text, file, w, L, m_int, word_lines, n_lines):
 
 
 def _build(text, file, opts, sha256, w, tools):
+    from . import _seg_kernels as K
+
     n_lines = len(w.line_start) - 1  # lines of the text with its final line feed
     L, wl, (g10, ggrp, m_int, mgrp) = _words(w, n_lines)
     # the general lexer wants a digit right after N ("N.5" is an error; signs are refused)
@@ -423,13 +431,9 @@ def _build(text, file, opts, sha256, w, tools):
     fl = L[_F].line
     k_before = units(fl - 1)  # (line -1: before the program, 1.0)
     feed = _ffill_at(fl, L[_F].value * k_before, 0.0, seg_line, np.float64)
-    moving = (mode != 0) & ~dwell_seg
-    _need((feed[moving] > 0.0).all(), 'a feed move with no feed rate')
-    feed[~moving] = np.nan
-
-    kind = np.where(mode == 0, SegmentKind.RAPID, np.where(mode == 10, SegmentKind.LINE,
-                                                            SegmentKind.ARC)).astype(np.int8)
-    kind[dwell_seg] = SegmentKind.DWELL
+    kind = np.empty(n, np.int8)
+    line = np.empty(n, np.int32)
+    _need(K.finish(mode, dwell_seg, seg_line, feed, kind, line), 'a feed move with no feed rate')
     center = np.zeros((n, 3))
     normal = np.zeros((n, 3))
     sweep = np.zeros(n)
@@ -472,12 +476,16 @@ def _build(text, file, opts, sha256, w, tools):
     events = _events(L, m_int, mgrp, seg_line, tool_words)
 
     if sha256 is None:
-        sha256 = hashlib.sha256(text.encode("utf-8")).hexdigest()
+        raw = text.encode("utf-8") if isinstance(text, str) else text
+        sha256 = hashlib.sha256(raw).hexdigest()
     # the general's count: len(text.split("\n")) less a final empty line = n_lines
-    src = Source(file, sha256, n_lines, text if opts.keep_text else None)
+    keep = None
+    if opts.keep_text:
+        keep = text if isinstance(text, str) else text.decode("ascii")
+    src = Source(file, sha256, n_lines, keep)
     return Toolpath(
         kind=kind, start=start, end=end, center=center, normal=normal, sweep=sweep, feed=feed,
-        inverse_time=np.zeros(n, bool), dwell=dwell, line=(seg_line + 1).astype(np.int32),
+        inverse_time=np.zeros(n, bool), dwell=dwell, line=line,
         column=column, path_mode=path_mode, blend_tolerance=blend_tol,
         tool=tool_seg, source=src, events=tuple(events),
         diagnostics=diagnostics)
@@ -622,7 +630,8 @@ def _targets(w, L, seg_line, seg_of, k_seg, incr, ml, mc, mpos, tlo, dwell, arc,
 def _line_text(text, w, k):
     """Line ``k`` (0-based) of ``text``, stripped, or None if blank (as the general reports it)."""
     a, b = int(w.line_start[k]), int(w.line_start[k + 1]) - 1
-    return text[a:b].strip() or None
+    line = text[a:b] if isinstance(text, str) else text[a:b].decode("ascii")
+    return line.strip() or None
 
 
 #: Incremental moves under a non-zero tool length offset done one by one (their rounding

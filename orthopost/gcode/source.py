@@ -4,6 +4,12 @@
 IO001 diagnostic and an empty Toolpath, invalid UTF-8 an IO002 at the line and
 column of the first bad byte, NUL bytes (binary files) an IO003.
 
+A file whose bytes are plain ASCII text with LF line ends (no CR, no NUL, as CAM
+output is) goes to the fast path (:func:`.fast.try_fast`) as bytes, not decoded:
+the tokenizer reads them in place, and a decoded copy (the program's size again,
+first-touched memory) is made only for the general interpreter, when the fast
+path leaves the program to it.
+
 A file of ``HASH_THREAD_BYTES`` or more is hashed (SHA-256 of the raw bytes,
 ``Source.sha256``) in a thread while it is decoded and interpreted: hashlib
 releases the GIL, so on a multi-core machine the hash costs no wall time.
@@ -65,6 +71,21 @@ def _read_at_most(f, n: int) -> bytes:
     return data
 
 
+def _fast_bytes(data: bytes, name: str, options: GcodeOptions, sha256: str):
+    """The fast path on the file's bytes, or None (not ASCII LF text, or left to the general).
+
+    What :func:`interpret` would do with the decoded text (the same Toolpath);
+    a ``tool_direction`` that :func:`interpret` refuses is left to it.
+    """
+    if not data.isascii() or b"\r" in data or b"\x00" in data:
+        return None  # decode() has a CR to convert, or an IO003 to report
+    d = options.tool_direction
+    if d is not None and (len(d) != 3 or abs(sum(c * c for c in d) ** 0.5 - 1.0) > 1e-9):
+        return None  # interpret() raises its ValueError
+    from .fast import try_fast
+    return try_fast(data, name, options, sha256=sha256)
+
+
 def empty_toolpath(file: str, sha: str, diagnostics, n_lines: int = 0):
     from .toolpath import Source, toolpath_from_records
     return toolpath_from_records([], Source(file, sha, n_lines), diagnostics=diagnostics)
@@ -98,6 +119,9 @@ def read_program(path: str, options: GcodeOptions = GcodeOptions(), *, text: str
                      "not read", file=name)])
     if len(data) < HASH_THREAD_BYTES:
         sha = hashlib.sha256(data).hexdigest()
+        tp = _fast_bytes(data, name, options, sha)
+        if tp is not None:
+            return tp
         decoded, diags = decode(data, name)
         if decoded is None:
             return empty_toolpath(name, sha, diags, data.count(b"\n") + 1)
@@ -113,12 +137,14 @@ def read_program(path: str, options: GcodeOptions = GcodeOptions(), *, text: str
                               daemon=True)
     hasher.start()
     try:
-        decoded, diags = decode(data, name)
-        if decoded is None:
-            hasher.join()
-            return empty_toolpath(name, digest[0], diags, data.count(b"\n") + 1)
-        del data  # the bytes are not needed any more (the hasher holds them while it runs)
-        tp = interpret(decoded, name, options, sha256=_PENDING)
+        tp = _fast_bytes(data, name, options, _PENDING)
+        if tp is None:
+            decoded, diags = decode(data, name)
+            if decoded is None:
+                hasher.join()
+                return empty_toolpath(name, digest[0], diags, data.count(b"\n") + 1)
+            del data  # the bytes are not needed any more (the hasher holds them while it runs)
+            tp = interpret(decoded, name, options, sha256=_PENDING)
     finally:
         hasher.join()
     return dataclasses.replace(tp, source=dataclasses.replace(tp.source, sha256=digest[0]))
