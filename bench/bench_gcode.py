@@ -2,9 +2,15 @@
 
 Measured on one generated HSM-style program (bench/gen_hsm.py, default 1 M lines):
 
-* **orthopost fast path** - ``read_program(path)``: read the bytes, hash them,
-  decode, tokenize and interpret into the :class:`Toolpath` (vectorized fast
-  path, :mod:`orthopost.gcode.fast`); also ``try_fast`` alone on the text;
+* **orthopost fast path** - ``read_program(path)``: read the bytes, hash them
+  (in a thread), tokenize them in place and interpret into the :class:`Toolpath`
+  (the fast path, :mod:`orthopost.gcode.fast`, compiled kernels); also
+  ``try_fast`` alone on the text.  These runs keep every result, so each one
+  first-touches fresh memory (the kernel maps ~110 MB of output pages per run);
+  the rows "memory reused" drop each result first (glibc recycles the pages),
+  once with the tokenizer on two threads and once on one; "fresh process" is
+  one read per new process (the CLI's case), after a two-line read that pays
+  numba's one-time start (loading the cached kernels, reported in its note);
 * **orthopost, tool-change header** - ``read_program`` of the same program
   generated with ``gen_hsm.generate(..., header=True)`` (``T1 M6``, ``G43 H1``,
   ``S12000 M3``, ``G64 P0.01``, a ``G4`` dwell, a second tool half way) and its
@@ -27,8 +33,9 @@ path's tokenizer runs two threads, so its CPU time may exceed its wall time);
 each ratio column says how many times longer than the fast path's
 ``read_program`` each takes per line.  Peak memory is the resident high-water
 mark (VmHWM) of a fresh subprocess that reads the program once through the
-fast path (and the same figure after its imports), plus tracemalloc's peak
-during the read (numpy arrays included).
+fast path (and the same figure after its imports, and after numba's start:
+LLVM and the loaded kernels, ~125 MB), plus tracemalloc's peak during the read
+(numpy arrays included).
 
 Usage::
 
@@ -115,28 +122,65 @@ def hwm():
             if line.startswith("VmHWM:"):
                 return int(line.split()[1]) / 1024
 from orthopost.gcode import read_program
+from orthopost.gcode.fast import try_fast
 base = hwm()
+assert try_fast("G0 X1\\nM2\\n") is not None  # numba started, its kernels loaded
+jit = hwm()
 tracemalloc.start()
 tp = read_program(sys.argv[1])
 traced = tracemalloc.get_traced_memory()[1] / 2**20
 tracemalloc.stop()
 assert len(tp) > 0
-print(base, hwm(), traced)
+print(base, jit, hwm(), traced)
 """
+
+
+_FRESH_SNIPPET = """
+import sys, time, resource
+from orthopost.gcode import read_program
+from orthopost.gcode.fast import try_fast
+def cpu():
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
+c = cpu()
+assert try_fast("G0 X1\\nM2\\n") is not None  # numba's one-time start (cached kernels)
+init = cpu() - c
+c, t = cpu(), time.perf_counter()
+tp = read_program(sys.argv[1])
+print(time.perf_counter() - t, cpu() - c, init, len(tp))
+"""
+
+
+def fresh_process(path: str, repeat: int):
+    """(median wall s, median CPU s, median CPU s of numba's start) of one read per process.
+
+    Every process first reads a two-line program, so that numba's one-time start
+    (loading the cached kernels) is measured apart; the read of ``path`` then
+    first-touches all its memory, as the CLI's does.
+    """
+    walls, cpus, inits = [], [], []
+    for _ in range(repeat):
+        res = subprocess.run([sys.executable, "-c", _FRESH_SNIPPET, path], capture_output=True,
+                             text=True, check=True)
+        w, c, i, _n = res.stdout.split()
+        walls.append(float(w))
+        cpus.append(float(c))
+        inits.append(float(i))
+    med = statistics.median
+    return med(walls), med(cpus), med(inits)
 
 
 def peak_memory_mb(path: str):
     """Memory of a fresh process reading ``path`` through the fast path, MB.
 
-    Returns (VmHWM after the imports, VmHWM after the read, tracemalloc's peak
-    of the read).  VmHWM (the resident high-water mark of /proc/self/status)
+    Returns (VmHWM after the imports, after numba's start (a two-line read),
+    after the read, tracemalloc's peak of the read).  VmHWM (the resident high-water mark of /proc/self/status)
     is reset by exec, unlike ``ru_maxrss``, which a child inherits from the
     benchmark process.
     """
     res = subprocess.run([sys.executable, "-c", _MEM_SNIPPET, path], capture_output=True,
                          text=True, check=True)
-    base, peak, traced = (float(v) for v in res.stdout.split())
-    return base, peak, traced
+    return tuple(float(v) for v in res.stdout.split())
 
 
 def rs274_run(program: str, scratch: str):
@@ -185,7 +229,7 @@ def main(argv=None):
               f"{explain(text) or 'accepted'}")
         print(f"machine: {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}; "
               f"median of {a.repeat} runs (peers: {a.peer_repeat})")
-        base, peak, traced = peak_memory_mb(path)  # first, from a still small process
+        base, jit, peak, traced = peak_memory_mb(path)  # first, from a still small process
         rows = []
 
         # the two fast-path figures alternate, so that both see the same load
@@ -200,6 +244,24 @@ def main(argv=None):
                      f"{len(tp)} segments, {len(tp.events)} events"))
         rows.append(("orthopost try_fast (text in memory)", med(r[0] for r in fasts),
                      med(r[1] for r in fasts), n_lines, ""))
+        del reads, fasts, tp
+        # memory reused: each result dropped before the next run (glibc recycles the pages)
+        from orthopost.gcode import _fast_lex
+        warm, single = [], []
+        for _ in range(a.repeat):
+            warm.append(_median_time(lambda: len(read_program(path)), 1))
+            _fast_lex.THREADS = 1
+            try:
+                single.append(_median_time(lambda: len(read_program(path)), 1))
+            finally:
+                _fast_lex.THREADS = min(2, os.cpu_count() or 1)
+        rows.append(("orthopost read_program, memory reused", med(r[0] for r in warm),
+                     med(r[1] for r in warm), n_lines, "each result dropped before the next"))
+        rows.append(("  the same, tokenizer on one thread", med(r[0] for r in single),
+                     med(r[1] for r in single), n_lines, "(the hash thread still runs)"))
+        f_wall, f_cpu, f_init = fresh_process(path, a.repeat)
+        rows.append(("orthopost read_program, fresh process", f_wall, f_cpu, n_lines,
+                     f"numba's first dispatch before it: {f_init:.2f} s CPU (not counted)"))
         if not a.program:  # the same program with a tool-change header (CAM style)
             from orthopost.gcode import GcodeOptions
             gen = _gen_module()
@@ -253,8 +315,8 @@ def main(argv=None):
                   f"{cpu_rate / 1e6:13.3f} {fast_cpu_rate / cpu_rate:5.1f}x  {note}")
         print()
         print(f"peak memory of a fresh process (VmHWM): {peak:.0f} MB after reading the program, "
-              f"{base:.0f} MB after the imports alone; tracemalloc peak of the read: "
-              f"{traced:.0f} MB")
+              f"{base:.0f} MB after the imports alone, {jit:.0f} MB once numba has started; "
+              f"tracemalloc peak of the read: {traced:.0f} MB")
     finally:
         shutil.rmtree(scratch, ignore_errors=True)
 
