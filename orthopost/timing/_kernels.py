@@ -41,7 +41,7 @@ def split(fn, n: int, *args, grain: int = 1 << 16):
     split.  Returns the list of the calls' results, in range order."""
     global _POOL
     t = min(threads(), max(n // grain, 1))
-    if t <= 1 or fn not in _CALLED:  # the first call compiles (or loads) on this thread
+    if t <= 1 or (hasattr(fn, "py_func") and fn not in _CALLED):  # the first call compiles (or loads) on this thread
         _CALLED.add(fn)
         return [fn(0, n, *args)]
     if _POOL is None or _POOL._max_workers < t:
@@ -91,7 +91,7 @@ def _term(a, b, a_max):
 
 @kernel
 def sample_bounds_range(lo, hi, a, b, rho, ds, v_max, a_max, is_at, chords, discrete,
-                        vel, vel_axis, b_seen, curv, curv_axis, t_alpha, t_beta, s_alpha, s_beta):
+                        vel, vel_axis, b_seen, curv, curv_axis):
     """constraints.sample_bounds on samples ``lo .. hi-1`` (and the steps ending there).
 
     Parameters
@@ -105,9 +105,9 @@ def sample_bounds_range(lo, hi, a, b, rho, ds, v_max, a_max, is_at, chords, disc
         curvature (also n >= 3)
 
     Outputs (written on the range): vel, curv (n,) mm²/s²; vel_axis, curv_axis (n,) int8;
-    b_seen (q, n) 1/mm (only if ``discrete``); t_alpha, t_beta (q, n) the sample terms;
-    s_alpha, s_beta (q, n-1) the step terms (only if ``chords``; step k-1 with sample k).
-    Each chord is computed once (the one before the range too).
+    b_seen (q, n) 1/mm (only if ``discrete``).  Each chord is computed once (the one
+    before the range too).  The acceleration terms are not stored: :func:`terms_range`
+    and :func:`lazy_bounds_range` derive them from ``a``, ``b_seen`` and the chords.
     """
     q, n = a.shape
     ch_prev = np.zeros(q)
@@ -157,7 +157,7 @@ def sample_bounds_range(lo, hi, a, b, rho, ds, v_max, a_max, is_at, chords, disc
                 best, ax = vc_prev, vax_prev
         vel[k] = best
         vel_axis[k] = ax
-        # the curvature as the samples see it, the sample's terms, its curvature cap
+        # the curvature as the samples see it, and its cap
         inner = discrete and k >= 1 and k <= n - 2 and not is_at[k]
         mean = (ds[k - 1] + ds[k]) * 0.5 if inner else 1.0
         best = np.inf
@@ -170,18 +170,11 @@ def sample_bounds_range(lo, hi, a, b, rho, ds, v_max, a_max, is_at, chords, disc
                     bk = bd
             if discrete:
                 b_seen[i, k] = bk
-            al, be = _term(a[i, k], bk, a_max[i])
-            t_alpha[i, k] = al
-            t_beta[i, k] = be
             d = a_max[i] / abs(bk)
             if i == 0:
                 best = d
             elif d < best:
                 best, ax = d, i
-            if chords and k >= 1:  # the step ending here: its chord, b at its end
-                al, be = _term(ch_prev[i], bk, a_max[i])
-                s_alpha[i, k - 1] = al
-                s_beta[i, k - 1] = be
         curv[k] = best
         curv_axis[k] = ax
         for i in range(q):
@@ -249,6 +242,127 @@ def step_bounds_range(lo, hi, x_hat, t_alpha, t_beta, at, l_alpha, l_beta, has_s
                 w = s_beta[i, k] * x
                 ai = s_alpha[i, k] - _fmax(w, 0.0)
                 di = s_alpha[i, k] + _fmin(w, 0.0)
+                if i == 0:
+                    a2, d2 = ai, di
+                else:
+                    a2 = _fmin(a2, ai)
+                    d2 = _fmin(d2, di)
+            ac = _fmin(ac, _fmax(a2, 0.0))
+            de = _fmin(de, _fmax(d2, 0.0))
+        acc[k] = ac
+        dec[k] = de
+
+
+@kernel
+def terms_range(lo, hi, a, b, rho, ds, a_max, s_at, s_amax, st_at, st_amax, has_step,
+                t_alpha, t_beta, s_alpha, s_beta):
+    """The acceleration terms (constraints.bound_terms) of samples ``lo .. hi-1`` and of
+    the steps ending there, stored: ``t_alpha``, ``t_beta`` (q, n) from ``a``, ``b``
+    (q, n); if ``has_step``, ``s_alpha``, ``s_beta`` (q, n-1) from each step's chord of
+    ``rho`` (q, n) over ``ds`` and ``b`` at its end.  The limit is ``a_max`` (q,) mm/s²,
+    or column ``j`` of ``s_amax`` (q, J) at sample ``s_at[j]`` and of ``st_amax`` (q, K) at
+    step ``st_at[j]`` (both sorted, unique)."""
+    q, n = a.shape
+    p = np.searchsorted(s_at, lo)
+    ps = np.searchsorted(st_at, max(lo - 1, 0))
+    for k in range(lo, hi):
+        js = -1
+        if p < s_at.shape[0] and s_at[p] == k:
+            js = p
+            p += 1
+        jt = -1
+        st = k - 1
+        if has_step and k >= 1 and ps < st_at.shape[0] and st_at[ps] == st:
+            jt = ps
+            ps += 1
+        for i in range(q):
+            am = a_max[i] if js < 0 else s_amax[i, js]
+            al, be = _term(a[i, k], b[i, k], am)
+            t_alpha[i, k] = al
+            t_beta[i, k] = be
+            if has_step and k >= 1:
+                c = (rho[i, k] - rho[i, st]) / ds[st]
+                if not math.isfinite(c):
+                    c = 0.0
+                am = a_max[i] if jt < 0 else st_amax[i, jt]
+                al, be = _term(c, b[i, k], am)
+                s_alpha[i, st] = al
+                s_beta[i, st] = be
+
+
+@kernel
+def lazy_bounds_range(lo, hi, x_hat, a, b, rho, ds, a_max, s_at, s_amax, st_at, st_amax,
+                      has_step, at, l_alpha, l_beta, acc, dec):
+    """:func:`step_bounds_range` with the terms derived on the way, as :func:`terms_range`
+    would store them (same arithmetic), instead of read: bounds (mm/s²) of steps
+    ``lo .. hi-1`` at the estimate ``x_hat`` (n,) into ``acc``, ``dec``."""
+    q = a.shape[0]
+    nj = at.shape[0]
+    p = np.searchsorted(at, lo)
+    p1 = np.searchsorted(s_at, lo)
+    ps = np.searchsorted(st_at, lo)
+    a1 = d1 = 0.0
+    for k in range(lo - 1, hi):
+        a0, d0 = a1, d1
+        # the terms of sample k + 1 at its estimate
+        s1 = k + 1
+        js = -1
+        while p1 < s_at.shape[0] and s_at[p1] < s1:
+            p1 += 1
+        if p1 < s_at.shape[0] and s_at[p1] == s1:
+            js = p1
+        x = x_hat[s1]
+        for i in range(q):
+            am = a_max[i] if js < 0 else s_amax[i, js]
+            al, be = _term(a[i, s1], b[i, s1], am)
+            w = be * x
+            ai = al - _fmax(w, 0.0)
+            di = al + _fmin(w, 0.0)
+            if i == 0:
+                a1, d1 = ai, di
+            else:
+                a1 = _fmin(a1, ai)
+                d1 = _fmin(d1, di)
+        a1 = _fmax(a1, 0.0)
+        d1 = _fmax(d1, 0.0)
+        if k < lo:
+            continue
+        while p < nj and at[p] < k:
+            p += 1
+        if p < nj and at[p] == k:  # a junction: the leaving terms
+            while p + 1 < nj and at[p + 1] == k:
+                p += 1
+            x = x_hat[k]
+            for i in range(q):
+                w = l_beta[i, p] * x
+                ai = l_alpha[i, p] - _fmax(w, 0.0)
+                di = l_alpha[i, p] + _fmin(w, 0.0)
+                if i == 0:
+                    a0, d0 = ai, di
+                else:
+                    a0 = _fmin(a0, ai)
+                    d0 = _fmin(d0, di)
+            a0 = _fmax(a0, 0.0)
+            d0 = _fmax(d0, 0.0)
+        ac = _fmin(a0, a1)
+        de = _fmin(d0, d1)
+        if has_step:
+            jt = -1
+            while ps < st_at.shape[0] and st_at[ps] < k:
+                ps += 1
+            if ps < st_at.shape[0] and st_at[ps] == k:
+                jt = ps
+            x = _fmax(x_hat[k], x_hat[k + 1])
+            a2 = d2 = 0.0
+            for i in range(q):
+                c = (rho[i, k + 1] - rho[i, k]) / ds[k]
+                if not math.isfinite(c):
+                    c = 0.0
+                am = a_max[i] if jt < 0 else st_amax[i, jt]
+                al, be = _term(c, b[i, k + 1], am)
+                w = be * x
+                ai = al - _fmax(w, 0.0)
+                di = al + _fmin(w, 0.0)
                 if i == 0:
                     a2, d2 = ai, di
                 else:
@@ -360,8 +474,9 @@ def step_times_range(lo, hi, ds, x, acc, dec, free, dt):
 
 
 @kernel
-def merge(take, stop, dst_x, dst_h, dst_a, dst_d, dst_t, src_x, src_h, src_a, src_d, src_t):
-    """Copy the ``src`` iterate into ``dst`` on the stretches where ``take`` (per stretch)."""
+def merge(take, stop, dst_x, dst_h, dst_t, src_x, src_h, src_t):
+    """Copy the ``src`` iterate (x, x_hat (n,), dt (n-1,)) into ``dst`` on the
+    stretches where ``take`` (per stretch)."""
     n = stop.shape[0]
     before = 1 if stop[0] else 0
     for k in range(n):
@@ -372,8 +487,6 @@ def merge(take, stop, dst_x, dst_h, dst_a, dst_d, dst_t, src_x, src_h, src_a, sr
             dst_x[k] = src_x[k]
             dst_h[k] = src_h[k]
             if k < n - 1:
-                dst_a[k] = src_a[k]
-                dst_d[k] = src_d[k]
                 dst_t[k] = src_t[k]
 
 

@@ -51,7 +51,7 @@ from .plan import Constraint
 
 __all__ = ["Axes", "AffineBounds", "feed_caps", "velocity_caps", "curvature_caps", "bound_terms",
            "evaluate_bounds", "pair_steps", "SampleBounds", "sample_bounds", "chord_at",
-           "feed_caps_sqr", "CHUNK"]
+           "feed_caps_sqr", "CHUNK", "LazyTerms"]
 
 #: Samples per chunk of the constraint building: the (q, CHUNK) temporaries
 #: stay in the L2 cache, and only the results are full length.
@@ -325,6 +325,71 @@ def evaluate_bounds(terms: AffineBounds, x_hat: np.ndarray, with_axes: bool = Fa
 
 
 @dataclass(frozen=True)
+class LazyTerms:
+    """The acceleration terms of every sample and step, not stored but derived where used.
+
+    At sample ``k`` the terms are :func:`bound_terms` of ``a[:, k]``, ``b[:, k]``; at step
+    ``k`` (with ``rho``) of its chord ``(rho[:, k+1] - rho[:, k]) / ds[k]`` (0 where not
+    finite) and ``b[:, k+1]``.  The limit is ``a_max`` except at the samples ``at`` and the
+    steps ``steps`` (sorted, unique), which have their own (what a corner leaves).
+
+    Attributes
+    ----------
+    a, b : (q, n) float64, dq/ds (-) and d²q/ds² as the samples see it (1/mm)
+    rho : (q, n) float64, mm, or None (no step terms)
+    ds : (n-1,) float64, mm
+    a_max : (q,) float64, mm/s²
+    at : (J,) int64; a_at : (q, J) float64, mm/s²
+    steps : (K,) int64; a_steps : (q, K) float64, mm/s²
+    """
+
+    a: np.ndarray
+    b: np.ndarray
+    rho: np.ndarray | None
+    ds: np.ndarray
+    a_max: np.ndarray
+    at: np.ndarray
+    a_at: np.ndarray
+    steps: np.ndarray
+    a_steps: np.ndarray
+
+    def args(self):
+        """The kernels' arguments: a, b, rho, ds, a_max, at, a_at, steps, a_steps, has_step."""
+        q = self.a.shape[0]
+        c = np.ascontiguousarray
+        rho = self.a if self.rho is None else self.rho
+        a_at = self.a_at if len(self.at) else np.zeros((q, 1))
+        a_steps = self.a_steps if len(self.steps) else np.zeros((q, 1))
+        return (self.a, self.b, rho, self.ds, self.a_max, c(self.at, dtype=np.int64),
+                c(a_at, dtype=np.float64), c(self.steps, dtype=np.int64),
+                c(a_steps, dtype=np.float64), self.rho is not None)
+
+    def take(self, idx) -> AffineBounds:
+        """The sample terms of columns ``idx`` (k,) int."""
+        idx = np.asarray(idx)
+        am = np.repeat(np.asarray(self.a_max, dtype=np.float64)[:, None], len(idx), axis=1)
+        if len(self.at) and len(idx):
+            pos = np.minimum(np.searchsorted(self.at, idx), len(self.at) - 1)
+            hit = self.at[pos] == idx
+            am[:, hit] = self.a_at[:, pos[hit]]
+        return bound_terms(self.a[:, idx], self.b[:, idx], am)
+
+    def materialize(self):
+        """Stored terms: (AffineBounds (q, n), AffineBounds (q, n-1) or None)."""
+        from . import _kernels as K
+
+        q, n = self.a.shape
+        a, b, rho, ds, a_max, at, a_at, steps, a_steps, has_step = self.args()
+        terms = AffineBounds(alpha=np.empty((q, n)), beta=np.empty((q, n)))
+        step = (AffineBounds(alpha=np.empty((q, n - 1)), beta=np.empty((q, n - 1)))
+                if has_step else None)
+        s_a, s_b = (step.alpha, step.beta) if has_step else (np.empty((q, 1)), np.empty((q, 1)))
+        K.split(K.terms_range, n, a, b, rho, ds, a_max, at, a_at, steps, a_steps, has_step,
+                terms.alpha, terms.beta, s_a, s_b)
+        return terms, step
+
+
+@dataclass(frozen=True)
 class SampleBounds:
     """Per-sample and per-step limits of one set of axes (``q`` axes, ``n`` samples).
 
@@ -335,8 +400,8 @@ class SampleBounds:
     b : (q, n) float64, 1/mm, d²q/ds² as the samples see it (the analytic
         ``b`` where chords are not checked)
     curv : (n,) float64, mm²/s², curvature cap; curv_axis (n,) int8
-    terms : AffineBounds (q, n), at each sample (arriving side)
-    step_terms : AffineBounds (q, n-1) or None, each step as a whole (its chord)
+    terms : LazyTerms, the acceleration terms of every sample (arriving side) and,
+        with ``rho``, every step (its chord), without junction corrections
     """
 
     vel: np.ndarray
@@ -344,8 +409,7 @@ class SampleBounds:
     b: np.ndarray
     curv: np.ndarray
     curv_axis: np.ndarray
-    terms: AffineBounds
-    step_terms: AffineBounds | None
+    terms: LazyTerms
 
 
 def _min_into(best, best_axis, row, row_axis):
@@ -398,22 +462,20 @@ def sample_bounds(a: np.ndarray, b: np.ndarray, v_max: np.ndarray, a_max: np.nda
     vel_axis = np.empty(n, dtype=np.int8)
     curv = np.empty(n)
     curv_axis = np.empty(n, dtype=np.int8)
-    terms = AffineBounds(alpha=np.empty((q, n)), beta=np.empty((q, n)))
     chords = rho is not None and n >= 2
     discrete = chords and n >= 3
     b_seen = np.empty((q, n)) if discrete else b
-    step_terms = (AffineBounds(alpha=np.empty((q, n - 1)), beta=np.empty((q, n - 1)))
-                  if chords else None)
     is_at = np.zeros(n, dtype=bool)
     if at is not None and len(at):
         is_at[np.asarray(at)] = True
     rho_c = f64(rho, dtype=np.float64) if chords else a
-    s_alpha, s_beta = ((step_terms.alpha, step_terms.beta) if chords
-                       else (np.empty((q, 1)), np.empty((q, 1))))
     K.split(K.sample_bounds_range, n, a, b, rho_c, ds, v_max, a_max, is_at, chords, discrete,
-            vel, vel_axis, b_seen if discrete else np.empty((q, 1)), curv, curv_axis, terms.alpha, terms.beta, s_alpha, s_beta)
+            vel, vel_axis, b_seen if discrete else np.empty((q, 1)), curv, curv_axis)
+    none = np.zeros(0, dtype=np.int64)
+    terms = LazyTerms(a=a, b=b_seen, rho=rho_c if chords else None, ds=ds, a_max=a_max, at=none,
+                      a_at=np.zeros((q, 0)), steps=none, a_steps=np.zeros((q, 0)))
     return SampleBounds(vel=vel, vel_axis=vel_axis, b=b_seen, curv=curv, curv_axis=curv_axis,
-                        terms=terms, step_terms=step_terms)
+                        terms=terms)
 
 
 def chord_at(rho: np.ndarray, ds: np.ndarray, steps: np.ndarray) -> np.ndarray:

@@ -17,7 +17,7 @@ verify (finite differences) -> :class:`~orthopost.timing.plan.Plan`.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -232,13 +232,13 @@ def _problem(toolpath, samples, machine, model, jn: Junctions):
             ok = (nb >= 0) & (nb < n) & passed  # an exact stop's steps ramp as usual
             np.minimum.at(top, nb[ok], corner_sqr[ok])
 
+    # the acceleration terms are derived where they are used (constraints.LazyTerms):
+    # the corner's steps keep a_left (arriving side at the junction)
     terms = sb.terms
-    if len(at):  # the corner's steps keep a_left (arriving side at the junction)
-        arr = bound_terms(axes.a[:, at], b[:, at], a_left)
-        terms.alpha[:, at], terms.beta[:, at] = arr.alpha, arr.beta
+    none = np.zeros(0, dtype=np.int64)
+    steps, a_step = none, np.zeros((axes.q, 0))
     leave = bound_terms(a_out, b_out, a_left)
-    step_terms = sb.step_terms
-    if step_terms is not None and len(at):
+    if terms.rho is not None and len(at):
         # the steps on both sides of a passed corner keep what it leaves
         inner = at > 0
         steps = np.sort(np.concatenate((at, at[inner] - 1)))
@@ -247,10 +247,10 @@ def _problem(toolpath, samples, machine, model, jn: Junctions):
         i_at, i_before = np.searchsorted(steps, at), np.searchsorted(steps, at[inner] - 1)
         a_step[:, i_at] = np.minimum(a_step[:, i_at], a_left)
         a_step[:, i_before] = np.minimum(a_step[:, i_before], a_left[:, inner])
-        fix = bound_terms(chord_at(rho, ds, steps), b[:, steps + 1], a_step)
-        step_terms.alpha[:, steps], step_terms.beta[:, steps] = fix.alpha, fix.beta
+    terms = replace(terms, at=np.asarray(at, dtype=np.int64), a_at=np.asarray(a_left, dtype=float),
+                    steps=steps, a_steps=a_step)
     prob = Problem(ds=ds, top_sqr=top, free_sqr=free, terms=terms,
-                   leave_at=at, leave_terms=leave, step_terms=step_terms)
+                   leave_at=at, leave_terms=leave, step_terms=None)
     caps = _Caps(feed_sqr=feed_sqr, feed_code=fcode, vel=vel, vel_axis=vel_axis, curv=curv,
                  curv_axis=curv_axis, corner=corner)
     return prob, axes, caps
@@ -277,11 +277,11 @@ def _codes_at(idx, prob: Problem, prof, axes, caps: _Caps, x, stop):
     t = prob.terms
     if at_hat.any():
         j = idx[at_hat]
-        beta = np.abs(t.beta[:, j])  # the larger of acc_beta and dec_beta
+        beta = np.abs(t.take(j).beta)  # the larger of acc_beta and dec_beta
         code[at_hat] = axes.acceleration_code[np.argmax(beta, axis=0)]
     if ramp.any():
         j = idx[ramp]
-        sub = t.take(j)
+        sub = t.take(j)  # AffineBounds of those samples (stored or lazy terms)
         _, _, acc_ax, dec_ax = evaluate_bounds(sub, prof.x_hat[j], with_axes=True)
         rising = (j > 0) & (x[j] > x[np.maximum(j - 1, 0)])  # reached by speeding up
         code[ramp] = axes.acceleration_code[np.where(rising, acc_ax, dec_ax)]
@@ -433,6 +433,7 @@ def _actuator_rates(act: _Actuators, jn: Junctions, x, dt, v=None, chunk: int = 
     b_all = act.b if b_all is None else b_all
     from . import _kernels as K
 
+    b_at = b_all[:, at]  # (a copy) rdd may be written over b_all
     f64 = np.ascontiguousarray
     K.split(K.rates_range, n, f64(act.a, dtype=np.float64), f64(b_all, dtype=np.float64),
             f64(x, dtype=np.float64), f64(v, dtype=np.float64), f64(dt, dtype=np.float64), rd, rdd)
@@ -448,7 +449,7 @@ def _actuator_rates(act: _Actuators, jn: Junctions, x, dt, v=None, chunk: int = 
         for i in range(3):
             a = act.a[i, at]
             arrive = a * up
-            arrive += b_all[i, at] * xa
+            arrive += b_at[i] * xa
             arrive[~later] = 0.0
             leave = a_out[i] * ua + b_out[i] * xa
             leave[~inner] = 0.0
@@ -486,6 +487,7 @@ def _law(toolpath, samples, joints, machine, mode: str, jerk: bool = False) -> P
     prob, axes, caps = _problem(toolpath, samples, machine, model, jn)
     if jerk:  # opt-in: the jerk-limited law (timing/jerk.py)
         from .jerk import jerk_limiting, limit_jerk
+        prob = prob.materialized()
         prof = limit_jerk(prob, model, jn, axes, samples, joints, machine, mode)
     else:
         prof = solve(prob)
@@ -519,10 +521,17 @@ def _law(toolpath, samples, joints, machine, mode: str, jerk: bool = False) -> P
     np.add(dt, samples.dwell[:-1], out=t[1:])
     np.cumsum(t[1:], out=t[1:])
     cycle = float(t[-1] + samples.dwell[-1])
-    terms = prob.terms  # read by _codes_at only
-    out = (terms.alpha, terms.beta) if terms.alpha.shape == (3, len(x)) else None
+    # rho_dot into the pages of an iterate that is dead by now; rho_ddot over the curvature
+    # the safe law planned with (each sample's b is read before its rate is written)
+    n = len(x)
+    spare = getattr(prof, "spare", None)
+    b_seen = getattr(act, "b_seen", None)
+    out = (spare if spare is not None and spare.shape == (3, n) else np.empty((3, n)),
+           b_seen if isinstance(b_seen, np.ndarray) and b_seen.shape == (3, n)
+           and b_seen.base is None and b_seen is not act.b and b_seen.flags.writeable
+           and b_seen.flags.c_contiguous and not jerk else np.empty((3, n)))
     rho_dot, rho_ddot = _actuator_rates(act, jn, x, dt, speed, out=out)
-    del terms, out
+    del out, spare, b_seen
 
     m = machine
     util, found = verify(joints.rho.T, dt, samples.segment, toolpath, np.array(m.velocity_max),

@@ -134,7 +134,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .constraints import AffineBounds
+from .constraints import AffineBounds, LazyTerms
 
 __all__ = ["passes", "Problem", "Profile", "solve", "step_times", "RELAX", "ITERATIONS",
            "PLAN_MARGIN", "ITERATION_RTOL", "PLAN_CHUNK", "step_bounds"]
@@ -209,7 +209,9 @@ class Problem:
     free_sqr : (n,) float64, mm²/s², the speed caps only (feed and velocity):
         what a one-step move between two stops may reach
     terms : AffineBounds, (q, n), at each sample on its arriving side (at
-        blended junctions with the acceleration their corner leaves)
+        blended junctions with the acceleration their corner leaves); or a
+        :class:`~orthopost.timing.constraints.LazyTerms`, which derives the
+        sample and step terms where they are used (``step_terms`` is then None)
     leave_at : (J,) int64, samples whose leaving step sees other coefficients
     leave_terms : AffineBounds, (q, J), those coefficients
     step_terms : AffineBounds, (q, n-1), optional: bounds of each step as a
@@ -226,6 +228,15 @@ class Problem:
     leave_terms: AffineBounds
     step_terms: AffineBounds | None = None
 
+    def materialized(self) -> "Problem":
+        """The same problem with stored terms (``terms``, ``step_terms`` AffineBounds)."""
+        if not isinstance(self.terms, LazyTerms):
+            return self
+        from dataclasses import replace
+
+        terms, step = self.terms.materialize()
+        return replace(self, terms=terms, step_terms=step)
+
 
 @dataclass(frozen=True)
 class Profile:
@@ -240,6 +251,8 @@ class Profile:
     dt: np.ndarray
     time: float
     iterations: int
+    #: (3, n) float64 scratch of an iterate that is dead: the caller may reuse its pages
+    spare: np.ndarray | None = None
 
 
 def _c(a):
@@ -251,7 +264,9 @@ class _Bounds:
 
     def __init__(self, problem: Problem, n):
         t = problem.terms
-        self.t_alpha, self.t_beta = _c(t.alpha), _c(t.beta)
+        self.lazy = t.args() if isinstance(t, LazyTerms) else None
+        if self.lazy is None:
+            self.t_alpha, self.t_beta = _c(t.alpha), _c(t.beta)
         at = np.asarray(problem.leave_at, dtype=np.int64)
         lt = problem.leave_terms
         if len(at) and np.any(at[1:] < at[:-1]):  # the kernel walks them in order
@@ -261,8 +276,10 @@ class _Bounds:
         if len(at):
             self.l_alpha, self.l_beta = _c(lt.alpha), _c(lt.beta)
         else:
-            q = self.t_alpha.shape[0]
+            q = t.a.shape[0] if self.lazy is not None else self.t_alpha.shape[0]
             self.l_alpha, self.l_beta = np.zeros((q, 1)), np.zeros((q, 1))
+        if self.lazy is not None:
+            return
         st = problem.step_terms
         self.has_step = st is not None
         if st is not None:
@@ -274,6 +291,10 @@ class _Bounds:
         """Bounds (n-1,) mm/s² of every step at ``x_hat`` (n,) into ``acc``, ``dec``."""
         from . import _kernels as K
 
+        if self.lazy is not None:
+            K.split(K.lazy_bounds_range, len(acc), x_hat, *self.lazy, self.at, self.l_alpha,
+                    self.l_beta, acc, dec)
+            return
         K.split(K.step_bounds_range, len(acc), x_hat, self.t_alpha, self.t_beta,
                 self.at, self.l_alpha, self.l_beta, self.has_step, self.s_alpha,
                 self.s_beta, acc, dec)
@@ -304,13 +325,13 @@ def step_times(ds, x, acc, dec, free_sqr, chunk: int | None = None) -> np.ndarra
 
 
 class _Iterate:
-    """The full-length arrays of one iterate (see :class:`Profile`)."""
+    """The full-length arrays of one iterate: rows of one (3, n) block (``x``,
+    ``x_hat``, and ``dt`` in the third row, which holds the passes' backward result
+    until the step times replace it).  The step bounds are shared (:func:`solve`)."""
 
     def __init__(self, n):
-        self.x, self.x_hat = np.empty(n), np.empty(n)
-        self.acc, self.dec = np.empty(n - 1), np.empty(n - 1)
-        # the passes' backward result lives here until the step times replace it
-        self.dt_buf = np.empty(n)
+        self.block = np.empty((3, n))
+        self.x, self.x_hat, self.dt_buf = self.block
         self.dt = self.dt_buf[:n - 1]
 
 
@@ -321,6 +342,11 @@ def solve(problem: Problem, iterations: int = ITERATIONS, chunk: int | None = No
     each stretch keeps the fastest of its iterates, every one of which
     respects every bound.  Each iterate is a few compiled loops over the
     samples (``timing._kernels``); ``chunk`` is ignored.
+
+    The step bounds of an iterate are not kept: those of the result are
+    evaluated again at its estimate when they are not the last iterate's (the
+    estimate is 0 at every stop in every iterate, so each step's bounds come
+    from one iterate, as its other results do).
     """
     from . import _kernels as K
 
@@ -338,19 +364,21 @@ def solve(problem: Problem, iterations: int = ITERATIONS, chunk: int | None = No
     n_regions = max(int(np.count_nonzero(stop[1:])) + 1, 1)  # a stop starts a stretch
     best_time = np.full(n_regions, np.inf)
     bounds = _Bounds(problem, n)
+    acc, dec = np.empty(n - 1), np.empty(n - 1)
     best = _Iterate(n)
     cur = best
     spare = None
     done = 0
     prev_x = None
+    bounds_of_best = True  # acc, dec hold the bounds of best (else: evaluate again)
     for it in range(max(int(iterations), 1)):
         # the estimate, its caps' largest value, and every step's bounds
         x_hat = cur.x_hat
         cap_max = K.estimate(top, top if prev_x is None else prev_x, RELAX, prev_x is None, x_hat)
-        bounds.into(x_hat, cur.acc, cur.dec)
+        bounds.into(x_hat, acc, dec)
         # the passes, each step timed and summed per stretch as soon as its ends are final
         t_region = np.zeros(n_regions)
-        K.passes(ds, top, x_hat, float(cap_max), cur.acc, cur.dec, free, stop, True, cur.x,
+        K.passes(ds, top, x_hat, float(cap_max), acc, dec, free, stop, True, cur.x,
                  cur.dt_buf, cur.dt, t_region)
         t_region = np.where(np.isfinite(t_region), t_region, np.inf)  # a stretch that cannot move
         better = t_region < best_time
@@ -359,12 +387,14 @@ def solve(problem: Problem, iterations: int = ITERATIONS, chunk: int | None = No
         best_time = np.minimum(best_time, t_region)
         last = it + 1 >= max(int(iterations), 1) or (
             it and not gain > ITERATION_RTOL * float(best_time.sum()))
-        if cur is not best and better.any():
-            if last:  # cur.x is not needed any more: merge into cur and keep it
-                _merge(cur, best, ~better, stop)
-                best, cur = cur, best
-            else:
-                _merge(best, cur, better, stop)
+        if cur is not best:
+            bounds_of_best = bool(better.all())
+            if better.any():
+                if last:  # cur.x is not needed any more: merge into cur and keep it
+                    _merge(cur, best, ~better, stop)
+                    best, cur = cur, best
+                else:
+                    _merge(best, cur, better, stop)
         if last:
             break  # nothing left to gain: the estimate no longer holds anything back
         prev_x = cur.x
@@ -374,8 +404,11 @@ def solve(problem: Problem, iterations: int = ITERATIONS, chunk: int | None = No
             # the next estimate is computed from cur.x into cur.x_hat before cur.x
             # is overwritten, so one spare iterate suffices
             cur = spare
-    return Profile(x=best.x, x_hat=best.x_hat, acc=best.acc, dec=best.dec, dt=best.dt,
-                   time=float(best.dt.sum()), iterations=done)
+    if not bounds_of_best:
+        bounds.into(best.x_hat, acc, dec)
+    dead = cur.block if cur is not best else None
+    return Profile(x=best.x, x_hat=best.x_hat, acc=acc, dec=dec, dt=best.dt,
+                   time=float(best.dt.sum()), iterations=done, spare=dead)
 
 
 def _merge(dst: _Iterate, src: _Iterate, take, stop):
@@ -384,5 +417,4 @@ def _merge(dst: _Iterate, src: _Iterate, take, stop):
 
     if not take.any():
         return
-    K.merge(take, stop, dst.x, dst.x_hat, dst.acc, dst.dec, dst.dt_buf, src.x, src.x_hat,
-            src.acc, src.dec, src.dt_buf)
+    K.merge(take, stop, dst.x, dst.x_hat, dst.dt_buf, src.x, src.x_hat, src.dt_buf)
