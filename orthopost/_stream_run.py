@@ -365,6 +365,7 @@ def stream_toolpath(toolpath: Toolpath, machine, options):
         yield summary_of(whole)
         return
     _release_memory()  # what the interpreter freed
+    trim = _TrimBudget(options.chunk_samples)
     edges = _chunk_edges(cum, options.chunk_samples)
     moving = counts > 0
     path_before = np.concatenate(([0.0], np.cumsum(np.where(moving, toolpath.length, 0.0))))
@@ -452,17 +453,21 @@ def stream_toolpath(toolpath: Toolpath, machine, options):
         del view, found, checks, smp_c, j_c, p_c, own, timed
         yield chunk
         del chunk
-        _release_memory()
+        _release_memory(trim)
     yield _summary(toolpath, machine, options, int(cum[-1]) + 1, carry.end, tools, peaks,
                    jerk_checked, check_diags, plan_diags, applicable, titles, extrema, cap, times)
 
 
-def _release_memory() -> None:
+def _release_memory(budget: "_TrimBudget | None" = None) -> None:
     """Hand the freed heap of the last chunk back to the system (glibc ``malloc_trim``).
 
     A chunk's arrays are a few MB each: glibc serves them from its heap once its
     dynamic mmap threshold has risen, and the freed heap then stays resident, so
-    without this the resident size creeps up chunk after chunk.  Elsewhere a no-op.
+    without trimming the resident size creeps up chunk after chunk.  But a trim
+    also makes the next chunk fault in and zero every page again (in the kernel:
+    up to half of a streamed check's CPU time), so with a ``budget`` it trims only
+    when the resident size has grown past it (:class:`_TrimBudget`).  Elsewhere
+    than on glibc a no-op.
     """
     global _TRIM
     if _TRIM is None:
@@ -472,8 +477,51 @@ def _release_memory() -> None:
             _TRIM = ctypes.CDLL("libc.so.6").malloc_trim
         except (OSError, AttributeError):
             _TRIM = False
-    if _TRIM:
+    if not _TRIM:
+        return
+    if budget is None or budget.exceeded():
         _TRIM(0)
+        if budget is not None:
+            budget.trimmed()
+
+
+class _TrimBudget:
+    """When to trim: the resident size may grow by :data:`TRIM_SLACK` bytes per chunk
+    sample above what it was after the first trim (the Toolpath, the chunks in hand)
+    before the next trim brings it down again; the heap kept in between is reused by
+    the chunks after, without new page faults."""
+
+    def __init__(self, chunk_samples: int):
+        self.slack = TRIM_SLACK * max(int(chunk_samples), 1)
+        self.limit = None
+
+    @staticmethod
+    def resident() -> int:
+        """Resident set size of this process, bytes (0 where /proc is missing)."""
+        try:
+            with open("/proc/self/statm") as f:
+                return int(f.read().split()[1]) * _PAGE
+        except (OSError, ValueError, IndexError):
+            return 0
+
+    def exceeded(self) -> bool:
+        return self.limit is None or self.resident() > self.limit
+
+    def trimmed(self) -> None:
+        if self.limit is None:
+            self.limit = self.resident() + self.slack
+
+
+#: bytes per chunk sample the resident size of a streamed run may grow before it trims
+#: the heap (a chunk's working set peaks at ~2 kB per sample: the time law's arrays)
+TRIM_SLACK = 1000
+
+try:
+    import os as _os
+
+    _PAGE = _os.sysconf("SC_PAGE_SIZE")
+except (ValueError, OSError, AttributeError):
+    _PAGE = 4096
 
 
 _TRIM = None

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from .. import tolerances
-from .base import diagnose, per_axis
+from .base import axis_of, diagnose
 
 __all__ = ["check_actuators"]
 
@@ -23,21 +23,28 @@ _KIND = {
 
 
 def check_actuators(ctx, quantity: str) -> list | None:
+    from ._kernels import utilisation_screen
+
     plan, m = ctx.plan, ctx.machine
     if quantity == "acceleration" and plan.mode == "constant":
         return None  # not applicable: the constant-feed law has no path acceleration
     code, attr, lim_attr, unit = _KIND[quantity]
-    rate = np.abs(getattr(plan, attr))  # (n, 3)
-    limit = getattr(m, lim_attr)  # (3,)
-    util, axis = per_axis(rate / limit)
-    mask = ctx.joints.reachable & (util > 1.0 + tolerances.LIMIT_RTOL)
+    rate = getattr(plan, attr)  # (n, 3), its magnitude is what counts
+    limit = np.ascontiguousarray(getattr(m, lim_attr), dtype=np.float64)  # (3,)
+    n = len(rate)
+    util = np.empty(n)  # worst |rate_i| / limit_i per sample (a compiled pass)
+    flags = np.empty((1, n), dtype=bool)
+    utilisation_screen(rate, limit, ctx.joints.reachable, 1.0 + tolerances.LIMIT_RTOL, util,
+                       flags)
+    axis = axis_of(lambda w: np.abs(rate[w]) / limit)
 
     def describe(w):
         i = axis[w]
         seg = int(ctx.samples.segment[w])
         feed = ctx.toolpath.feed[seg]
         at = f" at F{feed:g}" if np.isfinite(feed) else ""
-        return (f"actuator {i + 1} {quantity} {rate[w, i]:.1f} {unit}{at} exceeds its limit "
-                f"{limit[i]:g} {unit} ({util[w] * 100:.0f} %)", rate[w, i], limit[i], unit)
+        value = abs(rate[w, i])
+        return (f"actuator {i + 1} {quantity} {value:.1f} {unit}{at} exceeds its limit "
+                f"{limit[i]:g} {unit} ({util[w] * 100:.0f} %)", value, limit[i], unit)
 
-    return diagnose(ctx, code, mask, util, describe)
+    return diagnose(ctx, code, flags[0], util, describe)

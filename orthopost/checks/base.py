@@ -9,7 +9,7 @@ import numpy as np
 from ..diagnostics import Diagnostic, Severity, make
 from .._runs import MAX_RUNS, runs
 
-__all__ = ["CheckContext", "CheckResult", "per_axis", "diagnose"]
+__all__ = ["CheckContext", "CheckResult", "per_axis", "axis_of", "diagnose"]
 
 
 @dataclass(frozen=True)
@@ -52,14 +52,22 @@ class CheckResult:
 
 class _LazyAxis:
     """``axis[w]``: the worst actuator (0..2) of sample ``w``, computed only for the
-    samples a diagnostic is written for (the worst of each run), not for all n."""
+    samples a diagnostic is written for (the worst of each run), not for all n.
 
-    def __init__(self, badness3: np.ndarray):
-        self._b = badness3
+    ``badness3`` is the (n, 3) badness, or a function of ``w`` giving its row (3,)."""
+
+    def __init__(self, badness3):
+        self._b = badness3 if callable(badness3) else badness3.__getitem__
 
     def __getitem__(self, w) -> int:
-        row = np.where(np.isnan(self._b[w]), -np.inf, self._b[w])
-        return int(np.argmax(row))
+        b = np.asarray(self._b(w), dtype=float)
+        return int(np.argmax(np.where(np.isnan(b), -np.inf, b)))
+
+
+def axis_of(row) -> _LazyAxis:
+    """``axis[w]`` for a check whose badness per actuator at sample ``w`` is ``row(w)`` (3,)
+    (the worst of the three is computed by a compiled screen, ``checks/_kernels.py``)."""
+    return _LazyAxis(row)
 
 
 def per_axis(badness3: np.ndarray):

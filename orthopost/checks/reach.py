@@ -5,64 +5,73 @@ from __future__ import annotations
 import numpy as np
 
 from .. import tolerances
-from .base import diagnose, per_axis
+from .base import axis_of, diagnose
 
 __all__ = ["check_reach"]
 
 
 def check_reach(ctx) -> list:
+    from ._kernels import reach_screen
+
     j, m = ctx.joints, ctx.machine
     L = m.L
+    lo, hi = m.stroke
+    lo, hi = np.asarray(lo, dtype=np.float64), np.asarray(hi, dtype=np.float64)
+    tol = tolerances.LIMIT_RTOL * (hi - lo)  # (3,) mm
+    n = len(j)
+    # per sample, the worst over the legs (a compiled pass): RC001 the distance of p to a
+    # leg's axis beyond L, RC002 mm beyond the stroke less a rounding tolerance, RC003
+    # how far n_i . e_i falls short of the serial margin; and the four flags
+    excess, over, lack = np.empty(n), np.empty(n), np.empty(n)
+    flags = np.empty((4, n), dtype=bool)
+    reach_screen(j.radicand, j.rho, j.ne, j.det, j.reachable, float(L), lo, hi, tol,
+                 float(m.limits.serial_margin), float(m.limits.parallel_margin),
+                 excess, over, lack, flags)
     out = []
 
     # RC001: a leg cannot reach: distance from its axis line exceeds L
-    reach = np.sqrt(np.maximum(L * L - j.radicand, 0.0))  # (n, 3) mm, distance of p to leg i's axis
-    excess, axis = per_axis(reach - L)
-    mask = ~j.reachable
+    def reach(w):  # (3,) mm, distance of sample w to each leg's axis
+        return np.sqrt(np.maximum(L * L - j.radicand[w], 0.0))
+
+    axis = axis_of(lambda w: reach(w) - L)
 
     def d_ik(w):
         i = axis[w]
-        return (f"leg {i + 1} cannot reach the point: it lies {reach[w, i]:.3f} mm from actuator "
-                f"{i + 1}'s axis, beyond the leg length {L:g} mm", reach[w, i], L, "mm")
+        r = reach(w)[i]
+        return (f"leg {i + 1} cannot reach the point: it lies {r:.3f} mm from actuator "
+                f"{i + 1}'s axis, beyond the leg length {L:g} mm", r, L, "mm")
 
-    out += diagnose(ctx, "RC001", mask, excess, d_ik)
+    out += diagnose(ctx, "RC001", flags[0], excess, d_ik)
 
     # RC002: stroke
-    lo, hi = m.stroke
-    tol = tolerances.LIMIT_RTOL * (hi - lo)
-    # (n, 3) mm beyond the stroke, less a rounding tolerance: > 0 is a violation
-    over = np.maximum(j.rho - hi, lo - j.rho) - tol
-    worst, axis = per_axis(over)
-    mask = j.reachable & (worst > 0)
+    axis_s = axis_of(lambda w: np.maximum(j.rho[w] - hi, lo - j.rho[w]) - tol)
 
     def d_stroke(w):
-        i = axis[w]
+        i = axis_s[w]
         r = j.rho[w, i]
         end, bound = ("upper", hi[i]) if r > hi[i] else ("lower", lo[i])
         return (f"actuator {i + 1} leaves its stroke: rho_{i + 1} = {r:.3f} mm beyond the {end} "
                 f"end {bound:.3f} mm", r, bound, "mm")
 
-    out += diagnose(ctx, "RC002", mask, worst, d_stroke)
+    out += diagnose(ctx, "RC002", flags[1], over, d_stroke)
 
     # RC003: serial singularity (n_i . e_i -> 0)
-    lack, axis = per_axis(m.limits.serial_margin - j.ne)
-    mask = j.reachable & (lack > 0)
+    axis_n = axis_of(lambda w: m.limits.serial_margin - j.ne[w])
 
     def d_serial(w):
-        i = axis[w]
+        i = axis_n[w]
         return (f"leg {i + 1} is nearly perpendicular to its actuator (serial singularity): "
                 f"n_{i + 1}.e_{i + 1} = {j.ne[w, i]:.4f} < {m.limits.serial_margin:g}",
                 j.ne[w, i], m.limits.serial_margin, "")
 
-    out += diagnose(ctx, "RC003", mask, lack, d_serial)
+    out += diagnose(ctx, "RC003", flags[2], lack, d_serial)
 
     # RC004: parallel singularity (det N -> 0)
-    adet = np.abs(j.det)
-    mask = j.reachable & (adet < m.limits.parallel_margin)
-
     def d_parallel(w):
-        return (f"legs nearly coplanar (parallel singularity): |det N| = {adet[w]:.4f} < "
-                f"{m.limits.parallel_margin:g}", adet[w], m.limits.parallel_margin, "")
+        adet = abs(j.det[w])
+        return (f"legs nearly coplanar (parallel singularity): |det N| = {adet:.4f} < "
+                f"{m.limits.parallel_margin:g}", adet, m.limits.parallel_margin, "")
 
-    out += diagnose(ctx, "RC004", mask, -adet, d_parallel)
+    if flags[3].any():
+        out += diagnose(ctx, "RC004", flags[3], -np.abs(j.det), d_parallel)
     return out
