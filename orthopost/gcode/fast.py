@@ -1,8 +1,10 @@
 """The vectorized fast path: typical CAM output to a :class:`Toolpath`, no per-line loop.
 
-:func:`try_fast` reads a program with numpy only (tokenizing in
-:mod:`._fast_lex`, then modal state as forward fills, incremental positions as
-cumulative sums, arc centres and sweeps as array expressions) and returns the
+:func:`try_fast` reads a program without a per-line Python loop (tokenizing
+in :mod:`._fast_lex` by a compiled kernel, then modal state read at the
+segments by compiled forward fills (:mod:`._seg_kernels`), incremental
+positions as cumulative sums, arc centres and sweeps as array expressions)
+and returns the
 same :class:`Toolpath` the general interpreter (:mod:`.interpreter`) builds -
 same arrays, dtypes and events, values equal to the last bit or within 1e-12 mm -
 or ``None`` when the program is outside its subset, so that the general
