@@ -303,23 +303,20 @@ def _window_chunk(tp: Toolpath, cum, a, b, wa, wb, machine, options, carry: _Car
 
 def _peaks(rho: np.ndarray, dt: np.ndarray, machine):
     """Peak |rate| / limit (3,) of velocity, acceleration and jerk by finite differences of
-    rho(t) (orthopost.timing.verify), for rho (k, 3) mm and the steps' motion times
-    dt (k-1,) s."""
-    from .timing.verify import finite_differences
+    rho(t) (orthopost.timing.verify's), for rho (k, 3) mm and the steps' motion times
+    dt (k-1,) s: one compiled pass (``_stream_kernels.rate_peaks``)."""
+    from ._stream_kernels import rate_peaks
 
     if len(rho) < 2:
         return np.zeros(3), np.zeros(3), np.zeros(3)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        rates = finite_differences(rho.T, dt)
+    top = np.empty((3, 3))
+    rate_peaks(rho, np.ascontiguousarray(dt, dtype=np.float64), top)
     lims = (machine.velocity_max, machine.acceleration_max, machine.jerk_max)
     out = []
-    for rate, lim in zip(rates, lims):
-        if rate.shape[1] == 0:
-            out.append(np.zeros(3))
-            continue
-        with np.errstate(invalid="ignore"):
-            pk = np.fmax.reduce(np.abs(rate), axis=1) / np.asarray(lim)
-        out.append(np.where(np.isfinite(pk), pk, 0.0))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        for pk, lim in zip(top, lims):
+            pk = pk / np.asarray(lim)
+            out.append(np.where(np.isfinite(pk), pk, 0.0))
     return tuple(out)
 
 
