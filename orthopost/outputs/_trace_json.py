@@ -146,9 +146,26 @@ class Template:
                 raise ValueError(f"column of length {len(c)}, expected {n}")
         return n
 
-    def _render(self, buf, offsets, columns, n) -> None:
-        from ._trace_kernels import INT_TOO_LARGE, render_rows
+    def render_matrix_at(self, buf: np.ndarray, offsets: np.ndarray, fcols: np.ndarray,
+                         icols: np.ndarray, col) -> None:
+        """Like :meth:`render_at`, the values given as matrices: ``fcols`` (n, nf) float64
+        and ``icols`` (n, ni) int64 (bools as 0/1), hole ``k`` taking column ``col[k]``
+        of the matrix of its kind (floats from ``fcols``, every other kind from ``icols``)."""
+        col = np.asarray(col, dtype=np.int64)
+        n = len(offsets)
+        if len(col) != len(self.holes):
+            raise ValueError(f"template has {len(self.holes)} holes, got {len(col)} columns")
+        fcols = np.ascontiguousarray(fcols, dtype=np.float64)
+        icols = np.ascontiguousarray(icols, dtype=np.int64)
+        if (fcols.ndim != 2 or icols.ndim != 2 or len(fcols) != n or len(icols) != n
+                or (col >= np.where(self._float, fcols.shape[1], icols.shape[1])).any() or (col < 0).any()):
+            raise ValueError("matrices do not match the rows and holes")
+        offsets = np.ascontiguousarray(offsets, dtype=np.int64)
+        if n and (int(offsets.min()) < 0 or int(offsets.max()) + self.width > len(buf)):
+            raise ValueError("a row does not fit in the buffer")
+        self._render_matrix(buf, offsets, fcols, icols, col)
 
+    def _render(self, buf, offsets, columns, n) -> None:
         if n == 0:
             return
         # each distinct column (the same array object) once, floats and integers apart
@@ -165,8 +182,25 @@ class Template:
             if (self._float[k], col[k]) not in done:
                 done.add((self._float[k], col[k]))
                 (fcols if self._float[k] else icols)[:, col[k]] = c
+        self._render_matrix(buf, offsets, fcols, icols, col)
+
+    def _render_matrix(self, buf, offsets, fcols, icols, col) -> None:
+        from ._trace_kernels import INT_TOO_LARGE, render_rows
+
+        if len(offsets) == 0:
+            return
+        # a hole with the value and format of an earlier one copies its bytes
+        same = np.full(len(col), -1, dtype=np.int64)
+        first: dict = {}
+        for k in range(len(col)):
+            if self._omit_lo[k] < 0:
+                key = (int(self._kind[k]), int(self._width[k]), bool(self._float[k]), int(col[k]))
+                if key in first:
+                    same[k] = first[key]
+                else:
+                    first[key] = int(self._pos[k])
         status = render_rows(buf, offsets, self._background, self._kind, self._pos, col, self._width,
-                             self._omit_lo, self._omit_hi, fcols, fcols.view(np.int64), icols)
+                             self._omit_lo, self._omit_hi, same, fcols, fcols.view(np.int64), icols)
         if status == INT_TOO_LARGE:
             raise ValueError("integer too large for the trace's JSON formatter")
         if status:

@@ -70,6 +70,8 @@ class StepLayout:
     """
 
     def __init__(self, sample, tf=None):
+        from ._trace_kernels import SAMPLE_FLOATS, SAMPLE_INTS
+
         parts, names, self.channels, self.lengths = [], [], [], []
         for cid, json_parts, cols in sample:
             width = Template(json_parts).width
@@ -79,6 +81,10 @@ class StepLayout:
             self.lengths.append(31 + width)
         self.step = Template(parts) if sample else None
         self.names = names
+        # each hole's column in the matrices of _trace_kernels.gather_samples
+        self.columns = np.array([SAMPLE_FLOATS.index(name) if hole.kind == "f" else SAMPLE_INTS.index(name)
+                                 for name, hole in zip(names, self.step.holes)] if sample else [],
+                                dtype=np.int64)
         self.width = sum(self.lengths)
         self.tf_channel = tf[0] if tf else None
         self.tf = Template(_record_template(tf[0], list(tf[1].parts), tf[1].width)) if tf else None
@@ -87,18 +93,18 @@ class StepLayout:
     def steps_per_block(self) -> int:
         return int(min(max(1, RENDER_BYTES // max(self.width + self.tf_width // 10, 1)), 1 << 17))
 
-    def render(self, columns: dict, ns: np.ndarray, tf_rows: np.ndarray, tf_columns) -> Piece:
+    def render(self, F: np.ndarray, I: np.ndarray, tf_rows: np.ndarray, tf_columns) -> Piece:
         """The records of ``n`` steps.
 
         Parameters
         ----------
-        columns : name -> (n,) array, every name of the sample topics' holes
-        ns : (n,) int64, log time of each step
+        F, I : (n, .) float64 and int64, the steps' fields (``_trace_kernels.gather_samples``;
+            ``I[:, 0]`` is each step's log time, ns)
         tf_rows : (m,) int, increasing, the steps that carry a ``/tf`` message
         tf_columns : the ``/tf`` JSON template's columns for those m steps
         """
+        ns = I[:, 0]
         n, m = len(ns), len(tf_rows)
-        cols = dict(columns, ns=ns)
         s = len(self.channels)
         tf_rows = np.asarray(tf_rows, dtype=np.int64)
         w, wt = self.width, self.tf_width
@@ -110,8 +116,8 @@ class StepLayout:
             np.cumsum(tf_before, out=tf_before)
         step_off = np.arange(n, dtype=np.int64) * w + tf_before * wt
         data = np.empty(n * w + m * wt, dtype=np.uint8)
-        if self.step is not None:
-            self.step.render_at(data, step_off, [cols[k] for k in self.names])
+        if self.step is not None and n:
+            self.step.render_matrix_at(data, step_off, F, I, self.columns)
         if m:
             t = ns[tf_rows]
             self.tf.render_at(data, step_off[tf_rows] + w, [t, t, *tf_columns])

@@ -93,22 +93,20 @@ def leg_frames(p_k: np.ndarray, rho: np.ndarray, revolute_axes: np.ndarray) -> n
     (n, 3, 4) float: quaternion (x, y, z, w) of leg i for every sample; NaN
     where the sample is unreachable.
     """
+    from ._trace_kernels import leg_directions, leg_quaternions
+
+    p_k = np.ascontiguousarray(p_k, dtype=np.float64)
+    rho = np.ascontiguousarray(rho, dtype=np.float64)
+    axes = np.ascontiguousarray(revolute_axes, dtype=np.float64)
     n = len(p_k)
     out = np.empty((n, 3, 4))
-    eye = np.eye(3)
+    v = np.empty((n, 3))
     for i in range(3):
-        c = rho[:, i:i + 1] * eye[i]
-        v = p_k - c
-        v /= np.linalg.norm(v, axis=1, keepdims=True)
-        u = revolute_axes[i]
-        y = u - (v @ u)[:, None] * v
-        y /= np.linalg.norm(y, axis=1, keepdims=True)
-        z = np.cross(v, y)
-        R = np.stack([v, y, z], axis=2)  # columns
-        ok = np.isfinite(R).all(axis=(1, 2))
-        out[:, i] = np.nan
-        if ok.any():
-            out[ok, i] = quaternion_from_matrix(R[ok])
+        # x = (p - c_i) / |p - c_i|, y = u_i made orthogonal to x, z = x × y, and the
+        # quaternion of (x y z) (Shepperd's method, as quaternion_from_matrix); v . u by
+        # numpy's matmul between the two kernels, as before them (the same bits)
+        leg_directions(p_k, rho, i, v)
+        leg_quaternions(v, v @ axes[i], axes[i], i, out)
     return out
 
 

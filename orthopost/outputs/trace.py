@@ -223,32 +223,57 @@ def _sample_columns(result, idx: np.ndarray, first_sample: int = 0, first_segmen
 
 @dataclass
 class _Rows:
-    """What the trace needs of some samples: the channels' columns and the transforms' inputs."""
+    """What the trace needs of some samples: every field (the two matrices of
+    ``_trace_kernels.gather_samples``) and the transforms' inputs."""
 
-    cols: dict  # field name -> (k,) array
-    ns: np.ndarray  # (k,) int64, log time
+    F: np.ndarray  # (k, len(SAMPLE_FLOATS)) float64; column 0 is t, s
+    I: np.ndarray  # (k, len(SAMPLE_INTS)) int64; column 0 is the log time, 1 the sample
     p_k: np.ndarray  # (k, 3) mm
     rho: np.ndarray  # (k, 3) mm
 
     def __len__(self) -> int:
-        return len(self.ns)
+        return len(self.I)
+
+    @property
+    def t(self) -> np.ndarray:
+        return self.F[:, 0]
+
+    @property
+    def ns(self) -> np.ndarray:
+        return self.I[:, 0]
+
+    @property
+    def sample(self) -> np.ndarray:
+        return self.I[:, 1]
 
     @staticmethod
     def of(result, idx, t, ns, first_sample, first_segment) -> "_Rows":
-        """Samples ``idx`` of ``result`` (chunk-local), at times ``t`` (s) and ``ns``."""
-        idx = np.asarray(idx, dtype=np.int64)
-        jt = result.joints
-        cols = _sample_columns(result, idx, first_sample, first_segment)
-        cols["t"] = np.array(t, dtype=np.float64)  # copies: a row never keeps a chunk alive
-        return _Rows(cols, np.array(ns, np.int64), np.asarray(jt.p_k)[idx], np.asarray(jt.rho)[idx])
+        """Samples ``idx`` of ``result`` (chunk-local), at times ``t`` (s) and ``ns``; the
+        fields are those of :func:`_sample_columns`, gathered by one compiled pass (a row
+        never keeps a chunk alive: every array is new)."""
+        from ._trace_kernels import SAMPLE_FLOATS, SAMPLE_INTS, gather_samples
 
-    def take(self, sel) -> "_Rows":
-        return _Rows({k: v[sel] for k, v in self.cols.items()}, self.ns[sel], self.p_k[sel], self.rho[sel])
+        idx = np.ascontiguousarray(idx, dtype=np.int64)
+        smp, jt, plan, tp, m = result.samples, result.joints, result.plan, result.toolpath, result.machine
+        k = len(idx)
+        F = np.empty((k, len(SAMPLE_FLOATS)))
+        I = np.empty((k, len(SAMPLE_INTS)), dtype=np.int64)
+        if len(tp):
+            line, feed = np.asarray(tp.line), np.asarray(tp.feed, dtype=np.float64)
+        else:
+            line, feed = np.zeros(0, np.int64), np.zeros(0)
+        f64 = lambda a: np.asarray(a, dtype=np.float64)  # noqa: E731
+        gather_samples(idx, np.ascontiguousarray(t, dtype=np.float64), np.ascontiguousarray(ns, dtype=np.int64),
+                       int(first_sample), np.asarray(smp.segment), int(first_segment), line, feed,
+                       f64(plan.speed), np.asarray(jt.reachable, dtype=bool), f64(jt.kappa), f64(jt.det),
+                       f64(smp.p), f64(jt.rho), f64(plan.rho_dot), f64(plan.rho_ddot), f64(jt.psi),
+                       f64(jt.alpha), f64(jt.bar_force), f64(jt.stress), f64(jt.buckling_margin),
+                       f64(m.velocity_max), f64(m.acceleration_max), F, I)
+        return _Rows(F, I, np.asarray(jt.p_k)[idx], np.asarray(jt.rho)[idx])
 
     @staticmethod
     def concat(rows: list) -> "_Rows":
-        return _Rows({k: np.concatenate([r.cols[k] for r in rows]) for k in rows[0].cols},
-                     *(np.concatenate([getattr(r, f) for r in rows]) for f in ("ns", "p_k", "rho")))
+        return _Rows(*(np.concatenate([getattr(r, f) for r in rows]) for f in ("F", "I", "p_k", "rho")))
 
 
 # -- content -----------------------------------------------------------------
@@ -266,12 +291,6 @@ def _diagnostic_time(d, t: np.ndarray, sample_line: np.ndarray) -> float:
             return float(t[hit[0]])
         return float(t[-1])
     return 0.0
-
-
-def _trailing_zeros(x: np.ndarray) -> np.ndarray:
-    """(n,) int64 >= 1 -> number of trailing zero bits (exact below 2**53)."""
-    low = (x & -x).astype(np.float64)  # the lowest set bit, a power of two
-    return (np.frexp(low)[1] - 1).astype(np.int64)
 
 
 class ScenePoints:
@@ -304,21 +323,25 @@ class ScenePoints:
         self._last = None  # (g, p_k, kappa) of the latest sample
 
     def add(self, g: np.ndarray, p_k: np.ndarray, kappa: np.ndarray, corner: np.ndarray) -> None:
-        """Samples ``g`` (whole-program indices, increasing, continuing the previous
+        """Samples ``g`` (whole-program indices, consecutive, continuing the previous
         call's) with their points (n, 3) mm in K, condition numbers and corner flags."""
         if len(g) == 0:
             return
+        from ._trace_kernels import scene_select
+
         g = np.asarray(g, dtype=np.int64)
-        corner = np.asarray(corner, dtype=bool)
-        ordinal = self._corners + np.cumsum(corner)
-        self._corners = int(ordinal[-1])
-        prio = np.where(corner, self._CORNER + _trailing_zeros(np.maximum(ordinal, 1)),
-                        _trailing_zeros(np.maximum(g, 1)))
-        prio[g == 0] = self._ALWAYS
+        if len(g) > 1 and int(g[-1] - g[0]) != len(g) - 1:
+            raise ValueError("scene samples must be consecutive")
+        corner = np.ascontiguousarray(corner, dtype=bool)
+        keep = np.empty(len(g), dtype=np.int64)
+        prio = np.empty(len(g), dtype=np.int64)
+        # the priorities (see the class docstring) and the samples at the level, one pass
+        k, self._corners = scene_select(int(g[0]), corner, self._corners, self.level, self._ALWAYS,
+                                        self._CORNER, keep, prio)
+        sel = keep[:k]
         self._last = (int(g[-1]), np.asarray(p_k[-1], dtype=np.float64), float(kappa[-1]))
-        sel = prio >= self.level
         self._g = np.concatenate([self._g, g[sel]])
-        self._prio = np.concatenate([self._prio, prio[sel]])
+        self._prio = np.concatenate([self._prio, prio[:k]])
         self._p = np.concatenate([self._p, np.asarray(p_k, dtype=np.float64)[sel]])
         self._kappa = np.concatenate([self._kappa, np.asarray(kappa, dtype=np.float64)[sel]])
         self._thin()
@@ -580,10 +603,15 @@ class TraceWriter:
             t[0], self._start = self._start, None
         if not np.isfinite(t).all():
             raise ValueError("plan.t must be finite to write a trace")
-        ns = np.rint(np.maximum(t, 0.0) * 1e9).astype(np.int64)
-        ns[0] = max(ns[0], self._ns_max)
-        np.maximum.accumulate(ns, out=ns)
-        first = _bin_firsts(t, self.rate_hz, self._prev_bin)
+        from ._trace_kernels import times_and_firsts
+
+        # log times rint(t * 1e9), never decreasing, and the decimation intervals' first
+        # samples (as _bin_firsts), in one pass
+        ns = np.empty(len(t), dtype=np.int64)
+        first = np.empty(len(t), dtype=bool)
+        times_and_firsts(np.ascontiguousarray(t), self.rate_hz,
+                         0.0 if self._prev_bin is None else self._prev_bin, self._prev_bin is not None,
+                         self._ns_max, ns, first)
 
         # the diagnostics' worst samples, kept aside until the close says which are needed
         for g in worst:
@@ -591,7 +619,7 @@ class TraceWriter:
             if s0 <= j < n and g not in self._candidates:
                 i = j - s0
                 self._candidates[g] = (_Rows.of(chunk, [j], t[i:i + 1], ns[i:i + 1], g0, seg0), bool(first[i]))
-            elif self._held is not None and g == int(self._held[0].cols["sample"][0]):
+            elif self._held is not None and g == int(self._held[0].sample[0]):
                 self._candidates.setdefault(g, self._held)
 
         if self._held is not None and self._held[1]:
@@ -614,8 +642,8 @@ class TraceWriter:
     def _emit(self, rows: _Rows, *, last: bool = False) -> None:
         """Append body steps (``last``: these end the program; the last one gets a /tf)."""
         tf_rows, tf_cols = np.zeros(0, np.int64), []
-        tb = np.floor(rows.cols["t"] * self.transform_rate_hz)
-        tf_first = _bin_firsts(rows.cols["t"], self.transform_rate_hz, self._prev_tf_bin)
+        tb = np.floor(rows.t * self.transform_rate_hz)
+        tf_first = _bin_firsts(rows.t, self.transform_rate_hz, self._prev_tf_bin)
         if last:
             tf_first[-1] = True
         self._prev_tf_bin = float(tb[-1])
@@ -627,7 +655,7 @@ class TraceWriter:
                   & np.isfinite(quats).all(axis=(1, 2)))
             tf_rows = sel[ok]
             tf_cols = scene.transforms_columns(rows.ns[tf_rows], p_k[ok], rho[ok], quats[ok])
-        self._chunker.add(self._layout.render(rows.cols, rows.ns, tf_rows, tf_cols))
+        self._chunker.add(self._layout.render(rows.F, rows.I, tf_rows, tf_cols))
 
     # -- the end ---------------------------------------------------------------------
     def close(self, summary, *, report_json: bytes | None = None) -> TraceSummary:
@@ -675,7 +703,7 @@ class TraceWriter:
         ids = self.channel_ids
         if self._held is not None:
             self._emit(self._held[0], last=True)
-            last_g = int(self._held[0].cols["sample"][0])
+            last_g = int(self._held[0].sample[0])
         else:
             last_g = -1
         self._chunker.flush()
@@ -691,7 +719,7 @@ class TraceWriter:
             have = [g for g in wanted if g in self._candidates]
             if have:
                 rows = _Rows.concat([self._candidates[g][0] for g in have])
-                piece = self._layout.render(rows.cols, rows.ns, np.zeros(0, np.int64), [])
+                piece = self._layout.render(rows.F, rows.I, np.zeros(0, np.int64), [])
                 per = len(self._layout.channels)
                 for r in range(len(have)):
                     late.append((int(rows.ns[r]), 0, r, _slice(piece, r * per, (r + 1) * per)))
