@@ -24,9 +24,12 @@ Dask
     ``distributed`` cluster (extra ``orthopost[dask]``).  A time-out there
     reports the file and cancels its task; a task's worker thread cannot be
     interrupted mid-file, so prefer the local pool when time-outs matter.
-    Every task pins numba's threads to one (``set_threads(1)``, which numba
-    applies per thread); the BLAS pools of a running cluster are its own:
-    start its workers with the variables of :data:`THREAD_VARS` set to 1.
+    Every task pins numba's threads to one (``set_threads(1)``), but numba
+    counts per thread: a thread the task starts (the streamed run's prefetch
+    thread, whose kernels size their own thread use by numba's count) starts
+    at the worker's ``NUMBA_NUM_THREADS``, and the BLAS pools of a running
+    cluster are its own: start its workers with the variables of
+    :data:`THREAD_VARS` set to 1.
 """
 
 from __future__ import annotations
@@ -122,7 +125,9 @@ def check_one(path: str, bo: BatchOptions) -> dict:
     every check passes): the report is the ``orthopost check`` report of the
     file; a passing file's also has ``post`` (the program written, or None)
     and the diagnostics of writing it (IO004 / IO005 make its verdict
-    ``error``).
+    ``error``).  The program is written chunk by chunk as the checks go: a file
+    whose checks fail costs the writer's work up to the chunk of its first
+    error, where the program is dropped.
     """
     from .api import check, post
     from .pipeline import Options
