@@ -91,7 +91,7 @@ def _term(a, b, a_max):
 
 @kernel
 def sample_bounds_range(lo, hi, a, b, rho, ds, v_max, a_max, is_at, chords, discrete,
-                        vel, vel_axis, b_seen, curv, curv_axis):
+                        vel, vel_axis, b_seen, curv, curv_axis, f2, seg, free, top):
     """constraints.sample_bounds on samples ``lo .. hi-1`` (and the steps ending there).
 
     Parameters
@@ -106,13 +106,20 @@ def sample_bounds_range(lo, hi, a, b, rho, ds, v_max, a_max, is_at, chords, disc
 
     Outputs (written on the range): vel, curv (n,) mm²/s²; vel_axis, curv_axis (n,) int8;
     b_seen (q, n) 1/mm (only if ``discrete``).  Each chord is computed once (the one
-    before the range too).  The acceleration terms are not stored: :func:`terms_range`
+    before the range too).  If ``f2`` (m,) mm²/s², the squared feed cap of every segment,
+    has entries: ``free = min(feed, vel)`` and ``top = min(free, curv)`` (n,) mm²/s², with
+    ``feed`` the lower cap of the two steps meeting at a sample (a step is of the segment
+    ``seg`` (n,) of the sample it arrives at; the only step at either end).  The acceleration terms are not stored: :func:`terms_range`
     and :func:`lazy_bounds_range` derive them from ``a``, ``b_seen`` and the chords.
     """
     q, n = a.shape
     ch_prev = np.zeros(q)
     ch_cur = np.zeros(q)
     steep_f = 1 + 1e-4
+    flat = np.empty(q)
+    for i in range(q):
+        d = v_max[i] / abs(0.0)
+        flat[i] = d * d
     vc_prev, vax_prev = np.inf, 0
     for k in range(max(lo - 1, 0), hi):
         # the chords of step k, and the velocity cap² of those steeper than a at both
@@ -125,10 +132,11 @@ def sample_bounds_range(lo, hi, a, b, rho, ds, v_max, a_max, is_at, chords, disc
                     c = 0.0
                 ch_cur[i] = c
                 steep = _fmax(abs(a[i, k]), abs(a[i, k + 1])) * steep_f
-                if not abs(c) > steep:
-                    c = 0.0
-                d = v_max[i] / abs(c)
-                d = d * d
+                if abs(c) > steep:
+                    d = v_max[i] / abs(c)
+                    d = d * d
+                else:  # a chord that is not steep caps nothing: v_max / 0
+                    d = flat[i]
                 if i == 0:
                     vc_cur = d
                 elif d < vc_cur:
@@ -177,6 +185,16 @@ def sample_bounds_range(lo, hi, a, b, rho, ds, v_max, a_max, is_at, chords, disc
                 best, ax = d, i
         curv[k] = best
         curv_axis[k] = ax
+        if f2.shape[0]:
+            if k == 0:
+                f = f2[seg[1]]
+            elif k == n - 1:
+                f = f2[seg[n - 1]]
+            else:
+                f = _fmin(f2[seg[k]], f2[seg[k + 1]])
+            fr = _fmin(f, vel[k])
+            free[k] = fr
+            top[k] = _fmin(fr, best)
         for i in range(q):
             ch_prev[i] = ch_cur[i]
         vc_prev, vax_prev = vc_cur, vax_cur
@@ -291,13 +309,8 @@ def terms_range(lo, hi, a, b, rho, ds, a_max, s_at, s_amax, st_at, st_amax, has_
 
 
 @kernel
-def lazy_bounds_range(lo, hi, x_hat, a, b, rho, ds, a_max, s_at, s_amax, st_at, st_amax,
-                      has_step, at, l_alpha, l_beta, acc, dec):
-    """:func:`step_bounds_range` with the terms derived on the way, as :func:`terms_range`
-    would store them (same arithmetic), instead of read: bounds (mm/s²) of steps
-    ``lo .. hi-1`` at the estimate ``x_hat`` (n,) into ``acc``, ``dec``."""
-    q = a.shape[0]
-    nj = at.shape[0]
+def _lazy_bounds(lo, hi, x_hat, a, b, rho, ds, a_max, s_at, s_amax, st_at, st_amax, has_step,
+                 at, l_alpha, l_beta, acc, dec, q, nj):
     p = np.searchsorted(at, lo)
     p1 = np.searchsorted(s_at, lo)
     ps = np.searchsorted(st_at, lo)
@@ -372,6 +385,28 @@ def lazy_bounds_range(lo, hi, x_hat, a, b, rho, ds, a_max, s_at, s_amax, st_at, 
             de = _fmin(de, _fmax(d2, 0.0))
         acc[k] = ac
         dec[k] = de
+
+
+@kernel
+def lazy_bounds_ranges(starts, ends, x_hat, a, b, rho, ds, a_max, s_at, s_amax, st_at,
+                       st_amax, has_step, at, l_alpha, l_beta, acc, dec):
+    """:func:`step_bounds_range` with the terms derived on the way, as :func:`terms_range`
+    would store them (same arithmetic), instead of read: bounds (mm/s²) of the steps
+    ``starts[r] .. ends[r]-1`` of every range ``r`` (sorted, disjoint) at the estimate
+    ``x_hat`` (n,) into ``acc``, ``dec``."""
+    q = a.shape[0]
+    nj = at.shape[0]
+    for r in range(starts.shape[0]):
+        _lazy_bounds(starts[r], ends[r], x_hat, a, b, rho, ds, a_max, s_at, s_amax, st_at,
+                     st_amax, has_step, at, l_alpha, l_beta, acc, dec, q, nj)
+
+
+@kernel
+def lazy_bounds_range(lo, hi, x_hat, a, b, rho, ds, a_max, s_at, s_amax, st_at, st_amax,
+                      has_step, at, l_alpha, l_beta, acc, dec):
+    """:func:`lazy_bounds_ranges` of the one range ``lo .. hi-1``."""
+    _lazy_bounds(lo, hi, x_hat, a, b, rho, ds, a_max, s_at, s_amax, st_at, st_amax, has_step,
+                 at, l_alpha, l_beta, acc, dec, a.shape[0], at.shape[0])
 
 
 @kernel
@@ -597,3 +632,86 @@ def fd_scan(lo, hi, rho, dt, lims, limit, collect, peaks, idx, axis, util, value
         for i in range(q):
             v_prev[i] = v_cur[i]
             a_prev[i] = a_cur[i]
+
+
+@kernel
+def per_segment(v, step_seg, acc, dec, ds, free, peak, where, one_step):
+    """laws._per_segment in one pass over the steps: per segment (``step_seg`` (n-1,),
+    the segment of each step, runs of equal values) its peak speed (mm/s) into ``peak``,
+    the sample where the first step reaching it reaches it (the step's faster end) into
+    ``where``, and whether that step is a one-step move between stops (its own peak:
+    ``min(sqrt(a ds), v_c)`` with ``a = min(acc, dec)`` and ``v_c`` its speed cap) into
+    ``one_step``.  ``v`` (n,) mm/s; ``free`` (n,) mm²/s²."""
+    n1 = step_seg.shape[0]
+    best = 0.0
+    bk = 0
+    for k in range(n1 + 1):
+        if k == n1 or (k and step_seg[k] != step_seg[k - 1]):  # the run before k ends
+            s = step_seg[k - 1]
+            peak[s] = best
+            where[s] = bk + 1 if v[bk + 1] >= v[bk] else bk
+            one_step[s] = not (_fmax(v[bk], v[bk + 1]) > 0)
+            if k == n1:
+                break
+        vp = _fmax(v[k], v[k + 1])
+        if not vp > 0:
+            a = _fmin(acc[k], dec[k])
+            vc = math.sqrt(_fmin(free[k], free[k + 1]))
+            vp = _fmin(math.sqrt(a * ds[k]), vc)
+        if k == 0 or step_seg[k] != step_seg[k - 1]:
+            best, bk = vp, k
+        elif vp > best:
+            best, bk = vp, k
+
+
+@kernel
+def steady_low(seg, vel, vel_axis, curv, curv_axis, vel_code, acc_code, low, code):
+    """laws._steady_low in one pass over the samples: per segment (``seg`` (n,), runs of
+    equal values) the lowest ``min(vel, curv)`` (mm²/s²) into ``low`` and the constraint
+    code of its first sample reaching it into ``code`` (the velocity code of its axis
+    where ``vel <= curv``, else the acceleration code)."""
+    n = seg.shape[0]
+    best = 0.0
+    bk = 0
+    for k in range(n + 1):
+        if k == n or (k and seg[k] != seg[k - 1]):
+            s = seg[k - 1]
+            low[s] = best
+            if vel[bk] <= curv[bk]:
+                code[s] = vel_code[vel_axis[bk]]
+            else:
+                code[s] = acc_code[curv_axis[bk]]
+            if k == n:
+                break
+        c = _fmin(vel[k], curv[k])
+        if k == 0 or seg[k] != seg[k - 1]:
+            best, bk = c, k
+        elif c < best:
+            best, bk = c, k
+
+
+@kernel
+def region_steps(take, stop):
+    """Step ranges (starts, ends) (r,) int64 of the runs of stretches where ``take``
+    (per stretch; a stop sample ``stop`` (n,) starts one, as in :func:`merge`)."""
+    n = stop.shape[0]
+    starts = np.empty(n, dtype=np.int64)
+    ends = np.empty(n, dtype=np.int64)
+    m = 0
+    on = False
+    before = 1 if stop[0] else 0
+    for k in range(n - 1):
+        if k and stop[k]:
+            before += 1
+        reg = max(before - 1, 0) if k else 0
+        if take[reg] and not on:
+            starts[m] = k
+            on = True
+        elif not take[reg] and on:
+            ends[m] = k
+            m += 1
+            on = False
+    if on:
+        ends[m] = n - 1
+        m += 1
+    return starts[:m].copy(), ends[:m].copy()

@@ -51,7 +51,8 @@ from .plan import Constraint
 
 __all__ = ["Axes", "AffineBounds", "feed_caps", "velocity_caps", "curvature_caps", "bound_terms",
            "evaluate_bounds", "pair_steps", "SampleBounds", "sample_bounds", "chord_at",
-           "feed_caps_sqr", "CHUNK", "LazyTerms"]
+           "feed_caps_sqr", "CHUNK", "LazyTerms",
+           "segment_feed_sqr", "feed_sqr_at"]
 
 #: Samples per chunk of the constraint building: the (q, CHUNK) temporaries
 #: stay in the L2 cache, and only the results are full length.
@@ -196,6 +197,32 @@ def feed_caps_sqr(toolpath, samples, rapid_feed: float, max_feed: float,
     feed_sqr[-1] = f2[seg[-1]]
     code[0] = code_seg[seg[1]]
     return feed_sqr, code
+
+
+def segment_feed_sqr(toolpath, rapid_feed: float, max_feed: float):
+    """Squared speed cap (m,) mm²/s² of every segment (F, or the rapid feed for G0, as
+    :func:`feed_caps_sqr`) and its code (m,) int8, FEED or RAPID."""
+    rapid = toolpath.kind == SegmentKind.RAPID
+    with np.errstate(invalid="ignore"):
+        speed = np.where(rapid | ~(toolpath.feed > 0), rapid_feed,
+                         np.minimum(toolpath.feed, max_feed)) / 60.0
+    code = np.where(rapid, Constraint.RAPID, Constraint.FEED).astype(np.int8)
+    return speed * speed, code
+
+
+def feed_sqr_at(f2, code_seg, segment, idx):
+    """:func:`feed_caps_sqr` at the samples ``idx`` (k,) only: (k,) mm²/s² and (k,) int8,
+    from the segments' ``f2``, ``code_seg`` (:func:`segment_feed_sqr`) and the samples'
+    ``segment`` (n,)."""
+    idx = np.asarray(idx, dtype=np.int64)
+    n = len(segment)
+    nxt = np.minimum(idx + 1, n - 1)
+    f = np.minimum(f2[segment[idx]], f2[segment[nxt]])
+    f = np.where(idx == 0, f2[segment[min(1, n - 1)]], f)
+    f = np.where(idx == n - 1, f2[segment[n - 1]], f)
+    code = code_seg[segment[idx]]
+    code = np.where(idx == 0, code_seg[segment[min(1, n - 1)]], code).astype(np.int8)
+    return f, code
 
 
 def _argmin_rows(rows):
@@ -402,6 +429,8 @@ class SampleBounds:
     curv : (n,) float64, mm²/s², curvature cap; curv_axis (n,) int8
     terms : LazyTerms, the acceleration terms of every sample (arriving side) and,
         with ``rho``, every step (its chord), without junction corrections
+    free, top : (n,) float64, mm²/s², or None: ``min(feed, vel)`` and
+        ``min(free, curv)`` (with the ``feed`` argument of :func:`sample_bounds`)
     """
 
     vel: np.ndarray
@@ -410,6 +439,8 @@ class SampleBounds:
     curv: np.ndarray
     curv_axis: np.ndarray
     terms: LazyTerms
+    free: np.ndarray | None = None
+    top: np.ndarray | None = None
 
 
 def _min_into(best, best_axis, row, row_axis):
@@ -421,7 +452,7 @@ def _min_into(best, best_axis, row, row_axis):
 
 def sample_bounds(a: np.ndarray, b: np.ndarray, v_max: np.ndarray, a_max: np.ndarray,
                   ds: np.ndarray, rho: np.ndarray | None = None, at: np.ndarray | None = None,
-                  chunk: int | None = None) -> SampleBounds:
+                  chunk: int | None = None, feed=None) -> SampleBounds:
     """Velocity and curvature caps and acceleration terms of every sample and step.
 
     One compiled loop over the samples (``timing._kernels.sample_bounds_range``, on
@@ -445,6 +476,9 @@ def sample_bounds(a: np.ndarray, b: np.ndarray, v_max: np.ndarray, a_max: np.nda
     rho : (q, n) float64, mm, optional (see above)
     at : (J,) int64, sorted junction samples (with ``rho``)
     chunk : ignored (kept for callers)
+    feed : (f2 (m,) mm²/s², segment (n,) int), optional: the squared feed cap of every
+        segment (:func:`segment_feed_sqr`) and the samples' segments; then ``free``
+        and ``top`` are filled (see :class:`SampleBounds`)
 
     The junctions' own corrections (their leaving side, what a corner leaves)
     are the caller's.
@@ -469,13 +503,22 @@ def sample_bounds(a: np.ndarray, b: np.ndarray, v_max: np.ndarray, a_max: np.nda
     if at is not None and len(at):
         is_at[np.asarray(at)] = True
     rho_c = f64(rho, dtype=np.float64) if chords else a
+    if feed is not None and n >= 2:
+        f2 = np.ascontiguousarray(feed[0], dtype=np.float64)
+        seg = np.ascontiguousarray(feed[1])
+        free, top = np.empty(n), np.empty(n)
+    else:
+        f2, seg, free, top = np.zeros(0), np.zeros(1, dtype=np.int32), np.zeros(0), np.zeros(0)
     K.split(K.sample_bounds_range, n, a, b, rho_c, ds, v_max, a_max, is_at, chords, discrete,
-            vel, vel_axis, b_seen if discrete else np.empty((q, 1)), curv, curv_axis)
+            vel, vel_axis, b_seen if discrete else np.empty((q, 1)), curv, curv_axis, f2, seg,
+            free, top)
+    if not len(f2):
+        free = top = None
     none = np.zeros(0, dtype=np.int64)
     terms = LazyTerms(a=a, b=b_seen, rho=rho_c if chords else None, ds=ds, a_max=a_max, at=none,
                       a_at=np.zeros((q, 0)), steps=none, a_steps=np.zeros((q, 0)))
     return SampleBounds(vel=vel, vel_axis=vel_axis, b=b_seen, curv=curv, curv_axis=curv_axis,
-                        terms=terms)
+                        terms=terms, free=free, top=top)
 
 
 def chord_at(rho: np.ndarray, ds: np.ndarray, steps: np.ndarray) -> np.ndarray:

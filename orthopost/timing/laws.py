@@ -24,8 +24,8 @@ import numpy as np
 from ..diagnostics import make
 from ..gcode.toolpath import SegmentKind
 from ..kinematics.orthoglide import leg_directions, path_derivatives
-from .constraints import (Axes, bound_terms, chord_at, evaluate_bounds, feed_caps_sqr,
-                          sample_bounds, velocity_caps)
+from .constraints import (Axes, bound_terms, chord_at, evaluate_bounds, feed_sqr_at,
+                          sample_bounds, segment_feed_sqr, velocity_caps)
 from .corners import BLEND_POINTS, Junctions, blend_arc, corner_caps, find_junctions
 from .plan import Constraint, Plan, ToolTime
 from .planner import PLAN_MARGIN, Problem, solve
@@ -159,8 +159,7 @@ class _Sparse:
 class _Caps:
     """Every per-sample cap (n,) mm²/s², kept apart so that codes are found only where needed."""
 
-    feed_sqr: np.ndarray
-    feed_code: np.ndarray  # (n,) int8, FEED / RAPID
+    feed: tuple  # (f2 (m,) mm²/s², code (m,) int8, segment (n,)): feed_sqr_at reads them
     vel: np.ndarray
     vel_axis: np.ndarray  # (n,) int8
     curv: np.ndarray
@@ -200,14 +199,15 @@ def _problem(toolpath, samples, machine, model, jn: Junctions):
             a_left = np.where(slow, np.broadcast_to(axes.a_max[:, None], a_left.shape), a_left)
             passed = passed & ~slow
 
-    feed_sqr, fcode = feed_caps_sqr(toolpath, samples, machine.motion.rapid_feed,
-                                    machine.motion.max_feed)
+    f2, fcode = segment_feed_sqr(toolpath, machine.motion.rapid_feed, machine.motion.max_feed)
 
     # velocity and curvature caps, the terms of every sample and step (chunked);
     # the mean speed of a step runs along its chord: where the chord is steeper
     # than rho' at both ends (samples a hair off the smooth path), it caps both
     # ends; elsewhere the chord lies between the ends' slopes to O(ds²)
-    sb = sample_bounds(axes.a, axes.b, axes.v_max, axes.a_max, ds, rho=rho, at=at)
+    # and (one pass) free = min(feed, vel), top = min(free, curv), fixed at the junctions below
+    sb = sample_bounds(axes.a, axes.b, axes.v_max, axes.a_max, ds, rho=rho, at=at,
+                       feed=(f2, samples.segment))
     vel, vel_axis, b, curv, curv_axis = sb.vel, sb.vel_axis, sb.b, sb.curv, sb.curv_axis
     if rho is not None:
         model.b_seen = b  # the plan's reported rho_ddot uses what it planned with
@@ -221,8 +221,10 @@ def _problem(toolpath, samples, machine, model, jn: Junctions):
         curv_axis[at] = np.argmin(c_both, axis=0)
     corner = _Sparse(np.append(at, n - 1), np.append(corner_sqr, 0.0), np.inf)  # the end: at rest
 
-    free = np.minimum(feed_sqr, vel)
-    top = np.minimum(free, curv)
+    free, top = sb.free, sb.top
+    if len(at):  # the junctions' caps as the whole-array minima of the fixed caps
+        free[at] = np.minimum(feed_sqr_at(f2, fcode, samples.segment, at)[0], vel[at])
+        top[at] = np.minimum(free[at], curv[at])
     top[corner.at] = np.minimum(top[corner.at], corner.value)
     if sampled and len(at):
         # the corner model bounds the vertex's finite-difference acceleration by the speed
@@ -251,7 +253,7 @@ def _problem(toolpath, samples, machine, model, jn: Junctions):
                     steps=steps, a_steps=a_step)
     prob = Problem(ds=ds, top_sqr=top, free_sqr=free, terms=terms,
                    leave_at=at, leave_terms=leave, step_terms=None)
-    caps = _Caps(feed_sqr=feed_sqr, feed_code=fcode, vel=vel, vel_axis=vel_axis, curv=curv,
+    caps = _Caps(feed=(f2, fcode, samples.segment), vel=vel, vel_axis=vel_axis, curv=curv,
                  curv_axis=curv_axis, corner=corner)
     return prob, axes, caps
 
@@ -264,9 +266,10 @@ def _codes_at(idx, prob: Problem, prof, axes, caps: _Caps, x, stop):
     whose term is largest.  Below both (on a ramp into or out of a stop or a
     lower cap): the acceleration code of the axis that bounds the ramp.
     """
-    cand = np.stack((caps.feed_sqr[idx], caps.vel[idx], caps.curv[idx], caps.corner[idx]))
+    feed_sqr, feed_code = feed_sqr_at(*caps.feed, idx)
+    cand = np.stack((feed_sqr, caps.vel[idx], caps.curv[idx], caps.corner[idx]))
     which = np.argmin(cand, axis=0)
-    code = np.choose(which, (caps.feed_code[idx], axes.velocity_code[caps.vel_axis[idx]],
+    code = np.choose(which, (feed_code, axes.velocity_code[caps.vel_axis[idx]],
                              axes.acceleration_code[caps.curv_axis[idx]],
                              np.full(len(idx), Constraint.CORNER))).astype(np.int8)
     code[stop[idx]] = Constraint.CORNER
@@ -308,53 +311,37 @@ def _first_of_runs(mask, group):
 def _per_segment(toolpath, samples, x, prof, free_sqr, v=None, ds=None):
     """Per segment: peak planned speed (mm/s), the sample where it is reached
     (-1 if none), and whether it is a one-step move between stops.  ``v`` =
-    sqrt(x) and ``ds`` (n-1,) mm if the caller has them."""
+    sqrt(x) and ``ds`` (n-1,) mm if the caller has them.  One compiled pass
+    (``timing._kernels.per_segment``)."""
+    from . import _kernels as K
+
     m = len(toolpath)
     n = len(x)
     v = np.sqrt(x) if v is None else v
-    step_seg = samples.segment[1:]
-    vpk = np.maximum(v[:-1], v[1:])
-    rest = ~(vpk > 0)
-    if rest.any():  # one-step moves between stops: their own peak
-        a = np.minimum(prof.acc[rest], prof.dec[rest])
-        ds = (np.diff(samples.s) if ds is None else ds)[rest]
-        vc = np.sqrt(np.minimum(free_sqr[:-1][rest], free_sqr[1:][rest]))
-        vpk[rest] = np.minimum(np.sqrt(a * ds), vc)
     peak = np.full(m, np.nan)
     where = np.full(m, -1, dtype=np.int64)
     one_step = np.zeros(m, dtype=bool)
-    moving = np.flatnonzero(samples.seg_count > 0)
-    if n > 1 and moving.size:
-        starts = samples.seg_first[moving] - 1  # first step of each moving segment
-        peak[moving] = np.maximum.reduceat(vpk, starts)
-        k, seg = _first_of_runs(_nonzero(lambda lo, hi: vpk[lo:hi] >= peak[step_seg[lo:hi]],
-                                         n - 1), step_seg)
-        where[seg] = np.where(v[k + 1] >= v[k], k + 1, k)
-        one_step[seg] = rest[k]
+    if n > 1:
+        c = np.ascontiguousarray
+        ds = np.diff(samples.s) if ds is None else ds
+        K.per_segment(c(v, dtype=np.float64), c(samples.segment[1:]), c(prof.acc), c(prof.dec),
+                      c(ds, dtype=np.float64), c(free_sqr, dtype=np.float64), peak, where, one_step)
     return peak, where, one_step
 
 
 def _steady_low(samples, caps: _Caps, axes):
     """Lowest steady axis cap (velocity or curvature, mm²/s²) of each segment's
-    samples, and its constraint code."""
+    samples, and its constraint code (one compiled pass, ``timing._kernels.steady_low``)."""
+    from . import _kernels as K
+
     m = len(samples.seg_count)
     low = np.full(m, np.inf)
     code = np.full(m, Constraint.NONE, dtype=np.int8)
-    seg = samples.segment  # sample 0 belongs to the first moving segment
-    n = len(seg)
-    if n:
-        # the first sample of each run of one segment; the steady cap min(vel, curv)
-        # is never formed at full length (its minimum is the minimum of both minima)
-        starts = np.concatenate(([0], _nonzero(lambda lo, hi: seg[lo + 1:hi + 1] != seg[lo:hi],
-                                               n - 1) + 1))
-        moving = seg[starts]
-        low[moving] = np.minimum(np.minimum.reduceat(caps.vel, starts),
-                                 np.minimum.reduceat(caps.curv, starts))
-        k, sg = _first_of_runs(_nonzero(lambda lo, hi: np.minimum(caps.vel[lo:hi], caps.curv[lo:hi])
-                                        <= low[seg[lo:hi]], n), seg)
-        vel_wins = caps.vel[k] <= caps.curv[k]
-        code[sg] = np.where(vel_wins, axes.velocity_code[caps.vel_axis[k]],
-                            axes.acceleration_code[caps.curv_axis[k]])
+    if len(samples.segment):
+        c = np.ascontiguousarray
+        K.steady_low(c(samples.segment), c(caps.vel), c(caps.vel_axis), c(caps.curv),
+                     c(caps.curv_axis), c(axes.velocity_code, dtype=np.int8),
+                     c(axes.acceleration_code, dtype=np.int8), low, code)
     return low, code
 
 

@@ -287,10 +287,21 @@ class _Bounds:
         else:
             self.s_alpha, self.s_beta = self.t_alpha, self.t_beta  # not read
 
-    def into(self, x_hat, acc, dec):
-        """Bounds (n-1,) mm/s² of every step at ``x_hat`` (n,) into ``acc``, ``dec``."""
+    def into(self, x_hat, acc, dec, ranges=None):
+        """Bounds (n-1,) mm/s² of every step at ``x_hat`` (n,) into ``acc``, ``dec``;
+        only of the step ranges ``ranges`` = (starts, ends) if given."""
         from . import _kernels as K
 
+        if ranges is not None and self.lazy is not None:
+            K.lazy_bounds_ranges(*ranges, x_hat, *self.lazy, self.at, self.l_alpha,
+                                 self.l_beta, acc, dec)
+            return
+        if ranges is not None:
+            for lo, hi in zip(*ranges):
+                K.step_bounds_range(int(lo), int(hi), x_hat, self.t_alpha, self.t_beta,
+                                    self.at, self.l_alpha, self.l_beta, self.has_step,
+                                    self.s_alpha, self.s_beta, acc, dec)
+            return
         if self.lazy is not None:
             K.split(K.lazy_bounds_range, len(acc), x_hat, *self.lazy, self.at, self.l_alpha,
                     self.l_beta, acc, dec)
@@ -370,7 +381,7 @@ def solve(problem: Problem, iterations: int = ITERATIONS, chunk: int | None = No
     spare = None
     done = 0
     prev_x = None
-    bounds_of_best = True  # acc, dec hold the bounds of best (else: evaluate again)
+    old = None  # stretches (bool) whose best is not the last iterate's (bounds again)
     for it in range(max(int(iterations), 1)):
         # the estimate, its caps' largest value, and every step's bounds
         x_hat = cur.x_hat
@@ -388,7 +399,7 @@ def solve(problem: Problem, iterations: int = ITERATIONS, chunk: int | None = No
         last = it + 1 >= max(int(iterations), 1) or (
             it and not gain > ITERATION_RTOL * float(best_time.sum()))
         if cur is not best:
-            bounds_of_best = bool(better.all())
+            old = ~better
             if better.any():
                 if last:  # cur.x is not needed any more: merge into cur and keep it
                     _merge(cur, best, ~better, stop)
@@ -404,8 +415,8 @@ def solve(problem: Problem, iterations: int = ITERATIONS, chunk: int | None = No
             # the next estimate is computed from cur.x into cur.x_hat before cur.x
             # is overwritten, so one spare iterate suffices
             cur = spare
-    if not bounds_of_best:
-        bounds.into(best.x_hat, acc, dec)
+    if old is not None and old.any():
+        bounds.into(best.x_hat, acc, dec, ranges=K.region_steps(old, stop))
     dead = cur.block if cur is not best else None
     return Profile(x=best.x, x_hat=best.x_hat, acc=acc, dec=dec, dt=best.dt,
                    time=float(best.dt.sum()), iterations=done, spare=dead)
