@@ -51,6 +51,50 @@ def _fmax(x, y):
 
 
 @inline
+def _direct(q0, q1, q2, L):
+    """Direct kinematics of one joint point (mm), the formula of
+    :func:`orthopost.kinematics.orthoglide.direct`: (p0, p1, p2, ok)."""
+    r20, r21, r22 = q0 * q0, q1 * q1, q2 * q2
+    B = 0.25 / r20 + 0.25 / r21 + 0.25 / r22
+    A = 0.25 * (r20 + r21 + r22)
+    disc = 0.25 - 4.0 * B * (A - L * L)
+    if not (disc >= 0.0 and q0 > 0.0 and q1 > 0.0 and q2 > 0.0):
+        return math.nan, math.nan, math.nan, False
+    w = (-0.5 - math.sqrt(disc)) / (2.0 * B)
+    return (r20 + w) / (2.0 * q0), (r21 + w) / (2.0 * q1), (r22 + w) / (2.0 * q2), True
+
+
+@kernel
+def block_points(R, mv, L, two_step, nb):
+    """Points the replay compares per block ``mv[i]`` (the chord ``R[:, mv - 1] -> R[:, mv]``):
+    ``nb[i] = 2 ceil(|p1 - p0| / two_step) + 1``, at least 3 (3 where direct kinematics
+    has no pose); ``p`` the ends' tool points (mm), ``two_step`` mm."""
+    for i in range(mv.shape[0]):
+        m = mv[i]
+        a0, a1, a2, oka = _direct(R[0, m - 1], R[1, m - 1], R[2, m - 1], L)
+        b0, b1, b2, okb = _direct(R[0, m], R[1, m], R[2, m], L)
+        d0, d1, d2 = b0 - a0, b1 - a1, b2 - a2
+        x = math.ceil(math.sqrt(d0 * d0 + d1 * d1 + d2 * d2) / two_step)
+        n = 2 * np.int64(x) + 1 if oka and okb and math.isfinite(x) else 3
+        nb[i] = n if n > 3 else 3
+
+
+@kernel
+def rapid_clock(rho, vmax, cum):
+    """``cum`` (n,) s: ``cum[0] = 0``, ``cum[i + 1] = cum[i] + max_j |rho[i + 1, j] -
+    rho[i, j]| / vmax[j]``, the fastest the actuator limits allow from sample to sample
+    (``rho`` (n, 3) mm, ``vmax`` (3,) mm/s); NaN propagates as in numpy."""
+    acc = 0.0
+    cum[0] = 0.0
+    for i in range(rho.shape[0] - 1):
+        m = abs(rho[i + 1, 0] - rho[i, 0]) / vmax[0]
+        m = _fmax(m, abs(rho[i + 1, 1] - rho[i, 1]) / vmax[1])
+        m = _fmax(m, abs(rho[i + 1, 2] - rho[i, 2]) / vmax[2])
+        acc = acc + m
+        cum[i + 1] = acc
+
+
+@inline
 def point_distance(kind, line_pack, arc_pack, L, R, a, b, lam, seg, hint, has_hint):
     """Distance (mm) from segment ``seg`` of the tool point on the joint chord
     ``R[:, a] -> R[:, b]`` at parameter ``lam`` (direct kinematics, working mode;
@@ -60,16 +104,9 @@ def point_distance(kind, line_pack, arc_pack, L, R, a, b, lam, seg, hint, has_hi
     q0 = a0 + lam * (R[0, b] - a0)
     q1 = a1 + lam * (R[1, b] - a1)
     q2 = a2 + lam * (R[2, b] - a2)
-    r20, r21, r22 = q0 * q0, q1 * q1, q2 * q2
-    B = 0.25 / r20 + 0.25 / r21 + 0.25 / r22
-    A = 0.25 * (r20 + r21 + r22)
-    disc = 0.25 - 4.0 * B * (A - L * L)
-    if not (disc >= 0.0 and q0 > 0.0 and q1 > 0.0 and q2 > 0.0):
+    p0, p1, p2, ok = _direct(q0, q1, q2, L)
+    if not ok:
         return math.inf
-    w = (-0.5 - math.sqrt(disc)) / (2.0 * B)
-    p0 = (r20 + w) / (2.0 * q0)
-    p1 = (r21 + w) / (2.0 * q1)
-    p2 = (r22 + w) / (2.0 * q2)
     if kind[seg] != _ARC:
         d0, d1, d2 = line_pack[seg, 3], line_pack[seg, 4], line_pack[seg, 5]
         r0, r1, r2 = p0 - line_pack[seg, 0], p1 - line_pack[seg, 1], p2 - line_pack[seg, 2]
@@ -151,6 +188,47 @@ def _cand_point(kind, line_pack, arc_pack, L, R, cand_seg, cand_u, a, b, lam):
     ua = cand_u[a] if cand_seg[a] == sg else 0.0
     hn = ua + lam * (cand_u[b] - ua)
     return point_distance(kind, line_pack, arc_pack, L, R, a, b, lam, sg, hn, True)
+
+
+@kernel
+def steps_to_measure(s, psi, d2, tol, rb, margin, out):
+    """The elementary steps ``k`` (candidate ``k - 1 -> k``) whose leading-order deviation
+    ``h² / 8 * psi_max * max |d2|`` (both ends' larger figures; ``h`` the step's path
+    length, mm) is not below ``margin`` times its budget ``tol - rb * psi_max``, into
+    ``out``; returns their count.  ``s`` (c,) mm, ``psi`` (c,), ``d2`` (c, 3) 1/mm."""
+    m = 0
+    prev = math.sqrt(d2[0, 0] * d2[0, 0] + d2[0, 1] * d2[0, 1] + d2[0, 2] * d2[0, 2])
+    for k in range(1, s.shape[0]):
+        k2 = math.sqrt(d2[k, 0] * d2[k, 0] + d2[k, 1] * d2[k, 1] + d2[k, 2] * d2[k, 2])
+        h = s[k] - s[k - 1]
+        p = _fmax(psi[k - 1], psi[k])
+        pred = (h * h / 8.0) * p * _fmax(prev, k2)
+        if not (pred <= margin * (tol - rb * p)):  # (NaN: measured)
+            out[m] = k
+            m += 1
+        prev = k2
+    return m
+
+
+@kernel
+def step_deviations(kind, line_pack, arc_pack, L, R, cand_seg, cand_u, psi, tol, rb,
+                    quarters_from, steps, step_mid, dev, budget):
+    """Deviation of the one-step chords ``steps[i] - 1 -> steps[i]``: the middle (also
+    into ``step_mid[steps[i]]``), and where it is not within ``quarters_from`` of the
+    budget the larger with the quarter points; into ``dev[i]``, the budget
+    ``tol - rb * psi_max`` into ``budget[i]`` (mm)."""
+    for i in range(steps.shape[0]):
+        k = steps[i]
+        mid = _cand_point(kind, line_pack, arc_pack, L, R, cand_seg, cand_u, k - 1, k, 0.5)
+        step_mid[k] = mid
+        bud = tol - rb * _fmax(psi[k - 1], psi[k])
+        d = mid
+        if not (mid <= quarters_from * bud):
+            q1 = _cand_point(kind, line_pack, arc_pack, L, R, cand_seg, cand_u, k - 1, k, 0.25)
+            q3 = _cand_point(kind, line_pack, arc_pack, L, R, cand_seg, cand_u, k - 1, k, 0.75)
+            d = _fmax(d, _fmax(q1, q3))
+        dev[i] = d
+        budget[i] = bud
 
 
 @inline
@@ -326,3 +404,51 @@ def share_out(fn, n: int, weight=None) -> None:
     futures = [_POOL.submit(fn, i, j) for i, j in zip(cuts[:-1], cuts[1:])]
     for f in futures:
         f.result()
+
+
+@kernel
+def column_extrema(a, lo, hi, absmax):
+    """Per column of ``a`` (n, k): the smallest and largest value and the largest
+    ``|value|``, NaN ignored (NaN for a column of NaN only), into ``lo``, ``hi``,
+    ``absmax`` (k,): ``np.nanmin``, ``np.nanmax`` and ``np.nanmax(np.abs(a))`` in one pass."""
+    for j in range(a.shape[1]):
+        mn = math.nan
+        mx = math.nan
+        am = math.nan
+        for i in range(a.shape[0]):
+            x = a[i, j]
+            if x != x:
+                continue
+            if not (x >= mn):  # (NaN at first)
+                mn = x
+            if not (x <= mx):
+                mx = x
+            if not (abs(x) <= am):
+                am = abs(x)
+        lo[j] = mn
+        hi[j] = mx
+        absmax[j] = am
+
+
+@kernel
+def merge_pieces(a, b, from_new, start, stop, out):
+    """``out`` = the pieces ``(b if from_new[t] else a)[start[t]:stop[t]]`` one after the
+    other (1-D arrays of one dtype)."""
+    o = 0
+    for t in range(from_new.shape[0]):
+        src = b if from_new[t] else a
+        for i in range(start[t], stop[t]):
+            out[o] = src[i]
+            o += 1
+
+
+@kernel
+def merge_pieces_rows(a, b, from_new, start, stop, out):
+    """:func:`merge_pieces` of 2-D arrays, row by row."""
+    o = 0
+    for t in range(from_new.shape[0]):
+        src = b if from_new[t] else a
+        for i in range(start[t], stop[t]):
+            for j in range(out.shape[1]):
+                out[o, j] = src[i, j]
+            o += 1

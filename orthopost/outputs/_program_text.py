@@ -28,21 +28,33 @@ P10I = 10 ** np.arange(19, dtype=np.int64)
 
 
 @inline
-def _put_uint(buf, at, v, width):
-    """Write the ``width`` decimal digits of ``v`` (>= 0, zero-padded) at ``buf[at:]``."""
-    for j in range(width - 1, -1, -1):
-        buf[at + j] = 48 + v % 10
-        v //= 10
-    return at + width
+def _ndigits(v):
+    """Decimal digits of ``v`` >= 0 (1 for 0), by comparisons (no division)."""
+    n = 1
+    t = np.int64(10)
+    while n < 19 and v >= t:
+        t *= 10
+        n += 1
+    return n
 
 
 @inline
-def _ndigits(v):
-    n = 1
-    while v >= 10:
-        v //= 10
-        n += 1
-    return n
+def _put_digits(buf, at, v, nd, point):
+    """Write the ``nd`` decimal digits of ``v`` >= 0 (zero-padded) at ``buf[at:]``, with a
+    decimal point after the first ``point`` of them when ``0 < point < nd``; returns the
+    offset after them.  Right to left, by unsigned divisions by the constant 10 (a
+    division by a variable power of ten costs ten times as much)."""
+    end = at + nd + (1 if 0 < point < nd else 0)
+    u = np.uint64(v)
+    j = end
+    for k in range(nd):
+        if 0 < point < nd and k == nd - point:
+            j -= 1
+            buf[j] = 46
+        j -= 1
+        buf[j] = np.uint8(48 + u % np.uint64(10))
+        u //= np.uint64(10)
+    return end
 
 
 @kernel
@@ -58,7 +70,6 @@ def format_motion(cmd, g0, feed, letters, p, p10f, buf, ends, ok):
     the number of bytes written.
     """
     pos = 0
-    p10i = P10I[p]
     for i in range(cmd.shape[0]):
         good = True
         for j in range(3):
@@ -98,11 +109,10 @@ def format_motion(cmd, g0, feed, letters, p, p10f, buf, ends, ok):
             if v < 0.0 or (v == 0.0 and math.copysign(1.0, v) < 0.0):
                 buf[pos] = 45  # '-', as '%f' writes a negative value rounding to zero too
                 pos += 1
-            ip = n // p10i
-            pos = _put_uint(buf, pos, ip, _ndigits(ip))
-            if p > 0:
-                buf[pos] = 46
-                pos = _put_uint(buf, pos + 1, n % p10i, p)
+            nd = _ndigits(n)
+            if nd < p + 1:
+                nd = p + 1  # '0.0012'
+            pos = _put_digits(buf, pos, n, nd, nd - p if p > 0 else 0)
         if not g0[i]:
             buf[pos] = 32
             buf[pos + 1] = 70  # F
@@ -113,21 +123,21 @@ def format_motion(cmd, g0, feed, letters, p, p10f, buf, ends, ok):
             while sig > 1 and r % 10 == 0:
                 r //= 10
                 sig -= 1
-            if e >= 0:
-                pos = _put_uint(buf, pos, q // P10I[9 - e], e + 1)
-                nfrac = sig - (e + 1)
-                if nfrac > 0:
-                    buf[pos] = 46
-                    rest = (q % P10I[9 - e]) // P10I[10 - sig]
-                    pos = _put_uint(buf, pos + 1, rest, nfrac)
-            else:
+            if e < 0:  # 0.000ddd
                 buf[pos] = 48
                 buf[pos + 1] = 46
                 pos += 2
                 for _ in range(-e - 1):
                     buf[pos] = 48
                     pos += 1
-                pos = _put_uint(buf, pos, r, sig)
+                pos = _put_digits(buf, pos, r, sig, 0)
+            elif sig > e + 1:  # ddd.ddd
+                pos = _put_digits(buf, pos, r, sig, e + 1)
+            else:  # ddd000
+                pos = _put_digits(buf, pos, r, sig, 0)
+                for _ in range(e + 1 - sig):
+                    buf[pos] = 48
+                    pos += 1
         buf[pos] = 10
         pos += 1
         ends[i] = pos

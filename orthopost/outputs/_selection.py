@@ -108,7 +108,7 @@ def _base_candidates(result) -> _Candidates:
         sample=np.arange(n), rho=np.asarray(jt.rho, np.float64), p_k=np.asarray(jt.p_k, np.float64),
         seg=np.asarray(smp.segment, np.int64), u=np.asarray(smp.u, np.float64),
         s=np.asarray(smp.s, np.float64), t_arr=np.asarray(plan.t, np.float64),
-        t_dep=np.asarray(plan.t, np.float64) + smp.dwell, psi=np.asarray(psi, np.float64),
+        t_dep=np.asarray(plan.t, np.float64) + smp.dwell, psi=np.ascontiguousarray(psi, np.float64),
         step_mid=np.full(n, np.nan))
 
 
@@ -147,7 +147,7 @@ def _onto_path(c: _Candidates, result, geom: PathGeometry) -> _Candidates:
 _PREDICTED_MARGIN = 0.25
 
 
-def _steps_that_can_fail(c: _Candidates, joints, budget_of) -> np.ndarray:
+def _steps_that_can_fail(c: _Candidates, joints, tol: float, rb: float) -> np.ndarray:
     """The elementary steps (indices ``k`` of their end candidates) that need measuring.
 
     A one-step chord of length ``h`` deviates from the path by
@@ -159,24 +159,40 @@ def _steps_that_can_fail(c: _Candidates, joints, budget_of) -> np.ndarray:
     of its budget cannot fail and is not measured (on gen_hsm programs the
     measured deviation is at most 1.006 times the estimate; the margin is 4).
     A step left out still has its middle measured if it becomes a block of its own.
+    One compiled pass (``_program_kernels.steps_to_measure``).
     """
+    from . import _program_kernels as K
+
     n = len(c.rho)
     d2 = getattr(joints, "d2rho_ds2", None)
     if d2 is None or np.shape(d2) != (n, 3) or n < 2:
         return np.arange(1, n)
-    k2 = np.sqrt(np.einsum("ij,ij->i", d2, d2))
-    h = np.diff(c.s)
-    psi = np.maximum(c.psi[:-1], c.psi[1:])
-    pred = (h * h / 8.0) * psi * np.maximum(k2[:-1], k2[1:])
-    safe = pred <= _PREDICTED_MARGIN * budget_of(psi)  # NaN: measured
-    return np.flatnonzero(~safe) + 1
+    out = np.empty(n, np.int64)
+    m = K.steps_to_measure(c.s, c.psi, np.asarray(d2, np.float64), float(tol), float(rb),
+                           _PREDICTED_MARGIN, out)
+    return out[:m]
+
+
+def _step_deviations(c: _Candidates, geom, L, steps, tol: float, rb: float):
+    """Deviation (mm) of the one-step chords ending at ``steps`` and their budgets: the
+    middle (kept in ``c.step_mid``), and the larger with the quarter points where the
+    middle exceeds ``_QUARTERS_FROM`` of the budget (a one-step chord's deviation is
+    parabolic to leading order: the quarters are 3/4 of the middle)."""
+    from . import _program_kernels as K
+
+    steps = np.asarray(steps, np.int64)
+    dev = np.empty(len(steps))
+    budget = np.empty(len(steps))
+    K.step_deviations(geom.kind, geom.line_pack, geom.arc_pack, float(L), c.R, c.seg, c.u, c.psi,
+                      float(tol), float(rb), _QUARTERS_FROM, steps, c.step_mid, dev, budget)
+    return dev, budget
 
 
 #: refine measures a step's quarter points where its middle exceeds this fraction of its budget
 _QUARTERS_FROM = 0.5
 
 
-def _refine(c: _Candidates, result, geom, L, budget_of):
+def _refine(c: _Candidates, result, geom, L, tol: float, rb: float):
     """Resample segments whose elementary steps leave the budget (analytic points).
 
     Small arcs are the usual case: densify spends the whole chord tolerance on
@@ -191,23 +207,12 @@ def _refine(c: _Candidates, result, geom, L, budget_of):
     s0, ta0, td0, psi0 = c.s, c.t_arr, c.t_dep, c.psi  # (never written in place)
     length = tp.length
     nsteps = np.asarray(result.samples.seg_count, np.int64).copy()
-    lam = np.array([0.25, 0.5, 0.75])
-    steps = _steps_that_can_fail(c, result.joints, budget_of)  # step k: candidate k-1 -> k
+    steps = _steps_that_can_fail(c, result.joints, tol, rb)  # step k: candidate k-1 -> k
     limit = _REFINE_GROWTH * len(c.rho) + 10_000
     for _ in range(_REFINE_ROUNDS):
         if not len(steps):
             break
-        # the middle first; the quarter points where the middle is not well inside
-        # the budget (a one-step chord's deviation is parabolic to leading order: the
-        # quarters are 3/4 of the middle)
-        dev = _chord_deviation(c, geom, L, steps - 1, steps, np.full(len(steps), 0.5))
-        c.step_mid[steps] = dev
-        budget = budget_of(np.maximum(c.psi[steps - 1], c.psi[steps]))
-        more = np.flatnonzero(~(dev <= _QUARTERS_FROM * budget))
-        if len(more):
-            b = np.repeat(steps[more], 2)
-            q = _chord_deviation(c, geom, L, b - 1, b, np.tile(lam[[0, 2]], len(more)))
-            dev[more] = np.maximum(dev[more], q.reshape(-1, 2).max(axis=1))
+        dev, budget = _step_deviations(c, geom, L, steps, tol, rb)
         bad = ~(dev <= budget)
         if not bad.any():
             break
@@ -393,12 +398,20 @@ def _merge(c: _Candidates, keep: np.ndarray, new: _Candidates) -> _Candidates:
             plan.append((True, new_lo[t], new_hi[t]))
         if t < len(sizes) and sizes[t]:
             plan.append((False, first[t], first[t] + sizes[t]))
+    from . import _program_kernels as K
+
+    from_new, start, stop = (np.array(x, dtype=d).reshape(-1) for x, d in
+                             zip(zip(*plan) if plan else ((), (), ()), (bool, np.int64, np.int64)))
+    total = len(keep) + len(new.s)
     out = {}
     for f in c.__dataclass_fields__:
         a, b = getattr(c, f), getattr(new, f)
         dt = np.result_type(a, b)
-        out[f] = np.concatenate([(b if from_new else a)[i:j] for from_new, i, j in plan],
-                                dtype=dt) if plan else np.zeros((0,) + a.shape[1:], dt)
+        a = np.ascontiguousarray(a, dt)
+        b = np.ascontiguousarray(b, dt)
+        out[f] = np.empty((total,) + a.shape[1:], dt)
+        (K.merge_pieces_rows if a.ndim == 2 else K.merge_pieces)(a, b, from_new, start, stop,
+                                                                 out[f])  # one compiled pass
     return _Candidates(**out)
 
 
@@ -490,7 +503,7 @@ def select_points(result, chord_tolerance: float | None = None,
         return Selection(cand.sample, cand.rho, cand.t_arr, np.zeros(0), np.zeros(0, np.int64),
                          np.zeros(0), np.zeros(0), len(cand.rho), ())
     if budget_of(float(np.max(cand.psi))) > 0:  # else: precision too coarse, PT003 below
-        cand = _refine(cand, result, geom, L, budget_of)
+        cand = _refine(cand, result, geom, L, tol, rb)
     c = len(cand.rho)
     # runs: one per moving segment, from the previous segment's end to its own end
     ends = np.flatnonzero(cand.seg[1:] != cand.seg[:-1])  # candidate ending a run

@@ -188,7 +188,7 @@ def _motion_text(cmd: np.ndarray, g0: np.ndarray, feed: np.ndarray, letters, p: 
     size = T.format_motion(np.ascontiguousarray(cmd, np.float64), np.ascontiguousarray(g0, bool),
                            np.ascontiguousarray(feed, np.float64), codes, p, float(10 ** p),
                            buf, ends, ok)
-    text = buf[:size].tobytes().decode("ascii")
+    text = str(memoryview(buf[:size]), "ascii")  # (no intermediate bytes)
     redo = np.flatnonzero(~ok)
     if len(redo):  # rare: those lines by the reference formatting, spliced in
         new = _fmt_blocks(cmd[redo], g0[redo], _fmt_feed(feed[redo]), xyz)
@@ -208,20 +208,33 @@ def _motion_text(cmd: np.ndarray, g0: np.ndarray, feed: np.ndarray, letters, p: 
 def _peaks(result):
     """What the header's utilisation line needs from one chunk (maxima and minima
     combine exactly over chunks): peak |rate| per actuator when the plan has no
-    re-derived utilisation, and the range of each stroke fraction."""
+    re-derived utilisation, and the range of each stroke fraction (NaN ignored; one
+    compiled pass per array, ``_program_kernels.column_extrema``)."""
+    from . import _program_kernels as K
+
     m, plan = result.machine, result.plan
+
+    def extrema(arr):
+        arr = np.asarray(arr, np.float64)
+        out3 = np.empty((3, arr.shape[1]))
+        K.column_extrema(arr, out3[0], out3[1], out3[2])
+        return out3
+
     out = {}
     with np.errstate(invalid="ignore", all="ignore"):
         for name, arr, lim in (("velocity", plan.rho_dot, m.velocity_max),
                                ("acceleration", plan.rho_ddot, m.acceleration_max)):
             if len(arr):
-                out[name] = np.nanmax(np.abs(arr), axis=0) / lim
+                out[name] = extrema(arr)[2] / lim
         rho = result.joints.rho
         if len(rho):
             lo, hi = m.stroke
-            frac = (rho - lo) / (hi - lo)
-            out["stroke_lo"] = np.nanmin(frac, axis=0)
-            out["stroke_hi"] = np.nanmax(frac, axis=0)
+            ext = extrema(rho)
+            # the fraction is monotonic in rho (rounding too): its extremes are the
+            # extremes' fractions
+            f_lo, f_hi = (ext[0] - lo) / (hi - lo), (ext[1] - lo) / (hi - lo)
+            out["stroke_lo"] = np.fmin(f_lo, f_hi)
+            out["stroke_hi"] = np.fmax(f_lo, f_hi)
     return out
 
 

@@ -36,7 +36,6 @@ from .. import tolerances
 from ..densify import arc_spread, spiral_arc_points
 from ..diagnostics import Diagnostic, make
 from ..gcode.toolpath import SegmentKind
-from ..kinematics.orthoglide import direct
 
 __all__ = [
     "DWELL",
@@ -808,7 +807,13 @@ def _replay_points(geom, L, R, mv, nb, tb, te, mv_run, key_seg, big, run_lo, run
 
 
 def _rapid_times(drho, vmax):
-    return np.max(np.abs(drho) / vmax, axis=1)
+    """(k,) s, the fastest the actuator limits allow for displacements ``drho`` (k, 3) mm."""
+    return _row_max(np.abs(drho) / vmax)
+
+
+def _row_max(a):
+    """``a.max(axis=1)`` of a (k, 3) array, by columns (the same values, ~5x faster)."""
+    return np.maximum(np.maximum(a[:, 0], a[:, 1]), a[:, 2])
 
 
 def _segment_windows(result, rapids_timed: bool):
@@ -826,8 +831,11 @@ def _segment_windows(result, rapids_timed: bool):
     T1 = plan.t[last]
     untimed = (tp.kind[moving] == SegmentKind.RAPID) & (not rapids_timed)
     if untimed.any():
-        step = _rapid_times(np.diff(result.joints.rho, axis=0), machine.velocity_max)
-        cum = np.concatenate(([0.0], np.cumsum(step)))
+        from . import _program_kernels as K
+
+        cum = np.empty(len(smp))  # the fastest clock, summed over the sample steps
+        K.rapid_clock(np.ascontiguousarray(result.joints.rho, np.float64),
+                      np.asarray(machine.velocity_max, np.float64), cum)
         T0 = np.where(untimed, cum[first], T0)
         T1 = np.where(untimed, cum[last], T1)
     return moving, untimed, T0, T1
@@ -891,9 +899,9 @@ def replay(moves: Moves, result, *, chord_tolerance: float | None = None,
         rate = np.maximum(np.abs(drho[feed]) - slack, 0.0) / dur[feed, None]
         ratio = rate / vmax
         util = ratio.max(axis=0)
-        over = np.flatnonzero(ratio.max(axis=1) > 1.0 + tolerances.LIMIT_RTOL)
+        over = np.flatnonzero(_row_max(ratio) > 1.0 + tolerances.LIMIT_RTOL)
         if len(over):
-            k = over[np.argmax(ratio[over].max(axis=1))]
+            k = over[np.argmax(_row_max(ratio[over]))]
             tallies["PT004"] = (len(over), float(ratio[k].max()), int(moves.line[feed[k]]) or None)
             diags.append(_tally_diagnostic("PT004", tallies["PT004"], tol, src))
 
@@ -931,13 +939,13 @@ def replay(moves: Moves, result, *, chord_tolerance: float | None = None,
     tb, te = tb * scale[mv_run], te * scale[mv_run]
 
     # points along every block: midpoints of an odd number of equal parameter steps
+    from . import _program_kernels as K
+
     R = np.ascontiguousarray(rho_end.T)
-    p_end, _ = direct(rho_end, L)  # a block starts where the one before it ends
-    p0 = np.vstack((p_end[:1], p_end[:-1]))[motion]
-    p1 = p_end[motion]
     step = result.options.max_step / max(int(points_per_step), 1)
-    nb = 2 * np.ceil(np.linalg.norm(p1 - p0, axis=1) / (2 * step)).astype(np.int64) + 1
-    nb = np.where(np.isfinite(nb), np.maximum(nb, 3), 3)
+    motion = motion.astype(np.int64)
+    nb = np.empty(len(motion), np.int64)  # from the blocks' ends' tool points (direct kinematics)
+    K.block_points(R, motion, float(L), 2 * step, nb)
     # R1 is sorted within each run: shift the runs apart to search them all at once
     big = float(max(R1.max(initial=0.0), te.max(initial=0.0))) + 1.0
     key_seg = R1 + seg_run * big
