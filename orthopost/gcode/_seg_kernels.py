@@ -13,7 +13,7 @@ from .._jit import kernel
 
 
 @kernel
-def fill_axis(seg_of, line, value, pos, k_seg, out, col):
+def fill_axis(seg_of, line, value, pos, k_seg, first, out, col):
     """One axis of the segments' end points in G90 with no offset: the last value given.
 
     Parameters
@@ -24,8 +24,11 @@ def fill_axis(seg_of, line, value, pos, k_seg, out, col):
         float64, their numbers (program units); ``pos`` : (m,) int32, byte offsets
         of their letters.
     k_seg : (n,) float64, mm per program unit of each segment.
+    first : float, the coordinate before the first word (mm: 0 at the program's
+        start, where the previous piece ended for a piece).
     out : (n,) float64 (may be a strided view), set to ``value * k_seg`` at the
-        words' segments and forward-filled between them (0 before the first), mm.
+        words' segments and forward-filled between them (``first`` before the
+        first), mm.
     col : (n,) int32, lowered to the word's offset where it is smaller (the
         segment's column candidate).
     """
@@ -33,7 +36,7 @@ def fill_axis(seg_of, line, value, pos, k_seg, out, col):
     m = line.shape[0]
     j = 0
     nxt = seg_of[line[0]] if m else n
-    last = 0.0
+    last = first
     for i in range(n):
         if i == nxt:
             last = value[j] * k_seg[i]
@@ -74,14 +77,14 @@ def ffill_at(at, table, query, out):
 
 
 @kernel
-def finish(mode, dwell, seg_line, feed, kind, line):
+def finish(mode, dwell, seg_line, line0, feed, kind, line):
     """Segment kinds and lines; rapids and dwells get a NaN feed.
 
     ``mode`` : (n,) int16 motion code x 10 of each segment (0, 10, 20, 30; -1 on a
-    dwell); ``dwell`` : (n,) bool; ``seg_line`` : (n,) int64, 0-based lines;
-    ``feed`` : (n,) float64 mm/min, NaN written where nothing feeds; ``kind`` : (n,)
+    dwell); ``dwell`` : (n,) bool; ``seg_line`` : (n,) int64, 0-based lines of
+    the piece, whose first line is the program's ``line0``; ``feed`` : (n,) float64 mm/min, NaN written where nothing feeds; ``kind`` : (n,)
     int8 :class:`~orthopost.gcode.toolpath.SegmentKind` out; ``line`` : (n,) int32,
-    1-based, out.  Returns False if a feed move has no feed rate (``feed <= 0``).
+    1-based lines of the program, out.  Returns False if a feed move has no feed rate (``feed <= 0``).
     """
     ok = True
     nan = np.nan
@@ -97,5 +100,5 @@ def finish(mode, dwell, seg_line, feed, kind, line):
             if not feed[i] > 0.0:
                 ok = False
             kind[i] = 1 if md == 10 else 2  # LINE, ARC
-        line[i] = seg_line[i] + 1
+        line[i] = seg_line[i] + line0 + 1
     return ok

@@ -49,6 +49,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
@@ -59,7 +60,7 @@ from .motion import (ARC_RADIUS_TOLERANCE, ARC_SPIRAL_ABS_TOLERANCE, ARC_SPIRAL_
                      PLANE_AXES)
 from .toolpath import Event, PathMode, SegmentKind, Source, Toolpath
 
-__all__ = ["try_fast", "explain", "FAST_G", "FAST_M"]
+__all__ = ["try_fast", "explain", "read_piece", "PieceState", "FAST_G", "FAST_M"]
 
 # (the kinds _seg_kernels.finish writes)
 assert (SegmentKind.RAPID, SegmentKind.LINE, SegmentKind.ARC, SegmentKind.DWELL) == (0, 1, 2, 3)
@@ -147,7 +148,98 @@ def explain(text: str, options=None) -> str | None:
     return None
 
 
-def _run(text, file, options, sha256):
+@dataclass(frozen=True)
+class PieceState:
+    """What the fast path carries from one piece of a program to the next.
+
+    The defaults are a program's start.  Units: mm, mm/min, machine coordinates.
+
+    Attributes
+    ----------
+    line : int, lines before the piece (its first line's 0-based index)
+    segments : int, segments before the piece
+    position : (3,) machine position where the last segment ended, mm
+    motion : int, motion mode, G code x 10 (800: none, as after G80)
+    units : float, mm per program unit (25.4 after G20)
+    incremental, ijk_absolute : bool, G91 and G90.1 in force
+    plane : int, G17/G18/G19 x 10
+    feed : float, feed rate, mm/min (0: none given yet)
+    path_mode : int, :class:`PathMode`; ``blend`` : float, its G64 P tolerance,
+        mm (NaN: none)
+    selected_tool, tool : int, the tool selected by T and the one in the spindle
+    tool_offset : (3,) tool length offset in force, mm
+    speed : float, the last S word (spindle events name it)
+    started, opened, ended : bool, a line with words was read; an opening
+        ``%`` was read; the program ended (M2, M30, closing ``%``): words after
+        it send the program to the general interpreter
+    last_line, last_text : the last line with words (0-based) and its text,
+        for the warning of a program that never ends (GC022)
+    """
+
+    line: int = 0
+    segments: int = 0
+    position: tuple = (0.0, 0.0, 0.0)
+    motion: int = 800
+    units: float = 1.0
+    incremental: bool = False
+    ijk_absolute: bool = False
+    plane: int = 170
+    feed: float = 0.0
+    path_mode: int = int(PathMode.EXACT_PATH)
+    blend: float = math.nan
+    selected_tool: int = 0
+    tool: int = 0
+    tool_offset: tuple = (0.0, 0.0, 0.0)
+    speed: float = 0.0
+    started: bool = False
+    opened: bool = False
+    ended: bool = False
+    last_line: int = -1
+    last_text: str | None = None
+
+
+def read_piece(text, state: PieceState | None = None, options=None, *, file: str = "<input>",
+               last: bool = False, sha256: str | None = None):
+    """Read one piece of a program (whole lines) with the fast path, or return ``None``.
+
+    A program cut at line feeds into pieces, each read with the state the
+    previous one returned (the first with ``state=None``: the program's start)
+    and the final one with ``last=True``, gives the pieces of the Toolpath
+    :func:`try_fast` builds for the whole program: their arrays concatenate to
+    the whole one's, bit for bit (the lines numbered in the program; each
+    piece's event ``segment`` indices and columns are its own), and the last
+    piece carries the whole program's diagnostics (GC022).  ``None`` when the
+    piece is outside the fast path's subset (then so is the whole program).
+
+    Parameters
+    ----------
+    text : str or bytes, whole lines of the program: non-empty and ending with a
+        line feed unless ``last``
+    state : PieceState or None, what the previous piece returned
+    options : GcodeOptions or None
+    last : bool, the piece ends the program
+    sha256 : hash for the piece's Source (None: of the piece's text)
+
+    Returns
+    -------
+    (Toolpath, PieceState) or None
+        The piece's segments (``source.n_lines`` its own lines) and the state
+        after it.
+    """
+    st = state if state is not None else PieceState()
+    try:
+        nl = "\n" if isinstance(text, str) else b"\n"
+        _need(len(text) > 0 and (last or text.endswith(nl)), 'a piece of partial lines')
+        return _run(text, file, options, sha256, st, last)
+    except Bail:
+        return None
+    except Exception:
+        if STRICT:
+            raise
+        return None
+
+
+def _run(text, file, options, sha256, st=None, last=True):
     from .options import GcodeOptions
     opts = options if options is not None else GcodeOptions()
     _need(text.isascii(), "non-ASCII text")
@@ -160,7 +252,8 @@ def _run(text, file, options, sha256):
         from .tooltable import read_tool_table
         tools, tdiags = read_tool_table(opts.tool_table, opts.tool_table_units)
         _need(not tdiags, "a tool table error")
-    return _build(text, file, opts, sha256, tokenize(text, opts.max_line_length), tools)
+    return _build(text, file, opts, sha256, tokenize(text, opts.max_line_length), tools, st,
+                  last)
 
 
 # -- helpers ------------------------------------------------------------------
@@ -287,17 +380,23 @@ def _words(w, n_lines):
     return L, wl, (g10, ggrp, m_int, mgrp)
 
 
-def _program_end(text, file, w, L, m_int, word_lines, n_lines):
-    """Diagnostics of the program's end: () or the general's GC022 (no M2, M30 or closing %).
+def _program_end(text, file, w, L, m_int, word_lines, n_lines, st, last):
+    """The program's end: (diagnostics, the end-of-program fields of the next state).
 
     The program ends at the first M2/M30 or at a '%' after the first line with
     words (the opening '%' excepted); words after it are the general's GC012.
+    ``st`` : the :class:`PieceState` before the text (the program's start for a
+    whole program); ``last`` : the text ends the program, so that a program
+    that never ended gets the general's GC022 (no M2, M30 or closing %) and one
+    without words is refused.
     """
     first_content = int(word_lines[0]) if len(word_lines) else n_lines
     pct = np.sort(w.percent_lines)
-    end_line = n_lines
-    if len(pct):
-        if pct[0] < first_content:
+    opened = st.opened
+    end_line = -1 if st.ended else n_lines
+    if len(pct) and not st.ended:
+        if not st.started and not st.opened and pct[0] < first_content:
+            opened = True  # the opening '%'
             if len(pct) > 1:
                 end_line = int(pct[1])
         else:
@@ -306,22 +405,38 @@ def _program_end(text, file, w, L, m_int, word_lines, n_lines):
     if len(stops):
         end_line = min(end_line, int(stops[0]))
     _need(not len(word_lines) or word_lines[-1] <= end_line, 'words after the program end')
-    _need(len(word_lines) > 0, 'no motion')
-    if end_line < n_lines:
-        return ()
-    last = int(word_lines[-1])  # ran off the end: the general interpreter's warning, as worded
+    fields = dict(started=st.started or len(word_lines) > 0, opened=opened,
+                  ended=end_line < n_lines, last_line=st.last_line, last_text=st.last_text)
+    if len(word_lines):
+        k = int(word_lines[-1])
+        fields.update(last_line=st.line + k, last_text=_line_text(text, w, k))
+    if not last:
+        return (), fields
+    _need(fields["started"], 'no motion')
+    if fields["ended"]:
+        return (), fields
+    # ran off the end: the general interpreter's warning, as worded
     return (make("GC022", "program ends without M2, M30 or a closing %", file=file,
-                 line=last + 1, text=_line_text(text, w, last)),)
+                 line=fields["last_line"] + 1, text=fields["last_text"]),), fields
 
 
-def _build(text, file, opts, sha256, w, tools):
+def _build(text, file, opts, sha256, w, tools, st=None, last=True):
+    """The Toolpath of ``text`` (tokenized as ``w``), or (Toolpath, next state) for a piece.
+
+    ``st`` : None for a whole program, else the :class:`PieceState` in force
+    before the piece (its lines then number from ``st.line``; segments and
+    events count from the piece's first segment); ``last`` : the piece ends the
+    program.
+    """
     from . import _seg_kernels as K
 
+    piece = st is not None
+    st = st if piece else PieceState()
     n_lines = len(w.line_start) - 1  # lines of the text with its final line feed
     L, wl, (g10, ggrp, m_int, mgrp) = _words(w, n_lines)
     # the general lexer wants a digit right after N ("N.5" is an error; signs are refused)
     _need(not w.point_first[_N], "an N word not followed by a digit")
-    diagnostics = _program_end(text, file, w, L, m_int, wl, n_lines)
+    diagnostics, end_state = _program_end(text, file, w, L, m_int, wl, n_lines, st, last)
 
     def group_words(g):
         sel = ggrp == g
@@ -332,7 +447,7 @@ def _build(text, file, opts, sha256, w, tools):
     u_k = np.where(gc == 200, 25.4, 1.0)  # mm per program unit from each G20/G21 line on
 
     def units(query):
-        return _ffill_at(u_at, u_k, 1.0, query, np.float64)
+        return _ffill_at(u_at, u_k, st.units, query, np.float64)
 
     # -- segments: lines with a motion G word, or with axis words (modal motion), G4
     # dwells (step 8, before the motion: a line with both is left to the general) and
@@ -362,7 +477,7 @@ def _build(text, file, opts, sha256, w, tools):
         _need(is_seg[l53].all(), 'a G53 without a move')
     is_seg[hl] = True
     seg_first = np.flatnonzero(is_seg)
-    _need(len(seg_first) > 0, 'no motion')
+    _need(len(seg_first) > 0 or (piece and (not last or st.segments > 0)), 'no motion')
     seg_of = np.full(n_lines, -1, np.int32)  # line -> its (first) segment
     if len(hl):  # a G28 line has two segments
         reps = 1 + home_line[seg_first].astype(np.int64)
@@ -374,7 +489,7 @@ def _build(text, file, opts, sha256, w, tools):
         seg_of[seg_first] = np.arange(len(seg_first), dtype=np.int32)
     del seg_first
     n = len(seg_line)
-    mode = _ffill_at(ml, mc, 800, seg_line, np.int16)
+    mode = _ffill_at(ml, mc, st.motion, seg_line, np.int16)
     dwell_seg = np.zeros(n, bool)
     dwell_seg[seg_of[dl]] = True
     mode[dwell_seg] = -1
@@ -401,14 +516,16 @@ def _build(text, file, opts, sha256, w, tools):
         k, present = _at_lines(L[_P].line, dl)
         _need(present.all(), 'a G4 without a P word')
         dwell_p = L[_P].value[k]
-    tool_seg, tool_words, g43_h = _tools(L, m_int, group_words(8), n_lines, tools, seg_line)
+    tool_seg, tool_words, g43_h, tool_end = _tools(L, m_int, group_words(8), tools, seg_line, st)
 
     # -- tool length offsets (G43 H / G43 / G49), per segment, mm
-    tlo = _tool_offsets(group_words(8), g43_h, tools, opts.tool_direction, n_lines, seg_line)
+    tlo, offset_end = _tool_offsets(group_words(8), g43_h, tools, opts.tool_direction, seg_line,
+                                    st.tool_offset)
 
     # -- targets and columns
     gl, gc, _ = group_words(3)
-    incr = _ffill_at(gl, gc == 910, False, seg_line, bool)
+    incr = _ffill_at(gl, gc == 910, st.incremental, seg_line, bool)
+    incr_end = bool(gc[-1] == 910) if len(gc) else st.incremental
     g53_seg = np.zeros(n, bool)
     if len(l53):  # G53: machine coordinates, G0 or G1, not in G91 (the general's GC013/19)
         g53_seg[seg_of[l53]] = True
@@ -420,7 +537,7 @@ def _build(text, file, opts, sha256, w, tools):
         home_axes[~home_axes.any(axis=1)] = True
     arc = np.flatnonzero((mode == 20) | (mode == 30))
     end, column, p_end = _targets(w, L, seg_line, seg_of, k_seg, incr, ml, mc, mpos, tlo,
-                                  dwell_seg, arc, g53_seg, home_seg, home_axes)
+                                  dwell_seg, arc, g53_seg, home_seg, home_axes, st.position)
     start = end.base[:-1]  # (see _targets: one buffer, each segment starts where the last ended)
     if len(dl):
         column[seg_of[dl]] = (dpos - w.line_start[dl] + 1).astype(np.int32)
@@ -432,18 +549,21 @@ def _build(text, file, opts, sha256, w, tools):
     # -- feed (G94 mm/min: F x the units in force before the block's G20/G21)
     fl = L[_F].line
     k_before = units(fl - 1)  # (line -1: before the program, 1.0)
-    feed = _ffill_at(fl, L[_F].value * k_before, 0.0, seg_line, np.float64)
+    f_mm = L[_F].value * k_before
+    feed = _ffill_at(fl, f_mm, st.feed, seg_line, np.float64)
+    feed_end = float(f_mm[-1]) if len(f_mm) else st.feed
     kind = np.empty(n, np.int8)
     line = np.empty(n, np.int32)
-    _need(K.finish(mode, dwell_seg, seg_line, feed, kind, line), 'a feed move with no feed rate')
+    _need(K.finish(mode, dwell_seg, seg_line, st.line, feed, kind, line),
+          'a feed move with no feed rate')
     center = np.zeros((n, 3))
     normal = np.zeros((n, 3))
     sweep = np.zeros(n)
+    pl_at, pl_c, _ = group_words(2)
+    ijk_at, ijk_c, _ = group_words(4)
     if len(arc):
-        gl, gc, _ = group_words(2)
-        plane = _ffill_at(gl, gc, 170, seg_line[arc], np.int64)
-        gl, gc, _ = group_words(4)
-        ijk_abs = _ffill_at(gl, gc == 901, False, seg_line[arc], bool)
+        plane = _ffill_at(pl_at, pl_c, st.plane, seg_line[arc], np.int64)
+        ijk_abs = _ffill_at(ijk_at, ijk_c == 901, st.ijk_absolute, seg_line[arc], bool)
         k, present = _at_lines(L[_P].line, seg_line[arc])
         turns = np.where(present, L[_P].value[k] if len(L[_P].line) else 1.0, 1.0)
         _need(((turns >= 1) & (turns == np.floor(turns))).all(),
@@ -465,17 +585,17 @@ def _build(text, file, opts, sha256, w, tools):
         k, present = _at_lines(L[_P].line, gl)
         has_p = present & (gc == 640)
         blend[has_p] = L[_P].value[k[has_p]] * units(gl[has_p])
-    path_mode = _ffill_at(gl, pm, PathMode.EXACT_PATH, seg_line, np.int8)
-    blend_tol = _ffill_at(gl, blend, np.nan, seg_line, np.float64)
+    path_mode = _ffill_at(gl, pm, st.path_mode, seg_line, np.int8)
+    blend_tol = _ffill_at(gl, blend, st.blend, seg_line, np.float64)
     if len(dl):
         ds = seg_of[dl]
-        path_mode[ds] = _ffill_at(gl, pm, PathMode.EXACT_PATH, dl - 1, np.int8)
-        blend_tol[ds] = _ffill_at(gl, blend, np.nan, dl - 1, np.float64)
+        path_mode[ds] = _ffill_at(gl, pm, st.path_mode, dl - 1, np.int8)
+        blend_tol[ds] = _ffill_at(gl, blend, st.blend, dl - 1, np.float64)
     dwell = np.zeros(n)
     if len(dl):
         dwell[seg_of[dl]] = dwell_p
 
-    events = _events(L, m_int, mgrp, seg_line, tool_words)
+    events, speed_end = _events(L, m_int, mgrp, seg_line, tool_words, st.line, st.speed)
 
     if sha256 is None:
         raw = text.encode("utf-8") if isinstance(text, str) else text
@@ -485,31 +605,48 @@ def _build(text, file, opts, sha256, w, tools):
     if opts.keep_text:
         keep = text if isinstance(text, str) else text.decode("ascii")
     src = Source(file, sha256, n_lines, keep)
-    return Toolpath(
+    tp = Toolpath(
         kind=kind, start=start, end=end, center=center, normal=normal, sweep=sweep, feed=feed,
         inverse_time=np.zeros(n, bool), dwell=dwell, line=line,
         column=column, path_mode=path_mode, blend_tolerance=blend_tol,
         tool=tool_seg, source=src, events=tuple(events),
         diagnostics=diagnostics)
+    if not piece:
+        return tp
+
+    def after(at, values, before):  # the value in force after the piece's last line
+        return values[-1].item() if len(at) else before
+
+    return tp, PieceState(
+        line=st.line + n_lines, segments=st.segments + n,
+        position=tuple(end[-1].tolist()) if n else st.position,
+        motion=after(ml, mc, st.motion), units=after(u_at, u_k, st.units),
+        incremental=incr_end, ijk_absolute=after(ijk_at, ijk_c == 901, st.ijk_absolute),
+        plane=after(pl_at, pl_c, st.plane), feed=feed_end,
+        path_mode=after(gl, pm, st.path_mode), blend=after(gl, blend, st.blend),
+        selected_tool=tool_end[0], tool=tool_end[1], tool_offset=offset_end, speed=speed_end,
+        **end_state)
 
 
-def _tools(L, m_int, g8, n_lines, tools, seg_line):
+def _tools(L, m_int, g8, tools, seg_line, st):
     """Tool in the spindle per segment, tool event words, H of each G43 line.
 
     T (step 4) selects, M6 (step 5) changes: a segment on an M6 line already
-    has the new tool.  Returns ((n,) int32 tool, {line: [event words]} of the
-    T / M6 events, (g,) int64 the H of each G43 line: its H word or the tool
-    in the spindle).
+    has the new tool.  ``st`` : the :class:`PieceState` before the text (its
+    selected tool and tool in the spindle).  Returns ((n,) int32 tool, {line:
+    [event words]} of the T / M6 events, (g,) int64 the H of each G43 line: its
+    H word or the tool in the spindle, (selected tool, tool in the spindle)
+    after the text).
     """
     tl, tv = L[_T].line, L[_T].value.astype(np.int64)
     if tools and len(tv):
         known = np.array(sorted(tools) + [0], np.int64)
         _need(np.isin(tv, known).all(), 'a T word for a tool not in the tool table')
     m6 = L[_M].line[m_int == 6]
-    selected = _ffill_at(tl, tv, 0, m6, np.int64)  # at each M6 line
+    selected = _ffill_at(tl, tv, st.selected_tool, m6, np.int64)  # at each M6 line
 
     def in_spindle(query, dtype=np.int64):
-        return _ffill_at(m6, selected, 0, query, dtype)
+        return _ffill_at(m6, selected, st.tool, query, dtype)
     words: dict[int, list[str]] = {}
     for ln, t in zip(tl.tolist(), tv.tolist()):
         words.setdefault(ln, []).append(f"T{t}")
@@ -521,21 +658,28 @@ def _tools(L, m_int, g8, n_lines, tools, seg_line):
     h = np.where(present, L[_H].value[k].astype(np.int64) if len(L[_H].line) else 0,
                  in_spindle(g43))
     _need(np.isin(L[_H].line, g43).all(), 'an H word without G43')
-    return in_spindle(seg_line, np.int32), words, h
+    end = (int(tv[-1]) if len(tv) else st.selected_tool,
+           int(selected[-1]) if len(selected) else st.tool)
+    return in_spindle(seg_line, np.int32), words, h, end
 
 
-def _tool_offsets(g8, g43_h, tools, direction, n_lines, seg_line):
-    """(n, 3) tool length offset per segment, mm (None when it is zero everywhere).
+def _tool_offsets(g8, g43_h, tools, direction, seg_line, before):
+    """(n, 3) tool length offset per segment, mm (None when it is zero everywhere), and
+    the offset after the text ((3,) tuple, mm).
 
     The offset in force after each segment's line (G43/G49 are step 11-12,
     before the motion), computed as :meth:`OffsetsMixin._tool_length` does:
-    ``(x + z d0, y + z d1, z d2)`` of the tool table's entry for H.
+    ``(x + z d0, y + z d1, z d2)`` of the tool table's entry for H; ``before``
+    (3,) mm, the offset in force before the text.
     """
     gl, gc, _ = g8
     if not len(gl):
-        return None
+        if not any(before):
+            return None, before
+        return np.tile(np.array(before, np.float64), (len(seg_line), 1)), before
     d = direction
     table = np.zeros((len(gl) + 1, 3))
+    table[0] = before
     hs = iter(g43_h.tolist())
     for j, c in enumerate(gc.tolist()):
         if c != 430:
@@ -546,14 +690,15 @@ def _tool_offsets(g8, g43_h, tools, direction, n_lines, seg_line):
         tool = tools.get(h)
         _need(tool is not None, 'a G43 for a tool not in the tool table')
         table[j + 1] = (tool.x + tool.z * d[0], tool.y + tool.z * d[1], tool.z * d[2])
+    end = tuple(table[-1].tolist())
     if not table.any():
-        return None
+        return None, end
     idx = _ffill_at(gl, np.arange(1, len(gl) + 1, dtype=np.int32), 0, seg_line, np.int32)
-    return table[idx]
+    return table[idx], end
 
 
 def _targets(w, L, seg_line, seg_of, k_seg, incr, ml, mc, mpos, tlo, dwell, arc, g53, home,
-             home_axes):
+             home_axes, origin=(0.0, 0.0, 0.0)):
     """End points (n, 3) mm, columns (n,) int32 and program end points of the arcs.
 
     ``end`` is a view of an (n + 1, 3) array whose first row is the origin (its
@@ -566,8 +711,9 @@ def _targets(w, L, seg_line, seg_of, k_seg, incr, ml, mc, mpos, tlo, dwell, arc,
     each G28 sends home (machine 0: nothing in the subset stores a position).
     The column is the motion word's, else the first axis word's.  The arcs'
     program end points ((len(arc), 3) mm) are what ``_arc`` works with
-    (``end`` itself where the offset is 0).  The word arrays of ``w`` are
-    released on the way (peak memory).
+    (``end`` itself where the offset is 0).  ``origin`` : (3,) machine mm
+    before the first segment (0 at a program's start).  The word arrays of
+    ``w`` are released on the way (peak memory).
     """
     from . import _seg_kernels as K
 
@@ -581,7 +727,7 @@ def _targets(w, L, seg_line, seg_of, k_seg, incr, ml, mc, mpos, tlo, dwell, arc,
     # the end points are rows 1..n of one (n + 1, 3) buffer whose rows 0..n-1 are the
     # start points (read-only views in the Toolpath: half the memory and no copy)
     points = np.empty((n + 1, 3))
-    points[0] = 0.0
+    points[0] = origin  # the machine position before the first segment
     end = points[1:]
     p_end = np.empty((len(arc), 3))
     col = np.full(n, np.iinfo(np.int32).max, np.int32)  # the first word's offset
@@ -591,7 +737,8 @@ def _targets(w, L, seg_line, seg_of, k_seg, incr, ml, mc, mpos, tlo, dwell, arc,
         letter = L[c]
         o = None if tlo is None or not tlo[:, a].any() else tlo[:, a]
         if simple and o is None:  # G90 only: each segment takes the last value given up to it
-            K.fill_axis(seg_of, letter.line, letter.value, letter.pos, k_seg, end[:, a], col)
+            K.fill_axis(seg_of, letter.line, letter.value, letter.pos, k_seg, float(origin[a]),
+                        end[:, a], col)
             p_end[:, a] = end[arc, a]
         else:
             idx = seg_of[letter.line]  # every axis line is a segment (its first one)
@@ -609,11 +756,11 @@ def _targets(w, L, seg_line, seg_of, k_seg, incr, ml, mc, mpos, tlo, dwell, arc,
                 mach[home_rows[homed]] = True
                 vs[home_rows[homed]] = 0.0
                 copy[home_rows[~homed]] = True
-            out = _positions(present, vs, incr, o, copy, mach)
+            out = _positions(present, vs, incr, o, copy, mach, float(origin[a]))
             end[:, a] = out
             if o is not None and len(arc):
                 prev = out[np.maximum(arc - 1, 0)]
-                prev[arc == 0] = 0.0
+                prev[arc == 0] = origin[a]
                 ps = prev - o[arc]  # the general's program_position: machine - offset
                 p_end[:, a] = np.where(present[arc], np.where(incr[arc], ps + vs[arc], vs[arc]),
                                        ps)
@@ -641,7 +788,7 @@ def _line_text(text, w, k):
 _SEQUENTIAL_LIMIT = 10_000
 
 
-def _positions(present, v, incr, o, copy, mach):
+def _positions(present, v, incr, o, copy, mach, cur=0.0):
     """(n,) end coordinate of each segment along one axis, mm.
 
     ``present`` : (n,) bool, the block gives this coordinate (program units x
@@ -649,7 +796,8 @@ def _positions(present, v, incr, o, copy, mach):
     the tool length offset along the axis, mm (None: zero); ``copy`` : (n,)
     bool, segments that keep the coordinate as it is (dwells, absent axes of
     G53 and of a G28's home rapid); ``mach`` : (n,) bool, segments whose
-    coordinate is the machine value ``v`` (G53 words, homed axes).
+    coordinate is the machine value ``v`` (G53 words, homed axes); ``cur`` :
+    the machine coordinate before the first segment, mm.
 
     The same floating-point operations as the general interpreter, which
     goes through program coordinates: a given absolute coordinate ends at
@@ -668,7 +816,6 @@ def _positions(present, v, incr, o, copy, mach):
     bounds = [0, *change.tolist(), n]
     _need(len(bounds) < 400, 'more than 400 changes of G90/G91 or of the tool length offset')
     out = np.empty(n)
-    cur = 0.0
     sequential = 0
     for a, b in zip(bounds[:-1], bounds[1:]):
         oo = float(o[a])
@@ -842,16 +989,18 @@ def _arcs(arc, lines, plane, ijk_abs, mode, k, p_start, p_end, o_arc, turns, L, 
     sweep[rows] = sw
 
 
-def _events(L, m_int, mgrp, seg_line, tool_words):
+def _events(L, m_int, mgrp, seg_line, tool_words, line0=0, speed=0.0):
     """Spindle, tool, coolant and stop events in the general interpreter's order and format.
 
-    ``tool_words`` : {line: [words]} of the T and M6 events (see :func:`_tools`).
+    ``tool_words`` : {line: [words]} of the T and M6 events (see :func:`_tools`);
+    ``line0`` : the program line of the text's first line; ``speed`` : the
+    spindle speed before the text.  Returns (events, the spindle speed after).
     """
     s_lines = L[_S].line
     m_lines = L[_M].line
     t_lines = L[_T].line
     if not len(s_lines) and not len(m_lines) and not len(t_lines):
-        return []
+        return [], speed
     ev_lines = np.union1d(np.union1d(s_lines, m_lines), t_lines)
     before = np.searchsorted(seg_line, ev_lines, side="left")  # the line's first segment
     after = np.searchsorted(seg_line, ev_lines, side="right")  # stops: after its segments
@@ -860,9 +1009,8 @@ def _events(L, m_int, mgrp, seg_line, tool_words):
     for ln, g, c in zip(m_lines.tolist(), mgrp.tolist(), m_int.tolist()):
         m_at.setdefault(ln, {})[g] = c
     out = []
-    speed = 0.0
     for ln, b, b_after in zip(ev_lines.tolist(), before.tolist(), after.tolist()):
-        line = ln + 1
+        line = ln + line0 + 1
         if ln in s_at:
             speed = s_at[ln]
             out.append(Event(b, line, "spindle", f"S{speed:g}"))
@@ -876,4 +1024,4 @@ def _events(L, m_int, mgrp, seg_line, tool_words):
             out.append(Event(b, line, "coolant", f"M{mm[8]}"))
         if 4 in mm:
             out.append(Event(b_after, line, "stop", f"M{mm[4]}"))
-    return out
+    return out, speed
