@@ -7,7 +7,10 @@
    by bench/_kin_baseline.py) measured in the same run, with the ratio.
    Today's results are checked against the baseline's (densify bit for bit,
    evaluate to rounding) so that a fast wrong answer cannot pass unnoticed.
-2. Transmission factors: the closed form (``transmission_factors``) against
+2. ``run_checks`` (the per-sample checks: reach, conditioning, actuators, bar stress)
+   on the first program's whole-file run, today's compiled screens against the numpy
+   checks of ``NUMPY_FUSED``, with the ratio and whether the diagnostics are the same.
+3. Transmission factors: the closed form (``transmission_factors``) against
    the obvious peer, ``np.linalg.svd`` of J⁻¹ batched over the samples
    (singular values only), in ns/sample, and their ratio.
 
@@ -41,6 +44,9 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
 
 import _kin_baseline  # noqa: E402
+
+#: The last commit with the fused numpy kernels, before the compiled ones (2026-12-12).
+NUMPY_FUSED = "6e248399221b7eb66f233a4cb75cfb260b79d934"
 
 #: evaluate() is compared with the baseline on this many samples (two 35-float
 #: outputs of 10 M samples would need 5.6 GB)
@@ -108,39 +114,104 @@ def _joint_difference(a, b) -> float:
     return worst
 
 
-def bench_stages(lines_list, repeat, repeat_big, baseline):
+def _warm_up(machine) -> float:
+    """Load (or compile) today's numba kernels once, outside the timings; returns seconds."""
+    from orthopost.densify import densify
+    from orthopost.gcode import interpret
+    from orthopost.kinematics import evaluate
+
+    w0 = time.perf_counter()
+    evaluate(densify(interpret("G0 X1\nG1 X2 F100\nG2 X3 I0.5\nM2\n"), 0.1), machine)
+    return time.perf_counter() - w0
+
+
+def bench_stages(lines_list, repeat, repeat_big, baselines):
     from orthopost.densify import densify
     from orthopost.kinematics import evaluate
     from orthopost.machine import default_machine
 
-    old_densify, old_kin = _kin_baseline.load(baseline)
+    peers = {f"{c[:7]}": _kin_baseline.load(c) for c in baselines}
     machine = default_machine()
-    print(f"densify (0.1 mm) and evaluate() on gen_hsm programs; baseline = {baseline[:10]}")
+    print(f"densify (0.1 mm) and evaluate() on gen_hsm programs; peers = {', '.join(peers)} "
+          f"(today's kernels loaded once beforehand: {_warm_up(machine):.2f} s)")
     print(f"{'stage':<9} {'samples':>11} {'impl':<9} {'wall ns':>8} {'cpu ns':>7} "
-          f"{'min cpu':>7} {'of it sys':>9} {'cpu ratio':>9} {'min ratio':>9}   (per sample)")
+          f"{'min cpu':>7} {'of it sys':>9}   (per sample; ratios: peer CPU / today's, "
+          "median and min)")
     for lines in lines_list:
         tp = program(lines)
         samples = densify(tp, 0.1)
         n = len(samples)
         rep = repeat if n < 3_000_000 else repeat_big
-        same = _same_samples(samples, old_densify.densify(tp, 0.1))
-        for stage, fns in (("densify", {"baseline": lambda: old_densify.densify(tp, 0.1),
-                                        "today": lambda: densify(tp, 0.1)}),
-                           ("evaluate", {"baseline": lambda: old_kin.evaluate(samples, machine),
-                                         "today": lambda: evaluate(samples, machine)})):
+        for stage in ("densify", "evaluate"):
+            fns = {"today": (lambda: densify(tp, 0.1)) if stage == "densify"
+                   else (lambda: evaluate(samples, machine))}
+            for name, (old_d, old_k) in peers.items():
+                fns[name] = ((lambda d=old_d: d.densify(tp, 0.1)) if stage == "densify"
+                             else (lambda k=old_k: k.evaluate(samples, machine)))
             res = timed_pairs(fns, rep)
-            for impl in ("today", "baseline"):
-                wall, cpu, cpu_min, sys_ = res[impl]
+            for impl, (wall, cpu, cpu_min, sys_) in res.items():
+                ratio = ("" if impl == "today" else
+                         f"  {cpu / res['today'][1]:>5.2f}x {cpu_min / res['today'][2]:>5.2f}x")
                 print(f"{stage:<9} {n:>11,} {impl:<9} {wall / n * 1e9:>8.1f} {cpu / n * 1e9:>7.1f} "
-                      f"{cpu_min / n * 1e9:>7.1f} {sys_ / n * 1e9:>9.1f} "
-                      f"{res['baseline'][1] / cpu:>8.2f}x {res['baseline'][2] / cpu_min:>8.2f}x")
+                      f"{cpu_min / n * 1e9:>7.1f} {sys_ / n * 1e9:>9.1f}{ratio}")
         head = SimpleNamespace(p=samples.p[:CHECK], tangent=samples.tangent[:CHECK],
                                curvature=samples.curvature[:CHECK])
-        diff = _joint_difference(evaluate(head, machine), old_kin.evaluate(head, machine))
-        print(f"  {lines:,} lines: densify bit-identical to the baseline: {same}; evaluate "
-              f"max |today - baseline| / (1 + |baseline|) = {diff:.1e} "
-              f"(first {min(n, CHECK):,} samples)")
+        today = evaluate(head, machine)
+        for name, (old_d, old_k) in peers.items():
+            same = _same_samples(samples, old_d.densify(tp, 0.1))
+            diff = _joint_difference(today, old_k.evaluate(head, machine))
+            print(f"  {lines:,} lines, against {name}: densify bit-identical: {same}; evaluate "
+                  f"max |today - peer| / (1 + |peer|) = {diff:.1e} "
+                  f"(first {min(n, CHECK):,} samples)")
         del samples
+
+
+def _old_checks(commit: str):
+    """orthopost/checks as it was at ``commit`` (git show into a temporary package)."""
+    import importlib
+    import re
+    import subprocess
+
+    name = "checks_" + commit[:10]
+    if name not in sys.modules:
+        folder = tempfile.mkdtemp(prefix="checks-baseline-")
+        os.makedirs(os.path.join(folder, name))
+        root = os.path.dirname(HERE)
+        files = subprocess.run(["git", "ls-tree", "--name-only", f"{commit}:orthopost/checks"],
+                               cwd=root, check=True, capture_output=True, text=True).stdout.split()
+        for fn in (f for f in files if f.endswith(".py")):
+            src = subprocess.run(["git", "show", f"{commit}:orthopost/checks/{fn}"], cwd=root,
+                                 check=True, capture_output=True, text=True).stdout
+            src = re.sub(r"^(\s*)from \.\.(\w)", r"\1from orthopost.\2", src, flags=re.M)
+            src = re.sub(r"^(\s*)from \.\. import", r"\1from orthopost import", src, flags=re.M)
+            with open(os.path.join(folder, name, fn), "w") as f:
+                f.write(src)
+        sys.path.insert(0, folder)
+    return importlib.import_module(name)
+
+
+def bench_checks(lines, repeat, commit):
+    """run_checks (no margin, no fixtures) on a whole-file run, today's against ``commit``'s."""
+    from orthopost.checks import run_checks
+    from orthopost.machine import default_machine
+    from orthopost.pipeline import Options, run_toolpath
+
+    old = _old_checks(commit)
+    tp = program(lines)
+    machine = default_machine()
+    r = run_toolpath(tp, machine, Options(max_step=0.1))
+    n = len(r.samples)
+    args = (r.toolpath, r.samples, r.joints, r.plan, machine)
+    fns = {"today": lambda: run_checks(*args), commit[:7]: lambda: old.run_checks(*args)}
+    fns["today"]()  # load the compiled screens
+    res = timed_pairs(fns, repeat)
+    same = ([(c.name, c.diagnostics) for c in run_checks(*args)]
+            == [(c.name, c.diagnostics) for c in old.run_checks(*args)])
+    print(f"\nrun_checks on {n:,} samples ({lines:,} lines; median of {repeat}; ns/sample)")
+    for impl, (wall, cpu, cpu_min, sys_) in res.items():
+        ratio = "" if impl == "today" else f"   {cpu / res['today'][1]:.2f}x today's CPU"
+        print(f"  {impl:<9} wall {wall / n * 1e9:>7.1f}   cpu {cpu / n * 1e9:>7.1f}{ratio}")
+    print(f"  same diagnostics: {same}")
 
 
 def bench_psi(n, repeat):
@@ -177,10 +248,13 @@ def main(argv=None):
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--repeat-big", type=int, default=1, help="repeats at >= 3 M samples")
     ap.add_argument("--psi-samples", type=int, default=1_000_000)
-    ap.add_argument("--baseline", default=_kin_baseline.BASELINE, help="commit to compare with")
+    ap.add_argument("--baseline", nargs="+", default=[_kin_baseline.BASELINE, NUMPY_FUSED],
+                    help="commits to compare with (default: before the fused numpy kernels, "
+                         "and the fused numpy kernels before the compiled ones)")
     args = ap.parse_args(argv)
     print("load average at start: {:.2f} {:.2f} {:.2f}".format(*os.getloadavg()))
     bench_stages(args.lines, args.repeat, args.repeat_big, args.baseline)
+    bench_checks(args.lines[0], args.repeat, NUMPY_FUSED)
     bench_psi(args.psi_samples, args.repeat)
     print("load average at end: {:.2f} {:.2f} {:.2f}".format(*os.getloadavg()))
 

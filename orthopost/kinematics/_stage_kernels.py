@@ -143,24 +143,7 @@ def evaluate_into(p, tangent, curvature, has_t, has_c, rot, org, identity,
         a12 = ((xx - kx1) - kx2) * (i1 * i2)
         a02 = ((yy - kx2) - kx0) * (i2 * i0)
         det_g = ((i0 * i1) * i2) * dA
-        det_g = det_g * det_g
-        q = ((d0 + d1) + d2) * (1.0 / 3.0)
-        b00, b11, b22 = d0 - q, d1 - q, d2 - q
-        t = ((a01 * a01 + a02 * a02) + a12 * a12) * 2.0
-        pp = np.sqrt(((((b00 * b00 + b11 * b11) + b22 * b22) + t) * (1.0 / 6.0)))
-        db = (b11 * b22 - a12 * a12) * b00 - (a01 * b22 - a12 * a02) * a01
-        db = db + (a01 * a12 - b11 * a02) * a02
-        two_p = pp * 2.0
-        r = db / ((two_p * pp) * pp)
-        if r < -1.0:
-            r = -1.0
-        elif r > 1.0:
-            r = 1.0
-        if not pp > 0.0:
-            r = 0.0
-        E[0, k], E[1, k], E[2, k] = b00, b11, b22
-        E[3, k], E[4, k], E[5, k] = a01, a12, a02
-        E[6, k], E[7, k], E[8, k], E[9, k] = q, two_p, det_g, r
+        _eig_prepare(d0, d1, d2, a01, a12, a02, det_g * det_g, E, k)
         # -- bar loads: sin alpha_i = n_i . u_i, worst bar force, stress, buckling
         half_over = half_force_L / abs(dA)
         for i in range(3):
@@ -203,6 +186,57 @@ def evaluate_into(p, tangent, curvature, has_t, has_c, rot, org, identity,
         d2rho_ds2[0, k] = (((sx * cx - y * cy) - z * cz) - w0) / sx
         d2rho_ds2[1, k] = (((sy * cy - z * cz) - x * cx) - w1) / sy
         d2rho_ds2[2, k] = (((sz * cz - x * cx) - y * cy) - w2) / sz
+
+
+@kernel
+def _eig_prepare(d0, d1, d2, a01, a12, a02, det_g, E, k):
+    """Column ``k`` of ``E`` for the symmetric matrix with diagonal (d0, d1, d2) and
+    off-diagonals a01, a12, a02 (a20), of determinant ``det_g``: its deviator, q, 2p,
+    det and the cubic's argument r, clipped (conditioning._eigvalsh_into up to acos)."""
+    q = ((d0 + d1) + d2) * (1.0 / 3.0)
+    b00, b11, b22 = d0 - q, d1 - q, d2 - q
+    t = ((a01 * a01 + a02 * a02) + a12 * a12) * 2.0
+    pp = np.sqrt(((((b00 * b00 + b11 * b11) + b22 * b22) + t) * (1.0 / 6.0)))
+    db = (b11 * b22 - a12 * a12) * b00 - (a01 * b22 - a12 * a02) * a01
+    db = db + (a01 * a12 - b11 * a02) * a02
+    two_p = pp * 2.0
+    r = db / ((two_p * pp) * pp)
+    if r < -1.0:
+        r = -1.0
+    elif r > 1.0:
+        r = 1.0
+    if not pp > 0.0:
+        r = 0.0
+    E[0, k], E[1, k], E[2, k] = b00, b11, b22
+    E[3, k], E[4, k], E[5, k] = a01, a12, a02
+    E[6, k], E[7, k], E[8, k], E[9, k] = q, two_p, det_g, r
+
+
+@kernel
+def transmission_prepare(N, E):
+    """conditioning._transmission_soa up to acos, for leg matrices N (n, 3, 3) (rows n_i):
+    ``G_ij = (n_i . n_j) / ((n_i . e_i)(n_j . e_j))`` and ``det G = (det N / prod n_i . e_i)²``
+    into E (11, n) as :func:`evaluate_into` leaves it."""
+    for k in range(N.shape[0]):
+        i0, i1, i2 = 1.0 / N[k, 0, 0], 1.0 / N[k, 1, 1], 1.0 / N[k, 2, 2]
+        d0 = _dot(N, k, 0, 0) * (i0 * i0)
+        d1 = _dot(N, k, 1, 1) * (i1 * i1)
+        d2 = _dot(N, k, 2, 2) * (i2 * i2)
+        a01 = _dot(N, k, 0, 1) * (i0 * i1)
+        a12 = _dot(N, k, 1, 2) * (i1 * i2)
+        a02 = _dot(N, k, 0, 2) * (i0 * i2)
+        c0 = N[k, 1, 1] * N[k, 2, 2] - N[k, 1, 2] * N[k, 2, 1]
+        c1 = N[k, 1, 2] * N[k, 2, 0] - N[k, 1, 0] * N[k, 2, 2]
+        c2 = N[k, 1, 0] * N[k, 2, 1] - N[k, 1, 1] * N[k, 2, 0]
+        det = (N[k, 0, 0] * c0 + N[k, 0, 1] * c1) + N[k, 0, 2] * c2
+        det_g = ((det * i0) * i1) * i2
+        _eig_prepare(d0, d1, d2, a01, a12, a02, det_g * det_g, E, k)
+
+
+@kernel
+def _dot(N, k, i, j):
+    """n_i . n_j of sample k, summed as orthoglide._dot sums."""
+    return (N[k, i, 0] * N[k, j, 0] + N[k, i, 1] * N[k, j, 1]) + N[k, i, 2] * N[k, j, 2]
 
 
 @kernel

@@ -239,7 +239,10 @@ def _psi_kappa_into(lam, psi, kappa) -> None:
 
 
 def _transmission_soa(N: np.ndarray, ne: np.ndarray, det: np.ndarray):
-    """psi (3, c) ascending and kappa (c,) from a (3, 3, c) leg matrix (any rows n_i)."""
+    """psi (3, c) ascending and kappa (c,) from a (3, 3, c) leg matrix (any rows n_i).
+
+    The numpy formulation of :func:`transmission_factors`' compiled kernels, kept as
+    their reference (tests/kinematics/test_conditioning.py compares them bit for bit)."""
     k = N.shape[2]
     ws = Scratch(k)
     D, O, lam = ws.m("g_D", 3, k), ws.m("g_O", 3, k), ws.m("g_lam", 3, k)
@@ -270,13 +273,23 @@ def transmission_factors(N):
         point; ``psi_max`` -> inf at a parallel singularity, ``psi_min`` -> 0 at
         a serial one)
     kappa : (n,) float, ``psi_max / psi_min`` (1 = isotropic, inf = singular)
+
+    Computed by the kinematics stage's compiled kernels (``_stage_kernels``: G's entries
+    and the cubic per sample, numpy's ``arccos``, then the eigenvalues), the same
+    operations as :func:`_transmission_soa` on CHUNK samples at a time.
     """
+    from ._stage_kernels import eigen_finish, transmission_prepare
+
     N = _matrices(N)
     n = len(N)
     psi, kappa = np.empty((n, 3)), np.empty(n)
-    for lo in range(0, n, CHUNK):
-        sl = slice(lo, lo + CHUNK)
-        Ns = _soa(N[sl])
-        psi_c, kappa[sl] = _transmission_soa(Ns, _diag_soa(Ns), _det_soa(Ns))
-        psi[sl] = psi_c.T
+    E = np.empty((11, min(CHUNK, max(n, 1))))
+    every = np.ones(min(CHUNK, max(n, 1)), dtype=bool)
+    with np.errstate(invalid="ignore"):
+        for lo in range(0, n, CHUNK):
+            hi = min(lo + CHUNK, n)
+            e = E[:, :hi - lo]
+            transmission_prepare(N[lo:hi], e)
+            np.arccos(e[9], out=e[10])
+            eigen_finish(e, every[:hi - lo], psi[lo:hi].T, kappa[lo:hi])
     return psi, kappa

@@ -144,3 +144,22 @@ def test_cube_side_and_stroke_follow_from_the_psi_bounds():
     lo, hi = M.stroke
     assert np.all(lo <= rho.min() + 1e-9) and np.all(hi >= rho.max() - 1e-9)
     assert np.all(hi - lo == pytest.approx(stroke, abs=0.05))
+
+
+def test_compiled_transmission_factors_equal_the_numpy_formulation():
+    # transmission_factors runs compiled kernels; conditioning._transmission_soa is the same
+    # closed form in numpy: the same bits on legs of the Orthoglide and on any 3x3 matrices
+    from orthopost.kinematics import inverse, leg_directions
+    from orthopost.kinematics.conditioning import _transmission_soa
+    from orthopost.kinematics.orthoglide import _det_soa, _diag_soa, _soa
+
+    rng = np.random.default_rng(21)
+    p = rng.uniform(-300, 300, size=(20000, 3))
+    rho, _ = inverse(p, 310.0)
+    for N in (leg_directions(p, rho, 310.0), rng.normal(size=(20000, 3, 3))):
+        psi, kappa = transmission_factors(N)
+        Ns = _soa(N)
+        ref_psi, ref_kappa = _transmission_soa(Ns, _diag_soa(Ns), _det_soa(Ns))
+        np.testing.assert_array_equal(psi, ref_psi.T)
+        np.testing.assert_array_equal(kappa, ref_kappa)
+        assert np.isfinite(kappa).sum() > 1000
