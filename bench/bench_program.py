@@ -5,16 +5,20 @@ pipeline (CPU time, ``time.process_time``; medians of ``--repeat`` runs, the
 two writers alternating so that both see the same machine load):
 
 * **writer**: µs per sample of :func:`write_joint_program` (selection, text,
-  replay, write) -- this tree's against ``--baseline`` (a git revision, loaded
-  from ``git show`` into a scratch module; default: the commit before the
-  issue-6 speed-up), the ratio, and whether both wrote the same bytes;
+  replay, write), CPU (all threads) and wall -- this tree's against ``--baseline``
+  (a git revision, loaded from ``git show`` into a scratch module; default: the
+  numpy writer before the compiled kernels, d6f5d88; 8bdf4b0 is the one before
+  issue 6's first speed-up), the ratio, and whether both wrote the same bytes;
 * **stages** of both: point selection, text, reading the text back, replay;
 * **streamed**: µs per sample of :class:`JointProgramWriter` fed chunks of
   ``--chunk-segments`` segments (``orthopost.stream.slice_result``), and whether
   its bytes equal the one-shot writer's.
 
     python bench/bench_program.py [--lines 50000] [--max-step 0.1] [--repeat 3]
-                                  [--baseline 8bdf4b0] [--chunk-segments 5000]
+                                  [--baseline d6f5d88] [--chunk-segments 5000]
+
+The compiled kernels are compiled (or loaded from numba's cache) before anything is
+timed.
 """
 
 from __future__ import annotations
@@ -34,14 +38,21 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(__file__))
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
-#: the last commit before the writer's issue-6 speed-up
-BASELINE = "8bdf4b0"
+#: the last commit with the numpy writer (before the compiled kernels); 8bdf4b0 is the one
+#: before issue 6's first (numpy) speed-up
+BASELINE = "d6f5d88"
 
 
 def cpu(fn):
     t = time.process_time()
     out = fn()
     return time.process_time() - t, out
+
+
+def cpu_wall(fn):
+    t, w = time.process_time(), time.perf_counter()
+    out = fn()
+    return time.process_time() - t, time.perf_counter() - w, out
 
 
 def load_baseline(rev: str):
@@ -103,29 +114,35 @@ def main():
         t_pipe, res = cpu(lambda: run(src, options=Options(max_step=args.max_step)))
         n = len(res.samples)
         print(f"program: {args.lines} lines, {len(res.toolpath)} segments, {n} samples at "
-              f"{args.max_step} mm (pipeline {t_pipe:.2f} s CPU)")
+              f"{args.max_step} mm (pipeline {t_pipe:.2f} s CPU); load average "
+              + " ".join(f"{x:.1f}" for x in os.getloadavg()))
         if not np.isfinite(res.joints.rho).all():
             print("some samples unreachable; pick another seed")
             return
 
         out_new, out_old = os.path.join(d, "new.ngc"), os.path.join(d, "old.ngc")
-        t_new, t_old = [], []
+        new_program.write_joint_program(out_new, res)  # compile / load the kernels
+        t_new, t_old, w_new, w_old = [], [], [], []
         for _ in range(args.repeat):
-            t, summ = cpu(lambda: new_program.write_joint_program(out_new, res))
+            t, w, summ = cpu_wall(lambda: new_program.write_joint_program(out_new, res))
             t_new.append(t)
+            w_new.append(w)
             if base is not None:
-                t, _ = cpu(lambda: base["program"].write_joint_program(out_old, res))
+                t, w, _ = cpu_wall(lambda: base["program"].write_joint_program(out_old, res))
                 t_old.append(t)
+                w_old.append(w)
         new_us = statistics.median(t_new) / n * 1e6
-        print(f"writer (this tree): {new_us:.2f} us/sample, {statistics.median(t_new):.2f} s; "
-              f"{summ.n_blocks} blocks, max deviation {summ.max_deviation * 1e3:.3f} um, "
-              f"written {summ.written}")
+        new_wall = statistics.median(w_new) / n * 1e6
+        print(f"writer (this tree): {new_us:.2f} us/sample CPU, {new_wall:.2f} wall "
+              f"({statistics.median(t_new):.2f} s CPU); {summ.n_blocks} blocks, max deviation "
+              f"{summ.max_deviation * 1e3:.3f} um, written {summ.written}")
         if base is not None:
             old_us = statistics.median(t_old) / n * 1e6
+            old_wall = statistics.median(w_old) / n * 1e6
             with open(out_new, "rb") as f, open(out_old, "rb") as g:
                 same = f.read() == g.read()
-            print(f"writer ({args.baseline}): {old_us:.2f} us/sample, "
-                  f"{statistics.median(t_old):.2f} s  -> {old_us / new_us:.1f}x faster; "
+            print(f"writer ({args.baseline}): {old_us:.2f} us/sample CPU, {old_wall:.2f} wall "
+                  f" -> {old_us / new_us:.1f}x less CPU, {old_wall / new_wall:.1f}x less wall; "
                   f"same bytes: {same}")
 
         runs_new, runs_old = [], []
@@ -168,11 +185,14 @@ def main():
                 w.add(c)
             return w.close(summary_of(res))
 
-        t_s = statistics.median(cpu(streamed)[0] for _ in range(args.repeat))
+        runs = [cpu_wall(streamed)[:2] for _ in range(args.repeat)]
+        t_s = statistics.median(r[0] for r in runs)
+        w_s = statistics.median(r[1] for r in runs)
         with open(out_new, "rb") as f, open(out_s, "rb") as g:
             same = f.read() == g.read()
         print(f"streamed ({len(chunks)} chunks of {args.chunk_segments} segments): "
-              f"{t_s / n * 1e6:.2f} us/sample; same bytes as the one-shot writer: {same}")
+              f"{t_s / n * 1e6:.2f} us/sample CPU, {w_s / n * 1e6:.2f} wall; same bytes as the "
+              f"one-shot writer: {same}")
 
 
 if __name__ == "__main__":

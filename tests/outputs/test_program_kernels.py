@@ -1,0 +1,174 @@
+"""The joint-space program's compiled kernels (orthopost.outputs._program_kernels).
+
+Oracles: orthopost's numpy direct kinematics and the numpy path distance (sample-first,
+``path_distance``), the numpy formulation of the chord distance the kernel replaced,
+numpy's nan-reductions, a sort, numpy's cumulative sum and norm; and the writer run on
+one thread against two.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from orthopost.gcode.toolpath import SegmentKind
+from orthopost.kinematics.orthoglide import direct
+from orthopost.outputs import _program_kernels as K
+from orthopost.outputs import _selection as S
+from orthopost.outputs import replay as R
+from orthopost.outputs.program import build_joint_program, select_points
+
+from ._synthetic import mixed_result
+
+
+@pytest.fixture(scope="module")
+def mixed():
+    return mixed_result()
+
+
+def test_arc_code_is_the_enum():
+    assert K._ARC == int(SegmentKind.ARC)
+
+
+def random_chords(res, k, rng):
+    """Chords between samples up to 12 steps apart, at random parameters (and the ends)."""
+    n = len(res.samples)
+    a = rng.integers(0, n - 13, k)
+    b = a + rng.integers(1, 13, k)
+    lam = rng.random(k)
+    lam[:10] = [0.0, 1.0, 0.5, 0.25, 0.75, 1e-9, 1 - 1e-9, 0.5, 0.5, 0.5]
+    return a.astype(np.int64), b.astype(np.int64), lam
+
+
+def test_chord_distance_against_numpy_direct_kinematics_and_path_distance(mixed):
+    """Lines, planar arcs in three planes and a helix: the compiled chord distance equals
+    DK by numpy then the numpy distance to the segment, to 1e-12 mm."""
+    rng = np.random.default_rng(7)
+    m = mixed.machine
+    g = R.path_geometry(mixed.toolpath, m)
+    rho = np.asarray(mixed.joints.rho)
+    a, b, lam = random_chords(mixed, 20000, rng)
+    seg = np.asarray(mixed.samples.segment, np.int64)[b]
+    u = rng.random(len(a))
+    got = R.chord_distance(g, m.L, np.ascontiguousarray(rho.T), a, b, lam, seg, u)
+    p, _ = direct(rho[a] + lam[:, None] * (rho[b] - rho[a]), m.L)
+    want = R.path_distance(g, seg, p, u)
+    assert (g.kind[seg] == SegmentKind.ARC).sum() > 5000  # arcs are well represented
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
+    # the candidate form: the end's segment, the hint interpolated between the ends
+    cs, cu = np.asarray(mixed.samples.segment, np.int64), np.asarray(mixed.samples.u)
+    got2 = R.chord_distance(g, m.L, np.ascontiguousarray(rho.T), a, b, lam, cand_seg=cs,
+                            cand_u=cu)
+    ua = np.where(cs[a] == cs[b], cu[a], 0.0)
+    want2 = R.path_distance(g, cs[b], p, ua + lam * (cu[b] - ua))
+    np.testing.assert_allclose(got2, want2, rtol=0, atol=1e-12)
+    # and the numpy formulation the kernel replaced: the same operations on lines; on
+    # arcs the C library's atan2 against numpy's, and the point's own direction for
+    # cos and sin of its angle, move the last bits (1e-14 mm)
+    ref = R._chord_distance_numpy(g, m.L, np.ascontiguousarray(rho.T), a, b, lam, seg, u)
+    np.testing.assert_allclose(got, ref, rtol=0, atol=1e-14)
+    lines = g.kind[seg] != SegmentKind.ARC
+    np.testing.assert_array_equal(got[lines], ref[lines])  # no transcendental function there
+
+
+def test_chord_distance_is_inf_without_a_pose(mixed):
+    m = mixed.machine
+    g = R.path_geometry(mixed.toolpath, m)
+    # columns: beyond the legs' reach, a negative and a zero actuator coordinate
+    Rm = np.array([[m.L * 3, -5.0, 0.0], [m.L * 3, 300.0, 300.0], [m.L * 3, 300.0, 300.0]])
+    d = R.chord_distance(g, m.L, Rm, np.array([0, 1, 2]), np.array([0, 1, 2]),
+                         np.zeros(3), np.zeros(3, np.int64), np.zeros(3))
+    assert np.isinf(d).all()
+
+
+def test_column_extrema_are_numpys_nan_reductions():
+    rng = np.random.default_rng(1)
+    a = rng.normal(size=(1000, 3)) * 50
+    a[rng.random((1000, 3)) < 0.1] = np.nan
+    a[:, 2] = np.nan
+    a[3, 0] = -np.inf
+    out = np.empty((3, 3))
+    K.column_extrema(a, out[0], out[1], out[2])
+    with np.errstate(all="ignore"), pytest.warns(RuntimeWarning):
+        want = (np.nanmin(a, axis=0), np.nanmax(a, axis=0), np.nanmax(np.abs(a), axis=0))
+    for got, w in zip(out, want):
+        np.testing.assert_array_equal(got, w)
+
+
+def test_merge_is_a_stable_sort_by_path_length():
+    """The candidates' merge by slices against concatenating and sorting (ties: the kept
+    ones first)."""
+    rng = np.random.default_rng(5)
+
+    def cands(s, sample):
+        k = len(s)
+        return S._Candidates(sample=sample, rho=rng.normal(size=(k, 3)), p_k=rng.normal(size=(k, 3)),
+                             seg=rng.integers(0, 9, k), u=rng.random(k), s=s, t_arr=rng.random(k),
+                             t_dep=rng.random(k), psi=rng.random(k), step_mid=rng.random(k))
+
+    for trial in range(20):
+        n = int(rng.integers(1, 400))
+        s = np.sort(rng.integers(0, 200, n).astype(float))  # ties on purpose
+        c = cands(s, np.arange(n))
+        keep = np.flatnonzero(rng.random(n) < rng.random())
+        new_s = np.sort(rng.integers(-5, 210, int(rng.integers(0, 60))).astype(float))
+        new = cands(new_s, -1 - np.arange(len(new_s)))
+        got = S._merge(c, keep, new)
+        both = c.take(keep).concat(new)
+        want = both.take(np.argsort(both.s, kind="stable"))
+        for f in c.__dataclass_fields__:
+            np.testing.assert_array_equal(getattr(got, f), getattr(want, f), err_msg=f"{trial} {f}")
+
+
+def test_rapid_clock_and_block_points_against_numpy(mixed):
+    rho = np.ascontiguousarray(mixed.joints.rho)
+    vmax = np.asarray(mixed.machine.velocity_max, np.float64)
+    cum = np.empty(len(rho))
+    K.rapid_clock(rho, vmax, cum)
+    want = np.concatenate(([0.0], np.cumsum(np.max(np.abs(np.diff(rho, axis=0)) / vmax, axis=1))))
+    np.testing.assert_array_equal(cum, want)
+    mv = np.arange(1, len(rho), dtype=np.int64)
+    nb = np.empty(len(mv), np.int64)
+    K.block_points(np.ascontiguousarray(rho.T), mv, float(mixed.machine.L), 0.05, nb)
+    p, _ = direct(rho, mixed.machine.L)
+    want = np.maximum(2 * np.ceil(np.linalg.norm(np.diff(p, axis=0), axis=1) / 0.05) + 1, 3)
+    np.testing.assert_array_equal(nb, want.astype(np.int64))
+
+
+def test_two_threads_give_what_one_gives(mixed, monkeypatch):
+    """The greedy search and the replay shared out between threads (forced, even on a
+    short program) give the same points, bytes and replay figures as one thread."""
+    import numba
+
+    from orthopost.outputs.replay import parse_joint_program, replay
+
+    m = mixed.machine
+
+    def run():
+        sel = select_points(mixed)
+        prog = build_joint_program(mixed, selection=sel)
+        mv, _ = parse_joint_program(prog.text, m.post.axis_letters, m.joints.encoder_offset)
+        return sel, prog.text, replay(mv, mixed)
+
+    monkeypatch.setattr(K, "_MIN_SHARED_WORK", 0)
+    calls = []
+    real = K.share_out
+
+    def counting(fn, n, weight=None):
+        calls.append(n)
+        return real(fn, n, weight)
+
+    monkeypatch.setattr(K, "share_out", counting)
+    two = run()
+    before = numba.get_num_threads()
+    numba.set_num_threads(1)
+    try:
+        one = run()
+    finally:
+        numba.set_num_threads(before)
+    assert len(calls) >= 4 and min(calls) > 1
+    np.testing.assert_array_equal(one[0].rho, two[0].rho)
+    np.testing.assert_array_equal(one[0].deviation, two[0].deviation)
+    assert one[1] == two[1]
+    np.testing.assert_array_equal(one[2].deviation, two[2].deviation)
+    assert one[2].max_deviation == two[2].max_deviation > 0
