@@ -199,8 +199,12 @@ class Template:
                     same[k] = first[key]
                 else:
                     first[key] = int(self._pos[k])
-        status = render_rows(buf, offsets, self._background, self._kind, self._pos, col, self._width,
-                             self._omit_lo, self._omit_hi, same, fcols, fcols.view(np.int64), icols)
+        # holes in the order: floats, then the other kinds, then the copies (after the
+        # holes they copy): the kernel's branches on the kind then hardly ever change
+        order = np.lexsort((self._kind, same >= 0))
+        status = render_rows(buf, offsets, self._background, self._kind[order], self._pos[order], col[order],
+                             self._width[order], self._omit_lo[order], self._omit_hi[order], same[order],
+                             fcols, fcols.view(np.int64), icols)
         if status == INT_TOO_LARGE:
             raise ValueError("integer too large for the trace's JSON formatter")
         if status:

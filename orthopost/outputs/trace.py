@@ -262,7 +262,10 @@ class _Rows:
             line, feed = np.asarray(tp.line), np.asarray(tp.feed, dtype=np.float64)
         else:
             line, feed = np.zeros(0, np.int64), np.zeros(0)
-        f64 = lambda a: np.asarray(a, dtype=np.float64)  # noqa: E731
+
+        def f64(a):
+            return np.asarray(a, dtype=np.float64)
+
         gather_samples(idx, np.ascontiguousarray(t, dtype=np.float64), np.ascontiguousarray(ns, dtype=np.int64),
                        int(first_sample), np.asarray(smp.segment), int(first_segment), line, feed,
                        f64(plan.speed), np.asarray(jt.reachable, dtype=bool), f64(jt.kappa), f64(jt.det),
@@ -521,8 +524,9 @@ class TraceWriter:
         default all of :data:`TOPICS`
     transform_rate_hz : float, rate of ``/tf`` (at most ``rate_hz``: a higher one is lowered
         to it), default :data:`DEFAULT_TRANSFORM_RATE_HZ`
-    zstd_level : chunk compression level (1, the default, is both faster and smaller
-        than 3 on trace JSON)
+    zstd_level : chunk compression level, or None (the default): zstd's fast strategy
+        with a small hash table (``_trace_mcap.FAST_PARAMETERS``), faster than level 1 and
+        about as small on trace JSON
     inputs : the run's input paths; the trace is never written over one of them
 
     Raises
@@ -533,7 +537,8 @@ class TraceWriter:
     """
 
     def __init__(self, path, *, rate_hz: float = DEFAULT_RATE_HZ, topics=None,
-                 transform_rate_hz: float = DEFAULT_TRANSFORM_RATE_HZ, zstd_level: int = 1, inputs=()):
+                 transform_rate_hz: float = DEFAULT_TRANSFORM_RATE_HZ, zstd_level: int | None = None,
+                 inputs=()):
         self.topics = _topic_list(topics)
         decimate(np.zeros(0), rate_hz)  # validates the rate before anything is written
         self.rate_hz = float(rate_hz)
@@ -779,7 +784,8 @@ def _whole_summary(result):
 
 def write_trace(path, result, *, rate_hz: float = DEFAULT_RATE_HZ, topics=None,
                 report_json: bytes | None = None, inputs=(),
-                transform_rate_hz: float = DEFAULT_TRANSFORM_RATE_HZ, zstd_level: int = 1) -> TraceSummary:
+                transform_rate_hz: float = DEFAULT_TRANSFORM_RATE_HZ,
+                zstd_level: int | None = None) -> TraceSummary:
     """Write the MCAP trace of one pipeline :class:`~orthopost.pipeline.Result`, atomically.
 
     The one-chunk case of :class:`TraceWriter` (same parameters):

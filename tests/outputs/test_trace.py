@@ -633,3 +633,19 @@ def test_machine_meshes_are_embedded_as_model_primitives(tmp_path):
         assert ents[eid]["frame_id"] == frame
         assert len(ents[eid]["models"]) == 1, eid
         _check_glb(ents[eid]["models"][0]["data"], eid)
+
+
+def test_compression_settings_change_the_chunks_not_the_messages(result, tmp_path):
+    # the default (zstd's fast strategy with a small hash table) and plain levels: every
+    # reader gets the same records from the same chunk cuts
+    def chunks(path):
+        with open(path, "rb") as f:
+            recs = [r for r in StreamReader(f, emit_chunks=True).records if type(r).__name__ == "Chunk"]
+        import zstandard
+
+        assert {r.compression for r in recs} == {"zstd"}
+        return [zstandard.ZstdDecompressor().decompress(r.data, max_output_size=r.uncompressed_size) for r in recs]
+
+    base = chunks(write_trace(tmp_path / "d.mcap", result, rate_hz=1000.0).path)
+    for level in (1, 3):
+        assert chunks(write_trace(tmp_path / f"{level}.mcap", result, rate_hz=1000.0, zstd_level=level).path) == base
