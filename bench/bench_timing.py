@@ -4,8 +4,14 @@
    densified to about ``--samples`` samples: the whole ``plan()`` call, which
    builds the constraints, solves the passes, times the steps, re-derives the
    actuator rates by finite differences (verification) and assembles the per-
-   block results.  Target (issue 4): 10 M samples in <= 3 s.
-2. The peer, toppra (TOPP-RA), measured in the same run on the same kind of
+   block results.  Target (issue 4): 10 M samples in <= 3 s.  Measured on numba's
+   threads (both cores by default) and on one thread, and against the numpy law it
+   replaced (``bench/_timing_baseline.py`` reads it from git) on the same inputs in the
+   same run: the ratio, and whether the two plans are the same to the last bit.
+2. numba's one-time cost: a fresh process planning a small program with an empty
+   kernel cache (compile) and with the cache filled (load), against the same call
+   warm.
+3. The peer, toppra (TOPP-RA), measured in the same run on the same kind of
    work: a smooth path (3 turns of a 30 mm circle) given to both as joint
    positions on a grid; time per grid point of each and their ratio.  toppra
    solves a small LP per grid point (and handles constraints we do not:
@@ -15,16 +21,11 @@
 Kinematics (``evaluate``) and densify run before the clock starts.  Medians of
 ``--repeat`` runs of wall-clock time and of CPU time (user + system of this
 process, ``resource.getrusage``: on a shared machine the wall clock also counts
-other jobs' turns, CPU time does not); per-sample figures, toppra's time per
-grid point measured in the same run, the ratio of the two, the load average
-at each measurement and the peak resident set size.  Every stage of the law
-works in cache-sized chunks (32 k samples), so only the results and the
-iterates are full length; glibc's mmap threshold still decides whether those
-are fresh pages on every call::
+other jobs' turns, CPU time does not; system time is mostly the kernel mapping fresh
+pages); per-sample figures, the load average at each measurement and the peak resident
+set size (inputs included) after the compiled law's runs and after the numpy law's::
 
-    python bench/bench_timing.py [--samples 1000000 10000000] [--repeat 3]
-    MALLOC_MMAP_THRESHOLD_=4294967296 MALLOC_TRIM_THRESHOLD_=4294967296 \
-        python bench/bench_timing.py
+    python bench/bench_timing.py [--samples 1000000 10000000] [--repeat 3] [--no-baseline]
 """
 
 from __future__ import annotations
@@ -33,29 +34,45 @@ import argparse
 import os
 import resource
 import statistics
+import subprocess
 import sys
+import tempfile
 import time
 from dataclasses import replace
 
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def _ru():
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime, r.ru_stime
 
 
 def _cpu():
-    r = resource.getrusage(resource.RUSAGE_SELF)
-    return r.ru_utime + r.ru_stime
+    u, s = _ru()
+    return u + s
 
 
 def median_time(fn, repeat):
-    """Median wall and CPU seconds of ``repeat`` calls, the last result and the load average."""
-    wall, cpu = [], []
+    """Median wall, CPU, user and system seconds of ``repeat`` calls, the last result and the
+    load average."""
+    wall, cpu, user, sys_ = [], [], [], []
+    out = None
     for _ in range(repeat):
-        c0, t0 = _cpu(), time.perf_counter()
+        out = None
+        u0, s0 = _ru()
+        t0 = time.perf_counter()
         out = fn()
         wall.append(time.perf_counter() - t0)
-        cpu.append(_cpu() - c0)
-    return statistics.median(wall), statistics.median(cpu), out, os.getloadavg()[0]
+        u1, s1 = _ru()
+        user.append(u1 - u0)
+        sys_.append(s1 - s0)
+        cpu.append(user[-1] + sys_[-1])
+    med = statistics.median
+    return med(wall), med(cpu), out, os.getloadavg()[0], med(user), med(sys_)
 
 
 def peak_rss_mb():
@@ -75,30 +92,100 @@ def hsm_inputs(n_samples, machine, lines=200_000):
     return tp, samples, evaluate(samples, machine)
 
 
-def bench_plan(sizes, repeat):
-    from orthopost.machine import default_machine
-    from orthopost.timing import plan
+def _same(p, q):
+    return all(np.array_equal(getattr(p, f), getattr(q, f), equal_nan=True)
+               for f in ("t", "speed", "rho_dot", "rho_ddot", "seg_time", "limiting"))
 
+
+def bench_plan(sizes, repeat, baseline):
+    from orthopost import _jit
+    from orthopost.machine import default_machine
+    from orthopost.timing import _kernels, plan
+
+    old_plan = None
+    if baseline:
+        from _timing_baseline import NUMPY_LAW, load
+
+        old_plan = load(NUMPY_LAW).plan
     m = default_machine()
+    threads = _kernels.threads()
     print("plan(mode='safe'): constraints, passes, times, FD verification, per-block results")
-    print(f"{'samples':>12} {'segments':>9} {'wall s':>8} {'cpu s':>8} {'ns/sample':>10}"
-          f" {'cpu ns/s.':>10} {'cycle s':>9} {'load':>5} {'peak RSS':>9} {'<= 3 s':>7}")
+    print(f"{'samples':>12} {'law':>14} {'wall s':>7} {'cpu s':>7} {'user s':>7} {'sys s':>7}"
+          f" {'ns/sample':>9} {'cpu ns/s.':>9} {'load':>5} {'peak RSS':>9} {'<= 3 s':>7}")
     rows = []
     for n in sizes:
         tp, samples, joints = hsm_inputs(n, m)
-        wall, cpu, p, load = median_time(lambda: plan(tp, samples, joints, m, mode="safe"), repeat)
         k = len(samples)
-        target = ("-" if k < 9.5e6 else
-                  "yes" if wall <= 3.0 else "cpu" if cpu <= 3.0 else "no")
-        print(f"{k:>12,} {len(tp):>9,} {wall:>8.3f} {cpu:>8.3f} {wall / k * 1e9:>10.0f}"
-              f" {cpu / k * 1e9:>10.0f} {p.cycle_time:>9.1f} {load:>5.1f}"
-              f" {peak_rss_mb():>7.0f} MB {target:>7}")
+        plan(tp, samples, joints, m, mode="safe")  # compiled (or loaded) before the clock
+
+        def row(label, fn):
+            wall, cpu, p, load, user, sys_ = median_time(fn, repeat)
+            target = ("-" if k < 9.5e6 or label.startswith("numpy") else
+                      "yes" if wall <= 3.0 else "cpu" if cpu <= 3.0 else "no")
+            print(f"{k:>12,} {label:>14} {wall:>7.3f} {cpu:>7.3f} {user:>7.3f} {sys_:>7.3f}"
+                  f" {wall / k * 1e9:>9.0f} {cpu / k * 1e9:>9.0f} {load:>5.1f}"
+                  f" {peak_rss_mb():>6.0f} MB {target:>7}", flush=True)
+            return wall, cpu, p
+
+        w2, c2, p = row(f"kernels {threads} thr", lambda: plan(tp, samples, joints, m, mode="safe"))
+        _jit.set_threads(1)
+        try:
+            w1, c1, _ = row("kernels 1 thr", lambda: plan(tp, samples, joints, m, mode="safe"))
+        finally:
+            _jit.set_threads(threads)
         bad = [d for d in p.diagnostics if d.code == "PT002"]
         if bad:
             print(f"  verification failures: {len(bad)} (first: {bad[0].format()})")
-        rows.append((k, wall, cpu))
+        if old_plan is not None:
+            wo, co, po = row("numpy law", lambda: old_plan(tp, samples, joints, m, mode="safe"))
+            print(f"  {k:,} samples: {wo / w2:.1f}x less wall, {co / c2:.1f}x less CPU than the"
+                  f" numpy law ({wo / w1:.1f}x / {co / c1:.1f}x on one thread); plans"
+                  f" {'bit-identical' if _same(p, po) else 'DIFFERENT'}")
+            del po
+        rows.append((k, w2, c2))
         del tp, samples, joints, p
     return rows
+
+
+_COMPILE = """
+import sys, time
+sys.path.insert(0, {bench!r})
+t0 = time.perf_counter()
+from gen_hsm import generate
+from orthopost.densify import densify
+from orthopost.gcode import interpret
+from orthopost.kinematics import evaluate
+from orthopost.machine import default_machine
+from orthopost.timing import plan
+m = default_machine()
+tp = interpret(generate(300, seed=2), file="c.ngc")
+s = densify(tp, max_step=0.5)
+j = evaluate(s, m)
+for jerk in (False, True):
+    for mode in ("safe", "programmed"):
+        t0 = time.perf_counter(); plan(tp, s, j, m, mode=mode, jerk=jerk); t1 = time.perf_counter()
+        plan(tp, s, j, m, mode=mode, jerk=jerk); t2 = time.perf_counter()
+        print((t1 - t0) - (t2 - t1))
+"""
+
+
+def bench_compile():
+    """numba's one-time cost in a fresh process: (first call - second call) of the four
+    laws (safe, programmed, with and without jerk), summed, with an empty cache and with
+    this install's cache."""
+    code = _COMPILE.format(bench=os.path.dirname(os.path.abspath(__file__)))
+    out = {}
+    with tempfile.TemporaryDirectory() as cache:
+        for label, env in (("empty cache (compile)", dict(os.environ, NUMBA_CACHE_DIR=cache)),
+                           ("cache filled (load)", dict(os.environ, NUMBA_CACHE_DIR=cache))):
+            r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                               env=env, cwd=ROOT, check=True)
+            out[label] = sum(float(x) for x in r.stdout.split())
+    print()
+    print("numba's one-time cost in a fresh process (first call - second call, 4 laws):")
+    for label, t in out.items():
+        print(f"  {label}: {t:.2f} s")
+    return out
 
 
 def bench_toppra(repeat, grid=2000):
@@ -133,8 +220,8 @@ def bench_toppra(repeat, grid=2000):
                     discretization_scheme=tcons.DiscretizationType.Interpolation)]
         return talgo.TOPPRA(cons, path, gridpoints=samples.s).compute_trajectory(0.0, 0.0)
 
-    t_toppra, c_toppra, traj, load_t = median_time(run_toppra, repeat)
-    t_ours, c_ours, p, load_o = median_time(lambda: plan(tp, samples, joints, m, mode="safe"),
+    t_toppra, c_toppra, traj, load_t, *_ = median_time(run_toppra, repeat)
+    t_ours, c_ours, p, load_o, *_ = median_time(lambda: plan(tp, samples, joints, m, mode="safe"),
                                             max(repeat, 5))
     print()
     from importlib.metadata import version
@@ -160,8 +247,11 @@ def main():
           f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs")
     ap.add_argument("--samples", type=int, nargs="+", default=[1_000_000, 10_000_000])
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--no-baseline", action="store_true",
+                    help="do not measure the numpy law (from git) beside the compiled one")
     args = ap.parse_args()
-    rows = bench_plan(args.samples, args.repeat)
+    rows = bench_plan(args.samples, args.repeat, not args.no_baseline)
+    bench_compile()
     wall_pt, cpu_pt = bench_toppra(args.repeat)
     print()
     print("toppra's time per grid point (smooth path) against orthopost's per sample (HSM):")
