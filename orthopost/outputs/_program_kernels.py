@@ -20,6 +20,7 @@ segments are the row-major packs of :class:`~orthopost.outputs.replay.PathGeomet
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -45,9 +46,9 @@ def inline(fn):
 @inline
 def _fmax(x, y):
     """``np.maximum`` of two floats (NaN if either is NaN)."""
-    if x != x or y != y:
+    if math.isnan(x) or math.isnan(y):
         return math.nan
-    return x if x >= y else y
+    return max(x, y)
 
 
 @inline
@@ -76,7 +77,7 @@ def block_points(R, mv, L, two_step, nb):
         d0, d1, d2 = b0 - a0, b1 - a1, b2 - a2
         x = math.ceil(math.sqrt(d0 * d0 + d1 * d1 + d2 * d2) / two_step)
         n = 2 * np.int64(x) + 1 if oka and okb and math.isfinite(x) else 3
-        nb[i] = n if n > 3 else 3
+        nb[i] = max(n, 3)
 
 
 @kernel
@@ -128,8 +129,8 @@ def point_distance(kind, line_pack, arc_pack, L, R, a, b, lam, seg, hint, has_hi
     mid = (hint if has_hint else 0.5) * sweep
     x = raw - mid
     theta = mid + (x - _TWO_PI * np.rint(x * _INV_TWO_PI))
-    lo = sweep if sweep < 0.0 else 0.0
-    hi = sweep if sweep > 0.0 else 0.0
+    lo = min(sweep, 0.0)
+    hi = max(sweep, 0.0)
     h2 = X * X + Y * Y
     inside = h2 > 0.0
     if theta < lo:
@@ -255,8 +256,7 @@ def _check_block(kind, line_pack, arc_pack, L, R, cand_seg, cand_u, s, psi, tol,
         d = _cand_point(kind, line_pack, arc_pack, L, R, cand_seg, cand_u, a, b, lam)
         if not d <= budget:
             return False, d, budget
-        if d > worst:
-            worst = d
+        worst = max(worst, d)
     return True, worst, budget
 
 
@@ -284,13 +284,12 @@ def greedy(kind, line_pack, arc_pack, L, R, cand_seg, cand_u, s, psi, tol, rb,
         while end - cur > 1:
             rem = end - cur
             if fresh:
-                t = guess if guess > 2 else 2
+                t = max(guess, 2)
             elif hi < 0:
-                t = lo + (lo // 2 if lo // 2 > 1 else 1)
+                t = lo + max(lo // 2, 1)
             else:
                 t = (lo + hi) // 2
-            if t > rem:
-                t = rem
+            t = min(t, rem)
             a, b = cur, cur + t
             mid = _cand_point(kind, line_pack, arc_pack, L, R, cand_seg, cand_u, a, b, 0.5)
             good = mid <= tol - rb * _fmax(psi[a], psi[b])
@@ -302,8 +301,7 @@ def greedy(kind, line_pack, arc_pack, L, R, cand_seg, cand_u, s, psi, tol, rb,
                     rec_dev[a] = worst
                     rec_bud[a] = budget
             if good:
-                if t > lo:
-                    lo = t
+                lo = max(lo, t)
             else:
                 hi = t
             fresh = False
@@ -342,7 +340,7 @@ def replay_blocks(kind, line_pack, arc_pack, L, R, mv, nb, tb, te, mv_run, key_s
             lam = (j + 0.5) / n
             tq = tb[i] + lam * span
             x = tq + shift
-            if j == 0 or x != x:
+            if j == 0 or math.isnan(x):
                 raw = np.searchsorted(key_seg, x)
             else:  # the times grow along the block: advance from the last point's place
                 while raw < nk and key_seg[raw] < x:
@@ -360,13 +358,13 @@ def replay_blocks(kind, line_pack, arc_pack, L, R, mv, nb, tb, te, mv_run, key_s
             d = point_distance(kind, line_pack, arc_pack, L, R, m - 1, m, lam, seg_ids[pos],
                                u, True)
             if d > near_tol:
-                p = pos - 1 if pos - 1 > lo else lo
+                p = max(pos - 1, lo)
                 d = min(d, point_distance(kind, line_pack, arc_pack, L, R, m - 1, m, lam,
                                           seg_ids[p], 1.0, True))
-                p = pos + 1 if pos + 1 < hi else hi
+                p = min(pos + 1, hi)
                 d = min(d, point_distance(kind, line_pack, arc_pack, L, R, m - 1, m, lam,
                                           seg_ids[p], 0.0, True))
-            if d > worst or d != d:
+            if d > worst or math.isnan(d):
                 worst = d
         out[i] = worst
 
@@ -396,12 +394,12 @@ def share_out(fn, n: int, weight=None) -> None:
         return
     cum = np.cumsum(w)
     cuts = [0] + [int(np.searchsorted(cum, total * k / threads)) for k in range(1, threads)]
-    cuts = sorted(set(min(max(c, 0), n) for c in cuts + [n]))
+    cuts = sorted({min(max(c, 0), n) for c in [*cuts, n]})
     if _POOL is None:
         from concurrent.futures import ThreadPoolExecutor
 
         _POOL = ThreadPoolExecutor(max_workers=2, thread_name_prefix="orthopost-program")
-    futures = [_POOL.submit(fn, i, j) for i, j in zip(cuts[:-1], cuts[1:])]
+    futures = [_POOL.submit(fn, i, j) for i, j in itertools.pairwise(cuts)]
     for f in futures:
         f.result()
 
@@ -417,7 +415,7 @@ def column_extrema(a, lo, hi, absmax):
         am = math.nan
         for i in range(a.shape[0]):
             x = a[i, j]
-            if x != x:
+            if math.isnan(x):
                 continue
             if not (x >= mn):  # (NaN at first)
                 mn = x

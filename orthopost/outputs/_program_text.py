@@ -83,7 +83,7 @@ def format_motion(cmd, g0, feed, letters, p, p10f, buf, ends, ok):
             if not (f >= 1e-4 and f < 1e10):
                 good = False
             else:
-                e = int(math.floor(math.log10(f)))
+                e = math.floor(math.log10(f))
                 for _ in range(2):  # log10 may be one off next to a power of ten
                     s = f * P10F[min(max(9 - e, 0), 22)]
                     e = e - (1 if s < 1e9 - 0.5 else 0) + (1 if s >= 1e10 - 0.5 else 0)
@@ -110,8 +110,7 @@ def format_motion(cmd, g0, feed, letters, p, p10f, buf, ends, ok):
                 buf[pos] = 45  # '-', as '%f' writes a negative value rounding to zero too
                 pos += 1
             nd = _ndigits(n)
-            if nd < p + 1:
-                nd = p + 1  # '0.0012'
+            nd = max(nd, p + 1)  # '0.0012'
             pos = _put_digits(buf, pos, n, nd, nd - p if p > 0 else 0)
         if not g0[i]:
             buf[pos] = 32

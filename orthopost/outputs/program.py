@@ -542,7 +542,9 @@ class JointProgramWriter:
     :func:`write_joint_program`'s on the whole program, however it is cut.
 
     With ``verify`` (default) every chunk's text is read back and replayed
-    against the chunk's path before it is spooled; nothing is written (the
+    against the chunk's path -- on a thread of its own, while the caller goes on
+    with the next chunk (one chunk in flight; ``close`` waits for it); nothing is
+    written (the
     summary's ``written`` is False and an error diagnostic says why) when a
     sample is unreachable, a block cannot meet the chord tolerance, a line is
     too long, or the replay finds the program off the path.  Raises
@@ -561,6 +563,7 @@ class JointProgramWriter:
         self.inputs = tuple(inputs)
         self._chord_tolerance, self._comments, self._rapids = chord_tolerance, comments, rapids
         self._verify = verify
+        self._pending = None  # the replay running on the replay thread (a Future)
         self._body: _Body | None = None
         self._spool = None
         self._spool_path = None
@@ -597,8 +600,23 @@ class JointProgramWriter:
         first_line = _HEADER_LINES + self._body.n_lines + 1
         text, _sel = self._body.chunk(chunk)
         if self._verify and self._body.unmet is None and not self._body.too_long:
-            self._replay(chunk, text, first_line)
+            self._submit_replay(chunk, text, first_line)
         self._spool.write(text.encode("utf-8"))
+
+    def _submit_replay(self, chunk, text: str, first_line: int) -> None:
+        """Replay the chunk on the replay thread, after the chunk before it (the reader's
+        state crosses chunks): while it runs, the caller goes on with the next chunk."""
+        self._wait_replay()  # at most one in flight; its failure is raised here
+        self._pending = _replay_thread().submit(self._replay, chunk, text, first_line)
+
+    def _wait_replay(self, *, quiet: bool = False) -> None:
+        pending, self._pending = self._pending, None
+        if pending is not None:
+            try:
+                pending.result()
+            except BaseException:
+                if not quiet:
+                    raise
 
     def _replay(self, chunk, text: str, first_line: int) -> None:
         from .replay import RAPID, Moves, parse_joint_program, replay
@@ -636,8 +654,10 @@ class JointProgramWriter:
             raise ValueError("JointProgramWriter: close() after close() or abort()")
         self._closed = True
         try:
+            self._wait_replay()
             return self._finish(summary, atomic_open, merge_reports)
         finally:
+            self._wait_replay(quiet=True)
             self._drop_spool()
 
     def _finish(self, summary, atomic_open, merge_reports) -> ProgramSummary:
@@ -674,6 +694,7 @@ class JointProgramWriter:
     def abort(self) -> None:
         """Drop the program: nothing is written, the target stays as it was."""
         self._closed = True
+        self._wait_replay(quiet=True)
         self._drop_spool()
 
     def _drop_spool(self):
@@ -693,6 +714,20 @@ class JointProgramWriter:
         if exc_type is not None:
             self.abort()
         return False
+
+
+_REPLAY_THREAD = None
+
+
+def _replay_thread():
+    """The one thread that replays streamed chunks (its own: the kernels' thread pool
+    only runs kernel parts, which never wait)."""
+    global _REPLAY_THREAD
+    if _REPLAY_THREAD is None:
+        from concurrent.futures import ThreadPoolExecutor
+
+        _REPLAY_THREAD = ThreadPoolExecutor(max_workers=1, thread_name_prefix="orthopost-replay")
+    return _REPLAY_THREAD
 
 
 def write_joint_program(path, result, *, chord_tolerance: float | None = None,
