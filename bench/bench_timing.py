@@ -92,9 +92,17 @@ def hsm_inputs(n_samples, machine, lines=200_000):
     return tp, samples, evaluate(samples, machine)
 
 
-def _same(p, q):
-    return all(np.array_equal(getattr(p, f), getattr(q, f), equal_nan=True)
-               for f in ("t", "speed", "rho_dot", "rho_ddot", "seg_time", "limiting"))
+def digest(p):
+    """SHA-1 of a plan's arrays (t, speed, rho_dot, rho_ddot, seg_time, limiting) and its
+    cycle time: equal digests are plans equal to the last bit."""
+    import hashlib
+
+    h = hashlib.sha1()
+    for f in ("t", "speed", "rho_dot", "rho_ddot", "seg_time", "limiting"):
+        a = np.asarray(getattr(p, f))
+        h.update(np.ascontiguousarray(a.T if a.ndim == 2 else a).tobytes())
+    h.update(repr(p.cycle_time).encode())
+    return h.hexdigest()
 
 
 def bench_plan(sizes, repeat, baseline):
@@ -125,25 +133,25 @@ def bench_plan(sizes, repeat, baseline):
             print(f"{k:>12,} {label:>14} {wall:>7.3f} {cpu:>7.3f} {user:>7.3f} {sys_:>7.3f}"
                   f" {wall / k * 1e9:>9.0f} {cpu / k * 1e9:>9.0f} {load:>5.1f}"
                   f" {peak_rss_mb():>6.0f} MB {target:>7}", flush=True)
-            return wall, cpu, p
+            bad = [d for d in p.diagnostics if d.code == "PT002"]
+            if bad:
+                print(f"  verification failures: {len(bad)} (first: {bad[0].format()})")
+            return wall, cpu, digest(p)  # the plan itself is dropped before the next row
 
-        w2, c2, p = row(f"kernels {threads} thr", lambda: plan(tp, samples, joints, m, mode="safe"))
+        w2, c2, d2 = row(f"kernels {threads} thr",
+                         lambda: plan(tp, samples, joints, m, mode="safe"))
         _jit.set_threads(1)
         try:
-            w1, c1, _ = row("kernels 1 thr", lambda: plan(tp, samples, joints, m, mode="safe"))
+            w1, c1, d1 = row("kernels 1 thr", lambda: plan(tp, samples, joints, m, mode="safe"))
         finally:
             _jit.set_threads(threads)
-        bad = [d for d in p.diagnostics if d.code == "PT002"]
-        if bad:
-            print(f"  verification failures: {len(bad)} (first: {bad[0].format()})")
         if old_plan is not None:
-            wo, co, po = row("numpy law", lambda: old_plan(tp, samples, joints, m, mode="safe"))
+            wo, co, do = row("numpy law", lambda: old_plan(tp, samples, joints, m, mode="safe"))
+            same = "bit-identical" if do == d2 == d1 else "DIFFERENT"
             print(f"  {k:,} samples: {wo / w2:.1f}x less wall, {co / c2:.1f}x less CPU than the"
-                  f" numpy law ({wo / w1:.1f}x / {co / c1:.1f}x on one thread); plans"
-                  f" {'bit-identical' if _same(p, po) else 'DIFFERENT'}")
-            del po
+                  f" numpy law ({wo / w1:.1f}x / {co / c1:.1f}x on one thread); plans {same}")
         rows.append((k, w2, c2))
-        del tp, samples, joints, p
+        tp = samples = joints = None  # free the inputs before the next size
     return rows
 
 

@@ -44,12 +44,15 @@ def split(fn, n: int, *args, grain: int = 1 << 16):
     if t <= 1 or (hasattr(fn, "py_func") and fn not in _CALLED):  # the first call compiles (or loads) on this thread
         _CALLED.add(fn)
         return [fn(0, n, *args)]
-    if _POOL is None or _POOL._max_workers < t:
+    import os
+
+    if _POOL is None or _POOL[1] < t or _POOL[2] != os.getpid():  # (a forked child has none)
         from concurrent.futures import ThreadPoolExecutor
 
-        _POOL = ThreadPoolExecutor(max_workers=t, thread_name_prefix="orthopost-timing")
+        _POOL = (ThreadPoolExecutor(max_workers=t, thread_name_prefix="orthopost-timing"), t,
+                 os.getpid())
     bounds = [n * i // t for i in range(t + 1)]
-    futures = [_POOL.submit(fn, bounds[i], bounds[i + 1], *args) for i in range(t)]
+    futures = [_POOL[0].submit(fn, bounds[i], bounds[i + 1], *args) for i in range(t)]
     return [f.result() for f in futures]
 
 #: |a| below this means the axis does not move along the path (constraints._A_TINY).

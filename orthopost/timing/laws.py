@@ -34,7 +34,7 @@ from .verify import verify
 
 __all__ = ["plan_safe", "plan_programmed"]
 
-#: Samples per chunk of the actuator rates (their temporaries stay in cache).
+#: Kept for callers that passed it: the actuator rates are one compiled pass.
 RATE_CHUNK = 32768
 
 
@@ -201,7 +201,7 @@ def _problem(toolpath, samples, machine, model, jn: Junctions):
 
     f2, fcode = segment_feed_sqr(toolpath, machine.motion.rapid_feed, machine.motion.max_feed)
 
-    # velocity and curvature caps, the terms of every sample and step (chunked);
+    # velocity and curvature caps and the curvature the samples show (one compiled pass);
     # the mean speed of a step runs along its chord: where the chord is steeper
     # than rho' at both ends (samples a hair off the smooth path), it caps both
     # ends; elsewhere the chord lies between the ends' slopes to O(ds²)
@@ -292,22 +292,6 @@ def _codes_at(idx, prob: Problem, prof, axes, caps: _Caps, x, stop):
 
 
 # -- per block and per tool -------------------------------------------------------
-def _nonzero(mask_of, n, chunk: int = RATE_CHUNK):
-    """``flatnonzero`` of a length-``n`` mask given chunk by chunk: ``mask_of(lo, hi)``."""
-    parts = [np.flatnonzero(mask_of(lo, min(lo + chunk, n))) + lo for lo in range(0, n, chunk)]
-    return np.concatenate(parts) if parts else np.zeros(0, dtype=np.int64)
-
-
-def _first_of_runs(mask, group):
-    """Index of the first True of ``mask`` in each run of equal ``group`` (sorted), and its
-    group; ``mask`` may also be the indices of its True entries (sorted)."""
-    idx = mask if mask.dtype != bool else np.flatnonzero(mask)
-    g = group[idx]
-    first = np.ones(len(idx), dtype=bool)
-    first[1:] = g[1:] != g[:-1]
-    return idx[first], g[first]
-
-
 def _per_segment(toolpath, samples, x, prof, free_sqr, v=None, ds=None):
     """Per segment: peak planned speed (mm/s), the sample where it is reached
     (-1 if none), and whether it is a one-step move between stops.  ``v`` =
@@ -407,8 +391,9 @@ def _actuator_rates(act: _Actuators, jn: Junctions, x, dt, v=None, chunk: int = 
     ``a u + b x`` of the steps meeting at a sample; at a blended junction the
     direction change ``(a_out - a_in) x / ds_mean`` is added to their mean
     (the junction model of :mod:`orthopost.timing.corners`).  ``v`` (n,) is
-    ``sqrt(x)`` if the caller has it.  Computed ``chunk`` samples at a time
-    (cache-resident temporaries); the junctions are patched afterwards.
+    ``sqrt(x)`` if the caller has it.  One compiled pass over the samples (both
+    cores, ``timing._kernels.rates_range``; ``chunk`` is ignored); the junctions are
+    patched afterwards.
     ``out``: two (3, n) float64 buffers to write rho_dot and rho_ddot into.
     """
     v = np.sqrt(x) if v is None else v

@@ -112,18 +112,21 @@ one-step move between two stops) is run as accelerate-(cruise)-decelerate:
 ``dt = 2 sqrt(ds / a)`` or, if its speed cap ``v_c`` is lower,
 ``ds / v_c + v_c / a``.
 
-Chunks
-------
-Every loop runs over chunks of :data:`PLAN_CHUNK` samples, so that its
-temporaries stay in the L2 cache and no full-length temporary is ever made;
-only the iterates (``x``, ``x_hat``, ``acc``, ``dec``, ``dt``) are full
-length.  The cumulative sums and minima of (2) and (3) carry their running
-value into the next chunk by adding it to (comparing it with) the chunk's
-first element, which is exactly the sequential arithmetic of the whole-array
-form, and the stretch times are summed in order the same way: the result is
-the same to the last bit whatever the chunk size.  The backward result lives
-in the ``dt`` buffer until the forward pass's step times replace it (one chunk
-behind), and ``G`` in ``x`` until ``x`` replaces it.
+Compiled loops
+--------------
+Each pass is one compiled loop (:mod:`orthopost.timing._kernels`, numba): the
+cumulative sums and minima of (2) and (3) are the sequential recurrences, in
+order, so the result is the same to the last bit as the numpy ``cumsum`` /
+``minimum.accumulate`` form they replaced (tests/timing/test_kernels.py).  An
+iterate is four loops over the samples: the estimate; every step's bounds
+(on both cores: each step is independent), with the acceleration terms derived
+from ``rho'``, ``rho''`` and the chords on the way instead of read from stored
+rows (:class:`~orthopost.timing.constraints.LazyTerms`); ``G`` forward and the
+backward pass; the forward pass with the step times and the stretch sums.  Only
+``x``, ``x_hat`` and ``dt`` of an iterate are full length (one (3, n) block;
+``G`` lives in ``x`` and the backward result in ``dt`` until they are
+replaced), and the step bounds are shared: those of the result are evaluated
+again at its estimate on the stretches it took from an earlier iterate.
 
 Units: mm, s; ``*_sqr`` is mm²/s²; accelerations mm/s².
 """

@@ -60,85 +60,8 @@ def finite_differences(rho: np.ndarray, dt: np.ndarray):
     return vel, acc, jerk
 
 
-#: Samples per chunk of the verification scan: its (3, CHUNK) temporaries
-#: stay in the L2 cache, and no full-length rate array is ever allocated.
+#: Kept for callers that passed it: the compiled scan needs no chunks.
 CHUNK = 32768
-
-
-def _chunk_rates(rho: np.ndarray, dt: np.ndarray, lo: int, hi: int):
-    """The rates of :func:`finite_differences` on samples / steps ``lo .. hi-1`` only.
-
-    Returns ``vel``, ``acc``, ``jerk`` of shapes (q, hs), (q, hi - lo), (q, hs)
-    with ``hs = min(hi, n - 1) - lo`` (entry ``c`` is step / sample ``lo + c``),
-    elementwise the same arithmetic as :func:`finite_differences`.
-    """
-    q, n = rho.shape
-    a0 = max(lo - 1, 0)  # rho samples a0 .. b0-1: one before, two after the chunk
-    b0 = min(hi + 2, n)
-    vel_x = np.diff(rho[:, a0:b0], axis=1)
-    vel_x /= dt[a0:b0 - 1]  # steps a0 .. b0-2
-    hs = min(hi, n - 1) - lo
-    vel = vel_x[:, lo - a0:lo - a0 + hs]
-    # acceleration at samples k in [k0, k1) (0 at both ends of the path)
-    acc_x = np.zeros((q, min(hi + 1, n) - lo))  # samples lo .. hi (one extra for the jerk)
-    k0, k1 = max(lo, 1), min(hi + 1, n - 1)
-    if k1 > k0:
-        tau = dt[k0 - 1:k1 - 1] + dt[k0:k1]
-        tau *= 0.5
-        d = np.subtract(vel_x[:, k0 - a0:k1 - a0], vel_x[:, k0 - 1 - a0:k1 - 1 - a0])
-        np.divide(d, tau, out=acc_x[:, k0 - lo:k1 - lo])
-    acc = acc_x[:, :hi - lo]
-    jerk = np.zeros((q, max(hs, 0)))
-    j0, j1 = max(lo, 1), min(hi, n - 2)  # jerk on steps 1 .. n-3
-    if j1 > j0:
-        d = np.subtract(acc_x[:, j0 + 1 - lo:j1 + 1 - lo], acc_x[:, j0 - lo:j1 - lo])
-        np.divide(d, (dt[j0 - 1:j1 - 1] + dt[j0:j1] + dt[j0 + 1:j1 + 1]) / 3.0,
-                  out=jerk[:, j0 - lo:j1 - lo])
-    return vel, acc, jerk
-
-
-class _Scan:
-    """Running peak utilisation and the entries beyond the limit of one rate.
-
-    NaN (unreachable samples) counts as no violation.
-    """
-
-    def __init__(self, lim: np.ndarray, limit: float):
-        self.lim, self.limit = lim, limit
-        self.peak = np.full(len(lim), -np.inf)
-        self.idx, self.axis, self.util, self.value = [], [], [], []
-
-    def add(self, rate: np.ndarray, offset: int):
-        """Scan ``rate`` (q, k), whose column ``c`` is entry ``offset + c``."""
-        if rate.shape[1] == 0:
-            return
-        bad = np.zeros(rate.shape[1], dtype=bool)
-        r = np.empty(rate.shape[1])
-        for i in range(rate.shape[0]):
-            np.abs(rate[i], out=r)
-            self.peak[i] = np.fmax(self.peak[i], np.fmax.reduce(r))
-            bad |= r > self.lim[i] * self.limit
-        idx = np.flatnonzero(bad)
-        if idx.size:
-            value = np.abs(rate[:, idx])
-            util = value / self.lim[:, None]
-            axis = np.argmax(np.where(np.isfinite(util), util, -np.inf), axis=0)
-            cols = np.arange(len(idx))
-            self.idx.append(idx + offset)
-            self.axis.append(axis)
-            self.util.append(util[axis, cols])
-            self.value.append(value[axis, cols])
-
-    def result(self):
-        """``peak`` (q,) (rate / limit), and over the bad entries: ``idx``,
-        their worst ``axis``, its utilisation and the rate's magnitude."""
-        peak = self.peak / self.lim
-        peak = np.where(np.isfinite(peak), peak, 0.0)
-        if not self.idx:
-            e = np.zeros(0)
-            return peak, np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), e, e
-        return (peak, np.concatenate(self.idx), np.concatenate(self.axis),
-                np.concatenate(self.util), np.concatenate(self.value))
 
 
 def scan_rates(rho: np.ndarray, dt: np.ndarray, limits, limit: float, chunk: int = CHUNK,
@@ -160,9 +83,11 @@ def scan_rates(rho: np.ndarray, dt: np.ndarray, limits, limit: float, chunk: int
 
     Returns
     -------
-    For velocity, acceleration and jerk (in that order) the tuple of
-    :meth:`_Scan.result`: indices are steps (velocity, jerk) or samples
-    (acceleration), as in :func:`finite_differences`.
+    For velocity, acceleration and jerk (in that order) a tuple ``(peak, idx, axis,
+    util, value)``: ``peak`` (q,) the largest |rate| / limit (0 where none is finite),
+    and over the entries beyond the limit (any axis; NaN is none), their index (steps
+    for velocity and jerk, samples for acceleration, as in :func:`finite_differences`),
+    worst axis, its |rate| / limit and |rate|.
     """
     from . import _kernels as K
 
