@@ -450,3 +450,26 @@ def merge_pieces_rows(a, b, from_new, start, stop, out):
             for j in range(out.shape[1]):
                 out[o, j] = src[i, j]
             o += 1
+
+
+@kernel
+def feed_ratios(drho, dur, feed, slack, vmax, limit, util, over):
+    """Velocity check of the feed blocks ``feed`` (indices into ``drho`` (b, 3) mm and
+    ``dur`` (b,) s): each actuator's slope less the words' rounding ``slack`` (mm), over
+    its limit ``vmax`` (3,) mm/s.  ``util`` (3,): the largest ratio per actuator (NaN
+    propagates); ``over``: the positions in ``feed`` of the blocks whose largest ratio
+    exceeds ``limit``; returns their count."""
+    for j in range(3):
+        util[j] = -math.inf
+    m = 0
+    for i in range(feed.shape[0]):
+        k = feed[i]
+        row = -math.inf
+        for j in range(3):
+            r = _fmax(abs(drho[k, j]) - slack, 0.0) / dur[k] / vmax[j]
+            util[j] = _fmax(util[j], r)
+            row = _fmax(row, r)
+        if row > limit:
+            over[m] = i
+            m += 1
+    return m

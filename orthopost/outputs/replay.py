@@ -895,14 +895,20 @@ def replay(moves: Moves, result, *, chord_tolerance: float | None = None,
     feed = np.flatnonzero(kind == FEED)
     util = np.zeros(3)
     if len(feed):
+        from . import _program_kernels as K
+
         slack = 10.0 ** -prec
-        rate = np.maximum(np.abs(drho[feed]) - slack, 0.0) / dur[feed, None]
-        ratio = rate / vmax
-        util = ratio.max(axis=0)
-        over = np.flatnonzero(_row_max(ratio) > 1.0 + tolerances.LIMIT_RTOL)
+        over = np.empty(len(feed), np.int64)
+        n_over = K.feed_ratios(drho, dur, feed.astype(np.int64), slack,
+                               np.asarray(vmax, np.float64), 1.0 + tolerances.LIMIT_RTOL, util,
+                               over)
+        over = over[:n_over]
         if len(over):
-            k = over[np.argmax(_row_max(ratio[over]))]
-            tallies["PT004"] = (len(over), float(ratio[k].max()), int(moves.line[feed[k]]) or None)
+            fo = feed[over]
+            ratio = np.maximum(np.abs(drho[fo]) - slack, 0.0) / dur[fo, None] / vmax
+            k = over[np.argmax(_row_max(ratio))]
+            ratio = np.maximum(np.abs(drho[feed[k]]) - slack, 0.0) / dur[feed[k]] / vmax
+            tallies["PT004"] = (len(over), float(ratio.max()), int(moves.line[feed[k]]) or None)
             diags.append(_tally_diagnostic("PT004", tallies["PT004"], tol, src))
 
     # association of blocks with segments: runs of timed / untimed moves on both sides

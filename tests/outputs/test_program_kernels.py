@@ -172,3 +172,19 @@ def test_two_threads_give_what_one_gives(mixed, monkeypatch):
     assert one[1] == two[1]
     np.testing.assert_array_equal(one[2].deviation, two[2].deviation)
     assert one[2].max_deviation == two[2].max_deviation > 0
+
+
+def test_feed_ratios_against_numpy():
+    rng = np.random.default_rng(11)
+    b = 3000
+    drho = rng.normal(size=(b, 3)) * 0.5
+    dur = rng.uniform(1e-4, 1e-2, b)
+    vmax = np.array([500.0, 600.0, 700.0])
+    feed = np.flatnonzero(rng.random(b) < 0.8).astype(np.int64)
+    util, over = np.zeros(3), np.empty(len(feed), np.int64)
+    n = K.feed_ratios(drho, dur, feed, 1e-4, vmax, 1.0 + 1e-9, util, over)
+    ratio = np.maximum(np.abs(drho[feed]) - 1e-4, 0.0) / dur[feed, None] / vmax
+    np.testing.assert_array_equal(util, ratio.max(axis=0))
+    want = np.flatnonzero(ratio.max(axis=1) > 1.0 + 1e-9)
+    assert 0 < len(want) < len(feed)
+    np.testing.assert_array_equal(over[:n], want)
