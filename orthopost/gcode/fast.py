@@ -40,6 +40,11 @@ The subset (everything else returns ``None``):
   of a tolerance (arc radius checks, R arcs near a half circle) also return
   ``None``, because numpy's and ``math``'s ``hypot`` may differ by one ulp.
 
+:func:`read_piece` reads a program in pieces of whole lines with the same code,
+from a :class:`PieceState` (modal state and position) to the next; the pieces'
+arrays concatenate to the whole read's (a building block for streaming; not
+used by the pipeline yet).
+
 The general interpreter is the reference: every rule here mirrors a line of
 :mod:`.motion` (``execute``, ``_motion``, ``_arc``, ``_arc_r``), and
 ``tests/gcode/test_fast*.py`` check both give identical toolpaths.
