@@ -149,42 +149,38 @@ def line_bound(p: int) -> int:
 
 
 @inline
-def _number(buf, i, stop):
-    """Read ``-?(\\d+\\.?\\d*|\\.\\d+)`` at ``buf[i:stop]`` (the whole token).
+def _scan_number(buf, i):
+    """Read ``-?(\\d+\\.?\\d*|\\.\\d+)`` from ``buf[i:]`` up to the next space or newline.
 
-    Returns (value, ok): ok False when the token is not such a number or has more
-    than 15 digits or 22 decimals (then ``float`` may round otherwise than
-    ``digits / 10**decimals``)."""
-    neg = False
-    if i < stop and buf[i] == 45:
-        neg = True
+    Returns (value, ok, stop): ``stop`` where the scan ended; ok False when the token is
+    not such a number or has more than 15 digits or 22 decimals (then ``float`` may
+    round otherwise than ``digits / 10**decimals``)."""
+    neg = buf[i] == 45
+    if neg:
         i += 1
     m = np.int64(0)
     nd = 0
     nfrac = 0
     point = False
-    any_int = False
-    any_frac = False
-    while i < stop:
+    while True:
         c = buf[i]
-        if c >= 48 and c <= 57:
+        if c == 32 or c == 10:
+            break
+        if 48 <= c <= 57:
             if nd < 16:
                 m = m * 10 + (c - 48)
             nd += 1
             if point:
                 nfrac += 1
-                any_frac = True
-            else:
-                any_int = True
         elif c == 46 and not point:
             point = True
         else:
-            return 0.0, False
+            return 0.0, False, i
         i += 1
-    if not (any_int or any_frac) or nd > 15 or nfrac > 22:
-        return 0.0, False
+    if nd == 0 or nd > 15 or nfrac > 22:
+        return 0.0, False, i
     v = m / P10F[nfrac] if nfrac else float(m)
-    return (-v if neg else v), True
+    return (-v if neg else v), True, i
 
 
 @kernel
@@ -193,7 +189,7 @@ def read_plain(buf, letters, line_start, rows, vals):
 
     Plain lines are exactly ``[N<digits> ]G1 <a><num> <b><num> <c><num> F<num>`` with
     F > 0, and ``[N<digits> ]G0 <a><num> <b><num> <c><num>`` (single spaces, nothing
-    else; ``num`` as :func:`_number` reads it).
+    else; ``num`` as :func:`_scan_number` reads it).
 
     buf : (n,) uint8, the text, its last byte ``\\n``; letters : (3,) uint8.
     Fills ``line_start`` (lines + 1,) int64 with each line's first byte (the last
@@ -206,36 +202,31 @@ def read_plain(buf, letters, line_start, rows, vals):
     i = 0
     while i < n:
         line_start[line] = i
-        e = i
-        while buf[e] != 10:
-            e += 1
-        # [N<digits> ]
-        j = i
-        if buf[j] == 78:
+        good = True
+        j = i  # every test reads one byte and never past a newline: the scan stays in buf
+        if buf[j] == 78:  # N<digits><space>
             j += 1
             d0 = j
-            while j < e and buf[j] >= 48 and buf[j] <= 57:
+            while 48 <= buf[j] <= 57:
                 j += 1
-            if j == d0 or j >= e or buf[j] != 32:
-                j = -1
-            else:
-                j += 1
-        good = j >= 0 and j + 2 < e and buf[j] == 71 and buf[j + 2] == 32 and (
-            buf[j + 1] == 48 or buf[j + 1] == 49)
+            good = j > d0 and buf[j] == 32
+            j += 1 if good else 0
+        good = good and buf[j] == 71 and (buf[j + 1] == 48 or buf[j + 1] == 49) and (
+            buf[j + 2] == 32)
+        e = j if good else i  # (where a failed line's scan for its newline starts)
         if good:
             feed = buf[j + 1] == 49
             nw = 4 if feed else 3
             t = j + 3
             for w in range(nw):
-                stop = t
-                while stop < e and buf[stop] != 32:
-                    stop += 1
                 letter = letters[w] if w < 3 else 70
-                if stop - t < 2 or buf[t] != letter or (w == nw - 1) != (stop == e):
+                if buf[t] != letter:
                     good = False
+                    e = t
                     break
-                v, okv = _number(buf, t + 1, stop)
-                if not okv:
+                v, okv, stop = _scan_number(buf, t + 1)
+                e = stop
+                if not okv or buf[stop] != (10 if w == nw - 1 else 32):
                     good = False
                     break
                 vals[k, w] = v
@@ -247,6 +238,9 @@ def read_plain(buf, letters, line_start, rows, vals):
         if good:
             rows[k] = line
             k += 1
+        else:
+            while buf[e] != 10:
+                e += 1
         line += 1
         i = e + 1
     line_start[line] = n
