@@ -15,9 +15,12 @@ Local pool
     one thread per worker (the environment variables of :data:`THREAD_VARS`,
     inherited by the spawned process before it imports numpy or numba, and
     :func:`orthopost._jit.set_threads` ``(1)``).  The parent hands out one file at a time and watches the
-    clock: a worker that overruns ``timeout`` is terminated and replaced, and
+    clock: a worker that overruns ``timeout`` (counted from when it starts the
+    file, so a fresh worker's start-up is not the file's) is terminated and replaced, and
     a worker that dies (segfault, out-of-memory kill) is replaced; in both
-    cases its file is reported and the batch goes on.
+    cases its file is reported and the batch goes on.  A worker whose resident
+    memory after a file exceeds ``worker_memory`` is replaced too, so that
+    memory a run leaves behind cannot add up over thousands of files.
 
 Dask
     With ``scheduler="tcp://host:port"`` the files are mapped over a running
@@ -67,9 +70,12 @@ class BatchOptions:
     machine_file: str | None = None
     options: object = None  # pipeline.Options; None = defaults
     post_dir: str | None = None
-    timeout: float | None = None  # s per file
+    timeout: float | None = None  # s per file, from when its worker starts it
     jobs: int = 0  # 0 = os.cpu_count()
     scheduler: str | None = None  # tcp://host:port for Dask
+    #: MB: a local worker whose resident memory after a file exceeds this is replaced by a
+    #: fresh one before its next file (0 = never); a guard against memory a run leaves behind
+    worker_memory: float = 4096.0
     #: the function a worker runs per file, ``runner(path, options) -> report``; must be
     #: importable by module and name (spawned workers unpickle it); tests inject faults here
     runner: object = None
@@ -176,8 +182,19 @@ def _failed(path: str, code: str, message: str) -> dict:
 # -- local pool --------------------------------------------------------------------
 
 def _worker(conn, bo):
+    """A local worker: pin the thread pools, import what a file needs, then run files as
+    they come.  Messages back: ``(index, None, 0)`` as a file starts (its time limit
+    counts from there, not from the worker's start-up) and ``(index, report, MB resident)``
+    when it is done."""
     for var in THREAD_VARS:
         os.environ[var] = "1"
+    try:
+        from . import api  # noqa: F401  (start-up, outside the first file's time limit)
+        from ._jit import set_threads
+
+        set_threads(1)
+    except Exception:  # reported per file by _run_one
+        pass
     while True:
         try:
             msg = conn.recv()
@@ -186,7 +203,18 @@ def _worker(conn, bo):
         if msg is None:
             return
         index, path = msg
-        conn.send((index, _run_one(path, bo)))
+        conn.send((index, None, 0.0))
+        report = _run_one(path, bo)
+        conn.send((index, report, _resident_mb()))
+
+
+def _resident_mb() -> float:
+    """This process's resident memory now, MB (0 where /proc is not there)."""
+    try:
+        with open("/proc/self/status") as f:
+            return next(int(line.split()[1]) for line in f if line.startswith("VmRSS:")) / 1024.0
+    except (OSError, StopIteration, ValueError):
+        return 0.0
 
 
 class _Slot:
@@ -219,9 +247,14 @@ def _slot_outcome(s: _Slot, ready, now: float, bo: BatchOptions):
     path = s.task[1]
     if s.conn in ready:
         try:
-            return s.conn.recv()[1], False
+            _, report, resident = s.conn.recv()
         except (EOFError, OSError):
             pass
+        else:
+            if report is None:  # the worker starts the file: its time limit starts now
+                s.started = now
+                return None, False
+            return report, bool(bo.worker_memory) and resident > bo.worker_memory
     if s.conn in ready or s.proc.sentinel in ready:
         s.proc.join(5)
         return _failed(path, "RN002", f"worker process died (exit code {s.proc.exitcode})"), True

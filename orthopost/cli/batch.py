@@ -20,7 +20,8 @@ from ._run import exit_code, make_options, pipeline_options, report_options, wri
               help="Write each passing file's joint-space program into this folder, as "
                    "<stem>.joints.ngc (streamed, like 'orthopost post').")
 @click.option("--timeout", type=click.FloatRange(min=0.001), default=None,
-              help="Time limit per file, s (the file is then reported and the batch goes on).")
+              help="Time limit per file, s, from when its worker starts it (the file is then "
+                   "reported and the batch goes on).")
 @machine_option
 @pipeline_options
 @report_options

@@ -59,3 +59,8 @@ def whole_file_peak_probe(path, bo):
     report = file_report(run(path, None, bo.options))
     report["peak_mb"] = _vmhwm_mb()
     return report
+
+
+def pid_probe(path, bo):
+    """Which worker process ran the file."""
+    return {"file": path, "verdict": "pass", "pid": os.getpid()}

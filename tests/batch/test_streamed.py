@@ -14,7 +14,7 @@ from click.testing import CliRunner
 from orthopost.batch import THREAD_VARS, BatchOptions, run_batch
 from orthopost.cli import main
 from orthopost.pipeline import Options
-from tests.batch.faults import peak_probe, threads_probe, whole_file_peak_probe
+from tests.batch.faults import peak_probe, pid_probe, threads_probe, whole_file_peak_probe
 from tests.conftest import SAMPLES, gen_hsm
 
 #: a gen_hsm program this long at --max-step 0.02 has ~300 k samples: two chunks of the
@@ -148,6 +148,17 @@ def test_local_workers_run_one_thread_each(monkeypatch, tmp_path):
         assert r["numba"] == 1 and r["numba_new_thread"] == 1 and r["numba_max"] == 1, r
         assert r["env"] == {v: "1" for v in THREAD_VARS}, r
     assert not any(v in os.environ for v in THREAD_VARS)
+
+
+def test_a_worker_over_its_memory_limit_is_replaced(tmp_path):
+    """A worker whose resident memory after a file exceeds worker_memory (MB) is replaced
+    before the next file; with 0 one worker runs every file."""
+    files = [str(tmp_path / f"f{i}.ngc") for i in range(3)]  # the probe does not read them
+    every = run_batch(files, BatchOptions(jobs=1, runner=pid_probe, worker_memory=1e-3))
+    assert len({r["pid"] for r in every}) == 3
+    never = run_batch(files, BatchOptions(jobs=1, runner=pid_probe, worker_memory=0))
+    assert len({r["pid"] for r in never}) == 1
+    assert [r["file"] for r in every] == [r["file"] for r in never] == files
 
 
 @pytest.mark.slow
