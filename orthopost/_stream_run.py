@@ -26,6 +26,13 @@ from .timing.plan import Plan, ToolTime, Utilisation
 __all__ = ["run_chunks", "prefetched", "stream_toolpath", "certain_stops", "planning_windows",
            "braking_length", "STOP_MARGIN", "BRAKING_SAFETY"]
 
+#: with ``Options.prefetch``, also densify and evaluate the next window on a thread of its
+#: own while the time law and the checks run.  Off: on the busy 2-core machine it cost
+#: 0.5-0.9 s more system CPU and ~150 MB more peak memory per 2.5 M samples, and no wall
+#: time could be shown to be won (docs/performance.md); `orthopost check` on two idle
+#: cores is where it could pay
+WINDOW_THREAD = False
+
 #: whole moves kept on the far side of an exact stop that bounds a planning window
 STOP_MARGIN = 2
 
@@ -247,20 +254,33 @@ class _Carry:
     dt_tail: np.ndarray | None = None  # (k-1,) s, motion time of the steps between them
 
 
-def _window_chunk(tp: Toolpath, cum, a, b, wa, wb, machine, options, carry: _Carry):
-    """Plan the window [wa, wb) and cut chunk [a, b) out of it (module docstring).
+def _sampled_windows(tp: Toolpath, windows, machine, options):
+    """Densify and kinematics of every planning window in turn: yields ``(tp_w, smp_w, j_w)``.
 
-    Returns the chunk Result (checks not yet run), the window's plan diagnostics owned by
-    the chunk (sample indices whole-program), and the dwell of the window at each kept sample.
+    These two stages need nothing from the chunks before, so a streamed run may compute
+    them a window ahead on a thread of their own (:func:`prefetched`) while the time law
+    and the checks of the window before run.
     """
     from .densify import densify
     from .kinematics import evaluate
+
+    for wa, wb in windows:
+        tp_w = _cut_toolpath(tp, int(wa), int(wb))
+        smp_w = densify(tp_w, options.max_step, options.chord_tolerance)
+        yield tp_w, smp_w, evaluate(smp_w, machine)
+
+
+def _window_chunk(tp: Toolpath, cum, a, b, wa, wb, machine, options, carry: _Carry, sampled):
+    """Plan the window [wa, wb) and cut chunk [a, b) out of it (module docstring).
+
+    ``sampled`` is the window's ``(toolpath, samples, joints)`` (:func:`_sampled_windows`).
+    Returns the chunk Result (checks not yet run), the window's plan diagnostics owned by
+    the chunk (sample indices whole-program), and the dwell of the window at each kept sample.
+    """
     from .pipeline import Result
     from .timing import plan
 
-    tp_w = _cut_toolpath(tp, wa, wb)
-    smp_w = densify(tp_w, options.max_step, options.chord_tolerance)
-    j_w = evaluate(smp_w, machine)
+    tp_w, smp_w, j_w = sampled
     p_w = plan(tp_w, smp_w, j_w, machine, mode=options.feed_mode, jerk=options.jerk)
     a_w, b_w = a - wa, b - wa
     f_w, l_w = sample_bounds(smp_w.seg_count, a_w, b_w)
@@ -384,73 +404,80 @@ def stream_toolpath(toolpath: Toolpath, machine, options):
     peaks = [np.zeros(3), np.zeros(3), np.zeros(3)]
     jerk_checked = False
     best_margin = None  # the smallest WS001 margin of the chunks so far (mm)
-    for (a, b), (wa, wb) in zip(zip(edges[:-1], edges[1:]), windows):
-        a, b, wa, wb = int(a), int(b), int(wa), int(wb)
-        chunk, pd_samples, pd_program, dt_c, util_w = _window_chunk(
-            toolpath, cum, a, b, wa, wb, machine, options, carry)
-        if util_w is not None:
-            jerk_checked = util_w.jerk_checked
-        else:
-            peaks = None  # a law that does not verify its plan (constant feed)
-        f = chunk.span.first_sample
-        smp_c, j_c, p_c = chunk.samples, chunk.joints, chunk.plan
-        view = _check_view(smp_c, j_c, p_c, skip_first=a > 0)
-        t_arr = np.array(p_c.t)  # arrival times (t[0] of a chunk is when it starts)
-        if a:
-            t_arr[0] = carry.t
+    sampled = _sampled_windows(toolpath, windows, machine, options)
+    if options.prefetch > 0 and WINDOW_THREAD:  # densify and kinematics a window ahead
+        sampled = prefetched(sampled, 1)
+    try:
+        for (a, b), (wa, wb), window in zip(zip(edges[:-1], edges[1:]), windows, sampled):
+            a, b, wa, wb = int(a), int(b), int(wa), int(wb)
+            chunk, pd_samples, pd_program, dt_c, util_w = _window_chunk(
+                toolpath, cum, a, b, wa, wb, machine, options, carry, window)
+            del window
+            if util_w is not None:
+                jerk_checked = util_w.jerk_checked
+            else:
+                peaks = None  # a law that does not verify its plan (constant feed)
+            f = chunk.span.first_sample
+            smp_c, j_c, p_c = chunk.samples, chunk.joints, chunk.plan
+            view = _check_view(smp_c, j_c, p_c, skip_first=a > 0)
+            t_arr = np.array(p_c.t)  # arrival times (t[0] of a chunk is when it starts)
+            if a:
+                t_arr[0] = carry.t
 
-        def t_arr_of(k, t_arr=t_arr, f=f):
-            return t_arr[k - f]
-        by = f + (1 if a > 0 else 0)
-        checks = []
-        if len(view[0]):
-            found = run_checks(chunk.toolpath, *view, machine, fixtures=options.fixtures,
-                               margin=options.workspace_margin, margin_to_beat=best_margin)
-        else:  # no samples of its own (dwells only): nothing to check, as the first chunk said
-            found = tuple(CheckResult(k, titles[k], (), applicable=applicable[k]) for k in titles)
-        for c in found:
-            titles[c.name] = c.title
-            applicable[c.name] = applicable.get(c.name, False) or c.applicable
-            mine, wide = [], []
-            for d in c.diagnostics:
-                d = _shift(d, by)
-                if d.code == "WS001" and d.value is not None:
-                    best_margin = d.value if best_margin is None else min(best_margin, d.value)
-                (wide if d.code in PROGRAM_CODES or d.worst_sample is None else mine).append(d)
-            mine = cap.take(mine)
-            for d in wide:
-                if d.worst_sample is not None:
-                    times[id(d)] = float(t_arr_of(d.worst_sample))
-            keep.extend(wide)
-            check_diags.setdefault(c.name, []).extend(mine)
-            check_diags.setdefault(("wide", c.name), []).extend(wide)
-            checks.append(replace(c, diagnostics=tuple(mine)))
-        pd_samples = cap.take(pd_samples)
-        plan_diags.extend(pd_samples)
-        plan_diags.extend(cap.take(pd_program))
-        own = [*pd_samples, *(d for c in checks for d in c.diagnostics)]
-        timed = [d.with_(time=float(t_arr[d.worst_sample - f])) for d in own]
-        times.update((id(d), td.time) for d, td in zip(own, timed))
-        keep.extend(own)  # the ids above stay valid while these live
-        chunk = replace(chunk, checks=tuple(checks), plan=replace(p_c, diagnostics=tuple(pd_samples)),
-                        diagnostics=tuple(sorted(timed, key=sort_key)))
-        # summary quantities
-        _join_tool_times(tools, p_c.tool_times)
-        extrema = _merge_extrema(extrema, _extrema_of(chunk))
-        if carry.rho is not None:
-            rho = np.concatenate((carry.rho[:-1], j_c.rho))
-            dt = np.concatenate((carry.dt_tail, dt_c))
-        else:
-            rho, dt = j_c.rho, dt_c
-        if peaks is not None:
-            for i, pk in enumerate(_peaks(rho, dt, machine)):  # the stencils across the cut too
-                peaks[i] = np.fmax(peaks[i], pk)
-        carry = _Carry(s=float(smp_c.s[-1]), t=float(t_arr[-1]), end=float(p_c.cycle_time),
-                       rho=np.array(j_c.rho[-4:]), dt_tail=np.array(dt_c[-3:]))
-        del view, found, checks, smp_c, j_c, p_c, own, timed
-        yield chunk
-        del chunk
-        _release_memory(trim)
+            def t_arr_of(k, t_arr=t_arr, f=f):
+                return t_arr[k - f]
+            by = f + (1 if a > 0 else 0)
+            checks = []
+            if len(view[0]):
+                found = run_checks(chunk.toolpath, *view, machine, fixtures=options.fixtures,
+                                   margin=options.workspace_margin, margin_to_beat=best_margin)
+            else:  # no samples of its own (dwells only): nothing to check, as the first chunk said
+                found = tuple(CheckResult(k, titles[k], (), applicable=applicable[k]) for k in titles)
+            for c in found:
+                titles[c.name] = c.title
+                applicable[c.name] = applicable.get(c.name, False) or c.applicable
+                mine, wide = [], []
+                for d in c.diagnostics:
+                    d = _shift(d, by)
+                    if d.code == "WS001" and d.value is not None:
+                        best_margin = d.value if best_margin is None else min(best_margin, d.value)
+                    (wide if d.code in PROGRAM_CODES or d.worst_sample is None else mine).append(d)
+                mine = cap.take(mine)
+                for d in wide:
+                    if d.worst_sample is not None:
+                        times[id(d)] = float(t_arr_of(d.worst_sample))
+                keep.extend(wide)
+                check_diags.setdefault(c.name, []).extend(mine)
+                check_diags.setdefault(("wide", c.name), []).extend(wide)
+                checks.append(replace(c, diagnostics=tuple(mine)))
+            pd_samples = cap.take(pd_samples)
+            plan_diags.extend(pd_samples)
+            plan_diags.extend(cap.take(pd_program))
+            own = [*pd_samples, *(d for c in checks for d in c.diagnostics)]
+            timed = [d.with_(time=float(t_arr[d.worst_sample - f])) for d in own]
+            times.update((id(d), td.time) for d, td in zip(own, timed))
+            keep.extend(own)  # the ids above stay valid while these live
+            chunk = replace(chunk, checks=tuple(checks), plan=replace(p_c, diagnostics=tuple(pd_samples)),
+                            diagnostics=tuple(sorted(timed, key=sort_key)))
+            # summary quantities
+            _join_tool_times(tools, p_c.tool_times)
+            extrema = _merge_extrema(extrema, _extrema_of(chunk))
+            if carry.rho is not None:
+                rho = np.concatenate((carry.rho[:-1], j_c.rho))
+                dt = np.concatenate((carry.dt_tail, dt_c))
+            else:
+                rho, dt = j_c.rho, dt_c
+            if peaks is not None:
+                for i, pk in enumerate(_peaks(rho, dt, machine)):  # the stencils across the cut too
+                    peaks[i] = np.fmax(peaks[i], pk)
+            carry = _Carry(s=float(smp_c.s[-1]), t=float(t_arr[-1]), end=float(p_c.cycle_time),
+                           rho=np.array(j_c.rho[-4:]), dt_tail=np.array(dt_c[-3:]))
+            del view, found, checks, smp_c, j_c, p_c, own, timed
+            yield chunk
+            del chunk
+            _release_memory(trim)
+    finally:
+        sampled.close()  # ends its thread when the caller stops early
     yield _summary(toolpath, machine, options, int(cum[-1]) + 1, carry.end, tools, peaks,
                    jerk_checked, check_diags, plan_diags, applicable, titles, extrema, cap, times)
 
