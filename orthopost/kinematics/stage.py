@@ -49,10 +49,9 @@ __all__ = ["evaluate", "evaluate_points", "CHUNK"]
 #: (~10 us for four) stays below 1 ns a sample.
 CHUNK = 16384
 
+#: the (n, 3) fields that are NaN where unreachable, with det and kappa (the kernel sets them)
 _VEC_FIELDS = ("rho", "ne", "psi", "alpha", "drho_ds", "d2rho_ds2", "bar_force", "stress",
                "buckling_margin")
-#: set to NaN where unreachable, with det and kappa (the kernel does it)
-_NAN_FIELDS = _VEC_FIELDS
 
 
 def evaluate(samples, machine, *, chunk: int = CHUNK) -> JointSamples:
@@ -169,17 +168,19 @@ def _evaluate(p, tangent, curvature, machine, rotation, origin, chunk) -> JointS
     with np.errstate(invalid="ignore"):
         for lo in range(0, n, chunk):
             hi = min(lo + chunk, n)
-            out = [store[k][..., lo:hi] for k in names]
+            out = {k: store[k][..., lo:hi] for k in names}
             e = E[:, :hi - lo]
             evaluate_into(p[lo:hi], dummy if tangent is None else tangent[lo:hi],
                           dummy if curvature is None else curvature[lo:hi],
                           tangent is not None, curvature is not None,
                           frame.rot, frame.org, frame.identity,
                           c.L2, c.inv_L, c.inv_L3, c.half_force_L, c.couple, c.section, c.euler,
-                          shifts, coefs, scaled, *out, e)
-            np.arcsin(out[5], out=out[5])  # alpha
+                          shifts, coefs, scaled, *(out[k] for k in names), e)
+            # the kernel left sin(alpha) and the cubic's argument r: numpy's vectorized
+            # arcsin and arccos, then the eigenvalues, psi and kappa
+            np.arcsin(out["alpha"], out=out["alpha"])
             np.arccos(e[9], out=e[10])
-            eigen_finish(e, out[13], out[4], out[12])
+            eigen_finish(e, out["reachable"], out["psi"], out["kappa"])
 
     arrays = {name: (a.T if a.ndim == 2 else a) for name, a in store.items()}
     for a in arrays.values():
