@@ -81,16 +81,16 @@ def block_points(R, mv, L, two_step, nb):
 
 
 @kernel
-def rapid_clock(rho, vmax, cum):
-    """``cum`` (n,) s: ``cum[0] = 0``, ``cum[i + 1] = cum[i] + max_j |rho[i + 1, j] -
-    rho[i, j]| / vmax[j]``, the fastest the actuator limits allow from sample to sample
-    (``rho`` (n, 3) mm, ``vmax`` (3,) mm/s); NaN propagates as in numpy."""
+def rapid_clock(R, vmax, cum):
+    """``cum`` (n,) s: ``cum[0] = 0``, ``cum[i + 1] = cum[i] + max_j |R[j, i + 1] -
+    R[j, i]| / vmax[j]``, the fastest the actuator limits allow from sample to sample
+    (``R`` (3, n) mm, component-first; ``vmax`` (3,) mm/s); NaN propagates as in numpy."""
     acc = 0.0
     cum[0] = 0.0
-    for i in range(rho.shape[0] - 1):
-        m = abs(rho[i + 1, 0] - rho[i, 0]) / vmax[0]
-        m = _fmax(m, abs(rho[i + 1, 1] - rho[i, 1]) / vmax[1])
-        m = _fmax(m, abs(rho[i + 1, 2] - rho[i, 2]) / vmax[2])
+    for i in range(R.shape[1] - 1):
+        m = abs(R[0, i + 1] - R[0, i]) / vmax[0]
+        m = _fmax(m, abs(R[1, i + 1] - R[1, i]) / vmax[1])
+        m = _fmax(m, abs(R[2, i + 1] - R[2, i]) / vmax[2])
         acc = acc + m
         cum[i + 1] = acc
 
@@ -437,18 +437,6 @@ def merge_pieces(a, b, from_new, start, stop, out):
         src = b if from_new[t] else a
         for i in range(start[t], stop[t]):
             out[o] = src[i]
-            o += 1
-
-
-@kernel
-def merge_pieces_rows(a, b, from_new, start, stop, out):
-    """:func:`merge_pieces` of 2-D arrays, row by row."""
-    o = 0
-    for t in range(from_new.shape[0]):
-        src = b if from_new[t] else a
-        for i in range(start[t], stop[t]):
-            for j in range(out.shape[1]):
-                out[o, j] = src[i, j]
             o += 1
 
 

@@ -78,7 +78,8 @@ class _Candidates:
 
     @cached_property
     def R(self) -> np.ndarray:
-        """(3, c) float64, mm, ``rho`` component-first (for :func:`chord_distance`)."""
+        """(3, c) float64, mm, ``rho`` component-first (for the kernels; no copy when ``rho``
+        is stored column by column, as the kinematics stage and this module store it)."""
         return np.ascontiguousarray(self.rho.T)
 
     def take(self, order):
@@ -135,7 +136,7 @@ def _onto_path(c: _Candidates, result, geom: PathGeometry) -> _Candidates:
     idx, pk = idx[moved], pk[moved]
     rho, _ = inverse(pk, m.L)
     out = {f: getattr(c, f) for f in c.__dataclass_fields__}
-    out["rho"] = c.rho.copy()  # (the Result's arrays stay as they are)
+    out["rho"] = c.rho.copy(order="F")  # (the Result's arrays stay as they are; by columns)
     out["rho"][idx] = rho
     out["p_k"] = c.p_k.copy()
     out["p_k"][idx] = pk
@@ -407,11 +408,16 @@ def _merge(c: _Candidates, keep: np.ndarray, new: _Candidates) -> _Candidates:
     for f in c.__dataclass_fields__:
         a, b = getattr(c, f), getattr(new, f)
         dt = np.result_type(a, b)
-        a = np.ascontiguousarray(a, dt)
-        b = np.ascontiguousarray(b, dt)
-        out[f] = np.empty((total,) + a.shape[1:], dt)
-        (K.merge_pieces_rows if a.ndim == 2 else K.merge_pieces)(a, b, from_new, start, stop,
-                                                                 out[f])  # one compiled pass
+        if a.ndim == 2:  # column by column, stored so (``_Candidates.R`` is then a view)
+            cols = np.empty((a.shape[1], total), dt)
+            for j in range(a.shape[1]):
+                K.merge_pieces(np.ascontiguousarray(a[:, j], dt), np.ascontiguousarray(b[:, j], dt),
+                               from_new, start, stop, cols[j])
+            out[f] = cols.T
+        else:
+            out[f] = np.empty(total, dt)
+            K.merge_pieces(np.ascontiguousarray(a, dt), np.ascontiguousarray(b, dt), from_new,
+                           start, stop, out[f])  # one compiled pass
     return _Candidates(**out)
 
 
@@ -495,7 +501,7 @@ def select_points(result, chord_tolerance: float | None = None,
     if len(cand.rho) >= 2:
         cand = _onto_path(cand, result, geom)
     if start is not None and len(cand.rho):
-        rho = cand.rho.copy()  # (not the Result's own array)
+        rho = cand.rho.copy(order="F")  # (not the Result's own array; by columns)
         rho[0] = start
         cand = _Candidates(**{**{f: getattr(cand, f) for f in cand.__dataclass_fields__},
                               "rho": rho})

@@ -834,7 +834,7 @@ def _segment_windows(result, rapids_timed: bool):
         from . import _program_kernels as K
 
         cum = np.empty(len(smp))  # the fastest clock, summed over the sample steps
-        K.rapid_clock(np.ascontiguousarray(result.joints.rho, np.float64),
+        K.rapid_clock(np.ascontiguousarray(np.asarray(result.joints.rho, np.float64).T),
                       np.asarray(machine.velocity_max, np.float64), cum)
         T0 = np.where(untimed, cum[first], T0)
         T1 = np.where(untimed, cum[last], T1)

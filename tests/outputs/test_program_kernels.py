@@ -124,7 +124,7 @@ def test_rapid_clock_and_block_points_against_numpy(mixed):
     rho = np.ascontiguousarray(mixed.joints.rho)
     vmax = np.asarray(mixed.machine.velocity_max, np.float64)
     cum = np.empty(len(rho))
-    K.rapid_clock(rho, vmax, cum)
+    K.rapid_clock(np.ascontiguousarray(rho.T), vmax, cum)
     want = np.concatenate(([0.0], np.cumsum(np.max(np.abs(np.diff(rho, axis=0)) / vmax, axis=1))))
     np.testing.assert_array_equal(cum, want)
     mv = np.arange(1, len(rho), dtype=np.int64)
