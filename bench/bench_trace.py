@@ -1,20 +1,23 @@
-"""Benchmark: MCAP trace writing speed (messages/s), today's writer vs peers in the same run.
+"""Benchmark: MCAP trace writing speed, today's writer against the previous one in the same run.
 
-Peers, on the same Result:
+Peers, on the same synthetic Result (a raster at 500 mm/s, ~1 sample per ms):
 
-* **baseline** -- the writer as it was at commit ``BASELINE`` (before streaming and
-  the fused step template), loaded from git (``bench/_baseline.py``), at its default
-  zstd level 3 and at level 1;
+* **previous** -- the writer as it was at commit ``BASELINE`` (the numpy renderer, before
+  the compiled kernels, zstd level 1), loaded from git (``bench/_baseline.py``); its chunks
+  must hold the same records as today's (the script checks: only the compressed bytes
+  differ, today's zstd parameters being tuned);
 * **naive** -- what the obvious code does: ``json.dumps`` of one dict per message and
   ``mcap.writer.Writer.add_message`` per message (zstd chunks too), on the first
   ``--naive-steps`` kept samples.
 
-Today's writer is timed one-shot (``write_trace``) and streamed (``TraceWriter``
-fed ``--chunks`` slices of the Result, which must give the same bytes).  Runs are
-interleaved; figures are medians of ``--repeat`` runs: wall-clock messages/s and
-messages per CPU-second (process CPU time, all threads), and the ratios.
+Today's writer is timed one-shot (``write_trace``) and streamed (``TraceWriter`` fed
+``--chunks`` slices of the Result, which must give the same bytes), at the default trace
+rate (100 Hz: every kept sample also has a ``/tf``) and at 1 kHz.  Runs are interleaved,
+after one untimed run of each (numba's compiled kernels load once per process); figures
+are medians of ``--repeat`` runs: messages per CPU-second (process CPU time, all threads:
+the zstd workers included), CPU µs per message, messages/s wall, and the ratios.
 
-    python bench/bench_trace.py [--samples 300000] [--repeat 3] [--chunks 4]
+    python bench/bench_trace.py [--samples 1000000] [--repeat 3] [--chunks 4]
 """
 
 from __future__ import annotations
@@ -30,8 +33,8 @@ import time
 
 import numpy as np
 
-#: the trace writer before issue #6's streaming and speed work
-BASELINE = "8bdf4b0"
+#: the trace writer before its compiled kernels (numpy renderer, 4 MiB chunks, zstd 1)
+BASELINE = "5125a1f"
 
 
 def _cpu() -> float:
@@ -126,22 +129,46 @@ def naive_write(path, result, rate_hz, tf_rate_hz, limit_steps):
     return n
 
 
-def streamed_write(path, result, chunks: int):
-    """TraceWriter over ``chunks`` slices of the Result (what a streamed run hands it)."""
-    from orthopost.outputs.trace import TraceWriter
-    from orthopost.stream import slice_result, summary_of
+def slices(result, chunks: int) -> list:
+    """``chunks`` slices of the Result, what a streamed run hands the writer (made once,
+    outside the timings)."""
+    from orthopost.stream import slice_result
 
     m = len(result.toolpath)
     edges = np.unique(np.linspace(0, m, chunks + 1).round().astype(int))
-    w = TraceWriter(path, rate_hz=1000.0)
-    for a, b in zip(edges[:-1], edges[1:]):
-        w.add(slice_result(result, int(a), int(b)))
-    return w.close(summary_of(result))
+    return [slice_result(result, int(a), int(b)) for a, b in zip(edges[:-1], edges[1:])]
+
+
+def streamed_write(path, parts, summary, rate_hz: float):
+    """TraceWriter over the slices ``parts`` of a Result, closed with its ``summary``."""
+    from orthopost.outputs.trace import TraceWriter
+
+    w = TraceWriter(path, rate_hz=rate_hz)
+    for part in parts:
+        w.add(part)
+    return w.close(summary)
+
+
+def _digests(path):
+    """(SHA-256 of the file, SHA-256 of its chunks' uncompressed records in file order)."""
+    import zstandard
+    from mcap.records import Chunk
+    from mcap.stream_reader import StreamReader
+
+    with open(path, "rb") as f:
+        whole = hashlib.sha256(f.read()).hexdigest()
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for r in StreamReader(f, emit_chunks=True).records:
+            if isinstance(r, Chunk):
+                h.update(zstandard.ZstdDecompressor().decompress(r.data, max_output_size=r.uncompressed_size))
+                h.update(b"|chunk|")
+    return whole, h.hexdigest()
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--samples", type=int, default=300_000)
+    ap.add_argument("--samples", type=int, default=1_000_000)
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--chunks", type=int, default=4, help="slices the streamed writer gets")
     ap.add_argument("--naive-steps", type=int, default=20_000,
@@ -149,57 +176,65 @@ def main():
     args = ap.parse_args()
 
     import _baseline
-    from orthopost.outputs.trace import write_trace
+    from orthopost.outputs.trace import DEFAULT_RATE_HZ, write_trace
 
     base = _baseline.load(BASELINE)
     t0 = time.perf_counter()
     result = raster_result(args.samples)
     print(f"synthetic result: {len(result.samples)} samples, cycle {result.plan.cycle_time:.1f} s "
           f"(built in {time.perf_counter() - t0:.1f} s)")
+    from orthopost.outputs.trace import _whole_summary
+
+    parts, summary = slices(result, args.chunks), _whole_summary(result)
     tmp = tempfile.mkdtemp()
-    writers = {
-        "write_trace (today, one shot)": lambda p: write_trace(p, result, rate_hz=1000.0),
-        f"TraceWriter (today, {args.chunks} chunks)": lambda p: streamed_write(p, result, args.chunks),
-        f"baseline {BASELINE} (zstd 3, its default)": lambda p: base.write_trace(p, result, rate_hz=1000.0),
-        f"baseline {BASELINE} at zstd 1": lambda p: base.write_trace(p, result, rate_hz=1000.0, zstd_level=1),
-    }
-    wall = {k: [] for k in writers}
-    cpu = {k: [] for k in writers}
-    info = {}
-    for _ in range(args.repeat):
-        for name, fn in writers.items():
-            p = os.path.join(tmp, f"{len(info)}.mcap")
-            t0, c0 = time.perf_counter(), _cpu()
-            s = fn(p)
-            wall[name].append(s.message_count / (time.perf_counter() - t0))
-            cpu[name].append(s.message_count / (_cpu() - c0))
-            info[name] = (s, open(p, "rb").read())
-            os.unlink(p)
-    one, streamed = list(writers)[:2]
-    same = info[one][1] == info[streamed][1]
+    for rate in (DEFAULT_RATE_HZ, 1000.0):
+        writers = {
+            "write_trace (today, one shot)": lambda p, r=rate: write_trace(p, result, rate_hz=r),
+            f"TraceWriter (today, {args.chunks} chunks)": lambda p, r=rate: streamed_write(p, parts, summary, r),
+            f"previous {BASELINE}": lambda p, r=rate: base.write_trace(p, result, rate_hz=r),
+        }
+        wall = {k: [] for k in writers}
+        cpu = {k: [] for k in writers}
+        info = {}
+        for rep in range(args.repeat + 1):
+            for name, fn in writers.items():
+                p = os.path.join(tmp, f"{len(info)}.mcap")
+                t0, c0 = time.perf_counter(), _cpu()
+                s = fn(p)
+                dt, dc = time.perf_counter() - t0, _cpu() - c0
+                if rep:  # the first round loads the compiled kernels: untimed
+                    wall[name].append(s.message_count / dt)
+                    cpu[name].append(s.message_count / dc)
+                info[name] = (s, *_digests(p))
+                os.unlink(p)
+        one, streamed, prev = list(writers)
+        s = info[one][0]
+        print(f"\n--- trace rate {rate:g} Hz: {s.message_count} messages ({s.topic_counts['/path']} kept "
+              f"samples x 4 sample topics, {s.topic_counts['/tf']} /tf, scenes)")
+        print(f"streamed file identical to one-shot: {info[one][1] == info[streamed][1]}; "
+              f"the same messages in the same chunks as the previous writer's (uncompressed chunk "
+              f"records): {info[one][2] == info[prev][2]}; the same file bytes: {info[one][1] == info[prev][1]} "
+              "(its zstd level 1 against today's tuned parameters)")
+        print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} "
+              "(wall-clock figures suffer most from load; CPU figures less)")
+        print(f"{'writer':40s} {'msgs/CPU-s':>12s} {'CPU us/msg':>11s} {'msgs/s wall':>12s} {'MB':>6s} {'chunks':>6s}")
+        for name in writers:
+            st = info[name][0]
+            c = statistics.median(cpu[name])
+            print(f"{name:40s} {c:12,.0f} {1e6 / c:11.3f} {statistics.median(wall[name]):12,.0f} "
+                  f"{st.bytes / 1e6:6.1f} {st.chunk_count:6d}")
+        for name in (one, streamed):
+            print(f"ratio {name} / previous: CPU {statistics.median(cpu[name]) / statistics.median(cpu[prev]):.2f}x, "
+                  f"wall {statistics.median(wall[name]) / statistics.median(wall[prev]):.2f}x")
     naive = []
     for _ in range(args.repeat):
         p = os.path.join(tmp, "naive.mcap")
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), _cpu()
         n = naive_write(p, result, 1000.0, 100.0, args.naive_steps)
-        naive.append(n / (time.perf_counter() - t0))
-    s = info[one][0]
-    print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} "
-          "(wall-clock figures suffer most from load; CPU figures less)")
-    print(f"trace: {s.message_count} messages ({s.topic_counts['/path']} kept samples x 4 sample topics, "
-          f"{s.topic_counts['/tf']} /tf, scenes); streamed file identical to one-shot: {same}")
-    print(f"{'writer':44s} {'msgs/s (wall)':>14s} {'msgs/CPU-s':>12s} {'MB':>6s} {'chunks':>6s}")
-    for name in writers:
-        st = info[name][0]
-        print(f"{name:44s} {statistics.median(wall[name]):14,.0f} {statistics.median(cpu[name]):12,.0f} "
-              f"{st.bytes / 1e6:6.1f} {st.chunk_count:6d}")
-    print(f"{'naive json.dumps + Writer.add_message':44s} {statistics.median(naive):14,.0f}")
-    b3, b1 = list(writers)[2:]
-    for name in (one, streamed):
-        print(f"ratio {name} / baseline (zstd 3): wall {statistics.median(wall[name]) / statistics.median(wall[b3]):.2f}x, "
-              f"CPU {statistics.median(cpu[name]) / statistics.median(cpu[b3]):.2f}x; / baseline at zstd 1: "
-              f"CPU {statistics.median(cpu[name]) / statistics.median(cpu[b1]):.2f}x")
-    print(f"ratio today / naive (wall): {statistics.median(wall[one]) / statistics.median(naive):.1f}x")
+        naive.append(n / (_cpu() - c0))
+    print(f"\nnaive json.dumps + Writer.add_message (1 kHz, first {args.naive_steps} kept samples): "
+          f"{statistics.median(naive):,.0f} msgs/CPU-s; today at 1 kHz is "
+          f"{statistics.median(cpu[one]) / statistics.median(naive):.0f}x that")
 
 
 if __name__ == "__main__":
