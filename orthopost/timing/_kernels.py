@@ -204,6 +204,16 @@ def sample_bounds_range(lo, hi, a, b, rho, ds, v_max, a_max, is_at, chords, disc
 
 
 @kernel
+def step_bounds_ranges(starts, ends, x_hat, t_alpha, t_beta, at, l_alpha, l_beta, has_step,
+                       s_alpha, s_beta, acc, dec):
+    """:func:`step_bounds_range` of the steps ``starts[r] .. ends[r]-1`` of every range
+    ``r`` (sorted, disjoint)."""
+    for r in range(starts.shape[0]):
+        step_bounds_range(starts[r], ends[r], x_hat, t_alpha, t_beta, at, l_alpha, l_beta,
+                          has_step, s_alpha, s_beta, acc, dec)
+
+
+@kernel
 def step_bounds_range(lo, hi, x_hat, t_alpha, t_beta, at, l_alpha, l_beta, has_step,
                       s_alpha, s_beta, acc, dec):
     """Acceleration / deceleration bounds (mm/s²) of steps ``lo .. hi-1`` at the estimate

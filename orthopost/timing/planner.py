@@ -300,10 +300,9 @@ class _Bounds:
                                  self.l_beta, acc, dec)
             return
         if ranges is not None:
-            for lo, hi in zip(*ranges):
-                K.step_bounds_range(int(lo), int(hi), x_hat, self.t_alpha, self.t_beta,
-                                    self.at, self.l_alpha, self.l_beta, self.has_step,
-                                    self.s_alpha, self.s_beta, acc, dec)
+            K.step_bounds_ranges(*ranges, x_hat, self.t_alpha, self.t_beta, self.at,
+                                 self.l_alpha, self.l_beta, self.has_step, self.s_alpha,
+                                 self.s_beta, acc, dec)
             return
         if self.lazy is not None:
             K.split(K.lazy_bounds_range, len(acc), x_hat, *self.lazy, self.at, self.l_alpha,
