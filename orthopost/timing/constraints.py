@@ -492,21 +492,24 @@ def sample_bounds(a: np.ndarray, b: np.ndarray, v_max: np.ndarray, a_max: np.nda
     v_max = f64(v_max, dtype=np.float64)
     a_max = f64(a_max, dtype=np.float64)
     ds = f64(ds, dtype=np.float64)
-    vel = np.empty(n)
-    vel_axis = np.empty(n, dtype=np.int8)
-    curv = np.empty(n)
-    curv_axis = np.empty(n, dtype=np.int8)
+    from ._memory import empty
+
+    vel = empty(n)
+    vel_axis = empty(n, dtype=np.int8)
+    curv = empty(n)
+    curv_axis = empty(n, dtype=np.int8)
     chords = rho is not None and n >= 2
     discrete = chords and n >= 3
-    b_seen = np.empty((q, n)) if discrete else b
-    is_at = np.zeros(n, dtype=bool)
+    b_seen = empty((q, n)) if discrete else b
+    is_at = empty(n, dtype=bool)
+    is_at.fill(False)
     if at is not None and len(at):
         is_at[np.asarray(at)] = True
     rho_c = f64(rho, dtype=np.float64) if chords else a
     if feed is not None and n >= 2:
         f2 = np.ascontiguousarray(feed[0], dtype=np.float64)
         seg = np.ascontiguousarray(feed[1])
-        free, top = np.empty(n), np.empty(n)
+        free, top = empty(n), empty(n)
     else:
         f2, seg, free, top = np.zeros(0), np.zeros(1, dtype=np.int32), np.zeros(0), np.zeros(0)
     K.split(K.sample_bounds_range, n, a, b, rho_c, ds, v_max, a_max, is_at, chords, discrete,

@@ -30,6 +30,7 @@ from .corners import BLEND_POINTS, Junctions, blend_arc, corner_caps, find_junct
 from .plan import Constraint, Plan, ToolTime
 from .planner import PLAN_MARGIN, Problem, solve
 from .._runs import MAX_RUNS
+from ._memory import empty
 from .verify import verify
 
 __all__ = ["plan_safe", "plan_programmed"]
@@ -171,7 +172,7 @@ def _problem(toolpath, samples, machine, model, jn: Junctions):
     """The :class:`Problem` of one model, and its caps."""
     n = len(samples)
     axes = model.axes()
-    ds = np.diff(samples.s)
+    ds = np.subtract(samples.s[1:], samples.s[:-1], out=empty(n - 1))  # np.diff's arithmetic
     rho = model.rho()  # (3, n) where chords are checked, else None
     at = jn.at
     a_out, b_out = model.leaving(jn)
@@ -211,6 +212,7 @@ def _problem(toolpath, samples, machine, model, jn: Junctions):
     vel, vel_axis, b, curv, curv_axis = sb.vel, sb.vel_axis, sb.b, sb.curv, sb.curv_axis
     if rho is not None:
         model.b_seen = b  # the plan's reported rho_ddot uses what it planned with
+        model.b_seen_owned = b is not axes.b  # its own array (the rates may overwrite it)
     if len(at):  # junction samples: both sides, with what the corner leaves
         v_out, v_ax = velocity_caps(a_out, axes.v_max)
         lower = v_out < vel[at]
@@ -467,7 +469,7 @@ def _law(toolpath, samples, joints, machine, mode: str, jerk: bool = False) -> P
     seg_time = np.bincount(samples.segment[1:], weights=dt, minlength=len(toolpath))
     seg_time = seg_time[:len(toolpath)] + toolpath.dwell
 
-    speed = np.sqrt(x)
+    speed = np.sqrt(x, out=empty(len(x)))
     peak, where, one_step = _per_segment(toolpath, samples, x, prof, prob.free_sqr, speed, prob.ds)
     stop = np.zeros(len(x), dtype=bool)
     stop[jn.at[jn.stop]] = True
@@ -498,10 +500,11 @@ def _law(toolpath, samples, joints, machine, mode: str, jerk: bool = False) -> P
     n = len(x)
     spare = getattr(prof, "spare", None)
     b_seen = getattr(act, "b_seen", None)
-    out = (spare if spare is not None and spare.shape == (3, n) else np.empty((3, n)),
+    out = (spare if spare is not None and spare.shape == (3, n) else empty((3, n)),
            b_seen if isinstance(b_seen, np.ndarray) and b_seen.shape == (3, n)
-           and b_seen.base is None and b_seen is not act.b and b_seen.flags.writeable
-           and b_seen.flags.c_contiguous and not jerk else np.empty((3, n)))
+           and getattr(act, "b_seen_owned", False) and b_seen is not act.b
+           and b_seen.flags.writeable and b_seen.flags.c_contiguous and not jerk
+           else empty((3, n)))
     rho_dot, rho_ddot = _actuator_rates(act, jn, x, dt, speed, out=out)
     del out, spare, b_seen
 

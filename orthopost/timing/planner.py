@@ -137,6 +137,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._memory import empty
 from .constraints import AffineBounds, LazyTerms
 
 __all__ = ["passes", "Problem", "Profile", "solve", "step_times", "RELAX", "ITERATIONS",
@@ -343,7 +344,7 @@ class _Iterate:
     until the step times replace it).  The step bounds are shared (:func:`solve`)."""
 
     def __init__(self, n):
-        self.block = np.empty((3, n))
+        self.block = empty((3, n))
         self.x, self.x_hat, self.dt_buf = self.block
         self.dt = self.dt_buf[:n - 1]
 
@@ -373,11 +374,11 @@ def solve(problem: Problem, iterations: int = ITERATIONS, chunk: int | None = No
         z = np.zeros(0)
         return Profile(x=np.zeros(1), x_hat=np.array(top, copy=True), acc=z, dec=z, dt=z,
                        time=0.0, iterations=1)
-    stop = top <= 0.0
+    stop = np.less_equal(top, 0.0, out=empty(n, dtype=bool))
     n_regions = max(int(np.count_nonzero(stop[1:])) + 1, 1)  # a stop starts a stretch
     best_time = np.full(n_regions, np.inf)
     bounds = _Bounds(problem, n)
-    acc, dec = np.empty(n - 1), np.empty(n - 1)
+    acc, dec = empty(n - 1), empty(n - 1)
     best = _Iterate(n)
     cur = best
     spare = None
