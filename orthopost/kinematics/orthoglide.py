@@ -122,6 +122,9 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def _inverse_soa(P: np.ndarray, L: float):
     """IK on (3, c) points: returns ``rho, radicand, s`` (each (3, c), mm / mm²).
 
+    The numpy formulation of :func:`inverse`'s compiled kernel, kept as its reference
+    (tests/kinematics/test_position.py compares them bit for bit).
+
     ``s_i = sqrt(radicand_i) = rho_i - p_i`` is the carriage's lead over the
     tool along e_i (``L * n_i . e_i``); NaN where the radicand is negative.
     """
@@ -153,7 +156,9 @@ def _direct_soa(R: np.ndarray, L: float):
 
 
 def _legs_soa(P: np.ndarray, s: np.ndarray, L: float) -> np.ndarray:
-    """Leg matrix (3, 3, c): row i is n_i = (rho_i e_i - p) / L, with s = rho - p."""
+    """Leg matrix (3, 3, c): row i is n_i = (rho_i e_i - p) / L, with s = rho - p.
+
+    The numpy formulation of :func:`leg_directions`' compiled kernel (its test reference)."""
     N = np.empty((3, 3, P.shape[1]))
     inv_L = 1.0 / L
     for i in range(3):
@@ -207,9 +212,14 @@ def inverse(p, L):
     radicand : (n, 3) float, mm², ``L² - (the two other coordinates)²``: the
         IK domain margin of each leg (negative = unreachable)
     """
-    P = _soa(_vectors(p, "p"))
-    rho, rad, _ = _inverse_soa(P, _length(L))
-    return _sample_first(rho), _sample_first(rad)
+    from ._point_kernels import inverse_into
+
+    p = _vectors(p, "p")
+    L = _length(L)
+    rho, rad = np.empty(p.shape), np.empty(p.shape)
+    with np.errstate(invalid="ignore"):
+        inverse_into(p, L, rho, rad)  # _inverse_soa's operations, compiled
+    return rho, rad
 
 
 def direct(rho, L):
@@ -258,11 +268,14 @@ def leg_directions(p, rho, L):
     -------
     N : (n, 3, 3) float, row ``i`` is ``n_i`` (unit when ``rho = inverse(p)``)
     """
-    P = _soa(_vectors(p, "p"))
-    R = _soa(_vectors(rho, "rho"))
-    if P.shape != R.shape:
+    from ._point_kernels import legs_into
+
+    p, rho = _vectors(p, "p"), _vectors(rho, "rho")
+    if p.shape != rho.shape:
         raise ValueError(f"p and rho must have the same shape, got {p.shape} and {rho.shape}")
-    return _sample_first(_legs_soa(P, R - P, _length(L)))
+    N = np.empty((len(p), 3, 3))
+    legs_into(p, rho, 1.0 / _length(L), N)  # _legs_soa's operations, compiled
+    return N
 
 
 def serial_measure(N):

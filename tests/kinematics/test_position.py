@@ -109,3 +109,22 @@ def test_shapes_are_validated(bad):
         inverse(bad, L)
     with pytest.raises(ValueError, match=r"\(n, 3\)"):
         direct(bad, L)
+
+
+def test_compiled_inverse_and_legs_equal_the_numpy_formulation():
+    # inverse() and leg_directions() run compiled kernels; orthoglide._inverse_soa and
+    # _legs_soa are the same formulas in numpy on component-first arrays: the same bits,
+    # NaN legs included (points inside and outside the IK domain)
+    from orthopost.kinematics import leg_directions
+    from orthopost.kinematics.orthoglide import _inverse_soa, _legs_soa
+
+    p = np.random.default_rng(8).uniform(-330, 330, size=(20000, 3))
+    rho, rad = inverse(p, L)
+    with np.errstate(invalid="ignore"):
+        ref_rho, ref_rad, _ = _inverse_soa(np.ascontiguousarray(p.T), L)
+    np.testing.assert_array_equal(rho, ref_rho.T)
+    np.testing.assert_array_equal(rad, ref_rad.T)
+    assert 0 < np.isnan(rho).any(axis=1).sum() < len(p)
+    N = leg_directions(p, rho, L)
+    ref = _legs_soa(np.ascontiguousarray(p.T), ref_rho - p.T, L)
+    np.testing.assert_array_equal(N, np.moveaxis(ref, -1, 0))
