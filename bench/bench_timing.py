@@ -5,7 +5,8 @@
    builds the constraints, solves the passes, times the steps, re-derives the
    actuator rates by finite differences (verification) and assembles the per-
    block results.  Target (issue 4): 10 M samples in <= 3 s.  Measured on numba's
-   threads (both cores by default) and on one thread, and against the numpy law it
+   threads (both cores by default), on one thread, with the working arrays from
+   ``np.empty`` instead of ``timing/_memory.py``'s mappings, and against the numpy law it
    replaced (``bench/_timing_baseline.py`` reads it from git) on the same inputs in the
    same run: the ratio, and whether the two plans are the same to the last bit.
 2. numba's one-time cost: a fresh process planning a small program with an empty
@@ -108,7 +109,7 @@ def digest(p):
 def bench_plan(sizes, repeat, baseline):
     from orthopost import _jit
     from orthopost.machine import default_machine
-    from orthopost.timing import _kernels, plan
+    from orthopost.timing import _kernels, _memory, plan
 
     old_plan = None
     if baseline:
@@ -145,6 +146,11 @@ def bench_plan(sizes, repeat, baseline):
             w1, c1, d1 = row("kernels 1 thr", lambda: plan(tp, samples, joints, m, mode="safe"))
         finally:
             _jit.set_threads(threads)
+        _memory.ENABLED = False  # the working arrays from np.empty (huge-page advice)
+        try:
+            row(f"np.empty {threads} thr", lambda: plan(tp, samples, joints, m, mode="safe"))
+        finally:
+            _memory.ENABLED = True
         if old_plan is not None:
             wo, co, do = row("numpy law", lambda: old_plan(tp, samples, joints, m, mode="safe"))
             same = "bit-identical" if do == d2 == d1 else "DIFFERENT"
