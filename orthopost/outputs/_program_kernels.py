@@ -32,6 +32,36 @@ _TWO_PI = 2.0 * np.pi
 _INV_TWO_PI = 1.0 / _TWO_PI
 
 
+def readonly(a):
+    """``a`` as a read-only C-contiguous array (a view when it is one already)."""
+    a = np.ascontiguousarray(a)
+    if a.flags.writeable:
+        a = a.view()
+        a.flags.writeable = False
+    return a
+
+
+def entry(*inputs):
+    """Wrap a kernel so that its array arguments at the positions ``inputs`` (read, never
+    written) are passed read-only and C-contiguous: one compiled signature per kernel,
+    whatever the caller's arrays (a Result's read-only arrays, a chunk's views, arrays
+    made here), so that no run compiles a kernel again half-way."""
+    import functools
+
+    def wrap(disp):
+        @functools.wraps(disp.py_func)
+        def call(*args):
+            args = list(args)
+            for i in inputs:
+                args[i] = readonly(args[i])
+            return disp(*args)
+
+        call.dispatcher = disp
+        return call
+
+    return wrap
+
+
 def inline(fn):
     """A device function of the kernels, compiled inline into each kernel that calls it
     (a call costs reference counts and the arrays' structs: 4x the time of a line's
@@ -43,7 +73,7 @@ def inline(fn):
     return numba.njit(inline="always", **OPTIONS)(fn)
 
 
-@inline
+@kernel
 def _fmax(x, y):
     """``np.maximum`` of two floats (NaN if either is NaN)."""
     if math.isnan(x) or math.isnan(y):
@@ -51,7 +81,10 @@ def _fmax(x, y):
     return max(x, y)
 
 
-@inline
+# The device functions below take and return scalars only: a call passes no array (whose
+# reference count and struct a call would cost) and LLVM inlines them; the few that read
+# arrays are inlined by numba itself (``inline``) and kept small, for the compile time.
+@kernel
 def _direct(q0, q1, q2, L):
     """Direct kinematics of one joint point (mm), the formula of
     :func:`orthopost.kinematics.orthoglide.direct`: (p0, p1, p2, ok)."""
@@ -65,6 +98,60 @@ def _direct(q0, q1, q2, L):
     return (r20 + w) / (2.0 * q0), (r21 + w) / (2.0 * q1), (r22 + w) / (2.0 * q2), True
 
 
+@kernel
+def _line_distance(p0, p1, p2, s0, s1, s2, d0, d1, d2, inv):
+    """Distance (mm) of point ``p`` to the line segment from ``s`` along ``d``
+    (``inv = 1 / |d|²``, 0 for a point)."""
+    r0, r1, r2 = p0 - s0, p1 - s1, p2 - s2
+    t = (r0 * d0 + r1 * d1 + r2 * d2) * inv
+    if t < 0.0:
+        t = 0.0
+    elif t > 1.0:
+        t = 1.0
+    e0, e1, e2 = r0 - t * d0, r1 - t * d1, r2 - t * d2
+    return math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+
+
+@kernel
+def _arc_distance(p0, p1, p2, c0, c1, c2, v0, v1, v2, w0, w1, w2, n0, n1, n2, sweep, rise,
+                  spread, hint):
+    """Distance (mm) of point ``p`` to the arc point at its angle (``replay.path_distance``):
+    centre ``c``, ``v = radial0``, ``w = binormal0``, normal ``n``, the turn nearest
+    ``hint * sweep``, clipped to the sweep; radius growing by ``spread``, rising by ``rise``."""
+    r0, r1, r2 = p0 - c0, p1 - c1, p2 - c2
+    X = r0 * v0 + r1 * v1 + r2 * v2
+    Y = r0 * w0 + r1 * w1 + r2 * w2
+    raw = math.atan2(Y, X)
+    mid = hint * sweep
+    x = raw - mid
+    theta = mid + (x - _TWO_PI * np.rint(x * _INV_TWO_PI))
+    lo = min(sweep, 0.0)
+    hi = max(sweep, 0.0)
+    h2 = X * X + Y * Y
+    inside = h2 > 0.0
+    if theta < lo:
+        theta = lo
+        inside = False
+    elif theta > hi:
+        theta = hi
+        inside = False
+    frac = theta / sweep if sweep != 0.0 else 0.0
+    grow = 1.0 + frac * spread
+    if inside:  # cos and sin of the point's own angle
+        hr = 1.0 / math.sqrt(h2)
+        c = X * hr * grow
+        sn = Y * hr * grow
+    else:
+        c = math.cos(theta) * grow
+        sn = math.sin(theta) * grow
+    h = frac * rise
+    e0 = r0 - v0 * c - w0 * sn - h * n0
+    e1 = r1 - v1 * c - w1 * sn - h * n1
+    e2 = r2 - v2 * c - w2 * sn - h * n2
+    return math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+
+
+@entry(0, 1)
 @kernel
 def block_points(R, mv, L, two_step, nb):
     """Points the replay compares per block ``mv[i]`` (the chord ``R[:, mv - 1] -> R[:, mv]``):
@@ -80,6 +167,7 @@ def block_points(R, mv, L, two_step, nb):
         nb[i] = max(n, 3)
 
 
+@entry(0, 1)
 @kernel
 def rapid_clock(R, vmax, cum):
     """``cum`` (n,) s: ``cum[0] = 0``, ``cum[i + 1] = cum[i] + max_j |R[j, i + 1] -
@@ -102,59 +190,22 @@ def point_distance(kind, line_pack, arc_pack, L, R, a, b, lam, seg, hint, has_hi
     ``inf`` where it has no pose).  ``hint``: the segment parameter near the point
     (arcs; 0.5 when ``has_hint`` is False)."""
     a0, a1, a2 = R[0, a], R[1, a], R[2, a]
-    q0 = a0 + lam * (R[0, b] - a0)
-    q1 = a1 + lam * (R[1, b] - a1)
-    q2 = a2 + lam * (R[2, b] - a2)
-    p0, p1, p2, ok = _direct(q0, q1, q2, L)
+    p0, p1, p2, ok = _direct(a0 + lam * (R[0, b] - a0), a1 + lam * (R[1, b] - a1),
+                             a2 + lam * (R[2, b] - a2), L)
     if not ok:
         return math.inf
     if kind[seg] != _ARC:
-        d0, d1, d2 = line_pack[seg, 3], line_pack[seg, 4], line_pack[seg, 5]
-        r0, r1, r2 = p0 - line_pack[seg, 0], p1 - line_pack[seg, 1], p2 - line_pack[seg, 2]
-        t = (r0 * d0 + r1 * d1 + r2 * d2) * line_pack[seg, 6]
-        if t < 0.0:
-            t = 0.0
-        elif t > 1.0:
-            t = 1.0
-        e0, e1, e2 = r0 - t * d0, r1 - t * d1, r2 - t * d2
-        return math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
-    # (indexing the pack element by element: a row view costs a reference count)
-    v0, v1, v2 = arc_pack[seg, 3], arc_pack[seg, 4], arc_pack[seg, 5]
-    w0, w1, w2 = arc_pack[seg, 6], arc_pack[seg, 7], arc_pack[seg, 8]
-    r0, r1, r2 = p0 - arc_pack[seg, 0], p1 - arc_pack[seg, 1], p2 - arc_pack[seg, 2]
-    X = r0 * v0 + r1 * v1 + r2 * v2
-    Y = r0 * w0 + r1 * w1 + r2 * w2
-    raw = math.atan2(Y, X)
-    sweep = arc_pack[seg, 12]
-    mid = (hint if has_hint else 0.5) * sweep
-    x = raw - mid
-    theta = mid + (x - _TWO_PI * np.rint(x * _INV_TWO_PI))
-    lo = min(sweep, 0.0)
-    hi = max(sweep, 0.0)
-    h2 = X * X + Y * Y
-    inside = h2 > 0.0
-    if theta < lo:
-        theta = lo
-        inside = False
-    elif theta > hi:
-        theta = hi
-        inside = False
-    frac = theta / sweep if sweep != 0.0 else 0.0
-    grow = 1.0 + frac * arc_pack[seg, 14]
-    if inside:  # cos and sin of the point's own angle
-        hr = 1.0 / math.sqrt(h2)
-        c = X * hr * grow
-        sn = Y * hr * grow
-    else:
-        c = math.cos(theta) * grow
-        sn = math.sin(theta) * grow
-    h = frac * arc_pack[seg, 13]
-    e0 = r0 - v0 * c - w0 * sn - h * arc_pack[seg, 9]
-    e1 = r1 - v1 * c - w1 * sn - h * arc_pack[seg, 10]
-    e2 = r2 - v2 * c - w2 * sn - h * arc_pack[seg, 11]
-    return math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+        return _line_distance(p0, p1, p2, line_pack[seg, 0], line_pack[seg, 1],
+                              line_pack[seg, 2], line_pack[seg, 3], line_pack[seg, 4],
+                              line_pack[seg, 5], line_pack[seg, 6])
+    return _arc_distance(p0, p1, p2, arc_pack[seg, 0], arc_pack[seg, 1], arc_pack[seg, 2],
+                         arc_pack[seg, 3], arc_pack[seg, 4], arc_pack[seg, 5], arc_pack[seg, 6],
+                         arc_pack[seg, 7], arc_pack[seg, 8], arc_pack[seg, 9],
+                         arc_pack[seg, 10], arc_pack[seg, 11], arc_pack[seg, 12],
+                         arc_pack[seg, 13], arc_pack[seg, 14], hint if has_hint else 0.5)
 
 
+@entry(0, 1, 2, 4, 5, 6, 7, 8, 9)
 @kernel
 def chord_distances(kind, line_pack, arc_pack, L, R, a, b, lam, seg, hint, has_hint):
     """:func:`point_distance` of ``k`` points: ``a, b, seg`` (k,) int64, ``lam, hint``
@@ -167,6 +218,7 @@ def chord_distances(kind, line_pack, arc_pack, L, R, a, b, lam, seg, hint, has_h
     return out
 
 
+@entry(0, 1, 2, 4, 5, 6, 7, 8, 9)
 @kernel
 def candidate_distances(kind, line_pack, arc_pack, L, R, a, b, lam, cand_seg, cand_u):
     """:func:`chord_distances` with each point compared with the segment of its chord's
@@ -191,6 +243,7 @@ def _cand_point(kind, line_pack, arc_pack, L, R, cand_seg, cand_u, a, b, lam):
     return point_distance(kind, line_pack, arc_pack, L, R, a, b, lam, sg, hn, True)
 
 
+@entry(0, 1, 2)
 @kernel
 def steps_to_measure(s, psi, d2, tol, rb, margin, out):
     """The elementary steps ``k`` (candidate ``k - 1 -> k``) whose leading-order deviation
@@ -211,6 +264,7 @@ def steps_to_measure(s, psi, d2, tol, rb, margin, out):
     return m
 
 
+@entry(0, 1, 2, 4, 5, 6, 7, 11)
 @kernel
 def step_deviations(kind, line_pack, arc_pack, L, R, cand_seg, cand_u, psi, tol, rb,
                     quarters_from, steps, step_mid, dev, budget):
@@ -260,6 +314,7 @@ def _check_block(kind, line_pack, arc_pack, L, R, cand_seg, cand_u, s, psi, tol,
     return True, worst, budget
 
 
+@entry(0, 1, 2, 4, 5, 6, 7, 8, 11, 12)
 @kernel
 def greedy(kind, line_pack, arc_pack, L, R, cand_seg, cand_u, s, psi, tol, rb,
            ba, bb, whole_first, mark, rec_dev, rec_bud):
@@ -312,6 +367,7 @@ def greedy(kind, line_pack, arc_pack, L, R, cand_seg, cand_u, s, psi, tol, rb,
                 lo, hi, fresh = 1, -1, True
 
 
+@entry(0, 1, 2, 4, 5, 6, 7, 8, 9, 10, 12, 13, 14, 15, 16)
 @kernel
 def replay_blocks(kind, line_pack, arc_pack, L, R, mv, nb, tb, te, mv_run, key_seg, big,
                   run_lo, run_hi, R0, width, seg_ids, near_tol, out):
@@ -404,6 +460,7 @@ def share_out(fn, n: int, weight=None) -> None:
         f.result()
 
 
+@entry(0)
 @kernel
 def column_extrema(a, lo, hi, absmax):
     """Per column of ``a`` (n, k): the smallest and largest value and the largest
@@ -428,6 +485,7 @@ def column_extrema(a, lo, hi, absmax):
         absmax[j] = am
 
 
+@entry(0, 1, 2, 3, 4)
 @kernel
 def merge_pieces(a, b, from_new, start, stop, out):
     """``out`` = the pieces ``(b if from_new[t] else a)[start[t]:stop[t]]`` one after the
@@ -440,6 +498,7 @@ def merge_pieces(a, b, from_new, start, stop, out):
             o += 1
 
 
+@entry(0, 1, 2, 4)
 @kernel
 def feed_ratios(drho, dur, feed, slack, vmax, limit, util, over):
     """Velocity check of the feed blocks ``feed`` (indices into ``drho`` (b, 3) mm and

@@ -20,7 +20,7 @@ import math
 import numpy as np
 
 from .._jit import kernel
-from ._program_kernels import inline
+from ._program_kernels import entry, inline
 
 #: 10**k, k = 0..22: exact doubles; and as int64, k = 0..18
 P10F = 10.0 ** np.arange(23)
@@ -57,6 +57,7 @@ def _put_digits(buf, at, v, nd, point):
     return end
 
 
+@entry(0, 1, 2, 3)
 @kernel
 def format_motion(cmd, g0, feed, letters, p, p10f, buf, ends, ok):
     """Write ``G0|G1 <a>.. <b>.. <c>.. [F..]`` lines into ``buf`` (uint8).
@@ -183,6 +184,7 @@ def _scan_number(buf, i):
     return (-v if neg else v), True, i
 
 
+@entry(0, 1)
 @kernel
 def read_plain(buf, letters, line_start, rows, vals):
     """Find and read the plain motion lines of ``buf`` (ASCII, lines ended by ``\\n``).
