@@ -41,3 +41,29 @@ def legs_into(p, rho, inv_L, N):
                     N[k, i, j] = (rho[k, i] - p[k, i]) * inv_L
                 else:
                     N[k, i, j] = p[k, j] * neg
+
+
+@kernel
+def path_derivatives_into(N, t, c, L, d1, d2):
+    """``rho'_i = (n_i . t) / (n_i . e_i)`` and
+    ``rho''_i = (n_i . c - ((rho'_i - t_i)² + t_{i+1}² + t_{i+2}²) / L) / (n_i . e_i)``
+    (orthoglide._joint_velocity_soa and _joint_acceleration_soa's operations);
+    N (n, 3, 3), t, c, d1, d2 (n, 3)."""
+    for k in range(N.shape[0]):
+        t0, t1, t2 = t[k, 0], t[k, 1], t[k, 2]
+        c0, c1, c2 = c[k, 0], c[k, 1], c[k, 2]
+        s0, s1, s2 = t0 * t0, t1 * t1, t2 * t2
+        for i in range(3):
+            ne = N[k, i, i]
+            g = ((N[k, i, 0] * t0 + N[k, i, 1] * t1) + N[k, i, 2] * t2) / ne
+            d1[k, i] = g
+            ti = t0 if i == 0 else (t1 if i == 1 else t2)
+            if i == 0:
+                a, b = s1, s2
+            elif i == 1:
+                a, b = s2, s0
+            else:
+                a, b = s0, s1
+            w2 = ((g - ti) * (g - ti) + a) + b
+            dot_c = (N[k, i, 0] * c0 + N[k, i, 1] * c1) + N[k, i, 2] * c2
+            d2[k, i] = (dot_c - w2 / L) / ne

@@ -358,10 +358,16 @@ def path_derivatives(N, tangent, curvature, L):
     drho_ds : (n, 3) float, mm/mm
     d2rho_ds2 : (n, 3) float, 1/mm
     """
-    Ns = _soa(_matrices(N))
-    T = _soa(_vectors(tangent, "tangent"))
-    C = _soa(_vectors(curvature, "curvature"))
-    ne = _diag_soa(Ns)
-    d1 = _joint_velocity_soa(Ns, T, ne)
-    d2 = _joint_acceleration_soa(Ns, T, C, d1, ne, _length(L))
-    return _sample_first(d1), _sample_first(d2)
+    from ._point_kernels import path_derivatives_into
+
+    N = _matrices(N)
+    T = _vectors(tangent, "tangent")
+    C = _vectors(curvature, "curvature")
+    if not len(N) == len(T) == len(C):
+        raise ValueError(f"N, tangent and curvature need one row per sample, got {len(N)}, "
+                         f"{len(T)} and {len(C)}")
+    d1, d2 = np.empty(T.shape), np.empty(T.shape)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        # _joint_velocity_soa's and _joint_acceleration_soa's operations, compiled
+        path_derivatives_into(N, T, C, _length(L), d1, d2)
+    return d1, d2

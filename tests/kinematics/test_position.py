@@ -128,3 +128,24 @@ def test_compiled_inverse_and_legs_equal_the_numpy_formulation():
     N = leg_directions(p, rho, L)
     ref = _legs_soa(np.ascontiguousarray(p.T), ref_rho - p.T, L)
     np.testing.assert_array_equal(N, np.moveaxis(ref, -1, 0))
+
+
+def test_compiled_path_derivatives_equal_the_numpy_formulation():
+    from orthopost.kinematics import leg_directions, path_derivatives
+    from orthopost.kinematics.orthoglide import (_diag_soa, _joint_acceleration_soa,
+                                                 _joint_velocity_soa, _soa)
+
+    rng = np.random.default_rng(9)
+    p = rng.uniform(-330, 330, size=(20000, 3))
+    rho, _ = inverse(p, L)
+    N = leg_directions(p, rho, L)
+    t, c = rng.normal(size=p.shape), rng.normal(size=p.shape) * 1e-2
+    d1, d2 = path_derivatives(N, t, c, L)
+    Ns, T, C = _soa(N), _soa(t), _soa(c)
+    ne = _diag_soa(Ns)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r1 = _joint_velocity_soa(Ns, T, ne)
+        r2 = _joint_acceleration_soa(Ns, T, C, r1, ne, L)
+    np.testing.assert_array_equal(d1, r1.T)
+    np.testing.assert_array_equal(d2, r2.T)
+    assert np.isnan(d1).any() and np.isfinite(d1).sum() > 10000  # NaN legs and real values
