@@ -348,8 +348,7 @@ def times_and_firsts(t, rate_hz, prev_bin, has_prev, ns_floor, ns, first):
         v = np.int64(f)
         if d > 0.5 or (d == 0.5 and v % 2 == 1):
             v += 1
-        if v > run:
-            run = v
+        run = max(run, v)
         ns[i] = run
         b = math.floor(t[i] * rate_hz)
         first[i] = (i == 0 and not has_prev) or b != prev
