@@ -105,8 +105,8 @@ class PathGeometry:
         ``|end - center|_plane / |start - center| - 1``
     line_pack : (m, 7) float64, start, end - start, 1 / |end - start|² (gathered at once)
     arc_pack : (m, 15) float64, center, radial0, binormal0, normal, sweep, rise, spread
-    line_soa, arc_soa : (7, m), (15, m) float64, the same packs component-first (the
-        chunked kernels of :func:`chord_distance` gather columns of them)
+    line_soa, arc_soa : (7, m), (15, m) float64, the same packs component-first, or None
+        (not made: kept for callers of the component-first form)
     """
 
     kind: np.ndarray
@@ -154,8 +154,7 @@ def path_geometry(toolpath, machine) -> PathGeometry:
     return PathGeometry(
         kind=kind, start=start, end=end, center=center, normal=normal, radial0=radial0,
         binormal0=binormal0, sweep=sweep, rise=rise, spread=spread,
-        line_pack=line_pack, arc_pack=arc_pack,
-        line_soa=np.ascontiguousarray(line_pack.T), arc_soa=np.ascontiguousarray(arc_pack.T))
+        line_pack=line_pack, arc_pack=arc_pack)
 
 
 def _dot(a, b):
@@ -224,84 +223,6 @@ def _arc_distance(geom, seg, q, hint):
     return np.sqrt(_dot(e, e))
 
 
-# -- chunked, component-first kernels ------------------------------------------------------
-#: points per pass of the chunked kernels: their temporaries stay in the CPU caches
-#: (a pass over millions of points at once is memory-bound and ~3x slower)
-_KERNEL_CHUNK = 1 << 13
-
-
-def _line_distance_soa(pack, seg, P):
-    """Distance of points ``P`` (3, k) to their line segments ``seg`` (k,); ``pack`` (7, m)."""
-    g = np.take(pack, seg, axis=1)  # (np.take: ~5x faster than pack[:, seg])
-    r = P - g[0:3]
-    d = g[3:6]
-    w = (r[0] * d[0] + r[1] * d[1] + r[2] * d[2]) * g[6]
-    np.clip(w, 0.0, 1.0, out=w)
-    e = r - w * d
-    e *= e
-    return np.sqrt(e[0] + e[1] + e[2])
-
-
-def _arc_distance_soa(pack, seg, P, hint):
-    """:func:`_arc_distance` on points ``P`` (3, k); ``pack`` (15, m), ``hint`` (k,) or None."""
-    g = np.take(pack, seg, axis=1)
-    v0, w0, nrm = g[3:6], g[6:9], g[9:12]
-    sweep, rise, spread = g[12], g[13], g[14]
-    r = P - g[0:3]
-    raw = np.arctan2(r[0] * w0[0] + r[1] * w0[1] + r[2] * w0[2],
-                     r[0] * v0[0] + r[1] * v0[1] + r[2] * v0[2])
-    mid = (0.5 if hint is None else hint) * sweep
-    # the turn nearest the hint: raw + 2 pi k within pi of mid (rint, not %: ~10x faster)
-    x = raw - mid
-    theta = mid + (x - _TWO_PI * np.rint(x * (1.0 / _TWO_PI)))
-    theta = np.clip(theta, np.minimum(sweep, 0.0), np.maximum(sweep, 0.0))
-    frac = np.divide(theta, sweep, out=np.zeros_like(theta), where=sweep != 0)
-    grow = 1.0 + frac * spread
-    c, sn = np.cos(theta) * grow, np.sin(theta) * grow
-    h = frac * rise
-    acc = None
-    for i in range(3):  # one row at a time: no (3, k) temporaries
-        e = r[i] - v0[i] * c - w0[i] * sn - h * nrm[i]
-        e *= e
-        acc = e if acc is None else acc + e
-    return np.sqrt(acc)
-
-
-_TWO_PI = 2.0 * np.pi
-
-
-def _distance_soa(geom, seg, P, hint):
-    """:func:`path_distance` of points ``P`` (3, k) (component-first), one chunk."""
-    arc = geom.kind[seg] == SegmentKind.ARC
-    if not arc.any():
-        return _line_distance_soa(geom.line_soa, seg, P)
-    if arc.all():
-        return _arc_distance_soa(geom.arc_soa, seg, P, hint)
-    out = np.empty(len(seg))
-    li = np.flatnonzero(~arc)
-    out[li] = _line_distance_soa(geom.line_soa, seg[li], np.take(P, li, axis=1))
-    ai = np.flatnonzero(arc)
-    out[ai] = _arc_distance_soa(geom.arc_soa, seg[ai], np.take(P, ai, axis=1),
-                                None if hint is None else hint[ai])
-    return out
-
-
-def _direct_chunk(Q, L):
-    """Direct kinematics of (3, k) joint points, the formula of
-    :func:`orthopost.kinematics.orthoglide.direct` (same operations in the same
-    order, so the same bits) written out per component for short chunks.
-    Returns ``P`` (3, k) and ``ok`` (k,)."""
-    r2 = Q * Q
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        B = 0.25 / r2[0] + 0.25 / r2[1] + 0.25 / r2[2]
-        A = 0.25 * (r2[0] + r2[1] + r2[2])
-        disc = 0.25 - 4.0 * B * (A - L * L)
-        w = (-0.5 - np.sqrt(disc)) / (2.0 * B)
-        P = (r2 + w) / (2.0 * Q)
-    ok = (disc >= 0) & (Q[0] > 0) & (Q[1] > 0) & (Q[2] > 0)
-    return P, ok
-
-
 def chord_distance(geom: PathGeometry, L: float, R: np.ndarray, a, b, lam, seg=None,
                    hint=None, *, cand_seg=None, cand_u=None) -> np.ndarray:
     """Distance from the path of points on joint-space chords, mapped by direct kinematics.
@@ -309,8 +230,8 @@ def chord_distance(geom: PathGeometry, L: float, R: np.ndarray, a, b, lam, seg=N
     Point ``k`` is ``rho = R[:, a_k] + lam_k (R[:, b_k] - R[:, a_k])``; its
     tool point (direct kinematics) is compared with segment ``seg_k`` as
     :func:`path_distance` does.  A compiled loop over the points
-    (``_program_kernels.point_distance``; :func:`_chord_distance_numpy` is the same
-    arithmetic in numpy).
+    (``_program_kernels.point_distance``; the numpy formulation it replaced is the tests'
+    reference, tests/outputs/test_program_kernels.py).
 
     Parameters
     ----------
@@ -346,31 +267,6 @@ def chord_distance(geom: PathGeometry, L: float, R: np.ndarray, a, b, lam, seg=N
     return K.chord_distances(geom.kind, geom.line_pack, geom.arc_pack, float(L), R, a, b, lam,
                              np.asarray(seg, np.int64),
                              np.asarray(hint, np.float64) if has else lam, has)
-
-
-def _chord_distance_numpy(geom: PathGeometry, L: float, R: np.ndarray, a, b, lam, seg=None,
-                          hint=None, *, cand_seg=None, cand_u=None) -> np.ndarray:
-    """The numpy formulation of :func:`chord_distance` (in chunks of ``_KERNEL_CHUNK``
-    points, component-first): the reference the tests compare the compiled kernel with."""
-    k = len(a)
-    out = np.empty(k)
-    step = _KERNEL_CHUNK
-    for lo in range(0, k, step):
-        hi = min(lo + step, k)
-        aa, bb, ll = a[lo:hi], b[lo:hi], lam[lo:hi]
-        if cand_seg is not None:
-            sg = cand_seg[bb]
-            ua = np.where(cand_seg[aa] == sg, cand_u[aa], 0.0)
-            hn = ua + ll * (cand_u[bb] - ua)
-        else:
-            sg = seg[lo:hi]
-            hn = None if hint is None else hint[lo:hi]
-        Ra = np.take(R, aa, axis=1)
-        Q = Ra + ll * (np.take(R, bb, axis=1) - Ra)
-        P, ok = _direct_chunk(Q, L)
-        d = _distance_soa(geom, sg, P, hn)
-        out[lo:hi] = np.where(ok, d, np.inf)
-    return out
 
 
 def path_points(toolpath, machine, seg, u):
