@@ -45,16 +45,18 @@ import signal
 import threading
 from dataclasses import dataclass
 from importlib import resources
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .. import diagnostics as _diag
 from .._version import __version__
-from . import _trace_scene as scene
-from ._trace_json import Hole, Template
-from ._trace_layout import Chunker, Piece, StepLayout, join_pieces, sparse_piece
-from ._trace_mcap import BulkMcapWriter
 from .atomic import atomic_open
+
+if TYPE_CHECKING:  # the writer's modules (mcap, zstandard) load with the first writer, so
+    # importing this module for its constants (the CLI's --trace-rate default) stays cheap
+    from ._trace_json import Template
+    from ._trace_layout import Piece
 
 __all__ = ["TOPICS", "DEFAULT_RATE_HZ", "DEFAULT_TRANSFORM_RATE_HZ", "TraceSummary", "TraceWriter",
            "write_trace", "load_schema", "decimate"]
@@ -168,6 +170,8 @@ def _fields(schema_name: str) -> list[tuple[str, str, bool]]:
 
 
 def _template(fields) -> Template:
+    from ._trace_json import Hole, Template
+
     parts: list = []
     for k, (name, kind, required) in enumerate(fields):
         parts.append(("{" if k == 0 else ",") + json.dumps(name) + ":")
@@ -539,6 +543,10 @@ class TraceWriter:
     def __init__(self, path, *, rate_hz: float = DEFAULT_RATE_HZ, topics=None,
                  transform_rate_hz: float = DEFAULT_TRANSFORM_RATE_HZ, zstd_level: int | None = None,
                  inputs=()):
+        from . import _trace_scene as scene
+        from ._trace_layout import Chunker, StepLayout
+        from ._trace_mcap import BulkMcapWriter
+
         self.topics = _topic_list(topics)
         decimate(np.zeros(0), rate_hz)  # validates the rate before anything is written
         self.rate_hz = float(rate_hz)
@@ -646,6 +654,8 @@ class TraceWriter:
 
     def _emit(self, rows: _Rows, *, last: bool = False) -> None:
         """Append body steps (``last``: these end the program; the last one gets a /tf)."""
+        from . import _trace_scene as scene
+
         tf_rows, tf_cols = np.zeros(0, np.int64), []
         tb = np.floor(rows.t * self.transform_rate_hz)
         tf_first = _bin_firsts(rows.t, self.transform_rate_hz, self._prev_tf_bin)
@@ -703,6 +713,9 @@ class TraceWriter:
             self._cm.__exit__(RuntimeError, exc, None)
 
     def _finish(self, summary, report_json):
+        from . import _trace_scene as scene
+        from ._trace_layout import join_pieces, sparse_piece
+
         m = summary.machine if self._machine is None else self._machine
         self._machine = m
         ids = self.channel_ids
@@ -761,6 +774,8 @@ class TraceWriter:
 
 def _slice(piece: Piece, i: int, j: int) -> Piece:
     """Messages [i, j) of a piece."""
+    from ._trace_layout import Piece
+
     off = np.concatenate([[0], np.cumsum(piece.length)])
     return Piece(piece.data[off[i]:off[j]], piece.channel[i:j], piece.log_time[i:j], piece.length[i:j])
 
