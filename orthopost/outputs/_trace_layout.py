@@ -5,8 +5,8 @@ A **step** is one kept sample: one message on each per-sample topic present
 the steps ``/tf`` keeps, a ``foxglove.FrameTransforms`` message.  All the
 per-sample messages of a step are *one* row of a :class:`StepLayout`
 template -- the binary Message record headers included -- so a block of steps
-renders as one ``(steps, bytes)`` array in one pass: every float of every
-topic by one compiled pass (``_trace_kernels``).  ``/tf`` rows, rendered by a
+renders into one buffer in one compiled pass (``_trace_kernels.render_rows``)
+over its rows, every value of every topic formatted in place.  ``/tf`` rows, rendered by a
 template of their own, are written in place right after their steps, so a
 block's messages are one buffer in file order without any join.
 
