@@ -606,8 +606,18 @@ class JointProgramWriter:
     def _submit_replay(self, chunk, text: str, first_line: int) -> None:
         """Replay the chunk on the replay thread, after the chunk before it (the reader's
         state crosses chunks): while it runs, the caller goes on with the next chunk."""
+        import numba
+
         self._wait_replay()  # at most one in flight; its failure is raised here
-        self._pending = _replay_thread().submit(self._replay, chunk, text, first_line)
+        threads = numba.get_num_threads()  # the caller's bound (numba's is per thread)
+        self._pending = _replay_thread().submit(self._replay_bounded, threads, chunk, text,
+                                                first_line)
+
+    def _replay_bounded(self, threads: int, chunk, text: str, first_line: int) -> None:
+        import numba
+
+        numba.set_num_threads(threads)
+        self._replay(chunk, text, first_line)
 
     def _wait_replay(self, *, quiet: bool = False) -> None:
         pending, self._pending = self._pending, None

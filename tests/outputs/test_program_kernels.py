@@ -295,3 +295,30 @@ def test_feed_ratios_against_numpy():
     want = np.flatnonzero(ratio.max(axis=1) > 1.0 + 1e-9)
     assert 0 < len(want) < len(feed)
     np.testing.assert_array_equal(over[:n], want)
+
+
+def test_the_replay_thread_keeps_the_callers_thread_bound(mixed, tmp_path, monkeypatch):
+    """numba's thread count is per thread: a writer whose caller is bound to one thread
+    (a batch worker) replays on its own thread with one thread too."""
+    import numba
+
+    from orthopost.outputs.program import JointProgramWriter
+
+    seen = []
+    real = K.share_out
+
+    def spy(fn, n, weight=None):
+        seen.append(numba.get_num_threads())
+        return real(fn, n, weight)
+
+    monkeypatch.setattr(K, "share_out", spy)
+    before = numba.get_num_threads()
+    numba.set_num_threads(1)
+    try:
+        w = JointProgramWriter(tmp_path / "p.ngc")
+        w.add(mixed)
+        summary = w.close()
+    finally:
+        numba.set_num_threads(before)
+    assert summary.written and summary.replay is not None
+    assert len(seen) >= 2 and set(seen) == {1}
