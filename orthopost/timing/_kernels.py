@@ -41,8 +41,10 @@ def split(fn, n: int, *args, grain: int = 1 << 16):
     split.  Returns the list of the calls' results, in range order."""
     global _POOL
     t = min(threads(), max(n // grain, 1))
-    if t <= 1 or (hasattr(fn, "py_func") and fn not in _CALLED):  # the first call compiles (or loads) on this thread
-        _CALLED.add(fn)
+    compiled = hasattr(fn, "py_func")  # a kernel (a closure is never kept: it holds arrays)
+    if t <= 1 or (compiled and fn not in _CALLED):  # a kernel's first call compiles here
+        if compiled:
+            _CALLED.add(fn)
         return [fn(0, n, *args)]
     import os
 

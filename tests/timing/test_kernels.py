@@ -109,3 +109,26 @@ def test_scan_equals_finite_differences(seed):
         np.testing.assert_array_equal(axis, np.argmax(u, axis=0))
         np.testing.assert_array_equal(value, r[axis, bad])
         np.testing.assert_array_equal(util, r[axis, bad] / lim[axis])
+
+
+def test_plans_leave_no_arrays_behind():
+    # the kernels' thread helper once kept every closure it ran (and the arrays they hold)
+    import gc
+    import tracemalloc
+
+    tp, smp, j, m = _inputs(gen_hsm().generate(300, seed=4), 0.2)
+    for mode in ("safe", "programmed"):
+        plan(tp, smp, j, m, mode=mode)
+    gc.collect()
+    tracemalloc.start()
+    try:
+        before = tracemalloc.get_traced_memory()[0]
+        for _ in range(3):
+            for mode in ("safe", "programmed"):
+                plan(tp, smp, j, m, mode=mode)
+        gc.collect()
+        grown = tracemalloc.get_traced_memory()[0] - before
+    finally:
+        tracemalloc.stop()
+    one_plan = len(smp) * 8 * 10  # about what one plan's arrays take
+    assert grown < one_plan / 10, f"{grown} bytes kept after 6 plans ({len(smp)} samples)"
