@@ -51,7 +51,7 @@ class Options:
     #: peak memory grows with it, not with the program's length)
     chunk_samples: int = 200_000
     #: finished chunks a streamed run computes ahead of its consumer (the writers) on a
-    #: worker thread (orthopost._stream_run.prefetched); 0 computes them in the caller's
+    #: worker thread (orthopost._stream_exec.prefetched); 0 computes them in the caller's
     prefetch: int = 1
     #: most path samples a streamed run may need (memory stays bounded by ``chunk_samples``;
     #: this bounds the time an absurd coordinate could cost); one move may still need at

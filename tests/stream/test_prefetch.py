@@ -1,4 +1,4 @@
-"""The streamed run's worker thread (orthopost._stream_run.prefetched): order, bounded
+"""The streamed run's worker thread (orthopost._stream_exec.prefetched): order, bounded
 look-ahead, errors raised in the caller, early stops that close the producer."""
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ import pytest
 
 from orthopost.pipeline import Options
 from orthopost.stream import Summary, run_chunks
-from orthopost._stream_run import prefetched  # after orthopost.stream, which imports it
+from orthopost._stream_exec import prefetched
 
 from ._programs import programs
 
