@@ -450,6 +450,15 @@ def _min_into(best, best_axis, row, row_axis):
     np.copyto(best_axis, row_axis, where=lower)
 
 
+def readonly(a: np.ndarray) -> np.ndarray:
+    """A read-only view of ``a`` (the kernels are compiled once for read-only inputs)."""
+    if not a.flags.writeable:
+        return a
+    v = a.view()
+    v.flags.writeable = False
+    return v
+
+
 def sample_bounds(a: np.ndarray, b: np.ndarray, v_max: np.ndarray, a_max: np.ndarray,
                   ds: np.ndarray, rho: np.ndarray | None = None, at: np.ndarray | None = None,
                   chunk: int | None = None, feed=None) -> SampleBounds:
@@ -487,8 +496,8 @@ def sample_bounds(a: np.ndarray, b: np.ndarray, v_max: np.ndarray, a_max: np.nda
 
     q, n = a.shape
     f64 = np.ascontiguousarray
-    a = f64(a, dtype=np.float64)
-    b = f64(b, dtype=np.float64)
+    a = readonly(f64(a, dtype=np.float64))
+    b = readonly(f64(b, dtype=np.float64))
     v_max = f64(v_max, dtype=np.float64)
     a_max = f64(a_max, dtype=np.float64)
     ds = f64(ds, dtype=np.float64)
@@ -505,7 +514,7 @@ def sample_bounds(a: np.ndarray, b: np.ndarray, v_max: np.ndarray, a_max: np.nda
     is_at.fill(False)
     if at is not None and len(at):
         is_at[np.asarray(at)] = True
-    rho_c = f64(rho, dtype=np.float64) if chords else a
+    rho_c = readonly(f64(rho, dtype=np.float64)) if chords else a
     if feed is not None and n >= 2:
         f2 = np.ascontiguousarray(feed[0], dtype=np.float64)
         seg = np.ascontiguousarray(feed[1])
@@ -518,8 +527,11 @@ def sample_bounds(a: np.ndarray, b: np.ndarray, v_max: np.ndarray, a_max: np.nda
     if not len(f2):
         free = top = None
     none = np.zeros(0, dtype=np.int64)
-    terms = LazyTerms(a=a, b=b_seen, rho=rho_c if chords else None, ds=ds, a_max=a_max, at=none,
-                      a_at=np.zeros((q, 0)), steps=none, a_steps=np.zeros((q, 0)))
+    # the kernels read the terms' inputs through read-only views: one compiled signature
+    # for every law (the joints' arrays are read-only, the law's own are not)
+    terms = LazyTerms(a=readonly(a), b=readonly(b_seen), rho=readonly(rho_c) if chords else None,
+                      ds=ds, a_max=a_max, at=none, a_at=np.zeros((q, 0)), steps=none,
+                      a_steps=np.zeros((q, 0)))
     return SampleBounds(vel=vel, vel_axis=vel_axis, b=b_seen, curv=curv, curv_axis=curv_axis,
                         terms=terms, free=free, top=top)
 

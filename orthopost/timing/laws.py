@@ -24,7 +24,7 @@ import numpy as np
 from ..diagnostics import make
 from ..gcode.toolpath import SegmentKind
 from ..kinematics.orthoglide import leg_directions, path_derivatives
-from .constraints import (Axes, bound_terms, chord_at, evaluate_bounds, feed_sqr_at,
+from .constraints import (Axes, bound_terms, chord_at, evaluate_bounds, feed_sqr_at, readonly,
                           sample_bounds, segment_feed_sqr, velocity_caps)
 from .corners import BLEND_POINTS, Junctions, blend_arc, corner_caps, find_junctions
 from .plan import Constraint, Plan, ToolTime
@@ -212,7 +212,7 @@ def _problem(toolpath, samples, machine, model, jn: Junctions):
     vel, vel_axis, b, curv, curv_axis = sb.vel, sb.vel_axis, sb.b, sb.curv, sb.curv_axis
     if rho is not None:
         model.b_seen = b  # the plan's reported rho_ddot uses what it planned with
-        model.b_seen_owned = b is not axes.b  # its own array (the rates may overwrite it)
+        model.b_seen_owned = b is not axes.b and b.flags.writeable  # (rates may overwrite it)
     if len(at):  # junction samples: both sides, with what the corner leaves
         v_out, v_ax = velocity_caps(a_out, axes.v_max)
         lower = v_out < vel[at]
@@ -409,7 +409,8 @@ def _actuator_rates(act: _Actuators, jn: Junctions, x, dt, v=None, chunk: int = 
 
     b_at = b_all[:, at]  # (a copy) rdd may be written over b_all
     f64 = np.ascontiguousarray
-    K.split(K.rates_range, n, f64(act.a, dtype=np.float64), f64(b_all, dtype=np.float64),
+    K.split(K.rates_range, n, readonly(f64(act.a, dtype=np.float64)),
+            readonly(f64(b_all, dtype=np.float64)),
             f64(x, dtype=np.float64), f64(v, dtype=np.float64), f64(dt, dtype=np.float64), rd, rdd)
     if len(at):  # junctions: the leaving step has its own coefficients
         xa, va = x[at], v[at]
