@@ -17,8 +17,8 @@ of --repeat runs:
             trace rate and the JSON report.  Targets: <= 10 s wall, <= 1.5 GB peak RSS.
             With --big also the 10x program (--big-repeat runs) and the ratios to the 1 M
             run (targets: time <= 11x, peak RSS within 20 %).
-  batch     `orthopost batch` of 16 files of --batch-lines lines on 1 and on 2 workers, and
-            the speed-up (target >= 1.7x on this 2-core machine).
+  batch     `orthopost batch` of 16 files of --batch-lines lines on 1 and on 2 workers (runs
+            alternating), and the speed-up (target >= 1.7x on this 2-core machine).
   memory    bounded memory: peak RSS and CPU time of `orthopost check` (streamed), of a
             streamed `post` (orthopost.post(stream=True), every output) and of the whole-file
             check on programs of --mem-lines and 4x as many lines, and the ratios 4x / 1x
@@ -223,8 +223,11 @@ def batch(a, out: Path, env: dict) -> None:
     files = [program(a.cache, a.batch_lines, seed) for seed in range(16)]
     cmd = [sys.executable, "-m", "orthopost", "batch", *map(str, files), "-q"]
     warm([[sys.executable, "-m", "orthopost", "batch", str(small(a)), "-q", "-j", "1"]], env)
-    one = median([timed(cmd + ["-j", "1"], env=env) for _ in range(a.repeat)])
-    two = median([timed(cmd + ["-j", "2"], env=env) for _ in range(a.repeat)])
+    runs = {"1": [], "2": []}
+    for _ in range(a.repeat):  # alternating, so that a change of the machine's load hits both
+        for jobs in ("1", "2"):
+            runs[jobs].append(timed(cmd + ["-j", jobs], env=env))
+    one, two = median(runs["1"]), median(runs["2"])
     print(f"batch 16 x {a.batch_lines:,} lines, median of {a.repeat}: 1 worker {show(one)}")
     print(f"  2 workers {show(two)}")
     print(f"  speed-up {one.wall / two.wall:.2f}x wall (target >= 1.7x) on {os.cpu_count()} "
