@@ -9,6 +9,7 @@ checked against ``verify.finite_differences`` (numpy, kept in the package) on ra
 """
 
 import importlib.util
+import subprocess
 
 import numpy as np
 import pytest
@@ -29,6 +30,10 @@ def _numpy_law():
                                                   ROOT / "bench" / "_timing_baseline.py")
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
+    known = subprocess.run(["git", "cat-file", "-e", f"{mod.NUMPY_LAW}^{{commit}}"], cwd=ROOT,
+                           capture_output=True).returncode == 0
+    if not known:  # a shallow clone: this oracle needs the history; the closed forms remain
+        pytest.skip(f"commit {mod.NUMPY_LAW} (the numpy law) is not in this clone's history")
     return mod.load(mod.NUMPY_LAW)
 
 
