@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import os
 
 import numpy as np
 
@@ -428,7 +429,7 @@ def replay_blocks(kind, line_pack, arc_pack, L, R, mv, nb, tb, te, mv_run, key_s
 # -- threads ------------------------------------------------------------------------------
 #: below this much work (points or steps) a kernel runs on the calling thread alone
 _MIN_SHARED_WORK = 40_000
-_POOL = None
+_POOL = None  # (executor, pid of the process that made it)
 
 
 def share_out(fn, n: int, weight=None) -> None:
@@ -451,11 +452,12 @@ def share_out(fn, n: int, weight=None) -> None:
     cum = np.cumsum(w)
     cuts = [0] + [int(np.searchsorted(cum, total * k / threads)) for k in range(1, threads)]
     cuts = sorted({min(max(c, 0), n) for c in [*cuts, n]})
-    if _POOL is None:
+    if _POOL is None or _POOL[1] != os.getpid():  # (a forked child has not its threads)
         from concurrent.futures import ThreadPoolExecutor
 
-        _POOL = ThreadPoolExecutor(max_workers=2, thread_name_prefix="orthopost-program")
-    futures = [_POOL.submit(fn, i, j) for i, j in itertools.pairwise(cuts)]
+        _POOL = (ThreadPoolExecutor(max_workers=2, thread_name_prefix="orthopost-program"),
+                 os.getpid())
+    futures = [_POOL[0].submit(fn, i, j) for i, j in itertools.pairwise(cuts)]
     for f in futures:
         f.result()
 

@@ -733,11 +733,12 @@ def _replay_thread():
     """The one thread that replays streamed chunks (its own: the kernels' thread pool
     only runs kernel parts, which never wait)."""
     global _REPLAY_THREAD
-    if _REPLAY_THREAD is None:
+    if _REPLAY_THREAD is None or _REPLAY_THREAD[1] != os.getpid():  # (not a forked child's)
         from concurrent.futures import ThreadPoolExecutor
 
-        _REPLAY_THREAD = ThreadPoolExecutor(max_workers=1, thread_name_prefix="orthopost-replay")
-    return _REPLAY_THREAD
+        _REPLAY_THREAD = (ThreadPoolExecutor(max_workers=1, thread_name_prefix="orthopost-replay"),
+                          os.getpid())
+    return _REPLAY_THREAD[0]
 
 
 def write_joint_program(path, result, *, chord_tolerance: float | None = None,

@@ -322,3 +322,32 @@ def test_the_replay_thread_keeps_the_callers_thread_bound(mixed, tmp_path, monke
         numba.set_num_threads(before)
     assert summary.written and summary.replay is not None
     assert len(seen) >= 2 and set(seen) == {1}
+
+
+def _child_writes(path, queue):
+    """In a forked child: the writer with the kernels shared out and the replay thread."""
+    K._MIN_SHARED_WORK = 0
+    from orthopost.outputs.program import write_joint_program
+
+    queue.put(write_joint_program(path, mixed_result()).written)
+
+
+def test_a_forked_child_makes_its_own_threads(mixed, tmp_path, monkeypatch):
+    """The thread pools exist in the parent (their threads do not in a forked child):
+    the child still writes its program instead of waiting forever."""
+    import multiprocessing
+
+    from orthopost.outputs.program import write_joint_program
+
+    monkeypatch.setattr(K, "_MIN_SHARED_WORK", 0)
+    assert write_joint_program(tmp_path / "parent.ngc", mixed).written  # pools made here
+    ctx = multiprocessing.get_context("fork")
+    q = ctx.Queue()
+    p = ctx.Process(target=_child_writes, args=(str(tmp_path / "child.ngc"), q))
+    p.start()
+    p.join(120)
+    alive = p.is_alive()
+    if alive:
+        p.kill()
+    assert not alive and p.exitcode == 0 and q.get(timeout=5) is True
+    assert (tmp_path / "child.ngc").read_bytes() == (tmp_path / "parent.ngc").read_bytes()
