@@ -8,7 +8,8 @@ path, measured with direct kinematics against the analytic lines and arcs.
 Point selection
 ---------------
 1. **Candidates** are the densified samples.  Every elementary step (sample
-   to sample) is checked at its quarter points; a segment with a step whose
+   to sample) that can fail is checked at its middle (and quarter points where
+   the middle is not well inside its budget); a segment with a step whose
    joint chord already leaves the budget (small arcs: densify spends the
    whole chord tolerance on the Cartesian chord) is resampled uniformly, a
    little finer, with points computed on the analytic segment (inverse
@@ -16,12 +17,12 @@ Point selection
 2. **Kept** always: the start, every segment end (so rapids' ends, dwell
    points, tool changes and every other event, which all happen at segment
    ends).
-3. **Greedy search**, vectorized over all segments at once: from the last
-   kept point, the longest block that holds its budget is found by galloping
-   and bisection (:func:`_greedy`); a block is checked at its interior
-   candidates and at the midpoints between them.  Long segments are cut into
-   chunks searched in parallel, so the number of numpy passes does not grow
-   with the longest segment.
+3. **Greedy search**, a compiled loop (``_program_kernels.greedy``): from the
+   last kept point, the longest block that holds its budget is found by
+   galloping and bisection (:func:`_greedy`); a block is checked at its
+   interior candidates and at the midpoints between them.  Segments are cut
+   into independent chunks of at most ``_CHUNK`` steps, shared out between
+   two threads.
 4. **Budget** of a block: ``chord_tolerance - psi_max * sqrt(3) / 2 * 10**-precision``,
    the tolerance less what rounding the joint words to ``precision`` decimals
    can move the tool (``psi_max``, the largest velocity transmission factor
@@ -326,9 +327,9 @@ def _check_blocks(c: _Candidates, geom, L, ba, bb, budget_of):
     return worst, budget, dev, blk, j, lo
 
 
-#: Runs are cut into chunks of at most this many steps, and the chunks are
-#: searched in parallel: the number of numpy passes is bounded by the blocks of
-#: one chunk, not of the longest segment; each cut costs at most one block.
+#: Runs are cut into chunks of at most this many steps (each cut costs at most one
+#: block); the chunks are independent, and their search is shared out between threads.
+#: (The value is part of the output: another one would cut other blocks.)
 _CHUNK = 512
 
 

@@ -26,7 +26,8 @@ Streaming
 ---------
 :class:`JointProgramWriter` writes a program chunk by chunk (chunks of whole
 segments, ``orthopost.stream``): ``add(chunk)`` selects the chunk's points,
-writes its blocks to a spool file beside the target and replays them;
+writes its blocks to a spool file beside the target and replays them (on a
+thread of its own, while the caller goes on with the next chunk);
 ``close(summary)`` writes the header (which needs the whole program: cycle
 time, peak utilisation, point count) and the spooled body into the target
 atomically.  The modal state (N numbers, the last point, the reader's modes)

@@ -476,7 +476,8 @@ def parse_joint_program(text: str, letters=("X", "Y", "Z"), offsets=(0.0, 0.0, 0
     return moves, problems
 
 
-#: read the plain G1 lines as arrays (:func:`_plain_lines`); False: all by the word loop
+#: read the plain G0 / G1 lines by the compiled scan (:func:`_plain_rows`; :func:`_plain_lines`
+#: when the text is not plain ASCII); False: all by the word loop
 _VECTOR_READER = True
 _ALLOWED_BYTES = b"0123456789.- \n"
 _ALLOWED = np.zeros(256, bool)
