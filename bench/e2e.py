@@ -18,7 +18,10 @@ of --repeat runs:
             With --big also the 10x program (--big-repeat runs) and the ratios to the 1 M
             run (targets: time <= 11x, peak RSS within 20 %).
   batch     `orthopost batch` of 16 files of --batch-lines lines on 1 and on 2 workers (runs
-            alternating), and the speed-up (target >= 1.7x on this 2-core machine).
+            alternating), and the speed-up (target >= 1.7x on this 2-core machine), beside
+            the machine's parallel capacity measured before each pair (two busy Python loops
+            at once against one: 2.0 on an idle 2-core machine, less when other work holds
+            a core), the most 2 workers could gain at that moment.
   memory    bounded memory: peak RSS and CPU time of `orthopost check` (streamed), of a
             streamed `post` (orthopost.post(stream=True), every output) and of the whole-file
             check on programs of --mem-lines and 4x as many lines, and the ratios 4x / 1x
@@ -219,19 +222,44 @@ def warm(cmds: list[list[str]], env: dict) -> None:
         subprocess.run(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
 
+_SPIN = "x = 0\nfor i in range(20_000_000):\n    x += i\n"
+
+
+def capacity() -> float:
+    """How many CPUs this machine gives right now: the throughput of two busy loops run at
+    once over one run alone (2.0 on an idle 2-core machine; less when others use a core)."""
+    cmd = [sys.executable, "-c", _SPIN]
+    t0 = time.perf_counter()
+    subprocess.run(cmd, check=True)
+    one = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    procs = [subprocess.Popen(cmd) for _ in range(2)]
+    for p in procs:
+        p.wait()
+    two = time.perf_counter() - t0
+    return 2.0 * one / two
+
+
 def batch(a, out: Path, env: dict) -> None:
     files = [program(a.cache, a.batch_lines, seed) for seed in range(16)]
     cmd = [sys.executable, "-m", "orthopost", "batch", *map(str, files), "-q"]
     warm([[sys.executable, "-m", "orthopost", "batch", str(small(a)), "-q", "-j", "1"]], env)
     runs = {"1": [], "2": []}
+    cpus = []
     for _ in range(a.repeat):  # alternating, so that a change of the machine's load hits both
+        cpus.append(capacity())
         for jobs in ("1", "2"):
             runs[jobs].append(timed(cmd + ["-j", jobs], env=env))
+    cpus.append(capacity())
     one, two = median(runs["1"]), median(runs["2"])
     print(f"batch 16 x {a.batch_lines:,} lines, median of {a.repeat}: 1 worker {show(one)}")
     print(f"  2 workers {show(two)}")
     print(f"  speed-up {one.wall / two.wall:.2f}x wall (target >= 1.7x) on {os.cpu_count()} "
           f"cores; CPU 2 / 1 workers {two.cpu / one.cpu:.2f}x")
+    print(f"  the machine's parallel capacity in the same run (two busy loops against one, "
+          f"before each pair and at the end): {', '.join(f'{c:.2f}' for c in cpus)}x, median "
+          f"{statistics.median(cpus):.2f}x (2.00x idle; a rough bound on what 2 workers can gain "
+          f"at that moment: the load changes by the second)")
 
 
 def memory(a, out: Path, env: dict) -> None:
