@@ -64,8 +64,8 @@ def test_timeout_does_not_wait_for_the_hung_file(jobdir):
     assert [r["verdict"] for r in reports] == ["error", "pass"]
 
 
-def test_cli_batch_reports_and_post_dir(jobdir, tmp_path):
-    out = tmp_path / "post"
+def test_cli_batch_reports_and_exit_codes(jobdir, tmp_path):
+    """(--post-dir: tests/batch/test_streamed.py)"""
     rep = tmp_path / "r.json"
     r = CliRunner().invoke(main, ["batch", str(jobdir), "-j", "2", "--json", str(rep),
                                   "--junit", str(tmp_path / "r.xml")])
