@@ -45,8 +45,8 @@ class _Group(click.Group):
         try:
             return super().invoke(ctx)
         except KeyboardInterrupt:
-            click.echo("orthopost: interrupted; no output was changed by the unfinished step",
-                       err=True)
+            from .._entry import INTERRUPTED
+            click.echo(INTERRUPTED, err=True)
             ctx.exit(130)
 
     @staticmethod

@@ -1,0 +1,36 @@
+"""The console script's entry point: a Ctrl-C while the CLI is being imported."""
+import subprocess
+import sys
+
+# Runs orthopost._entry.main with the import of orthopost.cli interrupted, as a SIGINT landing
+# while click and the command table load would interrupt it.
+_INTERRUPT_THE_IMPORT = r"""
+import builtins, sys
+real = builtins.__import__
+def interrupting(name, globals=None, locals=None, fromlist=(), level=0):
+    if name == "cli" and level == 1 or name == "orthopost.cli":
+        raise KeyboardInterrupt
+    return real(name, globals, locals, fromlist, level)
+builtins.__import__ = interrupting
+sys.argv = ["orthopost", "--help"]
+from orthopost._entry import main
+main()
+"""
+
+
+def test_ctrl_c_while_the_cli_imports_is_one_line_and_exit_130():
+    out = subprocess.run([sys.executable, "-c", _INTERRUPT_THE_IMPORT], capture_output=True,
+                         text=True, timeout=60)
+    assert out.returncode == 130, out.stderr
+    assert "Traceback" not in out.stderr
+    assert out.stderr.startswith("orthopost: interrupted")
+
+
+def test_python_m_and_the_script_run_the_same_entry():
+    out = subprocess.run([sys.executable, "-m", "orthopost", "--version"], capture_output=True,
+                         text=True, timeout=60)
+    assert out.returncode == 0 and "orthopost, version" in out.stdout
+    import tomllib
+    from tests.conftest import ROOT
+    scripts = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["scripts"]
+    assert scripts["orthopost"] == "orthopost._entry:main"
