@@ -19,6 +19,11 @@ Rules for a kernel:
 - Floating point follows IEEE 754 as numpy does (no ``fastmath``) and division by zero gives
   inf or NaN as in numpy (``error_model="numpy"``): a kernel and the same expression in numpy
   agree, and the same input gives the same bits on every run.
+- A kernel calls only kernels of its own module. numba's cache checks the caller's source
+  file alone, so after an edit to another module's kernel a cross-module call could run the
+  old machine code. That is why the few scalar helpers (NaN-aware min and max, named after
+  their numpy twins: ``maximum``/``minimum`` propagate NaN, ``fmax``/``fmin`` skip it) are
+  repeated in each kernel module instead of shared.
 - It releases the GIL (``nogil``), so a stage may run kernels on both cores from threads.
   ``parallel=True`` (``numba.prange``) uses numba's own thread pool, sized by
   :func:`set_threads` (batch workers use one thread each).
