@@ -62,7 +62,7 @@ A_TINY = 1e-12
 
 
 @kernel
-def _fmin(a, b):
+def _minimum(a, b):
     """np.minimum of two floats (NaN propagates)."""
     if a <= b or a != a:
         return a
@@ -70,7 +70,7 @@ def _fmin(a, b):
 
 
 @kernel
-def _fmax(a, b):
+def _maximum(a, b):
     """np.maximum of two floats (NaN propagates)."""
     if a >= b or a != a:
         return a
@@ -92,6 +92,20 @@ def _term(a, b, a_max):
     if a < 0:
         beta = -beta
     return alpha, beta
+
+
+@kernel
+def _fold(i, acc, dec, alpha, beta, x):
+    """Constraint row ``i`` folded into the bounds ``(acc, dec)`` (mm/s²) at the squared
+    speed ``x`` (mm²/s²): the row allows ``alpha - max(beta x, 0)`` of acceleration and
+    ``alpha + min(beta x, 0)`` of deceleration (constraints.evaluate_bounds), the lower is
+    kept; row 0 starts them.  Scalars only, so the call costs nothing (no array to count)."""
+    w = beta * x
+    ai = alpha - _maximum(w, 0.0)
+    di = alpha + _minimum(w, 0.0)
+    if i == 0:
+        return ai, di
+    return _minimum(acc, ai), _minimum(dec, di)
 
 
 @kernel
@@ -136,7 +150,7 @@ def sample_bounds_range(lo, hi, a, b, rho, ds, v_max, a_max, is_at, chords, disc
                 if not math.isfinite(c):
                     c = 0.0
                 ch_cur[i] = c
-                steep = _fmax(abs(a[i, k]), abs(a[i, k + 1])) * steep_f
+                steep = _maximum(abs(a[i, k]), abs(a[i, k + 1])) * steep_f
                 if abs(c) > steep:
                     d = v_max[i] / abs(c)
                     d = d * d
@@ -196,10 +210,10 @@ def sample_bounds_range(lo, hi, a, b, rho, ds, v_max, a_max, is_at, chords, disc
             elif k == n - 1:
                 f = f2[seg[n - 1]]
             else:
-                f = _fmin(f2[seg[k]], f2[seg[k + 1]])
-            fr = _fmin(f, vel[k])
+                f = _minimum(f2[seg[k]], f2[seg[k + 1]])
+            fr = _minimum(f, vel[k])
             free[k] = fr
-            top[k] = _fmin(fr, best)
+            top[k] = _minimum(fr, best)
         for i in range(q):
             ch_prev[i] = ch_cur[i]
         vc_prev, vax_prev = vc_cur, vax_cur
@@ -225,8 +239,8 @@ def step_bounds_range(lo, hi, x_hat, t_alpha, t_beta, at, l_alpha, l_beta, has_s
     wins) and, if ``has_step``, of the step's own terms at the larger estimate of its two
     ends.  Each sample's terms are evaluated once.
 
-    The evaluation (constraints.evaluate_bounds) is written out in the loop: a helper
-    taking arrays would cost reference counting on every call.
+    The evaluation (constraints.evaluate_bounds) is :func:`_fold`, which takes scalars: a
+    helper taking arrays would cost reference counting on every call.
     """
     q = t_alpha.shape[0]
     nj = at.shape[0]
@@ -237,16 +251,9 @@ def step_bounds_range(lo, hi, x_hat, t_alpha, t_beta, at, l_alpha, l_beta, has_s
         # the terms of sample k + 1 at its estimate
         x = x_hat[k + 1]
         for i in range(q):
-            w = t_beta[i, k + 1] * x
-            ai = t_alpha[i, k + 1] - _fmax(w, 0.0)
-            di = t_alpha[i, k + 1] + _fmin(w, 0.0)
-            if i == 0:
-                a1, d1 = ai, di
-            else:
-                a1 = _fmin(a1, ai)
-                d1 = _fmin(d1, di)
-        a1 = _fmax(a1, 0.0)
-        d1 = _fmax(d1, 0.0)
+            a1, d1 = _fold(i, a1, d1, t_alpha[i, k + 1], t_beta[i, k + 1], x)
+        a1 = _maximum(a1, 0.0)
+        d1 = _maximum(d1, 0.0)
         if k < lo:
             continue
         while p < nj and at[p] < k:
@@ -256,32 +263,18 @@ def step_bounds_range(lo, hi, x_hat, t_alpha, t_beta, at, l_alpha, l_beta, has_s
                 p += 1
             x = x_hat[k]
             for i in range(q):
-                w = l_beta[i, p] * x
-                ai = l_alpha[i, p] - _fmax(w, 0.0)
-                di = l_alpha[i, p] + _fmin(w, 0.0)
-                if i == 0:
-                    a0, d0 = ai, di
-                else:
-                    a0 = _fmin(a0, ai)
-                    d0 = _fmin(d0, di)
-            a0 = _fmax(a0, 0.0)
-            d0 = _fmax(d0, 0.0)
-        ac = _fmin(a0, a1)
-        de = _fmin(d0, d1)
+                a0, d0 = _fold(i, a0, d0, l_alpha[i, p], l_beta[i, p], x)
+            a0 = _maximum(a0, 0.0)
+            d0 = _maximum(d0, 0.0)
+        ac = _minimum(a0, a1)
+        de = _minimum(d0, d1)
         if has_step:
-            x = _fmax(x_hat[k], x_hat[k + 1])
+            x = _maximum(x_hat[k], x_hat[k + 1])
             a2 = d2 = 0.0
             for i in range(q):
-                w = s_beta[i, k] * x
-                ai = s_alpha[i, k] - _fmax(w, 0.0)
-                di = s_alpha[i, k] + _fmin(w, 0.0)
-                if i == 0:
-                    a2, d2 = ai, di
-                else:
-                    a2 = _fmin(a2, ai)
-                    d2 = _fmin(d2, di)
-            ac = _fmin(ac, _fmax(a2, 0.0))
-            de = _fmin(de, _fmax(d2, 0.0))
+                a2, d2 = _fold(i, a2, d2, s_alpha[i, k], s_beta[i, k], x)
+            ac = _minimum(ac, _maximum(a2, 0.0))
+            de = _minimum(de, _maximum(d2, 0.0))
         acc[k] = ac
         dec[k] = de
 
@@ -343,16 +336,9 @@ def _lazy_bounds(lo, hi, x_hat, a, b, rho, ds, a_max, s_at, s_amax, st_at, st_am
         for i in range(q):
             am = a_max[i] if js < 0 else s_amax[i, js]
             al, be = _term(a[i, s1], b[i, s1], am)
-            w = be * x
-            ai = al - _fmax(w, 0.0)
-            di = al + _fmin(w, 0.0)
-            if i == 0:
-                a1, d1 = ai, di
-            else:
-                a1 = _fmin(a1, ai)
-                d1 = _fmin(d1, di)
-        a1 = _fmax(a1, 0.0)
-        d1 = _fmax(d1, 0.0)
+            a1, d1 = _fold(i, a1, d1, al, be, x)
+        a1 = _maximum(a1, 0.0)
+        d1 = _maximum(d1, 0.0)
         if k < lo:
             continue
         while p < nj and at[p] < k:
@@ -362,25 +348,18 @@ def _lazy_bounds(lo, hi, x_hat, a, b, rho, ds, a_max, s_at, s_amax, st_at, st_am
                 p += 1
             x = x_hat[k]
             for i in range(q):
-                w = l_beta[i, p] * x
-                ai = l_alpha[i, p] - _fmax(w, 0.0)
-                di = l_alpha[i, p] + _fmin(w, 0.0)
-                if i == 0:
-                    a0, d0 = ai, di
-                else:
-                    a0 = _fmin(a0, ai)
-                    d0 = _fmin(d0, di)
-            a0 = _fmax(a0, 0.0)
-            d0 = _fmax(d0, 0.0)
-        ac = _fmin(a0, a1)
-        de = _fmin(d0, d1)
+                a0, d0 = _fold(i, a0, d0, l_alpha[i, p], l_beta[i, p], x)
+            a0 = _maximum(a0, 0.0)
+            d0 = _maximum(d0, 0.0)
+        ac = _minimum(a0, a1)
+        de = _minimum(d0, d1)
         if has_step:
             jt = -1
             while ps < st_at.shape[0] and st_at[ps] < k:
                 ps += 1
             if ps < st_at.shape[0] and st_at[ps] == k:
                 jt = ps
-            x = _fmax(x_hat[k], x_hat[k + 1])
+            x = _maximum(x_hat[k], x_hat[k + 1])
             a2 = d2 = 0.0
             for i in range(q):
                 c = (rho[i, k + 1] - rho[i, k]) / ds[k]
@@ -388,16 +367,9 @@ def _lazy_bounds(lo, hi, x_hat, a, b, rho, ds, a_max, s_at, s_amax, st_at, st_am
                     c = 0.0
                 am = a_max[i] if jt < 0 else st_amax[i, jt]
                 al, be = _term(c, b[i, k + 1], am)
-                w = be * x
-                ai = al - _fmax(w, 0.0)
-                di = al + _fmin(w, 0.0)
-                if i == 0:
-                    a2, d2 = ai, di
-                else:
-                    a2 = _fmin(a2, ai)
-                    d2 = _fmin(d2, di)
-            ac = _fmin(ac, _fmax(a2, 0.0))
-            de = _fmin(de, _fmax(d2, 0.0))
+                a2, d2 = _fold(i, a2, d2, al, be, x)
+            ac = _minimum(ac, _maximum(a2, 0.0))
+            de = _minimum(de, _maximum(d2, 0.0))
         acc[k] = ac
         dec[k] = de
 
@@ -434,13 +406,13 @@ def estimate(top, prev_x, relax, first, x_hat):
         cap_max = top[0]
         for k in range(n):
             x_hat[k] = top[k]
-            cap_max = _fmax(cap_max, top[k])
+            cap_max = _maximum(cap_max, top[k])
         return cap_max
     for k in range(n):
         h = (top[k] - prev_x[k]) * relax
         h = h + prev_x[k]
         x_hat[k] = h
-        c = _fmin(top[k], h)
+        c = _minimum(top[k], h)
         if c > cap_max:
             cap_max = c
     return cap_max
@@ -454,17 +426,17 @@ def step_time(ds, x0, x1, acc, dec, f0, f1):
     v1 = math.sqrt(x1)
     dx = x1 - x0
     a = acc if dx >= 0 else dec
-    vhi = _fmax(v0, v1)
+    vhi = _maximum(v0, v1)
     if not vhi > 0:
-        a = _fmin(acc, dec)
-        vc = math.sqrt(_fmin(f0, f1))
+        a = _minimum(acc, dec)
+        vc = math.sqrt(_minimum(f0, f1))
         if vc * vc < a * ds:
             return ds / vc + vc / a
         return 2.0 * math.sqrt(ds / a)
     t_c = (2.0 * ds) / (v0 + v1)
     den = a * 2.0 * ds
     r = abs(dx) / den
-    r = _fmin(r, 1.0)
+    r = _minimum(r, 1.0)
     if not a > 0:
         r = 1.0
     return r * t_c + (1.0 - r) * (ds / vhi)
@@ -485,13 +457,13 @@ def passes(ds, top, x_hat, cap_max, acc, dec, free, stop, timed, x, xb, dt, t_re
     g = 0.0
     x[0] = 0.0
     for k in range(n - 1):
-        g = g + _fmin(dec[k] * 2.0 * ds[k], cap_max)
+        g = g + _minimum(dec[k] * 2.0 * ds[k], cap_max)
         x[k + 1] = g
     # backward: reversed cumulative minimum of cap + G, minus G
     m = np.inf
     for k in range(n - 1, -1, -1):
-        t = _fmin(top[k], x_hat[k]) + x[k]
-        m = _fmin(t, m) if k < n - 1 else t
+        t = _minimum(top[k], x_hat[k]) + x[k]
+        m = _minimum(t, m) if k < n - 1 else t
         xb[k] = m - x[k]
     # forward: H + cumulative minimum of xb - H, within the caps and >= 0
     h = 0.0
@@ -500,12 +472,12 @@ def passes(ds, top, x_hat, cap_max, acc, dec, free, stop, timed, x, xb, dt, t_re
     reg = 0
     for k in range(n):
         if k:
-            h = h + _fmin(acc[k - 1] * 2.0 * ds[k - 1], cap_max)
+            h = h + _minimum(acc[k - 1] * 2.0 * ds[k - 1], cap_max)
         t = xb[k] - h
-        m = t if k == 0 else _fmin(m, t)
+        m = t if k == 0 else _minimum(m, t)
         v = m + h
-        v = _fmin(v, _fmin(top[k], x_hat[k]))
-        x[k] = _fmax(v, 0.0)
+        v = _minimum(v, _minimum(top[k], x_hat[k]))
+        x[k] = _maximum(v, 0.0)
         if timed and k:
             s = k - 1
             d = step_time(ds[s], x[s], x[k], acc[s], dec[s], free[s], free[k])
@@ -665,14 +637,14 @@ def per_segment(v, step_seg, acc, dec, ds, free, peak, where, one_step):
             s = step_seg[k - 1]
             peak[s] = best
             where[s] = bk + 1 if v[bk + 1] >= v[bk] else bk
-            one_step[s] = not (_fmax(v[bk], v[bk + 1]) > 0)
+            one_step[s] = not (_maximum(v[bk], v[bk + 1]) > 0)
             if k == n1:
                 break
-        vp = _fmax(v[k], v[k + 1])
+        vp = _maximum(v[k], v[k + 1])
         if not vp > 0:
-            a = _fmin(acc[k], dec[k])
-            vc = math.sqrt(_fmin(free[k], free[k + 1]))
-            vp = _fmin(math.sqrt(a * ds[k]), vc)
+            a = _minimum(acc[k], dec[k])
+            vc = math.sqrt(_minimum(free[k], free[k + 1]))
+            vp = _minimum(math.sqrt(a * ds[k]), vc)
         if k == 0 or step_seg[k] != step_seg[k - 1]:
             best, bk = vp, k
         elif vp > best:
@@ -698,7 +670,7 @@ def steady_low(seg, vel, vel_axis, curv, curv_axis, vel_code, acc_code, low, cod
                 code[s] = acc_code[curv_axis[bk]]
             if k == n:
                 break
-        c = _fmin(vel[k], curv[k])
+        c = _minimum(vel[k], curv[k])
         if k == 0 or seg[k] != seg[k - 1]:
             best, bk = c, k
         elif c < best:
