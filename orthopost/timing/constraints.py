@@ -461,7 +461,7 @@ def readonly(a: np.ndarray) -> np.ndarray:
 
 def sample_bounds(a: np.ndarray, b: np.ndarray, v_max: np.ndarray, a_max: np.ndarray,
                   ds: np.ndarray, rho: np.ndarray | None = None, at: np.ndarray | None = None,
-                  chunk: int | None = None, feed=None) -> SampleBounds:
+                  feed=None) -> SampleBounds:
     """Velocity and curvature caps and acceleration terms of every sample and step.
 
     One compiled loop over the samples (``timing._kernels.sample_bounds_range``, on
@@ -484,7 +484,6 @@ def sample_bounds(a: np.ndarray, b: np.ndarray, v_max: np.ndarray, a_max: np.nda
     ds : (n-1,) float64, mm
     rho : (q, n) float64, mm, optional (see above)
     at : (J,) int64, sorted junction samples (with ``rho``)
-    chunk : ignored (kept for callers)
     feed : (f2 (m,) mm²/s², segment (n,) int), optional: the squared feed cap of every
         segment (:func:`segment_feed_sqr`) and the samples' segments; then ``free``
         and ``top`` are filled (see :class:`SampleBounds`)

@@ -35,9 +35,6 @@ from .verify import verify
 
 __all__ = ["plan_safe", "plan_programmed"]
 
-#: Kept for callers that passed it: the actuator rates are one compiled pass.
-RATE_CHUNK = 32768
-
 
 # -- the two models of "what is limited" ------------------------------------------
 class _Actuators:
@@ -385,8 +382,7 @@ def _feed_warnings(toolpath, low):
 
 
 # -- actuator rates of a solved profile -------------------------------------------
-def _actuator_rates(act: _Actuators, jn: Junctions, x, dt, v=None, chunk: int = RATE_CHUNK,
-                    out=None):
+def _actuator_rates(act: _Actuators, jn: Junctions, x, dt, v=None, out=None):
     """rho_dot (n, 3) mm/s and rho_ddot (n, 3) mm/s² of the plan, sample by sample.
 
     ``rho_ddot`` is the larger in magnitude of the two one-sided values
@@ -394,7 +390,7 @@ def _actuator_rates(act: _Actuators, jn: Junctions, x, dt, v=None, chunk: int = 
     direction change ``(a_out - a_in) x / ds_mean`` is added to their mean
     (the junction model of :mod:`orthopost.timing.corners`).  ``v`` (n,) is
     ``sqrt(x)`` if the caller has it.  One compiled pass over the samples (both
-    cores, ``timing._kernels.rates_range``; ``chunk`` is ignored); the junctions are
+    cores, ``timing._kernels.rates_range``); the junctions are
     patched afterwards.
     ``out``: two (3, n) float64 buffers to write rho_dot and rho_ddot into.
     """

@@ -141,7 +141,7 @@ from ._memory import empty
 from .constraints import AffineBounds, LazyTerms
 
 __all__ = ["passes", "Problem", "Profile", "solve", "step_times", "RELAX", "ITERATIONS",
-           "PLAN_MARGIN", "ITERATION_RTOL", "PLAN_CHUNK", "step_bounds"]
+           "PLAN_MARGIN", "ITERATION_RTOL", "step_bounds"]
 
 #: Fraction of the gap to the caps that the next estimate x_hat takes back.
 RELAX = 0.5
@@ -165,16 +165,11 @@ ITERATION_RTOL = 1e-4
 PLAN_MARGIN = 1e-6
 
 
-#: Kept for callers that passed a chunk size: the compiled passes need no chunks.
-PLAN_CHUNK = 32768
-
-
-def passes(ds: np.ndarray, cap_sqr: np.ndarray, acc: np.ndarray, dec: np.ndarray,
-           chunk: int | None = None) -> np.ndarray:
+def passes(ds: np.ndarray, cap_sqr: np.ndarray, acc: np.ndarray, dec: np.ndarray) -> np.ndarray:
     """Backward and forward passes in closed form (equations (2) and (3)).
 
     One compiled loop per pass (``timing._kernels.passes``), in the order of the
-    sequential recurrences; ``chunk`` is ignored.
+    sequential recurrences.
 
     Parameters
     ----------
@@ -314,7 +309,7 @@ class _Bounds:
                 self.s_beta, acc, dec)
 
 
-def step_bounds(problem: Problem, x_hat: np.ndarray, chunk: int | None = None):
+def step_bounds(problem: Problem, x_hat: np.ndarray):
     """Acceleration and deceleration bounds (n-1,) mm/s² of every step, valid for ``x <= x_hat``."""
     n = len(x_hat)
     acc, dec = np.empty(n - 1), np.empty(n - 1)
@@ -322,7 +317,7 @@ def step_bounds(problem: Problem, x_hat: np.ndarray, chunk: int | None = None):
     return acc, dec
 
 
-def step_times(ds, x, acc, dec, free_sqr, chunk: int | None = None) -> np.ndarray:
+def step_times(ds, x, acc, dec, free_sqr) -> np.ndarray:
     """Duration (n-1,) s of every step (see "Time" in the essay).
 
     Parameters
@@ -349,13 +344,13 @@ class _Iterate:
         self.dt = self.dt_buf[:n - 1]
 
 
-def solve(problem: Problem, iterations: int = ITERATIONS, chunk: int | None = None) -> Profile:
+def solve(problem: Problem, iterations: int = ITERATIONS) -> Profile:
     """Plan the fastest profile (iterating the estimate ``x_hat``; see the essay).
 
     Exact stops (``top_sqr == 0``) cut the path into independent stretches;
     each stretch keeps the fastest of its iterates, every one of which
     respects every bound.  Each iterate is a few compiled loops over the
-    samples (``timing._kernels``); ``chunk`` is ignored.
+    samples (``timing._kernels``).
 
     The step bounds of an iterate are not kept: those of the result are
     evaluated again at its estimate when they are not the last iterate's (the

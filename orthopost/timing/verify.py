@@ -31,7 +31,7 @@ from .._runs import MAX_RUNS, runs
 from ..diagnostics import make
 from .plan import Utilisation
 
-__all__ = ["finite_differences", "scan_rates", "verify", "CHUNK"]
+__all__ = ["finite_differences", "scan_rates", "verify"]
 
 
 def finite_differences(rho: np.ndarray, dt: np.ndarray):
@@ -60,11 +60,7 @@ def finite_differences(rho: np.ndarray, dt: np.ndarray):
     return vel, acc, jerk
 
 
-#: Kept for callers that passed it: the compiled scan needs no chunks.
-CHUNK = 32768
-
-
-def scan_rates(rho: np.ndarray, dt: np.ndarray, limits, limit: float, chunk: int = CHUNK,
+def scan_rates(rho: np.ndarray, dt: np.ndarray, limits, limit: float,
                collect=(True, True, True)):
     """Finite-difference rates of ``rho(t)`` scanned against ``limits``.
 
@@ -77,7 +73,6 @@ def scan_rates(rho: np.ndarray, dt: np.ndarray, limits, limit: float, chunk: int
     rho : (q, n) float64, mm; dt : (n-1,) float64, s
     limits : three (q,) float64 arrays, velocity (mm/s), acceleration (mm/s²), jerk (mm/s³)
     limit : float, allowed multiple of a limit
-    chunk : ignored (kept for callers)
     collect : three bools: list the entries beyond the limit of that rate (else only
         its peak is found)
 
