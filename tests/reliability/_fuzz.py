@@ -282,4 +282,18 @@ def programs():
                                    "o<../../etc/passwd> call", "/", "%"]),
                   st.one_of(st.text(max_size=6), risky, risky_expr.map(lambda e: f"X{e}")))),
         max_size=4)
-    return st.tuples(valid, ops).map(lambda t: "\n".join(mutated(*t)) + "\n")
+    # programs meant to be clean (positive feeds, well-formed arcs, no mutation): without
+    # them the mixed generator above makes a clean program with arcs only rarely
+    clean_block = st.tuples(
+        st.lists(st.sampled_from(["G17", "G61", "G64", "G64 P0.01", "M3 S1000", "M8", "G54"]),
+                 max_size=1),
+        st.one_of(straight, arc_r, circle),
+        st.one_of(st.just([]), st.integers(1, 5000).map(lambda f: [f"F{f}"])),
+    ).map(lambda t: [*t[0], *t[1], *t[2]])
+    clean = st.tuples(st.sampled_from([["G21 G90 G17 G94 F1000"], ["G20 G90 F40"],
+                                       ["G21 G91 F500"]]),
+                      st.lists(clean_block, min_size=3, max_size=12),
+                      st.sampled_from([["M2"], ["M30"]])).map(
+        lambda t: "\n".join([*t[0], *(" ".join(b) for b in t[1]), *t[2]]) + "\n")
+    mixed = st.tuples(valid, ops).map(lambda t: "\n".join(mutated(*t)) + "\n")
+    return st.one_of(clean, mixed, mixed, mixed)
