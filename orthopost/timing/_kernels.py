@@ -513,21 +513,53 @@ def merge(take, stop, dst_x, dst_h, dst_t, src_x, src_h, src_t):
 
 
 @kernel
-def rates_range(lo, hi, a, b, x, v, dt, rd, rdd):
-    """laws._actuator_rates without the junctions, on samples ``lo .. hi-1``: rho_dot
-    ``a v`` (mm/s) into ``rd`` and rho_ddot (mm/s²) into ``rdd`` (both (q, n)), the
-    larger in magnitude of the arriving and the leaving step's ``a u + b x``."""
+def rates_range(lo, hi, a, b, x, v, dt, at, a_out, b_out, ds_mean, reach, rd, rdd):
+    """laws._actuator_rates on samples ``lo .. hi-1``: rho_dot ``a v`` (mm/s) into ``rd``
+    and rho_ddot (mm/s²) into ``rdd`` (both (q, n)), the larger in magnitude of the
+    arriving and the leaving step's ``a u + b x``.
+
+    At the junctions ``at`` (J,) int64 (sorted, unique) the leaving step has its own
+    coefficients ``a_out``, ``b_out`` (q, J); where a junction is passed at speed (``x > 0``,
+    not the first sample) its direction change ``(a_out - a) x / ds_mean`` (``ds_mean``
+    (J,) mm) is added to the mean of the two sides instead, and ``rho_dot`` is the larger
+    in magnitude of both sides'.  NaN where not ``reach`` (n,) bool.  ``b`` may be ``rdd``
+    itself: each sample's ``b`` is read before its rate is written.
+    """
     q, n = a.shape
+    nj = at.shape[0]
+    p = np.searchsorted(at, lo)
     for k in range(lo, hi):
         u_prev = 0.0 if k == 0 else (v[k] - v[k - 1]) / dt[k - 1]
         u_next = 0.0 if k == n - 1 else (v[k + 1] - v[k]) / dt[k]
+        while p < nj and at[p] < k:
+            p += 1
+        junction = p < nj and at[p] == k
+        if junction:
+            xa = x[k]
+            blended = xa > 0 and k > 0
         for i in range(q):
             ai = a[i, k]
-            rd[i, k] = ai * v[k]
+            r_in = ai * v[k]
             bx = b[i, k] * x[k]
             arrive = 0.0 if k == 0 else ai * u_prev + bx
-            leave = 0.0 if k == n - 1 else ai * u_next + bx
-            rdd[i, k] = arrive if abs(arrive) >= abs(leave) else leave
+            if not junction:
+                leave = 0.0 if k == n - 1 else ai * u_next + bx
+                rd[i, k] = r_in
+                rdd[i, k] = arrive if abs(arrive) >= abs(leave) else leave
+                continue
+            ao = a_out[i, p]
+            leave = 0.0 if k == n - 1 else ao * u_next + b_out[i, p] * xa
+            val = arrive if abs(arrive) >= abs(leave) else leave
+            if blended:
+                turn = (ao - ai) * xa / ds_mean[p]
+                val = turn + 0.5 * (arrive + leave)
+            rdd[i, k] = val
+            r_out = ao * v[k]
+            rd[i, k] = r_out if abs(r_out) > abs(r_in) else r_in
+        if not reach[k]:
+            for i in range(q):
+                rd[i, k] = np.nan
+                rdd[i, k] = np.nan
 
 
 @kernel
@@ -702,3 +734,160 @@ def region_steps(take, stop):
         ends[m] = n - 1
         m += 1
     return starts[:m].copy(), ends[:m].copy()
+
+
+# -- junctions (timing/corners.py, laws._problem): one pass over the J junctions ----------
+@kernel
+def corner_caps(jump, a_max, ds_mean, b_blend, stop, share, sampled, a, at, a_out,
+                cap, a_left, passed):
+    """corners.corner_caps and, if ``sampled`` (the safe law), laws._problem's stop where
+    passing is slower than stopping, per junction.
+
+    jump (q, J) -; a_max (q,) mm/s²; ds_mean (J,) mm; b_blend (q, J) 1/mm; stop (J,) bool;
+    share: corner share of each limit; a (q, n), at (J,), a_out (q, J): the slopes the path
+    acceleration is bounded by (read only if ``sampled``).
+
+    Outputs: cap (J,) mm²/s² (0 at stops), a_left (q, J) mm/s² (what the corner leaves its
+    two steps), passed (J,) bool.  The arithmetic of the numpy forms, in their order: a
+    junction is slow when ``cap < (1 - 1e-9) a_path ds_mean`` with ``a_path`` the lowest
+    ``a_max / max(|a|, |a_out|)``; it is then an exact stop that leaves ``a_max``.
+    """
+    q = jump.shape[0]
+    for p in range(jump.shape[1]):
+        dm = ds_mean[p]
+        c_s = 0.0
+        c_b = 0.0
+        for i in range(q):
+            jp = jump[i, p]
+            r = (share * a_max[i]) * dm / jp if jp > 0 else np.inf
+            bb = b_blend[i, p]
+            rb = a_max[i] / bb if bb > 0 else np.inf
+            if i == 0:
+                c_s, c_b = r, rb
+            else:
+                c_s = _minimum(c_s, r)
+                c_b = _minimum(c_b, rb)
+        c = 0.0 if stop[p] else _minimum(c_s, c_b)
+        fin = math.isfinite(c)
+        for i in range(q):
+            used = jump[i, p] * c / dm if fin else 0.0
+            a_left[i, p] = _maximum(a_max[i] - used, 0.0)
+        ok = not stop[p]
+        if sampled and ok:
+            k = at[p]
+            a_path = 0.0
+            for i in range(q):
+                sl = _maximum(abs(a[i, k]), abs(a_out[i, p]))
+                r = a_max[i] / sl if sl > 0 else np.inf
+                a_path = r if i == 0 else _minimum(a_path, r)
+            if c < (1.0 - 1e-9) * a_path * dm:  # a tie passes
+                c = 0.0
+                for i in range(q):
+                    a_left[i, p] = a_max[i]
+                ok = False
+        cap[p] = c
+        passed[p] = ok
+
+
+@kernel
+def junction_caps(at, a_out, b_out, b, a_left, corner, passed, sampled, v_max, f2, seg,
+                  vel, vel_axis, curv, curv_axis, free, top):
+    """laws._problem's caps at the junctions, in place on the (n,) arrays of
+    sample_bounds_range: the leaving side's velocity cap where lower (``(v_max / |a_out|)²``,
+    a strictly lower axis wins), the curvature cap of both sides with what the corner
+    leaves (``min(a_left / |b|, a_left / |b_out|)``, the lowest, its first axis; NaN counts
+    as lowest, as np.argmin), ``free`` and ``top`` again from them, then ``top`` at most the
+    corner's cap there and 0 at the end sample; if ``sampled``, the two neighbours of a
+    passed corner at most its cap too.
+
+    at (J,) int64 sorted, unique, ``at <= n - 2``; a_out, b_out (q, J); b (q, n) 1/mm (the
+    curvature the samples show); a_left (q, J) mm/s²; corner (J,) mm²/s²; passed (J,)
+    bool; v_max (q,) mm/s; f2 (m,) mm²/s², the segments' squared feed caps, seg (n,)."""
+    q = a_out.shape[0]
+    nj = at.shape[0]
+    n = top.shape[0]
+    for p in range(nj):
+        k = at[p]
+        best = np.inf
+        ax = 0
+        for i in range(q):
+            d = v_max[i] / abs(a_out[i, p])
+            d = d * d
+            if i == 0:
+                best = d
+            elif d < best:
+                best, ax = d, i
+        if best < vel[k]:
+            vel[k] = best
+            vel_axis[k] = ax
+        cb = np.inf
+        ax = 0
+        for i in range(q):
+            c = _minimum(a_left[i, p] / abs(b[i, k]), a_left[i, p] / abs(b_out[i, p]))
+            if i == 0:
+                cb = c
+            elif cb == cb and (c < cb or c != c):
+                cb, ax = c, i
+        curv[k] = cb
+        curv_axis[k] = ax
+        if k == 0:
+            f = f2[seg[1]]
+        elif k == n - 1:
+            f = f2[seg[n - 1]]
+        else:
+            f = _minimum(f2[seg[k]], f2[seg[k + 1]])
+        fr = _minimum(f, vel[k])
+        free[k] = fr
+        top[k] = _minimum(_minimum(fr, cb), corner[p])
+    top[n - 1] = _minimum(top[n - 1], 0.0)
+    if sampled:
+        for p in range(nj):
+            if not passed[p]:
+                continue
+            k = at[p]
+            c = corner[p]
+            if k >= 1:
+                top[k - 1] = _minimum(top[k - 1], c)
+            if k + 1 < n:
+                top[k + 1] = _minimum(top[k + 1], c)
+
+
+@kernel
+def corner_steps(at, a_left, a_max):
+    """The steps next to the junctions and their acceleration limits (laws._problem's
+    ``steps``, ``a_step``): the sorted, unique steps ``at`` and ``at - 1`` (``at > 0``),
+    each with ``min(a_max, a_left)`` of every junction it is next to.
+
+    at (J,) int64 sorted, unique; a_left (q, J) mm/s²; a_max (q,) mm/s².
+    Returns steps (K,) int64 and a_steps (q, K) mm/s²."""
+    q = a_left.shape[0]
+    nj = at.shape[0]
+    steps = np.empty(2 * nj, dtype=np.int64)
+    a_st = np.empty((q, 2 * nj))
+    m = 0
+    for p in range(nj):
+        k = at[p]
+        for s in (k - 1, k):
+            if s < 0:
+                continue
+            if m == 0 or steps[m - 1] != s:
+                steps[m] = s
+                for i in range(q):
+                    a_st[i, m] = _minimum(a_max[i], a_left[i, p])
+                m += 1
+            else:
+                for i in range(q):
+                    a_st[i, m - 1] = _minimum(a_st[i, m - 1], a_left[i, p])
+    return steps[:m].copy(), a_st[:, :m].copy()
+
+
+@kernel
+def terms_of(a, b, a_max, alpha, beta):
+    """constraints.bound_terms of the columns of ``a``, ``b`` (q, k) with the limits
+    ``a_max`` (q, k) mm/s², into ``alpha`` (mm/s²), ``beta`` (1/mm) (q, k)."""
+    q, k = a.shape
+    for j in range(k):
+        for i in range(q):
+            al, be = _term(a[i, j], b[i, j], a_max[i, j])
+            alpha[i, j] = al
+            beta[i, j] = be

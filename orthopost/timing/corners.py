@@ -188,7 +188,8 @@ def find_junctions(toolpath, samples) -> Junctions:
                      radius=radius, ds_mean=ds_mean)
 
 
-def corner_caps(jn: Junctions, jump: np.ndarray, a_max: np.ndarray, b_blend: np.ndarray):
+def corner_caps(jn: Junctions, jump: np.ndarray, a_max: np.ndarray, b_blend: np.ndarray,
+                slopes=None):
     """Speed caps of the junctions and the acceleration left to their neighbouring steps.
 
     Parameters
@@ -198,22 +199,39 @@ def corner_caps(jn: Junctions, jump: np.ndarray, a_max: np.ndarray, b_blend: np.
     a_max : (q,) float64, mm/s²
     b_blend : (q, J) float64, 1/mm, largest |b| of every axis on the blend
         arc (0 where no blend bound applies)
+    slopes : optional (a (q, n), a_out (q, J)), the axes' ``dq/ds`` at the samples and
+        leaving the junctions, for the sampled path (the safe law): a corner whose cap
+        is below ``a_path ds_mean`` (``a_path = min_i a_max_i / max(|a_i|, |a_out_i|)``,
+        the path acceleration the axes allow) is passed more slowly than stopping there
+        and ramping out, so it becomes an exact stop (cap 0, its steps keep ``a_max``)
 
     Returns
     -------
     cap_sqr : (J,) float64, mm²/s² (0 at exact stops)
     a_left : (q, J) float64, mm/s², acceleration limit of the two steps next
         to the junction
+    passed : (J,) bool, the junctions passed at speed (without ``slopes``: ``~jn.stop``)
+
+    One compiled pass over the junctions (``timing._kernels.corner_caps``).
     """
-    share = tolerances.CORNER_SHARE
-    am = a_max[:, None]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        sampled = np.where(jump > 0, share * am * jn.ds_mean / jump, np.inf).min(axis=0)
-        blended = np.where(b_blend > 0, am / b_blend, np.inf).min(axis=0)
-    cap = np.where(jn.stop, 0.0, np.minimum(sampled, blended))
-    with np.errstate(invalid="ignore"):
-        used = np.where(np.isfinite(cap), jump * cap / jn.ds_mean, 0.0)
-    return cap, np.maximum(am - used, 0.0)
+    from . import _kernels as K
+
+    c = np.ascontiguousarray
+    q, J = np.shape(jump)
+    cap, a_left, passed = np.empty(J), np.empty((q, J)), np.empty(J, dtype=bool)
+    if slopes is None:
+        a, a_out, sampled = np.zeros((q, 1)), np.zeros((q, max(J, 1))), False
+    else:
+        (a, a_out), sampled = slopes, True
+    a = c(a, dtype=np.float64)
+    if a.flags.writeable:  # one compiled signature (the joints' arrays are read-only)
+        a = a.view()
+        a.flags.writeable = False
+    K.corner_caps(c(jump, dtype=np.float64), c(a_max, dtype=np.float64),
+                  c(jn.ds_mean, dtype=np.float64), c(b_blend, dtype=np.float64),
+                  c(jn.stop, dtype=bool), float(tolerances.CORNER_SHARE), sampled, a,
+                  c(jn.at, dtype=np.int64), c(a_out, dtype=np.float64), cap, a_left, passed)
+    return cap, a_left, passed
 
 
 #: Constraint reported where a junction's cap binds.

@@ -24,8 +24,8 @@ import numpy as np
 from ..diagnostics import make
 from ..gcode.toolpath import SegmentKind
 from ..kinematics.orthoglide import leg_directions, path_derivatives
-from .constraints import (Axes, bound_terms, chord_at, evaluate_bounds, feed_sqr_at, readonly,
-                          sample_bounds, segment_feed_sqr, velocity_caps)
+from .constraints import (AffineBounds, Axes, evaluate_bounds, feed_sqr_at, readonly,
+                          sample_bounds, segment_feed_sqr)
 from .corners import BLEND_POINTS, Junctions, blend_arc, corner_caps, find_junctions
 from .plan import Constraint, Plan, ToolTime
 from .planner import PLAN_MARGIN, Problem, solve
@@ -76,16 +76,14 @@ class _Actuators:
             self._leaving = (jn, self._derivatives(jn.at, jn.t_out, jn.c_out))
         return self._leaving[1]
 
-    def jump(self, jn: Junctions, a_out, chord=None):
-        """|a_out - a_in| (3, J), or of the chords where they turn more (finite
-        differences see the chords; ``chord`` = the (3, J) chords of the steps
-        leaving and arriving at the junctions)."""
-        d = np.abs(a_out - self.a[:, jn.at])
-        if chord is not None and len(jn):
-            inner = jn.at > 0
-            c_out, c_in = chord
-            np.maximum(d[:, inner], np.abs(c_out[:, inner] - c_in[:, inner]), out=d[:, inner])
-        return d
+    def jump(self, jn: Junctions, a_out):
+        """|a_out - a_in| (3, J) of rho'.
+
+        (Commit c4769d9 meant to take the chords' turn where it is larger, but its
+        ``np.maximum(..., out=d[:, inner])`` wrote into a copy, so the law has always used
+        rho' alone; the plans stay bit-identical to that law, and the verification by
+        finite differences still checks what the chords do.)"""
+        return np.abs(a_out - self.a[:, jn.at])
 
     def blend(self, jn: Junctions):
         """Largest |rho''| (3, J) on each junction's blend arc (0 where none)."""
@@ -124,7 +122,7 @@ class _Cartesian:
     def rho(self):
         return None  # a Cartesian controller's limits are not checked on the samples
 
-    def jump(self, jn: Junctions, a_out, chord=None):
+    def jump(self, jn: Junctions, a_out):
         d = np.linalg.norm(jn.t_out - jn.t_in, axis=1)
         return np.stack((d, d))
 
@@ -165,37 +163,37 @@ class _Caps:
     corner: _Sparse  # inf except at junctions and the end
 
 
+def _f64(a, dtype=np.float64):
+    return np.ascontiguousarray(a, dtype=dtype)
+
+
 def _problem(toolpath, samples, machine, model, jn: Junctions):
-    """The :class:`Problem` of one model, and its caps."""
+    """The :class:`Problem` of one model, and its caps.
+
+    The per-junction work is compiled passes over the junctions (``timing._kernels``:
+    ``corner_caps``, ``junction_caps``, ``corner_steps``, ``terms_of``)
+    with the arithmetic of the numpy forms they replaced, in their order.
+    """
+    from . import _kernels as K
+
     n = len(samples)
     axes = model.axes()
     ds = np.subtract(samples.s[1:], samples.s[:-1], out=empty(n - 1))  # np.diff's arithmetic
     rho = model.rho()  # (3, n) where chords are checked, else None
-    at = jn.at
+    at = _f64(jn.at, np.int64)
     a_out, b_out = model.leaving(jn)
-    chord = None
-    if rho is not None:  # chords of the steps on both sides of every junction
-        before = np.maximum(at - 1, 0)
-        chord = (chord_at(rho, ds, at), chord_at(rho, ds, before))
-    jump = model.jump(jn, a_out, chord)
-    corner_sqr, a_left = corner_caps(jn, jump, axes.a_max, model.blend(jn))
-    passed = ~jn.stop
+    a_out, b_out = _f64(a_out), _f64(b_out)
+    jump = model.jump(jn, a_out)  # the direction change at every junction
     # the safe law plans the sampled path the joint program follows (§3 of time-law.md);
-    # the programmed law models a blending Cartesian controller, which does neither
+    # the programmed law models a blending Cartesian controller, which does neither.
+    # On the sampled path a corner passed at speed v holds the two steps meeting there
+    # at v (see below); where that is slower than stopping there and ramping out at the
+    # full path acceleration a the axes allow (ds / v - v / a > 0, i.e. v² < a ds, with
+    # both sides' ramps beyond alike), it stops there instead (corners.corner_caps)
     sampled = isinstance(model, _Actuators)
-    if sampled and len(at):
-        # a corner passed at speed v holds the two steps meeting there at v (see below);
-        # where that is slower than stopping there and ramping out at the full path
-        # acceleration a the axes allow (ds / v - v / a > 0, i.e. v² < a ds, with both
-        # sides' ramps beyond alike), stop there instead
-        with np.errstate(divide="ignore", invalid="ignore"):
-            slope = np.maximum(np.abs(axes.a[:, at]), np.abs(a_out))
-            a_path = np.min(np.where(slope > 0, axes.a_max[:, None] / slope, np.inf), axis=0)
-        slow = passed & (corner_sqr < (1.0 - 1e-9) * a_path * jn.ds_mean)  # a tie passes
-        if slow.any():
-            corner_sqr = np.where(slow, 0.0, corner_sqr)
-            a_left = np.where(slow, np.broadcast_to(axes.a_max[:, None], a_left.shape), a_left)
-            passed = passed & ~slow
+    corner_sqr, a_left, passed = corner_caps(
+        jn, jump, axes.a_max, model.blend(jn),
+        slopes=(axes.a, a_out) if sampled and len(at) else None)
 
     f2, fcode = segment_feed_sqr(toolpath, machine.motion.rapid_feed, machine.motion.max_feed)
 
@@ -210,46 +208,29 @@ def _problem(toolpath, samples, machine, model, jn: Junctions):
     if rho is not None:
         model.b_seen = b  # the plan's reported rho_ddot uses what it planned with
         model.b_seen_owned = b is not axes.b and b.flags.writeable  # (rates may overwrite it)
-    if len(at):  # junction samples: both sides, with what the corner leaves
-        v_out, v_ax = velocity_caps(a_out, axes.v_max)
-        lower = v_out < vel[at]
-        vel[at[lower]], vel_axis[at[lower]] = v_out[lower], v_ax[lower]
-        with np.errstate(divide="ignore"):
-            c_both = np.minimum(a_left / np.abs(b[:, at]), a_left / np.abs(b_out))
-        curv[at] = c_both.min(axis=0)
-        curv_axis[at] = np.argmin(c_both, axis=0)
     corner = _Sparse(np.append(at, n - 1), np.append(corner_sqr, 0.0), np.inf)  # the end: at rest
-
     free, top = sb.free, sb.top
-    if len(at):  # the junctions' caps as the whole-array minima of the fixed caps
-        free[at] = np.minimum(feed_sqr_at(f2, fcode, samples.segment, at)[0], vel[at])
-        top[at] = np.minimum(free[at], curv[at])
-    top[corner.at] = np.minimum(top[corner.at], corner.value)
-    if sampled and len(at):
-        # the corner model bounds the vertex's finite-difference acceleration by the speed
-        # of the two steps meeting there: both of their far ends keep the corner's cap too,
-        # or a step could leave (or reach) the vertex at its own, higher, speed
-        for nb in (at - 1, at + 1):
-            ok = (nb >= 0) & (nb < n) & passed  # an exact stop's steps ramp as usual
-            np.minimum.at(top, nb[ok], corner_sqr[ok])
+    # junction samples: both sides, with what the corner leaves; free and top again there,
+    # the corners' caps and the end at rest; on the sampled path the corner model bounds
+    # the vertex's finite-difference acceleration by the speed of the two steps meeting
+    # there: both of their far ends keep the corner's cap too, or a step could leave (or
+    # reach) the vertex at its own, higher, speed (an exact stop's steps ramp as usual)
+    K.junction_caps(at, a_out, b_out, readonly(_f64(b)), a_left, corner_sqr, passed,
+                    sampled and len(at) > 0, _f64(axes.v_max), _f64(f2),
+                    np.ascontiguousarray(samples.segment), vel, vel_axis, curv, curv_axis,
+                    free, top)
 
     # the acceleration terms are derived where they are used (constraints.LazyTerms):
     # the corner's steps keep a_left (arriving side at the junction)
     terms = sb.terms
     none = np.zeros(0, dtype=np.int64)
     steps, a_step = none, np.zeros((axes.q, 0))
-    leave = bound_terms(a_out, b_out, a_left)
+    leave = AffineBounds(alpha=np.empty(a_out.shape), beta=np.empty(a_out.shape))
+    K.terms_of(a_out, b_out, a_left, leave.alpha, leave.beta)
     if terms.rho is not None and len(at):
         # the steps on both sides of a passed corner keep what it leaves
-        inner = at > 0
-        steps = np.sort(np.concatenate((at, at[inner] - 1)))
-        steps = steps[np.concatenate(([True], steps[1:] != steps[:-1]))]  # unique
-        a_step = np.repeat(axes.a_max[:, None], len(steps), axis=1)
-        i_at, i_before = np.searchsorted(steps, at), np.searchsorted(steps, at[inner] - 1)
-        a_step[:, i_at] = np.minimum(a_step[:, i_at], a_left)
-        a_step[:, i_before] = np.minimum(a_step[:, i_before], a_left[:, inner])
-    terms = replace(terms, at=np.asarray(at, dtype=np.int64), a_at=np.asarray(a_left, dtype=float),
-                    steps=steps, a_steps=a_step)
+        steps, a_step = K.corner_steps(at, a_left, _f64(axes.a_max))
+    terms = replace(terms, at=at, a_at=a_left, steps=steps, a_steps=a_step)
     prob = Problem(ds=ds, top_sqr=top, free_sqr=free, terms=terms,
                    leave_at=at, leave_terms=leave, step_terms=None)
     caps = _Caps(feed=(f2, fcode, samples.segment), vel=vel, vel_axis=vel_axis, curv=curv,
@@ -390,51 +371,25 @@ def _actuator_rates(act: _Actuators, jn: Junctions, x, dt, v=None, out=None):
     direction change ``(a_out - a_in) x / ds_mean`` is added to their mean
     (the junction model of :mod:`orthopost.timing.corners`).  ``v`` (n,) is
     ``sqrt(x)`` if the caller has it.  One compiled pass over the samples (both
-    cores, ``timing._kernels.rates_range``); the junctions are
-    patched afterwards.
+    cores, ``timing._kernels.rates_range``), the junctions and the unreachable samples
+    (NaN) included.
     ``out``: two (3, n) float64 buffers to write rho_dot and rho_ddot into.
     """
     v = np.sqrt(x) if v is None else v
     n = len(x)
     a_out, b_out = act.leaving(jn)
-    at = jn.at
     rd, rdd = (np.empty((3, n)), np.empty((3, n))) if out is None else out
     b_all = getattr(act, "b_seen", None)
     b_all = act.b if b_all is None else b_all
     from . import _kernels as K
 
-    b_at = b_all[:, at]  # (a copy) rdd may be written over b_all
     f64 = np.ascontiguousarray
     K.split(K.rates_range, n, readonly(f64(act.a, dtype=np.float64)),
             readonly(f64(b_all, dtype=np.float64)),
-            f64(x, dtype=np.float64), f64(v, dtype=np.float64), f64(dt, dtype=np.float64), rd, rdd)
-    if len(at):  # junctions: the leaving step has its own coefficients
-        xa, va = x[at], v[at]
-        ua = np.zeros(len(at))
-        inner = at < n - 1
-        ua[inner] = (v[at[inner] + 1] - va[inner]) / dt[at[inner]]
-        up = np.zeros(len(at))
-        later = at > 0
-        up[later] = (va[later] - v[at[later] - 1]) / dt[at[later] - 1]
-        blended = (xa > 0) & later
-        for i in range(3):
-            a = act.a[i, at]
-            arrive = a * up
-            arrive += b_at[i] * xa
-            arrive[~later] = 0.0
-            leave = a_out[i] * ua + b_out[i] * xa
-            leave[~inner] = 0.0
-            val = np.where(np.abs(arrive) >= np.abs(leave), arrive, leave)
-            if blended.any():
-                turn = (a_out[i, blended] - a[blended]) * xa[blended] / jn.ds_mean[blended]
-                val[blended] = turn + 0.5 * (arrive[blended] + leave[blended])
-            rdd[i, at] = val
-            r_out = a_out[i] * va
-            rd[i, at] = np.where(np.abs(r_out) > np.abs(rd[i, at]), r_out, rd[i, at])
-    bad = ~act.joints.reachable
-    if bad.any():
-        rd[:, bad] = np.nan
-        rdd[:, bad] = np.nan
+            f64(x, dtype=np.float64), f64(v, dtype=np.float64), f64(dt, dtype=np.float64),
+            f64(jn.at, dtype=np.int64), f64(a_out, dtype=np.float64),
+            f64(b_out, dtype=np.float64), f64(jn.ds_mean, dtype=np.float64),
+            readonly(f64(act.joints.reachable, dtype=bool)), rd, rdd)
     return rd.T, rdd.T
 
 
