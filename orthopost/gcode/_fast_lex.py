@@ -116,23 +116,25 @@ class Words:
     ----------
     groups : tuple of 26 :class:`Group`, ``groups[c]`` the words of letter
         ``LETTER_ORDER[c]`` (class byte ``65 + c``), built by the tokenizer's threads
-    counts : (26,) int64, words per letter
+    counts : (26,) int64, words per letter (stored or not: see ``store`` of
+        :func:`tokenize`; a letter not stored has an empty group)
     twice : (26,) bool, some line holds the letter more than once
     point_first : (26,) bool, some word of the letter has a number that starts
         with its point, no sign before it (``N.5``: the general lexer wants a
         digit after N)
-    word_lines : (l,) int64, 0-based lines that have words (increasing)
+    signed_any : (26,) bool, some word of the letter has a signed number
+    word_lines : (l,) int32, 0-based lines that have words (increasing)
     first_pos : (l,) int32, byte offset of the first word of each of those lines
     first_count : (26,) int64, words of each letter that are the first word of
         their line (``first_count[c] == counts[c]``: letter ``c`` is never
         preceded by another word on its line)
-    line_start : (n_lines + 1,) int64, byte offset where each line starts
+    line_start : (n_lines + 1,) int32, byte offset where each line starts
         (the last entry is the text's length plus one)
     comments : list of (line, column, text), every comment in source order
     percent_lines : (p,) int64, 0-based lines that hold only ``%``
 
-    In source order (merged from the groups by byte offset on first use; they
-    may be set, e.g. to None to free them):
+    In source order (merged from the groups by byte offset on first use, the
+    stored letters only; they may be set, e.g. to None to free them):
 
     letter : (w,) uint8, the word's letter as a class byte: 65 + index in LETTER_ORDER
     value : (w,) float64, the number as written (program units)
@@ -145,12 +147,16 @@ class Words:
     _SOURCE = ("letter", "value", "line", "pos", "signed", "first_word")
 
     def __init__(self, groups, twice, word_lines, first_pos, line_start, comments,
-                 percent_lines, point_first=None, first_count=None):
+                 percent_lines, point_first=None, first_count=None, counts=None,
+                 signed_any=None):
         self.groups = tuple(groups)
-        self.counts = np.array([len(g.line) for g in self.groups], np.int64)
+        self.counts = np.array([len(g.line) for g in self.groups], np.int64) \
+            if counts is None else counts
         self.twice = twice
         self.point_first = np.zeros(len(self.groups), bool) if point_first is None \
             else point_first
+        self.signed_any = np.array([g.signed.any() for g in self.groups], bool) \
+            if signed_any is None else signed_any
         self.word_lines = word_lines
         self.first_pos = first_pos
         if first_count is None:  # (the tokenizer counts them in its threads)
@@ -218,37 +224,48 @@ def _cuts(text, chunk_bytes, max_line_length):
 
 
 
-def tokenize(text, max_line_length: int = 252) -> Words:
+def tokenize(text, max_line_length: int = 252, store=None) -> Words:
     """Split an ASCII program (str, or bytes) into words (see the module docstring).
+
+    ``store`` : (26,) bool or None, the letters whose words are kept in
+    :attr:`Words.groups` (None: all); the others are read, checked and counted
+    (``counts``, ``twice``, ``point_first``, ``signed_any``, ``first_count``) but
+    their groups are empty (the fast path needs nothing else of N words: a
+    third of the words of typical CAM output).
 
     Raises :class:`Bail` for something outside the fast path's syntax (an expression,
     a parameter, a blank inside a word, a malformed number, a nested comment,
     a line longer than ``max_line_length``...).
     """
     from . import _lex_kernels as K
+    from ._pages import empty
 
     if not text.isascii():
         raise Bail("non-ASCII text")
     data = text.encode("ascii") if isinstance(text, str) else bytes(text)
+    if len(data) >= 2**31 - 1:
+        raise Bail("a text of 2 GiB or more (byte offsets are int32)")
     buf = np.frombuffer(data, np.uint8)
     cut = _cuts(data, CHUNK_BYTES, max_line_length)
     jobs = list(zip(cut[:-1], cut[1:]))
     n_let = len(LETTER_ORDER)
     n_jobs = len(jobs)
+    keep = np.ones(n_let, bool) if store is None else np.asarray(store, bool)
     counts = np.zeros((n_jobs, n_let), np.int64)
     twice = np.zeros((n_jobs, n_let), bool)
     point_first = np.zeros((n_jobs, n_let), bool)
+    signed_any = np.zeros((n_jobs, n_let), bool)
     first_count = np.zeros((n_jobs, n_let), np.int64)
-    e32, e64, ef, eb = (np.empty(0, np.int32), np.empty(0, np.int64), np.empty(0),
-                        np.empty(0, bool))
+    e32, ef, eb = np.empty(0, np.int32), np.empty(0), np.empty(0, bool)
     e2 = np.empty((0, 4), np.int64)
+    e64 = np.empty(0, np.int64)
     pass_args = {}
 
     def count(k):
         a, b = jobs[k]
         return K.lex(buf, _CLASS, K.POW10, a, b, b == len(data), max_line_length, False,
                      0, 0, 0, 0, counts[k], twice[k], point_first[k], first_count[k],
-                     e32, ef, e32, eb, e64, e64, e32, e2, e64)
+                     signed_any[k], keep, e32, ef, e32, eb, e32, e32, e32, e2, e64)
 
     def write(k):
         a, b = jobs[k]
@@ -256,8 +273,8 @@ def tokenize(text, max_line_length: int = 252) -> Words:
         o = pass_args
         return K.lex(buf, _CLASS, K.POW10, a, b, b == len(data), max_line_length, True,
                      line0, wl0, c0, p0, cursor[k], twice[k], point_first[k], first_count[k],
-                     o["line"], o["value"], o["pos"], o["signed"], o["line_start"],
-                     o["word_lines"], o["first_pos"], o["comments"], o["pct"])
+                     signed_any[k], keep, o["line"], o["value"], o["pos"], o["signed"],
+                     o["line_start"], o["word_lines"], o["first_pos"], o["comments"], o["pct"])
 
     def run(fn):
         if THREADS > 1 and n_jobs > 1:
@@ -277,19 +294,21 @@ def tokenize(text, max_line_length: int = 252) -> Words:
     total = sizes.sum(axis=0)
     if total[3] > MAX_PERCENT:
         raise Bail(REASONS[K.ERR_PCT_TWO - 1])
+    all_counts = counts.sum(axis=0)
+    counts *= keep  # the layout of the stored letters only
     per_letter = counts.sum(axis=0)
     letter_at = np.cumsum(per_letter) - per_letter  # start of each letter in the flat arrays
     cursor = letter_at + (np.cumsum(counts, axis=0) - counts)  # (pieces, letters)
     n_words = int(per_letter.sum())
     o = pass_args
-    o["line"] = np.empty(n_words, np.int32)
-    o["value"] = np.empty(n_words)
-    o["pos"] = np.empty(n_words, np.int32)
-    o["signed"] = np.empty(n_words, bool)
-    o["line_start"] = np.empty(int(total[0]) + 1, np.int64)
+    o["line"] = empty(n_words, np.int32)
+    o["value"] = empty(n_words)
+    o["pos"] = empty(n_words, np.int32)
+    o["signed"] = empty(n_words, bool)
+    o["line_start"] = empty(int(total[0]) + 1, np.int32)
     o["line_start"][0] = 0
-    o["word_lines"] = np.empty(int(total[1]), np.int64)
-    o["first_pos"] = np.empty(int(total[1]), np.int32)
+    o["word_lines"] = empty(int(total[1]), np.int32)
+    o["first_pos"] = empty(int(total[1]), np.int32)
     o["comments"] = np.empty((int(total[2]), 4), np.int64)
     o["pct"] = np.empty(int(total[3]), np.int64)
     run(write)
@@ -301,4 +320,5 @@ def tokenize(text, max_line_length: int = 252) -> Words:
         comments = [(ln, col, data[t0:t1].decode("ascii"))
                     for ln, col, t0, t1 in o["comments"].tolist()]
     return Words(groups, twice.any(axis=0), o["word_lines"], o["first_pos"], o["line_start"],
-                 comments, o["pct"], point_first.any(axis=0), first_count.sum(axis=0))
+                 comments, o["pct"], point_first.any(axis=0), first_count.sum(axis=0),
+                 all_counts, signed_any.any(axis=0))

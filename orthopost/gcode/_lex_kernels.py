@@ -42,7 +42,7 @@ ST_LINES, ST_WORD_LINES, ST_COMMENTS, ST_PCT, ST_ERR, ST_ERR_POS = range(6)
 
 @kernel
 def lex(buf, cls, pow10, a, b, last, max_len, write, line0, wl0, c0, p0,
-        cursor, twice, point_first, first_count,
+        cursor, twice, point_first, first_count, signed_any, store,
         w_line, w_value, w_pos, w_signed,
         line_start, word_lines, first_pos, comments, pct):
     """Tokenize the whole lines ``buf[a:b]``; count, or write into the output arrays.
@@ -61,15 +61,19 @@ def lex(buf, cls, pow10, a, b, last, max_len, write, line0, wl0, c0, p0,
         ``w_*`` arrays of the piece's first word of letter ``c`` (advanced).
     line0, wl0, c0, p0 : int, index of the piece's first line, line with words,
         comment and ``%`` marker in the program (write pass).
-    cursor : (26,) int64; ``twice``, ``point_first`` : (26,) bool, some line of the
-        piece holds the letter twice / a number of the letter starts with its point
-        (no sign); ``first_count`` : (26,) int64, words of the letter that are the
-        first word of their line (count pass; the write pass leaves the three alone).
+    cursor : (26,) int64; ``twice``, ``point_first``, ``signed_any`` : (26,) bool, some
+        line of the piece holds the letter twice / a number of the letter starts with
+        its point (no sign) / has a sign; ``first_count`` : (26,) int64, words of the
+        letter that are the first word of their line (count pass; the write pass leaves
+        the four alone).
+    store : (26,) bool, the letters whose words the write pass stores (the others are
+        read and checked, counted by the count pass, and not written; their ``cursor``
+        entries are left alone).
     w_line, w_pos : (w,) int32, 0-based line and byte offset of each word's letter;
         ``w_value`` : (w,) float64, its number; ``w_signed`` : (w,) bool.
-    line_start : (n_lines + 1,) int64, entry ``line0 + j + 1`` set to the offset after
+    line_start : (n_lines + 1,) int32, entry ``line0 + j + 1`` set to the offset after
         the piece's ``j``-th line (its line feed, real or implied, plus one).
-    word_lines : (l,) int64, lines with words; ``first_pos`` : (l,) int32, offset of
+    word_lines : (l,) int32, lines with words; ``first_pos`` : (l,) int32, offset of
         their first word.
     comments : (k, 4) int64, per comment: line, 1-based column of its ``(`` or ``;``,
         offsets of its text (start, end: between the parentheses, or to the line end).
@@ -183,6 +187,8 @@ def lex(buf, cls, pow10, a, b, last, max_len, write, line0, wl0, c0, p0,
                 seen |= bit
                 if cls[buf[i + 1]] == 10:
                     point_first[let] = True
+                if sign:
+                    signed_any[let] = True
             if not has_words:
                 if write:
                     word_lines[wl0 + n_wl] = line0 + n_lines
@@ -190,7 +196,9 @@ def lex(buf, cls, pow10, a, b, last, max_len, write, line0, wl0, c0, p0,
                 else:
                     first_count[let] += 1
                 has_words = True
-            if write:
+            if not write:
+                cursor[let] += 1
+            elif store[let]:
                 k = cursor[let]
                 w_line[k] = line0 + n_lines
                 w_pos[k] = i
@@ -199,7 +207,7 @@ def lex(buf, cls, pow10, a, b, last, max_len, write, line0, wl0, c0, p0,
                 if sign == 2:
                     div = -div
                 w_value[k] = np.float64(m) / div
-            cursor[let] += 1
+                cursor[let] += 1
             i = j
             continue
         if c == _OPEN or c == _SEMI:

@@ -23,7 +23,8 @@ def fill_axis(seg_of, line, value, pos, k_seg, first, out, col):
     line : (m,) int32, increasing 0-based lines of the axis words; ``value`` : (m,)
         float64, their numbers (program units); ``pos`` : (m,) int32, byte offsets
         of their letters.
-    k_seg : (n,) float64, mm per program unit of each segment.
+    k_seg : (n,) float64, mm per program unit of each segment (may be a broadcast of
+        one value).
     first : float, the coordinate before the first word (mm: 0 at the program's
         start, where the previous piece ended for a piece).
     out : (n,) float64 (may be a strided view), set to ``value * k_seg`` at the
@@ -52,7 +53,8 @@ def columns(col, line_start, seg_line, out):
     """``out[i] = col[i] - line_start[seg_line[i]] + 1``: 1-based columns from byte offsets.
 
     ``col`` : (n,) int32 byte offset of each segment's word; ``line_start`` :
-    (n_lines + 1,) int64; ``seg_line`` : (n,) 0-based lines; ``out`` : (n,) int32.
+    (n_lines + 1,) int32; ``seg_line`` : (n,) 0-based lines; ``out`` : (n,) int32,
+    may be ``col`` itself.
     """
     for i in range(col.shape[0]):
         out[i] = col[i] - line_start[seg_line[i]] + 1

@@ -60,6 +60,7 @@ from functools import cached_property
 import numpy as np
 
 from ..diagnostics import make
+from . import _pages
 from ._fast_lex import LETTER_ORDER, Bail, tokenize
 from .motion import (ARC_RADIUS_TOLERANCE, ARC_SPIRAL_ABS_TOLERANCE, ARC_SPIRAL_REL_TOLERANCE,
                      PLANE_AXES)
@@ -77,6 +78,9 @@ _H, _P, _Q, _T = (LETTER_ORDER.index(c) for c in "HPQT")
 #: letter codes of the fast path (every other letter is the general interpreter's)
 _FAST_LETTERS = np.zeros(len(LETTER_ORDER), bool)
 _FAST_LETTERS[[*range(12), _H, _P, _Q, _T]] = True
+#: letters whose words the tokenizer stores: N needs only its flags and counts
+_STORED = _FAST_LETTERS.copy()
+_STORED[_N] = False
 
 #: G codes of the fast path (code x 10) -> modal group, as in :mod:`.modal`.
 FAST_G = {40: 0, 280: 0, 530: 0, 0: 1, 10: 1, 20: 1, 30: 1, 800: 1, 170: 2, 180: 2, 190: 2, 900: 3, 910: 3,
@@ -257,8 +261,8 @@ def _run(text, file, options, sha256, st=None, last=True):
         from .tooltable import read_tool_table
         tools, tdiags = read_tool_table(opts.tool_table, opts.tool_table_units)
         _need(not tdiags, "a tool table error")
-    return _build(text, file, opts, sha256, tokenize(text, opts.max_line_length), tools, st,
-                  last)
+    return _build(text, file, opts, sha256, tokenize(text, opts.max_line_length, _STORED),
+                  tools, st, last)
 
 
 # -- helpers ------------------------------------------------------------------
@@ -291,7 +295,7 @@ def _ffill_at(at, values, initial, query, dtype=None):
     table = np.empty(len(at) + 1, dtype=dtype if dtype is not None else values.dtype)
     table[0] = initial
     table[1:] = values
-    out = np.empty(len(query), table.dtype)
+    out = _pages.empty(len(query), table.dtype)
     K.ffill_at(at, table, query, out)
     return out
 
@@ -348,7 +352,7 @@ def _words(w, n_lines):
     w.groups = None  # the L[c] hold them now (freed letter by letter later: peak memory)
     for c in _ONCE:  # a letter that may appear once per block
         _need(not w.twice[c], 'a letter twice in a block')
-    _need(not L[_N].signed.any(), 'a signed N word')
+    _need(not w.signed_any[_N], 'a signed N word')
     # N must be the first word of its line (the lexer reads it so): counted by the tokenizer
     _need(w.first_count[_N] == w.counts[_N], 'an N word that is not the first word')
 
@@ -451,7 +455,9 @@ def _build(text, file, opts, sha256, w, tools, st=None, last=True):
     u_at, gc, _ = group_words(6)
     u_k = np.where(gc == 200, 25.4, 1.0)  # mm per program unit from each G20/G21 line on
 
-    def units(query):
+    def units(query):  # (a read-only broadcast of one value where the units never change)
+        if (u_k == st.units).all():
+            return np.broadcast_to(np.float64(st.units), (len(query),))
         return _ffill_at(u_at, u_k, st.units, query, np.float64)
 
     # -- segments: lines with a motion G word, or with axis words (modal motion), G4
@@ -541,9 +547,9 @@ def _build(text, file, opts, sha256, w, tools, st=None, last=True):
         home_axes = np.stack([np.isin(hl, L[c].line) for c in (_X, _Y, _Z)], axis=1)
         home_axes[~home_axes.any(axis=1)] = True
     arc = np.flatnonzero((mode == 20) | (mode == 30))
-    end, column, p_end = _targets(w, L, seg_line, seg_of, k_seg, incr, ml, mc, mpos, tlo,
+    points, column, p_end = _targets(w, L, seg_line, seg_of, k_seg, incr, ml, mc, mpos, tlo,
                                   dwell_seg, arc, g53_seg, home_seg, home_axes, st.position)
-    start = end.base[:-1]  # (see _targets: one buffer, each segment starts where the last ended)
+    start, end = points[:-1], points[1:]  # (one buffer: each segment starts where the last ended)
     if len(dl):
         column[seg_of[dl]] = (dpos - w.line_start[dl] + 1).astype(np.int32)
     if len(hl):
@@ -561,9 +567,9 @@ def _build(text, file, opts, sha256, w, tools, st=None, last=True):
     line = np.empty(n, np.int32)
     _need(K.finish(mode, dwell_seg, seg_line, st.line, feed, kind, line),
           'a feed move with no feed rate')
-    center = np.zeros((n, 3))
-    normal = np.zeros((n, 3))
-    sweep = np.zeros(n)
+    center = _pages.zeros((n, 3))
+    normal = _pages.zeros((n, 3))
+    sweep = _pages.zeros(n)
     pl_at, pl_c, _ = group_words(2)
     ijk_at, ijk_c, _ = group_words(4)
     if len(arc):
@@ -596,7 +602,7 @@ def _build(text, file, opts, sha256, w, tools, st=None, last=True):
         ds = seg_of[dl]
         path_mode[ds] = _ffill_at(gl, pm, st.path_mode, dl - 1, np.int8)
         blend_tol[ds] = _ffill_at(gl, blend, st.blend, dl - 1, np.float64)
-    dwell = np.zeros(n)
+    dwell = _pages.zeros(n)
     if len(dl):
         dwell[seg_of[dl]] = dwell_p
 
@@ -704,10 +710,10 @@ def _tool_offsets(g8, g43_h, tools, direction, seg_line, before):
 
 def _targets(w, L, seg_line, seg_of, k_seg, incr, ml, mc, mpos, tlo, dwell, arc, g53, home,
              home_axes, origin=(0.0, 0.0, 0.0)):
-    """End points (n, 3) mm, columns (n,) int32 and program end points of the arcs.
+    """Points (n + 1, 3) mm, columns (n,) int32 and program end points of the arcs.
 
-    ``end`` is a view of an (n + 1, 3) array whose first row is the origin (its
-    rows 0..n-1 are the start points).
+    ``points[0]`` is the origin, ``points[1:]`` the end points of the segments
+    and ``points[:-1]`` their start points.
 
     Machine = program + tool length offset ``tlo`` ((n, 3) mm or None: zero);
     every other offset is zero in the subset.  ``dwell``, ``g53``, ``home`` :
@@ -731,7 +737,7 @@ def _targets(w, L, seg_line, seg_of, k_seg, incr, ml, mc, mpos, tlo, dwell, arc,
     home_rows = np.flatnonzero(home)
     # the end points are rows 1..n of one (n + 1, 3) buffer whose rows 0..n-1 are the
     # start points (read-only views in the Toolpath: half the memory and no copy)
-    points = np.empty((n + 1, 3))
+    points = _pages.empty((n + 1, 3))
     points[0] = origin  # the machine position before the first segment
     end = points[1:]
     p_end = np.empty((len(arc), 3))
@@ -776,9 +782,8 @@ def _targets(w, L, seg_line, seg_of, k_seg, incr, ml, mc, mpos, tlo, dwell, arc,
     w.letter = w.value = w.line = w.pos = w.signed = None
     has_mg = mc != 800
     col[seg_of[ml[has_mg]]] = mpos[has_mg]
-    column = np.empty(n, np.int32)
-    K.columns(col, w.line_start, seg_line, column)
-    return end, column, p_end
+    K.columns(col, w.line_start, seg_line, col)  # (in place: offsets to columns)
+    return points, col, p_end
 
 
 def _line_text(text, w, k):

@@ -51,6 +51,7 @@ def check(text: str, w=None):
         lines = [x[2] for x in mine]
         assert bool(w.twice[c]) == (len(set(lines)) < len(lines)), LETTER_ORDER[c]
         assert bool(w.point_first[c]) == any(x[5].startswith(".") for x in mine)
+        assert bool(w.signed_any[c]) == any(x[4] for x in mine)
         firsts = {}
         for x in words:
             firsts.setdefault(x[2], x[3])
@@ -71,6 +72,7 @@ def check(text: str, w=None):
     for line in text.split("\n")[:-1] if text.endswith("\n") else text.split("\n"):
         starts.append(starts[-1] + len(line) + 1)
     assert w.line_start.tolist() == starts
+    assert w.line_start.dtype == w.word_lines.dtype == w.first_pos.dtype == np.int32
     return w
 
 
@@ -167,3 +169,34 @@ def test_random_programs(words, chunk):
     finally:
         _fast_lex.CHUNK_BYTES = old
     check(text, w)
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_letters_not_stored_are_still_read_checked_and_counted(monkeypatch, threads):
+    """``store`` leaves a letter's group empty; its counts and flags, and every other
+    letter's words, are what the full reading gives (the regex oracle through ``check``)."""
+    text = _hsm(5_000, 4) + "N.5 X-1\nN-3 Y2\n"
+    monkeypatch.setattr(_fast_lex, "CHUNK_BYTES", 2048)
+    monkeypatch.setattr(_fast_lex, "THREADS", threads)
+    full = check(text)
+    store = np.ones(len(LETTER_ORDER), bool)
+    store[[LETTER_ORDER.index("N"), LETTER_ORDER.index("Z")]] = False
+    w = tokenize(text, store=store)
+    words = oracle(text)
+    for c in range(len(LETTER_ORDER)):
+        g = w.groups[c]
+        if store[c]:
+            assert g.value.tolist() == [x[1] for x in words if x[0] == c]
+            assert g.pos.tolist() == [x[3] for x in words if x[0] == c]
+        else:
+            assert len(g.line) == len(g.value) == len(g.pos) == len(g.signed) == 0
+        assert w.counts[c] == sum(x[0] == c for x in words)
+    for f in ("counts", "twice", "point_first", "signed_any", "first_count", "line_start",
+              "word_lines", "first_pos"):
+        assert np.array_equal(getattr(w, f), getattr(full, f)), f
+    assert w.counts[LETTER_ORDER.index("N")] == sum(x[0] == LETTER_ORDER.index("N")
+                                                    for x in words) > 4000
+    assert w.signed_any[LETTER_ORDER.index("N")] and w.point_first[LETTER_ORDER.index("N")]
+    assert w.comments == full.comments
+    with pytest.raises(Bail, match="two points"):  # an unstored letter's number is still read
+        tokenize("N1.2.3 X1\n", store=store)
