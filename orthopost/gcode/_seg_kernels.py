@@ -104,3 +104,162 @@ def finish(mode, dwell, seg_line, line0, feed, kind, line):
             kind[i] = 1 if md == 10 else 2  # LINE, ARC
         line[i] = seg_line[i] + line0 + 1
     return ok
+
+
+#: Error codes of :func:`arcs` (0: none), worded by ``fast._ARC_REASONS``.
+ARC_OFF_PLANE, ARC_R_AND_IJK, ARC_NO_CENTRE, ARC_ZERO_RADIUS, ARC_RADII, ARC_R_CLOSED, \
+    ARC_R_SMALL, ARC_R_HALF, ARC_PLANE = range(1, 10)
+
+
+@kernel
+def _at(line, j, q):
+    """First index ``>= j`` of sorted ``line`` not below ``q`` (a merge's step)."""
+    m = line.shape[0]
+    while j < m and line[j] < q:
+        j += 1
+    return j
+
+
+@kernel
+def _same_point(a0, b0, a1, b1):
+    """Equal up to rounding, as ``motion._same_point`` decides."""
+    eps = 1e-12 * max(max(max(1.0, abs(a0)), max(abs(b0), abs(a1))), abs(b1))
+    return abs(a1 - a0) <= eps and abs(b1 - b0) <= eps
+
+
+@kernel
+def arcs(rows, lines, plane, ijk_abs, mode, k, p_start, p_end, offset, turns, axes,
+         i_line, i_val, j_line, j_val, k_line, k_val, r_line, r_val, tol,
+         center, normal, sweep):
+    """Centres, normals and sweeps of the arc segments, written at their rows.
+
+    Mirrors ``MotionMixin._arc`` / ``_arc_r`` (and the numpy reading it replaces, operation
+    for operation).
+
+    Parameters
+    ----------
+    rows : (m,) int64, the arcs' segment indices; ``lines`` : (m,) increasing 0-based lines.
+    plane : (m,) int64, G17/G18/G19 x 10; ``ijk_abs`` : (m,) bool, G90.1 in force;
+        ``mode`` : (m,) int16, 20 (G2) or 30 (G3); ``k`` : (m,) float64 mm per program unit.
+    p_start, p_end : (m, 3) float64, program coordinates of the ends, mm; ``offset`` : (m, 3)
+        float64, the tool length offset added to the centres, mm ((0, 3): none, nothing
+        added); ``turns`` : (m,) float64, the P word (1 without).
+    axes : (3, 3) int64, the (first, second, normal) axes of G17, G18, G19.
+    i_line .. r_val : the I, J, K, R words: (w,) int32 increasing lines, (w,) float64 values
+        (program units).
+    tol : (6,) float64: radius tolerance in inch programs and in mm programs (mm), spiral
+        absolute tolerance the same two ways (mm), spiral relative tolerance, the margin
+        (relative) within which a decision is left to the general interpreter.
+    center, normal : (n, 3) float64 out (zeros elsewhere), mm and unit; ``sweep`` : (n,)
+        float64 out, rad, signed, turns included.
+
+    Returns
+    -------
+    int, 0, or the first arc's error code (``ARC_*``).
+    """
+    two_pi = 2.0 * np.pi
+    tol_r_in, tol_r_mm, abs_in, abs_mm, rel_tol, margin = (tol[0], tol[1], tol[2], tol[3],
+                                                           tol[4], tol[5])
+    ji = 0
+    jj = 0
+    jk = 0
+    jr = 0
+    for i in range(rows.shape[0]):
+        q = lines[i]
+        pidx = plane[i] // 10 - 17
+        if pidx < 0 or pidx > 2:
+            return ARC_PLANE
+        ia = axes[pidx, 0]
+        ib = axes[pidx, 1]
+        ic = axes[pidx, 2]
+        ji = _at(i_line, ji, q)
+        jj = _at(j_line, jj, q)
+        jk = _at(k_line, jk, q)
+        jr = _at(r_line, jr, q)
+        has_i = ji < i_line.shape[0] and i_line[ji] == q
+        has_j = jj < j_line.shape[0] and j_line[jj] == q
+        has_k = jk < k_line.shape[0] and k_line[jk] == q
+        has_r = jr < r_line.shape[0] and r_line[jr] == q
+        vi = i_val[ji] if has_i else 0.0
+        vj = j_val[jj] if has_j else 0.0
+        vk = k_val[jk] if has_k else 0.0
+        # G17: I J (K off the plane), G18: K I (J), G19: J K (I)
+        if pidx == 0:
+            has_a, has_b, has_o, va, vb = has_i, has_j, has_k, vi, vj
+        elif pidx == 1:
+            has_a, has_b, has_o, va, vb = has_k, has_i, has_j, vk, vi
+        else:
+            has_a, has_b, has_o, va, vb = has_j, has_k, has_i, vj, vk
+        if has_o:
+            return ARC_OFF_PLANE
+        if has_r and (has_a or has_b):
+            return ARC_R_AND_IJK
+        if not (has_r or has_a or has_b):
+            return ARC_NO_CENTRE
+        kk = k[i]
+        inch = kk != 1.0
+        tol_r = tol_r_in if inch else tol_r_mm
+        a0 = p_start[i, ia]
+        b0 = p_start[i, ib]
+        a1 = p_end[i, ia]
+        b1 = p_end[i, ib]
+        same = _same_point(a0, b0, a1, b1)
+        if not has_r:
+            oa = va * kk
+            ob = vb * kk
+            if ijk_abs[i]:
+                ca = oa if has_a else a0
+                cb = ob if has_b else b0
+            else:
+                ca = a0 + oa
+                cb = b0 + ob
+            r0 = np.hypot(ca - a0, cb - b0)
+            r1 = np.hypot(ca - a1, cb - b1)
+            if not (min(r0, r1) >= tol_r * (1 + margin)):
+                return ARC_ZERO_RADIUS
+            err = abs(r0 - r1)
+            abs_tol = abs_in if inch else abs_mm
+            rel = err / max(r0, r1)
+            if not ((err <= 100.0 * abs_tol * (1 - margin)) and (
+                    (err <= abs_tol * (1 - margin)) or (rel <= rel_tol * (1 - margin)))):
+                return ARC_RADII
+        else:
+            radius = r_val[jr] * kk
+            if same:
+                return ARC_R_CLOSED
+            abs_r = abs(radius)
+            ma = (a0 + a1) / 2.0
+            mb = (b0 + b1) / 2.0
+            half = np.hypot(ma - a1, mb - b1)
+            if not (half - abs_r <= tol_r - margin * max(abs_r, 1.0)):
+                return ARC_R_SMALL
+            ratio = half / abs_r
+            thr = 1.0 - 1e-12
+            if not (abs(ratio - thr) > 1e-14):
+                return ARC_R_HALF
+            if ratio > thr:
+                half = abs_r
+            cw_pos = (mode[i] == 20 and radius > 0) or (mode[i] == 30 and radius < 0)
+            base = np.arctan2(b1 - b0, a1 - a0)
+            theta = base - np.pi / 2 if cw_pos else base + np.pi / 2
+            off = abs_r * np.cos(np.arcsin(half / abs_r))
+            ca = ma + off * np.cos(theta)
+            cb = mb + off * np.sin(theta)
+        t0 = np.arctan2(b0 - cb, a0 - ca)
+        t1 = t0 if same else np.arctan2(b1 - cb, a1 - ca)
+        ccw = mode[i] == 30
+        if ccw and t1 <= t0:
+            t1 = t1 + two_pi
+        if not ccw and t1 >= t0:
+            t1 = t1 - two_pi
+        extra = (turns[i] - 1) * two_pi
+        r = rows[i]
+        sweep[r] = (t1 - t0) + extra if ccw else (t1 - t0) - extra
+        center[r, ia] = ca
+        center[r, ib] = cb
+        center[r, ic] = p_start[i, ic]
+        if offset.shape[0]:
+            for c in range(3):
+                center[r, c] += offset[i, c]
+        normal[r, ic] = 1.0
+    return 0

@@ -102,7 +102,6 @@ _ONCE = (_X, _Y, _Z, _I, _J, _K, _R, _F, _S, _H, _P, _Q, _T)
 
 _ACTIVE_COMMENTS = ("msg,", "debug,", "print,", "log,", "logopen,", "logappend,", "logclose",
                     "probeopen", "probeclose")
-_TWO_PI = 2.0 * math.pi
 #: Margin (relative) around a tolerance within which the fast path leaves the
 #: decision to the general interpreter (numpy and math may differ by an ulp).
 _MARGIN = 1e-9
@@ -885,12 +884,24 @@ def _positions(present, v, incr, o, copy, mach, cur=0.0):
     return out
 
 
-def _same_point(a0, b0, a1, b1):
-    """(m,) bool: equal up to rounding, as ``motion._same_point`` decides."""
-    eps = 1e-12 * np.maximum(np.maximum(np.maximum(1.0, np.abs(a0)), np.maximum(np.abs(b0),
-                                                                           np.abs(a1))),
-                             np.abs(b1))
-    return (np.abs(a1 - a0) <= eps) & (np.abs(b1 - b0) <= eps)
+#: The reasons of :func:`._seg_kernels.arcs`'s error codes (1-based).
+_ARC_REASONS = (
+    'an arc centre word off the plane',
+    'an arc with both R and I/J/K',
+    'an arc without R or centre words',
+    'a (nearly) zero-radius arc',
+    'an arc end radius off the start radius (or within rounding of the tolerance)',
+    'an R arc ending at its start',
+    'an R arc too small for its chord (or within rounding of it)',
+    "an R arc within rounding of a half circle's threshold",
+    'bad plane',
+)
+_PLANE_AXES = np.array([PLANE_AXES[p] for p in (170, 180, 190)], np.int64)  # (3, 3)
+#: tolerances of :func:`._seg_kernels.arcs`: radius (inch program, mm program), spiral
+#: absolute (the same), spiral relative, all in mm, and the margin
+_ARC_TOL = np.array([ARC_RADIUS_TOLERANCE["inch"] * 25.4, ARC_RADIUS_TOLERANCE["mm"],
+                     ARC_SPIRAL_ABS_TOLERANCE["inch"] * 25.4, ARC_SPIRAL_ABS_TOLERANCE["mm"],
+                     ARC_SPIRAL_REL_TOLERANCE, _MARGIN])
 
 
 def _arcs(arc, lines, plane, ijk_abs, mode, k, p_start, p_end, o_arc, turns, L, center,
@@ -899,104 +910,19 @@ def _arcs(arc, lines, plane, ijk_abs, mode, k, p_start, p_end, o_arc, turns, L, 
 
     ``p_start``, ``p_end`` : (m, 3) program coordinates, mm; ``o_arc`` : (m, 3)
     tool length offset, mm (None: zero), added to the centres; ``turns`` : (m,)
-    the P word (1 without).  Mirrors ``MotionMixin._arc`` / ``_arc_r``.
+    the P word (1 without).  One compiled pass (:func:`._seg_kernels.arcs`),
+    which mirrors ``MotionMixin._arc`` / ``_arc_r``.
     """
-    m = len(arc)
-    pa = np.array([PLANE_AXES[int(p)] for p in (170, 180, 190)])  # (3, 3)
-    pidx = (plane // 10 - 17).astype(np.intp)
-    _need(((pidx >= 0) & (pidx <= 2)).all(), 'bad plane')
-    ia, ib, ic = pa[pidx, 0], pa[pidx, 1], pa[pidx, 2]
-    rows = arc
-    s = p_start
-    e = p_end
-    r_ = np.arange(m)
-    a0, b0 = s[r_, ia], s[r_, ib]
-    a1, b1 = e[r_, ia], e[r_, ib]
-    # centre letters present on the arc lines: I, J, K, R
-    got = {}
+    from . import _seg_kernels as K
+    off = np.zeros((0, 3)) if o_arc is None else np.ascontiguousarray(o_arc, np.float64)
+    words = []
     for c in (_I, _J, _K, _R):
-        idx, present = _at_lines(L[c].line, lines)
-        val = np.where(present, L[c].value[idx] if len(L[c].line) else 0.0, 0.0)
-        got[c] = (present, val)
-    # columns (I=0, J=1, K=2) of the plane's first / second centre offsets and the third:
-    # G17: I J (K), G18: K I (J), G19: J K (I)
-    pres = np.stack([got[c][0] for c in (_I, _J, _K)], axis=1)  # (m, 3) columns I J K
-    vals = np.stack([got[c][1] for c in (_I, _J, _K)], axis=1)
-    ca_col = np.array([0, 2, 1])[pidx]
-    cb_col = np.array([1, 0, 2])[pidx]
-    co_col = np.array([2, 1, 0])[pidx]
-    _need(not pres[r_, co_col].any(), 'an arc centre word off the plane')
-    has_a, has_b = pres[r_, ca_col], pres[r_, cb_col]
-    has_r = got[_R][0]
-    _need(not (has_r & (has_a | has_b)).any(), 'an arc with both R and I/J/K')
-    _need((has_r | has_a | has_b).all(), 'an arc without R or centre words')
-    inch = k != 1.0
-    tol_r = np.where(inch, ARC_RADIUS_TOLERANCE["inch"] * 25.4, ARC_RADIUS_TOLERANCE["mm"])
-    ca = np.empty(m)
-    cb = np.empty(m)
-    ijk = ~has_r
-    if ijk.any():
-        oa = vals[r_, ca_col] * k
-        ob = vals[r_, cb_col] * k
-        ca_i = np.where(ijk_abs, np.where(has_a, oa, a0), a0 + oa)
-        cb_i = np.where(ijk_abs, np.where(has_b, ob, b0), b0 + ob)
-        ca[ijk], cb[ijk] = ca_i[ijk], cb_i[ijk]
-        r0 = np.hypot(ca - a0, cb - b0)[ijk]
-        r1 = np.hypot(ca - a1, cb - b1)[ijk]
-        tr = tol_r[ijk]
-        _need((np.minimum(r0, r1) >= tr * (1 + _MARGIN)).all(), 'a (nearly) zero-radius arc')
-        err = np.abs(r0 - r1)
-        abs_tol = np.where(inch[ijk], ARC_SPIRAL_ABS_TOLERANCE["inch"] * 25.4,
-                           ARC_SPIRAL_ABS_TOLERANCE["mm"])
-        rel = err / np.maximum(r0, r1)
-        # pass clearly: err below abs_tol (with margin), or relative error clearly below
-        ok = (err <= 100.0 * abs_tol * (1 - _MARGIN)) & (
-            (err <= abs_tol * (1 - _MARGIN)) | (rel <= ARC_SPIRAL_REL_TOLERANCE * (1 - _MARGIN)))
-        _need(ok.all(),
-              'an arc end radius off the start radius (or within rounding of the tolerance)')
-    if has_r.any():
-        rr = np.flatnonzero(has_r)
-        radius = got[_R][1][rr] * k[rr]
-        A0, B0, A1, B1 = a0[rr], b0[rr], a1[rr], b1[rr]
-        _need(not _same_point(A0, B0, A1, B1).any(), 'an R arc ending at its start')
-        abs_r = np.abs(radius)
-        ma = (A0 + A1) / 2.0
-        mb = (B0 + B1) / 2.0
-        half = np.hypot(ma - A1, mb - B1)
-        tr = tol_r[rr]
-        _need((half - abs_r <= tr - _MARGIN * np.maximum(abs_r, 1.0)).all(),
-              'an R arc too small for its chord (or within rounding of it)')
-        ratio = half / abs_r
-        thr = 1.0 - 1e-12
-        _need((np.abs(ratio - thr) > 1e-14).all(),
-              "an R arc within rounding of a half circle's threshold")
-        half = np.where(ratio > thr, abs_r, half)
-        cw_pos = ((mode[rr] == 20) & (radius > 0)) | ((mode[rr] == 30) & (radius < 0))
-        base = np.arctan2(B1 - B0, A1 - A0)
-        theta = np.where(cw_pos, base - math.pi / 2, base + math.pi / 2)
-        off = abs_r * np.cos(np.arcsin(half / abs_r))
-        ca[rr] = ma + off * np.cos(theta)
-        cb[rr] = mb + off * np.sin(theta)
-    t0 = np.arctan2(b0 - cb, a0 - ca)
-    t1 = np.arctan2(b1 - cb, a1 - ca)
-    # a full circle: start and end equal up to rounding (the general's _same_point)
-    t1 = np.where(_same_point(a0, b0, a1, b1), t0, t1)
-    ccw = mode == 30
-    t1 = np.where(ccw & (t1 <= t0), t1 + _TWO_PI, t1)
-    t1 = np.where(~ccw & (t1 >= t0), t1 - _TWO_PI, t1)
-    extra = (turns - 1) * _TWO_PI
-    sw = np.where(ccw, (t1 - t0) + extra, (t1 - t0) - extra)
-    c3 = np.empty((m, 3))
-    c3[r_, ia] = ca
-    c3[r_, ib] = cb
-    c3[r_, ic] = s[r_, ic]
-    if o_arc is not None:
-        c3 += o_arc
-    center[rows] = c3
-    nrm = np.zeros((m, 3))
-    nrm[r_, ic] = 1.0
-    normal[rows] = nrm
-    sweep[rows] = sw
+        words += [L[c].line, L[c].value]
+    err = K.arcs(arc.astype(np.int64), lines, plane.astype(np.int64), ijk_abs, mode,
+                 np.ascontiguousarray(k, np.float64), np.ascontiguousarray(p_start),
+                 np.ascontiguousarray(p_end), off, np.asarray(turns, np.float64), _PLANE_AXES,
+                 *words, _ARC_TOL, center, normal, sweep)
+    _need(err == 0, _ARC_REASONS[err - 1] if err else "")
 
 
 def _events(L, m_int, mgrp, seg_line, tool_words, line0=0, speed=0.0):
