@@ -109,7 +109,7 @@ def _fold(i, acc, dec, alpha, beta, x):
 
 
 @kernel
-def sample_bounds_range(lo, hi, a, b, rho, ds, v_max, a_max, is_at, chords, discrete,
+def sample_bounds_range(lo, hi, a, b, rho, ds, v_max, a_max, at, chords, discrete,
                         vel, vel_axis, b_seen, curv, curv_axis, f2, seg, free, top):
     """constraints.sample_bounds on samples ``lo .. hi-1`` (and the steps ending there).
 
@@ -119,7 +119,7 @@ def sample_bounds_range(lo, hi, a, b, rho, ds, v_max, a_max, is_at, chords, disc
     rho : (q, n) float64, mm (read only if ``chords``)
     ds : (n-1,) float64, mm
     v_max, a_max : (q,) float64, mm/s and mm/s²
-    is_at : (n,) bool, junction samples (their discrete curvature is not used)
+    at : (J,) int64, sorted: the junction samples (their discrete curvature is not used)
     chords, discrete : bool, check the chords (``rho`` given, n >= 2) / the discrete
         curvature (also n >= 3)
 
@@ -140,6 +140,8 @@ def sample_bounds_range(lo, hi, a, b, rho, ds, v_max, a_max, is_at, chords, disc
         d = v_max[i] / abs(0.0)
         flat[i] = d * d
     vc_prev, vax_prev = np.inf, 0
+    nj = at.shape[0]
+    p = np.searchsorted(at, lo)
     for k in range(max(lo - 1, 0), hi):
         # the chords of step k, and the velocity cap² of those steeper than a at both
         # ends (by 1e-4; the others cap nothing) with its axis
@@ -185,7 +187,10 @@ def sample_bounds_range(lo, hi, a, b, rho, ds, v_max, a_max, is_at, chords, disc
         vel[k] = best
         vel_axis[k] = ax
         # the curvature as the samples see it, and its cap
-        inner = discrete and k >= 1 and k <= n - 2 and not is_at[k]
+        while p < nj and at[p] < k:
+            p += 1
+        junction = p < nj and at[p] == k
+        inner = discrete and k >= 1 and k <= n - 2 and not junction
         mean = (ds[k - 1] + ds[k]) * 0.5 if inner else 1.0
         best = np.inf
         ax = 0
@@ -654,25 +659,30 @@ def fd_scan(lo, hi, rho, dt, lims, limit, collect, peaks, idx, axis, util, value
 
 
 @kernel
-def per_segment(v, step_seg, acc, dec, ds, free, peak, where, one_step):
+def per_segment(x, step_seg, acc, dec, ds, free, peak, where, one_step):
     """laws._per_segment in one pass over the steps: per segment (``step_seg`` (n-1,),
     the segment of each step, runs of equal values) its peak speed (mm/s) into ``peak``,
     the sample where the first step reaching it reaches it (the step's faster end) into
     ``where``, and whether that step is a one-step move between stops (its own peak:
     ``min(sqrt(a ds), v_c)`` with ``a = min(acc, dec)`` and ``v_c`` its speed cap) into
-    ``one_step``.  ``v`` (n,) mm/s; ``free`` (n,) mm²/s²."""
+    ``one_step``.  ``x`` (n,) mm²/s² (the speeds are its square roots, as np.sqrt);
+    ``free`` (n,) mm²/s²."""
     n1 = step_seg.shape[0]
     best = 0.0
     bk = 0
+    v1 = math.sqrt(x[0])
     for k in range(n1 + 1):
         if k == n1 or (k and step_seg[k] != step_seg[k - 1]):  # the run before k ends
             s = step_seg[k - 1]
             peak[s] = best
-            where[s] = bk + 1 if v[bk + 1] >= v[bk] else bk
-            one_step[s] = not (_maximum(v[bk], v[bk + 1]) > 0)
+            va, vb = math.sqrt(x[bk]), math.sqrt(x[bk + 1])
+            where[s] = bk + 1 if vb >= va else bk
+            one_step[s] = not (_maximum(va, vb) > 0)
             if k == n1:
                 break
-        vp = _maximum(v[k], v[k + 1])
+        v0 = v1
+        v1 = math.sqrt(x[k + 1])
+        vp = _maximum(v0, v1)
         if not vp > 0:
             a = _minimum(acc[k], dec[k])
             vc = math.sqrt(_minimum(free[k], free[k + 1]))
@@ -681,6 +691,33 @@ def per_segment(v, step_seg, acc, dec, ds, free, peak, where, one_step):
             best, bk = vp, k
         elif vp > best:
             best, bk = vp, k
+
+
+@kernel
+def times(x, dt, dwell, step_seg, speed, t, seg_time):
+    """The plan's clock in one pass: ``speed`` (n,) mm/s = sqrt(x) (as np.sqrt), the
+    arrival times ``t`` (n,) s (0, then the cumulative sum of each step's motion time
+    ``dt`` (n-1,) s plus the dwell ``dwell`` (n,) s at its first sample, in order, as
+    np.cumsum), and each segment's motion time into ``seg_time`` (m,) s, zeroed by the
+    caller (the steps' ``dt`` summed in order per ``step_seg`` (n-1,), as np.bincount).
+    Returns the cycle time ``t[-1] + dwell[-1]`` (s).  ``speed`` or ``t`` may be ``x``."""
+    n = x.shape[0]
+    m = seg_time.shape[0]
+    acc = 0.0
+    for k in range(n):
+        speed[k] = math.sqrt(x[k])
+    for k in range(n - 1):
+        d = dt[k]
+        s = step_seg[k]
+        if s < m:
+            seg_time[s] += d
+        if k == 0:
+            acc = d + dwell[0]
+        else:
+            acc = acc + (d + dwell[k])
+        t[k + 1] = acc
+    t[0] = 0.0
+    return t[n - 1] + dwell[n - 1]
 
 
 @kernel
@@ -891,3 +928,26 @@ def terms_of(a, b, a_max, alpha, beta):
             al, be = _term(a[i, j], b[i, j], a_max[i, j])
             alpha[i, j] = al
             beta[i, j] = be
+
+
+@kernel
+def junction_samples(seg, s):
+    """corners.find_junctions' scan: the junctions ``at`` (J,) int64 -- sample 0 and every
+    sample ``1 <= k <= n-2`` whose leaving step is of another segment (``seg`` (n,)) -- and
+    the mean length (J,) mm of their two steps (``s`` (n,) mm; the leaving one at 0)."""
+    n = seg.shape[0]
+    m = 1
+    for k in range(1, n - 1):
+        if seg[k] != seg[k + 1]:
+            m += 1
+    at = np.empty(m, dtype=np.int64)
+    ds_mean = np.empty(m)
+    at[0] = 0
+    ds_mean[0] = s[1] - s[0]
+    p = 1
+    for k in range(1, n - 1):
+        if seg[k] != seg[k + 1]:
+            at[p] = k
+            ds_mean[p] = 0.5 * ((s[k] - s[k - 1]) + (s[k + 1] - s[k]))
+            p += 1
+    return at, ds_mean

@@ -509,10 +509,9 @@ def sample_bounds(a: np.ndarray, b: np.ndarray, v_max: np.ndarray, a_max: np.nda
     chords = rho is not None and n >= 2
     discrete = chords and n >= 3
     b_seen = empty((q, n)) if discrete else b
-    is_at = empty(n, dtype=bool)
-    is_at.fill(False)
-    if at is not None and len(at):
-        is_at[np.asarray(at)] = True
+    at = np.zeros(0, dtype=np.int64) if at is None else np.ascontiguousarray(at, dtype=np.int64)
+    if len(at) > 1 and np.any(at[1:] < at[:-1]):  # the kernel walks them in order
+        at = np.sort(at)
     rho_c = readonly(f64(rho, dtype=np.float64)) if chords else a
     if feed is not None and n >= 2:
         f2 = np.ascontiguousarray(feed[0], dtype=np.float64)
@@ -520,7 +519,7 @@ def sample_bounds(a: np.ndarray, b: np.ndarray, v_max: np.ndarray, a_max: np.nda
         free, top = empty(n), empty(n)
     else:
         f2, seg, free, top = np.zeros(0), np.zeros(1, dtype=np.int32), np.zeros(0), np.zeros(0)
-    K.split(K.sample_bounds_range, n, a, b, rho_c, ds, v_max, a_max, is_at, chords, discrete,
+    K.split(K.sample_bounds_range, n, a, b, rho_c, ds, v_max, a_max, at, chords, discrete,
             vel, vel_axis, b_seen if discrete else np.empty((q, 1)), curv, curv_axis, f2, seg,
             free, top)
     if not len(f2):

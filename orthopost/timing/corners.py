@@ -90,13 +90,14 @@ class Junctions:
         return len(self.at)
 
 
-def _start_curvature(toolpath, seg: np.ndarray) -> np.ndarray:
-    """d²p/ds² (J, 3), 1/mm, of segments ``seg`` at their start (0 on straight moves)."""
+def _start_curvature(toolpath, seg: np.ndarray, length=None) -> np.ndarray:
+    """d²p/ds² (J, 3), 1/mm, of segments ``seg`` at their start (0 on straight moves);
+    ``length`` (m,) mm: ``toolpath.length`` if the caller has it."""
     out = np.zeros((len(seg), 3))
     arc = toolpath.kind[seg] == SegmentKind.ARC
     if arc.any():
         s = seg[arc]
-        length = toolpath.length[s]
+        length = (toolpath.length if length is None else length)[s]
         h = np.einsum("ij,ij->i", toolpath.end[s] - toolpath.start[s], toolpath.normal[s])
         _, _, d2p = arc_points(toolpath.start[s], toolpath.center[s], toolpath.normal[s],
                                toolpath.sweep[s], h, np.zeros(len(s)))
@@ -156,10 +157,11 @@ def find_junctions(toolpath, samples) -> Junctions:
     toolpath : Toolpath (path modes, G64 tolerances, lengths)
     samples : PathSamples (``n >= 2``)
     """
-    seg = samples.segment
-    n = len(seg)
-    inner = np.flatnonzero(seg[1:-1] != seg[2:]) + 1 if n > 2 else np.zeros(0, np.int64)
-    at = np.concatenate(([0], inner)).astype(np.int64)
+    from . import _kernels as K
+
+    seg = np.ascontiguousarray(samples.segment)
+    # the junctions and their steps' mean length in one compiled pass over the samples
+    at, ds_mean = K.junction_samples(seg, np.ascontiguousarray(samples.s, dtype=np.float64))
     seg_out = seg[at + 1].astype(np.int64)
     seg_in = np.where(at == 0, -1, seg[at].astype(np.int64))
     si = np.maximum(seg_in, 0)
@@ -173,18 +175,13 @@ def find_junctions(toolpath, samples) -> Junctions:
     sharp = phi > tolerances.CORNER_ANGLE
     stop = ((at == 0) | (samples.dwell[at] > 0) | (mode == PathMode.EXACT_STOP)
             | ((mode == PathMode.EXACT_PATH) & sharp))
-    length = toolpath.length
+    length = toolpath.length  # (a property that computes them: once)
     r = blend_radius(phi, toolpath.blend_tolerance[si], length[si], length[seg_out])
     radius = np.where(stop, 0.0, np.where(sharp, r, np.inf))
     stop = stop | (radius <= 0)
 
-    s = samples.s
-    ds_at = s[at + 1] - s[at]  # the steps leaving and arriving at each junction
-    prev = np.maximum(at - 1, 0)
-    before = s[prev + 1] - s[prev]
-    ds_mean = np.where(at == 0, ds_at, 0.5 * (before + ds_at))
     return Junctions(at=at, seg_in=seg_in, seg_out=seg_out, t_in=t_in, t_out=t_out,
-                     c_out=_start_curvature(toolpath, seg_out), phi=phi, stop=stop,
+                     c_out=_start_curvature(toolpath, seg_out, length), phi=phi, stop=stop,
                      radius=radius, ds_mean=ds_mean)
 
 

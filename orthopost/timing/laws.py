@@ -61,7 +61,8 @@ class _Actuators:
         j, m = self.joints, self.machine
         # gather from the component-first storage (rows contiguous), not the (n, 3) views
         N = leg_directions(j.p_k.T[:, at].T, j.rho.T[:, at].T, m.L)
-        d1, d2 = path_derivatives(N, tangent @ m.rotation, curvature @ m.rotation, m.L)
+        R = np.asarray(m.rotation, dtype=np.float64)
+        d1, d2 = path_derivatives(N, _rows_times(tangent, R), _rows_times(curvature, R), m.L)
         d1, d2 = d1.T, d2.T  # (3, k)
         ok = j.reachable[at] & np.isfinite(d1).all(axis=0)
         return np.where(ok, d1, 0.0), np.where(ok, d2, 0.0)
@@ -131,6 +132,23 @@ class _Cartesian:
             inv_r = np.where(~jn.stop & np.isfinite(jn.radius) & (jn.radius > 0),
                              1.0 / jn.radius, 0.0)
         return np.stack((inv_r, inv_r))
+
+
+#: Rows per BLAS call in :func:`_rows_times`: below OpenBLAS's threading threshold
+#: (M N K <= 4 * 65536), so each call runs on the calling thread.
+_BLAS_ROWS = 16384
+
+
+def _rows_times(v, R):
+    """``v @ R`` ((k, 3) @ (3, 3)) in pieces of :data:`_BLAS_ROWS` rows: the same BLAS
+    arithmetic for every row (the same bits), but never on OpenBLAS's own threads, whose
+    start and spinning cost more than the product here (on a busy 2-core machine one
+    (198 k, 3) product took 170 ms on them against 1.5 ms on one thread)."""
+    v = np.asarray(v, dtype=np.float64)
+    out = np.empty((len(v), R.shape[1]))
+    for lo in range(0, len(v), _BLAS_ROWS):
+        np.matmul(v[lo:lo + _BLAS_ROWS], R, out=out[lo:lo + _BLAS_ROWS])
+    return out
 
 
 # -- building the problem ---------------------------------------------------------
@@ -238,13 +256,14 @@ def _problem(toolpath, samples, machine, model, jn: Junctions):
     return prob, axes, caps
 
 
-def _codes_at(idx, prob: Problem, prof, axes, caps: _Caps, x, stop):
+def _codes_at(idx, prob: Problem, prof, axes, caps: _Caps, x, stops):
     """Constraint code at samples ``idx`` (k,) and whether a cap (not a ramp) holds them.
 
     At its cap: the cap's code.  Held by the estimate ``x_hat`` (the
     speed-dependent term leaves no more): the acceleration code of the axis
     whose term is largest.  Below both (on a ramp into or out of a stop or a
     lower cap): the acceleration code of the axis that bounds the ramp.
+    ``stops`` (s,) int, sorted: the exact stops (CORNER there).
     """
     feed_sqr, feed_code = feed_sqr_at(*caps.feed, idx)
     cand = np.stack((feed_sqr, caps.vel[idx], caps.curv[idx], caps.corner[idx]))
@@ -252,7 +271,9 @@ def _codes_at(idx, prob: Problem, prof, axes, caps: _Caps, x, stop):
     code = np.choose(which, (feed_code, axes.velocity_code[caps.vel_axis[idx]],
                              axes.acceleration_code[caps.curv_axis[idx]],
                              np.full(len(idx), Constraint.CORNER))).astype(np.int8)
-    code[stop[idx]] = Constraint.CORNER
+    if len(stops):
+        pos = np.minimum(np.searchsorted(stops, idx), len(stops) - 1)
+        code[stops[pos] == idx] = Constraint.CORNER
     xi = x[idx]
     at_top = xi >= prob.top_sqr[idx] * (1.0 - 1e-6)
     at_hat = ~at_top & (xi >= prof.x_hat[idx] * (1.0 - 1e-6))
@@ -272,23 +293,22 @@ def _codes_at(idx, prob: Problem, prof, axes, caps: _Caps, x, stop):
 
 
 # -- per block and per tool -------------------------------------------------------
-def _per_segment(toolpath, samples, x, prof, free_sqr, v=None, ds=None):
+def _per_segment(toolpath, samples, x, prof, free_sqr, ds=None):
     """Per segment: peak planned speed (mm/s), the sample where it is reached
-    (-1 if none), and whether it is a one-step move between stops.  ``v`` =
-    sqrt(x) and ``ds`` (n-1,) mm if the caller has them.  One compiled pass
+    (-1 if none), and whether it is a one-step move between stops (the speeds are
+    sqrt(x); ``ds`` (n-1,) mm if the caller has it).  One compiled pass
     (``timing._kernels.per_segment``)."""
     from . import _kernels as K
 
     m = len(toolpath)
     n = len(x)
-    v = np.sqrt(x) if v is None else v
     peak = np.full(m, np.nan)
     where = np.full(m, -1, dtype=np.int64)
     one_step = np.zeros(m, dtype=bool)
     if n > 1:
         c = np.ascontiguousarray
         ds = np.diff(samples.s) if ds is None else ds
-        K.per_segment(c(v, dtype=np.float64), c(samples.segment[1:]), c(prof.acc), c(prof.dec),
+        K.per_segment(c(x, dtype=np.float64), c(samples.segment[1:]), c(prof.acc), c(prof.dec),
                       c(ds, dtype=np.float64), c(free_sqr, dtype=np.float64), peak, where, one_step)
     return peak, where, one_step
 
@@ -418,17 +438,13 @@ def _law(toolpath, samples, joints, machine, mode: str, jerk: bool = False) -> P
     else:
         prof = solve(prob)
     x, dt = prof.x, prof.dt
-    seg_time = np.bincount(samples.segment[1:], weights=dt, minlength=len(toolpath))
-    seg_time = seg_time[:len(toolpath)] + toolpath.dwell
-
-    speed = np.sqrt(x, out=empty(len(x)))
-    peak, where, one_step = _per_segment(toolpath, samples, x, prof, prob.free_sqr, speed, prob.ds)
-    stop = np.zeros(len(x), dtype=bool)
-    stop[jn.at[jn.stop]] = True
+    n = len(x)
+    peak, where, one_step = _per_segment(toolpath, samples, x, prof, prob.free_sqr, prob.ds)
     limiting = np.full(len(toolpath), Constraint.NONE, dtype=np.int8)
     has = where >= 0
     if has.any():
-        code, _ = _codes_at(where[has], prob, prof, axes, caps, x, stop)
+        stops = jn.at[jn.stop]  # sorted
+        code, _ = _codes_at(where[has], prob, prof, axes, caps, x, stops)
         limiting[has] = np.where(one_step[has], axes.acceleration_code[0], code)
     feed_planned = peak * 60.0
     rapid = toolpath.kind == SegmentKind.RAPID
@@ -441,15 +457,25 @@ def _law(toolpath, samples, joints, machine, mode: str, jerk: bool = False) -> P
     if jerk:  # blocks the jerk law holds below their feed: JERK_i (timing/jerk.py)
         limiting = jerk_limiting(prof, prob, where, limiting, mode)
     # the plan's full-length results go into buffers that are dead by now (their
-    # pages are already mapped: at 10 M samples fresh pages cost more than the work)
-    t = prof.x_hat if not jerk else np.empty(len(x))  # only _codes_at read x_hat
-    t[0] = 0.0
-    np.add(dt, samples.dwell[:-1], out=t[1:])
-    np.cumsum(t[1:], out=t[1:])
-    cycle = float(t[-1] + samples.dwell[-1])
+    # pages are already mapped: at 10 M samples fresh pages cost more than the work):
+    # t over x_hat (only _codes_at read it), the speeds over the feed caps (only
+    # _per_segment read them); the clock and the segments' times in one compiled pass
+    from . import _kernels as K
+
+    t = prof.x_hat if not jerk else np.empty(n)
+    free = prob.free_sqr
+    speed = (free if isinstance(free, np.ndarray) and free.shape == (n,)
+             and free.dtype == np.float64 and free.flags.writeable and free.flags.c_contiguous
+             else empty(n))
+    seg_time = np.zeros(len(toolpath))
+    c = np.ascontiguousarray
+    cycle = float(K.times(c(x, dtype=np.float64), c(dt, dtype=np.float64),
+                          c(samples.dwell, dtype=np.float64), c(samples.segment[1:]), speed, t,
+                          seg_time))
+    seg_time += toolpath.dwell
+    del free
     # rho_dot into the pages of an iterate that is dead by now; rho_ddot over the curvature
     # the safe law planned with (each sample's b is read before its rate is written)
-    n = len(x)
     spare = getattr(prof, "spare", None)
     b_seen = getattr(act, "b_seen", None)
     out = (spare if spare is not None and spare.shape == (3, n) else empty((3, n)),
