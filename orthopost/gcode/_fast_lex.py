@@ -8,6 +8,8 @@ character::
     13      blank (space, tab)
     14 '('  15 ')'  16 ';'  17 '%'  40 anything else ('#' '[' '/' ...: the fast
             path gives up on them outside comments)
+    41      carriage return   42  NUL or a byte >= 128 (refused anywhere, comments too:
+            such a file is decoded, its CRs converted, for the general interpreter)
     65..90  letter: 65 + its index in LETTER_ORDER   91  line feed
 
 Comments ``( ... )`` (not nested) and ``; ...`` are skipped (and listed),
@@ -67,6 +69,10 @@ def _class_table() -> bytes:
     table[10] = NL
     for c, v in (("(", 14), (")", 15), (";", 16), ("%", 17)):
         table[ord(c)] = v
+    table[13] = 41
+    table[0] = 42
+    for b in range(128, 256):
+        table[b] = 42
     return bytes(table)
 
 
@@ -86,6 +92,8 @@ REASONS = (
     "a number beyond 2**53 units of its last digit",
     "a '%' marker on a line with words",
     "more than 64 '%' markers, or two on a line",
+    "a carriage return (interpret() takes LF text)",
+    "non-ASCII text or a NUL byte",
 )
 #: At most this many '%' markers (the program end logic looks at a few).
 MAX_PERCENT = 64
@@ -240,7 +248,7 @@ def tokenize(text, max_line_length: int = 252, store=None) -> Words:
     from . import _lex_kernels as K
     from ._pages import empty
 
-    if not text.isascii():
+    if isinstance(text, str) and not text.isascii():  # (O(1) for a str; bytes: the kernel)
         raise Bail("non-ASCII text")
     data = text.encode("ascii") if isinstance(text, str) else bytes(text)
     if len(data) >= 2**31 - 1:

@@ -26,18 +26,29 @@ import numpy as np
 from .._jit import kernel
 
 # class bytes (see _fast_lex.CLASS): 0..9 digits, 10 '.', 11 '+', 12 '-', 13 blank,
-# 14 '(', 15 ')', 16 ';', 17 '%', 40 other, 65..90 letters, 91 line feed
-_BLANK, _OPEN, _CLOSE, _SEMI, _PCT, _NL = 13, 14, 15, 16, 17, 91
+# 14 '(', 15 ')', 16 ';', 17 '%', 40 other, 41 carriage return, 42 NUL or not ASCII,
+# 65..90 letters, 91 line feed
+_BLANK, _OPEN, _CLOSE, _SEMI, _PCT, _CR, _BYTE, _NL = 13, 14, 15, 16, 17, 41, 42, 91
 
 #: Error codes returned by :func:`lex` (0: none); :data:`._fast_lex.REASONS` words them.
 ERR_LONG, ERR_PAREN, ERR_OUTSIDE, ERR_WORD, ERR_DIGITS, ERR_SIGN, ERR_POINTS, ERR_EXACT, \
-    ERR_PCT_WORDS, ERR_PCT_TWO = range(1, 11)
+    ERR_PCT_WORDS, ERR_PCT_TWO, ERR_CR, ERR_BYTE = range(1, 13)
 
 #: 10.0 ** k, k = 0..16, exact doubles.
 POW10 = np.array([10.0 ** k for k in range(17)])
 
 #: Fields of the stats array :func:`lex` returns.
 ST_LINES, ST_WORD_LINES, ST_COMMENTS, ST_PCT, ST_ERR, ST_ERR_POS = range(6)
+
+
+@kernel
+def _outside(c):
+    """The error code of a byte of class ``c`` (40..42) where the subset has no room for it."""
+    if c == _CR:
+        return ERR_CR
+    if c == _BYTE:
+        return ERR_BYTE
+    return ERR_OUTSIDE
 
 
 @kernel
@@ -168,7 +179,7 @@ def lex(buf, cls, pow10, a, b, last, max_len, write, line0, wl0, c0, p0,
                 if sign:
                     err = ERR_DIGITS
                 elif j < b and cls[buf[j]] > _PCT and cls[buf[j]] < 65:
-                    err = ERR_OUTSIDE  # (as '#' or '[' right after a letter)
+                    err = _outside(cls[buf[j]])  # (as '#' or '[' right after a letter)
                 elif j < b and cls[buf[j]] == _PCT:
                     err = ERR_PCT_WORDS
                 else:
@@ -212,9 +223,16 @@ def lex(buf, cls, pow10, a, b, last, max_len, write, line0, wl0, c0, p0,
             continue
         if c == _OPEN or c == _SEMI:
             j = i + 1
+            # (comments may hold any byte but a carriage return, a NUL or a non-ASCII one)
             if c == _OPEN:
                 while j < b and buf[j] != 41 and buf[j] != 40 and buf[j] != 10:  # ) ( \n
+                    if cls[buf[j]] == _CR or cls[buf[j]] == _BYTE:
+                        break
                     j += 1
+                if j < b and (cls[buf[j]] == _CR or cls[buf[j]] == _BYTE):
+                    err = _outside(cls[buf[j]])
+                    i = j
+                    break
                 if j >= b or buf[j] != 41:
                     err = ERR_PAREN
                     break
@@ -222,7 +240,13 @@ def lex(buf, cls, pow10, a, b, last, max_len, write, line0, wl0, c0, p0,
                 j += 1
             else:
                 while j < b and buf[j] != 10:
+                    if cls[buf[j]] == _CR or cls[buf[j]] == _BYTE:
+                        break
                     j += 1
+                if j < b and buf[j] != 10:
+                    err = _outside(cls[buf[j]])
+                    i = j
+                    break
                 e = j
             if write:
                 r = c0 + n_com
@@ -251,7 +275,7 @@ def lex(buf, cls, pow10, a, b, last, max_len, write, line0, wl0, c0, p0,
         elif c <= 12:
             err = ERR_WORD  # a number without a letter
         else:
-            err = ERR_OUTSIDE
+            err = _outside(c)
         break
     st[ST_LINES] = n_lines
     st[ST_WORD_LINES] = n_wl

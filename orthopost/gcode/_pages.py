@@ -13,9 +13,6 @@ mapping (freed with the array, as numpy's are) under :data:`POLICY`:
 
 ``"plain"`` (default)
     no advice: ordinary pages (huge ones only where THP is ``always``);
-``"populate"``
-    ordinary pages, all faulted in by the mapping call (``MAP_POPULATE``: one kernel call
-    instead of a fault per page) - only for arrays that are written whole;
 ``"huge"``
     ``MADV_HUGEPAGE``, what numpy does (kept to measure against);
 ``"numpy"``
@@ -35,37 +32,32 @@ __all__ = ["empty", "zeros", "POLICY", "MIN_BYTES"]
 #: Arrays of at least this many bytes get a mapping of their own (numpy's huge-page threshold).
 MIN_BYTES = 1 << 22
 
-#: Page policy of :func:`empty` / :func:`zeros`: "plain", "populate", "huge" or "numpy".
+#: Page policy of :func:`empty` / :func:`zeros`: "plain", "huge" or "numpy".  (Faulting the
+#: pages in at once with ``MAP_POPULATE`` measured no faster than "plain" on this VM.)
 POLICY = "plain"
 
 _FLAGS = mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS
 
 
-def _mapped(shape, dtype, populate: bool):
+def _mapped(shape, dtype):
     dtype = np.dtype(dtype)
     shape = (int(shape),) if np.ndim(shape) == 0 else tuple(int(s) for s in shape)
     size = int(np.prod(shape, dtype=np.int64)) * dtype.itemsize
     if POLICY == "numpy" or size < MIN_BYTES or size == 0:
         return None, shape, dtype
-    flags = _FLAGS
-    if POLICY == "populate" and populate:
-        flags |= mmap.MAP_POPULATE
-    buf = mmap.mmap(-1, size, flags=flags)
+    buf = mmap.mmap(-1, size, flags=_FLAGS)
     if POLICY == "huge":
         buf.madvise(mmap.MADV_HUGEPAGE)
     return np.frombuffer(buf, dtype).reshape(shape), shape, dtype
 
 
 def empty(shape, dtype=np.float64) -> np.ndarray:
-    """An uninitialised, writable, C-contiguous array, as ``np.empty(shape, dtype)``.
-
-    The caller writes all of it (under ``"populate"`` every page is faulted in at once).
-    """
-    out, shape, dtype = _mapped(shape, dtype, True)
+    """An uninitialised, writable, C-contiguous array, as ``np.empty(shape, dtype)``."""
+    out, shape, dtype = _mapped(shape, dtype)
     return np.empty(shape, dtype) if out is None else out
 
 
 def zeros(shape, dtype=np.float64) -> np.ndarray:
     """A zero-filled array, as ``np.zeros(shape, dtype)``; pages never written stay unmapped."""
-    out, shape, dtype = _mapped(shape, dtype, False)
+    out, shape, dtype = _mapped(shape, dtype)
     return np.zeros(shape, dtype) if out is None else out

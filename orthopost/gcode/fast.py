@@ -250,9 +250,7 @@ def read_piece(text, state: PieceState | None = None, options=None, *, file: str
 def _run(text, file, options, sha256, st=None, last=True):
     from .options import GcodeOptions
     opts = options if options is not None else GcodeOptions()
-    _need(text.isascii(), "non-ASCII text")
-    _need(("\r" if isinstance(text, str) else b"\r") not in text,
-          "a carriage return (interpret() takes LF text)")
+    # (non-ASCII text, carriage returns and NUL bytes: the tokenizer refuses them)
     # a line over the limit is the general interpreter's GC010: the tokenizer refuses it
     # (Bail) while cutting the text into chunks and in each chunk, before any large array
     tools = {}

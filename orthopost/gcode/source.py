@@ -77,8 +77,8 @@ def _fast_bytes(data: bytes, name: str, options: GcodeOptions, sha256: str):
     What :func:`interpret` would do with the decoded text (the same Toolpath);
     a ``tool_direction`` that :func:`interpret` refuses is left to it.
     """
-    if not data.isascii() or b"\r" in data or b"\x00" in data:
-        return None  # decode() has a CR to convert, or an IO003 to report
+    # (the fast path refuses bytes that are not ASCII, carriage returns and NULs: decode()
+    # then has a CR to convert, an IO002 or IO003 to report, UTF-8 to decode)
     d = options.tool_direction
     if d is not None and (len(d) != 3 or abs(sum(c * c for c in d) ** 0.5 - 1.0) > 1e-9):
         return None  # interpret() raises its ValueError

@@ -200,3 +200,18 @@ def test_letters_not_stored_are_still_read_checked_and_counted(monkeypatch, thre
     assert w.comments == full.comments
     with pytest.raises(Bail, match="two points"):  # an unstored letter's number is still read
         tokenize("N1.2.3 X1\n", store=store)
+
+
+@pytest.mark.parametrize("bad,reason", [(b"\r", "a carriage return"), (b"\x00", "non-ASCII"),
+                                        (b"\xc3\xa9", "non-ASCII"), (b"\xff", "non-ASCII")])
+@pytest.mark.parametrize("where", ["word", "paren", "semicolon", "line"])
+def test_bytes_outside_ascii_lf_text_bail_even_in_comments(bad, reason, where):
+    """The bytes path has no other check: a CR, NUL or non-ASCII byte anywhere is refused
+    (read_program then decodes the file for the general interpreter)."""
+    body = {"word": b"G0 X1" + bad + b"\n", "paren": b"G0 X1 (a" + bad + b"b)\n",
+            "semicolon": b"G0 X1 ; a" + bad + b"b\n", "line": bad + b"\n"}[where]
+    good = body.replace(bad, b"")
+    text = b"G1 X2 F100 (ok)\n" * 50 + body + b"M2\n"
+    tokenize(text.replace(body, good))  # the same without the byte reads
+    with pytest.raises(Bail, match=reason):
+        tokenize(text)

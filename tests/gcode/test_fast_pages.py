@@ -20,7 +20,7 @@ from .test_fast import FIELDS, assert_same, strict_fast_path  # noqa: F401 (auto
 gen_hsm = load_gen_hsm()
 
 
-@pytest.fixture(params=["plain", "populate", "huge", "numpy"])
+@pytest.fixture(params=["plain", "huge", "numpy"])
 def every_array_mapped(monkeypatch, request):
     monkeypatch.setattr(_pages, "MIN_BYTES", 0)
     monkeypatch.setattr(_pages, "POLICY", request.param)
