@@ -1,15 +1,23 @@
 """The streamed run: a program through the chain in chunks (docs/architecture.md "Chunks").
 
-:func:`run_chunks` (re-exported by :mod:`orthopost.stream`) interprets the whole
-program, then plans, checks and yields one chunk of whole moves at a time, each
-planned on a window that reaches past it to certain exact stops or a braking
-distance, so that the look-ahead of the time law crosses the cuts; the last item
-is the program's :class:`~orthopost.stream.Summary`.
+:func:`run_chunks` (re-exported by :mod:`orthopost.stream`) reads the program in
+pieces of whole lines (:data:`PIECE_BYTES`), interprets each with the fast
+path (:func:`orthopost.gcode.fast.read_piece`) and keeps only the segments the
+next planning windows need (:class:`~orthopost._stream_read.Segments`); it plans,
+checks and yields one chunk of whole moves at a time, each planned on a window
+that reaches past it to certain exact stops or a braking distance
+(:mod:`orthopost._stream_cuts`), so that the look-ahead of the time law crosses
+the cuts; the last item is the program's :class:`~orthopost.stream.Summary`.
+A program the fast path leaves to the general interpreter is interpreted whole
+(:func:`stream_toolpath`), with the same chunks.
 """
 
 from __future__ import annotations
 
+import io
+import os
 import re
+import stat
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -17,155 +25,24 @@ import numpy as np
 from .checks import CheckResult
 from .densify import PathSamples
 from .diagnostics import Diagnostic, sort_key
-from .gcode.toolpath import SegmentKind, Toolpath
+from .gcode.toolpath import Source, Toolpath
 from .kinematics.joints import JointSamples
-from .stream import (MORE_SUFFIX, PROGRAM_CODES, Span, Summary, _cut_joints, _cut_samples,
-                     _cut_toolpath, sample_bounds, slice_result, summary_of, tool_runs)
+from .stream import (MORE_SUFFIX, PROGRAM_CODES, Restart, Span, Summary, _cut_joints,
+                     _cut_samples, sample_bounds, slice_result, summary_of, tool_runs)
 from .timing.plan import Plan, ToolTime, Utilisation
+from ._stream_cuts import (BRAKING_SAFETY, STOP_MARGIN, braking_length, certain_stops,
+                           next_edge, start_of_window, window_of)
 from ._stream_exec import TrimBudget, prefetched, release_memory
+from ._stream_read import FileFacts, OverLimit, Refused, Segments, fast_pieces
 
-__all__ = ["run_chunks", "prefetched", "stream_toolpath", "certain_stops", "planning_windows",
-           "braking_length", "STOP_MARGIN", "BRAKING_SAFETY"]
+__all__ = ["run_chunks", "prefetched", "stream_toolpath", "certain_stops", "braking_length",
+           "STOP_MARGIN", "BRAKING_SAFETY", "PIECE_BYTES"]
 
-#: with ``Options.prefetch``, also densify and evaluate the next window on a thread of its
-#: own while the time law and the checks run.  Off: on the busy 2-core machine it cost
-#: 0.5-0.9 s more system CPU and ~150 MB more peak memory per 2.5 M samples, and no wall
-#: time could be shown to be won (docs/performance.md); `orthopost check` on two idle
-#: cores is where it could pay
-WINDOW_THREAD = False
-
-#: whole moves kept on the far side of an exact stop that bounds a planning window
-STOP_MARGIN = 2
-
-#: the braking overlap is this many times the distance from the highest speed to rest
-#: at the reference deceleration (see :func:`braking_length`)
-BRAKING_SAFETY = 4.0
-
-
-def _chunk_edges(cum: np.ndarray, target: int) -> np.ndarray:
-    """Segment indices cutting a program into chunks of about ``target`` samples.
-
-    cum : (m+1,) int, samples before each segment (``cum[m]`` = moving samples).
-    Returns (k+1,) int64 increasing from 0 to m; every chunk has at least one segment.
-    """
-    m = len(cum) - 1
-    total = int(cum[-1])
-    k = max(1, -(-total // max(int(target), 1)))
-    want = np.searchsorted(cum, np.arange(1, k) * (total / k), side="left")
-    edges = np.unique(np.concatenate(([0], want, [m])))
-    return edges[(edges >= 0) & (edges <= m)].astype(np.int64)
-
-
-def _end_tangents(tp: Toolpath, moving: np.ndarray):
-    """Unit tangents (m, 3) at the start and end of every segment (zeros where not moving)."""
-    from .densify import spiral_arc_points
-
-    length = tp.length
-    safe = np.where(length > 0, length, 1.0)[:, None]
-    t_in = np.where(moving[:, None], (tp.end - tp.start) / safe, 0.0)
-    t_out = t_in.copy()
-    arc = np.flatnonzero(moving & (tp.kind == SegmentKind.ARC))
-    if arc.size:
-        args = (tp.start[arc], tp.end[arc], tp.center[arc], tp.normal[arc], tp.sweep[arc])
-        for u0, out in ((0.0, t_in), (1.0, t_out)):
-            _, dp, _ = spiral_arc_points(*args, np.full(arc.size, u0))
-            out[arc] = dp / safe[arc]
-    return t_in, t_out
-
-
-def certain_stops(tp: Toolpath, counts: np.ndarray) -> np.ndarray:
-    """(m+1,) bool: the junction before segment ``i`` is an exact stop (``x = 0``) under
-    every time law with corners (docs/time-law.md §3), ``i = m`` the program's end.
-
-    A stop here is one of: the program's start and end; a dwell before the segment;
-    the arriving move in G61.1; the arriving move in G61 with a deflection above
-    ``CORNER_ANGLE``; a reversal.  Only junctions between moves with samples count (a
-    zero-length move or a dwell is no junction of its own).  The time law may stop at
-    more places (a blend radius of 0); these are the ones it never passes at speed.
-    """
-    from . import tolerances
-    from .gcode.toolpath import PathMode
-
-    m = len(tp)
-    out = np.zeros(m + 1, dtype=bool)
-    out[0] = out[m] = True
-    moving = counts > 0
-    mv = np.flatnonzero(moving)
-    if mv.size < 2:
-        return out
-    t_in, t_out = _end_tangents(tp, moving)
-    prev, nxt = mv[:-1], mv[1:]
-    cosphi = np.clip(np.einsum("ij,ij->i", t_out[prev], t_in[nxt]), -1.0, 1.0)
-    phi = np.arccos(cosphi)
-    mode = tp.path_mode[prev]
-    dwell_between = np.zeros(mv.size - 1, dtype=bool)
-    dw = np.flatnonzero((tp.kind == SegmentKind.DWELL) & (tp.dwell > 0))
-    if dw.size:  # a dwell between two moves: the move after it starts from rest
-        after = np.searchsorted(mv, dw)  # index into mv of the first move after the dwell
-        ok = (after > 0) & (after < mv.size)
-        dwell_between[after[ok] - 1] = True
-    stop = (dwell_between | (mode == PathMode.EXACT_STOP)
-            | ((mode == PathMode.EXACT_PATH) & (phi > tolerances.CORNER_ANGLE))
-            | (phi >= np.pi * (1 - 1e-12)))
-    # the stop sample is where the arriving move ends; every segment from the one after
-    # it up to the leaving move starts there
-    hit = np.flatnonzero(stop)
-    mark = np.zeros(m + 2, dtype=np.int64)  # +1 at each range's start, -1 past its end
-    np.add.at(mark, prev[hit] + 1, 1)
-    np.add.at(mark, nxt[hit] + 1, -1)
-    out[:m + 1] |= np.cumsum(mark)[:m + 1] > 0
-    return out
-
-
-def braking_length(machine, mode: str) -> float:
-    """mm of path after which the rest at a window's end cannot reach the kept part.
-
-    The highest tool speed any law plans is ``v_top = max(rapid_feed, max_feed) / 60``.
-    Slowing down from it at a deceleration of at least ``a_ref`` takes
-    ``v_top² / (2 a_ref)`` of path.  ``a_ref`` is the tool's deceleration when one
-    actuator at its acceleration limit holds it with ``|rho'(s)| <= 1 / psi_min`` (the
-    prescribed workspace), or the Cartesian acceleration for the programmed law; the
-    overlap is :data:`BRAKING_SAFETY` times that distance (the centripetal terms
-    ``rho''(s) s_dot²`` eat into the deceleration on curved stretches).
-    """
-    mo = machine.motion
-    v_top = max(mo.rapid_feed, mo.max_feed) / 60.0
-    if mode == "programmed":
-        a_ref = mo.cartesian_acceleration
-    else:
-        a_ref = float(np.min(machine.acceleration_max)) * float(machine.limits.psi_min)
-    return BRAKING_SAFETY * v_top * v_top / (2.0 * a_ref)
-
-
-def planning_windows(edges: np.ndarray, stops: np.ndarray, path_before: np.ndarray,
-                     overlap: float, moving: np.ndarray) -> np.ndarray:
-    """(k, 2) int64: the segments ``[wa, wb)`` each chunk is planned on.
-
-    A chunk ``[a, b)`` is extended backwards to ``STOP_MARGIN`` moves before the last
-    certain stop at or before ``a`` (:func:`certain_stops`), or until ``overlap`` mm of
-    path lie between the window's start and ``a``, whichever comes first; forwards the
-    same way from ``b``.  ``path_before`` (m+1,) is the path length before each segment;
-    ``moving`` (m,) the segments with samples.
-    """
-    m = len(moving)
-    stop_at = np.flatnonzero(stops)
-    mv = np.flatnonzero(moving)
-    out = np.empty((len(edges) - 1, 2), dtype=np.int64)
-    for c, (a, b) in enumerate(zip(edges[:-1], edges[1:])):
-        # backwards: the last stop at or before a, then STOP_MARGIN moves earlier
-        s = stop_at[np.searchsorted(stop_at, a, side="right") - 1]
-        k = np.searchsorted(mv, s) - STOP_MARGIN
-        wa_stop = int(mv[k]) if k >= 0 else 0
-        wa_brake = int(np.searchsorted(path_before, path_before[a] - overlap, side="right")) - 1
-        wa = max(wa_stop, max(wa_brake, 0))
-        # forwards: the first stop at or after b, then STOP_MARGIN moves later
-        s = stop_at[np.searchsorted(stop_at, b, side="left")]
-        k = np.searchsorted(mv, s) + STOP_MARGIN
-        wb_stop = int(mv[k]) + 1 if k < mv.size else m
-        wb_brake = int(np.searchsorted(path_before, path_before[b] + overlap, side="left"))
-        wb = min(wb_stop, wb_brake, m)
-        out[c] = (min(wa, a), max(wb, b))
-    return out
+#: bytes of program text a streamed run reads and interprets at a time (whole lines; a
+#: line longer than that is read whole); 0 interprets the whole file first.  Not an
+#: ``Options`` field: the pieces change no result (the trace records the Options), only
+#: memory and speed.  1 MiB is ~35 k lines of CAM output, ~5 MB of segments.
+PIECE_BYTES = 1 << 20
 
 
 def _rows(obj, cls, rows):
@@ -255,26 +132,11 @@ class _Carry:
     dt_tail: np.ndarray | None = None  # (k-1,) s, motion time of the steps between them
 
 
-def _sampled_windows(tp: Toolpath, windows, machine, options):
-    """Densify and kinematics of every planning window in turn: yields ``(tp_w, smp_w, j_w)``.
-
-    These two stages need nothing from the chunks before, so a streamed run may compute
-    them a window ahead on a thread of their own (:func:`prefetched`) while the time law
-    and the checks of the window before run.
-    """
-    from .densify import densify
-    from .kinematics import evaluate
-
-    for wa, wb in windows:
-        tp_w = _cut_toolpath(tp, int(wa), int(wb))
-        smp_w = densify(tp_w, options.max_step, options.chord_tolerance)
-        yield tp_w, smp_w, evaluate(smp_w, machine)
-
-
-def _window_chunk(tp: Toolpath, cum, a, b, wa, wb, machine, options, carry: _Carry, sampled):
+def _window_chunk(segs, a, b, wa, wb, machine, options, carry: _Carry, sampled):
     """Plan the window [wa, wb) and cut chunk [a, b) out of it (module docstring).
 
-    ``sampled`` is the window's ``(toolpath, samples, joints)`` (:func:`_sampled_windows`).
+    ``segs`` : the :class:`~orthopost._stream_read.Segments` holding ``[wa, wb)``;
+    ``sampled`` is the window's ``(toolpath, samples, joints)`` (:func:`_sampled_window`).
     Returns the chunk Result (checks not yet run), the window's plan diagnostics owned by
     the chunk (sample indices whole-program), and the dwell of the window at each kept sample.
     """
@@ -285,7 +147,8 @@ def _window_chunk(tp: Toolpath, cum, a, b, wa, wb, machine, options, carry: _Car
     p_w = plan(tp_w, smp_w, j_w, machine, mode=options.feed_mode, jerk=options.jerk)
     a_w, b_w = a - wa, b - wa
     f_w, l_w = sample_bounds(smp_w.seg_count, a_w, b_w)
-    f = int(cum[a])
+    f = segs.cum_at(a)
+    tp_c = segs.cut(a, b)
     rows = slice(f_w, l_w + 1)
     # views of the window's arrays where the chunk keeps the values as they are (the
     # window is dropped right after, so they hold about the chunk's memory, uncopied)
@@ -302,10 +165,10 @@ def _window_chunk(tp: Toolpath, cum, a, b, wa, wb, machine, options, carry: _Car
                   cycle_time=float(t[-1] + smp_c.dwell[-1]), diagnostics=(),
                   feed_planned=(None if p_w.feed_planned is None
                                 else np.array(p_w.feed_planned[a_w:b_w])),
-                  tool_times=(tool_runs(np.asarray(tp.tool[a:b]), np.asarray(tp.line[a:b]),
+                  tool_times=(tool_runs(np.asarray(tp_c.tool), np.asarray(tp_c.line),
                                         seg_time, float(t[0])) if p_w.tool_times else ()),
                   utilisation=None)
-    offset = int(cum[wa])  # window sample i is whole sample offset + i
+    offset = segs.cum_at(wa)  # window sample i is whole sample offset + i
     with_samples, program_wide = [], []
     for d in p_w.diagnostics:
         if d.worst_sample is not None:
@@ -314,8 +177,8 @@ def _window_chunk(tp: Toolpath, cum, a, b, wa, wb, machine, options, carry: _Car
         elif _line_owned(d, tp_w, a_w, b_w):
             program_wide.append(d)
     joints_c = _cut_joints(j_w, f_w, l_w, copy=False)
-    chunk = Result(tp.source, machine, options, _cut_toolpath(tp, a, b), smp_c, joints_c, plan_c,
-                   (), (), span=Span(a, f, b == len(tp)))
+    chunk = Result(segs.source, machine, options, tp_c, smp_c, joints_c, plan_c,
+                   (), (), span=Span(a, f, b == segs.m))
     # motion time of each step, from the window's own clock (smaller than the absolute
     # times, so less rounding for the finite differences of the utilisation)
     dt_c = np.diff(t_w) - smp_w.dwell[rows][:-1]
@@ -365,33 +228,62 @@ def _join_tool_times(runs: list, new) -> None:
             runs.append(tt)
 
 
+
+def _sampled_window(segs, wa: int, wb: int, machine, options):
+    """Densify and kinematics of the planning window ``[wa, wb)``: ``(tp_w, smp_w, j_w)``."""
+    from .densify import densify
+    from .kinematics import evaluate
+
+    tp_w = segs.cut(wa, wb)
+    smp_w = densify(tp_w, options.max_step, options.chord_tolerance)
+    return tp_w, smp_w, evaluate(smp_w, machine)
+
+
+def _fill(segs, find):
+    """``find()``, reading pieces of the program until it knows (not None)."""
+    while True:
+        got = find()
+        if got is not None:
+            return got
+        if not segs.read():
+            raise AssertionError("the program has ended and a chunk is still open")
+
+
 def stream_toolpath(toolpath: Toolpath, machine, options):
     """Stream an interpreted program: yield chunk Results, then its :class:`Summary`.
 
-    See :func:`run_chunks`.
+    See :func:`run_chunks` (the same chunks as the program read in pieces).
+    """
+    def whole():
+        yield toolpath
+        return toolpath.diagnostics
+
+    yield from _stream(Segments(whole(), options, toolpath.source), machine, options)
+
+
+def _stream(segs: Segments, machine, options, ready=None):
+    """Yield the chunks of the program ``segs`` reads, then its Summary.
+
+    ``ready()`` is called once before the first chunk is made (the piece run waits
+    there for the file's hash and line count: every chunk's Source has them).
     """
     from .checks import run_checks
-    from .densify import _counts
     from .pipeline import run_toolpath
 
-    counts = _counts(toolpath, toolpath.length, options.max_step, options.chord_tolerance)
-    cum = np.concatenate(([0], np.cumsum(counts)))
-    m = len(toolpath)
-    if m == 0 or cum[-1] <= options.chunk_samples:  # one chunk: the whole-file run itself
-        whole = run_toolpath(toolpath, machine, options)
-        yield slice_result(whole, 0, m) if m else replace(whole, span=Span(0, 0, True))
-        yield summary_of(whole)
-        return
-    release_memory()  # what the interpreter freed
-    trim = TrimBudget(options.chunk_samples)
-    edges = _chunk_edges(cum, options.chunk_samples)
-    moving = counts > 0
-    path_before = np.concatenate(([0.0], np.cumsum(np.where(moving, toolpath.length, 0.0))))
+    target = options.chunk_samples
     # the jerk-limited law filters each stretch between exact stops as a whole: its
     # windows reach the certain stops on both sides, however far
     overlap = np.inf if options.jerk else braking_length(machine, options.feed_mode)
-    windows = planning_windows(edges, certain_stops(toolpath, counts), path_before, overlap,
-                               moving)
+    b = _fill(segs, lambda: next_edge(segs, 0, target))
+    if b == segs.m:  # one chunk: the whole-file run itself
+        if ready is not None:
+            ready()
+        whole = run_toolpath(segs.cut(0, b, whole=True), machine, options)
+        yield slice_result(whole, 0, b) if b else replace(whole, span=Span(0, 0, True))
+        yield summary_of(whole)
+        return
+    release_memory()  # what the interpreter freed
+    trim = TrimBudget(target)
     carry = _Carry()
     cap = _Cap()
     times: dict = {}  # id(diagnostic) -> time of its worst sample
@@ -405,83 +297,87 @@ def stream_toolpath(toolpath: Toolpath, machine, options):
     peaks = [np.zeros(3), np.zeros(3), np.zeros(3)]
     jerk_checked = False
     best_margin = None  # the smallest WS001 margin of the chunks so far (mm)
-    sampled = _sampled_windows(toolpath, windows, machine, options)
-    if options.prefetch > 0 and WINDOW_THREAD:  # densify and kinematics a window ahead
-        sampled = prefetched(sampled, 1)
-    try:
-        for (a, b), (wa, wb), window in zip(zip(edges[:-1], edges[1:]), windows, sampled):
-            a, b, wa, wb = int(a), int(b), int(wa), int(wb)
-            chunk, pd_samples, pd_program, dt_c, util_w = _window_chunk(
-                toolpath, cum, a, b, wa, wb, machine, options, carry, window)
-            del window
-            if util_w is not None:
-                jerk_checked = util_w.jerk_checked
-            else:
-                peaks = None  # a law that does not verify its plan (constant feed)
-            f = chunk.span.first_sample
-            smp_c, j_c, p_c = chunk.samples, chunk.joints, chunk.plan
-            view = _check_view(smp_c, j_c, p_c, skip_first=a > 0)
-            t_arr = np.array(p_c.t)  # arrival times (t[0] of a chunk is when it starts)
-            if a:
-                t_arr[0] = carry.t
+    a = 0
+    while True:
+        wa, wb = _fill(segs, lambda: window_of(segs, a, b, overlap))
+        if ready is not None:
+            ready()
+            ready = None
+        chunk, pd_samples, pd_program, dt_c, util_w = _window_chunk(
+            segs, a, b, wa, wb, machine, options, carry,
+            _sampled_window(segs, wa, wb, machine, options))
+        last = b == segs.m
+        if not last:  # what no later window reaches
+            segs.drop_before(start_of_window(segs, b, overlap))
+        if util_w is not None:
+            jerk_checked = util_w.jerk_checked
+        else:
+            peaks = None  # a law that does not verify its plan (constant feed)
+        f = chunk.span.first_sample
+        smp_c, j_c, p_c = chunk.samples, chunk.joints, chunk.plan
+        view = _check_view(smp_c, j_c, p_c, skip_first=a > 0)
+        t_arr = np.array(p_c.t)  # arrival times (t[0] of a chunk is when it starts)
+        if a:
+            t_arr[0] = carry.t
 
-            def t_arr_of(k, t_arr=t_arr, f=f):
-                return t_arr[k - f]
-            by = f + (1 if a > 0 else 0)
-            checks = []
-            if len(view[0]):
-                found = run_checks(chunk.toolpath, *view, machine, fixtures=options.fixtures,
-                                   margin=options.workspace_margin, margin_to_beat=best_margin)
-            else:  # no samples of its own (dwells only): nothing to check, as the first chunk said
-                found = tuple(CheckResult(k, titles[k], (), applicable=applicable[k]) for k in titles)
-            for c in found:
-                titles[c.name] = c.title
-                applicable[c.name] = applicable.get(c.name, False) or c.applicable
-                mine, wide = [], []
-                for d in c.diagnostics:
-                    d = _shift(d, by)
-                    if d.code == "WS001" and d.value is not None:
-                        best_margin = d.value if best_margin is None else min(best_margin, d.value)
-                    (wide if d.code in PROGRAM_CODES or d.worst_sample is None else mine).append(d)
-                mine = cap.take(mine)
-                for d in wide:
-                    if d.worst_sample is not None:
-                        times[id(d)] = float(t_arr_of(d.worst_sample))
-                keep.extend(wide)
-                check_diags.setdefault(c.name, []).extend(mine)
-                check_diags.setdefault(("wide", c.name), []).extend(wide)
-                checks.append(replace(c, diagnostics=tuple(mine)))
-            pd_samples = cap.take(pd_samples)
-            plan_diags.extend(pd_samples)
-            plan_diags.extend(cap.take(pd_program))
-            own = [*pd_samples, *(d for c in checks for d in c.diagnostics)]
-            timed = [d.with_(time=float(t_arr[d.worst_sample - f])) for d in own]
-            times.update((id(d), td.time) for d, td in zip(own, timed))
-            keep.extend(own)  # the ids above stay valid while these live
-            chunk = replace(chunk, checks=tuple(checks), plan=replace(p_c, diagnostics=tuple(pd_samples)),
-                            diagnostics=tuple(sorted(timed, key=sort_key)))
-            # summary quantities
-            _join_tool_times(tools, p_c.tool_times)
-            extrema = _merge_extrema(extrema, _extrema_of(chunk))
-            if carry.rho is not None:
-                rho = np.concatenate((carry.rho[:-1], j_c.rho))
-                dt = np.concatenate((carry.dt_tail, dt_c))
-            else:
-                rho, dt = j_c.rho, dt_c
-            if peaks is not None:
-                for i, pk in enumerate(_peaks(rho, dt, machine)):  # the stencils across the cut too
-                    peaks[i] = np.fmax(peaks[i], pk)
-            carry = _Carry(s=float(smp_c.s[-1]), t=float(t_arr[-1]), end=float(p_c.cycle_time),
-                           rho=np.array(j_c.rho[-4:]), dt_tail=np.array(dt_c[-3:]))
-            del view, found, checks, smp_c, j_c, p_c, own, timed
-            yield chunk
-            del chunk
-            release_memory(trim)
-    finally:
-        sampled.close()  # ends its thread when the caller stops early
-    yield _summary(toolpath, machine, options, int(cum[-1]) + 1, carry.end, tools, peaks,
+        def t_arr_of(k, t_arr=t_arr, f=f):
+            return t_arr[k - f]
+        by = f + (1 if a > 0 else 0)
+        checks = []
+        if len(view[0]):
+            found = run_checks(chunk.toolpath, *view, machine, fixtures=options.fixtures,
+                               margin=options.workspace_margin, margin_to_beat=best_margin)
+        else:  # no samples of its own (dwells only): nothing to check, as the first chunk said
+            found = tuple(CheckResult(k, titles[k], (), applicable=applicable[k]) for k in titles)
+        for c in found:
+            titles[c.name] = c.title
+            applicable[c.name] = applicable.get(c.name, False) or c.applicable
+            mine, wide = [], []
+            for d in c.diagnostics:
+                d = _shift(d, by)
+                if d.code == "WS001" and d.value is not None:
+                    best_margin = d.value if best_margin is None else min(best_margin, d.value)
+                (wide if d.code in PROGRAM_CODES or d.worst_sample is None else mine).append(d)
+            mine = cap.take(mine)
+            for d in wide:
+                if d.worst_sample is not None:
+                    times[id(d)] = float(t_arr_of(d.worst_sample))
+            keep.extend(wide)
+            check_diags.setdefault(c.name, []).extend(mine)
+            check_diags.setdefault(("wide", c.name), []).extend(wide)
+            checks.append(replace(c, diagnostics=tuple(mine)))
+        pd_samples = cap.take(pd_samples)
+        plan_diags.extend(pd_samples)
+        plan_diags.extend(cap.take(pd_program))
+        own = [*pd_samples, *(d for c in checks for d in c.diagnostics)]
+        timed = [d.with_(time=float(t_arr[d.worst_sample - f])) for d in own]
+        times.update((id(d), td.time) for d, td in zip(own, timed))
+        keep.extend(own)  # the ids above stay valid while these live
+        chunk = replace(chunk, checks=tuple(checks), plan=replace(p_c, diagnostics=tuple(pd_samples)),
+                        diagnostics=tuple(sorted(timed, key=sort_key)))
+        # summary quantities
+        _join_tool_times(tools, p_c.tool_times)
+        extrema = _merge_extrema(extrema, _extrema_of(chunk))
+        if carry.rho is not None:
+            rho = np.concatenate((carry.rho[:-1], j_c.rho))
+            dt = np.concatenate((carry.dt_tail, dt_c))
+        else:
+            rho, dt = j_c.rho, dt_c
+        if peaks is not None:
+            for i, pk in enumerate(_peaks(rho, dt, machine)):  # the stencils across the cut too
+                peaks[i] = np.fmax(peaks[i], pk)
+        carry = _Carry(s=float(smp_c.s[-1]), t=float(t_arr[-1]), end=float(p_c.cycle_time),
+                       rho=np.array(j_c.rho[-4:]), dt_tail=np.array(dt_c[-3:]))
+        del view, found, checks, smp_c, j_c, p_c, own, timed
+        yield chunk
+        del chunk
+        release_memory(trim)
+        if last:
+            break
+        a = b
+        b = _fill(segs, lambda: next_edge(segs, a, target))
+    yield _summary(segs, machine, options, segs.cum_at(segs.m) + 1, carry.end, tools, peaks,
                    jerk_checked, check_diags, plan_diags, applicable, titles, extrema, cap, times)
-
 
 _CONTACT = re.compile(r"^(?P<names>.+?) (?:touches|touch) the (?P<what>\w+) (?P<rest>.+)$")
 
@@ -532,7 +428,7 @@ def _extrema_of(chunk):
     return extrema(chunk) if len(chunk.samples) else None
 
 
-def _summary(toolpath, machine, options, n, cycle, tools, peaks, jerk_checked, check_diags,
+def _summary(segs, machine, options, n, cycle, tools, peaks, jerk_checked, check_diags,
              plan_diags, applicable, titles, extrema, cap, times) -> Summary:
     from .checks import CheckResult
 
@@ -542,7 +438,7 @@ def _summary(toolpath, machine, options, n, cycle, tools, peaks, jerk_checked, c
                 for g, d in zip(found, out)]
 
     checks = []
-    everything = [*toolpath.diagnostics, *timed(plan_diags)]
+    everything = [*segs.diagnostics, *timed(plan_diags)]
     for name, title in titles.items():
         wide = check_diags.get(("wide", name), [])
         margins = [d for d in wide if d.code == "WS001"]
@@ -571,21 +467,32 @@ def _summary(toolpath, machine, options, n, cycle, tools, peaks, jerk_checked, c
         checked = util is not None and util.jerk_checked
         extrema = {**extrema, "jerk_checked": bool(checked),
                    "jerk_utilisation": [_f(v) for v in util.jerk] if checked else None}
-    return Summary(source=toolpath.source, machine=machine, options=options, toolpath=toolpath,
+    return Summary(source=segs.source, machine=machine, options=options, segments=segs.m,
                    n_samples=n, cycle_time=float(cycle), tool_times=tuple(tools),
                    utilisation=util, mode=mode, checks=tuple(checks),
                    diagnostics=tuple(sorted(everything, key=sort_key)), extrema=extrema)
 
 
+
 def run_chunks(path: str, machine=None, options=None, *, text: str | None = None):
     """Run the chain on one program in chunks: yield chunk Results, then its Summary.
 
-    The program is interpreted whole (the Toolpath costs about 150 bytes per
-    segment); densify, kinematics, the time law and the checks then run on one
-    chunk of about ``options.chunk_samples`` samples at a time, so peak memory
-    depends on the chunk size, not on the program's length.  Each chunk equals
-    ``slice_result(run(...), a, b)`` (docs/architecture.md "Chunks"); the
-    :class:`Summary` equals ``summary_of(run(...))``.
+    The program is read and interpreted in pieces of about :data:`PIECE_BYTES`
+    (whole lines, :func:`orthopost.gcode.fast.read_piece`), and only the segments
+    the next planning windows reach stay in memory; densify, kinematics, the time
+    law and the checks run on one chunk of about ``options.chunk_samples`` samples
+    at a time, so peak memory depends on the piece and chunk sizes, not on the
+    program's length.  Each chunk equals ``slice_result(run(...), a, b)``
+    (docs/architecture.md "Chunks"); the :class:`Summary` equals
+    ``summary_of(run(...))``.
+
+    A program the fast path does not read (parameters, O-words, canned cycles, a
+    byte that is not ASCII, ...; ``PIECE_BYTES = 0``; standard input;
+    ``keep_text``) is interpreted whole by the general interpreter and
+    then streamed the same way: its Toolpath (about 150 bytes per segment) is then
+    in memory whole.  When the fast path refuses a piece after chunks have been
+    yielded, a :class:`~orthopost.stream.Restart` item says that they are void, and
+    the whole-file run's chunks follow (docs/architecture.md "Chunks").
 
     With ``options.prefetch`` > 0 the chunks are computed on a worker thread, at most
     that many finished chunks ahead of the caller (:func:`prefetched`), so that what
@@ -599,12 +506,94 @@ def run_chunks(path: str, machine=None, options=None, *, text: str | None = None
     return prefetched(chunks, options.prefetch) if options.prefetch > 0 else chunks
 
 
+class _TextFacts:
+    """:class:`~orthopost._stream_read.FileFacts` of a program given as text."""
+
+    error = None
+
+    def __init__(self, text: str):
+        import hashlib
+
+        self.sha256 = hashlib.sha256(text.encode("utf-8")).hexdigest()
+        self.n_lines = text.count("\n") + (not text.endswith("\n"))
+        self.plain = text.isascii() and "\r" not in text and "\x00" not in text
+
+    def wait(self):
+        return self
+
+
+def _piece_source(path, options, text):
+    """(read, line feed, facts) to read the program in pieces, or None: read it whole."""
+    g = options.gcode
+    d = g.tool_direction
+    if (PIECE_BYTES <= 0 or g.keep_text
+            or (d is not None and (len(d) != 3 or abs(sum(c * c for c in d) ** 0.5 - 1.0) > 1e-9))):
+        return None
+    if text is not None:
+        facts = _TextFacts(text)
+        return (io.StringIO(text), "\n", facts) if facts.plain else None
+    if path == "-":
+        return None
+    try:
+        f = open(path, "rb")
+    except OSError:
+        return None  # the whole-file read reports it (IO001)
+    try:
+        st = os.fstat(f.fileno())
+    except OSError:
+        st = None
+    if st is None or not stat.S_ISREG(st.st_mode) or st.st_size > g.max_file_bytes:
+        f.close()
+        return None
+    return f, b"\n", FileFacts(path)
+
+
 def _run_chunks(path, machine, options, text):
     from .gcode import read_program
     from .machine import default_machine
-    from .pipeline import _within_sample_limit
+    from .pipeline import _within_sample_limit, gc023_toolpath
 
     machine = machine or default_machine()
+    name = "<stdin>" if path == "-" and text is None else str(path)
+    how = _piece_source(path, options, text)
+    if how is not None:
+        f, nl, facts = how
+        segs = Segments(fast_pieces(f.read, PIECE_BYTES, nl, options.gcode, name),
+                        options, Source(name, "", 0), limits=True)
+
+        def ready():
+            facts.wait()
+            if facts.error is not None or not facts.plain:
+                raise Refused("not plain ASCII text with LF line ends")
+            segs.source = Source(name, facts.sha256, facts.n_lines)
+
+        sent = over = False
+        try:
+            for item in _stream(segs, machine, options, ready):
+                sent = True
+                yield item
+            return
+        except Refused:  # the general interpreter's: read the program whole
+            why = "the fast path left the program to the general interpreter"
+        except OverLimit:  # GC023, with the whole program's figures: count the rest
+            why = "the program needs more samples than a streamed run may take"
+            try:
+                segs.drain()
+                ready()
+                over = True
+            except Refused:
+                pass
+        finally:
+            f.close()
+        if sent:
+            yield Restart(why)
+        if over:
+            yield from stream_toolpath(gc023_toolpath(segs.source, segs.diagnostics,
+                                                      *segs.count_limit, options,
+                                                      limit=options.max_streamed_samples,
+                                                      per_segment=options.max_samples),
+                                       machine, options)
+            return
     toolpath = _within_sample_limit(read_program(path, options.gcode, text=text), options,
                                     limit=options.max_streamed_samples,
                                     per_segment=options.max_samples)

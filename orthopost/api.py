@@ -14,7 +14,7 @@ from .diagnostics import Diagnostic, sort_key
 from .machine import Machine, load_machine
 from .outputs.trace import DEFAULT_RATE_HZ
 from .pipeline import Options, Result, run
-from .stream import Summary, run_chunks, summary_of
+from .stream import Restart, Summary, run_chunks, summary_of
 
 __all__ = ["Report", "check", "post"]
 
@@ -78,7 +78,7 @@ def _options(options: Options | None, overrides: dict) -> Options:
 
 def check(program: str | PathLike, *, machine: Machine | str | PathLike | None = None,
           text: str | None = None, options: Options | None = None, stream: bool = False,
-          on_chunk=None, **overrides) -> Report:
+          on_chunk=None, on_restart=None, **overrides) -> Report:
     """Check one program against the machine.
 
     Parameters
@@ -94,6 +94,9 @@ def check(program: str | PathLike, *, machine: Machine | str | PathLike | None =
         the program's length, the verdict and diagnostics are the same, and
         ``Report.result`` is None (``Report.summary`` has the figures)
     on_chunk : with ``stream``, called with every chunk (a ``pipeline.Result``) in order
+    on_restart : with ``stream``, called with the :class:`orthopost.stream.Restart` item
+        when the chunks so far are void (the fast path refused a piece of the program
+        after chunks went out): ``on_chunk`` then gets the chunks again from the first
 
     Examples
     --------
@@ -115,6 +118,9 @@ def check(program: str | PathLike, *, machine: Machine | str | PathLike | None =
         for item in run_chunks(name, m, opts, text=text):
             if isinstance(item, Summary):
                 summary = item
+            elif isinstance(item, Restart):
+                if on_restart is not None:
+                    on_restart(item)
             elif on_chunk is not None:
                 on_chunk(item)
         diags = tuple(sorted((*mdiags, *summary.diagnostics), key=sort_key))
@@ -184,28 +190,37 @@ def _post_streamed(program, output, *, machine, text, trace, report, samples, tr
     if m is None:
         diags = tuple(sorted(mdiags, key=sort_key))
         return Report(name, verdict(diags), diags)
-    outs = OutputSet(program=output, trace=trace, report=report, samples=samples,
-                     trace_rate=trace_rate, trace_topics=trace_topics,
-                     chord_tolerance=chord_tolerance, comments=comments,
-                     inputs=(name, m.source))
+
+    def outputs():
+        return OutputSet(program=output, trace=trace, report=report, samples=samples,
+                         trace_rate=trace_rate, trace_topics=trace_topics,
+                         chord_tolerance=chord_tolerance, comments=comments,
+                         inputs=(name, m.source))
+
+    outs = [outputs()]
 
     def each(chunk):
         if output is not None and not force and any(
                 d.severity >= Severity.ERROR for d in chunk.diagnostics):
-            outs.drop_program()  # a check failed: the program will not be written
-        outs.add(chunk)
+            outs[0].drop_program()  # a check failed: the program will not be written
+        outs[0].add(chunk)
         if on_chunk is not None:
             on_chunk(chunk)
 
+    def restart(_):  # the chunks so far are void: the outputs start again
+        outs[0].abort()
+        outs[0] = outputs()
+
     try:
-        rep = check(program, machine=m, text=text, options=options, stream=True, on_chunk=each)
+        rep = check(program, machine=m, text=text, options=options, stream=True, on_chunk=each,
+                    on_restart=restart)
         rep = replace(rep, diagnostics=tuple(sorted((*mdiags, *rep.diagnostics), key=sort_key)))
         rep = replace(rep, verdict=verdict(rep.diagnostics))
         if output is not None and not (rep.verdict == "pass" or (force and rep.verdict == "fail")):
-            outs.drop_program()
-        found = outs.close(rep.summary)
+            outs[0].drop_program()
+        found = outs[0].close(rep.summary)
     except BaseException:
-        outs.abort()
+        outs[0].abort()
         raise
     written = tuple(p for p, ds in found.items() if not any(d.severity >= 2 for d in ds))
     diags = tuple(sorted((*rep.diagnostics, *(d for ds in found.values() for d in ds)),

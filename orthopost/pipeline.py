@@ -26,7 +26,7 @@ from .checks import CheckResult, run_checks
 if TYPE_CHECKING:
     from .stream import Span
 
-__all__ = ["Options", "Result", "run", "run_toolpath"]
+__all__ = ["Options", "Result", "run", "run_toolpath", "sample_counts"]
 
 
 @dataclass(frozen=True)
@@ -84,34 +84,51 @@ class Result:
         return not has_errors(self.diagnostics)
 
 
+def sample_counts(toolpath: Toolpath, length: np.ndarray, options: Options) -> np.ndarray:
+    """(n,) float: the samples densify takes for each segment (``length`` (n,) mm, the
+    toolpath's), inf where an absurd length overflows the count."""
+    from .densify import _counts
+
+    with np.errstate(invalid="ignore", over="ignore"):
+        count = _counts(toolpath, length, options.max_step, options.chord_tolerance).astype(float)
+    count[(count < 0) | ~np.isfinite(length)] = np.inf  # int64 overflow of an absurd length
+    return count
+
+
 def _within_sample_limit(toolpath: Toolpath, options: Options, limit: int | None = None,
                          per_segment: int | None = None) -> Toolpath:
     """``toolpath``, or an empty one with a GC023 error when sampling it would take more
     than ``limit`` samples (default ``options.max_samples``), or one segment more than
     ``per_segment`` (counted as densify counts them, before any is made)."""
-    from .densify import _counts
-    from .diagnostics import make
-    from .gcode.toolpath import toolpath_from_records
-
     if not len(toolpath):
         return toolpath
-    length = toolpath.length
-    with np.errstate(invalid="ignore", over="ignore"):
-        count = _counts(toolpath, length, options.max_step, options.chord_tolerance).astype(float)
-    count[(count < 0) | ~np.isfinite(length)] = np.inf  # int64 overflow of an absurd length
+    count = sample_counts(toolpath, toolpath.length, options)
     total = float(count.sum())
     limit = options.max_samples if limit is None else limit
     worst = int(np.argmax(count))
     if total <= limit and (per_segment is None or count[worst] <= per_segment):
         return toolpath
+    return gc023_toolpath(toolpath.source, toolpath.diagnostics, total, float(count[worst]),
+                          int(toolpath.line[worst]), int(toolpath.column[worst]), options,
+                          limit=limit, per_segment=per_segment)
+
+
+def gc023_toolpath(source: Source, diagnostics, total: float, worst: float, line: int,
+                   column: int, options: Options, *, limit: int,
+                   per_segment: int | None) -> Toolpath:
+    """The empty Toolpath with a GC023 error after ``diagnostics`` of a program whose
+    sampling would take ``total`` samples, ``worst`` of them for the move at ``line``,
+    ``column`` (:func:`_within_sample_limit`; a streamed run counts them piece by piece)."""
+    from .diagnostics import make
+    from .gcode.toolpath import toolpath_from_records
+
     d = make("GC023", f"the path needs {total:.3g} samples at a {options.max_step:g} mm step, above "
                       f"the limit of {limit}"
                       + ("" if per_segment is None else f" or of {per_segment} for one move")
-                      + f"; this move alone needs {count[worst]:.3g} "
+                      + f"; this move alone needs {worst:.3g} "
                       "(is a coordinate far too large?)",
-             file=toolpath.source.path, line=int(toolpath.line[worst]),
-             column=int(toolpath.column[worst]) or None)
-    return toolpath_from_records([], toolpath.source, diagnostics=(*toolpath.diagnostics, d))
+             file=source.path, line=line, column=column or None)
+    return toolpath_from_records([], source, diagnostics=(*diagnostics, d))
 
 
 def run(path: str, machine: Machine | None = None, options: Options = Options(), *,

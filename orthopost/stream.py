@@ -68,8 +68,8 @@ from .gcode.toolpath import SegmentKind, Source, Toolpath
 from .kinematics.joints import JointSamples
 from .timing.plan import Plan, ToolTime, Utilisation
 
-__all__ = ["Span", "Summary", "summary_of", "slice_result", "run_chunks", "stream_toolpath",
-           "sample_bounds", "certain_stops", "planning_windows", "MORE_SUFFIX"]
+__all__ = ["Span", "Summary", "Restart", "summary_of", "slice_result", "run_chunks",
+           "stream_toolpath", "sample_bounds", "certain_stops", "MORE_SUFFIX"]
 
 #: diagnostics about the program as a whole (one per program, found by comparing every
 #: sample): only in the Summary, like those without samples
@@ -99,8 +99,8 @@ class Summary:
 
     Attributes
     ----------
-    source, machine, options, toolpath : as in the whole-file Result (the
-        Toolpath stays whole: about 150 bytes per segment)
+    source, machine, options : as in the whole-file Result
+    segments : int, segments of the whole program (``len(result.toolpath)``)
     n_samples : int, samples of the whole program
     cycle_time : float, s
     tool_times : tuple of ToolTime, as the whole-file plan's
@@ -115,7 +115,7 @@ class Summary:
     source: Source
     machine: object
     options: object
-    toolpath: Toolpath
+    segments: int
     n_samples: int
     cycle_time: float
     tool_times: tuple[ToolTime, ...]
@@ -130,13 +130,26 @@ class Summary:
         return not has_errors(self.diagnostics)
 
 
+@dataclass(frozen=True)
+class Restart:
+    """An item of a streamed run: the chunks yielded before it are void.
+
+    The run read the program in pieces with the fast path, which then refused a
+    piece (``reason``); the chunks that follow are the whole-file run's, from the
+    first one, and the Summary after them is the program's.  A consumer drops what it
+    made of the chunks before (``api.post`` starts its outputs again).
+    """
+
+    reason: str
+
+
 def summary_of(result) -> Summary:
     """The :class:`Summary` of a whole-file Result."""
     from .outputs.report import extrema
 
     p = result.plan
     return Summary(source=result.source, machine=result.machine, options=result.options,
-                   toolpath=result.toolpath, n_samples=len(result.samples),
+                   segments=len(result.toolpath), n_samples=len(result.samples),
                    cycle_time=float(p.cycle_time), tool_times=tuple(p.tool_times),
                    utilisation=p.utilisation, mode=p.mode, checks=tuple(result.checks),
                    diagnostics=tuple(result.diagnostics),
@@ -299,5 +312,14 @@ def slice_result(result, a: int, b: int):
                    span=Span(a, f, span_last))
 
 
-# the streamed run itself (it imports the contract above)
-from ._stream_run import certain_stops, planning_windows, run_chunks, stream_toolpath
+from ._stream_cuts import certain_stops  # noqa: E402 - where the streamed run cuts
+
+
+def __getattr__(name):
+    """The streamed run itself (``orthopost._stream_run``, which imports the contract
+    above): :func:`run_chunks` and :func:`stream_toolpath`, loaded when first asked for."""
+    if name in ("run_chunks", "stream_toolpath"):
+        from . import _stream_run
+
+        return getattr(_stream_run, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -65,7 +65,7 @@ def summarize(rep) -> None:
     nwarn = sum(d.severity == Severity.WARNING for d in rep.diagnostics)
     word = {"pass": "PASS", "fail": "FAIL", "invalid": "INVALID", "error": "ERROR"}[rep.verdict]
     click.echo(f"{rep.file}: {word}  {nerr} error(s), {nwarn} warning(s); "
-               f"{len(result.toolpath)} segments, {result.n_samples} samples, "
+               f"{result.segments} segments, {result.n_samples} samples, "
                f"cycle time {result.cycle_time:.2f} s ({result.mode} feed law)", err=True)
     for c in result.checks:
         codes = {}

@@ -87,10 +87,11 @@ def file_report(result) -> dict:
     ``orthopost.stream.Summary`` of a streamed run (the same object for the same program)."""
     if hasattr(result, "n_samples"):  # a Summary
         n_samples, mode, cycle = result.n_samples, result.mode, result.cycle_time
-        ext = result.extrema
+        ext, segments = result.extrema, result.segments
     else:
         n_samples, mode, cycle = len(result.samples), result.plan.mode, result.plan.cycle_time
         ext = extrema(result) if n_samples else None
+        segments = len(result.toolpath)
     checks = []
     for c in result.checks:
         errs = [d for d in c.diagnostics if d.severity >= Severity.ERROR]
@@ -102,7 +103,7 @@ def file_report(result) -> dict:
         "file": result.source.path,
         "sha256": result.source.sha256,
         "verdict": verdict(diags),
-        "segments": len(result.toolpath),
+        "segments": segments,
         "samples": n_samples,
         "feed_mode": mode,
         "cycle_time": _f(cycle),

@@ -22,7 +22,9 @@ def approx_tree(x):
         return {k: approx_tree(v) for k, v in x.items()}
     if isinstance(x, list):
         return [approx_tree(v) for v in x]
-    if isinstance(x, float):
+    if isinstance(x, (float, int)) and not isinstance(x, bool):
+        # an int too: the trace writes an exact 0 as "0", where a cut elsewhere leaves a
+        # 1e-12 residue written as a float
         return pytest.approx(x, rel=1e-9, abs=1e-9)
     return x
 

@@ -92,19 +92,3 @@ def test_streamed_run_with_and_without_the_worker_gives_the_same_items():
         assert (x.joints.rho == y.joints.rho).all() and (x.plan.t == y.plan.t).all()
     assert one[-1].diagnostics == two[-1].diagnostics
     assert one[-1].cycle_time == two[-1].cycle_time
-
-
-def test_the_window_thread_gives_the_same_items(monkeypatch):
-    # _stream_run.WINDOW_THREAD: densify and kinematics a window ahead on a second thread
-    import orthopost._stream_run as sr
-
-    text = programs()["zigzag-g64.ngc"]
-    opts = replace(Options(), chunk_samples=40)
-    plain = list(run_chunks("p", options=replace(opts, prefetch=0), text=text))
-    monkeypatch.setattr(sr, "WINDOW_THREAD", True)
-    threaded = list(run_chunks("p", options=opts, text=text))
-    assert len(plain) == len(threaded) > 3
-    for x, y in zip(plain[:-1], threaded[:-1]):
-        assert x.span == y.span and x.diagnostics == y.diagnostics
-        assert (x.samples.p == y.samples.p).all() and (x.plan.t == y.plan.t).all()
-    assert plain[-1].diagnostics == threaded[-1].diagnostics
