@@ -250,11 +250,13 @@ def steps_to_measure(s, psi, d2, tol, rb, margin, out):
     """The elementary steps ``k`` (candidate ``k - 1 -> k``) whose leading-order deviation
     ``h² / 8 * psi_max * max |d2|`` (both ends' larger figures; ``h`` the step's path
     length, mm) is not below ``margin`` times its budget ``tol - rb * psi_max``, into
-    ``out``; returns their count.  ``s`` (c,) mm, ``psi`` (c,), ``d2`` (c, 3) 1/mm."""
+    ``out``; returns their count.  ``s`` (c,) mm, ``psi`` (c,), ``d2`` (3, c) 1/mm,
+    component-first (``JointSamples.d2rho_ds2.T``: no copy of the stage's column-major
+    array)."""
     m = 0
-    prev = math.sqrt(d2[0, 0] * d2[0, 0] + d2[0, 1] * d2[0, 1] + d2[0, 2] * d2[0, 2])
+    prev = math.sqrt(d2[0, 0] * d2[0, 0] + d2[1, 0] * d2[1, 0] + d2[2, 0] * d2[2, 0])
     for k in range(1, s.shape[0]):
-        k2 = math.sqrt(d2[k, 0] * d2[k, 0] + d2[k, 1] * d2[k, 1] + d2[k, 2] * d2[k, 2])
+        k2 = math.sqrt(d2[0, k] * d2[0, k] + d2[1, k] * d2[1, k] + d2[2, k] * d2[2, k])
         h = s[k] - s[k - 1]
         p = _fmax(psi[k - 1], psi[k])
         pred = (h * h / 8.0) * p * _fmax(prev, k2)
@@ -465,15 +467,17 @@ def share_out(fn, n: int, weight=None) -> None:
 @entry(0)
 @kernel
 def column_extrema(a, lo, hi, absmax):
-    """Per column of ``a`` (n, k): the smallest and largest value and the largest
-    ``|value|``, NaN ignored (NaN for a column of NaN only), into ``lo``, ``hi``,
-    ``absmax`` (k,): ``np.nanmin``, ``np.nanmax`` and ``np.nanmax(np.abs(a))`` in one pass."""
-    for j in range(a.shape[1]):
+    """Per row of ``a`` (k, n) -- the columns of an (n, k) array, component-first
+    (``arr.T`` of the stages' column-major arrays: no copy): the smallest and largest
+    value and the largest ``|value|``, NaN ignored (NaN for a row of NaN only), into
+    ``lo``, ``hi``, ``absmax`` (k,): ``np.nanmin``, ``np.nanmax`` and
+    ``np.nanmax(np.abs(arr))`` along axis 0 of ``arr``, in one pass."""
+    for j in range(a.shape[0]):
         mn = math.nan
         mx = math.nan
         am = math.nan
-        for i in range(a.shape[0]):
-            x = a[i, j]
+        for i in range(a.shape[1]):
+            x = a[j, i]
             if math.isnan(x):
                 continue
             if not (x >= mn):  # (NaN at first)

@@ -196,12 +196,17 @@ def read_plain(buf, letters, line_start, rows, vals):
     buf : (n,) uint8, the text, its last byte ``\\n``; letters : (3,) uint8.
     Fills ``line_start`` (lines + 1,) int64 with each line's first byte (the last
     entry: ``n``), ``rows`` with the plain lines' indices and ``vals`` (rows, 4) with
-    their three words and F (NaN for G0); returns (lines, plain lines).
+    their three words and F (NaN for G0); returns (lines, plain lines, breaks): the
+    number of other line-break bytes (``\\r``, ``\\x0b``, ``\\x0c``, ``\\x1c``-``\\x1e``,
+    where ``str.splitlines`` cuts too: the caller then reads the text otherwise).
+    Every byte is read once: by the tests of a plain line (none of them accepts a
+    break byte) or by the scan for the newline of a line that is not plain.
     """
     n = buf.shape[0]
     line = 0
     k = 0
     i = 0
+    breaks = 0
     while i < n:
         line_start[line] = i
         good = True
@@ -242,8 +247,11 @@ def read_plain(buf, letters, line_start, rows, vals):
             k += 1
         else:
             while buf[e] != 10:
+                c = buf[e]
+                if c == 13 or c == 11 or c == 12 or 28 <= c <= 30:
+                    breaks += 1
                 e += 1
         line += 1
         i = e + 1
     line_start[line] = n
-    return line, k
+    return line, k, breaks

@@ -57,7 +57,8 @@ _REFINE_GROWTH = 8
 class _Candidates:
     """Candidate points (``c`` of them): the samples plus refinement points.
 
-    ``sample`` is the sample index (-1 for refinement points); ``seg`` the
+    ``sample`` is the sample index (-1 for refinement points); ``rho`` (c, 3) mm
+    their joint coordinates (stored column by column); ``seg`` the
     segment of the step *ending* at the point; ``u`` its parameter on that
     segment; ``t_arr`` / ``t_dep`` arrival and departure time (s, dwells in
     between); ``s`` path length (mm); ``psi`` the largest transmission factor;
@@ -68,7 +69,6 @@ class _Candidates:
 
     sample: np.ndarray
     rho: np.ndarray
-    p_k: np.ndarray
     seg: np.ndarray
     u: np.ndarray
     s: np.ndarray
@@ -107,7 +107,7 @@ def _base_candidates(result) -> _Candidates:
     n = len(smp)
     psi = jt.psi[:, -1] if jt.psi.ndim == 2 else np.ones(n)
     return _Candidates(
-        sample=np.arange(n), rho=np.asarray(jt.rho, np.float64), p_k=np.asarray(jt.p_k, np.float64),
+        sample=np.arange(n), rho=np.asarray(jt.rho, np.float64),
         seg=np.asarray(smp.segment, np.int64), u=np.asarray(smp.u, np.float64),
         s=np.asarray(smp.s, np.float64), t_arr=np.asarray(plan.t, np.float64),
         t_dep=np.asarray(plan.t, np.float64) + smp.dwell, psi=np.ascontiguousarray(psi, np.float64),
@@ -131,7 +131,7 @@ def _onto_path(c: _Candidates, result, geom: PathGeometry) -> _Candidates:
     idx = np.flatnonzero(pick)
     u = np.where(idx == 0, 0.0, c.u[idx])
     pk = path_points(tp, m, c.seg[idx], u)[0]
-    moved = np.linalg.norm(pk - c.p_k[idx], axis=1) > 1e-12
+    moved = np.linalg.norm(pk - np.asarray(result.joints.p_k, np.float64)[idx], axis=1) > 1e-12
     if not moved.any():
         return c
     idx, pk = idx[moved], pk[moved]
@@ -139,8 +139,6 @@ def _onto_path(c: _Candidates, result, geom: PathGeometry) -> _Candidates:
     out = {f: getattr(c, f) for f in c.__dataclass_fields__}
     out["rho"] = c.rho.copy(order="F")  # (the Result's arrays stay as they are; by columns)
     out["rho"][idx] = rho
-    out["p_k"] = c.p_k.copy()
-    out["p_k"][idx] = pk
     out["step_mid"] = np.full(len(c.rho), np.nan)  # the steps moved: nothing measured stands
     return _Candidates(**out)
 
@@ -170,7 +168,7 @@ def _steps_that_can_fail(c: _Candidates, joints, tol: float, rb: float) -> np.nd
     if d2 is None or np.shape(d2) != (n, 3) or n < 2:
         return np.arange(1, n)
     out = np.empty(n, np.int64)
-    m = K.steps_to_measure(c.s, c.psi, np.asarray(d2, np.float64), float(tol), float(rb),
+    m = K.steps_to_measure(c.s, c.psi, np.asarray(d2, np.float64).T, float(tol), float(rb),
                            _PREDICTED_MARGIN, out)
     return out[:m]
 
@@ -247,7 +245,7 @@ def _refine(c: _Candidates, result, geom, L, tol: float, rb: float):
         tt = td0[lo] + w * (ta0[hi] - td0[lo])
         pk = path_points(tp, machine, owner, u)[0]
         rho, _ = inverse(pk, L)
-        new = _Candidates(sample=np.full(len(owner), -1), rho=rho, p_k=pk, seg=owner, u=u, s=s,
+        new = _Candidates(sample=np.full(len(owner), -1), rho=rho, seg=owner, u=u, s=s,
                           t_arr=tt, t_dep=tt, psi=np.maximum(psi0[lo], psi0[hi]),
                           step_mid=np.full(len(owner), np.nan))
         c = _merge(c, np.flatnonzero(~drop), new)
@@ -463,7 +461,8 @@ def unmet_diagnostic(unmet, tol: float, src: str) -> Diagnostic:
 
 
 def select_points(result, chord_tolerance: float | None = None,
-                  precision: int | None = None, *, start=None) -> Selection:
+                  precision: int | None = None, *, start=None,
+                  geometry: PathGeometry | None = None) -> Selection:
     """Choose the points of the joint-space program (see the module docstring).
 
     Parameters
@@ -477,6 +476,9 @@ def select_points(result, chord_tolerance: float | None = None,
         last point (``Selection.rho[-1]``), which the whole program's selection
         puts on the end of the segment before the chunk -- so that a program
         selected chunk by chunk has exactly the points of the whole one.
+    geometry : PathGeometry, optional, ``replay.path_geometry(result.toolpath,
+        result.machine)`` when the caller has it already (the writer hands the same
+        one to the replay)
 
     Returns
     -------
@@ -496,7 +498,7 @@ def select_points(result, chord_tolerance: float | None = None,
     def budget_of(psi):
         return tol - rb * psi
 
-    geom = path_geometry(result.toolpath, machine)
+    geom = path_geometry(result.toolpath, machine) if geometry is None else geometry
     cand = _base_candidates(result)
     diags: list[Diagnostic] = []
     if len(cand.rho) >= 2:

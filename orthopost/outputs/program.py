@@ -162,6 +162,13 @@ def _fmt_blocks(cmd: np.ndarray, g0: np.ndarray, fwords: list[str], xyz: str) ->
 
 def _motion_text(cmd: np.ndarray, g0: np.ndarray, feed: np.ndarray, letters, p: int,
                  xyz: str) -> tuple[str, np.ndarray]:
+    """:func:`_motion_bytes` as text."""
+    data, ends = _motion_bytes(cmd, g0, feed, letters, p, xyz)
+    return str(data, "ascii"), ends
+
+
+def _motion_bytes(cmd: np.ndarray, g0: np.ndarray, feed: np.ndarray, letters, p: int,
+                  xyz: str) -> tuple[memoryview, np.ndarray]:
     """The motion lines ``G0|G1 <a>.. <b>.. <c>.. [F..]`` of :func:`_fmt_blocks` and
     :func:`_fmt_feed`, byte for byte, written into one byte buffer with integer
     arithmetic by a compiled loop (``_program_text.format_motion``; the rare number
@@ -170,18 +177,20 @@ def _motion_text(cmd: np.ndarray, g0: np.ndarray, feed: np.ndarray, letters, p: 
 
     cmd : (k, 3) mm; g0 : (k,) bool, rapid lines (no F); feed : (k,) 1/min, F > 0
 
-    Returns the text (``k`` newline-terminated lines) and the offset of each
-    line's end in it (k,) (after its newline; the text is ASCII).
+    Returns the ASCII bytes (``k`` newline-terminated lines; a memoryview of the
+    buffer the kernel wrote, not copied) and the offset of each line's end in them
+    (k,) (after its newline).
     """
     from . import _program_text as T
 
     k = len(cmd)
     if not k:
-        return "", np.zeros(0, np.int64)
+        return memoryview(b""), np.zeros(0, np.int64)
     p = int(p)
     if p > 18 or len(letters) != 3:  # beyond int64 digits: the reference formatting
         lines = _fmt_blocks(cmd, g0, _fmt_feed(feed), xyz)
-        return "".join(x + "\n" for x in lines), np.cumsum([len(x) + 1 for x in lines])
+        return (memoryview("".join(x + "\n" for x in lines).encode("ascii")),
+                np.cumsum([len(x) + 1 for x in lines]))
     buf = np.empty(k * T.line_bound(p), np.uint8)
     ends = np.empty(k, np.int64)
     ok = np.empty(k, bool)
@@ -189,21 +198,21 @@ def _motion_text(cmd: np.ndarray, g0: np.ndarray, feed: np.ndarray, letters, p: 
     size = T.format_motion(np.ascontiguousarray(cmd, np.float64), np.ascontiguousarray(g0, bool),
                            np.ascontiguousarray(feed, np.float64), codes, p, float(10 ** p),
                            buf, ends, ok)
-    text = str(memoryview(buf[:size]), "ascii")  # (no intermediate bytes)
+    data = memoryview(buf[:size])
     redo = np.flatnonzero(~ok)
     if len(redo):  # rare: those lines by the reference formatting, spliced in
         new = _fmt_blocks(cmd[redo], g0[redo], _fmt_feed(feed[redo]), xyz)
         parts, at = [], 0
         for j, line in zip(redo.tolist(), new):
             cut = int(ends[j])  # the line was left out: its place
-            parts += [text[at:cut], line, "\n"]
+            parts += [data[at:cut], line.encode("ascii"), b"\n"]
             at = cut
-        parts.append(text[at:])
-        text = "".join(parts)
+        parts.append(data[at:])
+        data = memoryview(b"".join(parts))
         delta = np.zeros(k, np.int64)
         delta[redo] = np.fromiter((len(x) + 1 for x in new), np.int64, len(new))
         ends = ends + np.cumsum(delta)
-    return text, ends
+    return data, ends
 
 
 def _peaks(result):
@@ -218,7 +227,7 @@ def _peaks(result):
     def extrema(arr):
         arr = np.asarray(arr, np.float64)
         out3 = np.empty((3, arr.shape[1]))
-        K.column_extrema(arr, out3[0], out3[1], out3[2])
+        K.column_extrema(arr.T, out3[0], out3[1], out3[2])  # (a view: the stages store by columns)
         return out3
 
     out = {}
@@ -381,33 +390,36 @@ class _Body:
             base = _HEADER_LINES + self.n_lines + 1
             self.too_long.extend(base + i for i, x in enumerate(done) if len(x) > LINE_LIMIT)
         self.n_lines += len(done)
-        out.append("\n".join(done) + "\n")
+        out.append(("\n".join(done) + "\n").encode("utf-8"))
 
-    def _emit_motion(self, out: list, text: str, ends: np.ndarray, i: int, j: int):
-        """Append motion lines ``i .. j - 1`` of a chunk's motion text (``ends``: the
+    def _emit_motion(self, out: list, data: memoryview, ends: np.ndarray, i: int, j: int):
+        """Append motion lines ``i .. j - 1`` of a chunk's motion bytes (``ends``: the
         lines' end offsets), N-numbered when asked."""
         if j <= i:
             return
-        piece = text[(ends[i - 1] if i else 0):ends[j - 1]]
+        piece = data[(ends[i - 1] if i else 0):ends[j - 1]]  # (a view)
         if self.post.line_numbers:
-            self._emit(out, piece.split("\n")[:-1])
+            self._emit(out, str(piece, "ascii").split("\n")[:-1])
             return
         # motion lines are far shorter than LINE_LIMIT (three words and an F)
         self.n_lines += j - i
         out.append(piece)
 
-    def chunk(self, result, selection: Selection | None = None) -> tuple[str, Selection]:
-        """The text of one chunk (the first also writes the modes, the preamble and
-        the positioning G0) and its selection."""
+    def chunk(self, result, selection: Selection | None = None,
+              geometry=None) -> tuple[bytes, Selection]:
+        """The text of one chunk, UTF-8 encoded (the first also writes the modes, the
+        preamble and the positioning G0), and its selection (``geometry``: the
+        chunk's ``replay.path_geometry``, when the caller has it)."""
         post = self.post
         first = not self.started
         sel = selection if selection is not None else select_points(
-            result, self.tol, post.precision, start=None if first else self.last_rho)
+            result, self.tol, post.precision, start=None if first else self.last_rho,
+            geometry=geometry)
         cmd = sel.rho - self.offset
         kind = result.toolpath.kind[sel.segment] if len(sel.segment) else np.zeros(0, np.int8)
         g0 = (kind == SegmentKind.RAPID) & (self.rapids == "G0")
-        body, ends = _motion_text(cmd[1:], g0, 60.0 / np.maximum(sel.duration, 1e-9),
-                                  post.axis_letters, self.p, self.xyz)
+        body, ends = _motion_bytes(cmd[1:], g0, 60.0 / np.maximum(sel.duration, 1e-9),
+                                   post.axis_letters, self.p, self.xyz)
         n_body = len(ends)
         # events and dwells at their points (sample index -> kept point index)
         kept_of_sample = np.full(len(result.samples), -1, np.int64)
@@ -451,15 +463,15 @@ class _Body:
         self.short.extend(d for d in sel.diagnostics if d.code == "PT001")
         _merge_peaks(self.peaks, _peaks(result))
         self.cycle_time, self.mode = float(result.plan.cycle_time), result.plan.mode
-        return "".join(out), sel
+        return b"".join(out), sel
 
-    def tail(self) -> str:
+    def tail(self) -> bytes:
         """The postamble and ``M2``."""
         out: list[str] = []
         self._emit(out, [x.rstrip() for x in self.post.postamble.splitlines() if x.strip()],
                    verbatim=True)
         self._emit(out, ["M2"])
-        return "".join(out)
+        return b"".join(out)
 
     def header(self, summary=None) -> list[str]:
         """The header, from what the chunks said and the ``summary`` of the run
@@ -505,10 +517,11 @@ def build_joint_program(result, *, chord_tolerance: float | None = None, comment
     """
     tol = _tolerance(result.machine, chord_tolerance)
     body = _Body(result.machine, tol, comments, rapids)
-    text, sel = body.chunk(result, selection)
+    data, sel = body.chunk(result, selection)
     tail = body.tail()
     head = "\n".join(body.header(_summary_of(result))) + "\n"
-    return JointProgram(text=head + text + tail, selection=sel, n_blocks=body.n_motion,
+    return JointProgram(text=head + str(data + tail, "utf-8"), selection=sel,
+                        n_blocks=body.n_motion,
                         cycle_time=float(result.plan.cycle_time),
                         diagnostics=tuple(body.diagnostics(result.source.path)))
 
@@ -598,13 +611,16 @@ class JointProgramWriter:
         if self._unreachable or not np.isfinite(rho).all():
             self._unreachable += int(np.count_nonzero(~np.isfinite(rho).all(axis=1)))
             return  # nothing is written: the rest only counts the samples
-        first_line = _HEADER_LINES + self._body.n_lines + 1
-        text, _sel = self._body.chunk(chunk)
-        if self._verify and self._body.unmet is None and not self._body.too_long:
-            self._submit_replay(chunk, text, first_line)
-        self._spool.write(text.encode("utf-8"))
+        from .replay import path_geometry
 
-    def _submit_replay(self, chunk, text: str, first_line: int) -> None:
+        first_line = _HEADER_LINES + self._body.n_lines + 1
+        geom = path_geometry(chunk.toolpath, m)  # the selection's and the replay's
+        data, _sel = self._body.chunk(chunk, geometry=geom)
+        if self._verify and self._body.unmet is None and not self._body.too_long:
+            self._submit_replay(chunk, data, first_line, geom)
+        self._spool.write(data)
+
+    def _submit_replay(self, chunk, text: bytes, first_line: int, geom) -> None:
         """Replay the chunk on the replay thread, after the chunk before it (the reader's
         state crosses chunks): while it runs, the caller goes on with the next chunk."""
         import numba
@@ -612,13 +628,13 @@ class JointProgramWriter:
         self._wait_replay()  # at most one in flight; its failure is raised here
         threads = numba.get_num_threads()  # the caller's bound (numba's is per thread)
         self._pending = _replay_thread().submit(self._replay_bounded, threads, chunk, text,
-                                                first_line)
+                                                first_line, geom)
 
-    def _replay_bounded(self, threads: int, chunk, text: str, first_line: int) -> None:
+    def _replay_bounded(self, threads: int, chunk, text: bytes, first_line: int, geom) -> None:
         import numba
 
         numba.set_num_threads(threads)
-        self._replay(chunk, text, first_line)
+        self._replay(chunk, text, first_line, geom)
 
     def _wait_replay(self, *, quiet: bool = False) -> None:
         pending, self._pending = self._pending, None
@@ -629,7 +645,7 @@ class JointProgramWriter:
                 if not quiet:
                     raise
 
-    def _replay(self, chunk, text: str, first_line: int) -> None:
+    def _replay(self, chunk, text: bytes, first_line: int, geom=None) -> None:
         from .replay import RAPID, Moves, parse_joint_program, replay
 
         m = self._machine
@@ -644,7 +660,8 @@ class JointProgramWriter:
                           np.concatenate(([0], moves.line)).astype(np.int32))
         if len(moves):
             self._last_move_rho = moves.rho[-1].copy()
-        rep = replay(moves, chunk, chord_tolerance=self._tol, program_file=self.path)
+        rep = replay(moves, chunk, chord_tolerance=self._tol, program_file=self.path,
+                     geometry=geom)
         if self._reports:  # streamed: per-block figures are not kept (memory stays bounded)
             self._reports[0] = dataclasses.replace(self._reports[0], deviation=np.zeros(0))
             rep = dataclasses.replace(rep, deviation=np.zeros(0))
@@ -698,7 +715,7 @@ class JointProgramWriter:
                 f.write(head)
                 with open(self._spool_path, "rb") as g:
                     shutil.copyfileobj(g, f, 1 << 20)
-                f.write(tail.encode("utf-8"))
+                f.write(tail)
         return ProgramSummary(self.path, written, body.n_motion, body.n_points, n, cycle,
                               maxdev, tol, tuple(diags), rep)
 

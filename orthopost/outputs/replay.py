@@ -126,31 +126,63 @@ class PathGeometry:
 
 
 def _spread(start, end, center, normal, kind):
-    """Relative radius change of arcs (0 elsewhere): see :func:`path_points`."""
-    return np.where(kind == SegmentKind.ARC, arc_spread(start, end, center, normal), 0.0)
+    """Relative radius change of arcs (0 elsewhere): see :func:`path_points`.  Computed
+    on the arcs' rows alone (row by row the same values)."""
+    out = np.zeros(len(kind))
+    arc = np.flatnonzero(kind == SegmentKind.ARC)
+    if len(arc):
+        out[arc] = arc_spread(start[arc], end[arc], center[arc], normal[arc])
+    return out
+
+
+def _to_k(v, rot):
+    """``v @ rot`` for (m, 3) ``v``, the same bits.  With the identity (the default
+    frame) by three multiply-adds: each result is one nonzero product plus products
+    with zero, the same bits in any order, with or without fused multiply-adds --
+    numpy's matmul on a tall, 3-wide operand calls the BLAS, whose threads cost more
+    than the product on a busy machine."""
+    v = np.asarray(v, np.float64)
+    if np.array_equal(rot, np.eye(3)):
+        return _rotate(v, rot)
+    return v @ rot
 
 
 def path_geometry(toolpath, machine) -> PathGeometry:
-    """The toolpath's segments mapped into K (``p_K = p @ rotation + origin``)."""
-    rot = machine.rotation
-    start = machine.machine_to_kinematic(toolpath.start)
-    end = machine.machine_to_kinematic(toolpath.end)
-    center = machine.machine_to_kinematic(toolpath.center)
-    normal = np.asarray(toolpath.normal, dtype=np.float64) @ rot
+    """The toolpath's segments mapped into K (``p_K = p @ rotation + origin``).
+
+    The point selection and the replay of a program (or of one chunk) use the same
+    geometry; :class:`~orthopost.outputs.program.JointProgramWriter` makes it once per
+    chunk and hands it to both (``geometry=``).
+    """
+    rot = np.asarray(machine.rotation, np.float64)
+    origin = np.asarray(machine.origin, np.float64)
+    start = _to_k(toolpath.start, rot) + origin  # machine.machine_to_kinematic, bit for bit
+    end = _to_k(toolpath.end, rot) + origin
+    center = _to_k(toolpath.center, rot) + origin
+    normal = _to_k(toolpath.normal, rot)
     radial0 = start - center
     # in the machine frame, then mapped: right-handed there even if the work-frame
     # rotation were a reflection
-    binormal0 = np.cross(np.asarray(toolpath.normal, np.float64),
-                         np.asarray(toolpath.start - toolpath.center, np.float64)) @ rot
+    binormal0 = _to_k(np.cross(np.asarray(toolpath.normal, np.float64),
+                               np.asarray(toolpath.start - toolpath.center, np.float64)), rot)
     kind = np.asarray(toolpath.kind)
     sweep = np.asarray(toolpath.sweep, dtype=np.float64)
-    rise = np.einsum("ij,ij->i", end - start, normal)
-    spread = _spread(start, end, center, normal, kind)
     delta = end - start
+    rise = np.einsum("ij,ij->i", delta, normal)
+    spread = _spread(start, end, center, normal, kind)
     dd = np.einsum("ij,ij->i", delta, delta)
-    inv = np.where(dd > 0, 1.0 / np.where(dd > 0, dd, 1.0), 0.0)
-    line_pack = np.column_stack((start, delta, inv))
-    arc_pack = np.column_stack((center, radial0, binormal0, normal, sweep, rise, spread))
+    m = len(kind)
+    line_pack = np.empty((m, 7))  # (filled in place: no stacked temporaries)
+    line_pack[:, 0:3] = start
+    line_pack[:, 3:6] = delta
+    line_pack[:, 6] = 0.0  # 1 / |d|² (0 for a point)
+    np.divide(1.0, dd, out=line_pack[:, 6], where=dd > 0)
+    arc_pack = np.empty((m, 15))
+    for j, a in enumerate((center, radial0, binormal0, normal)):
+        arc_pack[:, 3 * j:3 * j + 3] = a
+    arc_pack[:, 12] = sweep
+    arc_pack[:, 13] = rise
+    arc_pack[:, 14] = spread
     return PathGeometry(
         kind=kind, start=start, end=end, center=center, normal=normal, radial0=radial0,
         binormal0=binormal0, sweep=sweep, rise=rise, spread=spread,
@@ -334,7 +366,7 @@ _NUM = r"([-+]?(?:\d+\.?\d*|\.\d+))"
 _PLAIN_G1 = re.compile(rf"(?:[Nn]\d+ )?G1 ([A-Z]){_NUM} ([A-Z]){_NUM} ([A-Z]){_NUM} F{_NUM}")
 
 
-def parse_joint_program(text: str, letters=("X", "Y", "Z"), offsets=(0.0, 0.0, 0.0), *,
+def parse_joint_program(text: str | bytes, letters=("X", "Y", "Z"), offsets=(0.0, 0.0, 0.0), *,
                         state: dict | None = None, first_line: int = 1):
     """Read the moves of a joint-space program (only what orthopost emits).
 
@@ -345,7 +377,8 @@ def parse_joint_program(text: str, letters=("X", "Y", "Z"), offsets=(0.0, 0.0, 0
 
     Parameters
     ----------
-    text : str, the program
+    text : str, the program, or bytes, its UTF-8 encoding (the writer's own: read
+        without decoding the plain lines)
     letters : three axis letters (``machine.post.axis_letters``)
     offsets : (3,) mm, encoder offsets added to the words to give rho
     state : dict, optional
@@ -433,6 +466,8 @@ def parse_joint_program(text: str, letters=("X", "Y", "Z"), offsets=(0.0, 0.0, 0
             lines.append(no)
 
     found = _plain_rows(text, letters) if _VECTOR_READER else None
+    if found is None and isinstance(text, (bytes, bytearray, memoryview)):
+        text = str(text, "utf-8")
     if found is not None:  # the lines between the plain ones are cut out of the text
         rows, plain_vals, line_start = found
         all_lines = _Lines(text, line_start)
@@ -484,12 +519,12 @@ _ALLOWED = np.zeros(256, bool)
 _ALLOWED[np.frombuffer(b"0123456789.- \n", np.uint8)] = True
 
 
-_LINE_BREAKS = (b"\r", b"\x0b", b"\x0c", b"\x1c", b"\x1d", b"\x1e")
 
 
 class _Lines:
     """``text.splitlines()`` by slices, cut at the line starts ``line_start``
-    ((lines + 1,) offsets; the text is ASCII and its only line break is ``\\n``)."""
+    ((lines + 1,) offsets; the text -- str or bytes -- is ASCII and its only line
+    break is ``\\n``)."""
 
     def __init__(self, text: str, line_start: np.ndarray):
         self.text, self.start = text, line_start
@@ -502,7 +537,8 @@ class _Lines:
         a, b, _ = sl.indices(self.n)
         if b <= a:
             return []
-        return self.text[int(self.start[a]):int(self.start[b])].splitlines()
+        piece = self.text[int(self.start[a]):int(self.start[b])]
+        return (piece if isinstance(piece, str) else str(piece, "ascii")).splitlines()
 
 
 def _plain_rows(text: str, letters):
@@ -514,22 +550,24 @@ def _plain_rows(text: str, letters):
     Returns (indices (k,), values (k, 4): the three words and F, NaN for G0, line
     starts (lines + 1,) offsets), or None when the text is not plain ASCII with
     ``\\n`` line ends (then :func:`_plain_lines` reads the G1 lines line by line and
-    the word loop the rest).
+    the word loop the rest).  ``text`` may be str or bytes (read as they are).
     """
     from . import _program_text as T
 
-    if not text or not text.isascii() or len(letters) != 3:
+    if not len(text) or not text.isascii() or len(letters) != 3:
         return None
-    data = (text if text.endswith("\n") else text + "\n").encode("ascii")
-    if any(data.find(ch) >= 0 for ch in _LINE_BREAKS):  # splitlines() would cut there too
-        return None
+    data = text.encode("ascii") if isinstance(text, str) else bytes(text)
+    if not data.endswith(b"\n"):
+        data += b"\n"
     n_lines = data.count(b"\n")
     buf = np.frombuffer(data, np.uint8)
     line_start = np.empty(n_lines + 1, np.int64)
     rows = np.empty(n_lines, np.int64)
     vals = np.empty((n_lines, 4))
     codes = np.frombuffer("".join(letters).encode("ascii"), np.uint8).copy()
-    _, k = T.read_plain(buf, codes, line_start, rows, vals)
+    _, k, breaks = T.read_plain(buf, codes, line_start, rows, vals)
+    if breaks:  # a line break other than \\n, where splitlines() would cut too
+        return None
     return rows[:k], vals[:k], line_start
 
 
@@ -747,7 +785,8 @@ def _runs(classes: np.ndarray):
 
 def replay(moves: Moves, result, *, chord_tolerance: float | None = None,
            points_per_step: int = 4, precision: int | None = None,
-           program_file: str = "<joint program>") -> ReplayReport:
+           program_file: str = "<joint program>",
+           geometry: PathGeometry | None = None) -> ReplayReport:
     """Replay a joint-space program against the path of ``result`` (see the module docstring).
 
     Parameters
@@ -764,6 +803,9 @@ def replay(moves: Moves, result, *, chord_tolerance: float | None = None,
         ``machine.post.precision``.
     program_file : str
         Name of the program, for the diagnostics (their lines are the program's).
+    geometry : PathGeometry, optional
+        ``path_geometry(result.toolpath, result.machine)`` when the caller has it
+        already (it depends on the toolpath alone, not on the program).
     """
     machine = result.machine
     tol = machine.post.chord_tolerance if chord_tolerance is None else float(chord_tolerance)
@@ -854,7 +896,7 @@ def replay(moves: Moves, result, *, chord_tolerance: float | None = None,
     key_seg = R1 + seg_run * big
     run_lo = np.concatenate(([0], np.flatnonzero(np.diff(seg_run)) + 1))
     run_hi = np.concatenate((run_lo[1:], [len(seg_run)])) - 1
-    geom = path_geometry(result.toolpath, machine)
+    geom = path_geometry(result.toolpath, machine) if geometry is None else geometry
     width = np.where(R1 - R0 > 0, R1 - R0, 1.0)
     dev_blk = _replay_points(geom, L, R, motion, nb, tb, te, mv_run, key_seg, big, run_lo,
                              run_hi, R0, width, seg_ids, tol)

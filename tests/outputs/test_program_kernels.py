@@ -195,7 +195,7 @@ def test_column_extrema_are_numpys_nan_reductions():
     a[:, 2] = np.nan
     a[3, 0] = -np.inf
     out = np.empty((3, 3))
-    K.column_extrema(a, out[0], out[1], out[2])
+    K.column_extrema(np.asfortranarray(a).T, out[0], out[1], out[2])  # component-first
     with np.errstate(all="ignore"), pytest.warns(RuntimeWarning):
         want = (np.nanmin(a, axis=0), np.nanmax(a, axis=0), np.nanmax(np.abs(a), axis=0))
     for got, w in zip(out, want):
@@ -209,7 +209,7 @@ def test_merge_is_a_stable_sort_by_path_length():
 
     def cands(s, sample):
         k = len(s)
-        return S._Candidates(sample=sample, rho=rng.normal(size=(k, 3)), p_k=rng.normal(size=(k, 3)),
+        return S._Candidates(sample=sample, rho=rng.normal(size=(k, 3)),
                              seg=rng.integers(0, 9, k), u=rng.random(k), s=s, t_arr=rng.random(k),
                              t_dep=rng.random(k), psi=rng.random(k), step_mid=rng.random(k))
 

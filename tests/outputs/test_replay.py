@@ -308,3 +308,38 @@ def test_array_reader_reads_numbers_as_float_does_and_leaves_odd_lines_to_the_wo
     assert checked == len(good) + 50
     rows_plain, _ = R._plain_lines(lines, ("X", "Y", "Z"))
     assert len(rows_plain) >= len(good) + 50  # the good lines were read as arrays
+
+
+def test_reader_takes_bytes_and_leaves_other_line_breaks_to_the_word_loop():
+    """The writer hands the reader its UTF-8 bytes: they read as the text does; a text
+    with line breaks other than \\n (where str.splitlines cuts too: \\r\\n ends, a form
+    feed) is read line by line exactly as the word loop alone reads it."""
+    import numpy as np
+
+    import orthopost
+    from orthopost.outputs import replay as R
+    from orthopost.outputs.program import build_joint_program
+    from tests.conftest import SAMPLES
+
+    r = orthopost.run(str(SAMPLES / "arcs.ngc"))
+    text = build_joint_program(r).text
+    lines = text.split("\n")
+    odd = {"crlf": "\r\n".join(lines), "ff": "\n".join(lines[:40] + ["(page)\x0c"] + lines[40:]),
+           "vt": "\n".join(lines[:60]) + "\x0bG1 X1 Y2 Z3 F4\n" + "\n".join(lines[60:])}
+    want_plain = R.parse_joint_program(text)
+    for name, t in {"plain": text, **odd}.items():
+        got = R.parse_joint_program(t.encode("utf-8"))
+        same = R.parse_joint_program(t)
+        vec = R._VECTOR_READER
+        try:
+            R._VECTOR_READER = False
+            slow = R.parse_joint_program(t)
+        finally:
+            R._VECTOR_READER = vec
+        assert got[1] == same[1] == slow[1], name
+        for f in ("kind", "rho", "duration", "line"):
+            np.testing.assert_array_equal(getattr(got[0], f), getattr(slow[0], f), err_msg=name)
+            np.testing.assert_array_equal(getattr(same[0], f), getattr(slow[0], f), err_msg=name)
+    assert len(want_plain[0]) > 100
+    # the vertical tab cuts a line in two: one more move than the plain text
+    assert len(R.parse_joint_program(odd["vt"].encode())[0]) == len(want_plain[0]) + 1
