@@ -14,7 +14,7 @@ import subprocess
 import sys
 import tempfile
 
-FILES = ("trace.py", "_trace_json.py", "_trace_layout.py", "_trace_mcap.py", "_trace_scene.py")
+FILES = ("trace.py", "_trace_json.py", "_trace_layout.py", "_trace_mcap.py", "_trace_scene.py", "_trace_kernels.py")
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
@@ -29,14 +29,21 @@ def load(commit: str):
     name = "trace_baseline_" + commit[:10]
     if name in sys.modules:
         return importlib.import_module(name + ".trace")
-    folder = tempfile.mkdtemp(prefix="trace-baseline-")
+    # one folder per commit, files rewritten only when they differ: numba's cache of the
+    # commit's compiled kernels (keyed by file and modification time) then serves every run
+    folder = os.path.join(tempfile.gettempdir(), f"trace-baseline-{commit}-{os.getuid()}")
     pkg = os.path.join(folder, name)
-    os.mkdir(pkg)
-    open(os.path.join(pkg, "__init__.py"), "w").close()
+    os.makedirs(pkg, exist_ok=True)
+    open(os.path.join(pkg, "__init__.py"), "a").close()
     for f in FILES:
-        src = subprocess.run(["git", "show", f"{commit}:orthopost/outputs/{f}"], cwd=ROOT, check=True,
-                             capture_output=True, text=True).stdout
-        with open(os.path.join(pkg, f), "w") as out:
-            out.write(_rewrite(src))
+        got = subprocess.run(["git", "show", f"{commit}:orthopost/outputs/{f}"], cwd=ROOT,
+                             capture_output=True, text=True)
+        if got.returncode:  # a file the commit does not have (the kernels came later)
+            continue
+        src = got.stdout
+        target, text = os.path.join(pkg, f), _rewrite(src)
+        if not os.path.exists(target) or open(target).read() != text:
+            with open(target, "w") as out:
+                out.write(text)
     sys.path.insert(0, folder)
     return importlib.import_module(name + ".trace")

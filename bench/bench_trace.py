@@ -1,6 +1,11 @@
 """Benchmark: MCAP trace writing speed, today's writer against the previous one in the same run.
 
-Peers, on the same synthetic Result (a raster at 500 mm/s, ~1 sample per ms):
+Input (``--source``): ``hsm`` (default) -- a ``bench/gen_hsm.py`` program of ``--lines`` lines
+run through the whole-file pipeline at ``--max-step`` (what ``bench/e2e.py`` posts: CAM values
+with all their digits), or ``raster`` -- a synthetic raster at 500 mm/s (~1 sample per ms,
+``--samples``; round numbers, so its JSON compresses better than real output).
+
+Peers, on the same Result:
 
 * **previous** -- the writer as it was at commit ``BASELINE`` (the numpy renderer, before
   the compiled kernels, zstd level 1), loaded from git (``bench/_baseline.py``); its chunks
@@ -15,9 +20,17 @@ Today's writer is timed one-shot (``write_trace``) and streamed (``TraceWriter``
 rate (100 Hz: every kept sample also has a ``/tf``) and at 1 kHz.  Runs are interleaved,
 after one untimed run of each (numba's compiled kernels load once per process); figures
 are medians of ``--repeat`` runs: messages per CPU-second (process CPU time, all threads:
-the zstd workers included), CPU µs per message, messages/s wall, and the ratios.
+the zstd workers included), CPU µs per message and per kept sample, bytes per message
+(file, and the uncompressed Message records), messages/s wall, and the ratios.
 
-    python bench/bench_trace.py [--samples 1000000] [--repeat 3] [--chunks 4]
+Then, on today's chunks of the default rate: zstd's CPU per byte and ratio for the trace's
+parameters against plain levels and faster settings, and the CRC-32 (ISA-L against zlib);
+and what the product levers cost (``--levers``): today's writer at lower ``/tf`` and trace
+rates against the defaults, in the same run (the defaults are product decisions: these
+figures are for deciding, the script changes nothing).
+
+    python bench/bench_trace.py [--source hsm --lines 50000 | --source raster --samples 1000000]
+                                [--repeat 3] [--chunks 4] [--no-levers]
 """
 
 from __future__ import annotations
@@ -166,13 +179,136 @@ def _digests(path):
     return whole, h.hexdigest()
 
 
+def hsm_result(lines: int, max_step: float):
+    """A gen_hsm program of ``lines`` lines (written to a temporary file) through the whole-file
+    pipeline."""
+    import gen_hsm
+
+    from orthopost.pipeline import Options, run
+
+    path = os.path.join(tempfile.mkdtemp(), f"hsm-{lines}.ngc")
+    gen_hsm.write(path, lines)
+    return run(path, options=Options(max_step=max_step))
+
+
+def _records_bytes(path) -> int:
+    """Uncompressed bytes of the file's chunks (its Message records)."""
+    from mcap.records import Chunk
+    from mcap.stream_reader import StreamReader
+
+    with open(path, "rb") as f:
+        return sum(r.uncompressed_size for r in StreamReader(f, emit_chunks=True).records if isinstance(r, Chunk))
+
+
+def _chunks(path, limit: int = 8) -> list[bytes]:
+    """Up to ``limit`` full-size chunks of the body, uncompressed."""
+    import zstandard
+    from mcap.records import Chunk
+    from mcap.stream_reader import StreamReader
+
+    from orthopost.outputs._trace_layout import CHUNK_BYTES
+
+    out = []
+    with open(path, "rb") as f:
+        for r in StreamReader(f, emit_chunks=True).records:
+            if isinstance(r, Chunk) and r.uncompressed_size > CHUNK_BYTES * 3 // 4 and len(out) < limit:
+                out.append(zstandard.ZstdDecompressor().decompress(r.data, max_output_size=r.uncompressed_size))
+    return out
+
+
+def compression_figures(path, repeat: int) -> None:
+    """zstd settings and CRC-32 on the body chunks of ``path`` (thread CPU, best of ``repeat``)."""
+    import zlib
+
+    import zstandard
+
+    from orthopost.outputs import _trace_mcap as M
+
+    chunks = _chunks(path)
+    if not chunks:
+        print("\n(no full-size chunks to measure compression on)")
+        return
+    total = sum(map(len, chunks))
+
+    def best(fn):
+        times = []
+        for _ in range(max(repeat, 3)):
+            c0 = time.thread_time()
+            out = fn()
+            times.append(time.thread_time() - c0)
+        return min(times), out
+
+    def fast(**kw):
+        return zstandard.ZstdCompressionParameters(strategy=zstandard.STRATEGY_FAST, **{**M.FAST_PARAMETERS, **kw})
+
+    settings = {
+        "trace's FAST_PARAMETERS (default)": fast(),
+        "zstd level 1": zstandard.ZstdCompressionParameters.from_level(1),
+        "zstd level 3": zstandard.ZstdCompressionParameters.from_level(3),
+        "zstd level -1": zstandard.ZstdCompressionParameters.from_level(-1),
+        "zstd level -3": zstandard.ZstdCompressionParameters.from_level(-3),
+        "FAST, hash_log 9": fast(hash_log=9),
+        "FAST, hash_log 12": fast(hash_log=12),
+        "FAST, min_match 6": fast(min_match=6),
+        "FAST, acceleration 2 (target_length)": fast(target_length=2),
+    }
+    print(f"\nzstd on {len(chunks)} body chunks of the default rate ({total / 1e6:.1f} MB; thread CPU, "
+          f"best of {max(repeat, 3)}):")
+    print(f"{'setting':40s} {'ns/byte':>8s} {'ratio':>7s} {'vs default CPU':>15s}")
+    ref = None
+    for name, prm in settings.items():
+        cc = zstandard.ZstdCompressor(compression_params=prm)
+        dt, z = best(lambda: sum(len(cc.compress(c)) for c in chunks))
+        ref = ref or dt
+        print(f"{name:40s} {dt / total * 1e9:8.3f} {total / z:7.2f} {dt / ref:14.2f}x")
+    from orthopost.outputs._trace_mcap import crc32
+
+    dt_isal, _ = best(lambda: [crc32(c) for c in chunks])
+    dt_zlib, _ = best(lambda: [zlib.crc32(c) for c in chunks])
+    print(f"CRC-32 of the chunks: {dt_isal / total * 1e9:.3f} ns/byte ({crc32.__module__}) against zlib's "
+          f"{dt_zlib / total * 1e9:.3f}")
+
+
+def levers(result, parts, summary, tmp, repeat: int) -> None:
+    """Today's writer at lower /tf and trace rates against the defaults (same run, interleaved)."""
+    from orthopost.outputs.trace import DEFAULT_RATE_HZ, DEFAULT_TRANSFORM_RATE_HZ, write_trace
+
+    cases = [(DEFAULT_RATE_HZ, DEFAULT_TRANSFORM_RATE_HZ), (DEFAULT_RATE_HZ, 50.0), (DEFAULT_RATE_HZ, 25.0),
+             (DEFAULT_RATE_HZ, 10.0), (50.0, 50.0), (25.0, 25.0), (10.0, 10.0)]
+    cpu = {c: [] for c in cases}
+    info = {}
+    for rep in range(repeat + 1):
+        for rate, tf in cases:
+            p = os.path.join(tmp, "lever.mcap")
+            c0 = _cpu()
+            s = write_trace(p, result, rate_hz=rate, transform_rate_hz=tf)
+            if rep:
+                cpu[(rate, tf)].append(_cpu() - c0)
+            info[(rate, tf)] = s
+            os.unlink(p)
+    ref = statistics.median(cpu[cases[0]])
+    print(f"\nproduct levers (today's writer, medians of {repeat}; the defaults are "
+          f"{DEFAULT_RATE_HZ:g} Hz / tf {DEFAULT_TRANSFORM_RATE_HZ:g} Hz and stay so):")
+    print(f"{'trace Hz':>8s} {'tf Hz':>6s} {'kept':>8s} {'messages':>9s} {'CPU s':>7s} {'us/msg':>7s} "
+          f"{'us/kept':>8s} {'MB':>7s} {'CPU vs default':>15s}")
+    for c in cases:
+        s, dc = info[c], statistics.median(cpu[c])
+        kept = s.topic_counts["/path"]
+        print(f"{c[0]:8g} {c[1]:6g} {kept:8d} {s.message_count:9d} {dc:7.2f} {dc / s.message_count * 1e6:7.3f} "
+              f"{dc / kept * 1e6:8.2f} {s.bytes / 1e6:7.1f} {dc / ref:14.2f}x")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--samples", type=int, default=1_000_000)
+    ap.add_argument("--source", choices=("hsm", "raster"), default="hsm")
+    ap.add_argument("--lines", type=int, default=50_000, help="HSM program lines (--source hsm)")
+    ap.add_argument("--max-step", type=float, default=0.1, help="mm, densification of the HSM program")
+    ap.add_argument("--samples", type=int, default=1_000_000, help="raster samples (--source raster)")
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--chunks", type=int, default=4, help="slices the streamed writer gets")
     ap.add_argument("--naive-steps", type=int, default=20_000,
                     help="kept samples the naive writer formats (it is slow)")
+    ap.add_argument("--no-levers", action="store_true", help="skip the rate figures")
     args = ap.parse_args()
 
     import _baseline
@@ -180,13 +316,15 @@ def main():
 
     base = _baseline.load(BASELINE)
     t0 = time.perf_counter()
-    result = raster_result(args.samples)
-    print(f"synthetic result: {len(result.samples)} samples, cycle {result.plan.cycle_time:.1f} s "
+    result = hsm_result(args.lines, args.max_step) if args.source == "hsm" else raster_result(args.samples)
+    what = f"HSM program, {args.lines} lines" if args.source == "hsm" else "synthetic raster"
+    print(f"{what}: {len(result.samples)} samples, cycle {result.plan.cycle_time:.1f} s "
           f"(built in {time.perf_counter() - t0:.1f} s)")
     from orthopost.outputs.trace import _whole_summary
 
     parts, summary = slices(result, args.chunks), _whole_summary(result)
     tmp = tempfile.mkdtemp()
+    kept_file = os.path.join(tmp, "default.mcap")
     for rate in (DEFAULT_RATE_HZ, 1000.0):
         writers = {
             "write_trace (today, one shot)": lambda p, r=rate: write_trace(p, result, rate_hz=r),
@@ -205,11 +343,15 @@ def main():
                 if rep:  # the first round loads the compiled kernels: untimed
                     wall[name].append(s.message_count / dt)
                     cpu[name].append(s.message_count / dc)
-                info[name] = (s, *_digests(p))
-                os.unlink(p)
+                info[name] = (s, *_digests(p), _records_bytes(p))
+                if rate == DEFAULT_RATE_HZ and name == next(iter(writers)):
+                    os.replace(p, kept_file)
+                else:
+                    os.unlink(p)
         one, streamed, prev = list(writers)
         s = info[one][0]
-        print(f"\n--- trace rate {rate:g} Hz: {s.message_count} messages ({s.topic_counts['/path']} kept "
+        kept = s.topic_counts["/path"]
+        print(f"\n--- trace rate {rate:g} Hz: {s.message_count} messages ({kept} kept "
               f"samples x 4 sample topics, {s.topic_counts['/tf']} /tf, scenes)")
         print(f"streamed file identical to one-shot: {info[one][1] == info[streamed][1]}; "
               f"the same messages in the same chunks as the previous writer's (uncompressed chunk "
@@ -217,15 +359,20 @@ def main():
               "(its zstd level 1 against today's tuned parameters)")
         print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} "
               "(wall-clock figures suffer most from load; CPU figures less)")
-        print(f"{'writer':40s} {'msgs/CPU-s':>12s} {'CPU us/msg':>11s} {'msgs/s wall':>12s} {'MB':>6s} {'chunks':>6s}")
+        print(f"{'writer':34s} {'msgs/CPU-s':>11s} {'CPU us/msg':>10s} {'us/kept':>8s} {'B/msg file':>10s} "
+              f"{'B/msg raw':>9s} {'msgs/s wall':>11s} {'MB':>6s} {'chunks':>6s}")
         for name in writers:
             st = info[name][0]
             c = statistics.median(cpu[name])
-            print(f"{name:40s} {c:12,.0f} {1e6 / c:11.3f} {statistics.median(wall[name]):12,.0f} "
-                  f"{st.bytes / 1e6:6.1f} {st.chunk_count:6d}")
+            print(f"{name:34s} {c:11,.0f} {1e6 / c:10.3f} {1e6 / c * st.message_count / kept:8.2f} "
+                  f"{st.bytes / st.message_count:10.1f} {info[name][3] / st.message_count:9.1f} "
+                  f"{statistics.median(wall[name]):11,.0f} {st.bytes / 1e6:6.1f} {st.chunk_count:6d}")
         for name in (one, streamed):
             print(f"ratio {name} / previous: CPU {statistics.median(cpu[name]) / statistics.median(cpu[prev]):.2f}x, "
                   f"wall {statistics.median(wall[name]) / statistics.median(wall[prev]):.2f}x")
+    compression_figures(kept_file, args.repeat)
+    if not args.no_levers:
+        levers(result, parts, summary, tmp, args.repeat)
     naive = []
     for _ in range(args.repeat):
         p = os.path.join(tmp, "naive.mcap")
