@@ -263,3 +263,26 @@ def arcs(rows, lines, plane, ijk_abs, mode, k, p_start, p_end, offset, turns, ax
                 center[r, c] += offset[i, c]
         normal[r, ic] = 1.0
     return 0
+
+
+@kernel
+def index_segments(is_seg, two, seg_of, seg_line):
+    """Number the segments of the lines, in order.
+
+    ``is_seg`` : (n_lines,) bool, lines with a segment; ``two`` : (n_lines,) bool, lines
+    with two (a G28: its intermediate point, then home); ``seg_of`` : (n_lines,) int32 out,
+    index of each line's first segment (-1: none); ``seg_line`` : (n,) int32 out, 0-based
+    line of each segment (``n`` = segment lines + ``two`` lines).  Returns ``n``.
+    """
+    k = 0
+    for ln in range(is_seg.shape[0]):
+        if is_seg[ln]:
+            seg_of[ln] = k
+            seg_line[k] = ln
+            k += 1
+            if two[ln]:
+                seg_line[k] = ln
+                k += 1
+        else:
+            seg_of[ln] = -1
+    return k

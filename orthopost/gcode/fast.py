@@ -484,19 +484,12 @@ def _build(text, file, opts, sha256, w, tools, st=None, last=True):
     if len(l53):
         _need(is_seg[l53].all(), 'a G53 without a move')
     is_seg[hl] = True
-    seg_first = np.flatnonzero(is_seg)
-    _need(len(seg_first) > 0 or (piece and (not last or st.segments > 0)), 'no motion')
-    seg_of = np.full(n_lines, -1, np.int32)  # line -> its (first) segment
-    if len(hl):  # a G28 line has two segments
-        reps = 1 + home_line[seg_first].astype(np.int64)
-        first = np.cumsum(reps) - reps
-        seg_line = np.repeat(seg_first, reps)
-        seg_of[seg_first] = first
-    else:
-        seg_line = seg_first
-        seg_of[seg_first] = np.arange(len(seg_first), dtype=np.int32)
-    del seg_first
-    n = len(seg_line)
+    n = int(np.count_nonzero(is_seg)) + len(hl)  # a G28 line has two segments
+    _need(n > 0 or (piece and (not last or st.segments > 0)), 'no motion')
+    seg_of = _pages.empty(n_lines, np.int32)  # line -> its (first) segment, -1: none
+    seg_line = _pages.empty(n, np.int32)  # segment -> its line
+    K.index_segments(is_seg, home_line, seg_of, seg_line)
+    del is_seg
     mode = _ffill_at(ml, mc, st.motion, seg_line, np.int16)
     dwell_seg = np.zeros(n, bool)
     dwell_seg[seg_of[dl]] = True
@@ -508,18 +501,21 @@ def _build(text, file, opts, sha256, w, tools, st=None, last=True):
     _need((mode != 800).all(), 'axis words without a motion mode')
     k_seg = units(seg_line)
     # -- words that need a code using them (the general's GC001), P and Q values
+    arc = np.flatnonzero((mode == 20) | (mode == 30))
     arc_line = np.zeros(n_lines, bool)
-    arc_line[seg_line[(mode == 20) | (mode == 30)]] = True
+    arc_line[seg_line[arc]] = True
     for c in (_I, _J, _K, _R):  # centre words need an arc (the general's GC001, as rs274)
         _need(arc_line[L[c].line].all(), 'an I, J, K or R word on a block that is no arc')
     pl_, pc_, _ = group_words(13)
-    g64_line = np.zeros(n_lines, bool)
-    g64_line[pl_[pc_ == 640]] = True
-    dwell_line = np.zeros(n_lines, bool)
-    dwell_line[dl] = True
-    p_users = arc_line.astype(np.int8) + dwell_line + g64_line
-    _need((p_users[L[_P].line] == 1).all(), 'a P word with no code, or two codes, using it')
-    _need(g64_line[L[_Q].line].all(), 'a Q word without G64')
+    if len(L[_P].line) or len(L[_Q].line):
+        g64_line = np.zeros(n_lines, bool)
+        g64_line[pl_[pc_ == 640]] = True
+        dwell_line = np.zeros(n_lines, bool)
+        dwell_line[dl] = True
+        p_users = arc_line.astype(np.int8) + dwell_line + g64_line
+        _need((p_users[L[_P].line] == 1).all(), 'a P word with no code, or two codes, using it')
+        _need(g64_line[L[_Q].line].all(), 'a Q word without G64')
+    del arc_line
     if len(dl):
         k, present = _at_lines(L[_P].line, dl)
         _need(present.all(), 'a G4 without a P word')
@@ -543,7 +539,6 @@ def _build(text, file, opts, sha256, w, tools, st=None, last=True):
     if len(hl):  # the axes each G28 homes: those its block names, else all three
         home_axes = np.stack([np.isin(hl, L[c].line) for c in (_X, _Y, _Z)], axis=1)
         home_axes[~home_axes.any(axis=1)] = True
-    arc = np.flatnonzero((mode == 20) | (mode == 30))
     points, column, p_end = _targets(w, L, seg_line, seg_of, k_seg, incr, ml, mc, mpos, tlo,
                                   dwell_seg, arc, g53_seg, home_seg, home_axes, st.position)
     start, end = points[:-1], points[1:]  # (one buffer: each segment starts where the last ended)
