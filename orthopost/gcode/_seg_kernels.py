@@ -286,3 +286,51 @@ def index_segments(is_seg, two, seg_of, seg_line):
         else:
             seg_of[ln] = -1
     return k
+
+
+@kernel
+def _next_seg(seg_of, line, j, n):
+    """The segment of word ``j`` of an axis (``n`` past the last word)."""
+    return seg_of[line[j]] if j < line.shape[0] else n
+
+
+@kernel
+def fill_xyz(seg_of, xl, xv, xp, yl, yv, yp, zl, zv, zp, k_seg, origin, out, col):
+    """:func:`fill_axis` for the three axes at once, and the columns' offsets written whole.
+
+    ``xl, xv, xp`` (and Y, Z) : the axis words' lines, values and byte offsets as in
+    :func:`fill_axis`; ``origin`` : (3,) float64, mm; ``out`` : (n, 3) float64 out, mm;
+    ``col`` : (n,) int32 out, the smallest offset of the segment's axis words (2**31 - 1
+    where it has none).
+    """
+    n = out.shape[0]
+    jx = 0
+    jy = 0
+    jz = 0
+    nx = _next_seg(seg_of, xl, 0, n)
+    ny = _next_seg(seg_of, yl, 0, n)
+    nz = _next_seg(seg_of, zl, 0, n)
+    x = origin[0]
+    y = origin[1]
+    z = origin[2]
+    for i in range(n):
+        c = 2147483647
+        if i == nx:
+            x = xv[jx] * k_seg[i]
+            c = min(c, xp[jx])
+            jx += 1
+            nx = _next_seg(seg_of, xl, jx, n)
+        if i == ny:
+            y = yv[jy] * k_seg[i]
+            c = min(c, yp[jy])
+            jy += 1
+            ny = _next_seg(seg_of, yl, jy, n)
+        if i == nz:
+            z = zv[jz] * k_seg[i]
+            c = min(c, zp[jz])
+            jz += 1
+            nz = _next_seg(seg_of, zl, jz, n)
+        out[i, 0] = x
+        out[i, 1] = y
+        out[i, 2] = z
+        col[i] = c

@@ -733,9 +733,16 @@ def _targets(w, L, seg_line, seg_of, k_seg, incr, ml, mc, mpos, tlo, dwell, arc,
     points[0] = origin  # the machine position before the first segment
     end = points[1:]
     p_end = np.empty((len(arc), 3))
-    col = np.full(n, np.iinfo(np.int32).max, np.int32)  # the first word's offset
-
-    for c in (_X, _Y, _Z):
+    if simple and tlo is None:  # G90 only: each segment takes the last value given up to it
+        col = _pages.empty(n, np.int32)  # the first word's offset
+        xyz = [getattr(L[c], f) for c in (_X, _Y, _Z) for f in ("line", "value", "pos")]
+        K.fill_xyz(seg_of, *xyz, k_seg, np.asarray(origin, np.float64), end, col)
+        p_end[:] = end[arc]
+        axes = ()
+    else:
+        col = np.full(n, np.iinfo(np.int32).max, np.int32)  # the first word's offset
+        axes = (_X, _Y, _Z)
+    for c in axes:
         a = c - _X
         letter = L[c]
         o = None if tlo is None or not tlo[:, a].any() else tlo[:, a]
