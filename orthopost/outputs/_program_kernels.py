@@ -491,19 +491,6 @@ def column_extrema(a, lo, hi, absmax):
         absmax[j] = am
 
 
-@entry(0, 1, 2, 3, 4)
-@kernel
-def merge_pieces(a, b, from_new, start, stop, out):
-    """``out`` = the pieces ``(b if from_new[t] else a)[start[t]:stop[t]]`` one after the
-    other (1-D arrays of one dtype)."""
-    o = 0
-    for t in range(from_new.shape[0]):
-        src = b if from_new[t] else a
-        for i in range(start[t], stop[t]):
-            out[o] = src[i]
-            o += 1
-
-
 @entry(0, 1, 2, 4)
 @kernel
 def feed_ratios(drho, dur, feed, slack, vmax, limit, util, over):

@@ -31,6 +31,7 @@ Point selection
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from functools import cached_property
@@ -192,6 +193,75 @@ def _step_deviations(c: _Candidates, geom, L, steps, tol: float, rb: float):
 _QUARTERS_FROM = 0.5
 
 
+@dataclass(frozen=True)
+class _Side:
+    """The runs of the refined segments, apart from the samples' candidates.
+
+    ``c`` holds, per refined segment ``g`` (in segment order), its run: a copy of
+    the candidate the run starts from (the end of the segment before, or the
+    start), the new interior points, a copy of the segment's end sample; ``key``
+    (len(c),) int64 is ``g`` for every point of its run.  The selection over
+    these runs and over the samples' own runs (the segments not refined) is the
+    selection over all the candidates in path order, without putting them
+    together: the runs are independent.
+    """
+
+    c: _Candidates
+    key: np.ndarray
+
+    @property
+    def starts(self) -> np.ndarray:
+        """(len(c),) bool, True at each run's first point."""
+        k = self.key
+        return np.concatenate(([True], k[1:] != k[:-1])) if len(k) else np.zeros(0, bool)
+
+
+def _runs(c: _Candidates):
+    """The runs of candidates ``c``, one per moving segment: from the candidate ending
+    the segment before (or the start) to the segment's own last candidate.
+    Returns (ba, bb) (r,) int64 and each run's segment (r,)."""
+    ends = np.flatnonzero(c.seg[1:] != c.seg[:-1])  # candidate ending a run
+    ba = np.concatenate(([0], ends))
+    bb = np.concatenate((ends, [len(c.seg) - 1]))
+    return ba, bb, c.seg[bb]
+
+
+def _side_runs(c: _Candidates, ba, bb, segs, new: _Candidates, k_new) -> _Side:
+    """The runs of segments ``segs`` (sorted; candidate runs ``ba``, ``bb`` of ``c``)
+    with the interior points ``new`` (``k_new - 1`` per segment, in order)."""
+    size = k_new + 1  # the start, k_new - 1 interior points, the end
+    total = int(size.sum())
+    first = np.cumsum(size) - size
+    at_start, at_end = first, first + size - 1
+    inner = np.ones(total, bool)
+    inner[at_start] = False
+    inner[at_end] = False
+    out = {}
+    for f in c.__dataclass_fields__:
+        a, b = getattr(c, f), getattr(new, f)
+        arr = np.empty((total, *a.shape[1:]), np.result_type(a, b),
+                       order="F" if a.ndim == 2 else "C")
+        arr[at_start] = a[ba]
+        arr[at_end] = a[bb]
+        arr[inner] = b
+        out[f] = arr
+    out["step_mid"][:] = np.nan  # (their steps are new: nothing measured stands)
+    return _Side(_Candidates(**out), np.repeat(np.asarray(segs, np.int64), size))
+
+
+def _join_sides(old: _Side | None, new: _Side) -> _Side:
+    """``old``'s runs but those ``new`` replaces, and ``new``'s, in segment order."""
+    if old is None or not len(old.key):
+        return new
+    keep = ~np.isin(old.key, new.key)
+    key = np.concatenate((old.key[keep], new.key))
+    order = np.argsort(key, kind="stable")  # (runs stay whole: their points share a key)
+    both = old.c.take(np.flatnonzero(keep)).concat(new.c).take(order)
+    if both.rho.ndim == 2:
+        both = dataclasses.replace(both, rho=np.asfortranarray(both.rho))
+    return _Side(both, key[order])
+
+
 def _refine(c: _Candidates, result, geom, L, tol: float, rb: float):
     """Resample segments whose elementary steps leave the budget (analytic points).
 
@@ -202,42 +272,49 @@ def _refine(c: _Candidates, result, geom, L, tol: float, rb: float):
     point per new step; its end sample is kept.  Times and path lengths of new
     points are interpolated between the samples around them.  Repeats (at most
     ``_REFINE_ROUNDS``) on the resampled segments until every step holds.
+
+    The candidates ``c`` (the samples) are not rebuilt: the refined segments' runs
+    are returned apart (:class:`_Side`, None when nothing is refined), with the
+    number of candidates of the whole (the samples less the refined segments'
+    interior ones, plus the new points).  ``c.step_mid`` is filled in place.
     """
     tp, machine = result.toolpath, result.machine
     s0, ta0, td0, psi0 = c.s, c.t_arr, c.t_dep, c.psi  # (never written in place)
     length = tp.length
     nsteps = np.asarray(result.samples.seg_count, np.int64).copy()
+    ba, bb, run_seg = _runs(c)
+    run_of = np.full(len(tp), -1, np.int64)
+    run_of[run_seg] = np.arange(len(run_seg))
     steps = _steps_that_can_fail(c, result.joints, tol, rb)  # step k: candidate k-1 -> k
     limit = _REFINE_GROWTH * len(c.rho) + 10_000
+    n_all = len(c.rho)
+    side, where = None, c  # ``where``: the candidates the steps index
     for _ in range(_REFINE_ROUNDS):
         if not len(steps):
             break
-        dev, budget = _step_deviations(c, geom, L, steps, tol, rb)
+        dev, budget = _step_deviations(where, geom, L, steps, tol, rb)
         bad = ~(dev <= budget)
         if not bad.any():
             break
         ratio = np.zeros(len(tp))
         r = np.where(budget[bad] > 0, dev[bad] / np.maximum(budget[bad], 1e-300), 4.0)
-        np.maximum.at(ratio, c.seg[steps[bad]], np.where(np.isfinite(r), r, 4.0))
+        np.maximum.at(ratio, where.seg[steps[bad]], np.where(np.isfinite(r), r, 4.0))
         segs = np.flatnonzero(ratio > 0)
         k_old = nsteps[segs]
         k_new = np.maximum(k_old + 1, np.ceil(k_old * np.sqrt(np.minimum(ratio[segs], 1e6))
                                               * 1.03)).astype(np.int64)
         k_new = np.minimum(k_new, k_old * _REFINE_MAX)
-        if (k_new - k_old).sum() + len(c.rho) > limit:
+        if (k_new - k_old).sum() + n_all > limit:
             break  # beyond any real arc's needs: leave it to PT003 rather than run out of memory
+        n_all += int((k_new - k_old).sum())
         nsteps[segs] = k_new
-        # drop the interior candidates of those segments, insert the new uniform ones
-        redo = np.zeros(len(tp), bool)
-        redo[segs] = True
-        drop = redo[c.seg] & (c.u < 1.0)
-        drop[0] = False
+        # the new uniform interior points of those segments
         owner = np.repeat(segs, k_new - 1)
         j = np.arange(len(owner)) - np.repeat(np.cumsum(k_new - 1) - (k_new - 1), k_new - 1) + 1
         u = j / np.repeat(k_new, k_new - 1)
-        end_idx = np.flatnonzero(redo[c.seg] & (c.u == 1.0))
+        runs = run_of[segs]
         s_end = np.zeros(len(tp))
-        s_end[c.seg[end_idx]] = c.s[end_idx]
+        s_end[segs] = c.s[bb[runs]]  # (the end samples: never moved)
         s = s_end[owner] - (1.0 - u) * length[owner]
         hi = np.clip(np.searchsorted(s0, s), 1, len(s0) - 1)
         lo = hi - 1
@@ -248,11 +325,12 @@ def _refine(c: _Candidates, result, geom, L, tol: float, rb: float):
         new = _Candidates(sample=np.full(len(owner), -1), rho=rho, seg=owner, u=u, s=s,
                           t_arr=tt, t_dep=tt, psi=np.maximum(psi0[lo], psi0[hi]),
                           step_mid=np.full(len(owner), np.nan))
-        c = _merge(c, np.flatnonzero(~drop), new)
-        c.step_mid[redo[c.seg]] = np.nan  # their steps change: the end points' too
-        steps = np.flatnonzero(redo[c.seg])
-        steps = steps[steps >= 1]
-    return c
+        side = _join_sides(side, _side_runs(c, ba[runs], bb[runs], segs, new, k_new))
+        where = side.c
+        redo = np.zeros(len(tp), bool)
+        redo[segs] = True
+        steps = np.flatnonzero(redo[side.key] & ~side.starts)  # their steps, to measure
+    return side, n_all
 
 
 # -- selection ------------------------------------------------------------------------------
@@ -373,55 +451,8 @@ def _greedy(c: _Candidates, geom, L, ba, bb, tol: float, rb: float):
     return np.flatnonzero(mark), rec_dev, rec_bud
 
 
-def _merge(c: _Candidates, keep: np.ndarray, new: _Candidates) -> _Candidates:
-    """Candidates ``c[keep]`` and ``new`` in order of path length (stable: of equal
-    ``s``, the kept ones first), each field written once.
-
-    ``keep`` (sorted) is a few long runs of consecutive candidates and ``new`` a few
-    groups inserted between them (the refined segments): each field is put together
-    from slices, one per run or group."""
-    keep = np.asarray(keep, np.int64)
-    ks = c.s[keep]
-    if len(new.s) > 1 and not (np.diff(new.s) >= 0).all():  # pragma: no cover - new is sorted
-        both = c.take(keep).concat(new)
-        return both.take(np.argsort(both.s, kind="stable"))
-    ins = np.searchsorted(ks, new.s, side="right")  # kept candidates before each new one
-    run_starts = np.flatnonzero(np.diff(keep) != 1) + 1
-    cuts = np.unique(np.concatenate(([0, len(keep)], run_starts, ins)))
-    new_lo = np.searchsorted(ins, cuts, side="left").tolist()
-    new_hi = np.searchsorted(ins, cuts, side="right").tolist()
-    first = keep[np.minimum(cuts, max(len(keep) - 1, 0))].tolist() if len(keep) else []
-    sizes = np.diff(cuts).tolist()
-    plan = []  # (from new?, start, stop) in output order
-    for t in range(len(cuts)):
-        if new_hi[t] > new_lo[t]:
-            plan.append((True, new_lo[t], new_hi[t]))
-        if t < len(sizes) and sizes[t]:
-            plan.append((False, first[t], first[t] + sizes[t]))
-    from . import _program_kernels as K
-
-    from_new, start, stop = (np.array(x, dtype=d).reshape(-1) for x, d in
-                             zip(zip(*plan) if plan else ((), (), ()), (bool, np.int64, np.int64)))
-    total = len(keep) + len(new.s)
-    out = {}
-    for f in c.__dataclass_fields__:
-        a, b = getattr(c, f), getattr(new, f)
-        dt = np.result_type(a, b)
-        if a.ndim == 2:  # column by column, stored so (``_Candidates.R`` is then a view)
-            cols = np.empty((a.shape[1], total), dt)
-            for j in range(a.shape[1]):
-                K.merge_pieces(np.ascontiguousarray(a[:, j], dt), np.ascontiguousarray(b[:, j], dt),
-                               from_new, start, stop, cols[j])
-            out[f] = cols.T
-        else:
-            out[f] = np.empty(total, dt)
-            K.merge_pieces(np.ascontiguousarray(a, dt), np.ascontiguousarray(b, dt), from_new,
-                           start, stop, out[f])  # one compiled pass
-    return _Candidates(**out)
-
-
-def _kept_deviation(c: _Candidates, geom, L, keep, rec_dev, rec_bud, budget_of):
-    """Worst deviation and budget of the kept blocks ``keep[:-1] -> keep[1:]``.
+def _kept_deviation(c: _Candidates, geom, L, a, b, rec_dev, rec_bud, budget_of):
+    """Worst deviation and budget of the kept blocks ``a -> b`` (candidate indices).
 
     The same figures as :func:`_check_blocks` on those blocks, without measuring
     again what was measured: a block longer than one step was checked by the
@@ -429,7 +460,6 @@ def _kept_deviation(c: _Candidates, geom, L, keep, rec_dev, rec_bud, budget_of):
     block is checked at its middle, which is ``step_mid``.  Anything else (a
     zero-length step, or a block no test recorded) is checked here.
     """
-    a, b = keep[:-1], keep[1:]
     dev, bud = rec_dev[a].copy(), rec_bud[a].copy()
     one = (b - a == 1) & (c.s[b] > c.s[a])
     dev[one] = c.step_mid[b[one]]
@@ -438,6 +468,19 @@ def _kept_deviation(c: _Candidates, geom, L, keep, rec_dev, rec_bud, budget_of):
     if len(redo):
         dev[redo], bud[redo], *_ = _check_blocks(c, geom, L, a[redo], b[redo], budget_of)
     return dev, bud
+
+
+def _blocks(c: _Candidates, geom, L, ba, bb, tol: float, rb: float, budget_of, same_run):
+    """The kept blocks of the runs ``[ba, bb]`` of candidates ``c`` (greedy, per chunk):
+    their start and end candidates (sorted) and worst deviation and budget (mm).
+    ``same_run(x, y)``: whether consecutive kept candidates ``x``, ``y`` are in one
+    run (the kept candidates of other runs of ``c`` may lie between the runs)."""
+    keep, rec_dev, rec_bud = _greedy(c, geom, L, *_chunks(ba, bb), tol, rb)
+    x, y = keep[:-1], keep[1:]
+    inside = same_run(x, y)
+    a, b = x[inside], y[inside]
+    dev, bud = _kept_deviation(c, geom, L, a, b, rec_dev, rec_bud, budget_of)
+    return a, b, dev, bud
 
 
 def _chunks(ba, bb):
@@ -511,17 +554,52 @@ def select_points(result, chord_tolerance: float | None = None,
     if len(cand.rho) < 2:
         return Selection(cand.sample, cand.rho, cand.t_arr, np.zeros(0), np.zeros(0, np.int64),
                          np.zeros(0), np.zeros(0), len(cand.rho), ())
+    side, n_all = None, len(cand.rho)
     if budget_of(float(np.max(cand.psi))) > 0:  # else: precision too coarse, PT003 below
-        cand = _refine(cand, result, geom, L, tol, rb)
-    c = len(cand.rho)
-    # runs: one per moving segment, from the previous segment's end to its own end
-    ends = np.flatnonzero(cand.seg[1:] != cand.seg[:-1])  # candidate ending a run
-    ba = np.concatenate(([0], ends))
-    bb = np.concatenate((ends, [c - 1]))
-    keep, rec_dev, rec_bud = _greedy(cand, geom, L, *_chunks(ba, bb), tol, rb)
-    dev, bud = _kept_deviation(cand, geom, L, keep, rec_dev, rec_bud, budget_of)
-    seg = cand.seg[keep[1:]]
-    dur = cand.t_arr[keep[1:]] - cand.t_dep[keep[:-1]]
+        side, n_all = _refine(cand, result, geom, L, tol, rb)
+    # runs: one per moving segment, from the previous segment's end to its own end; the
+    # refined segments' runs are apart (``side``), and the two sets are independent
+    ba, bb, run_seg = _runs(cand)
+    refined = np.zeros(len(result.toolpath), bool)
+    if side is not None:
+        refined[side.key] = True
+        own = ~refined[run_seg]
+        ba, bb = ba[own], bb[own]
+    parts = [_blocks(cand, geom, L, ba, bb, tol, rb, budget_of,
+                     lambda x, y: ~refined[cand.seg[y]]) + (cand,)]
+    if side is not None:
+        sb, sk = _side_runs_bounds(side)
+        parts.append(_blocks(side.c, geom, L, sb, sk, tol, rb, budget_of,
+                             lambda x, y: side.key[x] == side.key[y]) + (side.c,))
+    # the blocks of both in segment (= path) order; the kept points: the start, then
+    # every block's end
+    a, b, dev, bud, seg, src_of = [], [], [], [], [], []
+    for i, (pa, pb, pd, pu, pc) in enumerate(parts):
+        a.append(pa), b.append(pb), dev.append(pd), bud.append(pu)
+        seg.append(pc.seg[pb])
+        src_of.append(np.full(len(pb), i, np.int8))
+    seg = np.concatenate(seg)
+    order = np.argsort(seg, kind="stable")  # (two sorted runs: one merge)
+    seg = seg[order]
+    a, b, dev, bud, src_of = (np.concatenate(x)[order] for x in (a, b, dev, bud, src_of))
+
+    def gather(field):
+        """``field`` of the start, then of every block's end; and of every block's start."""
+        arrays = [getattr(pc, field) for *_, pc in parts]
+        ends = np.empty((len(b) + 1, *arrays[0].shape[1:]), arrays[0].dtype)
+        ends[0] = arrays[0][0]
+        starts = np.empty((len(b), *arrays[0].shape[1:]), arrays[0].dtype)
+        for i, arr in enumerate(arrays):
+            w = np.flatnonzero(src_of == i)
+            ends[w + 1] = arr[b[w]]
+            starts[w] = arr[a[w]]
+        return ends, starts
+
+    sample, _ = gather("sample")
+    rho, _ = gather("rho")
+    t_arr, _ = gather("t_arr")
+    _, t_dep = gather("t_dep")
+    dur = t_arr[1:] - t_dep
     sel_line = result.toolpath.line
     bad = np.flatnonzero(dev > bud)
     src = result.source.path
@@ -530,14 +608,21 @@ def select_points(result, chord_tolerance: float | None = None,
         k = bad[np.argmax(dev[bad] - bud[bad])]
         unmet = (len(bad), float(dev[k]), float(bud[k]), int(sel_line[seg[k]]))
         diags.append(unmet_diagnostic(unmet, tol, src))
-    diags.extend(_short_blocks(result, keep, cand, seg, dur))
-    return Selection(sample=cand.sample[keep], rho=cand.rho[keep], t=cand.t_arr[keep],
-                     duration=dur, segment=seg, deviation=dev, budget=bud, n_candidates=c,
-                     diagnostics=tuple(diags), unmet=unmet)
+    diags.extend(_short_blocks(result, sample, t_arr, seg, dur))
+    return Selection(sample=sample, rho=rho, t=t_arr, duration=dur, segment=seg, deviation=dev,
+                     budget=bud, n_candidates=n_all, diagnostics=tuple(diags), unmet=unmet)
 
 
-def _short_blocks(result, keep, cand, seg, dur):
-    """PT001: blocks shorter than the servo period, one diagnostic per segment."""
+def _side_runs_bounds(side: _Side):
+    """The runs of ``side``: (first, last) point of each (r,) int64."""
+    first = np.flatnonzero(side.starts)
+    last = np.concatenate((first[1:], [len(side.key)])) - 1
+    return first, last
+
+
+def _short_blocks(result, samp, t_kept, seg, dur):
+    """PT001: blocks shorter than the servo period, one diagnostic per segment
+    (``samp``, ``t_kept``: sample index and arrival time of the kept points)."""
     servo = result.machine.motion.servo_period
     short = np.flatnonzero(dur < servo * (1.0 - tolerances.LIMIT_RTOL))
     if not len(short):
@@ -547,10 +632,8 @@ def _short_blocks(result, keep, cand, seg, dur):
     s = seg[short]
     starts = np.concatenate(([0], np.flatnonzero(np.diff(s)) + 1))
     counts = np.diff(np.concatenate((starts, [len(s)])))
-    samp = cand.sample[keep]
     span = getattr(result, "span", None)
     off = span.first_sample if span is not None else 0  # the program's sample indices
-    t_kept = cand.t_arr[keep]
     for st, cnt in zip(starts.tolist(), counts.tolist()):
         grp = short[st:st + cnt]
         w = grp[np.argmin(dur[grp])]

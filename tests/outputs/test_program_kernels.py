@@ -202,29 +202,51 @@ def test_column_extrema_are_numpys_nan_reductions():
         np.testing.assert_array_equal(got, w)
 
 
-def test_merge_is_a_stable_sort_by_path_length():
-    """The candidates' merge by slices against concatenating and sorting (ties: the kept
-    ones first)."""
-    rng = np.random.default_rng(5)
+def test_refined_runs_apart_select_what_all_candidates_in_path_order_select(tmp_path):
+    """The refined segments' runs are kept apart from the samples' candidates (no copy of
+    the whole): the selection equals the one over all candidates put together in path
+    order (the samples less the refined segments' interior ones, and the new points,
+    sorted by path length) -- with a refined segment first, refined segments in a row,
+    lines between them and a helix."""
+    from orthopost.outputs.replay import path_geometry
+    from orthopost.pipeline import Options, run
 
-    def cands(s, sample):
-        k = len(s)
-        return S._Candidates(sample=sample, rho=rng.normal(size=(k, 3)),
-                             seg=rng.integers(0, 9, k), u=rng.random(k), s=s, t_arr=rng.random(k),
-                             t_dep=rng.random(k), psi=rng.random(k), step_mid=rng.random(k))
-
-    for trial in range(20):
-        n = int(rng.integers(1, 400))
-        s = np.sort(rng.integers(0, 200, n).astype(float))  # ties on purpose
-        c = cands(s, np.arange(n))
-        keep = np.flatnonzero(rng.random(n) < rng.random())
-        new_s = np.sort(rng.integers(-5, 210, int(rng.integers(0, 60))).astype(float))
-        new = cands(new_s, -1 - np.arange(len(new_s)))
-        got = S._merge(c, keep, new)
-        both = c.take(keep).concat(new)
-        want = both.take(np.argsort(both.s, kind="stable"))
-        for f in c.__dataclass_fields__:
-            np.testing.assert_array_equal(getattr(got, f), getattr(want, f), err_msg=f"{trial} {f}")
+    text = "\n".join(["G21 G90 G17 G94", "G0 X5 Y0 Z0", "G3 X5.5 Y0 I0.25 J0 F400",
+                      "G3 X6 Y0 I0.25 J0", "G1 X7 F900", "G2 X7.6 Y0 I0.3 J0", "G1 X9 Y1",
+                      "G3 X9 Y1 Z-1 I0.5 J0 F500", "G3 X9.4 Y1 I0.2 J0", "G1 X12 Y3", "M30"])
+    res = run(str(tmp_path / "arcs.ngc"), text=text + "\n", options=Options(max_step=0.25))
+    m = res.machine
+    tol, rb = m.post.chord_tolerance, S.rounding_bound(m.post.precision)
+    geom = path_geometry(res.toolpath, m)
+    cand = S._onto_path(S._base_candidates(res), res, geom)
+    side, n_all = S._refine(cand, res, geom, m.L, tol, rb)
+    assert side is not None and len(np.unique(side.key)) >= 4
+    # all candidates in path order: the oracle's plain concatenation and sort
+    refined = np.zeros(len(res.toolpath), bool)
+    refined[side.key] = True
+    stay = ~(refined[cand.seg] & (cand.u < 1.0))
+    stay[0] = True
+    inner = np.flatnonzero(side.c.sample < 0)
+    both = cand.take(np.flatnonzero(stay)).concat(side.c.take(inner))
+    allc = both.take(np.argsort(both.s, kind="stable"))
+    # (nothing measured before: the one-step blocks are measured afresh at their middles)
+    allc = S._Candidates(**{**{f: getattr(allc, f) for f in allc.__dataclass_fields__},
+                            "rho": np.asfortranarray(allc.rho),
+                            "step_mid": np.full(len(allc.s), np.nan)})
+    assert len(allc.s) == n_all
+    ba, bb, _ = S._runs(allc)
+    keep, rec_dev, rec_bud = S._greedy(allc, geom, m.L, *S._chunks(ba, bb), tol, rb)
+    dev, bud = S._kept_deviation(allc, geom, m.L, keep[:-1], keep[1:], rec_dev, rec_bud,
+                                 lambda psi: tol - rb * psi)
+    sel = S.select_points(res)
+    assert sel.n_candidates == n_all and (sel.sample < 0).any()
+    np.testing.assert_array_equal(sel.sample, allc.sample[keep])
+    np.testing.assert_array_equal(sel.rho, allc.rho[keep])
+    np.testing.assert_array_equal(sel.t, allc.t_arr[keep])
+    np.testing.assert_array_equal(sel.duration, allc.t_arr[keep[1:]] - allc.t_dep[keep[:-1]])
+    np.testing.assert_array_equal(sel.segment, allc.seg[keep[1:]])
+    np.testing.assert_array_equal(sel.deviation, dev)
+    np.testing.assert_array_equal(sel.budget, bud)
 
 
 def test_rapid_clock_and_block_points_against_numpy(mixed):
