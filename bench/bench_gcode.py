@@ -2,15 +2,24 @@
 
 Measured on one generated HSM-style program (bench/gen_hsm.py, default 1 M lines):
 
-* **orthopost fast path** - ``read_program(path)``: read the bytes, hash them
-  (in a thread), tokenize them in place and interpret into the :class:`Toolpath`
-  (the fast path, :mod:`orthopost.gcode.fast`, compiled kernels); also
-  ``try_fast`` alone on the text.  These runs keep every result, so each one
-  first-touches fresh memory (the kernel maps ~110 MB of output pages per run);
-  the rows "memory reused" drop each result first (glibc recycles the pages),
-  once with the tokenizer on two threads and once on one; "fresh process" is
-  one read per new process (the CLI's case), after a two-line read that pays
-  numba's one-time start (loading the cached kernels, reported in its note);
+* **orthopost, fresh process (the CLI's case)** - one ``read_program(path)`` per
+  new Python process: read the bytes, hash them (in a thread), tokenize them in
+  place and interpret into the :class:`Toolpath` (the fast path,
+  :mod:`orthopost.gcode.fast`, compiled kernels), timed after a two-line read
+  that pays numba's one-time start (loading the cached kernels: reported in the
+  note, not counted, like Python's own start-up).  Every page the read uses is
+  first-touched, as in ``orthopost check``; the note gives the minor page
+  faults.  The same row under numpy's own arrays (its huge-page advice on every
+  array of 4 MB or more, ``_pages.POLICY = "numpy"``) and with the large arrays
+  mapped with ``MADV_HUGEPAGE`` (``"huge"``) shows what the page policy is worth
+  on the machine; with ``--baseline DIR`` (a copy of an older ``orthopost``
+  package, e.g. ``git archive REV orthopost | tar -x -C DIR``) the old code's
+  fresh-process row is measured too, each run alternating with the current one;
+* **orthopost in the bench's process** - ``read_program`` and ``try_fast`` (the
+  text already in memory) with every result kept alive (fresh pages for every
+  run), then with each result dropped before the next run ("memory reused": the
+  small arrays are recycled by the allocator, the large mapped ones are fresh
+  pages again), once with the tokenizer on two threads and once on one;
 * **orthopost, tool-change header** - ``read_program`` of the same program
   generated with ``gen_hsm.generate(..., header=True)`` (``T1 M6``, ``G43 H1``,
   ``S12000 M3``, ``G64 P0.01``, a ``G4`` dwell, a second tool half way) and its
@@ -31,15 +40,16 @@ and as CPU time (user + system of this process and of rs274, from
 ``getrusage``: less sensitive to other loads on a shared machine; the fast
 path's tokenizer runs two threads, so its CPU time may exceed its wall time);
 each ratio column says how many times longer than the fast path's
-``read_program`` each takes per line.  Peak memory is the resident high-water
+``read_program`` in a fresh process (the first row) each takes per line.  Peak memory is the resident high-water
 mark (VmHWM) of a fresh subprocess that reads the program once through the
 fast path (and the same figure after its imports, and after numba's start:
 LLVM and the loaded kernels, ~125 MB), plus tracemalloc's peak during the read
-(numpy arrays included).
+(numpy's own arrays included, not the large ones ``orthopost.gcode._pages``
+maps).
 
 Usage::
 
-    python bench/bench_gcode.py [--lines 1000000] [--repeat 5] [--program FILE]
+    python bench/bench_gcode.py [--lines 1000000] [--repeat 5] [--program FILE] [--baseline DIR]
 """
 
 from __future__ import annotations
@@ -139,35 +149,43 @@ _FRESH_SNIPPET = """
 import sys, time, resource
 from orthopost.gcode import read_program
 from orthopost.gcode.fast import try_fast
-def cpu():
+if sys.argv[2] != "-":
+    from orthopost.gcode import _pages
+    _pages.POLICY = sys.argv[2]
+def usage():
     r = resource.getrusage(resource.RUSAGE_SELF)
-    return r.ru_utime + r.ru_stime
-c = cpu()
+    return r.ru_utime + r.ru_stime, r.ru_minflt
+c, _f = usage()
 assert try_fast("G0 X1\\nM2\\n") is not None  # numba's one-time start (cached kernels)
-init = cpu() - c
-c, t = cpu(), time.perf_counter()
+init = usage()[0] - c
+(c, f), t = usage(), time.perf_counter()
 tp = read_program(sys.argv[1])
-print(time.perf_counter() - t, cpu() - c, init, len(tp))
+wall = time.perf_counter() - t
+c1, f1 = usage()
+import orthopost
+print(wall, c1 - c, init, f1 - f, len(tp), orthopost.__file__)
 """
 
 
-def fresh_process(path: str, repeat: int):
-    """(median wall s, median CPU s, median CPU s of numba's start) of one read per process.
+def fresh_process(path: str, policy: str = "-", pythonpath: str | None = None):
+    """(wall s, CPU s, CPU s of numba's start, minor faults) of one read in a new process.
 
-    Every process first reads a two-line program, so that numba's one-time start
+    The process first reads a two-line program, so that numba's one-time start
     (loading the cached kernels) is measured apart; the read of ``path`` then
-    first-touches all its memory, as the CLI's does.
+    first-touches all its memory, as the CLI's does.  ``policy`` : the
+    ``_pages.POLICY`` to use ("-": the default); ``pythonpath`` : a directory
+    holding another ``orthopost`` package to import instead (a baseline).
     """
-    walls, cpus, inits = [], [], []
-    for _ in range(repeat):
-        res = subprocess.run([sys.executable, "-c", _FRESH_SNIPPET, path], capture_output=True,
-                             text=True, check=True)
-        w, c, i, _n = res.stdout.split()
-        walls.append(float(w))
-        cpus.append(float(c))
-        inits.append(float(i))
-    med = statistics.median
-    return med(walls), med(cpus), med(inits)
+    env = dict(os.environ)
+    if pythonpath:
+        env["PYTHONPATH"] = pythonpath
+    res = subprocess.run([sys.executable, "-c", _FRESH_SNIPPET, path, policy],
+                         capture_output=True, text=True, check=True, env=env,
+                         cwd=pythonpath or None)
+    w, c, i, f, _n, where = res.stdout.split()
+    if pythonpath:
+        assert where.startswith(os.path.abspath(pythonpath)), where
+    return float(w), float(c), float(i), int(f)
 
 
 def peak_memory_mb(path: str):
@@ -206,6 +224,8 @@ def main(argv=None):
     ap.add_argument("--general-lines", type=int, default=100_000)
     ap.add_argument("--program", help="use this program instead of generating one")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--baseline", help="a directory holding an older orthopost package: its "
+                    "fresh-process read is measured too, alternating with this one")
     a = ap.parse_args(argv)
 
     from orthopost.gcode import interpret, read_program
@@ -231,18 +251,36 @@ def main(argv=None):
               f"median of {a.repeat} runs (peers: {a.peer_repeat})")
         base, jit, peak, traced = peak_memory_mb(path)  # first, from a still small process
         rows = []
+        med = statistics.median
 
-        # the two fast-path figures alternate, so that both see the same load
+        # fresh processes (the CLI's case): the page policies and the baseline alternate,
+        # so that a change of the shared machine's load hits them all
+        variants = [("orthopost read_program, fresh process", "-", None),
+                    ("  the same, numpy's huge-page advice", "numpy", None),
+                    ("  the same, MADV_HUGEPAGE mappings", "huge", None)]
+        if a.baseline:
+            fresh_process(path, "-", a.baseline)  # (its first run may compile its kernels)
+            variants.append(("  baseline: " + a.baseline, "-", a.baseline))
+        runs = {v: [] for v in variants}
+        for _ in range(a.repeat):
+            for v in variants:
+                runs[v].append(fresh_process(path, v[1], v[2]))
+        for v in variants:
+            r = runs[v]
+            note = (f"numba's start before it: {med(x[2] for x in r):.2f} s CPU (not counted); "
+                    f"{med(x[3] for x in r) / 1e3:.0f} k minor faults")
+            rows.append((v[0], med(x[0] for x in r), med(x[1] for x in r), n_lines, note))
+
+        # in this process: the two figures alternate, so that both see the same load
         reads, fasts = [], []
         for _ in range(a.repeat):
             reads.append(_median_time(lambda: read_program(path), 1))
             fasts.append(_median_time(lambda: try_fast(text, path), 1))
         tp = reads[-1][2]
-        med = statistics.median
-        rows.append(("orthopost read_program (fast path)", med(r[0] for r in reads),
+        rows.append(("read_program in-process, results kept", med(r[0] for r in reads),
                      med(r[1] for r in reads), n_lines,
-                     f"{len(tp)} segments, {len(tp.events)} events"))
-        rows.append(("orthopost try_fast (text in memory)", med(r[0] for r in fasts),
+                     f"{len(tp)} segments, {len(tp.events)} events; fresh pages each run"))
+        rows.append(("try_fast(text in memory), results kept", med(r[0] for r in fasts),
                      med(r[1] for r in fasts), n_lines, ""))
         del reads, fasts, tp
         # memory reused: each result dropped before the next run (glibc recycles the pages)
@@ -255,13 +293,10 @@ def main(argv=None):
                 single.append(_median_time(lambda: len(read_program(path)), 1))
             finally:
                 _fast_lex.THREADS = min(2, os.cpu_count() or 1)
-        rows.append(("orthopost read_program, memory reused", med(r[0] for r in warm),
+        rows.append(("read_program in-process, memory reused", med(r[0] for r in warm),
                      med(r[1] for r in warm), n_lines, "each result dropped before the next"))
         rows.append(("  the same, tokenizer on one thread", med(r[0] for r in single),
                      med(r[1] for r in single), n_lines, "(the hash thread still runs)"))
-        f_wall, f_cpu, f_init = fresh_process(path, a.repeat)
-        rows.append(("orthopost read_program, fresh process", f_wall, f_cpu, n_lines,
-                     f"numba's first dispatch before it: {f_init:.2f} s CPU (not counted)"))
         if not a.program:  # the same program with a tool-change header (CAM style)
             from orthopost.gcode import GcodeOptions
             gen = _gen_module()
@@ -277,7 +312,7 @@ def main(argv=None):
             why_h = explain(text_h, opts_h)
             del text_h
             t_h, c_h, tp_h = _median_time(lambda: read_program(path_h, opts_h), a.repeat)
-            rows.append(("orthopost read_program, T1 M6 header", t_h, c_h, n_h,
+            rows.append(("read_program in-process, T1 M6 header", t_h, c_h, n_h,
                          f"fast path: {why_h or 'taken'}; {len(tp_h)} segments, "
                          f"tools {sorted(set(tp_h.tool.tolist()))}"))
             del tp_h
@@ -316,7 +351,8 @@ def main(argv=None):
         print()
         print(f"peak memory of a fresh process (VmHWM): {peak:.0f} MB after reading the program, "
               f"{base:.0f} MB after the imports alone, {jit:.0f} MB once numba has started; "
-              f"tracemalloc peak of the read: {traced:.0f} MB")
+              f"tracemalloc peak of the read: {traced:.0f} MB (numpy's own arrays and Python "
+              f"objects: the large arrays in mappings of their own are not traced)")
     finally:
         shutil.rmtree(scratch, ignore_errors=True)
 
