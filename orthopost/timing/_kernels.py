@@ -225,16 +225,6 @@ def sample_bounds_range(lo, hi, a, b, rho, ds, v_max, a_max, at, chords, discret
 
 
 @kernel
-def step_bounds_ranges(starts, ends, x_hat, t_alpha, t_beta, at, l_alpha, l_beta, has_step,
-                       s_alpha, s_beta, acc, dec):
-    """:func:`step_bounds_range` of the steps ``starts[r] .. ends[r]-1`` of every range
-    ``r`` (sorted, disjoint)."""
-    for r in range(starts.shape[0]):
-        step_bounds_range(starts[r], ends[r], x_hat, t_alpha, t_beta, at, l_alpha, l_beta,
-                          has_step, s_alpha, s_beta, acc, dec)
-
-
-@kernel
 def step_bounds_range(lo, hi, x_hat, t_alpha, t_beta, at, l_alpha, l_beta, has_step,
                       s_alpha, s_beta, acc, dec):
     """Acceleration / deceleration bounds (mm/s²) of steps ``lo .. hi-1`` at the estimate
@@ -380,23 +370,11 @@ def _lazy_bounds(lo, hi, x_hat, a, b, rho, ds, a_max, s_at, s_amax, st_at, st_am
 
 
 @kernel
-def lazy_bounds_ranges(starts, ends, x_hat, a, b, rho, ds, a_max, s_at, s_amax, st_at,
-                       st_amax, has_step, at, l_alpha, l_beta, acc, dec):
-    """:func:`step_bounds_range` with the terms derived on the way, as :func:`terms_range`
-    would store them (same arithmetic), instead of read: bounds (mm/s²) of the steps
-    ``starts[r] .. ends[r]-1`` of every range ``r`` (sorted, disjoint) at the estimate
-    ``x_hat`` (n,) into ``acc``, ``dec``."""
-    q = a.shape[0]
-    nj = at.shape[0]
-    for r in range(starts.shape[0]):
-        _lazy_bounds(starts[r], ends[r], x_hat, a, b, rho, ds, a_max, s_at, s_amax, st_at,
-                     st_amax, has_step, at, l_alpha, l_beta, acc, dec, q, nj)
-
-
-@kernel
 def lazy_bounds_range(lo, hi, x_hat, a, b, rho, ds, a_max, s_at, s_amax, st_at, st_amax,
                       has_step, at, l_alpha, l_beta, acc, dec):
-    """:func:`lazy_bounds_ranges` of the one range ``lo .. hi-1``."""
+    """:func:`step_bounds_range` with the terms derived on the way, as :func:`terms_range`
+    would store them (same arithmetic), instead of read: bounds (mm/s²) of the steps
+    ``lo .. hi-1`` at the estimate ``x_hat`` (n,) into ``acc``, ``dec``."""
     _lazy_bounds(lo, hi, x_hat, a, b, rho, ds, a_max, s_at, s_amax, st_at, st_amax, has_step,
                  at, l_alpha, l_beta, acc, dec, a.shape[0], at.shape[0])
 
@@ -501,9 +479,11 @@ def step_times_range(lo, hi, ds, x, acc, dec, free, dt):
 
 
 @kernel
-def merge(take, stop, dst_x, dst_h, dst_t, src_x, src_h, src_t):
-    """Copy the ``src`` iterate (x, x_hat (n,), dt (n-1,)) into ``dst`` on the
-    stretches where ``take`` (per stretch)."""
+def merge(take, stop, dst, src):
+    """Copy the ``src`` iterate (a (r, n) block: x, x_hat (n,), then rows whose first n-1
+    entries are per step: dt, acc, dec) into ``dst`` on the stretches where ``take``
+    (per stretch)."""
+    r = src.shape[0]
     n = stop.shape[0]
     before = 1 if stop[0] else 0
     for k in range(n):
@@ -511,10 +491,11 @@ def merge(take, stop, dst_x, dst_h, dst_t, src_x, src_h, src_t):
             before += 1
         reg = max(before - 1, 0) if k else 0
         if take[reg]:
-            dst_x[k] = src_x[k]
-            dst_h[k] = src_h[k]
+            dst[0, k] = src[0, k]
+            dst[1, k] = src[1, k]
             if k < n - 1:
-                dst_t[k] = src_t[k]
+                for i in range(2, r):
+                    dst[i, k] = src[i, k]
 
 
 @kernel
@@ -744,33 +725,6 @@ def steady_low(seg, vel, vel_axis, curv, curv_axis, vel_code, acc_code, low, cod
             best, bk = c, k
         elif c < best:
             best, bk = c, k
-
-
-@kernel
-def region_steps(take, stop):
-    """Step ranges (starts, ends) (r,) int64 of the runs of stretches where ``take``
-    (per stretch; a stop sample ``stop`` (n,) starts one, as in :func:`merge`)."""
-    n = stop.shape[0]
-    starts = np.empty(n, dtype=np.int64)
-    ends = np.empty(n, dtype=np.int64)
-    m = 0
-    on = False
-    before = 1 if stop[0] else 0
-    for k in range(n - 1):
-        if k and stop[k]:
-            before += 1
-        reg = max(before - 1, 0) if k else 0
-        if take[reg] and not on:
-            starts[m] = k
-            on = True
-        elif not take[reg] and on:
-            ends[m] = k
-            m += 1
-            on = False
-    if on:
-        ends[m] = n - 1
-        m += 1
-    return starts[:m].copy(), ends[:m].copy()
 
 
 # -- junctions (timing/corners.py, laws._problem): one pass over the J junctions ----------

@@ -122,11 +122,11 @@ iterate is four loops over the samples: the estimate; every step's bounds
 (on both cores: each step is independent), with the acceleration terms derived
 from ``rho'``, ``rho''`` and the chords on the way instead of read from stored
 rows (:class:`~orthopost.timing.constraints.LazyTerms`); ``G`` forward and the
-backward pass; the forward pass with the step times and the stretch sums.  Only
-``x``, ``x_hat`` and ``dt`` of an iterate are full length (one (3, n) block;
-``G`` lives in ``x`` and the backward result in ``dt`` until they are
-replaced), and the step bounds are shared: those of the result are evaluated
-again at its estimate on the stretches it took from an earlier iterate.
+backward pass; the forward pass with the step times and the stretch sums.  An
+iterate's full-length arrays are one (5, n) block: ``x``, ``x_hat``, ``dt`` and its
+step bounds ``acc``, ``dec`` (``G`` lives in ``x`` and the backward result in ``dt``
+until they are replaced); the best stretches are copied with their bounds, so no
+bound is evaluated twice at the same estimate.
 
 Units: mm, s; ``*_sqr`` is mm²/s²; accelerations mm/s².
 """
@@ -286,20 +286,10 @@ class _Bounds:
         else:
             self.s_alpha, self.s_beta = self.t_alpha, self.t_beta  # not read
 
-    def into(self, x_hat, acc, dec, ranges=None):
-        """Bounds (n-1,) mm/s² of every step at ``x_hat`` (n,) into ``acc``, ``dec``;
-        only of the step ranges ``ranges`` = (starts, ends) if given."""
+    def into(self, x_hat, acc, dec):
+        """Bounds (n-1,) mm/s² of every step at ``x_hat`` (n,) into ``acc``, ``dec``."""
         from . import _kernels as K
 
-        if ranges is not None and self.lazy is not None:
-            K.lazy_bounds_ranges(*ranges, x_hat, *self.lazy, self.at, self.l_alpha,
-                                 self.l_beta, acc, dec)
-            return
-        if ranges is not None:
-            K.step_bounds_ranges(*ranges, x_hat, self.t_alpha, self.t_beta, self.at,
-                                 self.l_alpha, self.l_beta, self.has_step, self.s_alpha,
-                                 self.s_beta, acc, dec)
-            return
         if self.lazy is not None:
             K.split(K.lazy_bounds_range, len(acc), x_hat, *self.lazy, self.at, self.l_alpha,
                     self.l_beta, acc, dec)
@@ -334,14 +324,16 @@ def step_times(ds, x, acc, dec, free_sqr) -> np.ndarray:
 
 
 class _Iterate:
-    """The full-length arrays of one iterate: rows of one (3, n) block (``x``,
-    ``x_hat``, and ``dt`` in the third row, which holds the passes' backward result
-    until the step times replace it).  The step bounds are shared (:func:`solve`)."""
+    """The full-length arrays of one iterate: rows of one (5, n) block (``x``,
+    ``x_hat``, ``dt`` in the third row, which holds the passes' backward result
+    until the step times replace it, and the step bounds ``acc``, ``dec`` it was planned
+    with, so that the best stretches keep their own bounds and none is evaluated again)."""
 
     def __init__(self, n):
-        self.block = empty((3, n))
-        self.x, self.x_hat, self.dt_buf = self.block
+        self.block = empty((5, n))
+        self.x, self.x_hat, self.dt_buf = self.block[:3]
         self.dt = self.dt_buf[:n - 1]
+        self.acc, self.dec = self.block[3, :n - 1], self.block[4, :n - 1]
 
 
 def solve(problem: Problem, iterations: int = ITERATIONS) -> Profile:
@@ -352,10 +344,8 @@ def solve(problem: Problem, iterations: int = ITERATIONS) -> Profile:
     respects every bound.  Each iterate is a few compiled loops over the
     samples (``timing._kernels``).
 
-    The step bounds of an iterate are not kept: those of the result are
-    evaluated again at its estimate when they are not the last iterate's (the
-    estimate is 0 at every stop in every iterate, so each step's bounds come
-    from one iterate, as its other results do).
+    Each iterate keeps its step bounds beside its profile (:class:`_Iterate`): the
+    result's bounds are those its stretches were planned with.
     """
     from . import _kernels as K
 
@@ -373,21 +363,19 @@ def solve(problem: Problem, iterations: int = ITERATIONS) -> Profile:
     n_regions = max(int(np.count_nonzero(stop[1:])) + 1, 1)  # a stop starts a stretch
     best_time = np.full(n_regions, np.inf)
     bounds = _Bounds(problem, n)
-    acc, dec = empty(n - 1), empty(n - 1)
     best = _Iterate(n)
     cur = best
     spare = None
     done = 0
     prev_x = None
-    old = None  # stretches (bool) whose best is not the last iterate's (bounds again)
     for it in range(max(int(iterations), 1)):
         # the estimate, its caps' largest value, and every step's bounds
         x_hat = cur.x_hat
         cap_max = K.estimate(top, top if prev_x is None else prev_x, RELAX, prev_x is None, x_hat)
-        bounds.into(x_hat, acc, dec)
+        bounds.into(x_hat, cur.acc, cur.dec)
         # the passes, each step timed and summed per stretch as soon as its ends are final
         t_region = np.zeros(n_regions)
-        K.passes(ds, top, x_hat, float(cap_max), acc, dec, free, stop, True, cur.x,
+        K.passes(ds, top, x_hat, float(cap_max), cur.acc, cur.dec, free, stop, True, cur.x,
                  cur.dt_buf, cur.dt, t_region)
         t_region = np.where(np.isfinite(t_region), t_region, np.inf)  # a stretch that cannot move
         better = t_region < best_time
@@ -396,14 +384,12 @@ def solve(problem: Problem, iterations: int = ITERATIONS) -> Profile:
         best_time = np.minimum(best_time, t_region)
         last = it + 1 >= max(int(iterations), 1) or (
             it and not gain > ITERATION_RTOL * float(best_time.sum()))
-        if cur is not best:
-            old = ~better
-            if better.any():
-                if last:  # cur.x is not needed any more: merge into cur and keep it
-                    _merge(cur, best, ~better, stop)
-                    best, cur = cur, best
-                else:
-                    _merge(best, cur, better, stop)
+        if cur is not best and better.any():
+            if last:  # cur.x is not needed any more: merge into cur and keep it
+                _merge(cur, best, ~better, stop)
+                best, cur = cur, best
+            else:
+                _merge(best, cur, better, stop)
         if last:
             break  # nothing left to gain: the estimate no longer holds anything back
         prev_x = cur.x
@@ -413,10 +399,8 @@ def solve(problem: Problem, iterations: int = ITERATIONS) -> Profile:
             # the next estimate is computed from cur.x into cur.x_hat before cur.x
             # is overwritten, so one spare iterate suffices
             cur = spare
-    if old is not None and old.any():
-        bounds.into(best.x_hat, acc, dec, ranges=K.region_steps(old, stop))
-    dead = cur.block if cur is not best else None
-    return Profile(x=best.x, x_hat=best.x_hat, acc=acc, dec=dec, dt=best.dt,
+    dead = cur.block[:3] if cur is not best else None
+    return Profile(x=best.x, x_hat=best.x_hat, acc=best.acc, dec=best.dec, dt=best.dt,
                    time=float(best.dt.sum()), iterations=done, spare=dead)
 
 
@@ -426,4 +410,4 @@ def _merge(dst: _Iterate, src: _Iterate, take, stop):
 
     if not take.any():
         return
-    K.merge(take, stop, dst.x, dst.x_hat, dst.dt_buf, src.x, src.x_hat, src.dt_buf)
+    K.merge(take, stop, dst.block, src.block)
