@@ -124,7 +124,12 @@ def gcodeparser_run(text: str):
     return sum(1 for _ in parse_gcode_lines(text, include_comments=False))
 
 
-_MEM_SNIPPET = """
+#: The small program each fresh process reads first, so that numba's start (loading every
+#: cached kernel the big read uses: moves, an arc, more than one segment) is measured apart.
+_WARM = "G0 X1\\nG1 X2 F100\\nG2 X3 I0.5\\nM2\\n"
+
+_MEM_SNIPPET = f"""
+WARM = "{_WARM}"
 import sys, tracemalloc
 def hwm():
     with open("/proc/self/status") as f:
@@ -134,7 +139,7 @@ def hwm():
 from orthopost.gcode import read_program
 from orthopost.gcode.fast import try_fast
 base = hwm()
-assert try_fast("G0 X1\\nM2\\n") is not None  # numba started, its kernels loaded
+assert try_fast(WARM) is not None  # numba started, its kernels loaded
 jit = hwm()
 tracemalloc.start()
 tp = read_program(sys.argv[1])
@@ -145,7 +150,8 @@ print(base, jit, hwm(), traced)
 """
 
 
-_FRESH_SNIPPET = """
+_FRESH_SNIPPET = f"""
+WARM = "{_WARM}"
 import sys, time, resource
 from orthopost.gcode import read_program
 from orthopost.gcode.fast import try_fast
@@ -156,7 +162,7 @@ def usage():
     r = resource.getrusage(resource.RUSAGE_SELF)
     return r.ru_utime + r.ru_stime, r.ru_minflt
 c, _f = usage()
-assert try_fast("G0 X1\\nM2\\n") is not None  # numba's one-time start (cached kernels)
+assert try_fast(WARM) is not None  # numba's one-time start (cached kernels)
 init = usage()[0] - c
 (c, f), t = usage(), time.perf_counter()
 tp = read_program(sys.argv[1])
@@ -170,7 +176,7 @@ print(wall, c1 - c, init, f1 - f, len(tp), orthopost.__file__)
 def fresh_process(path: str, policy: str = "-", pythonpath: str | None = None):
     """(wall s, CPU s, CPU s of numba's start, minor faults) of one read in a new process.
 
-    The process first reads a two-line program, so that numba's one-time start
+    The process first reads a small program (:data:`_WARM`), so that numba's one-time start
     (loading the cached kernels) is measured apart; the read of ``path`` then
     first-touches all its memory, as the CLI's does.  ``policy`` : the
     ``_pages.POLICY`` to use ("-": the default); ``pythonpath`` : a directory
