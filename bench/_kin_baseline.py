@@ -1,7 +1,7 @@
 """densify and the kinematics stage as they were at a given commit, importable beside today's.
 
-``load(commit)`` reads ``orthopost/densify.py`` and ``orthopost/kinematics/*.py``
-of that commit with ``git show`` into a temporary package (imports of the rest
+``load(commit)`` reads ``orthopost/densify.py`` (and ``orthopost/_densify_kernels.py``
+where the commit has it) and ``orthopost/kinematics/*.py`` of that commit with ``git show`` into a temporary package (imports of the rest
 of orthopost pointed at today's package) and returns ``(densify_module,
 kinematics_package)``.  For same-run before/after ratios in
 bench/bench_kinematics.py only; nothing in orthopost imports it.
@@ -40,11 +40,16 @@ def load(commit: str = BASELINE):
         pkg = os.path.join(folder, name)
         os.makedirs(os.path.join(pkg, "kinematics"))
         open(os.path.join(pkg, "__init__.py"), "w").close()
-        src = _show(commit, "orthopost/densify.py")
-        src = re.sub(r"^from \. import ", "from orthopost import ", src, flags=re.M)
-        src = re.sub(r"^from \.(\w)", r"from orthopost.\1", src, flags=re.M)
-        with open(os.path.join(pkg, "densify.py"), "w") as f:
-            f.write(src)
+        # densify and, from the compiled ones on, its kernel module (imported as ._densify_kernels)
+        for fn in ("densify.py", "_densify_kernels.py"):
+            if fn != "densify.py" and fn not in _files(commit, "orthopost"):
+                continue
+            src = _show(commit, f"orthopost/{fn}")
+            src = re.sub(r"^from \. import ", "from orthopost import ", src, flags=re.M)
+            src = re.sub(r"^from \.(?!_densify_kernels)(\w)", r"from orthopost.\1", src,
+                         flags=re.M)
+            with open(os.path.join(pkg, fn), "w") as f:
+                f.write(src)
         for fn in _files(commit, "orthopost/kinematics"):
             src = _show(commit, f"orthopost/kinematics/{fn}")
             src = re.sub(r"^(\s*)from \.\.(\w)", r"\1from orthopost.\2", src, flags=re.M)

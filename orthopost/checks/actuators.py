@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from .. import tolerances
-from .base import axis_of, diagnose
+from .base import axis_of, diagnose_runs, screen_buffers
 
 __all__ = ["check_actuators"]
 
@@ -31,20 +31,19 @@ def check_actuators(ctx, quantity: str) -> list | None:
     code, attr, lim_attr, unit = _KIND[quantity]
     rate = getattr(plan, attr)  # (n, 3), its magnitude is what counts
     limit = np.ascontiguousarray(getattr(m, lim_attr), dtype=np.float64)  # (3,)
-    n = len(rate)
-    util = np.empty(n)  # worst |rate_i| / limit_i per sample (a compiled pass)
-    flags = np.empty((1, n), dtype=bool)
-    utilisation_screen(rate, limit, ctx.joints.reachable, 1.0 + tolerances.LIMIT_RTOL, util,
-                       flags)
+    # one compiled pass: where flagged the worst |rate_i| / limit_i, and the runs
+    runs, values, count = screen_buffers(1)
+    utilisation_screen(rate, limit, ctx.joints.reachable, ctx.samples.segment,
+                       1.0 + tolerances.LIMIT_RTOL, runs, values, count)
     axis = axis_of(lambda w: np.abs(rate[w]) / limit)
 
-    def describe(w):
+    def describe(w, util_w):
         i = axis[w]
         seg = int(ctx.samples.segment[w])
         feed = ctx.toolpath.feed[seg]
         at = f" at F{feed:g}" if np.isfinite(feed) else ""
         value = abs(rate[w, i])
         return (f"actuator {i + 1} {quantity} {value:.1f} {unit}{at} exceeds its limit "
-                f"{limit[i]:g} {unit} ({util[w] * 100:.0f} %)", value, limit[i], unit)
+                f"{limit[i]:g} {unit} ({util_w * 100:.0f} %)", value, limit[i], unit)
 
-    return diagnose(ctx, code, flags[0], util, describe)
+    return diagnose_runs(ctx, code, runs[0], values[0], count[0], describe)

@@ -9,7 +9,8 @@ import numpy as np
 from ..diagnostics import Diagnostic, Severity, make
 from .._runs import MAX_RUNS, runs
 
-__all__ = ["CheckContext", "CheckResult", "per_axis", "axis_of", "diagnose"]
+__all__ = ["CheckContext", "CheckResult", "axis_of", "screen_buffers", "diagnose_runs",
+           "diagnose"]
 
 
 @dataclass(frozen=True)
@@ -70,19 +71,6 @@ def axis_of(row) -> _LazyAxis:
     return _LazyAxis(row)
 
 
-def per_axis(badness3: np.ndarray):
-    """Reduce (n, 3) per-actuator badness to (n,) worst badness and its actuator (0..2).
-
-    NaN counts as "no violation" (unreachable samples are the reach check's business).
-    Returns ``(worst, axis)``; ``axis[w]`` is evaluated on demand for one sample.
-    """
-    b = badness3
-    with np.errstate(invalid="ignore"):
-        worst = np.fmax(np.fmax(b[:, 0], b[:, 1]), b[:, 2])  # fmax ignores NaN
-    worst[np.isnan(worst)] = -np.inf
-    return worst, _LazyAxis(badness3)
-
-
 def diagnose(ctx: CheckContext, code: str, mask, badness, describe) -> list[Diagnostic]:
     """One diagnostic per run of ``mask`` (see :func:`orthopost._runs.runs`).
 
@@ -102,4 +90,35 @@ def diagnose(ctx: CheckContext, code: str, mask, badness, describe) -> list[Diag
         out.append(make(code, message, file=tp.source.path, line=int(tp.line[seg]),
                         column=int(tp.column[seg]), first_sample=int(f), worst_sample=int(w),
                         last_sample=int(l), value=float(value), limit=float(limit), unit=unit))
+    return out
+
+
+def screen_buffers(q: int):
+    """``(runs, values, count)`` for a compiled screen of ``q`` codes (checks/_kernels.py):
+    room for the first ``MAX_RUNS`` runs of each code, which is all a check lists."""
+    return (np.empty((q, 3, MAX_RUNS), dtype=np.int64), np.empty((q, MAX_RUNS)),
+            np.empty(q, dtype=np.int64))
+
+
+def diagnose_runs(ctx: CheckContext, code: str, runs, values, count, describe) -> list[Diagnostic]:
+    """One diagnostic per run a compiled screen found, as :func:`diagnose` makes them.
+
+    runs : (3, cap) int64, first, last and worst sample of the first runs; values : (cap,)
+    the badness at each worst sample; count : how many runs in all.
+    ``describe(worst_sample, badness) -> (message, value, limit, unit)``; past
+    ``MAX_RUNS`` runs the last one listed says how many more there are.
+    """
+    tp, smp = ctx.toolpath, ctx.samples
+    total = int(count)
+    out = []
+    for k in range(min(total, MAX_RUNS, runs.shape[1])):
+        f, l, w = (int(v) for v in runs[:, k])
+        seg = int(smp.segment[w])
+        message, value, limit, unit = describe(w, float(values[k]))
+        out.append(make(code, message, file=tp.source.path, line=int(tp.line[seg]),
+                        column=int(tp.column[seg]), first_sample=f, worst_sample=w,
+                        last_sample=l, value=float(value), limit=float(limit), unit=unit))
+    if total > MAX_RUNS:
+        out[-1] = out[-1].with_(message=out[-1].message
+                                + f" ({total - MAX_RUNS} more such places not listed)")
     return out
