@@ -380,18 +380,20 @@ def lazy_bounds_range(lo, hi, x_hat, a, b, rho, ds, a_max, s_at, s_amax, st_at, 
 
 
 @kernel
-def estimate(top, prev_x, relax, first, x_hat):
-    """The estimate (n,) mm²/s² into ``x_hat``: ``top`` if ``first``, else
-    ``prev_x + relax (top - prev_x)``; returns the largest of ``min(top, x_hat)``."""
-    n = top.shape[0]
+def estimate_range(lo, hi, top, prev_x, relax, first, x_hat):
+    """The estimate on samples ``lo .. hi-1`` (of (n,) mm²/s²) into ``x_hat``: ``top`` if
+    ``first``, else ``prev_x + relax (top - prev_x)``; returns the largest of
+    ``min(top, x_hat)`` there (if ``first``: of ``top``, NaN if one is NaN; else NaN is
+    never the largest and the result is at least 0).  The largest of the ranges' results
+    is that of the whole (a maximum does not depend on the order)."""
     cap_max = 0.0
     if first:
-        cap_max = top[0]
-        for k in range(n):
+        cap_max = top[lo]
+        for k in range(lo, hi):
             x_hat[k] = top[k]
             cap_max = _maximum(cap_max, top[k])
         return cap_max
-    for k in range(n):
+    for k in range(lo, hi):
         h = (top[k] - prev_x[k]) * relax
         h = h + prev_x[k]
         x_hat[k] = h

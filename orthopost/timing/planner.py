@@ -118,8 +118,8 @@ Each pass is one compiled loop (:mod:`orthopost.timing._kernels`, numba): the
 cumulative sums and minima of (2) and (3) are the sequential recurrences, in
 order, so the result is the same to the last bit as the numpy ``cumsum`` /
 ``minimum.accumulate`` form they replaced (tests/timing/test_kernels.py).  An
-iterate is four loops over the samples: the estimate; every step's bounds
-(on both cores: each step is independent), with the acceleration terms derived
+iterate is four loops over the samples: the estimate and every step's bounds
+(on both cores: each sample and step is independent), with the acceleration terms derived
 from ``rho'``, ``rho''`` and the chords on the way instead of read from stored
 rows (:class:`~orthopost.timing.constraints.LazyTerms`); ``G`` forward and the
 backward pass; the forward pass with the step times and the stretch sums.  An
@@ -371,7 +371,9 @@ def solve(problem: Problem, iterations: int = ITERATIONS) -> Profile:
     for it in range(max(int(iterations), 1)):
         # the estimate, its caps' largest value, and every step's bounds
         x_hat = cur.x_hat
-        cap_max = K.estimate(top, top if prev_x is None else prev_x, RELAX, prev_x is None, x_hat)
+        parts = K.split(K.estimate_range, n, top, top if prev_x is None else prev_x, RELAX,
+                        prev_x is None, x_hat)
+        cap_max = np.max(parts)  # (NaN propagates, as within a range)
         bounds.into(x_hat, cur.acc, cur.dec)
         # the passes, each step timed and summed per stretch as soon as its ends are final
         t_region = np.zeros(n_regions)
