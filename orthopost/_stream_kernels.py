@@ -34,26 +34,35 @@ def rate_peaks(rho, dt, out):
 
     ``v_k = (rho[k+1] - rho[k]) / dt_k``; ``a_k = (v_k - v_{k-1}) / (0.5 (dt_{k-1} + dt_k))``
     at samples 1 .. n-2 (0 at the ends); ``j_k = (a_{k+1} - a_k) / ((dt_{k-1} + dt_k +
-    dt_{k+1}) / 3)`` on steps 1 .. n-3 (0 on the first and last).
+    dt_{k+1}) / 3)`` on steps 1 .. n-3 (0 on the first and last).  One pass over the steps
+    for the three actuators together (each step's denominators formed once, three
+    independent chains of divisions in flight).
     """
     n = rho.shape[0]
-    for i in range(3):
-        pv = np.nan
-        pa = 0.0  # the zero accelerations (jerks) at the ends take part
-        pj = 0.0
-        v_prev = 0.0
-        a_prev = 0.0
-        for k in range(n - 1):
-            v = (rho[k + 1, i] - rho[k, i]) / dt[k]
-            pv = _fmax(pv, abs(v))
-            if k >= 1:
-                a = (v - v_prev) / (0.5 * (dt[k - 1] + dt[k]))  # at sample k
-                pa = _fmax(pa, abs(a))
-                if k >= 2:  # jerk on step k - 1, from the accelerations at k - 1 and k
-                    j = (a - a_prev) / (((dt[k - 2] + dt[k - 1]) + dt[k]) / 3.0)
-                    pj = _fmax(pj, abs(j))
-                a_prev = a
-            v_prev = v
-        out[0, i] = pv
-        out[1, i] = pa
-        out[2, i] = pj
+    nan = np.nan
+    pv0 = pv1 = pv2 = nan
+    pa0 = pa1 = pa2 = 0.0  # the zero accelerations (jerks) at the ends take part
+    pj0 = pj1 = pj2 = 0.0
+    v0 = v1 = v2 = 0.0
+    a0 = a1 = a2 = 0.0
+    r0, r1, r2 = rho[0, 0], rho[0, 1], rho[0, 2]
+    for k in range(n - 1):
+        s0, s1, s2 = rho[k + 1, 0], rho[k + 1, 1], rho[k + 1, 2]
+        d = dt[k]
+        w0, w1, w2 = (s0 - r0) / d, (s1 - r1) / d, (s2 - r2) / d
+        pv0, pv1, pv2 = _fmax(pv0, abs(w0)), _fmax(pv1, abs(w1)), _fmax(pv2, abs(w2))
+        if k >= 1:
+            h = 0.5 * (dt[k - 1] + d)
+            b0, b1, b2 = (w0 - v0) / h, (w1 - v1) / h, (w2 - v2) / h  # at sample k
+            pa0, pa1, pa2 = _fmax(pa0, abs(b0)), _fmax(pa1, abs(b1)), _fmax(pa2, abs(b2))
+            if k >= 2:  # jerk on step k - 1, from the accelerations at k - 1 and k
+                g = ((dt[k - 2] + dt[k - 1]) + d) / 3.0
+                pj0 = _fmax(pj0, abs((b0 - a0) / g))
+                pj1 = _fmax(pj1, abs((b1 - a1) / g))
+                pj2 = _fmax(pj2, abs((b2 - a2) / g))
+            a0, a1, a2 = b0, b1, b2
+        v0, v1, v2 = w0, w1, w2
+        r0, r1, r2 = s0, s1, s2
+    out[0, 0], out[0, 1], out[0, 2] = pv0, pv1, pv2
+    out[1, 0], out[1, 1], out[1, 2] = pa0, pa1, pa2
+    out[2, 0], out[2, 1], out[2, 2] = pj0, pj1, pj2
