@@ -64,3 +64,12 @@ def whole_file_peak_probe(path, bo):
 def pid_probe(path, bo):
     """Which worker process ran the file."""
     return {"file": path, "verdict": "pass", "pid": os.getpid()}
+
+
+def whole_read_peak_probe(path, bo):
+    """The control of the interpreter's share: the file streamed as before it was read in
+    pieces (interpreted whole, ``_stream_run.PIECE_BYTES = 0``), then the peak RSS."""
+    import orthopost._stream_run as sr
+
+    sr.PIECE_BYTES = 0
+    return peak_probe(path, bo)

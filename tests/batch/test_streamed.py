@@ -14,7 +14,8 @@ from click.testing import CliRunner
 from orthopost.batch import THREAD_VARS, BatchOptions, run_batch
 from orthopost.cli import main
 from orthopost.pipeline import Options
-from tests.batch.faults import peak_probe, pid_probe, threads_probe, whole_file_peak_probe
+from tests.batch.faults import (peak_probe, pid_probe, threads_probe, whole_file_peak_probe,
+                                whole_read_peak_probe)
 from tests.conftest import SAMPLES, gen_hsm
 
 #: a gen_hsm program this long at --max-step 0.02 has ~300 k samples: two chunks of the
@@ -174,7 +175,8 @@ def test_dask_tasks_run_numba_on_one_thread(tmp_path):
     assert [r["numba"] for r in reports] == [1, 1, 1, 1], reports
 
 
-def _worker_peak(tmp_path, lines: int, runner, post: bool = False) -> tuple[int, float]:
+def _worker_peak(tmp_path, lines: int, runner, post: bool = False,
+                 max_step: float = 0.02) -> tuple[int, float]:
     """(samples, peak RSS MB) of a fresh batch worker on one gen_hsm program of ``lines``."""
     src = tmp_path / f"hsm-{lines}.ngc"
     if not src.exists():
@@ -184,9 +186,11 @@ def _worker_peak(tmp_path, lines: int, runner, post: bool = False) -> tuple[int,
         post_dir = str(tmp_path / f"post-{lines}")
         os.makedirs(post_dir, exist_ok=True)
     bo = BatchOptions(jobs=1, runner=runner, post_dir=post_dir,
-                      options=Options(max_step=0.02, chunk_samples=20_000))
+                      options=Options(max_step=max_step, chunk_samples=20_000))
     (rep,) = run_batch([str(src)], bo)
-    assert rep["verdict"] == "pass", [d for d in rep["diagnostics"] if d["severity"] == "error"]
+    assert rep["verdict"] in ("pass", "fail"), rep["diagnostics"][:3]
+    if max_step == 0.02:
+        assert rep["verdict"] == "pass", [d for d in rep["diagnostics"] if d["severity"] == "error"]
     if post:
         assert rep["post"] and os.path.getsize(rep["post"]) > 0
     return rep["samples"], rep["peak_mb"]
@@ -207,3 +211,19 @@ def test_worker_peak_memory_does_not_grow_with_the_file(tmp_path):
     _, post1 = _worker_peak(tmp_path, 3_000, peak_probe, post=True)
     _, post4 = _worker_peak(tmp_path, 12_000, peak_probe, post=True)
     assert post4 < 1.25 * post1, (post1, post4)
+
+
+@pytest.mark.slow
+def test_worker_peak_memory_does_not_grow_with_the_interpreter(tmp_path):
+    """At a coarse step (~5 samples per move) the interpreter's output weighs: a worker
+    reading its program in pieces peaks within 25 % on a 4x longer program (400 k lines),
+    while the same streamed check with the program interpreted whole first (the control,
+    as before the pieces) grows with the Toolpath and what the interpreter leaves resident.
+    (Posting adds the writers' bounded buffers: test_worker_peak_memory_does_not_grow_with_the_file.)"""
+    lines = (100_000, 400_000)
+    whole = [_worker_peak(tmp_path, n, whole_read_peak_probe, max_step=4.0) for n in lines]
+    assert whole[1][0] > 3.5 * whole[0][0]  # the programs really are N and ~4N samples
+    assert whole[1][1] > 1.25 * whole[0][1], whole
+    check = [_worker_peak(tmp_path, n, peak_probe, max_step=4.0)[1] for n in lines]
+    assert check[1] < 1.25 * check[0], (check, whole)
+    assert check[1] < whole[1][1], (check, whole)
