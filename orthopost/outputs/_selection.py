@@ -115,7 +115,7 @@ def _base_candidates(result) -> _Candidates:
         step_mid=np.full(n, np.nan))
 
 
-def _onto_path(c: _Candidates, result, geom: PathGeometry) -> _Candidates:
+def _onto_path(c: _Candidates, result, geom: PathGeometry, length=None) -> _Candidates:
     """Put the start and every segment end exactly on the programmed path.
 
     Densify samples every segment with the formula of
@@ -131,7 +131,7 @@ def _onto_path(c: _Candidates, result, geom: PathGeometry) -> _Candidates:
     pick[0] = True
     idx = np.flatnonzero(pick)
     u = np.where(idx == 0, 0.0, c.u[idx])
-    pk = path_points(tp, m, c.seg[idx], u)[0]
+    pk = path_points(tp, m, c.seg[idx], u, length=length)[0]
     moved = np.linalg.norm(pk - np.asarray(result.joints.p_k, np.float64)[idx], axis=1) > 1e-12
     if not moved.any():
         return c
@@ -262,7 +262,7 @@ def _join_sides(old: _Side | None, new: _Side) -> _Side:
     return _Side(both, key[order])
 
 
-def _refine(c: _Candidates, result, geom, L, tol: float, rb: float):
+def _refine(c: _Candidates, result, geom, L, tol: float, rb: float, length=None):
     """Resample segments whose elementary steps leave the budget (analytic points).
 
     Small arcs are the usual case: densify spends the whole chord tolerance on
@@ -280,7 +280,7 @@ def _refine(c: _Candidates, result, geom, L, tol: float, rb: float):
     """
     tp, machine = result.toolpath, result.machine
     s0, ta0, td0, psi0 = c.s, c.t_arr, c.t_dep, c.psi  # (never written in place)
-    length = tp.length
+    length = tp.length if length is None else length
     nsteps = np.asarray(result.samples.seg_count, np.int64).copy()
     ba, bb, run_seg = _runs(c)
     run_of = np.full(len(tp), -1, np.int64)
@@ -320,7 +320,7 @@ def _refine(c: _Candidates, result, geom, L, tol: float, rb: float):
         lo = hi - 1
         w = np.clip((s - s0[lo]) / np.maximum(s0[hi] - s0[lo], 1e-300), 0.0, 1.0)
         tt = td0[lo] + w * (ta0[hi] - td0[lo])
-        pk = path_points(tp, machine, owner, u)[0]
+        pk = path_points(tp, machine, owner, u, length=length)[0]
         rho, _ = inverse(pk, L)
         new = _Candidates(sample=np.full(len(owner), -1), rho=rho, seg=owner, u=u, s=s,
                           t_arr=tt, t_dep=tt, psi=np.maximum(psi0[lo], psi0[hi]),
@@ -544,10 +544,13 @@ def select_points(result, chord_tolerance: float | None = None,
     geom = path_geometry(result.toolpath, machine) if geometry is None else geometry
     cand = _base_candidates(result)
     diags: list[Diagnostic] = []
+    length = result.toolpath.length  # (m,) mm (a property: computed on each access)
     if len(cand.rho) >= 2:
-        cand = _onto_path(cand, result, geom)
+        cand = _onto_path(cand, result, geom, length)
     if start is not None and len(cand.rho):
-        rho = cand.rho.copy(order="F")  # (not the Result's own array; by columns)
+        rho = cand.rho  # (_onto_path's copy, or a copy: not the Result's own; by columns)
+        if np.shares_memory(rho, result.joints.rho):
+            rho = rho.copy(order="F")
         rho[0] = start
         cand = _Candidates(**{**{f: getattr(cand, f) for f in cand.__dataclass_fields__},
                               "rho": rho})
@@ -556,7 +559,7 @@ def select_points(result, chord_tolerance: float | None = None,
                          np.zeros(0), np.zeros(0), len(cand.rho), ())
     side, n_all = None, len(cand.rho)
     if budget_of(float(np.max(cand.psi))) > 0:  # else: precision too coarse, PT003 below
-        side, n_all = _refine(cand, result, geom, L, tol, rb)
+        side, n_all = _refine(cand, result, geom, L, tol, rb, length)
     # runs: one per moving segment, from the previous segment's end to its own end; the
     # refined segments' runs are apart (``side``), and the two sets are independent
     ba, bb, run_seg = _runs(cand)
@@ -573,32 +576,39 @@ def select_points(result, chord_tolerance: float | None = None,
                              lambda x, y: side.key[x] == side.key[y]) + (side.c,))
     # the blocks of both in segment (= path) order; the kept points: the start, then
     # every block's end
-    a, b, dev, bud, seg, src_of = [], [], [], [], [], []
-    for i, (pa, pb, pd, pu, pc) in enumerate(parts):
-        a.append(pa), b.append(pb), dev.append(pd), bud.append(pu)
-        seg.append(pc.seg[pb])
-        src_of.append(np.full(len(pb), i, np.int8))
-    seg = np.concatenate(seg)
-    order = np.argsort(seg, kind="stable")  # (two sorted runs: one merge)
-    seg = seg[order]
-    a, b, dev, bud, src_of = (np.concatenate(x)[order] for x in (a, b, dev, bud, src_of))
+    if len(parts) == 1:
+        a, b, dev, bud, _ = parts[0]
+        seg = cand.seg[b]
+        picks = [(slice(None), a, b)]
+    else:
+        seg = np.concatenate([pc.seg[pb] for _, pb, _, _, pc in parts])
+        order = np.argsort(seg, kind="stable")  # (two sorted runs: one merge)
+        seg = seg[order]
+        src_of = np.repeat(np.arange(len(parts), dtype=np.int8),
+                           [len(pb) for _, pb, *_ in parts])[order]
+        a, b, dev, bud = (np.concatenate([p[i] for p in parts])[order] for i in range(4))
+        picks = [(w, a[w], b[w]) for w in (np.flatnonzero(src_of == i) for i in range(len(parts)))]
 
-    def gather(field):
-        """``field`` of the start, then of every block's end; and of every block's start."""
-        arrays = [getattr(pc, field) for *_, pc in parts]
-        ends = np.empty((len(b) + 1, *arrays[0].shape[1:]), arrays[0].dtype)
-        ends[0] = arrays[0][0]
-        starts = np.empty((len(b), *arrays[0].shape[1:]), arrays[0].dtype)
-        for i, arr in enumerate(arrays):
-            w = np.flatnonzero(src_of == i)
-            ends[w + 1] = arr[b[w]]
-            starts[w] = arr[a[w]]
-        return ends, starts
+    def gather(field, at_starts=False):
+        """``field`` (1-D) of the start, then of every block's end (``at_starts``: of
+        every block's start)."""
+        arrays = [getattr(p[4], field) for p in parts]
+        out = np.empty(len(b) + (0 if at_starts else 1), arrays[0].dtype)
+        if not at_starts:
+            out[0] = arrays[0][0]
+        into = out if at_starts else out[1:]
+        for arr, (w, pa, pb) in zip(arrays, picks):
+            into[w] = arr[pa if at_starts else pb]
+        return out
 
-    sample, _ = gather("sample")
-    rho, _ = gather("rho")
-    t_arr, _ = gather("t_arr")
-    _, t_dep = gather("t_dep")
+    rho = np.empty((len(b) + 1, 3), order="F")  # (by columns, as the stages store it)
+    for j in range(3):
+        col = rho[:, j]
+        col[0] = cand.rho[0, j]
+        for p, (w, _, pb) in zip(parts, picks):
+            col[1:][w] = p[4].rho[pb, j]
+    sample, t_arr = gather("sample"), gather("t_arr")
+    t_dep = gather("t_dep", at_starts=True)
     dur = t_arr[1:] - t_dep
     sel_line = result.toolpath.line
     bad = np.flatnonzero(dev > bud)

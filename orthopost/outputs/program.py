@@ -421,10 +421,10 @@ class _Body:
         body, ends = _motion_bytes(cmd[1:], g0, 60.0 / np.maximum(sel.duration, 1e-9),
                                    post.axis_letters, self.p, self.xyz)
         n_body = len(ends)
-        # events and dwells at their points (sample index -> kept point index)
-        kept_of_sample = np.full(len(result.samples), -1, np.int64)
-        real = sel.sample >= 0
-        kept_of_sample[sel.sample[real]] = np.flatnonzero(real)
+        # events and dwells at their points (sample index -> kept point index: the kept
+        # samples' indices increase, refinement points (-1) between them)
+        real = np.flatnonzero(sel.sample >= 0)
+        real_samples = sel.sample[real]
         out: list[str] = []
         if first:
             self._emit(out, ["G21 G90 G93 G61"])
@@ -440,8 +440,13 @@ class _Body:
         else:
             self.n_samples += max(len(result.samples) - 1, 0)
         done = 0
-        for sample, _seg, _order, lines in _items(result, self.comments):
-            j = int(kept_of_sample[sample])  # always kept: events and dwells sit at segment ends
+        items = _items(result, self.comments)
+        at = np.fromiter((x[0] for x in items), np.int64, len(items))
+        pos = np.minimum(np.searchsorted(real_samples, at), max(len(real) - 1, 0))
+        kept = (real[pos] if len(real) else pos)
+        # always kept (events and dwells sit at segment ends); else (-1) where it is
+        kept = np.where(real_samples[pos] == at, kept, -1) if len(real) else kept - 1
+        for j, (_sample, _seg, _order, lines) in zip(kept.tolist(), items):
             if j > done:
                 self._emit_motion(out, body, ends, done, j)
                 done = j
@@ -714,7 +719,7 @@ class JointProgramWriter:
             with atomic_open(self.path, inputs=self.inputs) as f:
                 f.write(head)
                 with open(self._spool_path, "rb") as g:
-                    shutil.copyfileobj(g, f, 1 << 20)
+                    _copy_file(g, f)
                 f.write(tail)
         return ProgramSummary(self.path, written, body.n_motion, body.n_points, n, cycle,
                               maxdev, tol, tuple(diags), rep)
@@ -742,6 +747,28 @@ class JointProgramWriter:
         if exc_type is not None:
             self.abort()
         return False
+
+
+def _copy_file(src, dst) -> None:
+    """Append file ``src``'s bytes to ``dst`` (binary files): by ``os.sendfile``, in
+    the kernel, where the platform has it, else through a buffer."""
+    dst.flush()
+    size = os.fstat(src.fileno()).st_size
+    sent = 0
+    try:
+        while sent < size:
+            n = os.sendfile(dst.fileno(), src.fileno(), sent, size - sent)
+            if n <= 0:
+                break
+            sent += n
+    except (AttributeError, OSError):
+        pass
+    if sent < size:
+        src.seek(sent)
+        shutil.copyfileobj(src, dst, 1 << 20)
+        dst.flush()
+    else:
+        dst.seek(0, os.SEEK_END)  # (the file object's position follows the fd's)
 
 
 _REPLAY_THREAD = None

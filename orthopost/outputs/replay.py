@@ -301,7 +301,7 @@ def chord_distance(geom: PathGeometry, L: float, R: np.ndarray, a, b, lam, seg=N
                              np.asarray(hint, np.float64) if has else lam, has)
 
 
-def path_points(toolpath, machine, seg, u):
+def path_points(toolpath, machine, seg, u, *, length=None):
     """Analytic points of segments at parameters ``u``, with their path derivatives.
 
     Arcs follow the toolpath's formula (``orthopost.gcode.toolpath``) with one
@@ -314,6 +314,8 @@ def path_points(toolpath, machine, seg, u):
     ----------
     seg : (k,) int, segment indices (lines, rapids or arcs)
     u : (k,) float, parameters in [0, 1] (proportional to path length)
+    length : (m,) float, mm, optional, ``toolpath.length`` when the caller has it
+        (it is computed on every access)
 
     Returns
     -------
@@ -327,7 +329,7 @@ def path_points(toolpath, machine, seg, u):
     p = np.empty((k, 3))
     tangent = np.empty((k, 3))
     curvature = np.zeros((k, 3))
-    length = toolpath.length[seg]
+    length = (toolpath.length if length is None else length)[seg]
     inv_len = 1.0 / np.where(length > 0, length, 1.0)
     arc = toolpath.kind[seg] == SegmentKind.ARC
     li, ai = np.flatnonzero(~arc), np.flatnonzero(arc)
