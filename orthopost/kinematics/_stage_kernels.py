@@ -40,8 +40,11 @@ def _nmin(a, b):
 
 @kernel
 def _deflated_pair(b00, b11, b22, a01, a02, a12, mu):
-    """conditioning._deflated_pair for one matrix: the deviator's two eigenvalues other
-    than ``mu``, ascending (NaN where no eigenvector of ``mu`` can be formed)."""
+    """The deviator's two eigenvalues other than its eigenvalue ``mu``, ascending (NaN
+    where no eigenvector of ``mu`` can be formed): the rows of (B - mu I) give three cross
+    products parallel to the eigenvector, added with aligned signs (no cancellation, a zero
+    one drops out); the pair are the eigenvalues of B on an orthonormal basis of its
+    orthogonal plane (Duff et al. 2017's branch-free basis), ``m +- hypot(d, m01)``."""
     c00, c11, c22 = b00 - mu, b11 - mu, b22 - mu
     x0, x1, x2 = a01 * a12 - a02 * c11, a02 * a01 - c00 * a12, c00 * c11 - a01 * a01
     y0, y1, y2 = a01 * c22 - a02 * a12, a02 * a02 - c00 * c22, c00 * a12 - a01 * a02
@@ -92,7 +95,7 @@ def evaluate_into(p, tangent, curvature, has_t, has_c, rot, org, identity,
         ``n_i . u_i`` (stage._alpha_terms; a term's coefficients are applied if scaled)
     p_k ... buckling_margin : (3, n) float64 outputs; det, kappa : (n,); reachable : (n,) bool
     E : (11, n) float64 scratch: per sample the deviator of G (b00, b11, b22, a01, a12,
-        a02), q = tr(G)/3, 2p, det G and r (conditioning._eigvalsh_into's names); row 10
+        a02), q = tr(G)/3, 2p, det G and r (sym3_eigvalsh's names); row 10
         is left for ``acos(r)``
     """
     n = p.shape[0]
@@ -192,7 +195,7 @@ def evaluate_into(p, tangent, curvature, has_t, has_c, rot, org, identity,
 def _eig_prepare(d0, d1, d2, a01, a12, a02, det_g, E, k):
     """Column ``k`` of ``E`` for the symmetric matrix with diagonal (d0, d1, d2) and
     off-diagonals a01, a12, a02 (a20), of determinant ``det_g``: its deviator, q, 2p,
-    det and the cubic's argument r, clipped (conditioning._eigvalsh_into up to acos)."""
+    det and the cubic's argument r, clipped (sym3_eigvalsh's closed form up to acos)."""
     q = ((d0 + d1) + d2) * (1.0 / 3.0)
     b00, b11, b22 = d0 - q, d1 - q, d2 - q
     t = ((a01 * a01 + a02 * a02) + a12 * a12) * 2.0
@@ -214,7 +217,7 @@ def _eig_prepare(d0, d1, d2, a01, a12, a02, det_g, E, k):
 
 @kernel
 def transmission_prepare(N, E):
-    """conditioning._transmission_soa up to acos, for leg matrices N (n, 3, 3) (rows n_i):
+    """transmission_factors up to acos, for leg matrices N (n, 3, 3) (rows n_i):
     ``G_ij = (n_i . n_j) / ((n_i . e_i)(n_j . e_j))`` and ``det G = (det N / prod n_i . e_i)²``
     into E (11, n) as :func:`evaluate_into` leaves it."""
     for k in range(N.shape[0]):
@@ -250,31 +253,69 @@ def _to_k(a0, a1, a2, rot, identity):
 
 
 @kernel
+def _eig3(b00, b11, b22, a01, a12, a02, q, two_p, det, r, acos_r, has_det):
+    """The ascending eigenvalues (lam_min, lam_mid, lam_max) of one symmetric 3x3 matrix
+    from :func:`_eig_prepare`'s terms and ``acos(r)``: the trigonometric solution, the
+    close pair deflated where ``|r| > _DEFLATE_R``, and with ``has_det`` the smallest as
+    ``det / (lam_mid lam_max)`` (conditioning.sym3_eigvalsh; scalars only)."""
+    phi = acos_r * (1.0 / 3.0)
+    mu_max = two_p * np.cos(phi)
+    mu_mid = two_p * np.cos(phi - _TWO_THIRDS_PI)
+    mu_min = 0.0
+    if not has_det:
+        mu_min = two_p * np.cos(phi + _TWO_THIRDS_PI)
+    if abs(r) > _DEFLATE_R:
+        top = r > 0.0
+        iso = mu_max if top else (mu_min if not has_det
+                                  else two_p * np.cos(phi + _TWO_THIRDS_PI))
+        lo, hi = _deflated_pair(b00, b11, b22, a01, a02, a12, iso)
+        if np.isfinite(lo) and np.isfinite(hi):  # else no eigenvector: keep trig values
+            if top:  # sort: the isolated value may be overtaken by the pair by rounding
+                mu_max, mu_mid = _nmax(iso, hi), _nmin(iso, hi)
+                if not has_det:
+                    mu_min = lo
+            else:
+                mu_max, mu_mid = hi, _nmax(iso, lo)
+                if not has_det:
+                    mu_min = _nmin(iso, lo)
+    lam2 = mu_max + q
+    lam1 = mu_mid + q
+    if not has_det:
+        return mu_min + q, lam1, lam2
+    lam0 = det / (lam2 * lam1)
+    return _nmin(lam0, lam1), _nmax(lam0, lam1), lam2
+
+
+@kernel
+def eigvalsh_prepare(D, O, det, has_det, E):
+    """:func:`_eig_prepare` for ``k`` matrices: D (3, k) diagonals, O (3, k) off-diagonals
+    (a01, a12, a20), det (k,) read if ``has_det``; into E (11, k)."""
+    for k in range(D.shape[1]):
+        _eig_prepare(D[0, k], D[1, k], D[2, k], O[0, k], O[1, k], O[2, k],
+                     det[k] if has_det else 0.0, E, k)
+
+
+@kernel
+def eigvalsh_finish(E, has_det, lam):
+    """lam (3, k) ascending from :func:`eigvalsh_prepare`'s ``E``, its row 10 filled with
+    ``acos(r)``."""
+    for k in range(E.shape[1]):
+        lam[0, k], lam[1, k], lam[2, k] = _eig3(
+            E[0, k], E[1, k], E[2, k], E[3, k], E[4, k], E[5, k], E[6, k], E[7, k], E[8, k],
+            E[9, k], E[10, k], has_det)
+
+
+@kernel
 def eigen_finish(E, reachable, psi, kappa):
-    """psi (3, n) and kappa (n,) from :func:`evaluate_into`'s ``E`` (11, n), its row 10
-    filled with ``acos(r)``: conditioning._eigvalsh_into with det, then _psi_kappa_into."""
+    """psi (3, n) and kappa (n,) from :func:`evaluate_into`'s (or
+    :func:`transmission_prepare`'s) ``E`` (11, n), its row 10 filled with ``acos(r)``:
+    the eigenvalues of G with its det, ``psi = 1 / sqrt(lambda)`` descending,
+    ``kappa = sqrt(lam_max / lam_min)``."""
     for k in range(E.shape[1]):
         if not reachable[k]:
             continue
-        b00, b11, b22, a01, a12, a02 = E[0, k], E[1, k], E[2, k], E[3, k], E[4, k], E[5, k]
-        q, two_p, det_g = E[6, k], E[7, k], E[8, k]
-        r = E[9, k]
-        phi = E[10, k] * (1.0 / 3.0)
-        mu_max = two_p * np.cos(phi)
-        mu_mid = two_p * np.cos(phi - _TWO_THIRDS_PI)
-        if abs(r) > _DEFLATE_R:
-            top = r > 0.0
-            iso = mu_max if top else two_p * np.cos(phi + _TWO_THIRDS_PI)
-            lo, hi = _deflated_pair(b00, b11, b22, a01, a02, a12, iso)
-            if np.isfinite(lo) and np.isfinite(hi):
-                if top:
-                    mu_max, mu_mid = _nmax(iso, hi), _nmin(iso, hi)
-                else:
-                    mu_max, mu_mid = hi, _nmax(iso, lo)
-        lam2 = mu_max + q
-        lam1 = mu_mid + q
-        lam0 = det_g / (lam2 * lam1)
-        lam0, lam1 = _nmin(lam0, lam1), _nmax(lam0, lam1)
+        lam0, lam1, lam2 = _eig3(E[0, k], E[1, k], E[2, k], E[3, k], E[4, k], E[5, k],
+                                 E[6, k], E[7, k], E[8, k], E[9, k], E[10, k], True)
         psi[0, k] = 1.0 / np.sqrt(lam2)
         psi[1, k] = 1.0 / np.sqrt(lam1)
         psi[2, k] = 1.0 / np.sqrt(lam0)

@@ -4,10 +4,10 @@ Array forms
 -----------
 Public functions take and return **sample-first** arrays: points ``(n, 3)``,
 leg matrices ``N`` ``(n, 3, 3)`` with row ``i`` the unit leg vector ``n_i``.
-Each is a thin shell over a private ``_*_soa`` twin that works on
-**component-first** arrays (``(3, c)`` vectors, ``(3, 3, c)`` matrices: every
-component a contiguous ``(c,)`` array), which is what the kinematics stage
-(:func:`orthopost.kinematics.evaluate`) calls chunk by chunk.
+Several have a private ``_*_soa`` twin that works on **component-first** arrays
+(``(3, c)`` vectors, ``(3, 3, c)`` matrices: every component a contiguous ``(c,)``
+array): the numpy formulation of the compiled kernel the public function runs
+(``_point_kernels``), kept as its test reference.
 
 All positions are in the kinematic frame K (origin at the isotropic point,
 axes along the actuators e_x, e_y, e_z), in mm; ``L`` is the leg (bar) length
@@ -15,6 +15,8 @@ in mm.  The equations and their derivations are in docs/kinematics.md.
 """
 
 from __future__ import annotations
+
+import threading
 
 import numpy as np
 
@@ -30,10 +32,8 @@ __all__ = [
     "path_derivatives",
 ]
 
-#: Samples per chunk in the stage and in the heavier public functions: large
-#: enough to amortize numpy's per-call overhead, small enough that a chunk's
-#: ~100 temporaries (8 bytes x CHUNK each) stay near the L2/L3 cache
-#: (bench/bench_kinematics.py measures it).
+#: Samples per kernel call in transmission_factors and sym3_eigvalsh: their
+#: (11, CHUNK) scratch between the compiled parts (1.4 MB) stays in the L2 cache.
 CHUNK = 16384
 
 #: cyclic successor indices: leg i's two "other" axes are (i+1) % 3 and (i+2) % 3
@@ -41,37 +41,17 @@ _NEXT = (1, 2, 0)
 _NEXT2 = (2, 0, 1)
 
 
-class Scratch:
-    """Named float64 work buffers of ``c`` columns, reused chunk after chunk.
+_LOCAL = threading.local()
 
-    ``v(name, k)`` is a ``(k,)`` view, ``m(name, rows, k)`` a ``(rows, k)``
-    view (each row contiguous), ``flags(name, k)`` a ``(k,)`` bool view; the
-    buffer behind a name is allocated on first use and ``k <= c``.  The
-    in-place kernels (:func:`orthopost.kinematics.evaluate`) write every
-    intermediate into these instead of allocating per operation.
-    """
 
-    def __init__(self, c: int):
-        self.c = int(c)
-        self._buf: dict = {}
-
-    def m(self, name: str, rows: int, k: int) -> np.ndarray:
-        b = self._buf.get(name)
-        if b is None:
-            b = self._buf[name] = np.empty((rows, self.c))
-        return b[:, :k]
-
-    def v(self, name: str, k: int) -> np.ndarray:
-        b = self._buf.get(name)
-        if b is None:
-            b = self._buf[name] = np.empty(self.c)
-        return b[:k]
-
-    def flags(self, name: str, k: int) -> np.ndarray:
-        b = self._buf.get(name)
-        if b is None:
-            b = self._buf[name] = np.empty(self.c, dtype=bool)
-        return b[:k]
+def scratch(rows: int, cols: int) -> np.ndarray:
+    """The calling thread's (rows, cols) float64 work buffer, reused call after call (a
+    fresh 1.4 MB buffer per call costs ~350 page faults on this kind of VM).  The caller
+    must be done with it before it calls anything that could use it again."""
+    buf = getattr(_LOCAL, "buf", None)
+    if buf is None or buf.size < rows * cols:
+        buf = _LOCAL.buf = np.empty(rows * cols)
+    return buf[:rows * cols].reshape(rows, cols)
 
 
 # -- input checking -------------------------------------------------------------

@@ -38,7 +38,7 @@ from __future__ import annotations
 import numpy as np
 
 from .joints import JointSamples
-from .orthoglide import _vectors
+from .orthoglide import _vectors, scratch
 from .statics import euler_buckling_load
 
 __all__ = ["evaluate", "evaluate_points", "CHUNK"]
@@ -164,7 +164,7 @@ def _evaluate(p, tangent, curvature, machine, rotation, origin, chunk) -> JointS
     store["reachable"] = np.empty(n, dtype=bool)
     names = ("p_k", "radicand", "rho", "ne", "psi", "alpha", "drho_ds", "d2rho_ds2",
              "bar_force", "stress", "buckling_margin", "det", "kappa", "reachable")
-    E = np.empty((11, min(chunk, max(n, 1))))
+    E = scratch(11, min(chunk, max(n, 1)))  # the thread's, reused call after call
     with np.errstate(invalid="ignore"):
         for lo in range(0, n, chunk):
             hi = min(lo + chunk, n)

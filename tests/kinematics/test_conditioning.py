@@ -8,6 +8,7 @@ import pytest
 from orthopost.kinematics import (inverse, leg_directions, sym3_eigvalsh, transmission_factors)
 from orthopost.machine import default_machine
 
+from . import _eig_reference as numpy_eig
 from ._oracles import L, ik, psi_svd
 from .test_position import around_workspace
 
@@ -147,10 +148,9 @@ def test_cube_side_and_stroke_follow_from_the_psi_bounds():
 
 
 def test_compiled_transmission_factors_equal_the_numpy_formulation():
-    # transmission_factors runs compiled kernels; conditioning._transmission_soa is the same
-    # closed form in numpy: the same bits on legs of the Orthoglide and on any 3x3 matrices
-    from orthopost.kinematics import inverse, leg_directions
-    from orthopost.kinematics.conditioning import _transmission_soa
+    # transmission_factors runs compiled kernels; _eig_reference.transmission_soa is the
+    # numpy closed form they replaced: the same bits on legs of the Orthoglide and on any
+    # 3x3 matrices
     from orthopost.kinematics.orthoglide import _det_soa, _diag_soa, _soa
 
     rng = np.random.default_rng(21)
@@ -159,7 +159,38 @@ def test_compiled_transmission_factors_equal_the_numpy_formulation():
     for N in (leg_directions(p, rho, 310.0), rng.normal(size=(20000, 3, 3))):
         psi, kappa = transmission_factors(N)
         Ns = _soa(N)
-        ref_psi, ref_kappa = _transmission_soa(Ns, _diag_soa(Ns), _det_soa(Ns))
+        ref_psi, ref_kappa = numpy_eig.transmission_soa(Ns, _diag_soa(Ns), _det_soa(Ns))
         np.testing.assert_array_equal(psi, ref_psi.T)
         np.testing.assert_array_equal(kappa, ref_kappa)
         assert np.isfinite(kappa).sum() > 1000
+
+
+@pytest.mark.parametrize("with_det", [False, True], ids=["no-det", "det"])
+def test_compiled_eigenvalues_equal_the_numpy_formulation(with_det):
+    # sym3_eigvalsh runs compiled kernels: the same bits as the numpy passes they replaced,
+    # on distinct, double, nearly double, triple and exactly isotropic spectra, NaN entries
+    # and zero matrices (both deflation branches, r > 0 and r < 0, and the fallback)
+    rng = np.random.default_rng(22)
+    n = 30000
+    q, _ = np.linalg.qr(rng.normal(size=(n, 3, 3)))
+    lam = rng.normal(size=(n, 3)) * 10 ** rng.uniform(-3, 3, size=(n, 1))
+    lam[:5000, 1] = lam[:5000, 0]
+    lam[5000:10000, 1] = lam[5000:10000, 2] * (1 + 1e-9)
+    lam[10000:12000] = lam[10000:12000, :1]
+    a = np.einsum("nij,nj,nkj->nik", q, lam, q)
+    a[12000:12100] = 0.0
+    a[12100:12200] = np.eye(3) * 2.5
+    a[12200:12300, 0, 1] = a[12200:12300, 1, 0] = np.nan
+    args = (a[:, 0, 0], a[:, 1, 1], a[:, 2, 2], a[:, 0, 1], a[:, 0, 2], a[:, 1, 2])
+    det = np.prod(lam, axis=1) if with_det else None
+    got = sym3_eigvalsh(*args, det=det)
+    ref = numpy_eig.sym3_eigvalsh(*args, det=det)
+    for g, w in zip(got, ref):
+        np.testing.assert_array_equal(g, w)
+    # the sample reaches the deflation on both sides: r = det((A - qI)/p)/2 near +1 and -1
+    with np.errstate(invalid="ignore", divide="ignore"):
+        B = a - np.trace(a, axis1=1, axis2=2)[:, None, None] / 3 * np.eye(3)
+        pp = np.sqrt(np.einsum("nij,nij->n", B, B) / 6)
+        r = np.linalg.det(np.nan_to_num(B / pp[:, None, None])) / 2
+    assert (r > 0.99).sum() > 1000 and (r < -0.99).sum() > 1000
+    assert np.isnan(got[0]).sum() >= 100 and np.isfinite(got[2]).sum() > 29000
