@@ -819,7 +819,7 @@ def junction_caps(at, a_out, b_out, b, a_left, corner, passed, sampled, v_max, f
             c = _minimum(a_left[i, p] / abs(b[i, k]), a_left[i, p] / abs(b_out[i, p]))
             if i == 0:
                 cb = c
-            elif cb == cb and (c < cb or c != c):
+            elif not math.isnan(cb) and (c < cb or math.isnan(c)):
                 cb, ax = c, i
         curv[k] = cb
         curv_axis[k] = ax
@@ -907,3 +907,98 @@ def junction_samples(seg, s):
             ds_mean[p] = 0.5 * ((s[k] - s[k - 1]) + (s[k + 1] - s[k]))
             p += 1
     return at, ds_mean
+
+
+@kernel
+def _find(sorted_at, k):
+    """Position of ``k`` in the sorted (J,) int64 ``sorted_at``, -1 if absent."""
+    nj = sorted_at.shape[0]
+    if nj == 0:
+        return -1
+    p = np.searchsorted(sorted_at, k)
+    if p < nj and sorted_at[p] == k:
+        return p
+    return -1
+
+
+@kernel
+def codes_at(idx, f2, fcode, seg, vel, vel_axis, curv, curv_axis, c_at, c_val, vel_code,
+             acc_code, corner_code, stops, x, top, x_hat, a, b, a_max, s_at, s_amax,
+             code, held):
+    """laws._codes_at with lazy terms, at the samples ``idx`` (k,) int64: the constraint
+    code (int8) into ``code`` and whether a cap (not a ramp) holds the sample into ``held``.
+
+    The lowest cap among the feed (``f2`` (m,) mm²/s², its code ``fcode`` (m,), the
+    segments ``seg`` (n,); the lower of the two steps there), ``vel``, ``curv`` (n,)
+    mm²/s² (axes ``vel_axis``, ``curv_axis``: codes ``vel_code``, ``acc_code`` (q,)) and
+    the corners (``c_val`` at the sorted samples ``c_at``, else inf): its code, the first
+    lowest winning, NaN counting as lowest (np.argmin); ``corner_code`` at the exact
+    ``stops`` (sorted).  At its cap (``x >= top (1 - 1e-6)``) that code; else at the
+    estimate (``x >= x_hat (1 - 1e-6)``) the acceleration code of the axis with the
+    largest ``|beta|`` (np.argmax); else (a ramp) of the axis whose acceleration bound
+    (rising: ``x`` above the sample before) or deceleration bound at ``x_hat`` is the
+    lowest (constraints.evaluate_bounds with its axes).  The terms are bound_terms of
+    ``a``, ``b`` (q, n) with ``a_max`` (q,), or column ``j`` of ``s_amax`` at ``s_at[j]``.
+    """
+    q = a.shape[0]
+    n = seg.shape[0]
+    for r in range(idx.shape[0]):
+        k = idx[r]
+        kk = min(k + 1, n - 1)
+        if k == 0:
+            f = f2[seg[min(1, n - 1)]]
+            fc = fcode[seg[min(1, n - 1)]]
+        else:
+            f = _minimum(f2[seg[k]], f2[seg[kk]])
+            if k == n - 1:
+                f = f2[seg[n - 1]]
+            fc = fcode[seg[k]]
+        p = _find(c_at, k)
+        cn = c_val[p] if p >= 0 else np.inf
+        # np.argmin over (feed, vel, curv, corner): the first lowest, NaN first of all
+        best = f
+        which = 0
+        for w in range(1, 4):
+            c = vel[k] if w == 1 else (curv[k] if w == 2 else cn)
+            if not math.isnan(best) and (c < best or math.isnan(c)):
+                best, which = c, w
+        if which == 0:
+            cd = fc
+        elif which == 1:
+            cd = vel_code[vel_axis[k]]
+        elif which == 2:
+            cd = acc_code[curv_axis[k]]
+        else:
+            cd = corner_code
+        if _find(stops, k) >= 0:
+            cd = corner_code
+        xi = x[k]
+        at_top = xi >= top[k] * (1.0 - 1e-6)
+        at_hat = (not at_top) and xi >= x_hat[k] * (1.0 - 1e-6)
+        held[r] = at_top or at_hat
+        if not at_top:
+            js = _find(s_at, k)
+            xh = x_hat[k]
+            rising = k > 0 and x[k] > x[max(k - 1, 0)]
+            bb = 0.0
+            ax = 0
+            for i in range(q):
+                am = a_max[i] if js < 0 else s_amax[i, js]
+                al, be = _term(a[i, k], b[i, k], am)
+                if at_hat:  # np.argmax of |beta|: the first largest, NaN first of all
+                    ab = abs(be)
+                    if i == 0:
+                        bb = ab
+                    elif not math.isnan(bb) and (ab > bb or math.isnan(ab)):
+                        bb, ax = ab, i
+                else:  # the lowest bound, a strictly lower axis winning
+                    if rising:
+                        v = al - _maximum(be, 0.0) * xh
+                    else:
+                        v = al - _maximum(-be, 0.0) * xh
+                    if i == 0:
+                        bb = v
+                    elif v < bb:
+                        bb, ax = v, i
+            cd = acc_code[ax]
+        code[r] = cd

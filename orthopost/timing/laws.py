@@ -24,8 +24,8 @@ import numpy as np
 from ..diagnostics import make
 from ..gcode.toolpath import SegmentKind
 from ..kinematics.orthoglide import leg_directions, path_derivatives
-from .constraints import (AffineBounds, Axes, evaluate_bounds, feed_sqr_at, readonly,
-                          sample_bounds, segment_feed_sqr)
+from .constraints import (AffineBounds, Axes, LazyTerms, evaluate_bounds, feed_sqr_at,
+                          readonly, sample_bounds, segment_feed_sqr)
 from .corners import BLEND_POINTS, Junctions, blend_arc, corner_caps, find_junctions
 from .plan import Constraint, Plan, ToolTime
 from .planner import PLAN_MARGIN, Problem, solve
@@ -264,7 +264,13 @@ def _codes_at(idx, prob: Problem, prof, axes, caps: _Caps, x, stops):
     whose term is largest.  Below both (on a ramp into or out of a stop or a
     lower cap): the acceleration code of the axis that bounds the ramp.
     ``stops`` (s,) int, sorted: the exact stops (CORNER there).
+
+    With lazy terms (every law but the jerk law's stored ones) one compiled pass over
+    ``idx`` (``timing._kernels.codes_at``) with this arithmetic.
     """
+    t = prob.terms
+    if isinstance(t, LazyTerms):
+        return _codes_at_lazy(idx, prob, prof, axes, caps, x, stops)
     feed_sqr, feed_code = feed_sqr_at(*caps.feed, idx)
     cand = np.stack((feed_sqr, caps.vel[idx], caps.curv[idx], caps.corner[idx]))
     which = np.argmin(cand, axis=0)
@@ -278,7 +284,6 @@ def _codes_at(idx, prob: Problem, prof, axes, caps: _Caps, x, stops):
     at_top = xi >= prob.top_sqr[idx] * (1.0 - 1e-6)
     at_hat = ~at_top & (xi >= prof.x_hat[idx] * (1.0 - 1e-6))
     ramp = ~at_top & ~at_hat
-    t = prob.terms
     if at_hat.any():
         j = idx[at_hat]
         beta = np.abs(t.take(j).beta)  # the larger of acc_beta and dec_beta
@@ -290,6 +295,29 @@ def _codes_at(idx, prob: Problem, prof, axes, caps: _Caps, x, stops):
         rising = (j > 0) & (x[j] > x[np.maximum(j - 1, 0)])  # reached by speeding up
         code[ramp] = axes.acceleration_code[np.where(rising, acc_ax, dec_ax)]
     return code, at_top | at_hat
+
+
+def _codes_at_lazy(idx, prob: Problem, prof, axes, caps: _Caps, x, stops):
+    """:func:`_codes_at` in one compiled pass (``prob.terms`` a LazyTerms)."""
+    from . import _kernels as K
+
+    c = np.ascontiguousarray
+    t = prob.terms
+    f2, fcode, seg = caps.feed
+    k = len(idx)
+    code, held = np.empty(k, dtype=np.int8), np.empty(k, dtype=bool)
+    q = t.a.shape[0]
+    a_at = t.a_at if len(t.at) else np.zeros((q, 1))
+    K.codes_at(c(idx, dtype=np.int64), c(f2, dtype=np.float64), c(fcode, dtype=np.int8),
+               c(seg), c(caps.vel), c(caps.vel_axis), c(caps.curv), c(caps.curv_axis),
+               c(caps.corner.at, dtype=np.int64), c(caps.corner.value, dtype=np.float64),
+               c(axes.velocity_code, dtype=np.int8), c(axes.acceleration_code, dtype=np.int8),
+               int(Constraint.CORNER), c(stops, dtype=np.int64), c(x, dtype=np.float64),
+               c(prob.top_sqr, dtype=np.float64), c(prof.x_hat, dtype=np.float64),
+               readonly(c(t.a, dtype=np.float64)), readonly(c(t.b, dtype=np.float64)),
+               c(t.a_max, dtype=np.float64), c(t.at, dtype=np.int64),
+               c(a_at, dtype=np.float64), code, held)
+    return code, held
 
 
 # -- per block and per tool -------------------------------------------------------

@@ -287,3 +287,49 @@ def test_times(seed):
     _same(t, ref)
     _same(seg_time, np.bincount(seg[1:], weights=dt, minlength=m)[:m])
     assert cycle == ref[-1] + dwell[-1]
+
+
+class _Terms:
+    """Lazy terms behind an interface that is not LazyTerms: laws._codes_at then takes its
+    numpy path (the one the jerk law's stored terms take), the oracle of the kernel's."""
+
+    def __init__(self, terms):
+        self._t = terms
+
+    def take(self, idx):
+        return self._t.take(idx)
+
+
+@pytest.mark.parametrize("mode", ["safe", "programmed"])
+@pytest.mark.parametrize("seed,blend", [(2, "G64 P0.01"), (6, "G61"), (8, "")])
+def test_codes_at_kernel_equals_numpy(seed, blend, mode):
+    from dataclasses import replace
+
+    from orthopost.densify import densify
+    from orthopost.gcode import interpret
+    from orthopost.kinematics import evaluate
+    from orthopost.machine import default_machine
+    from orthopost.timing import laws
+    from orthopost.timing.corners import find_junctions
+    from orthopost.timing.planner import solve
+    from tests.conftest import gen_hsm
+
+    text = gen_hsm().generate(300, seed=seed).replace("G90 G94 G17 G21",
+                                                       f"G90 G94 G17 G21 {blend}")
+    m = default_machine()
+    tp = interpret(text, file="c.ngc")
+    smp = densify(tp, max_step=0.1)
+    j = evaluate(smp, m)
+    jn = find_junctions(tp, smp)
+    act = laws._Actuators(j, m)
+    model = act if mode == "safe" else laws._Cartesian(smp, m)
+    prob, axes, caps = laws._problem(tp, smp, m, model, jn)
+    prof = solve(prob)
+    idx = np.unique(np.concatenate((jn.at, np.arange(0, len(smp), 7))))  # every kind of sample
+    stops = jn.at[jn.stop]
+    code, held = laws._codes_at(idx, prob, prof, axes, caps, prof.x, stops)
+    ref_code, ref_held = laws._codes_at(idx, replace(prob, terms=_Terms(prob.terms)), prof,
+                                        axes, caps, prof.x, stops)
+    _same(code, ref_code)
+    _same(held, ref_held)
+    assert len(np.unique(code)) >= 3 and held.any() and not held.all()  # caps, ramps, corners
