@@ -27,6 +27,10 @@ pages); per-sample figures, the load average at each measurement and the peak re
 set size (inputs included) after the compiled law's runs and after the numpy law's::
 
     python bench/bench_timing.py [--samples 1000000 10000000] [--repeat 3] [--no-baseline]
+                                 [--before COMMIT]
+
+``--before COMMIT`` adds the law of an earlier commit (two threads and one, same inputs, same
+run) with the ratios and whether its plans are the same bits.
 """
 
 from __future__ import annotations
@@ -106,16 +110,17 @@ def digest(p):
     return h.hexdigest()
 
 
-def bench_plan(sizes, repeat, baseline):
+def bench_plan(sizes, repeat, baseline, before=None):
     from orthopost import _jit
     from orthopost.machine import default_machine
     from orthopost.timing import _kernels, _memory, plan
 
-    old_plan = None
-    if baseline:
+    old_plan = prev_plan = None
+    if baseline or before:
         from _timing_baseline import NUMPY_LAW, load
 
-        old_plan = load(NUMPY_LAW).plan
+        old_plan = load(NUMPY_LAW).plan if baseline else None
+        prev_plan = load(before).plan if before else None
     m = default_machine()
     threads = _kernels.threads()
     print("plan(mode='safe'): constraints, passes, times, FD verification, per-block results")
@@ -126,6 +131,8 @@ def bench_plan(sizes, repeat, baseline):
         tp, samples, joints = hsm_inputs(n, m)
         k = len(samples)
         plan(tp, samples, joints, m, mode="safe")  # compiled (or loaded) before the clock
+        if prev_plan is not None:
+            prev_plan(tp, samples, joints, m, mode="safe")
 
         def row(label, fn):
             wall, cpu, p, load, user, sys_ = median_time(fn, repeat)
@@ -146,6 +153,18 @@ def bench_plan(sizes, repeat, baseline):
             w1, c1, d1 = row("kernels 1 thr", lambda: plan(tp, samples, joints, m, mode="safe"))
         finally:
             _jit.set_threads(threads)
+        if prev_plan is not None:  # the law at an earlier commit, on both threads, then one
+            wb2, cb2, db2 = row(f"{before[:7]} {threads} thr",
+                                lambda: prev_plan(tp, samples, joints, m, mode="safe"))
+            _jit.set_threads(1)
+            try:
+                wb1, cb1, db1 = row(f"{before[:7]} 1 thr",
+                                    lambda: prev_plan(tp, samples, joints, m, mode="safe"))
+            finally:
+                _jit.set_threads(threads)
+            same = "bit-identical" if db2 == db1 == d2 == d1 else "DIFFERENT"
+            print(f"  {k:,} samples: {wb2 / w2:.2f}x less wall, {cb2 / c2:.2f}x less CPU than"
+                  f" {before} ({wb1 / w1:.2f}x / {cb1 / c1:.2f}x on one thread); plans {same}")
         _memory.ENABLED = False  # the working arrays from np.empty (huge-page advice)
         try:
             row(f"np.empty {threads} thr", lambda: plan(tp, samples, joints, m, mode="safe"))
@@ -263,8 +282,11 @@ def main():
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--no-baseline", action="store_true",
                     help="do not measure the numpy law (from git) beside the compiled one")
+    ap.add_argument("--before", metavar="COMMIT",
+                    help="also measure the time law of this commit (read from git), e.g. the"
+                         " one before a change, on the same inputs in the same run")
     args = ap.parse_args()
-    rows = bench_plan(args.samples, args.repeat, not args.no_baseline)
+    rows = bench_plan(args.samples, args.repeat, not args.no_baseline, args.before)
     bench_compile()
     wall_pt, cpu_pt = bench_toppra(args.repeat)
     print()
