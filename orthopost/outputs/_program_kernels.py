@@ -319,6 +319,38 @@ def _check_block(kind, line_pack, arc_pack, L, R, cand_seg, cand_u, s, psi, tol,
 
 @entry(0, 1, 2, 4, 5, 6, 7, 8, 11, 12)
 @kernel
+def block_deviations(kind, line_pack, arc_pack, L, R, cand_seg, cand_u, s, psi, tol, rb, a, b,
+                     dev, budget):
+    """The blocks ``a[i] -> b[i]`` checked in full at their interior candidates and the
+    midpoints between them, as ``_selection._check_blocks`` does (the same points and
+    arithmetic, no stop at the first point beyond the budget): the worst deviation
+    (NaN if any point's is) into ``dev[i]``, the budget ``tol - rb * psi_max`` into
+    ``budget[i]`` (mm)."""
+    for i in range(a.shape[0]):
+        ai, bi = a[i], b[i]
+        pm = psi[ai]
+        for k in range(ai + 1, bi + 1):
+            pm = _fmax(pm, psi[k])
+        span = s[bi] - s[ai]
+        if not span > 0.0:
+            span = 1.0
+        sa = s[ai]
+        worst = math.nan
+        for j in range(2 * (bi - ai) - 1):
+            lo = ai + j // 2
+            lam_hi = (s[lo + 1] - sa) / span
+            if j % 2 == 1:
+                lam = lam_hi
+            else:
+                lam = 0.5 * ((s[lo] - sa) / span + lam_hi)
+            d = _cand_point(kind, line_pack, arc_pack, L, R, cand_seg, cand_u, ai, bi, lam)
+            worst = d if j == 0 else _fmax(worst, d)
+        dev[i] = worst
+        budget[i] = tol - rb * pm
+
+
+@entry(0, 1, 2, 4, 5, 6, 7, 8, 11, 12)
+@kernel
 def greedy(kind, line_pack, arc_pack, L, R, cand_seg, cand_u, s, psi, tol, rb,
            ba, bb, whole_first, mark, rec_dev, rec_bud):
     """Greedy selection over the chunks ``ba[i] -> bb[i]`` (candidate indices), in place.

@@ -451,26 +451,33 @@ def _greedy(c: _Candidates, geom, L, ba, bb, tol: float, rb: float):
     return np.flatnonzero(mark), rec_dev, rec_bud
 
 
-def _kept_deviation(c: _Candidates, geom, L, a, b, rec_dev, rec_bud, budget_of):
+def _kept_deviation(c: _Candidates, geom, L, a, b, rec_dev, rec_bud, tol: float, rb: float):
     """Worst deviation and budget of the kept blocks ``a -> b`` (candidate indices).
 
     The same figures as :func:`_check_blocks` on those blocks, without measuring
     again what was measured: a block longer than one step was checked by the
     greedy search's last successful test (``rec_dev``, ``rec_bud``); a one-step
     block is checked at its middle, which is ``step_mid``.  Anything else (a
-    zero-length step, or a block no test recorded) is checked here.
+    zero-length step, or a block no test recorded) is checked here, by the compiled
+    form of :func:`_check_blocks` (``_program_kernels.block_deviations``).  Budgets
+    are ``tol - rb * psi_max`` (mm).
     """
     dev, bud = rec_dev[a].copy(), rec_bud[a].copy()
     one = (b - a == 1) & (c.s[b] > c.s[a])
     dev[one] = c.step_mid[b[one]]
-    bud[one] = budget_of(np.maximum(c.psi[a[one]], c.psi[b[one]]))
+    bud[one] = tol - rb * np.maximum(c.psi[a[one]], c.psi[b[one]])
     redo = np.flatnonzero(np.isnan(dev) | np.isnan(bud))
-    if len(redo):
-        dev[redo], bud[redo], *_ = _check_blocks(c, geom, L, a[redo], b[redo], budget_of)
+    if len(redo):  # (one compiled pass: _check_blocks' points and figures)
+        from . import _program_kernels as K
+
+        d, u = np.empty(len(redo)), np.empty(len(redo))
+        K.block_deviations(geom.kind, geom.line_pack, geom.arc_pack, float(L), c.R, c.seg, c.u,
+                           c.s, c.psi, float(tol), float(rb), a[redo], b[redo], d, u)
+        dev[redo], bud[redo] = d, u
     return dev, bud
 
 
-def _blocks(c: _Candidates, geom, L, ba, bb, tol: float, rb: float, budget_of, same_run):
+def _blocks(c: _Candidates, geom, L, ba, bb, tol: float, rb: float, same_run):
     """The kept blocks of the runs ``[ba, bb]`` of candidates ``c`` (greedy, per chunk):
     their start and end candidates (sorted) and worst deviation and budget (mm).
     ``same_run(x, y)``: whether consecutive kept candidates ``x``, ``y`` are in one
@@ -479,7 +486,7 @@ def _blocks(c: _Candidates, geom, L, ba, bb, tol: float, rb: float, budget_of, s
     x, y = keep[:-1], keep[1:]
     inside = same_run(x, y)
     a, b = x[inside], y[inside]
-    dev, bud = _kept_deviation(c, geom, L, a, b, rec_dev, rec_bud, budget_of)
+    dev, bud = _kept_deviation(c, geom, L, a, b, rec_dev, rec_bud, tol, rb)
     return a, b, dev, bud
 
 
@@ -568,11 +575,11 @@ def select_points(result, chord_tolerance: float | None = None,
         refined[side.key] = True
         own = ~refined[run_seg]
         ba, bb = ba[own], bb[own]
-    parts = [_blocks(cand, geom, L, ba, bb, tol, rb, budget_of,
+    parts = [_blocks(cand, geom, L, ba, bb, tol, rb,
                      lambda x, y: ~refined[cand.seg[y]]) + (cand,)]
     if side is not None:
         sb, sk = _side_runs_bounds(side)
-        parts.append(_blocks(side.c, geom, L, sb, sk, tol, rb, budget_of,
+        parts.append(_blocks(side.c, geom, L, sb, sk, tol, rb,
                              lambda x, y: side.key[x] == side.key[y]) + (side.c,))
     # the blocks of both in segment (= path) order; the kept points: the start, then
     # every block's end

@@ -493,24 +493,43 @@ def parse_joint_program(text: str | bytes, letters=("X", "Y", "Z"), offsets=(0.0
         else:
             flush()
             v = plain_vals[r0:r1]
-            feed = ~np.isnan(v[:, 3])  # G1 (with its F) or G0
-            pieces.append((np.where(feed, FEED, RAPID).astype(np.int8), v[:, :3],
-                           np.where(feed, 60.0 / np.where(feed, v[:, 3], 1.0), np.nan),
-                           np.arange(first, last, dtype=np.int64) + first_line))
-            motion = 1 if feed[-1] else 0
+            pieces.append((None, v, first + first_line))  # (written out below)
+            motion = 1 if not np.isnan(v[-1, 3]) else 0
             pos = v[-1, :3].tolist()
         done = last
     general(zip(range(done + first_line, len(all_lines) + first_line), all_lines[done:]))
     flush()
-    if pieces:
-        kind_a, rho_a, dur_a, line_a = (np.concatenate(x) for x in zip(*pieces))
-    else:
-        kind_a, rho_a, dur_a, line_a = (np.zeros(0, np.int8), np.zeros((0, 3)), np.zeros(0),
-                                        np.zeros(0, np.int64))
-    moves = Moves.from_lists(kind_a, rho_a + np.asarray(offsets, dtype=np.float64), dur_a,
-                             line_a)
+    moves = _assemble(pieces, np.asarray(offsets, dtype=np.float64))
     st.update(pos=tuple(pos), motion=motion, inverse_time=inverse_time)
     return moves, problems
+
+
+def _assemble(pieces, offsets) -> Moves:
+    """The :class:`Moves` of the pieces in order, each array written once: a piece is
+    (kind, rho, duration, line) of the word loop or (None, values (k, 4), first line)
+    of consecutive plain lines (three words and F, NaN for G0); ``rho`` is the words
+    plus ``offsets`` (3,) mm."""
+    total = sum(len(p[1]) for p in pieces)
+    kind = np.empty(total, np.int8)
+    rho = np.empty((total, 3))
+    dur = np.empty(total)
+    line = np.empty(total, np.int32)
+    at = 0
+    for p in pieces:
+        k = len(p[1])
+        sl = slice(at, at + k)
+        if p[0] is None:
+            _, v, first = p
+            feed = ~np.isnan(v[:, 3])  # G1 (with its F) or G0
+            kind[sl] = np.where(feed, FEED, RAPID)
+            np.add(v[:, :3], offsets, out=rho[sl])
+            dur[sl] = np.where(feed, 60.0 / np.where(feed, v[:, 3], 1.0), np.nan)
+            line[sl] = np.arange(first, first + k)
+        else:
+            kind[sl], dur[sl], line[sl] = p[0], p[2], p[3]
+            np.add(p[1], offsets, out=rho[sl])
+        at += k
+    return Moves(kind, rho, dur, line)
 
 
 #: read the plain G0 / G1 lines by the compiled scan (:func:`_plain_rows`; :func:`_plain_lines`
@@ -825,8 +844,9 @@ def replay(moves: Moves, result, *, chord_tolerance: float | None = None,
                           file=src))
     kind = moves.kind
     rho_end = moves.rho
-    rho_start = np.vstack((rho_end[:1], rho_end[:-1]))
-    drho = rho_end - rho_start
+    drho = np.empty((b, 3))  # each block's displacement (the first: from itself)
+    np.subtract(rho_end[:1], rho_end[:1], out=drho[:1])
+    np.subtract(rho_end[1:], rho_end[:-1], out=drho[1:])
     dur = moves.duration.copy()
     rap = kind == RAPID
     dur[rap] = _rapid_times(drho[rap], vmax)

@@ -236,8 +236,7 @@ def test_refined_runs_apart_select_what_all_candidates_in_path_order_select(tmp_
     assert len(allc.s) == n_all
     ba, bb, _ = S._runs(allc)
     keep, rec_dev, rec_bud = S._greedy(allc, geom, m.L, *S._chunks(ba, bb), tol, rb)
-    dev, bud = S._kept_deviation(allc, geom, m.L, keep[:-1], keep[1:], rec_dev, rec_bud,
-                                 lambda psi: tol - rb * psi)
+    dev, bud = S._kept_deviation(allc, geom, m.L, keep[:-1], keep[1:], rec_dev, rec_bud, tol, rb)
     sel = S.select_points(res)
     assert sel.n_candidates == n_all and (sel.sample < 0).any()
     np.testing.assert_array_equal(sel.sample, allc.sample[keep])
@@ -247,6 +246,35 @@ def test_refined_runs_apart_select_what_all_candidates_in_path_order_select(tmp_
     np.testing.assert_array_equal(sel.segment, allc.seg[keep[1:]])
     np.testing.assert_array_equal(sel.deviation, dev)
     np.testing.assert_array_equal(sel.budget, bud)
+
+
+def test_block_deviations_are_the_numpy_block_check(mixed):
+    """The compiled full check of kept blocks against _check_blocks (numpy): the same
+    points, so the same worst deviation and budget, bit for bit -- on blocks of one to
+    forty steps, zero-length steps and blocks with a point without a pose (NaN psi)."""
+    from orthopost.outputs.replay import path_geometry
+
+    m = mixed.machine
+    tol, rb = m.post.chord_tolerance, S.rounding_bound(m.post.precision)
+    geom = path_geometry(mixed.toolpath, m)
+    c = S._onto_path(S._base_candidates(mixed), mixed, geom)
+    rng = np.random.default_rng(2)
+    n = len(c.s)
+    a = rng.integers(0, n - 41, 3000)
+    b = a + rng.integers(1, 41, 3000)
+    psi = c.psi.copy()
+    psi[rng.integers(0, n, 20)] = np.nan
+    s = c.s.copy()
+    s[a[:50] + 1] = s[a[:50]]  # zero-length steps
+    c = S._Candidates(**{**{f: getattr(c, f) for f in c.__dataclass_fields__}, "psi": psi,
+                         "s": s})
+    want_dev, want_bud, *_ = S._check_blocks(c, geom, m.L, a, b, lambda p: tol - rb * p)
+    dev, bud = np.empty(len(a)), np.empty(len(a))
+    K.block_deviations(geom.kind, geom.line_pack, geom.arc_pack, float(m.L), c.R, c.seg, c.u,
+                       c.s, c.psi, tol, rb, a, b, dev, bud)
+    assert np.isnan(bud).any() and np.isfinite(dev).sum() > 2900
+    np.testing.assert_array_equal(dev, want_dev)
+    np.testing.assert_array_equal(bud, want_bud)
 
 
 def test_rapid_clock_and_block_points_against_numpy(mixed):
