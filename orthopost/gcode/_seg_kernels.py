@@ -334,3 +334,74 @@ def fill_xyz(seg_of, xl, xv, xp, yl, yv, yp, zl, zv, zp, k_seg, origin, out, col
         out[i, 1] = y
         out[i, 2] = z
         col[i] = c
+
+
+@kernel
+def fill_axis_offset(seg_of, line, value, pos, k_seg, first, o, copy, arc, out, col, p_end):
+    """One axis in G90 under a tool length offset: what ``fast._positions`` computes.
+
+    The general interpreter goes through program coordinates: a coordinate the block
+    gives ends at ``v + o``, one it does not at ``(m - o) + o`` (``m`` the machine
+    coordinate where the last given value, or the run's start, left it: the map is
+    idempotent, checked), a dwell (``copy``) keeps the machine coordinate as it is
+    (mapped only after an absent move).  A run of one offset starts from the machine
+    coordinate the previous one ended at; where ``o`` is 0 nothing is mapped.
+
+    Parameters are :func:`fill_axis`'s, and ``o`` : (n,) float64, the offset along the
+    axis of each segment, mm (may be strided); ``copy`` : (n,) bool, dwell segments;
+    ``arc`` : (a,) int64 increasing, the arc segments; ``p_end`` : (a,) float64 out (may
+    be strided), their end coordinate in program coordinates (the value given, else
+    where the last segment left the machine, less the offset), mm.
+
+    Returns
+    -------
+    (ok, changes) : ok is False where the map is not idempotent (a rounding case left to
+    the general interpreter); changes : the number of offset changes between segments.
+    """
+    n = out.shape[0]
+    m = line.shape[0]
+    j = 0
+    nxt = seg_of[line[0]] if m else n
+    g = first  # the machine value as last given (or where the run started)
+    moved = False  # an absent move since the last given value, in this run
+    ok = True
+    changes = 0
+    ja = 0
+    na = arc[0] if arc.shape[0] else n
+    for i in range(n):
+        oo = o[i]
+        if i > 0 and oo != o[i - 1]:
+            changes += 1
+            g = out[i - 1]
+            moved = False
+        if i == na:  # (before the segment's own value: the program position where it starts)
+            prev = out[i - 1] if i > 0 else first
+            p_end[ja] = prev - oo
+            if i == nxt:
+                p_end[ja] = value[j] * k_seg[i]
+            ja += 1
+            na = arc[ja] if ja < arc.shape[0] else n
+        if i == nxt:
+            g = value[j] * k_seg[i] + oo
+            if pos[j] < col[i]:
+                col[i] = pos[j]
+            j += 1
+            nxt = seg_of[line[j]] if j < m else n
+            moved = False
+            e = g
+        elif oo == 0.0:
+            e = g
+        else:
+            mp = (g - oo) + oo
+            if copy[i] and not moved:
+                e = g
+            else:
+                e = mp
+                if not copy[i]:
+                    moved = True
+        if oo != 0.0:
+            mp = (g - oo) + oo
+            if ((mp - oo) + oo) != mp:
+                ok = False
+        out[i] = e
+    return ok, changes

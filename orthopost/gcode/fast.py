@@ -750,6 +750,13 @@ def _targets(w, L, seg_line, seg_of, k_seg, incr, ml, mc, mpos, tlo, dwell, arc,
             K.fill_axis(seg_of, letter.line, letter.value, letter.pos, k_seg, float(origin[a]),
                         end[:, a], col)
             p_end[:, a] = end[arc, a]
+        elif simple:  # G90 under an offset: one compiled pass (what _positions does)
+            ok, changes = K.fill_axis_offset(seg_of, letter.line, letter.value, letter.pos,
+                                             k_seg, float(origin[a]), o, dwell, arc, end[:, a],
+                                             col, p_end[:, a])
+            _need(changes + 2 < 400, 'more than 400 changes of G90/G91 or of the tool length '
+                  'offset')
+            _need(ok, 'a tool length offset rounding case')
         else:
             idx = seg_of[letter.line]  # every axis line is a segment (its first one)
             col[idx] = np.minimum(col[idx], letter.pos)
