@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -61,8 +62,10 @@ class _LazyAxis:
         self._b = badness3 if callable(badness3) else badness3.__getitem__
 
     def __getitem__(self, w) -> int:
-        b = np.asarray(self._b(w), dtype=float)
-        return int(np.argmax(np.where(np.isnan(b), -np.inf, b)))
+        # np.argmax with NaN as -inf, on three Python floats (a few us per diagnostic less)
+        b = [float(v) for v in self._b(w)]
+        b = [-math.inf if v != v else v for v in b]
+        return max(range(len(b)), key=b.__getitem__)  # the first of equal maxima
 
 
 def axis_of(row) -> _LazyAxis:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .. import tolerances
@@ -45,12 +47,13 @@ def check_conditioning(ctx) -> list:
 
     # CN003: parallelogram angle (warning: the default design limit is exceeded inside the cube)
     axis = axis_of(lambda w: np.abs(j.alpha[w]))
+    alpha_max_deg = math.degrees(lim.alpha_max)
 
     def d_alpha(w, a_w):
         i = axis[w]
-        return (f"parallelogram {i + 1} angle |alpha_{i + 1}| = {np.degrees(a_w):.2f} deg beyond "
-                f"its design limit {np.degrees(lim.alpha_max):g} deg", np.degrees(a_w),
-                np.degrees(lim.alpha_max), "deg")
+        deg = math.degrees(a_w)  # the same bits as np.degrees
+        return (f"parallelogram {i + 1} angle |alpha_{i + 1}| = {deg:.2f} deg beyond "
+                f"its design limit {alpha_max_deg:g} deg", deg, alpha_max_deg, "deg")
 
     out += diagnose_runs(ctx, "CN003", runs[2], values[2], count[2], d_alpha)
     return out
