@@ -651,18 +651,15 @@ class JointProgramWriter:
                     raise
 
     def _replay(self, chunk, text: bytes, first_line: int, geom=None) -> None:
-        from .replay import RAPID, Moves, parse_joint_program, replay
+        from .replay import parse_joint_program, replay
 
         m = self._machine
+        # (a chunk after the first starts where the last one ended: a positioning move)
         moves, problems = parse_joint_program(text, m.post.axis_letters, m.joints.encoder_offset,
-                                              state=self._parse_state, first_line=first_line)
+                                              state=self._parse_state, first_line=first_line,
+                                              start=self._last_move_rho)
         if problems:  # pragma: no cover - the writer emitting what its reader rejects is a bug
             raise RuntimeError(f"joint-space program unreadable: {problems[:3]}")
-        if self._last_move_rho is not None:  # the chunk starts where the last one ended
-            moves = Moves(np.concatenate(([RAPID], moves.kind)).astype(np.int8),
-                          np.vstack((self._last_move_rho, moves.rho)),
-                          np.concatenate(([np.nan], moves.duration)),
-                          np.concatenate(([0], moves.line)).astype(np.int32))
         if len(moves):
             self._last_move_rho = moves.rho[-1].copy()
         rep = replay(moves, chunk, chord_tolerance=self._tol, program_file=self.path,

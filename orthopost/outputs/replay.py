@@ -369,7 +369,7 @@ _PLAIN_G1 = re.compile(rf"(?:[Nn]\d+ )?G1 ([A-Z]){_NUM} ([A-Z]){_NUM} ([A-Z]){_N
 
 
 def parse_joint_program(text: str | bytes, letters=("X", "Y", "Z"), offsets=(0.0, 0.0, 0.0), *,
-                        state: dict | None = None, first_line: int = 1):
+                        state: dict | None = None, first_line: int = 1, start=None):
     """Read the moves of a joint-space program (only what orthopost emits).
 
     Understood: ``G0`` / ``G1`` with the three axis words and, in ``G93``, an
@@ -389,6 +389,10 @@ def parse_joint_program(text: str | bytes, letters=("X", "Y", "Z"), offsets=(0.0
         ``inverse_time``: bool), so that a program can be read chunk by chunk.
         An empty dict is the state of a program's start.
     first_line : int, the number of the text's first line in the program
+    start : (3,) float, mm, optional
+        Actuator coordinates (words plus offsets) the text's moves start from -- a
+        chunk's: where the chunk before ended: a first, positioning move (RAPID,
+        line 0) to them, so that the moves can be replayed on their own.
 
     Returns
     -------
@@ -499,6 +503,9 @@ def parse_joint_program(text: str | bytes, letters=("X", "Y", "Z"), offsets=(0.0
         done = last
     general(zip(range(done + first_line, len(all_lines) + first_line), all_lines[done:]))
     flush()
+    if start is not None:
+        pieces.insert(0, (np.array([RAPID], np.int8), np.asarray(start, np.float64).reshape(1, 3),
+                          np.array([np.nan]), np.zeros(1, np.int32), False))
     moves = _assemble(pieces, np.asarray(offsets, dtype=np.float64))
     st.update(pos=tuple(pos), motion=motion, inverse_time=inverse_time)
     return moves, problems
@@ -506,12 +513,14 @@ def parse_joint_program(text: str | bytes, letters=("X", "Y", "Z"), offsets=(0.0
 
 def _assemble(pieces, offsets) -> Moves:
     """The :class:`Moves` of the pieces in order, each array written once: a piece is
-    (kind, rho, duration, line) of the word loop or (None, values (k, 4), first line)
-    of consecutive plain lines (three words and F, NaN for G0); ``rho`` is the words
-    plus ``offsets`` (3,) mm."""
+    (kind, words, duration, line) of the word loop (with a fifth item False: rho
+    already, no offsets) or (None, values (k, 4), first line) of consecutive plain
+    lines (three words and F, NaN for G0); ``rho`` is the words plus ``offsets``
+    (3,) mm, stored column by column (``rho.T``, which the replay reads, is then no
+    copy)."""
     total = sum(len(p[1]) for p in pieces)
     kind = np.empty(total, np.int8)
-    rho = np.empty((total, 3))
+    rho = np.empty((total, 3), order="F")
     dur = np.empty(total)
     line = np.empty(total, np.int32)
     at = 0
@@ -527,7 +536,10 @@ def _assemble(pieces, offsets) -> Moves:
             line[sl] = np.arange(first, first + k)
         else:
             kind[sl], dur[sl], line[sl] = p[0], p[2], p[3]
-            np.add(p[1], offsets, out=rho[sl])
+            if len(p) > 4:  # already rho
+                rho[sl] = p[1]
+            else:
+                np.add(p[1], offsets, out=rho[sl])
         at += k
     return Moves(kind, rho, dur, line)
 
@@ -750,8 +762,8 @@ def _replay_points(geom, L, R, mv, nb, tb, te, mv_run, key_seg, big, run_lo, run
 
     out = np.empty(len(mv))
     i64 = np.int64
-    mv, nb, mv_run = mv.astype(i64), nb.astype(i64), mv_run.astype(i64)
-    run_lo, run_hi, seg_ids = run_lo.astype(i64), run_hi.astype(i64), seg_ids.astype(i64)
+    mv, nb, mv_run = (np.asarray(x, i64) for x in (mv, nb, mv_run))  # (no copies)
+    run_lo, run_hi, seg_ids = (np.asarray(x, i64) for x in (run_lo, run_hi, seg_ids))
 
     def part(i, j):
         K.replay_blocks(geom.kind, geom.line_pack, geom.arc_pack, float(L), R, mv[i:j], nb[i:j],
@@ -860,7 +872,7 @@ def replay(moves: Moves, result, *, chord_tolerance: float | None = None,
 
         slack = 10.0 ** -prec
         over = np.empty(len(feed), np.int64)
-        n_over = K.feed_ratios(drho, dur, feed.astype(np.int64), slack,
+        n_over = K.feed_ratios(drho, dur, np.asarray(feed, np.int64), slack,
                                np.asarray(vmax, np.float64), 1.0 + tolerances.LIMIT_RTOL, util,
                                over)
         over = over[:n_over]
@@ -910,7 +922,7 @@ def replay(moves: Moves, result, *, chord_tolerance: float | None = None,
 
     R = np.ascontiguousarray(rho_end.T)
     step = result.options.max_step / max(int(points_per_step), 1)
-    motion = motion.astype(np.int64)
+    motion = np.asarray(motion, np.int64)
     nb = np.empty(len(motion), np.int64)  # from the blocks' ends' tool points (direct kinematics)
     K.block_points(R, motion, float(L), 2 * step, nb)
     # R1 is sorted within each run: shift the runs apart to search them all at once

@@ -343,3 +343,22 @@ def test_reader_takes_bytes_and_leaves_other_line_breaks_to_the_word_loop():
     assert len(want_plain[0]) > 100
     # the vertical tab cuts a line in two: one more move than the plain text
     assert len(R.parse_joint_program(odd["vt"].encode())[0]) == len(want_plain[0]) + 1
+
+
+def test_reader_start_is_a_leading_positioning_move():
+    """``start=`` (a chunk read on its own) gives the moves of the text with one RAPID
+    move to ``start`` (line 0, not offset) in front."""
+    import numpy as np
+
+    from orthopost.outputs import replay as R
+
+    text = "G21 G90 G93 G61\nG0 X1 Y2 Z3\nG1 X2 Y2 Z3 F60\nG4 P0.5\nG1 X2 Y3 Z3 F30\n"
+    off = (0.5, -1.0, 2.0)
+    plain, p1 = R.parse_joint_program(text, offsets=off)
+    led, p2 = R.parse_joint_program(text, offsets=off, start=(7.0, 8.0, 9.0))
+    assert p1 == p2 == []
+    assert led.kind.tolist() == [R.RAPID] + plain.kind.tolist()
+    np.testing.assert_array_equal(led.rho, np.vstack(([7.0, 8.0, 9.0], plain.rho)))
+    np.testing.assert_array_equal(led.duration, np.concatenate(([np.nan], plain.duration)))
+    assert led.line.tolist() == [0] + plain.line.tolist() == [0, 2, 3, 4, 5]
+    np.testing.assert_array_equal(plain.rho[0], [1.5, 1.0, 5.0])  # words plus offsets
