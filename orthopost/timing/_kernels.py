@@ -380,12 +380,20 @@ def lazy_bounds_range(lo, hi, x_hat, a, b, rho, ds, a_max, s_at, s_amax, st_at, 
 
 
 @kernel
-def estimate_range(lo, hi, top, prev_x, relax, first, x_hat):
+def estimate_range(lo, hi, top, prev_x, relax, first, x_hat, touch, t1, t2):
     """The estimate on samples ``lo .. hi-1`` (of (n,) mm²/s²) into ``x_hat``: ``top`` if
     ``first``, else ``prev_x + relax (top - prev_x)``; returns the largest of
     ``min(top, x_hat)`` there (if ``first``: of ``top``, NaN if one is NaN; else NaN is
     never the largest and the result is at least 0).  The largest of the ranges' results
-    is that of the whole (a maximum does not depend on the order)."""
+    is that of the whole (a maximum does not depend on the order).
+
+    If ``touch``: ``t1``, ``t2`` (n,), the rows the sequential passes write next (the
+    iterate's ``x`` and ``dt``), are zeroed on the range, so that their fresh pages are
+    mapped here, on every thread, rather than inside the one-core passes."""
+    if touch:
+        for k in range(lo, hi):
+            t1[k] = 0.0
+            t2[k] = 0.0
     cap_max = 0.0
     if first:
         cap_max = top[lo]

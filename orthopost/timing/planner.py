@@ -334,6 +334,7 @@ class _Iterate:
         self.x, self.x_hat, self.dt_buf = self.block[:3]
         self.dt = self.dt_buf[:n - 1]
         self.acc, self.dec = self.block[3, :n - 1], self.block[4, :n - 1]
+        self.fresh = True  # its pages not yet touched
 
 
 def solve(problem: Problem, iterations: int = ITERATIONS) -> Profile:
@@ -371,8 +372,11 @@ def solve(problem: Problem, iterations: int = ITERATIONS) -> Profile:
     for it in range(max(int(iterations), 1)):
         # the estimate, its caps' largest value, and every step's bounds
         x_hat = cur.x_hat
+        # (the iterate's x and dt rows are touched on both cores on the way: the
+        # sequential passes below write them first)
         parts = K.split(K.estimate_range, n, top, top if prev_x is None else prev_x, RELAX,
-                        prev_x is None, x_hat)
+                        prev_x is None, x_hat, cur.fresh, cur.x, cur.dt_buf)
+        cur.fresh = False
         cap_max = np.max(parts)  # (NaN propagates, as within a range)
         bounds.into(x_hat, cur.acc, cur.dec)
         # the passes, each step timed and summed per stretch as soon as its ends are final
