@@ -77,7 +77,10 @@ def load_baseline(rev: str):
         src = pattern.sub(lambda m: (m[1] + "_bench_base_" + m[2] + m[3]) if m[1]
                           else (m[4] + "_bench_base_" + m[5]), src)
         path = os.path.join(folder, f"_bench_base_{short}.py")
-        old = open(path).read() if os.path.exists(path) else None
+        old = None
+        if os.path.exists(path):
+            with open(path) as f:
+                old = f.read()
         if old != src:  # (an unchanged file keeps its mtime: numba's cache stays valid)
             with open(path, "w") as f:
                 f.write(src)
@@ -148,7 +151,7 @@ def main():
         times = {name: ([], []) for name, _, _ in trees}
         for _ in range(args.repeat):  # alternating
             for name, prog_mod, _ in trees:
-                t, w, _ = cpu_wall(lambda: prog_mod.write_joint_program(outs[name], res))
+                t, w, _ = cpu_wall(lambda p=prog_mod, o=outs[name]: p.write_joint_program(o, res))
                 times[name][0].append(t)
                 times[name][1].append(w)
         print(f"writer (write_joint_program), medians of {args.repeat}:")
@@ -197,7 +200,7 @@ def main():
         st = {name: [] for name, _, _ in trees}
         for _ in range(args.repeat):
             for name, prog_mod, _ in trees:
-                st[name].append(cpu_wall(lambda: streamed(prog_mod, outs[name] + ".s"))[:2])
+                st[name].append(cpu_wall(lambda p=prog_mod, o=outs[name]: streamed(p, o + ".s"))[:2])
         print(f"streamed ({len(chunks)} chunks of {args.chunk_segments} segments):")
         for name, _, _ in trees:
             c, w = med(r[0] for r in st[name]), med(r[1] for r in st[name])

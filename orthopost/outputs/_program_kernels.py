@@ -523,6 +523,46 @@ def column_extrema(a, lo, hi, absmax):
         absmax[j] = am
 
 
+@entry(0, 1, 2, 3)
+@kernel
+def block_clocks(dur, motion, mv_run, run_len_seg, tb, te):
+    """The replay's block clocks: start and end time (s) of each motion block
+    ``motion[k]`` (indices into ``dur`` (b,) s, all blocks, dwells included) relative to
+    the start of its run ``mv_run[k]`` (the blocks' times summed in order, as
+    ``np.cumsum``), each run's clock then scaled so that it lasts ``run_len_seg[run]``
+    (unless it lasts no positive time) -- ``replay.replay``'s former numpy formulas,
+    operation for operation.  Into ``tb``, ``te`` (k,)."""
+    nm = motion.shape[0]
+    acc = 0.0
+    k = 0
+    run = -1
+    base = 0.0
+    for i in range(dur.shape[0]):
+        if k >= nm:
+            break
+        acc = dur[i] if i == 0 else acc + dur[i]  # t_end[i]
+        if motion[k] == i:
+            beg = acc - dur[i]
+            if mv_run[k] != run:
+                run = mv_run[k]
+                base = beg
+            tb[k] = beg - base
+            te[k] = acc - base
+            k += 1
+    k = 0
+    while k < nm:  # per run: scaled to the toolpath's length of the run
+        r = mv_run[k]
+        j = k
+        while j + 1 < nm and mv_run[j + 1] == r:
+            j += 1
+        length = te[j]
+        scale = run_len_seg[r] / length if length > 0.0 else 1.0
+        for q in range(k, j + 1):
+            tb[q] = tb[q] * scale
+            te[q] = te[q] * scale
+        k = j + 1
+
+
 @entry(0, 1, 2, 4)
 @kernel
 def feed_ratios(drho, dur, feed, slack, vmax, limit, util, over):

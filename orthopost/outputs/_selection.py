@@ -375,7 +375,8 @@ def rounding_bound(precision: int) -> float:
 
 
 def _check_blocks(c: _Candidates, geom, L, ba, bb, budget_of):
-    """Deviation of the joint chords ``ba -> bb`` (candidate indices, ``bb > ba``).
+    """Deviation of the joint chords ``ba -> bb`` (candidate indices, ``bb > ba``): the
+    numpy formulation of ``_program_kernels.block_deviations`` (its tests' reference).
 
     Each block is checked at its interior candidates and at the midpoints
     between consecutive candidates (``2 (bb - ba) - 1`` points, parameter

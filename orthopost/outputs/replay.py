@@ -899,26 +899,21 @@ def replay(moves: Moves, result, *, chord_tolerance: float | None = None,
     if not len(motion):
         return ReplayReport(0.0, -1, deviation, util, cycle, 0, tuple(diags), tallies)
 
-    # block clocks, relative to the start of their run (dwells inside a run count)
-    t_end = np.cumsum(dur)
-    t_beg = t_end - dur
-    run_first_mv = motion[np.concatenate(([0], np.flatnonzero(np.diff(mv_run)) + 1))]
-    tb = t_beg[motion] - t_beg[run_first_mv][mv_run]
-    te = t_end[motion] - t_beg[run_first_mv][mv_run]
+    from . import _program_kernels as K
+
     run_first_seg = np.concatenate(([0], np.flatnonzero(np.diff(seg_run)) + 1))
     R0 = T0 - T0[run_first_seg][seg_run]
     R1 = T1 - T0[run_first_seg][seg_run]
-    # normalise each run's clock to the toolpath's: a program that runs uniformly
-    # faster or slower than planned is still compared point for point (its speed
-    # is the velocity check's business)
+    # block clocks, relative to the start of their run (dwells inside a run count),
+    # normalised to the toolpath's: a program that runs uniformly faster or slower than
+    # planned is still compared point for point (its speed is the velocity check's
+    # business); one compiled pass
     run_len_seg = np.maximum.reduceat(R1, run_first_seg)
-    first_pos = np.concatenate(([0], np.flatnonzero(np.diff(mv_run)) + 1))
-    run_len_mv = te[np.concatenate((first_pos[1:] - 1, [len(motion) - 1]))]
-    scale = np.divide(run_len_seg, run_len_mv, out=np.ones_like(run_len_seg), where=run_len_mv > 0)
-    tb, te = tb * scale[mv_run], te * scale[mv_run]
+    motion = np.asarray(motion, np.int64)
+    tb, te = np.empty(len(motion)), np.empty(len(motion))
+    K.block_clocks(dur, motion, np.asarray(mv_run, np.int64), run_len_seg, tb, te)
 
     # points along every block: midpoints of an odd number of equal parameter steps
-    from . import _program_kernels as K
 
     R = np.ascontiguousarray(rho_end.T)
     step = result.options.max_step / max(int(points_per_step), 1)

@@ -211,10 +211,11 @@ def test_refined_runs_apart_select_what_all_candidates_in_path_order_select(tmp_
     from orthopost.outputs.replay import path_geometry
     from orthopost.pipeline import Options, run
 
-    text = "\n".join(["G21 G90 G17 G94", "G0 X5 Y0 Z0", "G3 X5.5 Y0 I0.25 J0 F400",
-                      "G3 X6 Y0 I0.25 J0", "G1 X7 F900", "G2 X7.6 Y0 I0.3 J0", "G1 X9 Y1",
-                      "G3 X9 Y1 Z-1 I0.5 J0 F500", "G3 X9.4 Y1 I0.2 J0", "G1 X12 Y3", "M30"])
-    res = run(str(tmp_path / "arcs.ngc"), text=text + "\n", options=Options(max_step=0.25))
+    lines = ["G21 G90 G17 G94", "G0 X5 Y0 Z0", "G3 X5.5 Y0 I0.25 J0 F400", "G3 X6 Y0 I0.25 J0",
+             "G1 X7 F900", "G2 X7.6 Y0 I0.3 J0", "G1 X9 Y1", "G3 X9 Y1 Z-1 I0.5 J0 F500",
+             "G3 X9.4 Y1 I0.2 J0", "G1 X12 Y3", "M30"]
+    res = run(str(tmp_path / "arcs.ngc"), text="".join(x + "\n" for x in lines),
+              options=Options(max_step=0.25))
     m = res.machine
     tol, rb = m.post.chord_tolerance, S.rounding_bound(m.post.precision)
     geom = path_geometry(res.toolpath, m)
@@ -275,6 +276,38 @@ def test_block_deviations_are_the_numpy_block_check(mixed):
     assert np.isnan(bud).any() and np.isfinite(dev).sum() > 2900
     np.testing.assert_array_equal(dev, want_dev)
     np.testing.assert_array_equal(bud, want_bud)
+
+
+def test_block_clocks_are_the_numpy_cumsum_and_run_scaling():
+    """The replay's block clocks against the numpy formulas they replaced (cumulative
+    sum, times relative to each run's first block, each run scaled to its toolpath
+    length), bit for bit: random durations, dwells between motion blocks, runs of one
+    block, a run that lasts no time."""
+    rng = np.random.default_rng(4)
+    for trial in range(20):
+        b = int(rng.integers(2, 400))
+        dur = rng.random(b) * 10.0 ** rng.uniform(-4, 1, b)
+        motion = np.flatnonzero(rng.random(b) < 0.8)
+        motion = motion[motion > 0] if len(motion) > 1 else np.arange(1, b)
+        mv_run = np.concatenate(([0], np.cumsum(rng.random(len(motion) - 1) < 0.1))).astype(np.int64)
+        if trial == 3:
+            dur[motion[mv_run == 0]] = 0.0  # a run that lasts no time
+        n_runs = int(mv_run[-1]) + 1
+        run_len_seg = rng.random(n_runs) * 5
+        t_end = np.cumsum(dur)
+        t_beg = t_end - dur
+        run_first_mv = motion[np.concatenate(([0], np.flatnonzero(np.diff(mv_run)) + 1))]
+        want_b = t_beg[motion] - t_beg[run_first_mv][mv_run]
+        want_e = t_end[motion] - t_beg[run_first_mv][mv_run]
+        first_pos = np.concatenate(([0], np.flatnonzero(np.diff(mv_run)) + 1))
+        run_len_mv = want_e[np.concatenate((first_pos[1:] - 1, [len(motion) - 1]))]
+        scale = np.divide(run_len_seg, run_len_mv, out=np.ones_like(run_len_seg),
+                          where=run_len_mv > 0)
+        want_b, want_e = want_b * scale[mv_run], want_e * scale[mv_run]
+        tb, te = np.empty(len(motion)), np.empty(len(motion))
+        K.block_clocks(dur, motion, mv_run, run_len_seg, tb, te)
+        np.testing.assert_array_equal(tb, want_b, err_msg=str(trial))
+        np.testing.assert_array_equal(te, want_e, err_msg=str(trial))
 
 
 def test_rapid_clock_and_block_points_against_numpy(mixed):
