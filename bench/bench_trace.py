@@ -8,7 +8,8 @@ with all their digits), or ``raster`` -- a synthetic raster at 500 mm/s (~1 samp
 Peers, on the same Result:
 
 * **previous** -- the writer as it was at commit ``BASELINE`` (the numpy renderer, before
-  the compiled kernels, zstd level 1), loaded from git (``bench/_baseline.py``); its chunks
+  the compiled kernels, zstd level 1; ``--baseline COMMIT`` for another), loaded from git
+  (``bench/_baseline.py``); its chunks
   must hold the same records as today's (the script checks: only the compressed bytes
   differ, today's zstd parameters being tuned);
 * **naive** -- what the obvious code does: ``json.dumps`` of one dict per message and
@@ -309,12 +310,13 @@ def main():
     ap.add_argument("--naive-steps", type=int, default=20_000,
                     help="kept samples the naive writer formats (it is slow)")
     ap.add_argument("--no-levers", action="store_true", help="skip the rate figures")
+    ap.add_argument("--baseline", default=BASELINE, help="commit of the previous writer (default %(default)s)")
     args = ap.parse_args()
 
     import _baseline
     from orthopost.outputs.trace import DEFAULT_RATE_HZ, write_trace
 
-    base = _baseline.load(BASELINE)
+    base = _baseline.load(args.baseline)
     t0 = time.perf_counter()
     result = hsm_result(args.lines, args.max_step) if args.source == "hsm" else raster_result(args.samples)
     what = f"HSM program, {args.lines} lines" if args.source == "hsm" else "synthetic raster"
@@ -329,7 +331,7 @@ def main():
         writers = {
             "write_trace (today, one shot)": lambda p, r=rate: write_trace(p, result, rate_hz=r),
             f"TraceWriter (today, {args.chunks} chunks)": lambda p, r=rate: streamed_write(p, parts, summary, r),
-            f"previous {BASELINE}": lambda p, r=rate: base.write_trace(p, result, rate_hz=r),
+            f"previous {args.baseline}": lambda p, r=rate: base.write_trace(p, result, rate_hz=r),
         }
         wall = {k: [] for k in writers}
         cpu = {k: [] for k in writers}
@@ -355,8 +357,8 @@ def main():
               f"samples x 4 sample topics, {s.topic_counts['/tf']} /tf, scenes)")
         print(f"streamed file identical to one-shot: {info[one][1] == info[streamed][1]}; "
               f"the same messages in the same chunks as the previous writer's (uncompressed chunk "
-              f"records): {info[one][2] == info[prev][2]}; the same file bytes: {info[one][1] == info[prev][1]} "
-              "(its zstd level 1 against today's tuned parameters)")
+              f"records): {info[one][2] == info[prev][2]}; the same file bytes: {info[one][1] == info[prev][1]}"
+              + ("" if info[one][1] == info[prev][1] else " (its zstd settings against today's)"))
         print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} "
               "(wall-clock figures suffer most from load; CPU figures less)")
         print(f"{'writer':34s} {'msgs/CPU-s':>11s} {'CPU us/msg':>10s} {'us/kept':>8s} {'B/msg file':>10s} "

@@ -30,6 +30,8 @@ POW10 = np.array([float(f"1e{e}") for e in range(-300, 309)])
 _E10 = np.clip(np.floor((np.arange(2048) - 1022 - 1) * _LOG10_2), -300, 308).astype(np.int64)
 #: "00" .. "99"
 _PAIRS = np.frombuffer(b"".join(b"%02d" % k for k in range(100)), dtype=np.uint8).copy()
+#: "000" .. "308", the exponents' digits
+_TRIPLES = np.frombuffer(b"".join(b"%03d" % k for k in range(309)), dtype=np.uint8).copy()
 
 
 @kernel
@@ -102,11 +104,10 @@ def render_rows(out, offsets, background, kind, pos, col, width, omit_lo, omit_h
                 big = m >= 10.0
                 m = m * (0.1 if big else 1.0)  # m * 1.0 == m
                 e += big
-                x = m * 1e9
-                fx = math.floor(x)  # round half to even, as np.rint (x - fx is exact)
-                d = x - fx
-                q = np.uint64(fx)
-                q += np.uint64(d > 0.5) | (np.uint64(d == 0.5) & q & np.uint64(1))
+                # round half to even (the numpy formatter's np.rint): one rounding instruction,
+                # then an exact conversion (x < 1e10); ~20 % of a float's time against
+                # floor and a tie test, and a float-to-unsigned conversion, before
+                q = np.uint64(np.int64(np.rint(m * 1e9)))
                 if q >= np.uint64(10_000_000_000):  # 9.9999999996 rounds up to 10.000000000
                     q //= np.uint64(10)
                     e += 1
@@ -118,16 +119,16 @@ def render_rows(out, offsets, background, kind, pos, col, width, omit_lo, omit_h
                     q //= np.uint64(100)
                     o[p + 10 - 2 * k] = _PAIRS[2 * dd]
                     o[p + 11 - 2 * k] = _PAIRS[2 * dd + 1]
-                o[p + 3] = 48 + q % np.uint64(10)
-                o[p + 1] = 48 + q // np.uint64(10)
+                o[p + 3] = _PAIRS[2 * q + 1]  # q < 100: the first two digits
+                o[p + 1] = _PAIRS[2 * q]
                 o[p + 2] = 46  # .
                 e = min(max(e, -300), 308)
                 o[p + 12] = 101  # e
                 o[p + 13] = 43 + 2 * (e < 0)
-                e = abs(e)
-                o[p + 14] = 48 + e // 100
-                o[p + 15] = _PAIRS[2 * (e % 100)]
-                o[p + 16] = _PAIRS[2 * (e % 100) + 1]
+                e = 3 * abs(e)
+                o[p + 14] = _TRIPLES[e]
+                o[p + 15] = _TRIPLES[e + 1]
+                o[p + 16] = _TRIPLES[e + 2]
             elif kd == 1:
                 # an integer, right-aligned in its width, blanks before
                 v = icols[r, col[h]]
