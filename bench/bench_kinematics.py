@@ -8,8 +8,9 @@
    Today's results are checked against the baseline's (densify bit for bit,
    evaluate to rounding) so that a fast wrong answer cannot pass unnoticed.
 2. ``run_checks`` (the per-sample checks: reach, conditioning, actuators, bar stress)
-   on the first program's whole-file run, today's compiled screens against the numpy
-   checks of ``NUMPY_FUSED``, with the ratio and whether the diagnostics are the same.
+   on the first program's whole-file run, today's compiled screens against the checks
+   of ``COMPILED`` (compiled screens, numpy run grouping) and ``NUMPY_FUSED`` (numpy),
+   with the ratios and whether the diagnostics are the same.
 3. Transmission factors: the closed form (``transmission_factors``) against
    the obvious peer, ``np.linalg.svd`` of J⁻¹ batched over the samples
    (singular values only), in ns/sample, and their ratio.
@@ -47,6 +48,10 @@ import _kin_baseline  # noqa: E402
 
 #: The last commit with the fused numpy kernels, before the compiled ones (2026-12-12).
 NUMPY_FUSED = "6e248399221b7eb66f233a4cb75cfb260b79d934"
+
+#: The compiled stages before the checks' screens found their runs themselves and the
+#: eigenvalue kernels were shared with sym3_eigvalsh (2026-12-12, evening).
+COMPILED = "8bf556e85c88a1b4d4d4ae35f3ed0932f3c75ada"
 
 #: evaluate() is compared with the baseline on this many samples (two 35-float
 #: outputs of 10 M samples would need 5.6 GB)
@@ -114,15 +119,20 @@ def _joint_difference(a, b) -> float:
     return worst
 
 
-def _warm_up(machine) -> float:
-    """Load (or compile) today's numba kernels once, outside the timings; returns seconds."""
+def _warm_up(machine, peers=()) -> float:
+    """Load (or compile) today's numba kernels once, outside the timings, and the peers'
+    (a compiled peer from git compiles in its temporary folder); returns today's seconds."""
     from orthopost.densify import densify
     from orthopost.gcode import interpret
     from orthopost.kinematics import evaluate
 
+    tp = interpret("G0 X1\nG1 X2 F100\nG2 X3 I0.5\nM2\n")
     w0 = time.perf_counter()
-    evaluate(densify(interpret("G0 X1\nG1 X2 F100\nG2 X3 I0.5\nM2\n"), 0.1), machine)
-    return time.perf_counter() - w0
+    evaluate(densify(tp, 0.1), machine)
+    took = time.perf_counter() - w0
+    for old_d, old_k in peers:
+        old_k.evaluate(old_d.densify(tp, 0.1), machine)
+    return took
 
 
 def bench_stages(lines_list, repeat, repeat_big, baselines):
@@ -133,7 +143,7 @@ def bench_stages(lines_list, repeat, repeat_big, baselines):
     peers = {f"{c[:7]}": _kin_baseline.load(c) for c in baselines}
     machine = default_machine()
     print(f"densify (0.1 mm) and evaluate() on gen_hsm programs; peers = {', '.join(peers)} "
-          f"(today's kernels loaded once beforehand: {_warm_up(machine):.2f} s)")
+          f"(today's kernels loaded once beforehand: {_warm_up(machine, peers.values()):.2f} s)")
     print(f"{'stage':<9} {'samples':>11} {'impl':<9} {'wall ns':>8} {'cpu ns':>7} "
           f"{'min cpu':>7} {'of it sys':>9}   (per sample; ratios: peer CPU / today's, "
           "median and min)")
@@ -190,28 +200,34 @@ def _old_checks(commit: str):
     return importlib.import_module(name)
 
 
-def bench_checks(lines, repeat, commit):
-    """run_checks (no margin, no fixtures) on a whole-file run, today's against ``commit``'s."""
+def bench_checks(lines, repeat, commits):
+    """run_checks (no margin, no fixtures) on a whole-file run, today's against ``commits``'."""
     from orthopost.checks import run_checks
     from orthopost.machine import default_machine
     from orthopost.pipeline import Options, run_toolpath
 
-    old = _old_checks(commit)
+    olds = {c[:7]: _old_checks(c) for c in commits}
     tp = program(lines)
     machine = default_machine()
     r = run_toolpath(tp, machine, Options(max_step=0.1))
     n = len(r.samples)
     args = (r.toolpath, r.samples, r.joints, r.plan, machine)
-    fns = {"today": lambda: run_checks(*args), commit[:7]: lambda: old.run_checks(*args)}
-    fns["today"]()  # load the compiled screens
+    fns = {"today": lambda: run_checks(*args)}
+    for name, old in olds.items():
+        fns[name] = lambda old=old: old.run_checks(*args)
+    for fn in fns.values():
+        fn()  # load (or compile) the compiled screens
     res = timed_pairs(fns, repeat)
-    same = ([(c.name, c.diagnostics) for c in run_checks(*args)]
-            == [(c.name, c.diagnostics) for c in old.run_checks(*args)])
-    print(f"\nrun_checks on {n:,} samples ({lines:,} lines; median of {repeat}; ns/sample)")
+    mine = [(c.name, c.diagnostics) for c in run_checks(*args)]
+    print(f"\nrun_checks on {n:,} samples ({lines:,} lines; median of {repeat}; ns/sample; "
+          f"{sum(len(d) for _, d in mine)} diagnostics)")
     for impl, (wall, cpu, cpu_min, sys_) in res.items():
         ratio = "" if impl == "today" else f"   {cpu / res['today'][1]:.2f}x today's CPU"
-        print(f"  {impl:<9} wall {wall / n * 1e9:>7.1f}   cpu {cpu / n * 1e9:>7.1f}{ratio}")
-    print(f"  same diagnostics: {same}")
+        print(f"  {impl:<9} wall {wall / n * 1e9:>7.1f}   cpu {cpu / n * 1e9:>7.1f} "
+              f"(min {cpu_min / n * 1e9:>6.1f}){ratio}")
+    for name, old in olds.items():
+        same = mine == [(c.name, c.diagnostics) for c in old.run_checks(*args)]
+        print(f"  same diagnostics as {name}: {same}")
 
 
 def bench_psi(n, repeat):
@@ -248,13 +264,15 @@ def main(argv=None):
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--repeat-big", type=int, default=1, help="repeats at >= 3 M samples")
     ap.add_argument("--psi-samples", type=int, default=1_000_000)
-    ap.add_argument("--baseline", nargs="+", default=[_kin_baseline.BASELINE, NUMPY_FUSED],
-                    help="commits to compare with (default: before the fused numpy kernels, "
-                         "and the fused numpy kernels before the compiled ones)")
+    ap.add_argument("--baseline", nargs="+", default=[COMPILED, NUMPY_FUSED],
+                    help="commits to compare with (default: the compiled stages before this "
+                         f"round, {COMPILED[:7]}, and the fused numpy kernels before the "
+                         f"compiled ones; {_kin_baseline.BASELINE[:7]} is the first numpy "
+                         "stage)")
     args = ap.parse_args(argv)
     print("load average at start: {:.2f} {:.2f} {:.2f}".format(*os.getloadavg()))
     bench_stages(args.lines, args.repeat, args.repeat_big, args.baseline)
-    bench_checks(args.lines[0], args.repeat, NUMPY_FUSED)
+    bench_checks(args.lines[0], args.repeat, [COMPILED, NUMPY_FUSED])
     bench_psi(args.psi_samples, args.repeat)
     print("load average at end: {:.2f} {:.2f} {:.2f}".format(*os.getloadavg()))
 
