@@ -496,33 +496,6 @@ def share_out(fn, n: int, weight=None) -> None:
         f.result()
 
 
-@entry(0)
-@kernel
-def column_extrema(a, lo, hi, absmax):
-    """Per row of ``a`` (k, n) -- the columns of an (n, k) array, component-first
-    (``arr.T`` of the stages' column-major arrays: no copy): the smallest and largest
-    value and the largest ``|value|``, NaN ignored (NaN for a row of NaN only), into
-    ``lo``, ``hi``, ``absmax`` (k,): ``np.nanmin``, ``np.nanmax`` and
-    ``np.nanmax(np.abs(arr))`` along axis 0 of ``arr``, in one pass."""
-    for j in range(a.shape[0]):
-        mn = math.nan
-        mx = math.nan
-        am = math.nan
-        for i in range(a.shape[1]):
-            x = a[j, i]
-            if math.isnan(x):
-                continue
-            if not (x >= mn):  # (NaN at first)
-                mn = x
-            if not (x <= mx):
-                mx = x
-            if not (abs(x) <= am):
-                am = abs(x)
-        lo[j] = mn
-        hi[j] = mx
-        absmax[j] = am
-
-
 @entry(0, 1, 2, 3)
 @kernel
 def block_clocks(dur, motion, mv_run, run_len_seg, tb, te):

@@ -62,7 +62,7 @@ def _put_digits(buf, at, v, nd, point):
 def format_motion(cmd, g0, feed, letters, p, p10f, buf, ends, ok):
     """Write ``G0|G1 <a>.. <b>.. <c>.. [F..]`` lines into ``buf`` (uint8).
 
-    cmd : (k, 3) float64, mm, the words; g0 : (k,) bool, rapid lines (no F);
+    cmd : (3, k) float64, mm, the words, component-first; g0 : (k,) bool, rapid lines (no F);
     feed : (k,) float64, 1/min (F > 0); letters : (3,) uint8; p : int, decimals;
     p10f : float, ``10.0**p``; buf : uint8, at least :func:`line_bound` bytes per line.
 
@@ -71,10 +71,10 @@ def format_motion(cmd, g0, feed, letters, p, p10f, buf, ends, ok):
     the number of bytes written.
     """
     pos = 0
-    for i in range(cmd.shape[0]):
+    for i in range(cmd.shape[1]):
         good = True
         for j in range(3):
-            s = cmd[i, j] * p10f
+            s = cmd[j, i] * p10f
             if not (abs(s) < 1e10 and abs(abs(s - math.trunc(s)) - 0.5) > 1e-6):
                 good = False
         e = 0
@@ -102,7 +102,7 @@ def format_motion(cmd, g0, feed, letters, p, p10f, buf, ends, ok):
         buf[pos + 1] = 48 if g0[i] else 49
         pos += 2
         for j in range(3):
-            v = cmd[i, j]
+            v = cmd[j, i]
             n = np.int64(abs(np.rint(v * p10f)))
             buf[pos] = 32
             buf[pos + 1] = letters[j]

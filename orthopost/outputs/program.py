@@ -195,7 +195,8 @@ def _motion_bytes(cmd: np.ndarray, g0: np.ndarray, feed: np.ndarray, letters, p:
     ends = np.empty(k, np.int64)
     ok = np.empty(k, bool)
     codes = np.frombuffer("".join(letters).encode("ascii"), np.uint8).copy()
-    size = T.format_motion(np.ascontiguousarray(cmd, np.float64), np.ascontiguousarray(g0, bool),
+    size = T.format_motion(np.asarray(cmd, np.float64).T,  # (a view of a column-major cmd)
+                           np.ascontiguousarray(g0, bool),
                            np.ascontiguousarray(feed, np.float64), codes, p, float(10 ** p),
                            buf, ends, ok)
     data = memoryview(buf[:size])
@@ -218,34 +219,36 @@ def _motion_bytes(cmd: np.ndarray, g0: np.ndarray, feed: np.ndarray, letters, p:
 def _peaks(result):
     """What the header's utilisation line needs from one chunk (maxima and minima
     combine exactly over chunks): peak |rate| per actuator when the plan has no
-    re-derived utilisation, and the range of each stroke fraction (NaN ignored; one
-    compiled pass per array, ``_program_kernels.column_extrema``)."""
-    from . import _program_kernels as K
-
+    re-derived utilisation, and the range of each stroke fraction (NaN ignored)."""
     m, plan = result.machine, result.plan
-
-    def extrema(arr):
-        arr = np.asarray(arr, np.float64)
-        out3 = np.empty((3, arr.shape[1]))
-        K.column_extrema(arr.T, out3[0], out3[1], out3[2])  # (a view: the stages store by columns)
-        return out3
-
     out = {}
     with np.errstate(invalid="ignore", all="ignore"):
         for name, arr, lim in (("velocity", plan.rho_dot, m.velocity_max),
                                ("acceleration", plan.rho_ddot, m.acceleration_max)):
             if len(arr):
-                out[name] = extrema(arr)[2] / lim
+                out[name] = _extrema(arr)[2] / lim
         rho = result.joints.rho
         if len(rho):
             lo, hi = m.stroke
-            ext = extrema(rho)
+            ext = _extrema(rho)
             # the fraction is monotonic in rho (rounding too): its extremes are the
             # extremes' fractions
             f_lo, f_hi = (ext[0] - lo) / (hi - lo), (ext[1] - lo) / (hi - lo)
             out["stroke_lo"] = np.fmin(f_lo, f_hi)
             out["stroke_hi"] = np.fmax(f_lo, f_hi)
     return out
+
+
+def _extrema(arr) -> np.ndarray:
+    """(3, k): per column of ``arr`` (n, k), n >= 1, its smallest and largest value and
+    largest ``|value|``, NaN ignored (NaN for a column of NaN only): ``np.nanmin``,
+    ``np.nanmax`` and ``np.nanmax(np.abs(arr))`` along axis 0, by numpy's NaN-skipping
+    reductions (``fmin``, ``fmax``: vectorized, no copy of the column-major array, no
+    warning for a column of NaN).  Extremes are exact: the same values whichever way
+    they are found."""
+    arr = np.asarray(arr, np.float64)
+    lo, hi = np.fmin.reduce(arr, axis=0), np.fmax.reduce(arr, axis=0)
+    return np.stack((lo, hi, np.fmax(np.abs(lo), np.abs(hi))))
 
 
 def _merge_peaks(acc: dict, new: dict) -> dict:
@@ -415,10 +418,11 @@ class _Body:
         sel = selection if selection is not None else select_points(
             result, self.tol, post.precision, start=None if first else self.last_rho,
             geometry=geometry)
-        cmd = sel.rho - self.offset
         kind = result.toolpath.kind[sel.segment] if len(sel.segment) else np.zeros(0, np.int8)
         g0 = (kind == SegmentKind.RAPID) & (self.rapids == "G0")
-        body, ends = _motion_bytes(cmd[1:], g0, 60.0 / np.maximum(sel.duration, 1e-9),
+        # (the words of the blocks' ends, by columns as sel.rho: the formatter's view)
+        body, ends = _motion_bytes(sel.rho[1:] - self.offset, g0,
+                                   60.0 / np.maximum(sel.duration, 1e-9),
                                    post.axis_letters, self.p, self.xyz)
         n_body = len(ends)
         # events and dwells at their points (sample index -> kept point index: the kept
@@ -430,8 +434,8 @@ class _Body:
             self._emit(out, ["G21 G90 G93 G61"])
             self._emit(out, [x.rstrip() for x in post.preamble.splitlines() if x.strip()],
                        verbatim=True)
-            if len(cmd):  # a program without motion has no start point to go to
-                self._emit(out, ["G0 " + self.xyz % tuple(cmd[0])])
+            if len(sel.rho):  # a program without motion has no start point to go to
+                self._emit(out, ["G0 " + self.xyz % tuple(sel.rho[0] - self.offset)])
                 self.n_motion += 1
                 self.n_points += 1
             self.n_samples = len(result.samples)

@@ -189,13 +189,14 @@ def test_chord_distance_is_inf_without_a_pose(mixed):
 
 
 def test_column_extrema_are_numpys_nan_reductions():
+    from orthopost.outputs.program import _extrema
+
     rng = np.random.default_rng(1)
     a = rng.normal(size=(1000, 3)) * 50
     a[rng.random((1000, 3)) < 0.1] = np.nan
     a[:, 2] = np.nan
     a[3, 0] = -np.inf
-    out = np.empty((3, 3))
-    K.column_extrema(np.asfortranarray(a).T, out[0], out[1], out[2])  # component-first
+    out = _extrema(np.asfortranarray(a))  # (stored by columns, as the stages store them)
     with np.errstate(all="ignore"), pytest.warns(RuntimeWarning):
         want = (np.nanmin(a, axis=0), np.nanmax(a, axis=0), np.nanmax(np.abs(a), axis=0))
     for got, w in zip(out, want):
