@@ -25,7 +25,7 @@ from orthopost.pipeline import Options, run
 from orthopost.stream import Restart, Summary, run_chunks, slice_result, summary_of
 
 from ._programs import programs
-from .test_streamed import same
+from .test_streamed import same, ties_like
 from tests.conftest import gen_hsm
 
 #: piece sizes in bytes: one line a piece, a few lines, a few hundred, one piece
@@ -108,16 +108,12 @@ def test_pieces_give_the_whole_reads_chunks(name, chunk):
         got = _items(name, text, base, piece)
         assert not any(isinstance(x, Restart) for x in got), (name, piece)
         exact(got, want, f"{name} pieces of {piece}")
-    # and the oracle of the chunk contract, for the smallest pieces; at a stop where the
-    # arriving and leaving steps' accelerations are equal and opposite the law reports
-    # whichever rounds larger, so rho_ddot is compared without its sign
-    def sign_free(r):
-        return replace(r, plan=replace(r.plan, rho_ddot=np.abs(r.plan.rho_ddot)))
-
+    # and the oracle of the chunk contract, for the smallest pieces (ties_like: the sign of
+    # the acceleration at a stop between equal and opposite steps)
     for c in got[:-1]:
         a = c.span.first_segment
-        same(sign_free(c), sign_free(slice_result(whole, a, a + len(c.toolpath))),
-             f"{name} chunk {a}")
+        want_c = slice_result(whole, a, a + len(c.toolpath))
+        same(ties_like(c, want_c), want_c, f"{name} chunk {a}")
     same(got[-1], summary_of(whole), f"{name} summary")
 
 

@@ -147,7 +147,7 @@ def test_slice_needs_a_chunk_of_a_whole_program(whole):
 def test_summary_of_a_whole_result(whole):
     r = whole("stroke.ngc")
     s = summary_of(r)
-    assert s.n_samples == len(r.samples) and s.toolpath is r.toolpath
+    assert s.n_samples == len(r.samples) and s.segments == len(r.toolpath)
     assert s.cycle_time == r.plan.cycle_time and s.diagnostics == r.diagnostics
     assert not s.passed and s.passed == r.passed
     assert s.extrema["rho_max"][0] > 383.1  # stroke.ngc drives actuator 1 past its stroke
