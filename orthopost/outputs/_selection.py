@@ -13,7 +13,9 @@ Point selection
    joint chord already leaves the budget (small arcs: densify spends the
    whole chord tolerance on the Cartesian chord) is resampled uniformly, a
    little finer, with points computed on the analytic segment (inverse
-   kinematics), their times interpolated (:func:`_refine`).
+   kinematics), their times interpolated (:func:`_refine`).  The refined
+   segments' runs are kept apart (:class:`_Side`): the samples' candidate
+   arrays are never rebuilt.
 2. **Kept** always: the start, every segment end (so rapids' ends, dwell
    points, tool changes and every other event, which all happen at segment
    ends).
@@ -22,7 +24,8 @@ Point selection
    galloping and bisection (:func:`_greedy`); a block is checked at its
    interior candidates and at the midpoints between them.  Segments are cut
    into independent chunks of at most ``_CHUNK`` steps, shared out between
-   two threads.
+   two threads; the runs of the samples and those of the refined segments are
+   searched apart and their blocks put in segment order.
 4. **Budget** of a block: ``chord_tolerance - psi_max * sqrt(3) / 2 * 10**-precision``,
    the tolerance less what rounding the joint words to ``precision`` decimals
    can move the tool (``psi_max``, the largest velocity transmission factor
