@@ -113,14 +113,22 @@ def diagnose_runs(ctx: CheckContext, code: str, runs, values, count, describe) -
     """
     tp, smp = ctx.toolpath, ctx.samples
     total = int(count)
+    shown = min(total, MAX_RUNS, runs.shape[1])
     out = []
-    for k in range(min(total, MAX_RUNS, runs.shape[1])):
-        f, l, w = (int(v) for v in runs[:, k])
-        seg = int(smp.segment[w])
-        message, value, limit, unit = describe(w, float(values[k]))
-        out.append(make(code, message, file=tp.source.path, line=int(tp.line[seg]),
-                        column=int(tp.column[seg]), first_sample=f, worst_sample=w,
-                        last_sample=l, value=float(value), limit=float(limit), unit=unit))
+    if not shown:
+        return out
+    # Python ints and floats for all listed runs at once (numpy scalars one by one cost
+    # microseconds per diagnostic, and a chunk may list hundreds)
+    first, last, worst = (runs[i, :shown].tolist() for i in range(3))
+    segs = np.asarray(smp.segment)[runs[2, :shown]]
+    lines, columns = np.asarray(tp.line)[segs].tolist(), np.asarray(tp.column)[segs].tolist()
+    vals = values[:shown].tolist()
+    path = tp.source.path
+    for k in range(shown):
+        message, value, limit, unit = describe(worst[k], vals[k])
+        out.append(make(code, message, file=path, line=int(lines[k]), column=int(columns[k]),
+                        first_sample=first[k], worst_sample=worst[k], last_sample=last[k],
+                        value=float(value), limit=float(limit), unit=unit))
     if total > MAX_RUNS:
         out[-1] = out[-1].with_(message=out[-1].message
                                 + f" ({total - MAX_RUNS} more such places not listed)")
