@@ -125,3 +125,34 @@ def test_worst_sample_ties_and_non_finite_badness():
     np.testing.assert_array_equal(runs_[1, :, :3].T, [[0, 3, 1], [5, 5, 5], [6, 10, 7]])
     np.testing.assert_array_equal(values[1, :3], [7.0, 8.0, np.inf])
     assert_runs(got, 1, kappa > 4.0, segment, kappa)
+
+
+def test_diagnose_runs_words_runs_as_diagnose_does():
+    # the compiled screen's runs through diagnose_runs give the diagnostics (order, samples,
+    # lines, values, the "(N more ...)" suffix past MAX_RUNS) that base.diagnose gives from
+    # the numpy mask through _runs.runs
+    from types import SimpleNamespace
+
+    from orthopost.checks.base import diagnose, diagnose_runs
+
+    n = 20000
+    segment = np.repeat(np.arange(n), RNG.integers(1, 6, n))[:n].astype(np.int32)
+    m = int(segment[-1]) + 1
+    ctx = SimpleNamespace(
+        toolpath=SimpleNamespace(source=SimpleNamespace(path="t.ngc"),
+                                 line=np.arange(m) + 10, column=np.ones(m, dtype=np.int64)),
+        samples=SimpleNamespace(segment=segment))
+    kappa = RNG.uniform(1.0, 6.0, n)
+    reachable = np.ones(n, dtype=bool)
+    got = screen_buffers(3)
+    K.conditioning_screen(np.ones((n, 3)), kappa, np.zeros((n, 3)), reachable, segment, 0.5,
+                          2.0, 1.0, 4.0, 1.0, *got)
+
+    def describe(w, b=None):
+        return f"kappa {kappa[w]:.6f}", kappa[w], 4.0, ""
+
+    new = diagnose_runs(ctx, "CN002", got[0][1], got[1][1], got[2][1], describe)
+    old = diagnose(ctx, "CN002", kappa > 4.0, kappa, describe)
+    assert got[2][1] > MAX_RUNS and len(new) == MAX_RUNS
+    assert new == old
+    assert new[-1].message.endswith(f"({got[2][1] - MAX_RUNS} more such places not listed)")
