@@ -81,57 +81,18 @@ class Pieces:
     """
 
     def __init__(self, s, x, ds, acc, dec, free_sqr, hold, T_step):
+        from . import _kernels as K
+
+        c = np.ascontiguousarray
         n = len(x)
-        v = np.sqrt(x)
-        D = np.zeros((n, 4))
-        V = np.zeros((n, 4))
-        A = np.zeros((n, 4))
-        S = np.zeros((n, 4))
-        D[:, 0] = hold
-        S[:, 0] = s
-        if n > 1:
-            v0, v1 = v[:-1], v[1:]
-            dx = x[1:] - x[:-1]
-            up = dx >= 0
-            a_sel = np.where(up, acc, dec)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                share = np.where(a_sel > 0, np.minimum(np.abs(dx) / (2.0 * a_sel * ds), 1.0), 1.0)
-                vsum = v0 + v1
-                t_ramp = np.where(vsum > 0, share * 2.0 * ds / vsum, 0.0)
-                vhi = np.maximum(v0, v1)
-                t_cru = np.where(vhi > 0, (1.0 - share) * ds / vhi, 0.0)
-                a_r = np.where(share > 0, dx / (2.0 * share * ds), 0.0)
-            # accelerating: ramp, then cruise at v1; decelerating: cruise at v0, then ramp
-            d1 = np.where(up, t_ramp, 0.0)
-            d3 = np.where(up, 0.0, t_ramp)
-            a1 = np.where(up, a_r, 0.0)
-            a3 = np.where(up, 0.0, a_r)
-            vm = np.where(up, v1, v0)
-            rest = ~(vhi > 0)
-            if rest.any():  # a one-step move between stops: up, plateau of >= T, down
-                a = np.minimum(acc[rest], dec[rest])
-                d = ds[rest]
-                vc = np.sqrt(np.minimum(free_sqr[:-1][rest], free_sqr[1:][rest]))
-                with np.errstate(divide="ignore", invalid="ignore"):
-                    Tp = T_step[rest] * (1.0 + PLATEAU_MARGIN)
-                    vp = 0.5 * a * (-Tp + np.sqrt(Tp * Tp + 4.0 * d / a))  # plateau lasts T
-                    vm_r = np.minimum(vc, vp)
-                    d1[rest] = d3[rest] = vm_r / a
-                    t_cru[rest] = (d - vm_r * vm_r / a) / vm_r
-                a1[rest], a3[rest], vm[rest] = a, -a, vm_r
-            D[:-1, 1], D[:-1, 2], D[:-1, 3] = d1, t_cru, d3
-            A[:-1, 1], A[:-1, 3] = a1, a3
-            V[:-1, 1], V[:-1, 2], V[:-1, 3] = v0 * (~rest), vm, vm
-            S[:-1, 1] = s[:-1]
-            S[:-1, 2] = s[:-1] + V[:-1, 1] * d1 + 0.5 * a1 * d1 * d1
-            S[:-1, 3] = S[:-1, 2] + vm * t_cru
-            S[-1, 1:] = s[-1]
-        self.dur = D.ravel()
-        self.v0 = V.ravel()
-        self.acc = A.ravel()
-        self.s0 = S.ravel()
-        self.t0 = np.zeros(4 * n)
-        np.cumsum(self.dur[:-1], out=self.t0[1:])
+        self.dur, self.v0, self.acc, self.s0, self.t0 = (np.empty(4 * n) for _ in range(5))
+        # one compiled pass (timing._kernels.fir_pieces) with the arithmetic of the numpy
+        # form it replaced (tests/timing/test_junction_kernels.py keeps that as its oracle)
+        K.fir_pieces(c(s, dtype=np.float64), c(x, dtype=np.float64), c(ds, dtype=np.float64),
+                     c(acc, dtype=np.float64), c(dec, dtype=np.float64),
+                     c(free_sqr, dtype=np.float64), c(hold, dtype=np.float64),
+                     c(T_step, dtype=np.float64), float(PLATEAU_MARGIN), self.dur, self.v0,
+                     self.acc, self.s0, self.t0)
         self.arrive = self.t0[::4].copy()
         self._S0 = None
 

@@ -1010,3 +1010,78 @@ def codes_at(idx, f2, fcode, seg, vel, vel_axis, curv, curv_axis, c_at, c_val, v
                         bb, ax = v, i
             cd = acc_code[ax]
         code[r] = cd
+
+
+# -- the jerk law's pre-filter motion (timing/_fir.py) -----------------------------------
+@kernel
+def fir_pieces(s, x, ds, acc, dec, free_sqr, hold, T_step, margin, dur, v0, a, s0, t0):
+    """_fir.Pieces in one pass: per sample ``k`` four pieces of constant acceleration (a
+    hold of ``hold[k]`` s at ``s[k]``, then step ``k``'s ramp up, cruise and ramp down), as
+    the numpy form computed them: ``dur`` (s), ``v0`` (mm/s, speed at the start), ``a``
+    (mm/s²), ``s0`` (mm, position at the start) and ``t0`` (s, start time: the cumulative
+    sum of ``dur``, in order), each (4n,).
+
+    s, x (n,) mm and mm²/s²; ds, acc, dec (n-1,) mm and mm/s²; free_sqr (n,) mm²/s²;
+    hold (n,) s; T_step (n-1,) s, the filter window of each step; ``margin`` the plateau
+    margin (_fir.PLATEAU_MARGIN).  A step between two stops (``max(v) > 0`` false) runs
+    up, holds its plateau of at least ``T (1 + margin)`` (or its speed cap) and runs down.
+    """
+    n = x.shape[0]
+    for k in range(n):
+        b = 4 * k
+        dur[b] = hold[k]
+        v0[b] = 0.0
+        a[b] = 0.0
+        s0[b] = s[k]
+        if k == n - 1:
+            for j in range(1, 4):
+                dur[b + j] = 0.0
+                v0[b + j] = 0.0
+                a[b + j] = 0.0
+                s0[b + j] = s[k] if n > 1 else 0.0
+            break
+        va = math.sqrt(x[k])
+        vb = math.sqrt(x[k + 1])
+        dx = x[k + 1] - x[k]
+        up = dx >= 0
+        a_sel = acc[k] if up else dec[k]
+        d = ds[k]
+        share = _minimum(abs(dx) / (2.0 * a_sel * d), 1.0) if a_sel > 0 else 1.0
+        vsum = va + vb
+        t_ramp = share * 2.0 * d / vsum if vsum > 0 else 0.0
+        vhi = _maximum(va, vb)
+        t_cru = (1.0 - share) * d / vhi if vhi > 0 else 0.0
+        a_r = dx / (2.0 * share * d) if share > 0 else 0.0
+        d1 = t_ramp if up else 0.0
+        d3 = 0.0 if up else t_ramp
+        a1 = a_r if up else 0.0
+        a3 = 0.0 if up else a_r
+        vm = vb if up else va
+        rest = not (vhi > 0)
+        v_start = va * 1.0
+        if rest:  # a one-step move between stops: up, plateau of >= T, down
+            ar = _minimum(acc[k], dec[k])
+            vc = math.sqrt(_minimum(free_sqr[k], free_sqr[k + 1]))
+            Tp = T_step[k] * (1.0 + margin)
+            vp = 0.5 * ar * (-Tp + math.sqrt(Tp * Tp + 4.0 * d / ar))  # plateau lasts T
+            vm_r = _minimum(vc, vp)
+            d1 = vm_r / ar
+            d3 = d1
+            t_cru = (d - vm_r * vm_r / ar) / vm_r
+            a1, a3, vm = ar, -ar, vm_r
+            v_start = va * 0.0
+        dur[b + 1], dur[b + 2], dur[b + 3] = d1, t_cru, d3
+        a[b + 1], a[b + 2], a[b + 3] = a1, 0.0, a3
+        v0[b + 1], v0[b + 2], v0[b + 3] = v_start, vm, vm
+        s0[b + 1] = s[k]
+        s2 = s[k] + v_start * d1 + 0.5 * a1 * d1 * d1
+        s0[b + 2] = s2
+        s0[b + 3] = s2 + vm * t_cru
+    m = 4 * n
+    t0[0] = 0.0
+    if m > 1:
+        acc_t = dur[0]
+        t0[1] = acc_t
+        for i in range(2, m):
+            acc_t = acc_t + dur[i - 1]
+            t0[i] = acc_t

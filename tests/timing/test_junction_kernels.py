@@ -333,3 +333,80 @@ def test_codes_at_kernel_equals_numpy(seed, blend, mode):
     _same(code, ref_code)
     _same(held, ref_held)
     assert len(np.unique(code)) >= 3 and held.any() and not held.all()  # caps, ramps, corners
+
+
+def _ref_pieces(s, x, ds, acc, dec, free_sqr, hold, T_step):
+    """_fir.Pieces' arrays as its numpy form built them: dur, v0, acc, s0, t0 (4n,)."""
+    from orthopost.timing._fir import PLATEAU_MARGIN
+
+    n = len(x)
+    v = np.sqrt(x)
+    D, V, A, S = (np.zeros((n, 4)) for _ in range(4))
+    D[:, 0] = hold
+    S[:, 0] = s
+    if n > 1:
+        v0, v1 = v[:-1], v[1:]
+        dx = x[1:] - x[:-1]
+        up = dx >= 0
+        a_sel = np.where(up, acc, dec)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            share = np.where(a_sel > 0, np.minimum(np.abs(dx) / (2.0 * a_sel * ds), 1.0), 1.0)
+            vsum = v0 + v1
+            t_ramp = np.where(vsum > 0, share * 2.0 * ds / vsum, 0.0)
+            vhi = np.maximum(v0, v1)
+            t_cru = np.where(vhi > 0, (1.0 - share) * ds / vhi, 0.0)
+            a_r = np.where(share > 0, dx / (2.0 * share * ds), 0.0)
+        d1 = np.where(up, t_ramp, 0.0)
+        d3 = np.where(up, 0.0, t_ramp)
+        a1 = np.where(up, a_r, 0.0)
+        a3 = np.where(up, 0.0, a_r)
+        vm = np.where(up, v1, v0)
+        rest = ~(vhi > 0)
+        if rest.any():
+            a = np.minimum(acc[rest], dec[rest])
+            d = ds[rest]
+            vc = np.sqrt(np.minimum(free_sqr[:-1][rest], free_sqr[1:][rest]))
+            with np.errstate(divide="ignore", invalid="ignore"):
+                Tp = T_step[rest] * (1.0 + PLATEAU_MARGIN)
+                vp = 0.5 * a * (-Tp + np.sqrt(Tp * Tp + 4.0 * d / a))
+                vm_r = np.minimum(vc, vp)
+                d1[rest] = d3[rest] = vm_r / a
+                t_cru[rest] = (d - vm_r * vm_r / a) / vm_r
+            a1[rest], a3[rest], vm[rest] = a, -a, vm_r
+        D[:-1, 1], D[:-1, 2], D[:-1, 3] = d1, t_cru, d3
+        A[:-1, 1], A[:-1, 3] = a1, a3
+        V[:-1, 1], V[:-1, 2], V[:-1, 3] = v0 * (~rest), vm, vm
+        S[:-1, 1] = s[:-1]
+        S[:-1, 2] = s[:-1] + V[:-1, 1] * d1 + 0.5 * a1 * d1 * d1
+        S[:-1, 3] = S[:-1, 2] + vm * t_cru
+        S[-1, 1:] = s[-1]
+    dur = D.ravel()
+    t0 = np.zeros(4 * n)
+    np.cumsum(dur[:-1], out=t0[1:])
+    return dur, V.ravel(), A.ravel(), S.ravel(), t0
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_fir_pieces(seed):
+    from orthopost.timing._fir import Pieces
+
+    rng = np.random.default_rng(60 + seed)
+    n = [1, 2, 3000, 20000][seed]
+    s = np.cumsum(rng.choice([0.0, 0.02, 0.5], size=n))
+    ds = np.diff(s)
+    x = np.abs(rng.normal(0, 3e4, n))
+    x[rng.random(n) < 0.2] = 0.0  # stops, and one-step moves between them
+    acc = np.abs(rng.normal(0, 2e4, n - 1))
+    dec = np.abs(rng.normal(0, 2e4, n - 1))
+    acc[rng.random(n - 1) < 0.05] = 0.0
+    free = np.abs(rng.normal(0, 5e4, n))
+    hold = np.where(rng.random(n) < 0.1, rng.uniform(0, 0.05, n), 0.0)
+    T_step = rng.uniform(0.005, 0.05, n - 1)
+    pc = Pieces(s, x, ds, acc, dec, free, hold, T_step)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ref = _ref_pieces(s, x, ds, acc, dec, free, hold, T_step)
+    for got, want in zip((pc.dur, pc.v0, pc.acc, pc.s0, pc.t0), ref):
+        _same(got, want)
+    _same(pc.arrive, ref[4][::4])
+    if n > 100:  # one-step moves between stops were drawn
+        assert np.any((x[:-1] == 0) & (x[1:] == 0))
