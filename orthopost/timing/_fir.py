@@ -24,22 +24,16 @@ def range_min(values: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     Levels of doubling windows, each answering the queries of its length range
     (``w`` the longest window), in O(n) memory.
     """
-    values = np.asarray(values, dtype=float)
+    from . import _kernels as K
+
+    values = np.ascontiguousarray(values, dtype=np.float64)
     n = len(values)
     lo = np.clip(lo, 0, n - 1)
     hi = np.clip(np.maximum(hi, lo), 0, n - 1)
-    length = hi - lo + 1
     out = np.empty(len(lo))
-    m = values.copy()  # m[k] = min(values[k : k + span])
-    span = 1
-    while True:
-        sel = np.flatnonzero((length >= span) & (length < 2 * span))
-        if sel.size:
-            out[sel] = np.minimum(m[lo[sel]], m[hi[sel] - span + 1])
-        if 2 * span > length.max(initial=1):
-            break
-        np.minimum(m[:n - span], m[span:], out=m[:n - span])
-        span *= 2
+    if len(lo):  # one compiled loop per level (timing._kernels.range_min)
+        K.range_min(values, np.ascontiguousarray(lo, dtype=np.int64),
+                    np.ascontiguousarray(hi, dtype=np.int64), out)
     return out
 
 

@@ -1085,3 +1085,28 @@ def fir_pieces(s, x, ds, acc, dec, free_sqr, hold, T_step, margin, dur, v0, a, s
         for i in range(2, m):
             acc_t = acc_t + dur[i - 1]
             t0[i] = acc_t
+
+
+@kernel
+def range_min(values, lo, hi, out):
+    """_fir.range_min: ``min(values[lo[k] : hi[k] + 1])`` (NaN if one is NaN, as
+    np.minimum) into ``out`` for every query ``k`` (``0 <= lo <= hi < n``), by the same
+    levels of doubling windows: ``m[i] = min(values[i : i + span])``, each query answered
+    by the two windows of its level that cover it."""
+    n = values.shape[0]
+    q = lo.shape[0]
+    m = values.copy()
+    longest = 1
+    for k in range(q):
+        longest = max(longest, hi[k] - lo[k] + 1)
+    span = 1
+    while True:
+        for k in range(q):
+            length = hi[k] - lo[k] + 1
+            if length >= span and length < 2 * span:
+                out[k] = _minimum(m[lo[k]], m[hi[k] - span + 1])
+        if 2 * span > longest:
+            break
+        for i in range(n - span):
+            m[i] = _minimum(m[i], m[i + span])
+        span *= 2

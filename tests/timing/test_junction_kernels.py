@@ -410,3 +410,20 @@ def test_fir_pieces(seed):
     _same(pc.arrive, ref[4][::4])
     if n > 100:  # one-step moves between stops were drawn
         assert np.any((x[:-1] == 0) & (x[1:] == 0))
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_range_min_equals_the_slices(seed):
+    from orthopost.timing._fir import range_min
+
+    rng = np.random.default_rng(70 + seed)
+    n = int(rng.integers(1, 3000))
+    values = rng.normal(0, 1, n)
+    values[rng.random(n) < 0.002] = np.nan
+    lo = rng.integers(-5, n + 5, 4000)
+    width = rng.choice([0, 1, 2, 3, 17, 300, 5000], size=4000)
+    got = range_min(values, lo, lo + width)
+    lo_c = np.clip(lo, 0, n - 1)
+    hi_c = np.clip(np.maximum(lo + width, lo_c), 0, n - 1)
+    want = np.array([np.min(values[a:b + 1]) for a, b in zip(lo_c, hi_c)])  # NaN if one is
+    _same(got, want)
