@@ -108,7 +108,7 @@ class Group:
     line : (k,) int32, 0-based index of each word's line (increasing)
     value : (k,) float64, the numbers as written (program units)
     pos : (k,) int32, 0-based byte offset of each letter in the text (increasing)
-    signed : (k,) bool, the number is written with a sign
+    signed : (k,) bool, the number is written with a sign (None: not kept)
     """
 
     line: np.ndarray
@@ -133,6 +133,8 @@ class Words:
     signed_any : (26,) bool, some word of the letter has a signed number
     word_lines : (l,) int32, 0-based lines that have words (increasing)
     first_pos : (l,) int32, byte offset of the first word of each of those lines
+    word_line_range : (l, first, last), how many lines have words, the first and
+        the last of them (-1: none)
     first_count : (26,) int64, words of each letter that are the first word of
         their line (``first_count[c] == counts[c]``: letter ``c`` is never
         preceded by another word on its line)
@@ -156,7 +158,7 @@ class Words:
 
     def __init__(self, groups, twice, word_lines, first_pos, line_start, comments,
                  percent_lines, point_first=None, first_count=None, counts=None,
-                 signed_any=None):
+                 signed_any=None, word_line_range=None):
         self.groups = tuple(groups)
         self.counts = np.array([len(g.line) for g in self.groups], np.int64) \
             if counts is None else counts
@@ -167,6 +169,10 @@ class Words:
             if signed_any is None else signed_any
         self.word_lines = word_lines
         self.first_pos = first_pos
+        if word_line_range is None:
+            word_line_range = (len(word_lines), int(word_lines[0]) if len(word_lines) else -1,
+                               int(word_lines[-1]) if len(word_lines) else -1)
+        self.word_line_range = word_line_range
         if first_count is None:  # (the tokenizer counts them in its threads)
             first_count = np.array([np.isin(g.pos, first_pos).sum() for g in self.groups],
                                    np.int64)
@@ -232,14 +238,17 @@ def _cuts(text, chunk_bytes, max_line_length):
 
 
 
-def tokenize(text, max_line_length: int = 252, store=None) -> Words:
+def tokenize(text, max_line_length: int = 252, store=None, detail: bool = True) -> Words:
     """Split an ASCII program (str, or bytes) into words (see the module docstring).
 
     ``store`` : (26,) bool or None, the letters whose words are kept in
     :attr:`Words.groups` (None: all); the others are read, checked and counted
     (``counts``, ``twice``, ``point_first``, ``signed_any``, ``first_count``) but
     their groups are empty (the fast path needs nothing else of N words: a
-    third of the words of typical CAM output).
+    quarter of the words of typical CAM output).  ``detail=False`` leaves out
+    what the fast path does not use: ``Group.signed`` (None; ``signed_any``
+    stays), ``word_lines`` and ``first_pos`` (None; ``word_line_range`` stays),
+    and so the source-order fields.
 
     Raises :class:`Bail` for something outside the fast path's syntax (an expression,
     a parameter, a blank inside a word, a malformed number, a nested comment,
@@ -273,7 +282,7 @@ def tokenize(text, max_line_length: int = 252, store=None) -> Words:
         a, b = jobs[k]
         return K.lex(buf, _CLASS, K.POW10, a, b, b == len(data), max_line_length, False,
                      0, 0, 0, 0, counts[k], twice[k], point_first[k], first_count[k],
-                     signed_any[k], keep, e32, ef, e32, eb, e32, e32, e32, e2, e64)
+                     signed_any[k], keep, detail, e32, ef, e32, eb, e32, e32, e32, e2, e64)
 
     def write(k):
         a, b = jobs[k]
@@ -281,7 +290,7 @@ def tokenize(text, max_line_length: int = 252, store=None) -> Words:
         o = pass_args
         return K.lex(buf, _CLASS, K.POW10, a, b, b == len(data), max_line_length, True,
                      line0, wl0, c0, p0, cursor[k], twice[k], point_first[k], first_count[k],
-                     signed_any[k], keep, o["line"], o["value"], o["pos"], o["signed"],
+                     signed_any[k], keep, detail, o["line"], o["value"], o["pos"], o["signed"],
                      o["line_start"], o["word_lines"], o["first_pos"], o["comments"], o["pct"])
 
     def run(fn):
@@ -290,7 +299,7 @@ def tokenize(text, max_line_length: int = 252, store=None) -> Words:
                 out = list(ex.map(fn, range(n_jobs)))
         else:
             out = [fn(k) for k in range(n_jobs)]
-        stats = np.array(out, np.int64).reshape(n_jobs, 6)
+        stats = np.array(out, np.int64).reshape(n_jobs, 8)
         bad = np.flatnonzero(stats[:, K.ST_ERR])
         if len(bad):
             raise Bail(REASONS[int(stats[bad[0], K.ST_ERR]) - 1])
@@ -312,21 +321,27 @@ def tokenize(text, max_line_length: int = 252, store=None) -> Words:
     o["line"] = empty(n_words, np.int32)
     o["value"] = empty(n_words)
     o["pos"] = empty(n_words, np.int32)
-    o["signed"] = empty(n_words, bool)
+    o["signed"] = empty(n_words if detail else 0, bool)
     o["line_start"] = empty(int(total[0]) + 1, np.int32)
     o["line_start"][0] = 0
-    o["word_lines"] = empty(int(total[1]), np.int32)
-    o["first_pos"] = empty(int(total[1]), np.int32)
+    o["word_lines"] = empty(int(total[1]) if detail else 0, np.int32)
+    o["first_pos"] = empty(int(total[1]) if detail else 0, np.int32)
     o["comments"] = np.empty((int(total[2]), 4), np.int64)
     o["pct"] = np.empty(int(total[3]), np.int64)
     run(write)
-    groups = [Group(*(o[f][s:s + m] for f in ("line", "value", "pos", "signed")))
+    groups = [Group(o["line"][s:s + m], o["value"][s:s + m], o["pos"][s:s + m],
+                    o["signed"][s:s + m] if detail else None)
               for s, m in zip(letter_at.tolist(), per_letter.tolist())]
+    with_words = np.flatnonzero(stats[:, K.ST_FIRST_WL] >= 0)
+    word_line_range = (int(total[1]), -1, -1) if not len(with_words) else (
+        int(total[1]), int(starts[with_words[0], 0] + stats[with_words[0], K.ST_FIRST_WL]),
+        int(starts[with_words[-1], 0] + stats[with_words[-1], K.ST_LAST_WL]))
     if isinstance(text, str):
         comments = [(ln, col, text[t0:t1]) for ln, col, t0, t1 in o["comments"].tolist()]
     else:
         comments = [(ln, col, data[t0:t1].decode("ascii"))
                     for ln, col, t0, t1 in o["comments"].tolist()]
-    return Words(groups, twice.any(axis=0), o["word_lines"], o["first_pos"], o["line_start"],
-                 comments, o["pct"], point_first.any(axis=0), first_count.sum(axis=0),
-                 all_counts, signed_any.any(axis=0))
+    return Words(groups, twice.any(axis=0), o["word_lines"] if detail else None,
+                 o["first_pos"] if detail else None, o["line_start"], comments, o["pct"],
+                 point_first.any(axis=0), first_count.sum(axis=0), all_counts,
+                 signed_any.any(axis=0), word_line_range)

@@ -38,7 +38,8 @@ ERR_LONG, ERR_PAREN, ERR_OUTSIDE, ERR_WORD, ERR_DIGITS, ERR_SIGN, ERR_POINTS, ER
 POW10 = np.array([10.0 ** k for k in range(17)])
 
 #: Fields of the stats array :func:`lex` returns.
-ST_LINES, ST_WORD_LINES, ST_COMMENTS, ST_PCT, ST_ERR, ST_ERR_POS = range(6)
+ST_LINES, ST_WORD_LINES, ST_COMMENTS, ST_PCT, ST_ERR, ST_ERR_POS, ST_FIRST_WL, ST_LAST_WL = \
+    range(8)
 
 
 @kernel
@@ -53,7 +54,7 @@ def _outside(c):
 
 @kernel
 def lex(buf, cls, pow10, a, b, last, max_len, write, line0, wl0, c0, p0,
-        cursor, twice, point_first, first_count, signed_any, store,
+        cursor, twice, point_first, first_count, signed_any, store, detail,
         w_line, w_value, w_pos, w_signed,
         line_start, word_lines, first_pos, comments, pct):
     """Tokenize the whole lines ``buf[a:b]``; count, or write into the output arrays.
@@ -80,6 +81,8 @@ def lex(buf, cls, pow10, a, b, last, max_len, write, line0, wl0, c0, p0,
     store : (26,) bool, the letters whose words the write pass stores (the others are
         read and checked, counted by the count pass, and not written; their ``cursor``
         entries are left alone).
+    detail : bool, the write pass also writes ``w_signed``, ``word_lines`` and
+        ``first_pos`` (False: they are not used, and may be empty).
     w_line, w_pos : (w,) int32, 0-based line and byte offset of each word's letter;
         ``w_value`` : (w,) float64, its number; ``w_signed`` : (w,) bool.
     line_start : (n_lines + 1,) int32, entry ``line0 + j + 1`` set to the offset after
@@ -92,11 +95,14 @@ def lex(buf, cls, pow10, a, b, last, max_len, write, line0, wl0, c0, p0,
 
     Returns
     -------
-    (6,) int64 stats: lines, lines with words, comments, ``%`` markers, error code
-    (``ERR_*``, 0 for none) and the byte offset where it was found.  The piece is
+    (8,) int64 stats: lines, lines with words, comments, ``%`` markers, error code
+    (``ERR_*``, 0 for none) and the byte offset where it was found, the first and the
+    last line with words (0-based in the piece; -1: none).  The piece is
     read up to its first error only (a malformed number is found by the write pass).
     """
-    st = np.zeros(6, np.int64)
+    st = np.zeros(8, np.int64)
+    first_wl = -1
+    last_wl = -1
     n_lines = 0
     n_wl = 0
     n_com = 0
@@ -122,6 +128,9 @@ def lex(buf, cls, pow10, a, b, last, max_len, write, line0, wl0, c0, p0,
                 line_start[line0 + n_lines + 1] = i + 1
             if has_words:
                 n_wl += 1
+                if first_wl < 0:
+                    first_wl = n_lines
+                last_wl = n_lines
             n_lines += 1
             ls = i + 1
             seen = 0
@@ -201,10 +210,10 @@ def lex(buf, cls, pow10, a, b, last, max_len, write, line0, wl0, c0, p0,
                 if sign:
                     signed_any[let] = True
             if not has_words:
-                if write:
+                if write and detail:
                     word_lines[wl0 + n_wl] = line0 + n_lines
                     first_pos[wl0 + n_wl] = i
-                else:
+                elif not write:
                     first_count[let] += 1
                 has_words = True
             if not write:
@@ -213,7 +222,8 @@ def lex(buf, cls, pow10, a, b, last, max_len, write, line0, wl0, c0, p0,
                 k = cursor[let]
                 w_line[k] = line0 + n_lines
                 w_pos[k] = i
-                w_signed[k] = sign != 0
+                if detail:
+                    w_signed[k] = sign != 0
                 div = pow10[after] if after > 0 else 1.0
                 if sign == 2:
                     div = -div
@@ -283,4 +293,6 @@ def lex(buf, cls, pow10, a, b, last, max_len, write, line0, wl0, c0, p0,
     st[ST_PCT] = n_pct
     st[ST_ERR] = err
     st[ST_ERR_POS] = i
+    st[ST_FIRST_WL] = first_wl
+    st[ST_LAST_WL] = last_wl
     return st

@@ -258,8 +258,8 @@ def _run(text, file, options, sha256, st=None, last=True):
         from .tooltable import read_tool_table
         tools, tdiags = read_tool_table(opts.tool_table, opts.tool_table_units)
         _need(not tdiags, "a tool table error")
-    return _build(text, file, opts, sha256, tokenize(text, opts.max_line_length, _STORED),
-                  tools, st, last)
+    return _build(text, file, opts, sha256,
+                  tokenize(text, opts.max_line_length, _STORED, detail=False), tools, st, last)
 
 
 # -- helpers ------------------------------------------------------------------
@@ -333,14 +333,14 @@ class _Letter:
 
 
 def _words(w, n_lines):
-    """Word checks; returns (L, lines with words, code arrays).
+    """Word checks; returns (L, (lines with words, first, last), code arrays).
 
     ``L[c]`` is the :class:`_Letter` of letter code ``c``; the code arrays are
     (G code x 10, its modal group, M code, its modal group), one per G / M word.
     """
     _need(not w.counts[~_FAST_LETTERS].any(),
           'a word letter outside G M X Y Z I J K R F S N H P Q T')
-    wl = w.word_lines
+    wl = w.word_line_range
     L = []
     for g in w.groups:  # the tokenizer grouped the words by letter: its arrays, as cached
         let = _Letter(None, None)
@@ -394,9 +394,11 @@ def _program_end(text, file, w, L, m_int, word_lines, n_lines, st, last):
     ``st`` : the :class:`PieceState` before the text (the program's start for a
     whole program); ``last`` : the text ends the program, so that a program
     that never ended gets the general's GC022 (no M2, M30 or closing %) and one
-    without words is refused.
+    without words is refused.  ``word_lines`` : (count, first, last) of the
+    lines with words (:attr:`Words.word_line_range`).
     """
-    first_content = int(word_lines[0]) if len(word_lines) else n_lines
+    n_wl, first_wl, last_wl = word_lines
+    first_content = first_wl if n_wl else n_lines
     pct = np.sort(w.percent_lines)
     opened = st.opened
     end_line = -1 if st.ended else n_lines
@@ -410,11 +412,11 @@ def _program_end(text, file, w, L, m_int, word_lines, n_lines, st, last):
     stops = L[_M].line[(m_int == 2) | (m_int == 30)]
     if len(stops):
         end_line = min(end_line, int(stops[0]))
-    _need(not len(word_lines) or word_lines[-1] <= end_line, 'words after the program end')
-    fields = dict(started=st.started or len(word_lines) > 0, opened=opened,
+    _need(not n_wl or last_wl <= end_line, 'words after the program end')
+    fields = dict(started=st.started or n_wl > 0, opened=opened,
                   ended=end_line < n_lines, last_line=st.last_line, last_text=st.last_text)
-    if len(word_lines):
-        k = int(word_lines[-1])
+    if n_wl:
+        k = last_wl
         fields.update(last_line=st.line + k, last_text=_line_text(text, w, k))
     if not last:
         return (), fields

@@ -68,6 +68,8 @@ def check(text: str, w=None):
     assert w.word_lines.tolist() == sorted(firsts)
     assert w.first_pos.tolist() == [firsts[k][1] for k in sorted(firsts)]
     assert w.first_word.tolist() == [firsts[k][0] for k in sorted(firsts)]
+    assert w.word_line_range == ((len(firsts), min(firsts), max(firsts)) if firsts
+                                 else (0, -1, -1))
     starts = [0]
     for line in text.split("\n")[:-1] if text.endswith("\n") else text.split("\n"):
         starts.append(starts[-1] + len(line) + 1)
@@ -215,3 +217,25 @@ def test_bytes_outside_ascii_lf_text_bail_even_in_comments(bad, reason, where):
     tokenize(text.replace(body, good))  # the same without the byte reads
     with pytest.raises(Bail, match=reason):
         tokenize(text)
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_without_detail_the_words_and_flags_are_the_full_reads(monkeypatch, threads):
+    """``detail=False`` drops the per-word signs and the per-line arrays only: the range of
+    the lines with words is still the oracle's (also with empty pieces at both ends)."""
+    text = "\n\n(c)\n" + _hsm(3_000, 6) + "X-1\n\n;c\n\n"
+    monkeypatch.setattr(_fast_lex, "CHUNK_BYTES", 1024)
+    monkeypatch.setattr(_fast_lex, "THREADS", threads)
+    full = check(text)
+    w = tokenize(text, detail=False)
+    assert w.word_lines is None and w.first_pos is None
+    assert w.word_line_range == full.word_line_range
+    lines = [x[2] for x in oracle(text)]
+    assert w.word_line_range[1:] == (min(lines), max(lines)) == (6, text.count("\n") - 4)
+    for c in range(len(LETTER_ORDER)):
+        for f in ("line", "value", "pos"):
+            assert np.array_equal(getattr(w.groups[c], f), getattr(full.groups[c], f))
+        assert w.groups[c].signed is None
+    for f in ("counts", "twice", "point_first", "signed_any", "first_count", "line_start"):
+        assert np.array_equal(getattr(w, f), getattr(full, f)), f
+    assert tokenize("\n(x)\n", detail=False).word_line_range == (0, -1, -1)
