@@ -1,9 +1,10 @@
 """The vectorized fast path: typical CAM output to a :class:`Toolpath`, no per-line loop.
 
 :func:`try_fast` reads a program without a per-line Python loop (tokenizing
-in :mod:`._fast_lex` by a compiled kernel, then modal state read at the
-segments by compiled forward fills (:mod:`._seg_kernels`), incremental
-positions as cumulative sums, arc centres and sweeps as array expressions)
+in :mod:`._fast_lex` by a compiled kernel, then compiled passes of
+:mod:`._seg_kernels`: segment numbering, modal state read at the segments by
+forward fills, absolute positions, arc centres and sweeps; incremental
+positions as cumulative sums; large arrays in plain pages, :mod:`._pages`)
 and returns the
 same :class:`Toolpath` the general interpreter (:mod:`.interpreter`) builds -
 same arrays, dtypes and events, values equal to the last bit or within 1e-12 mm -
