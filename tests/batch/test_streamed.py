@@ -221,6 +221,9 @@ def test_worker_peak_memory_does_not_grow_with_the_interpreter(tmp_path):
     as before the pieces) grows with the Toolpath and what the interpreter leaves resident.
     (Posting adds the writers' bounded buffers: test_worker_peak_memory_does_not_grow_with_the_file.)"""
     lines = (100_000, 400_000)
+    # numba compiles a kernel whose source changed in the first process that needs it, and
+    # compiling takes memory: a short run first, so that every measured run loads its cache
+    _worker_peak(tmp_path, 2_000, peak_probe, max_step=4.0)
     whole = [_worker_peak(tmp_path, n, whole_read_peak_probe, max_step=4.0) for n in lines]
     assert whole[1][0] > 3.5 * whole[0][0]  # the programs really are N and ~4N samples
     assert whole[1][1] > 1.25 * whole[0][1], whole
