@@ -239,6 +239,38 @@ class BulkMcapWriter:
             offset=offset, length=length, log_time=log_time, create_time=create_time,
             data_size=len(data), name=name, media_type=media_type))
 
+    def add_attachment_file(self, name: str, media_type: str, f: BinaryIO, size: int, *,
+                            log_time: int = 0, create_time: int = 0, piece: int = 1 << 20):
+        """An Attachment whose data are the next ``size`` bytes of the binary file ``f``,
+        copied ``piece`` bytes at a time: the record is the same bytes as
+        :meth:`add_attachment`'s, but the data never sit in memory whole (a 10 M-line
+        program is ~300 MB).  Returns the sha256 digest of the data (the caller compares
+        it with what it expects); raises OSError if ``f`` ends before ``size`` bytes."""
+        import hashlib
+
+        self._drain()
+        offset = self._out.pos
+        nb, mb = name.encode("utf-8"), media_type.encode("utf-8")
+        fields = (struct.pack("<QQI", log_time, create_time, len(nb)) + nb
+                  + struct.pack("<I", len(mb)) + mb + struct.pack("<Q", size))
+        length = len(fields) + size + 4
+        self._out.write(struct.pack("<BQ", Opcode.ATTACHMENT, length))
+        crc, digest, left = crc32(fields), hashlib.sha256(), size
+        self._out.write(fields)
+        while left:
+            data = f.read(min(piece, left))
+            if not data:
+                raise OSError(f"{name}: the file ended {left} bytes early while it was attached")
+            self._out.write(data)
+            crc = crc32(data, crc)
+            digest.update(data)
+            left -= len(data)
+        self._out.write(struct.pack("<I", crc))
+        self._attachment_indexes.append(AttachmentIndex(
+            offset=offset, length=1 + 8 + length, log_time=log_time, create_time=create_time,
+            data_size=size, name=name, media_type=media_type))
+        return digest.hexdigest()
+
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
         self._drain()
         offset = self._out.pos

@@ -402,12 +402,24 @@ def _read_bytes(path) -> bytes | None:
         return None
 
 
+class _ProgramFile:
+    """An attachment copied from the program file at close, piece by piece (a program read
+    in pieces keeps no text: a 10 M-line one is ~300 MB), checked against its sha256."""
+
+    def __init__(self, path: str, sha256: str):
+        self.path, self.sha256 = path, sha256
+
+
 def _attachments(summary, report_json):
+    """(name, media type, bytes or :class:`_ProgramFile`) of the program, the machine file
+    and the report, in that order."""
     out = []
     src = summary.source
-    text = src.text.encode("utf-8") if src.text is not None else _read_bytes(src.path)
-    if text is not None:
-        out.append((os.path.basename(src.path) or "program.ngc", "text/plain", text))
+    name = os.path.basename(src.path) or "program.ngc"
+    if src.text is not None:
+        out.append((name, "text/plain", src.text.encode("utf-8")))
+    elif src.path and os.path.isfile(src.path):
+        out.append((name, "text/plain", _ProgramFile(src.path, src.sha256)))
     m = summary.machine
     data = _read_bytes(m.source)
     if data is None and m.source.startswith("<embedded"):
@@ -766,7 +778,15 @@ class TraceWriter:
 
         atts = _attachments(summary, report_json)
         for name, media, data in atts:
-            self._writer.add_attachment(name, media, data)
+            if isinstance(data, _ProgramFile):
+                with open(data.path, "rb") as f:
+                    digest = self._writer.add_attachment_file(name, media, f,
+                                                              os.fstat(f.fileno()).st_size)
+                if digest != data.sha256:
+                    raise OSError(f"{data.path}: the program changed while it was processed "
+                                  "(its sha256 differs from the one read); the trace is not written")
+            else:
+                self._writer.add_attachment(name, media, data)
         for name, data in _metadata(summary, self.rate_hz, self.transform_rate_hz, self.topics).items():
             self._writer.add_metadata(name, data)
         return self._writer.finish(), atts

@@ -11,6 +11,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import inspect
 import json
@@ -649,3 +650,62 @@ def test_compression_settings_change_the_chunks_not_the_messages(result, tmp_pat
     base = chunks(write_trace(tmp_path / "d.mcap", result, rate_hz=1000.0).path)
     for level in (1, 3):
         assert chunks(write_trace(tmp_path / f"{level}.mcap", result, rate_hz=1000.0, zstd_level=level).path) == base
+
+
+def _without_text(result, path: Path):
+    """``result`` as a program read in pieces leaves it: a Source with a path and no text."""
+    src = dataclasses.replace(result.source, path=str(path), text=None)
+    return SimpleNamespace(**{**vars(result), "source": src})
+
+
+def test_a_program_without_text_is_attached_from_its_file_piece_by_piece(result, tmp_path):
+    prog = tmp_path / "prog.ngc"
+    prog.write_text(result.source.text)
+    whole, piecewise = tmp_path / "whole.mcap", tmp_path / "file.mcap"
+    piece_read = _without_text(result, prog)
+    with_text = SimpleNamespace(**{**vars(piece_read),
+                                   "source": dataclasses.replace(piece_read.source,
+                                                                 text=result.source.text)})
+    write_trace(whole, with_text, report_json=b"{}")
+    write_trace(piecewise, piece_read, report_json=b"{}")
+    with open(piecewise, "rb") as f:
+        reader = make_reader(f, validate_crcs=True)
+        atts = {a.name: a.data for a in reader.iter_attachments()}  # through the attachment index
+    assert atts["prog.ngc"] == prog.read_bytes()
+    # the copied record is the one mcap's own Attachment record makes: the same file
+    assert piecewise.read_bytes() == whole.read_bytes()
+    n = sum(1 for _ in StreamReader(str(piecewise), validate_crcs=True).records)
+    assert n > 0
+
+
+def test_attached_in_small_pieces_the_record_is_mcaps_own(tmp_path):
+    import io
+
+    from mcap.data_stream import RecordBuilder
+    from mcap.records import Attachment
+
+    from orthopost.outputs._trace_mcap import BulkMcapWriter
+
+    data = bytes(range(256)) * 41 + b"tail"
+    out = io.BytesIO()
+    w = BulkMcapWriter(out)
+    start = out.tell()
+    digest = w.add_attachment_file("p.ngc", "text/plain", io.BytesIO(data), len(data),
+                                   log_time=7, create_time=9, piece=1000)
+    rb = RecordBuilder()
+    Attachment(create_time=9, log_time=7, name="p.ngc", media_type="text/plain", data=data).write(rb)
+    assert out.getvalue()[start:] == rb.end()
+    assert digest == hashlib.sha256(data).hexdigest()
+    with pytest.raises(OSError, match="ended"):
+        w.add_attachment_file("q", "text/plain", io.BytesIO(data[:10]), 11)
+
+
+def test_a_program_changed_before_the_close_leaves_no_trace(result, tmp_path):
+    prog = tmp_path / "prog.ngc"
+    prog.write_text(result.source.text + "(edited while it ran)\n")
+    out = tmp_path / "t.mcap"
+    out.write_bytes(b"old")
+    with pytest.raises(OSError, match="changed while it was processed"):
+        write_trace(out, _without_text(result, prog))
+    assert out.read_bytes() == b"old"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["prog.ngc", "t.mcap"]
