@@ -218,7 +218,8 @@ def test_worker_peak_memory_does_not_grow_with_the_interpreter(tmp_path):
     """At a coarse step (~5 samples per move) the interpreter's output weighs: a worker
     reading its program in pieces peaks within 25 % on a 4x longer program (400 k lines),
     while the same streamed check with the program interpreted whole first (the control,
-    as before the pieces) grows with the Toolpath and what the interpreter leaves resident.
+    as before the pieces) grows with the Toolpath and what the interpreter leaves resident
+    (+49 MB to 275 MB measured; +210 MB at 1 M lines).
     (Posting adds the writers' bounded buffers: test_worker_peak_memory_does_not_grow_with_the_file.)"""
     lines = (100_000, 400_000)
     # numba compiles a kernel whose source changed in the first process that needs it, and
@@ -226,7 +227,8 @@ def test_worker_peak_memory_does_not_grow_with_the_interpreter(tmp_path):
     _worker_peak(tmp_path, 2_000, peak_probe, max_step=4.0)
     whole = [_worker_peak(tmp_path, n, whole_read_peak_probe, max_step=4.0) for n in lines]
     assert whole[1][0] > 3.5 * whole[0][0]  # the programs really are N and ~4N samples
-    assert whole[1][1] > 1.25 * whole[0][1], whole
     check = [_worker_peak(tmp_path, n, peak_probe, max_step=4.0)[1] for n in lines]
     assert check[1] < 1.25 * check[0], (check, whole)
-    assert check[1] < whole[1][1], (check, whole)
+    # the control: the whole Toolpath of 400 k lines alone is ~57 MB (145 B per segment,
+    # 14 MB at 100 k), so the whole read grows by more than 25 MB and peaks above the pieces
+    assert whole[1][1] - whole[0][1] > 25 and whole[1][1] > check[1] + 25, (check, whole)
