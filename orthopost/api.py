@@ -12,7 +12,7 @@ from os import PathLike
 
 from .diagnostics import Diagnostic, sort_key
 from .machine import Machine, load_machine
-from .outputs.trace import DEFAULT_RATE_HZ
+from .outputs.trace import DEFAULT_RATE_HZ, DEFAULT_TRANSFORM_RATE_HZ
 from .pipeline import Options, Result, run
 from .stream import Restart, Summary, run_chunks, summary_of
 
@@ -134,7 +134,7 @@ def post(program: str | PathLike, output: str | PathLike | None, *,
          machine: Machine | str | PathLike | None = None, text: str | None = None,
          trace: str | PathLike | None = None, report: str | PathLike | None = None,
          samples: str | PathLike | None = None, trace_rate: float = DEFAULT_RATE_HZ,
-         trace_topics=None, chord_tolerance: float | None = None, comments: bool = False,
+         transform_rate: float = DEFAULT_TRANSFORM_RATE_HZ, trace_topics=None, chord_tolerance: float | None = None, comments: bool = False,
          force: bool = False, options: Options | None = None, stream: bool = False,
          on_chunk=None, **overrides) -> Report:
     """Check one program and write its outputs.
@@ -145,7 +145,8 @@ def post(program: str | PathLike, output: str | PathLike | None, *,
     trajectory) are written in any case, for review.  Every file is written
     atomically and never over an input.  Returns the :class:`Report` with
     ``written`` listing what was written; a refused or failed write is an
-    ``IO004`` / ``IO005`` diagnostic in it.
+    ``IO004`` / ``IO005`` diagnostic in it.  ``trace_rate`` and ``transform_rate`` (Hz of
+    machine time) decimate the trace's per-sample topics and its ``/tf`` (docs/trace.md).
 
     With ``stream`` the program runs in chunks (:func:`check`'s ``stream``) and
     every output is written chunk by chunk (:class:`orthopost.outputs.OutputSet`):
@@ -159,7 +160,7 @@ def post(program: str | PathLike, output: str | PathLike | None, *,
     if stream:
         return _post_streamed(program, output, machine=machine, text=text, trace=trace,
                               report=report, samples=samples, trace_rate=trace_rate,
-                              trace_topics=trace_topics, chord_tolerance=chord_tolerance,
+                              transform_rate=transform_rate, trace_topics=trace_topics, chord_tolerance=chord_tolerance,
                               comments=comments, force=force,
                               options=_options(options, overrides), on_chunk=on_chunk)
     rep = check(program, machine=machine, text=text, options=options, **overrides)
@@ -169,7 +170,8 @@ def post(program: str | PathLike, output: str | PathLike | None, *,
     targets = {"program": str(output) if want_program else None,
                "trace": trace and str(trace), "report": report and str(report),
                "samples": samples and str(samples)}
-    found = write_outputs(rep.result, **targets, trace_rate=trace_rate, trace_topics=trace_topics,
+    found = write_outputs(rep.result, **targets, trace_rate=trace_rate, transform_rate=transform_rate,
+                          trace_topics=trace_topics,
                           chord_tolerance=chord_tolerance, comments=comments,
                           inputs=(str(program), rep.result.machine.source))
     written = tuple(p for p, ds in found.items() if not any(d.severity >= 2 for d in ds))
@@ -178,7 +180,7 @@ def post(program: str | PathLike, output: str | PathLike | None, *,
 
 
 def _post_streamed(program, output, *, machine, text, trace, report, samples, trace_rate,
-                   trace_topics, chord_tolerance, comments, force, options,
+                   transform_rate, trace_topics, chord_tolerance, comments, force, options,
                    on_chunk=None) -> Report:
     """:func:`post` in chunks: every chunk goes to every writer as it comes."""
     from .diagnostics import Severity
@@ -193,7 +195,8 @@ def _post_streamed(program, output, *, machine, text, trace, report, samples, tr
 
     def outputs():
         return OutputSet(program=output, trace=trace, report=report, samples=samples,
-                         trace_rate=trace_rate, trace_topics=trace_topics,
+                         trace_rate=trace_rate, transform_rate=transform_rate,
+                         trace_topics=trace_topics,
                          chord_tolerance=chord_tolerance, comments=comments,
                          inputs=(name, m.source))
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from ..outputs.trace import DEFAULT_RATE_HZ
+from ..outputs.trace import DEFAULT_RATE_HZ, DEFAULT_TRANSFORM_RATE_HZ
 from ._fixture import fixture_options, load_fixtures_or_exit
 from ._jerk import apply_jerk, jerk_option
 from ._options import load_machine_or_exit, machine_option, verbosity_options
@@ -20,6 +20,10 @@ from ._run import LineProgress, exit_code, guarded, make_options, pipeline_optio
 @click.option("--trace-rate", type=click.FloatRange(min=1e-3), default=DEFAULT_RATE_HZ, show_default=True,
               help="Trace sample rate, Hz of machine time (the first, the last and every "
                    "diagnostic's worst sample are always kept).")
+@click.option("--transform-rate", type=click.FloatRange(min=1e-3), default=DEFAULT_TRANSFORM_RATE_HZ,
+              show_default=True,
+              help="Rate of the trace's /tf (the machine moving in Foxglove's 3D panel), Hz of "
+                   "machine time; at most --trace-rate.")
 @click.option("--trace-topics", default=None,
               help="Comma-separated trace topics to write (default: all).")
 @click.option("--json", "json_path", type=click.Path(dir_okay=False), default=None,
@@ -40,7 +44,7 @@ from ._run import LineProgress, exit_code, guarded, make_options, pipeline_optio
 @fixture_options
 @jerk_option
 @verbosity_options
-def command(file, out_path, trace_path, trace_rate, trace_topics, json_path, samples_path,
+def command(file, out_path, trace_path, trace_rate, transform_rate, trace_topics, json_path, samples_path,
             chord_tolerance, comments, force, stream, machine_file, max_step, feed_mode,
             tool_table, block_delete, fixtures, jerk_limit):
     """Post-process FILE into a joint-space program for the three actuators.
@@ -66,6 +70,7 @@ def command(file, out_path, trace_path, trace_rate, trace_topics, json_path, sam
     try:
         rep = guarded(lambda: post(file, out_path, machine=machine, trace=trace_path,
                                    report=json_path, samples=samples_path, trace_rate=trace_rate,
+                                   transform_rate=transform_rate,
                                    trace_topics=topics, chord_tolerance=chord_tolerance,
                                    comments=comments, force=force, options=options,
                                    stream=stream, on_chunk=bar), file)

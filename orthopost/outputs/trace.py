@@ -82,8 +82,11 @@ SAMPLE_TOPICS = ("/path", "/joints", "/conditioning", "/bars")
 #: ~4 GB).  Decimation always keeps the first and last samples and the worst sample of
 #: every diagnostic, so the lower rate hides no violation.
 DEFAULT_RATE_HZ = 100.0
-#: default ``/tf`` rate (Hz); never above the trace rate
-DEFAULT_TRANSFORM_RATE_HZ = 100.0
+#: default ``/tf`` rate (Hz, ``--transform-rate``); never above the trace rate.  25 Hz moves
+#: the machine in the 3D panel at a film's frame rate, and a ``/tf`` message is about half
+#: the bytes of a kept sample: at 100 Hz it cost ~20 % more writer CPU for no visible gain
+#: (docs/trace.md, "What cuts the CPU per message")
+DEFAULT_TRANSFORM_RATE_HZ = 25.0
 
 #: largest number of points of the toolpath line strip (~140 bytes of JSON each)
 MAX_SCENE_POINTS = 100_000

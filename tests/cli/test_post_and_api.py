@@ -100,3 +100,24 @@ def test_spindle_words_are_carried_over_once(tmp_path):
     assert words.count("S1000") == 1 and words.count("M3") == 1 and words.count("S2000") == 1
     assert body.index("M3 S1000") < body.index("S2000")
     assert "M8" in words and "M5" in words and "M9" in words and body[-1] == "M2"
+
+
+@pytest.mark.parametrize("stream", ["--stream", "--no-stream"])
+def test_post_transform_rate_reaches_the_trace(tmp_path, stream):
+    from mcap.reader import make_reader
+
+    def tf_count(*extra):
+        path = tmp_path / f"t{len(extra)}.mcap"
+        r = run("post", SAMPLES / "pocket.ngc", "-o", tmp_path / "p.ngc", "--trace", path,
+                "--force", stream, *extra)
+        assert r.exit_code in (0, 1), r.output
+        with open(path, "rb") as f:
+            reader = make_reader(f)
+            meta = {m.name: m.metadata for m in reader.iter_metadata()}["orthopost"]
+            n = sum(1 for _ in reader.iter_messages(topics=["/tf"]))
+        return float(meta["transform_rate_hz"]), n
+
+    default_rate, n_default = tf_count()
+    slow_rate, n_slow = tf_count("--transform-rate", "2")
+    assert (default_rate, slow_rate) == (25.0, 2.0)
+    assert 1 < n_slow < n_default

@@ -709,3 +709,30 @@ def test_a_program_changed_before_the_close_leaves_no_trace(result, tmp_path):
         write_trace(out, _without_text(result, prog))
     assert out.read_bytes() == b"old"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["prog.ngc", "t.mcap"]
+
+
+@pytest.mark.parametrize("tf_rate", [None, 7.0, 100.0])
+def test_tf_is_decimated_at_its_own_rate(result, tmp_path, tf_rate):
+    """docs/trace.md: /tf keeps, of the trace's first samples of its intervals and the last
+    sample, the first in every [k/tf_rate, (k+1)/tf_rate), reachable ones only; the
+    default rate is 25 Hz."""
+    path = tmp_path / "t.mcap"
+    kw = {} if tf_rate is None else {"transform_rate_hz": tf_rate}
+    write_trace(path, result, rate_hz=100.0, **kw)
+    t = np.asarray(result.plan.t, dtype=float)
+    base = kept_at(t, 100.0)
+    rate = 25.0 if tf_rate is None else tf_rate
+    firsts, prev = [], None
+    for i in base.tolist():
+        k = math.floor(t[i] * rate)
+        if k != prev:
+            firsts.append(i)
+        prev = k
+    want = sorted(set(firsts) | {len(t) - 1})
+    want = [i for i in want if result.joints.reachable[i]]
+    got = []
+    for _, ch, msg in _messages(path):
+        if ch.topic == "/tf" and "platform" in msg.data.decode():
+            got.append(msg.log_time)
+    assert got == [round(t[i] * 1e9) for i in want]
+    assert len(got) > 3
