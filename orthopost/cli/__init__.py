@@ -70,3 +70,18 @@ def main():
     Exit codes: 0 all checks pass, 1 a check failed, 2 bad input or usage,
     130 interrupted (Ctrl-C).
     """
+    _one_blas_thread()
+
+
+def _one_blas_thread() -> None:
+    """Keep numpy's BLAS on one thread for the command's life.
+
+    The stages multiply tall (n, 3) arrays by 3x3 matrices; OpenBLAS splits such a product
+    over its threads, which on a busy 2-core host measured 170 ms against 1.5 ms on one
+    thread (docs/performance.md).  Our own parallel work runs on numba's threads.  The
+    environment (``OPENBLAS_NUM_THREADS`` and the like) cannot do this here: numpy has
+    loaded BLAS before the CLI runs; threadpoolctl sets the live limit (~2 ms).
+    """
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(1, user_api="blas")

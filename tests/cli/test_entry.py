@@ -34,3 +34,26 @@ def test_python_m_and_the_script_run_the_same_entry():
     from tests.conftest import ROOT
     scripts = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["scripts"]
     assert scripts["orthopost"] == "orthopost._entry:main"
+
+
+def test_commands_run_with_one_blas_thread(tmp_path):
+    """The CLI limits numpy's BLAS to one thread (orthopost/cli/__init__.py) before a
+    command runs; threadpoolctl's own report, asked from inside the command, is the oracle."""
+    import ast
+    import subprocess
+    import sys
+
+    code = ("import threadpoolctl, orthopost.cli as c, orthopost.cli.check as k\n"
+            "orig = k.command.callback\n"
+            "def spy(*a, **kw):\n"
+            "    print('BLAS', [i['num_threads'] for i in threadpoolctl.threadpool_info()\n"
+            "                   if i['user_api'] == 'blas'])\n"
+            "    raise SystemExit(0)\n"
+            "k.command.callback = spy\n"
+            "c.main(['check', 'x.ngc'])\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=120, cwd=tmp_path, check=False)
+    assert out.returncode == 0, out.stderr
+    line = next(x for x in out.stdout.splitlines() if x.startswith("BLAS"))
+    counts = ast.literal_eval(line[5:])  # the list of ints the child printed
+    assert counts and all(n == 1 for n in counts)
