@@ -193,6 +193,7 @@ def _worker(conn, bo):
         from ._jit import set_threads
 
         set_threads(1)
+        _warm_up(bo)
     except Exception:  # reported per file by _run_one
         pass
     while True:
@@ -206,6 +207,38 @@ def _worker(conn, bo):
         conn.send((index, None, 0.0))
         report = _run_one(path, bo)
         conn.send((index, report, _resident_mb()))
+
+
+#: a short program with the motions CAM output has (rapids, lines, arcs in two planes, a
+#: helix, a dwell), which every worker runs once before its first file: numba compiles
+#: (first run after an install: tens of seconds) or loads (~0.5 s) the kernels then, in the
+#: worker's start-up and not inside the first file's ``--timeout``
+WARM_UP_PROGRAM = """G21 G90 G17 G94 G64 P0.01
+G0 X0 Y0 Z20
+G1 Z0 F600
+G1 X10 Y5 F1200
+X20
+G2 X30 Y5 I5 J0
+G3 X30 Y15 R5
+G18 G2 X20 Z0 I-5 K0
+G17 G2 X30 Y15 Z2 I5 J5
+G4 P0.1
+G0 Z20
+M2
+"""
+
+
+def _warm_up(bo) -> None:
+    """Run :data:`WARM_UP_PROGRAM` as a file of the batch would run (same machine, options
+    and outputs), into a temporary folder; its outcome is discarded."""
+    import dataclasses
+    import tempfile
+
+    with tempfile.TemporaryDirectory(prefix="orthopost-warm-up-") as folder:
+        prog = Path(folder) / "warm-up.ngc"
+        prog.write_text(WARM_UP_PROGRAM)
+        warm = dataclasses.replace(bo, post_dir=folder if bo.post_dir else None, runner=None)
+        check_one(str(prog), warm)
 
 
 def _resident_mb() -> float:

@@ -73,3 +73,14 @@ def whole_read_peak_probe(path, bo):
 
     sr.PIECE_BYTES = 0
     return peak_probe(path, bo)
+
+
+def warm_probe(path, bo):
+    """Which of the chain's compiled-kernel modules this worker has loaded before its
+    first file starts (the warm-up at start-up loads them; a cold worker has none)."""
+    import sys
+
+    mods = ("orthopost.gcode._lex_kernels", "orthopost.timing._kernels",
+            "orthopost.kinematics._stage_kernels", "orthopost.checks._kernels",
+            "orthopost._densify_kernels")
+    return {"file": path, "verdict": "pass", "loaded": [m for m in mods if m in sys.modules]}

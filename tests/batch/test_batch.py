@@ -91,3 +91,26 @@ def test_dask_cluster_on_loopback(jobdir, tmp_path):
     assert r.exit_code == 2, r.output
     verdicts = {f["file"].rsplit("/", 1)[-1]: f["verdict"] for f in json.loads(rep.read_text())["files"]}
     assert verdicts == {"a_pocket.ngc": "pass", "b_stroke.nc": "fail", "c_bad.ngc": "invalid"}
+
+
+def test_a_worker_warms_up_before_its_first_file(jobdir):
+    """Workers run batch.WARM_UP_PROGRAM at start-up, so numba's compile (first run after an
+    install) or cache load is not counted in the first file's --timeout."""
+    from orthopost.batch import WARM_UP_PROGRAM, _warm_up
+    from orthopost.gcode import interpret
+    from orthopost.gcode.toolpath import SegmentKind
+    from tests.batch.faults import warm_probe
+
+    reports = run_batch([str(jobdir / "a_pocket.ngc")], BatchOptions(jobs=1, runner=warm_probe))
+    assert len(reports[0]["loaded"]) == 5, reports
+    # the program reaches every stage: clean on the default machine, lines, arcs, a dwell
+    import orthopost
+
+    assert orthopost.check("w.ngc", text=WARM_UP_PROGRAM).verdict == "pass"
+    kinds = set(interpret(WARM_UP_PROGRAM, "w.ngc").kind.tolist())
+    assert {SegmentKind.RAPID, SegmentKind.LINE, SegmentKind.ARC, SegmentKind.DWELL} <= kinds
+    # with --post-dir the warm-up posts too, into a folder of its own
+    post_dir = jobdir / "posted"
+    post_dir.mkdir()
+    _warm_up(BatchOptions(jobs=1, post_dir=str(post_dir)))
+    assert list(post_dir.iterdir()) == []
