@@ -70,8 +70,8 @@ def test_generated_programs_through_the_pipeline(text):
     check_report(rep, "fz.ngc", text)
 
 
-def test_the_generator_makes_valid_and_invalid_programs():
-    """The property tests above see both sides: clean programs with arcs, and each kind of error."""
+def _generator_counts() -> dict:
+    """Error codes (and clean programs with arcs) over 300 derandomized generated programs."""
     import collections
 
     from hypothesis import Phase
@@ -91,8 +91,30 @@ def test_the_generator_makes_valid_and_invalid_programs():
             seen["clean with arcs"] += 1
 
     collect()
+    return dict(seen)
+
+
+def test_the_generator_makes_valid_and_invalid_programs():
+    """The property tests above see both sides: clean programs with arcs, and each kind of error.
+
+    Counted in a process of its own: Hypothesis also draws constants from the local modules
+    loaded at the time (hypothesis.internal.constants_ast), so in-process the derandomized
+    examples depend on which tests ran first (a full run once drew no unterminated comment
+    where this module alone drew 14)."""
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    out = subprocess.run(
+        [sys.executable, "-c", "import json; from tests.reliability.test_fuzz import "
+         "_generator_counts as g; print(json.dumps(g()))"],
+        capture_output=True, text=True, timeout=600, cwd=root, check=False)
+    assert out.returncode == 0, out.stderr
+    seen = json.loads(out.stdout.strip().splitlines()[-1])
     for what in ("clean with arcs", "GC001", "GC002", "GC005", "GC006", "GC007", "GC009", "GC014"):
-        assert seen[what] >= 3, (what, seen)
+        assert seen.get(what, 0) >= 3, (what, seen)
 
 
 SEEDS_OWN = corpus(linuxcnc=False)
