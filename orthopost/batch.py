@@ -250,6 +250,11 @@ def _resident_mb() -> float:
         return 0.0
 
 
+#: seconds a worker may take to start (imports, numba's compile on the first run after an
+#: install: tens of seconds, the warm-up) before its first file's --timeout begins
+STARTUP_LIMIT = 600.0
+
+
 class _Slot:
     """One worker process, the file it is on, and when it started it."""
 
@@ -263,7 +268,9 @@ class _Slot:
 
     def give(self, index, path):
         self.task = (index, path)
-        self.started = time.monotonic()
+        # the file's clock starts when the worker says it starts the file (after its
+        # start-up and warm-up); until then only a hung start-up is bounded
+        self.started = time.monotonic() + STARTUP_LIMIT
         self.conn.send(self.task)
 
     def kill(self):
