@@ -27,9 +27,13 @@ Rules for a kernel:
 - It releases the GIL (``nogil``), so a stage may run kernels on both cores from threads.
   ``parallel=True`` (``numba.prange``) uses numba's own thread pool, sized by
   :func:`set_threads` (batch workers use one thread each).
+- No BLAS in a kernel (``np.dot``, ``@``, ``np.linalg``): numba takes BLAS from
+  ``scipy.linalg``, whose import (~0.16 s) orthopost keeps out of numba's start-up
+  (:func:`_numba`); the stages' small products are written out (3x3) or left to numpy.
 """
 from __future__ import annotations
 
+import sys
 from typing import Callable, TypeVar
 
 F = TypeVar("F", bound=Callable)
@@ -46,12 +50,41 @@ def kernel(fn: F | None = None, *, parallel: bool = False):
     first call (or loads the cached machine code) and keeps ``.py_func``, the plain Python
     function, for debugging.
     """
-    import numba
+    numba = _numba()
 
     def wrap(f: F) -> F:
         return numba.njit(parallel=parallel, **OPTIONS)(f)
 
     return wrap if fn is None else wrap(fn)
+
+
+_READY = False
+
+
+def _numba():
+    """``numba``, its array support loaded without ``scipy.linalg``.
+
+    numba's ``numba.np.arraymath`` probes for BLAS by importing ``scipy.linalg.cython_blas``
+    when it is first loaded (the first kernel to compile or load from the cache): the
+    import of ``scipy.linalg`` was ~0.16 s of a command's start-up.  No kernel uses BLAS
+    (module docstring), so the probe is made to find none (a ``None`` entry in
+    ``sys.modules`` fails that one import at once), unless ``scipy.linalg`` is loaded
+    already (then the probe costs nothing and numba keeps its BLAS).
+    """
+    global _READY
+    import numba
+
+    if not _READY:
+        _READY = True
+        probe = "scipy.linalg.cython_blas"
+        if "scipy.linalg" not in sys.modules and probe not in sys.modules:
+            sys.modules[probe] = None
+            try:
+                import numba.np.arraymath  # noqa: F401 - numba's own, loaded once
+            finally:
+                if sys.modules.get(probe, 0) is None:
+                    del sys.modules[probe]
+    return numba
 
 
 def set_threads(n: int) -> None:

@@ -33,3 +33,28 @@ def test_start_up_does_not_import_numba():
             "print('numba' in sys.modules)\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_numba_starts_without_scipy_linalg():
+    """numba's BLAS probe is kept from importing scipy.linalg (orthopost._jit._numba): a
+    check runs its kernels (loaded or compiled) without it; a process that has
+    scipy.linalg loaded already keeps numba's BLAS."""
+    code = ("import sys\n"
+            "import orthopost\n"
+            "r = orthopost.check('samples/programs/pocket.ngc', stream=True)\n"
+            "import numba.np.arraymath as am\n"
+            "print(r.verdict, 'scipy.linalg' in sys.modules, am._HAVE_BLAS,\n"
+            "      sys.modules.get('scipy.linalg.cython_blas', 0) is None)\n")
+    from tests.conftest import ROOT
+
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, cwd=ROOT)
+    assert out.stdout.split() == ["pass", "False", "False", "False"]
+    code = ("import scipy.linalg\n"
+            "import numpy as np\n"
+            "from orthopost._jit import _numba\n"
+            "dot = _numba().njit(lambda a, b: np.dot(a, b))\n"
+            "print(dot(np.ones(3), np.ones(3)))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, cwd=ROOT)
+    assert out.stdout.strip() == "3.0"

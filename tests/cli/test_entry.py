@@ -57,3 +57,31 @@ def test_commands_run_with_one_blas_thread(tmp_path):
     line = next(x for x in out.stdout.splitlines() if x.startswith("BLAS"))
     counts = ast.literal_eval(line[5:])  # the list of ints the child printed
     assert counts and all(n == 1 for n in counts)
+
+
+def test_the_entry_ends_like_a_normal_exit(tmp_path):
+    """The entry skips the interpreter's teardown (orthopost._entry.finish) but keeps what
+    a normal exit does: the command's exit code, stdout and stderr flushed (also when
+    piped), atexit functions run, and a SystemExit message printed with status 1."""
+    from tests.conftest import SAMPLES
+
+    run = [sys.executable, "-m", "orthopost"]
+    ok = subprocess.run([*run, "check", str(SAMPLES / "pocket.ngc"), "--json", str(tmp_path / "r.json")],
+                        capture_output=True, text=True, timeout=120)
+    assert ok.returncode == 0 and "PASS" in ok.stderr and (tmp_path / "r.json").read_text()
+    bad = subprocess.run([*run, "check", str(tmp_path / "missing.ngc")], capture_output=True,
+                         text=True, timeout=120)
+    assert bad.returncode == 2 and "IO001" in bad.stderr
+    shown = subprocess.run([*run, "machine", "show"], capture_output=True, text=True, timeout=120)
+    assert shown.returncode == 0 and "orthoglide" in shown.stdout
+    code = ("import atexit, sys\n"
+            "atexit.register(lambda: print('atexit ran', flush=True))\n"
+            "from orthopost._entry import finish\n"
+            "print('buffered', end='')\n"
+            "finish(sys.argv[1] if sys.argv[1] == 'words' else int(sys.argv[1]))\n")
+    for arg, status in (("0", 0), ("3", 3), ("words", 1)):
+        out = subprocess.run([sys.executable, "-c", code, arg], capture_output=True, text=True,
+                             timeout=60)
+        assert out.returncode == status
+        assert out.stdout == "bufferedatexit ran\n"
+        assert out.stderr == ("words\n" if arg == "words" else "")
