@@ -26,9 +26,10 @@ def check_collision(ctx) -> list | None:
 def check_margin(ctx) -> list | None:
     if not ctx.margin or len(ctx.samples) == 0:
         return None
-    from ..geometry.workspace import program_margin
+    from ..geometry.workspace import _program_margin
 
-    m = program_margin(ctx, beat=ctx.margin_to_beat)
+    # program_margin without its (n,) array of every measured margin: only the worst is reported
+    m = _program_margin(ctx, ctx.margin_to_beat, False)
     if m is None:
         return []
     return [make("WS001", m.message(), file=m.file, line=m.line, column=m.column,

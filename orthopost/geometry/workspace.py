@@ -31,12 +31,11 @@ sample and its source line.
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 
 import numpy as np
 
-from ..kinematics.conditioning import transmission_factors
-from ..kinematics.orthoglide import inverse, leg_directions
 from .sdf import grid_nodes
 
 __all__ = [
@@ -127,32 +126,83 @@ def constraint_margins(points_k, machine, psi_bounds=None, kappa_max=None):
     -------
     margins : (n, 9) float, columns :data:`CONSTRAINTS`: ``L - sqrt(L² - radicand_i)``
         (mm), ``min(rho_i - stroke_min_i, stroke_max_i - rho_i)`` (mm), and
-        ``L log(psi_1 / psi_min)``, ``L log(psi_max / psi_3)``, ``L log(kappa_max / kappa)``.
+        ``L log(psi_1 / psi_min)``, ``L log(psi_max / psi_3)``, ``L log(kappa_max / kappa)``
+        (each clipped to [-L, L], -L where not a number).
         The stroke and conditioning columns are NaN where a leg cannot reach.
     psi : (n, 3) float, ascending; NaN where unreachable
     kappa : (n,) float; NaN where unreachable
+
+    Compiled passes (:func:`_fields`): the operations of :func:`~orthopost.kinematics.inverse`,
+    :func:`~orthopost.kinematics.leg_directions` and
+    :func:`~orthopost.kinematics.transmission_factors`, the same bits.
     """
-    lo_psi, hi_psi = psi_bounds or (machine.limits.psi_min, machine.limits.psi_max)
-    kmax = machine.limits.kappa_max if kappa_max is None else kappa_max
-    p = np.asarray(points_k, dtype=np.float64).reshape(-1, 3)
-    L = machine.L
-    stroke = machine.stroke
-    out = np.full((len(p), len(CONSTRAINTS)), np.nan)
-    rho, radicand = inverse(p, L)
-    # radicand = L² - r² with r the distance of p from leg i's axis: margin in mm
-    out[:, 0:3] = L - np.sqrt(np.maximum(L * L - radicand, 0.0))
-    ok = (radicand >= 0).all(axis=1)
-    out[:, 3:6] = np.minimum(rho - stroke[0], stroke[1] - rho)
-    out[~ok, 3:6] = np.nan
-    psi = np.full((len(p), 3), np.nan)
-    kappa = np.full(len(p), np.nan)
-    if ok.any():
-        ps, ka = transmission_factors(leg_directions(p[ok], rho[ok], L))
-        psi[ok], kappa[ok] = ps, ka
-        with np.errstate(divide="ignore", invalid="ignore"):
-            g = L * np.stack((np.log(ps[:, 0] / lo_psi), np.log(hi_psi / ps[:, 2]), np.log(kmax / ka)), axis=1)
-        out[ok, 6:9] = np.clip(np.nan_to_num(g, nan=-L, neginf=-L, posinf=L), -L, L)
+    from ._margin_kernels import field_columns
+
+    p = np.ascontiguousarray(np.asarray(points_k, dtype=np.float64).reshape(-1, 3))
+    n = len(p)
+    out = np.empty((n, len(CONSTRAINTS)))
+    psi = np.empty((n, 3))
+    kappa = np.empty(n)
+    terms = _FieldTerms(machine, psi_bounds, kappa_max)
+    for a in range(0, n, _FIELD_CHUNK):
+        b = min(a + _FIELD_CHUNK, n)
+        F, R, ok = _fields(p[a:b], terms, psi[a:b].T, kappa[a:b])
+        field_columns(F, R, ok, terms.L, out[a:b])
     return out, psi, kappa
+
+
+#: points per call of the field kernels (their scratch, ~23 floats a point, stays in cache)
+_FIELD_CHUNK = 8192
+
+_LOCAL = threading.local()
+
+
+def _scratch(name: str, shape, dtype=np.float64) -> np.ndarray:
+    """The calling thread's work buffer ``name`` of at least ``shape``, reused call after
+    call (fresh pages cost more than the margin's arithmetic on this kind of VM)."""
+    size = int(np.prod(shape))
+    buf = getattr(_LOCAL, name, None)
+    if buf is None or buf.size < size or buf.dtype != dtype:
+        buf = np.empty(size, dtype=dtype)
+        setattr(_LOCAL, name, buf)
+    return buf[:size].reshape(shape)
+
+
+class _FieldTerms:
+    """The machine's scalars of the field kernels."""
+
+    def __init__(self, machine, psi_bounds=None, kappa_max=None):
+        lo_psi, hi_psi = psi_bounds or (machine.limits.psi_min, machine.limits.psi_max)
+        self.lo_psi, self.hi_psi = float(lo_psi), float(hi_psi)
+        self.kmax = float(machine.limits.kappa_max if kappa_max is None else kappa_max)
+        self.L = float(machine.L)
+        lo, hi = machine.stroke
+        self.lo = np.ascontiguousarray(lo, dtype=np.float64)
+        self.hi = np.ascontiguousarray(hi, dtype=np.float64)
+
+
+_NO_PSI = np.empty((3, 0))
+
+
+def _fields(P, terms: _FieldTerms, psi=_NO_PSI, kappa=_NO_PSI[0]):
+    """The workspace fields at points P (m, 3) (m <= a few times _FIELD_CHUNK), in the
+    thread's scratch: ``F`` (6, m) the reach columns, ``R`` (3, m) the logarithms of the
+    conditioning ratios (NaN where not ``ok``), ``ok`` (m,) bool; psi (3, m) and kappa
+    (m,) filled when given.  Valid until the next call in this thread."""
+    from ..kinematics._stage_kernels import field_finish, field_prepare
+
+    m = len(P)
+    F = _scratch("F", (6, m))
+    E = _scratch("E", (11, m))
+    R = _scratch("R", (3, m))
+    ok = _scratch("ok", (m,), np.bool_)
+    field_prepare(P, terms.L, terms.lo, terms.hi, F, ok, E)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        np.arccos(E[9], out=E[10])
+        field_finish(E, ok, terms.lo_psi, terms.hi_psi, terms.kmax, psi.shape[1] == m,
+                     psi, kappa, R)
+        np.log(R, out=R)
+    return F, R, ok
 
 
 def _combine(margins):
@@ -288,32 +338,36 @@ def boundary_margin(points_k, machine, psi_bounds=None, kappa_max=None, *,
     backward differences (``step`` mm): where a constraint has a crease (two
     transmission factors crossing, e.g. on the diagonal x = y = z) this
     overestimates the slope, so the margin errs on the small (safe) side.
+
+    Compiled passes: the seven points of each sample (``_margin_kernels.offset_points``),
+    their fields (:func:`_fields`) and the distance from them (``margin_combine``),
+    :data:`_MARGIN_CHUNK` samples at a time in reused buffers.
     """
     p = np.asarray(points_k, dtype=np.float64).reshape(-1, 3)
     out = np.empty(len(p))
-    chunk = _CHUNK // 8
-    for a in range(0, len(p), chunk):
-        out[a:a + chunk] = _margin_chunk(p[a:a + chunk], machine, psi_bounds, kappa_max, step)
+    _margins_into(p, np.arange(len(p)), machine, psi_bounds, kappa_max, step, out)
     return out
 
 
-def _margin_chunk(p, machine, psi_bounds, kappa_max, step):
-    n = len(p)
+#: samples per call of boundary_margin's kernels (7 field points each)
+_MARGIN_CHUNK = 1024
+
+
+def _margins_into(p_k, idx, machine, psi_bounds, kappa_max, step, out):
+    """``out[j] = boundary_margin(p_k[idx[j]])`` for idx (k,) int64 into p_k (n, 3)."""
+    from ._margin_kernels import margin_combine, offset_points
+
+    terms = _FieldTerms(machine, psi_bounds, kappa_max)
+    step = float(step)
     offsets = np.concatenate((np.zeros((1, 3)), step * np.eye(3), -step * np.eye(3)))
-    pts = (p[None, :, :] + offsets[:, None, :]).reshape(-1, 3)
-    f = constraint_margins(pts, machine, psi_bounds, kappa_max)[0].reshape(7, n, len(CONSTRAINTS))
-    f0 = f[0]
-    fwd = (f[1:4] - f0) / step
-    bwd = (f0 - f[4:7]) / step
-    slope = np.sqrt(np.sum(np.fmax(np.abs(fwd), np.abs(bwd)) ** 2, axis=0))  # (n, C)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        d = f0 / slope
-    d = np.where(np.isfinite(d), d, np.nan)
-    reach, cond = _combine(f0)
-    inside = cond > 0
-    margin_in = np.fmin.reduce(d, axis=1)
-    margin_out = -np.fmax.reduce(np.where(d < 0, -d, np.nan), axis=1)
-    return np.where(inside, margin_in, np.where(np.isnan(margin_out), 0.0, margin_out))
+    c = _MARGIN_CHUNK
+    for a in range(0, len(idx), c):
+        sel = np.ascontiguousarray(p_k[idx[a:a + c]], dtype=np.float64)
+        k = len(sel)
+        P7 = _scratch("P7", (7 * k, 3))
+        offset_points(sel, 0, k, offsets, P7)
+        F, R, ok = _fields(P7, terms)
+        margin_combine(F, R, ok, k, terms.L, step, out[a:a + k], _scratch("W", (7, 9)))
 
 
 def _sphere_directions(n: int) -> np.ndarray:
@@ -372,7 +426,8 @@ class Margin:
     line, column : int, its source position (1-based)
     file : str, the program's path
     margins : (n,) float64, mm, the margin of every sample measured (NaN where
-        the path's length bounds it well above the worst: see :func:`program_margin`)
+        the path's length bounds it well above the worst: see :func:`program_margin`);
+        None from the WS001 check, which needs only the worst
     """
 
     value: float
@@ -409,26 +464,43 @@ def _pruned_margins(p_k, s, machine):
     measured (the candidates' window of :func:`program_margin`).  Where the
     path is long and away from the edge this measures a few percent of the samples.
     """
+    idx, vals = _measured(p_k, s, machine)
+    out = np.full(len(p_k), np.nan)
+    out[idx] = vals
+    return out
+
+
+def _measured(p_k, s, machine):
+    """:func:`_pruned_margins` as the samples measured, ascending (k,) int64, and their
+    first-order margins (k,) mm, without the (n,) array."""
+    from ._margin_kernels import prune_keep
+
     n = len(p_k)
     if n <= 2:
-        return boundary_margin(p_k, machine)
-    cell = np.floor((s - s[0]) / PRUNE_STEP)
-    first = np.flatnonzero(np.diff(cell) > 0) + 1
-    keep = np.unique(np.concatenate(([0], first, [n - 1])))
-    out = np.full(n, np.nan)
-    out[keep] = boundary_margin(p_k[keep], machine)
-    mk = np.where(np.isfinite(out[keep]), out[keep], -np.inf)  # unknown: measure around it
+        idx = np.arange(n)
+        return idx, boundary_margin(p_k, machine)
+    s = np.ascontiguousarray(s, dtype=np.float64)
+    keep = _scratch("keep", (n,), np.int64)
+    keep = np.array(keep[:prune_keep(s, float(PRUNE_STEP), keep)])
+    mk = np.empty(len(keep))
+    _margins_into(p_k, keep, machine, None, None, 1e-3, mk)
+    vals_keep = mk.copy()
+    mk[~np.isfinite(mk)] = -np.inf  # unknown: measure around it
     low = np.min(mk)
     window = _window(low) if np.isfinite(low) else np.inf
     a, b = keep[:-1], keep[1:]
     lower = 0.5 * (mk[:-1] + mk[1:] - PRUNE_SLOPE * (s[b] - s[a]))
     todo = (b - a > 1) & ~(lower > window)
-    if todo.any():
-        lo, counts = a[todo] + 1, b[todo] - a[todo] - 1  # the samples strictly between
-        offset = np.repeat(lo - np.concatenate(([0], np.cumsum(counts)[:-1])), counts)
-        idx = offset + np.arange(int(counts.sum()))
-        out[idx] = boundary_margin(p_k[idx], machine)
-    return out
+    if not todo.any():
+        return keep, vals_keep
+    lo, counts = a[todo] + 1, b[todo] - a[todo] - 1  # the samples strictly between
+    offset = np.repeat(lo - np.concatenate(([0], np.cumsum(counts)[:-1])), counts)
+    more = offset + np.arange(int(counts.sum()))
+    vals_more = np.empty(len(more))
+    _margins_into(p_k, more, machine, None, None, 1e-3, vals_more)
+    idx = np.concatenate((keep, more))
+    order = np.argsort(idx, kind="stable")
+    return idx[order], np.concatenate((vals_keep, vals_more))[order]
 
 
 def _window(low: float) -> float:
@@ -452,27 +524,51 @@ def program_margin(result, *, beat: float | None = None) -> Margin | None:
     candidates' window of ``beat`` it cannot be the program's worst, and the ray casting
     (~0.1-0.5 s) is skipped: the first-order value is returned.
     """
+    return _program_margin(result, beat, True)
+
+
+def _program_margin(result, beat, with_margins: bool) -> Margin | None:
+    """:func:`program_margin`; without ``with_margins`` its ``margins`` is None (the check
+    needs only the worst: no (n,) array)."""
     p_k = np.asarray(result.joints.p_k, dtype=np.float64)
-    if not len(p_k):
+    n = len(p_k)
+    if not n:
         return None
     machine = result.machine
-    margins = _pruned_margins(p_k, np.asarray(result.samples.s, dtype=np.float64), machine)
-    finite = np.where(np.isfinite(margins), margins, np.inf)
-    worst = int(np.argmin(finite))
-    could_win = beat is None or finite[worst] <= _window(beat)
-    if finite[worst] > 0 and could_win:
+    idx, vals = _measured(p_k, np.asarray(result.samples.s, dtype=np.float64), machine)
+    finite = np.where(np.isfinite(vals), vals, np.inf)
+    j = int(np.argmin(finite))
+    if not np.isfinite(finite[j]):
+        # no margin is a number (nothing measurable): as over all n samples, every
+        # sample is a candidate and np.argmin's first is sample 0
+        idx, vals = np.arange(n), _pruned_margins(p_k, result.samples.s, machine)
+        finite = np.where(np.isfinite(vals), vals, np.inf)
+        j = 0
+    # the first of the smallest over all n samples (unmeasured ones count as inf)
+    worst, value, best = int(idx[j]), float(vals[j]), float(finite[j])
+    could_win = beat is None or best <= _window(beat)
+    exact = cand = None
+    if best > 0 and could_win:
         # the first-order margins are ~exact when small but can be ~10 % off at 40 mm:
         # cast rays from the candidates that could be the worst, and take the best of those
-        cand = np.nonzero(finite <= _window(finite[worst]))[0]
+        cj = np.nonzero(finite <= _window(best))[0]
+        cand = idx[cj]
         _, first = np.unique(np.round(p_k[cand], 1), axis=0, return_index=True)
-        cand = cand[np.sort(first)]
-        cand = cand[np.argsort(finite[cand], kind="stable")[:_CANDIDATES]]
-        exact = refine_margin(p_k[cand], machine, estimate=finite[cand])
-        margins = margins.copy()
-        margins[cand] = exact
-        worst = int(cand[np.argmin(exact)])
+        order = np.sort(first)
+        cand, cv = cand[order], finite[cj][order]
+        pick = np.argsort(cv, kind="stable")[:_CANDIDATES]
+        cand, cv = cand[pick], cv[pick]
+        exact = refine_margin(p_k[cand], machine, estimate=cv)
+        k = int(np.argmin(exact))
+        worst, value = int(cand[k]), float(exact[k])
+    margins = None
+    if with_margins:
+        margins = np.full(n, np.nan)
+        margins[idx] = vals
+        if cand is not None:
+            margins[cand] = exact
+        margins.setflags(write=False)
     seg = int(result.samples.segment[worst])
     tp = result.toolpath
-    margins.setflags(write=False)
-    return Margin(float(margins[worst]), worst, seg, int(tp.line[seg]), int(tp.column[seg]),
+    return Margin(value, worst, seg, int(tp.line[seg]), int(tp.column[seg]),
                   tp.source.path, margins)

@@ -320,3 +320,92 @@ def eigen_finish(E, reachable, psi, kappa):
         psi[1, k] = 1.0 / np.sqrt(lam1)
         psi[2, k] = 1.0 / np.sqrt(lam0)
         kappa[k] = np.sqrt(lam2 / lam0)
+
+
+# -- workspace fields (orthopost.geometry.workspace) -------------------------------------
+@kernel
+def field_prepare(P, L, lo, hi, F, ok, E):
+    """The reach part of ``geometry.workspace.constraint_margins`` and transmission_factors
+    up to acos, per point, with the operations of :func:`orthopost.kinematics.inverse`,
+    :func:`~orthopost.kinematics.leg_directions` and :func:`transmission_prepare`.
+
+    P : (n, 3) float64, mm, points in K; L mm; lo, hi (3,) mm, the strokes' ends.
+    F : (6, n) float64 out: ``L - sqrt(max(L² - radicand_i, 0))`` (rows 0-2) and
+    ``min(rho_i - lo_i, hi_i - rho_i)`` (rows 3-5, NaN where not ``ok``); ok : (n,) bool
+    out, every radicand >= 0; E : (11, n) as :func:`evaluate_into` leaves it (``E[9] = 0``
+    where not ``ok``)."""
+    L2 = L * L
+    inv_L = 1.0 / L
+    neg = -inv_L
+    nan = np.nan
+    for k in range(P.shape[0]):
+        x, y, z = P[k, 0], P[k, 1], P[k, 2]
+        xx, yy, zz = x * x, y * y, z * z
+        rx, ry, rz = (L2 - yy) - zz, (L2 - zz) - xx, (L2 - xx) - yy
+        F[0, k] = L - np.sqrt(_nmax(L2 - rx, 0.0))
+        F[1, k] = L - np.sqrt(_nmax(L2 - ry, 0.0))
+        F[2, k] = L - np.sqrt(_nmax(L2 - rz, 0.0))
+        good = rx >= 0.0 and ry >= 0.0 and rz >= 0.0
+        ok[k] = good
+        if not good:
+            F[3, k] = nan
+            F[4, k] = nan
+            F[5, k] = nan
+            E[9, k] = 0.0
+            continue
+        hx, hy, hz = x + np.sqrt(rx), y + np.sqrt(ry), z + np.sqrt(rz)
+        F[3, k] = _nmin(hx - lo[0], hi[0] - hx)
+        F[4, k] = _nmin(hy - lo[1], hi[1] - hy)
+        F[5, k] = _nmin(hz - lo[2], hi[2] - hz)
+        # leg_directions: N_ii = (rho_i - p_i) / L, N_ij = -p_j / L
+        n00, n01, n02 = (hx - x) * inv_L, y * neg, z * neg
+        n10, n11, n12 = x * neg, (hy - y) * inv_L, z * neg
+        n20, n21, n22 = x * neg, y * neg, (hz - z) * inv_L
+        # transmission_prepare
+        i0, i1, i2 = 1.0 / n00, 1.0 / n11, 1.0 / n22
+        d0 = ((n00 * n00 + n01 * n01) + n02 * n02) * (i0 * i0)
+        d1 = ((n10 * n10 + n11 * n11) + n12 * n12) * (i1 * i1)
+        d2 = ((n20 * n20 + n21 * n21) + n22 * n22) * (i2 * i2)
+        a01 = ((n00 * n10 + n01 * n11) + n02 * n12) * (i0 * i1)
+        a12 = ((n10 * n20 + n11 * n21) + n12 * n22) * (i1 * i2)
+        a02 = ((n00 * n20 + n01 * n21) + n02 * n22) * (i0 * i2)
+        c0 = n11 * n22 - n12 * n21
+        c1 = n12 * n20 - n10 * n22
+        c2 = n10 * n21 - n11 * n20
+        det = (n00 * c0 + n01 * c1) + n02 * c2
+        det_g = ((det * i0) * i1) * i2
+        _eig_prepare(d0, d1, d2, a01, a12, a02, det_g * det_g, E, k)
+
+
+@kernel
+def field_finish(E, ok, lo_psi, hi_psi, kappa_max, keep, psi, kappa, R):
+    """After :func:`field_prepare` and ``acos(E[9])`` into ``E[10]``: the transmission
+    factors as :func:`eigen_finish` makes them and the conditioning ratios
+    ``R = (psi_1 / lo_psi, hi_psi / psi_3, kappa_max / kappa)`` (3, n) (NaN where not
+    ``ok``), whose logarithms are the conditioning margins; with ``keep`` also psi (3, n)
+    and kappa (n,) (NaN where not ``ok``)."""
+    nan = np.nan
+    for k in range(E.shape[1]):
+        if not ok[k]:
+            R[0, k] = nan
+            R[1, k] = nan
+            R[2, k] = nan
+            if keep:
+                psi[0, k] = nan
+                psi[1, k] = nan
+                psi[2, k] = nan
+                kappa[k] = nan
+            continue
+        lam0, lam1, lam2 = _eig3(E[0, k], E[1, k], E[2, k], E[3, k], E[4, k], E[5, k],
+                                 E[6, k], E[7, k], E[8, k], E[9, k], E[10, k], True)
+        p0 = 1.0 / np.sqrt(lam2)
+        p2 = 1.0 / np.sqrt(lam0)
+        ka = np.sqrt(lam2 / lam0)
+        R[0, k] = p0 / lo_psi
+        R[1, k] = hi_psi / p2
+        R[2, k] = kappa_max / ka
+        if keep:
+            psi[0, k] = p0
+            psi[1, k] = 1.0 / np.sqrt(lam1)
+            psi[2, k] = p2
+            kappa[k] = ka
