@@ -35,6 +35,39 @@ _CENTRE_LETTERS = "IJK"
 _AXES = "XYZ"
 
 
+#: mm: the box the tool point's walk stays in.  Linear moves turn back at +-60 mm in X
+#: and Y (as always); an arc, a helix's rise or a line's Z step that would leave this box
+#: going outward is mirrored back in (the same shape, the same random draws), so that a
+#: program of any length stays inside the default machine's error-free workspace: an
+#: arc's points lie within 10 mm of its start, so every point is within |X|, |Y| <= 90,
+#: |Z| <= 55 (Z <= 97.5 at the platform with the header's 42.5 mm tool offset), where
+#: every point reaches and is well conditioned (measured on a 1 mm grid: stroke 158-381 of
+#: 126.55-383.08 mm, psi 0.56-1.80 of 0.5-2, kappa <= 3.1 of 4).  The box is wide enough
+#: that a program of a thousand lines rarely meets it (and keeps the text it had before)
+ARC_XY = 80.0
+Z_RANGE = (-45.0, 45.0)
+
+
+def _leaves(a: float, b: float, bounds) -> bool:
+    """Whether a move from coordinate ``a`` to ``b`` ends outside ``bounds`` (lo, hi)
+    going outward."""
+    lo, hi = bounds
+    return (b > hi and b > a) or (b < lo and b < a)
+
+
+def _arc_end(p, a1, a2, radius, phi0, sweep, ccw, full, nd):
+    """(centre in a1, centre in a2, end point) of an arc from ``p`` starting at angle
+    ``phi0`` on its circle (rad), sweeping ``sweep`` (rad) clockwise unless ``ccw``."""
+    c1 = p[a1] - radius * math.cos(phi0)
+    c2 = p[a2] - radius * math.sin(phi0)
+    phi1 = phi0 + (sweep if ccw else -sweep)
+    end = list(p)
+    if not full:
+        end[a1] = round(c1 + radius * math.cos(phi1), nd)
+        end[a2] = round(c2 + radius * math.sin(phi1), nd)
+    return c1, c2, end
+
+
 def _fmt(v: float, nd: int) -> str:
     s = f"{v:.{nd}f}".rstrip("0")
     if s in ("-0.", "-"):
@@ -149,6 +182,7 @@ def _generate(n_lines: int, seed: int = 0, inch: bool = False, line_numbers: boo
     p[2] = round(-1 * unit, nd)
     heading = 0.0
     lim = 60.0 * unit
+    box = ((-ARC_XY * unit, ARC_XY * unit),) * 2 + ((Z_RANGE[0] * unit, Z_RANGE[1] * unit),)
     motion = 1
     while w.count < n_lines:
         if not changed and w.count >= n_lines // 2:  # the second tool
@@ -193,16 +227,21 @@ def _generate(n_lines: int, seed: int = 0, inch: bool = False, line_numbers: boo
                 sweep = rng.choice((rng.uniform(0.2, 2.8), rng.uniform(3.5, 6.0)))
             else:
                 sweep = 2 * math.pi if full else rng.uniform(0.05, 4.0)
-            c1 = p[a1] - radius * math.cos(phi0)
-            c2 = p[a2] - radius * math.sin(phi0)
-            phi1 = phi0 + (sweep if ccw else -sweep)
-            end = list(p)
-            if not full:
-                end[a1] = round(c1 + radius * math.cos(phi1), nd)
-                end[a2] = round(c2 + radius * math.sin(phi1), nd)
+            c1, c2, end = _arc_end(p, a1, a2, radius, phi0, sweep, ccw, full, nd)
+            # keep the walk in the box: an arc whose end (a full circle's centre) leaves it
+            # outward is mirrored across the axis it leaves by (same shape, turned back in)
+            if _leaves(p[a1], c1 if full else end[a1], box[a1]):
+                phi0, ccw = math.pi - phi0, not ccw
+                c1, c2, end = _arc_end(p, a1, a2, radius, phi0, sweep, ccw, full, nd)
+            if _leaves(p[a2], c2 if full else end[a2], box[a2]):
+                phi0, ccw = -phi0, not ccw
+                c1, c2, end = _arc_end(p, a1, a2, radius, phi0, sweep, ccw, full, nd)
             helix = rng.random() < 0.2
             if helix:
-                end[an] = round(p[an] + rng.uniform(-0.3, 0.3) * unit, nd)
+                rise = rng.uniform(-0.3, 0.3) * unit
+                if _leaves(p[an], p[an] + rise, box[an]):
+                    rise = -rise
+                end[an] = round(p[an] + rise, nd)
             words = []
             if new_plane != plane:
                 words.append(f"G{new_plane}")
@@ -228,8 +267,9 @@ def _generate(n_lines: int, seed: int = 0, inch: bool = False, line_numbers: boo
         q[0] = round(p[0] + step * math.cos(heading), nd)
         q[1] = round(p[1] + step * math.sin(heading), nd)
         if rng.random() < 0.3:
-            q[2] = round(p[2] + rng.uniform(-0.05, 0.05) * unit, nd)
-        if abs(q[0]) > lim or abs(q[1]) > lim:
+            dz = rng.uniform(-0.05, 0.05) * unit
+            q[2] = round(p[2] + (-dz if _leaves(p[2], p[2] + dz, box[2]) else dz), nd)
+        if abs(q[0]) > lim or abs(q[1]) > lim:  # turn back at the edge of the +-lim square
             heading += math.pi
             continue
         if rng.random() < 0.15:  # a single-axis move
