@@ -114,10 +114,15 @@ class BulkMcapWriter:
     zstd_level : zstd compression level of the chunks, or None (the default) for
         :data:`FAST_PARAMETERS`
     library : the Header's library string
+    compression : the chunks' compression: ``"zstd"`` (the default), ``"lz4"`` (an LZ4
+        frame, the MCAP specification's lz4) or ``""`` (none)
     """
 
     def __init__(self, f: BinaryIO, *, zstd_level: int | None = None, library: str = "orthopost",
-                 profile: str = ""):
+                 profile: str = "", compression: str = "zstd"):
+        if compression not in ("zstd", "lz4", ""):
+            raise ValueError(f"unknown chunk compression {compression!r}")
+        self._compression = compression
         self._out = _CrcStream(f)
         self._rb = RecordBuilder()
         self._zstd_level = zstd_level
@@ -186,6 +191,12 @@ class BulkMcapWriter:
             self._write_chunk(*self._pending.popleft())
 
     def _compress(self, records: np.ndarray):
+        if self._compression == "":
+            return records, crc32(records)
+        if self._compression == "lz4":
+            import lz4.frame
+
+            return lz4.frame.compress(records, compression_level=0, store_size=False), crc32(records)
         if self._zstd_level is None:
             params = zstandard.ZstdCompressionParameters(strategy=zstandard.STRATEGY_FAST, **FAST_PARAMETERS)
             cctx = zstandard.ZstdCompressor(compression_params=params)
@@ -201,7 +212,7 @@ class BulkMcapWriter:
         compressed, crc = job.result()
         k = len(channel)
         t0, t1 = int(log_time[0]), int(log_time[-1])
-        chunk = Chunk(compression="zstd", data=compressed, message_start_time=t0,
+        chunk = Chunk(compression=self._compression, data=compressed, message_start_time=t0,
                       message_end_time=t1, uncompressed_crc=crc, uncompressed_size=size)
         start = self._out.pos
         length = self._emit(chunk)
@@ -223,7 +234,7 @@ class BulkMcapWriter:
         self._chunk_indexes.append(ChunkIndex(
             message_start_time=t0, message_end_time=t1, chunk_start_offset=start,
             chunk_length=length, message_index_offsets=offsets,
-            message_index_length=self._out.pos - index_start, compression="zstd",
+            message_index_length=self._out.pos - index_start, compression=self._compression,
             compressed_size=len(compressed), uncompressed_size=size))
         self._n_messages += k
         self._t0 = t0 if self._t0 is None else min(self._t0, t0)

@@ -181,16 +181,22 @@ def toolpath_scene(p_k: np.ndarray, kappa: np.ndarray, kappa_max: float, *, thic
     cols = _COLOR.render([rgba[:, 0], rgba[:, 1], rgba[:, 2], rgba[:, 3]])
     points_json = pts.tobytes()[:-1] if len(pts) else b""
     colors_json = cols.tobytes()[:-1] if len(cols) else b""
+    text = toolpath_placeholder(kappa_max, thickness_m=thickness_m)
+    # splice the bulk arrays into the (otherwise json.dumps-built) message
+    text = text.replace(b'"points":[]', b'"points":[' + points_json + b"]", 1)
+    text = text.replace(b'"colors":[]', b'"colors":[' + colors_json + b"]", 1)
+    return text
+
+
+def toolpath_placeholder(kappa_max: float, *, thickness_m=0.0015) -> bytes:
+    """The toolpath scene's JSON without its points and colours (``"points":[]``,
+    ``"colors":[]``), which both encodings fill in bulk."""
     placeholder = _entity("toolpath", "K", metadata=[
         ("colour", f"kappa: green 1, yellow {(1 + kappa_max) / 2:g}, red {kappa_max:g} (limit), "
                    "magenta above the limit, grey unreachable"),
         ("units", "m, frame K")],
         lines=[_line(0, [], _color(0.2, 0.6, 1.0), thickness=thickness_m, colors=[])])
-    text = _scene([placeholder])
-    # splice the bulk arrays into the (otherwise json.dumps-built) message
-    text = text.replace(b'"points":[]', b'"points":[' + points_json + b"]", 1)
-    text = text.replace(b'"colors":[]', b'"colors":[' + colors_json + b"]", 1)
-    return text
+    return _scene([placeholder])
 
 
 def workspace_scene(box_mm: np.ndarray) -> bytes:

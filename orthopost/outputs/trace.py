@@ -58,8 +58,8 @@ if TYPE_CHECKING:  # the writer's modules (mcap, zstandard) load with the first 
     from ._trace_json import Template
     from ._trace_layout import Piece
 
-__all__ = ["TOPICS", "DEFAULT_RATE_HZ", "DEFAULT_TRANSFORM_RATE_HZ", "TraceSummary", "TraceWriter",
-           "write_trace", "load_schema", "decimate"]
+__all__ = ["TOPICS", "DEFAULT_RATE_HZ", "DEFAULT_TRANSFORM_RATE_HZ", "DEFAULT_ENCODING", "ENCODINGS",
+           "TraceSummary", "TraceWriter", "write_trace", "load_schema", "decimate"]
 
 #: topic -> (schema name, what it carries); the default set is all of them
 TOPICS: dict[str, tuple[str, str]] = {
@@ -87,6 +87,15 @@ DEFAULT_RATE_HZ = 100.0
 #: the bytes of a kept sample: at 100 Hz it cost ~20 % more writer CPU for no visible gain
 #: (docs/trace.md, "What cuts the CPU per message")
 DEFAULT_TRANSFORM_RATE_HZ = 25.0
+
+#: message encodings of the trace (``--trace-encoding``): protobuf (Foxglove's own
+#: schemas for its messages, FileDescriptorSets made in ``_trace_proto`` for orthopost's)
+#: or JSON (JSON Schemas under ``schemas/``); docs/trace.md, "Message encoding"
+ENCODINGS = ("protobuf", "json")
+#: the default encoding
+DEFAULT_ENCODING = "json"
+#: chunk compression of each encoding (docs/trace.md, "Speed")
+CHUNK_COMPRESSION = {"json": "zstd", "protobuf": "zstd"}
 
 #: largest number of points of the toolpath line strip (~140 bytes of JSON each)
 MAX_SCENE_POINTS = 100_000
@@ -362,8 +371,12 @@ class ScenePoints:
         if int(inner.sum()) <= budget:
             return
         prio = self._prio[inner]
-        while int((prio >= self.level).sum()) > budget:
-            self.level += 1
+        # the smallest level >= the current one at which at most `budget` inner samples
+        # stay: counts of each priority, summed from the top (one pass, where raising the
+        # level one step at a time took a pass per step)
+        counts = np.bincount(prio[prio >= self.level] - self.level)
+        at_least = np.cumsum(counts[::-1])[::-1]  # at_least[j]: samples of priority >= level + j
+        self.level += int(np.argmax(np.append(at_least, 0) <= budget))
         keep = self._prio >= self.level
         self._g, self._prio, self._p, self._kappa = (a[keep] for a in (self._g, self._prio, self._p, self._kappa))
 
@@ -438,7 +451,7 @@ def _attachments(summary, report_json):
     return out
 
 
-def _metadata(summary, rate_hz, transform_rate_hz, topics):
+def _metadata(summary, rate_hz, transform_rate_hz, topics, encoding="json"):
     m, src = summary.machine, summary.source
     try:
         options = json.dumps(dataclasses.asdict(summary.options), default=str, sort_keys=True)
@@ -458,6 +471,7 @@ def _metadata(summary, rate_hz, transform_rate_hz, topics):
             "rate_hz": repr(float(rate_hz)),
             "transform_rate_hz": repr(float(transform_rate_hz)),
             "topics": json.dumps(list(topics)),
+            "encoding": encoding,
             "plan_mode": str(summary.mode),
             "cycle_time_s": repr(float(summary.cycle_time)),
             "passed": json.dumps(not _diag.has_errors(summary.diagnostics)),
@@ -545,8 +559,10 @@ class TraceWriter:
         to it), default :data:`DEFAULT_TRANSFORM_RATE_HZ`
     zstd_level : chunk compression level, or None (the default): zstd's fast strategy
         with a small hash table (``_trace_mcap.FAST_PARAMETERS``), faster than level 1 and
-        about as small on trace JSON
+        about as small on trace JSON (used where the encoding's chunks are zstd:
+        :data:`CHUNK_COMPRESSION`)
     inputs : the run's input paths; the trace is never written over one of them
+    encoding : ``"protobuf"`` or ``"json"`` (:data:`ENCODINGS`), default :data:`DEFAULT_ENCODING`
 
     Raises
     ------
@@ -557,11 +573,14 @@ class TraceWriter:
 
     def __init__(self, path, *, rate_hz: float = DEFAULT_RATE_HZ, topics=None,
                  transform_rate_hz: float = DEFAULT_TRANSFORM_RATE_HZ, zstd_level: int | None = None,
-                 inputs=()):
+                 inputs=(), encoding: str = DEFAULT_ENCODING):
         from . import _trace_scene as scene
         from ._trace_layout import Chunker, StepLayout
         from ._trace_mcap import BulkMcapWriter
 
+        if encoding not in ENCODINGS:
+            raise ValueError(f"unknown trace encoding {encoding!r}; known: {', '.join(ENCODINGS)}")
+        self.encoding = encoding
         self.topics = _topic_list(topics)
         decimate(np.zeros(0), rate_hz)  # validates the rate before anything is written
         self.rate_hz = float(rate_hz)
@@ -572,21 +591,30 @@ class TraceWriter:
         self._f = self._cm.__enter__()
         self._done = False
         try:
-            self._writer = BulkMcapWriter(self._f, zstd_level=zstd_level, library=f"orthopost {__version__}")
+            self._writer = BulkMcapWriter(self._f, zstd_level=zstd_level, library=f"orthopost {__version__}",
+                                          compression=CHUNK_COMPRESSION[encoding])
+            proto = encoding == "protobuf"
+            if proto:
+                from . import _trace_proto
             schema_ids, self.channel_ids = {}, {}
             for topic in self.topics:
                 name = TOPICS[topic][0]
                 if name not in schema_ids:
-                    schema_ids[name] = self._writer.add_schema(name, "jsonschema", load_schema(name))
-                self.channel_ids[topic] = self._writer.add_channel(topic, "json", schema_ids[name])
+                    schema_ids[name] = (self._writer.add_schema(name, "protobuf", _trace_proto.schema_data(name))
+                                        if proto else self._writer.add_schema(name, "jsonschema", load_schema(name)))
+                self.channel_ids[topic] = self._writer.add_channel(topic, encoding, schema_ids[name])
             sample = []
             for topic in SAMPLE_TOPICS:
                 if topic in self.channel_ids:
                     fields = _fields(TOPICS[topic][0])
-                    sample.append((self.channel_ids[topic], list(_template(fields).parts),
+                    sample.append((self.channel_ids[topic], TOPICS[topic][0]) if proto else
+                                  (self.channel_ids[topic], list(_template(fields).parts),
                                    [name for name, _, _ in fields]))
-            tf = (self.channel_ids["/tf"], scene.transforms_template()) if "/tf" in self.channel_ids else None
-            self._layout = StepLayout(sample, tf)
+            if proto:
+                self._layout = _trace_proto.ProtoStepLayout(sample, self.channel_ids.get("/tf"))
+            else:
+                tf = (self.channel_ids["/tf"], scene.transforms_template()) if "/tf" in self.channel_ids else None
+                self._layout = StepLayout(sample, tf)
             self._chunker = Chunker(self._writer)
         except BaseException:
             self.abort()
@@ -671,21 +699,34 @@ class TraceWriter:
         """Append body steps (``last``: these end the program; the last one gets a /tf)."""
         from . import _trace_scene as scene
 
-        tf_rows, tf_cols = np.zeros(0, np.int64), []
+        tf_rows = np.zeros(0, np.int64)
         tb = np.floor(rows.t * self.transform_rate_hz)
         tf_first = _bin_firsts(rows.t, self.transform_rate_hz, self._prev_tf_bin)
         if last:
             tf_first[-1] = True
         self._prev_tf_bin = float(tb[-1])
-        if self._layout.tf is not None:
-            sel = np.nonzero(tf_first)[0]
-            rho, p_k = rows.rho[sel], rows.p_k[sel]
-            quats = scene.leg_frames(p_k, rho, self._machine.revolute_axes)
-            ok = (np.isfinite(rho).all(axis=1) & np.isfinite(p_k).all(axis=1)
-                  & np.isfinite(quats).all(axis=(1, 2)))
-            tf_rows = sel[ok]
-            tf_cols = scene.transforms_columns(rows.ns[tf_rows], p_k[ok], rho[ok], quats[ok])
-        self._chunker.add(self._layout.render(rows.F, rows.I, tf_rows, tf_cols))
+        if self._layout.tf_channel is None:
+            self._chunker.add(self._render(rows, tf_rows))
+            return
+        sel = np.nonzero(tf_first)[0]
+        rho, p_k = rows.rho[sel], rows.p_k[sel]
+        quats = scene.leg_frames(p_k, rho, self._machine.revolute_axes)
+        ok = (np.isfinite(rho).all(axis=1) & np.isfinite(p_k).all(axis=1)
+              & np.isfinite(quats).all(axis=(1, 2)))
+        tf_rows = sel[ok]
+        self._chunker.add(self._render(rows, tf_rows, p_k[ok], rho[ok], quats[ok]))
+
+    def _render(self, rows: _Rows, tf_rows, p_k=None, rho=None, quats=None) -> Piece:
+        """The records of body steps ``rows``, those of ``tf_rows`` with their ``/tf``
+        (tool points, actuator positions (m, 3) mm, leg quaternions (m, 3, 4))."""
+        from . import _trace_scene as scene
+
+        if self.encoding == "protobuf":
+            if p_k is None:
+                p_k, rho, quats = np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3, 4))
+            return self._layout.render(rows.F, rows.I, tf_rows, rows.ns[tf_rows], p_k, rho, quats)
+        tf_cols = [] if p_k is None else scene.transforms_columns(rows.ns[tf_rows], p_k, rho, quats)
+        return self._layout.render(rows.F, rows.I, tf_rows, tf_cols)
 
     # -- the end ---------------------------------------------------------------------
     def close(self, summary, *, report_json: bytes | None = None) -> TraceSummary:
@@ -752,29 +793,41 @@ class TraceWriter:
             have = [g for g in wanted if g in self._candidates]
             if have:
                 rows = _Rows.concat([self._candidates[g][0] for g in have])
-                piece = self._layout.render(rows.F, rows.I, np.zeros(0, np.int64), [])
+                piece = self._render(rows, np.zeros(0, np.int64))
                 per = len(self._layout.channels)
                 for r in range(len(have)):
                     late.append((int(rows.ns[r]), 0, r, _slice(piece, r * per, (r + 1) * per)))
+        if self.encoding == "protobuf":
+            from . import _trace_proto
+
+            def encode(topic, payload):
+                return _trace_proto.from_json(TOPICS[topic][0], payload)
+            toolpath = _trace_proto.toolpath_scene
+        else:
+            def encode(topic, payload):
+                return payload
+            toolpath = scene.toolpath_scene
         statics = []
         if "/tf" in ids:
-            statics.append((ids["/tf"], 0, scene.static_transforms(m.rotation, m.origin)))
+            statics.append((ids["/tf"], 0, encode("/tf", scene.static_transforms(m.rotation, m.origin))))
         if "/scene/workspace" in ids:
-            statics.append((ids["/scene/workspace"], 0, scene.workspace_scene(m.prescribed_box)))
+            statics.append((ids["/scene/workspace"], 0,
+                            encode("/scene/workspace", scene.workspace_scene(m.prescribed_box))))
         if "/scene/machine" in ids:
-            statics.append((ids["/scene/machine"], 0, scene.machine_scene(m.L, m.stroke, _machine_parts(m))))
+            statics.append((ids["/scene/machine"], 0, encode("/scene/machine", scene.machine_scene(
+                m.L, m.stroke, _machine_parts(m)))))
         if self._scene is not None:
             _, pts, kappa = self._scene.points()
-            statics.append((ids["/scene/toolpath"], 0, scene.toolpath_scene(pts, kappa, m.limits.kappa_max)))
+            statics.append((ids["/scene/toolpath"], 0, toolpath(pts, kappa, m.limits.kappa_max)))
         for k, item in enumerate(statics):
             late.append((0, 1, k, sparse_piece([item])))
         if "/diagnostics" in ids:
             for k, d in enumerate(summary.diagnostics):
                 time = float(d.time) if d.time is not None and math.isfinite(d.time) else 0.0
                 ns = max(int(round(time * 1e9)), 0)
-                late.append((ns, 2, k, sparse_piece([(ids["/diagnostics"], ns, scene.log_message(
+                late.append((ns, 2, k, sparse_piece([(ids["/diagnostics"], ns, encode("/diagnostics", scene.log_message(
                     ns, scene.LEVELS.get(int(d.severity), 0), f"{d.code}: {d.message}",
-                    f"orthopost.{d.check}", d.file or summary.source.path, d.line or 0))])))
+                    f"orthopost.{d.check}", d.file or summary.source.path, d.line or 0)))])))
         late.sort(key=lambda x: x[:3])
         self._chunker.add(join_pieces([x[3] for x in late]))
         self._chunker.flush()
@@ -790,7 +843,8 @@ class TraceWriter:
                                   "(its sha256 differs from the one read); the trace is not written")
             else:
                 self._writer.add_attachment(name, media, data)
-        for name, data in _metadata(summary, self.rate_hz, self.transform_rate_hz, self.topics).items():
+        for name, data in _metadata(summary, self.rate_hz, self.transform_rate_hz, self.topics,
+                                    self.encoding).items():
             self._writer.add_metadata(name, data)
         return self._writer.finish(), atts
 
@@ -823,7 +877,7 @@ def _whole_summary(result):
 def write_trace(path, result, *, rate_hz: float = DEFAULT_RATE_HZ, topics=None,
                 report_json: bytes | None = None, inputs=(),
                 transform_rate_hz: float = DEFAULT_TRANSFORM_RATE_HZ,
-                zstd_level: int | None = None) -> TraceSummary:
+                zstd_level: int | None = None, encoding: str = DEFAULT_ENCODING) -> TraceSummary:
     """Write the MCAP trace of one pipeline :class:`~orthopost.pipeline.Result`, atomically.
 
     The one-chunk case of :class:`TraceWriter` (same parameters):
@@ -835,7 +889,7 @@ def write_trace(path, result, *, rate_hz: float = DEFAULT_RATE_HZ, topics=None,
     :class:`~orthopost.outputs.atomic.OutputRefused`) when the file cannot be written.
     """
     w = TraceWriter(path, rate_hz=rate_hz, topics=topics, transform_rate_hz=transform_rate_hz,
-                    zstd_level=zstd_level, inputs=inputs)
+                    zstd_level=zstd_level, inputs=inputs, encoding=encoding)
     try:
         w.add(result)
         summary = _whole_summary(result)
