@@ -14,7 +14,12 @@ Local pool
     inherited from the parent), BLAS/OpenMP and numba thread pools pinned to
     one thread per worker (the environment variables of :data:`THREAD_VARS`,
     inherited by the spawned process before it imports numpy or numba, and
-    :func:`orthopost._jit.set_threads` ``(1)``).  The parent hands out one file at a time and watches the
+    :func:`orthopost._jit.set_threads` ``(1)``).  Each worker runs
+    :data:`WARM_UP_PROGRAM` at start-up, and ends with ``os._exit`` once the
+    parent has no more files (no teardown to wait for).  With a worker on every
+    core a file runs without the streamed run's compute-ahead thread
+    (``Options.prefetch = 0``: there is no spare core for it).  The parent hands
+    out one file at a time, largest first (:func:`longest_first`), and watches the
     clock: a worker that overruns ``timeout`` (counted from when it starts the
     file, so a fresh worker's start-up is not the file's) is terminated and replaced, and
     a worker that dies (segfault, out-of-memory kill) is replaced; in both
@@ -24,7 +29,10 @@ Local pool
 
 Dask
     With ``scheduler="tcp://host:port"`` the files are mapped over a running
-    ``distributed`` cluster (extra ``orthopost[dask]``).  A time-out there
+    ``distributed`` cluster (extra ``orthopost[dask]``), largest first.  Every
+    worker process of the cluster runs :data:`WARM_UP_PROGRAM` before the files
+    are submitted, so the time limit does not count numba's compile or cache load
+    (a worker that joins later warms up on its first file).  A time-out there
     reports the file and cancels its task; a task's worker thread cannot be
     interrupted mid-file, so prefer the local pool when time-outs matter.
     Every task pins numba's threads to one (``set_threads(1)``), but numba
@@ -37,9 +45,11 @@ Dask
 
 from __future__ import annotations
 
+import dataclasses
 import glob
 import multiprocessing as mp
 import os
+import sys
 import time
 from dataclasses import dataclass
 from multiprocessing.connection import wait
@@ -179,6 +189,20 @@ def _failed(path: str, code: str, message: str) -> dict:
     return invalid_file_report(path, [make(code, message, file=path)])
 
 
+def longest_first(files) -> list[int]:
+    """Indices of ``files`` by size, largest first (ties, and files that cannot be read,
+    in the order given): the order workers get them, so that a long file does not start
+    last and keep one worker busy while the others wait (a file's time grows with its
+    size; equal files come in their order)."""
+    def size(i):
+        try:
+            return os.path.getsize(files[i])
+        except (OSError, ValueError):
+            return 0
+
+    return sorted(range(len(files)), key=lambda i: -size(i))
+
+
 # -- local pool --------------------------------------------------------------------
 
 def _worker(conn, bo):
@@ -200,13 +224,28 @@ def _worker(conn, bo):
         try:
             msg = conn.recv()
         except EOFError:
-            return
+            break
         if msg is None:
-            return
+            break
         index, path = msg
         conn.send((index, None, 0.0))
         report = _run_one(path, bo)
         conn.send((index, report, _resident_mb()))
+    _leave()
+
+
+def _leave() -> None:
+    """End a worker whose files are all sent back without the interpreter's teardown:
+    with numpy and numba loaded it takes 0.15-0.45 s of garbage collection, which the
+    parent, joining its workers, would wait for at the end of every batch.  Nothing is
+    lost: the reports went through the pipe, the warm-up's folder is gone, numba writes
+    its cache as it compiles."""
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (AttributeError, OSError, ValueError):
+            pass
+    os._exit(0)
 
 
 #: a short program with the motions CAM output has (rapids, lines, arcs in two planes, a
@@ -231,7 +270,6 @@ M2
 def _warm_up(bo) -> None:
     """Run :data:`WARM_UP_PROGRAM` as a file of the batch would run (same machine, options
     and outputs), into a temporary folder; its outcome is discarded."""
-    import dataclasses
     import tempfile
 
     with tempfile.TemporaryDirectory(prefix="orthopost-warm-up-") as folder:
@@ -303,9 +341,32 @@ def _slot_outcome(s: _Slot, ready, now: float, bo: BatchOptions):
     return None, False
 
 
+def _cores() -> int:
+    """CPUs this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
+def _one_thread_per_file(bo: BatchOptions, workers: int) -> BatchOptions:
+    """``bo`` with the streamed run's compute-ahead thread off (``Options.prefetch = 0``)
+    when the workers take every core: the thread overlaps a file's reading and sampling
+    with its checks on a spare core, and without one it only adds its hand-overs (10-15 %
+    more CPU per file measured, 16 files of 50 k lines on 2 workers).  Fewer workers than
+    cores keep it.  The reports are the same either way."""
+    from .pipeline import Options
+
+    options = bo.options or Options()
+    if workers < _cores() or options.prefetch <= 0:
+        return bo
+    return dataclasses.replace(bo, options=dataclasses.replace(options, prefetch=0))
+
+
 def _run_local(files, bo: BatchOptions, progress):
     ctx = mp.get_context("spawn")
     n = max(1, min(bo.jobs or os.cpu_count() or 1, len(files)))
+    bo = _one_thread_per_file(bo, n)
     saved = {v: os.environ.get(v) for v in THREAD_VARS}
     os.environ.update({v: "1" for v in THREAD_VARS})  # inherited by the spawned workers
     try:
@@ -317,7 +378,7 @@ def _run_local(files, bo: BatchOptions, progress):
             else:
                 os.environ[v] = old
     results: list = [None] * len(files)
-    queue = list(enumerate(files))[::-1]
+    queue = [(i, files[i]) for i in longest_first(files)][::-1]  # popped from the end
     try:
         for s in slots:
             if queue:
@@ -366,7 +427,9 @@ def _run_dask(files, bo: BatchOptions, progress):
         raise RuntimeError("--scheduler needs the Dask extra: pip install 'orthopost[dask]'") from None
     results: list = [None] * len(files)
     with Client(bo.scheduler, timeout="30s") as client:
-        futures = {client.submit(_run_one, f, bo, pure=False): i for i, f in enumerate(files)}
+        _dask_warm_up(client, bo)
+        futures = {client.submit(_run_one, files[i], bo, pure=False, priority=-rank): i
+                   for rank, i in enumerate(longest_first(files))}
         # A cluster runs tasks when it has room: the time limit applies to the batch as a whole,
         # scaled by how many rounds of files the cluster's threads need.
         deadline = None
@@ -390,6 +453,37 @@ def _run_dask(files, bo: BatchOptions, progress):
                 progress(results[i])
                 fut.cancel()
     return results
+
+
+def _dask_warm_up(client, bo: BatchOptions) -> None:
+    """Run :data:`WARM_UP_PROGRAM` once in every worker process of the cluster (a task
+    pinned to each worker), and wait for them (at most :data:`STARTUP_LIMIT`) before the
+    files are submitted, so that the time limit does not count numba's compile or cache
+    load, as in the local pool.  A worker that joins later warms up on its first file.
+    A warm-up that fails is ignored: the files report what goes wrong."""
+    from distributed import wait as dask_wait
+
+    workers = list(client.scheduler_info().get("workers", {}))
+    warm = [client.submit(_warm_up_task, bo, pure=False, workers=[w], allow_other_workers=False)
+            for w in workers]
+    if warm:
+        try:
+            dask_wait(warm, timeout=STARTUP_LIMIT)
+        except TimeoutError:
+            pass
+        for fut in warm:
+            fut.cancel()
+
+
+def _warm_up_task(bo: BatchOptions) -> None:
+    """A Dask worker's warm-up (:func:`_warm_up`, numba's threads pinned as for a file)."""
+    try:
+        from ._jit import set_threads
+
+        set_threads(1)
+        _warm_up(bo)
+    except Exception:  # reported per file by _run_one
+        pass
 
 
 def run_batch(files: list[str], bo: BatchOptions, progress=lambda report: None) -> list[dict]:

@@ -84,3 +84,22 @@ def warm_probe(path, bo):
             "orthopost.kinematics._stage_kernels", "orthopost.checks._kernels",
             "orthopost._densify_kernels")
     return {"file": path, "verdict": "pass", "loaded": [m for m in mods if m in sys.modules]}
+
+
+def order_probe(path, bo):
+    """When the worker started the file (ns, monotonic) and the streamed run's prefetch."""
+    from orthopost.pipeline import Options
+
+    return {"file": path, "verdict": "pass", "t": time.monotonic_ns(),
+            "prefetch": (bo.options or Options()).prefetch}
+
+
+def leave_probe(path, bo):
+    """Writes to stdout without a newline (left in the buffer) and registers an atexit
+    handler that would write a marker file next to the program."""
+    import atexit
+    import sys
+
+    sys.stdout.write(f"[probe {os.path.basename(path)}]")
+    atexit.register(lambda: open(path + ".atexit", "w").close())
+    return {"file": path, "verdict": "pass"}

@@ -114,3 +114,28 @@ def test_a_worker_warms_up_before_its_first_file(jobdir):
     post_dir.mkdir()
     _warm_up(BatchOptions(jobs=1, post_dir=str(post_dir)))
     assert list(post_dir.iterdir()) == []
+
+
+@pytest.mark.slow
+def test_dask_workers_warm_up_before_the_files(tmp_path):
+    """On a Dask cluster every worker process runs batch.WARM_UP_PROGRAM before the files
+    are submitted (as a local worker does at start-up): the compiled-kernel modules are
+    loaded when any file starts, in each of the two workers (the probe runs no check
+    itself, so without the warm-up no kernel module would be loaded)."""
+    import distributed
+
+    from tests.batch.faults import warm_probe
+
+    files = [str(tmp_path / f"f{i}.ngc") for i in range(6)]  # the probe does not read them
+    with distributed.LocalCluster(host="127.0.0.1", n_workers=2, threads_per_worker=1,
+                                  processes=True, dashboard_address=None) as cluster:
+        assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
+        reports = run_batch(files, BatchOptions(scheduler=cluster.scheduler_address,
+                                                runner=warm_probe))
+        with distributed.Client(cluster.scheduler_address) as client:
+            loaded = client.run(lambda: sorted(m for m in __import__("sys").modules
+                                               if m.endswith("_kernels") and m.startswith("orthopost")))
+    assert [r["file"] for r in reports] == files
+    for r in reports:
+        assert len(r["loaded"]) == 5, r
+    assert len(loaded) == 2 and all(len(mods) >= 5 for mods in loaded.values()), loaded

@@ -232,3 +232,59 @@ def test_worker_peak_memory_does_not_grow_with_the_interpreter(tmp_path):
     # the control: the whole Toolpath of 400 k lines alone is ~57 MB (145 B per segment,
     # 14 MB at 100 k), so the whole read grows by more than 25 MB and peaks above the pieces
     assert whole[1][1] - whole[0][1] > 25 and whole[1][1] > check[1] + 25, (check, whole)
+
+
+def test_files_are_handed_out_largest_first(tmp_path):
+    """Workers get the files by size, largest first (ties in the order given; a file that
+    cannot be read counts as empty), and the reports come back in the order given."""
+    from orthopost.batch import longest_first
+    from tests.batch.faults import order_probe
+
+    sizes = {"a.ngc": 10, "b.ngc": 300, "c.ngc": 20, "d.ngc": 300, "e.ngc": 5000}
+    files = []
+    for name, size in sizes.items():
+        (tmp_path / name).write_text("(" + "x" * (size - 3) + ")\n")
+        files.append(str(tmp_path / name))
+    files.append(str(tmp_path / "missing.ngc"))
+    expected = ["e.ngc", "b.ngc", "d.ngc", "c.ngc", "a.ngc", "missing.ngc"]
+    assert [os.path.basename(files[i]) for i in longest_first(files)] == expected
+    reports = run_batch(files, BatchOptions(jobs=1, runner=order_probe))
+    assert [r["file"] for r in reports] == files
+    ran = sorted(reports, key=lambda r: r["t"])
+    assert [os.path.basename(r["file"]) for r in ran] == expected
+
+
+def test_workers_on_every_core_compute_without_the_prefetch_thread(tmp_path):
+    """With a worker per core a file runs without the streamed run's compute-ahead thread
+    (Options.prefetch 0: no spare core for it); fewer workers than cores keep the
+    options' prefetch; results are unaffected (test_streamed_batch_equals_the_whole_file_run)."""
+    from orthopost.batch import _cores, _one_thread_per_file
+    from tests.batch.faults import order_probe
+
+    cores = _cores()
+    for workers in range(1, cores + 2):
+        for opts, default in ((None, 1), (Options(prefetch=2), 2), (Options(prefetch=0), 0)):
+            got = _one_thread_per_file(BatchOptions(options=opts), workers).options
+            assert (got or Options()).prefetch == (0 if workers >= cores else default)
+            if got is not None:
+                assert got == Options(prefetch=got.prefetch)  # nothing else changed
+    files = [str(tmp_path / f"f{i}.ngc") for i in range(cores)]  # the probe does not read them
+    reports = run_batch(files, BatchOptions(jobs=cores, runner=order_probe))
+    assert {r["prefetch"] for r in reports} == {0}
+    if cores > 1:
+        reports = run_batch(files, BatchOptions(jobs=1, runner=order_probe))
+        assert {r["prefetch"] for r in reports} == {1}
+
+
+def test_a_worker_leaves_without_teardown_but_flushed(tmp_path, capfd):
+    """A worker ends with os._exit once its files are done (the interpreter's teardown of
+    numpy and numba is not waited for): its buffered output is flushed first, its atexit
+    handlers do not run."""
+    from tests.batch.faults import leave_probe
+
+    files = [str(tmp_path / f"f{i}.ngc") for i in range(2)]
+    reports = run_batch(files, BatchOptions(jobs=1, runner=leave_probe))
+    assert [r["verdict"] for r in reports] == ["pass", "pass"]
+    out = capfd.readouterr().out
+    assert "[probe f0.ngc]" in out and "[probe f1.ngc]" in out, out
+    assert not list(tmp_path.glob("*.atexit"))
