@@ -59,3 +59,14 @@ def sample_into(tab, is_arc, seg, p, tangent, curvature, s, u, lo, hi, carry):
             tangent[i, c] = ((ur * grow + tu * w) + hn) * il
             curvature[i, c] = (tu * w2 - ur * w3) * il2
     return acc
+
+
+@kernel
+def segment_of(count, seg):
+    """``seg[1:]`` = each segment's index repeated ``count`` times (np.repeat of
+    ``arange(m)``); count (m,) int64, seg (n,) int32 with n = 1 + count.sum()."""
+    i = 1
+    for g in range(count.shape[0]):
+        for _ in range(count[g]):
+            seg[i] = g
+            i += 1

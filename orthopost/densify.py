@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import tolerances
+from ._buffers import Recycler
 from .gcode.toolpath import SegmentKind, Toolpath
 
 __all__ = ["PathSamples", "densify", "arc_points", "spiral_arc_points", "arc_spread", "CHUNK"]
@@ -182,15 +183,12 @@ def densify(tp: Toolpath, max_step: float = tolerances.MAX_STEP,
         seg_first[0] = 1
         np.cumsum(count[:-1], out=seg_first[1:])
         seg_first[1:] += 1
-    seg = np.empty(n, dtype=np.int32)
+    p, tangent, curvature, s, u, dwell, seg = _storage(n)
     seg[:1] = first_moving
-    seg[1:] = np.repeat(np.arange(m, dtype=np.int32), count)
+    if n > 1:
+        from ._densify_kernels import segment_of
 
-    p = np.empty((n, 3))
-    tangent = np.empty((n, 3))
-    curvature = np.empty((n, 3))
-    s = np.empty(n)
-    u = np.empty(n)
+        segment_of(count, seg)
     if n > 1:
         _sample(tp, length, count, seg_first, seg, p, tangent, curvature, s, u, int(chunk))
     if n:
@@ -201,7 +199,7 @@ def densify(tp: Toolpath, max_step: float = tolerances.MAX_STEP,
         s[0] = 0.0
         u[0] = 0.0
 
-    dwell = np.zeros(n)
+    dwell[:] = 0.0
     dw = np.nonzero(tp.kind == SegmentKind.DWELL)[0]
     if len(dw):
         # the tool stands at the last sample before the dwell's position in the program
@@ -212,6 +210,21 @@ def densify(tp: Toolpath, max_step: float = tolerances.MAX_STEP,
     return PathSamples(p=p, tangent=tangent, curvature=curvature, s=s, u=u, segment=seg,
                        dwell=dwell, seg_first=seg_first, seg_count=count,
                        tangent_in=t_in, tangent_out=t_out)
+
+
+#: densify's output storage, reused once a window's PathSamples are gone (orthopost._buffers)
+_OUTPUTS = Recycler()
+
+
+def _storage(n: int):
+    """p, tangent, curvature (n, 3), s, u, dwell (n,) float64 and segment (n,) int32, as
+    views of one buffer of :data:`_OUTPUTS` (contents undefined)."""
+    buf = _OUTPUTS.take(8 * 12 * n + 4 * n)
+    k = 3 * n
+    p, tangent, curvature = (buf[i * k:(i + 1) * k].reshape(n, 3) for i in range(3))
+    s, u, dwell = (buf[3 * k + i * n:3 * k + (i + 1) * n] for i in range(3))
+    seg = buf[12 * n:].view(np.int32)[:n]
+    return p, tangent, curvature, s, u, dwell, seg
 
 
 def _segment_table(tp, length, count, seg_first):

@@ -86,6 +86,65 @@ def _record(q, run, last, runs, values, count):
 #: no open run
 _NONE = (False, 0, 0.0, 0, 0.0)
 
+#: samples per block of the screens' pre-pass: a block where no sample is flagged and no
+#: run is open is skipped after one branch-free pass over it
+BLOCK = 128
+
+
+@kernel
+def _reach_hits(rho, ne, det, reachable, lo, hi, tol, serial_margin, parallel_margin, b0, b1):
+    """How many samples of [b0, b1) reach_screen flags for any code (its flags, branch-free:
+    ``fl(max(u, v) - t) > 0`` iff ``u > t`` or ``v > t``, NaN comparing false as there)."""
+    c = 0
+    for k in range(b0, b1):
+        ok = reachable[k]
+        f = not ok
+        for i in range(3):
+            r = rho[k, i]
+            f = f | (ok & (((r - hi[i]) > tol[i]) | ((lo[i] - r) > tol[i])
+                           | (serial_margin > ne[k, i])))
+        f = f | (ok & (abs(det[k]) < parallel_margin))
+        c += f
+    return c
+
+
+@kernel
+def _conditioning_hits(psi, kappa, alpha, reachable, psi_min, psi_max, r, kappa_above,
+                       alpha_above, b0, b1):
+    """How many samples of [b0, b1) conditioning_screen flags for any code."""
+    c = 0
+    for k in range(b0, b1):
+        f = ((psi_min / psi[k, 0]) > r) | ((psi[k, 2] / psi_max) > r) | (kappa[k] > kappa_above)
+        f = f | (abs(alpha[k, 0]) > alpha_above) | (abs(alpha[k, 1]) > alpha_above)
+        f = f | (abs(alpha[k, 2]) > alpha_above)
+        c += reachable[k] & f
+    return c
+
+
+@kernel
+def _utilisation_hits(rate, limit, reachable, above, b0, b1):
+    """How many samples of [b0, b1) utilisation_screen flags."""
+    c = 0
+    for k in range(b0, b1):
+        f = ((abs(rate[k, 0]) / limit[0]) > above) | ((abs(rate[k, 1]) / limit[1]) > above)
+        f = f | ((abs(rate[k, 2]) / limit[2]) > above)
+        c += reachable[k] & f
+    return c
+
+
+@kernel
+def _stress_hits(stress, buckling_margin, reachable, stress_above, margin_below, b0, b1):
+    """How many samples of [b0, b1) stress_screen flags (``-worst(-m_i) < below`` iff some
+    ``m_i < below``)."""
+    c = 0
+    for k in range(b0, b1):
+        f = False
+        for i in range(3):
+            f = f | (stress[k, i] > stress_above) | (buckling_margin[k, i] < margin_below)
+        c += reachable[k] & f
+    return c
+
+
 
 @kernel
 def reach_screen(radicand, rho, ne, det, reachable, segment, L, lo, hi, tol, serial_margin,
@@ -100,7 +159,30 @@ def reach_screen(radicand, rho, ne, det, reachable, segment, L, lo, hi, tol, ser
     count[:] = 0
     r0 = r1 = r2 = r3 = _NONE
     n = radicand.shape[0]
-    for k in range(n):
+    for b0 in range(0, n, BLOCK):
+        b1 = min(b0 + BLOCK, n)
+        if not (r0[0] or r1[0] or r2[0] or r3[0]) and _reach_hits(
+                rho, ne, det, reachable, lo, hi, tol, serial_margin, parallel_margin,
+                b0, b1) == 0:
+            continue
+        r0, r1, r2, r3 = _reach_block(radicand, rho, ne, det, reachable, segment, L2, L, lo,
+                                      hi, tol, serial_margin, parallel_margin, runs, values,
+                                      count, b0, b1, r0, r1, r2, r3)
+    if r0[0]:
+        _record(0, r0, n - 1, runs, values, count)
+    if r1[0]:
+        _record(1, r1, n - 1, runs, values, count)
+    if r2[0]:
+        _record(2, r2, n - 1, runs, values, count)
+    if r3[0]:
+        _record(3, r3, n - 1, runs, values, count)
+
+
+@kernel
+def _reach_block(radicand, rho, ne, det, reachable, segment, L2, L, lo, hi, tol,
+                 serial_margin, parallel_margin, runs, values, count, b0, b1, r0, r1, r2, r3):
+    """reach_screen's samples [b0, b1), one by one; returns the open runs after them."""
+    for k in range(b0, b1):
         same = k > 0 and segment[k] == segment[k - 1]
         ok = reachable[k]
         if not ok or r0[0]:
@@ -136,14 +218,7 @@ def reach_screen(radicand, rho, ne, det, reachable, segment, L, lo, hi, tol, ser
             if ended:
                 _record(3, r3, k - 1, runs, values, count)
             r3 = nxt
-    if r0[0]:
-        _record(0, r0, n - 1, runs, values, count)
-    if r1[0]:
-        _record(1, r1, n - 1, runs, values, count)
-    if r2[0]:
-        _record(2, r2, n - 1, runs, values, count)
-    if r3[0]:
-        _record(3, r3, n - 1, runs, values, count)
+    return r0, r1, r2, r3
 
 
 @kernel
@@ -155,7 +230,28 @@ def conditioning_screen(psi, kappa, alpha, reachable, segment, psi_min, psi_max,
     count[:] = 0
     r0 = r1 = r2 = _NONE
     n = psi.shape[0]
-    for k in range(n):
+    for b0 in range(0, n, BLOCK):
+        b1 = min(b0 + BLOCK, n)
+        if not (r0[0] or r1[0] or r2[0]) and _conditioning_hits(
+                psi, kappa, alpha, reachable, psi_min, psi_max, r, kappa_above, alpha_above,
+                b0, b1) == 0:
+            continue
+        r0, r1, r2 = _conditioning_block(psi, kappa, alpha, reachable, segment, psi_min,
+                                         psi_max, r, kappa_above, alpha_above, runs, values,
+                                         count, b0, b1, r0, r1, r2)
+    if r0[0]:
+        _record(0, r0, n - 1, runs, values, count)
+    if r1[0]:
+        _record(1, r1, n - 1, runs, values, count)
+    if r2[0]:
+        _record(2, r2, n - 1, runs, values, count)
+
+
+@kernel
+def _conditioning_block(psi, kappa, alpha, reachable, segment, psi_min, psi_max, r,
+                        kappa_above, alpha_above, runs, values, count, b0, b1, r0, r1, r2):
+    """conditioning_screen's samples [b0, b1), one by one; returns the open runs after them."""
+    for k in range(b0, b1):
         same = k > 0 and segment[k] == segment[k - 1]
         ok = reachable[k]
         b = _fmax(psi_min / psi[k, 0], psi[k, 2] / psi_max)
@@ -179,12 +275,7 @@ def conditioning_screen(psi, kappa, alpha, reachable, segment, psi_min, psi_max,
             if ended:
                 _record(2, r2, k - 1, runs, values, count)
             r2 = nxt
-    if r0[0]:
-        _record(0, r0, n - 1, runs, values, count)
-    if r1[0]:
-        _record(1, r1, n - 1, runs, values, count)
-    if r2[0]:
-        _record(2, r2, n - 1, runs, values, count)
+    return r0, r1, r2
 
 
 @kernel
@@ -193,7 +284,20 @@ def utilisation_screen(rate, limit, reachable, segment, above, runs, values, cou
     count[:] = 0
     r0 = _NONE
     n = rate.shape[0]
-    for k in range(n):
+    for b0 in range(0, n, BLOCK):
+        b1 = min(b0 + BLOCK, n)
+        if not r0[0] and _utilisation_hits(rate, limit, reachable, above, b0, b1) == 0:
+            continue
+        r0, = _utilisation_block(rate, limit, reachable, segment, above, runs, values, count,
+                                 b0, b1, r0)
+    if r0[0]:
+        _record(0, r0, n - 1, runs, values, count)
+
+
+@kernel
+def _utilisation_block(rate, limit, reachable, segment, above, runs, values, count, b0, b1, r0):
+    """utilisation_screen's samples [b0, b1), one by one; returns the open runs after them."""
+    for k in range(b0, b1):
         u = _worst(abs(rate[k, 0]) / limit[0], abs(rate[k, 1]) / limit[1],
                    abs(rate[k, 2]) / limit[2])
         f = reachable[k] and u > above
@@ -203,8 +307,7 @@ def utilisation_screen(rate, limit, reachable, segment, above, runs, values, cou
             if ended:
                 _record(0, r0, k - 1, runs, values, count)
             r0 = nxt
-    if r0[0]:
-        _record(0, r0, n - 1, runs, values, count)
+    return r0,
 
 
 @kernel
@@ -215,7 +318,24 @@ def stress_screen(stress, buckling_margin, reachable, segment, stress_above, mar
     count[:] = 0
     r0 = r1 = _NONE
     n = stress.shape[0]
-    for k in range(n):
+    for b0 in range(0, n, BLOCK):
+        b1 = min(b0 + BLOCK, n)
+        if not (r0[0] or r1[0]) and _stress_hits(stress, buckling_margin, reachable,
+                                                 stress_above, margin_below, b0, b1) == 0:
+            continue
+        r0, r1 = _stress_block(stress, buckling_margin, reachable, segment, stress_above,
+                               margin_below, runs, values, count, b0, b1, r0, r1)
+    if r0[0]:
+        _record(0, r0, n - 1, runs, values, count)
+    if r1[0]:
+        _record(1, r1, n - 1, runs, values, count)
+
+
+@kernel
+def _stress_block(stress, buckling_margin, reachable, segment, stress_above,
+                  margin_below, runs, values, count, b0, b1, r0, r1):
+    """stress_screen's samples [b0, b1), one by one; returns the open runs after them."""
+    for k in range(b0, b1):
         same = k > 0 and segment[k] == segment[k - 1]
         ok = reachable[k]
         s = _worst(stress[k, 0], stress[k, 1], stress[k, 2])
@@ -232,7 +352,5 @@ def stress_screen(stress, buckling_margin, reachable, segment, stress_above, mar
             if ended:
                 _record(1, r1, k - 1, runs, values, count)
             r1 = nxt
-    if r0[0]:
-        _record(0, r0, n - 1, runs, values, count)
-    if r1[0]:
-        _record(1, r1, n - 1, runs, values, count)
+    return r0, r1
+

@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .._buffers import Recycler
 from .joints import JointSamples
 from .orthoglide import _vectors, scratch
 from .statics import euler_buckling_load
@@ -137,6 +138,24 @@ def _alpha_terms(U: np.ndarray):
     return terms
 
 
+#: the stage's output storage, reused once a window's JointSamples are gone (orthopost._buffers)
+_OUTPUTS = Recycler()
+
+
+def _storage(n: int) -> dict:
+    """The output arrays of ``n`` samples: (3, n) float64 per vector field, (n,) det and
+    kappa, (n,) bool reachable, all views of one buffer of :data:`_OUTPUTS`."""
+    vec = ("p_k", "radicand", *_VEC_FIELDS)
+    k = 3 * n
+    buf = _OUTPUTS.take(8 * (k * len(vec) + 2 * n) + n)
+    store = {name: buf[i * k:(i + 1) * k].reshape(3, n) for i, name in enumerate(vec)}
+    at = k * len(vec)
+    store["det"] = buf[at:at + n]
+    store["kappa"] = buf[at + n:at + 2 * n]
+    store["reachable"] = buf[at + 2 * n:].view(np.bool_)[:n]
+    return store
+
+
 def _evaluate(p, tangent, curvature, machine, rotation, origin, chunk) -> JointSamples:
     from ._stage_kernels import eigen_finish, evaluate_into
 
@@ -158,10 +177,7 @@ def _evaluate(p, tangent, curvature, machine, rotation, origin, chunk) -> JointS
     scaled = np.array([co is not None for _, co in c.alpha_terms], dtype=np.bool_)
     dummy = np.zeros((1, 3))
 
-    store = {name: np.empty((3, n)) for name in ("p_k", "radicand", *_VEC_FIELDS)}
-    store["det"] = np.empty(n)
-    store["kappa"] = np.empty(n)
-    store["reachable"] = np.empty(n, dtype=bool)
+    store = _storage(n)
     names = ("p_k", "radicand", "rho", "ne", "psi", "alpha", "drho_ds", "d2rho_ds2",
              "bar_force", "stress", "buckling_margin", "det", "kappa", "reachable")
     E = scratch(11, min(chunk, max(n, 1)))  # the thread's, reused call after call
