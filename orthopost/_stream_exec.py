@@ -22,12 +22,16 @@ class _Raised:
 _END = object()
 
 
-def prefetched(items, depth: int = 1):
+def prefetched(items, depth: int = 1, *, name: str = "orthopost-chunks",
+               lockstep: bool = False):
     """Iterate the generator ``items``, advanced on a worker thread ``depth`` items ahead.
 
-    The worker runs ``next(items)`` and hands each item over through a queue of
-    ``depth`` places, so at most ``depth`` finished items wait while it computes the
-    next: memory stays bounded, and the caller gets the items in their order.  An
+    The worker (a thread called ``name``) runs ``next(items)`` and hands each item over
+    through a queue of ``depth`` places, so at most ``depth`` finished items wait while
+    it computes the next: memory stays bounded, and the caller gets the items in their
+    order.  With ``lockstep`` (a stage of the streamed run's pipeline) the worker starts
+    the next item only once the caller has taken the last one: at most one item is
+    made ahead of the caller's, finished or in the making.  An
     exception in ``items`` is raised in the caller at that point of the sequence
     (the worker never prints).  When the caller stops early -- ``close()``, an
     exception of its own, a Ctrl-C (which Python delivers to the main thread) -- the
@@ -50,11 +54,21 @@ def prefetched(items, depth: int = 1):
                 continue
         return False
 
+    def taken() -> bool:
+        """Wait until the caller has taken what was handed over (``lockstep``)."""
+        with handoff.all_tasks_done:
+            while handoff.unfinished_tasks:
+                if stop.is_set():
+                    return False
+                handoff.all_tasks_done.wait(0.1)
+        return True
+
     def work():
         try:
             for item in items:
-                if not put(item):
+                if not put(item) or (lockstep and not taken()):
                     break
+                del item
             else:
                 put(_END)
         except BaseException as exc:  # noqa: BLE001 - handed to the caller, raised there
@@ -65,11 +79,12 @@ def prefetched(items, depth: int = 1):
             except BaseException:  # noqa: BLE001 - the caller has gone; nothing to tell
                 pass
 
-    worker = threading.Thread(target=work, name="orthopost-chunks", daemon=True)
+    worker = threading.Thread(target=work, name=name, daemon=True)
     worker.start()
     try:
         while True:
             item = handoff.get()
+            handoff.task_done()
             if item is _END:
                 break
             if isinstance(item, _Raised):
@@ -82,6 +97,7 @@ def prefetched(items, depth: int = 1):
         while True:  # unblock a worker waiting to hand over, and drop what it made
             try:
                 handoff.get_nowait()
+                handoff.task_done()
             except queue.Empty:
                 break
 

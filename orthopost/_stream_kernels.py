@@ -1,10 +1,13 @@
-"""The streamed run's compiled kernel: peak actuator rates of a chunk by finite differences.
+"""The streamed run's compiled kernels: a chunk's peak actuator rates and report extrema.
 
+:func:`extrema_into` gives the JSON report's extrema of a chunk in one pass (the
+values of ``outputs.report.extrema``, NaN-aware minima and maxima);
 :func:`rate_peaks` is ``orthopost.timing.verify.finite_differences`` followed by the
 peak of each rate's magnitude per actuator, in one pass and without the three
 rate arrays: the same differences and divisions in the same order (so the same
 values), reduced as ``np.fmax.reduce`` reduces (NaN ignored).  Compiled by
-:func:`orthopost._jit.kernel`; imported lazily by ``_stream_run._peaks``.
+:func:`orthopost._jit.kernel`; imported lazily by ``_stream_run._peaks`` and
+``_stream_run._extrema_of``.
 """
 
 from __future__ import annotations
@@ -66,3 +69,50 @@ def rate_peaks(rho, dt, out):
     out[0, 0], out[0, 1], out[0, 2] = pv0, pv1, pv2
     out[1, 0], out[1, 1], out[1, 2] = pa0, pa1, pa2
     out[2, 0], out[2, 1], out[2, 2] = pj0, pj1, pj2
+
+
+@kernel
+def _nmax(acc, x):
+    """max(acc, x) skipping NaN (acc NaN: none yet)."""
+    if x != x:
+        return acc
+    if acc != acc or x > acc:
+        return x
+    return acc
+
+
+@kernel
+def _nmin(acc, x):
+    if x != x:
+        return acc
+    if acc != acc or x < acc:
+        return x
+    return acc
+
+
+@kernel
+def extrema_into(psi, kappa, rho, alpha, stress, rho_dot, rho_ddot, out):
+    """The report's extrema of a chunk in one pass (``outputs.report.extrema``'s values).
+
+    psi, rho, alpha, stress, rho_dot, rho_ddot : (n, 3) float64; kappa : (n,) float64
+    out : (17,) float64, NaN where every value is NaN (numpy's nanmin / nanmax "none"):
+        0 min psi[:, 0]; 1 max psi[:, 2]; 2 max kappa; 3-5 min rho per column;
+        6-8 max rho per column; 9 max |alpha| (rad); 10 max stress;
+        11-13 max |rho_dot| per column; 14-16 max |rho_ddot| per column (mm/s, mm/s²;
+        the caller divides by the limits: division by a positive limit is monotone, so
+        the maximum of the quotients is the quotient of the maximum, to the bit)
+    """
+    nan = np.nan
+    for k in range(out.shape[0]):
+        out[k] = nan
+    for i in range(psi.shape[0]):
+        out[0] = _nmin(out[0], psi[i, 0])
+        out[1] = _nmax(out[1], psi[i, 2])
+        out[2] = _nmax(out[2], kappa[i])
+        for c in range(3):
+            out[3 + c] = _nmin(out[3 + c], rho[i, c])
+            out[6 + c] = _nmax(out[6 + c], rho[i, c])
+            out[9] = _nmax(out[9], abs(alpha[i, c]))
+            out[10] = _nmax(out[10], stress[i, c])
+            out[11 + c] = _nmax(out[11 + c], abs(rho_dot[i, c]))
+            out[14 + c] = _nmax(out[14 + c], abs(rho_ddot[i, c]))

@@ -106,6 +106,11 @@ class _Cap:
             out.append(d)
         return out
 
+    def room(self) -> dict:
+        """{(code, unit): how many more may be listed} for the kinds seen so far
+        (``run_checks(room=...)``: a kind not in it may list ``limit``)."""
+        return {k: self.limit - n for k, n in self.listed.items()}
+
     def finish(self, diags) -> list:
         """``diags`` with the suffix on the last listed diagnostic of every capped kind."""
         tag = {id(self.last[k]): n for k, n in self.more.items() if n and k in self.last}
@@ -132,23 +137,66 @@ class _Carry:
     dt_tail: np.ndarray | None = None  # (k-1,) s, motion time of the steps between them
 
 
-def _window_chunk(segs, a, b, wa, wb, machine, options, carry: _Carry, sampled):
-    """Plan the window [wa, wb) and cut chunk [a, b) out of it (module docstring).
+@dataclass
+class _Window:
+    """A chunk ``[a, b)`` and its planning window ``[wa, wb)``, read and sampled: what the
+    first stage of the pipeline hands to the time law (whole-program indices)."""
 
-    ``segs`` : the :class:`~orthopost._stream_read.Segments` holding ``[wa, wb)``;
-    ``sampled`` is the window's ``(toolpath, samples, joints)`` (:func:`_sampled_window`).
+    a: int
+    b: int
+    wa: int
+    wb: int
+    f: int  # whole-program sample where segment a starts
+    offset: int  # whole-program sample where segment wa starts
+    last: bool  # the chunk ends the program
+    source: Source
+    tp_c: Toolpath  # the chunk's segments (views of the window's)
+    sampled: tuple  # (tp_w, smp_w, j_w): the window's toolpath, densify and kinematics
+
+
+@dataclass
+class _Planned:
+    """A chunk planned and cut out of its window (checks not yet run): the second stage's
+    item.  ``t_arr`` (n,) s is the chunk's arrival times (``plan.t`` with ``t[0]`` the
+    arrival at the shared sample, not the chunk's start), ``dt_c`` the motion time of its
+    steps from the window's own clock."""
+
+    chunk: object
+    pd_samples: list
+    pd_program: list
+    dt_c: np.ndarray
+    util_w: object
+    t_arr: np.ndarray
+
+
+def _sub_toolpath(tp: Toolpath, i: int, j: int, at_end: bool) -> Toolpath:
+    """Segments ``[i, j)`` of ``tp`` as views, events re-based to ``i`` (``at_end``: those
+    after the last segment too): what ``Segments.cut`` gives for the same segments."""
+    from ._stream_read import PIECE_FIELDS
+
+    sl = slice(i, j)
+    ev = tuple(replace(e, segment=e.segment - i) for e in tp.events
+               if i <= e.segment < j or (at_end and e.segment == j))
+    return Toolpath(**{k: getattr(tp, k)[sl] for k in PIECE_FIELDS}, source=tp.source,
+                    events=ev, diagnostics=())
+
+
+def _window_chunk(win: _Window, machine, options, carry: _Carry) -> _Planned:
+    """Plan the window ``[wa, wb)`` and cut chunk ``[a, b)`` out of it (module docstring).
+
     Returns the chunk Result (checks not yet run), the window's plan diagnostics owned by
-    the chunk (sample indices whole-program), and the dwell of the window at each kept sample.
+    the chunk (sample indices whole-program), and what the checks and the Summary need;
+    ``carry`` (the previous chunk's end) is updated to this chunk's.
     """
     from .pipeline import Result
     from .timing import plan
 
-    tp_w, smp_w, j_w = sampled
+    a, b, wa = win.a, win.b, win.wa
+    tp_w, smp_w, j_w = win.sampled
     p_w = plan(tp_w, smp_w, j_w, machine, mode=options.feed_mode, jerk=options.jerk)
     a_w, b_w = a - wa, b - wa
     f_w, l_w = sample_bounds(smp_w.seg_count, a_w, b_w)
-    f = segs.cum_at(a)
-    tp_c = segs.cut(a, b)
+    tp_c = win.tp_c
     rows = slice(f_w, l_w + 1)
     # views of the window's arrays where the chunk keeps the values as they are (the
     # window is dropped right after, so they hold about the chunk's memory, uncopied)
@@ -157,6 +205,7 @@ def _window_chunk(segs, a, b, wa, wb, machine, options, carry: _Carry, sampled):
     smp_c = replace(smp_c, s=s_w - s_w[0] + carry.s if a else np.array(s_w))
     t_w = p_w.t[rows]
     t = t_w - t_w[0] + carry.t if a else np.array(t_w)
+    t_arr = np.array(t)  # arrival times (t[0] of a chunk is when it starts)
     t[0] = carry.end if a else t_w[0]
     seg_time = np.array(p_w.seg_time[a_w:b_w])
     plan_c = Plan(mode=p_w.mode, t=t, speed=p_w.speed[rows],
@@ -168,7 +217,7 @@ def _window_chunk(segs, a, b, wa, wb, machine, options, carry: _Carry, sampled):
                   tool_times=(tool_runs(np.asarray(tp_c.tool), np.asarray(tp_c.line),
                                         seg_time, float(t[0])) if p_w.tool_times else ()),
                   utilisation=None)
-    offset = segs.cum_at(wa)  # window sample i is whole sample offset + i
+    offset = win.offset  # window sample i is whole sample offset + i
     with_samples, program_wide = [], []
     for d in p_w.diagnostics:
         if d.worst_sample is not None:
@@ -177,12 +226,13 @@ def _window_chunk(segs, a, b, wa, wb, machine, options, carry: _Carry, sampled):
         elif _line_owned(d, tp_w, a_w, b_w):
             program_wide.append(d)
     joints_c = _cut_joints(j_w, f_w, l_w, copy=False)
-    chunk = Result(segs.source, machine, options, tp_c, smp_c, joints_c, plan_c,
-                   (), (), span=Span(a, f, b == segs.m))
+    chunk = Result(win.source, machine, options, tp_c, smp_c, joints_c, plan_c,
+                   (), (), span=Span(a, win.f, win.last))
     # motion time of each step, from the window's own clock (smaller than the absolute
     # times, so less rounding for the finite differences of the utilisation)
     dt_c = np.diff(t_w) - smp_w.dwell[rows][:-1]
-    return chunk, with_samples, program_wide, dt_c, p_w.utilisation
+    carry.s, carry.t, carry.end = float(smp_c.s[-1]), float(t_arr[-1]), float(plan_c.cycle_time)
+    return _Planned(chunk, with_samples, program_wide, dt_c, p_w.utilisation, t_arr)
 
 
 def _peaks(rho: np.ndarray, dt: np.ndarray, machine):
@@ -229,12 +279,11 @@ def _join_tool_times(runs: list, new) -> None:
 
 
 
-def _sampled_window(segs, wa: int, wb: int, machine, options):
-    """Densify and kinematics of the planning window ``[wa, wb)``: ``(tp_w, smp_w, j_w)``."""
+def _sampled_window(tp_w: Toolpath, machine, options):
+    """Densify and kinematics of a planning window's toolpath: ``(tp_w, smp_w, j_w)``."""
     from .densify import densify
     from .kinematics import evaluate
 
-    tp_w = segs.cut(wa, wb)
     smp_w = densify(tp_w, options.max_step, options.chord_tolerance)
     return tp_w, smp_w, evaluate(smp_w, machine)
 
@@ -261,13 +310,65 @@ def stream_toolpath(toolpath: Toolpath, machine, options):
     yield from _stream(Segments(whole(), options, toolpath.source), machine, options)
 
 
+def _windows(segs: Segments, b: int, target: int, overlap: float, machine, options, ready):
+    """The pipeline's first stage: read the program, cut it into chunks and sample each
+    chunk's planning window (densify, kinematics); yield a :class:`_Window` per chunk.
+
+    ``b`` is the first chunk's end; ``ready()`` is called once before the first window is
+    cut (the piece run waits there for the file's hash and line count: every chunk's
+    Source has them).  Only this stage reads and drops ``segs``' segments.
+    """
+    a = 0
+    while True:
+        wa, wb = _fill(segs, lambda: window_of(segs, a, b, overlap))
+        if ready is not None:
+            ready()
+            ready = None
+        last = b == segs.m
+        tp_w = segs.cut(wa, wb)
+        win = _Window(a, b, wa, wb, segs.cum_at(a), segs.cum_at(wa), last, segs.source,
+                      _sub_toolpath(tp_w, a - wa, b - wa, last), None)
+        if not last:  # what no later window reaches
+            segs.drop_before(start_of_window(segs, b, overlap))
+        win.sampled = _sampled_window(tp_w, machine, options)
+        del tp_w
+        yield win
+        del win
+        if last:
+            return
+        a = b
+        b = _fill(segs, lambda: next_edge(segs, a, target))
+
+
+def _plans(windows, machine, options):
+    """The pipeline's second stage: the time law on each window, the chunk cut out of it
+    (:func:`_window_chunk`); yield a :class:`_Planned` per chunk."""
+    carry = _Carry()
+    for win in windows:
+        planned = _window_chunk(win, machine, options, carry)
+        del win
+        yield planned
+        del planned
+
+
+def _stage(items, options, name):
+    """``items`` advanced on a thread of its own, in lockstep with its consumer (one item
+    made ahead), when the run computes ahead (``options.prefetch > 0``)."""
+    return prefetched(items, 1, name=name, lockstep=True) if options.prefetch > 0 else items
+
+
 def _stream(segs: Segments, machine, options, ready=None):
     """Yield the chunks of the program ``segs`` reads, then its Summary.
 
     ``ready()`` is called once before the first chunk is made (the piece run waits
     there for the file's hash and line count: every chunk's Source has them).
+
+    The chunks are made by a pipeline of three stages, each on a thread of its own when
+    ``options.prefetch > 0`` (docs/architecture.md "Chunks"): reading and sampling the
+    windows (:func:`_windows`), the time law (:func:`_plans`), and here the checks and the
+    Summary's figures; every stage runs the same sequential code on the items in order,
+    so the items are the same wherever it runs.
     """
-    from .checks import run_checks
     from .pipeline import run_toolpath
 
     target = options.chunk_samples
@@ -284,6 +385,25 @@ def _stream(segs: Segments, machine, options, ready=None):
         return
     release_memory()  # what the interpreter freed
     trim = TrimBudget(target)
+    windows = _stage(_windows(segs, b, target, overlap, machine, options, ready), options,
+                     "orthopost-sample")
+    planned = _stage(_plans(windows, machine, options), options, "orthopost-plan")
+    state: list = []
+    try:
+        yield from _checked(planned, machine, options, trim, state)
+    finally:
+        planned.close()
+        windows.close()
+    # the first stage has read the whole program by now (the last chunk was cut)
+    yield _summary(segs, machine, options, segs.cum_at(segs.m) + 1, *state)
+
+
+def _checked(planned, machine, options, trim, state: list):
+    """The pipeline's last stage: the checks on each planned chunk, the per-program cap
+    and the Summary's running figures; yield the chunks.  When done, ``state`` holds the
+    Summary's arguments after the sample count."""
+    from .checks import run_checks
+
     carry = _Carry()
     cap = _Cap()
     times: dict = {}  # id(diagnostic) -> time of its worst sample
@@ -297,18 +417,13 @@ def _stream(segs: Segments, machine, options, ready=None):
     peaks = [np.zeros(3), np.zeros(3), np.zeros(3)]
     jerk_checked = False
     best_margin = None  # the smallest WS001 margin of the chunks so far (mm)
-    a = 0
-    while True:
-        wa, wb = _fill(segs, lambda: window_of(segs, a, b, overlap))
-        if ready is not None:
-            ready()
-            ready = None
-        chunk, pd_samples, pd_program, dt_c, util_w = _window_chunk(
-            segs, a, b, wa, wb, machine, options, carry,
-            _sampled_window(segs, wa, wb, machine, options))
-        last = b == segs.m
-        if not last:  # what no later window reaches
-            segs.drop_before(start_of_window(segs, b, overlap))
+    end = 0.0
+    for item in planned:
+        chunk, pd_samples, pd_program, dt_c, util_w, t_arr = (
+            item.chunk, item.pd_samples, item.pd_program, item.dt_c, item.util_w, item.t_arr)
+        del item
+        a = chunk.span.first_segment
+        last = chunk.span.last
         if util_w is not None:
             jerk_checked = util_w.jerk_checked
         else:
@@ -316,17 +431,12 @@ def _stream(segs: Segments, machine, options, ready=None):
         f = chunk.span.first_sample
         smp_c, j_c, p_c = chunk.samples, chunk.joints, chunk.plan
         view = _check_view(smp_c, j_c, p_c, skip_first=a > 0)
-        t_arr = np.array(p_c.t)  # arrival times (t[0] of a chunk is when it starts)
-        if a:
-            t_arr[0] = carry.t
-
-        def t_arr_of(k, t_arr=t_arr, f=f):
-            return t_arr[k - f]
         by = f + (1 if a > 0 else 0)
         checks = []
         if len(view[0]):
             found = run_checks(chunk.toolpath, *view, machine, fixtures=options.fixtures,
-                               margin=options.workspace_margin, margin_to_beat=best_margin)
+                               margin=options.workspace_margin, margin_to_beat=best_margin,
+                               room=cap.room())
         else:  # no samples of its own (dwells only): nothing to check, as the first chunk said
             found = tuple(CheckResult(k, titles[k], (), applicable=applicable[k]) for k in titles)
         for c in found:
@@ -341,7 +451,7 @@ def _stream(segs: Segments, machine, options, ready=None):
             mine = cap.take(mine)
             for d in wide:
                 if d.worst_sample is not None:
-                    times[id(d)] = float(t_arr_of(d.worst_sample))
+                    times[id(d)] = float(t_arr[d.worst_sample - f])
             keep.extend(wide)
             check_diags.setdefault(c.name, []).extend(mine)
             check_diags.setdefault(("wide", c.name), []).extend(wide)
@@ -366,18 +476,16 @@ def _stream(segs: Segments, machine, options, ready=None):
         if peaks is not None:
             for i, pk in enumerate(_peaks(rho, dt, machine)):  # the stencils across the cut too
                 peaks[i] = np.fmax(peaks[i], pk)
-        carry = _Carry(s=float(smp_c.s[-1]), t=float(t_arr[-1]), end=float(p_c.cycle_time),
-                       rho=np.array(j_c.rho[-4:]), dt_tail=np.array(dt_c[-3:]))
-        del view, found, checks, smp_c, j_c, p_c, own, timed
+        carry = _Carry(rho=np.array(j_c.rho[-4:]), dt_tail=np.array(dt_c[-3:]))
+        end = float(p_c.cycle_time)
+        del view, found, checks, smp_c, j_c, p_c, own, timed, rho, dt, dt_c, t_arr
         yield chunk
         del chunk
         release_memory(trim)
         if last:
             break
-        a = b
-        b = _fill(segs, lambda: next_edge(segs, a, target))
-    yield _summary(segs, machine, options, segs.cum_at(segs.m) + 1, carry.end, tools, peaks,
-                   jerk_checked, check_diags, plan_diags, applicable, titles, extrema, cap, times)
+    state.extend((end, tools, peaks, jerk_checked, check_diags, plan_diags, applicable,
+                  titles, extrema, cap, times))
 
 _CONTACT = re.compile(r"^(?P<names>.+?) (?:touches|touch) the (?P<what>\w+) (?P<rest>.+)$")
 
@@ -423,9 +531,35 @@ def _join_contacts(pieces: list, times: dict) -> list:
 
 
 def _extrema_of(chunk):
-    from .outputs.report import extrema
+    """``outputs.report.extrema(chunk)`` (None without samples), in one compiled pass
+    (``_stream_kernels.extrema_into``): the same values, NaN-aware minima and maxima."""
+    from .outputs.report import _f
+    from ._stream_kernels import extrema_into
 
-    return extrema(chunk) if len(chunk.samples) else None
+    if not len(chunk.samples):
+        return None
+    j, plan, m = chunk.joints, chunk.plan, chunk.machine
+    out = np.empty(17)
+    c = np.ascontiguousarray
+    extrema_into(c(j.psi), c(j.kappa), c(j.rho), c(j.alpha), c(j.stress), c(plan.rho_dot),
+                 c(plan.rho_ddot), out)
+    v = out.tolist()
+    vmax, amax = np.asarray(m.velocity_max, float), np.asarray(m.acceleration_max, float)
+    alpha = _f(v[9]) if v[9] == v[9] else None  # report.extrema: nanmax(|alpha|) or 0
+    return {
+        "psi_min": _f(v[0]),
+        "psi_max": _f(v[1]),
+        "kappa_max": _f(v[2]),
+        "rho_min": [_f(x) for x in v[3:6]],
+        "rho_max": [_f(x) for x in v[6:9]],
+        "alpha_max_deg": _f(np.degrees(alpha or 0.0)),
+        "stress_max": _f(v[10]),
+        "velocity_utilisation": [_f(x / lim) for x, lim in zip(v[11:14], vmax.tolist())],
+        "acceleration_utilisation": (None if plan.mode == "constant" else
+                                     [_f(x / lim) for x, lim in zip(v[14:17], amax.tolist())]),
+        "jerk_checked": False,  # a chunk's plan has no utilisation (the Summary's has)
+        "jerk_utilisation": None,
+    }
 
 
 def _summary(segs, machine, options, n, cycle, tools, peaks, jerk_checked, check_diags,

@@ -30,15 +30,18 @@ CHECKS = {
 
 
 def run_checks(toolpath, samples, joints, plan, machine, only=None, *, fixtures=(),
-               margin=False, margin_to_beat=None) -> tuple[CheckResult, ...]:
+               margin=False, margin_to_beat=None, room=None) -> tuple[CheckResult, ...]:
     """Run every check (or those named in ``only``) and return their results in order.
 
     ``fixtures`` (orthopost.geometry.fixture.Fixture objects) enable the
     collision check; ``margin`` the workspace-margin measurement;
-    ``margin_to_beat`` (mm), the smallest margin of the program's other chunks so far.
+    ``margin_to_beat`` (mm), the smallest margin of the program's other chunks so far;
+    ``room`` ({(code, unit): n}), how many more diagnostics of each kind the program may
+    list (a streamed run's per-program cap: the compiled screens then list at most that
+    many, at least one, the last with the "(N more ...)" count of the rest).
     """
     ctx = CheckContext(toolpath, samples, joints, plan, machine, tuple(fixtures), margin,
-                       margin_to_beat)
+                       margin_to_beat, room)
     out = []
     for name, (title, fn) in CHECKS.items():
         if only is not None and name not in only:

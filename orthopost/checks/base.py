@@ -30,6 +30,10 @@ class CheckContext:
     #: the smallest margin found so far elsewhere in the same program (mm; streamed chunks):
     #: the margin's ray casting runs only where this part's first-order worst could beat it
     margin_to_beat: float | None = None
+    #: how many more diagnostics of a (code, unit) the program may still list (a streamed
+    #: run's per-program cap, ``orthopost._runs.MAX_RUNS`` over its chunks); None: no limit
+    #: but the check's own ``MAX_RUNS``.  Used by :func:`diagnose_runs`.
+    room: dict | None = None
 
 
 @dataclass(frozen=True)
@@ -119,6 +123,10 @@ def diagnose_runs(ctx: CheckContext, code: str, runs, values, count, describe) -
         return out
     # Python ints and floats for all listed runs at once (numpy scalars one by one cost
     # microseconds per diagnostic, and a chunk may list hundreds)
+    room = getattr(ctx, "room", None)
+    if room is not None:  # the program's cap is (nearly) full: list fewer, count the rest
+        unit = describe(int(runs[2, 0]), float(values[0]))[3]
+        shown = max(1, min(shown, room.get((code, unit), MAX_RUNS)))
     first, last, worst = (runs[i, :shown].tolist() for i in range(3))
     segs = np.asarray(smp.segment)[runs[2, :shown]]
     lines, columns = np.asarray(tp.line)[segs].tolist(), np.asarray(tp.column)[segs].tolist()
@@ -129,7 +137,7 @@ def diagnose_runs(ctx: CheckContext, code: str, runs, values, count, describe) -
         out.append(make(code, message, file=path, line=int(lines[k]), column=int(columns[k]),
                         first_sample=first[k], worst_sample=worst[k], last_sample=last[k],
                         value=float(value), limit=float(limit), unit=unit))
-    if total > MAX_RUNS:
+    if total > shown:
         out[-1] = out[-1].with_(message=out[-1].message
-                                + f" ({total - MAX_RUNS} more such places not listed)")
+                                + f" ({total - shown} more such places not listed)")
     return out

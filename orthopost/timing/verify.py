@@ -102,6 +102,7 @@ def scan_rates(rho: np.ndarray, dt: np.ndarray, limits, limit: float,
         return out
 
     parts = K.split(scan, n, 4096)
+    scan = None  # the closure refers to itself: unbound, it is freed now, not by the cycle GC
     results = []
     for r in range(3):
         m = rho.shape[1] - (0 if r == 1 else 1)
