@@ -402,6 +402,74 @@ def greedy(kind, line_pack, arc_pack, L, R, cand_seg, cand_u, s, psi, tol, rb,
                 lo, hi, fresh = 1, -1, True
 
 
+@inline
+def _seek(key_seg, xs, at):
+    """``np.searchsorted(key_seg, xs)`` (sorted ``key_seg``; the first index whose key is
+    not below ``xs``), searched from ``at`` forward (the replay's times grow along a
+    program) unless ``xs`` lies before ``key_seg[at - 1]`` or is NaN."""
+    nks = key_seg.shape[0]
+    if math.isnan(xs) or at > nks or (at > 0 and key_seg[at - 1] >= xs):
+        return np.searchsorted(key_seg, xs)
+    while at < nks and key_seg[at] < xs:
+        at += 1
+    return at
+
+
+@inline
+def _block_scan(kind, line_pack, arc_pack, L, R, m_, n_, tb_, te_, run_, key_seg, big, run_lo,
+                run_hi, R0, width, seg_ids, near_tol, raw_):
+    """The replay's points of one block (the chord ``R[:, m_ - 1] -> R[:, m_]``): the
+    midpoints of ``n_`` equal parameter steps, each compared with the segment of its run
+    ``run_`` whose time window holds its time (``tb_ + lam (te_ - tb_)``, s), and where that
+    distance exceeds ``near_tol`` with the two neighbouring segments too (the nearest
+    counts).  Returns the largest distance (mm; NaN if any is NaN), the largest
+    ``|d[j - 1] - 2 d[j] + d[j + 1]|`` over consecutive points (mm; inf when a distance
+    is not finite, 0 for fewer than three points), and the last point's place in
+    ``key_seg`` (:func:`_seek` from ``raw_``, the place of an earlier time)."""
+    lo_, hi_ = run_lo[run_], run_hi[run_]
+    shift_ = run_ * big
+    span_ = te_ - tb_
+    worst_ = -math.inf
+    d2_ = 0.0
+    dm2_ = 0.0
+    dm1_ = 0.0
+    for j_ in range(n_):
+        lam_ = (j_ + 0.5) / n_
+        tq_ = tb_ + lam_ * span_
+        raw_ = _seek(key_seg, tq_ + shift_, raw_)  # (the times grow along the block)
+        pos_ = raw_
+        if pos_ < lo_:
+            pos_ = lo_
+        elif pos_ > hi_:
+            pos_ = hi_
+        u_ = (tq_ - R0[pos_]) / width[pos_]
+        if u_ < 0.0:
+            u_ = 0.0
+        elif u_ > 1.0:
+            u_ = 1.0
+        d_ = point_distance(kind, line_pack, arc_pack, L, R, m_ - 1, m_, lam_,
+                            seg_ids[pos_], u_, True)
+        if d_ > near_tol:
+            p_ = max(pos_ - 1, lo_)
+            d_ = min(d_, point_distance(kind, line_pack, arc_pack, L, R, m_ - 1, m_, lam_,
+                                        seg_ids[p_], 1.0, True))
+            p_ = min(pos_ + 1, hi_)
+            d_ = min(d_, point_distance(kind, line_pack, arc_pack, L, R, m_ - 1, m_, lam_,
+                                        seg_ids[p_], 0.0, True))
+        if d_ > worst_ or math.isnan(d_):
+            worst_ = d_
+        if j_ >= 2:
+            c_ = abs(dm2_ - 2.0 * dm1_ + d_)
+            if not c_ <= d2_:  # (NaN or inf: no bound)
+                d2_ = c_ if math.isfinite(c_) else math.inf
+        elif not math.isfinite(d_):
+            d2_ = math.inf
+        dm2_, dm1_ = dm1_, d_
+    if not math.isfinite(worst_):
+        d2_ = math.inf
+    return worst_, d2_, raw_
+
+
 @entry(0, 1, 2, 4, 5, 6, 7, 8, 9, 10, 12, 13, 14, 15, 16)
 @kernel
 def replay_blocks(kind, line_pack, arc_pack, L, R, mv, nb, tb, te, mv_run, key_seg, big,
@@ -417,47 +485,109 @@ def replay_blocks(kind, line_pack, arc_pack, L, R, mv, nb, tb, te, mv_run, key_s
     neighbouring segments of the run at their near ends, and the nearest counts
     (``replay._replay_points``).
     """
-    nk = key_seg.shape[0]
+    at = 0
+    for i in range(mv.shape[0]):
+        worst, _, at = _block_scan(kind, line_pack, arc_pack, L, R, mv[i], nb[i], tb[i], te[i],
+                                   mv_run[i], key_seg, big, run_lo, run_hi, R0, width, seg_ids,
+                                   near_tol, at)
+        out[i] = worst
+
+
+@inline
+def _end_distance(kind, line_pack, arc_pack, L, R, me, lame, tqe, rune, key_seg, big, run_lo,
+                  run_hi, R0, width, seg_ids, near_tol, rawe):
+    """:func:`_block_scan`'s distance of one point of the chord ``R[:, me - 1] -> R[:, me]``
+    at parameter ``lame`` (0 or 1: a block's end) and time ``tqe`` (s), and its place in
+    ``key_seg`` (:func:`_seek` from ``rawe``)."""
+    loe, hie = run_lo[rune], run_hi[rune]
+    rawe = _seek(key_seg, tqe + rune * big, rawe)
+    pose = rawe
+    if pose < loe:
+        pose = loe
+    elif pose > hie:
+        pose = hie
+    ue = (tqe - R0[pose]) / width[pose]
+    if ue < 0.0:
+        ue = 0.0
+    elif ue > 1.0:
+        ue = 1.0
+    de = point_distance(kind, line_pack, arc_pack, L, R, me - 1, me, lame, seg_ids[pose], ue,
+                        True)
+    if de > near_tol:
+        pe = max(pose - 1, loe)
+        de = min(de, point_distance(kind, line_pack, arc_pack, L, R, me - 1, me, lame,
+                                    seg_ids[pe], 1.0, True))
+        pe = min(pose + 1, hie)
+        de = min(de, point_distance(kind, line_pack, arc_pack, L, R, me - 1, me, lame,
+                                    seg_ids[pe], 0.0, True))
+    return de, rawe
+
+
+@entry(0, 1, 2, 4, 5, 6, 7, 8, 9, 11, 12, 13, 14, 15)
+@kernel
+def replay_screen(kind, line_pack, arc_pack, L, R, mv, tb, te, mv_run, key_seg, big, run_lo,
+                  run_hi, R0, width, seg_ids, near_tol, two_dense, two_screen, tol, dev, est,
+                  nd, redo):
+    """The replay's first pass over the blocks ``mv[i]`` (see :func:`replay_blocks`).
+
+    Per block, from its ends' tool points (direct kinematics; ``ell`` their distance,
+    mm): the dense count ``nd[i] = 2 ceil(ell / two_dense) + 1`` (at least 3; 3 where
+    an end has no pose), :func:`block_points`' figure, and the screening count
+    ``ns = min(nd, max(3, 2 ceil(ell / two_screen) + 1))``.  The block is measured at
+    ``ns`` points (:func:`_block_scan`) and at its end (and at its start, unless that
+    is the end of the block before, ``mv[i] - 1 == mv[i - 1]``, measured there): the
+    largest of these distances into ``dev[i]`` (mm).  When ``ns < nd`` the block's
+    largest distance anywhere is estimated as the larger of its ends' and
+    ``max over the ns points + max |second difference| / 8`` (exact for a distance
+    quadratic in the parameter: an interior maximum lies within half a step of a
+    point), into ``est[i]`` (``dev[i]`` when ``ns = nd``); ``redo[i]`` is True when
+    ``ns < nd`` and that estimate is not within ``tol`` (mm): the caller measures
+    those blocks again at their ``nd`` points.  Returns the number of points measured.
+    """
+    total = 0
+    prev = -2
+    a0 = a1 = a2 = b0 = b1 = b2 = 0.0
+    oka = okb = False
+    last_end = 0.0
+    at = 0  # the place of the last time in key_seg
     for i in range(mv.shape[0]):
         m = mv[i]
-        n = nb[i]
-        run = mv_run[i]
-        lo, hi = run_lo[run], run_hi[run]
-        shift = run * big
-        span = te[i] - tb[i]
-        worst = -math.inf
-        raw = 0
-        for j in range(n):
-            lam = (j + 0.5) / n
-            tq = tb[i] + lam * span
-            x = tq + shift
-            if j == 0 or math.isnan(x):
-                raw = np.searchsorted(key_seg, x)
-            else:  # the times grow along the block: advance from the last point's place
-                while raw < nk and key_seg[raw] < x:
-                    raw += 1
-            pos = raw
-            if pos < lo:
-                pos = lo
-            elif pos > hi:
-                pos = hi
-            u = (tq - R0[pos]) / width[pos]
-            if u < 0.0:
-                u = 0.0
-            elif u > 1.0:
-                u = 1.0
-            d = point_distance(kind, line_pack, arc_pack, L, R, m - 1, m, lam, seg_ids[pos],
-                               u, True)
-            if d > near_tol:
-                p = max(pos - 1, lo)
-                d = min(d, point_distance(kind, line_pack, arc_pack, L, R, m - 1, m, lam,
-                                          seg_ids[p], 1.0, True))
-                p = min(pos + 1, hi)
-                d = min(d, point_distance(kind, line_pack, arc_pack, L, R, m - 1, m, lam,
-                                          seg_ids[p], 0.0, True))
-            if d > worst or math.isnan(d):
-                worst = d
-        out[i] = worst
+        joined = m - 1 == prev  # the last block's end is this one's start
+        if joined:  # its tool point is known
+            a0, a1, a2, oka = b0, b1, b2, okb
+        else:
+            a0, a1, a2, oka = _direct(R[0, m - 1], R[1, m - 1], R[2, m - 1], L)
+        b0, b1, b2, okb = _direct(R[0, m], R[1, m], R[2, m], L)
+        prev = m
+        e0, e1, e2 = b0 - a0, b1 - a1, b2 - a2
+        ell = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+        fine = math.ceil(ell / two_dense)
+        count = 2 * np.int64(fine) + 1 if oka and okb and math.isfinite(fine) else 3
+        count = max(count, 3)
+        coarse = math.ceil(ell / two_screen)
+        ns = 2 * np.int64(coarse) + 1 if oka and okb and math.isfinite(coarse) else 3
+        ns = min(count, max(ns, 3))
+        nd[i] = count
+        if joined:
+            d_start = last_end
+        else:
+            d_start, at = _end_distance(kind, line_pack, arc_pack, L, R, m, 0.0, tb[i],
+                                        mv_run[i], key_seg, big, run_lo, run_hi, R0, width,
+                                        seg_ids, near_tol, at)
+            total += 1
+        worst, d2, at = _block_scan(kind, line_pack, arc_pack, L, R, m, ns, tb[i], te[i],
+                                    mv_run[i], key_seg, big, run_lo, run_hi, R0, width, seg_ids,
+                                    near_tol, at)
+        d_end, at = _end_distance(kind, line_pack, arc_pack, L, R, m, 1.0, te[i], mv_run[i],
+                                  key_seg, big, run_lo, run_hi, R0, width, seg_ids, near_tol, at)
+        total += ns + 1
+        last_end = d_end
+        ends = _fmax(d_start, d_end)
+        dev[i] = _fmax(worst, ends)
+        e = _fmax(worst + 0.125 * d2, ends) if ns < count else dev[i]
+        est[i] = e
+        redo[i] = ns < count and not (e <= tol)
+    return total
 
 
 # -- threads ------------------------------------------------------------------------------

@@ -748,30 +748,65 @@ class ReplayReport:
 _NEIGHBOUR_FRACTION = 1.0
 
 
-def _replay_points(geom, L, R, mv, nb, tb, te, mv_run, key_seg, big, run_lo, run_hi, R0, width,
-                   seg_ids, tol):
-    """Largest distance from the path of each block ``mv`` (move indices; ``nb`` points each).
+def _replay_points(geom, L, R, mv, tb, te, mv_run, key_seg, big, run_lo, run_hi, R0, width,
+                   seg_ids, tol, two_dense, two_screen):
+    """Largest distance from the path of each block ``mv`` (move indices), and the points
+    measured.
 
-    Points are the midpoints of ``nb`` equal parameter steps of each block's
-    joint chord; each is compared with the segment of its run whose time
-    window holds its time (and, when not well inside the tolerance, with that
-    segment's neighbours; the nearest counts).  A compiled loop
-    (``_program_kernels.replay_blocks``), the blocks shared out between threads.
+    Points are the midpoints of equal parameter steps of each block's joint chord;
+    each is compared with the segment of its run whose time window holds its time
+    (and, when not well inside the tolerance, with that segment's neighbours; the
+    nearest counts).  First at the screening count (``2 ceil(l / two_screen) + 1``
+    for a block of Cartesian length ``l``, at least 3, at most the dense count
+    ``2 ceil(l / two_dense) + 1``), with the estimate of the block's largest distance
+    anywhere (the largest distance measured plus an eighth of the largest second
+    difference of the distances); the blocks whose estimate is not within ``tol``
+    are measured again at the dense count, which then stands.  Compiled loops
+    (``_program_kernels.replay_screen``, ``replay_blocks``), the blocks shared out
+    between threads.
     """
     from . import _program_kernels as K
 
-    out = np.empty(len(mv))
+    k = len(mv)
+    out = np.empty(k)
+    est = np.empty(k)
+    nd = np.empty(k, np.int64)
+    redo = np.empty(k, bool)
     i64 = np.int64
-    mv, nb, mv_run = (np.asarray(x, i64) for x in (mv, nb, mv_run))  # (no copies)
+    mv, mv_run = (np.asarray(x, i64) for x in (mv, mv_run))  # (no copies)
     run_lo, run_hi, seg_ids = (np.asarray(x, i64) for x in (run_lo, run_hi, seg_ids))
+    near = float(_NEIGHBOUR_FRACTION * tol)
+    counts = []
 
     def part(i, j):
-        K.replay_blocks(geom.kind, geom.line_pack, geom.arc_pack, float(L), R, mv[i:j], nb[i:j],
-                        tb[i:j], te[i:j], mv_run[i:j], key_seg, float(big), run_lo, run_hi, R0,
-                        width, seg_ids, float(_NEIGHBOUR_FRACTION * tol), out[i:j])
+        counts.append(K.replay_screen(
+            geom.kind, geom.line_pack, geom.arc_pack, float(L), R, mv[i:j], tb[i:j], te[i:j],
+            mv_run[i:j], key_seg, float(big), run_lo, run_hi, R0, width, seg_ids, near,
+            float(two_dense), float(two_screen), float(tol), out[i:j], est[i:j], nd[i:j],
+            redo[i:j]))
 
-    K.share_out(part, len(mv), weight=nb)
-    return out
+    K.share_out(part, k)
+    n_checked = int(sum(counts))
+    again = np.flatnonzero(redo)
+    if len(again):  # measured again at the dense count
+        dense = np.empty(len(again))
+        nb = nd[again]
+
+        def part2(i, j):
+            K.replay_blocks(geom.kind, geom.line_pack, geom.arc_pack, float(L), R,
+                            mv[again[i:j]], nb[i:j], tb[again[i:j]], te[again[i:j]],
+                            mv_run[again[i:j]], key_seg, float(big), run_lo, run_hi, R0,
+                            width, seg_ids, near, dense[i:j])
+
+        K.share_out(part2, len(again), weight=nb)
+        out[again] = np.maximum(dense, out[again])  # (the ends, measured by the screening)
+        n_checked += int(nb.sum())
+    return out, n_checked
+
+
+#: screening (``replay(screen=True)``): a block of length ``l`` (mm) is measured first at
+#: ``2 ceil(l / (2 _SCREEN_STEP)) + 1`` points, less than ``_SCREEN_STEP`` mm apart
+_SCREEN_STEP = 0.25
 
 
 def _rapid_times(drho, vmax):
@@ -819,7 +854,7 @@ def _runs(classes: np.ndarray):
 def replay(moves: Moves, result, *, chord_tolerance: float | None = None,
            points_per_step: int = 4, precision: int | None = None,
            program_file: str = "<joint program>",
-           geometry: PathGeometry | None = None) -> ReplayReport:
+           geometry: PathGeometry | None = None, screen: bool = True) -> ReplayReport:
     """Replay a joint-space program against the path of ``result`` (see the module docstring).
 
     Parameters
@@ -829,7 +864,16 @@ def replay(moves: Moves, result, *, chord_tolerance: float | None = None,
     result : orthopost.pipeline.Result, the run the program was written from
     chord_tolerance : float, mm (default ``machine.post.chord_tolerance``)
     points_per_step : int
-        Points compared per ``max_step`` of Cartesian block length (at least 3 per block).
+        Points compared per ``max_step`` of Cartesian block length (at least 3 per block):
+        the dense count.
+    screen : bool
+        Measure every block first at fewer points (``2 ceil(l / 0.5 mm) + 1`` for a
+        block of length ``l``, never more than the dense count), with an
+        estimate of its largest distance between them (the largest distance measured
+        plus an eighth of the largest second difference of the distances along the
+        block: exact for a distance quadratic along the block); a block whose estimate
+        exceeds the tolerance is measured again at the dense count, which decides.
+        False: every block at the dense count.
     precision : int, optional
         Decimals of the program's words: rate checks allow the words' rounding
         (``10**-precision`` on a block's displacement).  Default
@@ -913,13 +957,12 @@ def replay(moves: Moves, result, *, chord_tolerance: float | None = None,
     tb, te = np.empty(len(motion)), np.empty(len(motion))
     K.block_clocks(dur, motion, np.asarray(mv_run, np.int64), run_len_seg, tb, te)
 
-    # points along every block: midpoints of an odd number of equal parameter steps
-
+    # points along every block: midpoints of an odd number of equal parameter steps, a
+    # screening count first, the dense count where the screening cannot exclude more
+    # than the tolerance (docs/joint-program.md, "The replay check")
     R = np.ascontiguousarray(rho_end.T)
     step = result.options.max_step / max(int(points_per_step), 1)
-    motion = np.asarray(motion, np.int64)
-    nb = np.empty(len(motion), np.int64)  # from the blocks' ends' tool points (direct kinematics)
-    K.block_points(R, motion, float(L), 2 * step, nb)
+    two_screen = 2 * _SCREEN_STEP if screen else 2 * step
     # R1 is sorted within each run: shift the runs apart to search them all at once
     big = float(max(R1.max(initial=0.0), te.max(initial=0.0))) + 1.0
     key_seg = R1 + seg_run * big
@@ -927,8 +970,9 @@ def replay(moves: Moves, result, *, chord_tolerance: float | None = None,
     run_hi = np.concatenate((run_lo[1:], [len(seg_run)])) - 1
     geom = path_geometry(result.toolpath, machine) if geometry is None else geometry
     width = np.where(R1 - R0 > 0, R1 - R0, 1.0)
-    dev_blk = _replay_points(geom, L, R, motion, nb, tb, te, mv_run, key_seg, big, run_lo,
-                             run_hi, R0, width, seg_ids, tol)
+    dev_blk, n_checked = _replay_points(geom, L, R, motion, tb, te, mv_run, key_seg, big,
+                                        run_lo, run_hi, R0, width, seg_ids, tol, 2 * step,
+                                        two_screen)
     deviation[motion] = dev_blk
     worst = int(motion[np.argmax(dev_blk)])
     max_dev = float(dev_blk.max())
@@ -937,8 +981,7 @@ def replay(moves: Moves, result, *, chord_tolerance: float | None = None,
         k = motion[bad[np.argmax(dev_blk[bad])]]
         tallies["PT003"] = (len(bad), float(deviation[k]), int(moves.line[k]) or None)
         diags.append(_tally_diagnostic("PT003", tallies["PT003"], tol, src))
-    return ReplayReport(max_dev, worst, deviation, util, cycle, int(nb.sum()), tuple(diags),
-                        tallies)
+    return ReplayReport(max_dev, worst, deviation, util, cycle, n_checked, tuple(diags), tallies)
 
 
 def _tally_diagnostic(code, tally, tol, src):

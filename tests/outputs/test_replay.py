@@ -104,7 +104,7 @@ def test_replay_passes_on_the_written_program(mixed, mixed_prog):
     rep = replay(moves_of(mixed_prog, mixed), mixed)
     assert rep.passed, [d.format() for d in rep.diagnostics]
     # dense check, finer than the writer's own (4 points per 0.5 mm of block)
-    dense = replay(moves_of(mixed_prog, mixed), mixed, points_per_step=16)
+    dense = replay(moves_of(mixed_prog, mixed), mixed, points_per_step=16, screen=False)
     assert dense.passed and dense.max_deviation <= 1e-3
     assert dense.n_checked > 3 * rep.n_checked
 
@@ -362,3 +362,111 @@ def test_reader_start_is_a_leading_positioning_move():
     np.testing.assert_array_equal(led.duration, np.concatenate(([np.nan], plain.duration)))
     assert led.line.tolist() == [0] + plain.line.tolist() == [0, 2, 3, 4, 5]
     np.testing.assert_array_equal(plain.rho[0], [1.5, 1.0, 5.0])  # words plus offsets
+
+
+# -- the screening of the replay (fewer points first, the dense count where it must) -------
+def _fine_grid_deviation(mv, res, sel, n=401):
+    """Independent oracle: each feed block's largest distance from its own segment on a
+    fine grid of ``n`` chord parameters -- numpy's direct kinematics, checked here by
+    the inverse kinematics written out (|p - rho_i e_i| = L), and the numpy path
+    distance (tested in closed form above; for a helix the nearest of its turns at the
+    point's angle); the block's segment from the selection, not from the replay's time
+    association."""
+    from orthopost.kinematics.orthoglide import direct
+
+    m = res.machine
+    L = m.L
+    motion = np.flatnonzero(mv.kind != DWELL)
+    ends = motion[1:]  # block j ends at move ends[j]; it starts at the move before it
+    starts = motion[:-1]
+    lam = np.linspace(0.0, 1.0, n)
+    g = path_geometry(res.toolpath, m)
+    out = np.zeros(len(ends))
+    for j, (a, b) in enumerate(zip(starts, ends)):
+        if mv.kind[b] != FEED:
+            continue
+        rho = mv.rho[a] + lam[:, None] * (mv.rho[b] - mv.rho[a])
+        p = direct(rho, L)
+        p = np.asarray(p[0] if isinstance(p, tuple) else p)
+        back = p + np.sqrt(L * L - (np.sum(p * p, axis=1)[:, None] - p * p))  # rho_i of p
+        np.testing.assert_allclose(back, rho, atol=1e-9)
+        seg = np.full(n, int(sel.segment[j]))
+        out[j] = np.min([path_distance(g, seg, p, np.full(n, h)) for h in np.linspace(0, 1, 6)],
+                        axis=0).max()
+    return ends, out
+
+
+def test_screened_replay_flags_every_block_a_fine_grid_finds_beyond_the_tolerance(mixed):
+    """A point set that violates the tolerance (selected for 1.3 um, checked at 1 um):
+    every block that direct kinematics on a fine grid finds beyond the tolerance is
+    flagged by the screened replay, which measures far fewer points than the dense one
+    and flags the same blocks."""
+    tol = 1e-3
+    prog = build_joint_program(mixed, chord_tolerance=1.3e-3)
+    mv = moves_of(prog, mixed)
+    ends, truth = _fine_grid_deviation(mv, mixed, prog.selection)
+    rep = replay(mv, mixed, chord_tolerance=tol, points_per_step=16)
+    dense = replay(mv, mixed, chord_tolerance=tol, points_per_step=16, screen=False)
+    over = truth > tol + 2e-6  # beyond the tolerance by more than the grids' difference
+    assert over.sum() >= 20 and np.any(over & (truth < 1.05 * tol))  # subtle ones too
+    flagged = rep.deviation[ends] > tol * (1 + 1e-9)
+    assert np.all(flagged[over])
+    assert np.array_equal(flagged, dense.deviation[ends] > tol * (1 + 1e-9))
+    assert [d.code for d in rep.diagnostics] == ["PT003"]
+    assert rep.tallies["PT003"][0] == dense.tallies["PT003"][0] == int(flagged.sum())
+    assert rep.n_checked < dense.n_checked  # (the blocks near the tolerance: measured twice)
+    # a block the replay measured but did not flag is within the tolerance on the fine grid
+    assert np.all(truth[~flagged] <= tol + 2e-6)
+
+
+def test_screened_replay_estimate_covers_the_fine_grid_on_a_valid_program(mixed):
+    """On the writer's own program: the screened replay passes, measures fewer points
+    than the dense count, and its per-block figures are within 1 % (or 0.01 um) of the
+    fine grid's (the screening only adds points where its estimate nears the tolerance)."""
+    prog = build_joint_program(mixed)
+    mv = moves_of(prog, mixed)
+    ends, truth = _fine_grid_deviation(mv, mixed, prog.selection)
+    rep = replay(mv, mixed, points_per_step=16)
+    dense = replay(mv, mixed, points_per_step=16, screen=False)
+    assert rep.passed and dense.passed
+    assert rep.n_checked < 0.6 * dense.n_checked
+    got = rep.deviation[ends]
+    feed = mv.kind[ends] == FEED
+    assert np.all(got[feed] <= truth[feed] + 1e-9)  # (the replay's points are on the chord)
+    assert np.all(truth[feed] - got[feed] <= np.maximum(0.01 * truth[feed], 1e-5))
+
+
+def test_screened_replay_measures_again_where_its_points_could_miss_the_tolerance(
+        mixed, monkeypatch):
+    """A block whose deviation peaks off its middle (one kept point moved 0.8 um off
+    the path in joint space), screened at 3 points a block (a screening step longer
+    than any block): its screening points fall short of the fine grid's maximum, and
+    at a tolerance between the two the screened replay still flags it (its estimate
+    sends it to the dense count)."""
+    import orthopost.outputs.replay as replay_module
+
+    monkeypatch.setattr(replay_module, "_SCREEN_STEP", 50.0)
+    prog = build_joint_program(mixed)
+    mv = moves_of(prog, mixed)
+    motion = np.flatnonzero(mv.kind != DWELL)
+    on_line = np.flatnonzero(prog.selection.segment == 2)  # blocks of the long line
+    j = int(on_line[len(on_line) // 2])  # block j ends at motion[j + 1]
+    best = None
+    for axis in range(3):
+        for sign in (1.0, -1.0):
+            rho = mv.rho.copy()
+            rho[motion[j + 1], axis] += sign * 0.8e-3
+            moved = Moves(mv.kind, rho, mv.duration, mv.line)
+            ends, truth = _fine_grid_deviation(moved, mixed, prog.selection)
+            coarse = replay(moved, mixed, chord_tolerance=1.0,  # (no block nears it)
+                            points_per_step=16).deviation[ends]
+            for k in (j, j + 1):
+                gap = truth[k] - coarse[k]
+                if best is None or gap > best[0]:
+                    best = (gap, moved, ends[k], coarse[k], truth[k])
+    gap, moved, end, c, t = best
+    assert gap > 5e-6  # the screening points miss the peak by more than 5 nm
+    tol = 0.5 * (c + t)
+    rep = replay(moved, mixed, chord_tolerance=tol, points_per_step=16)
+    assert rep.deviation[end] > tol
+    assert "PT003" in [d.code for d in rep.diagnostics]
