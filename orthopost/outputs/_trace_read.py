@@ -1,9 +1,15 @@
 """Reading a trace back for the trace tools (``orthopost trace info | export | plot``).
 
-Uses the ``mcap`` package's reader with CRC validation.  Any problem with the
-file -- missing, not MCAP, truncated, corrupt chunk, a message that is not
-JSON -- is raised as :class:`TraceError` with a one-line reason, which the CLI
-turns into an ``IO001`` / ``IO006`` diagnostic and exit code 2.
+Uses the ``mcap`` package's reader with CRC validation.  Both message
+encodings are read: JSON with ``json``, protobuf with ``google.protobuf``'s
+message classes made from the channel's own schema (its FileDescriptorSet).  A
+protobuf message is turned into the dict its JSON twin would decode to: fields
+with explicit presence only when present (an absent value stays absent),
+``google.protobuf.Timestamp`` / ``Duration`` as ``{"sec", "nsec"}``, bytes as
+base64 text, enums as integers.  Any problem with the file -- missing, not MCAP,
+truncated, corrupt chunk, a message that does not decode -- is raised as
+:class:`TraceError` with a one-line reason, which the CLI turns into an
+``IO001`` / ``IO006`` diagnostic and exit code 2.
 """
 
 from __future__ import annotations
@@ -30,7 +36,8 @@ class TraceInfo:
     """The summary of a trace file."""
 
     path: str
-    channels: dict  # topic -> (schema name, schema JSON (dict or None), message count)
+    channels: dict  # topic -> (schema name, schema JSON (dict or None), message count); a protobuf
+    # channel's "schema JSON" is {"title": name, "properties": {field: {}}} in field order
     message_count: int
     start_ns: int
     end_ns: int
@@ -43,9 +50,79 @@ def _reader_errors():
     import zstandard
     from mcap.exceptions import McapError
 
-    # what a damaged file raises somewhere in the mcap reader, zstd or json
-    return (McapError, zstandard.ZstdError, ValueError, KeyError, EOFError, IndexError,
-            AssertionError, TypeError, UnicodeDecodeError, struct.error)
+    errors = (McapError, zstandard.ZstdError, ValueError, KeyError, EOFError, IndexError,
+              AssertionError, TypeError, UnicodeDecodeError, struct.error, RuntimeError)
+    try:
+        from google.protobuf.message import DecodeError
+
+        errors += (DecodeError,)
+    except ImportError:  # pragma: no cover - protobuf is a dependency
+        pass
+    # what a damaged file raises somewhere in the mcap reader, zstd, lz4, json or protobuf
+    return errors
+
+
+def _message_class(schema):
+    """The message class of a protobuf schema record (its FileDescriptorSet)."""
+    from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+
+    fds = descriptor_pb2.FileDescriptorSet.FromString(schema.data)
+    pool = descriptor_pool.DescriptorPool()
+    for fd in fds.file:
+        pool.Add(fd)
+    return message_factory.GetMessageClass(pool.FindMessageTypeByName(schema.name))
+
+
+_TIME_TYPES = ("google.protobuf.Timestamp", "google.protobuf.Duration")
+
+
+def message_dict(msg) -> dict:
+    """A decoded protobuf message as the dict of its JSON twin (module docstring)."""
+    import base64
+
+    desc = msg.DESCRIPTOR
+    if desc.full_name in _TIME_TYPES:
+        return {"sec": int(msg.seconds), "nsec": int(msg.nanos)}
+    out = {}
+    for f in desc.fields:
+        name = f.name
+        value = getattr(msg, name)
+        if f.is_repeated:
+            if f.message_type is not None:
+                out[name] = [message_dict(v) for v in value]
+            elif f.type == f.TYPE_BYTES:
+                out[name] = [base64.b64encode(v).decode("ascii") for v in value]
+            else:
+                out[name] = list(value)
+            continue
+        if f.has_presence and not msg.HasField(name):
+            continue  # absent: left out, as the JSON message leaves it out
+        if f.message_type is not None:
+            out[name] = message_dict(value)
+        elif f.type == f.TYPE_BYTES:
+            out[name] = base64.b64encode(value).decode("ascii")
+        else:
+            out[name] = value
+    return out
+
+
+def _flat_decoder(cls):
+    """A fast decoder for a message of scalar fields only (orthopost's per-sample
+    schemas), else :func:`message_dict` of the parsed message."""
+    fields = cls.DESCRIPTOR.fields
+    if any(f.message_type is not None or f.is_repeated or f.type == f.TYPE_BYTES for f in fields):
+        return lambda data: message_dict(cls.FromString(data))
+    spec = [(f.name, f.has_presence) for f in fields]
+
+    def decode(data):
+        m = cls.FromString(data)
+        return {name: getattr(m, name) for name, presence in spec if not presence or m.HasField(name)}
+    return decode
+
+
+def _proto_spec(schema) -> dict:
+    """{"title": name, "properties": {field: {}}} of a protobuf schema (its fields in order)."""
+    return {"title": schema.name, "properties": {f.name: {} for f in _message_class(schema).DESCRIPTOR.fields}}
 
 
 def _open(path):
@@ -75,6 +152,8 @@ def open_info(path) -> TraceInfo:
                     spec = json.loads(sch.data)
                 except ValueError:
                     spec = None
+            elif sch is not None and sch.encoding == "protobuf":
+                spec = _proto_spec(sch)
             channels[ch.topic] = (sch.name if sch else "", spec, int(counts.get(cid, 0)))
         atts = [(a.name, a.media_type, a.data_size) for a in s.attachment_indexes]
         meta = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
@@ -97,9 +176,19 @@ def read_topic(path, topic: str) -> tuple[np.ndarray, list[dict]]:
     try:
         reader = make_reader(f, validate_crcs=True)
         times, rows = [], []
-        for _, _, msg in reader.iter_messages(topics=[topic]):
+        decoders: dict = {}
+        for schema, channel, msg in reader.iter_messages(topics=[topic]):
+            decode = decoders.get(channel.id)
+            if decode is None:
+                if channel.message_encoding == "protobuf":
+                    if schema is None or schema.encoding != "protobuf":
+                        raise ValueError(f"protobuf channel {channel.topic} without a protobuf schema")
+                    decode = _flat_decoder(_message_class(schema))
+                else:
+                    decode = json.loads
+                decoders[channel.id] = decode
             times.append(msg.log_time)
-            rows.append(json.loads(msg.data))
+            rows.append(decode(msg.data))
         return np.array(times, dtype=np.int64), rows
     except _reader_errors() as exc:
         raise TraceError("IO006", f"{path}: not a readable MCAP trace ({type(exc).__name__}: {exc})") from None

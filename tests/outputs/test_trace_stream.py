@@ -89,6 +89,21 @@ def test_any_split_gives_the_one_shot_bytes(result, tmp_path, rates):
         assert got == ref, f"split at segments {cuts} differs from the one-shot trace"
 
 
+@pytest.mark.parametrize("rates", [(100.0, 25.0), (1000.0, 100.0)])
+def test_any_split_gives_the_one_shot_bytes_in_protobuf(result, tmp_path, rates):
+    rate, tf_rate = rates
+    whole = tmp_path / "whole.mcap"
+    write_trace(whole, result, rate_hz=rate, transform_rate_hz=tf_rate, report_json=b'{"r": 1}',
+                encoding="protobuf")
+    ref = whole.read_bytes()
+    for cuts in SPLITS:
+        got = _streamed(tmp_path / "s.mcap", result, cuts, rate_hz=rate, transform_rate_hz=tf_rate,
+                        encoding="protobuf")
+        assert got == ref, f"split at segments {cuts} differs from the one-shot protobuf trace"
+    assert ref != _streamed(tmp_path / "j.mcap", result, [3], rate_hz=rate, transform_rate_hz=tf_rate,
+                            encoding="json")
+
+
 def test_a_program_that_starts_with_a_dwell_and_still_moves(tmp_path):
     """The first chunk may hold only sample 0 (a dwell, a move to where the tool is): the
     next chunk starts after that dwell, but sample 0 keeps its own time and segment."""
