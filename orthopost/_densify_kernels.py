@@ -70,3 +70,42 @@ def segment_of(count, seg):
         for _ in range(count[g]):
             seg[i] = g
             i += 1
+
+
+@kernel
+def line_terms(is_arc, is_dwell, start, end, max_step, zero_length, length, count, tab,
+               t_in, t_out):
+    """The per-segment terms of every segment but arcs (numpy does those, on their few
+    rows), with the operations of ``Toolpath.length``, ``densify._counts``,
+    ``densify._segment_table`` and ``densify._end_tangents``:
+
+    length (m,) mm, ``sqrt((d_0² + d_1²) + d_2²)`` of d = end - start (np.linalg.norm's
+    order); count (m,) int64, ``max(ceil(length / max_step), 1)`` where moving (not a
+    dwell, longer than ``zero_length``), else 0; tab (18, m) rows 2-17 (densify's
+    table: the step, 1 / length, centre = start, hn = d, the rest 0; rows 0-1 come from
+    the counts); t_in, t_out (m, 3), ``d / length`` where moving, else 0.
+    """
+    for g in range(is_arc.shape[0]):
+        if is_arc[g]:
+            continue
+        d0, d1, d2 = end[g, 0] - start[g, 0], end[g, 1] - start[g, 1], end[g, 2] - start[g, 2]
+        ln = np.sqrt((d0 * d0 + d1 * d1) + d2 * d2)
+        length[g] = ln
+        moving = (not is_dwell[g]) and ln > zero_length
+        k = np.ceil(ln / max_step)
+        c = 0
+        if moving:
+            c = int(k if k >= 1.0 else 1.0)
+        count[g] = c
+        tab[2, g] = ln / (c if c > 1 else 1)
+        safe = ln if ln > 0.0 else 1.0
+        tab[3, g] = 1.0 / safe
+        tab[4, g], tab[5, g], tab[6, g] = start[g, 0], start[g, 1], start[g, 2]
+        tab[7, g], tab[8, g], tab[9, g] = d0, d1, d2
+        for r in range(10, 18):
+            tab[r, g] = 0.0
+        if moving:
+            t_in[g, 0], t_in[g, 1], t_in[g, 2] = d0 / safe, d1 / safe, d2 / safe
+        else:
+            t_in[g, 0], t_in[g, 1], t_in[g, 2] = 0.0, 0.0, 0.0
+        t_out[g, 0], t_out[g, 1], t_out[g, 2] = t_in[g, 0], t_in[g, 1], t_in[g, 2]

@@ -130,18 +130,6 @@ def arc_points(start, center, normal, sweep, h, u):
                      np.zeros(len(u)))
 
 
-def _counts(tp: Toolpath, length: np.ndarray, max_step: float, chord_tol: float) -> np.ndarray:
-    k = np.ceil(length / max_step)
-    arc = tp.kind == SegmentKind.ARC
-    if arc.any():
-        r = np.linalg.norm(tp.start[arc] - tp.center[arc], axis=1)
-        # largest angle step whose chord stays within tolerance of the circle
-        dth = 2.0 * np.arccos(np.clip(1.0 - chord_tol / np.maximum(r, 1e-300), -1.0, 1.0))
-        k[arc] = np.maximum(k[arc], np.ceil(np.abs(tp.sweep[arc]) / dth))
-    moving = (tp.kind != SegmentKind.DWELL) & (length > tolerances.ZERO_LENGTH)
-    return np.where(moving, np.maximum(k, 1), 0).astype(np.int64)
-
-
 #: Samples per call of :func:`densify`'s compiled kernel (speed only: each call
 #: costs a few microseconds; the result does not depend on it).
 CHUNK = 65536
@@ -173,8 +161,7 @@ def densify(tp: Toolpath, max_step: float = tolerances.MAX_STEP,
     if int(chunk) < 1:
         raise ValueError(f"chunk must be >= 1, got {chunk}")
     m = len(tp)
-    length = tp.length
-    count = _counts(tp, length, max_step, chord_tolerance)
+    length, count, tab, t_in, t_out = _segment_terms(tp, max_step, chord_tolerance)
     n_move = int(count.sum())
     first_moving = int(np.argmax(count > 0)) if n_move else 0
     n = n_move + 1 if m else 0  # no segment at all: no sample (sample 0 needs a segment)
@@ -189,8 +176,10 @@ def densify(tp: Toolpath, max_step: float = tolerances.MAX_STEP,
         from ._densify_kernels import segment_of
 
         segment_of(count, seg)
-    if n > 1:
-        _sample(tp, length, count, seg_first, seg, p, tangent, curvature, s, u, int(chunk))
+        tab[_BASE] = seg_first
+        tab[_BASE] -= 1.0  # u = (sample index - base) / count
+        tab[_COUNT] = count
+        _sample(tp, tab, seg, p, tangent, curvature, s, u, int(chunk))
     if n:
         # sample 0: the first moving segment's start, with the derivatives of its first sample
         p[0] = tp.start[first_moving]
@@ -206,7 +195,6 @@ def densify(tp: Toolpath, max_step: float = tolerances.MAX_STEP,
         at = np.maximum(seg_first[dw] - 1, 0)
         np.add.at(dwell, at, tp.dwell[dw])
 
-    t_in, t_out = _end_tangents(tp, length, np.where(length > 0, length, 1.0), count)
     return PathSamples(p=p, tangent=tangent, curvature=curvature, s=s, u=u, segment=seg,
                        dwell=dwell, seg_first=seg_first, seg_count=count,
                        tangent_in=t_in, tangent_out=t_out)
@@ -227,35 +215,70 @@ def _storage(n: int):
     return p, tangent, curvature, s, u, dwell, seg
 
 
-def _segment_table(tp, length, count, seg_first):
-    """(18, m) float64: every per-segment term the samples need (rows: ``_BASE`` ...).
-
-    A line is written as an arc without turn: centre = start, v0 = w0 = 0,
-    hn = end - start, sweep = grow = 0, for which the arc formula reduces to
-    ``start + u (end - start)`` exactly (products with 0 are exact).
+def _segment_terms(tp, max_step, chord_tol):
+    """Per segment: length (m,) mm (``Toolpath.length``'s values), count (m,) int64,
+    the (18, m) table of the sample kernel but its rows ``_BASE`` and ``_COUNT`` (a line
+    is written as an arc without turn: centre = start, v0 = w0 = 0, hn = end - start,
+    sweep = grow = 0, for which the arc formula reduces to ``start + u (end - start)``
+    exactly: products with 0 are exact), and the end tangents ``t_in``, ``t_out``
+    (m, 3) (zeros for segments without length): one compiled pass over the segments
+    (``_densify_kernels.line_terms``, numpy's operations), then numpy for the arcs alone
+    (:func:`_arc_terms`, :func:`_arc_eval`), as before on every segment.
     """
+    from ._densify_kernels import line_terms
+
     m = len(tp)
-    tab = np.zeros((_ARC_ROWS, m))
-    tab[_BASE] = seg_first
-    tab[_BASE] -= 1.0  # u = (sample index - base) / count
-    tab[_COUNT] = count
-    np.divide(length, np.maximum(count, 1), out=tab[_DS])
-    np.divide(1.0, np.where(length > 0, length, 1.0), out=tab[_INV_LEN])
-    tab[_CENTER] = tp.start.T
-    tab[_HN] = (tp.end - tp.start).T
-    a = np.flatnonzero(tp.kind == SegmentKind.ARC)
+    kind = np.asarray(tp.kind)
+    is_arc = np.ascontiguousarray(kind == SegmentKind.ARC)
+    length = np.empty(m)
+    count = np.empty(m, dtype=np.int64)
+    tab = np.empty((_ARC_ROWS, m))
+    t_in, t_out = np.empty((m, 3)), np.empty((m, 3))
+    line_terms(is_arc, np.ascontiguousarray(kind == SegmentKind.DWELL), tp.start, tp.end,
+               float(max_step), float(tolerances.ZERO_LENGTH), length, count, tab, t_in, t_out)
+    a = np.flatnonzero(is_arc)
     if a.size:
-        v0, w0, hn, grow = _arc_terms(tp.start[a], tp.end[a], tp.center[a], tp.normal[a])
-        tab[_CENTER, a] = tp.center[a].T
+        start, end, center, normal, sweep = (tp.start[a], tp.end[a], tp.center[a],
+                                             tp.normal[a], tp.sweep[a])
+        # Toolpath.length of arcs
+        chord = np.linalg.norm(end - start, axis=1)
+        r = np.linalg.norm(start - center, axis=1)
+        h = np.einsum("ij,ij->i", end - start, normal)
+        la = np.hypot(r * sweep, h)
+        length[a] = la
+        # _counts: the step, and the largest angle step whose chord stays within
+        # tolerance of the circle
+        k = np.ceil(la / max_step)
+        dth = 2.0 * np.arccos(np.clip(1.0 - chord_tol / np.maximum(r, 1e-300), -1.0, 1.0))
+        k = np.maximum(k, np.ceil(np.abs(sweep) / dth))
+        moving = la > tolerances.ZERO_LENGTH
+        ca = np.where(moving, np.maximum(k, 1), 0).astype(np.int64)
+        count[a] = ca
+        safe = np.where(la > 0, la, 1.0)
+        tab[_DS, a] = la / np.maximum(ca, 1)
+        tab[_INV_LEN, a] = 1.0 / safe
+        v0, w0, hn, grow = _arc_terms(start, end, center, normal)
+        tab[_CENTER, a] = center.T
         tab[_V0, a] = v0.T
         tab[_W0, a] = w0.T
         tab[_HN, a] = hn.T
-        tab[_SWEEP, a] = tp.sweep[a]
+        tab[_SWEEP, a] = sweep
         tab[_GROW, a] = grow
-    return tab
+        # _end_tangents: d / length where moving, the arc formula's dp/du / length at u = 0, 1
+        d = (end - start) / safe[:, None]
+        t_in[a] = np.where(moving[:, None], d, 0.0)
+        t_out[a] = t_in[a]
+        mv = np.flatnonzero(moving)
+        if mv.size:
+            for u0, out in ((0.0, t_in), (1.0, t_out)):
+                _, dp, _ = _arc_eval(center[mv], v0[mv], w0[mv], hn[mv], sweep[mv],
+                                     np.full(mv.size, u0), grow[mv])
+                out[a[mv]] = dp / safe[mv, None]
+        del chord
+    return length, count, tab, t_in, t_out
 
 
-def _sample(tp, length, count, seg_first, seg, p, tangent, curvature, s, u, chunk):
+def _sample(tp, tab, seg, p, tangent, curvature, s, u, chunk):
     """Fill samples 1..n-1 of ``p``, ``tangent``, ``curvature``, ``s`` and ``u`` in place.
 
     One compiled pass over the samples (``_densify_kernels.sample_into``), in calls of
@@ -269,23 +292,8 @@ def _sample(tp, length, count, seg_first, seg, p, tangent, curvature, s, u, chun
     from ._densify_kernels import sample_into
 
     n = len(seg)
-    tab = _segment_table(tp, length, count, seg_first)
     is_arc = np.ascontiguousarray(tp.kind == SegmentKind.ARC)
     carry = 0.0
     for lo in range(1, n, chunk):
         carry = sample_into(tab, is_arc, seg, p, tangent, curvature, s, u, lo,
                             min(lo + chunk, n), carry)
-
-
-def _end_tangents(tp, length, safe_len, count):
-    moving = count > 0
-    d = (tp.end - tp.start) / safe_len[:, None]
-    t_in = np.where(moving[:, None], d, 0.0)
-    t_out = t_in.copy()
-    a = np.flatnonzero(moving & (tp.kind == SegmentKind.ARC))
-    if a.size:
-        v0, w0, hn, grow = _arc_terms(tp.start[a], tp.end[a], tp.center[a], tp.normal[a])
-        for u0, out in ((0.0, t_in), (1.0, t_out)):
-            _, dp, _ = _arc_eval(tp.center[a], v0, w0, hn, tp.sweep[a], np.full(len(a), u0), grow)
-            out[a] = dp / safe_len[a, None]
-    return t_in, t_out
