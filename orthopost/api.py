@@ -12,7 +12,7 @@ from os import PathLike
 
 from .diagnostics import Diagnostic, sort_key
 from .machine import Machine, load_machine
-from .outputs.trace import DEFAULT_RATE_HZ, DEFAULT_TRANSFORM_RATE_HZ
+from .outputs.trace import DEFAULT_ENCODING, DEFAULT_RATE_HZ, DEFAULT_TRANSFORM_RATE_HZ
 from .pipeline import Options, Result, run
 from .stream import Restart, Summary, run_chunks, summary_of
 
@@ -136,7 +136,7 @@ def post(program: str | PathLike, output: str | PathLike | None, *,
          samples: str | PathLike | None = None, trace_rate: float = DEFAULT_RATE_HZ,
          transform_rate: float = DEFAULT_TRANSFORM_RATE_HZ, trace_topics=None, chord_tolerance: float | None = None, comments: bool = False,
          force: bool = False, options: Options | None = None, stream: bool = False,
-         on_chunk=None, **overrides) -> Report:
+         on_chunk=None, trace_encoding: str = DEFAULT_ENCODING, **overrides) -> Report:
     """Check one program and write its outputs.
 
     The joint-space program (``output``) is written only when every check
@@ -146,7 +146,8 @@ def post(program: str | PathLike, output: str | PathLike | None, *,
     atomically and never over an input.  Returns the :class:`Report` with
     ``written`` listing what was written; a refused or failed write is an
     ``IO004`` / ``IO005`` diagnostic in it.  ``trace_rate`` and ``transform_rate`` (Hz of
-    machine time) decimate the trace's per-sample topics and its ``/tf`` (docs/trace.md).
+    machine time) decimate the trace's per-sample topics and its ``/tf`` (docs/trace.md);
+    ``trace_encoding`` is its message encoding, ``"protobuf"`` or ``"json"``.
 
     With ``stream`` the program runs in chunks (:func:`check`'s ``stream``) and
     every output is written chunk by chunk (:class:`orthopost.outputs.OutputSet`):
@@ -162,7 +163,8 @@ def post(program: str | PathLike, output: str | PathLike | None, *,
                               report=report, samples=samples, trace_rate=trace_rate,
                               transform_rate=transform_rate, trace_topics=trace_topics, chord_tolerance=chord_tolerance,
                               comments=comments, force=force,
-                              options=_options(options, overrides), on_chunk=on_chunk)
+                              options=_options(options, overrides), on_chunk=on_chunk,
+                              trace_encoding=trace_encoding)
     rep = check(program, machine=machine, text=text, options=options, **overrides)
     if rep.result is None:
         return rep
@@ -171,7 +173,7 @@ def post(program: str | PathLike, output: str | PathLike | None, *,
                "trace": trace and str(trace), "report": report and str(report),
                "samples": samples and str(samples)}
     found = write_outputs(rep.result, **targets, trace_rate=trace_rate, transform_rate=transform_rate,
-                          trace_topics=trace_topics,
+                          trace_topics=trace_topics, trace_encoding=trace_encoding,
                           chord_tolerance=chord_tolerance, comments=comments,
                           inputs=(str(program), rep.result.machine.source))
     written = tuple(p for p, ds in found.items() if not any(d.severity >= 2 for d in ds))
@@ -181,7 +183,7 @@ def post(program: str | PathLike, output: str | PathLike | None, *,
 
 def _post_streamed(program, output, *, machine, text, trace, report, samples, trace_rate,
                    transform_rate, trace_topics, chord_tolerance, comments, force, options,
-                   on_chunk=None) -> Report:
+                   on_chunk=None, trace_encoding=DEFAULT_ENCODING) -> Report:
     """:func:`post` in chunks: every chunk goes to every writer as it comes."""
     from .diagnostics import Severity
     from .outputs import OutputSet
@@ -196,7 +198,7 @@ def _post_streamed(program, output, *, machine, text, trace, report, samples, tr
     def outputs():
         return OutputSet(program=output, trace=trace, report=report, samples=samples,
                          trace_rate=trace_rate, transform_rate=transform_rate,
-                         trace_topics=trace_topics,
+                         trace_topics=trace_topics, trace_encoding=trace_encoding,
                          chord_tolerance=chord_tolerance, comments=comments,
                          inputs=(name, m.source))
 

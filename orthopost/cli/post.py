@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from ..outputs.trace import DEFAULT_RATE_HZ, DEFAULT_TRANSFORM_RATE_HZ
+from ..outputs.trace import DEFAULT_ENCODING, DEFAULT_RATE_HZ, DEFAULT_TRANSFORM_RATE_HZ, ENCODINGS
 from ._fixture import fixture_options, load_fixtures_or_exit
 from ._jerk import apply_jerk, jerk_option
 from ._options import load_machine_or_exit, machine_option, verbosity_options
@@ -26,6 +26,8 @@ from ._run import LineProgress, exit_code, guarded, make_options, pipeline_optio
                    "machine time; at most --trace-rate.")
 @click.option("--trace-topics", default=None,
               help="Comma-separated trace topics to write (default: all).")
+@click.option("--trace-encoding", type=click.Choice(ENCODINGS), default=DEFAULT_ENCODING, show_default=True,
+              help="Message encoding of the trace (Foxglove reads both; docs/trace.md).")
 @click.option("--json", "json_path", type=click.Path(dir_okay=False), default=None,
               help="Also write the JSON report.")
 @click.option("--samples", "samples_path", type=click.Path(dir_okay=False), default=None,
@@ -44,7 +46,8 @@ from ._run import LineProgress, exit_code, guarded, make_options, pipeline_optio
 @fixture_options
 @jerk_option
 @verbosity_options
-def command(file, out_path, trace_path, trace_rate, transform_rate, trace_topics, json_path, samples_path,
+def command(file, out_path, trace_path, trace_rate, transform_rate, trace_topics, trace_encoding, json_path,
+            samples_path,
             chord_tolerance, comments, force, stream, machine_file, max_step, feed_mode,
             tool_table, block_delete, fixtures, jerk_limit):
     """Post-process FILE into a joint-space program for the three actuators.
@@ -70,7 +73,7 @@ def command(file, out_path, trace_path, trace_rate, transform_rate, trace_topics
     try:
         rep = guarded(lambda: post(file, out_path, machine=machine, trace=trace_path,
                                    report=json_path, samples=samples_path, trace_rate=trace_rate,
-                                   transform_rate=transform_rate,
+                                   transform_rate=transform_rate, trace_encoding=trace_encoding,
                                    trace_topics=topics, chord_tolerance=chord_tolerance,
                                    comments=comments, force=force, options=options,
                                    stream=stream, on_chunk=bar), file)

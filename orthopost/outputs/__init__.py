@@ -8,7 +8,7 @@ for and turns a refused or failed write into a diagnostic (``IO004`` /
 
 from __future__ import annotations
 
-from .trace import DEFAULT_RATE_HZ, DEFAULT_TRANSFORM_RATE_HZ
+from .trace import DEFAULT_ENCODING, DEFAULT_RATE_HZ, DEFAULT_TRANSFORM_RATE_HZ
 
 __all__ = ["write_outputs", "write_guarded"]
 
@@ -30,7 +30,8 @@ def write_guarded(path, job) -> list:
 
 def write_outputs(result, *, program=None, trace=None, report=None, samples=None,
                   trace_rate=DEFAULT_RATE_HZ, trace_topics=None, chord_tolerance=None, comments=False,
-                  inputs=(), transform_rate=DEFAULT_TRANSFORM_RATE_HZ) -> dict:
+                  inputs=(), transform_rate=DEFAULT_TRANSFORM_RATE_HZ,
+                  trace_encoding=DEFAULT_ENCODING) -> dict:
     """Write the requested outputs of one pipeline Result.
 
     Returns ``{path: diagnostics}`` for every output asked for: what writing it
@@ -55,7 +56,7 @@ def write_outputs(result, *, program=None, trace=None, report=None, samples=None
         from .trace import write_trace
 
         jobs.append((trace, lambda p: write_trace(p, result, rate_hz=trace_rate, topics=trace_topics,
-                                                  transform_rate_hz=transform_rate,
+                                                  transform_rate_hz=transform_rate, encoding=trace_encoding,
                                                   report_json=report_json, inputs=inputs)))
     if samples:
         from .trajectory import write_trajectory
@@ -88,7 +89,7 @@ class OutputSet:
 
     def __init__(self, *, program=None, trace=None, report=None, samples=None,
                  trace_rate=DEFAULT_RATE_HZ, trace_topics=None, chord_tolerance=None, comments=False,
-                 inputs=(), transform_rate=DEFAULT_TRANSFORM_RATE_HZ):
+                 inputs=(), transform_rate=DEFAULT_TRANSFORM_RATE_HZ, trace_encoding=DEFAULT_ENCODING):
         from .atomic import check_not_input
 
         self.inputs = tuple(inputs)
@@ -108,7 +109,7 @@ class OutputSet:
             from .trace import TraceWriter
 
             makers.append((trace, lambda p: TraceWriter(p, rate_hz=trace_rate, topics=trace_topics,
-                                                        transform_rate_hz=transform_rate,
+                                                        transform_rate_hz=transform_rate, encoding=trace_encoding,
                                                         inputs=inputs)))
         if samples:
             from .trajectory import TrajectoryWriter

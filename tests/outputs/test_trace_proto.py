@@ -399,3 +399,42 @@ def test_the_default_transform_rate_is_kept(traces):
     with open(traces[0], "rb") as f:
         meta = {m.name: m.metadata for m in make_reader(f).iter_metadata()}
     assert float(meta["orthopost"]["transform_rate_hz"]) == DEFAULT_TRANSFORM_RATE_HZ
+
+
+def test_one_default_encoding_behind_every_entry_point():
+    import inspect
+
+    import orthopost.api
+    import orthopost.outputs
+    from orthopost.cli.post import command
+    from orthopost.outputs.trace import DEFAULT_ENCODING, ENCODINGS, TraceWriter
+
+    assert DEFAULT_ENCODING in ENCODINGS == ("protobuf", "json")
+    for fn, name in ((write_trace, "encoding"), (TraceWriter, "encoding"), (orthopost.api.post, "trace_encoding"),
+                     (orthopost.outputs.write_outputs, "trace_encoding"),
+                     (orthopost.outputs.OutputSet, "trace_encoding")):
+        assert inspect.signature(fn).parameters[name].default == DEFAULT_ENCODING, fn
+    opt = next(p for p in command.params if p.name == "trace_encoding")
+    assert opt.default == DEFAULT_ENCODING and list(opt.type.choices) == list(ENCODINGS)
+
+
+@pytest.mark.parametrize("stream", ["--stream", "--no-stream"])
+def test_post_writes_the_encoding_asked_for(tmp_path, stream):
+    from click.testing import CliRunner
+
+    from orthopost.cli import main
+    from tests.conftest import SAMPLES
+
+    prog = SAMPLES / "pocket.ngc"
+    counts = {}
+    for enc in ("protobuf", "json"):
+        out = tmp_path / f"{enc}.mcap"
+        r = CliRunner().invoke(main, ["post", str(prog), "-o", str(tmp_path / f"{enc}.ngc"), "--trace", str(out),
+                                      "--trace-encoding", enc, stream, "-q"], catch_exceptions=False)
+        assert r.exit_code == 0, r.output
+        with open(out, "rb") as f:
+            reader = make_reader(f, validate_crcs=True)
+            s = reader.get_summary()
+            assert {c.message_encoding for c in s.channels.values()} == {enc}
+            counts[enc] = dict(s.statistics.channel_message_counts)
+    assert counts["protobuf"] == counts["json"]
