@@ -2,7 +2,7 @@
 
 :func:`sample_into` evaluates :func:`orthopost.densify._arc_eval`'s formula (or, on
 lines, ``start + u (end - start)``) sample by sample from the per-segment table of
-``densify._segment_table``, with the same operations in the same order as the
+``densify._segment_terms``, with the same operations in the same order as the
 numpy chunks it replaced (so the same bits: ``cos``/``sin`` are the C library's,
 as numpy's are for float64).  Compiled by :func:`orthopost._jit.kernel`; imported
 lazily by :func:`orthopost.densify.densify`.
@@ -76,8 +76,8 @@ def segment_of(count, seg):
 def line_terms(is_arc, is_dwell, start, end, max_step, zero_length, length, count, tab,
                t_in, t_out):
     """The per-segment terms of every segment but arcs (numpy does those, on their few
-    rows), with the operations of ``Toolpath.length``, ``densify._counts``,
-    ``densify._segment_table`` and ``densify._end_tangents``:
+    rows), with the operations of ``Toolpath.length``, ``densify._counts`` and of the
+    numpy table and end tangents they replaced (tests/densify/_densify_reference.py):
 
     length (m,) mm, ``sqrt((d_0² + d_1²) + d_2²)`` of d = end - start (np.linalg.norm's
     order); count (m,) int64, ``max(ceil(length / max_step), 1)`` where moving (not a

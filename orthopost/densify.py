@@ -130,6 +130,21 @@ def arc_points(start, center, normal, sweep, h, u):
                      np.zeros(len(u)))
 
 
+def _counts(tp: Toolpath, length: np.ndarray, max_step: float, chord_tol: float) -> np.ndarray:
+    """(m,) int64 samples per segment for segment lengths ``length`` (mm): what
+    :func:`densify` counts (its compiled pass gives the same), for the callers that need
+    the counts alone (``pipeline``'s sample limit, the streamed run's ``Segments``)."""
+    k = np.ceil(length / max_step)
+    arc = tp.kind == SegmentKind.ARC
+    if arc.any():
+        r = np.linalg.norm(tp.start[arc] - tp.center[arc], axis=1)
+        # largest angle step whose chord stays within tolerance of the circle
+        dth = 2.0 * np.arccos(np.clip(1.0 - chord_tol / np.maximum(r, 1e-300), -1.0, 1.0))
+        k[arc] = np.maximum(k[arc], np.ceil(np.abs(tp.sweep[arc]) / dth))
+    moving = (tp.kind != SegmentKind.DWELL) & (length > tolerances.ZERO_LENGTH)
+    return np.where(moving, np.maximum(k, 1), 0).astype(np.int64)
+
+
 #: Samples per call of :func:`densify`'s compiled kernel (speed only: each call
 #: costs a few microseconds; the result does not depend on it).
 CHUNK = 65536

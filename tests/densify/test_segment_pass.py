@@ -53,3 +53,12 @@ def test_empty_and_dwell_only_paths():
                        "line": 1, "dwell": 1.0}]):
         t = toolpath_from_records(recs, src)
         _same(D.densify(t, 0.1), ref.densify(t, 0.1))
+
+
+def test_counts_alone_are_densifys():
+    """``_counts`` (the sample limit's and the streamed run's) equals the compiled pass's."""
+    t = mixed_toolpath()
+    for max_step in (0.05, 0.5):
+        length, count = D._segment_terms(t, max_step, 1e-3)[:2]
+        np.testing.assert_array_equal(D._counts(t, t.length, max_step, 1e-3), count)
+        np.testing.assert_array_equal(length, t.length)
