@@ -152,6 +152,25 @@ def _arc_distance(p0, p1, p2, c0, c1, c2, v0, v1, v2, w0, w1, w2, n0, n1, n2, sw
     return math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
 
 
+@kernel
+def _direct_replay(q0, q1, q2, L):
+    """:func:`_direct` with four divisions instead of seven (``1 / q_i`` once each, then
+    products): the same formula, other roundings (a few ulp).  The replay's, which
+    only compares its distances with the tolerance; the selection keeps :func:`_direct`
+    (the program's bytes follow its decisions)."""
+    if not (q0 > 0.0 and q1 > 0.0 and q2 > 0.0):
+        return math.nan, math.nan, math.nan, False
+    i0, i1, i2 = 1.0 / q0, 1.0 / q1, 1.0 / q2
+    r20, r21, r22 = q0 * q0, q1 * q1, q2 * q2
+    B = 0.25 * (i0 * i0 + i1 * i1 + i2 * i2)
+    A = 0.25 * (r20 + r21 + r22)
+    disc = 0.25 - 4.0 * B * (A - L * L)
+    if not disc >= 0.0:
+        return math.nan, math.nan, math.nan, False
+    w = (-0.5 - math.sqrt(disc)) / (2.0 * B)
+    return 0.5 * (r20 + w) * i0, 0.5 * (r21 + w) * i1, 0.5 * (r22 + w) * i2, True
+
+
 @entry(0, 1)
 @kernel
 def block_points(R, mv, L, two_step, nb):
@@ -192,6 +211,30 @@ def point_distance(kind, line_pack, arc_pack, L, R, a, b, lam, seg, hint, has_hi
     (arcs; 0.5 when ``has_hint`` is False)."""
     a0, a1, a2 = R[0, a], R[1, a], R[2, a]
     p0, p1, p2, ok = _direct(a0 + lam * (R[0, b] - a0), a1 + lam * (R[1, b] - a1),
+                             a2 + lam * (R[2, b] - a2), L)
+    if not ok:
+        return math.inf
+    if kind[seg] != _ARC:
+        return _line_distance(p0, p1, p2, line_pack[seg, 0], line_pack[seg, 1],
+                              line_pack[seg, 2], line_pack[seg, 3], line_pack[seg, 4],
+                              line_pack[seg, 5], line_pack[seg, 6])
+    return _arc_distance(p0, p1, p2, arc_pack[seg, 0], arc_pack[seg, 1], arc_pack[seg, 2],
+                         arc_pack[seg, 3], arc_pack[seg, 4], arc_pack[seg, 5], arc_pack[seg, 6],
+                         arc_pack[seg, 7], arc_pack[seg, 8], arc_pack[seg, 9],
+                         arc_pack[seg, 10], arc_pack[seg, 11], arc_pack[seg, 12],
+                         arc_pack[seg, 13], arc_pack[seg, 14], hint if has_hint else 0.5)
+
+
+@inline
+def replay_distance(kind, line_pack, arc_pack, L, R, a, b, lam, seg, hint, has_hint):
+    """:func:`point_distance` by :func:`_direct_replay` (the replay's).
+
+    Distance (mm) from segment ``seg`` of the tool point on the joint chord
+    ``R[:, a] -> R[:, b]`` at parameter ``lam`` (direct kinematics, working mode;
+    ``inf`` where it has no pose).  ``hint``: the segment parameter near the point
+    (arcs; 0.5 when ``has_hint`` is False)."""
+    a0, a1, a2 = R[0, a], R[1, a], R[2, a]
+    p0, p1, p2, ok = _direct_replay(a0 + lam * (R[0, b] - a0), a1 + lam * (R[1, b] - a1),
                              a2 + lam * (R[2, b] - a2), L)
     if not ok:
         return math.inf
@@ -416,25 +459,36 @@ def _seek(key_seg, xs, at):
 
 
 @inline
-def _block_scan(kind, line_pack, arc_pack, L, R, m_, n_, tb_, te_, run_, key_seg, big, run_lo,
-                run_hi, R0, width, seg_ids, near_tol, raw_):
-    """The replay's points of one block (the chord ``R[:, m_ - 1] -> R[:, m_]``): the
-    midpoints of ``n_`` equal parameter steps, each compared with the segment of its run
-    ``run_`` whose time window holds its time (``tb_ + lam (te_ - tb_)``, s), and where that
-    distance exceeds ``near_tol`` with the two neighbouring segments too (the nearest
-    counts).  Returns the largest distance (mm; NaN if any is NaN), the largest
-    ``|d[j - 1] - 2 d[j] + d[j + 1]|`` over consecutive points (mm; inf when a distance
-    is not finite, 0 for fewer than three points), and the last point's place in
-    ``key_seg`` (:func:`_seek` from ``raw_``, the place of an earlier time)."""
+def _block_scan(kind, line_pack, arc_pack, L, R, m_, n_, off_, k_, tb_, te_, run_, key_seg, big,
+                run_lo, run_hi, R0, width, seg_ids, near_tol, raw_, before_, has_before_):
+    """The replay's points of one block (the chord ``R[:, m_ - 1] -> R[:, m_]``): ``k_``
+    points at the parameters ``(j + off_) / n_``, ``j = 0 .. k_ - 1`` (``off_ = 0.5``,
+    ``k_ = n_``: the midpoints of ``n_`` equal steps; ``off_ = 1``, ``k_ = n_ - 1``: the
+    interior points of a grid of ``n_`` steps), each compared with the segment of its
+    run ``run_`` whose time window holds its time (``tb_ + lam (te_ - tb_)``, s), and
+    where that distance exceeds ``near_tol`` with the two neighbouring segments too (the
+    nearest counts).
+
+    Returns the largest distance (mm; NaN if any is NaN); the largest
+    ``|d[j - 1] - 2 d[j] + d[j + 1]|`` over consecutive values of the sequence
+    ``before_`` (when ``has_before_``: the distance at the block's start), then the
+    points (mm; inf when a distance is not finite, 0 for fewer than three values); the
+    last point's place in ``key_seg`` (:func:`_seek` from ``raw_``, the place of an
+    earlier time); the sequence's last two values and its length (for the caller's
+    value after it).  (The names end in ``_``: inlined into kernels whose own names
+    they must not meet.)"""
     lo_, hi_ = run_lo[run_], run_hi[run_]
     shift_ = run_ * big
     span_ = te_ - tb_
     worst_ = -math.inf
     d2_ = 0.0
     dm2_ = 0.0
-    dm1_ = 0.0
-    for j_ in range(n_):
-        lam_ = (j_ + 0.5) / n_
+    dm1_ = before_
+    cnt_ = 1 if has_before_ else 0
+    if has_before_ and not math.isfinite(before_):
+        d2_ = math.inf
+    for j_ in range(k_):
+        lam_ = (j_ + off_) / n_
         tq_ = tb_ + lam_ * span_
         raw_ = _seek(key_seg, tq_ + shift_, raw_)  # (the times grow along the block)
         pos_ = raw_
@@ -447,27 +501,28 @@ def _block_scan(kind, line_pack, arc_pack, L, R, m_, n_, tb_, te_, run_, key_seg
             u_ = 0.0
         elif u_ > 1.0:
             u_ = 1.0
-        d_ = point_distance(kind, line_pack, arc_pack, L, R, m_ - 1, m_, lam_,
-                            seg_ids[pos_], u_, True)
+        d_ = replay_distance(kind, line_pack, arc_pack, L, R, m_ - 1, m_, lam_,
+                             seg_ids[pos_], u_, True)
         if d_ > near_tol:
             p_ = max(pos_ - 1, lo_)
-            d_ = min(d_, point_distance(kind, line_pack, arc_pack, L, R, m_ - 1, m_, lam_,
-                                        seg_ids[p_], 1.0, True))
+            d_ = min(d_, replay_distance(kind, line_pack, arc_pack, L, R, m_ - 1, m_, lam_,
+                                         seg_ids[p_], 1.0, True))
             p_ = min(pos_ + 1, hi_)
-            d_ = min(d_, point_distance(kind, line_pack, arc_pack, L, R, m_ - 1, m_, lam_,
-                                        seg_ids[p_], 0.0, True))
+            d_ = min(d_, replay_distance(kind, line_pack, arc_pack, L, R, m_ - 1, m_, lam_,
+                                         seg_ids[p_], 0.0, True))
         if d_ > worst_ or math.isnan(d_):
             worst_ = d_
-        if j_ >= 2:
+        if cnt_ >= 2:
             c_ = abs(dm2_ - 2.0 * dm1_ + d_)
             if not c_ <= d2_:  # (NaN or inf: no bound)
                 d2_ = c_ if math.isfinite(c_) else math.inf
         elif not math.isfinite(d_):
             d2_ = math.inf
         dm2_, dm1_ = dm1_, d_
-    if not math.isfinite(worst_):
+        cnt_ += 1
+    if not math.isfinite(worst_) and k_ > 0:
         d2_ = math.inf
-    return worst_, d2_, raw_
+    return worst_, d2_, raw_, dm2_, dm1_, cnt_
 
 
 @entry(0, 1, 2, 4, 5, 6, 7, 8, 9, 10, 12, 13, 14, 15, 16)
@@ -487,10 +542,11 @@ def replay_blocks(kind, line_pack, arc_pack, L, R, mv, nb, tb, te, mv_run, key_s
     """
     at = 0
     for i in range(mv.shape[0]):
-        worst, _, at = _block_scan(kind, line_pack, arc_pack, L, R, mv[i], nb[i], tb[i], te[i],
-                                   mv_run[i], key_seg, big, run_lo, run_hi, R0, width, seg_ids,
-                                   near_tol, at)
-        out[i] = worst
+        res = _block_scan(kind, line_pack, arc_pack, L, R, mv[i], nb[i], 0.5, nb[i], tb[i],
+                          te[i], mv_run[i], key_seg, big, run_lo, run_hi, R0, width, seg_ids,
+                          near_tol, at, 0.0, False)
+        out[i] = res[0]
+        at = res[2]
 
 
 @inline
@@ -511,14 +567,14 @@ def _end_distance(kind, line_pack, arc_pack, L, R, me, lame, tqe, rune, key_seg,
         ue = 0.0
     elif ue > 1.0:
         ue = 1.0
-    de = point_distance(kind, line_pack, arc_pack, L, R, me - 1, me, lame, seg_ids[pose], ue,
+    de = replay_distance(kind, line_pack, arc_pack, L, R, me - 1, me, lame, seg_ids[pose], ue,
                         True)
     if de > near_tol:
         pe = max(pose - 1, loe)
-        de = min(de, point_distance(kind, line_pack, arc_pack, L, R, me - 1, me, lame,
+        de = min(de, replay_distance(kind, line_pack, arc_pack, L, R, me - 1, me, lame,
                                     seg_ids[pe], 1.0, True))
         pe = min(pose + 1, hie)
-        de = min(de, point_distance(kind, line_pack, arc_pack, L, R, me - 1, me, lame,
+        de = min(de, replay_distance(kind, line_pack, arc_pack, L, R, me - 1, me, lame,
                                     seg_ids[pe], 0.0, True))
     return de, rawe
 
@@ -530,19 +586,21 @@ def replay_screen(kind, line_pack, arc_pack, L, R, mv, tb, te, mv_run, key_seg, 
                   nd, redo):
     """The replay's first pass over the blocks ``mv[i]`` (see :func:`replay_blocks`).
 
-    Per block, from its ends' tool points (direct kinematics; ``ell`` their distance,
-    mm): the dense count ``nd[i] = 2 ceil(ell / two_dense) + 1`` (at least 3; 3 where
-    an end has no pose), :func:`block_points`' figure, and the screening count
-    ``ns = min(nd, max(3, 2 ceil(ell / two_screen) + 1))``.  The block is measured at
-    ``ns`` points (:func:`_block_scan`) and at its end (and at its start, unless that
-    is the end of the block before, ``mv[i] - 1 == mv[i - 1]``, measured there): the
-    largest of these distances into ``dev[i]`` (mm).  When ``ns < nd`` the block's
-    largest distance anywhere is estimated as the larger of its ends' and
-    ``max over the ns points + max |second difference| / 8`` (exact for a distance
-    quadratic in the parameter: an interior maximum lies within half a step of a
-    point), into ``est[i]`` (``dev[i]`` when ``ns = nd``); ``redo[i]`` is True when
-    ``ns < nd`` and that estimate is not within ``tol`` (mm): the caller measures
-    those blocks again at their ``nd`` points.  Returns the number of points measured.
+    Every block is measured at its end, and at its start unless that is the end of
+    the block before (``mv[i] - 1 == mv[i - 1]``, measured there).  From its ends' tool
+    points (direct kinematics; ``ell`` their distance, mm) the dense count
+    ``nd[i] = 2 ceil(ell / two_dense) + 1`` (at least 3; 3 where an end has no pose),
+    :func:`block_points`' figure, and the screening grid of ``2 k`` equal steps,
+    ``k = max(1, ceil(ell / two_screen))``.  When its ``2 k - 1`` interior points are
+    fewer than ``nd`` the block is measured there, and its largest distance anywhere is
+    estimated as the largest distance of the grid (its ends included) plus an eighth of
+    the largest second difference ``|d[j - 1] - 2 d[j] + d[j + 1]|`` along it (exact for
+    a distance quadratic in the parameter: the maximum lies within half a step of a
+    grid point), into ``est[i]``; ``redo[i]`` is True when that estimate is not within
+    ``tol`` (mm): the caller measures those blocks again at their ``nd`` midpoints.
+    Otherwise the block is measured at its ``nd`` midpoints (``est[i] = dev[i]``).
+    ``dev[i]``: the largest distance measured (mm).  Returns the number of points
+    measured.
     """
     total = 0
     prev = -2
@@ -564,10 +622,10 @@ def replay_screen(kind, line_pack, arc_pack, L, R, mv, tb, te, mv_run, key_seg, 
         fine = math.ceil(ell / two_dense)
         count = 2 * np.int64(fine) + 1 if oka and okb and math.isfinite(fine) else 3
         count = max(count, 3)
-        coarse = math.ceil(ell / two_screen)
-        ns = 2 * np.int64(coarse) + 1 if oka and okb and math.isfinite(coarse) else 3
-        ns = min(count, max(ns, 3))
         nd[i] = count
+        coarse = math.ceil(ell / two_screen)
+        k = np.int64(coarse) if oka and okb and math.isfinite(coarse) else 1
+        k = max(k, 1)
         if joined:
             d_start = last_end
         else:
@@ -575,18 +633,34 @@ def replay_screen(kind, line_pack, arc_pack, L, R, mv, tb, te, mv_run, key_seg, 
                                         mv_run[i], key_seg, big, run_lo, run_hi, R0, width,
                                         seg_ids, near_tol, at)
             total += 1
-        worst, d2, at = _block_scan(kind, line_pack, arc_pack, L, R, m, ns, tb[i], te[i],
-                                    mv_run[i], key_seg, big, run_lo, run_hi, R0, width, seg_ids,
-                                    near_tol, at)
+        screened = 2 * k - 1 < count
+        if screened:
+            res = _block_scan(kind, line_pack, arc_pack, L, R, m, 2 * k, 1.0, 2 * k - 1, tb[i],
+                              te[i], mv_run[i], key_seg, big, run_lo, run_hi, R0, width,
+                              seg_ids, near_tol, at, d_start, True)
+            total += 2 * k - 1
+        else:
+            res = _block_scan(kind, line_pack, arc_pack, L, R, m, count, 0.5, count, tb[i],
+                              te[i], mv_run[i], key_seg, big, run_lo, run_hi, R0, width,
+                              seg_ids, near_tol, at, 0.0, False)
+            total += count
+        worst, d2, at, dm2, dm1, cnt = res
         d_end, at = _end_distance(kind, line_pack, arc_pack, L, R, m, 1.0, te[i], mv_run[i],
                                   key_seg, big, run_lo, run_hi, R0, width, seg_ids, near_tol, at)
-        total += ns + 1
+        total += 1
         last_end = d_end
-        ends = _fmax(d_start, d_end)
-        dev[i] = _fmax(worst, ends)
-        e = _fmax(worst + 0.125 * d2, ends) if ns < count else dev[i]
-        est[i] = e
-        redo[i] = ns < count and not (e <= tol)
+        worst = _fmax(worst, _fmax(d_start, d_end))
+        dev[i] = worst
+        if screened:
+            c = abs(dm2 - 2.0 * dm1 + d_end)  # (the grid's last second difference)
+            if not c <= d2:
+                d2 = c if math.isfinite(c) else math.inf
+            e = worst + 0.125 * d2
+            est[i] = e
+            redo[i] = not (e <= tol)
+        else:
+            est[i] = worst
+            redo[i] = False
     return total
 
 
