@@ -14,11 +14,11 @@ Local pool
     inherited from the parent), BLAS/OpenMP and numba thread pools pinned to
     one thread per worker (the environment variables of :data:`THREAD_VARS`,
     inherited by the spawned process before it imports numpy or numba, and
-    :func:`orthopost._jit.set_threads` ``(1)``).  Each worker runs
-    :data:`WARM_UP_PROGRAM` at start-up, and ends with ``os._exit`` once the
-    parent has no more files (no teardown to wait for).  With a worker on every
-    core a file runs without the streamed run's compute-ahead thread
-    (``Options.prefetch = 0``: there is no spare core for it).  The parent hands
+    :func:`orthopost._jit.set_threads` ``(1)``), and each file runs on the
+    worker's one thread (``Options.prefetch = 0``: no stage threads; the batch's
+    parallelism is its workers).  Each worker runs :data:`WARM_UP_PROGRAM` at
+    start-up, and ends with ``os._exit`` once the parent has no more files (no
+    teardown to wait for).  The parent hands
     out one file at a time, largest first (:func:`longest_first`), and watches the
     clock: a worker that overruns ``timeout`` (counted from when it starts the
     file, so a fresh worker's start-up is not the file's) is terminated and replaced, and
@@ -35,11 +35,9 @@ Dask
     (a worker that joins later warms up on its first file).  A time-out there
     reports the file and cancels its task; a task's worker thread cannot be
     interrupted mid-file, so prefer the local pool when time-outs matter.
-    Every task pins numba's threads to one (``set_threads(1)``), but numba
-    counts per thread: a thread the task starts (the streamed run's prefetch
-    thread, whose kernels size their own thread use by numba's count) starts
-    at the worker's ``NUMBA_NUM_THREADS``, and the BLAS pools of a running
-    cluster are its own: start its workers with the variables of
+    Every task runs its file on the task's own thread (``Options.prefetch = 0``)
+    and pins numba's threads to one (``set_threads(1)``); the BLAS pools of a
+    running cluster are its own: start its workers with the variables of
     :data:`THREAD_VARS` set to 1.
 """
 
@@ -341,24 +339,16 @@ def _slot_outcome(s: _Slot, ready, now: float, bo: BatchOptions):
     return None, False
 
 
-def _cores() -> int:
-    """CPUs this process may run on."""
-    try:
-        return len(os.sched_getaffinity(0))
-    except (AttributeError, OSError):
-        return os.cpu_count() or 1
-
-
-def _one_thread_per_file(bo: BatchOptions, workers: int) -> BatchOptions:
-    """``bo`` with the streamed run's compute-ahead thread off (``Options.prefetch = 0``)
-    when the workers take every core: the thread overlaps a file's reading and sampling
-    with its checks on a spare core, and without one it only adds its hand-overs (10-15 %
-    more CPU per file measured, 16 files of 50 k lines on 2 workers).  Fewer workers than
-    cores keep it.  The reports are the same either way."""
+def _one_thread_per_file(bo: BatchOptions) -> BatchOptions:
+    """``bo`` with the streamed run's stage threads off (``Options.prefetch = 0``): a
+    batch gets its parallelism from its workers, one thread each.  The threads overlap a
+    file's stages on spare cores; in a batch on every core there are none, and the
+    hand-overs cost 10-15 % more CPU per file (measured, 16 files of 50 k lines on 2
+    workers).  The reports are the same either way."""
     from .pipeline import Options
 
     options = bo.options or Options()
-    if workers < _cores() or options.prefetch <= 0:
+    if options.prefetch <= 0:
         return bo
     return dataclasses.replace(bo, options=dataclasses.replace(options, prefetch=0))
 
@@ -366,7 +356,6 @@ def _one_thread_per_file(bo: BatchOptions, workers: int) -> BatchOptions:
 def _run_local(files, bo: BatchOptions, progress):
     ctx = mp.get_context("spawn")
     n = max(1, min(bo.jobs or os.cpu_count() or 1, len(files)))
-    bo = _one_thread_per_file(bo, n)
     saved = {v: os.environ.get(v) for v in THREAD_VARS}
     os.environ.update({v: "1" for v in THREAD_VARS})  # inherited by the spawned workers
     try:
@@ -493,6 +482,7 @@ def run_batch(files: list[str], bo: BatchOptions, progress=lambda report: None) 
     """
     if not files:
         return []
+    bo = _one_thread_per_file(bo)
     if bo.scheduler:
         return _run_dask(files, bo, progress)
     return _run_local(files, bo, progress)

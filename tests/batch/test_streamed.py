@@ -4,6 +4,7 @@ size rather than the file's length, and one thread per worker (BLAS, OpenMP, num
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import shutil
@@ -254,26 +255,20 @@ def test_files_are_handed_out_largest_first(tmp_path):
     assert [os.path.basename(r["file"]) for r in ran] == expected
 
 
-def test_workers_on_every_core_compute_without_the_prefetch_thread(tmp_path):
-    """With a worker per core a file runs without the streamed run's compute-ahead thread
-    (Options.prefetch 0: no spare core for it); fewer workers than cores keep the
-    options' prefetch; results are unaffected (test_streamed_batch_equals_the_whole_file_run)."""
-    from orthopost.batch import _cores, _one_thread_per_file
+def test_each_file_runs_on_its_workers_one_thread(tmp_path):
+    """A batch's files run without the streamed run's stage threads (Options.prefetch 0,
+    whatever the options ask; nothing else changed): its parallelism is its workers, one
+    thread each (results are unaffected: test_streamed_batch_equals_the_whole_file_run)."""
+    from orthopost.batch import _one_thread_per_file
     from tests.batch.faults import order_probe
 
-    cores = _cores()
-    for workers in range(1, cores + 2):
-        for opts, default in ((None, 1), (Options(prefetch=2), 2), (Options(prefetch=0), 0)):
-            got = _one_thread_per_file(BatchOptions(options=opts), workers).options
-            assert (got or Options()).prefetch == (0 if workers >= cores else default)
-            if got is not None:
-                assert got == Options(prefetch=got.prefetch)  # nothing else changed
-    files = [str(tmp_path / f"f{i}.ngc") for i in range(cores)]  # the probe does not read them
-    reports = run_batch(files, BatchOptions(jobs=cores, runner=order_probe))
-    assert {r["prefetch"] for r in reports} == {0}
-    if cores > 1:
-        reports = run_batch(files, BatchOptions(jobs=1, runner=order_probe))
-        assert {r["prefetch"] for r in reports} == {1}
+    for opts in (None, Options(prefetch=2, max_step=0.3), Options(prefetch=0)):
+        got = _one_thread_per_file(BatchOptions(options=opts, jobs=3)).options
+        assert got.prefetch == 0 and got == dataclasses.replace(opts or Options(), prefetch=0)
+    files = [str(tmp_path / f"f{i}.ngc") for i in range(3)]  # the probe does not read them
+    for jobs in (1, 2):
+        reports = run_batch(files, BatchOptions(jobs=jobs, runner=order_probe))
+        assert [r["prefetch"] for r in reports] == [0, 0, 0]
 
 
 def test_a_worker_leaves_without_teardown_but_flushed(tmp_path, capfd):
