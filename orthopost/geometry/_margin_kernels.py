@@ -12,6 +12,7 @@ tests/geometry/_margin_reference.py):
 - :func:`field_columns`: the (n, 9) ``constraint_margins`` table;
 - :func:`margin_combine`: ``boundary_margin``'s first-order distance per sample from its
   seven points' fields, without the (7, n, 9) temporaries;
+- :func:`conditioned_inside`: the ray casting's inside test;
 - :func:`prune_keep`: the samples ``_pruned_margins`` measures first (one every
   ``PRUNE_STEP`` mm of path).
 
@@ -137,6 +138,24 @@ def margin_combine(F, R, ok, c, L, step, out, W):
             out[k] = 0.0
         else:
             out[k] = m_out
+
+
+@kernel
+def conditioned_inside(F, R, ok, L, out):
+    """``out[k]``: point k's conditioned field ``_combine(constraint_margins)[1]`` is > 0
+    (the reach columns' fmin, then with the conditioning columns where it is >= 0)."""
+    for k in range(F.shape[1]):
+        reach = np.nan
+        for j in range(6):
+            reach = _fmin(reach, F[j, k])
+        if not reach >= 0.0:
+            out[k] = reach > 0.0
+            continue
+        cond = np.nan
+        if ok[k]:
+            for j in range(3):
+                cond = _fmin(cond, _log_margin(R[j, k], L))
+        out[k] = _fmin(reach, cond) > 0.0
 
 
 @kernel

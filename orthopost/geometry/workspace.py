@@ -160,7 +160,9 @@ _LOCAL = threading.local()
 def _scratch(name: str, shape, dtype=np.float64) -> np.ndarray:
     """The calling thread's work buffer ``name`` of at least ``shape``, reused call after
     call (fresh pages cost more than the margin's arithmetic on this kind of VM)."""
-    size = int(np.prod(shape))
+    size = 1
+    for d in shape:
+        size *= int(d)
     buf = getattr(_LOCAL, name, None)
     if buf is None or buf.size < size or buf.dtype != dtype:
         buf = np.empty(size, dtype=dtype)
@@ -395,22 +397,38 @@ def refine_margin(points_k, machine, psi_bounds=None, kappa_max=None, *, estimat
     dirs = _sphere_directions(directions)
     est = boundary_margin(p, machine, psi_bounds, kappa_max) if estimate is None else np.asarray(estimate)
     out = np.zeros(len(p))
-    for k in range(len(p)):  # one iteration per candidate point, each fully vectorized over its rays
-        if not est[k] > 0:
-            continue
-        hi = np.full(len(dirs), 2.0 * est[k] + 10.0)
-        lo = np.zeros(len(dirs))
-        for _ in range(4):  # make sure every ray's upper end is outside
-            inside = _combine(constraint_margins(p[k] + hi[:, None] * dirs, machine, psi_bounds, kappa_max)[0])[1] > 0
-            if not inside.any():
-                break
-            hi = np.where(inside, 2.0 * hi, hi)
-        for _ in range(steps):
-            mid = 0.5 * (lo + hi)
-            inside = _combine(constraint_margins(p[k] + mid[:, None] * dirs, machine, psi_bounds, kappa_max)[0])[1] > 0
-            lo, hi = np.where(inside, mid, lo), np.where(inside, hi, mid)
-        out[k] = float(hi.min())
+    todo = np.flatnonzero(est > 0)
+    if not todo.size:
+        return out
+    # every candidate's rays at once (each ray's bisection is its own: the same radii as
+    # one candidate at a time)
+    terms = _FieldTerms(machine, psi_bounds, kappa_max)
+    q = p[todo]
+    hi = np.repeat((2.0 * est[todo] + 10.0)[:, None], len(dirs), axis=1)  # (c, rays) mm
+    lo = np.zeros(hi.shape)
+    for _ in range(4):  # make sure every ray's upper end is outside
+        inside = _inside(q, hi, dirs, terms)
+        if not inside.any():
+            break
+        hi = np.where(inside, 2.0 * hi, hi)
+    for _ in range(steps):
+        mid = 0.5 * (lo + hi)
+        inside = _inside(q, mid, dirs, terms)
+        lo, hi = np.where(inside, mid, lo), np.where(inside, hi, mid)
+    out[todo] = hi.min(axis=1)
     return out
+
+
+def _inside(q, radius, dirs, terms) -> np.ndarray:
+    """(c, r) bool: ``q[c] + radius[c, r] dirs[r]`` lies inside the conditioned workspace
+    (its field, ``_combine(constraint_margins(...))[1]``, is > 0)."""
+    from ._margin_kernels import conditioned_inside
+
+    pts = (q[:, None, :] + radius[:, :, None] * dirs[None, :, :]).reshape(-1, 3)
+    F, R, ok = _fields(pts, terms)
+    out = np.empty(len(pts), dtype=bool)
+    conditioned_inside(F, R, ok, terms.L, out)
+    return out.reshape(radius.shape)
 
 
 @dataclass(frozen=True)

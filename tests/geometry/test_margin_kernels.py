@@ -111,3 +111,17 @@ def test_program_margin_outside_and_grazing(machine):
         assert _same(got.margins, want.margins)
     assert not result.joints.reachable.all() and want.value < 0
     del Source
+
+
+def test_refined_margin_is_the_numpy_one(machine):
+    """The ray casting, every candidate's rays at once: the same radii as the numpy
+    formulation's one point at a time (points inside, on the diagonal, outside)."""
+    rng = np.random.default_rng(8)
+    lo, hi = machine.prescribed_box
+    p = np.concatenate((rng.uniform(lo, hi, (5, 3)), [[0.0, 0.0, 0.0], [50.0, 50.0, 50.0],
+                                                      [180.0, 180.0, 180.0]]))
+    est = ref.boundary_margin(p, machine)
+    assert (est <= 0).any() and (est > 0).sum() >= 6
+    assert _same(ws.refine_margin(p, machine, estimate=est), ref.refine_margin(p, machine, estimate=est))
+    assert _same(ws.refine_margin(p[:3], machine, directions=50, steps=8),
+                 ref.refine_margin(p[:3], machine, directions=50, steps=8))
