@@ -176,11 +176,10 @@ def densify(tp: Toolpath, max_step: float = tolerances.MAX_STEP,
     if int(chunk) < 1:
         raise ValueError(f"chunk must be >= 1, got {chunk}")
     m = len(tp)
-    length, count, tab, t_in, t_out = _segment_terms(tp, max_step, chord_tolerance)
+    length, count, tab, t_in, t_out, seg_first = _segment_terms(tp, max_step, chord_tolerance)
     n_move = int(count.sum())
     first_moving = int(np.argmax(count > 0)) if n_move else 0
     n = n_move + 1 if m else 0  # no segment at all: no sample (sample 0 needs a segment)
-    seg_first = np.empty(m, dtype=np.int64)
     if m:
         seg_first[0] = 1
         np.cumsum(count[:-1], out=seg_first[1:])
@@ -215,8 +214,10 @@ def densify(tp: Toolpath, max_step: float = tolerances.MAX_STEP,
                        tangent_in=t_in, tangent_out=t_out)
 
 
-#: densify's output storage, reused once a window's PathSamples are gone (orthopost._buffers)
+#: densify's output storage, reused once a window's PathSamples are gone (orthopost._buffers):
+#: the samples' arrays, and the segments' (with the per-segment table while densify runs)
 _OUTPUTS = Recycler()
+_SEGMENTS = Recycler()
 
 
 def _storage(n: int):
@@ -232,6 +233,7 @@ def _storage(n: int):
 
 def _segment_terms(tp, max_step, chord_tol):
     """Per segment: length (m,) mm (``Toolpath.length``'s values), count (m,) int64,
+    room for seg_first (m,) int64 (returned last, filled by the caller),
     the (18, m) table of the sample kernel but its rows ``_BASE`` and ``_COUNT`` (a line
     is written as an arc without turn: centre = start, v0 = w0 = 0, hn = end - start,
     sweep = grow = 0, for which the arc formula reduces to ``start + u (end - start)``
@@ -245,10 +247,14 @@ def _segment_terms(tp, max_step, chord_tol):
     m = len(tp)
     kind = np.asarray(tp.kind)
     is_arc = np.ascontiguousarray(kind == SegmentKind.ARC)
-    length = np.empty(m)
-    count = np.empty(m, dtype=np.int64)
-    tab = np.empty((_ARC_ROWS, m))
-    t_in, t_out = np.empty((m, 3)), np.empty((m, 3))
+    # one buffer of the segments' pool: length, the table, t_in, t_out, count, seg_first
+    buf = _SEGMENTS.take(8 * m * (_ARC_ROWS + 9))
+    length = buf[:m]
+    tab = buf[m:(_ARC_ROWS + 1) * m].reshape(_ARC_ROWS, m)
+    at = (_ARC_ROWS + 1) * m
+    t_in, t_out = buf[at:at + 3 * m].reshape(m, 3), buf[at + 3 * m:at + 6 * m].reshape(m, 3)
+    count = buf[at + 6 * m:at + 7 * m].view(np.int64)
+    seg_first = buf[at + 7 * m:at + 8 * m].view(np.int64)
     line_terms(is_arc, np.ascontiguousarray(kind == SegmentKind.DWELL), tp.start, tp.end,
                float(max_step), float(tolerances.ZERO_LENGTH), length, count, tab, t_in, t_out)
     a = np.flatnonzero(is_arc)
@@ -290,7 +296,7 @@ def _segment_terms(tp, max_step, chord_tol):
                                      np.full(mv.size, u0), grow[mv])
                 out[a[mv]] = dp / safe[mv, None]
         del chord
-    return length, count, tab, t_in, t_out
+    return length, count, tab, t_in, t_out, seg_first
 
 
 def _sample(tp, tab, seg, p, tangent, curvature, s, u, chunk):
