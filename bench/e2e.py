@@ -11,17 +11,28 @@ of --repeat runs:
             runs of the same commands on a short program first, so compile time is excluded
             from them.  (numba recompiles a kernel whose source file changed: editing the
             code during a run shows up as compile time in the figures.)
-  post      a generated --lines (1 M) line HSM program (~12.5 M samples at --max-step 0.1 mm):
+  post      a generated --lines (1 M) line HSM program (~12.3 M samples at --max-step 0.1 mm):
             `orthopost post` with its checks (every check `post` runs: no fixtures, so no
             collision check), the joint-space program, the MCAP trace at the CLI's default
             trace rate and the JSON report.  Targets: <= 10 s wall, <= 1.5 GB peak RSS.
+            Beside each post run (unless --no-split): the same post without --trace, the
+            `check --no-margin` of the program and a check of a 20-line program, for the
+            CPU split: start-up, the chain every output shares (check less start-up), the
+            joint-space program and report (post without trace less check), the trace
+            (post less post without trace), in CPU-s, shares and us per sample.
             With --big also the 10x program (--big-repeat runs) and the ratios to the 1 M
             run (targets: time <= 11x, peak RSS within 20 %).
   batch     `orthopost batch` of 16 files of --batch-lines lines on 1 and on 2 workers (runs
-            alternating), and the speed-up (target >= 1.7x on this 2-core machine), beside
-            the machine's parallel capacity measured before each pair (two busy Python loops
-            at once against one: 2.0 on an idle 2-core machine, less when other work holds
-            a core), the most 2 workers could gain at that moment.
+            alternating), the speed-up of each pair (target >= 1.7x on this 2-core machine)
+            beside the machine's parallel capacity in that pair (two busy Python loops at
+            once against one, measured before and after each pair: 2.0 on an idle 2-core
+            machine, less when other work holds a core; the most 2 workers could gain then),
+            and their ratio (how much of the available parallelism the batch used).  With
+            --batch-baseline REV the batch of orthopost/batch.py at REV too, alternating.
+            Then (unless --no-breakdown) one probe run on 1 and on 2 workers
+            (bench/_batch_probe.py): per worker its start-up (wall, CPU), its files' wall and
+            CPU time, the gaps between files, its idle time at the end, and the parent's
+            CPU and its wait between the last file and the end.
   memory    bounded memory: peak RSS and CPU time of `orthopost check` (streamed), of a
             streamed `post` (orthopost.post(stream=True), every output) and of the whole-file
             check on programs of --mem-lines and 4x as many lines, and the ratios 4x / 1x
@@ -32,12 +43,18 @@ wait4 ru_maxrss of a child can include its parent's RSS at the fork); a batch's 
 largest ru_maxrss of its process tree (the workers included).
 
 The HSM programs come from bench/gen_hsm.py (written in pieces by gen_hsm.write, in a
-child process: a 10 M-line program never sits in memory); they wander slightly outside the
-prescribed workspace (stroke / conditioning errors on a few lines), so the program is posted
-with --force: every stage still runs in full.
+child process: a 10 M-line program never sits in memory; cached in --cache under a hash of
+the generator, so a changed generator writes them anew).  They stay inside the default
+machine's error-free workspace (every check passes: exit 0); the post still runs with
+--force, so that a change that makes a check fail cannot cut a figure short.
+
+Every timed run has numba's cache and Python's bytecode cache in --cache, warmed first
+(the sandbox's PYTHONDONTWRITEBYTECODE=1 is dropped for them: an installed orthopost has
+its .pyc files).
 
 Usage:  python bench/e2e.py [--sections compile,post,batch] [--lines 1000000] [--big]
-                            [--repeat 3] [--batch-lines 50000] [--memory-only]
+                            [--repeat 3] [--batch-lines 50000] [--batch-baseline REV]
+                            [--no-split] [--no-breakdown] [--memory-only]
 """
 
 from __future__ import annotations
@@ -58,18 +75,21 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 
 #: runs ``python -m orthopost ARGS...`` and writes its VmHWM (kB) to the file named by the
-#: first argument as it exits (SystemExit included)
+#: first argument as it exits: an atexit hook, since the console entry ends with os._exit
+#: after running them (orthopost/_entry.py)
 _CLI = """
-import runpy, sys
+import atexit, runpy, sys
 hwm_path = sys.argv.pop(1)
 sys.argv[0] = "orthopost"
-try:
-    runpy.run_module("orthopost", run_name="__main__", alter_sys=True)
-finally:
+
+def hwm():
     with open("/proc/self/status") as f:
-        hwm = next(int(l.split()[1]) for l in f if l.startswith("VmHWM:"))
+        kb = next(int(l.split()[1]) for l in f if l.startswith("VmHWM:"))
     with open(hwm_path, "w") as f:
-        f.write(str(hwm))
+        f.write(str(kb))
+
+atexit.register(hwm)
+runpy.run_module("orthopost", run_name="__main__", alter_sys=True)
 """
 
 _API = """
@@ -128,9 +148,17 @@ def show(r: Run) -> str:
             f"load {r.load:.1f}, exit {r.code}")
 
 
+def generator_key() -> str:
+    """A short hash of bench/gen_hsm.py: cached programs of another version are not reused."""
+    import hashlib
+
+    return hashlib.sha256((HERE / "gen_hsm.py").read_bytes()).hexdigest()[:8]
+
+
 def program(folder: Path, lines: int, seed: int = 0) -> Path:
-    """A gen_hsm program of ``lines`` lines (cached), written by a child process in pieces."""
-    path = folder / f"hsm-{lines}-{seed}.ngc"
+    """A gen_hsm program of ``lines`` lines (cached per version of the generator), written
+    by a child process in pieces."""
+    path = folder / f"hsm-{lines}-{seed}-{generator_key()}.ngc"
     if not path.exists():
         tmp = path.with_suffix(".tmp")
         subprocess.run([sys.executable, str(HERE / "gen_hsm.py"), str(lines), str(tmp),
@@ -149,14 +177,21 @@ def cli(out: Path, *args: str) -> list[str]:
     return [sys.executable, "-c", _CLI, str(out / "hwm"), *args]
 
 
-def post_args(src: Path, out: Path, max_step: float) -> list[str]:
-    return ["post", str(src), "-o", str(out / "joints.ngc"), "--trace", str(out / "trace.mcap"),
+def post_args(src: Path, out: Path, max_step: float, trace: bool = True) -> list[str]:
+    return ["post", str(src), "-o", str(out / "joints.ngc"),
+            *(["--trace", str(out / "trace.mcap")] if trace else []),
             "--json", str(out / "report.json"), "--max-step", str(max_step), "--force", "-q"]
 
 
 def environment(numba_cache: Path) -> dict:
+    """The timed runs' environment: numba's cache and Python's bytecode cache in the
+    benchmark's folder (warmed by untimed runs), as an installed orthopost has them
+    (``PYTHONDONTWRITEBYTECODE`` is dropped: with it and no .pyc every process compiles
+    orthopost's ~60 modules again, ~0.1 CPU-s)."""
     env = dict(os.environ)
     env["NUMBA_CACHE_DIR"] = str(numba_cache)
+    env["PYTHONPYCACHEPREFIX"] = str(numba_cache.parent / "pycache")
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
     return env
 
 
@@ -198,12 +233,45 @@ def post(a, out: Path, env: dict) -> None:
     rate = default_trace_rate()
     src = program(a.cache, a.lines)
     cmd = cli(out, *post_args(src, out, a.max_step))
-    one = median([timed(cmd, env=env, hwm=out / "hwm") for _ in range(a.repeat)])
-    samples = samples_of(out / "report.json")
+    # the CPU split: the same program without the trace, its check alone (the chain every
+    # output shares) and the start-up (a check of a 20-line program), run beside each post
+    parts = {"post": cmd,
+             "no trace": cli(out, *post_args(src, out, a.max_step, trace=False)),
+             "check": cli(out, "check", str(src), "--max-step", str(a.max_step), "--no-margin", "-q"),
+             "start-up": cli(out, "check", str(ROOT / "samples" / "programs" / "pocket.ngc"),
+                             "--no-margin", "-q")}
+    if not a.split:
+        parts = {"post": cmd}
+    warm([c for name, c in parts.items() if name == "start-up"], env)
+    runs: dict = {name: [] for name in parts}
+    samples = -1
+    for _ in range(a.repeat):
+        for name, c in parts.items():
+            runs[name].append(timed(c, env=env, hwm=out / "hwm"))
+            if name == "post":
+                samples = samples_of(out / "report.json")
+    one = median(runs["post"])
     print(f"post {a.lines:,} lines ({samples:,} samples at {a.max_step} mm; every output, "
           f"trace at the default {rate:g} Hz), median of {a.repeat}: {show(one)}")
     print(f"  targets <= 10 s wall: {'met' if one.wall <= 10 else 'NOT met'}; "
-          f"<= 1536 MB: {'met' if one.rss <= 1536 else 'NOT met'}")
+          f"<= 1536 MB: {'met' if one.rss <= 1536 else 'unknown' if one.rss != one.rss else 'NOT met'}")
+    if a.split:
+        m = {name: median(r) for name, r in runs.items()}
+        for name in ("no trace", "check", "start-up"):
+            print(f"  {name:>8}: {show(m[name])}")
+        shares = (("start-up (imports, numba's cache loads of the check's kernels: a 20-line "
+                   "check)", m["start-up"].cpu),
+                  ("chain (read, densify, kinematics, checks, time law: check --no-margin "
+                   "less start-up)", m["check"].cpu - m["start-up"].cpu),
+                  ("joint-space program and JSON report (post without --trace less check)",
+                   m["no trace"].cpu - m["check"].cpu),
+                  ("MCAP trace (post less post without --trace; its kernels' cache loads too)",
+                   m["post"].cpu - m["no trace"].cpu))
+        print(f"  CPU split of the post's {m['post'].cpu:.2f} CPU-s (differences of the medians; "
+              f"per sample over {samples:,} samples):")
+        for k, (what, cpu) in enumerate(shares):
+            per = f", {cpu / samples * 1e6:.2f} us/sample" if samples > 0 and k else ""
+            print(f"    {cpu:6.2f} s ({cpu / m['post'].cpu:4.0%}){per}  {what}")
     if a.big:
         big = program(a.cache, 10 * a.lines)
         cmd = cli(out, *post_args(big, out, a.max_step))
@@ -240,26 +308,112 @@ def capacity() -> float:
     return 2.0 * one / two
 
 
+def batch_baseline(rev: str, env: dict) -> tuple[dict, str]:
+    """``(env, module)``: orthopost/batch.py as it was at ``rev``, as a module of its own
+    (relative imports pointed at today's package) on the PYTHONPATH of ``env``; the CLI run
+    by :data:`_CLI_BATCH` with ``E2E_BATCH_MODULE=module`` uses it for ``orthopost.batch``."""
+    import re
+
+    if os.path.isfile(rev):  # a copy of the file (a checkout without git)
+        src = Path(rev).read_text()
+    else:
+        src = subprocess.run(["git", "-C", str(ROOT), "show", f"{rev}:orthopost/batch.py"],
+                             capture_output=True, text=True, check=True).stdout
+    src = re.sub(r"^(\s*)from \. import ", r"\1from orthopost import ", src, flags=re.M)
+    src = re.sub(r"^(\s*)from \.(\w)", r"\1from orthopost.\2", src, flags=re.M)
+    name = "batch_baseline_" + re.sub(r"\W", "_", Path(rev).stem if os.path.isfile(rev) else rev)
+    folder = Path(tempfile.gettempdir()) / f"orthopost-e2e-{os.getuid()}"
+    folder.mkdir(exist_ok=True)
+    target = folder / f"{name}.py"
+    if not target.exists() or target.read_text() != src:
+        target.write_text(src)
+    env = dict(env)
+    env["PYTHONPATH"] = os.pathsep.join(p for p in (str(folder), env.get("PYTHONPATH")) if p)
+    env["E2E_BATCH_MODULE"] = name
+    return env, name
+
+
+#: ``python -m orthopost ARGS`` with ``orthopost.batch`` replaced by the module named in
+#: E2E_BATCH_MODULE (the baseline of --batch-baseline); the CLI imports it lazily
+_CLI_BATCH = """
+import importlib, os, runpy, sys
+sys.modules["orthopost.batch"] = importlib.import_module(os.environ["E2E_BATCH_MODULE"])
+sys.argv[0] = "orthopost"
+runpy.run_module("orthopost", run_name="__main__", alter_sys=True)
+"""
+
+
+def breakdown(files: list[Path], jobs: int, env: dict) -> dict:
+    """One batch through bench/_batch_probe.py: per worker its start-up, the files' wall
+    and CPU time, the gaps between files; the parent's CPU and its wait for the end."""
+    env = dict(env)
+    env["PYTHONPATH"] = os.pathsep.join(p for p in (str(HERE), env.get("PYTHONPATH")) if p)
+    got = subprocess.run([sys.executable, str(HERE / "_batch_probe.py"), str(jobs), *map(str, files)],
+                         env=env, capture_output=True, text=True)
+    try:
+        return json.loads(got.stdout.strip().splitlines()[-1])
+    except (ValueError, IndexError):
+        return {"error": (got.stderr or got.stdout)[-500:]}
+
+
+def show_breakdown(b: dict) -> None:
+    if "error" in b:
+        print(f"    breakdown failed: {b['error']}")
+        return
+    ws = b["workers"]
+    end = max(w["last"] for w in ws)
+    print(f"    {b['jobs']} worker(s) (probe run, times from the parent's start): parent "
+          f"{b['parent_cpu']:.2f} s CPU, hands out from {b['called']:.2f} s, last file ends "
+          f"{end:.2f} s, returns {b['returned']:.2f} s ({b['returned'] - end:.2f} s after)")
+    for i, w in enumerate(ws):
+        print(f"      worker {i}: born {w['born']:.2f} s, first file {w['first']:.2f} s "
+              f"(start-up {w['first'] - w['born']:.2f} s wall, {w['startup_cpu']:.2f} s CPU); "
+              f"{w['files']} files {w['busy']:.2f} s wall, {w['cpu']:.2f} s CPU "
+              f"({w['cpu'] / max(w['busy'], 1e-9):.2f} cores), gaps {w['gaps']:.3f} s, "
+              f"idle after its last file {end - w['last']:.2f} s")
+
+
 def batch(a, out: Path, env: dict) -> None:
     files = [program(a.cache, a.batch_lines, seed) for seed in range(16)]
-    cmd = [sys.executable, "-m", "orthopost", "batch", *map(str, files), "-q"]
-    warm([[sys.executable, "-m", "orthopost", "batch", str(small(a)), "-q", "-j", "1"]], env)
-    runs = {"1": [], "2": []}
-    cpus = []
+    args = ["batch", *map(str, files), "-q"]
+    cmd = [sys.executable, "-m", "orthopost", *args]
+    variants = {"": (cmd, env)}
+    if a.batch_baseline:
+        benv, _ = batch_baseline(a.batch_baseline, env)
+        variants[a.batch_baseline] = ([sys.executable, "-c", _CLI_BATCH, *args], benv)
+    for c, e in variants.values():
+        warm([c[:-len(args)] + ["batch", str(small(a)), "-q", "-j", "1"]], e)
+    runs: dict = {(v, j): [] for v in variants for j in ("1", "2")}
+    caps = [capacity()]
     for _ in range(a.repeat):  # alternating, so that a change of the machine's load hits both
-        cpus.append(capacity())
-        for jobs in ("1", "2"):
-            runs[jobs].append(timed(cmd + ["-j", jobs], env=env))
-    cpus.append(capacity())
-    one, two = median(runs["1"]), median(runs["2"])
-    print(f"batch 16 x {a.batch_lines:,} lines, median of {a.repeat}: 1 worker {show(one)}")
-    print(f"  2 workers {show(two)}")
-    print(f"  speed-up {one.wall / two.wall:.2f}x wall (target >= 1.7x) on {os.cpu_count()} "
-          f"cores; CPU 2 / 1 workers {two.cpu / one.cpu:.2f}x")
-    print(f"  the machine's parallel capacity in the same run (two busy loops against one, "
-          f"before each pair and at the end): {', '.join(f'{c:.2f}' for c in cpus)}x, median "
-          f"{statistics.median(cpus):.2f}x (2.00x idle; a rough bound on what 2 workers can gain "
-          f"at that moment: the load changes by the second)")
+        for v, (c, e) in variants.items():
+            for jobs in ("1", "2"):
+                runs[v, jobs].append(timed(c + ["-j", jobs], env=e))
+        caps.append(capacity())
+    # each pair's capacity: the mean of the measurements just before and just after it
+    pair_caps = [(x + y) / 2 for x, y in zip(caps, caps[1:])]
+    for v in variants:
+        name = f" at {v}" if v else ""
+        one, two = median(runs[v, "1"]), median(runs[v, "2"])
+        speed = [r1.wall / r2.wall for r1, r2 in zip(runs[v, "1"], runs[v, "2"])]
+        used = [sp / c for sp, c in zip(speed, pair_caps)]
+        print(f"batch{name} 16 x {a.batch_lines:,} lines, median of {a.repeat}: 1 worker {show(one)}")
+        print(f"  2 workers {show(two)}")
+        print(f"  speed-up per pair {', '.join(f'{x:.2f}' for x in speed)}x, median "
+              f"{statistics.median(speed):.2f}x wall (target >= 1.7x: "
+              f"{'met' if statistics.median(speed) >= 1.7 else 'NOT met'}) on {os.cpu_count()} "
+              f"cores; ratio of medians {one.wall / two.wall:.2f}x; CPU 2 / 1 workers "
+              f"{two.cpu / one.cpu:.2f}x")
+        print(f"  capacity of the machine in the same pair (two busy loops at once against one, "
+              f"the mean of the measurements before and after the pair; 2.00x idle): "
+              f"{', '.join(f'{c:.2f}' for c in pair_caps)}x, median {statistics.median(pair_caps):.2f}x")
+        print(f"  parallelism used (speed-up / capacity, per pair): "
+              f"{', '.join(f'{u:.2f}' for u in used)}, median {statistics.median(used):.2f}")
+    if a.breakdown:
+        print("  where the time goes (one probe run each, bench/_batch_probe.py: the same files "
+              "and defaults, through orthopost.batch.run_batch):")
+        for jobs in (1, 2):
+            show_breakdown(breakdown(files, jobs, env))
 
 
 def memory(a, out: Path, env: dict) -> None:
@@ -300,10 +454,18 @@ def main() -> None:
                     help=f"comma-separated, of {','.join(SECTIONS)} (default: compile,post,batch)")
     ap.add_argument("--lines", type=int, default=1_000_000)
     ap.add_argument("--big", action="store_true", help="also post a program 10x longer")
+    ap.add_argument("--no-split", dest="split", action="store_false",
+                    help="leave out the post's CPU split (three more runs per repeat: post "
+                         "without --trace, check --no-margin, a 20-line check)")
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--big-repeat", type=int, default=1)
     ap.add_argument("--max-step", type=float, default=0.1)
     ap.add_argument("--batch-lines", type=int, default=50_000)
+    ap.add_argument("--batch-baseline", metavar="REV", default=None,
+                    help="also time the batch with orthopost/batch.py of this git revision, "
+                         "or of this file (runs alternating with today's)")
+    ap.add_argument("--no-breakdown", dest="breakdown", action="store_false",
+                    help="leave out the batch's per-worker breakdown (two probe runs)")
     ap.add_argument("--compile-lines", type=int, default=20_000)
     ap.add_argument("--cache", type=Path, default=Path(tempfile.gettempdir()) / "orthopost-bench",
                     help="folder of the generated programs and of the warmed numba cache")

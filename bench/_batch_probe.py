@@ -1,0 +1,86 @@
+"""The batch breakdown of bench/e2e.py: one file's run in a batch worker, timed from inside.
+
+:func:`timed` is a ``BatchOptions.runner`` (importable by module and name, so spawned
+workers can unpickle it: e2e puts bench/ on their PYTHONPATH).  It runs the batch's own
+runner (``orthopost.batch.check_one``) and adds to the report, under ``"_probe"``, when
+the file started and ended (s, time.time), the worker's CPU time before it (its start-up:
+imports, numba's cache loads, the warm-up program) and the file's CPU time (getrusage of
+the process: every thread), and when the worker process was born.  :func:`main` runs a
+batch with it and prints the figures as JSON.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import resource
+import sys
+import time
+
+
+def _born() -> float:
+    """When this process started, s since the epoch (/proc; 0 elsewhere)."""
+    try:
+        with open("/proc/self/stat") as f:
+            ticks = int(f.read().rsplit(")", 1)[1].split()[19])
+        with open("/proc/stat") as f:
+            boot = next(int(line.split()[1]) for line in f if line.startswith("btime"))
+        return boot + ticks / os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError, StopIteration):
+        return 0.0
+
+
+def _cpu() -> float:
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
+
+
+def timed(path, bo):
+    from orthopost.batch import check_one
+
+    t0, c0 = time.time(), _cpu()
+    report = dict(check_one(path, bo))
+    t1, c1 = time.time(), _cpu()
+    report["_probe"] = {"pid": os.getpid(), "born": _born(), "t0": t0, "t1": t1,
+                        "cpu_before": c0, "cpu": c1 - c0}
+    return report
+
+
+def main() -> None:
+    """``python _batch_probe.py JOBS FILES...``: the batch (the CLI's defaults: check
+    ``--no-margin``), then its breakdown as one JSON object on stdout (times relative to
+    this process's start)."""
+    jobs, files = int(sys.argv[1]), sys.argv[2:]
+    start = _born() or time.time()
+    from orthopost.batch import BatchOptions, run_batch
+
+    called = time.time()
+    reports = run_batch(files, BatchOptions(jobs=jobs, runner=timed))
+    returned = time.time()
+    me = resource.getrusage(resource.RUSAGE_SELF)
+    workers: dict = {}
+    for r in reports:
+        if "_probe" not in r:
+            raise SystemExit(f"no probe in the report of {r['file']}: {r['diagnostics'][:1]}")
+        p = r["_probe"]
+        workers.setdefault(p["pid"], []).append(p)
+    rows = []
+    for runs in workers.values():
+        runs.sort(key=lambda p: p["t0"])
+        rows.append({
+            "files": len(runs),
+            "born": runs[0]["born"] - start,
+            "first": runs[0]["t0"] - start,  # start-up done: the first file starts
+            "startup_cpu": runs[0]["cpu_before"],
+            "busy": sum(p["t1"] - p["t0"] for p in runs),
+            "cpu": sum(p["cpu"] for p in runs),
+            "gaps": sum(b["t0"] - a["t1"] for a, b in zip(runs, runs[1:])),
+            "last": runs[-1]["t1"] - start,
+        })
+    print(json.dumps({"jobs": jobs, "called": called - start, "returned": returned - start,
+                      "parent_cpu": me.ru_utime + me.ru_stime, "workers": rows,
+                      "verdicts": [r["verdict"] for r in reports]}))
+
+
+if __name__ == "__main__":
+    main()
