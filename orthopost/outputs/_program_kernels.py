@@ -226,6 +226,24 @@ def point_distance(kind, line_pack, arc_pack, L, R, a, b, lam, seg, hint, has_hi
 
 
 @inline
+def tool_distance(kind, line_pack, arc_pack, p0, p1, p2, ok, seg, hint):
+    """Distance (mm) of the tool point ``p`` (mm, in K; ``ok`` False: no pose, ``inf``)
+    from segment ``seg``, as :func:`point_distance` measures it (``hint``: the segment
+    parameter near the point, arcs)."""
+    if not ok:
+        return math.inf
+    if kind[seg] != _ARC:
+        return _line_distance(p0, p1, p2, line_pack[seg, 0], line_pack[seg, 1],
+                              line_pack[seg, 2], line_pack[seg, 3], line_pack[seg, 4],
+                              line_pack[seg, 5], line_pack[seg, 6])
+    return _arc_distance(p0, p1, p2, arc_pack[seg, 0], arc_pack[seg, 1], arc_pack[seg, 2],
+                         arc_pack[seg, 3], arc_pack[seg, 4], arc_pack[seg, 5], arc_pack[seg, 6],
+                         arc_pack[seg, 7], arc_pack[seg, 8], arc_pack[seg, 9],
+                         arc_pack[seg, 10], arc_pack[seg, 11], arc_pack[seg, 12],
+                         arc_pack[seg, 13], arc_pack[seg, 14], hint)
+
+
+@inline
 def replay_distance(kind, line_pack, arc_pack, L, R, a, b, lam, seg, hint, has_hint):
     """:func:`point_distance` by :func:`_direct_replay` (the replay's).
 
@@ -550,11 +568,11 @@ def replay_blocks(kind, line_pack, arc_pack, L, R, mv, nb, tb, te, mv_run, key_s
 
 
 @inline
-def _end_distance(kind, line_pack, arc_pack, L, R, me, lame, tqe, rune, key_seg, big, run_lo,
-                  run_hi, R0, width, seg_ids, near_tol, rawe):
-    """:func:`_block_scan`'s distance of one point of the chord ``R[:, me - 1] -> R[:, me]``
-    at parameter ``lame`` (0 or 1: a block's end) and time ``tqe`` (s), and its place in
-    ``key_seg`` (:func:`_seek` from ``rawe``)."""
+def _end_distance(kind, line_pack, arc_pack, p0e, p1e, p2e, oke, tqe, rune, key_seg, big,
+                  run_lo, run_hi, R0, width, seg_ids, near_tol, rawe):
+    """:func:`_block_scan`'s distance of a block's end, the tool point ``p`` (mm; ``oke``
+    False: no pose) at time ``tqe`` (s), and its place in ``key_seg`` (:func:`_seek`
+    from ``rawe``)."""
     loe, hie = run_lo[rune], run_hi[rune]
     rawe = _seek(key_seg, tqe + rune * big, rawe)
     pose = rawe
@@ -567,15 +585,14 @@ def _end_distance(kind, line_pack, arc_pack, L, R, me, lame, tqe, rune, key_seg,
         ue = 0.0
     elif ue > 1.0:
         ue = 1.0
-    de = replay_distance(kind, line_pack, arc_pack, L, R, me - 1, me, lame, seg_ids[pose], ue,
-                        True)
+    de = tool_distance(kind, line_pack, arc_pack, p0e, p1e, p2e, oke, seg_ids[pose], ue)
     if de > near_tol:
         pe = max(pose - 1, loe)
-        de = min(de, replay_distance(kind, line_pack, arc_pack, L, R, me - 1, me, lame,
-                                    seg_ids[pe], 1.0, True))
+        de = min(de, tool_distance(kind, line_pack, arc_pack, p0e, p1e, p2e, oke, seg_ids[pe],
+                                   1.0))
         pe = min(pose + 1, hie)
-        de = min(de, replay_distance(kind, line_pack, arc_pack, L, R, me - 1, me, lame,
-                                    seg_ids[pe], 0.0, True))
+        de = min(de, tool_distance(kind, line_pack, arc_pack, p0e, p1e, p2e, oke, seg_ids[pe],
+                                   0.0))
     return de, rawe
 
 
@@ -587,8 +604,9 @@ def replay_screen(kind, line_pack, arc_pack, L, R, mv, tb, te, mv_run, key_seg, 
     """The replay's first pass over the blocks ``mv[i]`` (see :func:`replay_blocks`).
 
     Every block is measured at its end, and at its start unless that is the end of
-    the block before (``mv[i] - 1 == mv[i - 1]``, measured there).  From its ends' tool
-    points (direct kinematics; ``ell`` their distance, mm) the dense count
+    the block before (``mv[i] - 1 == mv[i - 1]``, measured there): the tool points of
+    the words (direct kinematics, :func:`_direct_replay`).  From them (``ell`` their
+    distance, mm) the dense count
     ``nd[i] = 2 ceil(ell / two_dense) + 1`` (at least 3; 3 where an end has no pose),
     :func:`block_points`' figure, and the screening grid of ``2 k`` equal steps,
     ``k = max(1, ceil(ell / two_screen))``.  When its ``2 k - 1`` interior points are
@@ -614,8 +632,8 @@ def replay_screen(kind, line_pack, arc_pack, L, R, mv, tb, te, mv_run, key_seg, 
         if joined:  # its tool point is known
             a0, a1, a2, oka = b0, b1, b2, okb
         else:
-            a0, a1, a2, oka = _direct(R[0, m - 1], R[1, m - 1], R[2, m - 1], L)
-        b0, b1, b2, okb = _direct(R[0, m], R[1, m], R[2, m], L)
+            a0, a1, a2, oka = _direct_replay(R[0, m - 1], R[1, m - 1], R[2, m - 1], L)
+        b0, b1, b2, okb = _direct_replay(R[0, m], R[1, m], R[2, m], L)
         prev = m
         e0, e1, e2 = b0 - a0, b1 - a1, b2 - a2
         ell = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
@@ -629,7 +647,7 @@ def replay_screen(kind, line_pack, arc_pack, L, R, mv, tb, te, mv_run, key_seg, 
         if joined:
             d_start = last_end
         else:
-            d_start, at = _end_distance(kind, line_pack, arc_pack, L, R, m, 0.0, tb[i],
+            d_start, at = _end_distance(kind, line_pack, arc_pack, a0, a1, a2, oka, tb[i],
                                         mv_run[i], key_seg, big, run_lo, run_hi, R0, width,
                                         seg_ids, near_tol, at)
             total += 1
@@ -645,7 +663,7 @@ def replay_screen(kind, line_pack, arc_pack, L, R, mv, tb, te, mv_run, key_seg, 
                               seg_ids, near_tol, at, 0.0, False)
             total += count
         worst, d2, at, dm2, dm1, cnt = res
-        d_end, at = _end_distance(kind, line_pack, arc_pack, L, R, m, 1.0, te[i], mv_run[i],
+        d_end, at = _end_distance(kind, line_pack, arc_pack, b0, b1, b2, okb, te[i], mv_run[i],
                                   key_seg, big, run_lo, run_hi, R0, width, seg_ids, near_tol, at)
         total += 1
         last_end = d_end
