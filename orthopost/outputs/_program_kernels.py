@@ -378,6 +378,32 @@ def _check_block(kind, line_pack, arc_pack, L, R, cand_seg, cand_u, s, psi, tol,
     return True, worst, budget
 
 
+@entry(0, 1, 2, 3, 4, 5, 6)
+@kernel
+def kept_figures(a, b, rec_dev, rec_bud, s, step_mid, psi, tol, rb, dev, budget, redo):
+    """The kept blocks' figures known without measuring (``_selection._kept_deviation``):
+    for block ``a[i] -> b[i]`` (candidate indices) of one step of positive length, its
+    step's middle ``step_mid[b]`` and the budget ``tol - rb * max(psi[a], psi[b])``;
+    else what the greedy search recorded, ``rec_dev[a]``, ``rec_bud[a]`` (mm).  Into
+    ``dev``, ``budget``; the blocks whose figure is NaN (not known) into ``redo``;
+    returns their count.  The numpy formulas' operations (``np.maximum``)."""
+    m = 0
+    for i in range(a.shape[0]):
+        ai, bi = a[i], b[i]
+        if bi - ai == 1 and s[bi] > s[ai]:
+            d = step_mid[bi]
+            u = tol - rb * _fmax(psi[ai], psi[bi])
+        else:
+            d = rec_dev[ai]
+            u = rec_bud[ai]
+        dev[i] = d
+        budget[i] = u
+        if math.isnan(d) or math.isnan(u):
+            redo[m] = i
+            m += 1
+    return m
+
+
 @entry(0, 1, 2, 4, 5, 6, 7, 8, 11, 12)
 @kernel
 def block_deviations(kind, line_pack, arc_pack, L, R, cand_seg, cand_u, s, psi, tol, rb, a, b,

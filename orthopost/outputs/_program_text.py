@@ -149,6 +149,17 @@ def line_bound(p: int) -> int:
     return 3 + 3 * (3 + 11 + 1 + p) + 2 + 16 + 1
 
 
+@entry(0)
+@kernel
+def count_newlines(buf):
+    """Number of ``\\n`` bytes in ``buf`` (uint8): ``bytes.count(b"\\n")``, in one
+    vectorizable loop."""
+    n = 0
+    for i in range(buf.shape[0]):
+        n += 1 if buf[i] == 10 else 0
+    return n
+
+
 @inline
 def _scan_number(buf, i):
     """Read ``-?(\\d+\\.?\\d*|\\.\\d+)`` from ``buf[i:]`` up to the next space or newline.

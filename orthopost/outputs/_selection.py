@@ -134,7 +134,7 @@ def _onto_path(c: _Candidates, result, geom: PathGeometry, length=None) -> _Cand
     pick[0] = True
     idx = np.flatnonzero(pick)
     u = np.where(idx == 0, 0.0, c.u[idx])
-    pk = path_points(tp, m, c.seg[idx], u, length=length)[0]
+    pk = path_points(tp, m, c.seg[idx], u, length=length, derivatives=False)[0]
     moved = np.linalg.norm(pk - np.asarray(result.joints.p_k, np.float64)[idx], axis=1) > 1e-12
     if not moved.any():
         return c
@@ -323,7 +323,7 @@ def _refine(c: _Candidates, result, geom, L, tol: float, rb: float, length=None)
         lo = hi - 1
         w = np.clip((s - s0[lo]) / np.maximum(s0[hi] - s0[lo], 1e-300), 0.0, 1.0)
         tt = td0[lo] + w * (ta0[hi] - td0[lo])
-        pk = path_points(tp, machine, owner, u, length=length)[0]
+        pk = path_points(tp, machine, owner, u, length=length, derivatives=False)[0]
         rho, _ = inverse(pk, L)
         new = _Candidates(sample=np.full(len(owner), -1), rho=rho, seg=owner, u=u, s=s,
                           t_arr=tt, t_dep=tt, psi=np.maximum(psi0[lo], psi0[hi]),
@@ -464,16 +464,18 @@ def _kept_deviation(c: _Candidates, geom, L, a, b, rec_dev, rec_bud, tol: float,
     block is checked at its middle, which is ``step_mid``.  Anything else (a
     zero-length step, or a block no test recorded) is checked here, by the compiled
     form of :func:`_check_blocks` (``_program_kernels.block_deviations``).  Budgets
-    are ``tol - rb * psi_max`` (mm).
+    are ``tol - rb * psi_max`` (mm).  The known figures are gathered by one compiled
+    pass (``_program_kernels.kept_figures``).
     """
-    dev, bud = rec_dev[a].copy(), rec_bud[a].copy()
-    one = (b - a == 1) & (c.s[b] > c.s[a])
-    dev[one] = c.step_mid[b[one]]
-    bud[one] = tol - rb * np.maximum(c.psi[a[one]], c.psi[b[one]])
-    redo = np.flatnonzero(np.isnan(dev) | np.isnan(bud))
-    if len(redo):  # (one compiled pass: _check_blocks' points and figures)
-        from . import _program_kernels as K
+    from . import _program_kernels as K
 
+    a = np.asarray(a, np.int64)
+    b = np.asarray(b, np.int64)
+    dev, bud = np.empty(len(a)), np.empty(len(a))
+    redo = np.empty(len(a), np.int64)
+    redo = redo[:K.kept_figures(a, b, rec_dev, rec_bud, c.s, c.step_mid, c.psi, float(tol),
+                                float(rb), dev, bud, redo)]
+    if len(redo):  # (one compiled pass: _check_blocks' points and figures)
         d, u = np.empty(len(redo)), np.empty(len(redo))
         K.block_deviations(geom.kind, geom.line_pack, geom.arc_pack, float(L), c.R, c.seg, c.u,
                            c.s, c.psi, float(tol), float(rb), a[redo], b[redo], d, u)

@@ -301,7 +301,7 @@ def chord_distance(geom: PathGeometry, L: float, R: np.ndarray, a, b, lam, seg=N
                              np.asarray(hint, np.float64) if has else lam, has)
 
 
-def path_points(toolpath, machine, seg, u, *, length=None):
+def path_points(toolpath, machine, seg, u, *, length=None, derivatives=True):
     """Analytic points of segments at parameters ``u``, with their path derivatives.
 
     Arcs follow the toolpath's formula (``orthopost.gcode.toolpath``) with one
@@ -316,6 +316,8 @@ def path_points(toolpath, machine, seg, u, *, length=None):
     u : (k,) float, parameters in [0, 1] (proportional to path length)
     length : (m,) float, mm, optional, ``toolpath.length`` when the caller has it
         (it is computed on every access)
+    derivatives : bool, False: the points alone (``tangent`` and ``curvature`` None;
+        the same points)
 
     Returns
     -------
@@ -327,10 +329,11 @@ def path_points(toolpath, machine, seg, u, *, length=None):
     u = np.asarray(u, dtype=np.float64)
     k = len(seg)
     p = np.empty((k, 3))
-    tangent = np.empty((k, 3))
-    curvature = np.zeros((k, 3))
-    length = (toolpath.length if length is None else length)[seg]
-    inv_len = 1.0 / np.where(length > 0, length, 1.0)
+    if derivatives:
+        tangent = np.empty((k, 3))
+        curvature = np.zeros((k, 3))
+        length = (toolpath.length if length is None else length)[seg]
+        inv_len = 1.0 / np.where(length > 0, length, 1.0)
     arc = toolpath.kind[seg] == SegmentKind.ARC
     li, ai = np.flatnonzero(~arc), np.flatnonzero(arc)
     if len(li):
@@ -338,7 +341,8 @@ def path_points(toolpath, machine, seg, u, *, length=None):
         st = toolpath.start[s]
         d = toolpath.end[s] - st
         p[li] = st + u[li, None] * d
-        tangent[li] = d * inv_len[li, None]
+        if derivatives:
+            tangent[li] = d * inv_len[li, None]
     if len(ai):
         s = seg[ai]
         # radius from |start - center| to |end - center| linearly in u, so that the arc
@@ -347,9 +351,12 @@ def path_points(toolpath, machine, seg, u, *, length=None):
         pa, dp, d2p = spiral_arc_points(toolpath.start[s], toolpath.end[s], toolpath.center[s],
                                         toolpath.normal[s], toolpath.sweep[s], u[ai])
         p[ai] = pa
-        tangent[ai] = dp * inv_len[ai, None]
-        curvature[ai] = d2p * (inv_len[ai] ** 2)[:, None]
+        if derivatives:
+            tangent[ai] = dp * inv_len[ai, None]
+            curvature[ai] = d2p * (inv_len[ai] ** 2)[:, None]
     rot, origin = machine.rotation, machine.origin
+    if not derivatives:
+        return _rotate(p, rot) + origin, None, None
     return _rotate(p, rot) + origin, _rotate(tangent, rot), _rotate(curvature, rot)
 
 
@@ -592,8 +599,8 @@ def _plain_rows(text: str, letters):
     data = text.encode("ascii") if isinstance(text, str) else bytes(text)
     if not data.endswith(b"\n"):
         data += b"\n"
-    n_lines = data.count(b"\n")
     buf = np.frombuffer(data, np.uint8)
+    n_lines = T.count_newlines(buf)
     line_start = np.empty(n_lines + 1, np.int64)
     rows = np.empty(n_lines, np.int64)
     vals = np.empty((n_lines, 4))

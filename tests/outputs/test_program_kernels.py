@@ -435,3 +435,38 @@ def test_a_forked_child_makes_its_own_threads(mixed, tmp_path, monkeypatch):
         p.kill()
     assert not alive and p.exitcode == 0 and q.get(timeout=5) is True
     assert (tmp_path / "child.ngc").read_bytes() == (tmp_path / "parent.ngc").read_bytes()
+
+
+def test_kept_figures_are_the_numpy_gathers():
+    """``kept_figures`` against the numpy formulas it replaced (one-step blocks of positive
+    length: the step's middle and ``tol - rb * max(psi)``; else the greedy's records;
+    NaN sends a block to the full check)."""
+    rng = np.random.default_rng(5)
+    c = 400
+    s = np.cumsum(rng.uniform(0, 1, c) * (rng.uniform(size=c) > 0.1))  # some zero steps
+    step_mid = np.where(rng.uniform(size=c) < 0.2, np.nan, rng.uniform(0, 1e-3, c))
+    psi = rng.uniform(0.5, 2.0, c)
+    rec_dev = np.where(rng.uniform(size=c) < 0.3, np.nan, rng.uniform(0, 1e-3, c))
+    rec_bud = np.where(np.isnan(rec_dev), np.nan, rng.uniform(0, 1e-3, c))
+    a = np.sort(rng.choice(c - 20, 150, replace=False)).astype(np.int64)
+    b = a + rng.integers(1, 4, len(a))
+    tol, rb = 1e-3, 0.866e-4
+    want_dev, want_bud = rec_dev[a], rec_bud[a]
+    one = (b - a == 1) & (s[b] > s[a])
+    want_dev[one] = step_mid[b[one]]
+    want_bud[one] = tol - rb * np.maximum(psi[a[one]], psi[b[one]])
+    dev, bud, redo = np.empty(len(a)), np.empty(len(a)), np.empty(len(a), np.int64)
+    m = K.kept_figures(a, b, rec_dev, rec_bud, s, step_mid, psi, tol, rb, dev, bud, redo)
+    np.testing.assert_array_equal(dev, want_dev)
+    np.testing.assert_array_equal(bud, want_bud)
+    np.testing.assert_array_equal(redo[:m], np.flatnonzero(np.isnan(want_dev) | np.isnan(want_bud)))
+    assert 0 < m < len(a) and one.any() and (~one).any()
+
+
+def test_count_newlines_is_bytes_count():
+    from orthopost.outputs import _program_text as T
+
+    rng = np.random.default_rng(2)
+    for n in (0, 1, 63, 64, 65, 10_001):
+        data = bytes(rng.choice([10, 13, 32, 48, 71], n).astype(np.uint8))
+        assert T.count_newlines(np.frombuffer(data, np.uint8)) == data.count(b"\n")
