@@ -5,8 +5,8 @@ workers can unpickle it: e2e puts bench/ on their PYTHONPATH).  It runs the batc
 runner (``orthopost.batch.check_one``) and adds to the report, under ``"_probe"``, when
 the file started and ended (s, time.time), the worker's CPU time before it (its start-up:
 imports, numba's cache loads, the warm-up program) and the file's CPU time (getrusage of
-the process: every thread), and when the worker process was born.  :func:`main` runs a
-batch with it and prints the figures as JSON.
+the process: every thread), and when the worker process was born (s since boot).
+:func:`main` runs a batch with it and prints the figures as JSON.
 """
 
 from __future__ import annotations
@@ -19,14 +19,22 @@ import time
 
 
 def _born() -> float:
-    """When this process started, s since the epoch (/proc; 0 elsewhere)."""
+    """When this process started, s since the machine booted (/proc; 0 elsewhere)."""
     try:
         with open("/proc/self/stat") as f:
             ticks = int(f.read().rsplit(")", 1)[1].split()[19])
-        with open("/proc/stat") as f:
-            boot = next(int(line.split()[1]) for line in f if line.startswith("btime"))
-        return boot + ticks / os.sysconf("SC_CLK_TCK")
-    except (OSError, ValueError, StopIteration):
+        return ticks / os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError):
+        return 0.0
+
+
+def _boot() -> float:
+    """When the machine booted, s since the epoch (time.time's clock; /proc/uptime is to
+    10 ms, /proc/stat's btime only to the second)."""
+    try:
+        with open("/proc/uptime") as f:
+            return time.time() - float(f.read().split()[0])
+    except (OSError, ValueError):
         return 0.0
 
 
@@ -51,7 +59,8 @@ def main() -> None:
     ``--no-margin``), then its breakdown as one JSON object on stdout (times relative to
     this process's start)."""
     jobs, files = int(sys.argv[1]), sys.argv[2:]
-    start = _born() or time.time()
+    boot = _boot()
+    start = boot + _born()  # this process's start on time.time's clock
     from orthopost.batch import BatchOptions, run_batch
 
     called = time.time()
@@ -69,7 +78,7 @@ def main() -> None:
         runs.sort(key=lambda p: p["t0"])
         rows.append({
             "files": len(runs),
-            "born": runs[0]["born"] - start,
+            "born": boot + runs[0]["born"] - start,
             "first": runs[0]["t0"] - start,  # start-up done: the first file starts
             "startup_cpu": runs[0]["cpu_before"],
             "busy": sum(p["t1"] - p["t0"] for p in runs),

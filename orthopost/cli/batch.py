@@ -33,8 +33,8 @@ def command(paths, jobs, scheduler, post_dir, timeout, machine_file, max_step, f
 
     Each file is checked in chunks, as 'orthopost check' does (memory does not
     grow with its length; its report is the one 'orthopost check --no-margin'
-    gives), in worker processes with one thread each.  One file's error,
-    time-out or crash never stops the batch.  A progress bar shows on a
+    gives), in worker processes with one thread each, largest file first.
+    One file's error, time-out or crash never stops the batch.  A progress bar shows on a
     terminal; a summary table ends the run.  Exit 0 when every file passes,
     1 when any fails or cannot be finished, 2 when any is bad input or an
     output cannot be written.
