@@ -235,16 +235,23 @@ def _window_chunk(win: _Window, machine, options, carry: _Carry) -> _Planned:
     return _Planned(chunk, with_samples, program_wide, dt_c, p_w.utilisation, t_arr)
 
 
-def _peaks(rho: np.ndarray, dt: np.ndarray, machine):
+def _peaks(parts, machine):
     """Peak |rate| / limit (3,) of velocity, acceleration and jerk by finite differences of
-    rho(t) (orthopost.timing.verify's), for rho (k, 3) mm and the steps' motion times
-    dt (k-1,) s: one compiled pass (``_stream_kernels.rate_peaks``)."""
+    rho(t) (orthopost.timing.verify's), over the stencils of every part ``(rho, dt)``
+    (rho (k, 3) mm, the steps' motion times dt (k-1,) s): one compiled pass per part
+    (``_stream_kernels.rate_peaks``), the peaks joined before the limits are applied, as
+    one pass over the parts' stencils together gives them."""
     from ._stream_kernels import rate_peaks
 
-    if len(rho) < 2:
+    top = None
+    for rho, dt in parts:
+        if len(rho) < 2:
+            continue
+        got = np.empty((3, 3))
+        rate_peaks(rho, np.ascontiguousarray(dt, dtype=np.float64), got)
+        top = got if top is None else np.fmax(top, got)
+    if top is None:
         return np.zeros(3), np.zeros(3), np.zeros(3)
-    top = np.empty((3, 3))
-    rate_peaks(rho, np.ascontiguousarray(dt, dtype=np.float64), top)
     lims = (machine.velocity_max, machine.acceleration_max, machine.jerk_max)
     out = []
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -363,11 +370,11 @@ def _stream(segs: Segments, machine, options, ready=None):
     ``ready()`` is called once before the first chunk is made (the piece run waits
     there for the file's hash and line count: every chunk's Source has them).
 
-    The chunks are made by a pipeline of three stages, each on a thread of its own when
-    ``options.prefetch > 0`` (docs/architecture.md "Chunks"): reading and sampling the
-    windows (:func:`_windows`), the time law (:func:`_plans`), and here the checks and the
-    Summary's figures; every stage runs the same sequential code on the items in order,
-    so the items are the same wherever it runs.
+    The chunks are made by a pipeline of stages (docs/architecture.md "Chunks"): reading
+    and sampling the windows (:func:`_windows`, on a thread of its own when
+    ``options.prefetch > 0``), then here the time law (:func:`_plans`), the checks and
+    the Summary's figures (:func:`_checked`); every stage runs the same sequential code
+    on the items in order, so the items are the same wherever it runs.
     """
     from .pipeline import run_toolpath
 
@@ -387,7 +394,7 @@ def _stream(segs: Segments, machine, options, ready=None):
     trim = TrimBudget(target)
     windows = _stage(_windows(segs, b, target, overlap, machine, options, ready), options,
                      "orthopost-sample")
-    planned = _stage(_plans(windows, machine, options), options, "orthopost-plan")
+    planned = _plans(windows, machine, options)  # in this thread: one window less in flight
     state: list = []
     try:
         yield from _checked(planned, machine, options, trim, state)
@@ -468,17 +475,18 @@ def _checked(planned, machine, options, trim, state: list):
         # summary quantities
         _join_tool_times(tools, p_c.tool_times)
         extrema = _merge_extrema(extrema, _extrema_of(chunk))
-        if carry.rho is not None:
-            rho = np.concatenate((carry.rho[:-1], j_c.rho))
-            dt = np.concatenate((carry.dt_tail, dt_c))
-        else:
-            rho, dt = j_c.rho, dt_c
         if peaks is not None:
-            for i, pk in enumerate(_peaks(rho, dt, machine)):  # the stencils across the cut too
+            parts = [(j_c.rho, dt_c)]
+            if carry.rho is not None:  # the stencils across the cut: the carried samples and
+                # the chunk's first four (a stencil spans four samples at most)
+                parts.append((np.concatenate((carry.rho[:-1], j_c.rho[:4])),
+                              np.concatenate((carry.dt_tail, dt_c[:3]))))
+            for i, pk in enumerate(_peaks(parts, machine)):
                 peaks[i] = np.fmax(peaks[i], pk)
+            del parts
         carry = _Carry(rho=np.array(j_c.rho[-4:]), dt_tail=np.array(dt_c[-3:]))
         end = float(p_c.cycle_time)
-        del view, found, checks, smp_c, j_c, p_c, own, timed, rho, dt, dt_c, t_arr
+        del view, found, checks, smp_c, j_c, p_c, own, timed, dt_c, t_arr
         yield chunk
         del chunk
         release_memory(trim)
@@ -628,16 +636,22 @@ def run_chunks(path: str, machine=None, options=None, *, text: str | None = None
     yielded, a :class:`~orthopost.stream.Restart` item says that they are void, and
     the whole-file run's chunks follow (docs/architecture.md "Chunks").
 
-    With ``options.prefetch`` > 0 the chunks are computed on a worker thread, at most
-    that many finished chunks ahead of the caller (:func:`prefetched`), so that what
-    the caller does with a chunk (the writers) overlaps the next chunk's computation;
-    the same items in the same order either way.
+    With ``options.prefetch`` > 0 the chunks are made by two stages on threads of their
+    own (:func:`_windows`: reading, densify, kinematics; then :func:`_plans` and
+    :func:`_checked`: the time law, the checks and the Summary's figures), each one
+    chunk ahead of the next (:func:`prefetched` in lockstep), so that what the caller
+    does with a chunk (the writers) and the stages overlap on the two cores; the same
+    items in the same order either way.
     """
     from .pipeline import Options
 
     options = options or Options()
     chunks = _run_chunks(path, machine, options, text)
-    return prefetched(chunks, options.prefetch) if options.prefetch > 0 else chunks
+    if options.prefetch <= 0:
+        return chunks
+    # one chunk ahead: the next one is made while the caller has this one (lockstep, so
+    # no finished chunk waits besides the one in the making: each is ~0.5 kB per sample)
+    return prefetched(chunks, options.prefetch, lockstep=options.prefetch == 1)
 
 
 class _TextFacts:

@@ -50,8 +50,9 @@ class Options:
     #: about how many samples one chunk of a streamed run holds (orthopost.stream;
     #: peak memory grows with it, not with the program's length)
     chunk_samples: int = 200_000
-    #: finished chunks a streamed run computes ahead of its consumer (the writers) on a
-    #: worker thread (orthopost._stream_exec.prefetched); 0 computes them in the caller's
+    #: chunks a streamed run makes ahead of its consumer (the writers), on the threads of
+    #: its two stages (orthopost._stream_run: sample; plan and check; one chunk apart);
+    #: 0 makes them in the caller's thread, > 1 lets that many finished chunks wait
     prefetch: int = 1
     #: most path samples a streamed run may need (memory stays bounded by ``chunk_samples``;
     #: this bounds the time an absurd coordinate could cost); one move may still need at

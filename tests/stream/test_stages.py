@@ -1,4 +1,4 @@
-"""The streamed run's pipeline (orthopost/_stream_run.py): its three stages on threads of
+"""The streamed run's pipeline (orthopost/_stream_run.py): its stages on threads of
 their own, what they hand over, and the per-chunk work outside the stages (the report's
 extrema in one compiled pass, the per-program cap passed down to the checks)."""
 
@@ -21,7 +21,7 @@ from orthopost._stream_run import _extrema_of
 
 from ._programs import programs
 
-STAGES = ("orthopost-sample", "orthopost-plan", "orthopost-chunks")
+STAGES = ("orthopost-sample", "orthopost-chunks")
 
 
 def _chunk(rng, n, mode="safe", nan_rows=0, inf=False, nan_column=None):
@@ -90,8 +90,9 @@ def test_the_checks_list_only_the_room_left_and_count_the_rest():
 
 
 def test_the_stages_run_on_threads_of_their_own_and_end():
-    """With prefetch the chunks are made by three threads (sample, plan, checks) and the
-    items are those of the run in the caller's thread; after the run no stage is left."""
+    """With prefetch the chunks are made by two threads (read and sample; plan and check)
+    and the items are those of the run in the caller's thread; after the run no stage is
+    left."""
     text = programs()["many-warnings.ngc"]
     base = replace(Options(), chunk_samples=60)
     seen = set()
