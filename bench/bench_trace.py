@@ -24,6 +24,16 @@ are medians of ``--repeat`` runs: messages per CPU-second (process CPU time, all
 the zstd workers included), CPU µs per message and per kept sample, bytes per message
 (file, and the uncompressed Message records), messages/s wall, and the ratios.
 
+Both message encodings are timed in the same run (``--encodings``, default ``json,protobuf``):
+the JSON writer as above, and the protobuf writer one-shot and streamed (which must give the
+same bytes too), with their ratio.  Because a trace has fixed costs (the machine's meshes,
+the scenes, the attachments: ~0.2-0.4 CPU-s whatever the program's length), each encoding
+is also timed on a short program (``--small-lines``, default 1 000) and the *marginal* cost
+per kept sample is printed: (CPU(program) - CPU(short)) / (kept(program) - kept(short)),
+the figure that scales to a 1 M-line post.  ``--proto-compression`` times the whole protobuf
+writer with each chunk compression (zstd's FAST_PARAMETERS, lz4, none) in the same run, and
+the per-byte figures of each (and of the file's write) on the run's own chunks.
+
 Then, on today's chunks of the default rate: zstd's CPU per byte and ratio for the trace's
 parameters against plain levels and faster settings, and the CRC-32 (ISA-L against zlib);
 and what the product levers cost (``--levers``): today's writer at lower ``/tf`` and trace
@@ -31,7 +41,8 @@ rates against the defaults, in the same run (the defaults are product decisions:
 figures are for deciding, the script changes nothing).
 
     python bench/bench_trace.py [--source hsm --lines 50000 | --source raster --samples 1000000]
-                                [--repeat 3] [--chunks 4] [--no-levers]
+                                [--repeat 3] [--chunks 4] [--no-levers] [--encodings json,protobuf]
+                                [--proto-compression] [--only-encodings]
 """
 
 from __future__ import annotations
@@ -153,11 +164,11 @@ def slices(result, chunks: int) -> list:
     return [slice_result(result, int(a), int(b)) for a, b in zip(edges[:-1], edges[1:])]
 
 
-def streamed_write(path, parts, summary, rate_hz: float):
+def streamed_write(path, parts, summary, rate_hz: float, encoding: str = "json"):
     """TraceWriter over the slices ``parts`` of a Result, closed with its ``summary``."""
     from orthopost.outputs.trace import TraceWriter
 
-    w = TraceWriter(path, rate_hz=rate_hz)
+    w = TraceWriter(path, rate_hz=rate_hz, encoding=encoding)
     for part in parts:
         w.add(part)
     return w.close(summary)
@@ -175,7 +186,7 @@ def _digests(path):
     with open(path, "rb") as f:
         for r in StreamReader(f, emit_chunks=True).records:
             if isinstance(r, Chunk):
-                h.update(zstandard.ZstdDecompressor().decompress(r.data, max_output_size=r.uncompressed_size))
+                h.update(_chunk_data(r))
                 h.update(b"|chunk|")
     return whole, h.hexdigest()
 
@@ -190,6 +201,19 @@ def hsm_result(lines: int, max_step: float):
     path = os.path.join(tempfile.mkdtemp(), f"hsm-{lines}.ngc")
     gen_hsm.write(path, lines)
     return run(path, options=Options(max_step=max_step))
+
+
+def _chunk_data(r) -> bytes:
+    """A Chunk record's uncompressed records, whatever its compression."""
+    import zstandard
+
+    if r.compression == "zstd":
+        return zstandard.ZstdDecompressor().decompress(r.data, max_output_size=r.uncompressed_size)
+    if r.compression == "lz4":
+        import lz4.frame
+
+        return lz4.frame.decompress(r.data)
+    return bytes(r.data)
 
 
 def _records_bytes(path) -> int:
@@ -213,7 +237,7 @@ def _chunks(path, limit: int = 8) -> list[bytes]:
     with open(path, "rb") as f:
         for r in StreamReader(f, emit_chunks=True).records:
             if isinstance(r, Chunk) and r.uncompressed_size > CHUNK_BYTES * 3 // 4 and len(out) < limit:
-                out.append(zstandard.ZstdDecompressor().decompress(r.data, max_output_size=r.uncompressed_size))
+                out.append(_chunk_data(r))
     return out
 
 
@@ -270,6 +294,137 @@ def compression_figures(path, repeat: int) -> None:
           f"{dt_zlib / total * 1e9:.3f}")
 
 
+def encodings(result, parts, summary, small, tmp, repeat: int, names) -> dict:
+    """Both encodings one-shot and streamed at the default rates, interleaved, with the
+    marginal cost per kept sample over the short program ``small``; returns the files."""
+    from orthopost.outputs.trace import DEFAULT_RATE_HZ, _whole_summary, write_trace
+
+    cases = {}
+    for enc in names:
+        cases[f"{enc} write_trace"] = (enc, lambda p, e=enc: write_trace(p, result, encoding=e))
+        cases[f"{enc} TraceWriter ({len(parts)} chunks)"] = (
+            enc, lambda p, e=enc: streamed_write(p, parts, summary, DEFAULT_RATE_HZ, e))
+        cases[f"{enc} short program"] = (enc, lambda p, e=enc: write_trace(p, small, encoding=e))
+    cpu = {k: [] for k in cases}
+    info, files = {}, {}
+    for rep in range(repeat + 1):
+        for name, (enc, fn) in cases.items():
+            p = os.path.join(tmp, f"enc-{len(files)}.mcap")
+            c0 = _cpu()
+            s = fn(p)
+            if rep:
+                cpu[name].append(_cpu() - c0)
+            if rep == repeat:
+                info[name] = (s, *_digests(p))
+            files[name] = p
+    print(f"\n--- encodings at the default rates (trace {DEFAULT_RATE_HZ:g} Hz, /tf 25 Hz), medians of {repeat}, "
+          f"load {os.getloadavg()[0]:.1f}:")
+    print(f"{'writer':34s} {'CPU s':>7s} {'us/msg':>7s} {'us/kept':>8s} {'marginal us/kept':>17s} {'B/kept':>7s} "
+          f"{'MB':>7s}")
+    out = {}
+    for enc in names:
+        small_s = info[f"{enc} short program"][0]
+        small_c = statistics.median(cpu[f"{enc} short program"])
+        for name in (f"{enc} write_trace", f"{enc} TraceWriter ({len(parts)} chunks)", f"{enc} short program"):
+            s, c = info[name][0], statistics.median(cpu[name])
+            kept = s.topic_counts["/path"]
+            marg = ((c - small_c) / (kept - small_s.topic_counts["/path"]) * 1e6
+                    if kept != small_s.topic_counts["/path"] else float("nan"))
+            print(f"{name:34s} {c:7.2f} {c / s.message_count * 1e6:7.3f} {c / kept * 1e6:8.2f} {marg:17.2f} "
+                  f"{s.bytes / kept:7.0f} {s.bytes / 1e6:7.1f}")
+            out[name] = (c, marg)
+        one, streamed = f"{enc} write_trace", f"{enc} TraceWriter ({len(parts)} chunks)"
+        print(f"{enc}: streamed file identical to one-shot: {info[one][1] == info[streamed][1]}")
+    if "json" in names and "protobuf" in names:
+        cj, mj = out["json write_trace"]
+        cp, mp = out["protobuf write_trace"]
+        print(f"protobuf / json: CPU {cp / cj:.2f}x ({cj / cp:.2f}x less), marginal per kept sample "
+              f"{mp / mj:.2f}x ({mj / mp:.2f}x less)")
+    return files
+
+
+def proto_compression(result, small, tmp, repeat: int) -> None:
+    """The protobuf writer with each chunk compression, whole-writer CPU (same run,
+    interleaved), and per-byte figures on the run's own chunks."""
+    import zstandard
+
+    from orthopost.outputs import _trace_mcap as M
+    from orthopost.outputs import trace as T
+
+    choices = {"zstd PROTO_PARAMETERS (default)": ("zstd", None, M.PROTO_PARAMETERS),
+               "zstd FAST_PARAMETERS (JSON's)": ("zstd", None, M.FAST_PARAMETERS),
+               "zstd level 1": ("zstd", 1, None), "zstd level -5": ("zstd", -5, None),
+               "lz4": ("lz4", None, None), "none": ("", None, None)}
+    saved = T.CHUNK_COMPRESSION["protobuf"], M.PROTO_PARAMETERS
+    cpu = {k: [] for k in choices}
+    small_cpu = {k: [] for k in choices}
+    info = {}
+    try:
+        for rep in range(repeat + 1):
+            for name, (comp, level, params) in choices.items():
+                T.CHUNK_COMPRESSION["protobuf"] = comp
+                M.PROTO_PARAMETERS = params or saved[1]
+                p = os.path.join(tmp, "comp.mcap")
+                c0 = _cpu()
+                s = T.write_trace(p, result, encoding="protobuf", zstd_level=level)
+                c1 = _cpu()
+                s0 = T.write_trace(p + ".small", small, encoding="protobuf", zstd_level=level)
+                if rep:
+                    cpu[name].append(c1 - c0)
+                    small_cpu[name].append(_cpu() - c1)
+                info[name] = (s, s0)
+                if comp == "":
+                    os.replace(p, os.path.join(tmp, "raw.mcap"))
+    finally:
+        T.CHUNK_COMPRESSION["protobuf"], M.PROTO_PARAMETERS = saved
+    print(f"\nprotobuf chunk compression, whole writer (medians of {repeat}, load {os.getloadavg()[0]:.1f}):")
+    print(f"{'compression':26s} {'CPU s':>7s} {'us/kept':>8s} {'marginal us/kept':>17s} {'MB':>7s} {'B/kept':>7s}")
+    for name in choices:
+        s, s0 = info[name]
+        c, c0 = statistics.median(cpu[name]), statistics.median(small_cpu[name])
+        kept, kept0 = s.topic_counts["/path"], s0.topic_counts["/path"]
+        print(f"{name:26s} {c:7.2f} {c / kept * 1e6:8.2f} {(c - c0) / (kept - kept0) * 1e6:17.2f} "
+              f"{s.bytes / 1e6:7.1f} {s.bytes / kept:7.0f}")
+    chunks = _chunks(os.path.join(tmp, "raw.mcap"))
+    if not chunks:
+        return
+    total = sum(map(len, chunks))
+
+    def best(fn):
+        times = []
+        for _ in range(max(repeat, 3)):
+            c0 = time.thread_time()
+            out = fn()
+            times.append(time.thread_time() - c0)
+        return min(times), out
+
+    import lz4.frame
+
+    fast = zstandard.ZstdCompressionParameters(strategy=zstandard.STRATEGY_FAST, **M.FAST_PARAMETERS)
+    proto = zstandard.ZstdCompressionParameters(strategy=zstandard.STRATEGY_FAST, **M.PROTO_PARAMETERS)
+    cc = {"zstd PROTO_PARAMETERS": zstandard.ZstdCompressor(compression_params=proto),
+          "zstd FAST_PARAMETERS": zstandard.ZstdCompressor(compression_params=fast),
+          "zstd level 1": zstandard.ZstdCompressor(level=1), "zstd level -5": zstandard.ZstdCompressor(level=-5)}
+    print(f"on {len(chunks)} protobuf body chunks ({total / 1e6:.1f} MB; thread CPU, best of {max(repeat, 3)}):")
+    for name, c in cc.items():
+        dt, z = best(lambda: sum(len(c.compress(x)) for x in chunks))
+        print(f"  {name:24s} {dt / total * 1e9:6.3f} ns/byte, ratio {total / z:5.2f}")
+    dt, z = best(lambda: sum(len(lz4.frame.compress(x, compression_level=0, store_size=False)) for x in chunks))
+    print(f"  {'lz4 (frame, level 0)':24s} {dt / total * 1e9:6.3f} ns/byte, ratio {total / z:5.2f}")
+    p = os.path.join(tmp, "write.bin")
+    times = []
+    for _ in range(3):
+        c0 = _cpu()
+        with open(p, "wb") as f:
+            for x in chunks:
+                f.write(x)
+            f.flush()
+            os.fsync(f.fileno())
+        times.append(_cpu() - c0)
+        os.unlink(p)
+    print(f"  writing them to a file (write + fsync, process CPU): {min(times) / total * 1e9:.3f} ns/byte")
+
+
 def levers(result, parts, summary, tmp, repeat: int) -> None:
     """Today's writer at lower /tf and trace rates against the defaults (same run, interleaved)."""
     from orthopost.outputs.trace import DEFAULT_RATE_HZ, DEFAULT_TRANSFORM_RATE_HZ, write_trace
@@ -311,6 +466,12 @@ def main():
                     help="kept samples the naive writer formats (it is slow)")
     ap.add_argument("--no-levers", action="store_true", help="skip the rate figures")
     ap.add_argument("--baseline", default=BASELINE, help="commit of the previous writer (default %(default)s)")
+    ap.add_argument("--encodings", default="json,protobuf", help="encodings compared (comma-separated)")
+    ap.add_argument("--small-lines", type=int, default=1000, help="the short program of the marginal cost")
+    ap.add_argument("--proto-compression", action="store_true",
+                    help="time the protobuf writer with each chunk compression")
+    ap.add_argument("--only-encodings", action="store_true",
+                    help="only the encodings' figures (and --proto-compression), not the JSON history")
     args = ap.parse_args()
 
     import _baseline
@@ -326,6 +487,13 @@ def main():
 
     parts, summary = slices(result, args.chunks), _whole_summary(result)
     tmp = tempfile.mkdtemp()
+    small = hsm_result(args.small_lines, args.max_step) if args.source == "hsm" else raster_result(20_000)
+    names = [e.strip() for e in args.encodings.split(",") if e.strip()]
+    encodings(result, parts, summary, small, tmp, args.repeat, names)
+    if args.proto_compression:
+        proto_compression(result, small, tmp, args.repeat)
+    if args.only_encodings:
+        return
     kept_file = os.path.join(tmp, "default.mcap")
     for rate in (DEFAULT_RATE_HZ, 1000.0):
         writers = {

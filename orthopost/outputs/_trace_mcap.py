@@ -65,6 +65,12 @@ MAGIC = b"\x89MCAP0\r\n"
 #: Any zstd decoder reads them (a window of 2**19 bytes, far below every decoder's limit).
 FAST_PARAMETERS = dict(window_log=19, hash_log=10, chain_log=16, search_log=1, min_match=7,
                        target_length=0)
+#: zstd parameters of protobuf chunks: FAST_PARAMETERS with an acceleration of 8
+#: (``target_length`` of the fast strategy: the search steps over bytes faster where it
+#: finds no match).  Binary doubles have few repeats: on an HSM program's protobuf chunks
+#: 0.78 ns/byte at ratio 1.72, against FAST_PARAMETERS' 1.8-2.5 ns/byte at ratio 1.87
+#: (docs/trace.md, "Speed")
+PROTO_PARAMETERS = dict(FAST_PARAMETERS, target_length=8)
 #: chunks compressed at once (each on its own thread)
 COMPRESS_THREADS = 2
 
@@ -116,13 +122,16 @@ class BulkMcapWriter:
     library : the Header's library string
     compression : the chunks' compression: ``"zstd"`` (the default), ``"lz4"`` (an LZ4
         frame, the MCAP specification's lz4) or ``""`` (none)
+    zstd_parameters : the zstd parameters when ``zstd_level`` is None (default
+        :data:`FAST_PARAMETERS`)
     """
 
     def __init__(self, f: BinaryIO, *, zstd_level: int | None = None, library: str = "orthopost",
-                 profile: str = "", compression: str = "zstd"):
+                 profile: str = "", compression: str = "zstd", zstd_parameters: dict | None = None):
         if compression not in ("zstd", "lz4", ""):
             raise ValueError(f"unknown chunk compression {compression!r}")
         self._compression = compression
+        self._zstd_parameters = dict(FAST_PARAMETERS if zstd_parameters is None else zstd_parameters)
         self._out = _CrcStream(f)
         self._rb = RecordBuilder()
         self._zstd_level = zstd_level
@@ -198,7 +207,8 @@ class BulkMcapWriter:
 
             return lz4.frame.compress(records, compression_level=0, store_size=False), crc32(records)
         if self._zstd_level is None:
-            params = zstandard.ZstdCompressionParameters(strategy=zstandard.STRATEGY_FAST, **FAST_PARAMETERS)
+            params = zstandard.ZstdCompressionParameters(strategy=zstandard.STRATEGY_FAST,
+                                                         **self._zstd_parameters)
             cctx = zstandard.ZstdCompressor(compression_params=params)
         else:
             cctx = zstandard.ZstdCompressor(level=self._zstd_level)
@@ -212,20 +222,29 @@ class BulkMcapWriter:
         compressed, crc = job.result()
         k = len(channel)
         t0, t1 = int(log_time[0]), int(log_time[-1])
-        chunk = Chunk(compression=self._compression, data=compressed, message_start_time=t0,
-                      message_end_time=t1, uncompressed_crc=crc, uncompressed_size=size)
         start = self._out.pos
-        length = self._emit(chunk)
+        # the Chunk record as mcap's Chunk.write lays it out (same bytes), its data written
+        # as they are instead of copied twice through a RecordBuilder
+        comp = self._compression.encode()
+        n = len(compressed)
+        length = 8 + 8 + 8 + 4 + 4 + len(comp) + 8 + n
+        self._out.write(struct.pack("<BQQQQII", Opcode.CHUNK, length, t0, t1, size, crc, len(comp))
+                        + comp + struct.pack("<Q", n))
+        self._out.write(compressed)
+        length += 9
         # one MessageIndex record per channel present in the chunk, in channel id order
+        # (a stable sort of 16-bit keys is numpy's radix sort)
         index_start = self._out.pos
         offsets: dict[int, int] = {}
-        order = np.argsort(channel, kind="stable")
+        channel = np.asarray(channel)
+        order = np.argsort(channel.astype(np.uint16), kind="stable")
         body = np.empty((k, 2), dtype="<u8")
         body[:, 0] = log_time[order]
         body[:, 1] = offset[order]
-        ids, first = np.unique(channel[order], return_index=True)
-        ends = np.append(first[1:], k)
-        for cid, a, b in zip(ids.tolist(), first.tolist(), ends.tolist()):
+        counts = np.bincount(channel)
+        ids = np.nonzero(counts)[0]
+        ends = np.cumsum(counts[ids])
+        for cid, a, b in zip(ids.tolist(), (ends - counts[ids]).tolist(), ends.tolist()):
             m = b - a
             head = struct.pack("<BQHI", Opcode.MESSAGE_INDEX, 2 + 4 + 16 * m, cid, 16 * m)
             offsets[cid] = self._out.pos
@@ -235,7 +254,7 @@ class BulkMcapWriter:
             message_start_time=t0, message_end_time=t1, chunk_start_offset=start,
             chunk_length=length, message_index_offsets=offsets,
             message_index_length=self._out.pos - index_start, compression=self._compression,
-            compressed_size=len(compressed), uncompressed_size=size))
+            compressed_size=n, uncompressed_size=size))
         self._n_messages += k
         self._t0 = t0 if self._t0 is None else min(self._t0, t0)
         self._t1 = max(self._t1, t1)

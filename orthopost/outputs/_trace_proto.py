@@ -145,7 +145,7 @@ class Row:
     def __init__(self):
         self.bg = bytearray()
         self.holes: list[tuple[int, int, int, int, int]] = []  # kind, offset, tag length, column, record
-        self.records: list[list[int]] = []  # [offset, width]
+        self.records: list[list[int]] = []  # [offset, width, channel]
 
     @property
     def width(self) -> int:
@@ -163,7 +163,7 @@ class Row:
         """A Message record: opcode, length (set by :meth:`end`), channel, sequence, times."""
         from ._trace_proto_kernels import TIME
 
-        self.records.append([len(self.bg), 0])
+        self.records.append([len(self.bg), 0, channel])
         self.literal(struct.pack("<BQHI", _OP_MESSAGE, 0, channel, 0))
         self.hole(TIME, b"", ns_col, 8)
         self.hole(TIME, b"", ns_col, 8)
@@ -177,13 +177,13 @@ class Row:
     def arrays(self) -> tuple:
         """The kernel's arguments (``render_steps``): the background, H (holes sorted by
         kind: kind, offset, column), O (the optional holes in offset order: offset, tag
-        length, column, record), M (records: offset, width)."""
+        length, column, record), M (records: offset, width, channel)."""
         from ._trace_proto_kernels import F64_OPT
 
         h = np.array(self.holes, dtype=np.int64).reshape(-1, 5)
         order = np.argsort(h[:, 0], kind="stable")
         opt = h[h[:, 0] == F64_OPT]
-        r = np.array(self.records, dtype=np.int64).reshape(-1, 2)
+        r = np.array(self.records, dtype=np.int64).reshape(-1, 3)
         return (np.frombuffer(bytes(self.bg), dtype=np.uint8), np.ascontiguousarray(h[order][:, [0, 1, 3]]),
                 np.ascontiguousarray(opt[:, [1, 2, 3, 4]]), np.ascontiguousarray(r))
 
@@ -250,6 +250,19 @@ def _tf_record(row: Row, channel: int) -> None:
     row.end()
 
 
+#: render blocks, reused (orthopost._buffers)
+_BLOCKS = None
+
+
+def _blocks():
+    global _BLOCKS
+    if _BLOCKS is None:
+        from .._buffers import Recycler
+
+        _BLOCKS = Recycler(keep=6)
+    return _BLOCKS
+
+
 class ProtoStepLayout:
     """Renders steps in the protobuf encoding: ``StepLayout``'s job (``_trace_layout``).
 
@@ -299,19 +312,17 @@ class ProtoStepLayout:
                       TF, TI)
         tf_of = np.full(n, -1, dtype=np.int64)
         tf_of[tf_rows] = np.arange(m)
-        out = np.empty(n * self.width + m * self.tf_width, dtype=np.uint8)
-        lengths = np.empty(n * s + m, dtype=np.int64)
-        used = render_steps(out, lengths, F.view(np.int64), I, *self._step, tf_of, TF.view(np.int64), TI,
-                            *self._tf)
+        # the block's buffer comes back once no chunk refers to it (pages already touched:
+        # fresh 16 MiB blocks cost ~0.1 us per step in page faults here)
+        size = n * self.width + m * self.tf_width
+        out = _blocks().take(size).view(np.uint8)[:size]
+        k = n * s + m
+        lengths, channel, log_time = np.empty(k, np.int64), np.empty(k, np.int64), np.empty(k, np.int64)
+        used = render_steps(out, lengths, channel, log_time, F.view(np.int64), I, *self._step, tf_of,
+                            TF.view(np.int64), TI, *self._tf)
         if used < 0:
             raise ValueError("a sample index or line number does not fit the protobuf trace's fixed32 "
                              "field" if used == U32_RANGE else "a /tf time does not fit its 5-byte varint")
-        present = np.zeros((n, s + 1), dtype=bool)
-        present[:, :s] = True
-        present[tf_rows, s] = True
-        flat = present.reshape(-1)
-        channel = np.tile(np.array([*self.channels, self.tf_channel or 0], dtype=np.int64), n)[flat]
-        log_time = np.repeat(I[:, 0], s + 1)[flat]
         return Piece(out[:used], channel, log_time, lengths)
 
 

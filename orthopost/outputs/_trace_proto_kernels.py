@@ -80,7 +80,7 @@ def _copy(typingctx, dst, at, src):
 
 
 @numba.njit(inline="always", **OPTIONS)  # orthopost._jit's options; inlined in render_steps
-def _row(out, pos, lengths, k, Fb, I, r, bg, H, O, M):
+def _row(out, pos, lengths, channels, times, k, Fb, I, r, bg, H, O, M):
     """Row ``r`` of one template (:func:`render_steps`) at ``out[pos:]``; returns (the
     bytes written or a status < 0, the records written so far)."""
     w = bg.shape[0]
@@ -112,6 +112,10 @@ def _row(out, pos, lengths, k, Fb, I, r, bg, H, O, M):
                 out[p + j] = ((v >> (7 * j)) & 0x7F) | 0x80
             out[p + 4] = (v >> 28) & 0x7F
     nm = M.shape[0]
+    ns = I[r, 0]
+    for m in range(nm):
+        channels[k + m] = M[m, 2]
+        times[k + m] = ns
     if not missing:
         for m in range(nm):
             lengths[k + m] = M[m, 1]
@@ -142,18 +146,19 @@ def _row(out, pos, lengths, k, Fb, I, r, bg, H, O, M):
 
 
 @kernel
-def render_steps(out, lengths, Fb, I, bg, H, O, M, tf_row, TFb, TI, tbg, tH, tO, tM):
+def render_steps(out, lengths, channels, times, Fb, I, bg, H, O, M, tf_row, TFb, TI, tbg, tH, tO, tM):
     """Write ``n`` steps' Message records into ``out``, in file order.
 
     Parameters
     ----------
     out : (bytes,) uint8, room for every row at its full width
-    lengths : (messages,) int64, out: each record's size in bytes, in file order
+    lengths, channels, times : (messages,) int64, out: each record's size in bytes, channel
+        id and log time (column 0 of its row of ``I`` or ``TI``), in file order
     Fb : (n, nf) int64, the steps' float fields viewed as their bits; I : (n, ni) int64
     bg, H, O, M : the step template (module docstring): background (w,) uint8; H (h, 3)
         each hole's kind, offset in the row and column, sorted by kind; O (o, 4) each
         F64_OPT hole's offset, tag length, column and record (0-based), in offset
-        order; M (s, 2) each record's offset and full width in the row
+        order; M (s, 3) each record's offset, full width and channel id
     tf_row : (n,) int64, the row of ``TFb``/``TI`` of the step's ``/tf`` record, or -1
     TFb : (m, nt) int64, the transforms' floats as bits; TI : (m, ti) int64
     tbg, tH, tO, tM : the ``/tf`` template, the same way
@@ -166,13 +171,13 @@ def render_steps(out, lengths, Fb, I, bg, H, O, M, tf_row, TFb, TI, tbg, tH, tO,
     pos = 0
     k = 0
     for r in range(I.shape[0]):
-        used, k = _row(out, pos, lengths, k, Fb, I, r, bg, H, O, M)
+        used, k = _row(out, pos, lengths, channels, times, k, Fb, I, r, bg, H, O, M)
         if used < 0:
             return used
         pos += used
         t = tf_row[r]
         if t >= 0:
-            used, k = _row(out, pos, lengths, k, TFb, TI, t, tbg, tH, tO, tM)
+            used, k = _row(out, pos, lengths, channels, times, k, TFb, TI, t, tbg, tH, tO, tM)
             if used < 0:
                 return used
             pos += used

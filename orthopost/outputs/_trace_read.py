@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["TraceError", "TraceInfo", "open_info", "read_topic", "flatten", "columns"]
+__all__ = ["TraceError", "TraceInfo", "open_info", "read_topic", "decode_message", "flatten", "columns"]
 
 
 class TraceError(Exception):
@@ -118,6 +118,21 @@ def _flat_decoder(cls):
         m = cls.FromString(data)
         return {name: getattr(m, name) for name, presence in spec if not presence or m.HasField(name)}
     return decode
+
+
+_DECODERS: dict = {}
+
+
+def decode_message(schema, channel, data) -> dict:
+    """One message of ``channel`` (an ``mcap`` Channel record, its ``schema``) as the dict
+    of its JSON form, whatever its encoding (the module docstring)."""
+    if channel.message_encoding != "protobuf":
+        return json.loads(data)
+    key = (schema.name, bytes(schema.data))
+    decode = _DECODERS.get(key)
+    if decode is None:
+        decode = _DECODERS.setdefault(key, _flat_decoder(_message_class(schema)))
+    return decode(data)
 
 
 def _proto_spec(schema) -> dict:

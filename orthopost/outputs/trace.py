@@ -93,7 +93,7 @@ DEFAULT_TRANSFORM_RATE_HZ = 25.0
 #: or JSON (JSON Schemas under ``schemas/``); docs/trace.md, "Message encoding"
 ENCODINGS = ("protobuf", "json")
 #: the default encoding
-DEFAULT_ENCODING = "json"
+DEFAULT_ENCODING = "protobuf"
 #: chunk compression of each encoding (docs/trace.md, "Speed")
 CHUNK_COMPRESSION = {"json": "zstd", "protobuf": "zstd"}
 
@@ -591,8 +591,12 @@ class TraceWriter:
         self._f = self._cm.__enter__()
         self._done = False
         try:
+            from ._trace_mcap import FAST_PARAMETERS, PROTO_PARAMETERS
+
             self._writer = BulkMcapWriter(self._f, zstd_level=zstd_level, library=f"orthopost {__version__}",
-                                          compression=CHUNK_COMPRESSION[encoding])
+                                          compression=CHUNK_COMPRESSION[encoding],
+                                          zstd_parameters=PROTO_PARAMETERS if encoding == "protobuf"
+                                          else FAST_PARAMETERS)
             proto = encoding == "protobuf"
             if proto:
                 from . import _trace_proto

@@ -35,11 +35,27 @@ from orthopost.gcode.toolpath import SegmentKind, Source, toolpath_from_records
 from orthopost.kinematics import evaluate
 from orthopost.machine import default_machine
 from orthopost.outputs.atomic import OutputRefused
-from orthopost.outputs.trace import DEFAULT_RATE_HZ, TOPICS, TraceWriter, decimate, write_trace
+from orthopost.outputs import trace as _trace
+from orthopost.outputs.trace import DEFAULT_RATE_HZ, TOPICS, decimate
 from orthopost.timing.constant_feed import constant_feed
 
 NODE_DIR = Path(__file__).resolve().parents[1] / "node"
 RTOL = 1e-9  # the writer's 10 significant digits round to 5e-10 relative
+
+
+def write_trace(*args, **kw):
+    """``trace.write_trace`` in the JSON encoding: these tests read the JSON trace (the
+    protobuf encoding, the default, has tests/outputs/test_trace_proto.py)."""
+    kw.setdefault("encoding", "json")
+    return _trace.write_trace(*args, **kw)
+
+
+class TraceWriter(_trace.TraceWriter):
+    """``trace.TraceWriter`` in the JSON encoding (see :func:`write_trace`)."""
+
+    def __init__(self, *args, **kw):
+        kw.setdefault("encoding", "json")
+        super().__init__(*args, **kw)
 
 
 def kept_at(t, rate_hz, must=()):
@@ -419,7 +435,7 @@ def test_one_default_rate_behind_every_entry_point(tmp_path):
     from orthopost.cli.post import command
 
     assert DEFAULT_RATE_HZ == 100.0  # issue #6: 1 kHz kept nearly every sample of a 0.1-0.5 mm path
-    for fn, name in ((write_trace, "rate_hz"), (TraceWriter, "rate_hz"), (orthopost.api.post, "trace_rate"),
+    for fn, name in ((_trace.write_trace, "rate_hz"), (_trace.TraceWriter, "rate_hz"), (orthopost.api.post, "trace_rate"),
                      (orthopost.outputs.write_outputs, "trace_rate"),
                      (orthopost.outputs.OutputSet, "trace_rate")):
         assert inspect.signature(fn).parameters[name].default == DEFAULT_RATE_HZ, fn
@@ -617,7 +633,6 @@ def test_machine_meshes_are_embedded_as_model_primitives(tmp_path):
     from mcap.reader import make_reader
 
     import orthopost
-    from orthopost.outputs.trace import write_trace
     from tests.conftest import SAMPLES
 
     result = orthopost.run(str(SAMPLES / "pocket.ngc"))

@@ -18,9 +18,11 @@ import pytest
 from mcap.reader import make_reader
 
 from orthopost.outputs import trace as trace_mod
-from orthopost.outputs.trace import TraceWriter, decimate, write_trace
+from orthopost.outputs.trace import decimate
 from orthopost.pipeline import run
 from orthopost.stream import slice_result, summary_of
+
+from .test_trace import TraceWriter, write_trace  # the JSON encoding
 
 PROGRAM = """G21 G90 G17
 G0 X0 Y0 Z0

@@ -13,9 +13,9 @@ from click.testing import CliRunner
 from mcap.reader import make_reader
 
 from orthopost.cli import main
-from orthopost.outputs.trace import DEFAULT_RATE_HZ, write_trace
+from orthopost.outputs.trace import DEFAULT_RATE_HZ
 
-from .test_trace import kept_at, make_result, result  # noqa: F401  (module fixture)
+from .test_trace import kept_at, make_result, result, write_trace  # noqa: F401  (module fixture; JSON)
 
 
 @pytest.fixture(scope="module")

@@ -70,17 +70,19 @@ def test_streamed_post_writes_the_whole_file_outputs(tmp_path, name, chunk, forc
         np.testing.assert_allclose(a, b, rtol=0, atol=1e-8 * np.abs(b).max(), err_msg=f)
     from mcap.reader import make_reader
 
+    from orthopost.outputs._trace_read import decode_message  # JSON or protobuf (the default)
+
     def messages(path):
         with open(path, "rb") as f:
-            return [(c.topic, m.log_time, m.data) for _, c, m in make_reader(f).iter_messages()]
+            return [(c.topic, m.log_time, m.data, s, c) for s, c, m in make_reader(f).iter_messages()]
     if chunk is None:  # one chunk: the very same bytes as before streaming
         assert streamed["trace"].read_bytes() == whole["trace"].read_bytes()
     else:  # many: the same messages at the same times, numbers within 1e-9
         got, want = messages(streamed["trace"]), messages(whole["trace"])
-        assert [(t, ns) for t, ns, _ in got] == [(t, ns) for t, ns, _ in want]
-        for (topic, ns, a), (_, _, b) in zip(got, want):
+        assert [(t, ns) for t, ns, *_ in got] == [(t, ns) for t, ns, *_ in want]
+        for (topic, ns, a, s, c), (_, _, b, _, _) in zip(got, want):
             if a != b:
-                assert json.loads(a) == approx_tree(json.loads(b)), (topic, ns)
+                assert decode_message(s, c, a) == approx_tree(decode_message(s, c, b)), (topic, ns)
 
 
 def test_streamed_post_keeps_the_program_back_when_a_check_fails(tmp_path):
