@@ -94,7 +94,8 @@ def _nmin(acc, x):
 def extrema_into(psi, kappa, rho, alpha, stress, rho_dot, rho_ddot, out):
     """The report's extrema of a chunk in one pass (``outputs.report.extrema``'s values).
 
-    psi, rho, alpha, stress, rho_dot, rho_ddot : (n, 3) float64; kappa : (n,) float64
+    psi, rho, alpha, stress, rho_dot, rho_ddot : (n, 3) float64 (any layout: the stages'
+    are views of (3, n) storage, read column by column); kappa : (n,) float64
     out : (17,) float64, NaN where every value is NaN (numpy's nanmin / nanmax "none"):
         0 min psi[:, 0]; 1 max psi[:, 2]; 2 max kappa; 3-5 min rho per column;
         6-8 max rho per column; 9 max |alpha| (rad); 10 max stress;
@@ -103,16 +104,31 @@ def extrema_into(psi, kappa, rho, alpha, stress, rho_dot, rho_ddot, out):
         the maximum of the quotients is the quotient of the maximum, to the bit)
     """
     nan = np.nan
+    n = psi.shape[0]
     for k in range(out.shape[0]):
         out[k] = nan
-    for i in range(psi.shape[0]):
-        out[0] = _nmin(out[0], psi[i, 0])
-        out[1] = _nmax(out[1], psi[i, 2])
-        out[2] = _nmax(out[2], kappa[i])
-        for c in range(3):
-            out[3 + c] = _nmin(out[3 + c], rho[i, c])
-            out[6 + c] = _nmax(out[6 + c], rho[i, c])
-            out[9] = _nmax(out[9], abs(alpha[i, c]))
-            out[10] = _nmax(out[10], stress[i, c])
-            out[11 + c] = _nmax(out[11 + c], abs(rho_dot[i, c]))
-            out[14 + c] = _nmax(out[14 + c], abs(rho_ddot[i, c]))
+    lo = nan
+    hi = nan
+    top = nan
+    for i in range(n):
+        lo = _nmin(lo, psi[i, 0])
+        hi = _nmax(hi, psi[i, 2])
+        top = _nmax(top, kappa[i])
+    out[0], out[1], out[2] = lo, hi, top
+    a9 = nan
+    a10 = nan
+    for c in range(3):
+        lo = nan
+        hi = nan
+        v = nan
+        w = nan
+        for i in range(n):
+            x = rho[i, c]
+            lo = _nmin(lo, x)
+            hi = _nmax(hi, x)
+            a9 = _nmax(a9, abs(alpha[i, c]))
+            a10 = _nmax(a10, stress[i, c])
+            v = _nmax(v, abs(rho_dot[i, c]))
+            w = _nmax(w, abs(rho_ddot[i, c]))
+        out[3 + c], out[6 + c], out[11 + c], out[14 + c] = lo, hi, v, w
+    out[9], out[10] = a9, a10

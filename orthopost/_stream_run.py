@@ -548,9 +548,7 @@ def _extrema_of(chunk):
         return None
     j, plan, m = chunk.joints, chunk.plan, chunk.machine
     out = np.empty(17)
-    c = np.ascontiguousarray
-    extrema_into(c(j.psi), c(j.kappa), c(j.rho), c(j.alpha), c(j.stress), c(plan.rho_dot),
-                 c(plan.rho_ddot), out)
+    extrema_into(j.psi, j.kappa, j.rho, j.alpha, j.stress, plan.rho_dot, plan.rho_ddot, out)
     v = out.tolist()
     vmax, amax = np.asarray(m.velocity_max, float), np.asarray(m.acceleration_max, float)
     alpha = _f(v[9]) if v[9] == v[9] else None  # report.extrema: nanmax(|alpha|) or 0

@@ -24,7 +24,7 @@ from ._programs import programs
 STAGES = ("orthopost-sample", "orthopost-chunks")
 
 
-def _chunk(rng, n, mode="safe", nan_rows=0, inf=False, nan_column=None):
+def _chunk(rng, n, mode="safe", nan_rows=0, inf=False, nan_column=None, columns=False):
     """A chunk-like object with random joints and rates (NaN rows: unreachable samples)."""
     def arr(*shape, lo=-5.0, hi=5.0):
         return rng.uniform(lo, hi, shape)
@@ -43,13 +43,19 @@ def _chunk(rng, n, mode="safe", nan_rows=0, inf=False, nan_column=None):
     if nan_column is not None:
         j.rho[:, nan_column] = np.nan
         p.rho_ddot[:, nan_column] = np.nan
+    if columns:  # the stages' layout: (n, 3) views of (3, n) storage
+        for o in (j, p):
+            for k, v in vars(o).items():
+                if isinstance(v, np.ndarray) and v.ndim == 2:
+                    setattr(o, k, np.ascontiguousarray(v.T).T)
     return SimpleNamespace(joints=j, plan=p, machine=default_machine(),
                            samples=np.zeros(n))
 
 
 @pytest.mark.parametrize("case", [dict(n=1), dict(n=7), dict(n=5000, nan_rows=300),
                                   dict(n=900, inf=True), dict(n=600, nan_column=1),
-                                  dict(n=50, nan_rows=50), dict(n=400, mode="constant")])
+                                  dict(n=50, nan_rows=50), dict(n=400, mode="constant"),
+                                  dict(n=3000, nan_rows=100, columns=True)])
 def test_chunk_extrema_are_the_reports(case):
     """One compiled pass gives the numpy report's extrema of a chunk (outputs.report.extrema,
     the oracle) exactly: NaN rows skipped, inf as None, all-NaN columns as None."""
