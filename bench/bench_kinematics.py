@@ -14,6 +14,14 @@
 3. Transmission factors: the closed form (``transmission_factors``) against
    the obvious peer, ``np.linalg.svd`` of J⁻¹ batched over the samples
    (singular values only), in ns/sample, and their ratio.
+4. ``--stream FILE``: the streamed check (``stream.run_chunks``, max_step 0.1, with the
+   WS001 margin, as ``orthopost check`` runs it) of a program, one fresh process per run,
+   today's chain against the chain of each ``--stream-baseline`` commit
+   (``_kin_baseline.load_chain``: that commit's densify, kinematics, checks and workspace
+   margin in today's streamed run), alternating: per stage the CPU seconds of the thread
+   running it (user + system, getrusage per thread), ns per sample, medians of
+   ``--stream-repeat`` runs, the ratios, and whether every diagnostic of the Summary is
+   the same.  Only this section runs when ``--stream`` is given.
 
 Medians (and minima) of ``--repeat`` rounds (``--repeat-big`` for the 10 M
 case), today's and the baseline's runs alternating; CPU time is user + system
@@ -26,11 +34,14 @@ Every stage is single-threaded.  The programs are cached in the temporary
 folder.
 
     python bench/bench_kinematics.py [--lines 80000 800000] [--repeat 3] [--repeat-big 1]
+    python bench/bench_kinematics.py --stream /tmp/pf/h1m.ngc [--stream-repeat 3]
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
+import json
 import os
 import resource
 import statistics
@@ -257,6 +268,100 @@ def bench_psi(n, repeat):
     print(f"  max |psi / psi_svd - 1| = {np.abs(psi / ref - 1).max():.2e}")
 
 
+#: the commit before this round's changes to the chain (2026-12-13, 00:10)
+CHAIN_BASE = "27d1f2c"
+
+#: the stages timed in the streamed run: (module, attribute, label)
+_STAGES = (("orthopost.densify", "densify", "densify"),
+           ("orthopost.kinematics", "evaluate", "evaluate"),
+           ("orthopost.checks", "run_checks", "run_checks"))
+
+
+def _stream_child(path: str, impl: str) -> dict:
+    """One streamed check of ``path`` in this (fresh) process with the chain ``impl``
+    ("today" or a commit); per stage thread CPU seconds, the samples, the Summary's
+    diagnostics as one hash."""
+    import hashlib
+    import importlib
+    import inspect
+
+    from orthopost import pipeline, stream
+    from orthopost.machine import default_machine
+
+    acc, calls = {}, {}
+    rt = resource.RUSAGE_THREAD
+    chain = None if impl == "today" else _kin_baseline.load_chain(impl)
+    for i, (mod_name, attr, label) in enumerate(_STAGES):
+        mod = importlib.import_module(mod_name)
+        fn = getattr(mod, attr) if chain is None else getattr(chain[i], attr)
+        names = set(inspect.signature(fn).parameters)
+
+        def timed(*a, _fn=fn, _label=label, _names=names, **kw):
+            kw = {k: v for k, v in kw.items() if k in _names}  # e.g. room= (newer callers)
+            r0 = resource.getrusage(rt)
+            try:
+                return _fn(*a, **kw)
+            finally:
+                r1 = resource.getrusage(rt)
+                acc[_label] = acc.get(_label, 0.0) + (r1.ru_utime - r0.ru_utime) + (
+                    r1.ru_stime - r0.ru_stime)
+                calls[_label] = calls.get(_label, 0) + 1
+        setattr(mod, attr, functools.wraps(fn)(timed))
+    opts = pipeline.Options(max_step=0.1, workspace_margin=True)
+    r0 = resource.getrusage(resource.RUSAGE_SELF)
+    summary = None
+    for item in stream.run_chunks(path, default_machine(), opts):
+        if isinstance(item, stream.Summary):
+            summary = item
+    r1 = resource.getrusage(resource.RUSAGE_SELF)
+    key = repr([(d.code, d.line, d.column, d.first_sample, d.worst_sample, d.last_sample,
+                 d.value, d.limit, d.message) for d in summary.diagnostics])
+    return {"stages": acc, "calls": calls, "samples": summary.n_samples,
+            "total": (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime),
+            "diagnostics": hashlib.sha256(key.encode()).hexdigest(),
+            "count": len(summary.diagnostics)}
+
+
+def bench_stream(path: str, repeat: int, baselines) -> None:
+    import subprocess
+
+    impls = ["today", *baselines]
+    runs = {impl: [] for impl in impls}
+    for _ in range(repeat):
+        for impl in impls:
+            out = subprocess.run([sys.executable, __file__, "--stream-child", path, impl],
+                                 check=True, capture_output=True, text=True).stdout
+            runs[impl].append(json.loads(out.strip().splitlines()[-1]))
+    med = statistics.median
+    n = runs["today"][0]["samples"]
+    labels = [label for _, _, label in _STAGES]
+    print(f"streamed check of {path} ({n:,} samples, max_step 0.1, WS001 margin; one fresh "
+          f"process per run, alternating; median of {repeat}; CPU of the thread running each "
+          "stage, user + system)")
+    print(f"{'impl':<9} " + " ".join(f"{lb:>17}" for lb in labels)
+          + f" {'chain':>17} {'process':>9}  same diagnostics")
+    today = {lb: med(r["stages"][lb] for r in runs["today"]) for lb in labels}
+    today_sum = med(sum(r["stages"].values()) for r in runs["today"])
+    ref = runs["today"][0]["diagnostics"]
+    for impl in impls:
+        rs = runs[impl]
+        cells = []
+        for lb in labels:
+            v = med(r["stages"][lb] for r in rs)
+            cells.append(f"{v:6.2f} s {v / n * 1e9:5.0f} ns")
+        tot = med(sum(r["stages"].values()) for r in rs)
+        cells.append(f"{tot:6.2f} s {tot / n * 1e9:5.0f} ns")
+        same = all(r["diagnostics"] == ref for r in rs)
+        print(f"{impl:<9} " + " ".join(cells) + f" {med(r['total'] for r in rs):7.2f} s  {same}"
+              f" ({rs[0]['count']} diagnostics)")
+        if impl != "today":
+            ratios = [med(r["stages"][lb] for r in rs) / today[lb] for lb in labels]
+            print(f"{'  ratio':<9} " + " ".join(f"{x:>16.2f}x" for x in ratios)
+                  + f" {tot / today_sum:>16.2f}x   (peer CPU / today's)")
+    print("runs (chain CPU s):", {impl: [round(sum(r["stages"].values()), 2) for r in runs[impl]]
+                                  for impl in impls})
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--lines", type=int, nargs="+", default=[80_000, 800_000],
@@ -269,8 +374,20 @@ def main(argv=None):
                          f"round, {COMPILED[:7]}, and the fused numpy kernels before the "
                          f"compiled ones; {_kin_baseline.BASELINE[:7]} is the first numpy "
                          "stage)")
+    ap.add_argument("--stream", metavar="FILE", help="only the streamed check of FILE (section 4)")
+    ap.add_argument("--stream-repeat", type=int, default=3)
+    ap.add_argument("--stream-baseline", nargs="+", default=[CHAIN_BASE],
+                    help=f"commits whose chain to compare with (default {CHAIN_BASE})")
+    ap.add_argument("--stream-child", nargs=2, metavar=("FILE", "IMPL"), help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    if args.stream_child:
+        print(json.dumps(_stream_child(*args.stream_child)))
+        return
     print("load average at start: {:.2f} {:.2f} {:.2f}".format(*os.getloadavg()))
+    if args.stream:
+        bench_stream(args.stream, args.stream_repeat, args.stream_baseline)
+        print("load average at end: {:.2f} {:.2f} {:.2f}".format(*os.getloadavg()))
+        return
     bench_stages(args.lines, args.repeat, args.repeat_big, args.baseline)
     bench_checks(args.lines[0], args.repeat, [COMPILED, NUMPY_FUSED])
     bench_psi(args.psi_samples, args.repeat)
