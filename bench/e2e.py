@@ -413,7 +413,16 @@ def batch(a, out: Path, env: dict) -> None:
         print("  where the time goes (one probe run each, bench/_batch_probe.py: the same files "
               "and defaults, through orthopost.batch.run_batch):")
         for jobs in (1, 2):
-            show_breakdown(breakdown(files, jobs, env))
+            b = breakdown(files, jobs, env)
+            show_breakdown(b)
+            if jobs == 1 and "error" not in b:
+                (w,) = b["workers"]
+                serial = w["first"] + (b["returned"] - w["last"])  # before the files, after them
+                work = w["busy"] + w["gaps"]
+                print(f"    on two free cores 2 workers would gain at most (S + W) / (S + W / 2) = "
+                      f"{(serial + work) / (serial + work / 2):.2f}x, S = {serial:.2f} s before "
+                      f"and after the files (the parent's start, a worker's start-up, the end), "
+                      f"W = {work:.2f} s of files on one worker")
 
 
 def memory(a, out: Path, env: dict) -> None:
