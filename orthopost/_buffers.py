@@ -24,6 +24,10 @@ __all__ = ["Recycler"]
 
 #: below this many bytes a request is a plain np.empty (nothing to gain)
 MIN_BYTES = 1 << 20
+#: above this many bytes too: a whole-file run's outputs (up to GBs) are not kept after it
+#: (a streamed window's are ~25 MB for densify and ~70 MB for the kinematics stage); so a
+#: pool holds at most ``keep`` x 160 MB (with the headroom), mostly far less
+MAX_BYTES = 1 << 27
 
 
 class Recycler:
@@ -37,7 +41,7 @@ class Recycler:
     reference.  Thread-safe.
     """
 
-    def __init__(self, keep: int = 3):
+    def __init__(self, keep: int = 4):
         self._keep = int(keep)
         self._bufs: list[np.ndarray] = []
         self._lock = threading.Lock()
@@ -49,7 +53,7 @@ class Recycler:
     def take(self, nbytes: int) -> np.ndarray:
         """A float64 buffer of at least ``nbytes`` bytes (contents undefined)."""
         nbytes = int(nbytes)
-        if nbytes < MIN_BYTES:
+        if not MIN_BYTES <= nbytes <= MAX_BYTES:
             return np.empty(-(-nbytes // 8))
         with self._lock:
             for attempt in range(2):
