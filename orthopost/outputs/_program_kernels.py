@@ -545,15 +545,19 @@ def _block_scan(kind, line_pack, arc_pack, L, R, m_, n_, off_, k_, tb_, te_, run
             u_ = 0.0
         elif u_ > 1.0:
             u_ = 1.0
-        d_ = replay_distance(kind, line_pack, arc_pack, L, R, m_ - 1, m_, lam_,
-                             seg_ids[pos_], u_, True)
-        if d_ > near_tol:
-            p_ = max(pos_ - 1, lo_)
-            d_ = min(d_, replay_distance(kind, line_pack, arc_pack, L, R, m_ - 1, m_, lam_,
-                                         seg_ids[p_], 1.0, True))
-            p_ = min(pos_ + 1, hi_)
-            d_ = min(d_, replay_distance(kind, line_pack, arc_pack, L, R, m_ - 1, m_, lam_,
-                                         seg_ids[p_], 0.0, True))
+        d_ = math.inf
+        for t_ in range(3):  # (one call site: the distance's code once in the kernel)
+            if t_ == 0:
+                p_, h_ = pos_, u_
+            elif not d_ > near_tol:
+                break
+            elif t_ == 1:
+                p_, h_ = max(pos_ - 1, lo_), 1.0
+            else:
+                p_, h_ = min(pos_ + 1, hi_), 0.0
+            x_ = replay_distance(kind, line_pack, arc_pack, L, R, m_ - 1, m_, lam_,
+                                 seg_ids[p_], h_, True)
+            d_ = x_ if t_ == 0 else min(d_, x_)
         if d_ > worst_ or math.isnan(d_):
             worst_ = d_
         if cnt_ >= 2:
@@ -611,14 +615,18 @@ def _end_distance(kind, line_pack, arc_pack, p0e, p1e, p2e, oke, tqe, rune, key_
         ue = 0.0
     elif ue > 1.0:
         ue = 1.0
-    de = tool_distance(kind, line_pack, arc_pack, p0e, p1e, p2e, oke, seg_ids[pose], ue)
-    if de > near_tol:
-        pe = max(pose - 1, loe)
-        de = min(de, tool_distance(kind, line_pack, arc_pack, p0e, p1e, p2e, oke, seg_ids[pe],
-                                   1.0))
-        pe = min(pose + 1, hie)
-        de = min(de, tool_distance(kind, line_pack, arc_pack, p0e, p1e, p2e, oke, seg_ids[pe],
-                                   0.0))
+    de = math.inf
+    for te_ in range(3):  # (one call site)
+        if te_ == 0:
+            pe, he = pose, ue
+        elif not de > near_tol:
+            break
+        elif te_ == 1:
+            pe, he = max(pose - 1, loe), 1.0
+        else:
+            pe, he = min(pose + 1, hie), 0.0
+        xe = tool_distance(kind, line_pack, arc_pack, p0e, p1e, p2e, oke, seg_ids[pe], he)
+        de = xe if te_ == 0 else min(de, xe)
     return de, rawe
 
 
@@ -678,17 +686,14 @@ def replay_screen(kind, line_pack, arc_pack, L, R, mv, tb, te, mv_run, key_seg, 
                                         seg_ids, near_tol, at)
             total += 1
         screened = 2 * k - 1 < count
-        if screened:
-            res = _block_scan(kind, line_pack, arc_pack, L, R, m, 2 * k, 1.0, 2 * k - 1, tb[i],
-                              te[i], mv_run[i], key_seg, big, run_lo, run_hi, R0, width,
-                              seg_ids, near_tol, at, d_start, True)
-            total += 2 * k - 1
-        else:
-            res = _block_scan(kind, line_pack, arc_pack, L, R, m, count, 0.5, count, tb[i],
-                              te[i], mv_run[i], key_seg, big, run_lo, run_hi, R0, width,
-                              seg_ids, near_tol, at, 0.0, False)
-            total += count
-        worst, d2, at, dm2, dm1, cnt = res
+        if screened:  # the grid's interior points, after the start
+            steps, off, npts, before = 2 * k, 1.0, 2 * k - 1, d_start
+        else:  # the dense midpoints
+            steps, off, npts, before = count, 0.5, count, 0.0
+        worst, d2, at, dm2, dm1, cnt = _block_scan(
+            kind, line_pack, arc_pack, L, R, m, steps, off, npts, tb[i], te[i], mv_run[i],
+            key_seg, big, run_lo, run_hi, R0, width, seg_ids, near_tol, at, before, screened)
+        total += npts
         d_end, at = _end_distance(kind, line_pack, arc_pack, b0, b1, b2, okb, te[i], mv_run[i],
                                   key_seg, big, run_lo, run_hi, R0, width, seg_ids, near_tol, at)
         total += 1
