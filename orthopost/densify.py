@@ -262,7 +262,6 @@ def _segment_terms(tp, max_step, chord_tol):
         start, end, center, normal, sweep = (tp.start[a], tp.end[a], tp.center[a],
                                              tp.normal[a], tp.sweep[a])
         # Toolpath.length of arcs
-        chord = np.linalg.norm(end - start, axis=1)
         r = np.linalg.norm(start - center, axis=1)
         h = np.einsum("ij,ij->i", end - start, normal)
         la = np.hypot(r * sweep, h)
@@ -295,7 +294,6 @@ def _segment_terms(tp, max_step, chord_tol):
                 _, dp, _ = _arc_eval(center[mv], v0[mv], w0[mv], hn[mv], sweep[mv],
                                      np.full(mv.size, u0), grow[mv])
                 out[a[mv]] = dp / safe[mv, None]
-        del chord
     return length, count, tab, t_in, t_out, seg_first
 
 

@@ -33,24 +33,21 @@ def test_a_buffer_comes_back_only_when_nothing_refers_to_it():
 
 def test_a_view_held_only_by_a_reference_cycle_is_collected_first():
     pool = Recycler(keep=1)
-    a = pool.take(MIN_BYTES)
-    base = id(a)
-
-    def loop():  # a closure that refers to itself, holding a view
-        return loop, v
-    v = a[:8]
-    del a, v
     gc.collect()
     gc.disable()
     try:
         a = pool.take(MIN_BYTES)
-        assert id(a) == base
-        v = a[:8]
-        fn = loop  # noqa: F841 (the cycle: loop's cell refers to loop)
-        del a
-        b = pool.take(MIN_BYTES)
-        assert id(b) != base  # v is still alive (a plain reference)
-        del v, b
+        base = id(a)
+        cycle = [a[:8]]
+        cycle.append(cycle)  # garbage once dropped, but its view keeps a reference
+        del a, cycle
+        b = pool.take(MIN_BYTES)  # the young generation's collection frees the view
+        assert id(b) == base
+        v = b[:8]
+        del b
+        c = pool.take(MIN_BYTES)
+        assert id(c) != base  # a plain reference is never collected away
+        del v, c
         assert id(pool.take(MIN_BYTES)) == base
     finally:
         gc.enable()
