@@ -338,13 +338,22 @@ def step_deviations(kind, line_pack, arc_pack, L, R, cand_seg, cand_u, psi, tol,
     ``tol - rb * psi_max`` into ``budget[i]`` (mm)."""
     for i in range(steps.shape[0]):
         k = steps[i]
-        mid = _cand_point(kind, line_pack, arc_pack, L, R, cand_seg, cand_u, k - 1, k, 0.5)
-        step_mid[k] = mid
         bud = tol - rb * _fmax(psi[k - 1], psi[k])
+        mid = q1 = q3 = 0.0
+        for t in range(3):  # the middle, then the quarters if needed (one call site)
+            if t == 1 and mid <= quarters_from * bud:
+                break
+            x = _cand_point(kind, line_pack, arc_pack, L, R, cand_seg, cand_u, k - 1, k,
+                            0.5 if t == 0 else (0.25 if t == 1 else 0.75))
+            if t == 0:
+                mid = x
+            elif t == 1:
+                q1 = x
+            else:
+                q3 = x
+        step_mid[k] = mid
         d = mid
         if not (mid <= quarters_from * bud):
-            q1 = _cand_point(kind, line_pack, arc_pack, L, R, cand_seg, cand_u, k - 1, k, 0.25)
-            q3 = _cand_point(kind, line_pack, arc_pack, L, R, cand_seg, cand_u, k - 1, k, 0.75)
             d = _fmax(d, _fmax(q1, q3))
         dev[i] = d
         budget[i] = bud
@@ -468,15 +477,43 @@ def greedy(kind, line_pack, arc_pack, L, R, cand_seg, cand_u, s, psi, tol, rb,
                 t = (lo + hi) // 2
             t = min(t, rem)
             a, b = cur, cur + t
-            mid = _cand_point(kind, line_pack, arc_pack, L, R, cand_seg, cand_u, a, b, 0.5)
-            good = mid <= tol - rb * _fmax(psi[a], psi[b])
+            # the test at the chord's middle (against its ends' looser budget), then, if it
+            # passes, _check_block's points (one call site of the distance)
+            good = True
+            budget = 0.0
+            worst = -math.inf
+            span = 1.0
+            sa = s[a]
+            for j in range(-1, 2 * (b - a) - 1):
+                if j < 0:
+                    lam = 0.5
+                else:
+                    lo_j = a + j // 2
+                    lam_hi = (s[lo_j + 1] - sa) / span
+                    if j % 2 == 1:
+                        lam = lam_hi
+                    else:
+                        lam = 0.5 * ((s[lo_j] - sa) / span + lam_hi)
+                d = _cand_point(kind, line_pack, arc_pack, L, R, cand_seg, cand_u, a, b, lam)
+                if j < 0:
+                    if not d <= tol - rb * _fmax(psi[a], psi[b]):
+                        good = False
+                        break
+                    pm = psi[a]
+                    for q in range(a + 1, b + 1):
+                        pm = _fmax(pm, psi[q])
+                    budget = tol - rb * pm
+                    span = s[b] - s[a]
+                    if not span > 0.0:
+                        span = 1.0
+                elif not d <= budget:
+                    good = False
+                    break
+                else:
+                    worst = max(worst, d)
             if good:
-                ok, worst, budget = _check_block(kind, line_pack, arc_pack, L, R, cand_seg,
-                                                 cand_u, s, psi, tol, rb, a, b)
-                good = ok
-                if ok:
-                    rec_dev[a] = worst
-                    rec_bud[a] = budget
+                rec_dev[a] = worst
+                rec_bud[a] = budget
             if good:
                 lo = max(lo, t)
             else:
