@@ -137,13 +137,14 @@ def _spread(start, end, center, normal, kind):
 
 def _to_k(v, rot):
     """``v @ rot`` for (m, 3) ``v``, the same bits.  With the identity (the default
-    frame) by three multiply-adds: each result is one nonzero product plus products
-    with zero, the same bits in any order, with or without fused multiply-adds --
-    numpy's matmul on a tall, 3-wide operand calls the BLAS, whose threads cost more
-    than the product on a busy machine."""
+    frame) ``v`` itself (not a copy; the callers only read it or add the origin):
+    each product is one product by 1 plus products with 0, the same value but for
+    the sign of a zero (which adding the origin, (-26.75, -26.75, -26.75) by default,
+    makes the same too) -- numpy's matmul on a tall, 3-wide operand calls the BLAS,
+    whose threads cost more than the product on a busy machine."""
     v = np.asarray(v, np.float64)
     if np.array_equal(rot, np.eye(3)):
-        return _rotate(v, rot)
+        return v  # (v * 1 + 0 + 0: v, but for the sign of a zero, lost at + origin)
     return v @ rot
 
 
@@ -355,8 +356,8 @@ def path_points(toolpath, machine, seg, u, *, length=None, derivatives=True):
             tangent[ai] = dp * inv_len[ai, None]
             curvature[ai] = d2p * (inv_len[ai] ** 2)[:, None]
     rot, origin = machine.rotation, machine.origin
-    if not derivatives:
-        return _rotate(p, rot) + origin, None, None
+    if not derivatives:  # (the identity: p + origin, as _to_k says)
+        return (p if np.array_equal(rot, np.eye(3)) else _rotate(p, rot)) + origin, None, None
     return _rotate(p, rot) + origin, _rotate(tangent, rot), _rotate(curvature, rot)
 
 
