@@ -62,8 +62,9 @@ def _check_view(smp_c: PathSamples, joints_c: JointSamples, plan_c: Plan, skip_f
                        seg_count=smp_c.seg_count, tangent_in=smp_c.tangent_in,
                        tangent_out=smp_c.tangent_out)
     jv = _rows(joints_c, JointSamples, rows)
-    pv = replace(plan_c, t=plan_c.t[rows], speed=plan_c.speed[rows],
-                 rho_dot=plan_c.rho_dot[rows], rho_ddot=plan_c.rho_ddot[rows])
+    pv = None if plan_c is None else replace(
+        plan_c, t=plan_c.t[rows], speed=plan_c.speed[rows], rho_dot=plan_c.rho_dot[rows],
+        rho_ddot=plan_c.rho_ddot[rows])
     return view, jv, pv
 
 
@@ -152,6 +153,10 @@ class _Window:
     source: Source
     tp_c: Toolpath  # the chunk's segments (views of the window's)
     sampled: tuple  # (tp_w, smp_w, j_w): the window's toolpath, densify and kinematics
+    bounds: tuple = ()  # (f_w, l_w): the chunk's samples in the window (inclusive)
+    smp_c: PathSamples | None = None  # the chunk's samples (s the whole program's)
+    joints_c: JointSamples | None = None  # the chunk's joints (views of the window's)
+    early: tuple | None = None  # the checks without the plan (EARLY_CHECKS), or None
 
 
 @dataclass
@@ -167,6 +172,7 @@ class _Planned:
     dt_c: np.ndarray
     util_w: object
     t_arr: np.ndarray
+    early: tuple | None  # the window stage's checks (EARLY_CHECKS) of the chunk
 
 
 def _sub_toolpath(tp: Toolpath, i: int, j: int, at_end: bool) -> Toolpath:
@@ -195,14 +201,9 @@ def _window_chunk(win: _Window, machine, options, carry: _Carry) -> _Planned:
     tp_w, smp_w, j_w = win.sampled
     p_w = plan(tp_w, smp_w, j_w, machine, mode=options.feed_mode, jerk=options.jerk)
     a_w, b_w = a - wa, b - wa
-    f_w, l_w = sample_bounds(smp_w.seg_count, a_w, b_w)
-    tp_c = win.tp_c
+    f_w, l_w = win.bounds
+    tp_c, smp_c = win.tp_c, win.smp_c
     rows = slice(f_w, l_w + 1)
-    # views of the window's arrays where the chunk keeps the values as they are (the
-    # window is dropped right after, so they hold about the chunk's memory, uncopied)
-    smp_c = _cut_samples(smp_w, tp_w, a_w, b_w, f_w, l_w, copy=False)
-    s_w = smp_w.s[rows]
-    smp_c = replace(smp_c, s=s_w - s_w[0] + carry.s if a else np.array(s_w))
     t_w = p_w.t[rows]
     t = t_w - t_w[0] + carry.t if a else np.array(t_w)
     t_arr = np.array(t)  # arrival times (t[0] of a chunk is when it starts)
@@ -225,14 +226,14 @@ def _window_chunk(win: _Window, machine, options, carry: _Carry) -> _Planned:
                 with_samples.append(_shift(d, offset))
         elif _line_owned(d, tp_w, a_w, b_w):
             program_wide.append(d)
-    joints_c = _cut_joints(j_w, f_w, l_w, copy=False)
+    joints_c = win.joints_c
     chunk = Result(win.source, machine, options, tp_c, smp_c, joints_c, plan_c,
                    (), (), span=Span(a, win.f, win.last))
     # motion time of each step, from the window's own clock (smaller than the absolute
     # times, so less rounding for the finite differences of the utilisation)
     dt_c = np.diff(t_w) - smp_w.dwell[rows][:-1]
-    carry.s, carry.t, carry.end = float(smp_c.s[-1]), float(t_arr[-1]), float(plan_c.cycle_time)
-    return _Planned(chunk, with_samples, program_wide, dt_c, p_w.utilisation, t_arr)
+    carry.t, carry.end = float(t_arr[-1]), float(plan_c.cycle_time)
+    return _Planned(chunk, with_samples, program_wide, dt_c, p_w.utilisation, t_arr, win.early)
 
 
 def _peaks(parts, machine):
@@ -317,15 +318,28 @@ def stream_toolpath(toolpath: Toolpath, machine, options):
     yield from _stream(Segments(whole(), options, toolpath.source), machine, options)
 
 
-def _windows(segs: Segments, b: int, target: int, overlap: float, machine, options, ready):
+#: the checks that need no plan: run in the window stage, the others after the time law
+EARLY_CHECKS = frozenset({"reach", "conditioning", "bar-stress", "collision", "workspace-margin"})
+
+
+def _windows(segs: Segments, b: int, target: int, overlap: float, machine, options, ready,
+             room: dict):
     """The pipeline's first stage: read the program, cut it into chunks and sample each
     chunk's planning window (densify, kinematics); yield a :class:`_Window` per chunk.
 
     ``b`` is the first chunk's end; ``ready()`` is called once before the first window is
     cut (the piece run waits there for the file's hash and line count: every chunk's
-    Source has them).  Only this stage reads and drops ``segs``' segments.
+    Source has them).  Only this stage reads and drops ``segs``' segments.  It also cuts
+    the chunk's samples and joints out of the window and runs the checks that need no
+    plan (:data:`EARLY_CHECKS`) on them, with ``room["room"]``, the per-program cap's room
+    the last stage published (it is at or behind this stage, so the room it saw is at
+    least the room left when the chunk's diagnostics reach the cap).
     """
+    from .checks import run_checks
+
     a = 0
+    s_end = 0.0  # mm, path length where the chunk before ended
+    best_margin = None  # the smallest WS001 margin of the chunks so far (mm)
     while True:
         wa, wb = _fill(segs, lambda: window_of(segs, a, b, overlap))
         if ready is not None:
@@ -338,7 +352,28 @@ def _windows(segs: Segments, b: int, target: int, overlap: float, machine, optio
         if not last:  # what no later window reaches
             segs.drop_before(start_of_window(segs, b, overlap))
         win.sampled = _sampled_window(tp_w, machine, options)
-        del tp_w
+        _, smp_w, j_w = win.sampled
+        # the chunk's samples and joints: views of the window's where they keep the values
+        # as they are (the window is dropped with the chunk, so they hold about the
+        # chunk's memory, uncopied); s continues the whole program's
+        a_w, b_w = a - wa, b - wa
+        f_w, l_w = win.bounds = sample_bounds(smp_w.seg_count, a_w, b_w)
+        smp_c = _cut_samples(smp_w, tp_w, a_w, b_w, f_w, l_w, copy=False)
+        s_w = smp_w.s[f_w:l_w + 1]
+        smp_c = win.smp_c = replace(smp_c, s=s_w - s_w[0] + s_end if a else np.array(s_w))
+        s_end = float(smp_c.s[-1])
+        win.joints_c = _cut_joints(j_w, f_w, l_w, copy=False)
+        view = _check_view(smp_c, win.joints_c, None, skip_first=a > 0)
+        if len(view[0]):  # the checks that need no plan, here, beside the time law's stage
+            win.early = run_checks(win.tp_c, *view, machine, only=EARLY_CHECKS,
+                                   fixtures=options.fixtures, margin=options.workspace_margin,
+                                   margin_to_beat=best_margin, room=room.get("room"))
+            for c in win.early:
+                for d in c.diagnostics:
+                    if d.code == "WS001" and d.value is not None:
+                        best_margin = (d.value if best_margin is None
+                                       else min(best_margin, d.value))
+        del tp_w, smp_w, j_w, smp_c, view
         yield win
         del win
         if last:
@@ -392,12 +427,13 @@ def _stream(segs: Segments, machine, options, ready=None):
         return
     release_memory()  # what the interpreter freed
     trim = TrimBudget(target)
-    windows = _stage(_windows(segs, b, target, overlap, machine, options, ready), options,
-                     "orthopost-sample")
+    room: dict = {}  # the cap's room, published by the last stage after each chunk
+    windows = _stage(_windows(segs, b, target, overlap, machine, options, ready, room),
+                     options, "orthopost-sample")
     planned = _plans(windows, machine, options)  # in this thread: one window less in flight
     state: list = []
     try:
-        yield from _checked(planned, machine, options, trim, state)
+        yield from _checked(planned, machine, options, trim, state, room)
     finally:
         planned.close()
         windows.close()
@@ -405,11 +441,12 @@ def _stream(segs: Segments, machine, options, ready=None):
     yield _summary(segs, machine, options, segs.cum_at(segs.m) + 1, *state)
 
 
-def _checked(planned, machine, options, trim, state: list):
-    """The pipeline's last stage: the checks on each planned chunk, the per-program cap
-    and the Summary's running figures; yield the chunks.  When done, ``state`` holds the
-    Summary's arguments after the sample count."""
-    from .checks import run_checks
+def _checked(planned, machine, options, trim, state: list, room: dict):
+    """The pipeline's last stage: the checks that need the plan on each planned chunk,
+    joined to the window stage's in their order, the per-program cap and the Summary's
+    running figures; yield the chunks.  When done, ``state`` holds the Summary's
+    arguments after the sample count; after each chunk ``room["room"]`` the cap's room."""
+    from .checks import CHECKS, run_checks
 
     carry = _Carry()
     cap = _Cap()
@@ -423,11 +460,13 @@ def _checked(planned, machine, options, trim, state: list):
     extrema = None
     peaks = [np.zeros(3), np.zeros(3), np.zeros(3)]
     jerk_checked = False
-    best_margin = None  # the smallest WS001 margin of the chunks so far (mm)
     end = 0.0
+    order = {name: i for i, name in enumerate(CHECKS)}
+    late = frozenset(CHECKS) - EARLY_CHECKS
     for item in planned:
         chunk, pd_samples, pd_program, dt_c, util_w, t_arr = (
             item.chunk, item.pd_samples, item.pd_program, item.dt_c, item.util_w, item.t_arr)
+        item_early = item.early or ()
         del item
         a = chunk.span.first_segment
         last = chunk.span.last
@@ -441,9 +480,9 @@ def _checked(planned, machine, options, trim, state: list):
         by = f + (1 if a > 0 else 0)
         checks = []
         if len(view[0]):
-            found = run_checks(chunk.toolpath, *view, machine, fixtures=options.fixtures,
-                               margin=options.workspace_margin, margin_to_beat=best_margin,
-                               room=cap.room())
+            found = run_checks(chunk.toolpath, *view, machine, only=late,
+                               fixtures=options.fixtures, room=cap.room())
+            found = tuple(sorted((*item_early, *found), key=lambda c: order[c.name]))
         else:  # no samples of its own (dwells only): nothing to check, as the first chunk said
             found = tuple(CheckResult(k, titles[k], (), applicable=applicable[k]) for k in titles)
         for c in found:
@@ -452,8 +491,6 @@ def _checked(planned, machine, options, trim, state: list):
             mine, wide = [], []
             for d in c.diagnostics:
                 d = _shift(d, by)
-                if d.code == "WS001" and d.value is not None:
-                    best_margin = d.value if best_margin is None else min(best_margin, d.value)
                 (wide if d.code in PROGRAM_CODES or d.worst_sample is None else mine).append(d)
             mine = cap.take(mine)
             for d in wide:
@@ -486,7 +523,8 @@ def _checked(planned, machine, options, trim, state: list):
             del parts
         carry = _Carry(rho=np.array(j_c.rho[-4:]), dt_tail=np.array(dt_c[-3:]))
         end = float(p_c.cycle_time)
-        del view, found, checks, smp_c, j_c, p_c, own, timed, dt_c, t_arr
+        del view, found, checks, smp_c, j_c, p_c, own, timed, dt_c, t_arr, item_early
+        room["room"] = cap.room()  # for the window stage's checks (a new dict: no race)
         yield chunk
         del chunk
         release_memory(trim)
