@@ -16,7 +16,7 @@ Peers, on the same Result:
   ``mcap.writer.Writer.add_message`` per message (zstd chunks too), on the first
   ``--naive-steps`` kept samples.
 
-Today's writer is timed one-shot (``write_trace``) and streamed (``TraceWriter`` fed
+Today's JSON writer is timed one-shot (``write_trace``) and streamed (``TraceWriter`` fed
 ``--chunks`` slices of the Result, which must give the same bytes), at the default trace
 rate (100 Hz: every kept sample also has a ``/tf``) and at 1 kHz.  Runs are interleaved,
 after one untimed run of each (numba's compiled kernels load once per process); figures
@@ -443,7 +443,7 @@ def levers(result, parts, summary, tmp, repeat: int) -> None:
             info[(rate, tf)] = s
             os.unlink(p)
     ref = statistics.median(cpu[cases[0]])
-    print(f"\nproduct levers (today's writer, medians of {repeat}; the defaults are "
+    print(f"\nproduct levers (today's writer in the default encoding, medians of {repeat}; the defaults are "
           f"{DEFAULT_RATE_HZ:g} Hz / tf {DEFAULT_TRANSFORM_RATE_HZ:g} Hz and stay so):")
     print(f"{'trace Hz':>8s} {'tf Hz':>6s} {'kept':>8s} {'messages':>9s} {'CPU s':>7s} {'us/msg':>7s} "
           f"{'us/kept':>8s} {'MB':>7s} {'CPU vs default':>15s}")
@@ -497,7 +497,7 @@ def main():
     kept_file = os.path.join(tmp, "default.mcap")
     for rate in (DEFAULT_RATE_HZ, 1000.0):
         writers = {
-            "write_trace (today, one shot)": lambda p, r=rate: write_trace(p, result, rate_hz=r),
+            "write_trace (today, one shot)": lambda p, r=rate: write_trace(p, result, rate_hz=r, encoding="json"),
             f"TraceWriter (today, {args.chunks} chunks)": lambda p, r=rate: streamed_write(p, parts, summary, r),
             f"previous {args.baseline}": lambda p, r=rate: base.write_trace(p, result, rate_hz=r),
         }

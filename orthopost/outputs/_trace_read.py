@@ -51,7 +51,7 @@ def _reader_errors():
     from mcap.exceptions import McapError
 
     errors = (McapError, zstandard.ZstdError, ValueError, KeyError, EOFError, IndexError,
-              AssertionError, TypeError, UnicodeDecodeError, struct.error, RuntimeError)
+              AssertionError, TypeError, UnicodeDecodeError, struct.error)
     try:
         from google.protobuf.message import DecodeError
 
