@@ -681,7 +681,8 @@ def replay_screen(kind, line_pack, arc_pack, L, R, mv, tb, te, mv_run, key_seg, 
     ``nd[i] = 2 ceil(ell / two_dense) + 1`` (at least 3; 3 where an end has no pose),
     :func:`block_points`' figure, and the screening grid of ``2 k`` equal steps,
     ``k = max(1, ceil(ell / two_screen))``.  When its ``2 k - 1`` interior points are
-    fewer than ``nd`` the block is measured there, and its largest distance anywhere is
+    fewer than ``nd`` (and ``two_screen > 0``: 0 turns the screening off) the block is
+    measured there, and its largest distance anywhere is
     estimated as the largest distance of the grid (its ends included) plus an eighth of
     the largest second difference ``|d[j - 1] - 2 d[j] + d[j + 1]|`` along it (exact for
     a distance quadratic in the parameter: the maximum lies within half a step of a
@@ -722,7 +723,7 @@ def replay_screen(kind, line_pack, arc_pack, L, R, mv, tb, te, mv_run, key_seg, 
                                         mv_run[i], key_seg, big, run_lo, run_hi, R0, width,
                                         seg_ids, near_tol, at)
             total += 1
-        screened = 2 * k - 1 < count
+        screened = two_screen > 0.0 and 2 * k - 1 < count
         if screened:  # the grid's interior points, after the start
             steps, off, npts, before = 2 * k, 1.0, 2 * k - 1, d_start
         else:  # the dense midpoints

@@ -761,17 +761,18 @@ def _replay_points(geom, L, R, mv, tb, te, mv_run, key_seg, big, run_lo, run_hi,
     """Largest distance from the path of each block ``mv`` (move indices), and the points
     measured.
 
-    Points are the midpoints of equal parameter steps of each block's joint chord;
-    each is compared with the segment of its run whose time window holds its time
-    (and, when not well inside the tolerance, with that segment's neighbours; the
-    nearest counts).  First at the screening count (``2 ceil(l / two_screen) + 1``
-    for a block of Cartesian length ``l``, at least 3, at most the dense count
-    ``2 ceil(l / two_dense) + 1``), with the estimate of the block's largest distance
-    anywhere (the largest distance measured plus an eighth of the largest second
-    difference of the distances); the blocks whose estimate is not within ``tol``
-    are measured again at the dense count, which then stands.  Compiled loops
-    (``_program_kernels.replay_screen``, ``replay_blocks``), the blocks shared out
-    between threads.
+    Every block's ends (the tool points of its words), then either a screening grid
+    (``2 k`` equal parameter steps, ``k = ceil(l / two_screen)`` for a block of
+    Cartesian length ``l``, its ``2 k - 1`` interior points) with the estimate of the
+    block's largest distance anywhere (the grid's largest distance plus an eighth of
+    its largest second difference), or, when that grid would not be sparser (or
+    ``two_screen`` is 0), the dense count: the midpoints of ``2 ceil(l / two_dense) + 1``
+    equal steps (at least 3).  The blocks whose estimate is not within ``tol`` are
+    measured again at the dense count, which then stands (with the ends).  Each point
+    is compared with the segment of its run whose time window holds its time (and,
+    when not well inside the tolerance, with that segment's neighbours; the nearest
+    counts).  Compiled loops (``_program_kernels.replay_screen``, ``replay_blocks``),
+    the blocks shared out between threads.
     """
     from . import _program_kernels as K
 
@@ -970,7 +971,7 @@ def replay(moves: Moves, result, *, chord_tolerance: float | None = None,
     # than the tolerance (docs/joint-program.md, "The replay check")
     R = np.ascontiguousarray(rho_end.T)
     step = result.options.max_step / max(int(points_per_step), 1)
-    two_screen = 2 * _SCREEN_STEP if screen else 2 * step
+    two_screen = 2 * _SCREEN_STEP if screen else 0.0  # (0: every block at the dense count)
     # R1 is sorted within each run: shift the runs apart to search them all at once
     big = float(max(R1.max(initial=0.0), te.max(initial=0.0))) + 1.0
     key_seg = R1 + seg_run * big
