@@ -95,6 +95,7 @@ def margin_combine(F, R, ok, c, L, step, out, W):
     the smallest ``d``, outside the most negative (0 if none).  out : (c,) mm;
     W : (7, 9) float64 scratch (the sample's seven rows of the table)."""
     nan = np.nan
+    abs_step = abs(step)
     for k in range(c):
         for o in range(7):
             i = o * c + k
@@ -114,9 +115,10 @@ def margin_combine(F, R, ok, c, L, step, out, W):
             f0 = W[0, j]
             acc = 0.0
             for a in range(3):
-                fwd = (W[1 + a, j] - f0) / step
-                bwd = (f0 - W[4 + a, j]) / step
-                m = _fmax(abs(fwd), abs(bwd))
+                # fmax(|fwd / h|, |bwd / h|) is fmax(|fwd|, |bwd|) / |h| to the bit: a
+                # correctly rounded division by |h| > 0 is monotone and sign-symmetric
+                # (NaN: fmax takes the other in both forms)
+                m = _fmax(abs(W[1 + a, j] - f0), abs(f0 - W[4 + a, j])) / abs_step
                 acc = m * m if a == 0 else acc + m * m
             d = f0 / math.sqrt(acc)
             if not np.isfinite(d):

@@ -53,7 +53,7 @@ def test_constraint_margins_are_the_numpy_bits(machine):
     assert _same(got, ref.constraint_margins(p, machine, (0.6, 1.7), 3.0)[0])
 
 
-@pytest.mark.parametrize("step", [1e-3, 0.25])
+@pytest.mark.parametrize("step", [1e-3, 0.25, -0.25])
 def test_boundary_margin_is_the_numpy_bits(machine, step):
     p = _points(machine)
     got = ws.boundary_margin(p, machine, step=step)
