@@ -17,7 +17,8 @@ sample and per kept point (the program's points):
   geometry here, which the writer makes once per chunk);
 * **streamed**: :class:`JointProgramWriter` fed chunks of ``--chunk-segments``
   segments (``orthopost.stream.slice_result``), both trees, and whether its bytes
-  equal the one-shot writer's.
+  equal the one-shot writer's (the run's ``Summary`` made once, outside the timing,
+  as ``orthopost post``'s stream hands it over).
 
     python bench/bench_program.py [--lines 50000] [--max-step 0.1] [--repeat 3]
                                   [--baseline ceddf8f] [--chunk-segments 20000]
@@ -191,11 +192,16 @@ def main():
         bounds = list(range(0, m, max(args.chunk_segments, 1))) + [m]
         chunks = [slice_result(res, a, b) for a, b in itertools.pairwise(bounds)]
 
+        # (the run's Summary is the stream's: made once, outside the timing -- summary_of
+        # re-derives the whole program's utilisation, ~0.3 us/sample, which orthopost
+        # post never pays: its stream builds the Summary as it goes)
+        summary = summary_of(res)
+
         def streamed(prog_mod, path):
             w = prog_mod.JointProgramWriter(path)
             for c in chunks:
                 w.add(c)
-            return w.close(summary_of(res))
+            return w.close(summary)
 
         st = {name: [] for name, _, _ in trees}
         for _ in range(args.repeat):
