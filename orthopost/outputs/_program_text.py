@@ -25,6 +25,8 @@ from ._program_kernels import entry, inline
 #: 10**k, k = 0..22: exact doubles; and as int64, k = 0..18
 P10F = 10.0 ** np.arange(23)
 P10I = 10 ** np.arange(19, dtype=np.int64)
+#: 10**k, k = -4..10, the doubles nearest (the F word's first guess of its exponent)
+P10S = 10.0 ** np.arange(-4, 11)
 
 
 @inline
@@ -84,8 +86,10 @@ def format_motion(cmd, g0, feed, letters, p, p10f, buf, ends, ok):
             if not (f >= 1e-4 and f < 1e10):
                 good = False
             else:
-                e = math.floor(math.log10(f))
-                for _ in range(2):  # log10 may be one off next to a power of ten
+                e = -4  # floor(log10(f)), or one off next to a power of ten
+                while e < 9 and f >= P10S[e + 5]:
+                    e += 1
+                for _ in range(2):  # (the exact powers decide: one off at most)
                     s = f * P10F[min(max(9 - e, 0), 22)]
                     e = e - (1 if s < 1e9 - 0.5 else 0) + (1 if s >= 1e10 - 0.5 else 0)
                 s = f * P10F[min(max(9 - e, 0), 22)]
