@@ -341,6 +341,10 @@ def test_trace_tools_read_both_encodings_alike(traces):
         assert a["value"] == pytest.approx(b["value"], rel=1e-9)
     csv = {k: run("trace", "export", str(traces[k]), "--topic", "/conditioning", "-o", "-").splitlines()
            for k in (0, 2)}
+    png = Path(traces[0]).with_suffix(".png")
+    run("trace", "plot", str(traces[0]), "-o", str(png))
+    data = png.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000  # a figure, not a blank page
     assert csv[0][0] == csv[2][0]  # the same columns in schema order
     assert len(csv[0]) == len(csv[2])
     for x, y in zip(csv[0][1:], csv[2][1:]):
