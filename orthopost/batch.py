@@ -452,7 +452,7 @@ def _dask_warm_up(client, bo: BatchOptions) -> None:
     A warm-up that fails is ignored: the files report what goes wrong."""
     from distributed import wait as dask_wait
 
-    workers = list(client.scheduler_info().get("workers", {}))
+    workers = list(client.nthreads())  # every worker's address
     warm = [client.submit(_warm_up_task, bo, pure=False, workers=[w], allow_other_workers=False)
             for w in workers]
     if warm:
