@@ -728,7 +728,7 @@ def replay_screen(kind, line_pack, arc_pack, L, R, mv, tb, te, mv_run, key_seg, 
             steps, off, npts, before = 2 * k, 1.0, 2 * k - 1, d_start
         else:  # the dense midpoints
             steps, off, npts, before = count, 0.5, count, 0.0
-        worst, d2, at, dm2, dm1, cnt = _block_scan(
+        worst, d2, at, dm2, dm1, _ = _block_scan(  # (screened: 2 values or more)
             kind, line_pack, arc_pack, L, R, m, steps, off, npts, tb[i], te[i], mv_run[i],
             key_seg, big, run_lo, run_hi, R0, width, seg_ids, near_tol, at, before, screened)
         total += npts
