@@ -10,7 +10,10 @@ tests use LinuxCNC's ``rs274`` trace) -- and
    the controller may go, ``max_i |d rho_i| / v_i,max``);
 2. maps points of every move through direct kinematics and measures their
    distance to the programmed Cartesian path -- the analytic lines and arcs of
-   the :class:`~orthopost.gcode.toolpath.Toolpath`, not the kept points;
+   the :class:`~orthopost.gcode.toolpath.Toolpath`, not the kept points: every
+   block's ends and a screening grid, with an estimate of the largest distance
+   between the grid's points (its second differences), and the dense count of
+   points where that estimate nears the tolerance (:func:`replay`, ``screen``);
 3. differentiates rho(t) (each block's slope ``d rho / duration``) and
    compares it with every actuator velocity limit.
 
