@@ -147,35 +147,61 @@ def machine_parts(machine, *, scale: float = 0.001) -> dict[str, tuple[str, byte
     axis (20 mm at the cube's far corner).  A trace that wants them exact adds
     frames ``bar_ia`` / ``bar_ib``: parent ``carriage_i``, translation ±(d/2) u_i,
     the rotation of ``leg_i``, and draws one bar (``y = 0``) in each.
-    """
-    import trimesh
 
-    scene = machine_scene(machine)
+    Made with :mod:`._glb` (plain numpy) rather than trimesh: the same meshes and the
+    same GLB bytes as building :func:`machine_scene` and exporting each part with
+    trimesh (``tests/geometry/test_glb.py`` compares them), without the ~0.9 CPU-s
+    import of trimesh and scipy that every trace paid at its close.
+    """
+    from . import _glb
+
+    # the meshes of machine_scene at the isotropic point, made by _glb (the same bytes
+    # as trimesh's construction and export, without importing trimesh and scipy)
+    from ..kinematics.orthoglide import inverse
+
+    p = np.zeros((1, 3))
+    rho, _ = inverse(p, machine.L)
+    at0 = body_poses(p, rho, machine)
     poses = body_poses(np.zeros((1, 3)), np.full((1, 3), machine.L), machine)
     S = np.diag([scale, scale, scale, 1.0])
     out = {}
 
     def glb(meshes):
-        sc = trimesh.Scene()
-        for name, mesh in meshes:
-            m = mesh.copy()
-            m.apply_transform(S)
-            sc.add_geometry(m, node_name=name, geom_name=name)
-        return sc.export(file_type="glb")
+        return _glb.glb([(name, _glb.apply_transform(mesh, S), _COLORS[kind]) for name, mesh, kind in meshes])
 
-    out["rails"] = ("K", glb([(f"rail {i}", scene.geometry[f"rail {i}"]) for i in (1, 2, 3)]))
+    e = np.eye(3)
+    lo, hi = machine.stroke
+    rails = []
+    for i in range(3):
+        mid = 0.5 * (lo[i] + hi[i]) * e[i]
+        rails.append((f"rail {i + 1}", _glb_box(mid, at0.box_axes[i],
+                      (hi[i] - lo[i] + machine.body.carriage_size[0], _RAIL, _RAIL)), "rail"))
+    out["rails"] = ("K", glb(rails))
     L = machine.L
     half_d = 0.5 * machine.geometry.parallelogram_spacing
     for i in range(3):
-        box = scene.geometry[f"carriage {i + 1}"].copy()
-        box.apply_translation(-poses.box_center[0, i])
-        out[f"carriage_{i + 1}"] = (f"carriage_{i + 1}", glb([(f"carriage {i + 1}", box)]))
+        box = _glb_box(at0.box_center[0, i], at0.box_axes[i], 2 * at0.box_half[i])
+        box = _glb.translate(box, -poses.box_center[0, i])
+        out[f"carriage_{i + 1}"] = (f"carriage_{i + 1}", glb([(f"carriage {i + 1}", box, "carriage")]))
         bars = []
         for side, sign in (("a", 1.0), ("b", -1.0)):
-            bar = _cylinder(np.array([0.0, sign * half_d, 0.0]), np.array([L, sign * half_d, 0.0]),
-                            machine.body.bar_radius)
-            bar.visual.face_colors = _COLORS["bar"]
-            bars.append((f"bar {i + 1}{side}", bar))
+            bar = _glb.cylinder(np.array([0.0, sign * half_d, 0.0]), np.array([L, sign * half_d, 0.0]),
+                                machine.body.bar_radius)
+            bars.append((f"bar {i + 1}{side}", bar, "bar"))
         out[f"leg_{i + 1}"] = (f"leg_{i + 1}", glb(bars))
-    out["platform"] = ("platform", glb([("platform", scene.geometry["platform"]), ("tool", scene.geometry["tool"])]))
+    d = machine.geometry.parallelogram_spacing
+    platform = _glb.translate(_glb.box((d, d, d)), p[0])
+    a, b, r = at0.capsule_a[0, 6], at0.capsule_b[0, 6], at0.capsule_r[6]
+    tool = _glb.cylinder(a - r * _unit(b - a), b, r)
+    out["platform"] = ("platform", glb([("platform", platform, "platform"), ("tool", tool, "tool")]))
     return out
+
+
+def _glb_box(center, axes, size):
+    """_box's mesh made by :mod:`._glb`."""
+    from . import _glb
+
+    T = np.eye(4)
+    T[:3, :3] = np.asarray(axes).T
+    T[:3, 3] = center
+    return _glb.box(size, T)

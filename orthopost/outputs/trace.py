@@ -494,13 +494,14 @@ def _metadata(summary, rate_hz, transform_rate_hz, topics, encoding="json"):
 
 
 def _machine_parts(machine):
-    """The machine's meshes (trimesh), with Ctrl-C held back until they are made.
+    """The machine's meshes, with Ctrl-C held back until they are made.
 
+    They are made in plain numpy now (``geometry._glb``, no trimesh import at the
+    close), but the guard stays for any mesh library behind ``machine_parts``:
     trimesh catches ``BaseException`` in places (optional imports, merging a
-    mesh's colours) and carries on without what failed: a KeyboardInterrupt
+    mesh's colours) and carries on without what failed, so a KeyboardInterrupt
     landing there was swallowed and the run finished with a *different*
-    trace (a mesh without its colours).  In the main thread SIGINT is
-    recorded meanwhile and re-delivered after.
+    trace.  In the main thread SIGINT is recorded meanwhile and re-delivered after.
     """
     def parts():
         from ..geometry.machine_model import machine_parts
