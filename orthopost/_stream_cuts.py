@@ -26,11 +26,12 @@ STOP_MARGIN = 2
 BRAKING_SAFETY = 4.0
 
 
-def _end_tangents(tp: Toolpath, moving: np.ndarray):
-    """Unit tangents (m, 3) at the start and end of every segment (zeros where not moving)."""
+def _end_tangents(tp: Toolpath, moving: np.ndarray, length: np.ndarray | None = None):
+    """Unit tangents (m, 3) at the start and end of every segment (zeros where not moving);
+    ``length`` (m,) mm is ``tp.length`` when the caller has it."""
     from .densify import spiral_arc_points
 
-    length = tp.length
+    length = tp.length if length is None else length
     safe = np.where(length > 0, length, 1.0)[:, None]
     t_in = np.where(moving[:, None], (tp.end - tp.start) / safe, 0.0)
     t_out = t_in.copy()
@@ -43,7 +44,7 @@ def _end_tangents(tp: Toolpath, moving: np.ndarray):
     return t_in, t_out
 
 
-def certain_stops(tp: Toolpath, counts: np.ndarray) -> np.ndarray:
+def certain_stops(tp: Toolpath, counts: np.ndarray, length: np.ndarray | None = None) -> np.ndarray:
     """(m+1,) bool: the junction before segment ``i`` is an exact stop (``x = 0``) under
     every time law with corners (docs/time-law.md §3), ``i = m`` the program's end.
 
@@ -52,6 +53,7 @@ def certain_stops(tp: Toolpath, counts: np.ndarray) -> np.ndarray:
     ``CORNER_ANGLE``; a reversal.  Only junctions between moves with samples count (a
     zero-length move or a dwell is no junction of its own).  The time law may stop at
     more places (a blend radius of 0); these are the ones it never passes at speed.
+    ``length`` (m,) mm: ``tp.length``, when the caller has it already.
     """
     from . import tolerances
     from .gcode.toolpath import PathMode
@@ -63,7 +65,7 @@ def certain_stops(tp: Toolpath, counts: np.ndarray) -> np.ndarray:
     mv = np.flatnonzero(moving)
     if mv.size < 2:
         return out
-    t_in, t_out = _end_tangents(tp, moving)
+    t_in, t_out = _end_tangents(tp, moving, length)
     prev, nxt = mv[:-1], mv[1:]
     cosphi = np.clip(np.einsum("ij,ij->i", t_out[prev], t_in[nxt]), -1.0, 1.0)
     phi = np.arccos(cosphi)

@@ -102,6 +102,7 @@ class FileFacts:
 class _Part:
     first: int  # whole-program index of its segment 0
     tp: Toolpath
+    length: np.ndarray  # (len(tp),) mm, tp.length, computed once
 
 
 def fast_pieces(read, size: int, nl, gcode_options, source_name: str):
@@ -200,10 +201,10 @@ class Segments:
         self._events.extend((first + e.segment, e) for e in tp.events)
         if n == 0:
             return
-        self._parts.append(_Part(first, tp))
         length = tp.length
+        self._parts.append(_Part(first, tp, length))
         counts = _counts(tp, length, self.options.max_step, self.options.chord_tolerance)
-        self._limit(tp, length)
+        self._limit(tp, length, counts)
         moving = counts > 0
         # cumulative sums continued from the last value: the whole program's, bit for bit
         self.cum = np.concatenate((self.cum, np.cumsum(np.concatenate(([self.cum[-1]], counts)))[1:]))
@@ -215,12 +216,18 @@ class Segments:
         self.moving = np.concatenate((self.moving, first + np.flatnonzero(moving)))
         self._stops_from(prev)
 
-    def _limit(self, tp, length) -> None:
-        """Track the sample limits (``pipeline._within_sample_limit``) over the pieces."""
+    def _limit(self, tp, length, counts=None) -> None:
+        """Track the sample limits (``pipeline._within_sample_limit``) over the pieces
+        (``counts``: densify's counts of ``tp``, already made; as ``sample_counts`` makes
+        them then: floats, inf where an absurd length overflowed)."""
         from .pipeline import sample_counts
 
         o = self.options
-        count = sample_counts(tp, length, o)
+        if counts is None:
+            count = sample_counts(tp, length, o)
+        else:
+            count = counts.astype(float)
+            count[(count < 0) | ~np.isfinite(length)] = np.inf
         worst = int(np.argmax(count))
         total = float(count.sum()) + (self.count_limit[0] if self.count_limit else 0.0)
         best = self.count_limit
@@ -245,7 +252,7 @@ class Segments:
             return
         lo = 0 if prev is None else prev
         tp = self.cut(lo, self.top, events=False)
-        out = certain_stops(tp, self._counts(lo, self.top))
+        out = certain_stops(tp, self._counts(lo, self.top), length=self._lengths(lo, self.top))
         last = int(self.moving[-1])  # stops after it wait for the next moving segment
         a, b = (lo if prev is None else lo + 1), last + 1
         self.stops[a - self.base:b - self.base] = out[a - lo:b - lo]
@@ -290,6 +297,12 @@ class Segments:
                        if a <= s < b or (at_end and s == b))
         return Toolpath(**arrays, source=self.source, events=ev,
                         diagnostics=self.diagnostics if whole else ())
+
+    def _lengths(self, a: int, b: int) -> np.ndarray:
+        """(b - a,) mm: ``Toolpath.length`` of the held segments ``[a, b)``."""
+        parts = [p.length[max(a, p.first) - p.first:min(b, p.first + len(p.tp)) - p.first]
+                 for p in self._parts if p.first < b and p.first + len(p.tp) > a]
+        return parts[0] if len(parts) == 1 else np.concatenate(parts) if parts else np.zeros(0)
 
     def drop_before(self, i: int) -> None:
         """Forget the segments before ``i`` (no window reaches them any more)."""
