@@ -64,7 +64,8 @@ def main(argv=None):
         for tree, _ in trees:
             extra = med[(tree, "trace")] - med[(tree, "no trace")]
             print(f"  {tree:5s} no trace {med[(tree, 'no trace')]:6.2f}  trace {med[(tree, 'trace')]:6.2f}"
-                  f"  extra {extra:+6.2f}")
+                  f"  extra {extra:+6.2f}   (runs: no trace {' '.join(f'{x:.2f}' for x in times[(tree, 'no trace')])};"
+                  f" trace {' '.join(f'{x:.2f}' for x in times[(tree, 'trace')])})")
         if a.base:
             e_this = med[("this", "trace")] - med[("this", "no trace")]
             e_base = med[("base", "trace")] - med[("base", "no trace")]

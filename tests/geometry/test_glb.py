@@ -168,3 +168,14 @@ def test_glb_file_is_trimesh_s_export():
     sc.add_geometry(again.copy(), node_name="m5", geom_name="m5")
     meshes += [("m4", _glb.box((1.0, 2.0, 3.0)), meshes[1][2]), ("m5", _glb.box((1.0, 2.0, 3.0)), meshes[1][2])]
     assert _glb.glb(meshes) == sc.export(file_type="glb")
+
+
+def test_help_does_not_import_trimesh():
+    import subprocess
+    import sys
+
+    p = subprocess.run([sys.executable, "-X", "importtime", "-m", "orthopost", "--help"],
+                       capture_output=True, text=True, check=True)
+    imported = {line.rsplit("|", 1)[-1].strip() for line in p.stderr.splitlines() if "|" in line}
+    assert "orthopost.cli" in imported or "orthopost" in imported  # the list is read right
+    assert not {m for m in imported if m.split(".")[0] == "trimesh"}
