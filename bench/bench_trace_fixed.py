@@ -28,7 +28,8 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 def cpu(cmd, cwd) -> float:
     env = dict(os.environ, PYTHONPATH=cwd)
     r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
-    p = subprocess.run(cmd, cwd=cwd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    p = subprocess.run(cmd, cwd=cwd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                       check=False)
     r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
     if p.returncode not in (0, 1):  # 1: the program has errors (still a full post)
         raise SystemExit(f"{cmd}: exit {p.returncode}\n{p.stderr.decode()[-2000:]}")
@@ -72,7 +73,8 @@ def main(argv=None):
             print(f"  trace's extra CPU, this / base: {e_this / e_base:.2f}"
                   f"; post with trace, this / base: {med[('this', 'trace')] / med[('base', 'trace')]:.2f}")
         if a.base and os.path.exists(f"{out}/this.mcap"):
-            same = open(f"{out}/this.mcap", "rb").read() == open(f"{out}/base.mcap", "rb").read()
+            with open(f"{out}/this.mcap", "rb") as f, open(f"{out}/base.mcap", "rb") as g:
+                same = f.read() == g.read()
             print(f"  traces byte-identical: {same}")
 
 

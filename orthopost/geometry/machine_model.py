@@ -153,11 +153,10 @@ def machine_parts(machine, *, scale: float = 0.001) -> dict[str, tuple[str, byte
     trimesh (``tests/geometry/test_glb.py`` compares them), without the ~0.9 CPU-s
     import of trimesh and scipy that every trace paid at its close.
     """
-    from . import _glb
-
     # the meshes of machine_scene at the isotropic point, made by _glb (the same bytes
     # as trimesh's construction and export, without importing trimesh and scipy)
     from ..kinematics.orthoglide import inverse
+    from . import _glb
 
     p = np.zeros((1, 3))
     rho, _ = inverse(p, machine.L)
