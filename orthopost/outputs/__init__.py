@@ -96,6 +96,7 @@ class OutputSet:
         self.order = [str(p) for p in (report, program, trace, samples) if p]
         self.found: dict = {}
         self.writers: dict = {}
+        self._pools: dict = {}  # path -> the one-thread executor of its writer (see add)
         self.report = report and str(report)
         self.program = program and str(program)
         self.trace = trace and str(trace)
@@ -133,8 +134,44 @@ class OutputSet:
         self.found[path] = self.found.get(path, []) + diags
 
     def add(self, chunk) -> None:
-        for path, w in list(self.writers.items()):
-            self._guard(path, lambda w=w: w.add(chunk))
+        """Hand ``chunk`` to every writer, the writers at the same time.
+
+        Each writer but the last runs on a thread of its own (always the same one, so it
+        sees the chunks in order, as alone); the last runs on the caller's.  ``add``
+        returns when every writer is done with the chunk, so a writer never runs behind
+        the caller (``drop_program``, ``abort`` and ``close`` find them idle) and the bytes
+        do not depend on the threads.  The writers' compiled kernels release the GIL, so
+        the joint program and the trace overlap on two cores.
+        """
+        items = list(self.writers.items())
+        futures = []
+        try:
+            for path, w in items[:-1]:
+                futures.append(self._thread(path).submit(
+                    self._guard, path, lambda w=w: w.add(chunk)))
+            for path, w in items[-1:]:
+                self._guard(path, lambda w=w: w.add(chunk))
+        finally:
+            for f in futures:  # even on an interrupt: no writer is left running
+                try:
+                    f.exception()
+                except BaseException:  # a second interrupt while waiting
+                    pass
+        for f in futures:
+            f.result()
+
+    def _thread(self, path):
+        """The one-thread executor of ``path``'s writer (made on first use)."""
+        from concurrent.futures import ThreadPoolExecutor
+
+        if path not in self._pools:
+            self._pools[path] = ThreadPoolExecutor(1, thread_name_prefix="orthopost-writer")
+        return self._pools[path]
+
+    def _stop_threads(self) -> None:
+        pools, self._pools = self._pools, {}
+        for pool in pools.values():
+            pool.shutdown(wait=True)
 
     def drop_program(self) -> None:
         """The joint-space program will not be written (a check failed): stop it now."""
@@ -157,9 +194,11 @@ class OutputSet:
                 self._guard(path, lambda w=w: w.close(summary, report_json=report_json))
             else:
                 self._guard(path, lambda w=w: w.close(summary))
+        self._stop_threads()
         return {p: self.found.get(p, []) for p in self.order}
 
     def abort(self) -> None:
+        self._stop_threads()
         for w in self.writers.values():
             w.abort()
         self.writers = {}
