@@ -117,11 +117,17 @@ def test_signals_at_random_moments_leave_old_or_new_outputs_never_partial(kill_s
             stderr = err.read_text()
             # ... once orthopost's code runs: a signal inside the interpreter's own start-up
             # (importing numpy and the package, ~0.1 s) gets Python's KeyboardInterrupt report
+            # (or, earlier still, while the interpreter imports its site module: a fatal
+            # init_import_site error); with start-up now ~1 s, kills land there more often
             starting = (stderr.rstrip().endswith("KeyboardInterrupt") and "orthopost/cli" not in
-                        stderr and "<frozen runpy>" in stderr)
+                        stderr and ("<frozen runpy>" in stderr
+                                    or "init_import_site: Failed to import the site module" in stderr))
             assert "Traceback" not in stderr or starting, stderr
             # -SIGINT: the signal came during Python's start-up, before any handler existed
-            assert p.returncode in (0, 130, -signal.SIGINT), (p.returncode, stderr)
+            # (1: the fatal init_import_site error of a signal inside the site import)
+            site = "init_import_site" in stderr
+            assert p.returncode in (0, 130, -signal.SIGINT) or (site and p.returncode == 1), (
+                p.returncode, stderr)
             if p.returncode == 130:
                 assert "orthopost: interrupted" in stderr
         now = snapshot(out)
