@@ -212,17 +212,8 @@ def point_distance(kind, line_pack, arc_pack, L, R, a, b, lam, seg, hint, has_hi
     a0, a1, a2 = R[0, a], R[1, a], R[2, a]
     p0, p1, p2, ok = _direct(a0 + lam * (R[0, b] - a0), a1 + lam * (R[1, b] - a1),
                              a2 + lam * (R[2, b] - a2), L)
-    if not ok:
-        return math.inf
-    if kind[seg] != _ARC:
-        return _line_distance(p0, p1, p2, line_pack[seg, 0], line_pack[seg, 1],
-                              line_pack[seg, 2], line_pack[seg, 3], line_pack[seg, 4],
-                              line_pack[seg, 5], line_pack[seg, 6])
-    return _arc_distance(p0, p1, p2, arc_pack[seg, 0], arc_pack[seg, 1], arc_pack[seg, 2],
-                         arc_pack[seg, 3], arc_pack[seg, 4], arc_pack[seg, 5], arc_pack[seg, 6],
-                         arc_pack[seg, 7], arc_pack[seg, 8], arc_pack[seg, 9],
-                         arc_pack[seg, 10], arc_pack[seg, 11], arc_pack[seg, 12],
-                         arc_pack[seg, 13], arc_pack[seg, 14], hint if has_hint else 0.5)
+    return tool_distance(kind, line_pack, arc_pack, p0, p1, p2, ok, seg,
+                         hint if has_hint else 0.5)
 
 
 @inline
@@ -254,17 +245,8 @@ def replay_distance(kind, line_pack, arc_pack, L, R, a, b, lam, seg, hint, has_h
     a0, a1, a2 = R[0, a], R[1, a], R[2, a]
     p0, p1, p2, ok = _direct_replay(a0 + lam * (R[0, b] - a0), a1 + lam * (R[1, b] - a1),
                              a2 + lam * (R[2, b] - a2), L)
-    if not ok:
-        return math.inf
-    if kind[seg] != _ARC:
-        return _line_distance(p0, p1, p2, line_pack[seg, 0], line_pack[seg, 1],
-                              line_pack[seg, 2], line_pack[seg, 3], line_pack[seg, 4],
-                              line_pack[seg, 5], line_pack[seg, 6])
-    return _arc_distance(p0, p1, p2, arc_pack[seg, 0], arc_pack[seg, 1], arc_pack[seg, 2],
-                         arc_pack[seg, 3], arc_pack[seg, 4], arc_pack[seg, 5], arc_pack[seg, 6],
-                         arc_pack[seg, 7], arc_pack[seg, 8], arc_pack[seg, 9],
-                         arc_pack[seg, 10], arc_pack[seg, 11], arc_pack[seg, 12],
-                         arc_pack[seg, 13], arc_pack[seg, 14], hint if has_hint else 0.5)
+    return tool_distance(kind, line_pack, arc_pack, p0, p1, p2, ok, seg,
+                         hint if has_hint else 0.5)
 
 
 @entry(0, 1, 2, 4, 5, 6, 7, 8, 9)
