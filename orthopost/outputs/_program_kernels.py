@@ -234,21 +234,6 @@ def tool_distance(kind, line_pack, arc_pack, p0, p1, p2, ok, seg, hint):
                          arc_pack[seg, 13], arc_pack[seg, 14], hint)
 
 
-@inline
-def replay_distance(kind, line_pack, arc_pack, L, R, a, b, lam, seg, hint, has_hint):
-    """:func:`point_distance` by :func:`_direct_replay` (the replay's).
-
-    Distance (mm) from segment ``seg`` of the tool point on the joint chord
-    ``R[:, a] -> R[:, b]`` at parameter ``lam`` (direct kinematics, working mode;
-    ``inf`` where it has no pose).  ``hint``: the segment parameter near the point
-    (arcs; 0.5 when ``has_hint`` is False)."""
-    a0, a1, a2 = R[0, a], R[1, a], R[2, a]
-    p0, p1, p2, ok = _direct_replay(a0 + lam * (R[0, b] - a0), a1 + lam * (R[1, b] - a1),
-                             a2 + lam * (R[2, b] - a2), L)
-    return tool_distance(kind, line_pack, arc_pack, p0, p1, p2, ok, seg,
-                         hint if has_hint else 0.5)
-
-
 @entry(0, 1, 2, 4, 5, 6, 7, 8, 9)
 @kernel
 def chord_distances(kind, line_pack, arc_pack, L, R, a, b, lam, seg, hint, has_hint):
@@ -553,30 +538,12 @@ def _block_scan(kind, line_pack, arc_pack, L, R, m_, n_, off_, k_, tb_, te_, run
     for j_ in range(k_):
         lam_ = (j_ + off_) / n_
         tq_ = tb_ + lam_ * span_
-        raw_ = _seek(key_seg, tq_ + shift_, raw_)  # (the times grow along the block)
-        pos_ = raw_
-        if pos_ < lo_:
-            pos_ = lo_
-        elif pos_ > hi_:
-            pos_ = hi_
-        u_ = (tq_ - R0[pos_]) / width[pos_]
-        if u_ < 0.0:
-            u_ = 0.0
-        elif u_ > 1.0:
-            u_ = 1.0
-        d_ = math.inf
-        for t_ in range(3):  # (one call site: the distance's code once in the kernel)
-            if t_ == 0:
-                p_, h_ = pos_, u_
-            elif not d_ > near_tol:
-                break
-            elif t_ == 1:
-                p_, h_ = max(pos_ - 1, lo_), 1.0
-            else:
-                p_, h_ = min(pos_ + 1, hi_), 0.0
-            x_ = replay_distance(kind, line_pack, arc_pack, L, R, m_ - 1, m_, lam_,
-                                 seg_ids[p_], h_, True)
-            d_ = x_ if t_ == 0 else min(d_, x_)
+        a0_, a1_, a2_ = R[0, m_ - 1], R[1, m_ - 1], R[2, m_ - 1]
+        p0_, p1_, p2_, ok_ = _direct_replay(a0_ + lam_ * (R[0, m_] - a0_),
+                                            a1_ + lam_ * (R[1, m_] - a1_),
+                                            a2_ + lam_ * (R[2, m_] - a2_), L)
+        d_, raw_ = _run_distance(kind, line_pack, arc_pack, p0_, p1_, p2_, ok_, tq_, shift_,
+                                 raw_, lo_, hi_, key_seg, R0, width, seg_ids, near_tol)
         if d_ > worst_ or math.isnan(d_):
             worst_ = d_
         if cnt_ >= 2:
@@ -617,36 +584,49 @@ def replay_blocks(kind, line_pack, arc_pack, L, R, mv, nb, tb, te, mv_run, key_s
 
 
 @inline
+def _run_distance(kind, line_pack, arc_pack, p0r, p1r, p2r, okr, tqr, shiftr, rawr, lor, hir,
+                  key_seg, R0, width, seg_ids, near_tol):
+    """Distance (mm) of the tool point ``p`` (mm, in K; ``okr`` False: no pose, ``inf``)
+    at time ``tqr`` (s) from the segment of its run (rows ``lor .. hir`` of ``key_seg``,
+    whose keys are the windows' ends shifted by ``shiftr``) whose time window holds it, at
+    the parameter its time gives there (``R0``, ``width``); where that distance exceeds
+    ``near_tol`` also from the two neighbouring segments at their near ends, and the
+    nearest counts.  Returns it and the place in ``key_seg`` (:func:`_seek` from
+    ``rawr``, the place of an earlier time).  (The names end in ``r``: inlined into
+    kernels whose own names they must not meet.)"""
+    rawr = _seek(key_seg, tqr + shiftr, rawr)
+    posr = rawr
+    if posr < lor:
+        posr = lor
+    elif posr > hir:
+        posr = hir
+    ur = (tqr - R0[posr]) / width[posr]
+    if ur < 0.0:
+        ur = 0.0
+    elif ur > 1.0:
+        ur = 1.0
+    dr = math.inf
+    for tr in range(3):  # (one call site: the distance's code once in the kernel)
+        if tr == 0:
+            pr, hr = posr, ur
+        elif not dr > near_tol:
+            break
+        elif tr == 1:
+            pr, hr = max(posr - 1, lor), 1.0
+        else:
+            pr, hr = min(posr + 1, hir), 0.0
+        xr = tool_distance(kind, line_pack, arc_pack, p0r, p1r, p2r, okr, seg_ids[pr], hr)
+        dr = xr if tr == 0 else min(dr, xr)
+    return dr, rawr
+
+
+@inline
 def _end_distance(kind, line_pack, arc_pack, p0e, p1e, p2e, oke, tqe, rune, key_seg, big,
                   run_lo, run_hi, R0, width, seg_ids, near_tol, rawe):
     """:func:`_block_scan`'s distance of a block's end, the tool point ``p`` (mm; ``oke``
-    False: no pose) at time ``tqe`` (s), and its place in ``key_seg`` (:func:`_seek`
-    from ``rawe``)."""
-    loe, hie = run_lo[rune], run_hi[rune]
-    rawe = _seek(key_seg, tqe + rune * big, rawe)
-    pose = rawe
-    if pose < loe:
-        pose = loe
-    elif pose > hie:
-        pose = hie
-    ue = (tqe - R0[pose]) / width[pose]
-    if ue < 0.0:
-        ue = 0.0
-    elif ue > 1.0:
-        ue = 1.0
-    de = math.inf
-    for te_ in range(3):  # (one call site)
-        if te_ == 0:
-            pe, he = pose, ue
-        elif not de > near_tol:
-            break
-        elif te_ == 1:
-            pe, he = max(pose - 1, loe), 1.0
-        else:
-            pe, he = min(pose + 1, hie), 0.0
-        xe = tool_distance(kind, line_pack, arc_pack, p0e, p1e, p2e, oke, seg_ids[pe], he)
-        de = xe if te_ == 0 else min(de, xe)
-    return de, rawe
+    False: no pose) at time ``tqe`` (s): :func:`_run_distance` in its run ``rune``."""
+    return _run_distance(kind, line_pack, arc_pack, p0e, p1e, p2e, oke, tqe, rune * big, rawe,
+                         run_lo[rune], run_hi[rune], key_seg, R0, width, seg_ids, near_tol)
 
 
 @entry(0, 1, 2, 4, 5, 6, 7, 8, 9, 11, 12, 13, 14, 15)
