@@ -225,6 +225,113 @@ def sample_bounds_range(lo, hi, a, b, rho, ds, v_max, a_max, at, chords, discret
 
 
 @kernel
+def _low3(d0, d1, d2):
+    """The lowest of three values and its index (a strictly lower one wins, NaN never does
+    after the first), as the axis loops of :func:`sample_bounds_range` pick them."""
+    best, ax = d0, 0
+    if d1 < best:
+        best, ax = d1, 1
+    if d2 < best:
+        best, ax = d2, 2
+    return best, ax
+
+
+@kernel
+def _steep_cap(c, a_k, a_k1, v_max, flat, steep_f):
+    """Velocity cap² (mm²/s²) of one axis' chord slope ``c``: ``(v_max / |c|)²`` where the
+    chord is steeper than ``a`` at both ends (by ``steep_f``), else ``flat``."""
+    steep = _maximum(abs(a_k), abs(a_k1)) * steep_f
+    if abs(c) > steep:
+        d = v_max / abs(c)
+        return d * d
+    return flat
+
+
+@kernel
+def _vel_cap(v_max, a):
+    d = v_max / abs(a)
+    return d * d
+
+
+@kernel
+def _seen(bk, inner, c, c_prev, mean):
+    """The curvature the samples see: the chords' turn over the mean step where it is larger
+    in magnitude (``inner``), else ``bk``."""
+    if inner:
+        bd = (c - c_prev) / mean
+        if abs(bd) > abs(bk):
+            return bd
+    return bk
+
+
+@kernel
+def sample_bounds3_range(lo, hi, a, b, rho, ds, v_max, a_max, at, chords, discrete,
+                         vel, vel_axis, b_seen, curv, curv_axis, f2, seg, free, top):
+    """:func:`sample_bounds_range` for three axes (the actuators), the axis loops written
+    out: the same operations in the same order, the same arguments and outputs."""
+    n = a.shape[1]
+    steep_f = 1 + 1e-4
+    w0, w1, w2 = v_max[0], v_max[1], v_max[2]
+    g0, g1, g2 = a_max[0], a_max[1], a_max[2]
+    f_0 = w0 / abs(0.0)
+    f_1 = w1 / abs(0.0)
+    f_2 = w2 / abs(0.0)
+    flat0, flat1, flat2 = f_0 * f_0, f_1 * f_1, f_2 * f_2
+    c0 = c1 = c2 = 0.0  # the chords of the current step
+    q0 = q1 = q2 = 0.0  # and of the one before
+    vc_prev, vax_prev = np.inf, 0
+    nj = at.shape[0]
+    p = np.searchsorted(at, lo)
+    for k in range(max(lo - 1, 0), hi):
+        vc_cur, vax_cur = np.inf, 0
+        if chords and k <= n - 2:
+            dk = ds[k]
+            c0 = _chord(rho[0, k], rho[0, k + 1], dk)
+            c1 = _chord(rho[1, k], rho[1, k + 1], dk)
+            c2 = _chord(rho[2, k], rho[2, k + 1], dk)
+            vc_cur, vax_cur = _low3(_steep_cap(c0, a[0, k], a[0, k + 1], w0, flat0, steep_f),
+                                    _steep_cap(c1, a[1, k], a[1, k + 1], w1, flat1, steep_f),
+                                    _steep_cap(c2, a[2, k], a[2, k + 1], w2, flat2, steep_f))
+        if k < lo:  # the step before the range
+            q0, q1, q2 = c0, c1, c2
+            vc_prev, vax_prev = vc_cur, vax_cur
+            continue
+        best, ax = _low3(_vel_cap(w0, a[0, k]), _vel_cap(w1, a[1, k]), _vel_cap(w2, a[2, k]))
+        if chords:
+            if k <= n - 2 and vc_cur < best:
+                best, ax = vc_cur, vax_cur
+            if k >= 1 and vc_prev < best:
+                best, ax = vc_prev, vax_prev
+        vel[k] = best
+        vel_axis[k] = ax
+        while p < nj and at[p] < k:
+            p += 1
+        junction = p < nj and at[p] == k
+        inner = discrete and k >= 1 and k <= n - 2 and not junction
+        mean = (ds[k - 1] + ds[k]) * 0.5 if inner else 1.0
+        b0 = _seen(b[0, k], inner, c0, q0, mean)
+        b1 = _seen(b[1, k], inner, c1, q1, mean)
+        b2 = _seen(b[2, k], inner, c2, q2, mean)
+        if discrete:
+            b_seen[0, k], b_seen[1, k], b_seen[2, k] = b0, b1, b2
+        best, ax = _low3(g0 / abs(b0), g1 / abs(b1), g2 / abs(b2))
+        curv[k] = best
+        curv_axis[k] = ax
+        if f2.shape[0]:
+            if k == 0:
+                f = f2[seg[1]]
+            elif k == n - 1:
+                f = f2[seg[n - 1]]
+            else:
+                f = _minimum(f2[seg[k]], f2[seg[k + 1]])
+            fr = _minimum(f, vel[k])
+            free[k] = fr
+            top[k] = _minimum(fr, best)
+        q0, q1, q2 = c0, c1, c2
+        vc_prev, vax_prev = vc_cur, vax_cur
+
+
+@kernel
 def step_bounds_range(lo, hi, x_hat, t_alpha, t_beta, at, l_alpha, l_beta, has_step,
                       s_alpha, s_beta, acc, dec):
     """Acceleration / deceleration bounds (mm/s²) of steps ``lo .. hi-1`` at the estimate
@@ -312,33 +419,83 @@ def terms_range(lo, hi, a, b, rho, ds, a_max, s_at, s_amax, st_at, st_amax, has_
 
 
 @kernel
+def _row(a, b, a_max, x):
+    """One axis' row of :func:`_fold` from its raw coefficients: :func:`_term` of ``a``,
+    ``b``, ``a_max``, then ``(alpha - max(beta x, 0), alpha + min(beta x, 0))`` at ``x``."""
+    alpha, beta = _term(a, b, a_max)
+    w = beta * x
+    return alpha - _maximum(w, 0.0), alpha + _minimum(w, 0.0)
+
+
+@kernel
+def _rows3(a0, a1, a2, b0, b1, b2, e0, e1, e2, x):
+    """Three axes folded (:func:`_fold` in axis order, then clipped at 0): the bounds
+    (acc, dec) mm/s² of coefficients ``a_i``, ``b_i``, limits ``e_i`` at ``x``.  Scalars
+    only (a helper taking arrays would cost reference counting on every call)."""
+    u0, v0 = _row(a0, b0, e0, x)
+    u1, v1 = _row(a1, b1, e1, x)
+    u2, v2 = _row(a2, b2, e2, x)
+    return (_maximum(_minimum(_minimum(u0, u1), u2), 0.0),
+            _maximum(_minimum(_minimum(v0, v1), v2), 0.0))
+
+
+@kernel
+def _chord(r0, r1, ds):
+    """The chord slope ``(r1 - r0) / ds`` (-), 0 where not finite."""
+    c = (r1 - r0) / ds
+    if not math.isfinite(c):
+        c = 0.0
+    return c
+
+
+@kernel
 def _lazy_bounds(lo, hi, x_hat, a, b, rho, ds, a_max, s_at, s_amax, st_at, st_amax, has_step,
-                 at, l_alpha, l_beta, acc, dec, q, nj):
+                 at, l_alpha, l_beta, acc, dec, same, skip, prev_acc, prev_dec):
+    ns, nt, nj = s_at.shape[0], st_at.shape[0], at.shape[0]
+    q = a.shape[0]
+    three = q == 3  # the actuators: the axes written out (the same operations in order)
+    m0 = m1 = m2 = 0.0
+    if three:
+        m0, m1, m2 = a_max[0], a_max[1], a_max[2]
     p = np.searchsorted(at, lo)
     p1 = np.searchsorted(s_at, lo)
     ps = np.searchsorted(st_at, lo)
-    a1 = d1 = 0.0
-    for k in range(lo - 1, hi):
-        a0, d0 = a1, d1
-        # the terms of sample k + 1 at its estimate
-        s1 = k + 1
-        js = -1
-        while p1 < s_at.shape[0] and s_at[p1] < s1:
-            p1 += 1
-        if p1 < s_at.shape[0] and s_at[p1] == s1:
-            js = p1
-        x = x_hat[s1]
-        for i in range(q):
-            am = a_max[i] if js < 0 else s_amax[i, js]
-            al, be = _term(a[i, s1], b[i, s1], am)
-            a1, d1 = _fold(i, a1, d1, al, be, x)
-        a1 = _maximum(a1, 0.0)
-        d1 = _maximum(d1, 0.0)
-        if k < lo:
+    a0 = d0 = a1 = d1 = a_k = d_k = 0.0
+    have = False  # (a_k, d_k) are sample k's terms at x_hat[k]
+    for k in range(lo, hi):
+        if skip and same[k] and same[k + 1]:
+            # both ends' estimates are those the bounds prev_* were evaluated at
+            acc[k] = prev_acc[k]
+            dec[k] = prev_dec[k]
+            have = False
             continue
         while p < nj and at[p] < k:
             p += 1
-        if p < nj and at[p] == k:  # a junction: the leaving terms
+        junction = p < nj and at[p] == k
+        # the terms of samples k (unless a junction or known) and k + 1 at their estimates
+        for s1 in range(k, k + 2):
+            if s1 == k and (junction or have):
+                continue
+            while p1 < ns and s_at[p1] < s1:
+                p1 += 1
+            js = p1 if p1 < ns and s_at[p1] == s1 else -1
+            x = x_hat[s1]
+            if three:
+                e0, e1, e2 = m0, m1, m2
+                if js >= 0:
+                    e0, e1, e2 = s_amax[0, js], s_amax[1, js], s_amax[2, js]
+                a1, d1 = _rows3(a[0, s1], a[1, s1], a[2, s1], b[0, s1], b[1, s1], b[2, s1],
+                                e0, e1, e2, x)
+            else:
+                for i in range(q):
+                    am = a_max[i] if js < 0 else s_amax[i, js]
+                    al, be = _term(a[i, s1], b[i, s1], am)
+                    a1, d1 = _fold(i, a1, d1, al, be, x)
+                a1 = _maximum(a1, 0.0)
+                d1 = _maximum(d1, 0.0)
+            if s1 == k:
+                a0, d0 = a1, d1
+        if junction:  # the leaving terms
             while p + 1 < nj and at[p + 1] == k:
                 p += 1
             x = x_hat[k]
@@ -346,46 +503,65 @@ def _lazy_bounds(lo, hi, x_hat, a, b, rho, ds, a_max, s_at, s_amax, st_at, st_am
                 a0, d0 = _fold(i, a0, d0, l_alpha[i, p], l_beta[i, p], x)
             a0 = _maximum(a0, 0.0)
             d0 = _maximum(d0, 0.0)
+        elif have:
+            a0, d0 = a_k, d_k
+        have = True
+        a_k, d_k = a1, d1  # sample k + 1's, for the next step
         ac = _minimum(a0, a1)
         de = _minimum(d0, d1)
         if has_step:
-            jt = -1
-            while ps < st_at.shape[0] and st_at[ps] < k:
+            while ps < nt and st_at[ps] < k:
                 ps += 1
-            if ps < st_at.shape[0] and st_at[ps] == k:
-                jt = ps
+            jt = ps if ps < nt and st_at[ps] == k else -1
             x = _maximum(x_hat[k], x_hat[k + 1])
-            a2 = d2 = 0.0
-            for i in range(q):
-                c = (rho[i, k + 1] - rho[i, k]) / ds[k]
-                if not math.isfinite(c):
-                    c = 0.0
-                am = a_max[i] if jt < 0 else st_amax[i, jt]
-                al, be = _term(c, b[i, k + 1], am)
-                a2, d2 = _fold(i, a2, d2, al, be, x)
-            ac = _minimum(ac, _maximum(a2, 0.0))
-            de = _minimum(de, _maximum(d2, 0.0))
+            dk = ds[k]
+            if three:
+                e0, e1, e2 = m0, m1, m2
+                if jt >= 0:
+                    e0, e1, e2 = st_amax[0, jt], st_amax[1, jt], st_amax[2, jt]
+                a2, d2 = _rows3(_chord(rho[0, k], rho[0, k + 1], dk),
+                                _chord(rho[1, k], rho[1, k + 1], dk),
+                                _chord(rho[2, k], rho[2, k + 1], dk),
+                                b[0, k + 1], b[1, k + 1], b[2, k + 1], e0, e1, e2, x)
+            else:
+                a2 = d2 = 0.0
+                for i in range(q):
+                    am = a_max[i] if jt < 0 else st_amax[i, jt]
+                    al, be = _term(_chord(rho[i, k], rho[i, k + 1], dk), b[i, k + 1], am)
+                    a2, d2 = _fold(i, a2, d2, al, be, x)
+                a2 = _maximum(a2, 0.0)
+                d2 = _maximum(d2, 0.0)
+            ac = _minimum(ac, a2)
+            de = _minimum(de, d2)
         acc[k] = ac
         dec[k] = de
 
 
 @kernel
 def lazy_bounds_range(lo, hi, x_hat, a, b, rho, ds, a_max, s_at, s_amax, st_at, st_amax,
-                      has_step, at, l_alpha, l_beta, acc, dec):
+                      has_step, at, l_alpha, l_beta, acc, dec, same, skip, prev_acc, prev_dec):
     """:func:`step_bounds_range` with the terms derived on the way, as :func:`terms_range`
     would store them (same arithmetic), instead of read: bounds (mm/s²) of the steps
-    ``lo .. hi-1`` at the estimate ``x_hat`` (n,) into ``acc``, ``dec``."""
+    ``lo .. hi-1`` at the estimate ``x_hat`` (n,) into ``acc``, ``dec``.
+
+    If ``skip``: a step both of whose ends are marked in ``same`` (n,) bool (their
+    estimate is the one ``prev_acc``, ``prev_dec`` (n-1,) were evaluated at, bit for bit)
+    takes those bounds instead of evaluating them again (they are a function of the two
+    estimates alone); ``prev_*`` may be ``acc``, ``dec`` themselves."""
     _lazy_bounds(lo, hi, x_hat, a, b, rho, ds, a_max, s_at, s_amax, st_at, st_amax, has_step,
-                 at, l_alpha, l_beta, acc, dec, a.shape[0], at.shape[0])
+                 at, l_alpha, l_beta, acc, dec, same, skip, prev_acc, prev_dec)
 
 
 @kernel
-def estimate_range(lo, hi, top, prev_x, relax, first, x_hat, touch, t1, t2):
+def estimate_range(lo, hi, top, prev_x, relax, first, x_hat, touch, t1, t2, old, same):
     """The estimate on samples ``lo .. hi-1`` (of (n,) mm²/s²) into ``x_hat``: ``top`` if
     ``first``, else ``prev_x + relax (top - prev_x)``; returns the largest of
     ``min(top, x_hat)`` there (if ``first``: of ``top``, NaN if one is NaN; else NaN is
     never the largest and the result is at least 0).  The largest of the ranges' results
     is that of the whole (a maximum does not depend on the order).
+
+    If not ``first``: ``same[k]`` (n,) bool is whether the estimate equals ``old[k]``, the
+    previous iterate's (read before ``x_hat[k]`` is written: ``old`` may be ``x_hat``).
 
     If ``touch``: ``t1``, ``t2`` (n,), the rows the sequential passes write next (the
     iterate's ``x`` and ``dt``), are zeroed on the range, so that their fresh pages are
@@ -404,6 +580,7 @@ def estimate_range(lo, hi, top, prev_x, relax, first, x_hat, touch, t1, t2):
     for k in range(lo, hi):
         h = (top[k] - prev_x[k]) * relax
         h = h + prev_x[k]
+        same[k] = h == old[k]
         x_hat[k] = h
         c = _minimum(top[k], h)
         if c > cap_max:

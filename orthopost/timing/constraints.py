@@ -464,8 +464,8 @@ def sample_bounds(a: np.ndarray, b: np.ndarray, v_max: np.ndarray, a_max: np.nda
                   feed=None) -> SampleBounds:
     """Velocity and curvature caps and acceleration terms of every sample and step.
 
-    One compiled loop over the samples (``timing._kernels.sample_bounds_range``, on
-    both cores), with the same arithmetic as :func:`velocity_caps`,
+    One compiled loop over the samples (``timing._kernels.sample_bounds_range``, or
+    ``sample_bounds3_range`` for three axes, on both cores), with the same arithmetic as :func:`velocity_caps`,
     :func:`curvature_caps` and :func:`bound_terms` on whole arrays.  With ``rho`` (the
     actuators), each step's chord ``(rho[k+1] - rho[k]) / ds`` is what finite
     differences of rho(t) see, and three things follow from it:
@@ -519,7 +519,8 @@ def sample_bounds(a: np.ndarray, b: np.ndarray, v_max: np.ndarray, a_max: np.nda
         free, top = empty(n), empty(n)
     else:
         f2, seg, free, top = np.zeros(0), np.zeros(1, dtype=np.int32), np.zeros(0), np.zeros(0)
-    K.split(K.sample_bounds_range, n, a, b, rho_c, ds, v_max, a_max, at, chords, discrete,
+    fn = K.sample_bounds3_range if q == 3 else K.sample_bounds_range  # (the axes written out)
+    K.split(fn, n, a, b, rho_c, ds, v_max, a_max, at, chords, discrete,
             vel, vel_axis, b_seen if discrete else np.empty((q, 1)), curv, curv_axis, f2, seg,
             free, top)
     if not len(f2):

@@ -286,17 +286,27 @@ class _Bounds:
         else:
             self.s_alpha, self.s_beta = self.t_alpha, self.t_beta  # not read
 
-    def into(self, x_hat, acc, dec):
-        """Bounds (n-1,) mm/s² of every step at ``x_hat`` (n,) into ``acc``, ``dec``."""
+    def into(self, x_hat, acc, dec, same=None, prev=None):
+        """Bounds (n-1,) mm/s² of every step at ``x_hat`` (n,) into ``acc``, ``dec``.
+
+        ``same`` (n,) bool and ``prev`` (acc, dec) (n-1,): the bounds of an estimate
+        that equals ``x_hat`` where ``same``; the steps with both ends there take them
+        (lazy terms only; they are a function of the two estimates)."""
         from . import _kernels as K
 
         if self.lazy is not None:
+            skip = same is not None
+            if not skip:
+                same, prev = _NO_SAME, (acc, dec)
             K.split(K.lazy_bounds_range, len(acc), x_hat, *self.lazy, self.at, self.l_alpha,
-                    self.l_beta, acc, dec)
+                    self.l_beta, acc, dec, same, skip, prev[0], prev[1])
             return
         K.split(K.step_bounds_range, len(acc), x_hat, self.t_alpha, self.t_beta,
                 self.at, self.l_alpha, self.l_beta, self.has_step, self.s_alpha,
                 self.s_beta, acc, dec)
+
+
+_NO_SAME = np.zeros(1, dtype=bool)
 
 
 def step_bounds(problem: Problem, x_hat: np.ndarray):
@@ -367,6 +377,7 @@ def solve(problem: Problem, iterations: int = ITERATIONS) -> Profile:
     best = _Iterate(n)
     cur = best
     spare = None
+    same = None
     done = 0
     prev_x = None
     for it in range(max(int(iterations), 1)):
@@ -374,11 +385,22 @@ def solve(problem: Problem, iterations: int = ITERATIONS) -> Profile:
         x_hat = cur.x_hat
         # (the iterate's x and dt rows are touched on both cores on the way: the
         # sequential passes below write them first)
+        # from the second on, the samples whose estimate is unchanged (bit for bit) are
+        # marked: a step with both ends marked keeps the previous iterate's bounds (those
+        # of ``best`` after the first iterate, else still in ``cur``'s rows)
+        if prev_x is None:
+            old, prev = x_hat, None
+        else:
+            old = best.x_hat if cur.fresh else x_hat
+            prev = (best.acc, best.dec) if cur.fresh else (cur.acc, cur.dec)
+            if same is None:
+                same = np.empty(n, dtype=bool)
         parts = K.split(K.estimate_range, n, top, top if prev_x is None else prev_x, RELAX,
-                        prev_x is None, x_hat, cur.fresh, cur.x, cur.dt_buf)
+                        prev_x is None, x_hat, cur.fresh, cur.x, cur.dt_buf, old,
+                        _NO_SAME if same is None else same)
         cur.fresh = False
         cap_max = np.max(parts)  # (NaN propagates, as within a range)
-        bounds.into(x_hat, cur.acc, cur.dec)
+        bounds.into(x_hat, cur.acc, cur.dec, *(() if prev is None else (same, prev)))
         # the passes, each step timed and summed per stretch as soon as its ends are final
         t_region = np.zeros(n_regions)
         K.passes(ds, top, x_hat, float(cap_max), cur.acc, cur.dec, free, stop, True, cur.x,
