@@ -620,18 +620,21 @@ class JointProgramWriter:
         if self._unreachable or not np.isfinite(rho).all():
             self._unreachable += int(np.count_nonzero(~np.isfinite(rho).all(axis=1)))
             return  # nothing is written: the rest only counts the samples
-        from .replay import path_geometry
+        from .replay import path_geometry, replay_path
 
         first_line = _HEADER_LINES + self._body.n_lines + 1
         geom = path_geometry(chunk.toolpath, m)  # the selection's and the replay's
         data, _sel = self._body.chunk(chunk, geometry=geom)
         if self._verify and self._body.unmet is None and not self._body.too_long:
-            self._submit_replay(chunk, data, first_line, geom)
+            # the replay thread gets what it needs of the chunk, per segment: holding the
+            # chunk itself would keep the stream's sample buffers from being reused
+            self._submit_replay(replay_path(chunk), data, first_line, geom)
         self._spool.write(data)
 
     def _submit_replay(self, chunk, text: bytes, first_line: int, geom) -> None:
-        """Replay the chunk on the replay thread, after the chunk before it (the reader's
-        state crosses chunks): while it runs, the caller goes on with the next chunk."""
+        """Replay the chunk (its ``replay.ReplayPath``) on the replay thread, after the
+        chunk before it (the reader's state crosses chunks): while it runs, the caller
+        goes on with the next chunk."""
         import numba
 
         self._wait_replay()  # at most one in flight; its failure is raised here

@@ -46,6 +46,7 @@ __all__ = [
     "RAPID",
     "Moves",
     "PathGeometry",
+    "ReplayPath",
     "ReplayReport",
     "chord_distance",
     "merge_reports",
@@ -54,6 +55,7 @@ __all__ = [
     "path_geometry",
     "path_points",
     "replay",
+    "replay_path",
 ]
 
 RAPID, FEED, DWELL = 0, 1, 2
@@ -831,29 +833,72 @@ def _row_max(a):
     return np.maximum(np.maximum(a[:, 0], a[:, 1]), a[:, 2])
 
 
-def _segment_windows(result, rapids_timed: bool):
-    """Per moving segment: its class (timed or not) and its time interval [T0, T1] (s).
+@dataclass(frozen=True)
+class ReplayPath:
+    """What :func:`replay` needs of a run: its path and, per moving segment (``s`` of
+    them), the time windows -- no per-sample array, so that a replay running on a
+    thread of its own (the streamed writer's) keeps no chunk's sample buffers alive.
 
-    Timed segments take the plan's times (departure after any dwell, arrival);
-    untimed ones (rapids written as G0) the fastest the actuator limits allow,
-    summed over the segment's sample steps.
+    Attributes
+    ----------
+    machine : Machine; toolpath : Toolpath; max_step : float, mm (``options.max_step``)
+    n_samples : int, the run's samples
+    moving : (s,) int64, the segments with samples
+    rapid : (s,) bool, which of them are rapids
+    T0, T1 : (s,) float64, s, planned departure (after any dwell) and arrival
+    C0, C1 : (s,) float64, s, the same on the fastest clock the actuator limits allow
+        (summed over the sample steps), or None when no moving segment is a rapid
     """
+
+    machine: object
+    toolpath: object
+    max_step: float
+    n_samples: int
+    moving: np.ndarray
+    rapid: np.ndarray
+    T0: np.ndarray
+    T1: np.ndarray
+    C0: np.ndarray | None
+    C1: np.ndarray | None
+
+
+def replay_path(result) -> ReplayPath:
+    """The :class:`ReplayPath` of ``result`` (a :class:`~orthopost.pipeline.Result`, a
+    whole program or a chunk; a ReplayPath is returned as it is)."""
+    if isinstance(result, ReplayPath):
+        return result
     tp, smp, plan, machine = result.toolpath, result.samples, result.plan, result.machine
     moving = np.flatnonzero(smp.seg_count > 0)
     first = smp.seg_first[moving] - 1
     last = smp.seg_first[moving] + smp.seg_count[moving] - 1
     T0 = plan.t[first] + smp.dwell[first]
     T1 = plan.t[last]
-    untimed = (tp.kind[moving] == SegmentKind.RAPID) & (not rapids_timed)
-    if untimed.any():
+    rapid = tp.kind[moving] == SegmentKind.RAPID
+    C0 = C1 = None
+    if rapid.any():
         from . import _program_kernels as K
 
         cum = np.empty(len(smp))  # the fastest clock, summed over the sample steps
         K.rapid_clock(np.ascontiguousarray(np.asarray(result.joints.rho, np.float64).T),
                       np.asarray(machine.velocity_max, np.float64), cum)
-        T0 = np.where(untimed, cum[first], T0)
-        T1 = np.where(untimed, cum[last], T1)
-    return moving, untimed, T0, T1
+        C0, C1 = cum[first], cum[last]
+    return ReplayPath(machine, tp, float(result.options.max_step), len(smp), moving, rapid,
+                      T0, T1, C0, C1)
+
+
+def _segment_windows(path: ReplayPath, rapids_timed: bool):
+    """Per moving segment: its class (timed or not) and its time interval [T0, T1] (s).
+
+    Timed segments take the plan's times (departure after any dwell, arrival);
+    untimed ones (rapids written as G0) the fastest the actuator limits allow,
+    summed over the segment's sample steps.
+    """
+    untimed = path.rapid & (not rapids_timed)
+    T0, T1 = path.T0, path.T1
+    if untimed.any():
+        T0 = np.where(untimed, path.C0, T0)
+        T1 = np.where(untimed, path.C1, T1)
+    return path.moving, untimed, T0, T1
 
 
 def _runs(classes: np.ndarray):
@@ -873,7 +918,8 @@ def replay(moves: Moves, result, *, chord_tolerance: float | None = None,
     ----------
     moves : Moves, the program's blocks; the first must be the positioning G0
         to the start point (it is not compared with the path)
-    result : orthopost.pipeline.Result, the run the program was written from
+    result : orthopost.pipeline.Result, the run the program was written from, or its
+        :class:`ReplayPath` (:func:`replay_path`: what the replay needs of it)
     chord_tolerance : float, mm (default ``machine.post.chord_tolerance``)
     points_per_step : int
         Points compared per ``max_step`` of Cartesian block length (at least 3 per block):
@@ -896,7 +942,8 @@ def replay(moves: Moves, result, *, chord_tolerance: float | None = None,
         ``path_geometry(result.toolpath, result.machine)`` when the caller has it
         already (it depends on the toolpath alone, not on the program).
     """
-    machine = result.machine
+    path = replay_path(result)
+    machine = path.machine
     tol = machine.post.chord_tolerance if chord_tolerance is None else float(chord_tolerance)
     prec = machine.post.precision if precision is None else int(precision)
     L, vmax = machine.L, machine.velocity_max
@@ -905,7 +952,7 @@ def replay(moves: Moves, result, *, chord_tolerance: float | None = None,
     src = program_file
     deviation = np.zeros(b)
     tallies: dict = {}
-    if b == 0 or len(result.samples) < 2:
+    if b == 0 or path.n_samples < 2:
         return ReplayReport(0.0, -1, deviation, np.zeros(3), 0.0, 0, ())
     if moves.kind[0] != RAPID:
         diags.append(make("PT005", "joint-space program does not start with a positioning G0",
@@ -943,7 +990,7 @@ def replay(moves: Moves, result, *, chord_tolerance: float | None = None,
     # association of blocks with segments: runs of timed / untimed moves on both sides
     motion = np.flatnonzero(kind != DWELL)[1:]  # the first move only positions
     rapids_timed = not np.any(kind[motion] == RAPID)
-    seg_ids, untimed, T0, T1 = _segment_windows(result, rapids_timed)
+    seg_ids, untimed, T0, T1 = _segment_windows(path, rapids_timed)
     seg_run = _runs(untimed)
     mv_run = _runs(kind[motion] == RAPID)
     n_runs_seg = int(seg_run[-1]) + 1 if len(seg_run) else 0
@@ -973,14 +1020,14 @@ def replay(moves: Moves, result, *, chord_tolerance: float | None = None,
     # screening count first, the dense count where the screening cannot exclude more
     # than the tolerance (docs/joint-program.md, "The replay check")
     R = np.ascontiguousarray(rho_end.T)
-    step = result.options.max_step / max(int(points_per_step), 1)
+    step = path.max_step / max(int(points_per_step), 1)
     two_screen = 2 * _SCREEN_STEP if screen else 0.0  # (0: every block at the dense count)
     # R1 is sorted within each run: shift the runs apart to search them all at once
     big = float(max(R1.max(initial=0.0), te.max(initial=0.0))) + 1.0
     key_seg = R1 + seg_run * big
     run_lo = np.concatenate(([0], np.flatnonzero(np.diff(seg_run)) + 1))
     run_hi = np.concatenate((run_lo[1:], [len(seg_run)])) - 1
-    geom = path_geometry(result.toolpath, machine) if geometry is None else geometry
+    geom = path_geometry(path.toolpath, machine) if geometry is None else geometry
     width = np.where(R1 - R0 > 0, R1 - R0, 1.0)
     dev_blk, n_checked = _replay_points(geom, L, R, motion, tb, te, mv_run, key_seg, big,
                                         run_lo, run_hi, R0, width, seg_ids, tol, 2 * step,

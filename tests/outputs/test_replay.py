@@ -8,6 +8,7 @@ import os
 import numpy as np
 import pytest
 
+from orthopost.gcode.toolpath import SegmentKind
 from orthopost.machine import default_machine
 from orthopost.outputs.program import build_joint_program
 from orthopost.outputs.replay import (
@@ -19,6 +20,7 @@ from orthopost.outputs.replay import (
     path_distance,
     path_geometry,
     replay,
+    replay_path,
 )
 
 from ._synthetic import arc, line, mixed_result, result_from_records
@@ -107,6 +109,32 @@ def test_replay_passes_on_the_written_program(mixed, mixed_prog):
     dense = replay(moves_of(mixed_prog, mixed), mixed, points_per_step=16, screen=False)
     assert dense.passed and dense.max_deviation <= 1e-3
     assert dense.n_checked > 3 * rep.n_checked
+
+
+def test_replay_path_holds_the_segments_windows_and_no_sample_array(mixed, mixed_prog):
+    """What the streamed writer's replay thread keeps of a chunk: per moving segment its
+    planned window and its window on the fastest clock, computed here from their
+    definitions (a segment's samples run from the sample before its first to its last;
+    the fastest clock sums max_i |d rho_i| / v_i,max over sample steps), and no array
+    of the samples' -- the replay of the program against it passes as against the run."""
+    smp, plan, rho = mixed.samples, mixed.plan, np.asarray(mixed.joints.rho)
+    path = replay_path(mixed)
+    moving = [g for g in range(len(mixed.toolpath)) if smp.seg_count[g] > 0]
+    assert path.moving.tolist() == moving and path.n_samples == len(smp)
+    vmax = np.asarray(mixed.machine.velocity_max)
+    clock = np.concatenate(([0.0], np.cumsum(np.max(np.abs(np.diff(rho, axis=0)) / vmax, axis=1))))
+    for k, g in enumerate(moving):
+        first, last = smp.seg_first[g] - 1, smp.seg_first[g] + smp.seg_count[g] - 1
+        assert path.T0[k] == plan.t[first] + smp.dwell[first] and path.T1[k] == plan.t[last]
+        assert path.rapid[k] == (mixed.toolpath.kind[g] == SegmentKind.RAPID)
+        np.testing.assert_allclose([path.C0[k], path.C1[k]], clock[[first, last]], rtol=1e-12)
+    assert path.rapid.any()  # (the fixture has rapids: the fastest clock is made)
+    for arr in (path.moving, path.rapid, path.T0, path.T1, path.C0, path.C1):
+        assert len(arr) == len(moving)
+        assert not any(np.shares_memory(arr, x) for x in (rho, plan.t, smp.dwell))
+    rep = replay(moves_of(mixed_prog, mixed), path)
+    assert rep.passed, [d.format() for d in rep.diagnostics]
+    assert rep.max_deviation <= 1e-3 and rep.n_checked > len(moving)
 
 
 def test_replay_catches_points_left_out(mixed, mixed_prog):
