@@ -4,8 +4,11 @@
 workers can unpickle it: e2e puts bench/ on their PYTHONPATH).  It runs the batch's own
 runner (``orthopost.batch.check_one``) and adds to the report, under ``"_probe"``, when
 the file started and ended (s, time.time), the worker's CPU time before it (its start-up:
-imports, numba's cache loads, the warm-up program) and the file's CPU time (getrusage of
-the process: every thread), and when the worker process was born (s since boot).
+imports, numba's cache loads, the warm-up program; for a worker forked by the batch's fork
+server only what it did after the fork) and the file's CPU time (getrusage of the process:
+every thread), when the worker process was born (s since boot), and its parent process
+(the fork server, or the batch's own process for a spawned worker): when that was born and
+its own CPU time so far (/proc: the server's imports, numba's cache loads, the warm-up).
 :func:`main` runs a batch with it and prints the figures as JSON.
 """
 
@@ -18,12 +21,25 @@ import sys
 import time
 
 
-def _born() -> float:
-    """When this process started, s since the machine booted (/proc; 0 elsewhere)."""
+def _stat(pid="self") -> list[str]:
+    """The fields of /proc/PID/stat after the command name (field 3 first)."""
+    with open(f"/proc/{pid}/stat") as f:
+        return f.read().rsplit(")", 1)[1].split()
+
+
+def _born(pid="self") -> float:
+    """When process ``pid`` started, s since the machine booted (/proc; 0 elsewhere)."""
     try:
-        with open("/proc/self/stat") as f:
-            ticks = int(f.read().rsplit(")", 1)[1].split()[19])
-        return ticks / os.sysconf("SC_CLK_TCK")
+        return int(_stat(pid)[19]) / os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError):
+        return 0.0
+
+
+def _own_cpu(pid) -> float:
+    """User + system CPU of process ``pid`` itself so far, s (/proc; 0 elsewhere)."""
+    try:
+        f = _stat(pid)
+        return (int(f[11]) + int(f[12])) / os.sysconf("SC_CLK_TCK")
     except (OSError, ValueError):
         return 0.0
 
@@ -49,8 +65,10 @@ def timed(path, bo):
     t0, c0 = time.time(), _cpu()
     report = dict(check_one(path, bo))
     t1, c1 = time.time(), _cpu()
+    ppid = os.getppid()
     report["_probe"] = {"pid": os.getpid(), "born": _born(), "t0": t0, "t1": t1,
-                        "cpu_before": c0, "cpu": c1 - c0}
+                        "cpu_before": c0, "cpu": c1 - c0,
+                        "ppid": ppid, "parent_born": _born(ppid), "parent_cpu": _own_cpu(ppid)}
     return report
 
 
@@ -73,8 +91,13 @@ def main() -> None:
             raise SystemExit(f"no probe in the report of {r['file']}: {r['diagnostics'][:1]}")
         p = r["_probe"]
         workers.setdefault(p["pid"], []).append(p)
-    rows = []
+    rows, servers = [], {}
     for runs in workers.values():
+        for p in runs:
+            if p["ppid"] != os.getpid():  # forked by the fork server: its start and CPU
+                server = servers.setdefault(p["ppid"], {"born": boot + p["parent_born"] - start,
+                                                        "cpu": 0.0})
+                server["cpu"] = max(server["cpu"], p["parent_cpu"])
         runs.sort(key=lambda p: p["t0"])
         rows.append({
             "files": len(runs),
@@ -88,6 +111,7 @@ def main() -> None:
         })
     print(json.dumps({"jobs": jobs, "called": called - start, "returned": returned - start,
                       "parent_cpu": me.ru_utime + me.ru_stime, "workers": rows,
+                      "servers": list(servers.values()),
                       "verdicts": [r["verdict"] for r in reports]}))
 
 

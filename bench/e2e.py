@@ -309,24 +309,41 @@ def capacity() -> float:
 
 
 def batch_baseline(rev: str, env: dict) -> tuple[dict, str]:
-    """``(env, module)``: orthopost/batch.py as it was at ``rev``, as a module of its own
-    (relative imports pointed at today's package) on the PYTHONPATH of ``env``; the CLI run
-    by :data:`_CLI_BATCH` with ``E2E_BATCH_MODULE=module`` uses it for ``orthopost.batch``."""
+    """``(env, module)``: orthopost/batch.py and orthopost/cli/batch.py as they were at
+    ``rev``, as modules of their own (relative imports pointed at today's package) on the
+    PYTHONPATH of ``env``; the CLI run by :data:`_CLI_BATCH` with ``E2E_BATCH_MODULE=module``
+    uses them for ``orthopost.batch`` and ``orthopost.cli.batch`` (the command and the pool
+    it drives come from the same revision).  ``rev`` may also be a copy of batch.py (a
+    checkout without git): then today's command drives it."""
     import re
 
-    if os.path.isfile(rev):  # a copy of the file (a checkout without git)
-        src = Path(rev).read_text()
-    else:
-        src = subprocess.run(["git", "-C", str(ROOT), "show", f"{rev}:orthopost/batch.py"],
-                             capture_output=True, text=True, check=True).stdout
-    src = re.sub(r"^(\s*)from \. import ", r"\1from orthopost import ", src, flags=re.M)
-    src = re.sub(r"^(\s*)from \.(\w)", r"\1from orthopost.\2", src, flags=re.M)
+    def absolute(src: str, package: str) -> str:
+        parent = package.rsplit(".", 1)[0]
+        src = re.sub(r"^(\s*)from \.\. import ", rf"\1from {parent} import ", src, flags=re.M)
+        src = re.sub(r"^(\s*)from \.\.(\w)", rf"\1from {parent}.\2", src, flags=re.M)
+        src = re.sub(r"^(\s*)from \. import ", rf"\1from {package} import ", src, flags=re.M)
+        return re.sub(r"^(\s*)from \.(\w)", rf"\1from {package}.\2", src, flags=re.M)
+
+    def at_rev(path: str) -> str | None:
+        got = subprocess.run(["git", "-C", str(ROOT), "show", f"{rev}:{path}"],
+                             capture_output=True, text=True)
+        return got.stdout if got.returncode == 0 else None
+
     name = "batch_baseline_" + re.sub(r"\W", "_", Path(rev).stem if os.path.isfile(rev) else rev)
     folder = Path(tempfile.gettempdir()) / f"orthopost-e2e-{os.getuid()}"
     folder.mkdir(exist_ok=True)
-    target = folder / f"{name}.py"
-    if not target.exists() or target.read_text() != src:
-        target.write_text(src)
+    if os.path.isfile(rev):
+        sources = {name: Path(rev).read_text()}
+    else:
+        sources = {name: at_rev("orthopost/batch.py")}
+        cli_src = at_rev("orthopost/cli/batch.py")
+        if cli_src is not None:
+            sources[name + "_cli"] = absolute(cli_src, "orthopost.cli")
+    sources[name] = absolute(sources[name], "orthopost")
+    for module, src in sources.items():
+        target = folder / f"{module}.py"
+        if not target.exists() or target.read_text() != src:
+            target.write_text(src)
     env = dict(env)
     env["PYTHONPATH"] = os.pathsep.join(p for p in (str(folder), env.get("PYTHONPATH")) if p)
     env["E2E_BATCH_MODULE"] = name
@@ -334,10 +351,16 @@ def batch_baseline(rev: str, env: dict) -> tuple[dict, str]:
 
 
 #: ``python -m orthopost ARGS`` with ``orthopost.batch`` replaced by the module named in
-#: E2E_BATCH_MODULE (the baseline of --batch-baseline); the CLI imports it lazily
+#: E2E_BATCH_MODULE (the baseline of --batch-baseline) and ``orthopost.cli.batch`` by its
+#: ``_cli`` twin where there is one; the CLI imports both lazily
 _CLI_BATCH = """
 import importlib, os, runpy, sys
-sys.modules["orthopost.batch"] = importlib.import_module(os.environ["E2E_BATCH_MODULE"])
+name = os.environ["E2E_BATCH_MODULE"]
+sys.modules["orthopost.batch"] = importlib.import_module(name)
+try:
+    sys.modules["orthopost.cli.batch"] = importlib.import_module(name + "_cli")
+except ImportError:
+    pass
 sys.argv[0] = "orthopost"
 runpy.run_module("orthopost", run_name="__main__", alter_sys=True)
 """
@@ -365,6 +388,9 @@ def show_breakdown(b: dict) -> None:
     print(f"    {b['jobs']} worker(s) (probe run, times from the parent's start): parent "
           f"{b['parent_cpu']:.2f} s CPU, hands out from {b['called']:.2f} s, last file ends "
           f"{end:.2f} s, returns {b['returned']:.2f} s ({b['returned'] - end:.2f} s after)")
+    for srv in b.get("servers", []):
+        print(f"      fork server: born {srv['born']:.2f} s, {srv['cpu']:.2f} s CPU of its own "
+              f"(imports, numba's cache loads, the warm-up; its workers fork from it)")
     for i, w in enumerate(ws):
         print(f"      worker {i}: born {w['born']:.2f} s, first file {w['first']:.2f} s "
               f"(start-up {w['first'] - w['born']:.2f} s wall, {w['startup_cpu']:.2f} s CPU); "

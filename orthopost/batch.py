@@ -10,15 +10,26 @@ same file and options.  One file's error, time-out or crash never stops the
 batch — it gets a report saying what happened (``RN`` codes) and the rest go on.
 
 Local pool
-    ``jobs`` worker processes started with the ``spawn`` method (no state
-    inherited from the parent), BLAS/OpenMP and numba thread pools pinned to
-    one thread per worker (the environment variables of :data:`THREAD_VARS`,
-    inherited by the spawned process before it imports numpy or numba, and
-    :func:`orthopost._jit.set_threads` ``(1)``), and each file runs on the
-    worker's one thread (``Options.prefetch = 0``: no stage threads; the batch's
-    parallelism is its workers).  Each worker runs :data:`WARM_UP_PROGRAM` at
-    start-up, and ends with ``os._exit`` once the parent has no more files (no
-    teardown to wait for).  The parent hands
+    ``jobs`` worker processes forked by a ``forkserver`` context's server
+    (:func:`start_workers`): a fresh interpreter, started by the parent with the
+    environment variables of :data:`THREAD_VARS` set to 1 (BLAS, OpenMP and numba
+    pools of one thread, read as it imports numpy and numba), that imports the
+    pipeline and numba and loads the compiled kernels once
+    (``set_forkserver_preload``, :mod:`orthopost._batch_server`), then forks each
+    worker from that state.  Nothing is inherited from the parent (as with
+    ``spawn``), the start-up is paid once per batch instead of once per worker,
+    and a worker that replaces a crashed or timed-out one starts in milliseconds.
+    Where the fork server cannot be ours (one is running already, started by
+    other code of the same process, or it fails to start), the workers are
+    started with ``spawn`` and start up by themselves, as before.  A worker's
+    numba runs one thread (its pool is one thread, ``NUMBA_NUM_THREADS=1``; where
+    it is not, :func:`orthopost._jit.set_threads` ``(1)``), and each
+    file runs on the worker's one thread (``Options.prefetch = 0``: no stage
+    threads; the batch's parallelism is its workers).  Each worker runs
+    :data:`WARM_UP_PROGRAM` before its first file (with the kernels loaded by
+    the server, a few milliseconds), and ends with ``os._exit`` once the parent
+    has no more files (no teardown to wait for); the server, stopped and waited
+    for at the end of the batch, too.  The parent hands
     out one file at a time, largest first (:func:`longest_first`), and watches the
     clock: a worker that overruns ``timeout`` (counted from when it starts the
     file, so a fresh worker's start-up is not the file's) is terminated and replaced, and
@@ -55,7 +66,8 @@ from pathlib import Path
 
 from .diagnostics import make
 
-__all__ = ["BatchOptions", "collect", "run_batch", "check_one", "NC_SUFFIXES", "THREAD_VARS"]
+__all__ = ["BatchOptions", "collect", "run_batch", "check_one", "start_workers", "stop_workers",
+           "NC_SUFFIXES", "THREAD_VARS"]
 
 #: file endings taken when a folder is given
 NC_SUFFIXES = (".ngc", ".nc", ".tap", ".gcode", ".cnc")
@@ -173,12 +185,22 @@ def _run_one(path: str, bo: BatchOptions) -> dict:
     reported on this file only (RN003).  numba's thread count is per thread: set here,
     in the thread that runs the file (a Dask task's, or the local worker's)."""
     try:
-        from ._jit import set_threads
-
-        set_threads(1)
+        _one_numba_thread()
         return (bo.runner or check_one)(path, bo)
     except Exception as exc:
         return _failed(path, "RN003", f"internal error: {type(exc).__name__}: {exc}")
+
+
+def _one_numba_thread() -> None:
+    """Pin numba's threads to one in this thread (:func:`orthopost._jit.set_threads`),
+    unless numba's pool has one thread anyway (``NUMBA_NUM_THREADS=1``, as in a local
+    worker): then nothing is done, and numba's thread pool is not started for nothing."""
+    import numba
+
+    if numba.config.NUMBA_NUM_THREADS > 1:
+        from ._jit import set_threads
+
+        set_threads(1)
 
 
 def _failed(path: str, code: str, message: str) -> dict:
@@ -212,9 +234,8 @@ def _worker(conn, bo):
         os.environ[var] = "1"
     try:
         from . import api  # noqa: F401  (start-up, outside the first file's time limit)
-        from ._jit import set_threads
 
-        set_threads(1)
+        _one_numba_thread()
         _warm_up(bo)
     except Exception:  # reported per file by _run_one
         pass
@@ -353,19 +374,138 @@ def _one_thread_per_file(bo: BatchOptions) -> BatchOptions:
     return dataclasses.replace(bo, options=dataclasses.replace(options, prefetch=0))
 
 
-def _run_local(files, bo: BatchOptions, progress):
-    ctx = mp.get_context("spawn")
-    n = max(1, min(bo.jobs or os.cpu_count() or 1, len(files)))
-    saved = {v: os.environ.get(v) for v in THREAD_VARS}
-    os.environ.update({v: "1" for v in THREAD_VARS})  # inherited by the spawned workers
+# -- the fork server ------------------------------------------------------------------
+
+#: whether this process started the fork server that is running (and so owns it: it was
+#: started with :data:`THREAD_VARS` at 1 and :mod:`orthopost._batch_server` preloaded)
+_OWN_SERVER = False
+
+
+def _forkserver():
+    """multiprocessing's fork server object of this process, or None where its layout is
+    not the one known here (then the pool uses spawn)."""
     try:
-        slots = [_Slot(ctx, bo) for _ in range(n)]
+        from multiprocessing import forkserver
+
+        fs = forkserver._forkserver
+        fs._forkserver_pid, fs.ensure_running, fs._stop  # noqa: B018 - the parts used here
+        return fs
+    except (ImportError, AttributeError):
+        return None
+
+
+def _with_env(values: dict, fn):
+    """``fn()`` with the environment variables ``values`` set, then put back as they were."""
+    saved = {v: os.environ.get(v) for v in values}
+    os.environ.update(values)
+    try:
+        return fn()
     finally:
         for v, old in saved.items():
             if old is None:
                 os.environ.pop(v, None)
             else:
                 os.environ[v] = old
+
+
+def start_workers(post: bool = False) -> bool:
+    """Start the local pool's fork server now, so that its start-up runs while the caller
+    does its own (the CLI calls this before it reads the machine file and scans the paths;
+    :func:`run_batch` calls it anyway).  Returns whether the pool will fork from it.
+
+    The server is a fresh interpreter (``python -c``, as multiprocessing starts it) with
+    :data:`THREAD_VARS` set to 1 and the parent's ``sys.path`` (``PYTHONPATH``); it imports
+    :mod:`orthopost._batch_server`, which loads the pipeline, numba and the kernels that
+    :data:`WARM_UP_PROGRAM` needs (``post``: those of the joint-space program's writer too)
+    on the default machine, then waits for the parent's requests to fork a worker.  This
+    call does not wait for that: the first worker's start does.  A server running already
+    that this module did not start is left alone (False: the pool spawns its workers).
+    """
+    global _OWN_SERVER
+    import json
+
+    fs = _forkserver()
+    if fs is None:
+        return False
+    if fs._forkserver_pid is not None:  # started already: by this module, or by other code
+        return _OWN_SERVER
+    from . import _batch_server
+
+    spec = json.dumps({"package": os.path.dirname(os.path.abspath(__file__)), "post": bool(post)})
+    env = {v: "1" for v in THREAD_VARS}
+    env[_batch_server.KEY] = spec
+    env["PYTHONPATH"] = os.pathsep.join(p for p in sys.path if isinstance(p, str) and p)
+    try:
+        mp.set_forkserver_preload([_batch_server.__name__])
+        _with_env(env, fs.ensure_running)
+    except Exception:
+        _OWN_SERVER = False
+        return False
+    _OWN_SERVER = True
+    return True
+
+
+def stop_workers() -> None:
+    """Stop the fork server :func:`start_workers` started and wait for it (its exit is an
+    ``os._exit``: milliseconds).  Nothing happens when there is none."""
+    global _OWN_SERVER
+    if not _OWN_SERVER:
+        return
+    _OWN_SERVER = False
+    fs = _forkserver()
+    try:
+        fs._stop()
+    except (OSError, ChildProcessError):
+        pass
+
+
+def _server_warm_up(post: bool) -> None:
+    """In the fork server (:mod:`orthopost._batch_server`): import what a file needs and run
+    :data:`WARM_UP_PROGRAM` once on the default machine (checked; ``post``: posted too),
+    so that numba's kernels are loaded (or compiled, on a fresh install) before any worker
+    is forked.  Numba's thread pool is not started here (:func:`_worker` pins it after the
+    fork), the machine is not kept (a worker loads the batch's machine file itself), and no
+    thread is left running (a fork copies only the forking thread)."""
+    global _WARMED_BY
+    from . import api  # noqa: F401
+
+    _warm_up(_one_thread_per_file(BatchOptions(post_dir="-" if post else None)))
+    _MACHINES.clear()
+    _WARMED_BY = os.getpid()
+
+
+#: the pid of the fork server whose warm-up this process inherited (None: not forked from
+#: a warmed server); a worker reads it to know where its kernels came from
+_WARMED_BY = None
+
+
+def _slots(bo: BatchOptions, n: int) -> tuple[object, list]:
+    """``(context, n started workers)``: forked by our fork server if it is ours, else (or
+    if forking fails) spawned with :data:`THREAD_VARS` at 1 in their environment."""
+    if start_workers(bool(bo.post_dir)):
+        ctx = mp.get_context("forkserver")
+        slots = []
+        try:
+            for _ in range(n):
+                slots.append(_Slot(ctx, bo))
+            return ctx, slots
+        except Exception:  # the server died: spawn instead
+            for s in slots:
+                s.kill()
+            stop_workers()
+    ctx = mp.get_context("spawn")
+    env = {v: "1" for v in THREAD_VARS}  # inherited by the spawned workers
+    return ctx, _with_env(env, lambda: [_Slot(ctx, bo) for _ in range(n)])
+
+
+def _new_slot(ctx, bo: BatchOptions) -> "_Slot":
+    """A worker to replace one (a fork from the server, or spawned like the first ones)."""
+    return _with_env({v: "1" for v in THREAD_VARS}, lambda: _Slot(ctx, bo))
+
+
+def _run_local(files, bo: BatchOptions, progress):
+    n = max(1, min(bo.jobs or os.cpu_count() or 1, len(files)))
+    ctx, slots = _slots(bo, n)
     results: list = [None] * len(files)
     queue = [(i, files[i]) for i in longest_first(files)][::-1]  # popped from the end
     try:
@@ -390,7 +530,7 @@ def _run_local(files, bo: BatchOptions, progress):
                 progress(done)
                 if restart:
                     s.kill()
-                    slots[i] = s = _Slot(ctx, bo)
+                    slots[i] = s = _new_slot(ctx, bo)
                 s.task = None
                 if queue:
                     s.give(*queue.pop())
@@ -467,9 +607,7 @@ def _dask_warm_up(client, bo: BatchOptions) -> None:
 def _warm_up_task(bo: BatchOptions) -> None:
     """A Dask worker's warm-up (:func:`_warm_up`, numba's threads pinned as for a file)."""
     try:
-        from ._jit import set_threads
-
-        set_threads(1)
+        _one_numba_thread()
         _warm_up(bo)
     except Exception:  # reported per file by _run_one
         pass
@@ -481,8 +619,12 @@ def run_batch(files: list[str], bo: BatchOptions, progress=lambda report: None) 
     ``progress(report)`` is called as each file finishes (in completion order).
     """
     if not files:
+        stop_workers()
         return []
     bo = _one_thread_per_file(bo)
     if bo.scheduler:
         return _run_dask(files, bo, progress)
-    return _run_local(files, bo, progress)
+    try:
+        return _run_local(files, bo, progress)
+    finally:
+        stop_workers()

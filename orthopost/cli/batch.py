@@ -45,6 +45,19 @@ def command(paths, jobs, scheduler, post_dir, timeout, machine_file, max_step, f
       orthopost batch 'jobs/**/*.ngc' -j 2 --timeout 60 --post-dir out/
       orthopost batch jobs/ --scheduler tcp://127.0.0.1:8786 --sarif findings.sarif
     """
+    from ..batch import start_workers, stop_workers
+
+    if not scheduler:  # the workers' fork server starts up while this process does its own
+        start_workers(post=bool(post_dir))
+    try:
+        _run(paths, jobs, scheduler, post_dir, timeout, machine_file, max_step, feed_mode,
+             tool_table, block_delete, json_path, junit_path, sarif_path)
+    finally:
+        stop_workers()
+
+
+def _run(paths, jobs, scheduler, post_dir, timeout, machine_file, max_step, feed_mode,
+         tool_table, block_delete, json_path, junit_path, sarif_path):
     import os
 
     from ..batch import BatchOptions, collect, run_batch

@@ -103,3 +103,19 @@ def leave_probe(path, bo):
     sys.stdout.write(f"[probe {os.path.basename(path)}]")
     atexit.register(lambda: open(path + ".atexit", "w").close())
     return {"file": path, "verdict": "pass"}
+
+
+def fork_probe(path, bo):
+    """Where the worker comes from: its parent (the fork server, or the batch's process),
+    whether it inherited a warmed server's state, the parent's thread count and thread
+    pool variables (/proc), the worker's own environment."""
+    from orthopost import batch
+
+    ppid = os.getppid()
+    with open(f"/proc/{ppid}/status") as f:
+        threads = next(int(line.split()[1]) for line in f if line.startswith("Threads:"))
+    with open(f"/proc/{ppid}/environ", "rb") as f:
+        env = dict(e.split("=", 1) for e in f.read().decode().split("\0") if "=" in e)
+    return {"file": path, "verdict": "pass", "pid": os.getpid(), "ppid": ppid,
+            "warmed_by": batch._WARMED_BY, "parent_threads": threads,
+            "parent_env": {v: env.get(v) for v in batch.THREAD_VARS}}
