@@ -193,5 +193,5 @@ class Chunker:
         p = self._pending
         data = p[0][0] if len(p) == 1 else np.concatenate([x[0] for x in p])
         channel, log_time, length = (np.concatenate([x[f] for x in p]) for f in (1, 2, 3))
-        self.writer.add_chunk(data, channel, log_time, np.cumsum(length) - length)
+        self.writer.add_chunk(data, channel, log_time, length)
         self._pending, self._size = [], 0

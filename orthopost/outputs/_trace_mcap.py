@@ -4,11 +4,13 @@ Why not ``mcap.writer.Writer.add_message``: it does Python work per message
 (a record object, a struct pack per field, index bookkeeping) and tops out
 near 250 k messages/s on this project's machines before any JSON is built;
 the trace needs >= 500 k/s.  Here a whole chunk's Message records arrive as
-one byte buffer with numpy arrays of channel ids, log times and record offsets
-(see :func:`message_headers`); everything else -- Header, Schema, Channel,
-Chunk, ChunkIndex, Attachment, Metadata, Statistics, summary, Footer -- is
-serialized by the ``mcap`` package's own record classes, and the file layout
-follows the MCAP specification:
+one byte buffer with numpy arrays of channel ids, log times and record lengths
+(see :func:`message_headers`); the chunk's MessageIndex records are made by a
+compiled pass (``_trace_proto_kernels.message_indexes``) on the compression
+workers; everything else -- Header, Schema, Channel, Chunk, ChunkIndex,
+Attachment, Metadata, Statistics, summary, Footer -- is serialized by the
+``mcap`` package's own record classes, and the file layout follows the MCAP
+specification:
 
     magic, Header, Schema*, Channel*, (Chunk, MessageIndex*)*, Attachment*,
     Metadata*, DataEnd  |  summary: Schema*, Channel*, Statistics, ChunkIndex*,
@@ -180,48 +182,59 @@ class BulkMcapWriter:
         self._emit(channel)
         return channel.id
 
-    def add_chunk(self, records, channel: np.ndarray, log_time: np.ndarray, offset: np.ndarray) -> None:
-        """Queue one chunk (compressed in the background, written in call order).
+    def add_chunk(self, records, channel: np.ndarray, log_time: np.ndarray, length: np.ndarray) -> None:
+        """Queue one chunk (compressed, CRC'd and indexed in the background, written in call order).
 
         Parameters
         ----------
-        records : bytes-like, the chunk's uncompressed content: Message records only
+        records : bytes-like, the chunk's uncompressed content: Message records only (not
+            copied: it must stay unchanged until the chunk is written)
         channel : (k,) int, channel id of each message, in file order
         log_time : (k,) int64 ns, log time of each message (non-decreasing)
-        offset : (k,) int64, offset of each Message record within ``records``
+        length : (k,) int64, length in bytes of each Message record (they fill ``records``)
         """
         if len(channel) == 0:
             return
         records = np.ascontiguousarray(records, dtype=np.uint8)  # zstd and zlib read it in place
-        job = self._pool.submit(self._compress, records)
-        self._pending.append((job, len(records), np.asarray(channel), np.asarray(log_time),
-                              np.asarray(offset)))
+        channel = np.ascontiguousarray(channel, dtype=np.int64)
+        log_time = np.ascontiguousarray(log_time, dtype=np.int64)
+        job = self._pool.submit(self._compress, records, channel, log_time,
+                                np.ascontiguousarray(length, dtype=np.int64))
+        self._pending.append((job, len(records), int(log_time[0]), int(log_time[-1])))
         while len(self._pending) > COMPRESS_THREADS + 1:
             self._write_chunk(*self._pending.popleft())
 
-    def _compress(self, records: np.ndarray):
+    def _compress(self, records: np.ndarray, channel, log_time, length):
+        """A worker's job: (the compressed records, their CRC, (the chunk's MessageIndex
+        records, the channels present, where each one's record starts, its messages))."""
+        from ._trace_proto_kernels import message_indexes
+
+        k = len(channel)
+        most = min(k, int(channel.max()) + 1)  # channels present, at most
+        index = np.empty(15 * most + 16 * k, dtype=np.uint8)
+        ids, starts, counts = (np.empty(most, np.int64) for _ in range(3))
+        size, c = message_indexes(channel, log_time, length, index, ids, starts, counts)
+        index = (index[:size], ids[:c].tolist(), starts[:c].tolist(), counts[:c].tolist())
         if self._compression == "":
-            return records, crc32(records)
+            return records, crc32(records), index
         if self._compression == "lz4":
             import lz4.frame
 
-            return lz4.frame.compress(records, compression_level=0, store_size=False), crc32(records)
+            return lz4.frame.compress(records, compression_level=0, store_size=False), crc32(records), index
         if self._zstd_level is None:
             params = zstandard.ZstdCompressionParameters(strategy=zstandard.STRATEGY_FAST,
                                                          **self._zstd_parameters)
             cctx = zstandard.ZstdCompressor(compression_params=params)
         else:
             cctx = zstandard.ZstdCompressor(level=self._zstd_level)
-        return cctx.compress(records), crc32(records)
+        return cctx.compress(records), crc32(records), index
 
     def _drain(self) -> None:
         while self._pending:
             self._write_chunk(*self._pending.popleft())
 
-    def _write_chunk(self, job, size, channel, log_time, offset) -> None:
-        compressed, crc = job.result()
-        k = len(channel)
-        t0, t1 = int(log_time[0]), int(log_time[-1])
+    def _write_chunk(self, job, size, t0, t1) -> None:
+        compressed, crc, (index, ids, starts, counts) = job.result()
         start = self._out.pos
         # the Chunk record as mcap's Chunk.write lays it out (same bytes), its data written
         # as they are instead of copied twice through a RecordBuilder
@@ -233,29 +246,18 @@ class BulkMcapWriter:
         self._out.write(compressed)
         length += 9
         # one MessageIndex record per channel present in the chunk, in channel id order
-        # (a stable sort of 16-bit keys is numpy's radix sort)
+        # (made on the worker: _trace_proto_kernels.message_indexes)
         index_start = self._out.pos
-        offsets: dict[int, int] = {}
-        channel = np.asarray(channel)
-        order = np.argsort(channel.astype(np.uint16), kind="stable")
-        body = np.empty((k, 2), dtype="<u8")
-        body[:, 0] = log_time[order]
-        body[:, 1] = offset[order]
-        counts = np.bincount(channel)
-        ids = np.nonzero(counts)[0]
-        ends = np.cumsum(counts[ids])
-        for cid, a, b in zip(ids.tolist(), (ends - counts[ids]).tolist(), ends.tolist()):
-            m = b - a
-            head = struct.pack("<BQHI", Opcode.MESSAGE_INDEX, 2 + 4 + 16 * m, cid, 16 * m)
-            offsets[cid] = self._out.pos
-            self._out.write(head + body[a:b].tobytes())
+        self._out.write(index)
+        offsets = {cid: index_start + a for cid, a in zip(ids, starts)}
+        for cid, m in zip(ids, counts):
             self._counts[cid] += m
         self._chunk_indexes.append(ChunkIndex(
             message_start_time=t0, message_end_time=t1, chunk_start_offset=start,
             chunk_length=length, message_index_offsets=offsets,
-            message_index_length=self._out.pos - index_start, compression=self._compression,
+            message_index_length=len(index), compression=self._compression,
             compressed_size=n, uncompressed_size=size))
-        self._n_messages += k
+        self._n_messages += sum(counts)
         self._t0 = t0 if self._t0 is None else min(self._t0, t0)
         self._t1 = max(self._t1, t1)
 

@@ -176,16 +176,18 @@ class Row:
 
     def arrays(self) -> tuple:
         """The kernel's arguments (``render_steps``): the background, H (holes sorted by
-        kind: kind, offset, column), O (the optional holes in offset order: offset, tag
-        length, column, record), M (records: offset, width, channel)."""
-        from ._trace_proto_kernels import F64_OPT
+        kind: kind, offset, column), B (where each kind's holes start in H, and their
+        number last), O (the optional holes in offset order: offset, tag length, column,
+        record), M (records: offset, width, channel)."""
+        from ._trace_proto_kernels import F64_OPT, KINDS
 
         h = np.array(self.holes, dtype=np.int64).reshape(-1, 5)
         order = np.argsort(h[:, 0], kind="stable")
         opt = h[h[:, 0] == F64_OPT]
         r = np.array(self.records, dtype=np.int64).reshape(-1, 3)
+        bounds = np.searchsorted(h[order][:, 0], np.arange(KINDS + 1)).astype(np.int64)
         return (np.frombuffer(bytes(self.bg), dtype=np.uint8), np.ascontiguousarray(h[order][:, [0, 1, 3]]),
-                np.ascontiguousarray(opt[:, [1, 2, 3, 4]]), np.ascontiguousarray(r))
+                bounds, np.ascontiguousarray(opt[:, [1, 2, 3, 4]]), np.ascontiguousarray(r))
 
 
 def _sample_record(row: Row, channel: int, name: str, fcols, icols) -> None:
@@ -274,6 +276,7 @@ class ProtoStepLayout:
 
     def __init__(self, sample, tf_channel=None):
         from ._trace_kernels import SAMPLE_FLOATS, SAMPLE_INTS
+        from ._trace_proto_kernels import F64_OPT
 
         step, tf = Row(), Row()
         self.channels = []
@@ -286,6 +289,10 @@ class ProtoStepLayout:
             _tf_record(tf, tf_channel)
         self.width, self.tf_width = step.width, tf.width
         self._step, self._tf = step.arrays(), tf.arrays()
+        # the shortest record either template can make (every optional field left out)
+        short = [w - sum(8 + h[2] for h in step.holes if h[4] == rec and h[0] == F64_OPT)
+                 for rec, (_, w, _) in enumerate(step.records)]
+        self.min_record = min(short + ([tf.width] if tf_channel is not None else []), default=1)
 
     def steps_per_block(self) -> int:
         from ._trace_layout import RENDER_BYTES

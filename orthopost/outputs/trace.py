@@ -267,28 +267,21 @@ class _Rows:
         """Samples ``idx`` of ``result`` (chunk-local), at times ``t`` (s) and ``ns``; the
         fields are those of :func:`_sample_columns`, gathered by one compiled pass (a row
         never keeps a chunk alive: every array is new)."""
-        from ._trace_kernels import SAMPLE_FLOATS, SAMPLE_INTS, gather_samples
+        from ._trace_body import Source
+
+        return _Rows.of_source(Source.of(result, first_sample, first_segment), idx, t, ns)
+
+    @staticmethod
+    def of_source(src, idx, t, ns) -> "_Rows":
+        """Samples ``idx`` of a ``_trace_body.Source`` at times ``t`` (s) and ``ns``."""
+        from ._trace_kernels import SAMPLE_FLOATS, SAMPLE_INTS
 
         idx = np.ascontiguousarray(idx, dtype=np.int64)
-        smp, jt, plan, tp, m = result.samples, result.joints, result.plan, result.toolpath, result.machine
         k = len(idx)
         F = np.empty((k, len(SAMPLE_FLOATS)))
         I = np.empty((k, len(SAMPLE_INTS)), dtype=np.int64)
-        if len(tp):
-            line, feed = np.asarray(tp.line), np.asarray(tp.feed, dtype=np.float64)
-        else:
-            line, feed = np.zeros(0, np.int64), np.zeros(0)
-
-        def f64(a):
-            return np.asarray(a, dtype=np.float64)
-
-        gather_samples(idx, np.ascontiguousarray(t, dtype=np.float64), np.ascontiguousarray(ns, dtype=np.int64),
-                       int(first_sample), np.asarray(smp.segment), int(first_segment), line, feed,
-                       f64(plan.speed), np.asarray(jt.reachable, dtype=bool), f64(jt.kappa), f64(jt.det),
-                       f64(smp.p), f64(jt.rho), f64(plan.rho_dot), f64(plan.rho_ddot), f64(jt.psi),
-                       f64(jt.alpha), f64(jt.bar_force), f64(jt.stress), f64(jt.buckling_margin),
-                       f64(m.velocity_max), f64(m.acceleration_max), F, I)
-        return _Rows(F, I, np.asarray(jt.p_k)[idx], np.asarray(jt.rho)[idx])
+        src.gather(idx, np.ascontiguousarray(t, dtype=np.float64), np.ascontiguousarray(ns, dtype=np.int64), F, I)
+        return _Rows(F, I, src.p_k[idx], src.rho[idx])
 
     @staticmethod
     def concat(rows: list) -> "_Rows":
@@ -627,9 +620,12 @@ class TraceWriter:
         # carried from chunk to chunk
         self._next = 0  # whole-program index of the first sample not yet seen
         self._prev_bin = None  # decimation interval of the latest sample
-        self._prev_tf_bin = None  # /tf interval of the latest body step
+        self._prev_tf_bin = None  # /tf interval of the latest body step (JSON)
+        self._body = None  # the protobuf body's chunks (_trace_body.ProtoBody), from the first chunk
         self._ns_max = 0  # running maximum of the log times
-        self._held = None  # (_Rows of the latest sample, it is an interval's first)
+        # the latest sample: (_trace_body.Source of it alone, [0], t, ns, it is an interval's
+        # first, its whole-program index)
+        self._held = None
         self._start = None  # time of sample 0 when the first chunk had no other sample
         self._candidates: dict[int, tuple] = {}  # worst sample -> (_Rows, in the body)
         self._machine = None
@@ -664,8 +660,13 @@ class TraceWriter:
             t[0], self._start = self._start, None
         if not np.isfinite(t).all():
             raise ValueError("plan.t must be finite to write a trace")
+        from ._trace_body import ProtoBody, Source
         from ._trace_kernels import times_and_firsts
 
+        src = Source.of(chunk, g0, seg0)
+        if self.encoding == "protobuf" and self._body is None:
+            self._body = ProtoBody(self._writer, self._layout, chunk.machine.revolute_axes,
+                                   self.transform_rate_hz)
         # log times rint(t * 1e9), never decreasing, and the decimation intervals' first
         # samples (as _bin_firsts), in one pass
         ns = np.empty(len(t), dtype=np.int64)
@@ -679,18 +680,22 @@ class TraceWriter:
             j = g - g0
             if s0 <= j < n and g not in self._candidates:
                 i = j - s0
-                self._candidates[g] = (_Rows.of(chunk, [j], t[i:i + 1], ns[i:i + 1], g0, seg0), bool(first[i]))
-            elif self._held is not None and g == int(self._held[0].sample[0]):
-                self._candidates.setdefault(g, self._held)
+                self._candidates[g] = (_Rows.of_source(src, [j], t[i:i + 1], ns[i:i + 1]), bool(first[i]))
+            elif self._held is not None and g == self._held[5]:
+                self._candidates.setdefault(g, (_Rows.of_source(*self._held[:4]), self._held[4]))
 
-        if self._held is not None and self._held[1]:
-            self._emit(self._held[0])
+        if self._held is not None and self._held[4]:
+            self._emit_held()
         body = np.nonzero(first[:-1])[0]  # local to t; the chunk's last sample is held back
-        block = self._layout.steps_per_block()
-        for a in range(0, len(body), block):
-            sel = body[a:a + block]
-            self._emit(_Rows.of(chunk, sel + s0, t[sel], ns[sel], g0, seg0))
-        self._held = (_Rows.of(chunk, [n - 1], t[-1:], ns[-1:], g0, seg0), bool(first[-1]))
+        if self._body is not None:
+            self._body.add(src, body + s0, t[body], ns[body])
+        else:
+            block = self._layout.steps_per_block()
+            for a in range(0, len(body), block):
+                sel = body[a:a + block]
+                self._emit(_Rows.of_source(src, sel + s0, t[sel], ns[sel]))
+        self._held = (src.one(n - 1), np.zeros(1, np.int64), t[-1:].copy(), ns[-1:].copy(), bool(first[-1]),
+                      g0 + n - 1)
 
         if self._scene is not None:
             jt = chunk.joints
@@ -699,6 +704,14 @@ class TraceWriter:
         self._prev_bin = float(np.floor(t[-1] * self.rate_hz))
         self._ns_max = int(ns[-1])
         self._next = g0 + n
+
+    def _emit_held(self, *, last: bool = False) -> None:
+        """Append the held sample as a body step."""
+        src, idx, t, ns = self._held[:4]
+        if self._body is not None:
+            self._body.add(src, idx, t, ns, last=last)
+        else:
+            self._emit(_Rows.of_source(src, idx, t, ns), last=last)
 
     def _emit(self, rows: _Rows, *, last: bool = False) -> None:
         """Append body steps (``last``: these end the program; the last one gets a /tf)."""
@@ -781,10 +794,12 @@ class TraceWriter:
         self._machine = m
         ids = self.channel_ids
         if self._held is not None:
-            self._emit(self._held[0], last=True)
-            last_g = int(self._held[0].sample[0])
+            self._emit_held(last=True)
+            last_g = self._held[5]
         else:
             last_g = -1
+        if self._body is not None:
+            self._body.flush()
         self._chunker.flush()
 
         # what needs the whole program, in time order: (ns, group, order, piece)
