@@ -46,7 +46,18 @@ from ..diagnostics import Diagnostic, make
 from ..kinematics.orthoglide import inverse
 from .replay import PathGeometry, chord_distance, path_geometry, path_points
 
-__all__ = ["Selection", "rounding_bound", "select_points", "unmet_diagnostic"]
+__all__ = ["Selection", "all_finite", "rounding_bound", "select_points", "unmet_diagnostic"]
+
+
+def all_finite(a) -> bool:
+    """``np.isfinite(a).all()``, by one sum in place of a boolean array: the sum is
+    finite unless some value is not (NaN and infinities propagate) or it overflows,
+    and then the exact test decides."""
+    a = np.asarray(a)
+    with np.errstate(over="ignore", invalid="ignore"):
+        if np.isfinite(a.sum()):
+            return True
+    return bool(np.isfinite(a).all())
 
 #: Refinement of elementary steps: at most this many rounds and this many
 #: sub-steps per step per round (each round divides the error by ~factor²).
@@ -546,7 +557,7 @@ def select_points(result, chord_tolerance: float | None = None,
     prec = machine.post.precision if precision is None else int(precision)
     if not tol > 0:
         raise ValueError(f"chord_tolerance must be > 0, got {tol}")
-    if not np.isfinite(result.joints.rho).all():
+    if not all_finite(result.joints.rho):
         raise ValueError("some samples are unreachable: no joint-space program exists")
     L = machine.L
     rb = rounding_bound(prec)

@@ -52,7 +52,7 @@ import numpy as np
 from .._version import __version__
 from ..diagnostics import Diagnostic, make
 from ..gcode.toolpath import SegmentKind
-from ._selection import Selection, select_points, unmet_diagnostic
+from ._selection import Selection, all_finite, select_points, unmet_diagnostic
 
 __all__ = [
     "LINE_LIMIT",
@@ -168,7 +168,7 @@ def _motion_text(cmd: np.ndarray, g0: np.ndarray, feed: np.ndarray, letters, p: 
 
 
 def _motion_bytes(cmd: np.ndarray, g0: np.ndarray, feed: np.ndarray, letters, p: int,
-                  xyz: str) -> tuple[memoryview, np.ndarray]:
+                  xyz: str, scratch: dict | None = None) -> tuple[memoryview, np.ndarray]:
     """The motion lines ``G0|G1 <a>.. <b>.. <c>.. [F..]`` of :func:`_fmt_blocks` and
     :func:`_fmt_feed`, byte for byte, written into one byte buffer with integer
     arithmetic by a compiled loop (``_program_text.format_motion``; the rare number
@@ -179,9 +179,13 @@ def _motion_bytes(cmd: np.ndarray, g0: np.ndarray, feed: np.ndarray, letters, p:
 
     Returns the ASCII bytes (``k`` newline-terminated lines; a memoryview of the
     buffer the kernel wrote, not copied) and the offset of each line's end in them
-    (k,) (after its newline).
+    (k,) (after its newline).  ``scratch`` (a dict, optional): the buffers are kept
+    there and written again by the next call (a streamed writer's chunks: fresh
+    buffers every chunk would cost their page faults), so the caller is done with
+    the returned views before that call.
     """
     from . import _program_text as T
+    from .replay import _scratch_arrays
 
     k = len(cmd)
     if not k:
@@ -191,9 +195,8 @@ def _motion_bytes(cmd: np.ndarray, g0: np.ndarray, feed: np.ndarray, letters, p:
         lines = _fmt_blocks(cmd, g0, _fmt_feed(feed), xyz)
         return (memoryview("".join(x + "\n" for x in lines).encode("ascii")),
                 np.cumsum([len(x) + 1 for x in lines]))
-    buf = np.empty(k * T.line_bound(p), np.uint8)
-    ends = np.empty(k, np.int64)
-    ok = np.empty(k, bool)
+    buf, ends, ok = _scratch_arrays(scratch, (("buf", k * T.line_bound(p), np.uint8),
+                                              ("ends", k, np.int64), ("ok", k, bool)))
     codes = np.frombuffer("".join(letters).encode("ascii"), np.uint8).copy()
     size = T.format_motion(np.asarray(cmd, np.float64).T,  # (a view of a column-major cmd)
                            np.ascontiguousarray(g0, bool),
@@ -363,6 +366,7 @@ class _Body:
         self.cycle_time = 0.0
         self.mode = ""
         self.source = None
+        self.scratch: dict = {}  # the formatter's buffers, reused chunk after chunk
 
     # -- lines -------------------------------------------------------------------------
     def _emit(self, out: list, lines, verbatim=False):
@@ -423,7 +427,7 @@ class _Body:
         # (the words of the blocks' ends, by columns as sel.rho: the formatter's view)
         body, ends = _motion_bytes(sel.rho[1:] - self.offset, g0,
                                    60.0 / np.maximum(sel.duration, 1e-9),
-                                   post.axis_letters, self.p, self.xyz)
+                                   post.axis_letters, self.p, self.xyz, self.scratch)
         n_body = len(ends)
         # events and dwells at their points (sample index -> kept point index: the kept
         # samples' indices increase, refinement points (-1) between them)
@@ -592,6 +596,7 @@ class JointProgramWriter:
         self._spool_path = None
         self._reports = []
         self._parse_state: dict = {}
+        self._parse_scratch: dict = {}  # the reader's work arrays, reused chunk after chunk
         self._last_move_rho = None
         self._unreachable = 0
         self._n_chunks = 0
@@ -617,7 +622,7 @@ class JointProgramWriter:
         self._n_samples = n if not self._n_chunks else self._n_samples + max(n - 1, 0)
         self._n_chunks += 1
         rho = chunk.joints.rho
-        if self._unreachable or not np.isfinite(rho).all():
+        if self._unreachable or not all_finite(rho):
             self._unreachable += int(np.count_nonzero(~np.isfinite(rho).all(axis=1)))
             return  # nothing is written: the rest only counts the samples
         from .replay import path_geometry, replay_path
@@ -664,7 +669,8 @@ class JointProgramWriter:
         # (a chunk after the first starts where the last one ended: a positioning move)
         moves, problems = parse_joint_program(text, m.post.axis_letters, m.joints.encoder_offset,
                                               state=self._parse_state, first_line=first_line,
-                                              start=self._last_move_rho)
+                                              start=self._last_move_rho,
+                                              scratch=self._parse_scratch)
         if problems:  # pragma: no cover - the writer emitting what its reader rejects is a bug
             raise RuntimeError(f"joint-space program unreadable: {problems[:3]}")
         if len(moves):

@@ -382,7 +382,8 @@ _PLAIN_G1 = re.compile(rf"(?:[Nn]\d+ )?G1 ([A-Z]){_NUM} ([A-Z]){_NUM} ([A-Z]){_N
 
 
 def parse_joint_program(text: str | bytes, letters=("X", "Y", "Z"), offsets=(0.0, 0.0, 0.0), *,
-                        state: dict | None = None, first_line: int = 1, start=None):
+                        state: dict | None = None, first_line: int = 1, start=None,
+                        scratch: dict | None = None):
     """Read the moves of a joint-space program (only what orthopost emits).
 
     Understood: ``G0`` / ``G1`` with the three axis words and, in ``G93``, an
@@ -406,6 +407,10 @@ def parse_joint_program(text: str | bytes, letters=("X", "Y", "Z"), offsets=(0.0
         Actuator coordinates (words plus offsets) the text's moves start from -- a
         chunk's: where the chunk before ended: a first, positioning move (RAPID,
         line 0) to them, so that the moves can be replayed on their own.
+    scratch : dict, optional
+        Where the reader keeps its work arrays for the next call (a streamed writer
+        reading chunk after chunk: fresh arrays every chunk would cost their page
+        faults); the returned moves never refer to them.
 
     Returns
     -------
@@ -484,7 +489,7 @@ def parse_joint_program(text: str | bytes, letters=("X", "Y", "Z"), offsets=(0.0
             durs.append(dur)
             lines.append(no)
 
-    found = _plain_rows(text, letters) if _VECTOR_READER else None
+    found = _plain_rows(text, letters, scratch) if _VECTOR_READER else None
     if found is None and isinstance(text, (bytes, bytearray, memoryview)):
         text = str(text, "utf-8")
     if found is not None:  # the lines between the plain ones are cut out of the text
@@ -587,7 +592,23 @@ class _Lines:
         return (piece if isinstance(piece, str) else str(piece, "ascii")).splitlines()
 
 
-def _plain_rows(text: str, letters):
+def _scratch_arrays(scratch: dict | None, specs):
+    """Arrays of the sizes and dtypes ``specs`` ((name, size, dtype), ...): views of the
+    buffers kept in ``scratch`` under those names (grown by a quarter beyond the size
+    when too small), or new arrays when ``scratch`` is None.  Contents undefined."""
+    out = []
+    for name, size, dtype in specs:
+        if scratch is None:
+            out.append(np.empty(size, dtype))
+            continue
+        have = scratch.get(name)
+        if have is None or len(have) < size:
+            have = scratch[name] = np.empty(size + size // 4, dtype)
+        out.append(have[:size])
+    return out
+
+
+def _plain_rows(text: str, letters, scratch: dict | None = None):
     """The plain motion lines of the whole text, by a compiled scan of its bytes
     (``_program_text.read_plain``): ``[N<digits> ]G1 <a><num> <b><num> <c><num> F<num>``
     (F > 0) and ``[N<digits> ]G0 <a><num> <b><num> <c><num>``, the numbers read as
@@ -597,6 +618,8 @@ def _plain_rows(text: str, letters):
     starts (lines + 1,) offsets), or None when the text is not plain ASCII with
     ``\\n`` line ends (then :func:`_plain_lines` reads the G1 lines line by line and
     the word loop the rest).  ``text`` may be str or bytes (read as they are).
+    ``scratch``: :func:`parse_joint_program`'s (the arrays returned are views of its
+    buffers, written again by the next call).
     """
     from . import _program_text as T
 
@@ -607,9 +630,10 @@ def _plain_rows(text: str, letters):
         data += b"\n"
     buf = np.frombuffer(data, np.uint8)
     n_lines = T.count_newlines(buf)
-    line_start = np.empty(n_lines + 1, np.int64)
-    rows = np.empty(n_lines, np.int64)
-    vals = np.empty((n_lines, 4))
+    line_start, rows, flat = _scratch_arrays(scratch, (
+        ("line_start", n_lines + 1, np.int64), ("rows", n_lines, np.int64),
+        ("vals", 4 * n_lines, np.float64)))
+    vals = flat.reshape(n_lines, 4)
     codes = np.frombuffer("".join(letters).encode("ascii"), np.uint8).copy()
     _, k, breaks = T.read_plain(buf, codes, line_start, rows, vals)
     if breaks:  # a line break other than \\n, where splitlines() would cut too

@@ -470,3 +470,20 @@ def test_count_newlines_is_bytes_count():
     for n in (0, 1, 63, 64, 65, 10_001):
         data = bytes(rng.choice([10, 13, 32, 48, 71], n).astype(np.uint8))
         assert T.count_newlines(np.frombuffer(data, np.uint8)) == data.count(b"\n")
+
+
+def test_all_finite_is_numpys_isfinite_all():
+    from orthopost.outputs._selection import all_finite
+
+    rng = np.random.default_rng(5)
+    cases = [np.zeros((0, 3)), rng.uniform(0, 500, (1000, 3)), np.full((4, 3), 1e308),
+             np.asfortranarray(rng.uniform(0, 500, (999, 3)))]
+    for bad in (np.nan, np.inf, -np.inf):
+        a = np.asfortranarray(rng.uniform(0, 500, (500, 3)))
+        a[rng.integers(500), rng.integers(3)] = bad
+        cases.append(a)
+    b = np.full((3, 3), 1e308)
+    b[1, 1] = -np.inf  # an overflowing sum and an infinity
+    cases.append(b)
+    for a in cases:
+        assert all_finite(a) == bool(np.isfinite(a).all())

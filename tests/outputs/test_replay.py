@@ -498,3 +498,36 @@ def test_screened_replay_measures_again_where_its_points_could_miss_the_toleranc
     rep = replay(moved, mixed, chord_tolerance=tol, points_per_step=16)
     assert rep.deviation[end] > tol
     assert "PT003" in [d.code for d in rep.diagnostics]
+
+
+def test_reader_scratch_is_reused_and_the_moves_never_refer_to_it():
+    """A streamed writer's reader keeps its work arrays from chunk to chunk: a short text
+    read after a long one (the buffers dirty and too long) gives the words written in it
+    (read by ``float``, plus the offsets), and the long text's moves are not overwritten."""
+    rng = np.random.default_rng(3)
+    off = np.array([1.5, -2.0, 0.25])
+
+    def text_of(k):
+        w = np.round(rng.uniform(100, 400, (k, 3)), 4)
+        f = np.round(rng.uniform(10, 5000, k), 3)
+        lines = [f"G1 X{a:.4f} Y{b:.4f} Z{c:.4f} F{x:.3f}" for (a, b, c), x in zip(w, f)]
+        return ("G93\n" + "\n".join(lines) + "\n").encode("ascii"), lines
+
+    def expected(lines):
+        vals = np.array([[float(t[1:]) for t in x.split()[1:]] for x in lines])
+        return vals[:, :3] + off, 60.0 / vals[:, 3]
+
+    scratch: dict = {}
+    long_text, long_lines = text_of(3000)
+    short_text, short_lines = text_of(700)
+    mv_long, p1 = parse_joint_program(long_text, offsets=off, scratch=scratch)
+    size = {k: len(v) for k, v in scratch.items()}
+    assert size and min(size.values()) >= 3000  # (the work arrays are kept)
+    mv_short, p2 = parse_joint_program(short_text, offsets=off, scratch=scratch)
+    assert p1 == p2 == [] and {k: len(v) for k, v in scratch.items()} == size  # (reused)
+    for mv, lines in ((mv_short, short_lines), (mv_long, long_lines)):
+        rho, dur = expected(lines)
+        assert (mv.kind == FEED).all()
+        np.testing.assert_array_equal(mv.rho, rho)
+        np.testing.assert_array_equal(mv.duration, dur)
+        np.testing.assert_array_equal(mv.line, np.arange(2, len(lines) + 2))
