@@ -464,13 +464,15 @@ def _server_warm_up(post: bool) -> None:
     :data:`WARM_UP_PROGRAM` once on the default machine (checked; ``post``: posted too),
     so that numba's kernels are loaded (or compiled, on a fresh install) before any worker
     is forked.  Numba's thread pool is not started here (:func:`_worker` pins it after the
-    fork), the machine is not kept (a worker loads the batch's machine file itself), and no
+    fork), no machine file is kept (a worker loads the batch's machine file itself; the
+    embedded default machine, which cannot change, is), and no
     thread is left running (a fork copies only the forking thread)."""
     global _WARMED_BY
     from . import api  # noqa: F401
 
     _warm_up(_one_thread_per_file(BatchOptions(post_dir="-" if post else None)))
-    _MACHINES.clear()
+    for path in [p for p in _MACHINES if p is not None]:  # the embedded default cannot change
+        del _MACHINES[path]
     _WARMED_BY = os.getpid()
 
 
