@@ -736,6 +736,65 @@ def rates_range(lo, hi, a, b, x, v, dt, at, a_out, b_out, ds_mean, reach, rd, rd
 
 
 @kernel
+def _rate_ddot(ai, bi, u_prev, u_next, x, first, last):
+    """rho_ddot of one axis at a sample that is no junction: the larger in magnitude of
+    the arriving and the leaving step's ``a u + b x`` (0 beyond the ends)."""
+    bx = bi * x
+    arrive = 0.0 if first else ai * u_prev + bx
+    leave = 0.0 if last else ai * u_next + bx
+    return arrive if abs(arrive) >= abs(leave) else leave
+
+
+@kernel
+def rates3_range(lo, hi, a, b, x, v, dt, at, a_out, b_out, ds_mean, reach, rd, rdd):
+    """:func:`rates_range` for three axes: the same operations and outputs, the axes
+    written out and each step's ``u`` computed once (the leaving ``u`` of a sample is the
+    arriving one of the next)."""
+    n = a.shape[1]
+    nj = at.shape[0]
+    p = np.searchsorted(at, lo)
+    u_next = 0.0
+    if lo >= 1 and lo <= n - 1:
+        u_next = (v[lo] - v[lo - 1]) / dt[lo - 1]
+    for k in range(lo, hi):
+        u_prev = 0.0 if k == 0 else u_next
+        u_next = 0.0 if k == n - 1 else (v[k + 1] - v[k]) / dt[k]
+        while p < nj and at[p] < k:
+            p += 1
+        first, last = k == 0, k == n - 1
+        if not reach[k]:
+            for i in range(3):
+                rd[i, k] = np.nan
+                rdd[i, k] = np.nan
+            continue
+        if not (p < nj and at[p] == k):
+            vk, xk = v[k], x[k]
+            a0, a1, a2 = a[0, k], a[1, k], a[2, k]
+            r0 = _rate_ddot(a0, b[0, k], u_prev, u_next, xk, first, last)
+            r1 = _rate_ddot(a1, b[1, k], u_prev, u_next, xk, first, last)
+            r2 = _rate_ddot(a2, b[2, k], u_prev, u_next, xk, first, last)
+            rd[0, k], rd[1, k], rd[2, k] = a0 * vk, a1 * vk, a2 * vk
+            rdd[0, k], rdd[1, k], rdd[2, k] = r0, r1, r2
+            continue
+        xa = x[k]
+        blended = xa > 0 and k > 0
+        for i in range(3):
+            ai = a[i, k]
+            r_in = ai * v[k]
+            bx = b[i, k] * x[k]
+            arrive = 0.0 if first else ai * u_prev + bx
+            ao = a_out[i, p]
+            leave = 0.0 if last else ao * u_next + b_out[i, p] * xa
+            val = arrive if abs(arrive) >= abs(leave) else leave
+            if blended:
+                turn = (ao - ai) * xa / ds_mean[p]
+                val = turn + 0.5 * (arrive + leave)
+            rdd[i, k] = val
+            r_out = ao * v[k]
+            rd[i, k] = r_out if abs(r_out) > abs(r_in) else r_in
+
+
+@kernel
 def fd_scan(lo, hi, rho, dt, lims, limit, collect, peaks, idx, axis, util, value, count):
     """Finite differences of rho(t) (verify.finite_differences) scanned on samples /
     steps ``lo .. hi-1``: per rate (0 velocity on steps, 1 acceleration at samples,
@@ -824,6 +883,107 @@ def fd_scan(lo, hi, rho, dt, lims, limit, collect, peaks, idx, axis, util, value
         for i in range(q):
             v_prev[i] = v_cur[i]
             a_prev[i] = a_cur[i]
+
+
+@kernel
+def _peak(pk, r):
+    """fmax of a running peak and a rate (NaN ignored), as :func:`fd_scan` keeps them."""
+    if r == r and not pk >= r:
+        return r
+    return pk
+
+
+@kernel
+def _collect(kind, at, r0, r1, r2, lims, idx, axis, util, value, count):
+    """:func:`fd_scan`'s record of an entry beyond the limit (rate ``kind`` at index ``at``,
+    |rate| ``r0 .. r2`` of the three axes): its worst axis, |rate| / limit and |rate|."""
+    c = count[kind]
+    if c < idx.shape[1]:
+        best = -np.inf
+        bi = 0
+        for i in range(3):
+            ri = r0 if i == 0 else (r1 if i == 1 else r2)
+            u = ri / lims[kind, i]
+            if not math.isfinite(u):
+                u = -np.inf
+            if u > best:
+                best, bi = u, i
+        rb = r0 if bi == 0 else (r1 if bi == 1 else r2)
+        idx[kind, c] = at
+        axis[kind, c] = bi
+        util[kind, c] = rb / lims[kind, bi]
+        value[kind, c] = rb
+    count[kind] = c + 1
+
+
+@kernel
+def fd_scan3(lo, hi, rho, dt, lims, limit, collect, peaks, idx, axis, util, value, count):
+    """:func:`fd_scan` for three axes: the same rates by the same operations, the same
+    outputs, the axes written out (an entry beyond the limit is rare: it is recorded by
+    :func:`_collect`)."""
+    n = rho.shape[1]
+    l00, l01, l02 = lims[0, 0] * limit, lims[0, 1] * limit, lims[0, 2] * limit
+    l10, l11, l12 = lims[1, 0] * limit, lims[1, 1] * limit, lims[1, 2] * limit
+    l20, l21, l22 = lims[2, 0] * limit, lims[2, 1] * limit, lims[2, 2] * limit
+    c0, c1, c2 = collect[0], collect[1], collect[2]
+    p00, p01, p02 = peaks[0, 0], peaks[0, 1], peaks[0, 2]
+    p10, p11, p12 = peaks[1, 0], peaks[1, 1], peaks[1, 2]
+    p20, p21, p22 = peaks[2, 0], peaks[2, 1], peaks[2, 2]
+    vp0 = vp1 = vp2 = 0.0  # velocity on the step before
+    ap0 = ap1 = ap2 = 0.0  # acceleration at the sample before
+    vc0 = vc1 = vc2 = 0.0
+    if lo >= 1:
+        d = dt[lo - 1]
+        vp0 = (rho[0, lo] - rho[0, lo - 1]) / d
+        vp1 = (rho[1, lo] - rho[1, lo - 1]) / d
+        vp2 = (rho[2, lo] - rho[2, lo - 1]) / d
+        if lo >= 2 and lo - 1 <= n - 2:  # acceleration at sample lo - 1
+            d2 = dt[lo - 2]
+            tau = (d2 + d) * 0.5
+            ap0 = (vp0 - (rho[0, lo - 1] - rho[0, lo - 2]) / d2) / tau
+            ap1 = (vp1 - (rho[1, lo - 1] - rho[1, lo - 2]) / d2) / tau
+            ap2 = (vp2 - (rho[2, lo - 1] - rho[2, lo - 2]) / d2) / tau
+    last = min(hi, n - 1)  # samples lo .. last: the one after the range for the jerk
+    for k in range(lo, last + 1):
+        if k <= n - 2:  # velocity on step k
+            d = dt[k]
+            vc0 = (rho[0, k + 1] - rho[0, k]) / d
+            vc1 = (rho[1, k + 1] - rho[1, k]) / d
+            vc2 = (rho[2, k + 1] - rho[2, k]) / d
+            if k < hi:
+                r0, r1, r2 = abs(vc0), abs(vc1), abs(vc2)
+                p00, p01, p02 = _peak(p00, r0), _peak(p01, r1), _peak(p02, r2)
+                if c0 and (r0 > l00 or r1 > l01 or r2 > l02):
+                    _collect(0, k, r0, r1, r2, lims, idx, axis, util, value, count)
+        if k >= 1 and k <= n - 2:  # acceleration at sample k
+            tau = (dt[k - 1] + dt[k]) * 0.5
+            ac0 = (vc0 - vp0) / tau
+            ac1 = (vc1 - vp1) / tau
+            ac2 = (vc2 - vp2) / tau
+        else:
+            ac0 = ac1 = ac2 = 0.0
+        if k < hi:
+            r0, r1, r2 = abs(ac0), abs(ac1), abs(ac2)
+            p10, p11, p12 = _peak(p10, r0), _peak(p11, r1), _peak(p12, r2)
+            if c1 and (r0 > l10 or r1 > l11 or r2 > l12):
+                _collect(1, k, r0, r1, r2, lims, idx, axis, util, value, count)
+        s = k - 1  # jerk on step s (0 on the first and the last)
+        if s >= lo and s <= n - 2:
+            if s >= 1 and s <= n - 3:
+                tau3 = (dt[s - 1] + dt[s] + dt[s + 1]) / 3.0
+                r0 = abs((ac0 - ap0) / tau3)
+                r1 = abs((ac1 - ap1) / tau3)
+                r2 = abs((ac2 - ap2) / tau3)
+            else:
+                r0 = r1 = r2 = 0.0
+            p20, p21, p22 = _peak(p20, r0), _peak(p21, r1), _peak(p22, r2)
+            if c2 and (r0 > l20 or r1 > l21 or r2 > l22):
+                _collect(2, s, r0, r1, r2, lims, idx, axis, util, value, count)
+        vp0, vp1, vp2 = vc0, vc1, vc2
+        ap0, ap1, ap2 = ac0, ac1, ac2
+    peaks[0, 0], peaks[0, 1], peaks[0, 2] = p00, p01, p02
+    peaks[1, 0], peaks[1, 1], peaks[1, 2] = p10, p11, p12
+    peaks[2, 0], peaks[2, 1], peaks[2, 2] = p20, p21, p22
 
 
 @kernel

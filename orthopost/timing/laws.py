@@ -419,7 +419,7 @@ def _actuator_rates(act: _Actuators, jn: Junctions, x, dt, v=None, out=None):
     direction change ``(a_out - a_in) x / ds_mean`` is added to their mean
     (the junction model of :mod:`orthopost.timing.corners`).  ``v`` (n,) is
     ``sqrt(x)`` if the caller has it.  One compiled pass over the samples (both
-    cores, ``timing._kernels.rates_range``), the junctions and the unreachable samples
+    cores, ``timing._kernels.rates3_range``), the junctions and the unreachable samples
     (NaN) included.
     ``out``: two (3, n) float64 buffers to write rho_dot and rho_ddot into.
     """
@@ -432,7 +432,8 @@ def _actuator_rates(act: _Actuators, jn: Junctions, x, dt, v=None, out=None):
     from . import _kernels as K
 
     f64 = np.ascontiguousarray
-    K.split(K.rates_range, n, readonly(f64(act.a, dtype=np.float64)),
+    rates = K.rates3_range if act.a.shape[0] == 3 else K.rates_range  # (the axes written out)
+    K.split(rates, n, readonly(f64(act.a, dtype=np.float64)),
             readonly(f64(b_all, dtype=np.float64)),
             f64(x, dtype=np.float64), f64(v, dtype=np.float64), f64(dt, dtype=np.float64),
             f64(jn.at, dtype=np.int64), f64(a_out, dtype=np.float64),

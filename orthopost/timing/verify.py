@@ -64,7 +64,8 @@ def scan_rates(rho: np.ndarray, dt: np.ndarray, limits, limit: float,
                collect=(True, True, True)):
     """Finite-difference rates of ``rho(t)`` scanned against ``limits``.
 
-    One compiled loop (``timing._kernels.fd_scan``, on both cores) computes the rates of
+    One compiled loop (``timing._kernels.fd_scan``, ``fd_scan3`` for three axes, on both
+    cores) computes the rates of
     :func:`finite_differences` from ``rho`` and ``dt`` with the same arithmetic and keeps
     only their peaks and the entries beyond the limit: no rate array is ever stored.
 
@@ -91,12 +92,13 @@ def scan_rates(rho: np.ndarray, dt: np.ndarray, limits, limit: float,
     q, n = rho.shape
     lims = np.ascontiguousarray(np.array([np.asarray(x, dtype=np.float64) for x in limits]))
     want = np.array(collect, dtype=bool)
+    fd = K.fd_scan3 if q == 3 else K.fd_scan  # (three axes written out: the same arithmetic)
 
     def scan(lo, hi, cap):
         out = (np.full((3, q), -np.inf), np.empty((3, cap), dtype=np.int64),
                np.empty((3, cap), dtype=np.int64), np.empty((3, cap)), np.empty((3, cap)),
                np.zeros(3, dtype=np.int64))
-        K.fd_scan(lo, hi, rho, dt, lims, float(limit), want, *out)
+        fd(lo, hi, rho, dt, lims, float(limit), want, *out)
         if out[5].max() > cap:  # more than room for: once more with room for all
             return scan(lo, hi, int(out[5].max()))
         return out

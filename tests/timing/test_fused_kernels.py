@@ -159,3 +159,34 @@ def test_lazy_bounds_and_their_reuse(q, seed):
     got = bounds(x2)  # without reuse
     _same(got[0], ref2[0])
     _same(got[1], ref2[1])
+
+
+@pytest.mark.parametrize("q", [3, 2])  # fd_scan3 (written out) and fd_scan (axis loops)
+@pytest.mark.parametrize("n", [2, 3, 4, 5, 9000])
+def test_scan_rates_against_numpy_finite_differences(q, n):
+    from orthopost.timing.verify import finite_differences, scan_rates
+
+    rng = np.random.default_rng(n + q)
+    rho = np.cumsum(rng.normal(0, 0.05, (q, n)), axis=1)
+    rho[0, n // 2] = np.nan  # unreachable: no violation, ignored by the peaks
+    dt = rng.uniform(1e-4, 2e-3, n - 1)
+    lims = tuple(np.array(v[:q]) for v in ([40.0, 50.0, 60.0], [4e4, 5e4, 6e4],
+                                           [1e8, 2e8, 3e8]))
+    collect = (True, False, True)
+    got = scan_rates(rho, dt, lims, 1.005, collect=collect)
+    with np.errstate(invalid="ignore"):
+        rates = finite_differences(rho, dt)
+    for (peak, idx, axis, util, value), rate, lim, want in zip(got, rates, lims, collect):
+        r = np.abs(rate)
+        with np.errstate(invalid="ignore"):
+            ref = np.fmax.reduce(r, axis=1) / lim if r.shape[1] else np.full(q, -np.inf)
+            np.testing.assert_array_equal(peak, np.where(np.isfinite(ref), ref, 0.0))
+            bad = np.flatnonzero((r > lim[:, None] * 1.005).any(axis=0))
+        if not want:
+            assert len(idx) == 0
+            continue
+        np.testing.assert_array_equal(idx, bad)
+        u = np.where(np.isfinite(r[:, bad] / lim[:, None]), r[:, bad] / lim[:, None], -np.inf)
+        np.testing.assert_array_equal(axis, np.argmax(u, axis=0))
+        np.testing.assert_array_equal(value, r[axis, bad])
+        np.testing.assert_array_equal(util, r[axis, bad] / lim[axis])

@@ -242,8 +242,9 @@ def _ref_rates(a, b, x, v, dt, at, a_out, b_out, ds_mean, reach):
     return rd, rdd
 
 
+@pytest.mark.parametrize("kernel", ["rates_range", "rates3_range"])  # axis loops, written out
 @pytest.mark.parametrize("seed", range(3))
-def test_rates_with_junctions(seed):
+def test_rates_with_junctions(seed, kernel):
     rng = np.random.default_rng(40 + seed)
     n = 150_001  # split on two threads
     at = _junctions(_segments(rng, n))
@@ -262,8 +263,8 @@ def test_rates_with_junctions(seed):
     for alias in (False, True):  # rho_ddot written over b, as the law does
         rd, rdd = np.empty((q, n)), (b.copy() if alias else np.empty((q, n)))
         bb = _ro(rdd if alias else b.copy())
-        K.split(K.rates_range, n, _ro(a), bb, x, v, dt, at, a_out, b_out, ds_mean, _ro(reach),
-                rd, rdd)
+        K.split(getattr(K, kernel), n, _ro(a), bb, x, v, dt, at, a_out, b_out, ds_mean,
+                _ro(reach), rd, rdd)
         _same(rd, want[0])
         _same(rdd, want[1])
 
