@@ -24,6 +24,10 @@ check the result in the tests (Python ``mcap`` with CRC validation and npm
 
 from __future__ import annotations
 
+import contextlib
+import errno
+import io
+import os
 import struct
 import zlib
 from collections import deque
@@ -99,18 +103,155 @@ def message_headers(channel: int, log_time: np.ndarray, payload_len: int | np.nd
     return h.view(np.uint8).reshape(n, MESSAGE_HEADER.itemsize)
 
 
+class _DirectSink:
+    """Sequential writes to a file descriptor opened for writing at offset 0, through
+    ``O_DIRECT`` (Linux): the bytes are copied into page-aligned staging buffers and
+    each full buffer is written on an I/O thread, bypassing the page cache.
+
+    Why: a trace is GBs (a 1 M-line post: ~2.8 GB), and a buffered write costs the
+    writer the copy into the page cache, the allocation and accounting of its pages
+    and, when memory is short, their reclaim: 0.3-2.8 CPU-ns per byte on this project's
+    machines against ~0.05 for ``O_DIRECT`` plus the copy into the staging buffer
+    (docs/trace.md, "Speed").  The file's bytes are the same either way.
+
+    :meth:`close` writes the last, partial block with ``O_DIRECT`` cleared (a direct
+    write must be whole blocks), after which the descriptor is an ordinary one again.
+    :meth:`open` returns None where ``O_DIRECT`` cannot be set (not Linux, tmpfs, a
+    file object without a descriptor); a direct write the file system refuses (EINVAL)
+    turns the rest into ordinary writes.
+    """
+
+    BLOCK = 4096  # every direct write: a multiple of it, from an address aligned to it
+    SIZE = 8 << 20  # one staging buffer
+    COUNT = 3  # staging buffers: one filling, the others written
+
+    @classmethod
+    def open(cls, f: BinaryIO):
+        flag = getattr(os, "O_DIRECT", 0)
+        if not flag or os.environ.get("ORTHOPOST_TRACE_DIRECT", "1") == "0":
+            return None
+        try:
+            fd = f.fileno()
+            f.flush()
+            if os.lseek(fd, 0, os.SEEK_CUR) != 0:
+                return None
+            import fcntl
+
+            flags = fcntl.fcntl(fd, fcntl.F_GETFL)
+            fcntl.fcntl(fd, fcntl.F_SETFL, flags | flag)
+        except (OSError, ValueError, AttributeError, io.UnsupportedOperation):
+            return None
+        return cls(fd, flags)
+
+    def __init__(self, fd: int, flags: int):
+        import mmap
+
+        self.fd, self._flags = fd, flags
+        self.direct = True
+        self._free = deque(np.frombuffer(mmap.mmap(-1, self.SIZE), dtype=np.uint8) for _ in range(self.COUNT))
+        self._buf = self._free.popleft()
+        self._fill = 0
+        self._io = ThreadPoolExecutor(max_workers=1, thread_name_prefix="orthopost-trace-io")
+        self._jobs: deque = deque()  # (future, buffer) in write order
+
+    def write(self, data) -> None:
+        src = np.frombuffer(data, dtype=np.uint8) if not isinstance(data, np.ndarray) else data.reshape(-1).view(np.uint8)
+        n, at = len(src), 0
+        while at < n:
+            take = min(n - at, self.SIZE - self._fill)
+            self._buf[self._fill:self._fill + take] = src[at:at + take]
+            self._fill += take
+            at += take
+            if self._fill == self.SIZE:
+                self._submit()
+
+    def _submit(self) -> None:
+        buf, size = self._buf, self._fill
+        self._jobs.append((self._io.submit(self._write_all, buf, size), buf))
+        while not self._free:
+            job, done = self._jobs.popleft()
+            job.result()  # raises the I/O thread's error here
+            self._free.append(done)
+        self._buf, self._fill = self._free.popleft(), 0
+
+    def _write_all(self, buf: np.ndarray, size: int) -> None:
+        """Write ``buf[:size]`` (the I/O thread, in order; size a multiple of BLOCK unless
+        the direct writes were given up)."""
+        view = memoryview(buf)[:size]
+        while len(view):
+            try:
+                n = os.write(self.fd, view)
+            except OSError as e:
+                if e.errno != errno.EINVAL or not self.direct:
+                    raise
+                self._undirect()  # the file system takes no direct writes: ordinary ones
+                continue
+            if n <= 0:
+                raise OSError(errno.EIO, "the trace file took no bytes")
+            view = view[n:]
+            if len(view) and self.direct:
+                self._undirect()  # a short direct write leaves an unaligned offset
+
+    def _undirect(self) -> None:
+        import fcntl
+
+        fcntl.fcntl(self.fd, fcntl.F_SETFL, self._flags)
+        self.direct = False
+
+    def close(self) -> None:
+        """Write everything staged and clear ``O_DIRECT`` (the descriptor stays open)."""
+        try:
+            whole = self._fill // self.BLOCK * self.BLOCK
+            rest = self._buf[whole:self._fill].copy()
+            if whole:
+                self._fill = whole
+                buf = self._buf
+                self._jobs.append((self._io.submit(self._write_all, buf, whole), buf))
+            while self._jobs:
+                self._jobs.popleft()[0].result()
+            if self.direct:
+                self._undirect()
+            if len(rest):
+                self._write_all(rest, len(rest))
+        finally:
+            self._io.shutdown(wait=True)
+
+    def abort(self) -> None:
+        """Stop after an error (the file is about to be deleted)."""
+        self._io.shutdown(wait=True, cancel_futures=True)
+        self._jobs.clear()
+        with contextlib.suppress(OSError):
+            if self.direct:
+                self._undirect()
+
+
 class _CrcStream:
-    """Write-through wrapper that tracks the offset and the running CRC of what was written."""
+    """Write-through wrapper that tracks the offset and the running CRC of what was written
+    (to a :class:`_DirectSink` where one can be opened, else to the file object)."""
 
     def __init__(self, f: BinaryIO):
         self.f = f
         self.pos = 0
         self.crc = 0
+        self.sink = _DirectSink.open(f)
 
     def write(self, data) -> None:
-        self.f.write(data)
+        if self.sink is not None:
+            self.sink.write(data)
+        else:
+            self.f.write(data)
         self.pos += len(data)
         self.crc = crc32(data, self.crc)
+
+    def close(self) -> None:
+        if self.sink is not None:
+            self.sink.close()
+            self.sink = None
+
+    def abort(self) -> None:
+        if self.sink is not None:
+            self.sink.abort()
+            self.sink = None
 
 
 class BulkMcapWriter:
@@ -164,8 +305,9 @@ class BulkMcapWriter:
         return len(data)
 
     def close(self) -> None:
-        """Stop the compression thread without finishing the file (after an error)."""
+        """Stop the compression and I/O threads without finishing the file (after an error)."""
         self._pool.shutdown(cancel_futures=True)
+        self._out.abort()
 
     def add_schema(self, name: str, encoding: str, data: bytes) -> int:
         schema = Schema(id=len(self._schemas) + 1, name=name, encoding=encoding, data=data)
@@ -350,6 +492,7 @@ class BulkMcapWriter:
         self._emit(Footer(summary_start=summary_start, summary_offset_start=summary_offset_start,
                           summary_crc=crc))
         self._out.write(MAGIC)
+        self._out.close()  # everything written, the descriptor an ordinary one again
         return {"message_count": self._n_messages, "chunk_count": len(self._chunk_indexes),
                 "channel_message_counts": dict(self._counts), "bytes": self._out.pos,
                 "message_start_time": self._t0 or 0, "message_end_time": self._t1}

@@ -569,6 +569,7 @@ class TraceWriter:
                  transform_rate_hz: float = DEFAULT_TRANSFORM_RATE_HZ, zstd_level: int | None = None,
                  inputs=(), encoding: str = DEFAULT_ENCODING):
         from . import _trace_scene as scene
+        from . import _trace_layout
         from ._trace_layout import Chunker, StepLayout
         from ._trace_mcap import BulkMcapWriter
 
@@ -613,7 +614,8 @@ class TraceWriter:
             else:
                 tf = (self.channel_ids["/tf"], scene.transforms_template()) if "/tf" in self.channel_ids else None
                 self._layout = StepLayout(sample, tf)
-            self._chunker = Chunker(self._writer)
+            self._chunk_bytes = _trace_layout.CHUNK_BYTES
+            self._chunker = Chunker(self._writer, self._chunk_bytes)
         except BaseException:
             self.abort()
             raise
@@ -666,7 +668,7 @@ class TraceWriter:
         src = Source.of(chunk, g0, seg0)
         if self.encoding == "protobuf" and self._body is None:
             self._body = ProtoBody(self._writer, self._layout, chunk.machine.revolute_axes,
-                                   self.transform_rate_hz)
+                                   self.transform_rate_hz, self._chunk_bytes)
         # log times rint(t * 1e9), never decreasing, and the decimation intervals' first
         # samples (as _bin_firsts), in one pass
         ns = np.empty(len(t), dtype=np.int64)
