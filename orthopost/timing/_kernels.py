@@ -592,8 +592,13 @@ def estimate_range(lo, hi, top, prev_x, relax, first, x_hat, touch, t1, t2, old,
 def step_time(ds, x0, x1, acc, dec, f0, f1):
     """Duration (s) of one step (planner "Time"): end speeds² ``x0``, ``x1``, bounds
     ``acc``, ``dec``, speed caps² ``f0``, ``f1`` of its ends (for a step between stops)."""
-    v0 = math.sqrt(x0)
-    v1 = math.sqrt(x1)
+    return _step_time(ds, x0, x1, math.sqrt(x0), math.sqrt(x1), acc, dec, f0, f1)
+
+
+@kernel
+def _step_time(ds, x0, x1, v0, v1, acc, dec, f0, f1):
+    """:func:`step_time` with the end speeds ``v0 = sqrt(x0)``, ``v1 = sqrt(x1)`` given
+    (a sequential pass computes each sample's once)."""
     dx = x1 - x0
     a = acc if dx >= 0 else dec
     vhi = _maximum(v0, v1)
@@ -640,6 +645,7 @@ def passes(ds, top, x_hat, cap_max, acc, dec, free, stop, timed, x, xb, dt, t_re
     m = np.inf
     before = 1 if stop[0] else 0
     reg = 0
+    v_prev = 0.0  # sqrt(x[k - 1])
     for k in range(n):
         if k:
             h = h + _minimum(acc[k - 1] * 2.0 * ds[k - 1], cap_max)
@@ -647,12 +653,16 @@ def passes(ds, top, x_hat, cap_max, acc, dec, free, stop, timed, x, xb, dt, t_re
         m = t if k == 0 else _minimum(m, t)
         v = m + h
         v = _minimum(v, _minimum(top[k], x_hat[k]))
-        x[k] = _maximum(v, 0.0)
-        if timed and k:
-            s = k - 1
-            d = step_time(ds[s], x[s], x[k], acc[s], dec[s], free[s], free[k])
-            dt[s] = d
-            t_region[reg] += d
+        xk = _maximum(v, 0.0)
+        x[k] = xk
+        if timed:
+            vk = math.sqrt(xk)
+            if k:
+                s = k - 1
+                d = _step_time(ds[s], x[s], xk, v_prev, vk, acc[s], dec[s], free[s], free[k])
+                dt[s] = d
+                t_region[reg] += d
+            v_prev = vk
         if k and stop[k]:
             before += 1
         reg = max(before - 1, 0) if k else 0
@@ -1255,18 +1265,6 @@ def junction_samples(seg, s):
 
 
 @kernel
-def _find(sorted_at, k):
-    """Position of ``k`` in the sorted (J,) int64 ``sorted_at``, -1 if absent."""
-    nj = sorted_at.shape[0]
-    if nj == 0:
-        return -1
-    p = np.searchsorted(sorted_at, k)
-    if p < nj and sorted_at[p] == k:
-        return p
-    return -1
-
-
-@kernel
 def codes_at(idx, f2, fcode, seg, vel, vel_axis, curv, curv_axis, c_at, c_val, vel_code,
              acc_code, corner_code, stops, x, top, x_hat, a, b, a_max, s_at, s_amax,
              code, held):
@@ -1287,8 +1285,25 @@ def codes_at(idx, f2, fcode, seg, vel, vel_axis, curv, curv_axis, c_at, c_val, v
     """
     q = a.shape[0]
     n = seg.shape[0]
+    nc, nst, ns = c_at.shape[0], stops.shape[0], s_at.shape[0]
+    # positions in the three sorted lists, walked forward while ``idx`` does not decrease
+    # (the per-block samples do; otherwise found again by bisection): the first entry
+    # >= k, as np.searchsorted finds it
+    pc = pst = ps = 0
+    prev = -1
     for r in range(idx.shape[0]):
         k = idx[r]
+        if k < prev:
+            pc = np.searchsorted(c_at, k)
+            pst = np.searchsorted(stops, k)
+            ps = np.searchsorted(s_at, k)
+        prev = k
+        while pc < nc and c_at[pc] < k:
+            pc += 1
+        while pst < nst and stops[pst] < k:
+            pst += 1
+        while ps < ns and s_at[ps] < k:
+            ps += 1
         kk = min(k + 1, n - 1)
         if k == 0:
             f = f2[seg[min(1, n - 1)]]
@@ -1298,8 +1313,7 @@ def codes_at(idx, f2, fcode, seg, vel, vel_axis, curv, curv_axis, c_at, c_val, v
             if k == n - 1:
                 f = f2[seg[n - 1]]
             fc = fcode[seg[k]]
-        p = _find(c_at, k)
-        cn = c_val[p] if p >= 0 else np.inf
+        cn = c_val[pc] if pc < nc and c_at[pc] == k else np.inf
         # np.argmin over (feed, vel, curv, corner): the first lowest, NaN first of all
         best = f
         which = 0
@@ -1315,14 +1329,14 @@ def codes_at(idx, f2, fcode, seg, vel, vel_axis, curv, curv_axis, c_at, c_val, v
             cd = acc_code[curv_axis[k]]
         else:
             cd = corner_code
-        if _find(stops, k) >= 0:
+        if pst < nst and stops[pst] == k:
             cd = corner_code
         xi = x[k]
         at_top = xi >= top[k] * (1.0 - 1e-6)
         at_hat = (not at_top) and xi >= x_hat[k] * (1.0 - 1e-6)
         held[r] = at_top or at_hat
         if not at_top:
-            js = _find(s_at, k)
+            js = ps if ps < ns and s_at[ps] == k else -1
             xh = x_hat[k]
             rising = k > 0 and x[k] > x[max(k - 1, 0)]
             bb = 0.0

@@ -334,6 +334,13 @@ def test_codes_at_kernel_equals_numpy(seed, blend, mode):
     _same(code, ref_code)
     _same(held, ref_held)
     assert len(np.unique(code)) >= 3 and held.any() and not held.all()  # caps, ramps, corners
+    # samples in any order, repeated (the kernel walks sorted lists forward, and finds its
+    # place again where the samples go back)
+    perm = np.random.default_rng(seed).permutation(np.concatenate((idx, idx[::5])))
+    code, held = laws._codes_at(perm, prob, prof, axes, caps, prof.x, stops)
+    pos = np.searchsorted(idx, perm)
+    _same(code, ref_code[pos])
+    _same(held, ref_held[pos])
 
 
 def _ref_pieces(s, x, ds, acc, dec, free_sqr, hold, T_step):
