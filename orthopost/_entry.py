@@ -11,6 +11,10 @@ It also ends the process without the interpreter's teardown once the command has
 ``os._exit``.  The teardown itself (freeing every module's objects, with numba's typing
 and target contexts among them, under repeated garbage collections) measured 0.3-0.6 s
 of every command's wall time, for nothing the command's results depend on.
+
+Before anything else it sets glibc's allocator up for the streamed runs' churn of
+chunk-sized arrays (:func:`orthopost._stream_exec.keep_heap`: one heap, no mmap per
+array, no automatic trim), before any thread has started.
 """
 from __future__ import annotations
 
@@ -23,6 +27,9 @@ INTERRUPTED = "orthopost: interrupted; no output was changed by the unfinished s
 def main() -> None:
     """Import the click group and run it; Ctrl-C during the import exits 130."""
     try:
+        from ._stream_exec import keep_heap
+
+        keep_heap()
         from .cli import main as cli
     except KeyboardInterrupt:
         sys.stderr.write(INTERRUPTED + "\n")

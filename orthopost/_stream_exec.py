@@ -3,14 +3,16 @@
 :func:`prefetched` advances a generator on a worker thread a bounded number of items
 ahead of its caller (the streamed run's chunks ahead of the writers);
 :func:`release_memory` hands the freed heap back to the system when the resident size
-has grown past a :class:`TrimBudget`.  No numerics here.
+has grown past a :class:`TrimBudget`; :func:`keep_heap` sets glibc's allocator up so
+that the chunks' arrays reuse the heap instead of fresh pages.  No numerics here.
 """
 
 from __future__ import annotations
 
 import os
 
-__all__ = ["prefetched", "release_memory", "TrimBudget", "TRIM_SLACK"]
+__all__ = ["prefetched", "release_memory", "keep_heap", "TrimBudget", "TRIM_SLACK",
+           "TRIM_WARMUP", "HEAP_OPTIONS"]
 
 class _Raised:
     """An exception of the worker thread, to be raised again in the caller's."""
@@ -103,15 +105,14 @@ def prefetched(items, depth: int = 1, *, name: str = "orthopost-chunks",
 
 
 def release_memory(budget: "TrimBudget | None" = None) -> None:
-    """Hand the freed heap of the last chunk back to the system (glibc ``malloc_trim``).
+    """Hand the freed heap back to the system (glibc ``malloc_trim``).
 
-    A chunk's arrays are a few MB each: glibc serves them from its heap once its
-    dynamic mmap threshold has risen, and the freed heap then stays resident, so
-    without trimming the resident size creeps up chunk after chunk.  But a trim
-    also makes the next chunk fault in and zero every page again (in the kernel:
-    up to half of a streamed check's CPU time), so with a ``budget`` it trims only
-    when the resident size has grown past it (:class:`TrimBudget`).  Elsewhere
-    than on glibc a no-op.
+    Without a ``budget`` it trims at once (the streamed run does, once, for what the
+    interpreter freed before the first chunk).  With one it trims only when the
+    resident size has grown past the budget (:class:`TrimBudget`): a trim makes the
+    chunks after it fault in and zero every page again (in the kernel: page faults,
+    zeroing, TLB shoot-downs), so the heap the chunks free is kept for the next
+    ones, and handed back only if it creeps up.  Elsewhere than on glibc a no-op.
     """
     global _TRIM
     if _TRIM is None:
@@ -125,19 +126,27 @@ def release_memory(budget: "TrimBudget | None" = None) -> None:
         return
     if budget is None or budget.exceeded():
         _TRIM(0)
-        if budget is not None:
-            budget.trimmed()
 
 
 class TrimBudget:
-    """When to trim: the resident size may grow by :data:`TRIM_SLACK` bytes per chunk
-    sample above what it was after the first trim (the Toolpath, the chunks in hand)
-    before the next trim brings it down again; the heap kept in between is reused by
-    the chunks after, without new page faults."""
+    """When a streamed run trims its heap: when the resident size is more than
+    :data:`TRIM_SLACK` bytes per chunk sample above its peak over the first
+    :data:`TRIM_WARMUP` chunks.
+
+    The first chunks fill the pipeline (every stage, the writers and their buffers take
+    their working sets), so their peak is the run's steady state; the heap freed by a
+    chunk is reused by the next ones without new page faults.  Only a resident size that
+    creeps past the limit (the heap fragmenting) is trimmed back, so it stays flat with
+    the program's length.  (Until 2026-12-13 the limit was the resident size right
+    after a trim plus the slack, which the chunks' working set exceeded: the 1 M-line
+    post trimmed after every one of its 63 chunks and faulted in ~1 M pages again.)
+    """
 
     def __init__(self, chunk_samples: int):
         self.slack = TRIM_SLACK * max(int(chunk_samples), 1)
         self.limit = None
+        self.peak = 0
+        self.seen = 0
 
     @staticmethod
     def resident() -> int:
@@ -149,16 +158,63 @@ class TrimBudget:
             return 0
 
     def exceeded(self) -> bool:
-        return self.limit is None or self.resident() > self.limit
-
-    def trimmed(self) -> None:
+        """Called after each chunk: whether to trim now."""
+        rss = self.resident()
+        self.seen += 1
+        if self.seen <= TRIM_WARMUP:
+            self.peak = max(self.peak, rss)
+            return False
         if self.limit is None:
-            self.limit = self.resident() + self.slack
+            self.limit = self.peak + self.slack
+        return rss > self.limit
 
 
-#: bytes per chunk sample the resident size of a streamed run may grow before it trims
-#: the heap (a chunk's working set peaks at ~2 kB per sample: the time law's arrays)
-TRIM_SLACK = 1000
+#: bytes per chunk sample the resident size of a streamed run may grow past its peak of
+#: the first chunks before it trims the heap (a chunk's working set peaks at ~2 kB per
+#: sample: the time law's arrays)
+TRIM_SLACK = 500
+#: chunks that fill the pipeline before the trim budget's limit is set (the window,
+#: the plan, the checked chunk, the writers')
+TRIM_WARMUP = 4
+
+#: glibc ``mallopt`` parameters :func:`keep_heap` sets: (name, number, value)
+HEAP_OPTIONS = (
+    ("M_ARENA_MAX", -8, 1),  # one heap for every thread: a chunk's arrays are made and freed
+    # on different threads (the stages, the writers), and each arena kept its own free memory
+    ("M_MMAP_MAX", -4, 0),  # no mmap per large array: the heap serves and reuses them
+    ("M_TRIM_THRESHOLD", -1, 1 << 30),  # free() does not hand the heap's top back...
+    ("M_TOP_PAD", -2, 64 << 20),  # ...and the heap grows 64 MB at a time; TrimBudget trims
+)
+
+
+def keep_heap() -> bool:
+    """Set glibc's allocator up for a streamed run's churn of chunk-sized arrays
+    (:data:`HEAP_OPTIONS`, through ``mallopt``); True if it was set.
+
+    By default glibc serves every array above its mmap threshold (128 kB rising to at
+    most 32 MB) with a fresh ``mmap`` and gives it back with ``munmap`` when it is freed:
+    each chunk's arrays then cost page faults, the kernel's zeroing of fresh (huge)
+    pages and, in a process with threads, TLB shoot-downs at every ``munmap``; and every
+    thread's arena keeps its own freed memory.  With one arena, no mmap and no automatic
+    trim the chunks reuse the pages of the chunks before them; :class:`TrimBudget`
+    bounds the resident size.  The command line calls it at start-up
+    (``orthopost._entry``), before any thread starts; the library does not (the
+    allocator is the process's).  The environment variable ``ORTHOPOST_HEAP=system``
+    leaves glibc's defaults (for comparisons).  Elsewhere than on glibc a no-op.
+    """
+    if os.environ.get("ORTHOPOST_HEAP", "") == "system":
+        return False
+    try:
+        import ctypes
+
+        mallopt = ctypes.CDLL("libc.so.6").mallopt
+    except (OSError, AttributeError):
+        return False
+    ok = True
+    for _name, number, value in HEAP_OPTIONS:
+        ok = mallopt(number, value) == 1 and ok
+    return ok
+
 
 try:
     _PAGE = os.sysconf("SC_PAGE_SIZE")
