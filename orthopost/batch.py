@@ -59,6 +59,7 @@ import glob
 import multiprocessing as mp
 import os
 import sys
+import threading
 import time
 from dataclasses import dataclass
 from multiprocessing.connection import wait
@@ -388,7 +389,7 @@ def _forkserver():
         from multiprocessing import forkserver
 
         fs = forkserver._forkserver
-        fs._forkserver_pid, fs.ensure_running, fs._stop  # noqa: B018 - the parts used here
+        fs._forkserver_pid, fs._preload_modules, fs.ensure_running, fs._stop  # noqa: B018
         return fs
     except (ImportError, AttributeError):
         return None
@@ -435,12 +436,15 @@ def start_workers(post: bool = False) -> bool:
     env = {v: "1" for v in THREAD_VARS}
     env[_batch_server.KEY] = spec
     env["PYTHONPATH"] = os.pathsep.join(p for p in sys.path if isinstance(p, str) and p)
+    preload = fs._preload_modules
     try:
-        mp.set_forkserver_preload([_batch_server.__name__])
+        fs.set_forkserver_preload([_batch_server.__name__])
         _with_env(env, fs.ensure_running)
     except Exception:
         _OWN_SERVER = False
         return False
+    finally:  # read at the server's start only: other code's fork servers get their own
+        fs._preload_modules = preload
     _OWN_SERVER = True
     return True
 
@@ -457,6 +461,18 @@ def stop_workers() -> None:
         fs._stop()
     except (OSError, ChildProcessError):
         pass
+
+
+def _kill_server() -> None:
+    """Kill our fork server (one that does not answer); :func:`stop_workers` reaps it."""
+    import signal
+
+    fs = _forkserver()
+    if _OWN_SERVER and fs is not None and fs._forkserver_pid is not None:
+        try:
+            os.kill(fs._forkserver_pid, signal.SIGKILL)
+        except OSError:
+            pass
 
 
 def _server_warm_up(post: bool) -> None:
@@ -486,15 +502,29 @@ def _slots(bo: BatchOptions, n: int) -> tuple[object, list]:
     if forking fails) spawned with :data:`THREAD_VARS` at 1 in their environment."""
     if start_workers(bool(bo.post_dir)):
         ctx = mp.get_context("forkserver")
-        slots = []
-        try:
-            for _ in range(n):
-                slots.append(_Slot(ctx, bo))
+        slots: list = []
+        failed: list = []
+
+        def fork():
+            try:
+                for _ in range(n):
+                    slots.append(_Slot(ctx, bo))
+            except Exception as exc:  # the server died (or was killed below)
+                failed.append(exc)
+
+        # the first start waits for the server's start-up: bounded like a spawned worker's
+        # (STARTUP_LIMIT); a server that does not answer by then is killed
+        thread = threading.Thread(target=fork, name="orthopost-batch-fork", daemon=True)
+        thread.start()
+        thread.join(STARTUP_LIMIT)
+        if thread.is_alive():
+            _kill_server()
+            thread.join()
+        if not failed and len(slots) == n:
             return ctx, slots
-        except Exception:  # the server died: spawn instead
-            for s in slots:
-                s.kill()
-            stop_workers()
+        for s in slots:
+            s.kill()
+        stop_workers()
     ctx = mp.get_context("spawn")
     env = {v: "1" for v in THREAD_VARS}  # inherited by the spawned workers
     return ctx, _with_env(env, lambda: [_Slot(ctx, bo) for _ in range(n)])

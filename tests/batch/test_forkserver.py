@@ -109,3 +109,16 @@ def test_a_server_that_finds_another_orthopost_package_ends_and_the_pool_spawns(
     reports = run_batch(files, BatchOptions(jobs=2, runner=fork_probe))
     assert [r["ppid"] for r in reports] == [os.getpid()] * 2  # spawned
     assert _server_pid() is None and not batch._OWN_SERVER
+
+
+def test_a_server_that_does_not_answer_in_time_is_killed_and_the_pool_spawns(tmp_path,
+                                                                             monkeypatch):
+    """The first worker's start waits for the server's start-up at most STARTUP_LIMIT (as a
+    spawned worker's start-up is bounded); a server not ready by then (here: 0.05 s, less
+    than an interpreter with numpy takes) is killed, and the workers are spawned."""
+    monkeypatch.setattr(batch, "STARTUP_LIMIT", 0.05)
+    files = [str(SAMPLES / "pocket.ngc"), str(tmp_path / "f.ngc")]
+    reports = run_batch(files, BatchOptions(jobs=2, runner=fork_probe))
+    assert [r["ppid"] for r in reports] == [os.getpid()] * 2  # spawned
+    assert [r["warmed_by"] for r in reports] == [None, None]
+    assert _server_pid() is None and not batch._OWN_SERVER
