@@ -18,10 +18,18 @@ sample and per kept point (the program's points):
 * **streamed**: :class:`JointProgramWriter` fed chunks of ``--chunk-segments``
   segments (``orthopost.stream.slice_result``), both trees, and whether its bytes
   equal the one-shot writer's (the run's ``Summary`` made once, outside the timing,
-  as ``orthopost post``'s stream hands it over).
+  as ``orthopost post``'s stream hands it over);
+* **in the post** (``--post FILE``, e.g. /tmp/pf/h100k.ngc): the writer inside a real
+  streamed ``post`` (``orthopost.api.post(stream=True)``, fresh processes): posts
+  with the program only and with no output at all, both trees alternating; the
+  difference of the medians is the program's CPU in the post (all threads, user +
+  system), and the figures of the post's threads that make the program (the
+  program-only post's writer runs on the main thread; the kernels' two threads and
+  the replay thread) and its page faults, beside the standalone streamed figure.
 
     python bench/bench_program.py [--lines 50000] [--max-step 0.1] [--repeat 3]
                                   [--baseline ceddf8f] [--chunk-segments 20000]
+                                  [--post FILE [--post-repeat 3]]
 
 The compiled kernels of both are compiled (or loaded from numba's cache; the
 baseline's are cached beside their scratch files) before anything is timed.
@@ -111,6 +119,80 @@ def med(values):
     return statistics.median(values)
 
 
+#: one post in a fresh process: ``--post``'s child (argv: file, output or "", baseline rev
+#: or "", max step); prints its CPU, page faults and per-thread figures as one JSON line
+POST_CHILD = r"""
+import json, os, resource, sys, threading, time
+src, out, rev, step = sys.argv[1], sys.argv[2] or None, sys.argv[3], float(sys.argv[4])
+sys.path.insert(0, os.path.join(sys.argv[5], "bench"))
+if rev:
+    import bench_program
+    mods = bench_program.load_baseline(rev)
+    sys.modules["orthopost.outputs.program"] = mods["program"]
+from orthopost import api
+from orthopost.pipeline import Options
+r0 = resource.getrusage(resource.RUSAGE_SELF)
+rep = api.post(src, out, force=True, stream=True, options=Options(max_step=step))
+r1 = resource.getrusage(resource.RUSAGE_SELF)
+n = int(getattr(rep.summary, "n_samples", 0) or 0)
+tick = os.sysconf("SC_CLK_TCK")
+names = {t.native_id: t.name for t in threading.enumerate()}
+threads = {}
+for tid in os.listdir("/proc/self/task"):
+    f = open(f"/proc/self/task/{tid}/stat").read().rsplit(")", 1)[1].split()
+    name = names.get(int(tid), "other").rstrip("0123456789").rstrip("_")
+    a = threads.setdefault(name, [0.0, 0.0, 0])
+    a[0] += int(f[11]) / tick; a[1] += int(f[12]) / tick; a[2] += int(f[7])
+print(json.dumps(dict(n=n, user=r1.ru_utime - r0.ru_utime, sys=r1.ru_stime - r0.ru_stime,
+                      minflt=r1.ru_minflt - r0.ru_minflt, threads=threads)))
+"""
+
+
+def in_post(args, trees, standalone):
+    """``--post``: the writer inside streamed posts of ``args.post`` (module docstring)."""
+    import json
+
+    names = [name for name, _, _ in trees]
+    runs = {(name, kind): [] for name in names for kind in ("program", "none")}
+    with tempfile.TemporaryDirectory() as d:
+        outs = {name: os.path.join(d, f"{i}.ngc") for i, name in enumerate(names)}
+        for _ in range(args.post_repeat):  # alternating: trees and with / without the program
+            for name in names:
+                for kind in ("program", "none"):
+                    rev = "" if name == names[0] else args.baseline
+                    cmd = [sys.executable, "-c", POST_CHILD, args.post,
+                           outs[name] if kind == "program" else "", rev, str(args.max_step), ROOT]
+                    res = subprocess.run(cmd, capture_output=True, text=True, check=True)
+                    runs[name, kind].append(json.loads(res.stdout.strip().splitlines()[-1]))
+        same = None
+        if len(names) == 2:
+            with open(outs[names[0]], "rb") as f, open(outs[names[1]], "rb") as g:
+                same = f.read() == g.read()
+    n = max(r["n"] for rs in runs.values() for r in rs) or 1
+    print(f"in the post ({os.path.basename(args.post)}, {n} samples; fresh processes, medians of "
+          f"{args.post_repeat}; CPU = user + system, all threads):")
+    for name in names:
+        p, z = runs[name, "program"], runs[name, "none"]
+        cpu = med(r["user"] + r["sys"] for r in p) - med(r["user"] + r["sys"] for r in z)
+        user = med(r["user"] for r in p) - med(r["user"] for r in z)
+        flt = med(r["minflt"] for r in p) - med(r["minflt"] for r in z)
+        print(f"  {name:>10}: program {cpu:5.2f} s CPU = {cpu / n * 1e6:5.3f} us/sample "
+              f"(user {user / n * 1e6:5.3f}), {flt:+.0f} page faults "
+              f"(post with it {med(r['user'] + r['sys'] for r in p):.2f} s, without "
+              f"{med(r['user'] + r['sys'] for r in z):.2f} s); streamed alone (the bench's "
+              f"program) {standalone.get(name, float('nan')):5.3f} us/sample")
+        for th in ("MainThread", "orthopost-program", "orthopost-replay"):
+            # (the main thread's figures run from the process's start: less the no-output
+            # post's, so that the imports and the chain's share on it cancel)
+            vals = [r["threads"].get(th, [0.0, 0.0, 0]) for r in p]
+            base = [r["threads"].get(th, [0.0, 0.0, 0]) for r in z]
+            u, sy, fl = (med(v[i] for v in vals) - med(v[i] for v in base) for i in range(3))
+            print(f"      {th:>18}: user {u / n * 1e6:+6.3f} sys {sy / n * 1e6:+6.3f} us/sample, "
+                  f"{fl:+.0f} page faults (with the program less without)")
+    if same is not None:
+        print(f"  same program bytes: {same}")
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--lines", type=int, default=50000)
@@ -118,6 +200,8 @@ def main():
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--baseline", default=BASELINE)
     ap.add_argument("--chunk-segments", type=int, default=20000)
+    ap.add_argument("--post", default=None, help="also measure the writer inside posts of FILE")
+    ap.add_argument("--post-repeat", type=int, default=3)
     args = ap.parse_args()
 
     from gen_hsm import generate
@@ -208,8 +292,10 @@ def main():
             for name, prog_mod, _ in trees:
                 st[name].append(cpu_wall(lambda p=prog_mod, o=outs[name]: streamed(p, o + ".s"))[:2])
         print(f"streamed ({len(chunks)} chunks of {args.chunk_segments} segments):")
+        standalone = {}
         for name, _, _ in trees:
             c, w = med(r[0] for r in st[name]), med(r[1] for r in st[name])
+            standalone[name] = c / n * 1e6
             with open(outs[trees[0][0]], "rb") as f, open(outs[name] + ".s", "rb") as g:
                 same = f.read() == g.read()
             print(f"  {name:>10}: {c / n * 1e6:6.3f} us/sample CPU ({c / k * 1e6:6.3f} us/point), "
@@ -218,6 +304,8 @@ def main():
             new, old = trees[0][0], trees[1][0]
             print(f"  ratio     : {med(r[0] for r in st[old]) / med(r[0] for r in st[new]):.2f}x "
                   "less CPU")
+        if args.post:
+            in_post(args, trees, standalone)
         print("load average at the end: " + " ".join(f"{x:.1f}" for x in os.getloadavg()))
 
 
