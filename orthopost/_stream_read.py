@@ -19,8 +19,8 @@ import numpy as np
 
 from .gcode.toolpath import Source, Toolpath
 
-__all__ = ["Segments", "FileFacts", "fast_pieces", "line_pieces", "PIECE_FIELDS", "Refused",
-           "OverLimit"]
+__all__ = ["Segments", "FileFacts", "fast_pieces", "line_pieces", "spool_stdin", "PIECE_FIELDS",
+           "Refused", "OverLimit"]
 
 #: the per-segment arrays of a Toolpath
 PIECE_FIELDS = ("kind", "start", "end", "center", "normal", "sweep", "feed", "inverse_time",
@@ -54,6 +54,44 @@ def line_pieces(read, size: int, nl):
         piece, buf = buf[:cut + 1], buf[cut + 1:] + more
         yield piece, False
     yield buf, True
+
+
+def spool_stdin(limit: int, stream=None, block: int = 1 << 20):
+    """Copy standard input (``stream``: a binary file, default ``sys.stdin.buffer``) to a
+    temporary file, in blocks of ``block`` bytes, so that a streamed run reads it in
+    pieces (and the general interpreter finds its lines again) as it reads a file.
+
+    Returns ``(path, None)`` (the caller removes the file) or ``(None, toolpath)``: the
+    empty Toolpath of ``read_program``'s IO001 (unreadable) or IO007 (more than
+    ``limit`` bytes) error.
+    """
+    import os
+    import sys
+    import tempfile
+
+    from .diagnostics import make
+    from .gcode.source import empty_toolpath, too_large
+
+    stream = sys.stdin.buffer if stream is None else stream
+    fd, path = tempfile.mkstemp(prefix="orthopost-stdin-", suffix=".ngc")
+    size = 0
+    try:
+        with os.fdopen(fd, "wb") as out:
+            while size <= limit:
+                data = stream.read(min(block, limit + 1 - size))
+                if not data:
+                    break
+                out.write(data)
+                size += len(data)
+    except OSError as exc:
+        os.unlink(path)
+        reason = exc.strerror or str(exc)
+        return None, empty_toolpath("<stdin>", "", [make("IO001", f"cannot read <stdin>: {reason}",
+                                                         file="<stdin>")])
+    if size > limit:
+        os.unlink(path)
+        return None, too_large("<stdin>", limit)
+    return path, None
 
 
 class FileFacts:

@@ -733,12 +733,34 @@ def _piece_source(path, options, text):
 
 
 def _run_chunks(path, machine, options, text):
+    name = "<stdin>" if path == "-" and text is None else str(path)
+    if name != "<stdin>" or PIECE_BYTES <= 0:
+        yield from _run_named(path, name, machine, options, text)
+        return
+    # standard input: spooled to a file in blocks, then read as one (general interpreter's)
+    from ._stream_read import spool_stdin
+
+    spooled, failed = spool_stdin(options.gcode.max_file_bytes)
+    if spooled is None:
+        yield from stream_toolpath(failed, machine or _default_machine(), options)
+        return
+    try:
+        yield from _run_named(spooled, name, machine, options, None)
+    finally:
+        os.unlink(spooled)
+
+
+def _default_machine():
+    from .machine import default_machine
+    return default_machine()
+
+
+def _run_named(path, name, machine, options, text):
     from .gcode import read_program
     from .machine import default_machine
     from .pipeline import _within_sample_limit, gc023_toolpath
 
     machine = machine or default_machine()
-    name = "<stdin>" if path == "-" and text is None else str(path)
     how = _piece_source(path, options, text)
     if how is not None:
         f, nl, facts = how
@@ -778,7 +800,38 @@ def _run_chunks(path, machine, options, text):
                                                       per_segment=options.max_samples),
                                        machine, options)
             return
-    toolpath = _within_sample_limit(read_program(path, options.gcode, text=text), options,
-                                    limit=options.max_streamed_samples,
+    if PIECE_BYTES > 0:  # the general interpreter's pieces (docs/gcode.md "Bounded memory")
+        from .gcode._lazy import ProgramPieces, read_pieces
+
+        got = read_pieces(path, options.gcode, text=text, name=name, fast=how is None)
+        if isinstance(got, ProgramPieces):
+            yield from _general_run(got, machine, options)
+            return
+    else:
+        got = read_program(path, options.gcode, text=text, name=name)
+    toolpath = _within_sample_limit(got, options, limit=options.max_streamed_samples,
                                     per_segment=options.max_samples)
     yield from stream_toolpath(toolpath, machine, options)
+
+
+def _general_run(got, machine, options):
+    """The chunks of a program the general interpreter hands on in pieces (``got``:
+    :class:`~orthopost.gcode._lazy.ProgramPieces`), then its Summary; a GC023 program's
+    (the whole program's sample figures, as the fast path's pieces count them)."""
+    from .pipeline import gc023_toolpath
+
+    segs = Segments(got.pieces, options, got.source, limits=True)
+    sent = False
+    try:
+        for item in _stream(segs, machine, options):
+            sent = True
+            yield item
+        return
+    except OverLimit:
+        segs.drain()
+    if sent:
+        yield Restart("the program needs more samples than a streamed run may take")
+    yield from stream_toolpath(gc023_toolpath(segs.source, segs.diagnostics, *segs.count_limit,
+                                              options, limit=options.max_streamed_samples,
+                                              per_segment=options.max_samples),
+                               machine, options)

@@ -19,7 +19,8 @@ from dataclasses import dataclass, field
 from .expressions import ExprError
 from .lexer import Line, lex_line
 
-__all__ = ["Program", "Params", "StructureError", "build_program", "N_PARAMS"]
+__all__ = ["Program", "Params", "StructureError", "build_program", "link_program",
+           "last_nonempty", "N_PARAMS"]
 
 N_PARAMS = 5602
 
@@ -39,7 +40,8 @@ class Program:
     Attributes
     ----------
     file : str
-    lines : list of Line (index ``i`` is source line ``i + 1``)
+    lines : list of Line (index ``i`` is source line ``i + 1``), or a sequence that lexes
+        them when looked up (:class:`~._lazy.LazyLines`, a streamed run's)
     subs : dict, subroutine name -> (index of ``sub``, index of ``endsub``)
     link : dict, line index -> index of the partner statement:
         ``sub``->``endsub``; ``while``->``endwhile`` and back; ``do``->its
@@ -70,17 +72,31 @@ def build_program(text: str, file: str, max_line_length: int | None = None) -> P
     lines = [lex_line(t, i + 1) if lim is None or len(t) <= lim else Line(i + 1, t[:lim])
              for i, t in enumerate(text.split("\n"))]
     prog = Program(file, lines)
-    _link(prog)
+    link_program(prog)
     return prog
 
 
-def _link(prog: Program):
+def last_nonempty(lines) -> int:
+    """The number of the last line that is not empty (1 if none), looked up from the end."""
+    for i in range(len(lines) - 1, -1, -1):
+        if not lines[i].empty:
+            return lines[i].number
+    return 1
+
+
+def _owords(lines):
+    if hasattr(lines, "owords"):
+        return lines.owords()
+    return ((i, ln) for i, ln in enumerate(lines) if ln.oword is not None)
+
+
+def link_program(prog: Program):
+    """Link the O-word statements of ``prog.lines`` (``subs``, ``link``, ``endif``,
+    ``do_while``, ``errors``)."""
     stack: list[list] = []  # [keyword, name, index, extra]
     labels: dict[str, int] = {}  # O-word label -> line index of the statement that opened it
-    for idx, line in enumerate(prog.lines):
+    for idx, line in _owords(prog.lines):
         ow = line.oword
-        if ow is None:
-            continue
         kw, name = ow.keyword, ow.name
         top = stack[-1] if stack else None
         opens = kw in ("sub", "do", "repeat", "if") or (
@@ -104,16 +120,17 @@ def _link(prog: Program):
             else:
                 stack.append([kw, name, idx, None])
         elif kw == "if":
-            stack.append([kw, name, idx, [idx]])
+            stack.append([kw, name, idx, [idx], kw])  # (the chain's last branch keyword)
         elif kw in ("elseif", "else"):
             if top is None or top[0] != "if" or top[1] != name:
                 prog.errors.append(StructureError(idx, f"O{name} {kw} without a matching O{name} if"))
                 continue
             branches = top[3]
-            if prog.lines[branches[-1]].oword.keyword == "else":
+            if top[4] == "else":
                 prog.errors.append(StructureError(idx, f"O{name} {kw} after O{name} else"))
                 continue
             branches.append(idx)
+            top[4] = kw
         elif kw in ("endsub", "endwhile", "endrepeat", "endif"):
             opener = {"endsub": "sub", "endwhile": "while", "endrepeat": "repeat", "endif": "if"}[kw]
             if top is None or top[0] != opener or top[1] != name:

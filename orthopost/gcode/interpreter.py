@@ -26,7 +26,7 @@ from __future__ import annotations
 
 from ..diagnostics import Diagnostic, make
 from .blocks import BlockError, read_block
-from .control import Params, Program
+from .control import Params, Program, last_nonempty
 from .cycles import CycleError
 from .expressions import ExprError, evaluate, param_number
 from .motion import MotionMixin
@@ -124,6 +124,19 @@ class Interpreter(MotionMixin):
     # -- running -------------------------------------------------------------
     def run(self, prog: Program):
         """Interpret ``prog`` (the main program) to its end."""
+        for _ in self.steps(prog, None):
+            pass
+
+    def take(self):
+        """``(records, events)`` made since the last take (events indexed within them)."""
+        records, events = self.records, self.events
+        self.records, self.events = [], []
+        return records, events
+
+    def steps(self, prog: Program, every: int | None):
+        """Interpret ``prog`` (the main program) to its end, a generator: it yields (None)
+        after each block at whose end ``every`` or more segment records are held (never
+        when ``every`` is None), so that the caller can :meth:`take` them."""
         self.main = prog
         for err in prog.errors:
             self.diag("GC015", err.message, prog, err.index + 1, prog.lines[err.index].oword.column)
@@ -137,7 +150,7 @@ class Interpreter(MotionMixin):
                     self.diag("GC015", "subroutine file ended without endsub", cur, len(cur.lines))
                     cur, pc = self._return(None)
                     continue
-                last = max((ln.number for ln in cur.lines if not ln.empty), default=1)
+                last = last_nonempty(cur.lines)
                 self.diag("GC022", "program ends without M2, M30 or a closing %", cur, last)
                 break
             line = cur.lines[pc]
@@ -165,6 +178,8 @@ class Interpreter(MotionMixin):
                 self._end(cur, pc)
                 break
             pc += 1
+            if every is not None and len(self.records) >= every:
+                yield
 
     def _end(self, cur, pc):
         self.ended = True

@@ -91,10 +91,20 @@ def empty_toolpath(file: str, sha: str, diagnostics, n_lines: int = 0):
     return toolpath_from_records([], Source(file, sha, n_lines), diagnostics=diagnostics)
 
 
-def read_program(path: str, options: GcodeOptions = GcodeOptions(), *, text: str | None = None):
+def too_large(name: str, limit: int):
+    """The empty Toolpath with the IO007 error of a program above ``limit`` bytes."""
+    return empty_toolpath(name, "", [make(
+        "IO007", f"{name} is larger than {limit:,} bytes (GcodeOptions.max_file_bytes); "
+                 "not read", file=name)])
+
+
+def read_program(path: str, options: GcodeOptions = GcodeOptions(), *, text: str | None = None,
+                 name: str | None = None):
     """Read and interpret a program file (``"-"`` reads standard input).
 
     With ``text``, ``path`` is only the program's name and no file is read.
+    ``name`` is the name the Toolpath and diagnostics give the file (default
+    ``path``; ``"<stdin>"`` for ``"-"``).
     """
     from . import interpret
     if text is not None:
@@ -102,7 +112,7 @@ def read_program(path: str, options: GcodeOptions = GcodeOptions(), *, text: str
         if "\r" in text:
             text = text.replace("\r\n", "\n").replace("\r", "\n")
         return interpret(text, path, options, sha256=sha)
-    name = "<stdin>" if path == "-" else path
+    name = name or ("<stdin>" if path == "-" else path)
     limit = options.max_file_bytes
     try:
         if path == "-":
@@ -114,9 +124,7 @@ def read_program(path: str, options: GcodeOptions = GcodeOptions(), *, text: str
         reason = exc.strerror or str(exc)
         return empty_toolpath(name, "", [make("IO001", f"cannot read {name}: {reason}", file=name)])
     if len(data) > limit:
-        return empty_toolpath(name, "", [make(
-            "IO007", f"{name} is larger than {limit:,} bytes (GcodeOptions.max_file_bytes); "
-                     "not read", file=name)])
+        return too_large(name, limit)
     if len(data) < HASH_THREAD_BYTES:
         sha = hashlib.sha256(data).hexdigest()
         tp = _fast_bytes(data, name, options, sha)
