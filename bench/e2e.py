@@ -28,9 +28,11 @@ of --repeat runs:
             once against one, measured before and after each pair: 2.0 on an idle 2-core
             machine, less when other work holds a core; the most 2 workers could gain then),
             and their ratio (how much of the available parallelism the batch used).  With
-            --batch-baseline REV the batch of orthopost/batch.py at REV too, alternating.
+            --batch-baseline REV the batch of orthopost/batch.py and orthopost/cli/batch.py
+            at REV too (the rest of the code today's), alternating.
             Then (unless --no-breakdown) one probe run on 1 and on 2 workers
-            (bench/_batch_probe.py): per worker its start-up (wall, CPU), its files' wall and
+            (bench/_batch_probe.py): the fork server's start and CPU (when the workers are
+            forked from one), per worker its start-up (wall, CPU), its files' wall and
             CPU time, the gaps between files, its idle time at the end, and the parent's
             CPU and its wait between the last file and the end.
   memory    bounded memory: peak RSS and CPU time of `orthopost check` (streamed), of a
@@ -497,8 +499,9 @@ def main() -> None:
     ap.add_argument("--max-step", type=float, default=0.1)
     ap.add_argument("--batch-lines", type=int, default=50_000)
     ap.add_argument("--batch-baseline", metavar="REV", default=None,
-                    help="also time the batch with orthopost/batch.py of this git revision, "
-                         "or of this file (runs alternating with today's)")
+                    help="also time the batch with orthopost/batch.py and orthopost/cli/batch.py "
+                         "of this git revision, or with this copy of batch.py (runs alternating "
+                         "with today's)")
     ap.add_argument("--no-breakdown", dest="breakdown", action="store_false",
                     help="leave out the batch's per-worker breakdown (two probe runs)")
     ap.add_argument("--compile-lines", type=int, default=20_000)
