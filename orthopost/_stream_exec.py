@@ -126,20 +126,25 @@ def release_memory(budget: "TrimBudget | None" = None) -> None:
         return
     if budget is None or budget.exceeded():
         _TRIM(0)
+        if budget is not None:
+            budget.trimmed()
 
 
 class TrimBudget:
     """When a streamed run trims its heap: when the resident size is more than
     :data:`TRIM_SLACK` bytes per chunk sample above its peak over the first
-    :data:`TRIM_WARMUP` chunks.
+    :data:`TRIM_WARMUP` chunks, or above its size right after the last trim.
 
     The first chunks fill the pipeline (every stage, the writers and their buffers take
     their working sets), so their peak is the run's steady state; the heap freed by a
     chunk is reused by the next ones without new page faults.  Only a resident size that
     creeps past the limit (the heap fragmenting) is trimmed back, so it stays flat with
-    the program's length.  (Until 2026-12-13 the limit was the resident size right
-    after a trim plus the slack, which the chunks' working set exceeded: the 1 M-line
-    post trimmed after every one of its 63 chunks and faulted in ~1 M pages again.)
+    the program's length; a trim that cannot bring it below the limit (what the run
+    holds has grown) moves the limit to what is left plus the slack, so the run does not
+    trim, and fault its pages in again, after every chunk.  (Until 2026-12-13 the limit
+    was the resident size right after the first trim plus the slack, which the chunks'
+    working set exceeded: the 1 M-line post trimmed after every one of its 63 chunks and
+    faulted in ~1 M pages again.)
     """
 
     def __init__(self, chunk_samples: int):
@@ -167,6 +172,11 @@ class TrimBudget:
         if self.limit is None:
             self.limit = self.peak + self.slack
         return rss > self.limit
+
+    def trimmed(self) -> None:
+        """Called after each trim: the limit is at least what is left plus the slack."""
+        if self.limit is not None:
+            self.limit = max(self.limit, self.resident() + self.slack)
 
 
 #: bytes per chunk sample the resident size of a streamed run may grow past its peak of
