@@ -8,8 +8,10 @@ checks and yields one chunk of whole moves at a time, each planned on a window
 that reaches past it to certain exact stops or a braking distance
 (:mod:`orthopost._stream_cuts`), so that the look-ahead of the time law crosses
 the cuts; the last item is the program's :class:`~orthopost.stream.Summary`.
-A program the fast path leaves to the general interpreter is interpreted whole
-(:func:`stream_toolpath`), with the same chunks.
+A program the fast path leaves to the general interpreter is read by it in pieces too
+(:func:`orthopost.gcode._lazy.read_pieces`: lines lexed lazily, segments handed on in
+pieces), with the same chunks; an interpreted Toolpath streams with
+:func:`stream_toolpath`.
 """
 
 from __future__ import annotations
@@ -665,12 +667,15 @@ def run_chunks(path: str, machine=None, options=None, *, text: str | None = None
     ``summary_of(run(...))``.
 
     A program the fast path does not read (parameters, O-words, canned cycles, a
-    byte that is not ASCII, ...; ``PIECE_BYTES = 0``; standard input;
-    ``keep_text``) is interpreted whole by the general interpreter and
-    then streamed the same way: its Toolpath (about 150 bytes per segment) is then
-    in memory whole.  When the fast path refuses a piece after chunks have been
-    yielded, a :class:`~orthopost.stream.Restart` item says that they are void, and
-    the whole-file run's chunks follow (docs/architecture.md "Chunks").
+    byte that is not ASCII, ...; ``keep_text``) is read by the general interpreter
+    in bounded memory (:func:`orthopost.gcode._lazy.read_pieces`: a line index,
+    lines lexed when reached, segments handed on in pieces) and streamed the same
+    way; standard input is first spooled to a temporary file in blocks.  With
+    ``PIECE_BYTES = 0`` (and for files that are not text, too large, or an invalid
+    ``tool_direction``) the program is interpreted whole first.  When the fast path
+    refuses a piece after chunks have been yielded, a
+    :class:`~orthopost.stream.Restart` item says that they are void, and the general
+    interpreter's chunks follow (docs/architecture.md "Chunks").
 
     With ``options.prefetch`` > 0 the chunks are made by two stages on threads of their
     own (:func:`_windows`: reading, densify, kinematics; then :func:`_plans` and
