@@ -14,7 +14,8 @@ import subprocess
 import sys
 import tempfile
 
-FILES = ("trace.py", "_trace_json.py", "_trace_layout.py", "_trace_mcap.py", "_trace_scene.py", "_trace_kernels.py")
+FILES = ("trace.py", "_trace_json.py", "_trace_layout.py", "_trace_mcap.py", "_trace_scene.py", "_trace_kernels.py",
+         "_trace_proto.py", "_trace_proto_kernels.py", "_trace_body.py")
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 

@@ -42,7 +42,11 @@ figures are for deciding, the script changes nothing).
 
     python bench/bench_trace.py [--source hsm --lines 50000 | --source raster --samples 1000000]
                                 [--repeat 3] [--chunks 4] [--no-levers] [--encodings json,protobuf]
-                                [--proto-compression] [--only-encodings]
+                                [--proto-compression] [--only-encodings] [--against COMMIT]
+
+``--against COMMIT`` times only today's writer against the writer of ``COMMIT`` (``HEAD``
+before a change, say), each encoding one-shot and streamed, interleaved in the same run,
+with the marginal CPU per kept sample and whether both give the same file.
 """
 
 from __future__ import annotations
@@ -425,6 +429,57 @@ def proto_compression(result, small, tmp, repeat: int) -> None:
     print(f"  writing them to a file (write + fsync, process CPU): {min(times) / total * 1e9:.3f} ns/byte")
 
 
+def against(result, parts, summary, small, tmp, repeat: int, commit: str, names) -> None:
+    """Today's writer against the writer of ``commit`` (``bench/_baseline.py``), each encoding
+    one-shot and streamed, interleaved in the same run: CPU (process, all threads), the
+    marginal CPU per kept sample over the short program, and whether the files are the same."""
+    import _baseline
+
+    from orthopost.outputs.trace import DEFAULT_RATE_HZ, write_trace
+
+    base = _baseline.load(commit)
+    writers = {}
+    for enc in names:
+        for who, mod_write, mod_writer in (("today", write_trace, None), (commit, base.write_trace, base.TraceWriter)):
+            writers[(enc, who, "write_trace")] = (lambda p, e=enc, w=mod_write: w(p, result, encoding=e))
+            writers[(enc, who, "short")] = (lambda p, e=enc, w=mod_write: w(p, small, encoding=e))
+
+            def stream(p, e=enc, cls=mod_writer):
+                if cls is None:
+                    return streamed_write(p, parts, summary, DEFAULT_RATE_HZ, e)
+                w = cls(p, rate_hz=DEFAULT_RATE_HZ, encoding=e)
+                for part in parts:
+                    w.add(part)
+                return w.close(summary)
+            writers[(enc, who, f"TraceWriter ({len(parts)} chunks)")] = stream
+    cpu = {k: [] for k in writers}
+    info = {}
+    for rep in range(repeat + 1):
+        for key, fn in writers.items():
+            p = os.path.join(tmp, "against.mcap")
+            c0 = _cpu()
+            s = fn(p)
+            if rep:
+                cpu[key].append(_cpu() - c0)
+            info[key] = (s, _digests(p)[0])
+            os.unlink(p)
+    print(f"\n--- today's writer against {commit}'s, same run, interleaved, medians of {repeat}, "
+          f"load {os.getloadavg()[0]:.1f}:")
+    print(f"{'encoding':9s} {'writer':24s} {'today CPU s':>11s} {commit[:10]:>11s} {'ratio':>6s} "
+          f"{'today us/kept':>13s} {'marginal today':>14s} {'marginal base':>13s} {'same file':>9s}")
+    for enc in names:
+        for what in ("write_trace", f"TraceWriter ({len(parts)} chunks)"):
+            c_new, c_old = (statistics.median(cpu[(enc, who, what)]) for who in ("today", commit))
+            s_new = info[(enc, "today", what)][0]
+            kept = s_new.topic_counts.get("/path", 0) or 1
+            small_kept = info[(enc, "today", "short")][0].topic_counts.get("/path", 0)
+            m_new, m_old = ((statistics.median(cpu[(enc, who, what)]) - statistics.median(cpu[(enc, who, "short")]))
+                            / max(kept - small_kept, 1) * 1e6 for who in ("today", commit))
+            same = info[(enc, "today", what)][1] == info[(enc, commit, what)][1]
+            print(f"{enc:9s} {what:24s} {c_new:11.3f} {c_old:11.3f} {c_new / c_old:6.2f} {c_new / kept * 1e6:13.2f} "
+                  f"{m_new:14.2f} {m_old:13.2f} {str(same):>9s}")
+
+
 def levers(result, parts, summary, tmp, repeat: int) -> None:
     """Today's writer at lower /tf and trace rates against the defaults (same run, interleaved)."""
     from orthopost.outputs.trace import DEFAULT_RATE_HZ, DEFAULT_TRANSFORM_RATE_HZ, write_trace
@@ -472,6 +527,8 @@ def main():
                     help="time the protobuf writer with each chunk compression")
     ap.add_argument("--only-encodings", action="store_true",
                     help="only the encodings' figures (and --proto-compression), not the JSON history")
+    ap.add_argument("--against", metavar="COMMIT",
+                    help="only today's writer against COMMIT's (e.g. HEAD), each encoding one-shot and streamed")
     args = ap.parse_args()
 
     import _baseline
@@ -489,6 +546,9 @@ def main():
     tmp = tempfile.mkdtemp()
     small = hsm_result(args.small_lines, args.max_step) if args.source == "hsm" else raster_result(20_000)
     names = [e.strip() for e in args.encodings.split(",") if e.strip()]
+    if args.against:
+        against(result, parts, summary, small, tmp, args.repeat, args.against, names)
+        return
     encodings(result, parts, summary, small, tmp, args.repeat, names)
     if args.proto_compression:
         proto_compression(result, small, tmp, args.repeat)

@@ -89,6 +89,10 @@ class Source:
                        self.velocity_max, self.acceleration_max, F, I)
 
 
+#: use the generated rows of the default layout where they apply (False: always the
+#: generic ``_row``; the tests compare both)
+GENERATED = True
+
 #: chunk buffers, reused once their chunk is written (orthopost._buffers)
 _CHUNKS = None
 
@@ -124,7 +128,11 @@ class ProtoBody:
         self.tf = layout.tf_channel is not None
         self.rate = float(transform_rate_hz)
         self.axes = np.ascontiguousarray(revolute_axes, dtype=np.float64)
+        from ._trace_proto_kernels import STEP_KEY, TF_KEY
+
         self._templates = (*layout._step, *layout._tf)
+        # the default layout's rows have their holes written out (generated code)
+        self._special = (GENERATED and layout.step_key == STEP_KEY, GENERATED and layout.tf_key == TF_KEY)
         group = layout.width + layout.tf_width  # a step and its /tf at full width
         if group > self.limit // 2:
             raise ValueError(f"trace chunks of {self.limit} bytes are too small for steps of {group} bytes")
@@ -182,7 +190,7 @@ class ProtoBody:
                 src.kappa, src.det, src.p, src.rho, src.rho_dot, src.rho_ddot, src.psi, src.alpha,
                 src.bar_force, src.stress, src.buckling, src.velocity_max, src.acceleration_max, src.p_k,
                 sel, m, j, V, VU, self.axes, self._F1, self._F1.view(np.int64), self._I1, self._TF1,
-                self._TF1.view(np.int64), self._TI1, self._q, *self._templates)
+                self._TF1.view(np.int64), self._TI1, self._q, *self._templates, *self._special)
             if status < 0:
                 raise ValueError("a sample index or line number does not fit the protobuf trace's fixed32 "
                                  "field" if status == U32_RANGE else "a /tf time does not fit its 5-byte varint")

@@ -174,3 +174,39 @@ def test_a_stream_without_a_descriptor_is_written_directly():
     s.write(np.arange(5, dtype=np.uint8))
     s.close()
     assert buf.getvalue() == b"abc" + bytes(range(5))
+
+
+def test_the_generated_rows_are_the_generators_output():
+    """_trace_proto_kernels' generated section is what _trace_proto.generated_rows() makes
+    from today's schemas and templates (regenerate it after a schema change)."""
+    import inspect
+
+    from orthopost.outputs import _trace_proto, _trace_proto_kernels
+
+    text = inspect.getsource(_trace_proto_kernels)
+    a = text.index(_trace_proto.GENERATED_BEGIN)
+    b = text.index(_trace_proto.GENERATED_END) + len(_trace_proto.GENERATED_END)
+    assert text[a:b] == _trace_proto.generated_rows()
+
+
+def test_generated_and_generic_rows_give_the_same_file(result, tmp_path, monkeypatch):
+    from orthopost.outputs import _trace_body
+
+    fast, slow = tmp_path / "fast.mcap", tmp_path / "slow.mcap"
+    write_trace(fast, result, encoding="protobuf", rate_hz=1000.0, transform_rate_hz=1000.0)
+    monkeypatch.setattr(_trace_body, "GENERATED", False)
+    write_trace(slow, result, encoding="protobuf", rate_hz=1000.0, transform_rate_hz=1000.0)
+    assert fast.read_bytes() == slow.read_bytes()
+    w = TraceWriter(tmp_path / "x.mcap", encoding="protobuf")
+    try:
+        w.add(result)
+        assert w._body._special == (False, False)
+    finally:
+        w.abort()
+    monkeypatch.setattr(_trace_body, "GENERATED", True)
+    w = TraceWriter(tmp_path / "y.mcap", encoding="protobuf")
+    try:
+        w.add(result)
+        assert w._body._special == (True, True)  # the default topics: the generated rows
+    finally:
+        w.abort()
