@@ -51,6 +51,9 @@ class PathSamples:
     tangent_in, tangent_out : (m, 3) float64, unit tangent at each segment's
         start and end (zeros for segments without length): the corner model
         uses them at junctions
+    seg_length : (m,) float64, mm, each segment's path length (``Toolpath.length``'s
+        values, which densify computes anyway), or None where the samples were built
+        otherwise (the time law then asks the toolpath)
     """
 
     p: np.ndarray
@@ -64,6 +67,7 @@ class PathSamples:
     seg_count: np.ndarray
     tangent_in: np.ndarray
     tangent_out: np.ndarray
+    seg_length: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.s)
@@ -211,7 +215,7 @@ def densify(tp: Toolpath, max_step: float = tolerances.MAX_STEP,
 
     return PathSamples(p=p, tangent=tangent, curvature=curvature, s=s, u=u, segment=seg,
                        dwell=dwell, seg_first=seg_first, seg_count=count,
-                       tangent_in=t_in, tangent_out=t_out)
+                       tangent_in=t_in, tangent_out=t_out, seg_length=length)
 
 
 #: densify's output storage, reused once a window's PathSamples are gone (orthopost._buffers):

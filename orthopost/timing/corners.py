@@ -175,7 +175,9 @@ def find_junctions(toolpath, samples) -> Junctions:
     sharp = phi > tolerances.CORNER_ANGLE
     stop = ((at == 0) | (samples.dwell[at] > 0) | (mode == PathMode.EXACT_STOP)
             | ((mode == PathMode.EXACT_PATH) & sharp))
-    length = toolpath.length  # (a property that computes them: once)
+    length = getattr(samples, "seg_length", None)  # densify's (Toolpath.length's values)
+    if length is None or len(length) != len(toolpath):
+        length = toolpath.length  # (a property that computes them: once)
     r = blend_radius(phi, toolpath.blend_tolerance[si], length[si], length[seg_out])
     radius = np.where(stop, 0.0, np.where(sharp, r, np.inf))
     stop = stop | (radius <= 0)

@@ -24,11 +24,20 @@ def _same(a, b):
         np.testing.assert_array_equal(x, y, err_msg=name)
 
 
+def _lengths_are_toolpaths(samples, t):
+    """``PathSamples.seg_length`` (what the time law reads instead of ``Toolpath.length``)
+    is ``Toolpath.length`` bit for bit."""
+    got, want = np.asarray(samples.seg_length), np.asarray(t.length, dtype=np.float64)
+    assert got.shape == want.shape
+    assert np.array_equal(got.view(np.int64), want.view(np.int64))
+
+
 @pytest.mark.parametrize("max_step", [0.05, 0.5, 7.0])
 def test_mixed_path_is_the_numpy_bits(max_step):
     t = mixed_toolpath()
     _same(D.densify(t, max_step), ref.densify(t, max_step))
     _same(D.densify(t, max_step, 1e-2), ref.densify(t, max_step, 1e-2))
+    _lengths_are_toolpaths(D.densify(t, max_step), t)
 
 
 def test_cam_output_is_the_numpy_bits():
@@ -43,6 +52,7 @@ def test_cam_output_is_the_numpy_bits():
     _same(got, ref.densify(t, 0.1))
     length = D._segment_terms(t, 0.1, 1e-3)[0]
     np.testing.assert_array_equal(length, t.length)
+    _lengths_are_toolpaths(got, t)
 
 
 def test_empty_and_dwell_only_paths():
@@ -53,6 +63,7 @@ def test_empty_and_dwell_only_paths():
                        "line": 1, "dwell": 1.0}]):
         t = toolpath_from_records(recs, src)
         _same(D.densify(t, 0.1), ref.densify(t, 0.1))
+        _lengths_are_toolpaths(D.densify(t, 0.1), t)
 
 
 def test_counts_alone_are_densifys():
