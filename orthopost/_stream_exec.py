@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import os
 
-__all__ = ["prefetched", "release_memory", "keep_heap", "TrimBudget", "TRIM_SLACK",
+__all__ = ["prefetched", "release_memory", "keep_heap", "name_os_thread", "TrimBudget", "TRIM_SLACK",
            "TRIM_WARMUP", "HEAP_OPTIONS"]
 
 class _Raised:
@@ -66,6 +66,7 @@ def prefetched(items, depth: int = 1, *, name: str = "orthopost-chunks",
         return True
 
     def work():
+        name_os_thread(name)
         try:
             for item in items:
                 if not put(item) or (lockstep and not taken()):
@@ -102,6 +103,27 @@ def prefetched(items, depth: int = 1, *, name: str = "orthopost-chunks",
                 handoff.task_done()
             except queue.Empty:
                 break
+
+
+def name_os_thread(name: str) -> None:
+    """Give the calling thread ``name`` in the system too (Linux ``prctl(PR_SET_NAME)``,
+    the last 15 bytes of it: "orthopost-sample" is "sample"), so that ``top -H``,
+    ``perf`` and ``/proc/<pid>/task/*/comm`` tell the streamed run's threads apart
+    (Python 3.11 names its threads for itself only).  Elsewhere a no-op."""
+    global _PRCTL
+    if _PRCTL is None:
+        try:
+            import ctypes
+
+            _PRCTL = ctypes.CDLL("libc.so.6").prctl
+        except (OSError, AttributeError):
+            _PRCTL = False
+    if _PRCTL:
+        short = name.removeprefix("orthopost-").encode("utf-8", "replace")[-15:]
+        _PRCTL(15, short, 0, 0, 0)  # PR_SET_NAME
+
+
+_PRCTL = None
 
 
 def release_memory(budget: "TrimBudget | None" = None) -> None:

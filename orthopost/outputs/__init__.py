@@ -13,6 +13,15 @@ from .trace import DEFAULT_ENCODING, DEFAULT_RATE_HZ, DEFAULT_TRANSFORM_RATE_HZ
 __all__ = ["write_outputs", "write_guarded"]
 
 
+def _name_os_thread() -> None:
+    """The writer thread's Python name in the system too (``_stream_exec.name_os_thread``)."""
+    import threading
+
+    from .._stream_exec import name_os_thread
+
+    name_os_thread(threading.current_thread().name)
+
+
 def write_guarded(path, job) -> list:
     """Run ``job(path)``; return the diagnostics it reported (its return value's
     ``diagnostics``, e.g. short blocks), or that of a refused or failed write."""
@@ -165,7 +174,8 @@ class OutputSet:
         from concurrent.futures import ThreadPoolExecutor
 
         if path not in self._pools:
-            self._pools[path] = ThreadPoolExecutor(1, thread_name_prefix="orthopost-writer")
+            self._pools[path] = ThreadPoolExecutor(1, thread_name_prefix="orthopost-writer",
+                                                   initializer=_name_os_thread)
         return self._pools[path]
 
     def _stop_threads(self) -> None:

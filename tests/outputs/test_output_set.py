@@ -88,3 +88,23 @@ def test_writers_run_at_the_same_time():
     s.abort()
     assert a.seen == b.seen == [0, 1, 2]
     assert not s.found.get("a.ngc") and not s.found.get("b.mcap")
+
+
+def test_a_writer_thread_has_its_name_in_the_system_too():
+    import sys
+
+    import pytest
+
+    if not sys.platform.startswith("linux"):
+        pytest.skip("prctl(PR_SET_NAME)")
+
+    class Named(_Fake):
+        def add(self, chunk):
+            with open(f"/proc/self/task/{threading.get_native_id()}/comm") as f:
+                self.seen.append(f.read().strip())
+
+    a, b = Named(), _Fake()
+    s = _set({"a.ngc": a, "b.mcap": b})
+    s.add(0)
+    s.abort()
+    assert a.seen == ["writer_0"]  # "orthopost-writer_0" without its prefix

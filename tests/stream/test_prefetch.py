@@ -92,3 +92,20 @@ def test_streamed_run_with_and_without_the_worker_gives_the_same_items():
         assert (x.joints.rho == y.joints.rho).all() and (x.plan.t == y.plan.t).all()
     assert one[-1].diagnostics == two[-1].diagnostics
     assert one[-1].cycle_time == two[-1].cycle_time
+
+
+def test_the_worker_thread_has_its_name_in_the_system_too():
+    import sys
+    import threading
+
+    import pytest
+
+    if not sys.platform.startswith("linux"):
+        pytest.skip("prctl(PR_SET_NAME)")
+
+    def items():
+        with open(f"/proc/self/task/{threading.get_native_id()}/comm") as f:
+            yield f.read().strip()
+
+    assert list(prefetched(items(), name="orthopost-sample")) == ["sample"]
+    assert list(prefetched(items(), name="x" * 20)) == ["x" * 15]
