@@ -48,18 +48,18 @@ def general_program(cells: int = 40, *, crlf: bool = False, bom: bool = False,
         if k % 7 == 3:
             out.append(f"G1 X{x} Y{y} Z#<undefined> (a GC014 every time)")
         if k % 11 == 5:
-            out.append(f"o{200 + k} repeat [3]")
+            out.append(f"o{100000 + k} repeat [3]")
             out.append("  G91 G1 X0.2 F900")
             out.append("  G90")
-            out.append(f"o{200 + k} endrepeat")
+            out.append(f"o{100000 + k} endrepeat")
         if k % 13 == 8:
-            out.append(f"o{300 + k} do")
+            out.append(f"o{200000 + k} do")
             out.append("  #4=[#4 + 1]")
-            out.append(f"  o{400 + k} if [#4 GT 2]")
-            out.append(f"    o{300 + k} break")
-            out.append(f"  o{400 + k} endif")
+            out.append(f"  o{300000 + k} if [#4 GT 2]")
+            out.append(f"    o{200000 + k} break")
+            out.append(f"  o{300000 + k} endif")
             out.append("  G1 X[#4] Y1 F1000")
-            out.append(f"o{300 + k} while [1]")
+            out.append(f"o{200000 + k} while [1]")
             out.append("#4=0")
         if k == 2:
             out.append("(MSG, halfway \u00e0 peu pr\u00e8s)")
