@@ -120,8 +120,8 @@ class ProtoBody:
 
     def __init__(self, writer, layout, revolute_axes, transform_rate_hz: float,
                  chunk_bytes: int = CHUNK_BYTES):
-        from ._trace_proto import TF_FLOATS, TF_INTS
         from ._trace_kernels import SAMPLE_FLOATS, SAMPLE_INTS
+        from ._trace_proto import TF_FLOATS, TF_INTS
 
         self.writer = writer
         self.limit = int(chunk_bytes)

@@ -347,7 +347,7 @@ def template_key(template) -> str:
     offsets and widths (not the literal bytes, not the channel ids), as a short hash."""
     import hashlib
 
-    bg, H, B, O, M = template
+    bg, H, _, O, M = template
     data = (np.int64(len(bg)).tobytes() + np.ascontiguousarray(H, np.int64).tobytes() + b"|"
             + np.ascontiguousarray(O, np.int64).tobytes() + b"|"
             + np.ascontiguousarray(M[:, :2], np.int64).tobytes())
@@ -359,7 +359,7 @@ def _row_source(name: str, template) -> list[str]:
     written out (constant offsets and columns, no loop over a hole table)."""
     from ._trace_proto_kernels import BOOL, F64, F64_OPT, TIME, U32, VARINT5
 
-    bg, H, B, O, M = template
+    bg, H, _, _, M = template
     out = ['@numba.njit(inline="always", **OPTIONS)',
            f"def {name}(out, pos, lengths, channels, times, k, Fb, I, r, bg, O, M):",
            f'    """``_row`` of the template {template_key(template)} (generated)."""',
@@ -386,7 +386,7 @@ def _row_source(name: str, template) -> list[str]:
     for col in sorted({col for kd, _, col in holes if kd == VARINT5}):
         out += [f"    v = ir[{col}]", "    if v < 0 or v >= 34359738368:", "        return VARINT_RANGE, k",
                 f"    lo{col} = ((v & 0x7F) | ((v & 0x3F80) << 1) | ((v & 0x1FC000) << 2) | ((v & 0xFE00000) << 3)",
-                f"           | 0x80808080)", f"    hi{col} = (v >> 28) & 0x7F"]
+                "           | 0x80808080)", f"    hi{col} = (v >> 28) & 0x7F"]
     for kd, off, col in holes:
         if kd == VARINT5:
             out += [f"    _store_u32(out, pos + {off}, lo{col})", f"    out[pos + {off + 4}] = hi{col}"]

@@ -568,8 +568,8 @@ class TraceWriter:
     def __init__(self, path, *, rate_hz: float = DEFAULT_RATE_HZ, topics=None,
                  transform_rate_hz: float = DEFAULT_TRANSFORM_RATE_HZ, zstd_level: int | None = None,
                  inputs=(), encoding: str = DEFAULT_ENCODING):
-        from . import _trace_scene as scene
         from . import _trace_layout
+        from . import _trace_scene as scene
         from ._trace_layout import Chunker, StepLayout
         from ._trace_mcap import BulkMcapWriter
 

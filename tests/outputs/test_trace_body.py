@@ -22,7 +22,7 @@ import struct
 import numpy as np
 import pytest
 from mcap.reader import make_reader
-from mcap.records import Chunk, Message, MessageIndex
+from mcap.records import Chunk, MessageIndex
 from mcap.stream_reader import StreamReader
 from mcap_protobuf.decoder import DecoderFactory
 
