@@ -144,8 +144,17 @@ class ProtoBody:
         self._TF1, self._TI1 = np.zeros((1, len(TF_FLOATS))), np.zeros((1, len(TF_INTS)), np.int64)
         self._q = np.empty(4)
         self.prev_bin = None  # /tf interval of the latest step
+        self._scratch = None  # the /tf candidates' arrays (_tf_scratch)
         self._chunk = None  # (data, lengths, channels, times) of the chunk being filled
         self.pos = self.k = 0
+
+    def _tf_scratch(self, n: int):
+        """(sel (n,), V (3, n, 3), VU (3, n)) for ``tf_candidates``, kept from call to call
+        (fresh arrays of this size every streamed chunk cost page faults, ~10 MB a chunk)."""
+        if self._scratch is None or len(self._scratch[0]) < n:
+            cap = max(n, 2 * (0 if self._scratch is None else len(self._scratch[0])), 1024)
+            self._scratch = (np.empty(cap, np.int64), np.empty((3, cap, 3)), np.empty((3, cap)))
+        return self._scratch
 
     def _new_chunk(self):
         """Buffers for one chunk: its bytes and per record length, channel and log time,
@@ -167,9 +176,7 @@ class ProtoBody:
         n = len(idx)
         if n == 0:
             return
-        sel = np.zeros(n if self.tf else 0, np.int64)
-        V = np.zeros((3, n if self.tf else 0, 3))
-        VU = np.zeros((3, n if self.tf else 0))
+        sel, V, VU = self._tf_scratch(n if self.tf else 0)
         m = 0
         if self.tf:
             m, b = tf_candidates(t, self.rate, 0.0 if self.prev_bin is None else self.prev_bin,
