@@ -37,8 +37,15 @@ from .control import Program, link_program
 from .lexer import Line, lex_line
 from .options import GcodeOptions
 
-__all__ = ["LazyLines", "ProgramPieces", "read_pieces", "scan_file", "scan_text",
-           "LINE_PIECE", "PIECE_SEGMENTS"]
+__all__ = [
+    "LINE_PIECE",
+    "PIECE_SEGMENTS",
+    "LazyLines",
+    "ProgramPieces",
+    "read_pieces",
+    "scan_file",
+    "scan_text",
+]
 
 #: bytes (characters for a text) of program read at a time, by the scan and when a line is
 #: looked up again; whole lines (a line longer than that makes a longer piece)
@@ -63,7 +70,7 @@ class _FileText:
     """A program file's text by byte offsets (``decode``'s text: BOM dropped, CRs converted)."""
 
     def __init__(self, path: str):
-        self.f = open(path, "rb")
+        self.f = open(path, "rb")  # noqa: SIM115 - read as the interpreter goes (closed by close())
 
     def read(self, a: int, b: int) -> str:
         self.f.seek(a)
@@ -204,7 +211,7 @@ def scan_text(text: str, lim: int | None, size: int | None = None) -> _Scan:
 
 
 class _Piece:
-    __slots__ = ("lo", "hi", "texts", "lexed")
+    __slots__ = ("hi", "lexed", "lo", "texts")
 
     def __init__(self, lo, texts):
         self.lo, self.hi, self.texts = lo, lo + len(texts), texts
@@ -312,7 +319,7 @@ def _pieces(prog: Program, lines: LazyLines, src, options, tools, first_diags, e
     return diags
 
 
-def read_pieces(path: str, options: GcodeOptions = GcodeOptions(), *, text: str | None = None,
+def read_pieces(path: str, options: GcodeOptions = GcodeOptions(), *, text: str | None = None,  # noqa: B008
                 name: str | None = None, fast: bool = True, every: int | None = None):
     """Read a program for a streamed run: a whole Toolpath or :class:`ProgramPieces`.
 

@@ -24,12 +24,12 @@ import numpy as np
 import pytest
 
 from orthopost._stream_read import PIECE_FIELDS
-from orthopost.gcode import GcodeOptions, _lazy, interpret, read_program
+from orthopost.gcode import GcodeOptions, _lazy, read_program
 from orthopost.gcode.control import build_program
 from orthopost.gcode.toolpath import Toolpath
+from tests.conftest import ROOT
 
 from .general_programs import general_program
-from tests.conftest import ROOT
 
 NCFILES = "/usr/share/linuxcnc/ncfiles"
 

@@ -28,9 +28,9 @@ import orthopost.gcode._lazy as lazy
 from orthopost.gcode import GcodeOptions
 from orthopost.pipeline import Options, run
 from orthopost.stream import Restart, Summary, run_chunks, slice_result, summary_of
-
 from tests.conftest import ROOT
 from tests.gcode.general_programs import general_program
+
 from .test_pieces import _items, exact, pieces_of
 from .test_streamed import same, ties_like
 
