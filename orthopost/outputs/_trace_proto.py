@@ -399,6 +399,25 @@ def _row_source(name: str, template) -> list[str]:
     return out
 
 
+def regenerate_rows(path: str | None = None) -> bool:
+    """Rewrite the generated section of ``_trace_proto_kernels.py`` (``path``, default the
+    installed module's file) with :func:`generated_rows`; returns whether it changed.
+    ``python -c "from orthopost.outputs._trace_proto import regenerate_rows; regenerate_rows()"``
+    after a change to a per-sample schema or to the row templates."""
+    import os
+
+    path = path or os.path.join(os.path.dirname(__file__), "_trace_proto_kernels.py")
+    with open(path, encoding="utf-8") as f:
+        text = f.read()
+    a = text.index(GENERATED_BEGIN)
+    b = text.index(GENERATED_END) + len(GENERATED_END)
+    new = text[:a] + generated_rows() + text[b:]
+    if new != text:
+        with open(path, "w", encoding="utf-8") as f:
+            f.write(new)
+    return new != text
+
+
 def generated_rows() -> str:
     """The generated section of ``_trace_proto_kernels``: ``_row`` written out for the
     default layout's step (the four per-sample topics) and ``/tf`` templates, and their

@@ -186,7 +186,8 @@ def test_the_generated_rows_are_the_generators_output():
     text = inspect.getsource(_trace_proto_kernels)
     a = text.index(_trace_proto.GENERATED_BEGIN)
     b = text.index(_trace_proto.GENERATED_END) + len(_trace_proto.GENERATED_END)
-    assert text[a:b] == _trace_proto.generated_rows()
+    assert text[a:b] == _trace_proto.generated_rows(), (
+        "stale generated rows: run orthopost.outputs._trace_proto.regenerate_rows()")
 
 
 def test_generated_and_generic_rows_give_the_same_file(result, tmp_path, monkeypatch):
