@@ -29,6 +29,7 @@ import errno
 import io
 import os
 import struct
+import threading
 import zlib
 from collections import deque
 from concurrent.futures import ThreadPoolExecutor
@@ -283,6 +284,7 @@ class BulkMcapWriter:
         # compressed on its own and written in call order, so the bytes never
         # depend on the threads' timing
         self._pool = ThreadPoolExecutor(max_workers=COMPRESS_THREADS)
+        self._local = threading.local()  # each worker's zstd compressor
         self._pending: deque = deque()
         self._schemas: list[Schema] = []
         self._channels: list[Channel] = []
@@ -363,12 +365,17 @@ class BulkMcapWriter:
             import lz4.frame
 
             return lz4.frame.compress(records, compression_level=0, store_size=False), crc32(records), index
-        if self._zstd_level is None:
-            params = zstandard.ZstdCompressionParameters(strategy=zstandard.STRATEGY_FAST,
-                                                         **self._zstd_parameters)
-            cctx = zstandard.ZstdCompressor(compression_params=params)
-        else:
-            cctx = zstandard.ZstdCompressor(level=self._zstd_level)
+        # one compressor per worker thread, reused chunk after chunk (its tables and window
+        # allocated once; each compress() is a frame of its own: the same bytes)
+        cctx = getattr(self._local, "cctx", None)
+        if cctx is None:
+            if self._zstd_level is None:
+                params = zstandard.ZstdCompressionParameters(strategy=zstandard.STRATEGY_FAST,
+                                                             **self._zstd_parameters)
+                cctx = zstandard.ZstdCompressor(compression_params=params)
+            else:
+                cctx = zstandard.ZstdCompressor(level=self._zstd_level)
+            self._local.cctx = cctx
         return cctx.compress(records), crc32(records), index
 
     def _drain(self) -> None:
