@@ -213,11 +213,39 @@ class _Disk:
         assert "w" in mode
         return io.BufferedWriter(Raw(fd, "wb"))
 
+    def os_module(self):
+        """The ``os`` module as the trace's direct writes see it (``_trace_mcap.os``): its
+        ``os.write`` on a descriptor takes the same disk's room (the trace bypasses the
+        file object atomic.py opens when it can write through ``O_DIRECT``)."""
+        disk = self
+
+        class _Os:
+            def __getattr__(self, name):
+                return getattr(os, name)
+
+            @staticmethod
+            def write(fd, b):
+                b = memoryview(b).cast("B")
+                if len(b) > disk.free:
+                    if disk.free == 0:
+                        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+                    b = b[:disk.free]
+                n = os.write(fd, b)
+                disk.free -= n
+                return n
+
+        return _Os()
+
+    def install(self, monkeypatch):
+        """Every output write on this disk: atomic.py's files and the trace's direct writes."""
+        from orthopost.outputs import _trace_mcap, atomic
+
+        monkeypatch.setattr(atomic.os, "fdopen", self.fdopen)
+        monkeypatch.setattr(_trace_mcap, "os", self.os_module())
+
 
 @pytest.mark.parametrize("with_previous", [False, True])
 def test_simulated_full_disk_is_io005_exit_2_and_no_partial_file(tmp_path, monkeypatch, with_previous):
-    from orthopost.outputs import atomic
-
     refs = _reference_outputs(tmp_path)
     out = tmp_path / "out"
     out.mkdir()
@@ -228,14 +256,14 @@ def test_simulated_full_disk_is_io005_exit_2_and_no_partial_file(tmp_path, monke
             (out / n).write_bytes(b)
     # room for the report and the program, not for the trace or the samples
     disk = _Disk(len(refs["out.json"]) + len(refs["out.ngc"]) + 1000)
-    monkeypatch.setattr(atomic.os, "fdopen", disk.fdopen)
+    disk.install(monkeypatch)
     res = CliRunner().invoke(main, post_args(SAMPLES / "pocket.ngc", out)[:-1])
     monkeypatch.undo()
     assert res.exit_code == 2, res.output
     assert "IO005" in res.output and "No space left on device" in res.output
     assert "Traceback" not in res.output
     # and through the library: the same diagnostics, no exception
-    monkeypatch.setattr(atomic.os, "fdopen", _Disk(len(refs["out.json"]) + 1000).fdopen)
+    _Disk(len(refs["out.json"]) + 1000).install(monkeypatch)
     out2 = tmp_path / "out2"
     out2.mkdir()
     for n, b in previous.items():
