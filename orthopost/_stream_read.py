@@ -17,6 +17,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from .gcode.source import line_pieces
 from .gcode.toolpath import Source, Toolpath
 
 __all__ = ["Segments", "FileFacts", "fast_pieces", "line_pieces", "spool_stdin", "PIECE_FIELDS",
@@ -33,27 +34,6 @@ class Refused(Exception):
 
 class OverLimit(Exception):
     """The program needs more samples than a streamed run may take (GC023)."""
-
-
-def line_pieces(read, size: int, nl):
-    """Yield ``(piece, last)``: the text ``read(size)`` returns, in pieces of whole lines.
-
-    A piece holds about ``size`` characters (more when one line is longer) and ends with
-    the line feed ``nl``, except the last, which holds the rest (possibly empty, for an
-    empty text).
-    """
-    buf = read(size)
-    while True:
-        more = read(size)
-        if not more:
-            break
-        cut = buf.rfind(nl)
-        if cut < 0:  # a line longer than a piece: read on
-            buf += more
-            continue
-        piece, buf = buf[:cut + 1], buf[cut + 1:] + more
-        yield piece, False
-    yield buf, True
 
 
 def spool_stdin(limit: int, stream=None, block: int = 1 << 20):

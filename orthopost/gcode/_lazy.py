@@ -36,6 +36,7 @@ from ..diagnostics import make
 from .control import Program, link_program
 from .lexer import Line, lex_line
 from .options import GcodeOptions
+from .source import line_pieces
 
 __all__ = [
     "LINE_PIECE",
@@ -97,22 +98,12 @@ class _StrText:
 
 
 def _cuts(read, size: int, nl):
-    """Yield ``(offset, raw piece, last)``: what ``read(size)`` returns, cut into pieces of
-    whole lines ending with ``nl`` (the last holds the rest, possibly empty)."""
+    """Yield ``(offset, raw piece, last)``: :func:`~.source.line_pieces` of ``read`` with
+    each piece's offset from the start."""
     off = 0
-    buf = read(size)
-    while True:
-        more = read(size)
-        if not more:
-            break
-        cut = buf.rfind(nl)
-        if cut < 0:
-            buf += more
-            continue
-        piece, buf = buf[:cut + 1], buf[cut + 1:] + more
-        yield off, piece, False
+    for piece, last in line_pieces(read, size, nl):
+        yield off, piece, last
         off += len(piece)
-    yield off, buf, True
 
 
 #: O-word statements the links leave alone (resolved when they run)

@@ -27,7 +27,7 @@ import threading
 from ..diagnostics import make
 from .options import GcodeOptions
 
-__all__ = ["read_program", "decode", "empty_toolpath"]
+__all__ = ["read_program", "decode", "empty_toolpath", "line_pieces"]
 
 
 def decode(data: bytes, file: str):
@@ -161,3 +161,24 @@ def read_program(path: str, options: GcodeOptions = GcodeOptions(), *, text: str
 #: Files of at least this many bytes are hashed in a thread, beside the reading.
 HASH_THREAD_BYTES = 1 << 20
 _PENDING = "<sha256 pending>"
+
+
+def line_pieces(read, size: int, nl):
+    """Yield ``(piece, last)``: the text ``read(size)`` returns, in pieces of whole lines.
+
+    A piece holds about ``size`` characters (more when one line is longer) and ends with
+    the line feed ``nl``, except the last, which holds the rest (possibly empty, for an
+    empty text).
+    """
+    buf = read(size)
+    while True:
+        more = read(size)
+        if not more:
+            break
+        cut = buf.rfind(nl)
+        if cut < 0:  # a line longer than a piece: read on
+            buf += more
+            continue
+        piece, buf = buf[:cut + 1], buf[cut + 1:] + more
+        yield piece, False
+    yield buf, True
