@@ -9,6 +9,7 @@ that the chunks' arrays reuse the heap instead of fresh pages.  No numerics here
 
 from __future__ import annotations
 
+import functools
 import os
 
 __all__ = ["prefetched", "release_memory", "keep_heap", "name_os_thread", "TrimBudget", "TRIM_SLACK",
@@ -110,20 +111,22 @@ def name_os_thread(name: str) -> None:
     the last 15 bytes of it: "orthopost-sample" is "sample"), so that ``top -H``,
     ``perf`` and ``/proc/<pid>/task/*/comm`` tell the streamed run's threads apart
     (Python 3.11 names its threads for itself only).  Elsewhere a no-op."""
-    global _PRCTL
-    if _PRCTL is None:
-        try:
-            import ctypes
-
-            _PRCTL = ctypes.CDLL("libc.so.6").prctl
-        except (OSError, AttributeError):
-            _PRCTL = False
-    if _PRCTL:
+    prctl = libc("prctl")
+    if prctl is not None:
         short = name.removeprefix("orthopost-").encode("utf-8", "replace")[-15:]
-        _PRCTL(15, short, 0, 0, 0)  # PR_SET_NAME
+        prctl(15, short, 0, 0, 0)  # PR_SET_NAME
 
 
-_PRCTL = None
+@functools.cache
+def libc(name: str):
+    """glibc's function ``name`` through ctypes, or None where there is none (another C
+    library, another system)."""
+    try:
+        import ctypes
+
+        return getattr(ctypes.CDLL("libc.so.6"), name)
+    except (OSError, AttributeError):
+        return None
 
 
 def release_memory(budget: "TrimBudget | None" = None) -> None:
@@ -138,12 +141,7 @@ def release_memory(budget: "TrimBudget | None" = None) -> None:
     """
     global _TRIM
     if _TRIM is None:
-        try:
-            import ctypes
-
-            _TRIM = ctypes.CDLL("libc.so.6").malloc_trim
-        except (OSError, AttributeError):
-            _TRIM = False
+        _TRIM = libc("malloc_trim") or False
     if not _TRIM:
         return
     if budget is None or budget.exceeded():
@@ -236,11 +234,8 @@ def keep_heap() -> bool:
     """
     if os.environ.get("ORTHOPOST_HEAP", "") == "system":
         return False
-    try:
-        import ctypes
-
-        mallopt = ctypes.CDLL("libc.so.6").mallopt
-    except (OSError, AttributeError):
+    mallopt = libc("mallopt")
+    if mallopt is None:
         return False
     ok = True
     for _name, number, value in HEAP_OPTIONS:
