@@ -106,6 +106,8 @@ def test_signals_at_random_moments_leave_old_or_new_outputs_never_partial(kill_s
                 (out / name).write_bytes(data)
         # most kills inside the write phase, some before it (computing), some after the end
         delay = rng.uniform(max(0.0, write_start - 0.3), 1.1 * total)
+        if trial == trials - 1:  # and one well after the end: a run that got its outputs out
+            delay = 2.0 * total + 1.0  # (on a loaded host every random delay can fall short)
         err = tmp_path / f"t{trial}.stderr"
         with open(err, "wb") as err_file:
             p = subprocess.Popen([*ORTHOPOST, *post_args(prog_b, out)],
