@@ -747,7 +747,9 @@ def _run_chunks(path, machine, options, text):
 
     spooled, failed = spool_stdin(options.gcode.max_file_bytes)
     if spooled is None:
-        yield from stream_toolpath(failed, machine or _default_machine(), options)
+        from .machine import default_machine
+
+        yield from stream_toolpath(failed, machine or default_machine(), options)
         return
     try:
         yield from _run_named(spooled, name, machine, options, None)
@@ -755,15 +757,10 @@ def _run_chunks(path, machine, options, text):
         os.unlink(spooled)
 
 
-def _default_machine():
-    from .machine import default_machine
-    return default_machine()
-
-
 def _run_named(path, name, machine, options, text):
     from .gcode import read_program
     from .machine import default_machine
-    from .pipeline import _within_sample_limit, gc023_toolpath
+    from .pipeline import _within_sample_limit
 
     machine = machine or default_machine()
     how = _piece_source(path, options, text)
@@ -799,11 +796,7 @@ def _run_named(path, name, machine, options, text):
         if sent:
             yield Restart(why)
         if over:
-            yield from stream_toolpath(gc023_toolpath(segs.source, segs.diagnostics,
-                                                      *segs.count_limit, options,
-                                                      limit=options.max_streamed_samples,
-                                                      per_segment=options.max_samples),
-                                       machine, options)
+            yield from _over_limit(segs, machine, options)
             return
     if PIECE_BYTES > 0:  # the general interpreter's pieces (docs/gcode.md "Bounded memory")
         from .gcode._lazy import ProgramPieces, read_pieces
@@ -823,8 +816,6 @@ def _general_run(got, machine, options):
     """The chunks of a program the general interpreter hands on in pieces (``got``:
     :class:`~orthopost.gcode._lazy.ProgramPieces`), then its Summary; a GC023 program's
     (the whole program's sample figures, as the fast path's pieces count them)."""
-    from .pipeline import gc023_toolpath
-
     segs = Segments(got.pieces, options, got.source, limits=True)
     sent = False
     try:
@@ -836,6 +827,14 @@ def _general_run(got, machine, options):
         segs.drain()
     if sent:
         yield Restart("the program needs more samples than a streamed run may take")
+    yield from _over_limit(segs, machine, options)
+
+
+def _over_limit(segs: Segments, machine, options):
+    """The run of a program over the streamed sample limit (GC023), with the whole
+    program's sample figures (``segs`` read to its end)."""
+    from .pipeline import gc023_toolpath
+
     yield from stream_toolpath(gc023_toolpath(segs.source, segs.diagnostics, *segs.count_limit,
                                               options, limit=options.max_streamed_samples,
                                               per_segment=options.max_samples),
